@@ -1,0 +1,128 @@
+"""The pure-model side of a component: parameter tables, ports and the stepping contract.
+
+Nothing here imports pythonfmu or fmpy: a model is plain Python and numpy, testable on its own and
+importable by the master for a monolithic reference run.
+"""
+from __future__ import annotations
+
+import abc
+import copy
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .units import base_exponents
+
+
+def parameter(default: Any, unit: str, description: str, *, tunable: bool = False) -> Any:
+    """A field of a frozen parameter dataclass, with the metadata the FMU and the docs are made from.
+
+    Parameters
+    ----------
+    default : float, int, bool or str
+        Default value (SI units); its type sets the FMI type (Real, Integer, Boolean, String).
+    unit : str
+        SI unit (see :mod:`fmus.common.units`); ``"1"`` for dimensionless, ``""`` for non-Real.
+    description : str
+        One line, shown in the model description and in the docs' parameter table.
+    tunable : bool, optional
+        True if the value may change during the run (FMI variability ``tunable``).
+    """
+    if isinstance(default, float) and unit:
+        base_exponents(unit)  # fail at import for a unit typo
+    return dataclasses.field(
+        default=default, metadata={"unit": unit, "description": description, "tunable": tunable}
+    )
+
+
+@dataclass(frozen=True)
+class Port:
+    """An input or output of a component.
+
+    Parameters
+    ----------
+    name : str
+        FMI variable name (other components connect to it by this name).
+    unit : str
+        SI unit.
+    description : str
+        One line.
+    start : float
+        Value before the first connection or step.
+    """
+
+    name: str
+    unit: str
+    description: str
+    start: float = 0.0
+
+    def __post_init__(self) -> None:
+        base_exponents(self.unit)
+
+
+def parameter_table(params_cls: type) -> list[tuple[str, Any, str, str]]:
+    """Rows ``(name, default, unit, description)`` of a parameter dataclass, for docs and checks."""
+    return [
+        (f.name, f.default, f.metadata.get("unit", ""), f.metadata.get("description", ""))
+        for f in dataclasses.fields(params_cls)
+    ]
+
+
+class Component(abc.ABC):
+    """A co-simulation component as a pure model.
+
+    Subclasses set ``Parameters`` (a frozen dataclass whose fields are made with :func:`parameter` and whose
+    ``__post_init__`` raises ``ValueError`` naming the field for a bad value), ``INPUTS`` and ``OUTPUTS``
+    (tuples of :class:`Port`), and implement the three methods below.
+
+    Call order, the same in the FMU wrapper and in a monolithic loop::
+
+        model = Model(params)            # validates parameters, loads data files
+        model.initialize(t0, u0)         # state at t0 from the parameters and the inputs at t0
+        y = model.outputs(u)             # outputs at the current time for inputs u (direct feedthrough allowed)
+        model.step(t, h, u)              # advance from t to t + h with u held; then outputs() again
+    """
+
+    Parameters: ClassVar[type]
+    INPUTS: ClassVar[tuple[Port, ...]]
+    OUTPUTS: ClassVar[tuple[Port, ...]]
+
+    def __init__(self, params: Any = None) -> None:
+        self.params = params if params is not None else self.Parameters()
+
+    @classmethod
+    def input_index(cls, name: str) -> int:
+        """Position of input ``name`` in the input vector."""
+        return [p.name for p in cls.INPUTS].index(name)
+
+    @classmethod
+    def output_index(cls, name: str) -> int:
+        """Position of output ``name`` in the output vector."""
+        return [p.name for p in cls.OUTPUTS].index(name)
+
+    @classmethod
+    def default_inputs(cls) -> np.ndarray:
+        """Input vector of the ports' start values."""
+        return np.array([p.start for p in cls.INPUTS], dtype=float)
+
+    @abc.abstractmethod
+    def initialize(self, t0: float, u: np.ndarray) -> None:
+        """Set the state at the start time ``t0`` [s] given the inputs ``u`` (ordered as ``INPUTS``)."""
+
+    @abc.abstractmethod
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        """Outputs at the current time (ordered as ``OUTPUTS``) for the inputs ``u``."""
+
+    @abc.abstractmethod
+    def step(self, t: float, h: float, u: np.ndarray) -> None:
+        """Advance the state from ``t`` to ``t + h`` [s] with the inputs ``u`` held over the step."""
+
+    def get_state(self) -> Any:
+        """A deep copy of everything that evolves in time (for FMI get/set FMU state)."""
+        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k != "params"})
+
+    def set_state(self, state: Any) -> None:
+        """Restore a state taken with :meth:`get_state`."""
+        self.__dict__.update(copy.deepcopy(state))

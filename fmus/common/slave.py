@@ -1,0 +1,175 @@
+"""The FMI side of a component: one pythonfmu wrapper class shared by all three FMUs.
+
+A component's ``fmu.py`` only names its model (``model = FishPlantModel``); this class registers the model's
+parameters, inputs and outputs as FMI variables in one loop and moves values between them and the model.
+
+Failure policy (see docs/fmi.md): an exception must never escape ``do_step`` (pythonfmu reports it as fatal and a
+few in a row crash the host), so a failing step is logged with the component's instance name and returns
+``False`` (fmi2Discard/Error). Invalid parameters are logged as an error and raised at initialization, which the
+host sees as a failed ``fmi2ExitInitializationMode``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import pickle
+from typing import Any, ClassVar
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from .component import Component
+
+_FMI_TYPE = {bool: Boolean, int: Integer, float: Real, str: String}
+
+
+class ComponentSlave(Fmi2Slave):
+    """FMI 2.0 co-simulation wrapper around a :class:`~fmus.common.component.Component`.
+
+    Subclasses set ``model`` to the component class; nothing else is needed.
+    """
+
+    model: ClassVar[type[Component]]
+    author = "robofish-cosim developers"
+    license = "MIT"
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        cls = type(self).model
+        doc = (cls.__doc__ or "").strip().split("\n\n")[0]
+        self.description = " ".join(doc.split())
+        self._param_values: dict[str, Any] = {}
+        for f in dataclasses.fields(cls.Parameters):
+            self._param_values[f.name] = f.default
+            fmi_type = _FMI_TYPE[type(f.default)]
+            self.register_variable(
+                fmi_type(
+                    f.name,
+                    causality=Fmi2Causality.parameter,
+                    variability=Fmi2Variability.tunable if f.metadata["tunable"] else Fmi2Variability.fixed,
+                    description=f.metadata["description"],
+                    getter=lambda n=f.name: self._param_values[n],
+                    setter=lambda v, n=f.name: self._set_parameter(n, v),
+                )
+            )
+        self._u = cls.default_inputs()
+        for i, port in enumerate(cls.INPUTS):
+            self.register_variable(
+                Real(
+                    port.name,
+                    causality=Fmi2Causality.input,
+                    description=port.description,
+                    getter=lambda i=i: float(self._u[i]),
+                    setter=lambda v, i=i: self._set_input(i, v),
+                )
+            )
+        for i, port in enumerate(cls.OUTPUTS):
+            self.register_variable(
+                Real(
+                    port.name,
+                    causality=Fmi2Causality.output,
+                    description=port.description,
+                    getter=lambda i=i: float(self._current_outputs()[i]),
+                )
+            )
+        self._impl: Component | None = None  # built lazily: parameters may change until initialization ends
+        self._y: np.ndarray | None = None
+        self._t0 = 0.0
+        self._failed = False
+
+    # -- value transfer -------------------------------------------------------------------------------
+    def _set_parameter(self, name: str, value: Any) -> None:
+        self._param_values[name] = value
+        if self._impl is not None and not self._initialized:
+            self._impl = None  # rebuild with the new value
+        elif self._impl is not None:
+            self._impl.params = dataclasses.replace(self._impl.params, **{name: value})
+        self._y = None
+
+    def _set_input(self, index: int, value: float) -> None:
+        self._u[index] = value
+        self._y = None  # outputs may feed through from inputs: recompute on the next get
+
+    def _ensure_model(self) -> Component:
+        if self._impl is None:
+            try:
+                params = type(self).model.Parameters(**self._param_values)
+                self._impl = type(self).model(params)
+                self._impl.initialize(self._t0, self._u.copy())
+            except Exception as exc:  # noqa: BLE001 - reported through the FMI logger, then re-raised
+                self.log(f"{self.instance_name}: invalid parameters: {exc}", Fmi2Status.error)
+                raise
+            self._initialized = False
+        return self._impl
+
+    def _current_outputs(self) -> np.ndarray:
+        if self._y is None:
+            self._y = self._ensure_model().outputs(self._u)
+        return self._y
+
+    _initialized = False
+
+    # -- FMI calls ------------------------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
+        self._t0 = float(start_time)
+
+    def enter_initialization_mode(self) -> None:
+        self._impl = None
+
+    def exit_initialization_mode(self) -> None:
+        model = self._ensure_model()
+        model.initialize(self._t0, self._u.copy())  # inputs are final only now
+        self._initialized = True
+        self._y = None
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._failed:
+            self.log(f"{self.instance_name}: step refused after an earlier failure", Fmi2Status.error)
+            return False
+        try:
+            model = self._impl
+            if model is None or not self._initialized:
+                raise RuntimeError("doStep called before initialization")
+            bad = [p.name for p, v in zip(type(self).model.INPUTS, self._u) if not math.isfinite(v)]
+            if bad:
+                raise ValueError(f"non-finite input {', '.join(bad)} at t = {current_time:.6g} s")
+            model.step(current_time, step_size, self._u.copy())
+            y = model.outputs(self._u)
+            bad = [p.name for p, v in zip(type(self).model.OUTPUTS, y) if not math.isfinite(v)]
+            if bad:
+                raise FloatingPointError(f"non-finite output {', '.join(bad)} at t = {current_time + step_size:.6g} s")
+            self._y = y
+            return True
+        except Exception as exc:  # noqa: BLE001 - an escaping exception can crash the host (docs/fmi.md)
+            self._failed = True
+            self.log(f"{self.instance_name}: step from t = {current_time:.6g} s failed: {exc}", Fmi2Status.error)
+            return False
+
+    # -- FMU state: the model's own memory (integrator, filters, delay lines) is part of it ------------
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return {
+            "params": dict(self._param_values),
+            "u": self._u.copy(),
+            "model": None if self._impl is None else self._impl.get_state(),
+            "initialized": self._initialized,
+            "failed": self._failed,
+        }
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        self._param_values = dict(state["params"])
+        self._u = np.array(state["u"], dtype=float)
+        self._impl = None
+        if state["model"] is not None:
+            self._ensure_model().set_state(state["model"])
+        self._initialized = state["initialized"]
+        self._failed = state["failed"]
+        self._y = None
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
+        return pickle.loads(state)

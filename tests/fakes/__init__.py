@@ -1,0 +1,1 @@
+"""Small components built into FMUs by the tests (they import ``fmus.common`` from the host)."""

@@ -1,0 +1,7 @@
+from fmus.common.slave import ComponentSlave
+
+from .model import GainModel
+
+
+class Gain(ComponentSlave):
+    model = GainModel
