@@ -1,0 +1,11 @@
+"""Co-simulation master for the robotic-fish FMUs.
+
+Read it by role, as libcosim's headers are grouped:
+
+- :mod:`cosim.slaves`: one interface over an FMU instance (through fmpy) or a pure Python model;
+- :mod:`cosim.scenario`: loading and validating a scenario file;
+- :mod:`cosim.algorithm`: stepping (Jacobi, Gauss-Seidel, multi-rate, events);
+- :mod:`cosim.recorder`: observers that stream results to disk;
+- :mod:`cosim.metrics`, :mod:`cosim.plots`: what a run is judged by;
+- :mod:`cosim.master`: the command line.
+"""

@@ -1,0 +1,287 @@
+"""One interface over a component instance: an FMU through fmpy, or a pure model in-process.
+
+Both classes expose the same calls in the FMI 2.0 co-simulation order::
+
+    s.instantiate(); s.setup(t0, t_stop); s.set_start(values)
+    s.enter_initialization(); ... s.set_real / s.get_real ...; s.exit_initialization()
+    repeat: s.set_real(vrs, values); s.do_step(t, h); s.get_real(vrs)
+    s.terminate(); s.free()        # free() is always safe to call, also after a failure
+
+Values are addressed by value reference (ints) in the hot loop; :meth:`vr` maps names once.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+LogSink = Callable[[str, str, str], None]  # (instance name, status, message)
+
+_STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+
+
+class SlaveError(RuntimeError):
+    """A component failed: which one, when and why are in the message."""
+
+    def __init__(self, instance: str, time: float, what: str, messages: list[str] | None = None):
+        detail = f"; FMU said: {' | '.join(messages)}" if messages else ""
+        super().__init__(f"component {instance!r} failed at t = {time:.6g} s: {what}{detail}")
+        self.instance, self.time, self.what = instance, time, what
+
+
+class FmuSlave:
+    """An FMI 2.0 co-simulation FMU driven through fmpy's low-level API with preallocated ctypes arrays.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    instance_name : str
+        Name of this instance (used in every message).
+    log : callable, optional
+        ``log(instance, status, message)`` for the FMU's log messages; default collects them only.
+    """
+
+    def __init__(self, path: str | Path, instance_name: str, log: LogSink | None = None) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy import fmi2
+
+        self._fmi2 = fmi2
+        self.path = Path(path)
+        self.name = instance_name
+        self.md = read_model_description(str(self.path), validate=False)
+        if self.md.coSimulation is None:
+            raise ValueError(f"{self.path}: not a co-simulation FMU")
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self._sink = log
+        self.messages: list[str] = []  # error/warning messages of the FMU, newest last
+        self._dir = extract(str(self.path), tempfile.mkdtemp(prefix=f"robofish_{instance_name}_"))
+        self._fmu = fmi2.FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self._dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self._instantiated = False
+        self._time = 0.0
+        self._comp = None
+
+    # -- names and types ------------------------------------------------------------------------------
+    def vr(self, name: str) -> int:
+        """Value reference of variable ``name``."""
+        return self.variables[name].valueReference
+
+    def _on_log(self, env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
+        level = _STATUS.get(status, str(status))
+        if status >= 1:
+            self.messages.append(text)
+        if self._sink is not None:
+            self._sink(self.name, level, text)
+
+    def _check(self, status: int, what: str) -> None:
+        if status > 1:  # warning is fine; discard, error and fatal stop the run
+            raise SlaveError(self.name, self._time, f"{what} returned {_STATUS.get(status, status)}", self.messages[-3:])
+
+    # -- life cycle -----------------------------------------------------------------------------------
+    def instantiate(self, logging_on: bool = True) -> None:
+        fmi2 = self._fmi2
+        callbacks = fmi2.fmi2CallbackFunctions()
+        callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(self._on_log)
+        callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+        callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+        try:
+            self._fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
+        except Exception as exc:
+            raise SlaveError(self.name, self._time, f"instantiation failed ({exc})", self.messages[-3:]) from None
+        self._instantiated = True
+        self._comp = self._fmu.component
+        self._f_set_real = self._fmu.fmi2SetReal
+        self._f_get_real = self._fmu.fmi2GetReal
+        self._f_do_step = self._fmu.fmi2DoStep
+
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        self._time = start_time
+        self._call("setupExperiment", self._fmu.fmi2SetupExperiment, self._comp, 0, 0.0, start_time,
+                   stop_time is not None, stop_time or 0.0)
+
+    def set_start(self, values: dict[str, Any]) -> None:
+        """Set start values (parameters or inputs) by name, each with its FMI type."""
+        for name, value in values.items():
+            v = self.variables[name]
+            vr = (self._fmi2.fmi2ValueReference * 1)(v.valueReference)
+            if v.type == "Real":
+                self._call(f"setReal({name})", self._fmu.fmi2SetReal, self._comp, vr, 1, (self._fmi2.fmi2Real * 1)(float(value)))
+            elif v.type in ("Integer", "Enumeration"):
+                self._call(f"setInteger({name})", self._fmu.fmi2SetInteger, self._comp, vr, 1, (self._fmi2.fmi2Integer * 1)(int(value)))
+            elif v.type == "Boolean":
+                self._call(f"setBoolean({name})", self._fmu.fmi2SetBoolean, self._comp, vr, 1, (self._fmi2.fmi2Boolean * 1)(bool(value)))
+            elif v.type == "String":
+                self._call(f"setString({name})", self._fmu.fmi2SetString, self._comp, vr, 1, (self._fmi2.fmi2String * 1)(str(value).encode()))
+            else:
+                raise TypeError(f"{self.name}.{name}: unsupported type {v.type}")
+
+    def enter_initialization(self) -> None:
+        self._call("enterInitializationMode", self._fmu.fmi2EnterInitializationMode, self._comp)
+
+    def exit_initialization(self) -> None:
+        self._call("exitInitializationMode", self._fmu.fmi2ExitInitializationMode, self._comp)
+
+    def _call(self, what: str, fn: Callable[..., int], *args: Any) -> None:
+        try:
+            status = fn(*args)
+        except Exception as exc:  # fmpy raises on error statuses
+            raise SlaveError(self.name, self._time, f"{what} failed ({exc})", self.messages[-3:]) from None
+        self._check(status, what)
+
+    # -- hot loop -------------------------------------------------------------------------------------
+    def real_buffer(self, names: list[str]) -> tuple[Any, Any]:
+        """Preallocated (value references, values) ctypes arrays for :meth:`set_real` / :meth:`get_real`."""
+        vrs = (self._fmi2.fmi2ValueReference * len(names))(*[self.vr(n) for n in names])
+        return vrs, (self._fmi2.fmi2Real * len(names))()
+
+    def set_real(self, vrs: Any, values: Any) -> None:
+        status = self._f_set_real(self._comp, vrs, len(vrs), values)
+        if status > 1:
+            self._check(status, "setReal")
+
+    def get_real(self, vrs: Any, values: Any) -> Any:
+        status = self._f_get_real(self._comp, vrs, len(vrs), values)
+        if status > 1:
+            self._check(status, "getReal")
+        return values
+
+    def do_step(self, t: float, h: float) -> None:
+        self._time = t
+        try:
+            status = self._f_do_step(self._comp, t, h, 1)
+        except Exception as exc:
+            raise SlaveError(self.name, t, f"doStep raised ({exc})", self.messages[-3:]) from None
+        if status > 1:
+            self._check(status, f"doStep(t = {t:.6g} s, h = {h:.6g} s)")
+
+    def get_state(self) -> Any:
+        """An FMU state snapshot (``fmi2GetFMUstate``); free it with :meth:`free_state`."""
+        return self._fmu.getFMUstate()
+
+    def set_state(self, state: Any) -> None:
+        self._fmu.setFMUstate(state)
+
+    def free_state(self, state: Any) -> None:
+        self._fmu.freeFMUstate(state)
+
+    def terminate(self) -> None:
+        if self._instantiated:
+            self._call("terminate", self._fmu.fmi2Terminate, self._comp)
+
+    def free(self) -> None:
+        """Free the instance, unload the library and delete the extracted files; safe to call twice."""
+        try:
+            if self._instantiated:
+                self._instantiated = False
+                self._fmu.fmi2FreeInstance(self._comp)
+        finally:
+            try:
+                self._fmu.freeLibrary()
+            except Exception:  # noqa: BLE001 - already unloaded
+                pass
+            shutil.rmtree(self._dir, ignore_errors=True)
+
+
+class ModelSlave:
+    """A pure :class:`~fmus.common.component.Component` behind the same interface as :class:`FmuSlave`.
+
+    Used for monolithic reference runs and for fake components in tests. Value references are the
+    positions in ``parameters + inputs + outputs``, as the FMU wrapper numbers them.
+    """
+
+    def __init__(self, model_cls: type, instance_name: str, log: LogSink | None = None) -> None:
+        import dataclasses
+
+        self.model_cls = model_cls
+        self.name = instance_name
+        self._param_names = [f.name for f in dataclasses.fields(model_cls.Parameters)]
+        self._params = {f.name: f.default for f in dataclasses.fields(model_cls.Parameters)}
+        self._names = self._param_names + [p.name for p in model_cls.INPUTS] + [p.name for p in model_cls.OUTPUTS]
+        self._n_par, self._n_in = len(self._param_names), len(model_cls.INPUTS)
+        self._u = model_cls.default_inputs()
+        self._model = None
+        self._time = 0.0
+        self.messages: list[str] = []
+
+    def vr(self, name: str) -> int:
+        return self._names.index(name)
+
+    def instantiate(self, logging_on: bool = True) -> None:
+        pass
+
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        self._time = start_time
+
+    def set_start(self, values: dict[str, Any]) -> None:
+        for name, value in values.items():
+            if name in self._params:
+                self._params[name] = value
+                self._model = None
+            else:
+                self._u[self.vr(name) - self._n_par] = value
+
+    def _ensure(self) -> Any:
+        if self._model is None:
+            try:
+                self._model = self.model_cls(self.model_cls.Parameters(**self._params))
+                self._model.initialize(self._time, self._u.copy())
+            except Exception as exc:
+                raise SlaveError(self.name, self._time, f"invalid parameters: {exc}") from None
+        return self._model
+
+    def enter_initialization(self) -> None:
+        pass
+
+    def exit_initialization(self) -> None:
+        self._ensure().initialize(self._time, self._u.copy())
+
+    def real_buffer(self, names: list[str]) -> tuple[list[int], np.ndarray]:
+        return [self.vr(n) for n in names], np.zeros(len(names))
+
+    def set_real(self, vrs: list[int], values: Any) -> None:
+        for vr, v in zip(vrs, values):
+            self._u[vr - self._n_par] = v
+
+    def get_real(self, vrs: list[int], values: Any) -> Any:
+        y = self._ensure().outputs(self._u)
+        off = self._n_par + self._n_in
+        for k, vr in enumerate(vrs):
+            values[k] = y[vr - off] if vr >= off else (self._u[vr - self._n_par] if vr >= self._n_par else self._params[self._names[vr]])
+        return values
+
+    def do_step(self, t: float, h: float) -> None:
+        self._time = t
+        try:
+            self._model.step(t, h, self._u.copy())
+            y = self._model.outputs(self._u)
+        except Exception as exc:
+            raise SlaveError(self.name, t, f"step failed: {exc}") from None
+        if not all(math.isfinite(v) for v in y):
+            raise SlaveError(self.name, t + h, "non-finite output")
+
+    def get_state(self) -> Any:
+        return (self._u.copy(), self._model.get_state())
+
+    def set_state(self, state: Any) -> None:
+        self._u = state[0].copy()
+        self._model.set_state(state[1])
+
+    def free_state(self, state: Any) -> None:
+        pass
+
+    def terminate(self) -> None:
+        pass
+
+    def free(self) -> None:
+        self._model = None
