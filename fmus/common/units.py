@@ -50,9 +50,9 @@ def base_exponents(unit: str) -> dict[str, int]:
     dict of str to int
         Non-zero exponents by FMI base-unit name (``{"kg": 1, "m": 2, "s": -2, "rad": -1}``).
     """
-    num, _, den = unit.partition("/")
+    num, slash, den = unit.partition("/")
     exps = _factor_exponents(num, unit)
-    if den:
+    if slash:
         den = den.removeprefix("(").removesuffix(")")
         for base, e in _factor_exponents(den, unit).items():
             exps[base] = exps.get(base, 0) - e

@@ -1,0 +1,77 @@
+"""The shared build path: units, InitialUnknowns, validation, staleness."""
+from __future__ import annotations
+
+import shutil
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import pytest
+from fmpy.validation import validate_fmu
+
+from fmus.build import (
+    BuildError,
+    _postprocess_model_description,
+    build_component,
+    is_stale,
+    recorded_digest,
+    source_digest,
+)
+from tests.fakes.gain.model import GainModel
+
+REPO = Path(__file__).resolve().parents[2]
+GAIN = REPO / "tests" / "fakes" / "gain"
+
+
+def _model_description(fmu: Path) -> ET.Element:
+    with zipfile.ZipFile(fmu) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+@pytest.mark.fmu
+def test_built_fmu_validates_and_carries_units(gain_fmu):
+    assert validate_fmu(str(gain_fmu)) == []
+    root = _model_description(gain_fmu)
+    units = {u.get("name") for u in root.find("UnitDefinitions")}
+    reals = [(sv.get("name"), sv.find("Real").get("unit")) for sv in root.iter("ScalarVariable") if sv.find("Real") is not None]
+    assert dict(reals) == {"k": "1", "fail_at": "s", "u": "m", "y": "m", "n": "1"}
+    assert units == {"1", "m", "s"}
+    m = root.find("UnitDefinitions/Unit[@name='m']/BaseUnit")
+    assert m.attrib == {"m": "1"}
+
+
+@pytest.mark.fmu
+def test_initial_unknowns_list_every_output(gain_fmu):
+    root = _model_description(gain_fmu)
+    variables = root.findall("ModelVariables/ScalarVariable")
+    outputs = {str(i) for i, sv in enumerate(variables, 1) if sv.get("causality") == "output"}
+    initial = {u.get("index") for u in root.find("ModelStructure/InitialUnknowns")}
+    assert initial == outputs == {"5", "6"}
+
+
+@pytest.mark.fmu
+def test_state_flags_are_declared(gain_fmu):
+    cs = _model_description(gain_fmu).find("CoSimulation")
+    assert cs.get("canGetAndSetFMUstate") == "true"
+    assert cs.get("canSerializeFMUstate") == "true"
+
+
+@pytest.mark.fmu
+def test_rebuild_only_when_a_source_changes(tmp_path):
+    src = tmp_path / "gain"
+    shutil.copytree(GAIN, src, ignore=shutil.ignore_patterns("__pycache__"))
+    out = tmp_path / "out"
+    fmu = build_component(src, "Gain", out, package="robofish_fake_gain_copy")
+    assert recorded_digest(fmu) == source_digest(src)
+    assert not is_stale(src, fmu)
+    (src / "model.py").write_text((src / "model.py").read_text() + "\n# changed\n")
+    assert is_stale(src, fmu)
+    assert is_stale(src, out / "Missing.fmu")
+
+
+def test_real_without_unit_is_a_build_error():
+    xml = b"""<fmiModelDescription fmiVersion="2.0"><CoSimulation modelIdentifier="Gain"/>
+      <ModelVariables><ScalarVariable name="mystery" causality="output"><Real/></ScalarVariable></ModelVariables>
+      <ModelStructure><Outputs><Unknown index="1"/></Outputs></ModelStructure></fmiModelDescription>"""
+    with pytest.raises(BuildError, match="'mystery' has no unit"):
+        _postprocess_model_description(xml, GainModel)

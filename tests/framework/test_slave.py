@@ -1,0 +1,133 @@
+"""The shared FMU wrapper, through built FMUs driven by fmpy, and the pure-model slave beside it."""
+from __future__ import annotations
+
+import pytest
+from fmpy import read_model_description
+
+from cosim.slaves import FmuSlave, ModelSlave, SlaveError
+from tests.fakes.gain.model import GainModel
+
+pytestmark = pytest.mark.fmu
+
+
+def _start(slave, **start):
+    slave.instantiate()
+    slave.setup(0.0, 1.0)
+    slave.set_start(start)
+    slave.enter_initialization()
+    slave.exit_initialization()
+    return slave
+
+
+def _run(slave, u: float, steps: int, h: float = 0.1) -> list[list[float]]:
+    vin, bin_ = slave.real_buffer(["u"])
+    vout, bout = slave.real_buffer(["y", "n"])
+    rows = []
+    for n in range(steps):
+        bin_[0] = u
+        slave.set_real(vin, bin_)
+        slave.do_step(n * h, h)
+        rows.append([float(v) for v in slave.get_real(vout, bout)])
+    return rows
+
+
+def test_parameters_reach_the_model_and_outputs_follow_inputs(gain_fmu):
+    s = _start(FmuSlave(gain_fmu, "g"), k=3.0)
+    try:
+        assert _run(s, 2.0, 3) == [[6.0, 1.0], [6.0, 2.0], [6.0, 3.0]]
+    finally:
+        s.free()
+
+
+def test_fmu_equals_pure_model(gain_fmu):
+    rows = []
+    for slave in (FmuSlave(gain_fmu, "fmu"), ModelSlave(GainModel, "pure")):
+        _start(slave, k=-1.5)
+        try:
+            rows.append(_run(slave, 0.7, 5))
+        finally:
+            slave.free()
+    assert rows[0] == rows[1]
+
+
+def test_two_instances_stay_independent(gain_fmu):
+    a, b = _start(FmuSlave(gain_fmu, "a"), k=2.0), _start(FmuSlave(gain_fmu, "b"), k=5.0)
+    try:
+        assert _run(a, 1.0, 2) == [[2.0, 1.0], [2.0, 2.0]]
+        assert _run(b, 1.0, 1) == [[5.0, 1.0]]
+        # a's step counter went on from 2, untouched by b's step
+        vout, bout = a.real_buffer(["n"])
+        a.do_step(0.2, 0.1)
+        assert list(a.get_real(vout, bout)) == [3.0]
+    finally:
+        a.free()
+        b.free()
+
+
+def test_many_instantiations_in_one_process(gain_fmu):
+    # pythonfmu 0.7.0 loses a reference to the entry module per instantiation; the build pins one.
+    for k in range(40):
+        s = _start(FmuSlave(gain_fmu, f"g{k}"), k=float(k))
+        try:
+            assert _run(s, 1.0, 1) == [[float(k), 1.0]]
+        finally:
+            s.free()
+
+
+def test_failing_step_is_an_error_with_the_components_message_and_the_host_survives(gain_fmu):
+    for k in range(4):  # several in a row: an escaping exception would crash the process by the third
+        s = _start(FmuSlave(gain_fmu, f"failing{k}"), fail_at=0.2)
+        try:
+            with pytest.raises(SlaveError, match=rf"component 'failing{k}' failed at t = 0.2 s: .*deliberate failure"):
+                _run(s, 1.0, 5)
+        finally:
+            s.free()
+
+
+def test_non_finite_input_is_refused(gain_fmu):
+    s = _start(FmuSlave(gain_fmu, "nan"))
+    try:
+        with pytest.raises(SlaveError, match="non-finite input u"):
+            _run(s, float("nan"), 1)
+    finally:
+        s.free()
+
+
+def test_invalid_parameter_fails_initialization_with_its_name(gain_fmu):
+    s = FmuSlave(gain_fmu, "bad")
+    try:
+        with pytest.raises(SlaveError, match=r"exitInitializationMode .*k: expected at most 1e6"):
+            _start(s, k=1e9)
+    finally:
+        s.free()
+
+
+def test_state_round_trip_restores_the_run(gain_fmu):
+    s = _start(FmuSlave(gain_fmu, "state"), k=1.0)
+    try:
+        _run(s, 1.0, 2)
+        state = s.get_state()
+        after = _run(s, 1.0, 3)
+        s.set_state(state)
+        assert _run(s, 1.0, 3) == after
+        s.free_state(state)
+    finally:
+        s.free()
+
+
+def test_serialized_state_round_trip(gain_fmu):
+    s = _start(FmuSlave(gain_fmu, "ser"), k=1.0)
+    try:
+        _run(s, 1.0, 2)
+        blob = s._fmu.serializeFMUstate(s.get_state())
+        after = _run(s, 1.0, 2)
+        s.set_state(s._fmu.deSerializeFMUstate(blob))
+        assert _run(s, 1.0, 2) == after
+    finally:
+        s.free()
+
+
+def test_model_description_names_the_component(gain_fmu):
+    md = read_model_description(str(gain_fmu))
+    assert md.modelName == "Gain"
+    assert md.description.startswith("Static gain")
