@@ -1,0 +1,672 @@
+"""Metrics of a recorded run, per set-point segment: speed tracking, joint-1 phase lag, torques, efficiency.
+
+Everything is computed from a result table (``{"time": t, "<component>.<variable>": values, ...}``, as
+recorded by the master or read back with :func:`read_csv`) and a list of set-point segments
+(``[{"start": 0.0, "stop": 15.0, "v_ref": 0.4}, ...]``). The exact definitions are in ``docs/metrics.md``;
+in short:
+
+- **Tail-beat periods** run between the instants where the reference phase ``phi = 2 pi int f dt`` crosses
+  a multiple of 2 pi (crossing instants interpolated linearly between samples). All integrals are taken
+  over whole periods, with the trapezoid rule on the piecewise-linear interpolant of the samples.
+- **Steady window** of a segment: the whole periods that lie in its latter half. Mean speed, its error,
+  phase lags, amplitudes, torques and the segment's efficiencies come from that window.
+- **Period-averaged speed** ``vbar(t)``: the mean of the speed over one tail-beat period centred on ``t``
+  (from phase ``phi(t) - pi`` to ``phi(t) + pi``). It removes the tail-beat ripple of the surge speed exactly
+  for a periodic ripple; rise time, overshoot and settling time are read from it.
+- **Efficiency** per period, in two definitions: as printed (Eq. 9-11, net joint work in the denominator)
+  and with input work counted as positive joint power only (motors do not regenerate).
+
+Values that cannot be computed (no whole period, a missing column, no step) are ``None`` and the
+segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisable.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+
+#: Role -> recorded column name. Override any of them with the ``columns`` argument.
+DEFAULT_COLUMNS: dict[str, str] = {
+    "time": "time",
+    "speed": "plant.speed",
+    "v_ref": "controller.v_ref",
+    "theta10": "plant.theta10",
+    "theta10_ref": "controller.theta10_ref",
+    "theta21": "plant.theta21",
+    "theta21_ref": "controller.theta21_ref",
+    "omega10": "plant.omega10",
+    "omega21": "plant.omega21",
+    "M1": "controller.M1",
+    "M2": "controller.M2",
+    "thrust": "plant.thrust",
+    "power1": "plant.power1",
+    "power2": "plant.power2",
+    "phase": "controller.phase",
+    "frequency": "controller.frequency",
+    "e1": "controller.e1",
+    "e2": "controller.e2",
+}
+
+#: Fraction of a segment, from its start, excluded from the steady window (the latter half is used).
+STEADY_START_FRACTION = 0.5
+#: Rise time: from 10 % to 90 % of the step.
+RISE_LOW, RISE_HIGH = 0.10, 0.90
+#: Settling band: +-5 % of the step around the final value.
+SETTLING_BAND = 0.05
+
+# Relative slack when comparing time instants (period boundaries interpolated in floating point).
+_TIME_EPS = 1e-9
+
+
+# --------------------------------------------------------------------------------------------------
+# Reading results
+# --------------------------------------------------------------------------------------------------
+
+class Table(dict):
+    """A result table: column name -> float array, with the units in :attr:`units` (name -> unit string)."""
+
+    def __init__(self, data=(), units: dict[str, str] | None = None):
+        super().__init__(data)
+        self.units: dict[str, str] = dict(units or {})
+
+
+_NAME_UNIT = re.compile(r"^\s*(.*?)\s*\[([^\[\]]*)\]\s*$")
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _to_float(cell: str) -> float:
+    cell = cell.strip()
+    return float(cell) if cell else math.nan
+
+
+def read_csv(path: str | Path) -> Table:
+    """Read a result CSV into a :class:`Table` (a dict of float arrays with ``.units``).
+
+    The header is either one row of ``name [unit]`` cells (a cell without brackets has unit ``""``), or two
+    rows: the names, then the units (recognised because at least one cell of the second row is not a number,
+    e.g. ``s`` for time). The delimiter is ``,``, ``;`` or a tab (taken from the header). Blank lines and lines
+    starting with ``#`` are skipped. An empty cell reads as NaN. A truncated last row (an interrupted run:
+    too few fields, a cell that is not a number, or an empty cell without the final newline) is dropped;
+    any other malformed row raises ``ValueError`` naming its line.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+
+    Returns
+    -------
+    Table
+        Column name -> 1-D float array, all of equal length; ``table.units[name]`` is the unit string.
+    """
+    path = Path(path)
+    with path.open(newline="") as fh:
+        text = fh.read()
+    complete = text.endswith(("\n", "\r"))  # the writer ends every row with a newline
+    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise ValueError(f"{path}: no header")
+    first = lines[0][1]
+    delimiter = next((d for d in (",", ";", "\t") if d in first), ",")
+    rows = list(csv.reader([line for _, line in lines[:2]], delimiter=delimiter))
+    header = [c.strip() for c in rows[0]]
+    names, units = [], []
+    for cell in header:
+        m = _NAME_UNIT.match(cell)
+        names.append(m.group(1) if m else cell)
+        units.append(m.group(2).strip() if m else "")
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: duplicate column names in the header")
+    start = 1
+    if len(rows) > 1 and len(rows[1]) == len(names) and not all(_is_number(c) or not c.strip() for c in rows[1]):
+        units = [c.strip() for c in rows[1]]
+        start = 2
+    body_lines = [line for _, line in lines[start:]]
+    if body_lines and complete:
+        try:  # fast path: a well-formed body (the usual case); the row-by-row loop below explains failures
+            arr = np.loadtxt(body_lines, delimiter=delimiter, ndmin=2, dtype=float, comments=None)
+        except ValueError:
+            arr = None
+        if arr is not None and arr.shape[1] == len(names):
+            return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units)))
+    data: list[list[float]] = []
+    body = list(csv.reader(body_lines, delimiter=delimiter))
+    for k, row in enumerate(body):
+        line_no = lines[start + k][0]
+        last = k == len(body) - 1
+        if last and not complete and any(not c.strip() for c in row):
+            break  # truncated by an interrupted run
+        if len(row) != len(names):
+            if last:
+                break  # truncated by an interrupted run
+            raise ValueError(f"{path}:{line_no}: expected {len(names)} fields, got {len(row)}")
+        try:
+            data.append([_to_float(c) for c in row])
+        except ValueError:
+            if last:
+                break
+            raise ValueError(f"{path}:{line_no}: not a number in {row!r}") from None
+    arr = np.array(data, dtype=float).reshape(-1, len(names))
+    return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units)))
+
+
+# --------------------------------------------------------------------------------------------------
+# Building blocks (public: the plots use them)
+# --------------------------------------------------------------------------------------------------
+
+def resolve_columns(columns: dict[str, str] | None = None) -> dict[str, str]:
+    """The role -> column mapping: :data:`DEFAULT_COLUMNS` updated with ``columns`` (unknown roles raise)."""
+    merged = dict(DEFAULT_COLUMNS)
+    if columns:
+        unknown = sorted(set(columns) - set(DEFAULT_COLUMNS))
+        if unknown:
+            raise ValueError(f"columns: unknown roles {unknown}; known: {sorted(DEFAULT_COLUMNS)}")
+        merged.update(columns)
+    return merged
+
+
+def _get(table: dict, cols: dict[str, str], role: str) -> np.ndarray | None:
+    name = cols[role]
+    if name not in table:
+        return None
+    return np.asarray(table[name], dtype=float)
+
+
+def _cumtrapz(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    out = np.zeros_like(t)
+    np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t), out=out[1:])
+    return out
+
+
+def reference_phase(table: dict, columns: dict[str, str] | None = None) -> tuple[np.ndarray | None, str]:
+    """The reference phase phi(t) [rad], made non-decreasing, and where it came from.
+
+    Sources, in order: the ``phase`` column (unwrapped, so a phase wrapped to [0, 2 pi) also works); the
+    ``frequency`` column integrated, phi = 2 pi int f dt (trapezoid, phi(t0) = 0); the upward zero crossings
+    of ``theta10_ref`` about its mid-range (phi = 2 pi k at the k-th crossing, linear in between and, at the
+    first / last period's rate, outside).
+
+    Returns
+    -------
+    phase : ndarray or None
+        Phase at the sample times [rad], or None when no source column is present.
+    source : str
+        ``"phase"``, ``"frequency"``, ``"theta10_ref"`` or the reason no phase is available.
+    """
+    cols = resolve_columns(columns)
+    t = _get(table, cols, "time")
+    if t is None or t.size < 2:
+        return None, f"column {cols['time']!r} missing or shorter than 2 samples"
+    ph = _get(table, cols, "phase")
+    if ph is not None:
+        return np.maximum.accumulate(np.unwrap(ph)), "phase"
+    f = _get(table, cols, "frequency")
+    if f is not None:
+        return np.maximum.accumulate(TWO_PI * _cumtrapz(t, f)), "frequency"
+    ref = _get(table, cols, "theta10_ref")
+    if ref is not None:
+        centred = ref - 0.5 * (ref.max() + ref.min())
+        i = np.nonzero((centred[:-1] < 0.0) & (centred[1:] >= 0.0))[0]
+        if i.size >= 2:
+            tc = t[i] - centred[i] * (t[i + 1] - t[i]) / (centred[i + 1] - centred[i])
+            k = TWO_PI * np.arange(tc.size)
+            phase = np.interp(t, tc, k)
+            # linear extrapolation at the first / last period's rate, so the phase keeps rising at the ends
+            phase = np.where(t < tc[0], (t - tc[0]) * TWO_PI / (tc[1] - tc[0]), phase)
+            phase = np.where(t > tc[-1], k[-1] + (t - tc[-1]) * TWO_PI / (tc[-1] - tc[-2]), phase)
+            return phase, "theta10_ref"
+    return None, (f"no reference phase: none of the columns {cols['phase']!r}, {cols['frequency']!r}, "
+                  f"{cols['theta10_ref']!r} (with two upward zero crossings) is present")
+
+
+def time_at_phase(t: np.ndarray, phase: np.ndarray, targets) -> np.ndarray:
+    """Instants [s] at which the non-decreasing ``phase`` reaches ``targets`` (NaN outside its range).
+
+    Linear interpolation between samples; where the phase rests at a target value, the instant it
+    leaves that value is returned (a flat start of the phase does not shorten the first period).
+    """
+    x = np.atleast_1d(np.asarray(targets, dtype=float))
+    n = t.size
+    out = np.full(x.shape, np.nan)
+    i = np.searchsorted(phase, x, side="right")
+    inner = (i >= 1) & (i <= n - 1)
+    ii = i[inner]
+    p0, p1 = phase[ii - 1], phase[ii]
+    out[inner] = t[ii - 1] + (x[inner] - p0) / (p1 - p0) * (t[ii] - t[ii - 1])
+    at_end = (i == n) & (x == phase[-1])
+    if np.any(at_end):
+        out[at_end] = t[np.searchsorted(phase, x[at_end], side="left")]
+    return out
+
+
+def period_boundaries(t: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """Instants [s] where the phase crosses 2 pi k, for every k inside the record (ascending)."""
+    k0 = math.ceil(phase[0] / TWO_PI - 1e-12)
+    k1 = math.floor(phase[-1] / TWO_PI + 1e-12)
+    if k1 < k0:
+        return np.empty(0)
+    tb = time_at_phase(t, phase, TWO_PI * np.arange(k0, k1 + 1))
+    tb = tb[np.isfinite(tb)]
+    # A phase resting exactly on 2 pi k at both ends of the record can yield equal instants: keep distinct ones.
+    return tb[np.concatenate(([True], np.diff(tb) > 0))] if tb.size else tb
+
+
+def _window(t: np.ndarray, ys: list[np.ndarray], ta: float, tb: float):
+    """Samples strictly inside (ta, tb) plus linearly interpolated end points, for each signal in ys."""
+    i0 = np.searchsorted(t, ta, side="right")
+    i1 = np.searchsorted(t, tb, side="left")
+    tw = np.concatenate(([ta], t[i0:i1], [tb]))
+    return tw, [np.concatenate(([np.interp(ta, t, y)], y[i0:i1], [np.interp(tb, t, y)])) for y in ys]
+
+
+def _trapz(t: np.ndarray, y: np.ndarray) -> float:
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
+def _trapz_positive(t: np.ndarray, y: np.ndarray) -> float:
+    """Integral of max(y, 0) for the piecewise-linear interpolant of y (exact at sign changes)."""
+    a, b, dt = y[:-1], y[1:], np.diff(t)
+    both = 0.5 * (a + b) * dt
+    hi, lo = np.maximum(a, b), np.minimum(a, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mixed = dt * hi * hi / (2.0 * (hi - lo))  # triangle up to the zero crossing
+    area = np.where(lo >= 0.0, both, np.where(hi <= 0.0, 0.0, mixed))
+    return float(np.sum(area))
+
+
+def period_averaged_speed(table: dict, columns: dict[str, str] | None = None, phase: np.ndarray | None = None
+                          ) -> np.ndarray | None:
+    """Speed averaged over one tail-beat period centred on each sample [m/s].
+
+    vbar(t) = int_{t-}^{t+} v dt / (t+ - t-), with t-/t+ the instants where the reference phase equals
+    phi(t) - pi / phi(t) + pi; exact for the piecewise-linear interpolant of the samples. Within half a
+    period of the record's start, t- = 2 t - t+ and the speed before the record is its initial value;
+    within half a period of the record's end vbar is NaN.
+    """
+    cols = resolve_columns(columns)
+    t, v = _get(table, cols, "time"), _get(table, cols, "speed")
+    if t is None or v is None:
+        return None
+    if phase is None:
+        phase, _ = reference_phase(table, cols)
+        if phase is None:
+            return None
+    tm = time_at_phase(t, phase, phase - math.pi)
+    tp = time_at_phase(t, phase, phase + math.pi)
+    # Within half a period of the record's start the window reaches back before t0: take the speed there as
+    # its initial value v(t0) (the run starts from a steady initial state) and make the window symmetric in time.
+    early = ~np.isfinite(tm) & np.isfinite(tp)
+    tm[early] = 2.0 * t[early] - tp[early]
+    cum = _cumtrapz(t, v)
+    dt = np.diff(t)
+    slope = np.divide(np.diff(v), dt, out=np.zeros_like(dt), where=dt > 0)
+
+    def cum_at(x):
+        ok = np.isfinite(x)
+        xs = np.where(ok, x, t[0])
+        i = np.clip(np.searchsorted(t, xs, side="right") - 1, 0, t.size - 2)
+        tau = xs - t[i]
+        inside = cum[i] + tau * (v[i] + 0.5 * slope[i] * tau)
+        before = (xs - t[0]) * v[0]  # constant initial speed before the record
+        return np.where(ok, np.where(xs < t[0], before, inside), np.nan)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        width = tp - tm
+        vbar = (cum_at(tp) - cum_at(tm)) / width
+    vbar[~(width > 0)] = np.nan
+    return vbar
+
+
+def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] | None, str]:
+    powers = []
+    for j, (p, m, w) in enumerate((("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1):
+        pj = _get(table, cols, p)
+        if pj is None:
+            mj, wj = _get(table, cols, m), _get(table, cols, w)
+            if mj is None or wj is None:
+                return None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[m]!r} and {cols[w]!r} "
+                              "are recorded")
+            pj = mj * wj
+        powers.append(pj)
+    return powers, ""
+
+
+def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) -> dict[str, Any]:
+    """Work and efficiency of every whole tail-beat period in the record.
+
+    Returns
+    -------
+    dict
+        Arrays (one entry per period): ``start``, ``stop``, ``time`` (mid-time) [s], ``frequency`` [Hz],
+        ``mean_speed`` [m/s], ``useful_work`` = int thrust*speed dt [J] (Eq. 11), ``net_joint_work`` =
+        int (P1 + P2) dt [J] (Eq. 10), ``positive_joint_work`` = int (max(P1, 0) + max(P2, 0)) dt [J],
+        ``useful_work_mean_product`` = T * mean(thrust) * mean(speed) [J], ``efficiency_printed`` =
+        useful / net, ``efficiency_positive`` = useful / positive (NaN where a denominator is 0 or an input
+        is missing); and ``reason`` (str): empty, or why the efficiencies are unavailable.
+    """
+    cols = resolve_columns(columns)
+    t = _get(table, cols, "time")
+    phase, source = reference_phase(table, cols)
+    keys = ("start", "stop", "time", "frequency", "mean_speed", "useful_work", "net_joint_work",
+            "positive_joint_work", "useful_work_mean_product", "efficiency_printed", "efficiency_positive",
+            "efficiency_mean_product_printed", "efficiency_mean_product_positive")
+    out: dict[str, Any] = {k: np.empty(0) for k in keys}
+    if phase is None:
+        out["reason"] = source
+        return out
+    tb = period_boundaries(t, phase)
+    n = max(tb.size - 1, 0)
+    res = {k: np.full(n, np.nan) for k in keys}
+    res["start"], res["stop"] = tb[:-1].copy(), tb[1:].copy()
+    res["time"] = 0.5 * (res["start"] + res["stop"])
+    res["frequency"] = 1.0 / (res["stop"] - res["start"]) if n else np.empty(0)
+    v, thrust = _get(table, cols, "speed"), _get(table, cols, "thrust")
+    powers, why = _joint_powers(table, cols)
+    reasons = []
+    if v is None:
+        reasons.append(f"column {cols['speed']!r} missing")
+    if thrust is None:
+        reasons.append(f"column {cols['thrust']!r} missing")
+    if powers is None:
+        reasons.append(why)
+    for k in range(n):
+        ta, tz = res["start"][k], res["stop"][k]
+        T = tz - ta
+        if v is not None:
+            tw, (vw,) = _window(t, [v], ta, tz)
+            res["mean_speed"][k] = _trapz(tw, vw) / T
+        if v is None or thrust is None or powers is None:
+            continue
+        tw, (vw, fw, p1, p2) = _window(t, [v, thrust, powers[0], powers[1]], ta, tz)
+        useful = _trapz(tw, fw * vw)                         # Eq. 11
+        net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
+        pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
+        product = _trapz(tw, fw) * _trapz(tw, vw) / T
+        res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = useful, net, pos
+        res["useful_work_mean_product"][k] = product
+        if net != 0.0:
+            res["efficiency_printed"][k] = useful / net      # Eq. 9
+            res["efficiency_mean_product_printed"][k] = product / net
+        if pos > 0.0:
+            res["efficiency_positive"][k] = useful / pos
+            res["efficiency_mean_product_positive"][k] = product / pos
+    res["reason"] = "; ".join(reasons)
+    return res
+
+
+def _fundamental(tw: np.ndarray, phw: np.ndarray, y: np.ndarray) -> complex:
+    """c = int y exp(-i phi) dphi over whole cycles; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2))."""
+    return complex(np.sum(0.5 * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1])) * np.diff(phw)))
+
+
+def _wrap_deg(x: float) -> float:
+    """Wrap an angle to (-180, 180] degrees."""
+    w = (x + 180.0) % 360.0 - 180.0
+    return 180.0 if w == -180.0 else w
+
+
+# --------------------------------------------------------------------------------------------------
+# Per-segment metrics
+# --------------------------------------------------------------------------------------------------
+
+_SEGMENT_KEYS = (
+    "mean_speed", "speed_error", "mean_frequency", "rise_time", "overshoot", "settling_time", "peak_speed",
+    "step_from", "step_to",
+    "phase_lag_joint1_deg", "phase_lag_joint2_deg", "theta10_amplitude", "theta10_ref_amplitude",
+    "theta10_offset", "theta21_amplitude", "theta21_ref_amplitude",
+    "M1_amplitude", "M1_rms", "M2_amplitude", "M2_rms",
+    "useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product",
+    "efficiency_printed", "efficiency_positive",
+    "efficiency_mean_product_printed", "efficiency_mean_product_positive",
+)
+
+
+def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
+    """First instant where s (finite, sampled at t) goes from < 0 to >= 0, interpolated; None if s >= 0 at t[0]."""
+    if s.size == 0 or s[0] >= 0.0:
+        return None
+    i = np.nonzero(s >= 0.0)[0]
+    if i.size == 0:
+        return None
+    i = int(i[0])
+    return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
+
+
+def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.ndarray | None, start: float,
+                  stop: float, step_from: float | None, reasons: dict[str, str]) -> None:
+    keys = ("rise_time", "overshoot", "settling_time", "peak_speed")
+    final = seg["mean_speed"]
+    why = None
+    if vbar is None:
+        why = "no period-averaged speed (speed or reference phase missing)"
+    elif final is None:
+        why = "no final value: " + reasons.get("mean_speed", "mean speed unavailable")
+    elif step_from is None:
+        why = "no initial value for the step"
+    if why is None:
+        seg["step_from"], seg["step_to"] = step_from, final
+        delta = final - step_from
+        if delta == 0.0 or abs(delta) < 1e-12 * max(abs(final), abs(step_from), 1.0):
+            why = "no step: the final value equals the initial value"
+    if why is not None:
+        for k in keys:
+            reasons.setdefault(k, why)
+        return
+    sign = 1.0 if delta > 0 else -1.0
+    # Period-averaged speed whose averaging window lies before the segment's stop (not across the next step).
+    phase_stop = float(np.interp(stop, t, phase))
+    sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
+    tt, vv = t[sel], vbar[sel]
+    if tt.size < 2:
+        for k in keys:
+            reasons[k] = "period-averaged speed undefined in the segment (shorter than one period)"
+        return
+    y = sign * (vv - step_from) / abs(delta)  # normalised response: 0 at the initial value, 1 at the final
+    t10, t90 = _first_crossing(tt, y - RISE_LOW), _first_crossing(tt, y - RISE_HIGH)
+    if t10 is None or t90 is None:
+        reasons["rise_time"] = ("period-averaged speed already beyond 10 % of the step where it becomes defined"
+                                if y[0] >= RISE_LOW else "90 % of the step not reached in the segment")
+    else:
+        seg["rise_time"] = t90 - t10
+    peak = int(np.argmax(y))
+    seg["peak_speed"] = float(vv[peak])
+    seg["overshoot"] = 100.0 * max(0.0, float(y[peak]) - 1.0)
+    outside = np.abs(y - 1.0) > SETTLING_BAND
+    if outside[-1]:
+        reasons["settling_time"] = f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
+    elif not outside.any():
+        reasons["settling_time"] = "already within the band where the period-averaged speed becomes defined"
+    else:
+        j = int(np.nonzero(outside)[0][-1])
+        e0, e1 = abs(y[j] - 1.0) - SETTLING_BAND, abs(y[j + 1] - 1.0) - SETTLING_BAND
+        seg["settling_time"] = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j])) - start
+
+
+def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
+                    columns: dict[str, str] | None = None) -> dict:
+    """Metrics of one run, per set-point segment, and the efficiency per tail-beat period.
+
+    Parameters
+    ----------
+    table : dict of str to ndarray
+        Recorded columns of equal length: ``"time"`` [s] and ``"<component>.<variable>"`` (see
+        :data:`DEFAULT_COLUMNS` for the roles used and their default names).
+    segments : list of dict
+        ``{"start": t0, "stop": t1, "v_ref": v}`` [s, s, m/s], in time order.
+    columns : dict of str to str, optional
+        Role -> column name overrides (roles are the keys of :data:`DEFAULT_COLUMNS`).
+
+    Returns
+    -------
+    dict
+        ``{"segments": [...], "efficiency_series": {...}, "phase_source": str}``; every value is a float,
+        int, str, list or None (never NaN). Definitions: ``docs/metrics.md``.
+    """
+    cols = resolve_columns(columns)
+    t = _get(table, cols, "time")
+    if t is None:
+        raise ValueError(f"table: no {cols['time']!r} column")
+    lengths = {name: np.shape(col)[0] for name, col in table.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"table: columns differ in length: {lengths}")
+    if t.size >= 2 and np.any(np.diff(t) < 0):
+        raise ValueError("table: time is not non-decreasing")
+    phase, phase_source = (reference_phase(table, cols) if t.size >= 2
+                           else (None, "fewer than 2 samples"))
+    periods = efficiency_per_period(table, cols) if phase is not None else None
+    vbar = period_averaged_speed(table, cols, phase) if phase is not None else None
+    v = _get(table, cols, "speed")
+    signals = {r: _get(table, cols, r) for r in ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")}
+
+    out_segments = []
+    previous_mean: float | None = None
+    for idx, spec in enumerate(segments):
+        start, stop = float(spec["start"]), float(spec["stop"])
+        seg: dict[str, Any] = {"start": start, "stop": stop, "v_ref": spec.get("v_ref")}
+        seg.update({k: None for k in _SEGMENT_KEYS})
+        seg["periods_used"] = 0
+        seg["window"] = None
+        reasons: dict[str, str] = {}
+        seg["reasons"] = reasons
+        out_segments.append(seg)
+        if stop <= start:
+            reasons["segment"] = f"empty segment: stop {stop} <= start {start}"
+            for k in _SEGMENT_KEYS:
+                reasons.setdefault(k, reasons["segment"])
+            previous_mean = None
+            continue
+        t_end = float(t[-1]) if t.size else -math.inf
+        stop_eff = min(stop, t_end)
+        # ---- steady window: whole periods in the latter half of the segment
+        why = None
+        if t.size < 2 or t_end <= start:
+            why = f"no data in the segment (record ends at {t_end:g} s)"
+        elif phase is None:
+            why = phase_source
+        sel = np.empty(0, dtype=int)
+        if why is None:
+            w0 = start + STEADY_START_FRACTION * (stop - start)
+            slack = _TIME_EPS * max(1.0, abs(stop))
+            sel = np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
+            if sel.size == 0:
+                why = f"no whole tail-beat period in the steady window [{w0:g}, {stop_eff:g}] s"
+        if why is not None:
+            for k in _SEGMENT_KEYS:
+                if k not in ("rise_time", "overshoot", "settling_time", "peak_speed", "step_from", "step_to"):
+                    reasons.setdefault(k, why)
+        else:
+            ta, tz = float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]])
+            seg["periods_used"] = int(sel.size)
+            seg["window"] = [ta, tz]
+            seg["mean_frequency"] = sel.size / (tz - ta)
+            names = [r for r, y in signals.items() if y is not None]
+            tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
+            ws = dict(zip(names, ys))
+            phw = ys[len(names)]
+            if v is not None:
+                seg["mean_speed"] = _trapz(tw, ys[-1]) / (tz - ta)
+                if seg["v_ref"]:
+                    seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg["v_ref"]
+                else:
+                    reasons["speed_error"] = "no non-zero v_ref given for the segment"
+            else:
+                reasons["mean_speed"] = reasons["speed_error"] = f"column {cols['speed']!r} missing"
+            cycles = (phw[-1] - phw[0]) / TWO_PI
+            for joint, (act, ref) in ((1, ("theta10", "theta10_ref")), (2, ("theta21", "theta21_ref"))):
+                c = {r: _fundamental(tw, phw, ws[r]) for r in (act, ref) if r in ws}
+                for r in (act, ref):
+                    if r in c:
+                        seg[f"{r}_amplitude"] = abs(c[r]) / (math.pi * cycles)
+                    else:
+                        reasons[f"{r}_amplitude"] = f"column {cols[r]!r} missing"
+                key = f"phase_lag_joint{joint}_deg"
+                if len(c) < 2:
+                    reasons[key] = f"columns {cols[act]!r} and {cols[ref]!r} needed"
+                elif abs(c[act]) == 0.0 or abs(c[ref]) == 0.0:
+                    reasons[key] = "no fundamental component at the tail-beat frequency"
+                else:
+                    seg[key] = _wrap_deg(math.degrees(np.angle(c[ref]) - np.angle(c[act])))
+            if "theta10" in ws:
+                seg["theta10_offset"] = _trapz(tw, ws["theta10"]) / (tz - ta)
+            else:
+                reasons["theta10_offset"] = f"column {cols['theta10']!r} missing"
+            for r in ("M1", "M2"):
+                if r in ws:
+                    seg[f"{r}_amplitude"] = 0.5 * float(np.max(ws[r]) - np.min(ws[r]))
+                    seg[f"{r}_rms"] = math.sqrt(_trapz(tw, ws[r] ** 2) / (tz - ta))
+                else:
+                    reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = f"column {cols[r]!r} missing"
+            if periods["reason"]:
+                for k in ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product",
+                          "efficiency_printed", "efficiency_positive", "efficiency_mean_product_printed",
+                          "efficiency_mean_product_positive"):
+                    reasons[k] = periods["reason"]
+            else:
+                sums = {k: float(np.sum(periods[k][sel])) for k in
+                        ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product")}
+                seg.update(sums)
+                for key, num, den in (("efficiency_printed", "useful_work", "net_joint_work"),
+                                      ("efficiency_positive", "useful_work", "positive_joint_work"),
+                                      ("efficiency_mean_product_printed", "useful_work_mean_product", "net_joint_work"),
+                                      ("efficiency_mean_product_positive", "useful_work_mean_product",
+                                       "positive_joint_work")):
+                    if sums[den] != 0.0:
+                        seg[key] = sums[num] / sums[den]
+                    else:
+                        reasons[key] = f"{den.replace('_', ' ')} is zero over the window"
+        # ---- step response on the period-averaged speed
+        if idx == 0:
+            step_from = float(v[np.searchsorted(t, start, side="left").clip(0, t.size - 1)]) \
+                if v is not None and t.size else None
+        else:
+            step_from = previous_mean
+            if step_from is None:
+                reasons.setdefault("rise_time", "previous segment has no mean speed")
+        _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
+        previous_mean = seg["mean_speed"]
+
+    series: dict[str, Any] = {"reason": "" if periods is not None else phase_source}
+    for k in ("start", "stop", "time", "frequency", "mean_speed", "efficiency_printed", "efficiency_positive",
+              "useful_work", "net_joint_work", "positive_joint_work"):
+        series[k] = [] if periods is None else periods[k]
+    if periods is not None and periods["reason"]:
+        series["reason"] = periods["reason"]
+    return _clean({"segments": out_segments, "efficiency_series": series, "phase_source": phase_source,
+                   "definitions": "docs/metrics.md"})
+
+
+def _clean(obj):
+    """Plain Python types for JSON; non-finite floats become None."""
+    if isinstance(obj, dict):
+        cleaned = {k: _clean(v) for k, v in obj.items()}
+        reasons = cleaned.get("reasons")
+        if isinstance(reasons, dict):
+            for k, v in obj.items():
+                if isinstance(v, (float, np.floating)) and not math.isfinite(v):
+                    reasons.setdefault(k, "not finite")
+        return cleaned
+    if isinstance(obj, np.ndarray):
+        return [_clean(x) for x in obj.tolist()]
+    if isinstance(obj, (list, tuple)):
+        return [_clean(x) for x in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
