@@ -1,0 +1,6 @@
+"""``python -m cosim SCENARIO.json``: the same as ``python -m cosim.master``."""
+import sys
+
+from .master import main
+
+sys.exit(main())

@@ -1,0 +1,337 @@
+"""Stepping: initialization, then fixed-step Jacobi or Gauss-Seidel macro steps, multi-rate, events.
+
+Call order (``docs/master.md`` has the full text)::
+
+    for each slave: instantiate; setupExperiment(t0, t_stop); set start values (parameters, inputs)
+    for each slave: enterInitializationMode
+    get every output; then `sweeps` times, in the initialization order:
+        set the slave's connected inputs from the current outputs; get its outputs
+    for each slave (in order): exitInitializationMode; get outputs; record the row at t0
+    for n = 0 .. N-1, with t = t0 + n h (never accumulated):
+        Jacobi:        every due slave: setReal(inputs routed from the outputs at t); doStep(t, m h)
+                       then every slave whose step ends at t + h: getReal
+        Gauss-Seidel:  in order, every due slave: route its inputs from the freshest outputs; setReal;
+                       doStep(t, m h); getReal if its step ends at t + h
+        apply the events of step n + 1 (set by name), get the outputs of the slaves they touched
+        check all outputs are finite; route (Jacobi); record the row at t + h
+    terminate every slave; free every slave (always, in a ``finally``)
+
+A slave with ``step_multiple`` m is due every m-th macro step and steps by m h; its inputs are the
+values routed at its step start, and its outputs are published (read) when its step ends, so other
+slaves see them held constant over its step (zero-order hold, no look-ahead).
+
+All values live in two flat float arrays: ``Y`` (time, then every slave's read variables) and ``U`` (every
+slave's connected inputs). Each slave's ctypes value buffer is a view into them, a connection is an index
+copy ``U[dst] = Y[src]`` (one ``numpy.take`` per routing), and a recorded row is ``Y[columns]``.
+"""
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from .slaves import SlaveError
+
+
+class Observer(Protocol):
+    """Receives blocks of recorded rows (``time`` first), see :mod:`cosim.recorder`."""
+
+    def start(self, columns: list[str], units: list[str]) -> None: ...
+    def write(self, rows: np.ndarray) -> None: ...
+    def close(self) -> None: ...
+
+
+@dataclass
+class ComponentSetup:
+    """One component of a system: how to make its slave and how to drive it."""
+
+    name: str
+    factory: Callable[[Any], Any]  # factory(log_sink) -> a slave (cosim.slaves interface)
+    start: dict[str, Any] = field(default_factory=dict)
+    step_multiple: int = 1
+
+
+@dataclass
+class System:
+    """Everything :func:`simulate` needs; built from a scenario by :func:`cosim.master.build_system`."""
+
+    components: list[ComponentSetup]
+    connections: list[tuple[str, str, str, str]]  # (src comp, src var, dst comp, dst var)
+    start_time: float
+    step: float
+    n_steps: int
+    algorithm: str = "jacobi"
+    order: list[str] | None = None  # stepping order (Gauss-Seidel) and initialization order
+    init_sweeps: int = 1
+    events: dict[int, list[tuple[str, str, Any]]] = field(default_factory=dict)  # macro step -> sets
+    record: list[tuple[str, str]] = field(default_factory=list)
+    units: dict[tuple[str, str], str] = field(default_factory=dict)
+
+    @property
+    def stop_time(self) -> float:
+        return self.start_time + self.n_steps * self.step
+
+
+@dataclass
+class RunResult:
+    """How a run ended."""
+
+    status: str  # "ok", "failed", "interrupted"
+    steps: int  # macro steps completed
+    end_time: float  # [s] time of the last recorded row
+    wall_time: float  # [s] initialization and stepping
+    step_time: float  # [s] stepping loop only
+    error: str | None = None
+
+    @property
+    def us_per_step(self) -> float:
+        return 1e6 * self.step_time / self.steps if self.steps else float("nan")
+
+
+class _Slot:
+    """A slave and its views into the flat arrays (built once, used in the hot loop)."""
+
+    def __init__(self, setup: ComponentSetup, slave: Any):
+        self.setup, self.slave, self.name = setup, slave, setup.name
+        self.m = setup.step_multiple
+        self.inputs: list[str] = []
+        self.reads: list[str] = []
+
+
+def _view(slave_values: Any, arr: np.ndarray, a: int, b: int) -> Any:
+    """A value buffer for slave calls over ``arr[a:b]``: ctypes for FMUs, a numpy view otherwise."""
+    if isinstance(slave_values, ctypes.Array):
+        return (type(slave_values)).from_buffer(arr, a * arr.itemsize) if b > a else slave_values
+    return arr[a:b]
+
+
+def simulate(system: System, observers: list[Observer] = (), log: Callable[[str, str, str], None] | None = None,
+             progress: Callable[[int, int], None] | None = None, batch: int = 500,
+             make_slave: Callable[[ComponentSetup, Any], Any] | None = None) -> RunResult:
+    """Run ``system`` and stream its recorded rows to ``observers``.
+
+    Parameters
+    ----------
+    system : System
+        Components, connections, time grid, algorithm, events, recorded columns.
+    observers : list of Observer
+        Each gets ``start(columns, units)``, blocks of rows through ``write`` (every ``batch`` rows, and the
+        rows done when the run stops for any reason), but not ``close`` (the caller owns them).
+    log : callable, optional
+        ``log(instance, status, message)`` for the FMUs' log messages.
+    progress : callable, optional
+        ``progress(n, N)`` about every 1 % of the run.
+    batch : int
+        Rows per block handed to the observers.
+
+    Returns
+    -------
+    RunResult
+        ``status`` is ``"failed"`` with ``error`` naming component, time and cause if a slave failed.
+        ``KeyboardInterrupt`` is re-raised after the rows done so far reached the observers.
+    """
+    h, t0, N = system.step, system.start_time, system.n_steps
+    names = [c.name for c in system.components]
+    order = system.order or names
+    columns = ["time"] + [f"{c}.{v}" for c, v in system.record]
+    units = ["s"] + [system.units.get(cv, "") for cv in system.record]
+    for ob in observers:
+        ob.start(columns, units)
+    rows = np.empty((batch, len(columns)))
+    k = 0  # rows filled in the current block
+    n_done = 0
+    t_wall0 = _time.perf_counter()
+    t_loop0 = t_loop1 = t_wall0
+
+    def flush() -> None:
+        nonlocal k
+        if k:
+            block = rows[:k]
+            for ob in observers:
+                ob.write(block)
+            k = 0
+
+    status, error = "ok", None
+    with contextlib.ExitStack() as stack:
+        slots: dict[str, _Slot] = {}
+        try:
+            for cs in system.components:
+                slave = cs.factory(log)
+                stack.callback(slave.free)  # freed in all cases, in reverse order of creation
+                slots[cs.name] = _Slot(cs, slave)
+
+            # -- layout of Y (time, then per slave: connected outputs and recorded variables) and U --------
+            for (sc, sv, dc, dv) in system.connections:
+                if sv not in slots[sc].reads:
+                    slots[sc].reads.append(sv)
+                slots[dc].inputs.append(dv)
+            for (c, v) in system.record:
+                if v not in slots[c].reads:
+                    slots[c].reads.append(v)
+            y_pos: dict[tuple[str, str], int] = {}
+            u_pos: dict[tuple[str, str], int] = {}
+            ny, nu = 1, 0
+            for name in names:
+                s = slots[name]
+                s.y0, s.u0 = ny, nu
+                for v in s.reads:
+                    y_pos[(name, v)] = ny
+                    ny += 1
+                for v in s.inputs:
+                    u_pos[(name, v)] = nu
+                    nu += 1
+                s.y1, s.u1 = ny, nu
+            Y = np.zeros(ny)
+            U = np.zeros(nu)
+            src = np.zeros(nu, dtype=np.intp)
+            for (sc, sv, dc, dv) in system.connections:
+                src[u_pos[(dc, dv)]] = y_pos[(sc, sv)]
+            rec = np.array([0] + [y_pos[cv] for cv in system.record], dtype=np.intp)
+            for s in slots.values():
+                s.vr_in, vals_in = s.slave.real_buffer(s.inputs)
+                s.vr_out, vals_out = s.slave.real_buffer(s.reads)
+                s.val_in = _view(vals_in, U, s.u0, s.u1)
+                s.val_out = _view(vals_out, Y, s.y0, s.y1)
+                s.U = U[s.u0:s.u1]
+                s.src = src[s.u0:s.u1]
+
+            def read(s: _Slot) -> None:
+                if s.reads:
+                    s.slave.get_real(s.vr_out, s.val_out)
+
+            def feed(s: _Slot) -> None:
+                if s.inputs:
+                    np.take(Y, s.src, out=s.U)
+                    s.slave.set_real(s.vr_in, s.val_in)
+
+            # -- initialization -------------------------------------------------------------------------
+            t_stop = t0 + N * h
+            for name in names:
+                slots[name].slave.instantiate()
+                slots[name].slave.setup(t0, t_stop)
+            starts = {name: dict(slots[name].setup.start) for name in names}
+            for comp, var, value in system.events.get(0, []):  # an event at t0 is a start value
+                starts[comp][var] = value
+            for name in names:
+                slots[name].slave.set_start(starts[name])
+            for name in names:
+                slots[name].slave.enter_initialization()
+            for name in names:
+                read(slots[name])
+            for _ in range(system.init_sweeps):
+                for name in order:
+                    feed(slots[name])
+                    read(slots[name])
+            for name in order:
+                slots[name].slave.exit_initialization()
+            Y[0] = t0
+            for name in names:
+                read(slots[name])
+            _check_finite(Y, slots, names, t0)
+            np.take(Y, rec, out=rows[0])
+            k = 1
+
+            # -- stepping -------------------------------------------------------------------------------
+            period = math.lcm(*(s.m for s in slots.values()))
+            seq = [slots[n] for n in order]
+
+            def plan(r: int) -> list[tuple]:
+                # per phase r of the multi-rate period: (slave, due to step, publishes at the end of this step)
+                return [(s, r % s.m == 0, (r + 1) % s.m == 0, s.m * h) for s in seq]
+
+            phases = [plan(r) for r in range(period)]
+            jacobi = system.algorithm == "jacobi"
+            # hot-loop tuples of bound methods; one list per phase
+            hot = []
+            for ph in phases:
+                steps, reads = [], []
+                for s, due, pub, H in ph:
+                    feed_t = (np.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
+                    read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
+                    if due or read_t:
+                        steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t))
+                    if read_t:
+                        reads.append(read_t)
+                hot.append((steps, reads))
+            event_steps = {n: sets for n, sets in system.events.items() if n > 0}
+            tick = max(1, N // 100)
+            take = np.take
+            isfinite = math.isfinite
+            t_loop0 = _time.perf_counter()
+            if jacobi:
+                np.take(Y, src, out=U)
+            for n in range(N):
+                t = t0 + n * h
+                steps, reads = hot[n % period]
+                if jacobi:
+                    for ft, do_step, H, rt in steps:
+                        if do_step is not None:
+                            if ft is not None:
+                                ft[4](ft[5], ft[6])
+                            do_step(t, H)
+                    for get, vrs, vals in reads:
+                        get(vrs, vals)
+                else:
+                    for ft, do_step, H, rt in steps:
+                        if do_step is not None:
+                            if ft is not None:
+                                take(ft[1], ft[2], out=ft[3])
+                                ft[4](ft[5], ft[6])
+                            do_step(t, H)
+                        if rt is not None:
+                            rt[0](rt[1], rt[2])
+                n1 = n + 1
+                t1 = t0 + n1 * h
+                Y[0] = t1
+                if n1 in event_steps:
+                    _apply_events(event_steps[n1], slots, phases[n % period], t1)
+                if not isfinite(Y.dot(Y)):  # NaN or inf anywhere (a huge finite value only costs a recheck)
+                    _check_finite(Y, slots, names, t1)
+                if jacobi:
+                    take(Y, src, out=U)
+                take(Y, rec, out=rows[k])
+                k += 1
+                n_done = n1
+                if k == batch:
+                    flush()
+                if progress is not None and n1 % tick == 0:
+                    progress(n1, N)
+            t_loop1 = _time.perf_counter()
+            for name in names:
+                slots[name].slave.terminate()
+        except SlaveError as exc:
+            t_loop1 = _time.perf_counter()
+            status, error = "failed", str(exc)
+        except KeyboardInterrupt:
+            flush()
+            raise
+        finally:
+            flush()
+    wall = _time.perf_counter() - t_wall0
+    return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error)
+
+
+def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float) -> None:
+    touched = []
+    for comp, var, value in sets:
+        slots[comp].slave.set_start({var: value})
+        if comp not in touched:
+            touched.append(comp)
+    publishing = {s.name for s, _due, pub, _H in phase if pub}
+    for comp in touched:
+        s = slots[comp]
+        if s.reads and comp in publishing:  # a slave in mid-step keeps showing its held outputs
+            s.slave.get_real(s.vr_out, s.val_out)
+
+
+def _check_finite(Y: np.ndarray, slots: dict[str, _Slot], names: list[str], t: float) -> None:
+    for name in names:
+        s = slots[name]
+        bad = [v for v, x in zip(s.reads, Y[s.y0:s.y1]) if not math.isfinite(x)]
+        if bad:
+            raise SlaveError(name, t, f"non-finite output {', '.join(bad)}")

@@ -1,0 +1,388 @@
+"""The co-simulation master: ``python -m cosim.master SCENARIO.json [options]``.
+
+Loads and validates a scenario (:mod:`cosim.scenario`), runs every variant (:mod:`cosim.algorithm`) with
+its results streamed to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`), then writes ``summary.json``
+(metrics per set-point segment from :mod:`cosim.metrics`), plots (:mod:`cosim.plots`) and prints a table
+comparing the variants. :func:`run_scenario` is the importable API; :func:`main` is a thin CLI over it.
+
+Exit status: 0 all variants ran; 1 a run failed (a component error, a build error); 2 the scenario is
+invalid or missing (every problem on its own line, no traceback); 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from .algorithm import ComponentSetup, RunResult, System, simulate
+from .recorder import CsvRecorder, TableRecorder
+from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, recorded_columns,
+                       validate, _step_of)
+
+DEFAULT_VARIANT = "default"
+
+
+@dataclass
+class Outcome:
+    """What :func:`run_scenario` produced."""
+
+    scenario: Scenario
+    out_dir: Path
+    summary: dict[str, Any]
+    results: dict[str, RunResult] = field(default_factory=dict)
+    tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(r.status == "ok" for r in self.results.values())
+
+
+# -- scenario -> system ---------------------------------------------------------------------------------
+def _factory(name: str, iface: Interface):
+    if iface.model_cls is not None:
+        from .slaves import ModelSlave
+
+        return lambda log: ModelSlave(iface.model_cls, name, log=log)
+    from .slaves import FmuSlave
+
+    return lambda log: FmuSlave(iface.fmu_path, name, log=log)
+
+
+def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[tuple[str, str], Any] | None = None
+                 ) -> System:
+    """The runnable :class:`~cosim.algorithm.System` of a validated scenario with one variant's overrides."""
+    variant = variant or {}
+    comps = []
+    for name, c in scn.components.items():
+        start = dict(c.start)
+        start.update({var: v for (comp, var), v in variant.items() if comp == name})
+        comps.append(ComponentSetup(name, _factory(name, interfaces[name]), start, c.step_multiple))
+    conns = [(c.src_comp, c.src_var, c.dst_comp, c.dst_var) for c in scn.connections]
+    order, lagging = derive_order(list(scn.components), scn.connections)
+    if scn.order:
+        pos = {c: i for i, c in enumerate(scn.order)}
+        order = list(scn.order)
+        lagging = [cn for cn in scn.connections if pos[cn.src_comp] >= pos[cn.dst_comp]]
+    sweeps = scn.init_sweeps or (1 if not lagging else len(scn.components) + 1)
+    events: dict[int, list] = {}
+    for ev in scn.events:
+        if ev.step <= scn.n_steps:
+            events.setdefault(ev.step, []).extend(ev.sets)
+    record = recorded_columns(scn, interfaces)
+    units = {(c, v): interfaces[c].variables[v].unit or "" for c, v in record}
+    return System(comps, conns, scn.start_time, scn.step, scn.n_steps, scn.algorithm, order, sweeps, events,
+                  record, units)
+
+
+def segments_of(scn: Scenario, interfaces: dict[str, Interface], variant: dict | None = None) -> list[dict]:
+    """Set-point segments ``[{"start", "stop", "v_ref"}]`` from ``metrics.set_point``'s start value and events."""
+    if not scn.set_point:
+        return []
+    comp, _, var = scn.set_point.partition(".")
+    value = interfaces[comp].variables[var].start
+    value = scn.components[comp].start.get(var, value)
+    value = (variant or {}).get((comp, var), value)
+    changes: list[tuple[float, Any]] = []
+    for ev in scn.events:
+        for c, v, x in ev.sets:
+            if (c, v) == (comp, var) and ev.step <= scn.n_steps:
+                if ev.step == 0:
+                    value = x
+                else:
+                    changes.append((ev.time, x))
+    segs, t = [], scn.start_time
+    for te, x in changes:
+        if te > t:
+            segs.append({"start": t, "stop": te, "v_ref": float(value)})
+        t, value = te, x
+    segs.append({"start": t, "stop": scn.stop_time, "v_ref": float(value)})
+    return segs
+
+
+# -- terminal output ----------------------------------------------------------------------------------
+class Progress:
+    """A one-line progress bar on a terminal (``\\r`` redraws); nothing on a pipe or file."""
+
+    def __init__(self, label: str, stream: TextIO, width: int = 30):
+        self.label, self.stream, self.width = label, stream, width
+        self.t0 = time.perf_counter()
+
+    def __call__(self, n: int, total: int) -> None:
+        frac = n / total
+        filled = int(round(frac * self.width))
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed / frac * (1 - frac) if frac > 0 else 0.0
+        self.stream.write(f"\r{self.label:>10} [{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f} %  "
+                          f"{elapsed:6.1f} s, {eta:5.1f} s left ")
+        self.stream.flush()
+
+    def done(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+_TABLE_ROWS = (
+    ("mean_speed", "mean speed [m/s]", "{:.4f}"),
+    ("speed_error", "speed error [%]", "{:+.2%}"),
+    ("rise_time", "rise time [s]", "{:.2f}"),
+    ("overshoot", "overshoot [%]", "{:.1f}"),
+    ("settling_time", "settling time [s]", "{:.2f}"),
+    ("mean_frequency", "tail-beat frequency [Hz]", "{:.3f}"),
+    ("phase_lag_joint1_deg", "joint-1 lag [deg]", "{:.1f}"),
+    ("M1_amplitude", "M1 amplitude [N.m]", "{:.3f}"),
+    ("M2_amplitude", "M2 amplitude [N.m]", "{:.3f}"),
+    ("efficiency_printed", "efficiency as printed [%]", "{:.2%}"),
+    ("efficiency_positive", "efficiency, positive power [%]", "{:.2%}"),
+)
+
+
+def _fmt(fmt: str, v: Any) -> str:
+    if v is None:
+        return "-"
+    s = fmt.format(v)
+    return s.replace("%", "") if fmt.endswith("%}") else s
+
+
+def comparison_table(summary: dict[str, Any]) -> str:
+    """A plain-text table: one column per variant, rows per segment and metric, then run statistics."""
+    names = list(summary["variants"])
+    rows: list[list[str]] = []
+    segs = summary.get("segments") or []
+    for i, seg in enumerate(segs):
+        rows.append([f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"] + [""] * len(names))
+        for key, label, fmt in _TABLE_ROWS:
+            vals = []
+            for n in names:
+                m = summary["variants"][n].get("metrics") or {}
+                ms = m.get("segments") or []
+                vals.append(_fmt(fmt, ms[i].get(key)) if i < len(ms) else "-")
+            rows.append(["  " + label] + vals)
+    rows.append(["status"] + [summary["variants"][n]["status"] for n in names])
+    rows.append(["steps"] + [str(summary["variants"][n]["steps"]) for n in names])
+    rows.append(["wall time [s]"] + [f"{summary['variants'][n]['wall_time_s']:.2f}" for n in names])
+    rows.append(["us per macro step"] + [f"{summary['variants'][n]['us_per_step']:.1f}" for n in names])
+    header = [""] + names
+    widths = [max(len(r[j]) for r in rows + [header]) for j in range(len(header))]
+    line = lambda r: "  ".join(c.ljust(widths[0]) if j == 0 else c.rjust(widths[j]) for j, c in enumerate(r))  # noqa: E731
+    return "\n".join([line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
+
+
+# -- the API --------------------------------------------------------------------------------------------
+def run_scenario(path: str | Path, out: str | Path | None = None, variants: list[str] | None = None,
+                 stop: float | None = None, algorithm: str | None = None, quiet: bool = True,
+                 plots: bool = True, fmu_dir: Path | None = None, progress: bool = False,
+                 stream: TextIO | None = None, data: dict | None = None) -> Outcome:
+    """Validate a scenario and run its variants.
+
+    Parameters
+    ----------
+    path : str or Path
+        Scenario JSON file.
+    out : str or Path, optional
+        Output folder; default ``recording.output`` of the scenario, else ``results/<scenario name>``,
+        relative to the current directory.
+    variants : list of str, optional
+        Run only these variants (default: all; a scenario without variants has one, ``"default"``).
+    stop : float, optional
+        Stop time [s] overriding ``time.stop`` (on the step grid).
+    algorithm : {"jacobi", "gauss-seidel"}, optional
+        Overrides ``algorithm.kind``.
+    quiet : bool
+        Print nothing but errors (FMU warnings and errors still go to ``<out>/<variant>.log``).
+    plots : bool
+        Write the PNG figures.
+    fmu_dir : Path, optional
+        Where our FMUs are built (default :func:`fmus.build.default_out_dir`).
+    progress : bool
+        Draw a progress bar on ``stream``.
+    stream : file, optional
+        Terminal output (default ``sys.stderr``).
+    data : dict, optional
+        Scenario content already parsed (``path`` then names it and anchors relative FMU paths).
+
+    Returns
+    -------
+    Outcome
+        Summary, per-variant results and in-memory tables.
+
+    Raises
+    ------
+    FileNotFoundError, ScenarioError
+        Missing or invalid scenario (nothing is run).
+    """
+    stream = stream or sys.stderr
+    scn, interfaces = validate(path, fmu_dir=fmu_dir, data=data)
+    problems: list[Problem] = []
+    if stop is not None:
+        n = _step_of(float(stop), scn.start_time, scn.step) if math.isfinite(stop) else None
+        if n is None or n < 1:
+            problems.append(Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start"))
+        else:
+            bad = [c.name for c in scn.components.values() if n % c.step_multiple]
+            if bad:
+                problems.append(Problem("--stop", f"{n} steps are not a whole number of the steps of {', '.join(bad)}"))
+            scn.n_steps, scn.stop_time = n, scn.start_time + n * scn.step
+    if algorithm is not None:
+        if algorithm not in ("jacobi", "gauss-seidel"):
+            problems.append(Problem("--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"))
+        scn.algorithm = algorithm
+    all_variants = scn.variants or {DEFAULT_VARIANT: {}}
+    chosen = variants or list(all_variants)
+    for v in chosen:
+        if v not in all_variants:
+            problems.append(Problem("--variant", f"no variant {v!r}; the scenario has {', '.join(all_variants)}"))
+    if problems:
+        raise ScenarioError(scn.source, problems)
+
+    out_dir = Path(out) if out is not None else scn.output
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary: dict[str, Any] = {
+        "scenario": str(scn.path), "description": scn.description,
+        "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step, "steps": scn.n_steps},
+        "algorithm": scn.algorithm, "segments": None, "variants": {},
+        "host": {"python": platform.python_version(), "machine": platform.machine()},
+    }
+    outcome = Outcome(scn, out_dir, summary)
+    all_segments: list[dict] = []
+    for vname in chosen:
+        overrides = all_variants[vname]
+        system = build_system(scn, interfaces, overrides)
+        segments = segments_of(scn, interfaces, overrides)
+        all_segments = all_segments or segments
+        csv_path = out_dir / f"{vname}.csv"
+        log_path = out_dir / f"{vname}.log"
+        table = TableRecorder()
+        csv = CsvRecorder(csv_path)
+        bar = Progress(vname, stream) if progress and not quiet else None
+        with open(log_path, "w", encoding="utf-8") as log_file:
+            def sink(instance: str, status: str, message: str, _f=log_file) -> None:
+                _f.write(f"{instance} [{status}] {message}\n")
+                _f.flush()
+                if not quiet and status not in ("ok", "pending"):
+                    stream.write(f"{vname}: {instance} [{status}] {message}\n")
+
+            try:
+                result = simulate(system, [csv, table], log=sink, progress=bar)
+            except KeyboardInterrupt:
+                summary["variants"][vname] = {"status": "interrupted", "steps": max(csv.rows - 1, 0),
+                                              "csv": csv_path.name, "log": log_path.name}
+                _write_json(out_dir / "summary.json", summary)
+                raise
+            finally:
+                csv.close()
+                if bar is not None:
+                    bar.done()
+        entry: dict[str, Any] = {"overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
+                                 "csv": csv_path.name, "log": log_path.name}
+        summary["variants"][vname] = entry
+        entry.update({"status": result.status, "error": result.error, "steps": result.steps,
+                      "end_time": result.end_time, "wall_time_s": result.wall_time,
+                      "us_per_step": result.us_per_step})
+        outcome.results[vname] = result
+        outcome.tables[vname] = table.table()
+        entry["metrics"] = None
+        if segments and result.steps > 0:
+            try:
+                from .metrics import compute_metrics
+            except ImportError as exc:  # the metrics are optional for a run
+                entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
+            else:
+                entry["metrics"] = compute_metrics(outcome.tables[vname], segments)
+        summary["segments"] = all_segments
+        _write_json(out_dir / "summary.json", summary)
+        if result.status != "ok":
+            stream.write(f"error: variant {vname}: {result.error}\n")
+    if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
+        try:
+            from .plots import plot_variants
+        except ImportError as exc:
+            summary["plots_error"] = f"cosim.plots unavailable: {exc}"
+        else:
+            outcome.plots = list(plot_variants({k: v for k, v in outcome.tables.items() if len(v["time"]) > 1},
+                                               out_dir, all_segments))
+            summary["plots"] = [p.name for p in outcome.plots]
+        _write_json(out_dir / "summary.json", summary)
+    return outcome
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_suffix(".json.partial")
+    tmp.write_text(json.dumps(_jsonable(obj), indent=2) + "\n", encoding="utf-8")
+    tmp.replace(path)  # a reader never sees half a summary
+
+
+# -- the CLI --------------------------------------------------------------------------------------------
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
+    p.add_argument("scenario", type=Path, help="scenario JSON file, e.g. steady.json")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)")
+    p.add_argument("--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)")
+    p.add_argument("--stop", type=float, default=None, metavar="T", help="stop time [s] instead of time.stop")
+    p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default=None, help="override algorithm.kind")
+    p.add_argument("--fmu-dir", type=Path, default=None, help="where our FMUs are built (default: build/fmus)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--check", action="store_true", help="validate the scenario (both passes) and exit")
+    p.add_argument("--quiet", action="store_true", help="print errors only")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point; returns the exit status (0 ok, 1 run failed, 2 bad scenario, 130 interrupted)."""
+    args = _parser().parse_args(argv)
+    err = sys.stderr
+    from fmus.build import BuildError
+
+    try:
+        if args.check:
+            validate(args.scenario, fmu_dir=args.fmu_dir)
+            if not args.quiet:
+                print(f"{args.scenario}: valid", file=err)
+            return 0
+        outcome = run_scenario(args.scenario, out=args.out, variants=args.variant, stop=args.stop,
+                               algorithm=args.algorithm, quiet=args.quiet, plots=not args.no_plots,
+                               fmu_dir=args.fmu_dir, progress=err.isatty(), stream=err)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=err)
+        return 2
+    except ScenarioError as exc:
+        for line in exc.lines():
+            print(f"error: {line}", file=err)
+        return 2
+    except BuildError as exc:
+        print(f"error: {exc}", file=err)
+        return 1
+    except KeyboardInterrupt:
+        print("error: interrupted; the rows computed so far are in the CSV files", file=err)
+        return 130
+    if not args.quiet:
+        print(comparison_table(outcome.summary))
+        print(f"\nresults in {outcome.out_dir}/: " + ", ".join(
+            [f"{v}.csv" for v in outcome.results] + ["summary.json"] + [p.name for p in outcome.plots]))
+    return 0 if outcome.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

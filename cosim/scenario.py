@@ -1,0 +1,741 @@
+"""Loading and validating a scenario file, in two passes.
+
+1. **Structure** (:func:`load_scenario`): JSON syntax, types, required keys, value ranges; unknown keys are
+   errors (a typo never falls back to a default silently).
+2. **Meaning** (:func:`check_interfaces`): names, causality, types, units and settability against the
+   components' model descriptions (``fmpy.read_model_description`` for FMUs, the class attributes for
+   in-process models).
+
+Every problem is collected with its location (file and JSON path) and all are raised at once in a
+:class:`ScenarioError`, one line per problem. The scenario format is documented in ``docs/master.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+#: Our components, addressed in a scenario by these names (see fmus.build.COMPONENTS).
+OUR_COMPONENTS = ("plant", "controller", "flowfield")
+ALGORITHMS = ("jacobi", "gauss-seidel")
+ALL_OUTPUTS = "all outputs"
+
+_TOP_KEYS = {"description", "components", "connections", "time", "algorithm", "events", "variants",
+             "recording", "metrics"}
+_COMPONENT_KEYS = {"fmu", "model", "start", "step_multiple"}
+_TIME_KEYS = {"start", "stop", "step"}
+_ALGORITHM_KEYS = {"kind", "order", "init_sweeps"}
+_EVENT_KEYS = {"time", "set"}
+_RECORDING_KEYS = {"variables", "output"}
+_METRICS_KEYS = {"set_point"}
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+# -- problems -----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a scenario: where (JSON path) and what."""
+
+    where: str
+    what: str
+
+
+class ScenarioError(ValueError):
+    """A scenario is invalid; ``problems`` lists every problem found, ``str()`` gives one line each."""
+
+    def __init__(self, source: str, problems: list[Problem]):
+        self.source, self.problems = source, list(problems)
+        super().__init__("\n".join(self.lines()))
+
+    def lines(self) -> list[str]:
+        return [f"{self.source}: {p.where}: {p.what}" if p.where else f"{self.source}: {p.what}"
+                for p in self.problems]
+
+
+def _key(path: str, key: str | int) -> str:
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    if _NAME.match(key):
+        return f"{path}.{key}" if path else key
+    return f"{path}[{json.dumps(key)}]"
+
+
+def _kind(value: Any) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "true/false", type(None): "null",
+            int: "a number", float: "a number"}.get(type(value), type(value).__name__)
+
+
+# -- the parsed scenario ------------------------------------------------------------------------------
+@dataclass
+class ComponentSpec:
+    """A component of the scenario.
+
+    Exactly one of ``fmu`` (one of :data:`OUR_COMPONENTS`, or a path to an ``.fmu`` relative to the scenario
+    file) and ``model`` (``"package.module:Class"``, a pure :class:`~fmus.common.component.Component` run
+    in-process) is given.
+    """
+
+    name: str
+    fmu: str | None = None
+    model: str | None = None
+    start: dict[str, Any] = field(default_factory=dict)
+    step_multiple: int = 1
+    where: str = ""
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``src_comp.src_var`` (an output) drives ``dst_comp.dst_var`` (an input)."""
+
+    src_comp: str
+    src_var: str
+    dst_comp: str
+    dst_var: str
+    where: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.src_comp}.{self.src_var} -> {self.dst_comp}.{self.dst_var}"
+
+
+@dataclass(frozen=True)
+class Event:
+    """At macro step ``step`` (time ``time``) set each ``(component, variable, value)`` of ``sets``."""
+
+    time: float
+    step: int
+    sets: tuple[tuple[str, str, Any], ...]
+    where: str = ""
+
+
+@dataclass
+class Scenario:
+    """A structurally valid scenario (pass 1). Times in [s]."""
+
+    path: Path
+    name: str
+    description: str
+    components: dict[str, ComponentSpec]
+    connections: list[Connection]
+    start_time: float
+    stop_time: float
+    step: float
+    n_steps: int
+    algorithm: str = "jacobi"
+    order: list[str] | None = None
+    init_sweeps: int | None = None
+    events: list[Event] = field(default_factory=list)
+    variants: dict[str, dict[tuple[str, str], Any]] = field(default_factory=dict)
+    variant_where: dict[str, str] = field(default_factory=dict)
+    record: list[str] | str = ALL_OUTPUTS
+    output: Path = Path("results")
+    set_point: str | None = None
+
+    @property
+    def source(self) -> str:
+        return str(self.path)
+
+    def time_of(self, n: int) -> float:
+        """Time of macro step ``n`` [s]: ``t0 + n h``, never accumulated."""
+        return self.start_time + n * self.step
+
+
+def _split_ref(ref: Any, where: str, problems: list[Problem], components: dict | None = None) -> tuple[str, str] | None:
+    if not isinstance(ref, str):
+        problems.append(Problem(where, f"expected \"component.variable\" (a string), got {_kind(ref)}"))
+        return None
+    comp, dot, var = ref.partition(".")
+    if not dot or not comp or not var:
+        problems.append(Problem(where, f"expected \"component.variable\", got {ref!r}"))
+        return None
+    if components is not None and comp not in components:
+        problems.append(Problem(where, f"unknown component {comp!r} in {ref!r}; components are {', '.join(sorted(components))}"))
+        return None
+    return comp, var
+
+
+def _check_keys(node: Any, where: str, allowed: set[str], required: set[str], problems: list[Problem]) -> bool:
+    if not isinstance(node, dict):
+        problems.append(Problem(where, f"expected an object, got {_kind(node)}"))
+        return False
+    for k in node:
+        if k not in allowed:
+            problems.append(Problem(_key(where, k), f"unknown key {k!r}; allowed: {', '.join(sorted(allowed))}"))
+    for k in sorted(required - set(node)):
+        problems.append(Problem(where or "(top level)", f"missing required key {k!r}"))
+    return True
+
+
+def _number(node: dict, key: str, where: str, problems: list[Problem], default: float | None = None) -> float | None:
+    if key not in node:
+        return default
+    v = node[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        problems.append(Problem(_key(where, key), f"expected a finite number, got {_kind(v)} {v!r}"))
+        return None
+    return float(v)
+
+
+def _values(node: Any, where: str, problems: list[Problem]) -> dict[str, Any]:
+    """An object of variable -> value (number, true/false or string)."""
+    if not isinstance(node, dict):
+        problems.append(Problem(where, f"expected an object of variable: value, got {_kind(node)}"))
+        return {}
+    out = {}
+    for k, v in node.items():
+        if isinstance(v, (bool, int, float, str)) and not (isinstance(v, float) and not math.isfinite(v)):
+            out[k] = v
+        else:
+            problems.append(Problem(_key(where, k), f"expected a number, true/false or a string, got {_kind(v)}"))
+    return out
+
+
+def _step_of(t: float, t0: float, h: float) -> int | None:
+    n = round((t - t0) / h)
+    return n if math.isclose(t0 + n * h, t, rel_tol=1e-12, abs_tol=1e-9 * h) else None
+
+
+# -- pass 1: structure --------------------------------------------------------------------------------
+def load_scenario(path: str | Path, data: dict | None = None) -> Scenario:
+    """Read and structurally validate a scenario file (pass 1 only).
+
+    Parameters
+    ----------
+    path : str or Path
+        The JSON file (relative FMU paths are resolved against its folder).
+    data : dict, optional
+        Already-parsed content (then ``path`` only names it in messages and anchors relative paths).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ScenarioError
+        With every structural problem found.
+    """
+    scn, problems = _parse(path, data)
+    if problems:
+        raise ScenarioError(str(path), problems)
+    return scn
+
+
+def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]]:
+    """Pass 1: the scenario as far as it parses, and the structural problems found."""
+    path = Path(path)
+    src = str(path)
+    if data is None:
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise FileNotFoundError(f"scenario file not found: {src}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(src, [Problem("", f"cannot read: {exc}")]) from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(src, [Problem(f"line {exc.lineno} column {exc.colno}", f"invalid JSON: {exc.msg}")]) from None
+    problems: list[Problem] = []
+    if not _check_keys(data, "", _TOP_KEYS, {"components", "connections", "time"}, problems):
+        raise ScenarioError(src, problems)
+
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        problems.append(Problem("description", f"expected a string, got {_kind(description)}"))
+
+    # components
+    components: dict[str, ComponentSpec] = {}
+    comps = data.get("components", {})
+    if _check_keys(comps, "components", set(comps) if isinstance(comps, dict) else set(), set(), problems):
+        if not comps:
+            problems.append(Problem("components", "expected at least one component"))
+        for name, spec in comps.items():
+            w = _key("components", name)
+            if not _NAME.match(name):
+                problems.append(Problem(w, f"component name {name!r} must be an identifier (letters, digits, _; no dots)"))
+                continue
+            if not _check_keys(spec, w, _COMPONENT_KEYS, set(), problems):
+                continue
+            c = ComponentSpec(name, where=w)
+            ok = True
+            if ("fmu" in spec) == ("model" in spec):
+                problems.append(Problem(w, "expected exactly one of 'fmu' (ours: plant, controller, flowfield, or a .fmu path) and 'model' (\"module:Class\")"))
+                ok = False
+            if "fmu" in spec:
+                if not isinstance(spec["fmu"], str) or not spec["fmu"]:
+                    problems.append(Problem(_key(w, "fmu"), f"expected a component name or an .fmu path, got {_kind(spec['fmu'])}"))
+                    ok = False
+                elif spec["fmu"] not in OUR_COMPONENTS and not spec["fmu"].endswith(".fmu"):
+                    problems.append(Problem(_key(w, "fmu"), f"expected one of {', '.join(OUR_COMPONENTS)} or a path ending in .fmu, got {spec['fmu']!r}"))
+                    ok = False
+                else:
+                    c.fmu = spec["fmu"]
+            if "model" in spec:
+                if not isinstance(spec["model"], str) or ":" not in spec["model"]:
+                    problems.append(Problem(_key(w, "model"), f"expected \"package.module:Class\", got {spec['model']!r}"))
+                    ok = False
+                else:
+                    c.model = spec["model"]
+            if "start" in spec:
+                c.start = _values(spec["start"], _key(w, "start"), problems)
+            if "step_multiple" in spec:
+                m = spec["step_multiple"]
+                if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+                    problems.append(Problem(_key(w, "step_multiple"), f"expected an integer >= 1, got {m!r}"))
+                else:
+                    c.step_multiple = m
+            if ok:
+                components[name] = c
+    known = set(comps) if isinstance(comps, dict) else set()  # references to a broken component are not re-reported
+
+    # time
+    t0 = stop = h = None
+    n_steps = 0
+    tnode = data.get("time", {})
+    if _check_keys(tnode, "time", _TIME_KEYS, {"stop", "step"}, problems):
+        t0 = _number(tnode, "start", "time", problems, 0.0)
+        stop = _number(tnode, "stop", "time", problems)
+        h = _number(tnode, "step", "time", problems)
+        if h is not None and h <= 0:
+            problems.append(Problem("time.step", f"expected a positive step, got {tnode['step']!r}"))
+            h = None
+        if None not in (t0, stop) and stop <= t0:
+            problems.append(Problem("time.stop", f"expected stop > start = {t0!r}, got {tnode['stop']!r}"))
+            stop = None
+        if None not in (t0, stop, h):
+            n = _step_of(stop, t0, h)
+            if n is None:
+                problems.append(Problem("time.stop", f"stop - start = {stop - t0!r} s is not a whole number of steps of {h!r} s"))
+            else:
+                n_steps = n
+                for c in components.values():
+                    if c.step_multiple > 1 and n % c.step_multiple:
+                        problems.append(Problem(_key(c.where, "step_multiple"),
+                                                f"the run's {n} steps are not a whole number of this component's steps of {c.step_multiple}"))
+    time_ok = None not in (t0, stop, h) and n_steps > 0
+
+    # connections
+    connections: list[Connection] = []
+    conns = data.get("connections", [])
+    if not isinstance(conns, list):
+        problems.append(Problem("connections", f"expected a list, got {_kind(conns)}"))
+        conns = []
+    for i, cn in enumerate(conns):
+        w = _key("connections", i)
+        if isinstance(cn, list):
+            if len(cn) != 2:
+                problems.append(Problem(w, f"expected [\"from.output\", \"to.input\"], got a list of {len(cn)}"))
+                continue
+            a, b, wa, wb = cn[0], cn[1], _key(w, 0), _key(w, 1)
+        elif isinstance(cn, dict):
+            if not _check_keys(cn, w, {"from", "to"}, {"from", "to"}, problems) or not {"from", "to"} <= set(cn):
+                continue
+            a, b, wa, wb = cn["from"], cn["to"], _key(w, "from"), _key(w, "to")
+        else:
+            problems.append(Problem(w, f"expected [\"from.output\", \"to.input\"] or {{\"from\": ..., \"to\": ...}}, got {_kind(cn)}"))
+            continue
+        ra, rb = _split_ref(a, wa, problems, known), _split_ref(b, wb, problems, known)
+        if ra and rb:
+            connections.append(Connection(ra[0], ra[1], rb[0], rb[1], w))
+
+    # algorithm
+    kind, order, sweeps = "jacobi", None, None
+    anode = data.get("algorithm", {})
+    if _check_keys(anode, "algorithm", _ALGORITHM_KEYS, set(), problems):
+        if "kind" in anode:
+            if anode["kind"] not in ALGORITHMS:
+                problems.append(Problem("algorithm.kind", f"expected one of {', '.join(ALGORITHMS)}, got {anode['kind']!r}"))
+            else:
+                kind = anode["kind"]
+        if "order" in anode:
+            o = anode["order"]
+            if not isinstance(o, list) or not all(isinstance(x, str) for x in o):
+                problems.append(Problem("algorithm.order", f"expected a list of component names, got {_kind(o)}"))
+            else:
+                unknown = [x for x in o if x not in known]
+                dup = sorted({x for x in o if o.count(x) > 1})
+                missing = [x for x in known if x not in o]
+                if unknown:
+                    problems.append(Problem("algorithm.order", f"unknown component(s) {', '.join(map(repr, unknown))}"))
+                if dup:
+                    problems.append(Problem("algorithm.order", f"component(s) listed more than once: {', '.join(map(repr, dup))}"))
+                if missing:
+                    problems.append(Problem("algorithm.order", f"missing component(s) {', '.join(map(repr, missing))}: the order must list every component once"))
+                order = list(o)
+        if "init_sweeps" in anode:
+            s = anode["init_sweeps"]
+            if isinstance(s, bool) or not isinstance(s, int) or s < 1:
+                problems.append(Problem("algorithm.init_sweeps", f"expected an integer >= 1, got {s!r}"))
+            else:
+                sweeps = s
+
+    # events
+    events: list[Event] = []
+    enodes = data.get("events", [])
+    if not isinstance(enodes, list):
+        problems.append(Problem("events", f"expected a list, got {_kind(enodes)}"))
+        enodes = []
+    for i, ev in enumerate(enodes):
+        w = _key("events", i)
+        if not _check_keys(ev, w, _EVENT_KEYS, _EVENT_KEYS, problems):
+            continue
+        te = _number(ev, "time", w, problems)
+        sets = []
+        if "set" in ev:
+            vals = _values(ev["set"], _key(w, "set"), problems)
+            if isinstance(ev["set"], dict) and not ev["set"]:
+                problems.append(Problem(_key(w, "set"), "expected at least one variable to set"))
+            for ref, v in vals.items():
+                r = _split_ref(ref, _key(_key(w, "set"), ref), problems, known)
+                if r:
+                    sets.append((r[0], r[1], v))
+        if te is None or not time_ok:
+            if sets:  # kept for the meaning pass; the scenario is invalid anyway
+                events.append(Event(te if te is not None else math.nan, -1, tuple(sets), w))
+            continue
+        n = _step_of(te, t0, h)
+        if n is None:
+            problems.append(Problem(_key(w, "time"), f"{te!r} s is not on the step grid start + n * {h!r} s"))
+        elif not 0 <= n <= n_steps:
+            problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
+        elif sets:
+            events.append(Event(t0 + n * h, n, tuple(sets), w))
+    events.sort(key=lambda e: e.step)  # stable: events at one step keep their file order
+
+    # variants
+    variants: dict[str, dict[tuple[str, str], Any]] = {}
+    variant_where: dict[str, str] = {}
+    vnode = data.get("variants", {})
+    if not isinstance(vnode, dict):
+        problems.append(Problem("variants", f"expected an object of name: {{\"component.variable\": value}}, got {_kind(vnode)}"))
+        vnode = {}
+    for vname, overrides in vnode.items():
+        w = _key("variants", vname)
+        if not re.match(r"^[A-Za-z0-9_.-]+$", vname):
+            problems.append(Problem(w, f"variant name {vname!r} must be usable as a file name (letters, digits, _ . -)"))
+            continue
+        vals = _values(overrides, w, problems)
+        variants[vname] = {}
+        variant_where[vname] = w
+        for ref, v in vals.items():
+            r = _split_ref(ref, _key(w, ref), problems, known)
+            if r:
+                variants[vname][r] = v
+
+    # recording
+    record: list[str] | str = ALL_OUTPUTS
+    output = Path("results") / path.stem
+    rnode = data.get("recording", {})
+    if _check_keys(rnode, "recording", _RECORDING_KEYS, set(), problems):
+        if "variables" in rnode:
+            rv = rnode["variables"]
+            if rv == ALL_OUTPUTS:
+                record = ALL_OUTPUTS
+            elif isinstance(rv, list) and all(isinstance(x, str) for x in rv):
+                record = []
+                for j, ref in enumerate(rv):
+                    if ref == ALL_OUTPUTS:
+                        record.append(ref)
+                    elif _split_ref(ref, _key("recording.variables", j), problems, known):
+                        record.append(ref)
+            else:
+                problems.append(Problem("recording.variables", f"expected \"{ALL_OUTPUTS}\" or a list of \"component.variable\", got {_kind(rv)}"))
+        if "output" in rnode:
+            if not isinstance(rnode["output"], str) or not rnode["output"]:
+                problems.append(Problem("recording.output", f"expected a folder path (a string), got {_kind(rnode['output'])}"))
+            else:
+                output = Path(rnode["output"])
+
+    # metrics
+    set_point = None
+    mnode = data.get("metrics", {})
+    if _check_keys(mnode, "metrics", _METRICS_KEYS, set(), problems) and "set_point" in mnode:
+        if _split_ref(mnode["set_point"], "metrics.set_point", problems, known):
+            set_point = mnode["set_point"]
+
+    return Scenario(path=path, name=path.stem, description=description, components=components,
+                    connections=connections, start_time=t0, stop_time=stop, step=h, n_steps=n_steps,
+                    algorithm=kind, order=order, init_sweeps=sweeps, events=events, variants=variants,
+                    variant_where=variant_where, record=record, output=output, set_point=set_point), problems
+
+
+# -- interfaces: what the meaning pass checks against -------------------------------------------------
+@dataclass(frozen=True)
+class Variable:
+    """A variable of a component's interface (FMI 2.0 terms)."""
+
+    name: str
+    causality: str  # parameter, calculatedParameter, input, output, local, independent
+    variability: str  # constant, fixed, tunable, discrete, continuous
+    type: str  # Real, Integer, Boolean, String, Enumeration
+    unit: str | None = None
+    unit_key: tuple | None = None  # (base-unit exponents, factor, offset): equal keys need no conversion
+    start: Any = None
+
+
+@dataclass
+class Interface:
+    """A component's variables by name, and where they came from."""
+
+    source: str
+    variables: dict[str, Variable]
+    fmu_path: Path | None = None
+    model_cls: type | None = None
+
+
+def _our_unit_key(unit: str) -> tuple | None:
+    from fmus.common.units import base_exponents
+
+    try:
+        return (tuple(sorted(base_exponents(unit).items())), 1.0, 0.0)
+    except ValueError:
+        return None
+
+
+def interface_from_model_description(md: Any, source: str, fmu_path: Path | None = None) -> Interface:
+    """Interface of an FMU from ``fmpy.read_model_description``; unit keys from its ``UnitDefinitions``."""
+    units = {}
+    for u in md.unitDefinitions or []:
+        b = u.baseUnit
+        units[u.name] = ((tuple(sorted((k, getattr(b, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if getattr(b, k))),
+                          float(b.factor), float(b.offset)) if b is not None else ((), 1.0, 0.0))
+    variables = {}
+    for v in md.modelVariables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None) else None)
+        key = units.get(unit) or (_our_unit_key(unit) if unit else None) or ((("?", unit),), 1.0, 0.0) if unit else None
+        variables[v.name] = Variable(v.name, v.causality, v.variability, v.type, unit, key, v.start)
+    return Interface(source, variables, fmu_path=fmu_path)
+
+
+def interface_from_model(model_cls: type, source: str) -> Interface:
+    """Interface of a pure :class:`~fmus.common.component.Component` class, numbered as the FMU wrapper does."""
+    types = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
+    variables = {}
+    for f in dataclasses.fields(model_cls.Parameters):
+        t = types.get(type(f.default), "Real")
+        unit = f.metadata.get("unit") or None if t == "Real" else None
+        variables[f.name] = Variable(f.name, "parameter", "tunable" if f.metadata.get("tunable") else "fixed", t,
+                                     unit, _our_unit_key(unit) if unit else None, f.default)
+    for causality, ports in (("input", model_cls.INPUTS), ("output", model_cls.OUTPUTS)):
+        for p in ports:
+            variables[p.name] = Variable(p.name, causality, "continuous", "Real", p.unit, _our_unit_key(p.unit),
+                                         p.start if causality == "input" else None)
+    return Interface(source, variables, model_cls=model_cls)
+
+
+def import_model(ref: str) -> type:
+    """The class named by ``"package.module:Class"``."""
+    module, _, name = ref.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def load_interfaces(scn: Scenario, fmu_dir: Path | None = None, build: bool = True) -> tuple[dict[str, Interface], list[Problem]]:
+    """Locate (building ours when missing or stale) and read every component's model description.
+
+    Returns the interfaces that could be read and the problems with those that could not.
+    Our FMUs that fail to build raise :class:`fmus.build.BuildError` (not a scenario problem).
+    """
+    from fmpy import read_model_description
+
+    interfaces: dict[str, Interface] = {}
+    problems: list[Problem] = []
+    for name, c in scn.components.items():
+        if c.model is not None:
+            try:
+                cls = import_model(c.model)
+                for attr in ("Parameters", "INPUTS", "OUTPUTS"):
+                    getattr(cls, attr)
+            except Exception as exc:  # noqa: BLE001 - any import failure is the scenario's problem
+                problems.append(Problem(_key(c.where, "model"), f"cannot import {c.model!r}: {exc}"))
+                continue
+            interfaces[name] = interface_from_model(cls, c.model)
+            continue
+        if c.fmu in OUR_COMPONENTS:
+            if build:
+                from fmus.build import ensure_built
+
+                path = ensure_built([c.fmu], fmu_dir)[c.fmu]
+            else:
+                from fmus.build import fmu_path
+
+                path = fmu_path(c.fmu, fmu_dir)
+        else:
+            path = Path(c.fmu)
+            if not path.is_absolute():
+                path = (scn.path.parent / path)
+            if not path.is_file():
+                problems.append(Problem(_key(c.where, "fmu"), f"FMU file not found: {path}"))
+                continue
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as exc:  # noqa: BLE001 - a broken archive or XML is the scenario's problem
+            problems.append(Problem(_key(c.where, "fmu"), f"cannot read the model description of {path}: {exc}"))
+            continue
+        if md.coSimulation is None:
+            problems.append(Problem(_key(c.where, "fmu"), f"{path} is not a co-simulation FMU"))
+            continue
+        if not md.fmiVersion.startswith("2."):
+            problems.append(Problem(_key(c.where, "fmu"), f"{path} is FMI {md.fmiVersion}; only FMI 2.0 is supported"))
+            continue
+        interfaces[name] = interface_from_model_description(md, str(path), fmu_path=path)
+    return interfaces, problems
+
+
+# -- pass 2: meaning ----------------------------------------------------------------------------------
+_PY_TYPE = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,), "Boolean": (bool,), "String": (str,)}
+
+
+def _value_ok(var: Variable, value: Any) -> bool:
+    if isinstance(value, bool) and var.type != "Boolean":
+        return False
+    return isinstance(value, _PY_TYPE.get(var.type, ()))
+
+
+def _lookup(interfaces: dict[str, Interface], comp: str, var: str, where: str, problems: list[Problem]) -> Variable | None:
+    if comp not in interfaces:
+        return None  # unknown or unreadable component: reported where it is defined
+    v = interfaces[comp].variables.get(var)
+    if v is None:
+        near = [n for n in interfaces[comp].variables if n.lower() == var.lower()]
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        problems.append(Problem(where, f"component {comp!r} has no variable {var!r}{hint}"))
+    return v
+
+
+def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Problem]:
+    """The meaning pass: every rule of ``docs/master.md`` checked against the components' interfaces."""
+    problems: list[Problem] = []
+    connected: dict[tuple[str, str], str] = {}
+    for cn in scn.connections:
+        src = _lookup(interfaces, cn.src_comp, cn.src_var, _key(cn.where, "from"), problems)
+        dst = _lookup(interfaces, cn.dst_comp, cn.dst_var, _key(cn.where, "to"), problems)
+        if (cn.dst_comp, cn.dst_var) in connected:
+            problems.append(Problem(cn.where, f"input {cn.dst_comp}.{cn.dst_var} is already connected by {connected[(cn.dst_comp, cn.dst_var)]}"))
+        else:
+            connected[(cn.dst_comp, cn.dst_var)] = cn.where
+        if src is None or dst is None:
+            continue
+        if src.causality != "output":
+            problems.append(Problem(cn.where, f"{cn.src_comp}.{cn.src_var} is not an output (causality {src.causality}); a connection goes from an output"))
+        if dst.causality != "input":
+            problems.append(Problem(cn.where, f"{cn.dst_comp}.{cn.dst_var} is not an input (causality {dst.causality}); a connection goes to an input"))
+        if src.type != "Real" or dst.type != "Real":
+            problems.append(Problem(cn.where, f"only Real variables can be connected: {cn.src_comp}.{cn.src_var} is {src.type}, {cn.dst_comp}.{cn.dst_var} is {dst.type}"))
+        elif src.unit_key != dst.unit_key:
+            problems.append(Problem(cn.where, f"units differ: {cn.src_comp}.{cn.src_var} [{src.unit or 'none'}] -> {cn.dst_comp}.{cn.dst_var} [{dst.unit or 'none'}] (connections do not convert units)"))
+        if cn.src_comp == cn.dst_comp:
+            problems.append(Problem(cn.where, f"connects component {cn.src_comp!r} to itself"))
+
+    def settable_start(comp: str, var: str, value: Any, where: str) -> None:
+        v = _lookup(interfaces, comp, var, where, problems)
+        if v is None:
+            return
+        if v.causality not in ("parameter", "input") or v.variability == "constant":
+            problems.append(Problem(where, f"{comp}.{var} cannot be given a start value (causality {v.causality}, variability {v.variability}); only parameters and inputs can"))
+        elif (comp, var) in connected:
+            problems.append(Problem(where, f"{comp}.{var} is a connected input: its connection sets it, a start value would be overwritten"))
+        elif not _value_ok(v, value):
+            problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
+
+    for name, c in scn.components.items():
+        for var, value in c.start.items():
+            settable_start(name, var, value, _key(_key(c.where, "start"), var))
+    for vname, overrides in scn.variants.items():
+        for (comp, var), value in overrides.items():
+            settable_start(comp, var, value, _key(scn.variant_where[vname], f"{comp}.{var}"))
+    for ev in scn.events:
+        for comp, var, value in ev.sets:
+            where = _key(_key(ev.where, "set"), f"{comp}.{var}")
+            v = _lookup(interfaces, comp, var, where, problems)
+            if v is None:
+                continue
+            if ev.step == 0:
+                settable_start(comp, var, value, where)  # an event at the start time is a start value
+            elif not (v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")):
+                problems.append(Problem(where, f"{comp}.{var} cannot be set during the run (causality {v.causality}, variability {v.variability}); only inputs and tunable parameters can"))
+            elif (comp, var) in connected:
+                problems.append(Problem(where, f"{comp}.{var} is a connected input: its connection would overwrite the event's value at the next step"))
+            elif not _value_ok(v, value):
+                problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
+            elif v.causality == "parameter" and interfaces[comp].model_cls is not None:
+                problems.append(Problem(where, f"{comp}.{var}: an in-process model takes events on inputs only"))
+    if isinstance(scn.record, list):
+        for j, ref in enumerate(scn.record):
+            if ref == ALL_OUTPUTS:
+                continue
+            comp, _, var = ref.partition(".")
+            v = _lookup(interfaces, comp, var, _key("recording.variables", j), problems)
+            if v is not None and v.type != "Real":
+                problems.append(Problem(_key("recording.variables", j), f"{ref} is {v.type}; only Real variables are recorded"))
+    if scn.set_point:
+        comp, _, var = scn.set_point.partition(".")
+        v = _lookup(interfaces, comp, var, "metrics.set_point", problems)
+        if v is not None and (v.type != "Real" or v.causality not in ("input", "parameter")):
+            problems.append(Problem("metrics.set_point", f"{scn.set_point} must be a Real input or parameter (it is {v.type} {v.causality})"))
+    return problems
+
+
+def validate(path: str | Path, fmu_dir: Path | None = None, build: bool = True,
+             data: dict | None = None) -> tuple[Scenario, dict[str, Interface]]:
+    """Both passes; raises :class:`ScenarioError` with every problem, else returns the scenario and interfaces.
+
+    The meaning pass also runs when the structure pass found problems, on the parts that parsed (references
+    to a component whose definition is broken are not checked), so one run lists everything.
+    """
+    scn, problems = _parse(path, data)
+    interfaces, more = load_interfaces(scn, fmu_dir, build)
+    problems += more + check_interfaces(scn, interfaces)
+    if problems:
+        raise ScenarioError(scn.source, problems)
+    return scn, interfaces
+
+
+def recorded_columns(scn: Scenario, interfaces: dict[str, Interface]) -> list[tuple[str, str]]:
+    """The recorded ``(component, variable)`` pairs in column order (``time`` comes first, not listed).
+
+    ``"all outputs"`` means every Real output of every component, in the scenario's component order and
+    each component's model-description order.
+    """
+    entries = [ALL_OUTPUTS] if scn.record == ALL_OUTPUTS else scn.record
+    cols: list[tuple[str, str]] = []
+    for ref in entries:
+        if ref == ALL_OUTPUTS:
+            for name in scn.components:
+                for v in interfaces[name].variables.values():
+                    if v.causality == "output" and v.type == "Real":
+                        cols.append((name, v.name))
+        else:
+            comp, _, var = ref.partition(".")
+            cols.append((comp, var))
+    seen: set = set()
+    return [c for c in cols if not (c in seen or seen.add(c))]
+
+
+def derive_order(components: list[str], connections: list[Connection]) -> tuple[list[str], list[Connection]]:
+    """A Gauss-Seidel order from the connection graph, and the connections that lag by a step in it.
+
+    Kahn's topological sort; components ready together are taken in the scenario's order. When every
+    remaining component waits for another (a cycle), the one with the fewest distinct unplaced sources is
+    placed next (ties: scenario order), which breaks the cycle at its inputs from those sources.
+    """
+    sources = {c: set() for c in components}
+    for cn in connections:
+        if cn.src_comp != cn.dst_comp and cn.src_comp in sources and cn.dst_comp in sources:
+            sources[cn.dst_comp].add(cn.src_comp)
+    placed: list[str] = []
+    remaining = list(components)
+    while remaining:
+        ready = [c for c in remaining if not (sources[c] - set(placed))]
+        pick = ready[0] if ready else min(remaining, key=lambda c: (len(sources[c] - set(placed)), remaining.index(c)))
+        placed.append(pick)
+        remaining.remove(pick)
+    pos = {c: i for i, c in enumerate(placed)}
+    lagging = [cn for cn in connections if pos[cn.src_comp] >= pos[cn.dst_comp]]
+    return placed, lagging

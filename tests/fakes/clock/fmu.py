@@ -1,0 +1,7 @@
+from fmus.common.slave import ComponentSlave
+
+from .model import ClockModel
+
+
+class Clock(ComponentSlave):
+    model = ClockModel
