@@ -408,7 +408,7 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     return res
 
 
-def _fundamental(tw: np.ndarray, phw: np.ndarray, y: np.ndarray) -> complex:
+def _fundamental(phw: np.ndarray, y: np.ndarray) -> complex:
     """c = int y exp(-i phi) dphi over whole cycles; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2))."""
     return complex(np.sum(0.5 * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1])) * np.diff(phw)))
 
@@ -587,7 +587,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
                 reasons["mean_speed"] = reasons["speed_error"] = f"column {cols['speed']!r} missing"
             cycles = (phw[-1] - phw[0]) / TWO_PI
             for joint, (act, ref) in ((1, ("theta10", "theta10_ref")), (2, ("theta21", "theta21_ref"))):
-                c = {r: _fundamental(tw, phw, ws[r]) for r in (act, ref) if r in ws}
+                c = {r: _fundamental(phw, ws[r]) for r in (act, ref) if r in ws}
                 for r in (act, ref):
                     if r in c:
                         seg[f"{r}_amplitude"] = abs(c[r]) / (math.pi * cycles)

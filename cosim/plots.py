@@ -79,7 +79,7 @@ def _set_speed(tables: dict, segments: list[dict], cols: dict[str, str]):
 
 
 def _speed_figure(tables, segments, cols) -> Figure | None:
-    fig = Figure(figsize=(10, 4.8), layout="constrained")
+    fig = Figure(figsize=(10, 5.4), layout="constrained")
     ax = fig.add_subplot()
     drawn = False
     for k, (name, table) in enumerate(tables.items()):
@@ -99,7 +99,7 @@ def _speed_figure(tables, segments, cols) -> Figure | None:
     _segment_lines(ax, segments)
     ax.set(xlabel="time t [s]", ylabel="forward speed v [m/s]", title="Forward speed vs set speed")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize=8)
     return fig
 
 
@@ -163,7 +163,7 @@ def _oscillation_figure(tables, segments, cols, roles: list[tuple[str, str | Non
 
 
 def _efficiency_figure(tables, segments, cols) -> Figure | None:
-    fig = Figure(figsize=(10, 4.8), layout="constrained")
+    fig = Figure(figsize=(10, 5.4), layout="constrained")
     ax = fig.add_subplot()
     values = []
     for k, (name, table) in enumerate(tables.items()):
@@ -186,7 +186,7 @@ def _efficiency_figure(tables, segments, cols) -> Figure | None:
     ax.set(xlabel="time t [s] (mid-period)", ylabel="propulsive efficiency eta [%]",
            title="Propulsive efficiency per tail-beat period (both definitions)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
     return fig
 
 
