@@ -29,6 +29,8 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import math
+import os
+import sys
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
@@ -157,7 +159,9 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             k = 0
 
     status, error = "ok", None
+    phase_who = None  # the slave being called outside the hot loop (for a message naming it)
     with contextlib.ExitStack() as stack:
+        stack.callback(forget_deleted_modules)  # runs last, after every slave is freed
         slots: dict[str, _Slot] = {}
         try:
             for cs in system.components:
@@ -201,10 +205,14 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 s.src = src[s.u0:s.u1]
 
             def read(s: _Slot) -> None:
+                nonlocal phase_who
+                phase_who = s.name
                 if s.reads:
                     s.slave.get_real(s.vr_out, s.val_out)
 
             def feed(s: _Slot) -> None:
+                nonlocal phase_who
+                phase_who = s.name
                 if s.inputs:
                     np.take(Y, s.src, out=s.U)
                     s.slave.set_real(s.vr_in, s.val_in)
@@ -212,14 +220,17 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             # -- initialization -------------------------------------------------------------------------
             t_stop = t0 + N * h
             for name in names:
+                phase_who = name
                 slots[name].slave.instantiate()
                 slots[name].slave.setup(t0, t_stop)
             starts = {name: dict(slots[name].setup.start) for name in names}
             for comp, var, value in system.events.get(0, []):  # an event at t0 is a start value
                 starts[comp][var] = value
             for name in names:
+                phase_who = name
                 slots[name].slave.set_start(starts[name])
             for name in names:
+                phase_who = name
                 slots[name].slave.enter_initialization()
             for name in names:
                 read(slots[name])
@@ -228,6 +239,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     feed(slots[name])
                     read(slots[name])
             for name in order:
+                phase_who = name
                 slots[name].slave.exit_initialization()
             Y[0] = t0
             for name in names:
@@ -254,30 +266,31 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     feed_t = (np.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
                     read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
                     if due or read_t:
-                        steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t))
+                        steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name))
                     if read_t:
-                        reads.append(read_t)
+                        reads.append((*read_t, s.name))
                 hot.append((steps, reads))
             event_steps = {n: sets for n, sets in system.events.items() if n > 0}
             tick = max(1, N // 100)
             take = np.take
             isfinite = math.isfinite
             t_loop0 = _time.perf_counter()
+            phase_who = None
             if jacobi:
                 np.take(Y, src, out=U)
             for n in range(N):
                 t = t0 + n * h
                 steps, reads = hot[n % period]
                 if jacobi:
-                    for ft, do_step, H, rt in steps:
+                    for ft, do_step, H, rt, who in steps:
                         if do_step is not None:
                             if ft is not None:
                                 ft[4](ft[5], ft[6])
                             do_step(t, H)
-                    for get, vrs, vals in reads:
+                    for get, vrs, vals, who in reads:
                         get(vrs, vals)
                 else:
-                    for ft, do_step, H, rt in steps:
+                    for ft, do_step, H, rt, who in steps:
                         if do_step is not None:
                             if ft is not None:
                                 take(ft[1], ft[2], out=ft[3])
@@ -302,11 +315,19 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 if progress is not None and n1 % tick == 0:
                     progress(n1, N)
             t_loop1 = _time.perf_counter()
+            who = None
             for name in names:
+                phase_who = name
                 slots[name].slave.terminate()
         except SlaveError as exc:
             t_loop1 = _time.perf_counter()
             status, error = "failed", str(exc)
+        except Exception as exc:  # noqa: BLE001 - fmpy raises its own exceptions from setReal/getReal
+            # `who` names the slave being called (a zero-cost try: nothing is tracked per step for this)
+            t_loop1 = _time.perf_counter()
+            name = locals().get("who") or phase_who
+            messages = slots[name].slave.messages[-3:] if name in slots else None
+            status, error = "failed", str(SlaveError(name or "?", t0 + n_done * h, f"{type(exc).__name__}: {exc}", messages))
         except KeyboardInterrupt:
             flush()
             raise
@@ -314,6 +335,21 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             flush()
     wall = _time.perf_counter() - t_wall0
     return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error)
+
+
+def forget_deleted_modules() -> None:
+    """Drop modules imported from FMU folders that no longer exist.
+
+    A pythonfmu FMU runs in this interpreter and imports its package from its extraction folder, which
+    :meth:`cosim.slaves.FmuSlave.free` deletes. The module stays in ``sys.modules``, so the next instance of
+    the same FMU (the next variant) would reuse it, with ``__file__`` pointing into the deleted folder, and a
+    model that locates its data files from ``__file__`` fails. Forgetting such modules makes the next
+    instance import its package afresh from its own folder.
+    """
+    for name, module in list(sys.modules.items()):
+        path = getattr(module, "__file__", None)
+        if path and "robofish_" in path and not os.path.exists(path):
+            del sys.modules[name]
 
 
 def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float) -> None:

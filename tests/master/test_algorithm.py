@@ -258,3 +258,15 @@ def test_speed_per_macro_step_with_three_fmus(tmp_path, gain_fmu, clock_fmu, cap
     with capsys.disabled():
         print(f"\n    us per macro step, 3 fake FMUs: Jacobi {rows['jacobi']:.1f}, Gauss-Seidel {rows['gauss-seidel']:.1f}")
     assert all(v < 1000 for v in rows.values()), rows
+
+
+@pytest.mark.fmu
+def test_no_module_from_a_deleted_fmu_folder_survives_a_run(tmp_path, gain_fmu):
+    """The next variant's instance of the same FMU must import its package from its own folder."""
+    import os
+    import sys
+
+    run(tmp_path, chain("jacobi", gain=str(gain_fmu)))
+    stale = [n for n, m in list(sys.modules.items())
+             if "robofish_" in (getattr(m, "__file__", None) or "") and not os.path.exists(m.__file__)]
+    assert stale == []

@@ -37,7 +37,7 @@ def test_steady_reaches_both_set_speeds(steady):
         t, v = tab["time"], tab["plant.speed"]
         for t_end, v_ref in ((15.0, 0.4), (30.0, 0.5)):
             sel = (t > t_end - LAST_PART) & (t <= t_end)
-            mean = np.trapz(v[sel], t[sel]) / (t[sel][-1] - t[sel][0])
+            mean = np.trapezoid(v[sel], t[sel]) / (t[sel][-1] - t[sel][0])
             assert abs(mean - v_ref) <= SPEED_TOLERANCE * v_ref, \
                 f"{variant}: mean speed {mean:.4f} m/s over [{t_end - LAST_PART}, {t_end}] s, set {v_ref} m/s"
 
@@ -59,7 +59,7 @@ def test_summary_metrics_agree_with_the_csv(steady):
             inside = (t > ta) & (t < tz)
             tw = np.r_[ta, t[inside], tz]
             vw = np.r_[np.interp(ta, t, v), v[inside], np.interp(tz, t, v)]
-            mean = np.trapz(vw, tw) / (tz - ta)
+            mean = np.trapezoid(vw, tw) / (tz - ta)
             assert mean == pytest.approx(seg["mean_speed"], rel=1e-9), variant
     pngs = {p.name for p in steady.out_dir.glob("*.png")}
     assert "speed.png" in pngs, pngs
