@@ -1,0 +1,330 @@
+"""The two-joint robotic fish of Xu et al. (2021), Section 2 and Appendix A, as a pure model.
+
+Three rigid parts: a head that translates along the swimming axis (a rail: no sway, no yaw), a body link
+and a tail link. Generalized coordinates (paper frame) q = (theta10, theta21, X0): body angle relative to
+the head axis, tail angle relative to the body, head position. Equations of motion (Eq. 3, 8)::
+
+    D(q) qddot + H(q, qdot) = Q(q, qdot, M1, M2, flow)
+
+with D, H derived from the kinetic energy (docs/plant.md; the Appendix's misprints corrected, see
+docs/deviations.md) and Q by virtual work from the joint torques and quasi-steady drag that opposes the
+normal velocity relative to the water at the pressure points Ld1, Ld2 and the axial velocity at the head.
+
+Frames: the equations are written in the paper's frame, in which the body lies toward +x of the head and
+the fish swims toward -x. The world frame of every input and output is the paper's frame turned by
+180 degrees: x_world = -X0, speed = -dX0/dt, and a world flow velocity (u, v) is (-u, -v) in the paper
+frame. Angles are the same in both frames (a positive theta10 puts the body on the fish's right, -y).
+
+The right-hand side is scalar ``math`` code (the 3x3 system is solved by eliminating X0ddot and Cramer's
+rule on the remaining 2x2), integrated by classical fourth-order Runge-Kutta in substeps of at most
+``max_substep`` with the inputs held over the communication step.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ..common.component import Component, Port, parameter
+
+_L1, _L2, _M1, _M2 = 0.24, 0.16, 0.4, 0.5  # Table 1 / Section 2.1 values, for the uniform-rod inertias
+
+
+@dataclass(frozen=True)
+class FishPlantParameters:
+    """Parameters of the fish plant (Table 1, Table 2 and the documented additions), SI units."""
+
+    m0: float = parameter(0.8, "kg", "Head mass (Table 1).")
+    m1: float = parameter(_M1, "kg", "Body link mass (Table 1).")
+    m2: float = parameter(_M2, "kg", "Tail link mass (Table 1).")
+    L1: float = parameter(_L1, "m", "Body link length, joint 1 to joint 2 (Section 2.1).")
+    L2: float = parameter(_L2, "m", "Tail link length (Section 2.1).")
+    Lc1: float = parameter(0.12, "m", "Joint 1 to body centre of mass (Table 1).")
+    Ld1: float = parameter(0.12, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).")
+    Lc2: float = parameter(0.12, "m", "Joint 2 to tail centre of mass (Table 1; exceeds L2/2).")
+    Ld2: float = parameter(0.12, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).")
+    Jc1: float = parameter(_M1 * _L1**2 / 12, "kg.m2", "Body inertia about its centre of mass (uniform rod m1 L1^2/12 of the defaults; not in the paper).")
+    Jc2: float = parameter(_M2 * _L2**2 / 12, "kg.m2", "Tail inertia about its centre of mass (uniform rod m2 L2^2/12 of the defaults; not in the paper).")
+    A0: float = parameter(0.03, "m2", "Head maximum cross-section (Table 1).")
+    A1: float = parameter(0.05, "m2", "Body plate area (Table 1).")
+    A2: float = parameter(0.05, "m2", "Tail plate area (Table 1).")
+    C0: float = parameter(0.9, "1", "Head drag coefficient (Table 2).")
+    C1: float = parameter(1.54, "1", "Body normal drag coefficient (Table 2).")
+    C2: float = parameter(1.54, "1", "Tail normal drag coefficient (Table 2).")
+    rho: float = parameter(1000.0, "kg/m3", "Water density (Table 2).")
+    theta10_0: float = parameter(0.0, "rad", "Initial body angle relative to the head axis.")
+    theta21_0: float = parameter(0.0, "rad", "Initial tail angle relative to the body.")
+    omega10_0: float = parameter(0.0, "rad/s", "Initial d(theta10)/dt.")
+    omega21_0: float = parameter(0.0, "rad/s", "Initial d(theta21)/dt.")
+    x_0: float = parameter(0.0, "m", "Initial head position (world frame).")
+    speed_0: float = parameter(0.0, "m/s", "Initial forward speed dx/dt (world frame).")
+    max_substep: float = parameter(5e-4, "s", "Largest Runge-Kutta substep; a communication step is split into ceil(h / max_substep) equal substeps.")
+    max_speed: float = parameter(20.0, "m/s", "Runaway guard: a step ending with |speed| above this fails.")
+    max_omega: float = parameter(500.0, "rad/s", "Runaway guard: a step ending with |omega10| or |omega21| above this fails.")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value):
+                raise ValueError(f"{f.name}: expected a finite number, got {value}")
+        for name in ("m0", "m1", "m2", "L1", "L2", "max_substep", "max_speed", "max_omega"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
+        for name in ("Jc1", "Jc2", "A0", "A1", "A2", "C0", "C1", "C2", "rho"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: expected a non-negative value, got {getattr(self, name)}")
+        for name, link, length in (("Lc1", "L1", self.L1), ("Ld1", "L1", self.L1),
+                                   ("Lc2", "L2", self.L2), ("Ld2", "L2", self.L2)):
+            if not 0 <= getattr(self, name) <= length:
+                raise ValueError(f"{name}: expected a point on the link, 0 <= {name} <= {link} = {length}, got {getattr(self, name)}")
+
+
+_IN = ("M1", "M2", "u0", "v0", "u1", "v1", "u2", "v2")
+
+
+class FishPlantModel(Component):
+    """Two-joint robotic fish: rail-mounted head, body and tail links, quasi-steady drag (Xu et al. 2021).
+
+    State (paper frame): ``theta10, theta21, X0, omega10, omega21, X0dot``; see the module docstring for
+    the frames. Inputs and outputs are in the world frame.
+    """
+
+    Parameters = FishPlantParameters
+    INPUTS = (
+        Port("M1", "N.m", "Joint 1 torque, head on body; positive increases theta10."),
+        Port("M2", "N.m", "Joint 2 torque, body on tail; positive increases theta21."),
+        Port("u0", "m/s", "Water velocity x at the head point P0 (world frame)."),
+        Port("v0", "m/s", "Water velocity y at the head point P0 (world frame; no effect: the head only feels axial drag)."),
+        Port("u1", "m/s", "Water velocity x at the body pressure point P1 (world frame)."),
+        Port("v1", "m/s", "Water velocity y at the body pressure point P1 (world frame)."),
+        Port("u2", "m/s", "Water velocity x at the tail pressure point P2 (world frame)."),
+        Port("v2", "m/s", "Water velocity y at the tail pressure point P2 (world frame)."),
+    )
+    OUTPUTS = (
+        Port("x", "m", "Head position (joint 1) along the swimming axis (world frame)."),
+        Port("speed", "m/s", "Forward velocity dx/dt (positive head-first)."),
+        Port("theta10", "rad", "Body angle relative to the head axis (not wrapped)."),
+        Port("theta21", "rad", "Tail angle relative to the body (not wrapped)."),
+        Port("omega10", "rad/s", "d(theta10)/dt."),
+        Port("omega21", "rad/s", "d(theta21)/dt."),
+        Port("p0x", "m", "Head point P0 (joint 1), x (world frame)."),
+        Port("p0y", "m", "Head point P0 (joint 1), y (world frame; always 0: the rail)."),
+        Port("p1x", "m", "Body pressure point P1, x (world frame)."),
+        Port("p1y", "m", "Body pressure point P1, y (world frame)."),
+        Port("p2x", "m", "Tail pressure point P2, x (world frame)."),
+        Port("p2y", "m", "Tail pressure point P2, y (world frame)."),
+        Port("thrust", "N", "Forward (world +x) component of the body and tail forces F1 + F2."),
+        Port("head_force", "N", "Forward component of the head force F0 (negative when it brakes)."),
+        Port("power1", "W", "Joint 1 power M1 * omega10."),
+        Port("power2", "W", "Joint 2 power M2 * omega21."),
+        Port("kinetic_energy", "J", "Kinetic energy of head, body and tail (1/2 qdot' D qdot)."),
+        Port("hydro_power", "W", "Power of the water forces on the fish, F0.V0 + F1.V1 + F2.V2 (ground frame)."),
+    )
+
+    def __init__(self, params: FishPlantParameters | None = None) -> None:
+        super().__init__(params)
+        self.initialize(0.0, self.default_inputs())  # usable at once; initialize() again resets
+
+    def _setup_constants(self) -> None:
+        p = self.params
+        self._a = p.m1 * p.Lc1 + p.m2 * p.L1  # first moment of body and tail about joint 1 along the body
+        self._b = p.m2 * p.Lc2                # first moment of the tail about joint 2
+        self._c = p.m2 * p.L1 * p.Lc2
+        self._d11 = p.Jc1 + p.Jc2 + p.m1 * p.Lc1**2 + p.m2 * (p.L1**2 + p.Lc2**2)  # D11 without 2c cos(theta21)
+        self._d12 = p.Jc2 + p.m2 * p.Lc2**2                                           # D12 without c cos(theta21)
+        self._d22 = p.Jc2 + p.m2 * p.Lc2**2
+        self._mass = p.m0 + p.m1 + p.m2                                               # D33
+        self._k0 = 0.5 * p.rho * p.C0 * p.A0
+        self._k1 = 0.5 * p.rho * p.C1 * p.A1
+        self._k2 = 0.5 * p.rho * p.C2 * p.A2
+        self._rhs = _make_rhs(self)
+
+    # -- state ----------------------------------------------------------------------------------------
+    def initialize(self, t0: float, u: np.ndarray) -> None:
+        """Set the state at ``t0`` [s] from the initial-state parameters (the inputs do not enter)."""
+        self._setup_constants()
+        p = self.params
+        # paper frame: X0 = -x, dX0/dt = -speed
+        self._s = (p.theta10_0, p.theta21_0, -p.x_0, p.omega10_0, p.omega21_0, -p.speed_0)
+        self.t = float(t0)
+
+    def get_state(self) -> tuple[float, ...]:
+        """``(t, theta10, theta21, X0, omega10, omega21, X0dot)`` (paper frame; floats, immutable)."""
+        return (self.t, *self._s)
+
+    def set_state(self, state: tuple[float, ...]) -> None:
+        self.t = float(state[0])
+        self._s = tuple(float(v) for v in state[1:])
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current state ``[theta10, theta21, X0, omega10, omega21, X0dot]`` (paper frame) [rad, m, rad/s, m/s]."""
+        return np.array(self._s)
+
+    # -- equations of motion --------------------------------------------------------------------------
+    def mass_matrix(self, theta10: float, theta21: float) -> np.ndarray:
+        """Inertia matrix D(q) of Eq. 8 for q = (theta10, theta21, X0) [kg.m2, kg.m, kg]."""
+        c21, s1, s20 = math.cos(theta21), math.sin(theta10), math.sin(theta10 + theta21)
+        d13 = -self._a * s1 - self._b * s20
+        d23 = -self._b * s20
+        return np.array([
+            [self._d11 + 2 * self._c * c21, self._d12 + self._c * c21, d13],
+            [self._d12 + self._c * c21, self._d22, d23],
+            [d13, d23, self._mass],
+        ])
+
+    def bias_forces(self, theta10: float, theta21: float, omega10: float, omega21: float) -> np.ndarray:
+        """Centrifugal and Coriolis vector H(q, qdot) of Eq. 8 [N.m, N.m, N] (it does not depend on X0dot)."""
+        s21 = math.sin(theta21)
+        om20 = omega10 + omega21
+        return np.array([
+            -self._c * s21 * (2 * omega10 * omega21 + omega21**2),
+            self._c * s21 * omega10**2,
+            -self._a * math.cos(theta10) * omega10**2 - self._b * math.cos(theta10 + theta21) * om20**2,
+        ])
+
+    def derivatives(self, state, u) -> np.ndarray:
+        """d(state)/dt for a state (paper frame, as :attr:`state`) and inputs ``u`` (ordered as INPUTS)."""
+        th1, th2, _, om1, om2, xd = (float(v) for v in state)
+        M1, M2, u0, _, u1, v1, u2, v2 = (float(v) for v in u)
+        a1, a2, xdd = self._rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+        return np.array([om1, om2, xd, a1, a2, xdd])
+
+    # -- stepping -------------------------------------------------------------------------------------
+    def step(self, t: float, h: float, u: np.ndarray) -> None:
+        """Advance from ``t`` to ``t + h`` [s] with ``u`` held: RK4 in ceil(h / max_substep) substeps.
+
+        Raises
+        ------
+        FloatingPointError
+            If the state at the end of the step is not finite or exceeds ``max_speed`` / ``max_omega``.
+        """
+        if h <= 0:
+            raise ValueError(f"step size: expected a positive value, got {h}")
+        n = max(1, math.ceil(h / self.params.max_substep - 1e-9))
+        dt = h / n
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        M1, M2, u0, _, u1, v1, u2, v2 = u.tolist() if isinstance(u, np.ndarray) else map(float, u)
+        acc = self._rhs
+        th1, th2, x, om1, om2, xd = self._s
+        for _ in range(n):
+            a1, a2, a3 = acc(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+            b1o, b2o, b3o = om1 + half * a1, om2 + half * a2, xd + half * a3
+            b1, b2, b3 = acc(th1 + half * om1, th2 + half * om2, b1o, b2o, b3o, M1, M2, u0, u1, v1, u2, v2)
+            c1o, c2o, c3o = om1 + half * b1, om2 + half * b2, xd + half * b3
+            c1, c2, c3 = acc(th1 + half * b1o, th2 + half * b2o, c1o, c2o, c3o, M1, M2, u0, u1, v1, u2, v2)
+            d1o, d2o, d3o = om1 + dt * c1, om2 + dt * c2, xd + dt * c3
+            d1, d2, d3 = acc(th1 + dt * c1o, th2 + dt * c2o, d1o, d2o, d3o, M1, M2, u0, u1, v1, u2, v2)
+            th1 += sixth * (om1 + 2.0 * (b1o + c1o) + d1o)
+            th2 += sixth * (om2 + 2.0 * (b2o + c2o) + d2o)
+            x += sixth * (xd + 2.0 * (b3o + c3o) + d3o)
+            om1 += sixth * (a1 + 2.0 * (b1 + c1) + d1)
+            om2 += sixth * (a2 + 2.0 * (b2 + c2) + d2)
+            xd += sixth * (a3 + 2.0 * (b3 + c3) + d3)
+        p = self.params
+        # "not (|v| <= limit)" is also true for NaN
+        if not (abs(xd) <= p.max_speed and abs(om1) <= p.max_omega and abs(om2) <= p.max_omega
+                and math.isfinite(x) and math.isfinite(th1) and math.isfinite(th2)):
+            raise FloatingPointError(
+                f"runaway or non-finite plant state at t = {t + h:.6g} s: speed = {-xd:.6g} m/s "
+                f"(max_speed {p.max_speed:g}), omega10 = {om1:.6g}, omega21 = {om2:.6g} rad/s "
+                f"(max_omega {p.max_omega:g}), theta10 = {th1:.6g}, theta21 = {th2:.6g} rad, x = {-x:.6g} m; "
+                f"inputs M1 = {M1:.6g}, M2 = {M2:.6g} N.m"
+            )
+        self._s = (th1, th2, x, om1, om2, xd)
+        self.t = t + h
+
+    # -- outputs --------------------------------------------------------------------------------------
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        """Outputs ordered as OUTPUTS for the current state and the inputs ``u`` (forces feed through)."""
+        M1, M2, u0, _, u1, v1, u2, v2 = u.tolist() if isinstance(u, np.ndarray) else map(float, u)
+        th1, th2, x, om1, om2, xd = self._s
+        p = self.params
+        s1, c1 = math.sin(th1), math.cos(th1)
+        th20 = th1 + th2
+        s20, c20 = math.sin(th20), math.cos(th20)
+        c21 = math.cos(th2)
+        om20 = om1 + om2
+        # the same normal relative velocities and drag as the right-hand side (_make_rhs)
+        vn1 = xd * s1 - p.Ld1 * om1                       # V_P1 . n1
+        vn2 = xd * s20 - p.L1 * c21 * om1 - p.Ld2 * om20  # V_P2 . n2
+        wn1 = vn1 + u1 * s1 - v1 * c1
+        wn2 = vn2 + u2 * s20 - v2 * c20
+        w0 = xd + u0
+        fn1 = -self._k1 * abs(wn1) * wn1
+        fn2 = -self._k2 * abs(wn2) * wn2
+        f0 = -self._k0 * abs(w0) * w0
+        c = self._c
+        d13 = -self._a * s1 - self._b * s20
+        d23 = -self._b * s20
+        ke = 0.5 * ((self._d11 + 2 * c * c21) * om1 * om1 + 2 * (self._d12 + c * c21) * om1 * om2
+                    + self._d22 * om2 * om2 + self._mass * xd * xd) + (d13 * om1 + d23 * om2) * xd
+        xw = -x  # world frame: positions and the forward direction negated
+        return np.array([
+            xw, -xd, th1, th2, om1, om2,
+            xw, 0.0,
+            xw - p.Ld1 * c1, -p.Ld1 * s1,
+            xw - p.L1 * c1 - p.Ld2 * c20, -p.L1 * s1 - p.Ld2 * s20,
+            -(fn1 * s1 + fn2 * s20),   # thrust: forward component of F1 + F2 (F = fn n)
+            -f0,                        # head_force
+            M1 * om1, M2 * om2,
+            ke,
+            f0 * xd + fn1 * vn1 + fn2 * vn2,
+        ])
+
+
+def _make_rhs(model: FishPlantModel):
+    """The accelerations as a closure over the model's constants (closure cells are faster than attributes).
+
+    ``rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2) -> (theta10ddot, theta21ddot, X0ddot)``
+    [rad/s2, rad/s2, m/s2] for the paper-frame state and world-frame inputs (v0 does not enter).
+    """
+    p = model.params
+    a, b, c = model._a, model._b, model._c
+    d11, d12, d22, m = model._d11, model._d12, model._d22, model._mass
+    k0, k1, k2 = model._k0, model._k1, model._k2
+    L1, Ld1, Ld2 = p.L1, p.Ld1, p.Ld2
+    two_c = 2.0 * c
+    sin, cos = math.sin, math.cos
+
+    def rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2):
+        s1 = sin(th1)
+        c1 = cos(th1)
+        th20 = th1 + th2
+        s20 = sin(th20)
+        c20 = cos(th20)
+        s21 = sin(th2)
+        c21 = cos(th2)
+        om20 = om1 + om2
+        # Relative velocity w = V - u_flow with u_flow(paper) = -(u, v)(world); normal components w.n,
+        # n1 = (sin th10, -cos th10), n2 = (sin th20, -cos th20) (Eq. 6-7 with the levers Ld1, Ld2, not L1)
+        wn1 = (xd + u1) * s1 - v1 * c1 - Ld1 * om1
+        wn2 = (xd + u2) * s20 - v2 * c20 - L1 * c21 * om1 - Ld2 * om20
+        w0 = xd + u0
+        # Drag opposing the relative velocity (Eq. 5-7 corrected): F = fn n with fn = -k |w.n| (w.n)
+        fn1 = -k1 * abs(wn1) * wn1
+        fn2 = -k2 * abs(wn2) * wn2
+        # Generalized forces by virtual work (Eq. 4 corrected): dp1/dtheta10 = -Ld1 n1,
+        # dp2/dtheta10 = -L1 n1 - Ld2 n2 (n1.n2 = cos th21), dp2/dtheta21 = -Ld2 n2, dp/dX0 = (1, 0);
+        # minus H (Eq. 8, Appendix A corrected)
+        r1 = M1 - Ld1 * fn1 - (L1 * c21 + Ld2) * fn2 + c * s21 * (2.0 * om1 * om2 + om2 * om2)
+        r2 = M2 - Ld2 * fn2 - c * s21 * om1 * om1
+        r3 = -k0 * abs(w0) * w0 + fn1 * s1 + fn2 * s20 + a * c1 * om1 * om1 + b * c20 * om20 * om20
+        # D qddot = r: eliminate X0ddot with row 3 (D33 = m constant), then Cramer on the 2x2 Schur complement
+        d13 = -a * s1 - b * s20
+        d23 = -b * s20
+        g13 = d13 / m
+        g23 = d23 / m
+        e11 = d11 + two_c * c21 - d13 * g13
+        e12 = d12 + c * c21 - d13 * g23
+        e22 = d22 - d23 * g23
+        f1 = r1 - g13 * r3
+        f2 = r2 - g23 * r3
+        det = e11 * e22 - e12 * e12
+        acc1 = (f1 * e22 - e12 * f2) / det
+        acc2 = (e11 * f2 - e12 * f1) / det
+        return acc1, acc2, (r3 - d13 * acc1 - d23 * acc2) / m
+
+    return rhs
