@@ -29,8 +29,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import math
-import os
-import sys
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
@@ -161,7 +159,6 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
     status, error = "ok", None
     phase_who = None  # the slave being called outside the hot loop (for a message naming it)
     with contextlib.ExitStack() as stack:
-        stack.callback(forget_deleted_modules)  # runs last, after every slave is freed
         slots: dict[str, _Slot] = {}
         try:
             for cs in system.components:
@@ -335,21 +332,6 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             flush()
     wall = _time.perf_counter() - t_wall0
     return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error)
-
-
-def forget_deleted_modules() -> None:
-    """Drop modules imported from FMU folders that no longer exist.
-
-    A pythonfmu FMU runs in this interpreter and imports its package from its extraction folder, which
-    :meth:`cosim.slaves.FmuSlave.free` deletes. The module stays in ``sys.modules``, so the next instance of
-    the same FMU (the next variant) would reuse it, with ``__file__`` pointing into the deleted folder, and a
-    model that locates its data files from ``__file__`` fails. Forgetting such modules makes the next
-    instance import its package afresh from its own folder.
-    """
-    for name, module in list(sys.modules.items()):
-        path = getattr(module, "__file__", None)
-        if path and "robofish_" in path and not os.path.exists(path):
-            del sys.modules[name]
 
 
 def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float) -> None:

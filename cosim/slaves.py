@@ -11,7 +11,7 @@ Values are addressed by value reference (ints) in the hot loop; :meth:`vr` maps 
 """
 from __future__ import annotations
 
-import ctypes
+import atexit
 import math
 import shutil
 import tempfile
@@ -23,6 +23,27 @@ import numpy as np
 LogSink = Callable[[str, str, str], None]  # (instance name, status, message)
 
 _STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+
+
+# One extraction per FMU file and process. Python FMUs import their modules once per process from the first
+# extracted copy, so that copy must outlive every instance that was freed; it is removed at exit.
+_EXTRACTED: dict[tuple[str, int, int], str] = {}
+
+
+def _extract_once(path: Path) -> str:
+    from fmpy import extract
+
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _EXTRACTED:
+        _EXTRACTED[key] = extract(str(path), tempfile.mkdtemp(prefix=f"robofish_{path.stem}_"))
+    return _EXTRACTED[key]
+
+
+@atexit.register
+def _remove_extracted() -> None:
+    for folder in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class SlaveError(RuntimeError):
@@ -48,8 +69,7 @@ class FmuSlave:
     """
 
     def __init__(self, path: str | Path, instance_name: str, log: LogSink | None = None) -> None:
-        from fmpy import extract, read_model_description
-        from fmpy import fmi2
+        from fmpy import fmi2, read_model_description
 
         self._fmi2 = fmi2
         self.path = Path(path)
@@ -60,7 +80,8 @@ class FmuSlave:
         self.variables = {v.name: v for v in self.md.modelVariables}
         self._sink = log
         self.messages: list[str] = []  # error/warning messages of the FMU, newest last
-        self._dir = extract(str(self.path), tempfile.mkdtemp(prefix=f"robofish_{instance_name}_"))
+        self.errors_logged = 0  # messages logged with status error or fatal
+        self._dir = _extract_once(self.path)
         self._fmu = fmi2.FMU2Slave(
             guid=self.md.guid,
             unzipDirectory=self._dir,
@@ -81,6 +102,8 @@ class FmuSlave:
         level = _STATUS.get(status, str(status))
         if status >= 1:
             self.messages.append(text)
+        if status >= 3:
+            self.errors_logged += 1
         if self._sink is not None:
             self._sink(self.name, level, text)
 
@@ -131,6 +154,10 @@ class FmuSlave:
 
     def exit_initialization(self) -> None:
         self._call("exitInitializationMode", self._fmu.fmi2ExitInitializationMode, self._comp)
+        # Our FMUs report invalid parameters by logging an error (never by raising into pythonfmu, see
+        # fmus/common/slave.py): an FMU that logged an error during set-up has failed, whatever its status.
+        if self.errors_logged:
+            raise SlaveError(self.name, self._time, "initialization failed", self.messages[-3:])
 
     def _call(self, what: str, fn: Callable[..., int], *args: Any) -> None:
         try:
@@ -146,24 +173,24 @@ class FmuSlave:
         return vrs, (self._fmi2.fmi2Real * len(names))()
 
     def set_real(self, vrs: Any, values: Any) -> None:
-        status = self._f_set_real(self._comp, vrs, len(vrs), values)
-        if status > 1:
-            self._check(status, "setReal")
+        try:  # fmpy raises on an error status
+            self._f_set_real(self._comp, vrs, len(vrs), values)
+        except Exception as exc:
+            raise SlaveError(self.name, self._time, f"setReal failed ({exc})", self.messages[-3:]) from None
 
     def get_real(self, vrs: Any, values: Any) -> Any:
-        status = self._f_get_real(self._comp, vrs, len(vrs), values)
-        if status > 1:
-            self._check(status, "getReal")
+        try:
+            self._f_get_real(self._comp, vrs, len(vrs), values)
+        except Exception as exc:
+            raise SlaveError(self.name, self._time, f"getReal failed ({exc})", self.messages[-3:]) from None
         return values
 
     def do_step(self, t: float, h: float) -> None:
         self._time = t
-        try:
-            status = self._f_do_step(self._comp, t, h, 1)
+        try:  # fmpy raises on a discard, error or fatal status
+            self._f_do_step(self._comp, t, h, 1)
         except Exception as exc:
-            raise SlaveError(self.name, t, f"doStep raised ({exc})", self.messages[-3:]) from None
-        if status > 1:
-            self._check(status, f"doStep(t = {t:.6g} s, h = {h:.6g} s)")
+            raise SlaveError(self.name, t, f"doStep failed ({exc})", self.messages[-3:]) from None
 
     def get_state(self) -> Any:
         """An FMU state snapshot (``fmi2GetFMUstate``); free it with :meth:`free_state`."""
@@ -180,17 +207,18 @@ class FmuSlave:
             self._call("terminate", self._fmu.fmi2Terminate, self._comp)
 
     def free(self) -> None:
-        """Free the instance, unload the library and delete the extracted files; safe to call twice."""
+        """Free the instance and unload the library; safe to call twice. The extracted files stay until exit."""
         try:
             if self._instantiated:
                 self._instantiated = False
                 self._fmu.fmi2FreeInstance(self._comp)
         finally:
-            try:
-                self._fmu.freeLibrary()
-            except Exception:  # noqa: BLE001 - already unloaded
-                pass
-            shutil.rmtree(self._dir, ignore_errors=True)
+            if self._fmu is not None:
+                fmu, self._fmu = self._fmu, None
+                try:
+                    fmu.freeLibrary()
+                except Exception:  # noqa: BLE001 - already unloaded
+                    pass
 
 
 class ModelSlave:

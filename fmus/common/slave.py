@@ -3,10 +3,11 @@
 A component's ``fmu.py`` only names its model (``model = FishPlantModel``); this class registers the model's
 parameters, inputs and outputs as FMI variables in one loop and moves values between them and the model.
 
-Failure policy (see docs/fmi.md): an exception must never escape ``do_step`` (pythonfmu reports it as fatal and a
-few in a row crash the host), so a failing step is logged with the component's instance name and returns
-``False`` (fmi2Discard/Error). Invalid parameters are logged as an error and raised at initialization, which the
-host sees as a failed ``fmi2ExitInitializationMode``.
+Failure policy (see docs/fmi.md): no exception ever escapes into pythonfmu. It reports one as fatal, and after
+that the host process can crash (a few failed steps in a row, or the next instantiation once the library was
+unloaded). So every failure is logged with status error, naming the instance and the cause, and the instance
+refuses to go on: invalid parameters are logged when the model is built (at the latest when initialization mode
+is left), outputs read then are NaN, and every ``do_step`` returns ``False`` (fmi2Discard).
 """
 from __future__ import annotations
 
@@ -84,28 +85,44 @@ class ComponentSlave(Fmi2Slave):
         if self._impl is not None and not self._initialized:
             self._impl = None  # rebuild with the new value
         elif self._impl is not None:
-            self._impl.params = dataclasses.replace(self._impl.params, **{name: value})
+            try:  # a tunable parameter changed during the run
+                self._impl.params = dataclasses.replace(self._impl.params, **{name: value})
+            except Exception as exc:  # noqa: BLE001 - see the failure policy above
+                self._fail(f"invalid parameter: {exc}")
         self._y = None
 
     def _set_input(self, index: int, value: float) -> None:
         self._u[index] = value
         self._y = None  # outputs may feed through from inputs: recompute on the next get
 
-    def _ensure_model(self) -> Component:
-        if self._impl is None:
+    def _fail(self, message: str) -> None:
+        self._failed = True
+        self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
+
+    def _ensure_model(self) -> Component | None:
+        """The model built from the current parameters and initialized; None once this instance has failed."""
+        if self._impl is None and not self._failed:
             try:
                 params = type(self).model.Parameters(**self._param_values)
-                self._impl = type(self).model(params)
-                self._impl.initialize(self._t0, self._u.copy())
-            except Exception as exc:  # noqa: BLE001 - reported through the FMI logger, then re-raised
-                self.log(f"{self.instance_name}: invalid parameters: {exc}", Fmi2Status.error)
-                raise
+                impl = type(self).model(params)
+                impl.initialize(self._t0, self._u.copy())
+            except Exception as exc:  # noqa: BLE001 - see the failure policy above
+                self._fail(f"invalid parameters: {exc}")
+                return None
+            self._impl = impl
             self._initialized = False
         return self._impl
 
     def _current_outputs(self) -> np.ndarray:
         if self._y is None:
-            self._y = self._ensure_model().outputs(self._u)
+            model = self._ensure_model()
+            if model is None:
+                return np.full(len(type(self).model.OUTPUTS), np.nan)
+            try:
+                self._y = model.outputs(self._u)
+            except Exception as exc:  # noqa: BLE001 - see the failure policy above
+                self._fail(f"outputs failed: {exc}")
+                return np.full(len(type(self).model.OUTPUTS), np.nan)
         return self._y
 
     _initialized = False
@@ -119,13 +136,20 @@ class ComponentSlave(Fmi2Slave):
 
     def exit_initialization_mode(self) -> None:
         model = self._ensure_model()
-        model.initialize(self._t0, self._u.copy())  # inputs are final only now
+        if model is None:
+            return  # already logged; every step will be refused
+        try:
+            model.initialize(self._t0, self._u.copy())  # inputs are final only now
+        except Exception as exc:  # noqa: BLE001 - see the failure policy above
+            self._fail(f"initialization failed: {exc}")
+            return
         self._initialized = True
         self._y = None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._failed:
-            self.log(f"{self.instance_name}: step refused after an earlier failure", Fmi2Status.error)
+            self.log(f"{self.instance_name}: step from t = {current_time:.6g} s refused after an earlier failure",
+                     Fmi2Status.error)
             return False
         try:
             model = self._impl
@@ -141,9 +165,8 @@ class ComponentSlave(Fmi2Slave):
                 raise FloatingPointError(f"non-finite output {', '.join(bad)} at t = {current_time + step_size:.6g} s")
             self._y = y
             return True
-        except Exception as exc:  # noqa: BLE001 - an escaping exception can crash the host (docs/fmi.md)
-            self._failed = True
-            self.log(f"{self.instance_name}: step from t = {current_time:.6g} s failed: {exc}", Fmi2Status.error)
+        except Exception as exc:  # noqa: BLE001 - see the failure policy above
+            self._fail(f"step from t = {current_time:.6g} s failed: {exc}")
             return False
 
     # -- FMU state: the model's own memory (integrator, filters, delay lines) is part of it ------------
@@ -160,8 +183,16 @@ class ComponentSlave(Fmi2Slave):
         self._param_values = dict(state["params"])
         self._u = np.array(state["u"], dtype=float)
         self._impl = None
+        self._failed = False
         if state["model"] is not None:
-            self._ensure_model().set_state(state["model"])
+            model = self._ensure_model()
+            if model is None:
+                return
+            try:
+                model.set_state(state["model"])
+            except Exception as exc:  # noqa: BLE001 - see the failure policy above
+                self._fail(f"restoring the FMU state failed: {exc}")
+                return
         self._initialized = state["initialized"]
         self._failed = state["failed"]
         self._y = None

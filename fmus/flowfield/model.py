@@ -34,10 +34,6 @@ H_OVER_A_STABLE = math.asinh(1.0) / math.pi
 #: Where relative ``data_file`` paths are looked up first (shipped inside the FMU as well).
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
-#: The same folder in other extracted copies of the FMU (registered by the wrapper, see fmu.py): the host shares
-#: one imported copy of this module between FMU instances, and the copy DATA_DIR points to may have been deleted.
-EXTRA_DATA_DIRS: list[Path] = []
-
 #: Relative bound on the truncated Lamb-Oseen image correction, in units of the street scale Gamma / a.
 IMAGE_TOLERANCE = 1e-13
 
@@ -362,8 +358,7 @@ def resolve_data_file(name: str) -> Path:
     if path.is_absolute():
         candidates = [path]
     else:
-        folders = [DATA_DIR] if DATA_DIR.is_dir() else [d for d in EXTRA_DATA_DIRS if d.is_dir()][-1:] or [DATA_DIR]
-        candidates = [folders[0] / path, Path.cwd() / path]
+        candidates = [DATA_DIR / path, Path.cwd() / path]
     for c in candidates:
         if c.is_file():
             return c

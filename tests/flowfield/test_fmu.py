@@ -94,39 +94,21 @@ def test_fmu_state_round_trip(fmu):
         s.free()
 
 
-# An exception escaping exitInitializationMode is reported by pythonfmu 0.7.0 as fatal and leaves the
-# interpreter in a state where the next FMU instantiation in the same process crashes (measured: segfault).
-# The host must discard the process after it, so these cases run in a child process each.
-_CHILD = """
-import json, os, sys
-from cosim.slaves import FmuSlave, SlaveError
-path, params = sys.argv[1], json.loads(sys.argv[2])
-s = FmuSlave(path, "badflow")
-s.instantiate()
-s.setup(0.0, 1.0)
-s.set_start(params)
-s.enter_initialization()
-try:
-    s.exit_initialization()
-    failed, error = False, ""
-except SlaveError as exc:
-    failed, error = True, str(exc)
-print(json.dumps({"failed": failed, "error": error, "messages": s.messages}), flush=True)
-os._exit(0)  # no further FMI calls after a fatal status
-"""
-
-
-def run_child(fmu, params):
-    import json
-    import subprocess
-    import sys
-
-    from tests.conftest import REPO
-
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(fmu), json.dumps(params)], capture_output=True,
-                         text=True, timeout=120, cwd=REPO)
-    assert out.returncode == 0, out.stderr[-2000:]
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def run_bad(fmu, params):
+    """Initialize an instance with ``params``; return (SlaveError text or "", the FMU's messages)."""
+    s = FmuSlave(fmu, "badflow")
+    try:
+        s.instantiate()
+        s.setup(0.0, 1.0)
+        s.set_start(params)
+        s.enter_initialization()
+        try:
+            s.exit_initialization()
+            return "", s.messages
+        except SlaveError as exc:
+            return str(exc), s.messages
+    finally:
+        s.free()
 
 
 @pytest.mark.parametrize("params, text", [
@@ -143,9 +125,9 @@ def test_bad_parameters_fail_exit_initialization_with_message(fmu, tmp_path, par
     if params.get("data_file") == "SHAPE":
         np.savez(tmp_path / "shape.npz", x=np.sort(x), y=y, t=t, u=np.zeros((1, 3, 2)), v=np.zeros((1, 2, 3)))
         params = {**params, "data_file": str(tmp_path / "shape.npz")}
-    result = run_child(fmu, params)
-    assert result["failed"] and "exitInitializationMode" in result["error"], result
-    assert any(text in m and "badflow" in m for m in result["messages"]), result["messages"]
+    error, messages = run_bad(fmu, params)
+    assert "component 'badflow' failed at t = 0 s: initialization failed" in error, error
+    assert any(text in m and "badflow" in m for m in messages), messages
 
 
 def test_out_of_grid_mid_run_is_an_fmi_error(fmu):

@@ -94,12 +94,22 @@ def test_non_finite_input_is_refused(gain_fmu):
 
 
 def test_invalid_parameter_fails_initialization_with_its_name(gain_fmu):
-    s = FmuSlave(gain_fmu, "bad")
-    try:
-        with pytest.raises(SlaveError, match=r"exitInitializationMode .*k: expected at most 1e6"):
-            _start(s, k=1e9)
-    finally:
-        s.free()
+    for k in range(3):  # and the process goes on loading FMUs afterwards (a fatal status here used to crash it)
+        s = FmuSlave(gain_fmu, f"bad{k}")
+        try:
+            with pytest.raises(SlaveError, match=r"initialization failed.*invalid parameters: k: expected at most 1e6"):
+                _start(s, k=1e9)
+            vout, bout = s.real_buffer(["y"])
+            assert str(s.get_real(vout, bout)[0]) == "nan"
+            with pytest.raises(SlaveError, match="refused after an earlier failure"):
+                s.do_step(0.0, 0.1)
+        finally:
+            s.free()
+        good = _start(FmuSlave(gain_fmu, f"good{k}"), k=2.0)
+        try:
+            assert _run(good, 1.0, 1) == [[2.0, 1.0]]
+        finally:
+            good.free()
 
 
 def test_state_round_trip_restores_the_run(gain_fmu):

@@ -186,54 +186,38 @@ def test_runaway_state_is_an_fmi_error(build_fmu):
         s.free()
 
 
-# An invalid parameter fails fmi2ExitInitializationMode (the wrapper raises there, pythonfmu reports fatal).
-# With pythonfmu 0.7.0 a second such failure in the same process crashes it in the next fmi2Instantiate
-# (docs/plant.md, "Known limitations"), so each case runs in a process of its own.
-_BAD_PARAMETER_SCRIPT = """
-import sys
-from cosim.slaves import FmuSlave, SlaveError
-path, cases = sys.argv[1], sys.argv[2:]
-for k, case in enumerate(cases):
-    name, value = case.split("=")
-    s = FmuSlave(path, "bad%d" % k)
+def _initialize_with(path, name: str, value: float, instance: str) -> str:
+    """Initialize a plant instance with one parameter changed; return the SlaveError text ("" if none)."""
+    s = FmuSlave(path, instance)
     try:
-        s.instantiate(); s.setup(0.0, 1.0); s.set_start({name: float(value)}); s.enter_initialization()
+        s.instantiate()
+        s.setup(0.0, 1.0)
+        s.set_start({name: value})
+        s.enter_initialization()
         try:
             s.exit_initialization()
-            print("NO ERROR", flush=True)
+            return ""
         except SlaveError as exc:
-            print("ERROR", exc, flush=True)
+            return str(exc)
     finally:
         s.free()
-print("SURVIVED", flush=True)
-"""
-
-
-def _bad_parameter_run(path, *cases):
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    repo = Path(__file__).resolve().parents[2]
-    return subprocess.run([sys.executable, "-c", _BAD_PARAMETER_SCRIPT, str(path), *cases],
-                          capture_output=True, text=True, cwd=repo, timeout=120)
 
 
 @pytest.mark.fmu
 @pytest.mark.parametrize("name, value", [("m0", -0.8), ("Lc2", 0.3)])
 def test_invalid_parameter_fails_initialization_naming_it(build_fmu, name, value):
-    run = _bad_parameter_run(build_fmu("plant"), f"{name}={value}")
-    assert run.returncode == 0, run.stderr[-2000:]
-    assert "SURVIVED" in run.stdout
-    lines = [line for line in run.stdout.splitlines() if line.startswith("ERROR")]
-    assert len(lines) == 1 and "exitInitializationMode" in lines[0], run.stdout
-    assert f"bad0: invalid parameters: {name}: expected" in lines[0], lines[0]
+    error = _initialize_with(build_fmu("plant"), name, value, "bad0")
+    assert "component 'bad0' failed at t = 0 s: initialization failed" in error, error
+    assert f"bad0: invalid parameters: {name}: expected" in error, error
 
 
 @pytest.mark.fmu
-@pytest.mark.xfail(strict=True, reason="pythonfmu 0.7.0: the second fatal exitInitializationMode in a process "
-                   "crashes the next fmi2Instantiate; needs a wrapper change in fmus/common/slave.py")
 def test_several_invalid_parameter_failures_in_one_process_survive(build_fmu):
-    run = _bad_parameter_run(build_fmu("plant"), "m0=-0.8", "C1=-1", "m2=0")
-    assert run.returncode == 0 and run.stdout.count("ERROR") == 3 and "SURVIVED" in run.stdout, (
-        f"rc {run.returncode}; stdout: {run.stdout}")
+    path = build_fmu("plant")
+    for k, (name, value) in enumerate([("m0", -0.8), ("C1", -1.0), ("m2", 0.0)]):
+        assert f"invalid parameters: {name}: expected" in _initialize_with(path, name, value, f"bad{k}")
+    s = _start(FmuSlave(path, "after"))  # the process and the FMU still work
+    try:
+        np.testing.assert_array_equal(_fmu_steps(s, 0, 20), _pure_run(20))
+    finally:
+        s.free()
