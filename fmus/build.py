@@ -119,14 +119,17 @@ class {class_name}(_wrapper.{class_name}):
 '''
 
 
-def _unit_of(model_cls: type, name: str) -> str | None:
-    for port in (*model_cls.INPUTS, *model_cls.OUTPUTS):
+def _unit_and_start(model_cls: type, name: str) -> tuple[str | None, float | None]:
+    for port in model_cls.INPUTS:
         if port.name == name:
-            return port.unit
+            return port.unit, port.start
+    for port in model_cls.OUTPUTS:
+        if port.name == name:
+            return port.unit, None
     for f in dataclasses.fields(model_cls.Parameters):
         if f.name == name:
-            return f.metadata.get("unit") or None
-    return None
+            return f.metadata.get("unit") or None, f.default
+    return None, None
 
 
 def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
@@ -137,11 +140,13 @@ def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
         real = sv.find("Real")
         if real is None:
             continue
-        unit = _unit_of(model_cls, sv.get("name"))
+        unit, start = _unit_and_start(model_cls, sv.get("name"))
         if not unit:
             raise BuildError(f"{model_cls.__name__}: Real variable {sv.get('name')!r} has no unit")
         units[unit] = base_exponents(unit)
         real.set("unit", unit)
+        if start is not None and real.get("start") is not None:
+            real.set("start", repr(float(start)))  # pythonfmu keeps 16 digits; a start value must round-trip
     unit_defs = ET.Element("UnitDefinitions")
     for name in sorted(units):
         unit_el = ET.SubElement(unit_defs, "Unit", name=name)

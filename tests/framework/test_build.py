@@ -75,3 +75,18 @@ def test_real_without_unit_is_a_build_error():
       <ModelStructure><Outputs><Unknown index="1"/></Outputs></ModelStructure></fmiModelDescription>"""
     with pytest.raises(BuildError, match="'mystery' has no unit"):
         _postprocess_model_description(xml, GainModel)
+
+
+@pytest.mark.fmu
+def test_real_start_values_round_trip_exactly(build_fmu):
+    import dataclasses
+
+    from fmpy import read_model_description
+
+    from fmus.plant.model import FishPlantParameters
+
+    md = read_model_description(str(build_fmu("plant")))
+    starts = {v.name: v.start for v in md.modelVariables if v.causality == "parameter" and v.type == "Real"}
+    for f in dataclasses.fields(FishPlantParameters):
+        if isinstance(f.default, float):
+            assert float(starts[f.name]) == f.default, f.name
