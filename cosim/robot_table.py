@@ -1,0 +1,211 @@
+"""Measure the robot's own gait table (speed -> tail-beat frequency, amplitude scale) on the plant model.
+
+``python -m cosim.robot_table [--out fmus/controller/data/robot_table.csv] [--frequencies ...] [--amplitudes ...]``
+
+For every (frequency f, amplitude scale a) of a sweep, the pure plant and controller models run open loop
+in one process at the scenarios' communication step (1 ms): the controller's joint law (PM, i.e. Eq. 26
+with H = Kv = 0, its torque scale and d(s) placement) tracks the Eq. 2 references at the fixed f and a,
+with no speed loop, in still water. The mean forward speed and the mean positive joint power are taken over
+the whole tail-beat periods after a transient. The table then gives, for each speed, the cheapest gait of
+the sweep (the least positive joint power among the amplitude lines that reach that speed), with the
+frequency and amplitude then made non-decreasing along the speeds, and each row's speed read back from the
+measured surface (bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at the slowest gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the settings and the measured surface.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fmus.controller.model import FishControllerModel, FishControllerParameters
+from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
+from fmus.plant.model import FishPlantModel, FishPlantParameters
+
+DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
+DEFAULT_AMPLITUDES = (0.25, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitResult:
+    """Mean values of one open-loop run over whole tail-beat periods after the transient."""
+
+    frequency: float  #: [Hz]
+    amplitude: float  #: amplitude scale [1]
+    speed: float  #: mean forward speed [m/s]
+    power_pos: float  #: mean positive joint power sum(max(M_i omega_i, 0)) [W]
+    power: float  #: mean net joint power [W]
+    periods: int  #: whole periods averaged
+
+
+def open_loop_run(frequency: float, amplitude: float, duration: float = 6.0, transient: float = 3.0,
+                  h: float = 1e-3, controller: dict | None = None, plant: dict | None = None) -> GaitResult:
+    """Run the plant under the PM joint law at a fixed gait and return the means over whole periods.
+
+    Parameters
+    ----------
+    frequency, amplitude : float
+        Tail-beat frequency [Hz] and amplitude scale [1] of the Eq. 2 references.
+    duration, transient : float
+        Run length and the initial part left out of the means [s].
+    h : float
+        Communication step [s] (the plant and controller exchange values once per step).
+    controller, plant : dict, optional
+        Parameter overrides of the two models.
+    """
+    ckw = {"mode": "PM", **(controller or {}), "open_loop_frequency": frequency, "open_loop_amplitude": amplitude}
+    ctl = FishControllerModel(FishControllerParameters(**ckw))
+    fish = FishPlantModel(FishPlantParameters(**(plant or {})))
+    up = np.zeros(len(FishPlantModel.INPUTS))
+    fish.initialize(0.0, up)
+    yp = fish.outputs(up)
+    uc = np.array([0.0, yp[1], yp[2], yp[3], yp[4], yp[5]])
+    ctl.initialize(0.0, uc)
+    n = int(round(duration / h))
+    start = int(round(transient / h))
+    speed = np.empty(n - start)
+    ppos = np.empty(n - start)
+    pnet = np.empty(n - start)
+    phase = np.empty(n - start)
+    for k in range(n):
+        t = k * h  # counted, not accumulated
+        uc[1:] = yp[1], yp[2], yp[3], yp[4], yp[5]
+        yc = ctl.outputs(uc)
+        up[0], up[1] = yc[0], yc[1]
+        if k >= start:
+            j = k - start
+            p1, p2 = yc[0] * yp[4], yc[1] * yp[5]
+            speed[j], phase[j] = yp[1], yc[9]
+            ppos[j], pnet[j] = max(p1, 0.0) + max(p2, 0.0), p1 + p2
+        ctl.step(t, h, uc)
+        fish.step(t, h, up)
+        yp = fish.outputs(up)
+    k0 = math.ceil(phase[0] / (2 * math.pi))
+    k1 = math.floor(phase[-1] / (2 * math.pi))
+    if k1 <= k0:
+        raise ValueError(f"open-loop run at f = {frequency} Hz: no whole period after the transient; lengthen the run")
+    m = (phase >= 2 * math.pi * k0) & (phase < 2 * math.pi * k1)
+    return GaitResult(frequency, amplitude, float(speed[m].mean()), float(ppos[m].mean()), float(pnet[m].mean()), k1 - k0)
+
+
+def sweep(frequencies, amplitudes, **run_kw) -> tuple[np.ndarray, np.ndarray]:
+    """Mean speed and mean positive power on the grid [amplitude index, frequency index]."""
+    v = np.empty((len(amplitudes), len(frequencies)))
+    pw = np.empty_like(v)
+    for i, a in enumerate(amplitudes):
+        for j, f in enumerate(frequencies):
+            r = open_loop_run(f, a, **run_kw)
+            v[i, j], pw[i, j] = r.speed, r.power_pos
+    return v, pw
+
+
+def _rising(line: np.ndarray) -> int:
+    """Number of leading nodes over which ``line`` rises strictly (at least 1)."""
+    n = 1
+    while n < len(line) and line[n] > line[n - 1]:
+        n += 1
+    return n
+
+
+def build_table(frequencies, amplitudes, v, power, n_speeds: int = 25, n_amplitudes: int = 201) -> LookupTable:
+    """Table speed -> (f, a) from a measured surface (see the module docstring for the rule).
+
+    The surfaces are interpolated linearly between amplitude lines and, on each line, between frequencies;
+    only the part of a line over which the speed rises with frequency is used.
+    """
+    fr = np.asarray(frequencies, float)
+    am = np.asarray(amplitudes, float)
+    v, power = np.asarray(v, float), np.asarray(power, float)
+    a_fine = np.linspace(am[0], am[-1], n_amplitudes)
+
+    def line(a: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        vl = np.array([np.interp(a, am, v[:, j]) for j in range(len(fr))])
+        pl = np.array([np.interp(a, am, power[:, j]) for j in range(len(fr))])
+        n = _rising(vl)
+        return fr[:n], vl[:n], pl[:n]
+
+    lines = [line(a) for a in a_fine]
+    lo = max(0.0, float(v[0, 0]))  # the slowest gait of the gentlest line: the table starts there
+    hi = max(vl[-1] for _, vl, _ in lines)
+    if hi <= lo:
+        raise ValueError(f"measured speeds do not rise with frequency: {np.round(v, 4)}")
+    speeds = np.linspace(lo, hi, n_speeds)
+    a_best = np.empty(n_speeds)
+    for k, s in enumerate(speeds):
+        best = None
+        for a, (fl, vl, pl) in zip(a_fine, lines):
+            if vl[0] <= s <= vl[-1]:
+                p = np.interp(np.interp(s, vl, fl), fl, pl)
+                if best is None or p < best[0]:
+                    best = (p, a)
+        a_best[k] = best[1] if best is not None else a_fine[0]
+    f_best = np.empty(n_speeds)
+    for k, (s, a) in enumerate(zip(speeds, a_best)):
+        fl, vl, _ = line(a)
+        f_best[k] = np.interp(s, vl, fl)
+    # a monotone path through the cheapest gaits, then each row's speed read back from the surface, so that
+    # every row is a measured (interpolated) point of the sweep
+    a_path = np.maximum.accumulate(a_best)
+    f_path = np.maximum.accumulate(f_best)
+    v_path = np.array([surface_speed(fr, am, v, f, a) for f, a in zip(f_path, a_path)])
+    keep = [0]
+    for k in range(1, n_speeds):
+        if v_path[k] > v_path[keep[-1]] + 1e-9:
+            keep.append(k)
+    return LookupTable(v_path[keep], f_path[keep], a_path[keep], source="measured")
+
+
+def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
+    """Mean speed [m/s] at (f, a) interpolated bilinearly on the measured grid."""
+    fr = np.asarray(frequencies, float)
+    am = np.asarray(amplitudes, float)
+    col = np.array([np.interp(a, am, v[:, j]) for j in range(len(fr))])
+    return float(np.interp(f, fr, col))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: sweep, build the table, write the file."""
+    parser = argparse.ArgumentParser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=ROBOT_TABLE, help=f"table file to write (default {ROBOT_TABLE})")
+    parser.add_argument("--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]")
+    parser.add_argument("--amplitudes", type=float, nargs="+", default=list(DEFAULT_AMPLITUDES), help="amplitude scales [1]")
+    parser.add_argument("--duration", type=float, default=6.0, help="length of each run [s]")
+    parser.add_argument("--transient", type=float, default=3.0, help="initial part left out of the means [s]")
+    parser.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    parser.add_argument("--speeds", type=int, default=25, help="rows of the table")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    fr, am = sorted(args.frequencies), sorted(args.amplitudes)
+    v, pw = sweep(fr, am, duration=args.duration, transient=args.transient, h=args.step)
+    table = build_table(fr, am, v, pw, args.speeds)
+    cp = FishControllerParameters()
+    header = [
+        "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
+        "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 references;",
+        f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = {cp.M_max2:g} N.m,"
+        f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, t_predict = {cp.t_predict:g} s,"
+        f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults.",
+        f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after {args.transient:g} s.",
+        "Rule: for each speed the sweep's gait of least mean positive joint power; frequency and amplitude made",
+        "non-decreasing; each row's speed read back from the measured surface (bilinear between the sweep's nodes).",
+        f"Frequencies [Hz]: {' '.join(f'{f:g}' for f in fr)}",
+        f"Amplitude scales: {' '.join(f'{a:g}' for a in am)}",
+        "Measured mean speed [m/s] (rows: amplitude scale; columns: frequency):",
+        *[f"  a = {a:g}: " + " ".join(f"{x:.4f}" for x in v[i]) for i, a in enumerate(am)],
+        "Measured mean positive joint power [W]:",
+        *[f"  a = {a:g}: " + " ".join(f"{x:.3f}" for x in pw[i]) for i, a in enumerate(am)],
+        f"Sweep time {time.perf_counter() - t0:.0f} s.",
+        "Columns: commanded speed v_cmd [m/s], tail-beat frequency [Hz], amplitude scale [1].",
+    ]
+    write_table_file(args.out, table.v, table.f, table.a, header)
+    print(f"wrote {args.out}: {len(table.v)} rows, v_cmd {table.v[0]:.3f}..{table.v[-1]:.3f} m/s, "
+          f"f {table.f[0]:.3f}..{table.f[-1]:.3f} Hz, a {table.a[0]:.3f}..{table.a[-1]:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
