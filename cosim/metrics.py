@@ -21,13 +21,13 @@ segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisab
 """
 from __future__ import annotations
 
-import csv
 import math
-import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .recorder import Table, read_csv  # noqa: F401 - part of this module's API
 
 TWO_PI = 2.0 * math.pi
 
@@ -62,106 +62,6 @@ SETTLING_BAND = 0.05
 
 # Relative slack when comparing time instants (period boundaries interpolated in floating point).
 _TIME_EPS = 1e-9
-
-
-# --------------------------------------------------------------------------------------------------
-# Reading results
-# --------------------------------------------------------------------------------------------------
-
-class Table(dict):
-    """A result table: column name -> float array, with the units in :attr:`units` (name -> unit string)."""
-
-    def __init__(self, data=(), units: dict[str, str] | None = None):
-        super().__init__(data)
-        self.units: dict[str, str] = dict(units or {})
-
-
-_NAME_UNIT = re.compile(r"^\s*(.*?)\s*\[([^\[\]]*)\]\s*$")
-
-
-def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
-
-
-def _to_float(cell: str) -> float:
-    cell = cell.strip()
-    return float(cell) if cell else math.nan
-
-
-def read_csv(path: str | Path) -> Table:
-    """Read a result CSV into a :class:`Table` (a dict of float arrays with ``.units``).
-
-    The header is either one row of ``name [unit]`` cells (a cell without brackets has unit ``""``), or two
-    rows: the names, then the units (recognised because at least one cell of the second row is not a number,
-    e.g. ``s`` for time). The delimiter is ``,``, ``;`` or a tab (taken from the header). Blank lines and lines
-    starting with ``#`` are skipped. An empty cell reads as NaN. A truncated last row (an interrupted run:
-    too few fields, a cell that is not a number, or an empty cell without the final newline) is dropped;
-    any other malformed row raises ``ValueError`` naming its line.
-
-    Parameters
-    ----------
-    path : str or Path
-        The CSV file.
-
-    Returns
-    -------
-    Table
-        Column name -> 1-D float array, all of equal length; ``table.units[name]`` is the unit string.
-    """
-    path = Path(path)
-    with path.open(newline="") as fh:
-        text = fh.read()
-    complete = text.endswith(("\n", "\r"))  # the writer ends every row with a newline
-    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
-             if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
-        raise ValueError(f"{path}: no header")
-    first = lines[0][1]
-    delimiter = next((d for d in (",", ";", "\t") if d in first), ",")
-    rows = list(csv.reader([line for _, line in lines[:2]], delimiter=delimiter))
-    header = [c.strip() for c in rows[0]]
-    names, units = [], []
-    for cell in header:
-        m = _NAME_UNIT.match(cell)
-        names.append(m.group(1) if m else cell)
-        units.append(m.group(2).strip() if m else "")
-    if len(set(names)) != len(names):
-        raise ValueError(f"{path}: duplicate column names in the header")
-    start = 1
-    if len(rows) > 1 and len(rows[1]) == len(names) and not all(_is_number(c) or not c.strip() for c in rows[1]):
-        units = [c.strip() for c in rows[1]]
-        start = 2
-    body_lines = [line for _, line in lines[start:]]
-    if body_lines and complete:
-        try:  # fast path: a well-formed body (the usual case); the row-by-row loop below explains failures
-            arr = np.loadtxt(body_lines, delimiter=delimiter, ndmin=2, dtype=float, comments=None)
-        except ValueError:
-            arr = None
-        if arr is not None and arr.shape[1] == len(names):
-            return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units)))
-    data: list[list[float]] = []
-    body = list(csv.reader(body_lines, delimiter=delimiter))
-    for k, row in enumerate(body):
-        line_no = lines[start + k][0]
-        last = k == len(body) - 1
-        if last and not complete and any(not c.strip() for c in row):
-            break  # truncated by an interrupted run
-        if len(row) != len(names):
-            if last:
-                break  # truncated by an interrupted run
-            raise ValueError(f"{path}:{line_no}: expected {len(names)} fields, got {len(row)}")
-        try:
-            data.append([_to_float(c) for c in row])
-        except ValueError:
-            if last:
-                break
-            raise ValueError(f"{path}:{line_no}: not a number in {row!r}") from None
-    arr = np.array(data, dtype=float).reshape(-1, len(names))
-    return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units)))
 
 
 # --------------------------------------------------------------------------------------------------

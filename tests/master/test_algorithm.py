@@ -87,7 +87,8 @@ def test_time_stamps_are_exact_multiples_of_the_step(tmp_path):
     np.testing.assert_array_equal(table(out)["c.t_last"][1:], expected[:-1], err_msg="doStep received t0 + n h")
     accumulated = np.cumsum(np.r_[t0, np.full(1000, H)])
     assert not np.array_equal(accumulated, expected), "the check would not see accumulation"
-    csv, units = read_csv(out.out_dir / "default.csv")
+    csv = read_csv(out.out_dir / "default.csv")
+    units = csv.units
     np.testing.assert_array_equal(csv["time"], expected, err_msg="the CSV keeps the float bits")
     assert units["time"] == "s" and units["c.ramp"] == "m" and units["g.n"] == "1"
 
@@ -165,7 +166,7 @@ def test_failing_component_stops_the_run_and_the_rows_before_it_are_on_disk(wher
     assert res.status == "failed"
     assert "component 'g2' failed at t = 1.235 s" in res.error and "deliberate failure" in res.error, res.error
     assert res.steps == 1235  # the step from t = 1.235 s failed
-    csv, _ = read_csv(out.out_dir / "default.csv")
+    csv = read_csv(out.out_dir / "default.csv")
     assert csv["time"].size == 1236, "row t0 and one row per completed step"
     np.testing.assert_array_equal(csv["time"], table(out)["time"])
     summary = json.loads((out.out_dir / "summary.json").read_text())

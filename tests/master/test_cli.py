@@ -47,8 +47,9 @@ def test_cli_runs_every_variant_and_writes_the_output_folder(tmp_path, capsys, m
     table = captured.out
     assert "low" in table and "high" in table and "us per macro step" in table
     assert "segment 1: 0-0.02 s" in table and "segment 2: 0.02-0.05 s" in table
-    low, units = read_csv(out / "low.csv")
-    high, _ = read_csv(out / "high.csv")
+    low = read_csv(out / "low.csv")
+    units = low.units
+    high = read_csv(out / "high.csv")
     assert list(low) == ["time", "g.y", "c.u"] and units == {"time": "s", "g.y": "m", "c.u": "m"}
     np.testing.assert_array_equal(high["g.y"], 3 * low["g.y"])
     summary = json.loads((out / "summary.json").read_text())
@@ -65,7 +66,7 @@ def test_cli_variant_stop_out_and_quiet(tmp_path, capsys):
     out = tmp_path / "o"
     assert main([str(path), "--variant", "high", "--stop", "0.01", "--out", str(out), "--quiet", "--no-plots"]) == 0
     assert capsys.readouterr().out == ""
-    tab, _ = read_csv(out / "high.csv")
+    tab = read_csv(out / "high.csv")
     assert tab["time"][-1] == 0.01 and tab["time"].size == 11
     assert not (out / "low.csv").exists()
 
@@ -97,7 +98,7 @@ def test_interrupted_run_keeps_its_rows(tmp_path, monkeypatch):
     monkeypatch.setattr(algorithm.np, "take", interrupting_take)
     assert main([str(path), "--out", str(tmp_path / "o"), "--quiet", "--no-plots"]) == 130
     monkeypatch.undo()
-    tab, _ = read_csv(tmp_path / "o" / "low.csv")
+    tab = read_csv(tmp_path / "o" / "low.csv")
     assert 500 < tab["time"].size < 5001
     np.testing.assert_array_equal(tab["time"], np.arange(tab["time"].size) * 0.001)
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["variants"]["low"]["status"] == "interrupted"

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from cosim.master import run_scenario
+from cosim.metrics import compute_metrics
+from cosim.recorder import read_csv
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -21,7 +23,6 @@ LAST_PART = 5.0
 
 @pytest.fixture(scope="module")
 def steady(tmp_path_factory, fmu_dir):
-    pytest.importorskip("fmus.controller.model")
     out = tmp_path_factory.mktemp("steady")
     return run_scenario(REPO / "steady.json", out=out, fmu_dir=fmu_dir / "e2e", plots=True)
 
@@ -30,9 +31,8 @@ def test_steady_reaches_both_set_speeds(steady):
     assert steady.ok, {v: r.error for v, r in steady.results.items()}
     for variant in ("PM", "VMM"):
         csv = steady.out_dir / f"{variant}.csv"
-        from cosim.recorder import read_csv
-
-        tab, units = read_csv(csv)
+        tab = read_csv(csv)
+        units = tab.units
         assert units["plant.speed"] == "m/s"
         t, v = tab["time"], tab["plant.speed"]
         for t_end, v_ref in ((15.0, 0.4), (30.0, 0.5)):
@@ -43,13 +43,11 @@ def test_steady_reaches_both_set_speeds(steady):
 
 
 def test_summary_metrics_agree_with_the_csv(steady):
-    from cosim.metrics import compute_metrics, read_csv as metrics_read_csv
-
     summary = json.loads((steady.out_dir / "summary.json").read_text())
     segments = summary["segments"]
     assert segments == [{"start": 0.0, "stop": 15.0, "v_ref": 0.4}, {"start": 15.0, "stop": 30.0, "v_ref": 0.5}]
     for variant in ("PM", "VMM"):
-        tab = metrics_read_csv(steady.out_dir / f"{variant}.csv")
+        tab = read_csv(steady.out_dir / f"{variant}.csv")
         # the CSV round trip is bit-exact, so the metrics recomputed from it are identical
         assert compute_metrics(tab, segments) == summary["variants"][variant]["metrics"]
         # and independently of cosim.metrics: the mean speed over the summary's steady window
