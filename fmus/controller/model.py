@@ -65,6 +65,7 @@ class FishControllerParameters:
     speed_filter_tau: float = parameter(0.2, "s", "Time constant of a first-order filter on the measured speed used by the speed loop and Kv (0: none).")
     v_cmd_min: float = parameter(0.0, "m/s", "Lower limit of the commanded speed (table input); the integrator stops at the limits.")
     v_cmd_max: float = parameter(2.0, "m/s", "Upper limit of the commanded speed (table input).")
+    v_cmd_rate: float = parameter(0.2, "m/s2", "Slew-rate limit of the commanded speed, so the gait changes over several tail beats (0: none).")
     table: str = parameter("robot", "", "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'bio' (Bainbridge frequency, Strouhal amplitude) or a table file path.")
     strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.")
     body_length: float = parameter(0.6, "m", "Fish length L of Bainbridge's relation (bio table).")
@@ -73,6 +74,7 @@ class FishControllerParameters:
     open_loop_frequency: float = parameter(0.0, "Hz", "If positive: fixed tail-beat frequency, no table and no speed loop (open-loop gait).")
     open_loop_amplitude: float = parameter(1.0, "1", "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0).")
     spindle: str = parameter("fuzzy", "", "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17).")
+    spindle_tau: float = parameter(0.01, "s", "Time constant of a first-order low-pass on the spindle feedback e before it enters the stiffness (0: none); keeps the velocity-dependent stiffness from chattering at a 1 ms step.")
     fuzzy_min_frequency: float = parameter(0.5, "Hz", "Floor of the frequency that normalises the fuzzy spindle's velocity input.")
     fuzzy_min_amplitude: float = parameter(0.05, "1", "Floor of the amplitude scale that normalises the fuzzy spindle's inputs.")
     hasan_b: float = parameter(1.0, "1/s", "Hasan spindle: polar-region velocity constant b of Eq. 15 (lengths per rest length).")
@@ -99,7 +101,7 @@ class FishControllerParameters:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
         for name in ("bracket_min", "t_predict", "Kp", "Ki", "speed_filter_tau", "strouhal", "open_loop_frequency",
-                     "open_loop_amplitude", "reflex_delay", "K1", "K2", "H1", "H2", "Kv1", "Kv2", "A1", "A2", "hasan_strain"):
+                     "open_loop_amplitude", "reflex_delay", "v_cmd_rate", "spindle_tau", "K1", "K2", "H1", "H2", "Kv1", "Kv2", "A1", "A2", "hasan_strain"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected a non-negative value, got {getattr(self, name)}")
         if self.v_cmd_max <= self.v_cmd_min:
@@ -189,8 +191,11 @@ class FishControllerModel(Component):
         self._phase = 0.0
         self._integral = 0.0
         self._vf = speed
+        # the slewed command starts at the gait that matches the speed the fish has now
+        self._vc = min(self.params.v_cmd_max, max(self.params.v_cmd_min, speed))
         self._rf1, self._rf2 = th1, th2  # reference filter starts at the current pose
         self._y1 = self._y2 = 0.0        # torque filter starts at zero torque
+        self._ef1 = self._ef2 = 0.0      # spindle low-pass starts silent
         self._law_cache = (None, None)
         if self._hasan is not None:
             self._sp1 = self._hasan.initial_state(th1, self.t)
@@ -199,13 +204,13 @@ class FishControllerModel(Component):
             self._sp1 = self._sp2 = None
 
     def get_state(self) -> tuple:
-        return (self.t, self._phase, self._integral, self._vf, self._rf1, self._rf2, self._y1, self._y2,
-                copy.deepcopy(self._sp1), copy.deepcopy(self._sp2))
+        return (self.t, self._phase, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1, self._y2,
+                self._ef1, self._ef2, copy.deepcopy(self._sp1), copy.deepcopy(self._sp2))
 
     def set_state(self, state: tuple) -> None:
         self._law_cache = (None, None)
-        (self.t, self._phase, self._integral, self._vf, self._rf1, self._rf2, self._y1, self._y2,
-         sp1, sp2) = state
+        (self.t, self._phase, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1, self._y2,
+         self._ef1, self._ef2, sp1, sp2) = state
         self._sp1, self._sp2 = copy.deepcopy(sp1), copy.deepcopy(sp2)
 
     # -- the control law ------------------------------------------------------------------------------
@@ -229,6 +234,8 @@ class FishControllerModel(Component):
         else:
             v_unsat = v_ref + p.Kp * ev + p.Ki * self._integral
             v_cmd = min(p.v_cmd_max, max(p.v_cmd_min, v_unsat))
+            if p.v_cmd_rate > 0:
+                v_cmd = self._vc  # the slewed command; step() moves it toward the PI's value
             f, a = self._table(v_cmd)
         ph = self._phase
         r1 = a * p.A1 * math.sin(ph)                       # Eq. 2
@@ -243,6 +250,9 @@ class FishControllerModel(Component):
         else:
             e1 = self._hasan.feedback(self._sp1, self.t, th1, om1)
             e2 = self._hasan.feedback(self._sp2, self.t, th2, om2)
+        e1_raw, e2_raw = e1, e2
+        if p.spindle_tau > 0:
+            e1, e2 = self._ef1, self._ef2  # the low-passed feedback; step() feeds it the raw values
         # stiffness bracket of Eq. 24; PM is the same with H = Kv = 0
         if self._vmm:
             k1 = p.Kv1 * ev + p.H1 * e1 + p.K1
@@ -264,11 +274,11 @@ class FishControllerModel(Component):
             g1, g2 = r1, r2
         m1 = p.M_max1 * k1 * (g1 - th1 - om1 * tp)        # Eq. 24 / 26 with the torque scale
         m2 = p.M_max2 * k2 * (g2 - th2 - om2 * tp)
-        return ev, v_unsat, v_cmd, f, a, r1, r2, e1, e2, m1, m2
+        return ev, v_unsat, v_cmd, f, a, r1, r2, e1, e2, m1, m2, e1_raw, e2_raw
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         """Outputs ordered as OUTPUTS at the current time for the inputs ``u`` (ordered as INPUTS)."""
-        _, _, v_cmd, f, a, r1, r2, e1, e2, m1, m2 = self._law(tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u)))
+        _, _, v_cmd, f, a, r1, r2, e1, e2, m1, m2, _, _ = self._law(tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u)))
         if self._torque_filter:
             m1, m2 = self._y1, self._y2  # Eq. 26: the torque is the filter's state
         return np.array([m1, m2, r1, r2, e1, e2, f, a, v_cmd, self._phase])
@@ -288,13 +298,20 @@ class FishControllerModel(Component):
             raise ValueError(f"step size: expected a positive value, got {h}")
         p = self.params
         uu = tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u))
-        ev, v_unsat, _, f, _, r1, r2, _, _, m1, m2 = self._law(uu)
+        ev, v_unsat, v_cmd, f, _, r1, r2, _, _, m1, m2, e1_raw, e2_raw = self._law(uu)
         self._law_cache = (None, None)  # the state changes below
         ad, av = self._factors(h)
         self._phase += _TWO_PI * f * h
-        # integrator with conditional integration (anti-windup): frozen while saturated outward
-        if self._table is not None and not ((v_unsat >= p.v_cmd_max and ev > 0) or (v_unsat <= p.v_cmd_min and ev < 0)):
-            self._integral += ev * h
+        # integrator with conditional integration (anti-windup): frozen while saturated or slewing outward
+        if self._table is not None:
+            v_target = min(p.v_cmd_max, max(p.v_cmd_min, v_unsat))
+            held_up = v_unsat >= p.v_cmd_max or (p.v_cmd_rate > 0 and v_target > v_cmd)
+            held_down = v_unsat <= p.v_cmd_min or (p.v_cmd_rate > 0 and v_target < v_cmd)
+            if not ((held_up and ev > 0) or (held_down and ev < 0)):
+                self._integral += ev * h
+            if p.v_cmd_rate > 0:
+                dv = p.v_cmd_rate * h
+                self._vc = v_cmd + min(dv, max(-dv, v_target - v_cmd))
         # d(s) = 1 / (tau s + 1) for a held input: y+ = e^(-h/tau) y + (1 - e^(-h/tau)) x (Eq. 25)
         if self._ref_filter:
             self._rf1 = ad * self._rf1 + (1.0 - ad) * r1
@@ -304,6 +321,10 @@ class FishControllerModel(Component):
             self._y2 = ad * self._y2 + (1.0 - ad) * m2
         if p.speed_filter_tau > 0:
             self._vf = av * self._vf + (1.0 - av) * uu[1]
+        if p.spindle_tau > 0:
+            ae = math.exp(-h / p.spindle_tau)
+            self._ef1 = ae * self._ef1 + (1.0 - ae) * e1_raw
+            self._ef2 = ae * self._ef2 + (1.0 - ae) * e2_raw
         if self._hasan is not None:
             self._hasan.advance(self._sp1, t, h, uu[2], uu[4])
             self._hasan.advance(self._sp2, t, h, uu[3], uu[5])

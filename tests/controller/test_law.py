@@ -86,7 +86,7 @@ def test_filter_one_step_is_exact_for_a_held_input():
 
 def test_reference_is_continuous_through_a_frequency_step(tmp_path):
     table = write_table_file(tmp_path / "t.csv", [0.0, 1.0], [1.0, 3.0], [1.0, 1.0], ["constant amplitude"])
-    p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0)
+    p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0)  # a sudden step in f
     n = 2000
     u = np.zeros((n, 6))
     u[:, 0] = np.where(np.arange(n) < n // 2, 0.2, 0.9)  # f: 1.4 Hz -> 2.8 Hz at t = 1 s
@@ -146,7 +146,7 @@ def test_speed_loop_drives_a_first_order_plant_to_v_ref():
 
 
 def test_speed_loop_anti_windup():
-    p = FishControllerParameters(Kp=0.5, Ki=1.0)
+    p = FishControllerParameters(Kp=0.5, Ki=1.0, v_cmd_rate=0.0)
     m = FishControllerModel(p)
     u = np.array([5.0, 0.0, 0, 0, 0, 0])  # unreachable: v_cmd saturates at v_cmd_max
     m.initialize(0.0, u)
@@ -185,3 +185,41 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
 def test_invalid_parameters_give_a_clear_error(field, value, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
         FishControllerParameters(**{field: value})
+
+
+def test_commanded_speed_slews_at_the_rate_limit_without_winding_up():
+    rate = 0.25
+    p = FishControllerParameters(Kp=0.5, Ki=1.0, v_cmd_rate=rate)
+    m = FishControllerModel(p)
+    u = np.array([0.4, 0.0, 0, 0, 0, 0])  # at rest, asked for 0.4 m/s: the PI wants 0.6 at once
+    m.initialize(0.0, u)
+    assert m.outputs(u)[8] == 0.0  # starts at the gait of the present speed
+    v_cmd = []
+    for k in range(800):
+        m.step(k * H, H, u)
+        v_cmd.append(m.outputs(u)[8])
+    v_cmd = np.array(v_cmd)
+    ramp = v_cmd[v_cmd < 0.5]
+    np.testing.assert_allclose(np.diff(ramp), rate * H, rtol=1e-9, err_msg="the command moves at the rate limit")
+    # the integrator only ran while the command was not limited by the slew
+    limited = int(np.sum(v_cmd < v_cmd[-1]))
+    assert m._integral == pytest.approx(0.4 * (800 - limited) * H, rel=0.05, abs=2e-3)
+
+
+def test_spindle_low_pass_is_the_exact_first_order_response():
+    # a joint held still at a fixed offset gives a constant raw spindle signal; the used one approaches it
+    # as 1 - exp(-t / spindle_tau) from zero
+    tau = 0.01
+    base = dict(mode="VMM", open_loop_frequency=1e-9, open_loop_amplitude=0.0, fuzzy_min_amplitude=1.0)
+    raw = FishControllerModel(FishControllerParameters(spindle_tau=0.0, **base))
+    low = FishControllerModel(FishControllerParameters(spindle_tau=tau, **base))
+    u = np.array([0.0, 0.0, 0.1, -0.2, 0.0, 0.0])
+    raw.initialize(0.0, u)
+    low.initialize(0.0, u)
+    e_raw = raw.outputs(u)[4:6]
+    assert np.all(np.abs(e_raw) > 0.01)
+    for k in range(25):
+        low.step(k * H, H, u)
+        raw.step(k * H, H, u)
+        np.testing.assert_allclose(low.outputs(u)[4:6], e_raw * -math.expm1(-(k + 1) * H / tau), rtol=1e-12)
+    np.testing.assert_array_equal(raw.outputs(u)[4:6], e_raw)

@@ -131,7 +131,7 @@ def test_hasan_ramp_reaches_the_velocity_plateau_of_eq15():
 
 
 def _delay_run(h: float, n: int):
-    p = FishControllerParameters(spindle="hasan", open_loop_frequency=2.0)
+    p = FishControllerParameters(spindle="hasan", open_loop_frequency=2.0, spindle_tau=0.0)  # the raw spindle
     m = FishControllerModel(p)
     t = np.arange(n) * h
     u = np.zeros(6)
