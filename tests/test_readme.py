@@ -1,0 +1,45 @@
+"""The README's commands work as written, and CI runs the README's test command."""
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+README = (REPO / "README.md").read_text()
+
+
+def _console_lines() -> list[str]:
+    blocks = re.findall(r"```console\n(.*?)```", README, flags=re.S)
+    return [line.split("#")[0].strip() for block in blocks for line in block.splitlines() if line.strip()]
+
+
+def test_the_two_commands_are_there_and_ci_runs_the_test_command():
+    lines = _console_lines()
+    assert "pip install -e . && python -m cosim.master steady.json" in lines
+    test_command = "pip install -e '.[test]' && python -m pytest"
+    assert test_command in lines
+    assert test_command in (REPO / ".ci" / "run").read_text().splitlines()
+
+
+@pytest.mark.fmu
+@pytest.mark.slow
+@pytest.mark.parametrize("command", [c for c in _console_lines()
+                                     if c.startswith("python -m") and ("--check" in c or "--stop" in c or "fmus.build" in c)])
+def test_readme_command_runs(command, tmp_path, fmu_dir):
+    # run where a user would, with the scenarios beside it; FMUs go to the test session's folder
+    for scenario in ("steady.json", "karman.json"):
+        shutil.copy(REPO / scenario, tmp_path / scenario)
+    env = {**os.environ, "ROBOFISH_FMU_DIR": str(fmu_dir / "readme")}
+    argv = [sys.executable if a == "python" else a for a in shlex.split(command)]
+    run = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, f"{command}\n{run.stdout[-2000:]}\n{run.stderr[-2000:]}"
+    if "--stop" in command:
+        assert (tmp_path / "results" / "steady" / "VMM.csv").is_file()
+        assert "mean speed [m/s]" in run.stdout
