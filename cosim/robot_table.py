@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 references;",
         f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = {cp.M_max2:g} N.m,"
-        f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, t_predict = {cp.t_predict:g} s,"
+        f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, prediction {cp.predict_fraction:g} of the step,"
         f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults.",
         f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after {args.transient:g} s.",
         "Rule: for each speed the sweep's gait of least mean positive joint power; frequency and amplitude made",
@@ -198,12 +198,13 @@ def main(argv: list[str] | None = None) -> int:
         *[f"  a = {a:g}: " + " ".join(f"{x:.4f}" for x in v[i]) for i, a in enumerate(am)],
         "Measured mean positive joint power [W]:",
         *[f"  a = {a:g}: " + " ".join(f"{x:.3f}" for x in pw[i]) for i, a in enumerate(am)],
-        f"Sweep time {time.perf_counter() - t0:.0f} s.",
         "Columns: commanded speed v_cmd [m/s], tail-beat frequency [Hz], amplitude scale [1].",
     ]
     write_table_file(args.out, table.v, table.f, table.a, header)
+    # the run time is printed, not written: the same sweep must give the same file (it is an FMU source)
     print(f"wrote {args.out}: {len(table.v)} rows, v_cmd {table.v[0]:.3f}..{table.v[-1]:.3f} m/s, "
-          f"f {table.f[0]:.3f}..{table.f[-1]:.3f} Hz, a {table.a[0]:.3f}..{table.a[-1]:.3f}")
+          f"f {table.f[0]:.3f}..{table.f[-1]:.3f} Hz, a {table.a[0]:.3f}..{table.a[-1]:.3f}; "
+          f"sweep {time.perf_counter() - t0:.0f} s")
     return 0
 
 

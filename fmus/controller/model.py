@@ -15,8 +15,9 @@ of Eq. 19-21, kept explicit so that Table 2's K, H, Kv apply as printed (they ar
 Timing (FMI): the outputs at t_k are computed from the state at t_k and the inputs at t_k. The angle
 error, the spindle and the speed error feed through directly; with ``filter_placement = "torque"`` the
 torques are the filter state and do not. The torque is held over the next step, so the law is evaluated
-``t_predict`` ahead (theta_i + omega_i t_predict against the reference at t + t_predict); with t_predict = h/2
-this cancels the half-step delay of the zero-order hold, which otherwise makes a stiff joint chatter.
+t_p = ``predict_fraction`` x h ahead (theta_i + omega_i t_p against the reference at t + t_p, h the last
+communication step; t_p = 0 before the first step); with the default fraction 1/2 this cancels the half-step
+delay of the zero-order hold, which otherwise makes a stiff joint chatter.
 """
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ class FishControllerParameters:
     bracket_min: float = parameter(0.0, "1/rad", "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness).")
     tau_ed: float = parameter(0.1, "s", "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).")
     filter_placement: str = parameter("reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.")
-    t_predict: float = parameter(5e-4, "s", "The law uses theta + omega t_predict and the reference at t + t_predict (half the communication step cancels the hold delay).")
+    predict_fraction: float = parameter(0.5, "1", "The law uses theta + omega t_p and the reference at t + t_p, t_p = this fraction of the communication step (1/2 cancels the hold delay).")
     A1: float = parameter(0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4).")
     A2: float = parameter(1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4).")
     phi: float = parameter(-math.pi / 2, "rad", "Phase of theta21* relative to theta10* (Eq. 2); negative: the tail lags (head-first swimming).")
@@ -100,7 +101,7 @@ class FishControllerParameters:
                      "hasan_x0", "fuzzy_min_frequency", "fuzzy_min_amplitude"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
-        for name in ("bracket_min", "t_predict", "Kp", "Ki", "speed_filter_tau", "strouhal", "open_loop_frequency",
+        for name in ("bracket_min", "predict_fraction", "Kp", "Ki", "speed_filter_tau", "strouhal", "open_loop_frequency",
                      "open_loop_amplitude", "reflex_delay", "v_cmd_rate", "spindle_tau", "K1", "K2", "H1", "H2", "Kv1", "Kv2", "A1", "A2", "hasan_strain"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected a non-negative value, got {getattr(self, name)}")
@@ -176,9 +177,7 @@ class FishControllerModel(Component):
         if p.spindle == "hasan":
             self._hasan = HasanSpindle(p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain,
                                        p.tau_ed, p.reflex_delay)
-        # exact discretisation factors of the filters for the prediction time (step factors are per h)
-        self._beta_pred = -math.expm1(-p.t_predict / p.tau_ed)
-        self._h_cache = (None, 0.0, 0.0)
+        self._h_cache = (None, 0.0, 0.0, 0.0, 0.0)
         self._law_cache = (None, None)  # (inputs, result) of the last evaluation at the current state
         self._torque_filter = p.filter_placement == "torque"
         self._ref_filter = p.filter_placement == "reference"
@@ -196,6 +195,7 @@ class FishControllerModel(Component):
         self._rf1, self._rf2 = th1, th2  # reference filter starts at the current pose
         self._y1 = self._y2 = 0.0        # torque filter starts at zero torque
         self._ef1 = self._ef2 = 0.0      # spindle low-pass starts silent
+        self._tp, self._beta_pred = 0.0, 0.0  # prediction time [s] and its d(s) factor; set by step()
         self._law_cache = (None, None)
         if self._hasan is not None:
             self._sp1 = self._hasan.initial_state(th1, self.t)
@@ -205,12 +205,12 @@ class FishControllerModel(Component):
 
     def get_state(self) -> tuple:
         return (self.t, self._phase, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1, self._y2,
-                self._ef1, self._ef2, copy.deepcopy(self._sp1), copy.deepcopy(self._sp2))
+                self._ef1, self._ef2, self._tp, self._beta_pred, copy.deepcopy(self._sp1), copy.deepcopy(self._sp2))
 
     def set_state(self, state: tuple) -> None:
         self._law_cache = (None, None)
         (self.t, self._phase, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1, self._y2,
-         self._ef1, self._ef2, sp1, sp2) = state
+         self._ef1, self._ef2, self._tp, self._beta_pred, sp1, sp2) = state
         self._sp1, self._sp2 = copy.deepcopy(sp1), copy.deepcopy(sp2)
 
     # -- the control law ------------------------------------------------------------------------------
@@ -261,8 +261,8 @@ class FishControllerModel(Component):
             k1, k2 = p.K1, p.K2
         k1 = k1 if k1 > p.bracket_min else p.bracket_min
         k2 = k2 if k2 > p.bracket_min else p.bracket_min
-        # the reference the joints follow, t_predict ahead
-        tp = p.t_predict
+        # the reference the joints follow, t_p ahead
+        tp = self._tp
         if self._ref_filter:
             g1 = self._rf1 + self._beta_pred * (r1 - self._rf1)  # exact d(s) response to the held r
             g2 = self._rf2 + self._beta_pred * (r2 - self._rf2)
@@ -283,14 +283,17 @@ class FishControllerModel(Component):
             m1, m2 = self._y1, self._y2  # Eq. 26: the torque is the filter's state
         return np.array([m1, m2, r1, r2, e1, e2, f, a, v_cmd, self._phase])
 
-    def _factors(self, h: float) -> tuple[float, float]:
-        hc, ad, av = self._h_cache
-        if hc != h:
+    def _factors(self, h: float) -> tuple[float, float, float, float]:
+        """Exact per-step factors for step ``h``: d(s), speed filter, prediction time and its d(s) factor."""
+        cache = self._h_cache
+        if cache[0] != h:
             p = self.params
-            ad = math.exp(-h / p.tau_ed)
-            av = math.exp(-h / p.speed_filter_tau) if p.speed_filter_tau > 0 else 0.0
-            self._h_cache = (h, ad, av)
-        return ad, av
+            tp = p.predict_fraction * h
+            cache = (h, math.exp(-h / p.tau_ed),
+                     math.exp(-h / p.speed_filter_tau) if p.speed_filter_tau > 0 else 0.0,
+                     tp, -math.expm1(-tp / p.tau_ed))
+            self._h_cache = cache
+        return cache[1:]
 
     def step(self, t: float, h: float, u: np.ndarray) -> None:
         """Advance from ``t`` to ``t + h`` [s] with ``u`` held; filters discretised exactly (zero-order hold)."""
@@ -300,7 +303,7 @@ class FishControllerModel(Component):
         uu = tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u))
         ev, v_unsat, v_cmd, f, _, r1, r2, _, _, m1, m2, e1_raw, e2_raw = self._law(uu)
         self._law_cache = (None, None)  # the state changes below
-        ad, av = self._factors(h)
+        ad, av, self._tp, self._beta_pred = self._factors(h)  # the prediction for the outputs after this step
         self._phase += _TWO_PI * f * h
         # integrator with conditional integration (anti-windup): frozen while saturated or slewing outward
         if self._table is not None:

@@ -37,7 +37,7 @@ def _filter_response(freq: float, h: float, periods: int = 12) -> tuple[float, f
     With A1 = 0 the joint-1 reference is zero and M1 = d(s)[M_max1 K1 (0 - theta10)]; theta10 = -sin(w t)
     makes the filter input sin(w t).
     """
-    p = FishControllerParameters(mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, t_predict=0.0,
+    p = FishControllerParameters(mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, predict_fraction=0.0,
                                  open_loop_frequency=1.0)
     m = FishControllerModel(p)
     w = 2 * math.pi * freq
@@ -66,7 +66,7 @@ def test_filter_unit_dc_gain_and_minus_3_db_at_corner():
     assert 20 * math.log10(gain) == pytest.approx(-3.0103, abs=0.05)
     # DC: a constant input settles to itself exactly (fixed point of the recursion)
     m = FishControllerModel(dataclasses.replace(p, mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0,
-                                                t_predict=0.0, open_loop_frequency=1.0))
+                                                predict_fraction=0.0, open_loop_frequency=1.0))
     u = np.array([0, 0, -1.0, 0, 0, 0])
     m.initialize(0.0, u)
     for k in range(3000):  # 30 tau
@@ -75,7 +75,7 @@ def test_filter_unit_dc_gain_and_minus_3_db_at_corner():
 
 
 def test_filter_one_step_is_exact_for_a_held_input():
-    p = FishControllerParameters(mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, t_predict=0.0,
+    p = FishControllerParameters(mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, predict_fraction=0.0,
                                  open_loop_frequency=1.0)
     m = FishControllerModel(p)
     u = np.array([0, 0, -2.0, 0, 0, 0])
@@ -112,7 +112,7 @@ def test_reference_is_eq2():
 
 def test_pm_torque_is_the_scaled_proportional_law():
     u = synthetic_inputs(200, H)
-    p = FishControllerParameters(mode="PM", filter_placement="none", t_predict=0.0)
+    p = FishControllerParameters(mode="PM", filter_placement="none", predict_fraction=0.0)
     y = run_model(p, u, H)
     np.testing.assert_allclose(y[:, 0], p.M_max1 * p.K1 * (y[:, 2] - u[:, 2]), rtol=1e-13)
     np.testing.assert_allclose(y[:, 1], p.M_max2 * p.K2 * (y[:, 3] - u[:, 3]), rtol=1e-13)
@@ -121,7 +121,7 @@ def test_pm_torque_is_the_scaled_proportional_law():
 def test_bracket_is_clamped_at_zero():
     # a huge spindle gain drives K + H e negative on half the cycle: the clamp keeps the torque's sign
     u = synthetic_inputs(1000, H)
-    p = FishControllerParameters(mode="VMM", filter_placement="none", t_predict=0.0, H2=100.0, Kv2=0.0)
+    p = FishControllerParameters(mode="VMM", filter_placement="none", predict_fraction=0.0, H2=100.0, Kv2=0.0)
     y = run_model(p, u, H)
     bracket = y[:, 1] / (p.M_max2 * (y[:, 3] - u[:, 3]))
     assert bracket.min() >= -1e-12

@@ -1,0 +1,63 @@
+"""The coupled system: FMUs against the same models in-process, and convergence in the communication step."""
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.master import run_scenario
+from cosim.metrics import compute_metrics
+from cosim.recorder import read_csv
+
+REPO = Path(__file__).resolve().parents[2]
+MODELS = {"plant": "fmus.plant.model:FishPlantModel", "controller": "fmus.controller.model:FishControllerModel",
+          "flowfield": "fmus.flowfield.model:FlowFieldModel"}
+
+pytestmark = pytest.mark.slow
+
+
+def _scenario(name: str, *, stop: float, step: float = 1e-3, in_process: bool = False) -> dict:
+    data = json.loads((REPO / name).read_text())
+    data = copy.deepcopy(data)
+    data["time"].update(stop=stop, step=step)
+    data["events"] = [e for e in data.get("events", []) if e["time"] < stop]
+    if in_process:
+        for comp, spec in data["components"].items():
+            spec.pop("fmu")
+            spec["model"] = MODELS[comp]
+    return data
+
+
+def _run(tmp_path: Path, tag: str, data: dict, fmu_dir: Path) -> dict[str, dict]:
+    outcome = run_scenario(REPO / "steady.json", out=tmp_path / tag, data=data, plots=False, fmu_dir=fmu_dir)
+    assert outcome.ok, {v: r.error for v, r in outcome.results.items()}
+    return {v: read_csv(tmp_path / tag / f"{v}.csv") for v in outcome.results}
+
+
+@pytest.mark.fmu
+def test_fmus_equal_the_models_run_in_process_bit_for_bit(tmp_path, fmu_dir):
+    data = _scenario("karman.json", stop=1.5)
+    through_fmi = _run(tmp_path, "fmu", data, fmu_dir / "coupled")
+    in_process = _run(tmp_path, "models", _scenario("karman.json", stop=1.5, in_process=True), fmu_dir / "coupled")
+    for variant, table in through_fmi.items():
+        assert list(table) == list(in_process[variant])
+        for column in table:
+            np.testing.assert_array_equal(table[column], in_process[variant][column], err_msg=f"{variant}: {column}")
+
+
+@pytest.mark.parametrize("flow", ["steady.json", "karman.json"])
+def test_halving_the_communication_step_changes_mean_speed_well_under_one_percent(tmp_path, fmu_dir, flow):
+    # check 10 of the model notes; the controller's prediction follows the step (predict_fraction)
+    stop = 8.0
+    means = {}
+    for h in (1e-3, 5e-4):
+        tables = _run(tmp_path, f"h{h:g}", _scenario(flow, stop=stop, step=h, in_process=True), fmu_dir)
+        for variant, table in tables.items():
+            seg = compute_metrics(table, [{"start": 0.0, "stop": stop, "v_ref": 0.4}])["segments"][0]
+            means[(variant, h)] = seg["mean_speed"]
+    for variant in ("PM", "VMM"):
+        coarse, fine = means[(variant, 1e-3)], means[(variant, 5e-4)]
+        assert abs(coarse - fine) < 0.01 * fine, f"{flow} {variant}: mean speed {coarse:.5f} at 1 ms, {fine:.5f} at 0.5 ms"
