@@ -76,24 +76,18 @@ class FuzzySpindle:
 
     def __call__(self, x: float, y: float) -> float:
         """Spindle feedback e [1] for normalised angle ``x`` and normalised angular velocity ``y``."""
+        return self._part(x, self._ca) + self._part(y, self._cv)
+
+    def _part(self, x: float, consequents: list[float]) -> float:
+        """sum_m mu_m R_m / sum_m mu_m for one input, the memberships up to a common factor: w_m Q^m, Q = exp(-k x)."""
         w0, w1, w2, w3, w4 = self._cw
-        nk = -self._k
-        # memberships up to a common factor: w_m Q^m (m = 0..4 for centres -1..1), Q = exp(-k x)
+        c0, c1, c2, c3, c4 = consequents
         x = FUZZY_CLIP if x > FUZZY_CLIP else (-FUZZY_CLIP if x < -FUZZY_CLIP else x)
-        q = math.exp(nk * x)
+        q = math.exp(-self._k * x)
         q2 = q * q
         q3 = q2 * q
         q4 = q2 * q2
-        a0, a1, a2, a3, a4 = self._ca
-        ea = (a0 + a1 * q + a2 * q2 + a3 * q3 + a4 * q4) / (w0 + w1 * q + w2 * q2 + w3 * q3 + w4 * q4)
-        y = FUZZY_CLIP if y > FUZZY_CLIP else (-FUZZY_CLIP if y < -FUZZY_CLIP else y)
-        q = math.exp(nk * y)
-        q2 = q * q
-        q3 = q2 * q
-        q4 = q2 * q2
-        v0, v1, v2, v3, v4 = self._cv
-        ev = (v0 + v1 * q + v2 * q2 + v3 * q3 + v4 * q4) / (w0 + w1 * q + w2 * q2 + w3 * q3 + w4 * q4)
-        return ea + ev
+        return (c0 + c1 * q + c2 * q2 + c3 * q3 + c4 * q4) / (w0 + w1 * q + w2 * q2 + w3 * q3 + w4 * q4)
 
 
 class HasanSpindle:

@@ -296,25 +296,22 @@ class RecordedField:
         j = min(bisect.bisect_right(ys, yg) - 1, self.ny - 2)
         wx = (xg - xs[i]) / (xs[i + 1] - xs[i])
         wy = (yg - ys[j]) / (ys[j + 1] - ys[j])
-        uv, row = self._uv, 2 * self.nx
-        # bilinear in frame k0 (index b: u at corner (i, j), b + 1: v there; +2: x neighbour, +row: y neighbour)
-        b = ((k0 * self.ny + j) * self.nx + i) * 2
-        u00, u10, u01, u11 = uv[b], uv[b + 2], uv[b + row], uv[b + row + 2]
-        v00, v10, v01, v11 = uv[b + 1], uv[b + 3], uv[b + row + 1], uv[b + row + 3]
-        ua = u00 + wx * (u10 - u00)
-        ua += wy * (u01 + wx * (u11 - u01) - ua)
-        va = v00 + wx * (v10 - v00)
-        va += wy * (v01 + wx * (v11 - v01) - va)
+        ua, va = self._bilinear(((k0 * self.ny + j) * self.nx + i) * 2, wx, wy)
         if wt == 0.0:
             return ua, va
-        b = ((k1 * self.ny + j) * self.nx + i) * 2
+        ub, vb = self._bilinear(((k1 * self.ny + j) * self.nx + i) * 2, wx, wy)
+        return ua + wt * (ub - ua), va + wt * (vb - va)
+
+    def _bilinear(self, b: int, wx: float, wy: float) -> tuple[float, float]:
+        """Bilinear (u, v) in one frame; ``b`` indexes u at corner (i, j) in the flat (t, y, x, u|v) array."""
+        uv, row = self._uv, 2 * self.nx  # b + 1: v there; + 2: the x neighbour; + row: the y neighbour
         u00, u10, u01, u11 = uv[b], uv[b + 2], uv[b + row], uv[b + row + 2]
         v00, v10, v01, v11 = uv[b + 1], uv[b + 3], uv[b + row + 1], uv[b + row + 3]
-        ub = u00 + wx * (u10 - u00)
-        ub += wy * (u01 + wx * (u11 - u01) - ub)
-        vb = v00 + wx * (v10 - v00)
-        vb += wy * (v01 + wx * (v11 - v01) - vb)
-        return ua + wt * (ub - ua), va + wt * (vb - va)
+        u = u00 + wx * (u10 - u00)
+        u += wy * (u01 + wx * (u11 - u01) - u)
+        v = v00 + wx * (v10 - v00)
+        v += wy * (v01 + wx * (v11 - v01) - v)
+        return u, v
 
 
 def _read_long_csv(path: Path, label: str) -> dict[str, np.ndarray]:
