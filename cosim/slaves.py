@@ -12,6 +12,7 @@ Values are addressed by value reference (ints) in the hot loop; :meth:`vr` maps 
 from __future__ import annotations
 
 import atexit
+import ctypes
 import math
 import shutil
 import tempfile
@@ -124,9 +125,17 @@ class FmuSlave:
             raise SlaveError(self.name, self._time, f"instantiation failed ({exc})", self.messages[-3:]) from None
         self._instantiated = True
         self._comp = self._fmu.component
-        self._f_set_real = self._fmu.fmi2SetReal
-        self._f_get_real = self._fmu.fmi2GetReal
-        self._f_do_step = self._fmu.fmi2DoStep
+        # The hot-loop calls go to the library directly: fmpy's wrappers add a few microseconds of logging
+        # and checks per call (9 calls per macro step for three FMUs); the status is checked here instead.
+        dll = self._fmu.dll
+        vr_p, real_p = ctypes.POINTER(fmi2.fmi2ValueReference), ctypes.POINTER(fmi2.fmi2Real)
+        self._f_set_real = dll.fmi2SetReal
+        self._f_get_real = dll.fmi2GetReal
+        self._f_do_step = dll.fmi2DoStep
+        for f in (self._f_set_real, self._f_get_real):
+            f.argtypes, f.restype = [fmi2.fmi2Component, vr_p, ctypes.c_size_t, real_p], fmi2.fmi2Status
+        self._f_do_step.argtypes = [fmi2.fmi2Component, fmi2.fmi2Real, fmi2.fmi2Real, fmi2.fmi2Boolean]
+        self._f_do_step.restype = fmi2.fmi2Status
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._time = start_time
@@ -173,24 +182,21 @@ class FmuSlave:
         return vrs, (self._fmi2.fmi2Real * len(names))()
 
     def set_real(self, vrs: Any, values: Any) -> None:
-        try:  # fmpy raises on an error status
-            self._f_set_real(self._comp, vrs, len(vrs), values)
-        except Exception as exc:
-            raise SlaveError(self.name, self._time, f"setReal failed ({exc})", self.messages[-3:]) from None
+        status = self._f_set_real(self._comp, vrs, len(vrs), values)
+        if status > 1:
+            self._check(status, "setReal")
 
     def get_real(self, vrs: Any, values: Any) -> Any:
-        try:
-            self._f_get_real(self._comp, vrs, len(vrs), values)
-        except Exception as exc:
-            raise SlaveError(self.name, self._time, f"getReal failed ({exc})", self.messages[-3:]) from None
+        status = self._f_get_real(self._comp, vrs, len(vrs), values)
+        if status > 1:
+            self._check(status, "getReal")
         return values
 
     def do_step(self, t: float, h: float) -> None:
         self._time = t
-        try:  # fmpy raises on a discard, error or fatal status
-            self._f_do_step(self._comp, t, h, 1)
-        except Exception as exc:
-            raise SlaveError(self.name, t, f"doStep failed ({exc})", self.messages[-3:]) from None
+        status = self._f_do_step(self._comp, t, h, 1)
+        if status > 1:
+            self._check(status, f"doStep(t = {t:.6g} s, h = {h:.6g} s)")
 
     def get_state(self) -> Any:
         """An FMU state snapshot (``fmi2GetFMUstate``); free it with :meth:`free_state`."""

@@ -74,6 +74,10 @@ class ComponentSlave(Fmi2Slave):
                     getter=lambda i=i: float(self._current_outputs()[i]),
                 )
             )
+        # value references in registration order: parameters, then inputs, then outputs
+        self._vr_in = len(self._param_values)
+        self._vr_out = self._vr_in + len(cls.INPUTS)
+        self._vr_end = self._vr_out + len(cls.OUTPUTS)
         self._impl: Component | None = None  # built lazily: parameters may change until initialization ends
         self._y: np.ndarray | None = None
         self._t0 = 0.0
@@ -126,6 +130,38 @@ class ComponentSlave(Fmi2Slave):
         return self._y
 
     _initialized = False
+
+    # -- Real values: the hot path of a master, without pythonfmu's per-variable lookups -------------------
+    def get_real(self, vrs: list[int]) -> list[float]:
+        try:
+            y = None
+            values = []
+            for vr in vrs:
+                if vr >= self._vr_out and vr < self._vr_end:
+                    if y is None:
+                        y = self._current_outputs().tolist()
+                    values.append(y[vr - self._vr_out])
+                elif vr >= self._vr_in and vr < self._vr_out:
+                    values.append(float(self._u[vr - self._vr_in]))
+                else:
+                    values.append(float(self.vars[vr].getter()))  # a Real parameter (raises for another type)
+            return values
+        except Exception as exc:  # noqa: BLE001 - see the failure policy above
+            self._fail(f"getReal({list(vrs)}) failed: {exc!r}")
+            return [math.nan] * len(vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        try:
+            for vr, value in zip(vrs, values):
+                if vr >= self._vr_in and vr < self._vr_out:
+                    self._u[vr - self._vr_in] = value
+                elif vr < self._vr_in and isinstance(self.vars[vr], Real):
+                    self._set_parameter(self.vars[vr].name, value)
+                else:
+                    raise TypeError(f"value reference {vr} is not a Real parameter or input")
+            self._y = None  # outputs may feed through from inputs: recompute on the next get
+        except Exception as exc:  # noqa: BLE001 - see the failure policy above
+            self._fail(f"setReal({list(vrs)}) failed: {exc!r}")
 
     # -- FMI calls ------------------------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:

@@ -141,3 +141,15 @@ def test_model_description_names_the_component(gain_fmu):
     md = read_model_description(str(gain_fmu))
     assert md.modelName == "Gain"
     assert md.description.startswith("Static gain")
+
+
+def test_setting_an_output_is_an_error_not_a_crash(gain_fmu):
+    s = _start(FmuSlave(gain_fmu, "wrong"))
+    try:
+        vrs, vals = s.real_buffer(["y"])
+        vals[0] = 1.0
+        s.set_real(vrs, vals)
+        with pytest.raises(SlaveError, match=r"setReal\(\[4\]\) failed: TypeError.*refused after an earlier failure"):
+            s.do_step(0.0, 0.1)
+    finally:
+        s.free()
