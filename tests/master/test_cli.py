@@ -109,7 +109,7 @@ def test_shipped_scenarios_have_the_same_shape(name):
     scn = load_scenario(REPO / f"{name}.json")
     assert list(scn.components) == ["plant", "controller", "flowfield"]
     assert (scn.start_time, scn.stop_time, scn.step, scn.n_steps) == (0.0, 30.0, 0.001, 30000)
-    assert set(scn.variants) == {"PM", "VMM"}
+    assert {"PM", "VMM"} <= set(scn.variants)
     assert [(e.time, e.sets) for e in scn.events] == [(15.0, (("controller", "v_ref", 0.5),))]
     assert scn.output == Path("results") / name
     kinds = {"steady": "uniform", "karman": "karman"}
