@@ -4,6 +4,7 @@ Both classes expose the same calls in the FMI 2.0 co-simulation order::
 
     s.instantiate(); s.setup(t0, t_stop); s.set_start(values)
     s.enter_initialization(); ... s.set_real / s.get_real ...; s.exit_initialization()
+    (or s.start_up(t0, t_stop, values) for all of these when no values are exchanged during initialization)
     repeat: s.set_real(vrs, values); s.do_step(t, h); s.get_real(vrs)
     s.terminate(); s.free()        # free() is always safe to call, also after a failure
 
@@ -56,7 +57,21 @@ class SlaveError(RuntimeError):
         self.instance, self.time, self.what = instance, time, what
 
 
-class FmuSlave:
+class _StartUp:
+    """The whole set-up sequence in one call, for driving a single component (tests, tools)."""
+
+    def start_up(self, start_time: float = 0.0, stop_time: float | None = None,
+                 start: dict[str, Any] | None = None) -> "_StartUp":
+        """instantiate, setup, set start values, enter and exit initialization mode; returns ``self``."""
+        self.instantiate()
+        self.setup(start_time, stop_time)
+        self.set_start(start or {})
+        self.enter_initialization()
+        self.exit_initialization()
+        return self
+
+
+class FmuSlave(_StartUp):
     """An FMI 2.0 co-simulation FMU driven through fmpy's low-level API with preallocated ctypes arrays.
 
     Parameters
@@ -227,7 +242,7 @@ class FmuSlave:
                     pass
 
 
-class ModelSlave:
+class ModelSlave(_StartUp):
     """A pure :class:`~fmus.common.component.Component` behind the same interface as :class:`FmuSlave`.
 
     Used for monolithic reference runs and for fake components in tests. Value references are the

@@ -15,13 +15,7 @@ OUT = [p.name for p in FishControllerModel.OUTPUTS]
 
 
 def _start(path, params: dict, u0):
-    s = FmuSlave(path, "controller")
-    s.instantiate()
-    s.setup(0.0)
-    s.set_start({**params, **dict(zip(IN, u0))})
-    s.enter_initialization()
-    s.exit_initialization()
-    return s
+    return FmuSlave(path, "controller").start_up(0.0, None, {**params, **dict(zip(IN, u0))})
 
 
 def _run(s, u, k0=0):
@@ -74,11 +68,7 @@ def test_fmu_state_round_trip_is_bit_identical(build_fmu):
 def test_fmu_rejects_invalid_parameters(build_fmu):
     s = FmuSlave(build_fmu("controller"), "controller")
     try:
-        s.instantiate()
-        s.setup(0.0)
         with pytest.raises(SlaveError, match="invalid parameters: mode: expected one of PM, VMM, got 'XYZ'"):
-            s.set_start({"mode": "XYZ"})
-            s.enter_initialization()
-            s.exit_initialization()
+            s.start_up(0.0, None, {"mode": "XYZ"})
     finally:
         s.free()

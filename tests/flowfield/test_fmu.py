@@ -98,15 +98,10 @@ def run_bad(fmu, params):
     """Initialize an instance with ``params``; return (SlaveError text or "", the FMU's messages)."""
     s = FmuSlave(fmu, "badflow")
     try:
-        s.instantiate()
-        s.setup(0.0, 1.0)
-        s.set_start(params)
-        s.enter_initialization()
-        try:
-            s.exit_initialization()
-            return "", s.messages
-        except SlaveError as exc:
-            return str(exc), s.messages
+        s.start_up(0.0, 1.0, params)
+        return "", s.messages
+    except SlaveError as exc:
+        return str(exc), s.messages
     finally:
         s.free()
 

@@ -11,12 +11,7 @@ pytestmark = pytest.mark.fmu
 
 
 def _start(slave, **start):
-    slave.instantiate()
-    slave.setup(0.0, 1.0)
-    slave.set_start(start)
-    slave.enter_initialization()
-    slave.exit_initialization()
-    return slave
+    return slave.start_up(0.0, 1.0, start)
 
 
 def _run(slave, u: float, steps: int, h: float = 0.1) -> list[list[float]]:

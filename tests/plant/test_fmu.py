@@ -69,12 +69,7 @@ def test_wrapper_registers_the_interface_and_steps_like_the_model():
 
 
 def _start(slave: FmuSlave, **start) -> FmuSlave:
-    slave.instantiate()
-    slave.setup(0.0, 30.0)
-    slave.set_start(start)
-    slave.enter_initialization()
-    slave.exit_initialization()
-    return slave
+    return slave.start_up(0.0, 30.0, start)
 
 
 def _fmu_steps(slave: FmuSlave, k0: int, steps: int) -> np.ndarray:
@@ -190,15 +185,10 @@ def _initialize_with(path, name: str, value: float, instance: str) -> str:
     """Initialize a plant instance with one parameter changed; return the SlaveError text ("" if none)."""
     s = FmuSlave(path, instance)
     try:
-        s.instantiate()
-        s.setup(0.0, 1.0)
-        s.set_start({name: value})
-        s.enter_initialization()
-        try:
-            s.exit_initialization()
-            return ""
-        except SlaveError as exc:
-            return str(exc)
+        s.start_up(0.0, 1.0, {name: value})
+        return ""
+    except SlaveError as exc:
+        return str(exc)
     finally:
         s.free()
 
