@@ -61,3 +61,13 @@ def test_summary_metrics_agree_with_the_csv(steady):
             assert mean == pytest.approx(seg["mean_speed"], rel=1e-9), variant
     pngs = {p.name for p in steady.out_dir.glob("*.png")}
     assert "speed.png" in pngs, pngs
+
+
+def test_karman_follows_both_set_speeds_in_closed_loop(tmp_path, fmu_dir):
+    outcome = run_scenario(REPO / "karman.json", out=tmp_path, fmu_dir=fmu_dir / "e2e", plots=False)
+    assert outcome.ok, {v: r.error for v, r in outcome.results.items()}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for variant in ("PM", "VMM"):
+        for seg in summary["variants"][variant]["metrics"]["segments"]:
+            # the street's vortices pass every 2-3 s, so the tail-beat mean of the steady window is the measure
+            assert abs(seg["mean_speed"] - seg["v_ref"]) <= SPEED_TOLERANCE * seg["v_ref"], (variant, seg["v_ref"], seg["mean_speed"])
