@@ -26,8 +26,9 @@ from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
-DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
-DEFAULT_AMPLITUDES = (0.25, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
+#: Amplitude scales swept; at most 1.5 so that the commanded tail angle a A2 stays below 90 degrees.
+DEFAULT_AMPLITUDES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -37,8 +37,10 @@ MODES = ("PM", "VMM")
 PLACEMENTS = ("reference", "torque", "none")
 SPINDLES = ("fuzzy", "hasan")
 
-#: Muscle strength (torque scale) of both joints [N.m]; see docs/controller.md, "Torque scale".
-DEFAULT_M_MAX = 60.0
+#: Muscle strength (torque scale) of each joint [N.m]; see docs/controller.md, "Torque scale". Joint 1 carries
+#: the tail's hydrodynamic reaction at a 0.36 m lever, so it needs the larger scale to follow its reference.
+DEFAULT_M_MAX1 = 200.0
+DEFAULT_M_MAX2 = 60.0
 
 
 @dataclass(frozen=True)
@@ -52,8 +54,8 @@ class FishControllerParameters:
     H2: float = parameter(9.0, "1/rad", "Joint 2 spindle feedback intensity (Table 2), per unit of M_max2 (VMM only).")
     Kv1: float = parameter(0.1, "s/(m.rad)", "Joint 1 speed-deviation gain (Table 2), per unit of M_max1 (VMM only).")
     Kv2: float = parameter(0.1, "s/(m.rad)", "Joint 2 speed-deviation gain (Table 2), per unit of M_max2 (VMM only).")
-    M_max1: float = parameter(DEFAULT_M_MAX, "N.m", "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.")
-    M_max2: float = parameter(DEFAULT_M_MAX, "N.m", "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.")
+    M_max1: float = parameter(DEFAULT_M_MAX1, "N.m", "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.")
+    M_max2: float = parameter(DEFAULT_M_MAX2, "N.m", "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.")
     bracket_min: float = parameter(0.0, "1/rad", "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness).")
     tau_ed: float = parameter(0.1, "s", "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).")
     filter_placement: str = parameter("reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.")
