@@ -2,7 +2,7 @@
 
 Each component folder (``plant``, ``controller``, ``flowfield``) has the same shape:
 
-- ``model.py``: the pure model (numpy/scipy only, no FMI), a :class:`~fmus.common.component.Component`;
+- ``model.py``: the pure model (numpy only, no FMI), a :class:`~fmus.common.component.Component`;
 - ``fmu.py``: the thin pythonfmu wrapper, a :class:`~fmus.common.slave.ComponentSlave` naming that model;
 - ``README.md``: the equations and the interface, in short (the full text is in ``docs/``).
 
