@@ -4,7 +4,8 @@
    errors (a typo never falls back to a default silently).
 2. **Meaning** (:func:`check_interfaces`): names, causality, types, units and settability against the
    components' model descriptions (``fmpy.read_model_description`` for FMUs, the class attributes for
-   in-process models).
+   in-process models); then (:func:`check_parameters`) the parameter values of our components and of
+   in-process models, by building each model's ``Parameters`` and the model itself for every variant.
 
 Every problem is collected with its location (file and JSON path) and all are raised at once in a
 :class:`ScenarioError`, one line per problem. The scenario format is documented in ``docs/master.md``.
@@ -682,6 +683,105 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
     return problems
 
 
+def our_model_class(component: str) -> type:
+    """The pure model class of one of :data:`OUR_COMPONENTS`: ``fmus.<component>.model:<FMU model name>Model``."""
+    from fmus.build import COMPONENTS
+
+    return import_model(f"fmus.{component}.model:{COMPONENTS[component]}Model")
+
+
+def _parameter_value(f: dataclasses.Field, value: Any) -> tuple[bool, Any]:
+    """``(fits, value)``: a scenario value as the FMU would receive it for parameter field ``f``."""
+    kind = type(f.default)
+    if kind in (float, int):
+        if isinstance(value, bool) or not isinstance(value, (int, float) if kind is float else int):
+            return False, value
+        return True, kind(value)  # a JSON integer for a Real parameter arrives as a float (fmi2SetReal)
+    return isinstance(value, kind), value
+
+
+_FIELD_PREFIX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*):")
+
+
+def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = None) -> list[Problem]:
+    """Build every component of ours or ``"model"`` component's parameters and model for every variant.
+
+    For each such component and each variant (the scenario itself if it has none), its start values, the
+    variant's overrides and the events at the start time (in that order of precedence, as the run sets
+    them) that name a parameter of the model go into ``Model.Parameters(**values)`` and then ``Model(params)``
+    (which loads data files), so an invalid value is reported now rather than at initialization, once per
+    variant. A failure is reported at the JSON path of the value the model's message names (``"mode:
+    expected ..."`` -> the entry that set ``mode``), else at the component; a failure that is not tied to a
+    variant's own entry but occurs in some variants only names them. Values of the wrong type are left out
+    (:func:`check_interfaces` reports them). Third-party FMUs are not checked here (their parameters are
+    checked by the FMU at initialization).
+    """
+    interfaces = interfaces or {}
+    problems: list[Problem] = []
+    variants = scn.variants or {None: {}}
+    t0_sets = [(ev, comp, var, value) for ev in scn.events if ev.step == 0 for comp, var, value in ev.sets]
+    built: dict[tuple, str | None] = {}  # (class, parameter values) -> failure message or None
+    for name, c in scn.components.items():
+        if c.model is not None:
+            cls = interfaces[name].model_cls if name in interfaces else None
+        elif c.fmu in OUR_COMPONENTS:
+            try:
+                cls = our_model_class(c.fmu)
+            except Exception as exc:  # noqa: BLE001 - our own package should import; say so if not
+                problems.append(Problem(_key(c.where, "fmu"), f"cannot import the model of {c.fmu!r}: {exc}"))
+                continue
+        else:
+            continue  # a third-party FMU checks its own parameters at initialization
+        if cls is None:
+            continue  # the import failure is reported by load_interfaces
+        fields = {f.name: f for f in dataclasses.fields(cls.Parameters)}
+        found: dict[tuple[str, str], list[str | None]] = {}  # (where, what) -> variants it occurs in
+        variant_entries: set[str] = set()
+        for vname, overrides in variants.items():
+            values: dict[str, Any] = {}
+            source: dict[str, str] = {}
+            entries = [(var, value, _key(_key(c.where, "start"), var)) for var, value in c.start.items()]
+            own = [(var, value, _key(scn.variant_where[vname], f"{comp}.{var}"))
+                   for (comp, var), value in overrides.items() if comp == name]
+            variant_entries.update(where for _, _, where in own)
+            entries += own
+            entries += [(var, value, _key(_key(ev.where, "set"), f"{comp}.{var}"))
+                        for ev, comp, var, value in t0_sets if comp == name]
+            for var, value, where in entries:
+                if var in fields:
+                    fits, value = _parameter_value(fields[var], value)
+                    if fits:
+                        values[var], source[var] = value, where
+            key = (cls, tuple(sorted(values.items())))
+            if key not in built:
+                built[key] = _build_message(cls, values)
+            message = built[key]
+            if message is None:
+                continue
+            m = _FIELD_PREFIX.match(message)
+            if m and m.group(1) in fields:
+                where, what = source.get(m.group(1), c.where), f"{name}.{message}"
+            else:
+                where, what = c.where, f"{name}: {message}"
+            found.setdefault((where, what), []).append(vname)
+        for (where, what), in_variants in found.items():
+            if scn.variants and where not in variant_entries and len(in_variants) < len(variants):
+                what += f" (in variant{'s' if len(in_variants) > 1 else ''} {', '.join(in_variants)})"
+            problems.append(Problem(where, what))
+    return problems
+
+
+def _build_message(cls: type, values: dict[str, Any]) -> str | None:
+    """None if ``cls(cls.Parameters(**values))`` builds, else the model's message."""
+    try:
+        cls(cls.Parameters(**values))
+    except ValueError as exc:  # the contract: a bad value raises ValueError("<field>: expected ..., got ...")
+        return str(exc)
+    except Exception as exc:  # noqa: BLE001 - anything else the model raises is still the scenario's problem
+        return f"cannot be built: {type(exc).__name__}: {exc}"
+    return None
+
+
 def validate(path: str | Path, fmu_dir: Path | None = None, build: bool = True,
              data: dict | None = None) -> tuple[Scenario, dict[str, Interface]]:
     """Both passes; raises :class:`ScenarioError` with every problem, else returns the scenario and interfaces.
@@ -691,7 +791,7 @@ def validate(path: str | Path, fmu_dir: Path | None = None, build: bool = True,
     """
     scn, problems = _parse(path, data)
     interfaces, more = load_interfaces(scn, fmu_dir, build)
-    problems += more + check_interfaces(scn, interfaces)
+    problems += more + check_interfaces(scn, interfaces) + check_parameters(scn, interfaces)
     if problems:
         raise ScenarioError(scn.source, problems)
     return scn, interfaces

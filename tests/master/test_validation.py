@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 from dataclasses import dataclass
 
@@ -10,7 +11,7 @@ import pytest
 
 from cosim.master import main, run_scenario
 from cosim.scenario import ScenarioError, derive_order, load_scenario, validate, Connection
-from fmus.common.component import Component, Port, parameter
+from fmus.common.component import Component, Port
 
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
@@ -18,7 +19,8 @@ GAIN = "tests.fakes.gain.model:GainModel"
 
 @dataclass(frozen=True)
 class TunableParameters:
-    c: float = parameter(1.0, "m", "A tunable offset.", tunable=True)
+    # the metadata parameter() makes, plus "tunable" (which our own components never declare)
+    c: float = dataclasses.field(default=1.0, metadata={"unit": "m", "description": "A tunable offset.", "tunable": True})
 
 
 class Tunable(Component):
@@ -200,6 +202,13 @@ CASES = [
     ("event on a parameter of an in-process model",
      mutate(**{"components/t": {"model": "tests.master.test_validation:Tunable"}, "events/0/set": {"t.c": 2.0}}),
      "events[0].set[\"t.c\"]: t.c: an in-process model takes events on inputs only"),
+    ("parameter value of an in-process model, in a start value", mutate(**{"components/g/start/k": 2e6}),
+     "components.g.start.k: g.k: expected at most 1e6, got 2000000.0"),
+    ("parameter value of an in-process model, in a variant", mutate(**{"variants/A/g2.k": 2e6}),
+     'variants.A["g2.k"]: g2.k: expected at most 1e6, got 2000000.0'),
+    ("parameter value of an in-process model, in an event at the start time",
+     mutate(**{"events/0": {"time": 0.0, "set": {"c.scale": -1.0}}}),
+     'events[0].set["c.scale"]: c.scale: expected a positive number, got -1.0'),
     ("recording an unknown variable", mutate(**{"recording/variables": ["c.tt"]}),
      "recording.variables[0]: component 'c' has no variable 'tt'"),
     ("recording a non-Real", mutate(**{"recording/variables": ["g.label"]}),
@@ -318,3 +327,124 @@ def test_derived_order_is_topological_and_breaks_cycles_deterministically():
     assert order == ["controller", "plant", "flowfield"]
     assert [(x.src_comp, x.dst_comp) for x in lagging] == [("plant", "controller"), ("flowfield", "plant")]
     assert derive_order(["plant", "controller", "flowfield"], fish) == (order, lagging)
+
+
+# -- parameter values of our components: the models' own checks, for every variant, before anything runs
+OURS = {
+    "components": {
+        "plant": {"fmu": "plant", "start": {"m0": 1}},  # a JSON integer for a Real parameter is fine
+        "controller": {"fmu": "controller", "start": {"v_ref": 0.4}},  # an input: not a parameter
+        "flowfield": {"fmu": "flowfield", "start": {"kind": "uniform"}},
+    },
+    "connections": [["controller.M1", "plant.M1"], ["controller.M2", "plant.M2"]],
+    "time": {"stop": 0.01, "step": 0.001},
+    "variants": {"PM": {"controller.mode": "PM"}, "VMM": {"controller.mode": "VMM"}},
+}
+
+# (case id, mutation, the expected problem lines after "case.json: " (each line a prefix), all of them)
+PARAMETER_CASES = [
+    ("bad value in a start value", mutate(**{"components/plant/start/m0": -0.8}),
+     ["components.plant.start.m0: plant.m0: expected a positive value, got -0.8"]),
+    ("bad value in one variant only: the message names the variant", mutate(**{"variants/VMM/controller.mode": "PMX"}),
+     ['variants.VMM["controller.mode"]: controller.mode: expected one of PM, VMM, got \'PMX\'']),
+    ("unknown flow field kind", mutate(**{"components/flowfield/start/kind": "bogus"}),
+     ["components.flowfield.start.kind: flowfield.kind: expected one of uniform, karman, recorded, got 'bogus'"]),
+    ("missing gait table file", mutate(**{"components/controller/start/table": "no_such_table.csv"}),
+     ["components.controller.start.table: controller.table: expected 'bio', 'robot' or the path of an existing "
+      "table file, got 'no_such_table.csv' (no such file)"]),
+    ("missing flow field data file (loaded by the model)",
+     mutate(**{"components/flowfield/start": {"kind": "recorded", "data_file": "no_such_field.npz"}}),
+     ["components.flowfield.start.data_file: flowfield.data_file: no such file 'no_such_field.npz' (looked in "]),
+    ("a start value that breaks one variant names it",
+     mutate(**{"components/flowfield/start/data_file": "no_such_field.npz",
+               "variants/REC": {"flowfield.kind": "recorded"}}),
+     ["components.flowfield.start.data_file: flowfield.data_file: no such file 'no_such_field.npz' (looked in ",
+      " (in variant REC)"]),
+    ("a variant value that conflicts with a start value", mutate(**{"components/controller/start/v_cmd_min": 1.0,
+                                                                  "variants/PM/controller.v_cmd_max": 0.8}),
+     ['variants.PM["controller.v_cmd_max"]: controller.v_cmd_max: expected more than v_cmd_min = 1.0, got 0.8']),
+    ("bad value in an event at the start time", mutate(events=[{"time": 0.0, "set": {"controller.spindle": "x"}}]),
+     ['events[0].set["controller.spindle"]: controller.spindle: expected one of fuzzy, hasan, got \'x\'']),
+]
+
+
+@pytest.fixture(scope="module")
+def our_fmu_dir(build_fmu, fmu_dir):
+    for component in ("plant", "controller", "flowfield"):
+        build_fmu(component)
+    return fmu_dir
+
+
+def our_problems(data: dict, tmp_path, fmu_dir) -> list[str]:
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ScenarioError) as info:
+        validate(path, fmu_dir=fmu_dir, build=False)
+    prefix = f"{path}: "
+    assert all(ln.startswith(prefix) for ln in info.value.lines()), info.value.lines()
+    return [ln[len(prefix):] for ln in info.value.lines()]
+
+
+@pytest.mark.fmu
+def test_our_base_scenario_is_valid(our_fmu_dir, tmp_path):
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(OURS))
+    validate(path, fmu_dir=our_fmu_dir, build=False)
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("case,change,expected", PARAMETER_CASES, ids=[c[0] for c in PARAMETER_CASES])
+def test_parameter_rule(case, change, expected, our_fmu_dir, tmp_path):
+    lines = our_problems(change(copy.deepcopy(OURS)), tmp_path, our_fmu_dir)
+    assert len(lines) == 1, f"{case}: expected one problem, got {lines}"
+    assert lines[0].startswith(expected[0]), f"{case}: expected {expected[0]!r}, got {lines[0]!r}"
+    for more in expected[1:]:
+        assert more in lines[0], f"{case}: expected {more!r} in {lines[0]!r}"
+
+
+@pytest.mark.fmu
+def test_parameter_problems_are_reported_together_by_check_exit_2(our_fmu_dir, tmp_path, capsys):
+    data = copy.deepcopy(OURS)
+    data["components"]["plant"]["start"]["m0"] = -0.8
+    data["components"]["flowfield"]["start"]["kind"] = "bogus"
+    data["variants"]["VMM"]["controller.mode"] = "PMX"
+    data["variants"]["PM"]["controller.table"] = "no_such_table.csv"
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(data))
+    assert main([str(path), "--check", "--fmu-dir", str(our_fmu_dir)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        f"error: {path}: components.plant.start.m0: plant.m0: expected a positive value, got -0.8",
+        f"error: {path}: variants.PM[\"controller.table\"]: controller.table: expected 'bio', 'robot' or the path of "
+        "an existing table file, got 'no_such_table.csv' (no such file)",
+        f"error: {path}: variants.VMM[\"controller.mode\"]: controller.mode: expected one of PM, VMM, got 'PMX'",
+        f"error: {path}: components.flowfield.start.kind: flowfield.kind: expected one of uniform, karman, recorded, got 'bogus'",
+    ], err
+    assert not any("Traceback" in ln for ln in err)
+
+
+@pytest.mark.fmu
+def test_relative_table_file_is_found_in_the_working_directory(our_fmu_dir, tmp_path, monkeypatch):
+    table = tmp_path / "gait.csv"
+    table.write_text("v_cmd, frequency, amplitude\n0.0, 0.5, 0.5\n1.0, 2.0, 1.0\n")
+    data = copy.deepcopy(OURS)
+    data["components"]["controller"]["start"]["table"] = "gait.csv"
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(data))
+    monkeypatch.chdir(tmp_path)
+    validate(path, fmu_dir=our_fmu_dir, build=False)
+    monkeypatch.chdir(tmp_path.parent)
+    with pytest.raises(ScenarioError, match="controller.table: expected .* got 'gait.csv' \\(no such file\\)"):
+        validate(path, fmu_dir=our_fmu_dir, build=False)
+
+
+@pytest.mark.fmu
+def test_a_third_party_fmu_checks_its_parameters_at_initialization(gain_fmu, tmp_path, capsys):
+    data = copy.deepcopy(BASE)
+    data["components"]["g2"] = {"fmu": str(gain_fmu)}
+    data["variants"] = {"A": {"g2.k": 2e6}}
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(data))
+    validate(path, build=False)  # not checked before the run: the FMU is not one of ours
+    assert main([str(path), "--out", str(tmp_path / "out"), "--quiet", "--no-plots"]) == 1
+    assert "invalid parameters: k: expected at most 1e6" in capsys.readouterr().err
