@@ -8,8 +8,9 @@ For a component folder it
    two FMUs loaded in one process never share a module by accident (pythonfmu runs every FMU in the host's
    interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
-3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, and
-   ``ModelStructure/InitialUnknowns`` (pythonfmu writes neither);
+3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real,
+   ``ModelStructure/InitialUnknowns`` (pythonfmu writes neither), and the ``dependencies`` of each output
+   on the inputs it feeds through from, declared by the ports' ``depends_on``;
 4. checks the result with ``fmpy.validation.validate_fmu`` and fails on any problem.
 
 An FMU is rebuilt only when it is missing or its recorded source digest (all staged files, this script, the
@@ -132,6 +133,36 @@ def _unit_and_start(model_cls: type, name: str) -> tuple[str | None, float | Non
     return None, None
 
 
+def _write_output_dependencies(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
+    """``dependencies`` / ``dependenciesKind`` on each ``Outputs/Unknown`` from the ports' ``depends_on``.
+
+    An output without ``depends_on`` keeps neither attribute (FMI 2.0: it depends on every input).
+    ``InitialUnknowns`` get none: during initialization an output may depend on the parameters as well.
+    """
+    try:
+        deps = dict(zip((p.name for p in model_cls.OUTPUTS), model_cls.output_dependencies()))
+    except (TypeError, ValueError) as exc:
+        raise BuildError(str(exc)) from exc
+    svs = variables.findall("ScalarVariable")
+    index_of = {sv.get("name"): i for i, sv in enumerate(svs, start=1)}
+    input_index = []
+    for port in model_cls.INPUTS:
+        i = index_of.get(port.name)
+        if i is None or svs[i - 1].get("causality") != "input":
+            raise BuildError(f"{model_cls.__name__}: input {port.name!r} is not an input ScalarVariable")
+        input_index.append(i)
+    outputs = structure.find("Outputs")
+    for unknown in (outputs.findall("Unknown") if outputs is not None else []):
+        name = svs[int(unknown.get("index")) - 1].get("name")
+        if name not in deps:
+            raise BuildError(f"{model_cls.__name__}: ModelStructure output {name!r} is not one of the model's OUTPUTS")
+        if deps[name] is None:
+            continue
+        indices = sorted(input_index[k] for k in deps[name])
+        unknown.set("dependencies", " ".join(map(str, indices)))
+        unknown.set("dependenciesKind", " ".join(["dependent"] * len(indices)))
+
+
 def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
     root = ET.fromstring(xml)
     units: dict[str, dict[str, int]] = {}
@@ -158,6 +189,7 @@ def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
 
     # FMI 2.0: outputs whose initial is not exact, and calculated parameters, belong to InitialUnknowns.
     structure = root.find("ModelStructure")
+    _write_output_dependencies(structure, variables, model_cls)
     unknowns = ET.Element("InitialUnknowns")
     for index, sv in enumerate(variables.findall("ScalarVariable"), start=1):
         if sv.get("causality") == "output" and sv.get("initial") in (None, "calculated", "approx"):

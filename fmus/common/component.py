@@ -51,15 +51,30 @@ class Port:
         One line.
     start : float
         Value before the first connection or step.
+    depends_on : tuple of str, optional
+        Outputs only: the names of the inputs this output depends on directly, at the same instant
+        (FMI ``ModelStructure/Outputs`` ``dependencies``). ``None`` (the default) means every input;
+        ``()`` means none (the output is a function of the state alone). List an input whenever the output
+        can depend on it for some parameter values: an omitted true dependency hides an algebraic loop from
+        the importing tool, a superfluous one only costs it an iteration.
     """
 
     name: str
     unit: str
     description: str
     start: float = 0.0
+    depends_on: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         base_exponents(self.unit)
+        if self.depends_on is not None:
+            deps = self.depends_on
+            if isinstance(deps, str) or not all(isinstance(n, str) for n in deps):
+                raise TypeError(f"port {self.name}: depends_on: expected a tuple of input names, got {deps!r}")
+            deps = tuple(deps)
+            if len(set(deps)) != len(deps):
+                raise ValueError(f"port {self.name}: depends_on: repeated input names in {deps!r}")
+            object.__setattr__(self, "depends_on", deps)
 
 
 def parameter_table(params_cls: type) -> list[tuple[str, Any, str, str]]:
@@ -89,8 +104,40 @@ class Component(abc.ABC):
     INPUTS: ClassVar[tuple[Port, ...]]
     OUTPUTS: ClassVar[tuple[Port, ...]]
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if hasattr(cls, "INPUTS") and hasattr(cls, "OUTPUTS"):
+            cls.output_dependencies()  # a misspelt depends_on fails when the class is defined
+
     def __init__(self, params: Any = None) -> None:
         self.params = params if params is not None else self.Parameters()
+
+    @classmethod
+    def output_dependencies(cls) -> tuple[tuple[int, ...] | None, ...]:
+        """Per output (ordered as ``OUTPUTS``), the positions in ``INPUTS`` it depends on directly.
+
+        ``None`` for an output without ``depends_on`` (it may depend on every input).
+
+        Raises
+        ------
+        ValueError
+            If a ``depends_on`` names no input, or an input declares ``depends_on``.
+        """
+        names = [p.name for p in cls.INPUTS]
+        for p in cls.INPUTS:
+            if p.depends_on is not None:
+                raise ValueError(f"{cls.__name__}: input {p.name}: depends_on is for outputs only")
+        result = []
+        for p in cls.OUTPUTS:
+            if p.depends_on is None:
+                result.append(None)
+                continue
+            unknown = [n for n in p.depends_on if n not in names]
+            if unknown:
+                raise ValueError(f"{cls.__name__}: output {p.name}: depends_on names no input: {', '.join(unknown)} "
+                                 f"(inputs: {', '.join(names) or 'none'})")
+            result.append(tuple(sorted(names.index(n) for n in p.depends_on)))
+        return tuple(result)
 
     @classmethod
     def input_index(cls, name: str) -> int:

@@ -153,16 +153,16 @@ class FishControllerModel(Component):
         Port("omega21", "rad/s", "Measured d(theta21)/dt."),
     )
     OUTPUTS = (
-        Port("M1", "N.m", "Joint 1 torque (head on body)."),
-        Port("M2", "N.m", "Joint 2 torque (body on tail)."),
-        Port("theta10_ref", "rad", "Given angle theta10* of Eq. 2 (before d(s))."),
-        Port("theta21_ref", "rad", "Given angle theta21* of Eq. 2 (before d(s))."),
-        Port("e1", "1", "Joint 1 spindle feedback e1(theta10, omega10)."),
-        Port("e2", "1", "Joint 2 spindle feedback e2(theta21, omega21)."),
-        Port("frequency", "Hz", "Tail-beat frequency f from the table."),
-        Port("amplitude", "1", "Amplitude scale a from the table (theta10* amplitude a A1, theta21* a A2)."),
-        Port("v_cmd", "m/s", "Commanded speed: the table's input set by the speed loop."),
-        Port("phase", "rad", "Reference phase 2 pi int f dt (not wrapped; whole tail beats are multiples of 2 pi)."),
+        Port("M1", "N.m", "Joint 1 torque (head on body).", depends_on=("v_ref", "speed", "theta10", "omega10")),
+        Port("M2", "N.m", "Joint 2 torque (body on tail).", depends_on=("v_ref", "speed", "theta21", "omega21")),
+        Port("theta10_ref", "rad", "Given angle theta10* of Eq. 2 (before d(s)).", depends_on=("v_ref", "speed")),
+        Port("theta21_ref", "rad", "Given angle theta21* of Eq. 2 (before d(s)).", depends_on=("v_ref", "speed")),
+        Port("e1", "1", "Joint 1 spindle feedback e1(theta10, omega10).", depends_on=("v_ref", "speed", "theta10", "omega10")),
+        Port("e2", "1", "Joint 2 spindle feedback e2(theta21, omega21).", depends_on=("v_ref", "speed", "theta21", "omega21")),
+        Port("frequency", "Hz", "Tail-beat frequency f from the table.", depends_on=("v_ref", "speed")),
+        Port("amplitude", "1", "Amplitude scale a from the table (theta10* amplitude a A1, theta21* a A2).", depends_on=("v_ref", "speed")),
+        Port("v_cmd", "m/s", "Commanded speed: the table's input set by the speed loop.", depends_on=("v_ref", "speed")),
+        Port("phase", "rad", "Reference phase 2 pi int f dt (not wrapped; whole tail beats are multiples of 2 pi).", depends_on=()),
     )
 
     def __init__(self, params: FishControllerParameters | None = None) -> None:

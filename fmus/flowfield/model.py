@@ -382,12 +382,12 @@ class FlowFieldModel(Component):
         Port("p2y", "m", "Tail pressure point, y (world frame)."),
     )
     OUTPUTS = (
-        Port("u0", "m/s", "Water velocity at the head point, x component."),
-        Port("v0", "m/s", "Water velocity at the head point, y component."),
-        Port("u1", "m/s", "Water velocity at the body pressure point, x component."),
-        Port("v1", "m/s", "Water velocity at the body pressure point, y component."),
-        Port("u2", "m/s", "Water velocity at the tail pressure point, x component."),
-        Port("v2", "m/s", "Water velocity at the tail pressure point, y component."),
+        Port("u0", "m/s", "Water velocity at the head point, x component.", depends_on=("p0x", "p0y")),
+        Port("v0", "m/s", "Water velocity at the head point, y component.", depends_on=("p0x", "p0y")),
+        Port("u1", "m/s", "Water velocity at the body pressure point, x component.", depends_on=("p1x", "p1y")),
+        Port("v1", "m/s", "Water velocity at the body pressure point, y component.", depends_on=("p1x", "p1y")),
+        Port("u2", "m/s", "Water velocity at the tail pressure point, x component.", depends_on=("p2x", "p2y")),
+        Port("v2", "m/s", "Water velocity at the tail pressure point, y component.", depends_on=("p2x", "p2y")),
     )
 
     def __init__(self, params: FlowFieldParameters | None = None) -> None:

@@ -1,0 +1,195 @@
+"""Output dependencies (FMI ModelStructure/Outputs): what the FMUs declare, and a numerical check that it is true.
+
+The numerical check is independent of the declarations' reasoning: at random initialized states of each pure
+model, one input at a time is perturbed and the outputs are compared bit for bit. An output declared
+independent of an input must never change; an output declared dependent must change at least once (across
+the parameter variants and states), so that no declaration is more conservative than the code.
+"""
+from __future__ import annotations
+
+import dataclasses
+import zipfile
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from fmus.common.component import Component, Port, parameter
+from fmus.controller.model import FishControllerModel
+from fmus.flowfield.model import FlowFieldModel
+from fmus.plant.model import FishPlantModel
+
+_STATE = ()
+#: The direct dependencies each FMU must declare, by output name (from reading each model's outputs()).
+EXPECTED = {
+    "plant": {
+        **{name: _STATE for name in ("x", "speed", "theta10", "theta21", "omega10", "omega21",
+                                     "p0x", "p0y", "p1x", "p1y", "p2x", "p2y", "kinetic_energy")},
+        "thrust": ("u1", "v1", "u2", "v2"),
+        "head_force": ("u0",),
+        "power1": ("M1",),
+        "power2": ("M2",),
+        "hydro_power": ("u0", "u1", "v1", "u2", "v2"),
+    },
+    "controller": {
+        "M1": ("v_ref", "speed", "theta10", "omega10"),
+        "M2": ("v_ref", "speed", "theta21", "omega21"),
+        "theta10_ref": ("v_ref", "speed"),
+        "theta21_ref": ("v_ref", "speed"),
+        "e1": ("v_ref", "speed", "theta10", "omega10"),
+        "e2": ("v_ref", "speed", "theta21", "omega21"),
+        "frequency": ("v_ref", "speed"),
+        "amplitude": ("v_ref", "speed"),
+        "v_cmd": ("v_ref", "speed"),
+        "phase": _STATE,
+    },
+    "flowfield": {
+        "u0": ("p0x", "p0y"), "v0": ("p0x", "p0y"),
+        "u1": ("p1x", "p1y"), "v1": ("p1x", "p1y"),
+        "u2": ("p2x", "p2y"), "v2": ("p2x", "p2y"),
+    },
+}
+
+MODELS = {"plant": FishPlantModel, "controller": FishControllerModel, "flowfield": FlowFieldModel}
+
+
+# -- what the built FMUs declare ----------------------------------------------------------------------
+@pytest.mark.fmu
+@pytest.mark.parametrize("component", list(EXPECTED))
+def test_model_description_declares_the_direct_dependencies(component, build_fmu):
+    path = build_fmu(component)
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    got = {u.variable.name: tuple(sorted(v.name for v in u.dependencies)) for u in md.outputs}
+    want = {name: tuple(sorted(deps)) for name, deps in EXPECTED[component].items()}
+    assert got == want
+    for u in md.outputs:
+        assert all(v.causality == "input" for v in u.dependencies), u.variable.name
+        assert u.dependenciesKind == (["dependent"] * len(u.dependencies) if u.dependencies else [])
+    # fmpy reads an empty list both for "depends on nothing" and for an absent attribute ("on every input"):
+    # the raw XML must say which
+    root = ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
+    outputs = root.findall("ModelStructure/Outputs/Unknown")
+    assert len(outputs) == len(EXPECTED[component])
+    assert all(u.get("dependencies") is not None for u in outputs)
+    initial = root.findall("ModelStructure/InitialUnknowns/Unknown")
+    assert initial and all(u.get("dependencies") is None and u.get("dependenciesKind") is None for u in initial)
+
+
+def test_the_models_declare_what_the_fmus_must_carry():
+    for component, cls in MODELS.items():
+        declared = {p.name: tuple(sorted(p.depends_on)) for p in cls.OUTPUTS}
+        assert declared == {k: tuple(sorted(v)) for k, v in EXPECTED[component].items()}, component
+
+
+@pytest.mark.fmu
+def test_an_output_without_a_declaration_keeps_depending_on_every_input(gain_fmu):
+    root = ET.fromstring(zipfile.ZipFile(gain_fmu).read("modelDescription.xml"))
+    outputs = root.findall("ModelStructure/Outputs/Unknown")
+    assert outputs and all(u.get("dependencies") is None and u.get("dependenciesKind") is None for u in outputs)
+
+
+# -- a misspelt declaration fails where the class is defined (and so the import and the build) -------------
+@dataclasses.dataclass(frozen=True)
+class _NoParameters:
+    k: float = parameter(1.0, "1", "Unused.")
+
+
+def _component(outputs, inputs=(Port("u", "m", "Input."),)):
+    return type("Fake", (Component,), {
+        "Parameters": _NoParameters, "INPUTS": inputs, "OUTPUTS": outputs,
+        "initialize": lambda self, t0, u: None, "outputs": lambda self, u: np.zeros(len(outputs)),
+        "step": lambda self, t, h, u: None,
+    })
+
+
+def test_a_misspelt_dependency_fails_at_class_definition():
+    with pytest.raises(ValueError, match=r"Fake: output y: depends_on names no input: uu \(inputs: u\)"):
+        _component((Port("y", "m", "Output.", depends_on=("uu",)),))
+    with pytest.raises(ValueError, match="Fake: input u: depends_on is for outputs only"):
+        _component((Port("y", "m", "Output."),), inputs=(Port("u", "m", "Input.", depends_on=()),))
+    with pytest.raises(TypeError, match="port y: depends_on: expected a tuple of input names, got 'u'"):
+        Port("y", "m", "Output.", depends_on="u")
+    with pytest.raises(ValueError, match="port y: depends_on: repeated input names"):
+        Port("y", "m", "Output.", depends_on=("u", "u"))
+    fake = _component((Port("y", "m", "Output.", depends_on=("u",)), Port("z", "m", "Output."),
+                       Port("w", "m", "Output.", depends_on=())))
+    assert fake.output_dependencies() == ((0,), None, ())
+
+
+# -- the declarations are true: perturb one input at a time ----------------------------------------------
+def _plant_inputs(rng):
+    return np.concatenate([rng.normal(0.0, 3.0, 2), rng.uniform(-0.5, 0.5, 6)])
+
+
+def _plant_params(rng):
+    return {"theta10_0": rng.uniform(-0.6, 0.6), "theta21_0": rng.uniform(-1.0, 1.0),
+            "omega10_0": rng.uniform(-4.0, 4.0), "omega21_0": rng.uniform(-8.0, 8.0),
+            "x_0": rng.uniform(-1.0, 1.0), "speed_0": rng.uniform(-0.2, 0.8)}
+
+
+def _controller_inputs(rng):
+    return np.array([rng.uniform(0.0, 1.2), rng.uniform(0.0, 1.2), rng.uniform(-0.4, 0.4),
+                     rng.uniform(-1.0, 1.0), rng.uniform(-4.0, 4.0), rng.uniform(-10.0, 10.0)])
+
+
+def _flowfield_inputs(rng):
+    # inside the recorded window (x in [-0.8, 0.4], y in [-0.3, 0.3] m) with margin for the perturbation
+    return np.array([rng.uniform(-0.6, 0.2) if i % 2 == 0 else rng.uniform(-0.2, 0.2) for i in range(6)])
+
+
+#: Per model: parameter variants (each output's dependence shows in some of them; conservative declarations
+#: cover all), random start parameters, random inputs, communication step [s] and steps before the check.
+_LIVE_CONTROLLER = {"speed_filter_tau": 0.0, "v_cmd_rate": 0.0, "spindle_tau": 0.0}
+CASES = {
+    "plant": ([{}], _plant_params, _plant_inputs, 1e-3, 5),
+    "controller": (
+        [{}, _LIVE_CONTROLLER, {**_LIVE_CONTROLLER, "spindle": "hasan"}, {**_LIVE_CONTROLLER, "mode": "PM"},
+         {**_LIVE_CONTROLLER, "filter_placement": "torque"}, {**_LIVE_CONTROLLER, "filter_placement": "none"},
+         {**_LIVE_CONTROLLER, "open_loop_frequency": 1.5}, {"spindle": "hasan"}],
+        lambda rng: {}, _controller_inputs, 1e-3, 60,  # > reflex_delay 0.03 s: the Hasan spindle sees theta
+    ),
+    "flowfield": (
+        [{"kind": "uniform", "current_u": 0.2, "current_v": -0.1}, {"kind": "karman"},
+         {"kind": "karman", "rc": 0.0}, {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45}],
+        lambda rng: {}, _flowfield_inputs, 1e-2, 20,
+    ),
+}
+TRIALS = 12  # random states per parameter variant
+
+
+@pytest.mark.parametrize("component", list(CASES))
+def test_declared_dependencies_match_the_outputs_numerically(component):
+    cls = MODELS[component]
+    variants, random_params, random_inputs, h, n_steps = CASES[component]
+    n_in, n_out = len(cls.INPUTS), len(cls.OUTPUTS)
+    declared = np.zeros((n_out, n_in), dtype=bool)
+    for i, deps in enumerate(cls.output_dependencies()):
+        declared[i, list(range(n_in) if deps is None else deps)] = True
+    changed = np.zeros_like(declared)
+    rng = np.random.default_rng(20210)
+    for variant in variants:
+        for _ in range(TRIALS):
+            model = cls(cls.Parameters(**variant, **random_params(rng)))
+            model.initialize(0.0, random_inputs(rng))
+            n = int(rng.integers(n_steps // 2, n_steps + 1))
+            for k in range(n):
+                model.step(k * h, h, random_inputs(rng))
+            u = random_inputs(rng)
+            y = model.outputs(u.copy())
+            for j in range(n_in):
+                du = u.copy()
+                du[j] += rng.choice([-1.0, 1.0]) * rng.uniform(0.01, 0.05) * max(1.0, abs(u[j]))
+                yj = model.outputs(du)
+                diff = yj != y
+                wrong = diff & ~declared[:, j]
+                assert not wrong.any(), (
+                    f"{component} {variant}: outputs {[cls.OUTPUTS[i].name for i in np.flatnonzero(wrong)]} changed "
+                    f"when input {cls.INPUTS[j].name} changed, but they declare no dependence on it")
+                changed[:, j] |= diff
+            assert np.array_equal(model.outputs(u.copy()), y), f"{component}: outputs() changed the state"
+    unseen = declared & ~changed
+    assert not unseen.any(), f"{component}: declared dependencies never seen: " + ", ".join(
+        f"{cls.OUTPUTS[i].name} on {cls.INPUTS[j].name}" for i, j in zip(*np.nonzero(unseen)))
