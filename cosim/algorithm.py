@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import math
+import threading
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
@@ -36,6 +37,33 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from .slaves import SlaveError
+
+
+class StopRequest:
+    """A stop asked for by a signal handler, raised by :func:`simulate` between macro steps.
+
+    A pythonfmu FMU runs its Python code in this interpreter, so a ``KeyboardInterrupt`` raised by a signal
+    handler lands inside an FMU's ``doStep`` most of the time; pythonfmu then reports it as a fatal error
+    (the run ends ``failed``, and a few such errors can crash the process). While :func:`simulate` runs in
+    the main thread, :meth:`request` therefore only keeps the exception, and the run raises it at the next
+    macro-step boundary (after the step's row is recorded), from the master's own code. A second request
+    before then, or any request outside a run, raises at once (a stuck component can still be stopped).
+    """
+
+    def __init__(self) -> None:
+        self.deferring = False
+        self.pending: BaseException | None = None
+
+    def request(self, exc: BaseException) -> None:
+        """Called from a signal handler (main thread): defer ``exc`` during a run, else raise it."""
+        if self.deferring and self.pending is None:
+            self.pending = exc
+            return
+        raise exc
+
+
+#: The stop request :func:`simulate` honours (see :func:`cosim.master.main`'s signal handlers).
+STOP = StopRequest()
 
 
 class Observer(Protocol):
@@ -133,7 +161,8 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
     -------
     RunResult
         ``status`` is ``"failed"`` with ``error`` naming component, time and cause if a slave failed.
-        ``KeyboardInterrupt`` is re-raised after the rows done so far reached the observers.
+        ``KeyboardInterrupt`` is re-raised after the rows done so far reached the observers; one requested
+        through :data:`STOP` is raised at the next macro-step boundary.
     """
     h, t0, N = system.step, system.start_time, system.n_steps
     names = [c.name for c in system.components]
@@ -151,16 +180,20 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
     def flush() -> None:
         nonlocal k
         if k:
-            block = rows[:k]
+            block, k = rows[:k], 0  # emptied first: an interrupted write is never written twice
             for ob in observers:
                 ob.write(block)
-            k = 0
+
+    stop = STOP
+    deferring = threading.current_thread() is threading.main_thread()  # signal handlers run there only
 
     status, error = "ok", None
     phase_who = None  # the slave being called outside the hot loop (for a message naming it)
     with contextlib.ExitStack() as stack:
         slots: dict[str, _Slot] = {}
         try:
+            if deferring:
+                stop.pending, stop.deferring = None, True
             for cs in system.components:
                 slave = cs.factory(log)
                 stack.callback(slave.free)  # freed in all cases, in reverse order of creation
@@ -244,6 +277,8 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             _check_finite(Y, slots, names, t0)
             np.take(Y, rec, out=rows[0])
             k = 1
+            if stop.pending is not None:
+                raise stop.pending
 
             # -- stepping -------------------------------------------------------------------------------
             period = math.lcm(*(s.m for s in slots.values()))
@@ -311,11 +346,15 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     flush()
                 if progress is not None and n1 % tick == 0:
                     progress(n1, N)
+                if stop.pending is not None:
+                    raise stop.pending
             t_loop1 = _time.perf_counter()
             who = None
             for name in names:
                 phase_who = name
                 slots[name].slave.terminate()
+            if stop.pending is not None:
+                raise stop.pending
         except SlaveError as exc:
             t_loop1 = _time.perf_counter()
             status, error = "failed", str(exc)
@@ -329,6 +368,8 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             flush()
             raise
         finally:
+            if deferring:
+                stop.deferring, stop.pending = False, None
             flush()
     wall = _time.perf_counter() - t_wall0
     return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error)

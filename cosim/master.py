@@ -6,7 +6,8 @@ its results streamed to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`), then wr
 comparing the variants. :func:`run_scenario` is the importable API; :func:`main` is a thin CLI over it.
 
 Exit status: 0 all variants ran; 1 a run failed (a component error, a build error); 2 the scenario is
-invalid or missing (every problem on its own line, no traceback); 130 interrupted.
+invalid or missing (every problem on its own line, no traceback); 130 interrupted (Ctrl-C, SIGINT); 143
+terminated (SIGTERM). An interrupted or terminated run keeps the rows it computed and its summary.
 """
 from __future__ import annotations
 
@@ -14,7 +15,9 @@ import argparse
 import json
 import math
 import platform
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +25,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from .algorithm import ComponentSetup, RunResult, System, simulate
+from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
 from .recorder import CsvRecorder, TableRecorder
 from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, recorded_columns,
                        validate, _step_of)
@@ -349,9 +352,45 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread by :func:`main`'s SIGTERM handler: the run stops as on Ctrl-C."""
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    # raised between macro steps during a run (cosim.algorithm.StopRequest), at once otherwise
+    STOP.request(Terminated("SIGTERM") if signum == signal.SIGTERM else KeyboardInterrupt())
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Command line entry point; returns the exit status (0 ok, 1 run failed, 2 bad scenario, 130 interrupted)."""
+    """Command line entry point; returns the exit status.
+
+    0 ok, 1 run failed, 2 bad scenario, 130 interrupted (``KeyboardInterrupt``: Ctrl-C), 143 terminated
+    (SIGTERM, 128 + 15). While it runs in the main thread, SIGTERM raises :class:`Terminated` (a
+    ``KeyboardInterrupt``) and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
+    at the next macro-step boundary, never inside an FMU (see :class:`cosim.algorithm.StopRequest`), so a
+    terminated run keeps its rows and summary as an interrupted one does. A second signal before that
+    boundary raises at once. The previous handlers are restored on return.
+    """
     args = _parser().parse_args(argv)
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            old = signal.getsignal(signum)
+            if signum == signal.SIGINT and old in (signal.SIG_IGN, None):
+                continue  # e.g. a background job: Ctrl-C is not for it
+            previous[signum] = old
+            signal.signal(signum, _on_signal)
+    try:
+        return _main(args)
+    except Terminated:  # arrived outside _main's own handling (e.g. while it printed)
+        print("error: terminated (SIGTERM); the rows computed so far are in the CSV files", file=sys.stderr)
+        return 143
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
+def _main(args: argparse.Namespace) -> int:
     err = sys.stderr
     from fmus.build import BuildError
 
@@ -374,6 +413,9 @@ def main(argv: list[str] | None = None) -> int:
     except BuildError as exc:
         print(f"error: {exc}", file=err)
         return 1
+    except Terminated:
+        print("error: terminated (SIGTERM); the rows computed so far are in the CSV files", file=err)
+        return 143
     except KeyboardInterrupt:
         print("error: interrupted; the rows computed so far are in the CSV files", file=err)
         return 130

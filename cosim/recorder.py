@@ -8,7 +8,9 @@ CSV format (one header row, then one row per macro step)::
 Each header cell is ``name [unit]`` (``[1]`` for dimensionless). Values are written with Python's shortest
 round-trip ``repr``, so reading the file back gives the recorded floats bit for bit. Rows arrive in blocks
 (see :func:`cosim.algorithm.simulate`) and every block is flushed to the operating system at once, so a
-run that fails or is interrupted leaves every row it computed on disk.
+run that fails or is interrupted (Ctrl-C, SIGTERM through :func:`cosim.master.main`) leaves every row it
+computed on disk. A process killed outright (SIGKILL) loses the block being filled (up to ``batch - 1`` rows);
+a power cut can also lose what the operating system had not written yet, unless ``fsync=True``.
 """
 from __future__ import annotations
 

@@ -4,6 +4,10 @@ from __future__ import annotations
 import io
 import json
 import math
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +106,58 @@ def test_interrupted_run_keeps_its_rows(tmp_path, monkeypatch):
     assert 500 < tab["time"].size < 5001
     np.testing.assert_array_equal(tab["time"], np.arange(tab["time"].size) * 0.001)
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["variants"]["low"]["status"] == "interrupted"
+
+
+def _run_until_rows_then_signal(tmp_path: Path, data: dict, signum: int, min_rows: int = 1500):
+    """Run the CLI on ``data`` in a subprocess, send ``signum`` once the CSV has ``min_rows`` rows; (rc, stderr)."""
+    path = write(tmp_path, data)
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--quiet", "--no-plots"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv = out / "long.csv"
+    deadline = time.monotonic() + 120
+    try:
+        while not (csv.is_file() and csv.read_bytes().count(b"\n") > min_rows):
+            assert proc.poll() is None, f"the run ended early: {proc.communicate()}"
+            assert time.monotonic() < deadline, "no rows written within 120 s"
+            time.sleep(0.05)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err, out
+
+
+@pytest.mark.parametrize("where", ["in-process", pytest.param("fmu", marks=pytest.mark.fmu)])
+def test_sigterm_keeps_the_rows_and_the_summary(where, tmp_path, request):
+    # long enough never to finish (1e6 steps); the gain as an FMU puts most of the step inside pythonfmu,
+    # where a KeyboardInterrupt raised at once would be reported by pythonfmu as a fatal doStep error
+    gain = {"model": GAIN} if where == "in-process" else {"fmu": str(request.getfixturevalue("gain_fmu"))}
+    data = dict(SCENARIO, components={"c": {"model": CLOCK}, "g": gain}, time={"stop": 1000.0, "step": 0.001},
+                events=[], variants={"long": {"g.k": 3.0}}, recording={"variables": ["c.ramp", "g.y"]})
+    rc, err, out = _run_until_rows_then_signal(tmp_path, data, signal.SIGTERM)
+    assert rc == 143, err
+    assert err.strip().splitlines() == ["error: terminated (SIGTERM); the rows computed so far are in the CSV files"], err
+    text = (out / "long.csv").read_text()
+    assert text.endswith("\n"), "the run stops between macro steps: no half-written row"
+    tab = read_csv(out / "long.csv")
+    n = tab["time"].size
+    assert 1500 < n < 1_000_001
+    np.testing.assert_array_equal(tab["time"], np.arange(n) * 0.001)
+    np.testing.assert_array_equal(tab["c.ramp"], np.arange(n, dtype=float))
+    np.testing.assert_array_equal(tab["g.y"], 3.0 * tab["c.ramp"])
+    entry = json.loads((out / "summary.json").read_text())["variants"]["long"]
+    assert entry["status"] == "interrupted" and entry["steps"] == n - 1, (entry, n)
+
+
+def test_main_restores_the_signal_handlers(tmp_path):
+    path = write(tmp_path, SCENARIO)
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    assert main([str(path), "--check", "--quiet"]) == 0
+    assert main([str(path), "--out", str(tmp_path / "o"), "--quiet", "--no-plots"]) == 0
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
 
 
 @pytest.mark.parametrize("name", ["steady", "karman"])
