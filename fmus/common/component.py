@@ -16,8 +16,12 @@ import numpy as np
 from .units import base_exponents
 
 
-def parameter(default: Any, unit: str, description: str, *, tunable: bool = False) -> Any:
+def parameter(default: Any, unit: str, description: str) -> Any:
     """A field of a frozen parameter dataclass, with the metadata the FMU and the docs are made from.
+
+    Every parameter is FMI ``fixed``: it may be set after instantiation and during initialization mode, and
+    the model is built from the values in effect when initialization mode is left. (A ``tunable`` parameter
+    would need the model to rebuild its derived constants in the middle of a run; none is offered.)
 
     Parameters
     ----------
@@ -27,14 +31,10 @@ def parameter(default: Any, unit: str, description: str, *, tunable: bool = Fals
         SI unit (see :mod:`fmus.common.units`); ``"1"`` for dimensionless, ``""`` for non-Real.
     description : str
         One line, shown in the model description and in the docs' parameter table.
-    tunable : bool, optional
-        True if the value may change during the run (FMI variability ``tunable``).
     """
     if isinstance(default, float) and unit:
         base_exponents(unit)  # fail at import for a unit typo
-    return dataclasses.field(
-        default=default, metadata={"unit": unit, "description": description, "tunable": tunable}
-    )
+    return dataclasses.field(default=default, metadata={"unit": unit, "description": description})
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,8 @@ Failure policy (see docs/fmi.md): no exception ever escapes into pythonfmu. It r
 that the host process can crash (a few failed steps in a row, or the next instantiation once the library was
 unloaded). So every failure is logged with status error, naming the instance and the cause, and the instance
 refuses to go on: invalid parameters are logged when the model is built (at the latest when initialization mode
-is left), outputs read then are NaN, and every ``do_step`` returns ``False`` (fmi2Discard).
+is left), and so is setting a parameter after that (all are ``fixed``); outputs read then are NaN, and every
+``do_step`` returns ``False`` (fmi2Discard).
 """
 from __future__ import annotations
 
@@ -48,7 +49,7 @@ class ComponentSlave(Fmi2Slave):
                 fmi_type(
                     f.name,
                     causality=Fmi2Causality.parameter,
-                    variability=Fmi2Variability.tunable if f.metadata["tunable"] else Fmi2Variability.fixed,
+                    variability=Fmi2Variability.fixed,  # the model is built from them once
                     description=f.metadata["description"],
                     getter=lambda n=f.name: self._param_values[n],
                     setter=lambda v, n=f.name: self._set_parameter(n, v),
@@ -85,14 +86,13 @@ class ComponentSlave(Fmi2Slave):
 
     # -- value transfer -------------------------------------------------------------------------------
     def _set_parameter(self, name: str, value: Any) -> None:
+        if self._initialized:
+            # every parameter is fixed: the model's derived constants were computed from the values in effect
+            # when initialization ended, so a later change could not take effect
+            self._fail(f"parameter {name} is fixed: it cannot change after initialization")
+            return
         self._param_values[name] = value
-        if self._impl is not None and not self._initialized:
-            self._impl = None  # rebuild with the new value
-        elif self._impl is not None:
-            try:  # a tunable parameter changed during the run
-                self._impl.params = dataclasses.replace(self._impl.params, **{name: value})
-            except Exception as exc:  # noqa: BLE001 - see the failure policy above
-                self._fail(f"invalid parameter: {exc}")
+        self._impl = None  # rebuilt with the new value when next needed
         self._y = None
 
     def _set_input(self, index: int, value: float) -> None:

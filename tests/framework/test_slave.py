@@ -148,3 +148,39 @@ def test_setting_an_output_is_an_error_not_a_crash(gain_fmu):
             s.do_step(0.0, 0.1)
     finally:
         s.free()
+
+
+def test_setting_a_parameter_after_initialization_is_an_error_naming_it(gain_fmu):
+    # every parameter is fixed: a change after initialization could not reach the built model
+    for name, value in (("k", 5.0), ("label", "other")):  # a Real and a String (pythonfmu's own setter path)
+        s = _start(FmuSlave(gain_fmu, f"late_{name}"), k=3.0)
+        try:
+            assert _run(s, 2.0, 1) == [[6.0, 1.0]]
+            s.set_start({name: value})  # returns without an error status: the error is logged (docs/fmi.md)
+            assert s.errors_logged == 1
+            assert s.messages[-1] == f"late_{name}: parameter {name} is fixed: it cannot change after initialization"
+            vrs, vals = s.real_buffer(["k", "y"])
+            assert list(s.get_real(vrs, vals)) == [3.0, 6.0]  # the value in effect is kept and reported
+            with pytest.raises(SlaveError, match="refused after an earlier failure"):
+                s.do_step(0.1, 0.1)
+        finally:
+            s.free()
+
+
+def test_parameters_can_change_until_initialization_ends(gain_fmu):
+    s = FmuSlave(gain_fmu, "early")
+    try:
+        s.instantiate()
+        s.setup(0.0, 1.0)
+        s.set_start({"k": 3.0, "u": 2.0})
+        vrs, vals = s.real_buffer(["y"])
+        assert list(s.get_real(vrs, vals)) == [6.0]  # the model is built for this read...
+        s.enter_initialization()
+        s.set_start({"k": 4.0})                      # ...and rebuilt after a change in initialization mode
+        assert list(s.get_real(vrs, vals)) == [8.0]
+        s.set_start({"k": 5.0})
+        s.exit_initialization()
+        assert s.errors_logged == 0
+        assert _run(s, 2.0, 2) == [[10.0, 1.0], [10.0, 2.0]]
+    finally:
+        s.free()
