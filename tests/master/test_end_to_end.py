@@ -59,8 +59,80 @@ def test_summary_metrics_agree_with_the_csv(steady):
             vw = np.r_[np.interp(ta, t, v), v[inside], np.interp(tz, t, v)]
             mean = np.trapezoid(vw, tw) / (tz - ta)
             assert mean == pytest.approx(seg["mean_speed"], rel=1e-9), variant
+            _check_window_efficiency_and_lag(tab, seg, variant)
     pngs = {p.name for p in steady.out_dir.glob("*.png")}
     assert "speed.png" in pngs, pngs
+
+
+#: The joint-1 lag recomputed here agrees with the summary's within [deg].
+LAG_TOLERANCE_DEG = 0.5
+
+
+def _window(t, ta, tz, *ys):
+    """Samples strictly inside (ta, tz) plus the end points, each signal linearly interpolated there."""
+    inside = (t > ta) & (t < tz)
+    return np.r_[ta, t[inside], tz], [np.r_[np.interp(ta, t, y), y[inside], np.interp(tz, t, y)] for y in ys]
+
+
+def _check_window_efficiency_and_lag(tab, seg, variant):
+    """Efficiencies and the joint-1 lag of one segment from the CSV with plain numpy, not cosim.metrics."""
+    t = tab["time"]
+    where = f"{variant}, segment from {seg['start']} s"
+    # period boundaries: the phase crosses 2 pi k, linearly interpolated between the two samples around it
+    phi = np.unwrap(tab["controller.phase"])
+    assert np.all(np.diff(phi) > 0), where
+    k = np.arange(np.ceil(phi[0] / (2 * np.pi)), np.floor(phi[-1] / (2 * np.pi)) + 1)
+    target = 2 * np.pi * k
+    i = np.clip(np.searchsorted(phi, target) - 1, 0, len(t) - 2)
+    bounds = t[i] + (target - phi[i]) / (phi[i + 1] - phi[i]) * (t[i + 1] - t[i])
+    # the steady window: the whole periods inside the latter half of the segment
+    first = np.flatnonzero(bounds >= seg["start"] + 0.5 * (seg["stop"] - seg["start"]))[0]
+    last = np.flatnonzero(bounds <= min(seg["stop"], t[-1]))[-1]
+    ta, tz = bounds[first], bounds[last]
+    np.testing.assert_allclose(seg["window"], [ta, tz], rtol=0, atol=1e-9, err_msg=where)
+    assert seg["periods_used"] == last - first, where
+
+    # the useful power thrust * speed is formed at the samples (then interpolated), as docs/metrics.md says
+    thrust, speed = tab["plant.thrust"], tab["plant.speed"]
+    tw, (useful_power, p1, p2, th, th_ref, ph) = _window(
+        t, ta, tz, thrust * speed, tab["plant.power1"], tab["plant.power2"],
+        tab["plant.theta10"], tab["controller.theta10_ref"], phi)
+    dt = np.diff(tw)
+    trap = lambda y: float(np.sum(0.5 * (y[1:] + y[:-1]) * dt))  # noqa: E731
+    useful = trap(useful_power)
+    net = trap(p1 + p2)
+    positive = trap(np.maximum(p1, 0.0)) + trap(np.maximum(p2, 0.0))
+    # Where a period boundary falls at weight w inside a sample interval, interpolating thrust and speed
+    # and multiplying (rather than interpolating their product) changes the value there by
+    # w (1 - w) dF dV, |.| <= |dF dV| / 4; that value weighs at most h / 2 in the integrals of the periods
+    # either side: the useful work may differ by up to h |dF dV| / 8 per boundary of the window.
+    j = i[first:last + 1]
+    h = t[j + 1] - t[j]
+    useful_slack = float(np.sum(h * np.abs((thrust[j + 1] - thrust[j]) * (speed[j + 1] - speed[j])))) / 8
+    rounding = 1e-9 * abs(useful)
+    # (a) as printed: net joint work is linear in the samples, so the same piecewise-linear integral
+    assert abs(useful / net - seg["efficiency_printed"]) <= (useful_slack + rounding) / abs(net), \
+        (where, useful / net, seg["efficiency_printed"], useful_slack)
+    # (b) the metrics integrate max(P, 0) exactly at a zero crossing inside a sample interval (P from a > 0
+    # to b < 0 over h: h a^2 / (2 (a - b))); the trapezoid of max() gives h a / 2, too much by
+    # h a |b| / (2 (a - b)) <= h |a - b| / 8 per crossing: the tolerance of the positive work, summed
+    slack = 0.0
+    for p in (p1, p2):
+        cross = np.flatnonzero(p[:-1] * p[1:] < 0)
+        slack += float(np.sum(dt[cross] * np.abs(p[cross + 1] - p[cross]))) / 8
+    assert slack < 1e-3 * positive, (where, slack, positive)  # the comparison below has teeth
+    assert useful > useful_slack + rounding, where  # steady forward swimming
+    eta_positive = useful / positive
+    # the exact positive work lies in [positive - slack, positive]; the useful work within its slack
+    lo = (useful - useful_slack - rounding) / positive
+    hi = (useful + useful_slack + rounding) / (positive - slack)
+    assert lo <= seg["efficiency_positive"] <= hi, (where, eta_positive, seg["efficiency_positive"], lo, hi)
+    # the joint-1 lag: the fundamental in the reference phase, c = int x exp(-i phi) dphi over whole periods
+    dphi = np.diff(ph)
+    proj = lambda x: complex(np.sum(0.5 * (x[1:] * np.exp(-1j * ph[1:]) + x[:-1] * np.exp(-1j * ph[:-1])) * dphi))  # noqa: E731
+    lag = np.degrees(np.angle(proj(th_ref)) - np.angle(proj(th)))
+    lag = (lag + 180.0) % 360.0 - 180.0  # positive: theta10 lags theta10_ref
+    assert abs(lag - seg["phase_lag_joint1_deg"]) <= LAG_TOLERANCE_DEG, (where, lag, seg["phase_lag_joint1_deg"])
 
 
 def test_karman_follows_both_set_speeds_in_closed_loop(tmp_path, fmu_dir):
