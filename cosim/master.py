@@ -141,10 +141,12 @@ _TABLE_ROWS = (
     ("settling_time", "settling time [s]", "{:.2f}"),
     ("mean_frequency", "tail-beat frequency [Hz]", "{:.3f}"),
     ("phase_lag_joint1_deg", "joint-1 lag [deg]", "{:.1f}"),
+    ("amplitude_ratio_joint1", "joint-1 amplitude / reference", "{:.2f}"),
     ("M1_amplitude", "M1 amplitude [N.m]", "{:.3f}"),
     ("M2_amplitude", "M2 amplitude [N.m]", "{:.3f}"),
     ("efficiency_printed", "efficiency as printed [%]", "{:.2%}"),
     ("efficiency_positive", "efficiency, positive power [%]", "{:.2%}"),
+    ("efficiency_mean_product_positive", "  mean thrust x mean speed [%]", "{:.2%}"),
 )
 
 

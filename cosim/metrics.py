@@ -291,8 +291,9 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
             res["mean_speed"][k] = _trapz(tw, vw) / T
         if v is None or thrust is None or powers is None:
             continue
-        tw, (vw, fw, p1, p2) = _window(t, [v, thrust, powers[0], powers[1]], ta, tz)
-        useful = _trapz(tw, fw * vw)                         # Eq. 11
+        # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
+        tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
+        useful = _trapz(tw, fv)                              # Eq. 11
         net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
         pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
         product = _trapz(tw, fw) * _trapz(tw, vw) / T
@@ -326,7 +327,8 @@ def _wrap_deg(x: float) -> float:
 _SEGMENT_KEYS = (
     "mean_speed", "speed_error", "mean_frequency", "rise_time", "overshoot", "settling_time", "peak_speed",
     "step_from", "step_to",
-    "phase_lag_joint1_deg", "phase_lag_joint2_deg", "theta10_amplitude", "theta10_ref_amplitude",
+    "phase_lag_joint1_deg", "phase_lag_joint2_deg", "amplitude_ratio_joint1", "amplitude_ratio_joint2",
+    "theta10_amplitude", "theta10_ref_amplitude",
     "theta10_offset", "theta21_amplitude", "theta21_ref_amplitude",
     "M1_amplitude", "M1_rms", "M2_amplitude", "M2_rms",
     "useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product",
@@ -493,6 +495,11 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
                         seg[f"{r}_amplitude"] = abs(c[r]) / (math.pi * cycles)
                     else:
                         reasons[f"{r}_amplitude"] = f"column {cols[r]!r} missing"
+                ratio = f"amplitude_ratio_joint{joint}"
+                if len(c) == 2 and abs(c[ref]) > 0.0:
+                    seg[ratio] = abs(c[act]) / abs(c[ref])  # fundamental amplitudes, joint over its reference
+                else:
+                    reasons[ratio] = f"columns {cols[act]!r} and {cols[ref]!r} needed, with a non-zero reference"
                 key = f"phase_lag_joint{joint}_deg"
                 if len(c) < 2:
                     reasons[key] = f"columns {cols[act]!r} and {cols[ref]!r} needed"

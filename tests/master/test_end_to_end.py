@@ -102,17 +102,10 @@ def _check_window_efficiency_and_lag(tab, seg, variant):
     useful = trap(useful_power)
     net = trap(p1 + p2)
     positive = trap(np.maximum(p1, 0.0)) + trap(np.maximum(p2, 0.0))
-    # Where a period boundary falls at weight w inside a sample interval, interpolating thrust and speed
-    # and multiplying (rather than interpolating their product) changes the value there by
-    # w (1 - w) dF dV, |.| <= |dF dV| / 4; that value weighs at most h / 2 in the integrals of the periods
-    # either side: the useful work may differ by up to h |dF dV| / 8 per boundary of the window.
-    j = i[first:last + 1]
-    h = t[j + 1] - t[j]
-    useful_slack = float(np.sum(h * np.abs((thrust[j + 1] - thrust[j]) * (speed[j + 1] - speed[j])))) / 8
     rounding = 1e-9 * abs(useful)
     # (a) as printed: net joint work is linear in the samples, so the same piecewise-linear integral
-    assert abs(useful / net - seg["efficiency_printed"]) <= (useful_slack + rounding) / abs(net), \
-        (where, useful / net, seg["efficiency_printed"], useful_slack)
+    assert abs(useful / net - seg["efficiency_printed"]) <= rounding / abs(net), \
+        (where, useful / net, seg["efficiency_printed"])
     # (b) the metrics integrate max(P, 0) exactly at a zero crossing inside a sample interval (P from a > 0
     # to b < 0 over h: h a^2 / (2 (a - b))); the trapezoid of max() gives h a / 2, too much by
     # h a |b| / (2 (a - b)) <= h |a - b| / 8 per crossing: the tolerance of the positive work, summed
@@ -121,11 +114,11 @@ def _check_window_efficiency_and_lag(tab, seg, variant):
         cross = np.flatnonzero(p[:-1] * p[1:] < 0)
         slack += float(np.sum(dt[cross] * np.abs(p[cross + 1] - p[cross]))) / 8
     assert slack < 1e-3 * positive, (where, slack, positive)  # the comparison below has teeth
-    assert useful > useful_slack + rounding, where  # steady forward swimming
+    assert useful > rounding, where  # steady forward swimming
     eta_positive = useful / positive
-    # the exact positive work lies in [positive - slack, positive]; the useful work within its slack
-    lo = (useful - useful_slack - rounding) / positive
-    hi = (useful + useful_slack + rounding) / (positive - slack)
+    # the exact positive work lies in [positive - slack, positive]
+    lo = (useful - rounding) / positive
+    hi = (useful + rounding) / (positive - slack)
     assert lo <= seg["efficiency_positive"] <= hi, (where, eta_positive, seg["efficiency_positive"], lo, hi)
     # the joint-1 lag: the fundamental in the reference phase, c = int x exp(-i phi) dphi over whole periods
     dphi = np.diff(ph)
