@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import atexit
 import ctypes
-import math
 import shutil
 import tempfile
 from pathlib import Path
@@ -260,6 +259,7 @@ class ModelSlave(_StartUp):
         self._n_par, self._n_in = len(self._param_names), len(model_cls.INPUTS)
         self._u = model_cls.default_inputs()
         self._model = None
+        self._y: np.ndarray | None = None  # outputs for the current state and inputs, once computed
         self._time = 0.0
         self.messages: list[str] = []
 
@@ -279,6 +279,7 @@ class ModelSlave(_StartUp):
                 self._model = None
             else:
                 self._u[self.vr(name) - self._n_par] = value
+        self._y = None
 
     def _ensure(self) -> Any:
         if self._model is None:
@@ -294,6 +295,7 @@ class ModelSlave(_StartUp):
 
     def exit_initialization(self) -> None:
         self._ensure().initialize(self._time, self._u.copy())
+        self._y = None
 
     def real_buffer(self, names: list[str]) -> tuple[list[int], np.ndarray]:
         return [self.vr(n) for n in names], np.zeros(len(names))
@@ -301,9 +303,12 @@ class ModelSlave(_StartUp):
     def set_real(self, vrs: list[int], values: Any) -> None:
         for vr, v in zip(vrs, values):
             self._u[vr - self._n_par] = v
+        self._y = None  # outputs may feed through from the inputs
 
     def get_real(self, vrs: list[int], values: Any) -> Any:
-        y = self._ensure().outputs(self._u)
+        y = self._y
+        if y is None:
+            y = self._y = self._ensure().outputs(self._u)
         off = self._n_par + self._n_in
         for k, vr in enumerate(vrs):
             values[k] = y[vr - off] if vr >= off else (self._u[vr - self._n_par] if vr >= self._n_par else self._params[self._names[vr]])
@@ -316,8 +321,9 @@ class ModelSlave(_StartUp):
             y = self._model.outputs(self._u)
         except Exception as exc:
             raise SlaveError(self.name, t, f"step failed: {exc}") from None
-        if not all(math.isfinite(v) for v in y):
+        if not np.isfinite(y).all():
             raise SlaveError(self.name, t + h, "non-finite output")
+        self._y = y  # the outputs at t + h for the held inputs, until an input changes
 
     def get_state(self) -> Any:
         return (self._u.copy(), self._model.get_state())
@@ -325,6 +331,7 @@ class ModelSlave(_StartUp):
     def set_state(self, state: Any) -> None:
         self._u = state[0].copy()
         self._model.set_state(state[1])
+        self._y = None
 
     def free_state(self, state: Any) -> None:
         pass
