@@ -522,7 +522,7 @@ def interface_from_model(model_cls: type, source: str) -> Interface:
     for f in dataclasses.fields(model_cls.Parameters):
         t = types.get(type(f.default), "Real")
         unit = f.metadata.get("unit") or None if t == "Real" else None
-        variables[f.name] = Variable(f.name, "parameter", "tunable" if f.metadata.get("tunable") else "fixed", t,
+        variables[f.name] = Variable(f.name, "parameter", "fixed", t,  # parameters are fixed (fmus.common.slave)
                                      unit, _our_unit_key(unit) if unit else None, f.default)
     for causality, ports in (("input", model_cls.INPUTS), ("output", model_cls.OUTPUTS)):
         for p in ports:
@@ -665,8 +665,6 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
                 problems.append(Problem(where, f"{comp}.{var} is a connected input: its connection would overwrite the event's value at the next step"))
             elif not _value_ok(v, value):
                 problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
-            elif v.causality == "parameter" and interfaces[comp].model_cls is not None:
-                problems.append(Problem(where, f"{comp}.{var}: an in-process model takes events on inputs only"))
     if isinstance(scn.record, list):
         for j, ref in enumerate(scn.record):
             if ref == ALL_OUTPUTS:

@@ -2,42 +2,17 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 import json
-from dataclasses import dataclass
 
-import numpy as np
 import pytest
 
 from cosim.master import main, run_scenario
 from cosim.scenario import ScenarioError, derive_order, load_scenario, validate, Connection
-from fmus.common.component import Component, Port
 
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
 
 
-@dataclass(frozen=True)
-class TunableParameters:
-    # the metadata parameter() makes, plus "tunable" (which our own components never declare)
-    c: float = dataclasses.field(default=1.0, metadata={"unit": "m", "description": "A tunable offset.", "tunable": True})
-
-
-class Tunable(Component):
-    """y = u + c with a tunable c (test fake for the event rules)."""
-
-    Parameters = TunableParameters
-    INPUTS = (Port("u", "m", "Input."),)
-    OUTPUTS = (Port("y", "m", "u + c."),)
-
-    def initialize(self, t0, u):
-        pass
-
-    def outputs(self, u):
-        return np.array([u[0] + self.params.c])
-
-    def step(self, t, h, u):
-        pass
 
 
 BASE = {
@@ -199,9 +174,6 @@ CASES = [
      "events[0].set[\"g.u\"]: g.u is a connected input: its connection would overwrite the event's value at the next step"),
     ("event value of the wrong type", mutate(**{"events/0/set": {"c.u": True}}),
      "events[0].set[\"c.u\"]: c.u is Real, got true/false True"),
-    ("event on a parameter of an in-process model",
-     mutate(**{"components/t": {"model": "tests.master.test_validation:Tunable"}, "events/0/set": {"t.c": 2.0}}),
-     "events[0].set[\"t.c\"]: t.c: an in-process model takes events on inputs only"),
     ("parameter value of an in-process model, in a start value", mutate(**{"components/g/start/k": 2e6}),
      "components.g.start.k: g.k: expected at most 1e6, got 2000000.0"),
     ("parameter value of an in-process model, in a variant", mutate(**{"variants/A/g2.k": 2e6}),
