@@ -22,7 +22,6 @@ segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisab
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np

@@ -6,7 +6,6 @@ in-process (ModelSlave) and as an FMU built for the test.
 """
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import Progress, main, run_scenario, segments_of
+from cosim.master import Progress, main, segments_of
 from cosim.recorder import read_csv
 from cosim.scenario import load_scenario
 

@@ -235,7 +235,6 @@ def test_constant_signals_give_exact_efficiency():
 def test_positive_only_differs_from_printed_as_by_hand():
     f, a, b, c, F, v = 2.0, 0.5, 1.5, 0.8, 1.0, 0.4
     t, fv, ph = run(10.0, f)
-    one = np.ones_like(t)
     p1 = a + b * np.sin(ph)  # negative over part of each period (b > a)
     p2 = c * np.cos(ph)      # zero net work, positive half
     table = base_table(t, fv, ph, **{"plant.thrust": F * (1 + np.sin(ph)), "plant.speed": v * (1 + np.sin(ph)),
@@ -308,7 +307,6 @@ def test_missing_columns_give_none_with_reason():
 
 
 def test_columns_override_and_realistic_run_is_json_clean():
-    f = 2.2
     t, fv, ph = run(30.0, lambda t: np.where(t < 15, 2.22, 2.44))
     vm = np.where(t < 15, 0.4 * (1 - np.exp(-t / 1.5)), 0.4 + 0.1 * (1 - np.exp(-(t - 15) / 1.5)))
     table = {"t": t, "ref_phase": ph, "v": vm * (1 + 0.3 * np.sin(2 * ph)), "thrust": 2 * vm * (1 + np.sin(2 * ph)),
