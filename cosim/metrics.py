@@ -14,7 +14,10 @@ in short:
   (from phase ``phi(t) - pi`` to ``phi(t) + pi``). It removes the tail-beat ripple of the surge speed exactly
   for a periodic ripple; rise time, overshoot and settling time are read from it.
 - **Efficiency** per period, in two definitions: as printed (Eq. 9-11, net joint work in the denominator)
-  and with input work counted as positive joint power only (motors do not regenerate).
+  and with input work counted as positive joint power only (motors do not regenerate). The works are
+  differences of the plant's cumulative integrals (``work1``, ``work1_positive``, ..., ``useful_work``)
+  interpolated at the period boundaries, exact at any communication step; a plant without them falls back
+  to the trapezoid rule on the sampled powers and thrust x speed.
 
 Values that cannot be computed (no whole period, a missing column, no step) are ``None`` and the
 segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisable.
@@ -41,11 +44,16 @@ DEFAULT_COLUMNS: dict[str, str] = {
     "theta21_ref": "controller.theta21_ref",
     "omega10": "plant.omega10",
     "omega21": "plant.omega21",
-    "M1": "controller.M1",
-    "M2": "controller.M2",
+    "M1": "plant.torque1",
+    "M2": "plant.torque2",
     "thrust": "plant.thrust",
     "power1": "plant.power1",
     "power2": "plant.power2",
+    "work1": "plant.work1",
+    "work2": "plant.work2",
+    "work1_positive": "plant.work1_positive",
+    "work2_positive": "plant.work2_positive",
+    "useful_work": "plant.useful_work",
     "phase": "controller.phase",
     "frequency": "controller.frequency",
     "e1": "controller.e1",
@@ -274,7 +282,15 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     res["time"] = 0.5 * (res["start"] + res["stop"])
     res["frequency"] = 1.0 / (res["stop"] - res["start"]) if n else np.empty(0)
     v, thrust = _get(table, cols, "speed"), _get(table, cols, "thrust")
-    powers, why = _joint_powers(table, cols)
+    integrals = [_get(table, cols, r) for r in ("useful_work", "work1", "work2", "work1_positive", "work2_positive")]
+    if all(w is not None for w in integrals):
+        # the plant's own integrals, cut at the period boundaries (linear between samples)
+        at = [np.interp(tb, t, w) for w in integrals]
+        useful_k, net_k, pos_k = np.diff(at[0]), np.diff(at[1] + at[2]), np.diff(at[3] + at[4])
+        powers, why = [], ""
+    else:
+        useful_k = None
+        powers, why = _joint_powers(table, cols)
     reasons = []
     if v is None:
         reasons.append(f"column {cols['speed']!r} missing")
@@ -290,11 +306,15 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
             res["mean_speed"][k] = _trapz(tw, vw) / T
         if v is None or thrust is None or powers is None:
             continue
-        # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
-        tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
-        useful = _trapz(tw, fv)                              # Eq. 11
-        net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
-        pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
+        if useful_k is not None:
+            tw, (vw, fw) = _window(t, [v, thrust], ta, tz)
+            useful, net, pos = useful_k[k], net_k[k], pos_k[k]
+        else:
+            # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
+            tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
+            useful = _trapz(tw, fv)                              # Eq. 11
+            net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
+            pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
         product = _trapz(tw, fw) * _trapz(tw, vw) / T
         res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = useful, net, pos
         res["useful_work_mean_product"][k] = product

@@ -43,6 +43,16 @@ class GaitResult:
     periods: int  #: whole periods averaged
 
 
+#: The muscle command: controller outputs -> plant inputs of the same names.
+_COMMAND = [port.name for port in FishControllerModel.OUTPUTS if port.name in
+            {q.name for q in FishPlantModel.INPUTS} and port.name not in ("M1", "M2")]
+_CMD_OUT = np.array([FishControllerModel.output_index(n) for n in _COMMAND])
+_CMD_IN = np.array([FishPlantModel.input_index(n) for n in _COMMAND])
+_MEASURED = np.array([FishPlantModel.output_index(n) for n in ("speed", "theta10", "theta21", "omega10", "omega21")])
+_SPEED, _P1, _P2 = (FishPlantModel.output_index(n) for n in ("speed", "power1", "power2"))
+_PHASE = FishControllerModel.output_index("phase")
+
+
 def open_loop_run(frequency: float, amplitude: float, duration: float = 6.0, transient: float = 3.0,
                   h: float = 1e-3, controller: dict | None = None, plant: dict | None = None) -> GaitResult:
     """Run the plant under the PM joint law at a fixed gait and return the means over whole periods.
@@ -64,7 +74,7 @@ def open_loop_run(frequency: float, amplitude: float, duration: float = 6.0, tra
     up = np.zeros(len(FishPlantModel.INPUTS))
     fish.initialize(0.0, up)
     yp = fish.outputs(up)
-    uc = np.array([0.0, yp[1], yp[2], yp[3], yp[4], yp[5]])
+    uc = np.array([0.0, *yp[_MEASURED]])
     ctl.initialize(0.0, uc)
     n = int(round(duration / h))
     start = int(round(transient / h))
@@ -74,13 +84,14 @@ def open_loop_run(frequency: float, amplitude: float, duration: float = 6.0, tra
     phase = np.empty(n - start)
     for k in range(n):
         t = k * h  # counted, not accumulated
-        uc[1:] = yp[1], yp[2], yp[3], yp[4], yp[5]
+        uc[1:] = yp[_MEASURED]
         yc = ctl.outputs(uc)
-        up[0], up[1] = yc[0], yc[1]
+        up[_CMD_IN] = yc[_CMD_OUT]
+        yp = fish.outputs(up)  # the joint powers of the new command at its start
         if k >= start:
             j = k - start
-            p1, p2 = yc[0] * yp[4], yc[1] * yp[5]
-            speed[j], phase[j] = yp[1], yc[9]
+            p1, p2 = yp[_P1], yp[_P2]
+            speed[j], phase[j] = yp[_SPEED], yc[_PHASE]
             ppos[j], pnet[j] = max(p1, 0.0) + max(p2, 0.0), p1 + p2
         ctl.step(t, h, uc)
         fish.step(t, h, up)
@@ -188,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 references;",
         f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = {cp.M_max2:g} N.m,"
-        f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, prediction {cp.predict_fraction:g} of the step,"
+        f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, gait update per {cp.gait_update},"
         f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults.",
         f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after {args.transient:g} s.",
         "Rule: for each speed the sweep's gait of least mean positive joint power; frequency and amplitude made",

@@ -253,7 +253,7 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
             raise BuildError(f"{component_dir}: pythonfmu build failed: {exc}") from exc
         finally:
             sys.path.remove(str(stage))
-        partial = out_dir / f".{class_name}.fmu.partial"
+        partial = out_dir / f".{class_name}.fmu.{os.getpid()}.partial"  # concurrent builds (workers) never share it
         with zipfile.ZipFile(built) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
                 data = src.read(item.filename)

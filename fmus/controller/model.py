@@ -3,21 +3,25 @@
 Per communication step, from the set speed v_ref, the measured speed and the joint angles and velocities::
 
     v_cmd  = clamp(v_ref + Kp (v_ref - v) + Ki int (v_ref - v) dt, v_cmd_min, v_cmd_max)   (Section 3.3)
-    f, a   = table(v_cmd)                                                                  (Fig. 4)
+    f, a   = table(v_cmd)          (Fig. 4; once per tail beat, or every step: ``gait_update``)
     phase  = 2 pi int f dt                                   (continuous when f changes)
     theta10* = a A1 sin(phase),  theta21* = a A2 sin(phase + phi)                          (Eq. 2)
-    M_i = M_max_i max(bracket_min, Kv_i (v_ref - v) + H_i e_i(theta, omega) + K_i) (theta_i* - theta_i)  (Eq. 24, 26)
+    k_i    = M_max_i max(bracket_min, Kv_i (v_ref - v) + H_i e_i(theta, omega) + K_i)   (Eq. 24, 26)
+    M_i    = k_i (theta_i*' - theta_i)        theta_i*' = d(s) theta_i* (the rest angle)
 
-with the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) on the torque (Eq. 26), on the reference (the text)
-or nowhere (``filter_placement``), and PM = the same law with H = Kv = 0. ``M_max`` is the muscle strength
-of Eq. 19-21, kept explicit so that Table 2's K, H, Kv apply as printed (they are per unit of M_max).
+with the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) on the reference (the text), on the torque (Eq. 26) or
+nowhere (``filter_placement``), and PM = the same law with H = Kv = 0. ``M_max`` is the muscle strength of
+Eq. 19-21, kept explicit so that Table 2's K, H, Kv apply as printed (they are per unit of M_max).
 
-Timing (FMI): the outputs at t_k are computed from the state at t_k and the inputs at t_k. The angle
-error, the spindle and the speed error feed through directly; with ``filter_placement = "torque"`` the
-torques are the filter state and do not. The torque is held over the next step, so the law is evaluated
-t_p = ``predict_fraction`` x h ahead (theta_i + omega_i t_p against the reference at t + t_p, h the last
-communication step; t_p = 0 before the first step); with the default fraction 1/2 this cancels the half-step
-delay of the zero-order hold, which otherwise makes a stiff joint chatter.
+The muscle command (the stiffness ``k_i`` with its rate, the rest angle with its first three derivatives) is
+what a plant in muscle mode evaluates at every integrator stage, ``M_i = k_i (rest_i - theta_i)``; the torques
+``M1``, ``M2`` are the same law evaluated at the measured angles, for a plant in torque mode. The rest angle's
+derivatives are exact for the gait in force (the d(s) response to the Eq. 2 sinusoid), and the reference
+filter advances by that exact response, so the rest angle does not depend on the communication step.
+
+Timing (FMI): the outputs at t_k are computed from the state at t_k and the inputs at t_k. The spindle and
+the speed error feed through directly; with ``spindle_tau`` > 0 and ``speed_filter_tau`` > 0 the stiffness
+itself is a function of filter states, and only its rate feeds through.
 """
 from __future__ import annotations
 
@@ -36,6 +40,7 @@ from .table import ROBOT_TABLE, LookupTable, bio_table, read_table_file
 MODES = ("PM", "VMM")
 PLACEMENTS = ("reference", "torque", "none")
 SPINDLES = ("fuzzy", "hasan")
+GAIT_UPDATES = ("beat", "step")
 
 #: Muscle strength (torque scale) of each joint [N.m]; see docs/controller.md, "Torque scale". Joint 1 carries
 #: the tail's hydrodynamic reaction at a 0.36 m lever, so it needs the larger scale to follow its reference.
@@ -59,7 +64,8 @@ class FishControllerParameters:
     bracket_min: float = parameter(0.0, "1/rad", "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness).")
     tau_ed: float = parameter(0.1, "s", "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).")
     filter_placement: str = parameter("reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.")
-    predict_fraction: float = parameter(0.5, "1", "The law uses theta + omega t_p and the reference at t + t_p, t_p = this fraction of the communication step (1/2 cancels the hold delay).")
+    predict_fraction: float = parameter(0.5, "1", "Torque outputs M1, M2 only (a plant in torque mode): the law uses theta + omega t_p and the rest angle at t + t_p, t_p = this fraction of the last communication step (1/2 cancels the hold's half-step delay). The muscle command needs none.")
+    gait_update: str = parameter("beat", "", "When the gait (f, a) follows the table: 'beat' (once per tail beat, where the reference phase crosses a multiple of 2 pi, as a central pattern generator) or 'step' (every communication step).")
     A1: float = parameter(0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4).")
     A2: float = parameter(1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4).")
     phi: float = parameter(-math.pi / 2, "rad", "Phase of theta21* relative to theta10* (Eq. 2); negative: the tail lags (head-first swimming).")
@@ -103,6 +109,8 @@ class FishControllerParameters:
                      "hasan_x0", "fuzzy_min_frequency", "fuzzy_min_amplitude"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
+        if self.gait_update not in GAIT_UPDATES:
+            raise ValueError(f"gait_update: expected one of {', '.join(GAIT_UPDATES)}, got {self.gait_update!r}")
         for name in ("bracket_min", "predict_fraction", "Kp", "Ki", "speed_filter_tau", "strouhal", "open_loop_frequency",
                      "open_loop_amplitude", "reflex_delay", "v_cmd_rate", "spindle_tau", "K1", "K2", "H1", "H2", "Kv1", "Kv2", "A1", "A2", "hasan_strain"):
             if getattr(self, name) < 0:
@@ -137,10 +145,11 @@ _TWO_PI = 2.0 * math.pi
 
 
 class FishControllerModel(Component):
-    """Speed loop, gait table and VMM / PM joint torques of the two-joint robotic fish (Xu et al. 2021).
+    """Speed loop, gait table and VMM / PM virtual muscles of the two-joint robotic fish (Xu et al. 2021).
 
-    State: the integrated reference phase, the speed-loop integrator, the speed filter, the d(s) filter
-    states (reference or torque), the Hasan spindle states and their delay lines, and the time.
+    State: the integrated reference phase, the gait (f, a) in force, the speed-loop integrator and slewed
+    command, the speed filter, the d(s) filter states (reference or torque), the spindle low-pass, the Hasan
+    spindle states and their delay lines, and the time.
     """
 
     Parameters = FishControllerParameters
@@ -152,17 +161,32 @@ class FishControllerModel(Component):
         Port("omega10", "rad/s", "Measured d(theta10)/dt."),
         Port("omega21", "rad/s", "Measured d(theta21)/dt."),
     )
+    _J1 = ("v_ref", "speed", "theta10", "omega10")
+    _J2 = ("v_ref", "speed", "theta21", "omega21")
+    _GAIT = ("v_ref", "speed")
     OUTPUTS = (
-        Port("M1", "N.m", "Joint 1 torque (head on body).", depends_on=("v_ref", "speed", "theta10", "omega10")),
-        Port("M2", "N.m", "Joint 2 torque (body on tail).", depends_on=("v_ref", "speed", "theta21", "omega21")),
-        Port("theta10_ref", "rad", "Given angle theta10* of Eq. 2 (before d(s)).", depends_on=("v_ref", "speed")),
-        Port("theta21_ref", "rad", "Given angle theta21* of Eq. 2 (before d(s)).", depends_on=("v_ref", "speed")),
-        Port("e1", "1", "Joint 1 spindle feedback e1(theta10, omega10).", depends_on=("v_ref", "speed", "theta10", "omega10")),
-        Port("e2", "1", "Joint 2 spindle feedback e2(theta21, omega21).", depends_on=("v_ref", "speed", "theta21", "omega21")),
-        Port("frequency", "Hz", "Tail-beat frequency f from the table.", depends_on=("v_ref", "speed")),
-        Port("amplitude", "1", "Amplitude scale a from the table (theta10* amplitude a A1, theta21* a A2).", depends_on=("v_ref", "speed")),
-        Port("v_cmd", "m/s", "Commanded speed: the table's input set by the speed loop.", depends_on=("v_ref", "speed")),
+        Port("M1", "N.m", "Joint 1 torque k1 (theta10_rest - theta10), predicted t_p ahead, for a plant in torque mode (filter_placement 'torque': d(s) of it).", depends_on=_J1),
+        Port("M2", "N.m", "Joint 2 torque k2 (theta21_rest - theta21), predicted t_p ahead, for a plant in torque mode (filter_placement 'torque': d(s) of it).", depends_on=_J2),
+        Port("theta10_ref", "rad", "Given angle theta10* of Eq. 2 (before d(s)).", depends_on=_GAIT),
+        Port("theta21_ref", "rad", "Given angle theta21* of Eq. 2 (before d(s)).", depends_on=_GAIT),
+        Port("e1", "1", "Joint 1 spindle feedback e1(theta10, omega10), as it enters k1.", depends_on=_J1),
+        Port("e2", "1", "Joint 2 spindle feedback e2(theta21, omega21), as it enters k2.", depends_on=_J2),
+        Port("frequency", "Hz", "Tail-beat frequency f in force (from the table).", depends_on=_GAIT),
+        Port("amplitude", "1", "Amplitude scale a in force (theta10* amplitude a A1, theta21* a A2).", depends_on=_GAIT),
+        Port("v_cmd", "m/s", "Commanded speed: the table's input set by the speed loop.", depends_on=_GAIT),
         Port("phase", "rad", "Reference phase 2 pi int f dt (not wrapped; whole tail beats are multiples of 2 pi).", depends_on=()),
+        Port("k1", "N.m/rad", "Joint 1 muscle stiffness M_max1 max(bracket_min, Kv1 (v* - v) + H1 e1 + K1) (Eq. 24).", depends_on=_J1),
+        Port("k1_rate", "N.m/(rad.s)", "d(k1)/dt from the filter states (0 while clamped, and for PM).", depends_on=_J1),
+        Port("theta10_rest", "rad", "Joint 1 muscle rest angle: theta10* after d(s) (filter_placement 'reference'), else theta10*.", depends_on=_GAIT),
+        Port("theta10_rest_rate", "rad/s", "d(theta10_rest)/dt.", depends_on=_GAIT),
+        Port("theta10_rest_acc", "rad/s2", "d2(theta10_rest)/dt2.", depends_on=_GAIT),
+        Port("theta10_rest_jerk", "rad/s3", "d3(theta10_rest)/dt3.", depends_on=_GAIT),
+        Port("k2", "N.m/rad", "Joint 2 muscle stiffness M_max2 max(bracket_min, Kv2 (v* - v) + H2 e2 + K2) (Eq. 24).", depends_on=_J2),
+        Port("k2_rate", "N.m/(rad.s)", "d(k2)/dt from the filter states (0 while clamped, and for PM).", depends_on=_J2),
+        Port("theta21_rest", "rad", "Joint 2 muscle rest angle: theta21* after d(s) (filter_placement 'reference'), else theta21*.", depends_on=_GAIT),
+        Port("theta21_rest_rate", "rad/s", "d(theta21_rest)/dt.", depends_on=_GAIT),
+        Port("theta21_rest_acc", "rad/s2", "d2(theta21_rest)/dt2.", depends_on=_GAIT),
+        Port("theta21_rest_jerk", "rad/s3", "d3(theta21_rest)/dt3.", depends_on=_GAIT),
     )
 
     def __init__(self, params: FishControllerParameters | None = None) -> None:
@@ -183,21 +207,24 @@ class FishControllerModel(Component):
         self._law_cache = (None, None)  # (inputs, result) of the last evaluation at the current state
         self._torque_filter = p.filter_placement == "torque"
         self._ref_filter = p.filter_placement == "reference"
+        self._per_beat = p.gait_update == "beat" and self._table is not None
 
     def initialize(self, t0: float, u: np.ndarray) -> None:
         """State at ``t0`` [s]: phase 0, integrator 0, filters at rest at the measured angles and speed."""
         self._setup()
+        p = self.params
         _, speed, th1, th2, _, _ = (float(v) for v in u)
         self.t = float(t0)
         self._phase = 0.0
         self._integral = 0.0
         self._vf = speed
         # the slewed command starts at the gait that matches the speed the fish has now
-        self._vc = min(self.params.v_cmd_max, max(self.params.v_cmd_min, speed))
+        self._vc = min(p.v_cmd_max, max(p.v_cmd_min, speed))
+        self._gait = self._table(self._vc) if self._per_beat else (0.0, 0.0)  # (f, a) latched per beat
         self._rf1, self._rf2 = th1, th2  # reference filter starts at the current pose
         self._y1 = self._y2 = 0.0        # torque filter starts at zero torque
         self._ef1 = self._ef2 = 0.0      # spindle low-pass starts silent
-        self._tp, self._beta_pred = 0.0, 0.0  # prediction time [s] and its d(s) factor; set by step()
+        self._tp = 0.0                   # prediction time of the torque outputs [s]; set by step()
         self._law_cache = (None, None)
         if self._hasan is not None:
             self._sp1 = self._hasan.initial_state(th1, self.t)
@@ -206,13 +233,13 @@ class FishControllerModel(Component):
             self._sp1 = self._sp2 = None
 
     def get_state(self) -> tuple:
-        return (self.t, self._phase, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1, self._y2,
-                self._ef1, self._ef2, self._tp, self._beta_pred, copy.deepcopy(self._sp1), copy.deepcopy(self._sp2))
+        return (self.t, self._phase, self._gait, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1,
+                self._y2, self._ef1, self._ef2, self._tp, copy.deepcopy(self._sp1), copy.deepcopy(self._sp2))
 
     def set_state(self, state: tuple) -> None:
         self._law_cache = (None, None)
-        (self.t, self._phase, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1, self._y2,
-         self._ef1, self._ef2, self._tp, self._beta_pred, sp1, sp2) = state
+        (self.t, self._phase, self._gait, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1,
+         self._y2, self._ef1, self._ef2, self._tp, sp1, sp2) = state
         self._sp1, self._sp2 = copy.deepcopy(sp1), copy.deepcopy(sp2)
 
     # -- the control law ------------------------------------------------------------------------------
@@ -238,75 +265,128 @@ class FishControllerModel(Component):
             v_cmd = min(p.v_cmd_max, max(p.v_cmd_min, v_unsat))
             if p.v_cmd_rate > 0:
                 v_cmd = self._vc  # the slewed command; step() moves it toward the PI's value
-            f, a = self._table(v_cmd)
+            f, a = self._gait if self._per_beat else self._table(v_cmd)
         ph = self._phase
-        r1 = a * p.A1 * math.sin(ph)                       # Eq. 2
-        r2 = a * p.A2 * math.sin(ph + p.phi)
+        w = _TWO_PI * f
+        sn1, cs1 = math.sin(ph), math.cos(ph)
+        sn2, cs2 = math.sin(ph + p.phi), math.cos(ph + p.phi)
+        A1, A2 = a * p.A1, a * p.A2
+        r1, r2 = A1 * sn1, A2 * sn2                        # Eq. 2
         # spindle feedback e_i(theta_i, omega_i) (Eq. 26: the second argument is the angular velocity)
         if self._fuzzy is not None:
             sa = max(a, p.fuzzy_min_amplitude)
-            w = _TWO_PI * max(f, p.fuzzy_min_frequency)
+            wn = _TWO_PI * max(f, p.fuzzy_min_frequency)
             s1, s2 = sa * p.A1, sa * p.A2
-            e1 = self._fuzzy(th1 / s1, om1 / (w * s1)) if s1 > 0 else 0.0
-            e2 = self._fuzzy(th2 / s2, om2 / (w * s2)) if s2 > 0 else 0.0
+            e1 = self._fuzzy(th1 / s1, om1 / (wn * s1)) if s1 > 0 else 0.0
+            e2 = self._fuzzy(th2 / s2, om2 / (wn * s2)) if s2 > 0 else 0.0
         else:
             e1 = self._hasan.feedback(self._sp1, self.t, th1, om1)
             e2 = self._hasan.feedback(self._sp2, self.t, th2, om2)
         e1_raw, e2_raw = e1, e2
+        de1 = de2 = 0.0  # d(e)/dt of the feedback that enters the stiffness (known only through its low-pass)
         if p.spindle_tau > 0:
             e1, e2 = self._ef1, self._ef2  # the low-passed feedback; step() feeds it the raw values
-        # stiffness bracket of Eq. 24; PM is the same with H = Kv = 0
+            de1, de2 = (e1_raw - e1) / p.spindle_tau, (e2_raw - e2) / p.spindle_tau
+        dvf = (speed - self._vf) / p.speed_filter_tau if p.speed_filter_tau > 0 else 0.0
+        # stiffness bracket of Eq. 24 and its rate; PM is the same with H = Kv = 0
         if self._vmm:
-            k1 = p.Kv1 * ev + p.H1 * e1 + p.K1
-            k2 = p.Kv2 * ev + p.H2 * e2 + p.K2
+            b1 = p.Kv1 * ev + p.H1 * e1 + p.K1
+            b2 = p.Kv2 * ev + p.H2 * e2 + p.K2
+            db1 = -p.Kv1 * dvf + p.H1 * de1
+            db2 = -p.Kv2 * dvf + p.H2 * de2
         else:
-            k1, k2 = p.K1, p.K2
-        k1 = k1 if k1 > p.bracket_min else p.bracket_min
-        k2 = k2 if k2 > p.bracket_min else p.bracket_min
-        # the reference the joints follow, t_p ahead
-        tp = self._tp
+            b1, b2, db1, db2 = p.K1, p.K2, 0.0, 0.0
+        if b1 <= p.bracket_min:
+            b1, db1 = p.bracket_min, 0.0
+        if b2 <= p.bracket_min:
+            b2, db2 = p.bracket_min, 0.0
+        k1, k2 = p.M_max1 * b1, p.M_max2 * b2
+        # the rest angle and its derivatives (f and a held): the exact d(s) response, or Eq. 2 itself
+        dr1, dr2 = A1 * w * cs1, A2 * w * cs2
+        ddr1, ddr2 = -w * w * r1, -w * w * r2
         if self._ref_filter:
-            g1 = self._rf1 + self._beta_pred * (r1 - self._rf1)  # exact d(s) response to the held r
-            g2 = self._rf2 + self._beta_pred * (r2 - self._rf2)
-        elif tp > 0:
-            php = ph + _TWO_PI * f * tp
-            g1 = a * p.A1 * math.sin(php)
-            g2 = a * p.A2 * math.sin(php + p.phi)
+            tau = p.tau_ed
+            g1, g2 = self._rf1, self._rf2
+            g1d, g2d = (r1 - g1) / tau, (r2 - g2) / tau
+            g1dd, g2dd = (dr1 - g1d) / tau, (dr2 - g2d) / tau
+            g1ddd, g2ddd = (ddr1 - g1dd) / tau, (ddr2 - g2dd) / tau
         else:
-            g1, g2 = r1, r2
-        m1 = p.M_max1 * k1 * (g1 - th1 - om1 * tp)        # Eq. 24 / 26 with the torque scale
-        m2 = p.M_max2 * k2 * (g2 - th2 - om2 * tp)
-        return ev, v_unsat, v_cmd, f, a, r1, r2, e1, e2, m1, m2, e1_raw, e2_raw
+            g1, g2, g1d, g2d, g1dd, g2dd = r1, r2, dr1, dr2, ddr1, ddr2
+            g1ddd, g2ddd = -w * w * dr1, -w * w * dr2
+        # the torque law (Eq. 24 / 26 with the torque scale), t_p ahead: it is held over the next step
+        tp = self._tp
+        if tp > 0:
+            m1 = k1 * (g1 + tp * (g1d + tp * (0.5 * g1dd + tp * g1ddd / 6.0)) - th1 - om1 * tp)
+            m2 = k2 * (g2 + tp * (g2d + tp * (0.5 * g2dd + tp * g2ddd / 6.0)) - th2 - om2 * tp)
+        else:
+            m1, m2 = k1 * (g1 - th1), k2 * (g2 - th2)
+        return (ev, v_unsat, v_cmd, f, a, r1, r2, e1, e2, m1, m2, e1_raw, e2_raw,
+                (k1, p.M_max1 * db1, g1, g1d, g1dd, g1ddd, k2, p.M_max2 * db2, g2, g2d, g2dd, g2ddd))
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         """Outputs ordered as OUTPUTS at the current time for the inputs ``u`` (ordered as INPUTS)."""
-        _, _, v_cmd, f, a, r1, r2, e1, e2, m1, m2, _, _ = self._law(tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u)))
+        (_, _, v_cmd, f, a, r1, r2, e1, e2, m1, m2, _, _,
+         muscle) = self._law(tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u)))
         if self._torque_filter:
             m1, m2 = self._y1, self._y2  # Eq. 26: the torque is the filter's state
-        return np.array([m1, m2, r1, r2, e1, e2, f, a, v_cmd, self._phase])
+        return np.array([m1, m2, r1, r2, e1, e2, f, a, v_cmd, self._phase, *muscle])
 
-    def _factors(self, h: float) -> tuple[float, float, float, float]:
-        """Exact per-step factors for step ``h``: d(s), speed filter, prediction time and its d(s) factor."""
+    def _factors(self, h: float) -> tuple[float, float, float]:
+        """Exact per-step factors for step ``h``: d(s), the speed filter and the spindle low-pass."""
         cache = self._h_cache
         if cache[0] != h:
             p = self.params
-            tp = p.predict_fraction * h
             cache = (h, math.exp(-h / p.tau_ed),
                      math.exp(-h / p.speed_filter_tau) if p.speed_filter_tau > 0 else 0.0,
-                     tp, -math.expm1(-tp / p.tau_ed))
+                     math.exp(-h / p.spindle_tau) if p.spindle_tau > 0 else 0.0)
             self._h_cache = cache
         return cache[1:]
 
+    def _advance_reference(self, dt: float, f: float, a: float) -> None:
+        """Move the d(s) reference filter and the phase over ``dt`` [s] with the gait (f, a) held.
+
+        The filter's input is the sinusoid of Eq. 2, so its response is exact: the steady sinusoidal
+        response plus the decaying difference, ``g(t + dt) = g_ss(t + dt) + e^(-dt/tau) (g(t) - g_ss(t))``.
+        """
+        p = self.params
+        ph0, ph1 = self._phase, self._phase + _TWO_PI * f * dt
+        if self._ref_filter:
+            wt = _TWO_PI * f * p.tau_ed
+            gain = a / (1.0 + wt * wt)  # g_ss = a A (sin psi - w tau cos psi) / (1 + (w tau)^2)
+            decay = math.exp(-dt / p.tau_ed)
+            for attr, amp, off in (("_rf1", p.A1, 0.0), ("_rf2", p.A2, p.phi)):
+                ss0 = gain * amp * (math.sin(ph0 + off) - wt * math.cos(ph0 + off))
+                ss1 = gain * amp * (math.sin(ph1 + off) - wt * math.cos(ph1 + off))
+                setattr(self, attr, ss1 + decay * (getattr(self, attr) - ss0))
+        self._phase = ph1
+
     def step(self, t: float, h: float, u: np.ndarray) -> None:
-        """Advance from ``t`` to ``t + h`` [s] with ``u`` held; filters discretised exactly (zero-order hold)."""
+        """Advance from ``t`` to ``t + h`` [s] with ``u`` held; filters discretised exactly (zero-order hold).
+
+        The reference filter sees the Eq. 2 sinusoid itself, not a held sample of it. With ``gait_update =
+        'beat'`` the gait switches to the table's (f, a) for the current command where the phase crosses a
+        whole tail beat within the step.
+        """
         if not h > 0:
             raise ValueError(f"step size: expected a positive value, got {h}")
         p = self.params
         uu = tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u))
-        ev, v_unsat, v_cmd, f, _, r1, r2, _, _, m1, m2, e1_raw, e2_raw = self._law(uu)
+        ev, v_unsat, v_cmd, f, a, r1, r2, _, _, m1, m2, e1_raw, e2_raw, _ = self._law(uu)
         self._law_cache = (None, None)  # the state changes below
-        ad, av, self._tp, self._beta_pred = self._factors(h)  # the prediction for the outputs after this step
-        self._phase += _TWO_PI * f * h
+        ad, av, ae = self._factors(h)
+        self._tp = p.predict_fraction * h  # the prediction of the torque outputs after this step
+        # the reference and the phase; per beat, a new gait from the beat's start (the phase a multiple of 2 pi)
+        rest = h
+        if self._per_beat:
+            while f > 0:
+                to_beat = (_TWO_PI * (math.floor(self._phase / _TWO_PI + 1e-12) + 1) - self._phase) / (_TWO_PI * f)
+                if to_beat > rest:
+                    break
+                self._advance_reference(to_beat, f, a)
+                self._phase = _TWO_PI * round(self._phase / _TWO_PI)  # exactly on the beat
+                rest -= to_beat
+                f, a = self._gait = self._table(v_cmd)
+        self._advance_reference(rest, f, a)
         # integrator with conditional integration (anti-windup): frozen while saturated or slewing outward
         if self._table is not None:
             v_target = min(p.v_cmd_max, max(p.v_cmd_min, v_unsat))
@@ -317,17 +397,13 @@ class FishControllerModel(Component):
             if p.v_cmd_rate > 0:
                 dv = p.v_cmd_rate * h
                 self._vc = v_cmd + min(dv, max(-dv, v_target - v_cmd))
-        # d(s) = 1 / (tau s + 1) for a held input: y+ = e^(-h/tau) y + (1 - e^(-h/tau)) x (Eq. 25)
-        if self._ref_filter:
-            self._rf1 = ad * self._rf1 + (1.0 - ad) * r1
-            self._rf2 = ad * self._rf2 + (1.0 - ad) * r2
-        elif self._torque_filter:
+        # d(s) = 1 / (tau s + 1) on the torque for a held input: y+ = e^(-h/tau) y + (1 - e^(-h/tau)) x (Eq. 26)
+        if self._torque_filter:
             self._y1 = ad * self._y1 + (1.0 - ad) * m1
             self._y2 = ad * self._y2 + (1.0 - ad) * m2
         if p.speed_filter_tau > 0:
             self._vf = av * self._vf + (1.0 - av) * uu[1]
         if p.spindle_tau > 0:
-            ae = math.exp(-h / p.spindle_tau)
             self._ef1 = ae * self._ef1 + (1.0 - ae) * e1_raw
             self._ef2 = ae * self._ef2 + (1.0 - ae) * e2_raw
         if self._hasan is not None:

@@ -15,9 +15,22 @@ the fish swims toward -x. The world frame of every input and output is the paper
 180 degrees: x_world = -X0, speed = -dX0/dt, and a world flow velocity (u, v) is (-u, -v) in the paper
 frame. Angles are the same in both frames (a positive theta10 puts the body on the fish's right, -y).
 
+Actuation (``actuation``): in ``"muscle"`` mode (the default) each joint is driven by a virtual muscle of
+Eq. 24, ``M_i = k_i(t) (theta_i*(t) - theta_i(t))``, evaluated at every integrator stage from the muscle
+command the controller sends at the start of a communication step: the stiffness ``k_i`` and its rate (a
+first-order hold, clamped at zero) and the rest angle ``theta_i*`` with its first three derivatives (a
+third-order Taylor hold). The stiff joint loop then stays inside this component, and a co-simulation master
+only carries the slowly varying command. In ``"torque"`` mode the joint torques ``M1``, ``M2`` are inputs held
+over the step (for controllers that compute torques; their loop through the master is stiff and needs small
+steps and Gauss-Seidel).
+
+Energy bookkeeping: the joint work (net and positive), the useful work of Eq. 11, the drag losses and the work
+of the moving water are integrated with the state by the same Runge-Kutta stages (quadrature states), so they
+are exact to the integrator's order at any communication step, and are outputs as cumulative values.
+
 The right-hand side is scalar ``math`` code (the 3x3 system is solved by eliminating X0ddot and Cramer's
 rule on the remaining 2x2), integrated by classical fourth-order Runge-Kutta in substeps of at most
-``max_substep`` with the inputs held over the communication step.
+``max_substep``.
 """
 from __future__ import annotations
 
@@ -27,6 +40,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..common.component import Component, Port, parameter
+
+ACTUATIONS = ("muscle", "torque")
 
 _L1, _L2, _M1, _M2 = 0.24, 0.16, 0.4, 0.5  # Table 1 / Section 2.1 values, for the uniform-rod inertias
 
@@ -59,14 +74,17 @@ class FishPlantParameters:
     omega21_0: float = parameter(0.0, "rad/s", "Initial d(theta21)/dt.")
     x_0: float = parameter(0.0, "m", "Initial head position (world frame).")
     speed_0: float = parameter(0.0, "m/s", "Initial forward speed dx/dt (world frame).")
+    actuation: str = parameter("muscle", "", "Joint drive: 'muscle' (M_i = k_i (theta_i* - theta_i) from the muscle command inputs, at every integrator stage) or 'torque' (the inputs M1, M2 held over the step).")
     max_substep: float = parameter(5e-4, "s", "Largest Runge-Kutta substep; a communication step is split into ceil(h / max_substep) equal substeps.")
     max_speed: float = parameter(20.0, "m/s", "Runaway guard: a step ending with |speed| above this fails.")
     max_omega: float = parameter(500.0, "rad/s", "Runaway guard: a step ending with |omega10| or |omega21| above this fails.")
 
     def __post_init__(self) -> None:
+        if self.actuation not in ACTUATIONS:
+            raise ValueError(f"actuation: expected one of {', '.join(ACTUATIONS)}, got {self.actuation!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if not math.isfinite(value):
+            if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"{f.name}: expected a finite number, got {value}")
         for name in ("m0", "m1", "m2", "L1", "L2", "max_substep", "max_speed", "max_omega"):
             if getattr(self, name) <= 0:
@@ -80,26 +98,40 @@ class FishPlantParameters:
                 raise ValueError(f"{name}: expected a point on the link, 0 <= {name} <= {link} = {length}, got {getattr(self, name)}")
 
 
-_IN = ("M1", "M2", "u0", "v0", "u1", "v1", "u2", "v2")
+def _muscle_ports(j: int, angle: str) -> tuple[Port, ...]:
+    """The six muscle-command inputs of joint ``j`` (angle ``angle``), held over a step from its start."""
+    return (
+        Port(f"k{j}", "N.m/rad", f"Joint {j} muscle stiffness k{j} at the step start (Eq. 24: M_max{j} times the bracket)."),
+        Port(f"k{j}_rate", "N.m/(rad.s)", f"d(k{j})/dt at the step start (first-order hold; k{j} is clamped at zero within the step)."),
+        Port(f"{angle}_rest", "rad", f"Joint {j} muscle rest angle {angle}* at the step start (the d(s)-filtered reference)."),
+        Port(f"{angle}_rest_rate", "rad/s", f"d({angle}*)/dt at the step start."),
+        Port(f"{angle}_rest_acc", "rad/s2", f"d2({angle}*)/dt2 at the step start."),
+        Port(f"{angle}_rest_jerk", "rad/s3", f"d3({angle}*)/dt3 at the step start (third-order Taylor hold of the rest angle)."),
+    )
+
+
+_MUSCLE_INPUTS = (*_muscle_ports(1, "theta10"), *_muscle_ports(2, "theta21"))
+_N_BASE_INPUTS = 8  # M1, M2 and the six flow velocities come first
 
 
 class FishPlantModel(Component):
     """Two-joint robotic fish: rail-mounted head, body and tail links, quasi-steady drag (Xu et al. 2021).
 
-    State (paper frame): ``theta10, theta21, X0, omega10, omega21, X0dot``; see the module docstring for
-    the frames. Inputs and outputs are in the world frame.
+    State (paper frame): ``theta10, theta21, X0, omega10, omega21, X0dot``, and the energy integrals; see the
+    module docstring for the frames and the actuation modes. Inputs and outputs are in the world frame.
     """
 
     Parameters = FishPlantParameters
     INPUTS = (
-        Port("M1", "N.m", "Joint 1 torque, head on body; positive increases theta10."),
-        Port("M2", "N.m", "Joint 2 torque, body on tail; positive increases theta21."),
+        Port("M1", "N.m", "Joint 1 torque, head on body; positive increases theta10 (actuation 'torque' only)."),
+        Port("M2", "N.m", "Joint 2 torque, body on tail; positive increases theta21 (actuation 'torque' only)."),
         Port("u0", "m/s", "Water velocity x at the head point P0 (world frame)."),
         Port("v0", "m/s", "Water velocity y at the head point P0 (world frame; no effect: the head only feels axial drag)."),
         Port("u1", "m/s", "Water velocity x at the body pressure point P1 (world frame)."),
         Port("v1", "m/s", "Water velocity y at the body pressure point P1 (world frame)."),
         Port("u2", "m/s", "Water velocity x at the tail pressure point P2 (world frame)."),
         Port("v2", "m/s", "Water velocity y at the tail pressure point P2 (world frame)."),
+        *_MUSCLE_INPUTS,
     )
     OUTPUTS = (
         Port("x", "m", "Head position (joint 1) along the swimming axis (world frame).", depends_on=()),
@@ -116,10 +148,23 @@ class FishPlantModel(Component):
         Port("p2y", "m", "Tail pressure point P2, y (world frame).", depends_on=()),
         Port("thrust", "N", "Forward (world +x) component of the body and tail forces F1 + F2.", depends_on=("u1", "v1", "u2", "v2")),
         Port("head_force", "N", "Forward component of the head force F0 (negative when it brakes).", depends_on=("u0",)),
-        Port("power1", "W", "Joint 1 power M1 * omega10.", depends_on=("M1",)),
-        Port("power2", "W", "Joint 2 power M2 * omega21.", depends_on=("M2",)),
+        # the torques are those at the end of the last step (a state); only before the first step do they
+        # come from the inputs, which FMI's InitialUnknowns (all inputs) covers
+        Port("torque1", "N.m", "Joint 1 torque at the end of the last step (the muscle's or M1); at the start, of the initial command.", depends_on=()),
+        Port("torque2", "N.m", "Joint 2 torque at the end of the last step (the muscle's or M2); at the start, of the initial command.", depends_on=()),
+        Port("power1", "W", "Joint 1 power torque1 * omega10.", depends_on=()),
+        Port("power2", "W", "Joint 2 power torque2 * omega21.", depends_on=()),
         Port("kinetic_energy", "J", "Kinetic energy of head, body and tail (1/2 qdot' D qdot).", depends_on=()),
         Port("hydro_power", "W", "Power of the water forces on the fish, F0.V0 + F1.V1 + F2.V2 (ground frame).", depends_on=("u0", "u1", "v1", "u2", "v2")),
+        Port("work1", "J", "Joint 1 work int M1 omega10 dt since the start (net: work the water does on the joint counts negative).", depends_on=()),
+        Port("work2", "J", "Joint 2 work int M2 omega21 dt since the start.", depends_on=()),
+        Port("work1_positive", "J", "Joint 1 positive work int max(M1 omega10, 0) dt since the start (motors do not regenerate).", depends_on=()),
+        Port("work2_positive", "J", "Joint 2 positive work int max(M2 omega21, 0) dt since the start.", depends_on=()),
+        Port("useful_work", "J", "Useful work of Eq. 11, int (F1x + F2x) V0 dt (thrust times forward speed) since the start.", depends_on=()),
+        Port("head_drag_loss", "J", "Energy dissipated by the head drag, int 1/2 rho C0 A0 |w0|^3 dt (w: velocity relative to the water).", depends_on=()),
+        Port("body_plate_loss", "J", "Energy dissipated by the normal drag on the body plate, int 1/2 rho C1 A1 |w1.n1|^3 dt.", depends_on=()),
+        Port("tail_plate_loss", "J", "Energy dissipated by the normal drag on the tail plate, int 1/2 rho C2 A2 |w2.n2|^3 dt.", depends_on=()),
+        Port("flow_work", "J", "Work of the moving water on the fish (zero in still water): int hydro_power dt plus the three losses.", depends_on=()),
     )
 
     def __init__(self, params: FishPlantParameters | None = None) -> None:
@@ -138,6 +183,7 @@ class FishPlantModel(Component):
         self._k0 = 0.5 * p.rho * p.C0 * p.A0
         self._k1 = 0.5 * p.rho * p.C1 * p.A1
         self._k2 = 0.5 * p.rho * p.C2 * p.A2
+        self._muscle = p.actuation == "muscle"
         self._rhs = _make_rhs(self)
 
     # -- state ----------------------------------------------------------------------------------------
@@ -147,20 +193,42 @@ class FishPlantModel(Component):
         p = self.params
         # paper frame: X0 = -x, dX0/dt = -speed
         self._s = (p.theta10_0, p.theta21_0, -p.x_0, p.omega10_0, p.omega21_0, -p.speed_0)
+        self._w = (0.0,) * 9  # W1, W2, W1+, W2+, useful, hydro work, head, body, tail losses [J]
+        self._torque = (0.0, 0.0)  # at the end of the last step
+        self._stepped = False
         self.t = float(t0)
 
-    def get_state(self) -> tuple[float, ...]:
-        """``(t, theta10, theta21, X0, omega10, omega21, X0dot)`` (paper frame; floats, immutable)."""
-        return (self.t, *self._s)
+    def get_state(self) -> tuple:
+        """``(t, theta10, theta21, X0, omega10, omega21, X0dot, energy integrals, end-of-step torques, their
+        whether a step was taken)`` (paper frame)."""
+        return (self.t, *self._s, self._w, self._torque, self._stepped)
 
-    def set_state(self, state: tuple[float, ...]) -> None:
+    def set_state(self, state: tuple) -> None:
         self.t = float(state[0])
-        self._s = tuple(float(v) for v in state[1:])
+        self._s = tuple(float(v) for v in state[1:7])
+        self._w = tuple(float(v) for v in state[7])
+        self._torque = (float(state[8][0]), float(state[8][1]))
+        self._stepped = bool(state[9])
 
     @property
     def state(self) -> np.ndarray:
         """Current state ``[theta10, theta21, X0, omega10, omega21, X0dot]`` (paper frame) [rad, m, rad/s, m/s]."""
         return np.array(self._s)
+
+    def joint_torques(self, u, tau: float = 0.0, theta10: float | None = None,
+                      theta21: float | None = None) -> tuple[float, float]:
+        """The joint torques (M1, M2) [N.m] for inputs ``u`` at ``tau`` [s] after the hold's start.
+
+        Torque mode: the inputs M1, M2. Muscle mode: ``max(k + k_rate tau, 0) (rest(tau) - theta)`` with the
+        rest angle's third-order Taylor hold; the angles default to the current state.
+        """
+        u = [float(v) for v in u]
+        if not self._muscle:
+            return u[0], u[1]
+        th1 = self._s[0] if theta10 is None else theta10
+        th2 = self._s[1] if theta21 is None else theta21
+        c = u[_N_BASE_INPUTS:]
+        return _muscle(c[0:6], tau, th1), _muscle(c[6:12], tau, th2)
 
     # -- equations of motion --------------------------------------------------------------------------
     def mass_matrix(self, theta10: float, theta21: float) -> np.ndarray:
@@ -184,16 +252,24 @@ class FishPlantModel(Component):
             -self._a * math.cos(theta10) * omega10**2 - self._b * math.cos(theta10 + theta21) * om20**2,
         ])
 
-    def derivatives(self, state, u) -> np.ndarray:
-        """d(state)/dt for a state (paper frame, as :attr:`state`) and inputs ``u`` (ordered as INPUTS)."""
+    def derivatives(self, state, u, tau: float = 0.0) -> np.ndarray:
+        """d(state)/dt for a state (paper frame, as :attr:`state`) and inputs ``u`` (ordered as INPUTS).
+
+        ``tau`` [s] is the time since the start of the hold of the muscle command (muscle mode only).
+        """
         th1, th2, _, om1, om2, xd = (float(v) for v in state)
-        M1, M2, u0, _, u1, v1, u2, v2 = (float(v) for v in u)
-        a1, a2, xdd = self._rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+        u = [float(v) for v in u]
+        M1, M2 = self.joint_torques(u, tau, th1, th2)
+        _, _, u0, _, u1, v1, u2, v2 = u[:_N_BASE_INPUTS]
+        a1, a2, xdd = self._rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)[:3]
         return np.array([om1, om2, xd, a1, a2, xdd])
 
     # -- stepping -------------------------------------------------------------------------------------
     def step(self, t: float, h: float, u: np.ndarray) -> None:
-        """Advance from ``t`` to ``t + h`` [s] with ``u`` held: RK4 in ceil(h / max_substep) substeps.
+        """Advance from ``t`` to ``t + h`` [s] with the command ``u`` held: RK4 in ceil(h / max_substep) substeps.
+
+        The energy integrals advance with the same stages. In muscle mode the joint torques are re-evaluated
+        at every stage from the stage's joint angles and the held muscle command.
 
         Raises
         ------
@@ -206,52 +282,105 @@ class FishPlantModel(Component):
         dt = h / n
         half = 0.5 * dt
         sixth = dt / 6.0
-        M1, M2, u0, _, u1, v1, u2, v2 = u.tolist() if isinstance(u, np.ndarray) else map(float, u)
+        uu = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
+        M1, M2, u0, _, u1, v1, u2, v2 = uu[:_N_BASE_INPUTS]
+        muscle = self._muscle
+        if muscle:
+            # k(tau) = k + kr tau (clamped at 0), rest(tau) = g0 + g1 tau + g2 tau^2 / 2 + g3 tau^3 / 6
+            ka, kra, ga0, ga1, ga2, ga3, kb, krb, gb0, gb1, gb2, gb3 = uu[_N_BASE_INPUTS:_N_BASE_INPUTS + 12]
+            ga2, ga3, gb2, gb3 = 0.5 * ga2, ga3 / 6.0, 0.5 * gb2, gb3 / 6.0
         acc = self._rhs
         th1, th2, x, om1, om2, xd = self._s
-        for _ in range(n):
-            a1, a2, a3 = acc(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+        w1, w2, w1p, w2p, wu, wh, dh, db, dtl = self._w
+        for i in range(n):
+            if muscle:
+                # the command at the stage times tau0, tau0 + dt/2 and tau0 + dt of this substep
+                ta, tb, tc = i * dt, i * dt + half, (i + 1) * dt
+                ka_a, ka_b, ka_c = ka + kra * ta, ka + kra * tb, ka + kra * tc
+                kb_a, kb_b, kb_c = kb + krb * ta, kb + krb * tb, kb + krb * tc
+                ka_a, ka_b, ka_c = (ka_a if ka_a > 0.0 else 0.0), (ka_b if ka_b > 0.0 else 0.0), (ka_c if ka_c > 0.0 else 0.0)
+                kb_a, kb_b, kb_c = (kb_a if kb_a > 0.0 else 0.0), (kb_b if kb_b > 0.0 else 0.0), (kb_c if kb_c > 0.0 else 0.0)
+                ra_a, ra_b, ra_c = (ga0 + ta * (ga1 + ta * (ga2 + ta * ga3)), ga0 + tb * (ga1 + tb * (ga2 + tb * ga3)),
+                                    ga0 + tc * (ga1 + tc * (ga2 + tc * ga3)))
+                rb_a, rb_b, rb_c = (gb0 + ta * (gb1 + ta * (gb2 + ta * gb3)), gb0 + tb * (gb1 + tb * (gb2 + tb * gb3)),
+                                    gb0 + tc * (gb1 + tc * (gb2 + tc * gb3)))
+                M1, M2 = ka_a * (ra_a - th1), kb_a * (rb_a - th2)
+            a1, a2, a3, pha, pua, dha, dba, dta = acc(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+            P1a, P2a = M1 * om1, M2 * om2
             b1o, b2o, b3o = om1 + half * a1, om2 + half * a2, xd + half * a3
-            b1, b2, b3 = acc(th1 + half * om1, th2 + half * om2, b1o, b2o, b3o, M1, M2, u0, u1, v1, u2, v2)
+            s1, s2 = th1 + half * om1, th2 + half * om2
+            if muscle:
+                M1, M2 = ka_b * (ra_b - s1), kb_b * (rb_b - s2)
+            b1, b2, b3, phb, pub, dhb, dbb, dtb = acc(s1, s2, b1o, b2o, b3o, M1, M2, u0, u1, v1, u2, v2)
+            P1b, P2b = M1 * b1o, M2 * b2o
             c1o, c2o, c3o = om1 + half * b1, om2 + half * b2, xd + half * b3
-            c1, c2, c3 = acc(th1 + half * b1o, th2 + half * b2o, c1o, c2o, c3o, M1, M2, u0, u1, v1, u2, v2)
+            s1, s2 = th1 + half * b1o, th2 + half * b2o
+            if muscle:
+                M1, M2 = ka_b * (ra_b - s1), kb_b * (rb_b - s2)
+            c1, c2, c3, phc, puc, dhc, dbc, dtc = acc(s1, s2, c1o, c2o, c3o, M1, M2, u0, u1, v1, u2, v2)
+            P1c, P2c = M1 * c1o, M2 * c2o
             d1o, d2o, d3o = om1 + dt * c1, om2 + dt * c2, xd + dt * c3
-            d1, d2, d3 = acc(th1 + dt * c1o, th2 + dt * c2o, d1o, d2o, d3o, M1, M2, u0, u1, v1, u2, v2)
+            s1, s2 = th1 + dt * c1o, th2 + dt * c2o
+            if muscle:
+                M1, M2 = ka_c * (ra_c - s1), kb_c * (rb_c - s2)
+            d1, d2, d3, phd, pud, dhd, dbd, dtd = acc(s1, s2, d1o, d2o, d3o, M1, M2, u0, u1, v1, u2, v2)
+            P1d, P2d = M1 * d1o, M2 * d2o
             th1 += sixth * (om1 + 2.0 * (b1o + c1o) + d1o)
             th2 += sixth * (om2 + 2.0 * (b2o + c2o) + d2o)
             x += sixth * (xd + 2.0 * (b3o + c3o) + d3o)
             om1 += sixth * (a1 + 2.0 * (b1 + c1) + d1)
             om2 += sixth * (a2 + 2.0 * (b2 + c2) + d2)
             xd += sixth * (a3 + 2.0 * (b3 + c3) + d3)
+            # quadrature states: the same RK4 weights on the stage powers
+            w1 += sixth * (P1a + 2.0 * (P1b + P1c) + P1d)
+            w2 += sixth * (P2a + 2.0 * (P2b + P2c) + P2d)
+            w1p += sixth * ((P1a if P1a > 0.0 else 0.0) + 2.0 * ((P1b if P1b > 0.0 else 0.0) + (P1c if P1c > 0.0 else 0.0))
+                            + (P1d if P1d > 0.0 else 0.0))
+            w2p += sixth * ((P2a if P2a > 0.0 else 0.0) + 2.0 * ((P2b if P2b > 0.0 else 0.0) + (P2c if P2c > 0.0 else 0.0))
+                            + (P2d if P2d > 0.0 else 0.0))
+            wu += sixth * (pua + 2.0 * (pub + puc) + pud)
+            wh += sixth * (pha + 2.0 * (phb + phc) + phd)
+            dh += sixth * (dha + 2.0 * (dhb + dhc) + dhd)
+            db += sixth * (dba + 2.0 * (dbb + dbc) + dbd)
+            dtl += sixth * (dta + 2.0 * (dtb + dtc) + dtd)
         p = self.params
         # "not (|v| <= limit)" is also true for NaN
         if not (abs(xd) <= p.max_speed and abs(om1) <= p.max_omega and abs(om2) <= p.max_omega
-                and math.isfinite(x) and math.isfinite(th1) and math.isfinite(th2)):
+                and math.isfinite(x) and math.isfinite(th1) and math.isfinite(th2) and math.isfinite(w1 + w2)):
+            cmd = (f"muscle command k1 = {ka:.6g}, k2 = {kb:.6g} N.m/rad" if muscle
+                   else f"inputs M1 = {M1:.6g}, M2 = {M2:.6g} N.m")
             raise FloatingPointError(
                 f"runaway or non-finite plant state at t = {t + h:.6g} s: speed = {-xd:.6g} m/s "
                 f"(max_speed {p.max_speed:g}), omega10 = {om1:.6g}, omega21 = {om2:.6g} rad/s "
-                f"(max_omega {p.max_omega:g}), theta10 = {th1:.6g}, theta21 = {th2:.6g} rad, x = {-x:.6g} m; "
-                f"inputs M1 = {M1:.6g}, M2 = {M2:.6g} N.m"
+                f"(max_omega {p.max_omega:g}), theta10 = {th1:.6g}, theta21 = {th2:.6g} rad, x = {-x:.6g} m; {cmd}"
             )
         self._s = (th1, th2, x, om1, om2, xd)
+        self._w = (w1, w2, w1p, w2p, wu, wh, dh, db, dtl)
+        # the torque acting at the end of the step, from the held command (muscle) or the held input (torque)
+        self._torque = (ka_c * (ra_c - th1), kb_c * (rb_c - th2)) if muscle else (M1, M2)
+        self._stepped = True
         self.t = t + h
 
     # -- outputs --------------------------------------------------------------------------------------
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        """Outputs ordered as OUTPUTS for the current state and the inputs ``u`` (forces feed through)."""
-        M1, M2, u0, _, u1, v1, u2, v2 = u.tolist() if isinstance(u, np.ndarray) else map(float, u)
+        """Outputs ordered as OUTPUTS for the current state and the inputs ``u`` (forces feed through).
+
+        The joint torques (and powers) are those at the end of the last step, from the command held over it;
+        before the first step, those of the command ``u`` at its start.
+        """
+        uu = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
+        _, _, u0, _, u1, v1, u2, v2 = uu[:_N_BASE_INPUTS]
+        M1, M2 = self._torque if self._stepped else self.joint_torques(uu)
         th1, th2, x, om1, om2, xd = self._s
         p = self.params
         s1, c1 = math.sin(th1), math.cos(th1)
         th20 = th1 + th2
         s20, c20 = math.sin(th20), math.cos(th20)
         c21 = math.cos(th2)
-        om20 = om1 + om2
-        # the same normal relative velocities and drag as the right-hand side (_make_rhs)
-        vn1 = xd * s1 - p.Ld1 * om1                       # V_P1 . n1
-        vn2 = xd * s20 - p.L1 * c21 * om1 - p.Ld2 * om20  # V_P2 . n2
-        wn1 = vn1 + u1 * s1 - v1 * c1
-        wn2 = vn2 + u2 * s20 - v2 * c20
+        # the same relative velocities and drag as the right-hand side (_make_rhs)
+        _, _, _, hydro, _, _, _, _ = self._rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+        wn1 = (xd + u1) * s1 - v1 * c1 - p.Ld1 * om1
+        wn2 = (xd + u2) * s20 - v2 * c20 - p.L1 * c21 * om1 - p.Ld2 * (om1 + om2)
         w0 = xd + u0
         fn1 = -self._k1 * abs(wn1) * wn1
         fn2 = -self._k2 * abs(wn2) * wn2
@@ -261,6 +390,7 @@ class FishPlantModel(Component):
         d23 = -self._b * s20
         ke = 0.5 * ((self._d11 + 2 * c * c21) * om1 * om1 + 2 * (self._d12 + c * c21) * om1 * om2
                     + self._d22 * om2 * om2 + self._mass * xd * xd) + (d13 * om1 + d23 * om2) * xd
+        w1, w2, w1p, w2p, wu, wh, dh, db, dtl = self._w
         xw = -x  # world frame: positions and the forward direction negated
         return np.array([
             xw, -xd, th1, th2, om1, om2,
@@ -269,17 +399,28 @@ class FishPlantModel(Component):
             xw - p.L1 * c1 - p.Ld2 * c20, -p.L1 * s1 - p.Ld2 * s20,
             -(fn1 * s1 + fn2 * s20),   # thrust: forward component of F1 + F2 (F = fn n)
             -f0,                        # head_force
-            M1 * om1, M2 * om2,
+            M1, M2, M1 * om1, M2 * om2,
             ke,
-            f0 * xd + fn1 * vn1 + fn2 * vn2,
+            hydro,
+            w1, w2, w1p, w2p, wu, dh, db, dtl,
+            wh + dh + db + dtl,         # flow work: hydro work = flow work - losses
         ])
 
 
-def _make_rhs(model: FishPlantModel):
-    """The accelerations as a closure over the model's constants (closure cells are faster than attributes).
+def _muscle(command, tau: float, theta: float) -> float:
+    """Muscle torque [N.m] of one joint: ``max(k + k_rate tau, 0) (rest(tau) - theta)`` (see the module docstring)."""
+    k, kr, g0, g1, g2, g3 = command
+    k = k + kr * tau
+    return (k if k > 0.0 else 0.0) * (g0 + tau * (g1 + tau * (0.5 * g2 + tau * g3 / 6.0)) - theta)
 
-    ``rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2) -> (theta10ddot, theta21ddot, X0ddot)``
-    [rad/s2, rad/s2, m/s2] for the paper-frame state and world-frame inputs (v0 does not enter).
+
+def _make_rhs(model: FishPlantModel):
+    """The accelerations and powers as a closure over the model's constants (closure cells beat attributes).
+
+    ``rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2) -> (theta10ddot, theta21ddot, X0ddot,
+    hydro_power, useful_power, head_loss, body_loss, tail_loss)`` [rad/s2, rad/s2, m/s2, W, W, W, W, W] for
+    the paper-frame state and world-frame inputs (v0 does not enter). ``hydro_power`` is F0.V0 + F1.V1 +
+    F2.V2, ``useful_power`` thrust times forward speed (Eq. 11), the losses k |w.n|^3 >= 0.
     """
     p = model.params
     a, b, c = model._a, model._b, model._c
@@ -300,18 +441,22 @@ def _make_rhs(model: FishPlantModel):
         om20 = om1 + om2
         # Relative velocity w = V - u_flow with u_flow(paper) = -(u, v)(world); normal components w.n,
         # n1 = (sin th10, -cos th10), n2 = (sin th20, -cos th20) (Eq. 6-7 with the levers Ld1, Ld2, not L1)
-        wn1 = (xd + u1) * s1 - v1 * c1 - Ld1 * om1
-        wn2 = (xd + u2) * s20 - v2 * c20 - L1 * c21 * om1 - Ld2 * om20
+        vn1 = xd * s1 - Ld1 * om1                       # V_P1 . n1 (ground frame)
+        vn2 = xd * s20 - L1 * c21 * om1 - Ld2 * om20    # V_P2 . n2
+        wn1 = vn1 + u1 * s1 - v1 * c1
+        wn2 = vn2 + u2 * s20 - v2 * c20
         w0 = xd + u0
         # Drag opposing the relative velocity (Eq. 5-7 corrected): F = fn n with fn = -k |w.n| (w.n)
         fn1 = -k1 * abs(wn1) * wn1
         fn2 = -k2 * abs(wn2) * wn2
+        f0 = -k0 * abs(w0) * w0
         # Generalized forces by virtual work (Eq. 4 corrected): dp1/dtheta10 = -Ld1 n1,
         # dp2/dtheta10 = -L1 n1 - Ld2 n2 (n1.n2 = cos th21), dp2/dtheta21 = -Ld2 n2, dp/dX0 = (1, 0);
         # minus H (Eq. 8, Appendix A corrected)
+        fx = fn1 * s1 + fn2 * s20  # paper-frame x force of the plates (the thrust is its negative)
         r1 = M1 - Ld1 * fn1 - (L1 * c21 + Ld2) * fn2 + c * s21 * (2.0 * om1 * om2 + om2 * om2)
         r2 = M2 - Ld2 * fn2 - c * s21 * om1 * om1
-        r3 = -k0 * abs(w0) * w0 + fn1 * s1 + fn2 * s20 + a * c1 * om1 * om1 + b * c20 * om20 * om20
+        r3 = f0 + fx + a * c1 * om1 * om1 + b * c20 * om20 * om20
         # D qddot = r: eliminate X0ddot with row 3 (D33 = m constant), then Cramer on the 2x2 Schur complement
         d13 = -a * s1 - b * s20
         d23 = -b * s20
@@ -325,6 +470,8 @@ def _make_rhs(model: FishPlantModel):
         det = e11 * e22 - e12 * e12
         acc1 = (f1 * e22 - e12 * f2) / det
         acc2 = (e11 * f2 - e12 * f1) / det
-        return acc1, acc2, (r3 - d13 * acc1 - d23 * acc2) / m
+        # powers: F.V (ground frame), thrust x speed = (-fx)(-xd), dissipation -F.w = k |w|^3
+        return (acc1, acc2, (r3 - d13 * acc1 - d23 * acc2) / m,
+                f0 * xd + fn1 * vn1 + fn2 * vn2, fx * xd, -f0 * w0, -fn1 * wn1, -fn2 * wn2)
 
     return rhs

@@ -86,7 +86,8 @@ def test_filter_one_step_is_exact_for_a_held_input():
 
 def test_reference_is_continuous_through_a_frequency_step(tmp_path):
     table = write_table_file(tmp_path / "t.csv", [0.0, 1.0], [1.0, 3.0], [1.0, 1.0], ["constant amplitude"])
-    p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0)  # a sudden step in f
+    p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0,
+                                 gait_update="step")  # a sudden step in f
     n = 2000
     u = np.zeros((n, 6))
     u[:, 0] = np.where(np.arange(n) < n // 2, 0.2, 0.9)  # f: 1.4 Hz -> 2.8 Hz at t = 1 s
@@ -99,6 +100,69 @@ def test_reference_is_continuous_through_a_frequency_step(tmp_path):
         jumps = np.abs(np.diff(y[:, col]))
         bound = amp * 2 * math.pi * f[:-1] * H * (1 + 1e-9)  # |d theta*/dt| <= a A 2 pi f over a step
         assert np.all(jumps <= bound), f"reference {col} jumps by {jumps.max():.3g} rad at the frequency step"
+
+
+def test_gait_changes_once_per_tail_beat_exactly_at_the_beat(tmp_path):
+    """gait_update = 'beat': a new (f, a) takes effect where the phase crosses a whole beat, inside a step."""
+    table = write_table_file(tmp_path / "t.csv", [0.0, 1.0], [1.0, 3.0], [0.5, 1.5], ["steep"])
+    p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0)
+    h = 7e-3  # not a divisor of any beat: every switch falls inside a step
+    n = 1000
+    u = np.zeros((n, 6))
+    u[:, 0] = np.where(np.arange(n) < n // 3, 0.2, 0.9)  # the table's gait jumps at t = 2.331 s
+    y = run_model(p, u, h)
+    f, a, phase = y[:, 6], y[:, 7], y[:, 9]
+    changes = np.nonzero(np.diff(f))[0]
+    # the gait starts at the table's for the speed at t0 (0 m/s); it takes the command's at the first beat,
+    # and the new command's at the first beat after it changed
+    assert len(changes) == 2, changes
+    k = changes[1]
+    beat = 2 * math.pi * math.ceil(phase[k] / (2 * math.pi))
+    assert phase[k] < beat <= phase[k + 1]
+    # within the step: the old frequency up to the beat, the new one after it
+    t_beat = (beat - phase[k]) / (2 * math.pi * f[k])
+    assert phase[k + 1] == pytest.approx(beat + 2 * math.pi * f[k + 1] * (h - t_beat), rel=1e-12)
+    assert f[k + 1] == pytest.approx(2.8) and a[k + 1] == pytest.approx(1.4)
+    assert k * h >= (n // 3 - 1) * h
+
+
+def test_rest_angle_is_the_exact_filter_response_whatever_the_step():
+    """The reference filter sees the Eq. 2 sinusoid itself: its rest angle does not depend on the step."""
+    p = FishControllerParameters(mode="PM", open_loop_frequency=2.3, open_loop_amplitude=1.0)
+    rest = FishControllerModel.output_index("theta21_rest")
+    ends = []
+    for h in (1e-4, 5e-3, 20e-3):
+        m = FishControllerModel(p)
+        u = np.zeros(6)
+        m.initialize(0.0, u)
+        for k in range(int(round(1.0 / h))):
+            m.step(k * h, h, u)
+        ends.append(m.outputs(u)[rest])
+    # closed form at t = 1 s from rest at 0: g = g_ss(t) - e^(-t/tau) g_ss(0), g_ss the steady response
+    w, tau = 2 * math.pi * 2.3, p.tau_ed
+    gss = lambda t: p.A2 * (math.sin(w * t + p.phi) - w * tau * math.cos(w * t + p.phi)) / (1 + (w * tau) ** 2)  # noqa: E731
+    exact = gss(1.0) - math.exp(-1.0 / tau) * gss(0.0)
+    np.testing.assert_allclose(ends, exact, rtol=0, atol=1e-12)
+
+
+def test_rest_angle_derivatives_are_those_of_the_filter_response():
+    """rate, acc and jerk are the derivatives of the rest angle: a Taylor step predicts the next value."""
+    p = FishControllerParameters(mode="PM", open_loop_frequency=2.0, open_loop_amplitude=1.2)
+    m = FishControllerModel(p)
+    u = np.zeros(6)
+    m.initialize(0.0, u)
+    for k in range(300):
+        m.step(k * 1e-3, 1e-3, u)
+    names = ["theta10_rest", "theta10_rest_rate", "theta10_rest_acc", "theta10_rest_jerk"]
+    g0, g1, g2, g3 = (m.outputs(u)[FishControllerModel.output_index(n)] for n in names)
+    for h in (1e-3, 4e-3):
+        m2 = FishControllerModel(p)
+        m2.set_state(m.get_state())
+        m2.step(0.3, h, u)
+        got = m2.outputs(u)[FishControllerModel.output_index("theta10_rest")]
+        taylor = g0 + h * g1 + h * h / 2 * g2 + h ** 3 / 6 * g3
+        # the Taylor remainder: the 4th derivative, about (w^4 + ...) A h^4 / 24
+        assert abs(got - taylor) < 2.0 * (2 * math.pi * 2.0) ** 4 * 0.38 * h ** 4 / 24 + 1e-15
 
 
 def test_reference_is_eq2():

@@ -47,18 +47,20 @@ def test_closed_loop_reaches_the_set_speed_on_the_plant(mode):
 
     h = 1e-3
     ctl, fish = FishControllerModel(FishControllerParameters(mode=mode)), FishPlantModel()
-    up = np.zeros(8)
+    from cosim.robot_table import _CMD_IN, _CMD_OUT, _MEASURED, _PHASE, _SPEED
+
+    up = fish.default_inputs()
     fish.initialize(0.0, up)
     yp = fish.outputs(up)
-    uc = np.array([0.4, *yp[1:6]])
+    uc = np.array([0.4, *yp[_MEASURED]])
     ctl.initialize(0.0, uc)
     n = 8000
     speed, phase = np.empty(n), np.empty(n)
     for k in range(n):
-        uc[1:] = yp[1:6]
+        uc[1:] = yp[_MEASURED]
         yc = ctl.outputs(uc)
-        up[:2] = yc[:2]
-        speed[k], phase[k] = yp[1], yc[9]
+        up[_CMD_IN] = yc[_CMD_OUT]
+        speed[k], phase[k] = yp[_SPEED], yc[_PHASE]
         ctl.step(k * h, h, uc)
         fish.step(k * h, h, up)
         yp = fish.outputs(up)

@@ -29,9 +29,10 @@ EXPECTED = {
                                      "p0x", "p0y", "p1x", "p1y", "p2x", "p2y", "kinetic_energy")},
         "thrust": ("u1", "v1", "u2", "v2"),
         "head_force": ("u0",),
-        "power1": ("M1",),
-        "power2": ("M2",),
+        **{name: _STATE for name in ("torque1", "torque2", "power1", "power2")},  # at the end of the last step
         "hydro_power": ("u0", "u1", "v1", "u2", "v2"),
+        **{name: _STATE for name in ("work1", "work2", "work1_positive", "work2_positive", "useful_work",
+                                     "head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work")},
     },
     "controller": {
         "M1": ("v_ref", "speed", "theta10", "omega10"),
@@ -44,6 +45,11 @@ EXPECTED = {
         "amplitude": ("v_ref", "speed"),
         "v_cmd": ("v_ref", "speed"),
         "phase": _STATE,
+        "k1": ("v_ref", "speed", "theta10", "omega10"),
+        "k2": ("v_ref", "speed", "theta21", "omega21"),
+        "k1_rate": ("v_ref", "speed", "theta10", "omega10"),
+        "k2_rate": ("v_ref", "speed", "theta21", "omega21"),
+        **{f"{a}_rest{d}": ("v_ref", "speed") for a in ("theta10", "theta21") for d in ("", "_rate", "_acc", "_jerk")},
     },
     "flowfield": {
         "u0": ("p0x", "p0y"), "v0": ("p0x", "p0y"),
@@ -121,7 +127,11 @@ def test_a_misspelt_dependency_fails_at_class_definition():
 
 # -- the declarations are true: perturb one input at a time ----------------------------------------------
 def _plant_inputs(rng):
-    return np.concatenate([rng.normal(0.0, 3.0, 2), rng.uniform(-0.5, 0.5, 6)])
+    def command():  # k, k_rate, rest and its three derivatives of one joint
+        return [rng.uniform(5.0, 50.0), rng.normal(0.0, 10.0), rng.uniform(-0.5, 0.5), rng.normal(0.0, 3.0),
+                rng.normal(0.0, 30.0), rng.normal(0.0, 300.0)]
+
+    return np.concatenate([rng.normal(0.0, 3.0, 2), rng.uniform(-0.5, 0.5, 6), command(), command()])
 
 
 def _plant_params(rng):
@@ -144,11 +154,12 @@ def _flowfield_inputs(rng):
 #: cover all), random start parameters, random inputs, communication step [s] and steps before the check.
 _LIVE_CONTROLLER = {"speed_filter_tau": 0.0, "v_cmd_rate": 0.0, "spindle_tau": 0.0}
 CASES = {
-    "plant": ([{}], _plant_params, _plant_inputs, 1e-3, 5),
+    "plant": ([{}, {"actuation": "torque"}], _plant_params, _plant_inputs, 1e-3, 5),
     "controller": (
         [{}, _LIVE_CONTROLLER, {**_LIVE_CONTROLLER, "spindle": "hasan"}, {**_LIVE_CONTROLLER, "mode": "PM"},
          {**_LIVE_CONTROLLER, "filter_placement": "torque"}, {**_LIVE_CONTROLLER, "filter_placement": "none"},
-         {**_LIVE_CONTROLLER, "open_loop_frequency": 1.5}, {"spindle": "hasan"}],
+         {**_LIVE_CONTROLLER, "open_loop_frequency": 1.5}, {"spindle": "hasan"},
+         {"gait_update": "step", "v_cmd_rate": 0.0}, {**_LIVE_CONTROLLER, "gait_update": "step"}, {**_LIVE_CONTROLLER, "gait_update": "step", "filter_placement": "none"}],
         lambda rng: {}, _controller_inputs, 1e-3, 60,  # > reflex_delay 0.03 s: the Hasan spindle sees theta
     ),
     "flowfield": (

@@ -170,7 +170,7 @@ def test_shipped_scenarios_have_the_same_shape(name):
     assert scn.output == Path("results") / name
     kinds = {"steady": "uniform", "karman": "karman"}
     assert scn.components["flowfield"].start["kind"] == kinds[name]
-    assert len(scn.connections) == 5 + 2 + 6 + 6
+    assert len(scn.connections) == 5 + 12 + 6 + 6  # measured, muscle command (6 per joint), positions, flow
 
 
 def test_segments_follow_the_set_point_events(tmp_path):

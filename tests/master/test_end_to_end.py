@@ -66,6 +66,9 @@ def test_summary_metrics_agree_with_the_csv(steady):
 
 #: The joint-1 lag recomputed here agrees with the summary's within [deg].
 LAG_TOLERANCE_DEG = 0.5
+#: Sampled powers integrated by the trapezoid rule at the shipped 5 ms step agree with the plant's integrals
+#: within (the rule's error on a ~2.5 Hz power with harmonics: (w h)^2 / 12 of the 4th harmonic, about 1 %).
+SAMPLED_TOLERANCE = 0.03
 
 
 def _window(t, ta, tz, *ys):
@@ -92,34 +95,22 @@ def _check_window_efficiency_and_lag(tab, seg, variant):
     np.testing.assert_allclose(seg["window"], [ta, tz], rtol=0, atol=1e-9, err_msg=where)
     assert seg["periods_used"] == last - first, where
 
-    # the useful power thrust * speed is formed at the samples (then interpolated), as docs/metrics.md says
-    thrust, speed = tab["plant.thrust"], tab["plant.speed"]
+    # the works are differences of the plant's cumulative integrals, interpolated at the period boundaries
+    at = {n: np.interp([ta, tz], t, tab[f"plant.{n}"]) for n in
+          ("useful_work", "work1", "work2", "work1_positive", "work2_positive")}
+    d = {n: float(v[1] - v[0]) for n, v in at.items()}
+    useful, net, positive = d["useful_work"], d["work1"] + d["work2"], d["work1_positive"] + d["work2_positive"]
+    assert useful > 0 and positive >= net > useful, (where, useful, net, positive)
+    assert useful / net == pytest.approx(seg["efficiency_printed"], rel=1e-9), where
+    assert useful / positive == pytest.approx(seg["efficiency_positive"], rel=1e-9), where
+    # and they agree with the trapezoid rule on the sampled powers, to its error at the recording step
     tw, (useful_power, p1, p2, th, th_ref, ph) = _window(
-        t, ta, tz, thrust * speed, tab["plant.power1"], tab["plant.power2"],
+        t, ta, tz, tab["plant.thrust"] * tab["plant.speed"], tab["plant.power1"], tab["plant.power2"],
         tab["plant.theta10"], tab["controller.theta10_ref"], phi)
     dt = np.diff(tw)
     trap = lambda y: float(np.sum(0.5 * (y[1:] + y[:-1]) * dt))  # noqa: E731
-    useful = trap(useful_power)
-    net = trap(p1 + p2)
-    positive = trap(np.maximum(p1, 0.0)) + trap(np.maximum(p2, 0.0))
-    rounding = 1e-9 * abs(useful)
-    # (a) as printed: net joint work is linear in the samples, so the same piecewise-linear integral
-    assert abs(useful / net - seg["efficiency_printed"]) <= rounding / abs(net), \
-        (where, useful / net, seg["efficiency_printed"])
-    # (b) the metrics integrate max(P, 0) exactly at a zero crossing inside a sample interval (P from a > 0
-    # to b < 0 over h: h a^2 / (2 (a - b))); the trapezoid of max() gives h a / 2, too much by
-    # h a |b| / (2 (a - b)) <= h |a - b| / 8 per crossing: the tolerance of the positive work, summed
-    slack = 0.0
-    for p in (p1, p2):
-        cross = np.flatnonzero(p[:-1] * p[1:] < 0)
-        slack += float(np.sum(dt[cross] * np.abs(p[cross + 1] - p[cross]))) / 8
-    assert slack < 1e-3 * positive, (where, slack, positive)  # the comparison below has teeth
-    assert useful > rounding, where  # steady forward swimming
-    eta_positive = useful / positive
-    # the exact positive work lies in [positive - slack, positive]
-    lo = (useful - rounding) / positive
-    hi = (useful + rounding) / (positive - slack)
-    assert lo <= seg["efficiency_positive"] <= hi, (where, eta_positive, seg["efficiency_positive"], lo, hi)
+    assert trap(useful_power) == pytest.approx(useful, rel=SAMPLED_TOLERANCE), where
+    assert trap(p1 + p2) == pytest.approx(net, rel=SAMPLED_TOLERANCE), where
     # the joint-1 lag: the fundamental in the reference phase, c = int x exp(-i phi) dphi over whole periods
     dphi = np.diff(ph)
     proj = lambda x: complex(np.sum(0.5 * (x[1:] * np.exp(-1j * ph[1:]) + x[:-1] * np.exp(-1j * ph[:-1])) * dphi))  # noqa: E731

@@ -112,7 +112,7 @@ def test_phase_lag_with_varying_frequency_and_without_phase_column():
 def test_torque_amplitude_and_rms():
     f, c, A = 2.0, 0.2, 1.3
     t, fv, ph = run(8.0, f)
-    table = base_table(t, fv, ph, **{"controller.M1": c + A * np.sin(ph), "controller.M2": A * np.cos(ph)})
+    table = base_table(t, fv, ph, **{"plant.torque1": c + A * np.sin(ph), "plant.torque2": A * np.cos(ph)})
     seg = compute_metrics(table, [{"start": 0.0, "stop": 8.0, "v_ref": 0.4}])["segments"][0]
     peak_err = A * (1 - math.cos(np.pi * f * DT))  # a sample may miss the crest by dt / 2
     assert seg["M1_amplitude"] == pytest.approx(A, abs=peak_err + 1e-12)
@@ -225,8 +225,8 @@ def test_constant_signals_give_exact_efficiency():
     np.testing.assert_allclose(series["time"], (np.arange(20) + 0.5) / f, atol=1e-9)
     # without power columns the joint powers are M * omega
     del table["plant.power1"], table["plant.power2"]
-    table.update({"controller.M1": 4.0 * one, "plant.omega10": 0.5 * one,
-                  "controller.M2": -1.0 * one, "plant.omega21": 0.5 * one})
+    table.update({"plant.torque1": 4.0 * one, "plant.omega10": 0.5 * one,
+                  "plant.torque2": -1.0 * one, "plant.omega21": 0.5 * one})
     seg = compute_metrics(table, [{"start": 0.0, "stop": 10.0, "v_ref": 0.4}])["segments"][0]
     assert seg["efficiency_printed"] == pytest.approx(F * v / (P1 + P2), rel=1e-12)
     assert seg["efficiency_positive"] == pytest.approx(F * v / P1, rel=1e-12)
@@ -302,7 +302,7 @@ def test_missing_columns_give_none_with_reason():
     seg = res["segments"][0]
     assert seg["mean_speed"] == pytest.approx(0.4, abs=1e-9)
     assert seg["efficiency_printed"] is None and "plant.thrust" in seg["reasons"]["efficiency_printed"]
-    assert seg["M2_rms"] is None and "controller.M2" in seg["reasons"]["M2_rms"]
+    assert seg["M2_rms"] is None and "plant.torque2" in seg["reasons"]["M2_rms"]
     assert res["efficiency_series"]["efficiency_positive"] == [None] * len(res["efficiency_series"]["time"])
 
 

@@ -19,7 +19,7 @@ def variant(scale: float, lag: float):
     return {"time": t, "controller.phase": ph, "controller.frequency": f, "controller.v_ref": np.where(t < 6, 0.4, 0.5),
             "plant.speed": vm * (1 + 0.3 * np.sin(2 * ph)), "plant.theta10": 0.3 * np.sin(ph - lag),
             "controller.theta10_ref": 0.31 * np.sin(ph), "plant.omega21": w21, "plant.omega10": w10,
-            "controller.M1": M1, "controller.M2": M2, "plant.thrust": 2 * vm * (1 + np.sin(2 * ph)),
+            "plant.torque1": M1, "plant.torque2": M2, "plant.thrust": 2 * vm * (1 + np.sin(2 * ph)),
             "controller.e1": np.tanh(np.sin(ph)), "controller.e2": np.tanh(np.cos(ph))}
 
 

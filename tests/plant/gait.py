@@ -20,11 +20,23 @@ _X, _SPEED, _TH1, _TH2, _OM1, _OM2 = (FishPlantModel.output_index(n) for n in
                                       ("x", "speed", "theta10", "theta21", "omega10", "omega21"))
 
 
+def torque_parameters(**kw) -> FishPlantParameters:
+    """Plant parameters in torque mode (the joint torques M1, M2 are inputs), as the PD gait needs."""
+    return FishPlantParameters(actuation="torque", **kw)
+
+
+def torque_inputs(M1: float = 0.0, M2: float = 0.0, flow=(0.0,) * 6) -> np.ndarray:
+    """The plant's full input vector with joint torques and flow velocities set, the muscle command zero."""
+    u = FishPlantModel.default_inputs()
+    u[:8] = (M1, M2, *flow)
+    return u
+
+
 def gait_parameters(f: float, phi: float, a1: float = A1, a2: float = A2, **kw) -> FishPlantParameters:
-    """Plant parameters starting on the reference trajectory of Eq. 2 at t = 0 (no start-up kick)."""
+    """Torque-mode plant parameters starting on the reference trajectory of Eq. 2 at t = 0 (no start-up kick)."""
     w = 2 * math.pi * f
-    return FishPlantParameters(theta10_0=0.0, theta21_0=a2 * math.sin(phi), omega10_0=a1 * w,
-                               omega21_0=a2 * w * math.cos(phi), **kw)
+    return torque_parameters(theta10_0=0.0, theta21_0=a2 * math.sin(phi), omega10_0=a1 * w,
+                             omega21_0=a2 * w * math.cos(phi), **kw)
 
 
 def pd_torques(t: float, y: np.ndarray, f: float, phi: float, a1: float = A1, a2: float = A2,
@@ -45,7 +57,7 @@ def run_gait(params: FishPlantParameters, f: float, phi: float, t_end: float, h:
     """Outputs at t = 0, h, ..., t_end (rows) of the plant driven by :func:`pd_torques` with a constant flow."""
     model = FishPlantModel(params)
     model.initialize(0.0, model.default_inputs())
-    u = np.array([0.0, 0.0, *flow])
+    u = torque_inputs(flow=flow)
     n = int(round(t_end / h))
     rows = np.empty((n + 1, len(FishPlantModel.OUTPUTS)))
     y = rows[0] = model.outputs(u)

@@ -17,7 +17,9 @@ sp = pytest.importorskip("sympy")
 
 from fmus.plant.model import FishPlantModel, FishPlantParameters  # noqa: E402
 
-P = FishPlantParameters()
+from .gait import torque_inputs, torque_parameters  # noqa: E402
+
+P = torque_parameters()
 RNG = np.random.default_rng(20210908)
 N_STATES = 25
 
@@ -59,7 +61,7 @@ def paper_frame():
 
 def test_mass_matrix_and_bias_forces_match_the_lagrangian(paper_frame):
     D_ref, H_ref, _ = paper_frame
-    model = FishPlantModel()
+    model = FishPlantModel(torque_parameters())
     for _ in range(N_STATES):
         th1, th2 = RNG.uniform(-np.pi, np.pi, 2)
         w1, w2, xd = RNG.uniform(-15, 15), RNG.uniform(-25, 25), RNG.uniform(-1, 1)
@@ -128,7 +130,7 @@ def world_frame():
     args = [th1, th2, x, w1, w2, xd, M1, M2, u0, u1, v1, u2, v2]
     out = sp.Matrix([
         x, xd, th1, th2, w1, w2, head[0], head[1], p1[0], p1[1], p2[0], p2[1],
-        F1[0] + F2[0], F0, M1 * w1, M2 * w2, T,
+        F1[0] + F2[0], F0, M1, M2, M1 * w1, M2 * w2, T,
         F0 * xd + F1.dot(_velocity(p1, q, qd)) + F2.dot(_velocity(p2, q, qd)),
     ])
     return (sp.lambdify(args, D.tolist(), "math"), sp.lambdify(args, list(Q - rest), "math"),
@@ -148,9 +150,9 @@ def test_accelerations_match_the_world_frame_derivation(world_frame):
         (th1, th2, x, w1, w2, xd), (M1, M2, u0, v0, u1, v1, u2, v2) = _random_world_case()
         args = (th1, th2, x, w1, w2, xd, M1, M2, u0, u1, v1, u2, v2)
         acc_ref = np.linalg.solve(np.array(D_ref(*args), float), np.array(b_ref(*args), float).ravel())
-        model = FishPlantModel()
+        model = FishPlantModel(torque_parameters())
         # the model's state is in the paper frame: X0 = -x, X0dot = -xdot
-        d = model.derivatives([th1, th2, -x, w1, w2, -xd], [M1, M2, u0, v0, u1, v1, u2, v2])
+        d = model.derivatives([th1, th2, -x, w1, w2, -xd], torque_inputs(M1, M2, (u0, v0, u1, v1, u2, v2)))
         np.testing.assert_allclose(d[:3], [w1, w2, -xd], rtol=0, atol=0)
         np.testing.assert_allclose([d[3], d[4], -d[5]], acc_ref, rtol=1e-10, atol=1e-10 * np.abs(acc_ref).max(),
                                    err_msg=f"accelerations at state {args[:6]}, inputs {args[6:]}")
@@ -160,11 +162,12 @@ def test_outputs_match_the_world_frame_derivation(world_frame):
     out_ref = world_frame[2]
     for _ in range(N_STATES):
         (th1, th2, x, w1, w2, xd), u = _random_world_case()
-        params = FishPlantParameters(theta10_0=th1, theta21_0=th2, x_0=x, omega10_0=w1, omega21_0=w2, speed_0=xd)
+        params = torque_parameters(theta10_0=th1, theta21_0=th2, x_0=x, omega10_0=w1, omega21_0=w2, speed_0=xd)
         model = FishPlantModel(params)
         M1, M2, u0, v0, u1, v1, u2, v2 = u
         expected = np.array(out_ref(th1, th2, x, w1, w2, xd, M1, M2, u0, u1, v1, u2, v2), float).ravel()
         got = model.outputs(np.array(u))
         names = [p.name for p in FishPlantModel.OUTPUTS]
+        assert names.index("hydro_power") == len(expected) - 1  # the integrals follow; test_physics checks them
         for name, g, e in zip(names, got, expected):
             np.testing.assert_allclose(g, e, rtol=1e-11, atol=1e-12, err_msg=f"output {name}")

@@ -16,10 +16,21 @@ from fmus.plant.model import FishPlantModel, FishPlantParameters
 H = 1e-3
 INPUTS = [p.name for p in FishPlantModel.INPUTS]
 OUTPUTS = [p.name for p in FishPlantModel.OUTPUTS]
-ISSUE_INPUTS = {"M1": "N.m", "M2": "N.m", **{n: "m/s" for n in ("u0", "v0", "u1", "v1", "u2", "v2")}}
+ISSUE_INPUTS = {"M1": "N.m", "M2": "N.m", **{n: "m/s" for n in ("u0", "v0", "u1", "v1", "u2", "v2")},
+                **{n: u for j, a in ((1, "theta10"), (2, "theta21")) for n, u in (
+                    (f"k{j}", "N.m/rad"), (f"k{j}_rate", "N.m/(rad.s)"), (f"{a}_rest", "rad"), (f"{a}_rest_rate", "rad/s"),
+                    (f"{a}_rest_acc", "rad/s2"), (f"{a}_rest_jerk", "rad/s3"))}}
 ISSUE_OUTPUTS = {"x": "m", "speed": "m/s", "theta10": "rad", "theta21": "rad", "omega10": "rad/s",
                  "omega21": "rad/s", **{n: "m" for n in ("p0x", "p0y", "p1x", "p1y", "p2x", "p2y")},
-                 "thrust": "N", "head_force": "N", "power1": "W", "power2": "W"}
+                 "thrust": "N", "head_force": "N", "torque1": "N.m", "torque2": "N.m", "power1": "W", "power2": "W",
+                 **{n: "J" for n in ("work1", "work2", "work1_positive", "work2_positive", "useful_work",
+                                     "head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work")}}
+N_MUSCLE = len(INPUTS) - 8  # the muscle command inputs follow M1, M2 and the flow
+
+
+def _inputs(k: int) -> list[float]:
+    """Torque-mode inputs of step k: torques, flow, and a zero muscle command (ignored in torque mode)."""
+    return [*_torques(k), *_flow(k), *[0.0] * N_MUSCLE]
 
 
 def _torques(k: int) -> tuple[float, float]:
@@ -32,11 +43,11 @@ def _flow(k: int) -> list[float]:
 
 
 def _pure_run(steps: int, **params) -> np.ndarray:
-    model = FishPlantModel(FishPlantParameters(**params))
-    u = np.zeros(8)
+    model = FishPlantModel(FishPlantParameters(**{"actuation": "torque", **params}))
+    u = model.default_inputs()
     rows = []
     for k in range(steps):
-        u[:] = [*_torques(k), *_flow(k)]
+        u[:] = _inputs(k)
         model.step(k * H, H, u)
         rows.append(model.outputs(u))
     return np.array(rows)
@@ -50,12 +61,13 @@ def test_wrapper_registers_the_interface_and_steps_like_the_model():
     assert [v.name for v in s.vars.values()] == params + INPUTS + OUTPUTS
     assert set(ISSUE_INPUTS) == set(INPUTS) and set(ISSUE_OUTPUTS) <= set(OUTPUTS)
     by_name["m0"].setter(1.1)
+    by_name["actuation"].setter("torque")
     s.setup_experiment(0.0, None, None)
     s.enter_initialization_mode()
     s.exit_initialization_mode()
     expected = _pure_run(50, m0=1.1)
     for k in range(50):
-        for name, value in zip(INPUTS, [*_torques(k), *_flow(k)]):
+        for name, value in zip(INPUTS, _inputs(k)):
             by_name[name].setter(value)
         assert s.do_step(k * H, H)
         got = [by_name[n].getter() for n in OUTPUTS]
@@ -69,7 +81,7 @@ def test_wrapper_registers_the_interface_and_steps_like_the_model():
 
 
 def _start(slave: FmuSlave, **start) -> FmuSlave:
-    return slave.start_up(0.0, 30.0, start)
+    return slave.start_up(0.0, 30.0, {"actuation": "torque", **start})
 
 
 def _fmu_steps(slave: FmuSlave, k0: int, steps: int) -> np.ndarray:
@@ -77,7 +89,7 @@ def _fmu_steps(slave: FmuSlave, k0: int, steps: int) -> np.ndarray:
     vout, bout = slave.real_buffer(OUTPUTS)
     rows = []
     for k in range(k0, k0 + steps):
-        bin_[:] = [*_torques(k), *_flow(k)]
+        bin_[:] = _inputs(k)
         slave.set_real(vin, bin_)
         slave.do_step(k * H, H)
         rows.append(list(slave.get_real(vout, bout)))
@@ -97,8 +109,11 @@ def test_fmu_validates_with_units_and_the_issue_interface(build_fmu):
         assert (variables[name].causality, variables[name].unit) == ("output", unit), name
     for f in dataclasses.fields(FishPlantParameters):
         v = variables[f.name]
-        assert (v.causality, v.unit) == ("parameter", f.metadata["unit"]), f.name
-        assert float(v.start) == pytest.approx(f.default, rel=1e-15), f.name  # the XML keeps 16 digits
+        assert (v.causality, v.unit or "") == ("parameter", f.metadata["unit"]), f.name
+        if isinstance(f.default, str):
+            assert v.start == f.default, f.name
+        else:
+            assert float(v.start) == pytest.approx(f.default, rel=1e-15), f.name  # the XML keeps 16 digits
 
 
 @pytest.mark.fmu

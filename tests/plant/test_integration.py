@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
-from .gait import gait_parameters, pd_torques
+from .gait import gait_parameters, pd_torques, torque_inputs, torque_parameters
 
 H = 1e-3
 X0 = 2  # index of X0 in the (paper-frame) state; x = -X0
@@ -27,7 +27,7 @@ def _pd_gait(t, y):
 def _reference_and_model(torques, params, t_end):
     """The same ODE with the torques held per 1 ms step: DOP853 (rtol 1e-10) per step vs the model."""
     ref, model = FishPlantModel(params), FishPlantModel(params)
-    u_ref, u = np.zeros(8), np.zeros(8)
+    u_ref, u = torque_inputs(), torque_inputs()
     s = ref.state
     for k in range(int(round(t_end / H))):
         t = k * H
@@ -44,7 +44,7 @@ def _reference_and_model(torques, params, t_end):
 @pytest.mark.slow
 @pytest.mark.parametrize("torques", [_open_loop, _pd_gait], ids=["open-loop", "pd-gait"])
 def test_ten_seconds_at_1ms_match_dop853(torques):
-    params = gait_parameters(2.2, -math.pi / 2) if torques is _pd_gait else FishPlantParameters()
+    params = gait_parameters(2.2, -math.pi / 2) if torques is _pd_gait else torque_parameters()
     ref, got = _reference_and_model(torques, params, 10.0)
     err = np.abs(got - ref)
     # the issue's bar: 1e-6 m in x and 1e-6 rad in the angles (measured: a few 1e-8 m, 1e-9 rad)
@@ -56,7 +56,7 @@ def test_ten_seconds_at_1ms_match_dop853(torques):
 def test_substeps_follow_max_substep():
     # a 1 ms step with max_substep 0.5 ms is exactly two 0.5 ms steps, and ten 0.1 ms steps with 0.1 ms
     u = np.array([0.7, -0.3, 0.05, 0.0, 0.1, -0.1, 0.0, 0.2])
-    p = FishPlantParameters(omega10_0=2.0, speed_0=0.3)
+    p = torque_parameters(omega10_0=2.0, speed_0=0.3)
     a, b = FishPlantModel(p), FishPlantModel(p)
     a.step(0.0, 1e-3, u)
     b.step(0.0, 5e-4, u)
@@ -67,7 +67,7 @@ def test_substeps_follow_max_substep():
 
 def test_state_round_trip_reproduces_the_run():
     model = FishPlantModel(gait_parameters(2.2, -math.pi / 2))
-    u = np.zeros(8)
+    u = torque_inputs()
     for k in range(100):
         u[:2] = _pd_gait(k * H, model.outputs(u))
         model.step(k * H, H, u)
@@ -85,18 +85,18 @@ def test_state_round_trip_reproduces_the_run():
 
 
 def test_runaway_is_an_error_with_a_message():
-    model = FishPlantModel()
+    model = FishPlantModel(torque_parameters())
     with pytest.raises(FloatingPointError, match="runaway.*max_omega"):
         for k in range(1000):
             model.step(k * H, H, np.array([1e4, 0, 0, 0, 0, 0, 0, 0]))
-    model = FishPlantModel(FishPlantParameters(max_speed=0.5))
+    model = FishPlantModel(torque_parameters(max_speed=0.5))
     with pytest.raises(FloatingPointError, match=r"speed = 0\.5.*max_speed 0\.5"):
         for k in range(10000):
             model.step(k * H, H, np.array([0, 0, 2.0, 0, 2.0, 0, 2.0, 0]))  # a 2 m/s tail current pushes it
 
 
 def test_nan_input_is_an_error_not_garbage():
-    model = FishPlantModel()
+    model = FishPlantModel(torque_parameters())
     with pytest.raises(FloatingPointError, match="non-finite"):
         model.step(0.0, H, np.array([math.nan, 0, 0, 0, 0, 0, 0, 0]))
 
@@ -110,4 +110,4 @@ def test_nan_input_is_an_error_not_garbage():
 ])
 def test_invalid_parameters_name_the_field(name, value, expected):
     with pytest.raises(ValueError, match=expected):
-        FishPlantParameters(**{name: value})
+        torque_parameters(**{name: value})

@@ -13,17 +13,17 @@ import pytest
 
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
-from .gait import gait_parameters, mean_speed, pd_torques, run_gait
+from .gait import gait_parameters, mean_speed, pd_torques, run_gait, torque_inputs, torque_parameters
 
 NAMES = [p.name for p in FishPlantModel.OUTPUTS]
 I = {n: k for k, n in enumerate(NAMES)}
 H = 1e-3  # communication step [s]
-P = FishPlantParameters()
+P = torque_parameters()
 
 
 def _free_run(params, t_end, u=None, h=H):
     model = FishPlantModel(params)
-    u = np.zeros(8) if u is None else np.asarray(u, float)
+    u = torque_inputs() if u is None else np.asarray(u, float)
     rows = [model.outputs(u)]
     for k in range(int(round(t_end / h))):
         model.step(k * h, h, u)
@@ -45,7 +45,7 @@ def _com_momentum_and_energy(y, p=P):
 
 
 def test_energy_and_x_momentum_are_conserved_without_forces():
-    params = FishPlantParameters(rho=0.0, theta10_0=0.3, theta21_0=-0.4, omega10_0=3.0, omega21_0=-5.0, speed_0=0.2)
+    params = torque_parameters(rho=0.0, theta10_0=0.3, theta21_0=-0.4, omega10_0=3.0, omega21_0=-5.0, speed_0=0.2)
     y = _free_run(params, 5.0)
     px, ke = _com_momentum_and_energy(y, params)
     assert np.ptp(y[:, I["theta10"]]) > 3.0, "the links must really move"
@@ -56,13 +56,16 @@ def test_energy_and_x_momentum_are_conserved_without_forces():
 
 
 def _simpson_work(model, u, h):
-    """Advance one step h with u held in four quarter steps; composite Simpson for joint and water work [J]."""
-    powers = [I["power1"], I["power2"], I["hydro_power"]]
+    """Advance one step h with u held in four quarter steps; composite Simpson for joint and water work [J].
+
+    The joint powers are formed here from the held torque inputs and the angular velocities.
+    """
     samples = [model.outputs(u)]
     for j in range(4):
         model.step(j * h / 4, h / 4, u)
         samples.append(model.outputs(u))
-    p = np.array(samples)[:, powers]
+    y = np.array(samples)
+    p = np.column_stack([u[0] * y[:, I["omega10"]], u[1] * y[:, I["omega21"]], y[:, I["hydro_power"]]])
     return h / 12 * (p[0] + 4 * p[1] + 2 * p[2] + 4 * p[3] + p[4]), samples[-1]
 
 
@@ -71,7 +74,7 @@ def test_energy_balance_joint_work_plus_water_work_equals_kinetic_energy_change(
     f, phi = 2.2, -math.pi / 2
     # max_substep = h/4: the quarter steps integrate exactly as one communication step would
     model = FishPlantModel(gait_parameters(f, phi, max_substep=H / 4))
-    u = np.array([0.0, 0.0, *flow])
+    u = torque_inputs(flow=flow)
     y = model.outputs(u)
     ke0 = y[I["kinetic_energy"]]
     work = np.zeros(3)
@@ -91,7 +94,7 @@ def test_energy_balance_joint_work_plus_water_work_equals_kinetic_energy_change(
 
 def test_coast_down_with_straight_joints_follows_the_closed_form():
     v0 = 0.5
-    params = FishPlantParameters(speed_0=v0)
+    params = torque_parameters(speed_0=v0)
     y = _free_run(params, 5.0)
     t = np.arange(len(y)) * H
     k = 0.5 * P.rho * P.C0 * P.A0
@@ -109,7 +112,7 @@ def test_coast_down_with_straight_joints_follows_the_closed_form():
 
 @pytest.mark.parametrize("angles", [(0.0, 0.0), (0.4, -0.7)], ids=["straight", "bent"])
 def test_no_flapping_from_rest_stays_at_rest(angles):
-    y = _free_run(FishPlantParameters(theta10_0=angles[0], theta21_0=angles[1]), 2.0)
+    y = _free_run(torque_parameters(theta10_0=angles[0], theta21_0=angles[1]), 2.0)
     np.testing.assert_array_equal(y, np.repeat(y[:1], len(y), axis=0), err_msg="a fish at rest moved")
     assert y[0, I["x"]] == 0.0 and y[0, I["kinetic_energy"]] == 0.0
 
