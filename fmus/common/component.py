@@ -8,7 +8,9 @@ from __future__ import annotations
 import abc
 import copy
 import dataclasses
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -90,11 +92,13 @@ class Component(abc.ABC):
 
     Subclasses set ``Parameters`` (a frozen dataclass whose fields are made with :func:`parameter` and whose
     ``__post_init__`` raises ``ValueError`` naming the field for a bad value), ``INPUTS`` and ``OUTPUTS``
-    (tuples of :class:`Port`), and implement the three methods below.
+    (tuples of :class:`Port`), and implement the three methods below. A model that reads data files takes
+    ``data_dir`` as a second constructor argument, hands it to this class and finds its files in
+    ``self.data_dir``; the FMU wrapper then passes the instance's resource folder.
 
     Call order, the same in the FMU wrapper and in a monolithic loop::
 
-        model = Model(params)            # validates parameters, loads data files
+        model = Model(params)            # validates parameters, loads data files (from data_dir)
         model.initialize(t0, u0)         # state at t0 from the parameters and the inputs at t0
         y = model.outputs(u)             # outputs at the current time for inputs u (direct feedthrough allowed)
         model.step(t, h, u)              # advance from t to t + h with u held; then outputs() again
@@ -109,8 +113,17 @@ class Component(abc.ABC):
         if hasattr(cls, "INPUTS") and hasattr(cls, "OUTPUTS"):
             cls.output_dependencies()  # a misspelt depends_on fails when the class is defined
 
-    def __init__(self, params: Any = None) -> None:
+    def __init__(self, params: Any = None, data_dir: str | Path | None = None) -> None:
         self.params = params if params is not None else self.Parameters()
+        #: Folder of the component's data files. In-process: the ``data/`` folder beside the model's module. In an
+        #: FMU the wrapper passes the instance's own resource folder instead: the module stays imported from the
+        #: first extraction folder, which a host may delete before the next instance is made.
+        self.data_dir = Path(data_dir) if data_dir is not None else self.default_data_dir()
+
+    @classmethod
+    def default_data_dir(cls) -> Path:
+        """The ``data/`` folder beside the module that defines the model class."""
+        return Path(sys.modules[cls.__module__].__file__).resolve().parent / "data"
 
     @classmethod
     def output_dependencies(cls) -> tuple[tuple[int, ...] | None, ...]:
@@ -168,7 +181,9 @@ class Component(abc.ABC):
 
     def get_state(self) -> Any:
         """A deep copy of everything that evolves in time (for FMI get/set FMU state)."""
-        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k != "params"})
+        # neither the parameters nor where this instance finds its data: a state restored into another
+        # instance must keep that instance's own resource folder
+        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k not in ("params", "data_dir")})
 
     def set_state(self, state: Any) -> None:
         """Restore a state taken with :meth:`get_state`."""

@@ -13,8 +13,10 @@ is left), and so is setting a parameter after that (all are ``fixed``); outputs 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import pickle
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -108,7 +110,7 @@ class ComponentSlave(Fmi2Slave):
         if self._impl is None and not self._failed:
             try:
                 params = type(self).model.Parameters(**self._param_values)
-                impl = type(self).model(params)
+                impl = type(self).model(params, **self._data_dir_argument())
                 impl.initialize(self._t0, self._u.copy())
             except Exception as exc:  # noqa: BLE001 - see the failure policy above
                 self._fail(f"invalid parameters: {exc}")
@@ -130,6 +132,20 @@ class ComponentSlave(Fmi2Slave):
         return self._y
 
     _initialized = False
+
+    def _data_dir_argument(self) -> dict[str, Path]:
+        """``{"data_dir": <this instance's copy of the model's data folder>}`` for a model that reads data files.
+
+        The folder is found through the resource location the host passed to fmi2Instantiate, never through a
+        module's ``__file__``: pythonfmu keeps the model's package imported from the first instance's
+        extraction folder, which a host may have deleted by now. Empty at build time (no resources) and for a
+        model without data.
+        """
+        cls = type(self).model
+        if not self.resources or "data_dir" not in inspect.signature(cls).parameters:
+            return {}
+        # the build stages the model's package under resources/ (fmus/build.py), e.g. robofish_controller/controller
+        return {"data_dir": Path(self.resources).joinpath(*cls.__module__.split(".")[:-1], "data")}
 
     # -- Real values: the hot path of a master, without pythonfmu's per-variable lookups -------------------
     def get_real(self, vrs: list[int]) -> list[float]:

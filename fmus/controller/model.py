@@ -124,12 +124,12 @@ def _bio_table_cached(*args: float) -> LookupTable:
     return bio_table(*args)
 
 
-def make_table(p: FishControllerParameters) -> LookupTable:
-    """The gait table selected by the parameters ``p`` (see :mod:`.table`)."""
+def make_table(p: FishControllerParameters, data_dir: Path | None = None) -> LookupTable:
+    """The gait table selected by the parameters ``p`` (see :mod:`.table`); 'robot' is read from ``data_dir``."""
     if p.table == "bio":
         return _bio_table_cached(p.body_length, p.strouhal, p.A1, p.A2, p.phi, p.L1, p.L2, max(p.v_cmd_max, 0.1))
     if p.table == "robot":
-        return read_table_file(ROBOT_TABLE)
+        return read_table_file(ROBOT_TABLE if data_dir is None else Path(data_dir) / ROBOT_TABLE.name)
     return read_table_file(p.table)
 
 
@@ -165,14 +165,14 @@ class FishControllerModel(Component):
         Port("phase", "rad", "Reference phase 2 pi int f dt (not wrapped; whole tail beats are multiples of 2 pi).", depends_on=()),
     )
 
-    def __init__(self, params: FishControllerParameters | None = None) -> None:
-        super().__init__(params)
+    def __init__(self, params: FishControllerParameters | None = None, data_dir: Path | None = None) -> None:
+        super().__init__(params, data_dir)
         self.initialize(0.0, self.default_inputs())
 
     # -- set-up ---------------------------------------------------------------------------------------
     def _setup(self) -> None:
         p = self.params
-        self._table = None if p.open_loop_frequency > 0 else make_table(p)
+        self._table = None if p.open_loop_frequency > 0 else make_table(p, self.data_dir)
         self._vmm = p.mode == "VMM"
         self._fuzzy = FuzzySpindle() if p.spindle == "fuzzy" else None
         self._hasan = None

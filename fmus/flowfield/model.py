@@ -31,7 +31,7 @@ KINDS = ("uniform", "karman", "recorded")
 #: von Karman's stable street: sinh(pi h / a) = 1, h / a = asinh(1) / pi = 0.28055.
 H_OVER_A_STABLE = math.asinh(1.0) / math.pi
 
-#: Where relative ``data_file`` paths are looked up first (shipped inside the FMU as well).
+#: Where relative ``data_file`` paths are looked up first in-process (an FMU instance looks in its resources).
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
 #: Relative bound on the truncated Lamb-Oseen image correction, in units of the street scale Gamma / a.
@@ -349,13 +349,13 @@ def _read_long_csv(path: Path, label: str) -> dict[str, np.ndarray]:
     return {**axes, "u": u.reshape(nt, ny, nx), "v": v.reshape(nt, ny, nx)}
 
 
-def resolve_data_file(name: str) -> Path:
-    """A relative path is looked up in this component's data/ folder first, then in the working directory."""
+def resolve_data_file(name: str, data_dir: Path = DATA_DIR) -> Path:
+    """A relative path is looked up in the component's data folder ``data_dir`` first, then in the working directory."""
     path = Path(name).expanduser()
     if path.is_absolute():
         candidates = [path]
     else:
-        candidates = [DATA_DIR / path, Path.cwd() / path]
+        candidates = [Path(data_dir) / path, Path.cwd() / path]
     for c in candidates:
         if c.is_file():
             return c
@@ -390,8 +390,8 @@ class FlowFieldModel(Component):
         Port("v2", "m/s", "Water velocity at the tail pressure point, y component.", depends_on=("p2x", "p2y")),
     )
 
-    def __init__(self, params: FlowFieldParameters | None = None) -> None:
-        super().__init__(params)
+    def __init__(self, params: FlowFieldParameters | None = None, data_dir: Path | None = None) -> None:
+        super().__init__(params, data_dir)
         p = self.params
         self.t = 0.0
         self.street: Street | None = None
@@ -402,7 +402,7 @@ class FlowFieldModel(Component):
             self._setup_karman(p)
             self._velocity = self._karman
         else:
-            self.recorded = RecordedField.load(resolve_data_file(p.data_file))
+            self.recorded = RecordedField.load(resolve_data_file(p.data_file, self.data_dir))
             rec = self.recorded
             span = rec.t[-1] - rec.t[0]
             self.period = (p.period or span) if p.periodic and rec.nt > 1 else math.inf
