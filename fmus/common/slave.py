@@ -120,6 +120,10 @@ class ComponentSlave(Fmi2Slave):
         return self._impl
 
     def _current_outputs(self) -> np.ndarray:
+        if self._failed:
+            # a failed instance shows no stale values: a host that goes on after a failed step (ECOS ignores
+            # fmi2Discard) records NaN from then on, not the last finite state
+            return np.full(len(type(self).model.OUTPUTS), np.nan)
         if self._y is None:
             model = self._ensure_model()
             if model is None:

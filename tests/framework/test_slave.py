@@ -1,6 +1,8 @@
 """The shared FMU wrapper, through built FMUs driven by fmpy, and the pure-model slave beside it."""
 from __future__ import annotations
 
+import math
+
 import pytest
 from fmpy import read_model_description
 
@@ -67,6 +69,20 @@ def test_many_instantiations_in_one_process(gain_fmu):
             assert _run(s, 1.0, 1) == [[float(k), 1.0]]
         finally:
             s.free()
+
+
+def test_outputs_are_nan_after_a_failed_step(gain_fmu):
+    s = _start(FmuSlave(gain_fmu, "after"), k=2.0, fail_at=0.2)
+    try:
+        assert _run(s, 1.0, 2) == [[2.0, 1.0], [2.0, 2.0]]
+        vout, bout = s.real_buffer(["y", "n", "u"])
+        with pytest.raises(SlaveError, match="deliberate failure"):
+            s.do_step(0.2, 0.1)
+        y, n, u = s.get_real(vout, bout)
+        assert math.isnan(y) and math.isnan(n), "outputs after a failed step"  # not the last finite state
+        assert u == 1.0  # an input reads back what was set
+    finally:
+        s.free()
 
 
 def test_failing_step_is_an_error_with_the_components_message_and_the_host_survives(gain_fmu):
@@ -160,7 +176,9 @@ def test_setting_a_parameter_after_initialization_is_an_error_naming_it(gain_fmu
             assert s.errors_logged == 1
             assert s.messages[-1] == f"late_{name}: parameter {name} is fixed: it cannot change after initialization"
             vrs, vals = s.real_buffer(["k", "y"])
-            assert list(s.get_real(vrs, vals)) == [3.0, 6.0]  # the value in effect is kept and reported
+            k, y = s.get_real(vrs, vals)
+            assert k == 3.0  # the value in effect is kept and reported
+            assert math.isnan(y)  # a failed instance's outputs are NaN
             with pytest.raises(SlaveError, match="refused after an earlier failure"):
                 s.do_step(0.1, 0.1)
         finally:
