@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from .component import Component
@@ -37,6 +38,9 @@ class ComponentSlave(Fmi2Slave):
     model: ClassVar[type[Component]]
     author = "robofish-cosim developers"
     license = "MIT"
+    #: The modelDescription's DefaultExperiment: the time grid of the shipped scenarios (steady.json,
+    #: karman.json), what an FMI tool runs when nothing else is given. [s]
+    default_experiment: ClassVar[DefaultExperiment] = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.001)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)

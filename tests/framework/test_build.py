@@ -90,3 +90,20 @@ def test_real_start_values_round_trip_exactly(build_fmu):
     for f in dataclasses.fields(FishPlantParameters):
         if isinstance(f.default, float):
             assert float(starts[f.name]) == f.default, f.name
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("component", ["plant", "controller", "flowfield"])
+def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu, component):
+    import json
+
+    from fmpy import read_model_description
+
+    path = build_fmu(component)
+    assert validate_fmu(str(path)) == []
+    ex = read_model_description(str(path)).defaultExperiment
+    for scenario in ("steady.json", "karman.json"):
+        grid = json.loads((REPO / scenario).read_text())["time"]
+        assert (float(ex.startTime), float(ex.stopTime), float(ex.stepSize)) == (grid["start"], grid["stop"], grid["step"]), scenario
+    tags = [child.tag for child in _model_description(path)]
+    assert tags.index("DefaultExperiment") == tags.index("ModelVariables") - 1  # FMI 2.0 element order
