@@ -36,7 +36,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from .slaves import SlaveError
+from .slaves import SlaveError, SlaveTerminated
 
 
 class StopRequest:
@@ -69,7 +69,8 @@ STOP = StopRequest()
 class Observer(Protocol):
     """Receives blocks of recorded rows (``time`` first), see :mod:`cosim.recorder`."""
 
-    def start(self, columns: list[str], units: list[str]) -> None: ...
+    def start(self, columns: list[str], units: list[str], types: list[str]) -> None: ...
+    # types: per column "Real", "Integer" or "Boolean" (the value is a float either way)
     def write(self, rows: np.ndarray) -> None: ...
     def close(self) -> None: ...
 
@@ -99,6 +100,7 @@ class System:
     events: dict[int, list[tuple[str, str, Any]]] = field(default_factory=dict)  # macro step -> sets
     record: list[tuple[str, str]] = field(default_factory=list)
     units: dict[tuple[str, str], str] = field(default_factory=dict)
+    types: dict[tuple[str, str], str] = field(default_factory=dict)  # recorded non-Real variables: "Integer", "Boolean"
 
     @property
     def stop_time(self) -> float:
@@ -109,12 +111,13 @@ class System:
 class RunResult:
     """How a run ended."""
 
-    status: str  # "ok", "failed", "interrupted"
+    status: str  # "ok", "terminated" (a component ended the simulation itself), "failed", "interrupted"
     steps: int  # macro steps completed
     end_time: float  # [s] time of the last recorded row
     wall_time: float  # [s] initialization and stepping
     step_time: float  # [s] stepping loop only
     error: str | None = None
+    note: str | None = None  # status "terminated": which component ended the simulation, and when
 
     @property
     def us_per_step(self) -> float:
@@ -128,7 +131,9 @@ class _Slot:
         self.setup, self.slave, self.name = setup, slave, setup.name
         self.m = setup.step_multiple
         self.inputs: list[str] = []
-        self.reads: list[str] = []
+        self.reads: list[str] = []  # Real variables read after each step (connected or recorded)
+        self.others: list[str] = []  # recorded Integer and Boolean variables
+        self.read_others: Callable[[np.ndarray], None] | None = None
 
 
 def _view(slave_values: Any, arr: np.ndarray, a: int, b: int) -> Any:
@@ -160,7 +165,10 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
     Returns
     -------
     RunResult
-        ``status`` is ``"failed"`` with ``error`` naming component, time and cause if a slave failed.
+        ``status`` is ``"failed"`` with ``error`` naming component, time and cause if a slave failed, and
+        ``"terminated"`` with ``note`` naming it if a slave ended the simulation itself (see
+        :class:`~cosim.slaves.SlaveTerminated`): the run then ends normally at the start of that step, the
+        last row recorded, every slave terminated and freed.
         ``KeyboardInterrupt`` is re-raised after the rows done so far reached the observers; one requested
         through :data:`STOP` is raised at the next macro-step boundary.
     """
@@ -169,8 +177,9 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
     order = system.order or names
     columns = ["time"] + [f"{c}.{v}" for c, v in system.record]
     units = ["s"] + [system.units.get(cv, "") for cv in system.record]
+    types = ["Real"] + [system.types.get(cv, "Real") for cv in system.record]
     for ob in observers:
-        ob.start(columns, units)
+        ob.start(columns, units, types)
     rows = np.empty((batch, len(columns)))
     k = 0  # rows filled in the current block
     n_done = 0
@@ -187,7 +196,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
     stop = STOP
     deferring = threading.current_thread() is threading.main_thread()  # signal handlers run there only
 
-    status, error = "ok", None
+    status, error, note = "ok", None, None
     phase_who = None  # the slave being called outside the hot loop (for a message naming it)
     with contextlib.ExitStack() as stack:
         slots: dict[str, _Slot] = {}
@@ -205,8 +214,9 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     slots[sc].reads.append(sv)
                 slots[dc].inputs.append(dv)
             for (c, v) in system.record:
-                if v not in slots[c].reads:
-                    slots[c].reads.append(v)
+                names_of = slots[c].reads if system.types.get((c, v), "Real") == "Real" else slots[c].others
+                if v not in names_of:
+                    names_of.append(v)
             y_pos: dict[tuple[str, str], int] = {}
             u_pos: dict[tuple[str, str], int] = {}
             ny, nu = 1, 0
@@ -214,6 +224,10 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 s = slots[name]
                 s.y0, s.u0 = ny, nu
                 for v in s.reads:
+                    y_pos[(name, v)] = ny
+                    ny += 1
+                s.o0 = ny  # the non-Real recorded values follow, read by their own call
+                for v in s.others:
                     y_pos[(name, v)] = ny
                     ny += 1
                 for v in s.inputs:
@@ -230,15 +244,20 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 s.vr_in, vals_in = s.slave.real_buffer(s.inputs)
                 s.vr_out, vals_out = s.slave.real_buffer(s.reads)
                 s.val_in = _view(vals_in, U, s.u0, s.u1)
-                s.val_out = _view(vals_out, Y, s.y0, s.y1)
+                s.val_out = _view(vals_out, Y, s.y0, s.o0)
                 s.U = U[s.u0:s.u1]
                 s.src = src[s.u0:s.u1]
+                if s.others:
+                    s.read_others = s.slave.other_reader(s.others)
+                    s.Yo = Y[s.o0:s.y1]
 
             def read(s: _Slot) -> None:
                 nonlocal phase_who
                 phase_who = s.name
                 if s.reads:
                     s.slave.get_real(s.vr_out, s.val_out)
+                if s.read_others is not None:
+                    s.read_others(s.Yo)
 
             def feed(s: _Slot) -> None:
                 nonlocal phase_who
@@ -294,6 +313,9 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             hot = []
             for ph in phases:
                 steps, reads = [], []
+                # the few slaves with recorded Integer or Boolean outputs, read once their step ended; the
+                # Real path above stays as it is when there are none
+                others = [(s.read_others, s.Yo, s.name) for s, _due, pub, _H in ph if pub and s.read_others is not None]
                 for s, due, pub, H in ph:
                     feed_t = (np.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
                     read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
@@ -301,7 +323,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                         steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name))
                     if read_t:
                         reads.append((*read_t, s.name))
-                hot.append((steps, reads))
+                hot.append((steps, reads, others))
             event_steps = {n: sets for n, sets in system.events.items() if n > 0}
             tick = max(1, N // 100)
             take = np.take
@@ -312,7 +334,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 np.take(Y, src, out=U)
             for n in range(N):
                 t = t0 + n * h
-                steps, reads = hot[n % period]
+                steps, reads, others = hot[n % period]
                 if jacobi:
                     for ft, do_step, H, rt, who in steps:
                         if do_step is not None:
@@ -330,6 +352,9 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                             do_step(t, H)
                         if rt is not None:
                             rt[0](rt[1], rt[2])
+                if others:
+                    for read_others, view, who in others:
+                        read_others(view)
                 n1 = n + 1
                 t1 = t0 + n1 * h
                 Y[0] = t1
@@ -355,6 +380,17 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 slots[name].slave.terminate()
             if stop.pending is not None:
                 raise stop.pending
+        except SlaveTerminated as exc:
+            # a normal end at the last recorded row (t0 + n_done h, where the refused step began)
+            t_loop1 = _time.perf_counter()
+            status, note = "terminated", str(exc)
+            try:
+                for name in names:
+                    phase_who = name
+                    slots[name].slave.terminate()
+            except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
+                status, error = "failed", str(exc2) if isinstance(exc2, SlaveError) else str(
+                    SlaveError(phase_who or "?", t0 + n_done * h, f"terminate: {type(exc2).__name__}: {exc2}"))
         except SlaveError as exc:
             t_loop1 = _time.perf_counter()
             status, error = "failed", str(exc)
@@ -372,7 +408,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 stop.deferring, stop.pending = False, None
             flush()
     wall = _time.perf_counter() - t_wall0
-    return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error)
+    return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error, note)
 
 
 def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float) -> None:
@@ -384,8 +420,11 @@ def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], pha
     publishing = {s.name for s, _due, pub, _H in phase if pub}
     for comp in touched:
         s = slots[comp]
-        if s.reads and comp in publishing:  # a slave in mid-step keeps showing its held outputs
-            s.slave.get_real(s.vr_out, s.val_out)
+        if comp in publishing:  # a slave in mid-step keeps showing its held outputs
+            if s.reads:
+                s.slave.get_real(s.vr_out, s.val_out)
+            if s.read_others is not None:
+                s.read_others(s.Yo)
 
 
 def _check_finite(Y: np.ndarray, slots: dict[str, _Slot], names: list[str], t: float) -> None:

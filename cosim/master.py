@@ -5,7 +5,8 @@ its results streamed to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`), then wr
 (metrics per set-point segment from :mod:`cosim.metrics`), plots (:mod:`cosim.plots`) and prints a table
 comparing the variants. :func:`run_scenario` is the importable API; :func:`main` is a thin CLI over it.
 
-Exit status: 0 all variants ran; 1 a run failed (a component error, a build error); 2 the scenario is
+Exit status: 0 all variants ran (to the stop time, or, status ``terminated``, to where a component ended the
+simulation itself); 1 a run failed (a component error, a build error); 2 the scenario is
 invalid or missing (every problem on its own line, no traceback); 130 interrupted (Ctrl-C, SIGINT); 143
 terminated (SIGTERM). An interrupted or terminated run keeps the rows it computed and its summary.
 """
@@ -46,7 +47,7 @@ class Outcome:
 
     @property
     def ok(self) -> bool:
-        return all(r.status == "ok" for r in self.results.values())
+        return all(r.status in ("ok", "terminated") for r in self.results.values())
 
 
 # -- scenario -> system ---------------------------------------------------------------------------------
@@ -82,8 +83,14 @@ def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[
             events.setdefault(ev.step, []).extend(ev.sets)
     record = recorded_columns(scn, interfaces)
     units = {(c, v): interfaces[c].variables[v].unit or "" for c, v in record}
+    types = {(c, v): _RECORDED_TYPE[interfaces[c].variables[v].type] for c, v in record
+             if interfaces[c].variables[v].type != "Real"}
     return System(comps, conns, scn.start_time, scn.step, scn.n_steps, scn.algorithm, order, sweeps, events,
-                  record, units)
+                  record, units, types)
+
+
+#: How a recorded variable's FMI type is stored (an Enumeration is its integer value).
+_RECORDED_TYPE = {"Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 
 
 def segments_of(scn: Scenario, interfaces: dict[str, Interface], variant: dict | None = None) -> list[dict]:
@@ -289,7 +296,7 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         entry: dict[str, Any] = {"overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
                                  "csv": csv_path.name, "log": log_path.name}
         summary["variants"][vname] = entry
-        entry.update({"status": result.status, "error": result.error, "steps": result.steps,
+        entry.update({"status": result.status, "error": result.error, "note": result.note, "steps": result.steps,
                       "end_time": result.end_time, "wall_time_s": result.wall_time,
                       "us_per_step": result.us_per_step})
         outcome.results[vname] = result
@@ -304,7 +311,9 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
                 entry["metrics"] = compute_metrics(outcome.tables[vname], segments)
         summary["segments"] = all_segments
         _write_json(out_dir / "summary.json", summary)
-        if result.status != "ok":
+        if result.status == "terminated" and not quiet:
+            stream.write(f"variant {vname}: {result.note}\n")
+        elif result.status not in ("ok", "terminated"):
             stream.write(f"error: variant {vname}: {result.error}\n")
     if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
         try:
@@ -366,7 +375,7 @@ def _on_signal(signum: int, frame: Any) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status.
 
-    0 ok, 1 run failed, 2 bad scenario, 130 interrupted (``KeyboardInterrupt``: Ctrl-C), 143 terminated
+    0 ok (also when a component ended the simulation itself), 1 run failed, 2 bad scenario, 130 interrupted (``KeyboardInterrupt``: Ctrl-C), 143 terminated
     (SIGTERM, 128 + 15). While it runs in the main thread, SIGTERM raises :class:`Terminated` (a
     ``KeyboardInterrupt``) and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
     at the next macro-step boundary, never inside an FMU (see :class:`cosim.algorithm.StopRequest`), so a

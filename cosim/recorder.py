@@ -6,7 +6,8 @@ CSV format (one header row, then one row per macro step)::
     0.0,0.0,0.0,0.4,...
 
 Each header cell is ``name [unit]`` (``[1]`` for dimensionless). Values are written with Python's shortest
-round-trip ``repr``, so reading the file back gives the recorded floats bit for bit. Rows arrive in blocks
+round-trip ``repr``, so reading the file back gives the recorded floats bit for bit; a recorded Integer is
+written as an integer (``42``) and a Boolean as ``0`` or ``1``, without a unit. Rows arrive in blocks
 (see :func:`cosim.algorithm.simulate`) and every block is flushed to the operating system at once, so a
 run that fails or is interrupted (Ctrl-C, SIGTERM through :func:`cosim.master.main`) leaves every row it
 computed on disk. A process killed outright (SIGKILL) loses the block being filled (up to ``batch - 1`` rows);
@@ -141,8 +142,10 @@ class CsvRecorder:
         self.fsync = fsync
         self._f: io.TextIOBase | None = None
         self.rows = 0
+        self._whole: list[int] = []  # columns of Integer and Boolean variables
 
-    def start(self, columns: list[str], units: list[str]) -> None:
+    def start(self, columns: list[str], units: list[str], types: list[str] | None = None) -> None:
+        self._whole = [j for j, t in enumerate(types or []) if t != "Real"]
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.path, "w", encoding="utf-8", newline="\n")
         self._f.write(",".join(header_cell(c, u) for c, u in zip(columns, units)) + "\n")
@@ -150,7 +153,16 @@ class CsvRecorder:
 
     def write(self, rows: np.ndarray) -> None:
         r = repr
-        self._f.write("".join(",".join(map(r, row)) + "\n" for row in rows.tolist()))
+        if not self._whole:
+            self._f.write("".join(",".join(map(r, row)) + "\n" for row in rows.tolist()))
+        else:
+            lines = []
+            for row in rows.tolist():
+                cells = list(map(r, row))
+                for j in self._whole:
+                    cells[j] = str(int(row[j]))
+                lines.append(",".join(cells) + "\n")
+            self._f.write("".join(lines))
         self._f.flush()
         if self.fsync:
             os.fsync(self._f.fileno())
@@ -168,10 +180,12 @@ class TableRecorder:
     def __init__(self) -> None:
         self.columns: list[str] = []
         self.units: list[str] = []
+        self.types: list[str] = []
         self._blocks: list[np.ndarray] = []
 
-    def start(self, columns: list[str], units: list[str]) -> None:
+    def start(self, columns: list[str], units: list[str], types: list[str] | None = None) -> None:
         self.columns, self.units, self._blocks = list(columns), list(units), []
+        self.types = list(types or ["Real"] * len(columns))
 
     def write(self, rows: np.ndarray) -> None:
         self._blocks.append(rows.copy())

@@ -25,6 +25,8 @@ from typing import Any
 OUR_COMPONENTS = ("plant", "controller", "flowfield")
 ALGORITHMS = ("jacobi", "gauss-seidel")
 ALL_OUTPUTS = "all outputs"
+#: FMI types a recording can hold (a String output is left out of "all outputs").
+RECORDABLE_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 
 _TOP_KEYS = {"description", "components", "connections", "time", "algorithm", "events", "variants",
              "recording", "metrics"}
@@ -671,8 +673,8 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
                 continue
             comp, _, var = ref.partition(".")
             v = _lookup(interfaces, comp, var, _key("recording.variables", j), problems)
-            if v is not None and v.type != "Real":
-                problems.append(Problem(_key("recording.variables", j), f"{ref} is {v.type}; only Real variables are recorded"))
+            if v is not None and v.type not in RECORDABLE_TYPES:
+                problems.append(Problem(_key("recording.variables", j), f"{ref} is {v.type}; only Real, Integer, Enumeration and Boolean variables are recorded"))
     if scn.set_point:
         comp, _, var = scn.set_point.partition(".")
         v = _lookup(interfaces, comp, var, "metrics.set_point", problems)
@@ -798,8 +800,8 @@ def validate(path: str | Path, fmu_dir: Path | None = None, build: bool = True,
 def recorded_columns(scn: Scenario, interfaces: dict[str, Interface]) -> list[tuple[str, str]]:
     """The recorded ``(component, variable)`` pairs in column order (``time`` comes first, not listed).
 
-    ``"all outputs"`` means every Real output of every component, in the scenario's component order and
-    each component's model-description order.
+    ``"all outputs"`` means every Real, Integer, Enumeration and Boolean output of every component, in the
+    scenario's component order and each component's model-description order.
     """
     entries = [ALL_OUTPUTS] if scn.record == ALL_OUTPUTS else scn.record
     cols: list[tuple[str, str]] = []
@@ -807,7 +809,7 @@ def recorded_columns(scn: Scenario, interfaces: dict[str, Interface]) -> list[tu
         if ref == ALL_OUTPUTS:
             for name in scn.components:
                 for v in interfaces[name].variables.values():
-                    if v.causality == "output" and v.type == "Real":
+                    if v.causality == "output" and v.type in RECORDABLE_TYPES:
                         cols.append((name, v.name))
         else:
             comp, _, var = ref.partition(".")

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import itertools
 import shutil
 import tempfile
+import weakref
 from pathlib import Path
 from typing import Any, Callable
 
@@ -47,6 +49,36 @@ def _remove_extracted() -> None:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+# -- FMU log messages ------------------------------------------------------------------------------------
+# FMI 2.0 makes a log message a printf format with variadic arguments, which ctypes cannot receive. fmpy's
+# logger proxy (fmpy.logging.addLoggerProxy) formats it in C, then calls one logger that it keeps in a single
+# process-wide slot. So every FmuSlave installs the same router, and the router finds the slave by the
+# componentEnvironment the slave passed to fmi2Instantiate (the FMU hands it back with every message).
+_LOG_ROUTES: "weakref.WeakValueDictionary[int, FmuSlave]" = weakref.WeakValueDictionary()
+_LOG_KEYS = itertools.count(1)
+_LOG_ROUTER: Any = None  # the ctypes callback, made once and kept for the life of the process
+
+
+def _route_log(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+    slave = _LOG_ROUTES.get(env) if env else None
+    if slave is not None:
+        slave._on_log(status, message)
+        return
+    # another user of the proxy in this process (fmpy's default callbacks, fmpy.simulate_fmu): print as fmpy does
+    from fmpy.fmi2 import printLogMessage
+
+    printLogMessage(env, instance, status, category, message)
+
+
+def _log_router() -> Any:
+    global _LOG_ROUTER
+    if _LOG_ROUTER is None:
+        from fmpy import fmi2
+
+        _LOG_ROUTER = fmi2.fmi2CallbackLoggerTYPE(_route_log)
+    return _LOG_ROUTER
+
+
 class SlaveError(RuntimeError):
     """A component failed: which one, when and why are in the message."""
 
@@ -54,6 +86,17 @@ class SlaveError(RuntimeError):
         detail = f"; FMU said: {' | '.join(messages)}" if messages else ""
         super().__init__(f"component {instance!r} failed at t = {time:.6g} s: {what}{detail}")
         self.instance, self.time, self.what = instance, time, what
+
+
+class SlaveTerminated(SlaveError):
+    """A component ended the simulation itself: its ``doStep`` from ``time`` returned fmi2Discard with
+    ``fmi2GetBooleanStatus(fmi2Terminated)`` true. Not a failure: the run ends at ``time``, its last
+    successful communication point. A caller that does not know this class sees a :class:`SlaveError`."""
+
+    def __init__(self, instance: str, time: float, messages: list[str] | None = None):
+        RuntimeError.__init__(self, f"component {instance!r} ended the simulation at t = {time:.6g} s")
+        self.instance, self.time, self.what = instance, time, "ended the simulation"
+        self.messages = list(messages or [])
 
 
 class _StartUp:
@@ -105,20 +148,28 @@ class FmuSlave(_StartUp):
         )
         self._instantiated = False
         self._time = 0.0
+        self._error_time: float | None = None  # the time of the call during which the FMU last logged an error
         self._comp = None
+        # pythonfmu (0.7.0) passes its messages as the format string, unescaped: formatting one that holds a
+        # '%' (a path, a percentage) would read arguments that are not there, so those are not formatted
+        self.formats_log = not (self.md.generationTool or "").startswith("PythonFMU")
+        self._log_key = next(_LOG_KEYS)
 
     # -- names and types ------------------------------------------------------------------------------
     def vr(self, name: str) -> int:
         """Value reference of variable ``name``."""
         return self.variables[name].valueReference
 
-    def _on_log(self, env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+    def _on_log(self, status: int, message: bytes) -> None:
         text = message.decode("utf-8", "replace") if message else ""
+        if not self.formats_log:
+            text = text.replace("%%", "%")  # the message as printf would print it without arguments
         level = _STATUS.get(status, str(status))
         if status >= 1:
             self.messages.append(text)
         if status >= 3:
             self.errors_logged += 1
+            self._error_time = self._time
         if self._sink is not None:
             self._sink(self.name, level, text)
 
@@ -130,9 +181,17 @@ class FmuSlave(_StartUp):
     def instantiate(self, logging_on: bool = True) -> None:
         fmi2 = self._fmi2
         callbacks = fmi2.fmi2CallbackFunctions()
-        callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(self._on_log)
+        callbacks.logger = _log_router()
         callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
         callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+        callbacks.componentEnvironment = self._log_key
+        _LOG_ROUTES[self._log_key] = self
+        if self.formats_log:
+            from fmpy.logging import addLoggerProxy
+
+            # at every instantiation: someone else may have put another logger into the proxy's slot since
+            addLoggerProxy(ctypes.byref(callbacks))
+        self._callbacks = callbacks  # the FMU keeps a pointer to it until fmi2FreeInstance
         try:
             self._fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
         except Exception as exc:
@@ -206,11 +265,57 @@ class FmuSlave(_StartUp):
             self._check(status, "getReal")
         return values
 
+    def other_reader(self, names: list[str]) -> Callable[[np.ndarray], None]:
+        """A function that reads the Integer, Enumeration and Boolean variables ``names`` into a float array.
+
+        For recording: ``read(out)`` sets ``out[k]`` to the value of ``names[k]`` (an exact float for every
+        32-bit integer; Booleans as 0.0 or 1.0). Each type gets its own preallocated buffer and one call.
+        """
+        fmi2 = self._fmi2
+        calls = []
+        for types, ctype, fn in ((("Integer", "Enumeration"), fmi2.fmi2Integer, "fmi2GetInteger"),
+                                 (("Boolean",), fmi2.fmi2Boolean, "fmi2GetBoolean")):
+            pos = [k for k, n in enumerate(names) if self.variables[n].type in types]
+            if not pos:
+                continue
+            vrs = (fmi2.fmi2ValueReference * len(pos))(*[self.vr(names[k]) for k in pos])
+            values = (ctype * len(pos))()
+            f = getattr(self._fmu.dll, fn)
+            f.argtypes = [fmi2.fmi2Component, ctypes.POINTER(fmi2.fmi2ValueReference), ctypes.c_size_t,
+                          ctypes.POINTER(ctype)]
+            f.restype = fmi2.fmi2Status
+            calls.append((f, vrs, values, np.frombuffer(values, dtype=np.int32), np.array(pos, dtype=np.intp), fn,
+                          fn == "fmi2GetBoolean"))
+        unknown = [n for n in names if self.variables[n].type not in ("Integer", "Enumeration", "Boolean")]
+        if unknown:
+            raise TypeError(f"{self.name}: not an Integer or Boolean variable: {', '.join(unknown)}")
+
+        def read(out: np.ndarray) -> None:
+            for f, vrs, values, as_array, pos, fn, boolean in calls:
+                status = f(self._comp, vrs, len(vrs), values)  # the instance may be made after this reader
+                if status > 1:
+                    self._check(status, fn[4:])
+                out[pos] = as_array != 0 if boolean else as_array  # any non-zero fmi2Boolean is true
+        return read
+
     def do_step(self, t: float, h: float) -> None:
         self._time = t
         status = self._f_do_step(self._comp, t, h, 1)
         if status > 1:
+            if status == 2 and self._error_time != t and self._terminated_itself():
+                raise SlaveTerminated(self.name, t, self.messages[-3:])
             self._check(status, f"doStep(t = {t:.6g} s, h = {h:.6g} s)")
+
+    def _terminated_itself(self) -> bool:
+        """After fmi2Discard from doStep: does the FMU say it ended the simulation (fmi2Terminated)?
+
+        Asked only when the FMU logged no error during the step: pythonfmu (0.7.0) reports fmi2Terminated
+        after every refused step, also after a failure, which it signals by an error message.
+        """
+        try:
+            return self._fmu.getBooleanStatus(self._fmi2.fmi2Terminated)
+        except Exception:  # noqa: BLE001 - an FMU that cannot tell (pythonfmu's, for one) has failed
+            return False
 
     def get_state(self) -> Any:
         """An FMU state snapshot (``fmi2GetFMUstate``); free it with :meth:`free_state`."""
@@ -299,6 +404,9 @@ class ModelSlave(_StartUp):
 
     def real_buffer(self, names: list[str]) -> tuple[list[int], np.ndarray]:
         return [self.vr(n) for n in names], np.zeros(len(names))
+
+    def other_reader(self, names: list[str]) -> Callable[[np.ndarray], None]:
+        raise TypeError(f"{self.name}: a pure model has Real variables only, not {', '.join(names)}")
 
     def set_real(self, vrs: list[int], values: Any) -> None:
         for vr, v in zip(vrs, values):

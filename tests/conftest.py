@@ -32,3 +32,11 @@ def build_fmu(fmu_dir: Path):
 def gain_fmu(fmu_dir: Path) -> Path:
     """The test fake ``tests/fakes/gain`` built as an FMU."""
     return build_component(REPO / "tests" / "fakes" / "gain", "Gain", fmu_dir / "fakes", package="robofish_fake_gain")
+
+
+@pytest.fixture(scope="session")
+def uniform_c_fmu(build_fmu, fmu_dir: Path) -> Path:
+    """``tests/fakes/uniform_c``: a C FMU with the uniform flow field's interface, compiled with gcc."""
+    from tests.fakes.uniform_c.build import build
+
+    return build(build_fmu("flowfield"), fmu_dir / "fakes")

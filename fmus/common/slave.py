@@ -105,6 +105,14 @@ class ComponentSlave(Fmi2Slave):
         self._u[index] = value
         self._y = None  # outputs may feed through from inputs: recompute on the next get
 
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug: Any = None) -> None:
+        """Log through the host's callback; a ``%`` is doubled, since FMI 2.0 makes the message a printf format.
+
+        pythonfmu hands the text over as the format string itself, and a host that formats it (fmpy's logger
+        proxy does) would read a stray ``%s`` in a value or path as an argument that is not there.
+        """
+        super().log(msg.replace("%", "%%"), status, category)
+
     def _fail(self, message: str) -> None:
         self._failed = True
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)

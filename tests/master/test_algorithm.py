@@ -226,7 +226,7 @@ def test_every_slave_is_freed_on_failure_and_on_interruption():
     assert res.status == "failed" and "cannot load" in res.error and sorted(_Tracked.freed) == ["a", "b"]
 
     class Interrupt:
-        def start(self, columns, units):
+        def start(self, columns, units, types):
             pass
 
         def write(self, rows):

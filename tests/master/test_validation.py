@@ -183,8 +183,8 @@ CASES = [
      'events[0].set["c.scale"]: c.scale: expected a positive number, got -1.0'),
     ("recording an unknown variable", mutate(**{"recording/variables": ["c.tt"]}),
      "recording.variables[0]: component 'c' has no variable 'tt'"),
-    ("recording a non-Real", mutate(**{"recording/variables": ["g.label"]}),
-     "recording.variables[0]: g.label is String; only Real variables are recorded"),
+    ("recording a String", mutate(**{"recording/variables": ["g.label"]}),
+     "recording.variables[0]: g.label is String; only Real, Integer, Enumeration and Boolean variables are recorded"),
     ("set point not an input or parameter", mutate(**{"metrics/set_point": "c.t"}),
      "metrics.set_point: c.t must be a Real input or parameter (it is Real output)"),
 ]
