@@ -12,9 +12,10 @@ Call order (``docs/master.md`` has the full text)::
                        then every slave whose step ends at t + h: getReal
         Gauss-Seidel:  in order, every due slave: route its inputs from the freshest outputs; setReal;
                        doStep(t, m h); getReal if its step ends at t + h
+        slaves whose step ended and that have recorded Integer/Boolean variables: getInteger, getBoolean
         apply the events of step n + 1 (set by name), get the outputs of the slaves they touched
         check all outputs are finite; route (Jacobi); record the row at t + h
-    terminate every slave; free every slave (always, in a ``finally``)
+    terminate every slave (also when one ended the simulation itself); free every slave (always, in a ``finally``)
 
 A slave with ``step_multiple`` m is due every m-th macro step and steps by m h; its inputs are the
 values routed at its step start, and its outputs are published (read) when its step ends, so other
