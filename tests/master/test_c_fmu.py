@@ -104,6 +104,29 @@ def test_an_fmu_that_returns_fmi2error_fails_the_run_with_its_message(tmp_path, 
     assert read_csv(tmp_path / "fails" / "PM.csv")["time"][-1] == 0.125
 
 
+def test_the_c_fmu_validates_and_exports_every_common_and_co_simulation_function(uniform_c_fmu, tmp_path):
+    import ctypes
+    import re
+    import zipfile
+
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(uniform_c_fmu)) == []
+
+    header = (Path(fmpy.__file__).parent / "c-code" / "fmi2Functions.h").read_text()
+    declarations = header[header.index("FMI2_Export fmi2GetTypesPlatformTYPE"):]
+    model_exchange = declarations.index("Functions for FMI2 for Model Exchange")
+    co_simulation = declarations.index("Functions for FMI2 for Co-Simulation")
+    wanted = re.findall(r"FMI2_Export\s+\w+TYPE\s+(fmi2\w+);",
+                        declarations[:model_exchange] + declarations[co_simulation:])
+    assert len(wanted) == 34
+    with zipfile.ZipFile(uniform_c_fmu) as z:
+        z.extract("binaries/linux64/UniformFlow.so", tmp_path)
+    library = ctypes.CDLL(str(tmp_path / "binaries" / "linux64" / "UniformFlow.so"))
+    assert [name for name in wanted if not hasattr(library, name)] == []
+
+
 def test_log_messages_of_two_instances_reach_their_own_slave(uniform_c_fmu):
     # fmpy's proxy keeps one logger for the whole process; the master routes by componentEnvironment
     got = []
