@@ -314,7 +314,7 @@ class FmuSlave(_StartUp):
         """
         try:
             return self._fmu.getBooleanStatus(self._fmi2.fmi2Terminated)
-        except Exception:  # noqa: BLE001 - an FMU that cannot tell (pythonfmu's, for one) has failed
+        except Exception:  # noqa: BLE001 - fmpy raises for a non-OK status: an FMU that cannot tell has failed
             return False
 
     def get_state(self) -> Any:
