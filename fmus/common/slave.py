@@ -13,12 +13,15 @@ is left), and so is setting a parameter after that (all are ``fixed``); outputs 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import pickle
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from .component import Component
@@ -35,6 +38,9 @@ class ComponentSlave(Fmi2Slave):
     model: ClassVar[type[Component]]
     author = "robofish-cosim developers"
     license = "MIT"
+    #: The modelDescription's DefaultExperiment: the time grid of the shipped scenarios (steady.json,
+    #: karman.json), what an FMI tool runs when nothing else is given. [s]
+    default_experiment: ClassVar[DefaultExperiment] = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.001)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -99,6 +105,14 @@ class ComponentSlave(Fmi2Slave):
         self._u[index] = value
         self._y = None  # outputs may feed through from inputs: recompute on the next get
 
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug: Any = None) -> None:
+        """Log through the host's callback; a ``%`` is doubled, since FMI 2.0 makes the message a printf format.
+
+        pythonfmu hands the text over as the format string itself, and a host that formats it (fmpy's logger
+        proxy does) would read a stray ``%s`` in a value or path as an argument that is not there.
+        """
+        super().log(msg.replace("%", "%%"), status, category)
+
     def _fail(self, message: str) -> None:
         self._failed = True
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
@@ -108,7 +122,7 @@ class ComponentSlave(Fmi2Slave):
         if self._impl is None and not self._failed:
             try:
                 params = type(self).model.Parameters(**self._param_values)
-                impl = type(self).model(params)
+                impl = type(self).model(params, **self._data_dir_argument())
                 impl.initialize(self._t0, self._u.copy())
             except Exception as exc:  # noqa: BLE001 - see the failure policy above
                 self._fail(f"invalid parameters: {exc}")
@@ -118,6 +132,10 @@ class ComponentSlave(Fmi2Slave):
         return self._impl
 
     def _current_outputs(self) -> np.ndarray:
+        if self._failed:
+            # a failed instance shows no stale values: a host that goes on after a failed step (ECOS ignores
+            # fmi2Discard) records NaN from then on, not the last finite state
+            return np.full(len(type(self).model.OUTPUTS), np.nan)
         if self._y is None:
             model = self._ensure_model()
             if model is None:
@@ -130,6 +148,20 @@ class ComponentSlave(Fmi2Slave):
         return self._y
 
     _initialized = False
+
+    def _data_dir_argument(self) -> dict[str, Path]:
+        """``{"data_dir": <this instance's copy of the model's data folder>}`` for a model that reads data files.
+
+        The folder is found through the resource location the host passed to fmi2Instantiate, never through a
+        module's ``__file__``: pythonfmu keeps the model's package imported from the first instance's
+        extraction folder, which a host may have deleted by now. Empty at build time (no resources) and for a
+        model without data.
+        """
+        cls = type(self).model
+        if not self.resources or "data_dir" not in inspect.signature(cls).parameters:
+            return {}
+        # the build stages the model's package under resources/ (fmus/build.py), e.g. robofish_controller/controller
+        return {"data_dir": Path(self.resources).joinpath(*cls.__module__.split(".")[:-1], "data")}
 
     # -- Real values: the hot path of a master, without pythonfmu's per-variable lookups -------------------
     def get_real(self, vrs: list[int]) -> list[float]:
