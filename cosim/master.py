@@ -50,6 +50,20 @@ class Outcome:
 
 
 # -- scenario -> system ---------------------------------------------------------------------------------
+def load(path: str | Path, fmu_dir: Path | None = None, data: dict | None = None
+         ) -> tuple[Scenario, dict[str, Interface]]:
+    """A validated scenario and its components' interfaces, from a JSON file or an SSP archive (``.ssp``).
+
+    An ``.ssp`` is converted by :func:`cosim.ssp.validate_ssp` into the same scenario structure and validated
+    by the same two passes (docs/ssp.md).
+    """
+    if data is None and Path(path).suffix.lower() == ".ssp":
+        from .ssp import validate_ssp
+
+        return validate_ssp(path, fmu_dir=fmu_dir)
+    return validate(path, fmu_dir=fmu_dir, data=data)
+
+
 def _factory(name: str, iface: Interface):
     if iface.model_cls is not None:
         from .slaves import ModelSlave
@@ -191,7 +205,7 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     Parameters
     ----------
     path : str or Path
-        Scenario JSON file.
+        Scenario JSON file, or an SSP archive (``.ssp``; see :func:`load`).
     out : str or Path, optional
         Output folder; default ``recording.output`` of the scenario, else ``results/<scenario name>``,
         relative to the current directory.
@@ -225,7 +239,7 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         Missing or invalid scenario (nothing is run).
     """
     stream = stream or sys.stderr
-    scn, interfaces = validate(path, fmu_dir=fmu_dir, data=data)
+    scn, interfaces = load(path, fmu_dir=fmu_dir, data=data)
     problems: list[Problem] = []
     if stop is not None:
         n = _step_of(float(stop), scn.start_time, scn.step) if math.isfinite(stop) else None
@@ -342,7 +356,7 @@ def _write_json(path: Path, obj: Any) -> None:
 # -- the CLI --------------------------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
-    p.add_argument("scenario", type=Path, help="scenario JSON file, e.g. steady.json")
+    p.add_argument("scenario", type=Path, help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)")
     p.add_argument("--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)")
     p.add_argument("--stop", type=float, default=None, metavar="T", help="stop time [s] instead of time.stop")
@@ -398,7 +412,7 @@ def _main(args: argparse.Namespace) -> int:
 
     try:
         if args.check:
-            validate(args.scenario, fmu_dir=args.fmu_dir)
+            load(args.scenario, fmu_dir=args.fmu_dir)
             if not args.quiet:
                 print(f"{args.scenario}: valid", file=err)
             return 0

@@ -1,4 +1,4 @@
-"""SSP 1.0: a scenario variant exported as a tool-neutral ``.ssp`` archive.
+"""SSP 1.0: a scenario variant exported as a tool-neutral ``.ssp`` archive, and an ``.ssp`` read back as a scenario.
 
 ``python -m cosim.ssp export steady.json --variant PM -o steady_PM.ssp`` writes a zip with
 
@@ -12,16 +12,25 @@
   after the start, recording, metrics) in an ``ssc:Annotation`` of type :data:`ANNOTATION_TYPE`, whose schema
   is ``cosim/data/ssp_master.xsd``. Other tools ignore it.
 
-Format and limits: ``docs/ssp.md``.
+:func:`read_ssp` goes the other way: it checks the SSD and SSV files against the SSP XSDs fmpy ships and
+converts them into the scenario dict the JSON loader reads, with the FMU paths relative to the extraction
+folder; :func:`validate_ssp` runs that dict through :func:`cosim.scenario.validate`, so an SSP system gets the
+JSON scenario's validation and run path. Format and limits: ``docs/ssp.md``.
 """
 from __future__ import annotations
 
 import argparse
+import atexit
 import functools
+import math
+import shutil
 import sys
+import tempfile
 import zipfile
-from pathlib import Path
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
 from typing import Any, TextIO
+from urllib.parse import unquote, urlparse
 
 from .scenario import (ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, _key, validate)
 
@@ -336,6 +345,453 @@ def _master_element(scn: Scenario, interfaces: dict[str, Interface], variant: st
         comp, _, var = scn.set_point.partition(".")
         etree.SubElement(el, m("Metrics"), setPointElement=comp, setPointVariable=var)
     return el
+
+
+# -- import -------------------------------------------------------------------------------------------
+_EXTRACTED: list[str] = []
+
+
+@atexit.register
+def _remove_extracted() -> None:
+    # kept to the end of the process: the FMUs in them run (and pythonfmu imports from them) until then
+    for folder in _EXTRACTED:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@dataclass
+class SspSystem:
+    """An SSP archive read as a scenario: the dict for :func:`cosim.scenario.validate` and where each part came from."""
+
+    path: Path
+    folder: Path
+    data: dict[str, Any]
+    where: dict[str, str]  # scenario path (``components.plant.start.v_ref``) -> ``file line N``
+    units: list[tuple[str, str, str, str]]  # (component, variable, unit, location) declared in the SSD/SSV
+
+    @property
+    def anchor(self) -> Path:
+        """The path the scenario is validated as: in the extraction folder, named after the archive."""
+        return self.folder / self.path.name
+
+    def relocate(self, p: Problem) -> Problem:
+        """``p`` with its scenario path replaced by the SSD/SSV location it came from (longest match)."""
+        best = ""
+        for k in self.where:
+            if len(k) > len(best) and (p.where == k or p.where.startswith(k) and p.where[len(k)] in ".["):
+                best = k
+        return Problem(self.where[best], p.what) if best else p
+
+
+def _parse_xml(path: Path, arc: str, problems: list[Problem]) -> Any:
+    from lxml import etree
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False)
+    try:
+        return etree.parse(str(path), parser)
+    except etree.XMLSyntaxError as exc:
+        problems.append(Problem(f"{arc} line {exc.lineno}", f"not well-formed XML: {exc.msg}"))
+    except OSError as exc:
+        problems.append(Problem(arc, f"cannot read: {exc}"))
+    return None
+
+
+def _extract(path: Path) -> Path:
+    src = str(path)
+    if not path.is_file():
+        if path.exists():
+            raise ScenarioError(src, [Problem("", "expected an SSP archive (a zip file), got a folder")])
+        raise FileNotFoundError(f"SSP file not found: {src}")
+    if not zipfile.is_zipfile(path):
+        raise ScenarioError(src, [Problem("", f"not a zip archive; an .ssp is a zip with {SSD_FILE} at its root")])
+    folder = Path(tempfile.mkdtemp(prefix="robofish_ssp_"))
+    _EXTRACTED.append(str(folder))
+    try:
+        with zipfile.ZipFile(path) as z:
+            for name in z.namelist():
+                parts = PurePosixPath(name).parts
+                if name.startswith("/") or ".." in parts or (parts and ":" in parts[0]):
+                    raise ScenarioError(src, [Problem(name, "archive member outside the archive's folder")])
+            z.extractall(folder)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise ScenarioError(src, [Problem("", f"cannot extract: {exc}")]) from None
+    if not (folder / SSD_FILE).is_file():
+        raise ScenarioError(src, [Problem("", f"no {SSD_FILE} at the archive's root (SSP 1.0 requires one)")])
+    return folder
+
+
+def _member(folder: Path, uri: str) -> tuple[Path | None, str]:
+    """The file a relative URI in the SSD names, and its name in the archive (None if it is not a relative path)."""
+    parsed = urlparse(uri)
+    if parsed.scheme or parsed.netloc or uri.startswith("/"):
+        return None, uri
+    rel = PurePosixPath(unquote(parsed.path))
+    if ".." in rel.parts:
+        return None, uri
+    return folder / Path(*rel.parts), rel.as_posix()
+
+
+def _typed(kind: str, text: str) -> Any:
+    """A value of an SSV/annotation type from its XML text; ValueError if it does not parse."""
+    if kind == "Real":
+        value = float(text)
+        if not math.isfinite(value):
+            raise ValueError(f"expected a finite number, got {text!r}")
+        return value
+    if kind == "Integer":
+        return int(text)
+    if kind == "Boolean":
+        if text.strip() in ("true", "1"):
+            return True
+        if text.strip() in ("false", "0"):
+            return False
+        raise ValueError(f"expected true or false, got {text!r}")
+    if kind == "String":
+        return text
+    raise ValueError(f"{kind} values are not supported (Real, Integer, Boolean, String)")
+
+
+def read_ssp(path: str | Path) -> SspSystem:
+    """Extract an SSP archive, check it against the SSP 1.0 XSDs and convert it to a scenario dict.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.ssp`` archive.
+
+    Returns
+    -------
+    SspSystem
+        The scenario dict (FMU paths relative to the extraction folder) and the location of its parts.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ScenarioError
+        Not a zip, no SSD, XML or XSD errors, or parts the master does not support, one line each.
+    """
+    path = Path(path)
+    src = str(path)
+    folder = _extract(path)
+    problems: list[Problem] = []
+    tree = _parse_xml(folder / SSD_FILE, SSD_FILE, problems)
+    if tree is None:
+        raise ScenarioError(src, problems)
+    problems += schema_problems(ssd_schema(), tree, SSD_FILE)
+    if problems:
+        raise ScenarioError(src, problems)
+    sys_ = SspSystem(path, folder, {}, {}, [])
+    _convert(tree.getroot(), sys_, problems)
+    if problems:
+        raise ScenarioError(src, problems)
+    return sys_
+
+
+def _at(el: Any, arc: str = SSD_FILE) -> str:
+    return f"{arc} line {el.sourceline}"
+
+
+def _read_parameter_set(pset: Any, arc: str, prefix: str, problems: list[Problem]) -> list[tuple[str, Any, str, str | None]]:
+    """``(name, value, location, unit)`` of every parameter of an ``ssv:ParameterSet`` element."""
+    v = functools.partial(_q, SSV_NS)
+    out = []
+    for p in pset.iter(v("Parameter")):
+        where = _at(p, arc)
+        name = prefix + p.get("name")
+        value_el = next((c for c in p if isinstance(c.tag, str) and c.tag.startswith(f"{{{SSV_NS}}}")
+                         and c.tag != v("Annotations")), None)
+        if value_el is None:
+            problems.append(Problem(where, f"parameter {name!r} has no value"))
+            continue
+        kind = value_el.tag.rpartition("}")[2]
+        try:
+            value = _typed(kind, value_el.get("value", ""))
+        except ValueError as exc:
+            problems.append(Problem(where, f"parameter {name!r}: {exc}"))
+            continue
+        out.append((name, value, where, value_el.get("unit") if kind == "Real" else None))
+    return out
+
+
+def _bindings(owner: Any, sys_: SspSystem, problems: list[Problem]) -> list[tuple[str, Any, str, str | None]]:
+    """The parameters of every ``ssd:ParameterBinding`` of a component or system, in document order."""
+    from lxml import etree
+
+    d = functools.partial(_q, SSD_NS)
+    out = []
+    pbs = owner.find(d("ParameterBindings"))
+    for pb in (pbs if pbs is not None else []):
+        if pb.tag != d("ParameterBinding"):
+            continue
+        where = _at(pb)
+        if pb.get("type", PARAMETER_SET_TYPE) != PARAMETER_SET_TYPE:
+            problems.append(Problem(where, f"parameter binding of type {pb.get('type')!r}; expected {PARAMETER_SET_TYPE}"))
+            continue
+        if pb.find(d("ParameterMapping")) is not None:
+            problems.append(Problem(where, "ssd:ParameterMapping is not supported: name parameters as the FMU does"))
+            continue
+        if pb.get("sourceBase", "SSD") != "SSD":
+            problems.append(Problem(where, "sourceBase='component' is not supported: give the source relative to the SSD"))
+            continue
+        prefix = pb.get("prefix", "")
+        source = pb.get("source")
+        values = pb.find(d("ParameterValues"))
+        if source:
+            file, arc = _member(sys_.folder, source)
+            if file is None or not file.is_file():
+                problems.append(Problem(where, f"parameter file {source!r} not found in the archive"))
+                continue
+            doc = _parse_xml(file, arc, problems)
+            if doc is None:
+                continue
+            bad = schema_problems(ssv_schema(), doc, arc)
+            if bad:
+                problems += bad
+                continue
+            out += _read_parameter_set(doc.getroot(), arc, prefix, problems)
+        elif values is not None:
+            sets = [c for c in values if c.tag == _q(SSV_NS, "ParameterSet")]
+            if len(sets) != 1:
+                problems.append(Problem(where, "expected one ssv:ParameterSet in ssd:ParameterValues"))
+                continue
+            bad = schema_problems(ssv_schema(), etree.ElementTree(etree.fromstring(etree.tostring(sets[0]))), SSD_FILE)
+            if bad:  # line numbers of the copy count from its own start
+                problems.append(Problem(_at(sets[0]), "the inline ssv:ParameterSet does not validate: " + bad[0].what))
+                continue
+            out += _read_parameter_set(sets[0], SSD_FILE, prefix, problems)
+        else:
+            problems.append(Problem(where, "parameter binding without a source or ssd:ParameterValues"))
+    return out
+
+
+def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
+    """Fill ``sys_.data`` (the scenario dict) and ``sys_.where`` from a schema-valid SSD root element."""
+    from lxml import etree
+
+    d, c = functools.partial(_q, SSD_NS), functools.partial(_q, SSC_NS)
+    data, where = sys_.data, sys_.where
+    system = root.find(d("System"))
+    description = root.get("description") or system.get("description")
+    if description:
+        data["description"] = description
+
+    # components
+    components: dict[str, dict] = {}
+    declared: dict[str, dict[str, Any]] = {}
+    elements = system.find(d("Elements"))
+    for el in (elements if elements is not None else []):
+        if not isinstance(el.tag, str):
+            continue
+        if el.tag != d("Component"):
+            problems.append(Problem(_at(el), f"{_short(el.tag)} is not supported: the master runs one flat system of FMU components"))
+            continue
+        name = el.get("name")
+        w = _key("components", name)
+        where[w] = _at(el)
+        ctype = el.get("type", FMU_TYPE)
+        if ctype != FMU_TYPE:
+            problems.append(Problem(_at(el), f"component {name!r} has type {ctype!r}; expected {FMU_TYPE} (an FMU)"))
+            continue
+        if el.get("implementation", "any") == "ModelExchange":
+            problems.append(Problem(_at(el), f"component {name!r} asks for implementation='ModelExchange'; the master co-simulates"))
+            continue
+        file, arc = _member(sys_.folder, el.get("source"))
+        if file is None:
+            problems.append(Problem(_at(el), f"component {name!r}: source {el.get('source')!r} is not a path inside the archive"))
+            continue
+        if not arc.lower().endswith(".fmu"):
+            problems.append(Problem(_at(el), f"component {name!r}: source {arc!r} is not an .fmu"))
+            continue
+        if not file.is_file():
+            problems.append(Problem(_at(el), f"component {name!r}: {arc} not found in the archive"))
+            continue
+        components[name] = {"fmu": arc}
+        conns = el.find(d("Connectors"))
+        declared[name] = {}
+        for cn in (conns if conns is not None else []):
+            if cn.tag == d("Connector"):
+                declared[name][cn.get("name")] = cn
+                real = cn.find(c("Real"))
+                if real is not None and real.get("unit"):
+                    sys_.units.append((name, cn.get("name"), real.get("unit"), _at(cn)))
+        start: dict[str, Any] = {}
+        for var, value, loc, unit in _bindings(el, sys_, problems):
+            start[var] = value
+            where[_key(_key(w, "start"), var)] = loc
+            if unit:
+                sys_.units.append((name, var, unit, loc))
+        if start:
+            components[name]["start"] = start
+    # a system's bindings name "component.variable" and take precedence over the components' own
+    for var, value, loc, unit in _bindings(system, sys_, problems):
+        comp, dot, rest = var.partition(".")
+        if not dot or comp not in components:
+            problems.append(Problem(loc, f"system parameter {var!r} does not name a component's variable (\"component.variable\")"))
+            continue
+        components[comp].setdefault("start", {})[rest] = value
+        where[_key(_key(_key("components", comp), "start"), rest)] = loc
+        if unit:
+            sys_.units.append((comp, rest, unit, loc))
+    data["components"] = components
+
+    # connections
+    connections = []
+    conns = system.find(d("Connections"))
+    for cn in (conns if conns is not None else []):
+        if cn.tag != d("Connection"):
+            continue
+        loc = _at(cn)
+        a, b = cn.get("startElement"), cn.get("endElement")
+        if not a or not b:
+            problems.append(Problem(loc, "a connection to the system's own connectors is not supported; connect components"))
+            continue
+        transform = [t for t in cn if isinstance(t.tag, str) and t.tag.startswith(f"{{{SSC_NS}}}")]
+        if transform:
+            problems.append(Problem(loc, f"{_short(transform[0].tag)} is not supported: connections do not transform or convert values"))
+            continue
+        bad = False
+        for elem, conn in ((a, cn.get("startConnector")), (b, cn.get("endConnector"))):
+            if elem in declared and declared[elem] and conn not in declared[elem]:
+                problems.append(Problem(loc, f"connector {conn!r} is not declared in component {elem!r}'s ssd:Connectors"))
+                bad = True
+        if bad:
+            continue
+        where[_key("connections", len(connections))] = loc
+        connections.append([f"{a}.{cn.get('startConnector')}", f"{b}.{cn.get('endConnector')}"])
+    data["connections"] = connections
+
+    # time, and the annotation
+    experiment = root.find(d("DefaultExperiment"))
+    time: dict[str, Any] = {}
+    if experiment is None or experiment.get("stopTime") is None:
+        problems.append(Problem(_at(experiment if experiment is not None else root),
+                                "no stop time: expected <ssd:DefaultExperiment stopTime=...>"))
+    else:
+        where["time"] = _at(experiment)
+        time["stop"] = float(experiment.get("stopTime"))
+        if experiment.get("startTime") is not None:
+            time["start"] = float(experiment.get("startTime"))
+    master = None
+    annotations = root.find(d("Annotations"))
+    ours = [a for a in (annotations if annotations is not None else []) if a.get("type") == ANNOTATION_TYPE]
+    if len(ours) > 1:
+        problems.append(Problem(_at(ours[1]), f"more than one annotation of type {ANNOTATION_TYPE}"))
+    elif ours:
+        children = [x for x in ours[0] if isinstance(x.tag, str)]
+        if len(children) != 1 or children[0].tag != _q(MASTER_NS, "Master"):
+            problems.append(Problem(_at(ours[0]), f"expected one rfm:Master element ({MASTER_NS}) in the {ANNOTATION_TYPE} annotation"))
+        else:
+            master = children[0]
+            bad = schema_problems(master_schema(), etree.ElementTree(etree.fromstring(etree.tostring(master))), SSD_FILE)
+            if bad:
+                problems.append(Problem(_at(master), f"the {ANNOTATION_TYPE} annotation does not match cosim/data/ssp_master.xsd: {bad[0].what}"))
+                master = None
+    if master is not None:
+        time["step"] = float(master.get("stepSize"))
+        where["time.step"] = _at(master)
+    else:
+        step = _osp_step(experiment)
+        if step is not None:
+            time["step"] = step
+        else:
+            problems.append(Problem(_at(root), f"no communication step size: SSP 1.0 has none; give it as stepSize in an "
+                                    f"ssc:Annotation of type {ANNOTATION_TYPE} (docs/ssp.md)"))
+    data["time"] = time
+    if master is not None:
+        _convert_master(master, sys_, problems)
+
+
+def _osp_step(experiment: Any) -> float | None:
+    """The step of an Open Simulation Platform annotation (``osp:FixedStepAlgorithm baseStepSize``), if any."""
+    if experiment is None:
+        return None
+    for ann in experiment.iter(_q(SSC_NS, "Annotation")):
+        if ann.get("type") == OSP_ANNOTATION_TYPE:
+            for el in ann.iter():
+                if isinstance(el.tag, str) and el.tag.endswith("FixedStepAlgorithm") and el.get("baseStepSize"):
+                    try:
+                        return float(el.get("baseStepSize"))
+                    except ValueError:
+                        return None
+    return None
+
+
+def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> None:
+    m = functools.partial(_q, MASTER_NS)
+    data, where = sys_.data, sys_.where
+    for el in master.findall(m("Element")):
+        name = el.get("name")
+        if name not in data["components"]:
+            problems.append(Problem(_at(el), f"rfm:Element names no component: {name!r}"))
+            continue
+        data["components"][name]["step_multiple"] = int(el.get("stepMultiple"))
+        where[_key(_key("components", name), "step_multiple")] = _at(el)
+    alg = master.find(m("Algorithm"))
+    if alg is not None:
+        algorithm: dict[str, Any] = {"kind": alg.get("kind")}
+        if alg.get("initSweeps"):
+            algorithm["init_sweeps"] = int(alg.get("initSweeps"))
+        order = [o.get("element") for o in alg.findall(m("Order"))]
+        if order:
+            algorithm["order"] = order
+        data["algorithm"] = algorithm
+        where["algorithm"] = _at(alg)
+    events = []
+    for ev in master.findall(m("Event")):
+        sets = {}
+        for s in ev.findall(m("Set")):
+            ref = f"{s.get('element')}.{s.get('variable')}"
+            try:
+                sets[ref] = _typed(s.get("type"), s.get("value"))
+            except ValueError as exc:
+                problems.append(Problem(_at(s), f"{ref}: {exc}"))
+        where[_key("events", len(events))] = _at(ev)
+        events.append({"time": float(ev.get("time")), "set": sets})
+    if events:
+        data["events"] = events
+    rec = master.find(m("Recording"))
+    if rec is not None:
+        recording: dict[str, Any] = {}
+        refs = [ALL_OUTPUTS if r.tag == m("AllOutputs") else f"{r.get('element')}.{r.get('name')}"
+                for r in rec if isinstance(r.tag, str)]
+        if refs:
+            recording["variables"] = refs
+        if rec.get("output"):
+            recording["output"] = rec.get("output")
+        data["recording"] = recording
+        where["recording"] = _at(rec)
+    metrics = master.find(m("Metrics"))
+    if metrics is not None:
+        data["metrics"] = {"set_point": f"{metrics.get('setPointElement')}.{metrics.get('setPointVariable')}"}
+        where["metrics"] = _at(metrics)
+    if master.get("variant"):
+        data["variants"] = {master.get("variant"): {}}  # the values are in the SSV files; this names the run
+        where["variants"] = _at(master)
+
+
+def validate_ssp(path: str | Path, fmu_dir: Path | None = None, build: bool = True
+                 ) -> tuple[Scenario, dict[str, Interface]]:
+    """:func:`read_ssp`, then both passes of :func:`cosim.scenario.validate` on the result.
+
+    Problems are reported against the archive, at the SSD or SSV line they come from. The returned
+    scenario's ``path`` is the archive (its name is the archive's stem); the FMUs are in the extraction
+    folder, which lives until the process exits.
+    """
+    sys_ = read_ssp(path)
+    try:
+        scn, interfaces = validate(sys_.anchor, fmu_dir=fmu_dir, build=build, data=sys_.data)
+    except ScenarioError as exc:
+        raise ScenarioError(str(path), [sys_.relocate(p) for p in exc.problems]) from None
+    problems = []
+    for comp, var, unit, loc in sys_.units:
+        v = interfaces[comp].variables.get(var)
+        if v is not None and v.type == "Real" and unit != (v.unit or ""):
+            problems.append(Problem(loc, f"{comp}.{var}: unit {unit!r} here, {v.unit or 'none'!r} in the FMU "
+                                    "(the master does not convert units)"))
+    if problems:
+        raise ScenarioError(str(path), problems)
+    scn.path = Path(path)
+    return scn, interfaces
 
 
 # -- the CLI --------------------------------------------------------------------------------------------

@@ -1,8 +1,11 @@
-"""SSP 1.0 export (docs/ssp.md): schema-valid archives that say what the JSON says."""
+"""SSP 1.0 export and import (docs/ssp.md): schema-valid archives that say what the JSON says, and runs of them
+that record the JSON run's CSV byte for byte."""
 from __future__ import annotations
 
 import io
 import json
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -12,6 +15,9 @@ from fmpy import read_model_description
 from lxml import etree
 
 from cosim import ssp
+from cosim.master import main as master_main
+from cosim.master import run_scenario
+from cosim.recorder import read_csv
 from fmus.build import build_component, fmu_path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -202,3 +208,159 @@ def test_export_of_a_missing_scenario_or_an_in_process_model_is_refused(tmp_path
     assert ssp.main(["export", str(path), "-o", str(tmp_path / "x.ssp")]) == 2
     assert capsys.readouterr().err.splitlines() == [
         f"error: {path}: components.c.model: runs in-process and has no FMU; an SSP system is made of FMUs"]
+
+
+# -- import: the same run ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("scenario, variant", [("steady", "PM"), ("karman", "VMM")])
+def test_running_the_archive_records_the_json_runs_csv_byte_for_byte(exported, scenario, variant, tmp_path, fmu_dir):
+    archive, _ = exported[scenario, variant]
+    a = run_scenario(REPO / f"{scenario}.json", out=tmp_path / "json", variants=[variant], stop=STOP, plots=False,
+                     fmu_dir=fmu_dir)
+    b = run_scenario(archive, out=tmp_path / "ssp", stop=STOP, plots=False)
+    assert a.ok and b.ok and list(b.results) == [variant]
+    csv = (tmp_path / "json" / f"{variant}.csv").read_bytes()
+    assert csv.count(b"\n") == round(STOP / 0.001) + 2  # header, t0 and one row per step
+    assert (tmp_path / "ssp" / f"{variant}.csv").read_bytes() == csv
+
+
+def test_events_reach_the_archives_run_on_their_step(tmp_path, fmu_dir):
+    spec = json.loads((REPO / "steady.json").read_text())
+    spec["events"][0]["time"] = 0.03
+    spec["time"]["stop"] = 0.05
+    path = tmp_path / "early.json"
+    path.write_text(json.dumps(spec))
+    archive = ssp.export(path, "PM", tmp_path / "early_PM.ssp", fmu_dir=fmu_dir, stream=io.StringIO())
+    a = run_scenario(path, out=tmp_path / "json", variants=["PM"], plots=False, fmu_dir=fmu_dir)
+    b = run_scenario(archive, out=tmp_path / "ssp", plots=False)
+    assert a.ok and b.ok
+    csv = (tmp_path / "json" / "PM.csv").read_bytes()
+    assert (tmp_path / "ssp" / "PM.csv").read_bytes() == csv
+    tab = read_csv(tmp_path / "ssp" / "PM.csv")
+    assert list(tab["controller.v_ref"][[0, 29, 30, 50]]) == [0.4, 0.4, 0.5, 0.5]
+
+
+def test_a_system_of_third_party_fmus_round_trips_every_master_setting(tmp_path, gain_fmu, clock_fmu):
+    """Jacobi, initialization sweeps, a step multiple, one FMU file for two components, typed start values,
+    events at and after the start, a recording list and the set point."""
+    spec = {
+        "description": "clock -> gain -> gain",
+        "components": {"c": {"fmu": str(clock_fmu), "step_multiple": 2, "start": {"scale": 2}},
+                       "g": {"fmu": str(gain_fmu), "start": {"k": 3.0, "label": "first"}},
+                       "g2": {"fmu": str(gain_fmu)}},
+        "connections": [["c.ramp", "g.u"], ["g.y", "g2.u"]],
+        "time": {"start": 0.5, "stop": 0.52, "step": 0.001},
+        "algorithm": {"kind": "jacobi", "init_sweeps": 2},
+        "events": [{"time": 0.5, "set": {"c.u": 1.5}}, {"time": 0.51, "set": {"c.u": 2.5}}],
+        "variants": {"A": {"g2.k": 5.0}},
+        "recording": {"variables": ["g2.y", "c.u_held", "c.t", "c.u"]},
+        "metrics": {"set_point": "c.u"},
+    }
+    path = tmp_path / "chain.json"
+    path.write_text(json.dumps(spec))
+    archive = ssp.export(path, "A", tmp_path / "chain_A.ssp", stream=io.StringIO())
+    files = members(archive)
+    assert sorted(n for n in files if n.endswith(".fmu")) == ["resources/Clock.fmu", "resources/Gain.fmu"]
+    assert ssv_values(archive) == {"c": {"scale": 2.0, "u": 1.5}, "g": {"k": 3.0, "label": "first"}, "g2": {"k": 5.0}}
+    a = run_scenario(path, out=tmp_path / "json", plots=False)
+    b = run_scenario(archive, out=tmp_path / "ssp", plots=False)
+    assert a.ok and b.ok
+    csv = (tmp_path / "json" / "A.csv").read_bytes()
+    assert csv.splitlines()[0] == b"time [s],g2.y [m],c.u_held [m],c.t [s],c.u [m]"
+    assert (tmp_path / "ssp" / "A.csv").read_bytes() == csv
+    scn = b.scenario
+    assert (scn.algorithm, scn.init_sweeps, scn.components["c"].step_multiple) == ("jacobi", 2, 2)
+    assert (scn.start_time, scn.n_steps, scn.set_point) == (0.5, 20, "c.u")
+
+
+def test_the_run_reads_the_ssd_and_ssv_not_a_copy_of_the_json(exported, tmp_path):
+    archive, _ = exported["steady", "PM"]
+    files = members(archive)
+    ssv_text = files["resources/controller.ssv"].replace(b'value="0.4"', b'value="0.45"')
+    ssd_text = files["SystemStructure.ssd"].replace(b'rfm:Event time="15.0"', b'rfm:Event time="0.02"')
+    edited = rewrite(archive, tmp_path / "edited.ssp", **{"resources/controller.ssv": ssv_text,
+                                                          "SystemStructure.ssd": ssd_text})
+    out = run_scenario(edited, out=tmp_path / "run", stop=0.03, plots=False)
+    assert out.ok
+    v_ref = read_csv(tmp_path / "run" / "PM.csv")["controller.v_ref"]
+    assert list(v_ref[[0, 19, 20, 30]]) == [0.45, 0.45, 0.5, 0.5]
+
+
+# -- import: bad input ------------------------------------------------------------------------------------
+def _ssd_edit(old: bytes, new: bytes):
+    return lambda files: {**files, "SystemStructure.ssd": files["SystemStructure.ssd"].replace(old, new, 1)}
+
+
+#: (case, change of the archive's members, expected message; ``{n}``: the line of the SSD's first changed byte)
+BAD = [
+    ("not a zip", lambda files: b"just text",
+     "{p}: not a zip archive; an .ssp is a zip with SystemStructure.ssd at its root"),
+    ("no SSD", lambda files: {k: v for k, v in files.items() if k != "SystemStructure.ssd"},
+     "{p}: no SystemStructure.ssd at the archive's root (SSP 1.0 requires one)"),
+    ("SSD not XML", lambda files: {**files, "SystemStructure.ssd": b"<ssd:System"},
+     "{p}: SystemStructure.ssd line 1: not well-formed XML: "),
+    ("SSD fails the XSD", _ssd_edit(b'<ssd:DefaultExperiment startTime', b'<ssd:DefaultExperiment startTme'),
+     "{p}: SystemStructure.ssd line {n}: Element 'ssd:DefaultExperiment', attribute 'startTme': "
+     "The attribute 'startTme' is not allowed."),
+    ("unknown component type", _ssd_edit(b'type="application/x-fmu-sharedlibrary"', b'type="application/x-ssp-package"'),
+     "{p}: SystemStructure.ssd line {n}: component 'plant' has type 'application/x-ssp-package'; "
+     "expected application/x-fmu-sharedlibrary (an FMU)"),
+    ("a parameter the FMU does not have", lambda files: {**files, "resources/controller.ssv":
+                                                          files["resources/controller.ssv"].replace(b'"v_ref"', b'"v_reff"')},
+     "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'"),
+    ("a connector unit the FMU does not have", _ssd_edit(b'<ssd:Connector name="M1" kind="input">\n            <ssc:Real unit="N.m"/>',
+                                                        b'<ssd:Connector name="M1" kind="input" >\n            <ssc:Real unit="N.cm"/>'),
+     "{p}: SystemStructure.ssd line {n}: plant.M1: unit 'N.cm' here, 'N.m' in the FMU (the master does not convert units)"),
+]
+
+
+def _line_of(data: bytes, old: bytes) -> int:
+    return data[:data.index(old)].count(b"\n") + 1
+
+
+@pytest.mark.parametrize("case, change, expected", BAD, ids=[b[0] for b in BAD])
+def test_bad_archives_get_one_line_naming_the_file_and_exit_2(case, change, expected, exported, tmp_path, capsys):
+    archive, _ = exported["steady", "PM"]
+    files = members(archive)
+    changed = change(files)
+    bad = tmp_path / "bad.ssp"
+    n = None
+    if isinstance(changed, bytes):
+        bad.write_bytes(changed)
+    else:
+        rewrite(archive, bad, **{k: None for k in files if k not in changed}, **changed)
+        old, new = files["SystemStructure.ssd"], changed.get("SystemStructure.ssd", b"")
+        if new != old and new.startswith(old[:100]):
+            n = new[:next(i for i in range(len(old)) if old[i] != new[i])].count(b"\n") + 1
+    rc = master_main([str(bad), "--check"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith("error: " + expected.format(p=bad, n=n)), err
+
+
+def test_a_missing_archive_is_one_line_and_exit_2(tmp_path, capsys):
+    assert master_main([str(tmp_path / "none.ssp")]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"error: SSP file not found: {tmp_path / 'none.ssp'}"]
+
+
+def test_a_connection_with_a_transformation_is_refused(exported, tmp_path, capsys):
+    archive, _ = exported["steady", "PM"]
+    ssd = members(archive)["SystemStructure.ssd"]
+    old = b'<ssd:Connection startElement="controller" startConnector="M1" endElement="plant" endConnector="M1"/>'
+    new = (b'<ssd:Connection startElement="controller" startConnector="M1" endElement="plant" endConnector="M1">'
+           b'<ssc:LinearTransformation factor="2"/></ssd:Connection>')
+    assert old in ssd
+    bad = rewrite(archive, tmp_path / "bad.ssp", **{"SystemStructure.ssd": ssd.replace(old, new)})
+    assert master_main([str(bad), "--check"]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: {bad}: SystemStructure.ssd line {_line_of(ssd, old)}: ssc:LinearTransformation is not supported: "
+        "connections do not transform or convert values"]
+
+
+def test_the_command_line_prints_no_traceback_for_a_bad_archive(tmp_path):
+    bad = tmp_path / "bad.ssp"
+    bad.write_text("not a zip")
+    proc = subprocess.run([sys.executable, "-m", "cosim.master", str(bad)], capture_output=True, text=True,
+                          cwd=REPO, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.splitlines() == [f"error: {bad}: not a zip archive; an .ssp is a zip with SystemStructure.ssd at its root"]
