@@ -28,18 +28,36 @@ def test_the_two_commands_are_there_and_ci_runs_the_test_command():
     assert test_command in (REPO / ".ci" / "run").read_text().splitlines()
 
 
+def _runnable(command: str) -> bool:
+    return command.startswith("python -m") and ("--check" in command or "--stop" in command
+                                                or "fmus.build" in command or "cosim.ssp export" in command)
+
+
 @pytest.mark.fmu
 @pytest.mark.slow
-@pytest.mark.parametrize("command", [c for c in _console_lines()
-                                     if c.startswith("python -m") and ("--check" in c or "--stop" in c or "fmus.build" in c)])
+@pytest.mark.parametrize("command", [c for c in _console_lines() if _runnable(c)])
 def test_readme_command_runs(command, tmp_path, fmu_dir):
     # run where a user would, with the scenarios beside it; FMUs go to the test session's folder
     for scenario in ("steady.json", "karman.json"):
         shutil.copy(REPO / scenario, tmp_path / scenario)
     env = {**os.environ, "ROBOFISH_FMU_DIR": str(fmu_dir / "readme")}
-    argv = [sys.executable if a == "python" else a for a in shlex.split(command)]
-    run = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, f"{command}\n{run.stdout[-2000:]}\n{run.stderr[-2000:]}"
-    if "--stop" in command:
+
+    def run(command: str) -> subprocess.CompletedProcess:
+        argv = [sys.executable if a == "python" else a for a in shlex.split(command)]
+        done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, f"{command}\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
+        return done
+
+    args = shlex.split(command)
+    archive = next((a for i, a in enumerate(args) if a.endswith(".ssp") and args[i - 1] != "-m"), None)
+    if archive and "cosim.ssp export" not in command:  # the archive the README's export command writes
+        run(next(c for c in _console_lines() if "cosim.ssp export" in c and f" {archive}" in c))
+    done = run(command)
+    if "--stop" in command and archive:
+        assert (tmp_path / "results" / Path(archive).stem / "PM.csv").is_file()
+        assert "mean speed [m/s]" in done.stdout
+    elif "--stop" in command:
         assert (tmp_path / "results" / "steady" / "VMM.csv").is_file()
-        assert "mean speed [m/s]" in run.stdout
+        assert "mean speed [m/s]" in done.stdout
+    if "cosim.ssp export" in command:
+        assert (tmp_path / archive).is_file()
