@@ -190,30 +190,18 @@ def export(scenario_path: str | Path, variant: str | None = None, out_path: str 
     if problems:
         raise ScenarioError(scn.source, problems)
     set_name = vname or "default"
-
-    # the values set before initialization, in the run's order of precedence
-    starts: dict[str, dict[str, Any]] = {name: dict(c.start) for name, c in scn.components.items()}
-    for (comp, var), value in overrides.items():
-        starts[comp][var] = value
-    for ev in scn.events:
-        if ev.step == 0:
-            for comp, var, value in ev.sets:
-                starts[comp][var] = value
+    starts = _start_values(scn, overrides)
 
     # one copy of each FMU file under resources/
     sources: dict[Path, str] = {}
-    taken: set[str] = set()
     for name in scn.components:
         path = Path(interfaces[name].fmu_path).resolve()
         if path not in sources:
             arc = f"resources/{path.name}"
-            if arc in taken:
-                arc = f"resources/{path.stem}_{name}.fmu"
-            sources[path] = arc
-            taken.add(arc)
+            sources[path] = arc if arc not in sources.values() else f"resources/{path.stem}_{name}.fmu"
     mds = {path: read_model_description(str(path), validate=False) for path in sources}
 
-    ssd, ssc, ssv = (functools.partial(_q, ns) for ns in (SSD_NS, SSC_NS, SSV_NS))
+    ssd = functools.partial(_q, SSD_NS)
     system_name = scn.name + (f"_{vname}" if vname else "")
     root = etree.Element(ssd("SystemStructureDescription"), nsmap={"ssd": SSD_NS, "ssc": SSC_NS},
                          version="1.0", name=system_name)
@@ -222,70 +210,23 @@ def export(scenario_path: str | Path, variant: str | None = None, out_path: str 
     root.set("generationTool", "robofish-cosim (python -m cosim.ssp export)")
     system = etree.SubElement(root, ssd("System"), name=system_name)
     elements = etree.SubElement(system, ssd("Elements"))
-    units: dict[str, Any] = {}
     ssv_files: dict[str, bytes] = {}
     for name in scn.components:
-        iface: Interface = interfaces[name]
-        path = Path(iface.fmu_path).resolve()
-        md = mds[path]
-        for u in md.unitDefinitions or []:
-            units.setdefault(u.name, u)
-        comp = etree.SubElement(elements, ssd("Component"), name=name, type=FMU_TYPE, source=sources[path],
-                                implementation="CoSimulation")
-        connectors = etree.SubElement(comp, ssd("Connectors"))
-        for v in md.modelVariables:
-            if v.causality not in _CONNECTOR_KINDS:
-                continue
-            conn = etree.SubElement(connectors, ssd("Connector"), name=v.name, kind=v.causality)
-            if v.type == "Real":
-                t = etree.SubElement(conn, ssc("Real"))
-                unit = iface.variables[v.name].unit
-                if unit:
-                    t.set("unit", unit)
-            elif v.type == "Enumeration":
-                etree.SubElement(conn, ssc("Enumeration"), name=v.declaredType.name)
-            else:
-                etree.SubElement(conn, ssc(v.type))
-        if not len(connectors):
-            comp.remove(connectors)
-        # every component gets a set of the same name (empty if nothing is set), so one
-        # parameter-set name selects the variant in tools that choose sets by name
+        path = Path(interfaces[name].fmu_path).resolve()
         arc = f"resources/{name}.ssv"
-        pset = etree.Element(ssv("ParameterSet"), nsmap={"ssv": SSV_NS}, version="1.0", name=set_name)
-        params = etree.SubElement(pset, ssv("Parameters"))
-        for var, value in starts[name].items():
-            vtype = iface.variables[var].type
-            p = etree.SubElement(params, ssv("Parameter"), name=var)
-            etree.SubElement(p, ssv(_value_element(vtype)), value=_format_value(vtype, value))
-        ssv_files[arc] = etree.tostring(pset, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-        bindings = etree.SubElement(comp, ssd("ParameterBindings"))
-        etree.SubElement(bindings, ssd("ParameterBinding"), type=PARAMETER_SET_TYPE, source=arc)
-    connections = etree.SubElement(system, ssd("Connections"))
-    for cn in scn.connections:
-        etree.SubElement(connections, ssd("Connection"), startElement=cn.src_comp, startConnector=cn.src_var,
-                         endElement=cn.dst_comp, endConnector=cn.dst_var)
-    if not len(connections):
-        system.remove(connections)
-    used = {interfaces[n].variables[v.name].unit for n in scn.components
-            for v in mds[Path(interfaces[n].fmu_path).resolve()].modelVariables if v.causality in _CONNECTOR_KINDS}
-    if units.keys() & used:
-        units_el = etree.SubElement(root, ssd("Units"))
-        for uname in sorted(units.keys() & used):
-            u = units[uname]
-            unit_el = etree.SubElement(units_el, ssc("Unit"), name=uname)
-            base = etree.SubElement(unit_el, ssc("BaseUnit"))
-            b = u.baseUnit
-            if b is not None:
-                for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
-                    if getattr(b, k):
-                        base.set(k, str(int(getattr(b, k))))
-                if float(b.factor) != 1.0:
-                    base.set("factor", repr(float(b.factor)))
-                if float(b.offset) != 0.0:
-                    base.set("offset", repr(float(b.offset)))
+        elements.append(_component_element(name, sources[path], mds[path], interfaces[name], arc))
+        ssv_files[arc] = _parameter_set(set_name, starts[name], interfaces[name])
+    if scn.connections:
+        connections = etree.SubElement(system, ssd("Connections"))
+        for cn in scn.connections:
+            etree.SubElement(connections, ssd("Connection"), startElement=cn.src_comp, startConnector=cn.src_var,
+                             endElement=cn.dst_comp, endConnector=cn.dst_var)
+    units = _units_element(root.iterfind(f".//{{{SSC_NS}}}Real"), mds.values())
+    if units is not None:
+        root.append(units)
     etree.SubElement(root, ssd("DefaultExperiment"), startTime=repr(scn.start_time), stopTime=repr(scn.stop_time))
-    annotations = etree.SubElement(root, ssd("Annotations"))
-    annotation = etree.SubElement(annotations, ssc("Annotation"), type=ANNOTATION_TYPE)
+    annotation = etree.SubElement(etree.SubElement(root, ssd("Annotations")), _q(SSC_NS, "Annotation"),
+                                  type=ANNOTATION_TYPE)
     annotation.append(_master_element(scn, interfaces, vname, later))
 
     problems = schema_problems(ssd_schema(), root, SSD_FILE) + schema_problems(master_schema(), annotation[0], SSD_FILE)
@@ -295,23 +236,113 @@ def export(scenario_path: str | Path, variant: str | None = None, out_path: str 
         raise RuntimeError("the exported system does not validate: " + "; ".join(f"{p.where}: {p.what}" for p in problems))
 
     out = Path(out_path) if out_path is not None else Path(f"{system_name}.ssp")
+    members = {SSD_FILE: etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True), **ssv_files}
+    _write_zip(out, members, {arc: path for path, arc in sources.items()})
+    if later:
+        stream.write(events_warning(out, later) + "\n")
+    return out
+
+
+def _start_values(scn: Scenario, overrides: dict[tuple[str, str], Any]) -> dict[str, dict[str, Any]]:
+    """Per component, the values the run sets before initialization, in its order of precedence."""
+    starts = {name: dict(c.start) for name, c in scn.components.items()}
+    for (comp, var), value in overrides.items():
+        starts[comp][var] = value
+    for ev in scn.events:
+        if ev.step == 0:  # an event at the start time is a start value
+            for comp, var, value in ev.sets:
+                starts[comp][var] = value
+    return starts
+
+
+def _component_element(name: str, source: str, md: Any, iface: Interface, ssv_arc: str) -> Any:
+    """``ssd:Component`` with a connector per input, output and parameter and the binding of its ``.ssv``."""
+    from lxml import etree
+
+    ssd, ssc = functools.partial(_q, SSD_NS), functools.partial(_q, SSC_NS)
+    comp = etree.Element(ssd("Component"), name=name, type=FMU_TYPE, source=source, implementation="CoSimulation")
+    connectors = etree.SubElement(comp, ssd("Connectors"))
+    for v in md.modelVariables:
+        if v.causality not in _CONNECTOR_KINDS:
+            continue
+        conn = etree.SubElement(connectors, ssd("Connector"), name=v.name, kind=v.causality)
+        if v.type == "Real":
+            t = etree.SubElement(conn, ssc("Real"))
+            if iface.variables[v.name].unit:
+                t.set("unit", iface.variables[v.name].unit)
+        elif v.type == "Enumeration":
+            etree.SubElement(conn, ssc("Enumeration"), name=v.declaredType.name)
+        else:
+            etree.SubElement(conn, ssc(v.type))
+    if not len(connectors):
+        comp.remove(connectors)
+    etree.SubElement(etree.SubElement(comp, ssd("ParameterBindings")), ssd("ParameterBinding"),
+                     type=PARAMETER_SET_TYPE, source=ssv_arc)
+    return comp
+
+
+def _parameter_set(set_name: str, values: dict[str, Any], iface: Interface) -> bytes:
+    """An ``.ssv`` file: ``values`` typed by the component's variables.
+
+    Every component gets a set of the same name (empty if nothing is set), so one parameter-set name selects
+    the variant in tools that choose sets by name (ECOS).
+    """
+    from lxml import etree
+
+    ssv = functools.partial(_q, SSV_NS)
+    pset = etree.Element(ssv("ParameterSet"), nsmap={"ssv": SSV_NS}, version="1.0", name=set_name)
+    params = etree.SubElement(pset, ssv("Parameters"))
+    for var, value in values.items():
+        vtype = iface.variables[var].type
+        p = etree.SubElement(params, ssv("Parameter"), name=var)
+        etree.SubElement(p, ssv(_value_element(vtype)), value=_format_value(vtype, value))
+    return etree.tostring(pset, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def _units_element(reals: Any, mds: Any) -> Any:
+    """``ssd:Units`` with the base units (from the FMUs' ``UnitDefinitions``) of the units ``reals`` use, or None."""
+    from lxml import etree
+
+    used = {r.get("unit") for r in reals if r.get("unit")}
+    defined: dict[str, Any] = {}
+    for md in mds:
+        for u in md.unitDefinitions or []:
+            defined.setdefault(u.name, u)
+    names = sorted(used & defined.keys())
+    if not names:
+        return None
+    ssc = functools.partial(_q, SSC_NS)
+    units = etree.Element(_q(SSD_NS, "Units"))
+    for uname in names:
+        base = etree.SubElement(etree.SubElement(units, ssc("Unit"), name=uname), ssc("BaseUnit"))
+        b = defined[uname].baseUnit
+        if b is None:
+            continue
+        for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+            if getattr(b, k):
+                base.set(k, str(int(getattr(b, k))))
+        if float(b.factor) != 1.0:
+            base.set("factor", repr(float(b.factor)))
+        if float(b.offset) != 0.0:
+            base.set("offset", repr(float(b.offset)))
+    return units
+
+
+def _write_zip(out: Path, members: dict[str, bytes], files: dict[str, Path]) -> None:
+    """The archive, written beside ``out`` and renamed over it (a reader never sees half an archive)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f".{out.name}.partial")
     with zipfile.ZipFile(partial, "w") as z:
-        def put(arc: str, data: bytes, compress: int = zipfile.ZIP_DEFLATED) -> None:
+        def put(arc: str, data: bytes, compress: int) -> None:
             info = zipfile.ZipInfo(arc, _ZIP_TIME)
             info.compress_type = compress
             z.writestr(info, data)
 
-        put(SSD_FILE, etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True))
-        for arc, data in ssv_files.items():
-            put(arc, data)
-        for path, arc in sources.items():
+        for arc, data in members.items():
+            put(arc, data, zipfile.ZIP_DEFLATED)
+        for arc, path in files.items():
             put(arc, path.read_bytes(), zipfile.ZIP_STORED)  # an FMU is a zip already
     partial.replace(out)
-    if later:
-        stream.write(events_warning(out, later) + "\n")
-    return out
 
 
 def _master_element(scn: Scenario, interfaces: dict[str, Interface], variant: str | None, later: list) -> Any:
