@@ -285,6 +285,48 @@ def test_the_run_reads_the_ssd_and_ssv_not_a_copy_of_the_json(exported, tmp_path
     assert list(v_ref[[0, 19, 20, 30]]) == [0.45, 0.45, 0.5, 0.5]
 
 
+def test_inline_prefixed_and_system_level_bindings_apply_in_the_standards_order(exported, tmp_path):
+    archive, _ = exported["steady", "PM"]
+    ssd = members(archive)["SystemStructure.ssd"]
+    own = b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/controller.ssv"/>'
+    inline = (own + b'<ssd:ParameterBinding prefix="v_"><ssd:ParameterValues>'
+              b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="PM">'
+              b'<ssv:Parameters><ssv:Parameter name="ref"><ssv:Real value="0.41"/></ssv:Parameter>'
+              b'<ssv:Parameter name="cmd_max"><ssv:Real value="1.5"/></ssv:Parameter></ssv:Parameters>'
+              b'</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>')
+    system_level = (b'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+                    b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="PM">'
+                    b'<ssv:Parameters><ssv:Parameter name="controller.v_ref"><ssv:Real value="0.42"/></ssv:Parameter>'
+                    b'<ssv:Parameter name="flowfield.drift"><ssv:Boolean value="false"/></ssv:Parameter></ssv:Parameters>'
+                    b'</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>')
+    assert own in ssd
+    changed = ssd.replace(own, inline).replace(b"<ssd:Elements>", system_level + b"<ssd:Elements>", 1)
+    scn, _ = ssp.validate_ssp(rewrite(archive, tmp_path / "bound.ssp", **{"SystemStructure.ssd": changed}))
+    assert scn.components["controller"].start == {"v_ref": 0.42, "mode": "PM", "v_cmd_max": 1.5}
+    assert scn.components["flowfield"].start["drift"] is False
+
+
+def test_without_our_annotation_the_step_comes_from_an_osp_annotation_or_the_archive_is_refused(exported, tmp_path, capsys):
+    archive, _ = exported["steady", "PM"]
+    root = ssd_of(archive)
+    root.remove(root.find("ssd:Annotations", NS))
+    bare = rewrite(archive, tmp_path / "bare.ssp", **{"SystemStructure.ssd": etree.tostring(root)})
+    assert master_main([str(bare), "--check"]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: {bare}: SystemStructure.ssd line 1: no communication step size: SSP 1.0 has none; give it as stepSize "
+        "in an ssc:Annotation of type org.robofish-cosim.master (docs/ssp.md)"]
+    exp = root.find("ssd:DefaultExperiment", NS)
+    exp.append(etree.fromstring(
+        '<ssd:Annotations xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+        'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"><ssc:Annotation type="com.opensimulationplatform">'
+        '<osp:Algorithm xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">'
+        '<osp:FixedStepAlgorithm baseStepSize="0.002"/></osp:Algorithm></ssc:Annotation></ssd:Annotations>'))
+    osp = rewrite(archive, tmp_path / "osp.ssp", **{"SystemStructure.ssd": etree.tostring(root)})
+    scn, _ = ssp.validate_ssp(osp)
+    assert (scn.step, scn.n_steps, scn.algorithm, scn.events, scn.variants) == (0.002, 15000, "jacobi", [], {})
+    assert scn.components["controller"].start == {"v_ref": 0.4, "mode": "PM"}
+
+
 # -- import: bad input ------------------------------------------------------------------------------------
 def _ssd_edit(old: bytes, new: bytes):
     return lambda files: {**files, "SystemStructure.ssd": files["SystemStructure.ssd"].replace(old, new, 1)}
@@ -307,6 +349,8 @@ BAD = [
     ("a parameter the FMU does not have", lambda files: {**files, "resources/controller.ssv":
                                                           files["resources/controller.ssv"].replace(b'"v_ref"', b'"v_reff"')},
      "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'"),
+    ("a member outside the archive", lambda files: {**files, "../evil.txt": b"x"},
+     "{p}: ../evil.txt: archive member outside the archive's folder"),
     ("a connector unit the FMU does not have", _ssd_edit(b'<ssd:Connector name="M1" kind="input">\n            <ssc:Real unit="N.m"/>',
                                                         b'<ssd:Connector name="M1" kind="input" >\n            <ssc:Real unit="N.cm"/>'),
      "{p}: SystemStructure.ssd line {n}: plant.M1: unit 'N.cm' here, 'N.m' in the FMU (the master does not convert units)"),
