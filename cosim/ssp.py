@@ -644,7 +644,7 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
                 declared[name][cn.get("name")] = cn
                 real = cn.find(c("Real"))
                 if real is not None and real.get("unit"):
-                    sys_.units.append((name, cn.get("name"), real.get("unit"), _at(cn)))
+                    sys_.units.append((name, cn.get("name"), real.get("unit"), _at(real)))
         start: dict[str, Any] = {}
         for var, value, loc, unit in _bindings(el, sys_, problems):
             start[var] = value

@@ -134,8 +134,18 @@ def test_the_archive_says_what_the_scenario_says(exported, scenario, variant, fm
             z.write_bytes(files[src])
             md_var = next(v for v in read_model_description(str(z)).modelVariables if v.name == var)
             assert conn.get("kind") == md_var.causality and conn.find("ssc:Real", NS).get("unit") == md_var.unit
-    units = {u.get("name") for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
-    assert {"m", "m/s", "rad", "rad/s", "N.m"} <= units
+    # every unit a connector uses is defined with the base units of the FMUs' UnitDefinitions
+    defined = {}
+    for c in comps:
+        z = archive.parent / f"{scenario}_{c.get('name')}.fmu"
+        z.write_bytes(files[c.get("source")])
+        defined.update({u.name: u.baseUnit for u in read_model_description(str(z)).unitDefinitions})
+    used = {r.get("unit") for r in root.iterfind(".//ssd:Connector/ssc:Real", NS)}
+    units = {u.get("name"): u.find("ssc:BaseUnit", NS) for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
+    assert set(units) == used and len(used) > 5
+    for name, base in units.items():
+        for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+            assert int(base.get(k, 0)) == (getattr(defined[name], k) if defined[name] else 0), (name, k)
     exp = root.find("ssd:DefaultExperiment", NS)
     assert (float(exp.get("startTime")), float(exp.get("stopTime"))) == (spec["time"].get("start", 0.0), spec["time"]["stop"])
     # parameter values: start values, then the variant's overrides
@@ -332,6 +342,17 @@ def _ssd_edit(old: bytes, new: bytes):
     return lambda files: {**files, "SystemStructure.ssd": files["SystemStructure.ssd"].replace(old, new, 1)}
 
 
+#: The input that steady.json's first connection drives.
+FIRST_INPUT = tuple(json.loads((REPO / "steady.json").read_text())["connections"][0][1].split("."))
+
+
+def _wrong_unit(files: dict[str, bytes], comp: str, var: str) -> dict[str, bytes]:
+    root = etree.fromstring(files["SystemStructure.ssd"])
+    real = root.find(f".//ssd:Component[@name='{comp}']/ssd:Connectors/ssd:Connector[@name='{var}']/ssc:Real", NS)
+    real.set("unit", "furlong")
+    return {**files, "SystemStructure.ssd": etree.tostring(root, xml_declaration=True, encoding="UTF-8")}
+
+
 #: (case, change of the archive's members, expected message; ``{n}``: the line of the SSD's first changed byte)
 BAD = [
     ("not a zip", lambda files: b"just text",
@@ -351,9 +372,8 @@ BAD = [
      "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'"),
     ("a member outside the archive", lambda files: {**files, "../evil.txt": b"x"},
      "{p}: ../evil.txt: archive member outside the archive's folder"),
-    ("a connector unit the FMU does not have", _ssd_edit(b'<ssd:Connector name="M1" kind="input">\n            <ssc:Real unit="N.m"/>',
-                                                        b'<ssd:Connector name="M1" kind="input" >\n            <ssc:Real unit="N.cm"/>'),
-     "{p}: SystemStructure.ssd line {n}: plant.M1: unit 'N.cm' here, 'N.m' in the FMU (the master does not convert units)"),
+    ("a connector unit the FMU does not have", lambda files: _wrong_unit(files, *FIRST_INPUT),
+     "{p}: SystemStructure.ssd line {n}: %s.%s: unit 'furlong' here, " % FIRST_INPUT),
 ]
 
 
@@ -390,9 +410,10 @@ def test_a_missing_archive_is_one_line_and_exit_2(tmp_path, capsys):
 def test_a_connection_with_a_transformation_is_refused(exported, tmp_path, capsys):
     archive, _ = exported["steady", "PM"]
     ssd = members(archive)["SystemStructure.ssd"]
-    old = b'<ssd:Connection startElement="controller" startConnector="M1" endElement="plant" endConnector="M1"/>'
-    new = (b'<ssd:Connection startElement="controller" startConnector="M1" endElement="plant" endConnector="M1">'
-           b'<ssc:LinearTransformation factor="2"/></ssd:Connection>')
+    (a, b) = (ref.split(".") for ref in json.loads((REPO / "steady.json").read_text())["connections"][0])
+    tag = f'<ssd:Connection startElement="{a[0]}" startConnector="{a[1]}" endElement="{b[0]}" endConnector="{b[1]}"'.encode()
+    old, new = tag + b"/>", tag + b'><ssc:LinearTransformation factor="2"/></ssd:Connection>'
+
     assert old in ssd
     bad = rewrite(archive, tmp_path / "bad.ssp", **{"SystemStructure.ssd": ssd.replace(old, new)})
     assert master_main([str(bad), "--check"]) == 2
