@@ -7,5 +7,6 @@ Read it by role, as libcosim's headers are grouped:
 - :mod:`cosim.algorithm`: stepping (Jacobi, Gauss-Seidel, multi-rate, events);
 - :mod:`cosim.recorder`: observers that stream results to disk;
 - :mod:`cosim.metrics`, :mod:`cosim.plots`: what a run is judged by;
-- :mod:`cosim.master`: the command line.
+- :mod:`cosim.master`: the command line;
+- :mod:`cosim.ssp`: a scenario variant as an SSP 1.0 archive, and an archive read back as a scenario.
 """

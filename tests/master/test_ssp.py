@@ -402,6 +402,13 @@ def test_bad_archives_get_one_line_naming_the_file_and_exit_2(case, change, expe
     assert err.startswith("error: " + expected.format(p=bad, n=n)), err
 
 
+def test_running_a_variant_the_archive_does_not_have_is_one_line_and_exit_2(exported, tmp_path, capsys):
+    archive, _ = exported["steady", "PM"]
+    assert master_main([str(archive), "--variant", "VMM", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"error: {archive}: --variant: no variant 'VMM'; the scenario has PM"]
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_missing_archive_is_one_line_and_exit_2(tmp_path, capsys):
     assert master_main([str(tmp_path / "none.ssp")]) == 2
     assert capsys.readouterr().err.splitlines() == [f"error: SSP file not found: {tmp_path / 'none.ssp'}"]
