@@ -688,6 +688,30 @@ def our_model_class(component: str) -> type:
     return import_model(f"fmus.{component}.model:{COMPONENTS[component]}Model")
 
 
+def our_build_of(fmu: Path | None) -> str | None:
+    """Which of :data:`OUR_COMPONENTS` an FMU file is a build of, if it was built from the sources here as they are now.
+
+    Such a file (a copy of ``build/fmus/FishController.fmu``, or the one inside an exported SSP archive) runs
+    the very model :func:`our_model_class` returns, so its parameter values can be checked the same way;
+    a build of other sources (another version) checks them itself at initialization.
+    """
+    if fmu is None:
+        return None
+    import zipfile
+
+    from fmus.build import BUILD_INFO, PACKAGE_DIR, source_digest
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            info = json.loads(z.read(f"resources/{BUILD_INFO}"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    component = info.get("component") if isinstance(info, dict) else None
+    if component not in OUR_COMPONENTS or info.get("source_digest") != source_digest(PACKAGE_DIR / component):
+        return None
+    return component
+
+
 def _parameter_value(f: dataclasses.Field, value: Any) -> tuple[bool, Any]:
     """``(fits, value)``: a scenario value as the FMU would receive it for parameter field ``f``."""
     kind = type(f.default)
@@ -711,8 +735,9 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
     variant. A failure is reported at the JSON path of the value the model's message names (``"mode:
     expected ..."`` -> the entry that set ``mode``), else at the component; a failure that is not tied to a
     variant's own entry but occurs in some variants only names them. Values of the wrong type are left out
-    (:func:`check_interfaces` reports them). Third-party FMUs are not checked here (their parameters are
-    checked by the FMU at initialization).
+    (:func:`check_interfaces` reports them). An FMU file that is a build of ours from the current sources
+    (:func:`our_build_of`, e.g. inside an SSP archive) is checked as ours; other third-party FMUs are not
+    (their parameters are checked by the FMU at initialization).
     """
     interfaces = interfaces or {}
     problems: list[Problem] = []
@@ -728,6 +753,8 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
             except Exception as exc:  # noqa: BLE001 - our own package should import; say so if not
                 problems.append(Problem(_key(c.where, "fmu"), f"cannot import the model of {c.fmu!r}: {exc}"))
                 continue
+        elif name in interfaces and (ours := our_build_of(interfaces[name].fmu_path)):
+            cls = our_model_class(ours)  # an FMU file of ours, e.g. inside an SSP archive
         else:
             continue  # a third-party FMU checks its own parameters at initialization
         if cls is None:

@@ -18,6 +18,7 @@ from cosim import ssp
 from cosim.master import main as master_main
 from cosim.master import run_scenario
 from cosim.recorder import read_csv
+from cosim.scenario import our_build_of
 from fmus.build import build_component, fmu_path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -370,6 +371,9 @@ BAD = [
     ("a parameter the FMU does not have", lambda files: {**files, "resources/controller.ssv":
                                                           files["resources/controller.ssv"].replace(b'"v_ref"', b'"v_reff"')},
      "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'"),
+    ("a parameter value our model rejects", lambda files: {**files, "resources/controller.ssv":
+                                                            files["resources/controller.ssv"].replace(b'"PM"', b'"PMX"')},
+     "{p}: resources/controller.ssv line 7: controller.mode: expected one of PM, VMM, got 'PMX'"),
     ("a member outside the archive", lambda files: {**files, "../evil.txt": b"x"},
      "{p}: ../evil.txt: archive member outside the archive's folder"),
     ("a connector unit the FMU does not have", lambda files: _wrong_unit(files, *FIRST_INPUT),
@@ -407,6 +411,16 @@ def test_running_a_variant_the_archive_does_not_have_is_one_line_and_exit_2(expo
     assert master_main([str(archive), "--variant", "VMM", "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.splitlines() == [f"error: {archive}: --variant: no variant 'VMM'; the scenario has PM"]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_only_builds_of_the_current_sources_are_checked_as_ours(build_fmu, gain_fmu, tmp_path):
+    controller = build_fmu("controller")
+    assert our_build_of(controller) == "controller" and our_build_of(gain_fmu) is None
+    files = members(controller)
+    info = json.loads(files["resources/robofish_build.json"])
+    other = rewrite(controller, tmp_path / "FishController.fmu", **{"resources/robofish_build.json":
+                                                                   json.dumps({**info, "source_digest": "0" * 64}).encode()})
+    assert our_build_of(other) is None and our_build_of(tmp_path / "none.fmu") is None
 
 
 def test_a_missing_archive_is_one_line_and_exit_2(tmp_path, capsys):
