@@ -2,8 +2,8 @@
 
 ``python benchmarks/step_cost.py [--stop 3]``
 
-1. bare loop: the three FMUs through :class:`cosim.slaves.FmuSlave`, hand-written Gauss-Seidel
-   (flow field, controller, plant), no recording: what FMI itself costs here;
+1. bare loop: the three FMUs through :class:`cosim.slaves.FmuSlave`, hand-written Gauss-Seidel in the
+   scenario's order, no recording: what FMI itself costs here;
 2. master: ``steady.json`` (PM variant) through :func:`cosim.master.run_scenario`, recording every output;
 3. in-process: the same scenario with the pure models behind :class:`cosim.slaves.ModelSlave` (no FMI).
 
@@ -43,7 +43,7 @@ def bare_loop(fmus: dict[str, Path], steps: int, h: float) -> float:
         for src, dst in scenario["connections"]:
             (sc, sv), (dc, dv) = src.split("."), dst.split(".")
             links[dc].append((sc, sv, dv))
-        order = ["flowfield", "controller", "plant"]
+        order = scenario["algorithm"]["order"]
         # per slave: its outputs buffer, and its inputs as (source buffer, index) pairs
         outs = {n: slaves[n].real_buffer(sorted({sv for d in links.values() for sc, sv, _ in d if sc == n})) for n in order}
         out_pos = {n: {name: k for k, name in enumerate(sorted({sv for d in links.values() for sc, sv, _ in d if sc == n}))} for n in order}

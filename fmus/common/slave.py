@@ -38,8 +38,9 @@ class ComponentSlave(Fmi2Slave):
     model: ClassVar[type[Component]]
     author = "robofish-cosim developers"
     license = "MIT"
-    #: The modelDescription's DefaultExperiment: the time grid of the shipped scenarios (steady.json,
-    #: karman.json), what an FMI tool runs when nothing else is given. [s]
+    #: The modelDescription's DefaultExperiment, what an FMI tool runs when nothing else is given: the shipped
+    #: scenarios' 30 s at the step that is within 1 % of the converged numbers in both flows (karman.json's;
+    #: still water allows 5 ms, docs/master.md). [s]
     default_experiment: ClassVar[DefaultExperiment] = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=0.001)
 
     def __init__(self, **kwargs: Any) -> None:

@@ -102,8 +102,10 @@ def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu,
     path = build_fmu(component)
     assert validate_fmu(str(path)) == []
     ex = read_model_description(str(path)).defaultExperiment
-    for scenario in ("steady.json", "karman.json"):
-        grid = json.loads((REPO / scenario).read_text())["time"]
-        assert (float(ex.startTime), float(ex.stopTime), float(ex.stepSize)) == (grid["start"], grid["stop"], grid["step"]), scenario
+    grids = [json.loads((REPO / scenario).read_text())["time"] for scenario in ("steady.json", "karman.json")]
+    for grid in grids:
+        assert (float(ex.startTime), float(ex.stopTime)) == (grid["start"], grid["stop"])
+    # the step that stays within 1 % of the converged numbers in both flows (docs/master.md): the smallest
+    assert float(ex.stepSize) == min(grid["step"] for grid in grids)
     tags = [child.tag for child in _model_description(path)]
     assert tags.index("DefaultExperiment") == tags.index("ModelVariables") - 1  # FMI 2.0 element order

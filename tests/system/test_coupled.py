@@ -48,19 +48,21 @@ def test_fmus_equal_the_models_run_in_process_bit_for_bit(tmp_path, fmu_dir):
             np.testing.assert_array_equal(table[column], in_process[variant][column], err_msg=f"{variant}: {column}")
 
 
-@pytest.mark.parametrize("flow", ["steady.json", "karman.json"])
-def test_halving_the_communication_step_changes_mean_speed_well_under_one_percent(tmp_path, fmu_dir, flow):
-    # check 10 of the model notes; the controller's prediction follows the step (predict_fraction)
+@pytest.mark.parametrize("flow, h", [("steady.json", 5e-3), ("karman.json", 1e-3)])
+def test_halving_the_communication_step_changes_mean_speed_well_under_one_percent(tmp_path, fmu_dir, flow, h):
+    # check 10 of the model notes, from each scenario's shipped step (docs/master.md has the full table)
     stop = 8.0
     means = {}
-    for h in (1e-3, 5e-4):
+    for h in (h, h / 2):
         tables = _run(tmp_path, f"h{h:g}", _scenario(flow, stop=stop, step=h, in_process=True), fmu_dir)
         for variant, table in tables.items():
             seg = compute_metrics(table, [{"start": 0.0, "stop": stop, "v_ref": 0.4}])["segments"][0]
             means[(variant, h)] = seg["mean_speed"]
+    coarse_h, fine_h = sorted({k[1] for k in means}, reverse=True)
     for variant in ("PM", "VMM"):
-        coarse, fine = means[(variant, 1e-3)], means[(variant, 5e-4)]
-        assert abs(coarse - fine) < 0.01 * fine, f"{flow} {variant}: mean speed {coarse:.5f} at 1 ms, {fine:.5f} at 0.5 ms"
+        coarse, fine = means[(variant, coarse_h)], means[(variant, fine_h)]
+        assert abs(coarse - fine) < 0.01 * fine, (f"{flow} {variant}: mean speed {coarse:.5f} at {coarse_h * 1e3:g} ms, "
+                                                  f"{fine:.5f} at {fine_h * 1e3:g} ms")
 
 
 @pytest.mark.fmu
