@@ -1,0 +1,272 @@
+"""Our exported systems in libcosim and ECOS (cosim.engines) against our master's Jacobi run of the same scenario.
+
+Both engines are fixed-step Jacobi masters; fed the same inputs they compute the same doubles as our master
+under ``--algorithm jacobi``. Every recorded trace must agree to ``REL`` in the norm of :func:`rel_error`.
+Each engine run is a subprocess (``python -m cosim.engines``): an engine may crash its process on an FMU error,
+and pythonfmu keeps an FMU's modules imported for the life of a process, which must not leak between tests.
+
+The fish system diverges under Jacobi at 1 ms after about 0.024 s (the stiff torque loop lags one step), so
+these runs stop at 0.02 s at 1 ms, or run 0.1 ms steps for 0.2 s (docs/interop.md).
+"""
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+from cosim import engines, ssp
+from cosim.master import run_scenario
+from cosim.recorder import read_csv
+from fmus.build import build_component
+
+REPO = Path(__file__).resolve().parents[2]
+REL = 1e-9
+#: Absolute floor of the norm [in each column's unit]: far below any resolution that matters here, so a
+#: column that is zero in the master's run must be zero (to 1e-21) in the engine's.
+SCALE = 1e-12
+SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+
+pytestmark = [pytest.mark.fmu, pytest.mark.engines]
+
+
+def rel_error(a: np.ndarray, b: np.ndarray) -> float:
+    """``max |a - b| / max(max |b|, SCALE)`` over one column (``b`` is the master's)."""
+    return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), SCALE))
+
+
+def engine_csv(engine: str, archive: Path, out: Path, stop: float | None = None) -> dict[str, np.ndarray]:
+    """Run ``python -m cosim.engines ENGINE ARCHIVE`` in a subprocess and read its CSV."""
+    args = [sys.executable, "-m", "cosim.engines", engine, str(archive), "-o", str(out)]
+    if stop is not None:
+        args += ["--stop", repr(stop)]
+    r = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f"{engine} failed (exit {r.returncode}): {r.stderr.strip()}"
+    assert r.stdout.startswith(f"{engine}: "), r.stdout
+    return read_csv(out)
+
+
+def master_jacobi(scenario: Path, variant: str | None, stop: float, out: Path, fmu_dir: Path) -> dict[str, np.ndarray]:
+    outcome = run_scenario(scenario, out=out, variants=[variant] if variant else None, stop=stop,
+                           algorithm="jacobi", quiet=True, plots=False, fmu_dir=fmu_dir)
+    assert outcome.ok, outcome.summary
+    return next(iter(outcome.tables.values()))
+
+
+def rows_differ_by_reread(archive: Path) -> set[str]:
+    """Outputs that ECOS shows computed from the *next* step's inputs: no connection carries them (so there
+    is no copy of the value read right after the step) and they depend directly on a connected input, per
+    the FMUs' ``ModelStructure/Outputs`` (read here from the XML, independently of cosim.engines; an
+    ``Unknown`` without ``dependencies`` depends on every input)."""
+    with zipfile.ZipFile(archive) as z:
+        ssd = ET.fromstring(z.read("SystemStructure.ssd"))
+        connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+                       for c in ssd.iter(f"{SSD}Connection")]
+        carried = {(sc, sv) for sc, sv, _, _ in connections}
+        driven = {(dc, dv) for _, _, dc, dv in connections}
+        out = set()
+        for comp in ssd.iter(f"{SSD}Component"):
+            name = comp.get("name")
+            with zipfile.ZipFile(io.BytesIO(z.read(comp.get("source")))) as fmu:
+                md = ET.fromstring(fmu.read("modelDescription.xml"))
+            variables = md.find("ModelVariables").findall("ScalarVariable")
+            inputs = [v.get("name") for v in variables if v.get("causality") == "input"]
+            for u in md.find("ModelStructure").find("Outputs").findall("Unknown"):
+                var = variables[int(u.get("index")) - 1].get("name")
+                deps = u.get("dependencies")
+                deps = inputs if deps is None else [variables[int(i) - 1].get("name") for i in deps.split()]
+                if (name, var) not in carried and any((name, d) in driven for d in deps):
+                    out.add(f"{name}.{var}")
+    return out
+
+
+def assert_agree(got: dict, want: dict, what: str, skip: set[str] = frozenset()) -> None:
+    assert list(got) == list(want), f"{what}: columns differ: {set(got) ^ set(want)}"
+    np.testing.assert_array_equal(got["time"], want["time"], err_msg=f"{what}: time column")
+    bad = {c: rel_error(got[c], want[c]) for c in want if c != "time" and c not in skip}
+    bad = {c: e for c, e in bad.items() if not e <= REL}
+    assert not bad, f"{what}: traces differ from the master's Jacobi run (relative error > {REL}): {bad}"
+
+
+# -- fixtures -------------------------------------------------------------------------------------------
+def _variant_scenario(src: Path, tmp: Path, **time) -> Path:
+    data = json.loads(src.read_text())
+    data["time"].update(time)
+    out = tmp / src.name
+    out.write_text(json.dumps(data))
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, fmu_dir, build_fmu):
+    """``exported(scenario, variant, **time)`` -> (scenario file, .ssp archive), cached."""
+    for c in ("plant", "controller", "flowfield"):
+        build_fmu(c)
+    cache: dict = {}
+
+    def _export(scenario: str, variant: str, **time) -> tuple[Path, Path]:
+        key = (scenario, variant, tuple(sorted(time.items())))
+        if key not in cache:
+            tmp = tmp_path_factory.mktemp(f"{Path(scenario).stem}_{variant}")
+            scn = _variant_scenario(REPO / scenario, tmp, **time)
+            cache[key] = scn, ssp.export(scn, variant, tmp / f"{Path(scenario).stem}_{variant}.ssp", fmu_dir=fmu_dir)
+        return cache[key]
+
+    return _export
+
+
+# -- the fish system ------------------------------------------------------------------------------------
+CASES = [  # scenario, variant, time overrides, stop [s]
+    ("steady.json", "PM", {}, 0.02),
+    ("karman.json", "VMM", {}, 0.02),
+    ("steady.json", "PM", {"step": 1e-4}, 0.2),
+]
+
+
+@pytest.mark.parametrize("engine", engines.ENGINES)
+@pytest.mark.parametrize("scenario, variant, time, stop", CASES, ids=["steady-PM-1ms", "karman-VMM-1ms", "steady-PM-0.1ms"])
+def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, time, stop, exported, fmu_dir, tmp_path):
+    scn, archive = exported(scenario, variant, **time)
+    want = master_jacobi(scn, variant, stop, tmp_path / "master", fmu_dir)
+    got = engine_csv(engine, archive, tmp_path / f"{engine}.csv", stop=stop)
+    # ECOS may differ only where its re-read can show (the FMUs declare a superset of their true dependencies)
+    skip = rows_differ_by_reread(archive) if engine == "ecos" else set()
+    if engine == "ecos":
+        assert {"plant.power1", "plant.power2"} <= skip
+    for name in ("plant.speed", "plant.theta10", "plant.theta21", "controller.M1", "controller.M2"):
+        assert np.max(np.abs(want[name])) > 1e-3 * (1 if "theta" not in name else 1e-2), \
+            f"{name} hardly moves in the master's run: the comparison would say little"
+    assert_agree(got, want, f"{engine}, {scenario} {variant}", skip)
+
+
+# -- a chain of fakes: events, input columns, initial values --------------------------------------------
+@pytest.fixture(scope="module")
+def fake_chain(tmp_path_factory, fmu_dir, gain_fmu):
+    """clock.u_held -> gain.u, clock.u set at the start and by an event at 0.3 s; exported as .ssp."""
+    clock = build_component(REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "fakes", package="robofish_fake_clock")
+    tmp = tmp_path_factory.mktemp("fake_chain")
+    scn = tmp / "chain.json"
+    scn.write_text(json.dumps({
+        "components": {"clock": {"fmu": str(clock), "start": {"u": 3.0}},
+                       "gain": {"fmu": str(gain_fmu), "start": {"k": 2.0}}},
+        "connections": [["clock.u_held", "gain.u"]],
+        "time": {"start": 0.0, "stop": 0.6, "step": 0.1},
+        "algorithm": {"kind": "jacobi"},
+        "events": [{"time": 0.3, "set": {"clock.u": 7.0}}, {"time": 0.6, "set": {"clock.u": 9.0}}],
+        "recording": {"variables": ["all outputs", "clock.u"]},
+    }))
+    return scn, ssp.export(scn, None, tmp / "chain.ssp", fmu_dir=fmu_dir, stream=io.StringIO())
+
+
+@pytest.mark.parametrize("engine", engines.ENGINES)
+def test_fake_chain_events_and_initial_values_agree(engine, fake_chain, fmu_dir, tmp_path):
+    scn, archive = fake_chain
+    want = master_jacobi(scn, None, 0.6, tmp_path / "master", fmu_dir)
+    got = engine_csv(engine, archive, tmp_path / f"{engine}.csv")
+    # oracles independent of any master: the event at 0.3 s shows in the row at 0.3 s, the step from 0.3 s
+    # holds the new input, and gain.u starts from the clock's initial output (3 m, not its own start 0)
+    np.testing.assert_array_equal(got["clock.u"], [3, 3, 3, 7, 7, 7, 9])
+    np.testing.assert_array_equal(got["clock.u_held"], [3, 3, 3, 3, 7, 7, 7])
+    np.testing.assert_array_equal(got["gain.n"], np.arange(7))
+    skip = rows_differ_by_reread(archive) if engine == "ecos" else set()
+    if engine == "ecos":
+        assert "gain.y" in skip, skip
+        np.testing.assert_array_equal(got["gain.y"], 2 * got["clock.u_held"])  # re-read with the routed input
+    if engine == "libcosim":
+        # libcosim samples its t0 row before the initial values of connections reach the inputs (gain.y shows
+        # k * gain.u's start 0) although its first step uses them (row 0.1: 6); our master shows 6 at t0
+        assert got["gain.y"][0] == 0.0 and got["gain.y"][1] == 6.0
+        skip = {"gain.y"}
+        np.testing.assert_array_equal(got["gain.y"][1:], want["gain.y"][1:])
+    # the clock's own time comes from libcosim's integer-nanosecond clock: equal to ~1e-16 relative
+    assert_agree(got, want, f"{engine}, fake chain", skip)
+
+
+# -- errors -----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("engine", engines.ENGINES)
+def test_bad_input_is_one_line_and_exit_2(engine, exported, tmp_path):
+    _, archive = exported("steady.json", "PM")
+    not_zip = tmp_path / "x.ssp"
+    not_zip.write_text("hello")
+    for args, needle in (([str(tmp_path / "missing.ssp")], "not found"), ([str(not_zip)], "not a zip"),
+                         ([str(archive), "--stop", "0.0105"], "not on the step grid")):
+        r = subprocess.run([sys.executable, "-m", "cosim.engines", engine, *args, "-o", str(tmp_path / "o.csv")],
+                           cwd=REPO, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: {engine}: ") and needle in lines[0], r.stderr
+
+
+def test_libcosim_failure_names_the_component(exported, tmp_path):
+    _, archive = exported("steady.json", "PM")  # diverges under Jacobi at 1 ms after about 0.024 s
+    r = subprocess.run([sys.executable, "-m", "cosim.engines", "libcosim", str(archive), "--stop", "0.05",
+                        "-o", str(tmp_path / "o.csv")], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: libcosim: component 'plant' at t = ") and "Step not complete" in last, r.stderr
+
+
+# -- ten simulations in one process ---------------------------------------------------------------------
+TEN_RUNS = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from cosim import engines
+    engine, archive = sys.argv[1], sys.argv[2]
+    first = None
+    for i in range(10):
+        try:
+            rows = engines.run(engine, archive, stop=0.01).rows
+        except engines.EngineError as exc:
+            sys.exit(f"run {i + 1}: {exc}")
+        if first is None:
+            first = rows
+        elif not np.array_equal(rows, first):
+            sys.exit(f"run {i + 1} differs from run 1")
+    print("ten runs agree")
+""")
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="run 2 fails until the FMUs find their data through their resource location "
+                                       "(branch fmi); remove this marker when it is merged")
+@pytest.mark.parametrize("engine", engines.ENGINES)
+def test_ten_simulations_in_one_process(engine, exported):
+    # each engine extracts the FMUs into a fresh folder per run and deletes it afterwards, while pythonfmu keeps
+    # the FMU's modules imported: the controller must find its data through the instance's resource location
+    _, archive = exported("steady.json", "PM")
+    r = subprocess.run([sys.executable, "-c", TEN_RUNS, engine, str(archive)], cwd=REPO, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0 and "ten runs agree" in r.stdout, r.stderr.strip().splitlines()[-3:]
+
+
+@pytest.mark.slow
+def test_ten_master_runs_in_one_process(exported, fmu_dir, tmp_path):
+    _, archive = exported("steady.json", "PM")
+    code = textwrap.dedent("""
+        import sys
+        import numpy as np
+        from cosim.master import run_scenario
+        first = None
+        for i in range(10):
+            o = run_scenario(sys.argv[1], out=sys.argv[2], stop=0.01, algorithm="jacobi", quiet=True, plots=False)
+            if not o.ok:
+                sys.exit(f"run {i + 1}: {o.summary}")
+            t = next(iter(o.tables.values()))
+            rows = np.array([t[c] for c in t])
+            if first is None:
+                first = rows
+            elif not np.array_equal(rows, first):
+                sys.exit(f"run {i + 1} differs from run 1")
+        print("ten runs agree")
+    """)
+    r = subprocess.run([sys.executable, "-c", code, str(archive), str(tmp_path)], cwd=REPO, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0 and "ten runs agree" in r.stdout, r.stderr.strip().splitlines()[-3:]
