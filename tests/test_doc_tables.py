@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus.doc_tables import MODELS, interface_table, model_class, parameter_table
+from fmus.doc_tables import MODELS, interface_table, model_class, parameter_table, replacement_marker, replacement_table
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -26,3 +26,21 @@ def test_a_pipe_in_a_description_does_not_break_the_table():
 
     rows = parameter_table(FishPlantModel).splitlines()
     assert all(row.replace("\\|", "").count("|") == 5 for row in rows)
+
+
+@pytest.mark.parametrize("component", list(MODELS))
+def test_interop_doc_carries_the_replacement_interface(component):
+    doc = (REPO / "docs" / "interop.md").read_text()
+    table = replacement_table(component)
+    assert f"{replacement_marker(component)}\n\n{table}" in doc, \
+        "docs/interop.md: replacement interface table out of date; regenerate with: python -m fmus.doc_tables --write"
+
+
+def test_replacement_table_lists_what_the_scenarios_set():
+    # independent of the generator's parsing: the values as written in the scenario files
+    rows = {r.split("|")[1].strip(" `"): r for r in replacement_table("controller").splitlines()[2:]}
+    assert "steady.json: 0.4, 0.5 at 15 s" in rows["v_ref"] and "`plant.speed`" in rows["speed"]
+    assert "| parameter | String |" in rows["mode"] and "`PM` (PM)" in rows["mode"]
+    flow = {r.split("|")[1].strip(" `"): r for r in replacement_table("flowfield").splitlines()[2:]}
+    assert "karman.json: -0.15" in flow["y_centre"] and "| m |" in flow["y_centre"]
+    assert all(r.split("|")[2].strip() in ("input", "output", "parameter") for r in rows.values())
