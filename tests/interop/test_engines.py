@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import re
+import shlex
 import subprocess
 import sys
 import textwrap
@@ -270,3 +273,25 @@ def test_ten_master_runs_in_one_process(exported, fmu_dir, tmp_path):
     r = subprocess.run([sys.executable, "-c", code, str(archive), str(tmp_path)], cwd=REPO, capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0 and "ten runs agree" in r.stdout, r.stderr.strip().splitlines()[-3:]
+
+
+# -- the commands of docs/interop.md ----------------------------------------------------------------------
+def test_interop_doc_commands_run(tmp_path, fmu_dir, build_fmu):
+    doc = (REPO / "docs" / "interop.md").read_text()
+    commands = [line.strip() for block in re.findall(r"```console\n(.*?)```", doc, flags=re.S)
+                for line in block.splitlines() if line.strip()]
+    assert any("cosim.ssp export" in c for c in commands) and {"libcosim", "ecos"} <= {
+        shlex.split(c)[3] for c in commands if "cosim.engines" in c}
+    for scenario in ("steady.json", "karman.json"):
+        (tmp_path / scenario).write_text((REPO / scenario).read_text())
+    build_fmu("plant"), build_fmu("controller"), build_fmu("flowfield")
+    env = {**os.environ, "ROBOFISH_FMU_DIR": str(fmu_dir), "PYTHONPATH": str(REPO)}
+    for command in commands:
+        argv = [sys.executable if a == "python" else a for a in shlex.split(command)]
+        r = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, f"{command}: {r.stderr[-2000:]}"
+        if "-o" in argv:
+            out = tmp_path / argv[argv.index("-o") + 1]
+            assert out.is_file(), command
+            if out.suffix == ".csv":
+                assert len(read_csv(out)["time"]) == 21, command  # 0.02 s at 1 ms, with the row at t0
