@@ -388,7 +388,10 @@ def run_ecos(ssp_path: str | Path, stop: float | None = None, step: float | None
             if not math.isfinite(row.dot(row)):
                 bad = [(c, [cols[j][1] for j in js if not math.isfinite(row[j + 1])]) for c, js in outputs_of.items()]
                 bad = [(c, vs) for c, vs in bad if vs]
-                raise EngineError(engine, "non-finite " + "; ".join(f"{c}.{', '.join(vs)}" for c, vs in bad)
+                def names(c: str, vs: list[str]) -> str:
+                    return f"{c}.{', '.join(vs)}" if len(vs) <= 4 else f"{c}.{', '.join(vs[:3])}, ... ({len(vs)} outputs)"
+
+                raise EngineError(engine, "non-finite " + "; ".join(names(c, vs) for c, vs in bad)
                                   + " (ECOS ignores fmi2Discard and does not show the FMUs' log)",
                                   ", ".join(c for c, _ in bad), t)
 

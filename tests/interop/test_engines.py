@@ -217,6 +217,18 @@ def test_libcosim_failure_names_the_component(exported, tmp_path):
     assert last.startswith("error: libcosim: component 'plant' at t = ") and "Step not complete" in last, r.stderr
 
 
+@pytest.mark.xfail(strict=True, reason="ECOS ignores fmi2Discard: the failure shows only once a failed FMU reads NaN "
+                                       "from its outputs (branch fmi); remove this marker when it is merged")
+def test_ecos_failure_names_the_component(exported, tmp_path):
+    _, archive = exported("steady.json", "PM")
+    r = subprocess.run([sys.executable, "-m", "cosim.engines", "ecos", str(archive), "--stop", "0.05",
+                        "-o", str(tmp_path / "o.csv")], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ecos: component 'plant' at t = ") \
+        and "non-finite plant.x, speed, theta10, ..." in lines[0], r.stderr
+
+
 # -- ten simulations in one process ---------------------------------------------------------------------
 TEN_RUNS = textwrap.dedent("""
     import sys
