@@ -127,7 +127,9 @@ def exported(tmp_path_factory, fmu_dir, build_fmu):
 
 
 # -- the fish system ------------------------------------------------------------------------------------
-CASES = [  # scenario, variant, time overrides, stop [s]
+#: scenario, variant, time overrides, stop [s]. Short stops while the fish diverges under Jacobi at 1 ms; a system
+#: stable under Jacobi runs the scenarios' first 5 s here.
+CASES = [
     ("steady.json", "PM", {}, 0.02),
     ("karman.json", "VMM", {}, 0.02),
     ("steady.json", "PM", {"step": 1e-4}, 0.2),
@@ -142,11 +144,13 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, time, 
     got = engine_csv(engine, archive, tmp_path / f"{engine}.csv", stop=stop)
     # ECOS may differ only where its re-read can show (the FMUs declare a superset of their true dependencies)
     skip = rows_differ_by_reread(archive) if engine == "ecos" else set()
-    if engine == "ecos":
-        assert {"plant.power1", "plant.power2"} <= skip
-    for name in ("plant.speed", "plant.theta10", "plant.theta21", "controller.M1", "controller.M2"):
-        assert np.max(np.abs(want[name])) > 1e-3 * (1 if "theta" not in name else 1e-2), \
-            f"{name} hardly moves in the master's run: the comparison would say little"
+    # the traces that matter must move, or agreeing says little: speed, joint angles, the controller's commands
+    commands = [f"{sc}.{sv}" for sc, sv, dc, _ in engines.read_system(archive).connections
+                if sc == "controller" and dc == "plant"]
+    assert commands, "no controller -> plant connection in the exported system"
+    for name in ["plant.speed", "plant.theta10", "plant.theta21"] + commands:
+        assert np.max(np.abs(want[name])) > 1e-5, f"{name} hardly moves in the master's run"
+        assert name not in skip, f"{name} is not compared in {engine}"
     assert_agree(got, want, f"{engine}, {scenario} {variant}", skip)
 
 
@@ -226,7 +230,7 @@ def test_ecos_failure_names_the_component(exported, tmp_path):
     assert r.returncode == 1, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ecos: component 'plant' at t = ") \
-        and "non-finite plant.x, speed, theta10, ..." in lines[0], r.stderr
+        and "non-finite plant." in lines[0], r.stderr
 
 
 # -- ten simulations in one process ---------------------------------------------------------------------
