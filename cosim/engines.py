@@ -25,7 +25,6 @@ import math
 import os
 import sys
 import sysconfig
-import tempfile
 import time as _time
 import xml.etree.ElementTree as ET
 import zipfile
@@ -211,8 +210,9 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
 
     Start values come from the SSD's parameter bindings (libcosim applies them at initialization). Events
     are overrides (``CosimManipulator.create_override``) set once the execution reached their time; the
-    values come from a time-series observer (libcosim samples each variable once per step, right after the
-    step, and also at initialization, step 0). libcosim counts time in integer nanoseconds, so ``step``
+    values come from a time-series observer with room for every step (libcosim samples each variable once
+    per step, right after the step, and also at initialization, step 0; its default buffer keeps only the
+    last 10000 samples). libcosim counts time in integer nanoseconds, so ``step``
     and the start time must be whole nanoseconds.
 
     Parameters
@@ -252,7 +252,7 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
         raise EngineError(engine, f"cannot load {system.path}: {get_last_error_message()}") from None
     index = {c: ex.slave_index_from_instance_name(c) for c in system.components}
     vr = {c: {v.name.decode(): v.reference for v in ex.slave_variables(i)} for c, i in index.items()}
-    series = CosimObserver.create_time_series()
+    series = CosimObserver.create_time_series(buffer_size=n_steps + 1)  # the default keeps only the last 10000
     ex.add_observer(series)
     override = CosimManipulator.create_override()
     ex.add_manipulator(override)

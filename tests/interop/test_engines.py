@@ -46,11 +46,14 @@ def rel_error(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), SCALE))
 
 
-def engine_csv(engine: str, archive: Path, out: Path, stop: float | None = None) -> dict[str, np.ndarray]:
+def engine_csv(engine: str, archive: Path, out: Path, stop: float | None = None,
+               step: float | None = None) -> dict[str, np.ndarray]:
     """Run ``python -m cosim.engines ENGINE ARCHIVE`` in a subprocess and read its CSV."""
     args = [sys.executable, "-m", "cosim.engines", engine, str(archive), "-o", str(out)]
     if stop is not None:
         args += ["--stop", repr(stop)]
+    if step is not None:
+        args += ["--step", repr(step)]
     r = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, f"{engine} failed (exit {r.returncode}): {r.stderr.strip()}"
     assert r.stdout.startswith(f"{engine}: "), r.stdout
@@ -195,6 +198,16 @@ def test_fake_chain_events_and_initial_values_agree(engine, fake_chain, fmu_dir,
         np.testing.assert_array_equal(got["gain.y"][1:], want["gain.y"][1:])
     # the clock's own time comes from libcosim's integer-nanosecond clock: equal to ~1e-16 relative
     assert_agree(got, want, f"{engine}, fake chain", skip)
+
+
+@pytest.mark.slow
+def test_libcosim_keeps_every_step_beyond_its_default_buffer(fake_chain, tmp_path):
+    # libcosim's time-series observer keeps the last 10000 samples unless given room for more
+    _, archive = fake_chain
+    n = 10_050
+    got = engine_csv("libcosim", archive, tmp_path / "long.csv", stop=n * 1e-4, step=1e-4)
+    np.testing.assert_array_equal(got["clock.n"], np.arange(n + 1))
+    np.testing.assert_array_equal(got["time"], np.arange(n + 1) * 1e-4)
 
 
 # -- errors -----------------------------------------------------------------------------------------------
