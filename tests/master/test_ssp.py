@@ -18,6 +18,7 @@ from cosim import ssp
 from cosim.master import main as master_main
 from cosim.master import run_scenario
 from cosim.recorder import read_csv
+from cosim.scenario import our_build_of
 from fmus.build import build_component, fmu_path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -134,8 +135,18 @@ def test_the_archive_says_what_the_scenario_says(exported, scenario, variant, fm
             z.write_bytes(files[src])
             md_var = next(v for v in read_model_description(str(z)).modelVariables if v.name == var)
             assert conn.get("kind") == md_var.causality and conn.find("ssc:Real", NS).get("unit") == md_var.unit
-    units = {u.get("name") for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
-    assert {"m", "m/s", "rad", "rad/s", "N.m"} <= units
+    # every unit a connector uses is defined with the base units of the FMUs' UnitDefinitions
+    defined = {}
+    for c in comps:
+        z = archive.parent / f"{scenario}_{c.get('name')}.fmu"
+        z.write_bytes(files[c.get("source")])
+        defined.update({u.name: u.baseUnit for u in read_model_description(str(z)).unitDefinitions})
+    used = {r.get("unit") for r in root.iterfind(".//ssd:Connector/ssc:Real", NS)}
+    units = {u.get("name"): u.find("ssc:BaseUnit", NS) for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
+    assert set(units) == used and len(used) > 5
+    for name, base in units.items():
+        for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+            assert int(base.get(k, 0)) == (getattr(defined[name], k) if defined[name] else 0), (name, k)
     exp = root.find("ssd:DefaultExperiment", NS)
     assert (float(exp.get("startTime")), float(exp.get("stopTime"))) == (spec["time"].get("start", 0.0), spec["time"]["stop"])
     # parameter values: start values, then the variant's overrides
@@ -285,9 +296,62 @@ def test_the_run_reads_the_ssd_and_ssv_not_a_copy_of_the_json(exported, tmp_path
     assert list(v_ref[[0, 19, 20, 30]]) == [0.45, 0.45, 0.5, 0.5]
 
 
+def test_inline_prefixed_and_system_level_bindings_apply_in_the_standards_order(exported, tmp_path):
+    archive, _ = exported["steady", "PM"]
+    ssd = members(archive)["SystemStructure.ssd"]
+    own = b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/controller.ssv"/>'
+    inline = (own + b'<ssd:ParameterBinding prefix="v_"><ssd:ParameterValues>'
+              b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="PM">'
+              b'<ssv:Parameters><ssv:Parameter name="ref"><ssv:Real value="0.41"/></ssv:Parameter>'
+              b'<ssv:Parameter name="cmd_max"><ssv:Real value="1.5"/></ssv:Parameter></ssv:Parameters>'
+              b'</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>')
+    system_level = (b'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+                    b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="PM">'
+                    b'<ssv:Parameters><ssv:Parameter name="controller.v_ref"><ssv:Real value="0.42"/></ssv:Parameter>'
+                    b'<ssv:Parameter name="flowfield.drift"><ssv:Boolean value="false"/></ssv:Parameter></ssv:Parameters>'
+                    b'</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>')
+    assert own in ssd
+    changed = ssd.replace(own, inline).replace(b"<ssd:Elements>", system_level + b"<ssd:Elements>", 1)
+    scn, _ = ssp.validate_ssp(rewrite(archive, tmp_path / "bound.ssp", **{"SystemStructure.ssd": changed}))
+    assert scn.components["controller"].start == {"v_ref": 0.42, "mode": "PM", "v_cmd_max": 1.5}
+    assert scn.components["flowfield"].start["drift"] is False
+
+
+def test_without_our_annotation_the_step_comes_from_an_osp_annotation_or_the_archive_is_refused(exported, tmp_path, capsys):
+    archive, _ = exported["steady", "PM"]
+    root = ssd_of(archive)
+    root.remove(root.find("ssd:Annotations", NS))
+    bare = rewrite(archive, tmp_path / "bare.ssp", **{"SystemStructure.ssd": etree.tostring(root)})
+    assert master_main([str(bare), "--check"]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: {bare}: SystemStructure.ssd line 1: no communication step size: SSP 1.0 has none; give it as stepSize "
+        "in an ssc:Annotation of type org.robofish-cosim.master (docs/ssp.md)"]
+    exp = root.find("ssd:DefaultExperiment", NS)
+    exp.append(etree.fromstring(
+        '<ssd:Annotations xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+        'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"><ssc:Annotation type="com.opensimulationplatform">'
+        '<osp:Algorithm xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">'
+        '<osp:FixedStepAlgorithm baseStepSize="0.002"/></osp:Algorithm></ssc:Annotation></ssd:Annotations>'))
+    osp = rewrite(archive, tmp_path / "osp.ssp", **{"SystemStructure.ssd": etree.tostring(root)})
+    scn, _ = ssp.validate_ssp(osp)
+    assert (scn.step, scn.n_steps, scn.algorithm, scn.events, scn.variants) == (0.002, 15000, "jacobi", [], {})
+    assert scn.components["controller"].start == {"v_ref": 0.4, "mode": "PM"}
+
+
 # -- import: bad input ------------------------------------------------------------------------------------
 def _ssd_edit(old: bytes, new: bytes):
     return lambda files: {**files, "SystemStructure.ssd": files["SystemStructure.ssd"].replace(old, new, 1)}
+
+
+#: The input that steady.json's first connection drives.
+FIRST_INPUT = tuple(json.loads((REPO / "steady.json").read_text())["connections"][0][1].split("."))
+
+
+def _wrong_unit(files: dict[str, bytes], comp: str, var: str) -> dict[str, bytes]:
+    root = etree.fromstring(files["SystemStructure.ssd"])
+    real = root.find(f".//ssd:Component[@name='{comp}']/ssd:Connectors/ssd:Connector[@name='{var}']/ssc:Real", NS)
+    real.set("unit", "furlong")
+    return {**files, "SystemStructure.ssd": etree.tostring(root, xml_declaration=True, encoding="UTF-8")}
 
 
 #: (case, change of the archive's members, expected message; ``{n}``: the line of the SSD's first changed byte)
@@ -307,9 +371,13 @@ BAD = [
     ("a parameter the FMU does not have", lambda files: {**files, "resources/controller.ssv":
                                                           files["resources/controller.ssv"].replace(b'"v_ref"', b'"v_reff"')},
      "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'"),
-    ("a connector unit the FMU does not have", _ssd_edit(b'<ssd:Connector name="M1" kind="input">\n            <ssc:Real unit="N.m"/>',
-                                                        b'<ssd:Connector name="M1" kind="input" >\n            <ssc:Real unit="N.cm"/>'),
-     "{p}: SystemStructure.ssd line {n}: plant.M1: unit 'N.cm' here, 'N.m' in the FMU (the master does not convert units)"),
+    ("a parameter value our model rejects", lambda files: {**files, "resources/controller.ssv":
+                                                            files["resources/controller.ssv"].replace(b'"PM"', b'"PMX"')},
+     "{p}: resources/controller.ssv line 7: controller.mode: expected one of PM, VMM, got 'PMX'"),
+    ("a member outside the archive", lambda files: {**files, "../evil.txt": b"x"},
+     "{p}: ../evil.txt: archive member outside the archive's folder"),
+    ("a connector unit the FMU does not have", lambda files: _wrong_unit(files, *FIRST_INPUT),
+     "{p}: SystemStructure.ssd line {n}: %s.%s: unit 'furlong' here, " % FIRST_INPUT),
 ]
 
 
@@ -338,6 +406,23 @@ def test_bad_archives_get_one_line_naming_the_file_and_exit_2(case, change, expe
     assert err.startswith("error: " + expected.format(p=bad, n=n)), err
 
 
+def test_running_a_variant_the_archive_does_not_have_is_one_line_and_exit_2(exported, tmp_path, capsys):
+    archive, _ = exported["steady", "PM"]
+    assert master_main([str(archive), "--variant", "VMM", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"error: {archive}: --variant: no variant 'VMM'; the scenario has PM"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_only_builds_of_the_current_sources_are_checked_as_ours(build_fmu, gain_fmu, tmp_path):
+    controller = build_fmu("controller")
+    assert our_build_of(controller) == "controller" and our_build_of(gain_fmu) is None
+    files = members(controller)
+    info = json.loads(files["resources/robofish_build.json"])
+    other = rewrite(controller, tmp_path / "FishController.fmu", **{"resources/robofish_build.json":
+                                                                   json.dumps({**info, "source_digest": "0" * 64}).encode()})
+    assert our_build_of(other) is None and our_build_of(tmp_path / "none.fmu") is None
+
+
 def test_a_missing_archive_is_one_line_and_exit_2(tmp_path, capsys):
     assert master_main([str(tmp_path / "none.ssp")]) == 2
     assert capsys.readouterr().err.splitlines() == [f"error: SSP file not found: {tmp_path / 'none.ssp'}"]
@@ -346,9 +431,10 @@ def test_a_missing_archive_is_one_line_and_exit_2(tmp_path, capsys):
 def test_a_connection_with_a_transformation_is_refused(exported, tmp_path, capsys):
     archive, _ = exported["steady", "PM"]
     ssd = members(archive)["SystemStructure.ssd"]
-    old = b'<ssd:Connection startElement="controller" startConnector="M1" endElement="plant" endConnector="M1"/>'
-    new = (b'<ssd:Connection startElement="controller" startConnector="M1" endElement="plant" endConnector="M1">'
-           b'<ssc:LinearTransformation factor="2"/></ssd:Connection>')
+    (a, b) = (ref.split(".") for ref in json.loads((REPO / "steady.json").read_text())["connections"][0])
+    tag = f'<ssd:Connection startElement="{a[0]}" startConnector="{a[1]}" endElement="{b[0]}" endConnector="{b[1]}"'.encode()
+    old, new = tag + b"/>", tag + b'><ssc:LinearTransformation factor="2"/></ssd:Connection>'
+
     assert old in ssd
     bad = rewrite(archive, tmp_path / "bad.ssp", **{"SystemStructure.ssd": ssd.replace(old, new)})
     assert master_main([str(bad), "--check"]) == 2
