@@ -103,9 +103,11 @@ def assert_agree(got: dict, want: dict, what: str, skip: set[str] = frozenset())
 
 
 # -- fixtures -------------------------------------------------------------------------------------------
-def _variant_scenario(src: Path, tmp: Path, **time) -> Path:
+def _variant_scenario(src: Path, tmp: Path, changes: dict) -> Path:
+    """A copy of the scenario ``src`` with top-level keys updated (``time`` merged, others replaced)."""
     data = json.loads(src.read_text())
-    data["time"].update(time)
+    for key, value in changes.items():
+        data[key] = {**data[key], **value} if key == "time" else value
     out = tmp / src.name
     out.write_text(json.dumps(data))
     return out
@@ -113,36 +115,40 @@ def _variant_scenario(src: Path, tmp: Path, **time) -> Path:
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory, fmu_dir, build_fmu):
-    """``exported(scenario, variant, **time)`` -> (scenario file, .ssp archive), cached."""
+    """``exported(scenario, variant, changes={})`` -> (scenario file, .ssp archive), cached."""
     for c in ("plant", "controller", "flowfield"):
         build_fmu(c)
     cache: dict = {}
 
-    def _export(scenario: str, variant: str, **time) -> tuple[Path, Path]:
-        key = (scenario, variant, tuple(sorted(time.items())))
+    def _export(scenario: str, variant: str, changes: dict | None = None) -> tuple[Path, Path]:
+        key = (scenario, variant, json.dumps(changes, sort_keys=True))
         if key not in cache:
             tmp = tmp_path_factory.mktemp(f"{Path(scenario).stem}_{variant}")
-            scn = _variant_scenario(REPO / scenario, tmp, **time)
-            cache[key] = scn, ssp.export(scn, variant, tmp / f"{Path(scenario).stem}_{variant}.ssp", fmu_dir=fmu_dir)
+            scn = _variant_scenario(REPO / scenario, tmp, changes or {})
+            cache[key] = scn, ssp.export(scn, variant, tmp / f"{Path(scenario).stem}_{variant}.ssp", fmu_dir=fmu_dir,
+                                         stream=io.StringIO())
         return cache[key]
 
     return _export
 
 
 # -- the fish system ------------------------------------------------------------------------------------
-#: scenario, variant, time overrides, stop [s]. Short stops while the fish diverges under Jacobi at 1 ms; a system
-#: stable under Jacobi runs the scenarios' first 5 s here.
+#: scenario, variant, changes to the scenario, stop [s]. Short stops while the fish diverges under Jacobi at 1 ms;
+#: a system stable under Jacobi runs the scenarios' first 5 s here. The 0.1 ms case moves the set-point change
+#: into its span (the gait follows it through a rate limit, so within 0.1 s only the set point's own column
+#: changes; the fakes below check an event's effect on the next step).
 CASES = [
     ("steady.json", "PM", {}, 0.02),
     ("karman.json", "VMM", {}, 0.02),
-    ("steady.json", "PM", {"step": 1e-4}, 0.2),
+    ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
 ]
 
 
 @pytest.mark.parametrize("engine", engines.ENGINES)
-@pytest.mark.parametrize("scenario, variant, time, stop", CASES, ids=["steady-PM-1ms", "karman-VMM-1ms", "steady-PM-0.1ms"])
-def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, time, stop, exported, fmu_dir, tmp_path):
-    scn, archive = exported(scenario, variant, **time)
+@pytest.mark.parametrize("scenario, variant, changes, stop", CASES,
+                         ids=["steady-PM-1ms", "karman-VMM-1ms", "steady-PM-0.1ms-event"])
+def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, changes, stop, exported, fmu_dir, tmp_path):
+    scn, archive = exported(scenario, variant, changes)
     want = master_jacobi(scn, variant, stop, tmp_path / "master", fmu_dir)
     got = engine_csv(engine, archive, tmp_path / f"{engine}.csv", stop=stop)
     # ECOS may differ only where its re-read can show (the FMUs declare a superset of their true dependencies)
@@ -154,6 +160,10 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, time, 
     for name in ["plant.speed", "plant.theta10", "plant.theta21"] + commands:
         assert np.max(np.abs(want[name])) > 1e-5, f"{name} hardly moves in the master's run"
         assert name not in skip, f"{name} is not compared in {engine}"
+    for ev in changes.get("events", []):  # the set point changes in the row at the event's time
+        (ref, value), = ev["set"].items()
+        k = round(ev["time"] / changes["time"]["step"])
+        assert got[ref][k - 1] != value and got[ref][k] == value, ref
     assert_agree(got, want, f"{engine}, {scenario} {variant}", skip)
 
 
