@@ -20,11 +20,14 @@ direct feedthrough; both start from the parameter values bound in the SSD.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import math
 import os
+import re
 import sys
 import sysconfig
+import tempfile
 import time as _time
 import xml.etree.ElementTree as ET
 import zipfile
@@ -264,12 +267,14 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
 
     step_time = 0.0
     for k in sorted(k for k in by_step if k < n_steps) + [n_steps]:  # an event at the stop changes no step
-        t = _time.perf_counter()
-        ok = ex.simulate_until(t0_ns + k * h_ns)
-        step_time += _time.perf_counter() - t
+        with _stdout_copied() as log:  # libcosim prints the FMUs' log there, and nowhere else
+            t = _time.perf_counter()
+            ok = ex.simulate_until(t0_ns + k * h_ns)
+            step_time += _time.perf_counter() - t
         if not ok:
             reached = ex.status().current_time
-            raise _libcosim_failure(get_last_error_message(), system, (reached - t0_ns) / 1e9 + system.start_time)
+            raise _libcosim_failure(get_last_error_message(), log(), system,
+                                    (reached - t0_ns) / 1e9 + system.start_time)
         for comp, var, value in by_step.get(k, []) if k < n_steps else ():
             typ = system.components[comp][var].type
             if not setters[typ](index[comp], [vr[comp][var]], [value]):
@@ -299,14 +304,43 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
     return _result(engine, system, cols, rows, n_steps, step_time, _time.perf_counter() - t_wall)
 
 
-def _libcosim_failure(message: str, system: EngineSystem, t: float) -> EngineError:
-    """libcosim's last error, naming the component when its message starts with an instance name."""
+@contextlib.contextmanager
+def _stdout_copied():
+    """Capture what native code writes to file descriptor 1, pass it on afterwards; yields a reader of it."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    text = ""
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 1)
+        try:
+            yield lambda: text
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            tmp.seek(0)
+            data = tmp.read()
+            if data:
+                os.write(1, data)
+            text = data.decode("utf-8", errors="replace")
+
+
+_FMI_LOG = re.compile(r"\[FMI status=(?:error|fatal|discard)[^\]]*\]\s*(.*)$")
+
+
+def _libcosim_failure(message: str, log: str, system: EngineSystem, t: float) -> EngineError:
+    """libcosim's last error, naming the component its message starts with, and that FMU's last error log line."""
     message = "; ".join(line.strip() for line in message.splitlines() if line.strip())
     message = message.removeprefix("Simulation error: ")
     comp = next((c for c in system.components if message.startswith((f"{c}:", f"{c} "))), None)
     if comp is None:
         comp = next((c for c in system.components if f"'{c}'" in message or f" {c}:" in message), None)
-    return EngineError("libcosim", message.strip() or "the step failed", comp, t)
+    said = [m.group(1).strip() for m in map(_FMI_LOG.search, log.splitlines()) if m]
+    if comp is not None:
+        said = [x for x in said if x.startswith(f"{comp}")] or said
+    cause = message.strip() or "the step failed"
+    if said:
+        cause += f"; FMU said: {said[-1]}"
+    return EngineError("libcosim", cause, comp, t)
 
 
 # -- ECOS ------------------------------------------------------------------------------------------------

@@ -168,15 +168,13 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
 
 
 # -- a chain of fakes: events, input columns, initial values --------------------------------------------
-@pytest.fixture(scope="module")
-def fake_chain(tmp_path_factory, fmu_dir, gain_fmu):
-    """clock.u_held -> gain.u, clock.u set at the start and by an event at 0.3 s; exported as .ssp."""
+def _chain(tmp: Path, fmu_dir: Path, gain_fmu: Path, gain_start: dict) -> tuple[Path, Path]:
+    """clock.u_held -> gain.u, clock.u set at the start and by events at 0.3 s and 0.6 s; exported as .ssp."""
     clock = build_component(REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "fakes", package="robofish_fake_clock")
-    tmp = tmp_path_factory.mktemp("fake_chain")
     scn = tmp / "chain.json"
     scn.write_text(json.dumps({
         "components": {"clock": {"fmu": str(clock), "start": {"u": 3.0}},
-                       "gain": {"fmu": str(gain_fmu), "start": {"k": 2.0}}},
+                       "gain": {"fmu": str(gain_fmu), "start": {"k": 2.0, **gain_start}}},
         "connections": [["clock.u_held", "gain.u"]],
         "time": {"start": 0.0, "stop": 0.6, "step": 0.1},
         "algorithm": {"kind": "jacobi"},
@@ -184,6 +182,17 @@ def fake_chain(tmp_path_factory, fmu_dir, gain_fmu):
         "recording": {"variables": ["all outputs", "clock.u"]},
     }))
     return scn, ssp.export(scn, None, tmp / "chain.ssp", fmu_dir=fmu_dir, stream=io.StringIO())
+
+
+@pytest.fixture(scope="module")
+def fake_chain(tmp_path_factory, fmu_dir, gain_fmu):
+    return _chain(tmp_path_factory.mktemp("fake_chain"), fmu_dir, gain_fmu, {})
+
+
+@pytest.fixture(scope="module")
+def failing_chain(tmp_path_factory, fmu_dir, gain_fmu):
+    """The chain with a gain whose step from 0.3 s fails (``fail_at``)."""
+    return _chain(tmp_path_factory.mktemp("failing_chain"), fmu_dir, gain_fmu, {"fail_at": 0.3})
 
 
 @pytest.mark.parametrize("engine", engines.ENGINES)
@@ -235,25 +244,27 @@ def test_bad_input_is_one_line_and_exit_2(engine, exported, tmp_path):
         assert len(lines) == 1 and lines[0].startswith(f"error: {engine}: ") and needle in lines[0], r.stderr
 
 
-def test_libcosim_failure_names_the_component(exported, tmp_path):
-    _, archive = exported("steady.json", "PM")  # diverges under Jacobi at 1 ms after about 0.024 s
-    r = subprocess.run([sys.executable, "-m", "cosim.engines", "libcosim", str(archive), "--stop", "0.05",
-                        "-o", str(tmp_path / "o.csv")], cwd=REPO, capture_output=True, text=True, timeout=120)
+def test_libcosim_failure_names_the_component(failing_chain, tmp_path):
+    _, archive = failing_chain
+    r = subprocess.run([sys.executable, "-m", "cosim.engines", "libcosim", str(archive), "-o", str(tmp_path / "o.csv")],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 1, r.stderr
-    last = r.stderr.strip().splitlines()[-1]
-    assert last.startswith("error: libcosim: component 'plant' at t = ") and "Step not complete" in last, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: libcosim: component 'gain' at t = 0.3 s: gain: Step not "
+                                                   "complete; FMU said: gain: "), r.stderr
+    assert lines[0].endswith("deliberate failure"), r.stderr
+    assert "deliberate failure" in r.stdout, "libcosim's own log (stdout) is passed on"
 
 
 @pytest.mark.xfail(strict=True, reason="ECOS ignores fmi2Discard: the failure shows only once a failed FMU reads NaN "
                                        "from its outputs (branch fmi); remove this marker when it is merged")
-def test_ecos_failure_names_the_component(exported, tmp_path):
-    _, archive = exported("steady.json", "PM")
-    r = subprocess.run([sys.executable, "-m", "cosim.engines", "ecos", str(archive), "--stop", "0.05",
-                        "-o", str(tmp_path / "o.csv")], cwd=REPO, capture_output=True, text=True, timeout=120)
+def test_ecos_failure_names_the_component(failing_chain, tmp_path):
+    _, archive = failing_chain
+    r = subprocess.run([sys.executable, "-m", "cosim.engines", "ecos", str(archive), "-o", str(tmp_path / "o.csv")],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 1, r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ecos: component 'plant' at t = ") \
-        and "non-finite plant." in lines[0], r.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: ecos: component 'gain' at t = 0.4 s: non-finite gain.y"), r.stderr
 
 
 # -- ten simulations in one process ---------------------------------------------------------------------
