@@ -23,7 +23,7 @@ STEPS, H = 20, 0.001
 INPUTS = {"M1": 1.5, "M2": -0.5, "u0": 0.05}  # constant torques [N.m] and a head-on current [m/s]
 OUTPUTS = ("x", "speed", "theta10", "theta21", "omega10", "omega21", "power1", "thrust")
 
-pytestmark = pytest.mark.fmu
+pytestmark = [pytest.mark.fmu, pytest.mark.engines]
 
 
 def libpython() -> Path:
