@@ -435,7 +435,7 @@ def run_ecos(ssp_path: str | Path, stop: float | None = None, step: float | None
         read(rows[0], system.start_time)
         step_time = 0.0
         perf = _time.perf_counter
-        ecos_step = sim._step_simulation
+        ecos_step = sim._step_simulation  # the bound C function: EcosSimulation.step adds only a Python call
         for k in range(1, n_steps + 1):
             t = perf()
             ecos_step(handle, 1)
