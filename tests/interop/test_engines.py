@@ -1,0 +1,346 @@
+"""Our exported systems in libcosim and ECOS (cosim.engines) against our master's Jacobi run of the same scenario.
+
+Both engines are fixed-step Jacobi masters; fed the same inputs they compute the same doubles as our master
+under ``--algorithm jacobi``. Every recorded trace must agree to ``REL`` in the norm of :func:`rel_error`.
+Each engine run is a subprocess (``python -m cosim.engines``): an engine may crash its process on an FMU error,
+and pythonfmu keeps an FMU's modules imported for the life of a process, which must not leak between tests.
+
+The fish system diverges under Jacobi at 1 ms after about 0.024 s (the stiff torque loop lags one step), so
+these runs stop at 0.02 s at 1 ms, or run 0.1 ms steps for 0.2 s (docs/interop.md).
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import engines, ssp
+from cosim.master import run_scenario
+from cosim.recorder import read_csv
+from fmus.build import build_component
+
+REPO = Path(__file__).resolve().parents[2]
+REL = 1e-9
+#: Absolute floor of the norm [in each column's unit]: far below any resolution that matters here, so a
+#: column that is zero in the master's run must be zero (to 1e-21) in the engine's.
+SCALE = 1e-12
+SSD = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+
+pytestmark = [pytest.mark.fmu, pytest.mark.engines]
+
+
+def rel_error(a: np.ndarray, b: np.ndarray) -> float:
+    """``max |a - b| / max(max |b|, SCALE)`` over one column (``b`` is the master's)."""
+    return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), SCALE))
+
+
+def engine_csv(engine: str, archive: Path, out: Path, stop: float | None = None,
+               step: float | None = None) -> dict[str, np.ndarray]:
+    """Run ``python -m cosim.engines ENGINE ARCHIVE`` in a subprocess and read its CSV."""
+    args = [sys.executable, "-m", "cosim.engines", engine, str(archive), "-o", str(out)]
+    if stop is not None:
+        args += ["--stop", repr(stop)]
+    if step is not None:
+        args += ["--step", repr(step)]
+    r = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f"{engine} failed (exit {r.returncode}): {r.stderr.strip()}"
+    assert r.stdout.startswith(f"{engine}: "), r.stdout
+    return read_csv(out)
+
+
+def master_jacobi(scenario: Path, variant: str | None, stop: float, out: Path, fmu_dir: Path) -> dict[str, np.ndarray]:
+    outcome = run_scenario(scenario, out=out, variants=[variant] if variant else None, stop=stop,
+                           algorithm="jacobi", quiet=True, plots=False, fmu_dir=fmu_dir)
+    assert outcome.ok, outcome.summary
+    return next(iter(outcome.tables.values()))
+
+
+def rows_differ_by_reread(archive: Path) -> set[str]:
+    """Outputs that ECOS shows computed from the *next* step's inputs: no connection carries them (so there
+    is no copy of the value read right after the step) and they depend directly on a connected input, per
+    the FMUs' ``ModelStructure/Outputs`` (read here from the XML, independently of cosim.engines; an
+    ``Unknown`` without ``dependencies`` depends on every input)."""
+    with zipfile.ZipFile(archive) as z:
+        ssd = ET.fromstring(z.read("SystemStructure.ssd"))
+        connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+                       for c in ssd.iter(f"{SSD}Connection")]
+        carried = {(sc, sv) for sc, sv, _, _ in connections}
+        driven = {(dc, dv) for _, _, dc, dv in connections}
+        out = set()
+        for comp in ssd.iter(f"{SSD}Component"):
+            name = comp.get("name")
+            with zipfile.ZipFile(io.BytesIO(z.read(comp.get("source")))) as fmu:
+                md = ET.fromstring(fmu.read("modelDescription.xml"))
+            variables = md.find("ModelVariables").findall("ScalarVariable")
+            inputs = [v.get("name") for v in variables if v.get("causality") == "input"]
+            for u in md.find("ModelStructure").find("Outputs").findall("Unknown"):
+                var = variables[int(u.get("index")) - 1].get("name")
+                deps = u.get("dependencies")
+                deps = inputs if deps is None else [variables[int(i) - 1].get("name") for i in deps.split()]
+                if (name, var) not in carried and any((name, d) in driven for d in deps):
+                    out.add(f"{name}.{var}")
+    return out
+
+
+def assert_agree(got: dict, want: dict, what: str, skip: set[str] = frozenset()) -> None:
+    assert list(got) == list(want), f"{what}: columns differ: {set(got) ^ set(want)}"
+    np.testing.assert_array_equal(got["time"], want["time"], err_msg=f"{what}: time column")
+    bad = {c: rel_error(got[c], want[c]) for c in want if c != "time" and c not in skip}
+    bad = {c: e for c, e in bad.items() if not e <= REL}
+    assert not bad, f"{what}: traces differ from the master's Jacobi run (relative error > {REL}): {bad}"
+
+
+# -- fixtures -------------------------------------------------------------------------------------------
+def _variant_scenario(src: Path, tmp: Path, changes: dict) -> Path:
+    """A copy of the scenario ``src`` with top-level keys updated (``time`` merged, others replaced)."""
+    data = json.loads(src.read_text())
+    for key, value in changes.items():
+        data[key] = {**data[key], **value} if key == "time" else value
+    out = tmp / src.name
+    out.write_text(json.dumps(data))
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, fmu_dir, build_fmu):
+    """``exported(scenario, variant, changes={})`` -> (scenario file, .ssp archive), cached."""
+    for c in ("plant", "controller", "flowfield"):
+        build_fmu(c)
+    cache: dict = {}
+
+    def _export(scenario: str, variant: str, changes: dict | None = None) -> tuple[Path, Path]:
+        key = (scenario, variant, json.dumps(changes, sort_keys=True))
+        if key not in cache:
+            tmp = tmp_path_factory.mktemp(f"{Path(scenario).stem}_{variant}")
+            scn = _variant_scenario(REPO / scenario, tmp, changes or {})
+            cache[key] = scn, ssp.export(scn, variant, tmp / f"{Path(scenario).stem}_{variant}.ssp", fmu_dir=fmu_dir,
+                                         stream=io.StringIO())
+        return cache[key]
+
+    return _export
+
+
+# -- the fish system ------------------------------------------------------------------------------------
+#: scenario, variant, changes to the scenario, stop [s]. Short stops while the fish diverges under Jacobi at 1 ms;
+#: a system stable under Jacobi runs the scenarios' first 5 s here. The 0.1 ms case moves the set-point change
+#: into its span (the gait follows it through a rate limit, so within 0.1 s only the set point's own column
+#: changes; the fakes below check an event's effect on the next step).
+CASES = [
+    ("steady.json", "PM", {}, 0.02),
+    ("karman.json", "VMM", {}, 0.02),
+    ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
+]
+
+
+@pytest.mark.parametrize("engine", engines.ENGINES)
+@pytest.mark.parametrize("scenario, variant, changes, stop", CASES,
+                         ids=["steady-PM-1ms", "karman-VMM-1ms", "steady-PM-0.1ms-event"])
+def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, changes, stop, exported, fmu_dir, tmp_path):
+    scn, archive = exported(scenario, variant, changes)
+    want = master_jacobi(scn, variant, stop, tmp_path / "master", fmu_dir)
+    got = engine_csv(engine, archive, tmp_path / f"{engine}.csv", stop=stop)
+    # ECOS may differ only where its re-read can show (the FMUs declare a superset of their true dependencies)
+    skip = rows_differ_by_reread(archive) if engine == "ecos" else set()
+    # the traces that matter must move, or agreeing says little: speed, joint angles, the controller's commands
+    commands = [f"{sc}.{sv}" for sc, sv, dc, _ in engines.read_system(archive).connections
+                if sc == "controller" and dc == "plant"]
+    assert commands, "no controller -> plant connection in the exported system"
+    for name in ["plant.speed", "plant.theta10", "plant.theta21"] + commands:
+        assert np.max(np.abs(want[name])) > 1e-5, f"{name} hardly moves in the master's run"
+        assert name not in skip, f"{name} is not compared in {engine}"
+    for ev in changes.get("events", []):  # the set point changes in the row at the event's time
+        (ref, value), = ev["set"].items()
+        k = round(ev["time"] / changes["time"]["step"])
+        assert got[ref][k - 1] != value and got[ref][k] == value, ref
+    assert_agree(got, want, f"{engine}, {scenario} {variant}", skip)
+
+
+# -- a chain of fakes: events, input columns, initial values --------------------------------------------
+def _chain(tmp: Path, fmu_dir: Path, gain_fmu: Path, gain_start: dict) -> tuple[Path, Path]:
+    """clock.u_held -> gain.u, clock.u set at the start and by events at 0.3 s and 0.6 s; exported as .ssp."""
+    clock = build_component(REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "fakes", package="robofish_fake_clock")
+    scn = tmp / "chain.json"
+    scn.write_text(json.dumps({
+        "components": {"clock": {"fmu": str(clock), "start": {"u": 3.0}},
+                       "gain": {"fmu": str(gain_fmu), "start": {"k": 2.0, **gain_start}}},
+        "connections": [["clock.u_held", "gain.u"]],
+        "time": {"start": 0.0, "stop": 0.6, "step": 0.1},
+        "algorithm": {"kind": "jacobi"},
+        "events": [{"time": 0.3, "set": {"clock.u": 7.0}}, {"time": 0.6, "set": {"clock.u": 9.0}}],
+        "recording": {"variables": ["all outputs", "clock.u"]},
+    }))
+    return scn, ssp.export(scn, None, tmp / "chain.ssp", fmu_dir=fmu_dir, stream=io.StringIO())
+
+
+@pytest.fixture(scope="module")
+def fake_chain(tmp_path_factory, fmu_dir, gain_fmu):
+    return _chain(tmp_path_factory.mktemp("fake_chain"), fmu_dir, gain_fmu, {})
+
+
+@pytest.fixture(scope="module")
+def failing_chain(tmp_path_factory, fmu_dir, gain_fmu):
+    """The chain with a gain whose step from 0.3 s fails (``fail_at``)."""
+    return _chain(tmp_path_factory.mktemp("failing_chain"), fmu_dir, gain_fmu, {"fail_at": 0.3})
+
+
+@pytest.mark.parametrize("engine", engines.ENGINES)
+def test_fake_chain_events_and_initial_values_agree(engine, fake_chain, fmu_dir, tmp_path):
+    scn, archive = fake_chain
+    want = master_jacobi(scn, None, 0.6, tmp_path / "master", fmu_dir)
+    got = engine_csv(engine, archive, tmp_path / f"{engine}.csv")
+    # oracles independent of any master: the event at 0.3 s shows in the row at 0.3 s, the step from 0.3 s
+    # holds the new input, and gain.u starts from the clock's initial output (3 m, not its own start 0)
+    np.testing.assert_array_equal(got["clock.u"], [3, 3, 3, 7, 7, 7, 9])
+    np.testing.assert_array_equal(got["clock.u_held"], [3, 3, 3, 3, 7, 7, 7])
+    np.testing.assert_array_equal(got["gain.n"], np.arange(7))
+    skip = rows_differ_by_reread(archive) if engine == "ecos" else set()
+    if engine == "ecos":
+        assert "gain.y" in skip, skip
+        np.testing.assert_array_equal(got["gain.y"], 2 * got["clock.u_held"])  # re-read with the routed input
+    if engine == "libcosim":
+        # libcosim samples its t0 row before the initial values of connections reach the inputs (gain.y shows
+        # k * gain.u's start 0) although its first step uses them (row 0.1: 6); our master shows 6 at t0
+        assert got["gain.y"][0] == 0.0 and got["gain.y"][1] == 6.0
+        skip = {"gain.y"}
+        np.testing.assert_array_equal(got["gain.y"][1:], want["gain.y"][1:])
+    # the clock's own time comes from libcosim's integer-nanosecond clock: equal to ~1e-16 relative
+    assert_agree(got, want, f"{engine}, fake chain", skip)
+
+
+@pytest.mark.slow
+def test_libcosim_keeps_every_step_beyond_its_default_buffer(fake_chain, tmp_path):
+    # libcosim's time-series observer keeps the last 10000 samples unless given room for more
+    _, archive = fake_chain
+    n = 10_050
+    got = engine_csv("libcosim", archive, tmp_path / "long.csv", stop=n * 1e-4, step=1e-4)
+    np.testing.assert_array_equal(got["clock.n"], np.arange(n + 1))
+    np.testing.assert_array_equal(got["time"], np.arange(n + 1) * 1e-4)
+
+
+# -- errors -----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("engine", engines.ENGINES)
+def test_bad_input_is_one_line_and_exit_2(engine, exported, tmp_path):
+    _, archive = exported("steady.json", "PM")
+    not_zip = tmp_path / "x.ssp"
+    not_zip.write_text("hello")
+    for args, needle in (([str(tmp_path / "missing.ssp")], "not found"), ([str(not_zip)], "not a zip"),
+                         ([str(archive), "--stop", "0.0105"], "not on the step grid")):
+        r = subprocess.run([sys.executable, "-m", "cosim.engines", engine, *args, "-o", str(tmp_path / "o.csv")],
+                           cwd=REPO, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: {engine}: ") and needle in lines[0], r.stderr
+
+
+def test_libcosim_failure_names_the_component(failing_chain, tmp_path):
+    _, archive = failing_chain
+    r = subprocess.run([sys.executable, "-m", "cosim.engines", "libcosim", str(archive), "-o", str(tmp_path / "o.csv")],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: libcosim: component 'gain' at t = 0.3 s: gain: Step not "
+                                                   "complete; FMU said: gain: "), r.stderr
+    assert lines[0].endswith("deliberate failure"), r.stderr
+    assert "deliberate failure" in r.stdout, "libcosim's own log (stdout) is passed on"
+
+
+@pytest.mark.xfail(strict=True, reason="ECOS ignores fmi2Discard: the failure shows only once a failed FMU reads NaN "
+                                       "from its outputs (branch fmi); remove this marker when it is merged")
+def test_ecos_failure_names_the_component(failing_chain, tmp_path):
+    _, archive = failing_chain
+    r = subprocess.run([sys.executable, "-m", "cosim.engines", "ecos", str(archive), "-o", str(tmp_path / "o.csv")],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ecos: component 'gain' at t = 0.4 s: non-finite gain.y"), r.stderr
+
+
+# -- ten simulations in one process ---------------------------------------------------------------------
+TEN_RUNS = textwrap.dedent("""
+    import sys
+    import numpy as np
+    from cosim import engines
+    engine, archive = sys.argv[1], sys.argv[2]
+    first = None
+    for i in range(10):
+        try:
+            rows = engines.run(engine, archive, stop=0.01).rows
+        except engines.EngineError as exc:
+            sys.exit(f"run {i + 1}: {exc}")
+        if first is None:
+            first = rows
+        elif not np.array_equal(rows, first):
+            sys.exit(f"run {i + 1} differs from run 1")
+    print("ten runs agree")
+""")
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="run 2 fails until the FMUs find their data through their resource location "
+                                       "(branch fmi); remove this marker when it is merged")
+@pytest.mark.parametrize("engine", engines.ENGINES)
+def test_ten_simulations_in_one_process(engine, exported):
+    # each engine extracts the FMUs into a fresh folder per run and deletes it afterwards, while pythonfmu keeps
+    # the FMU's modules imported: the controller must find its data through the instance's resource location
+    _, archive = exported("steady.json", "PM")
+    r = subprocess.run([sys.executable, "-c", TEN_RUNS, engine, str(archive)], cwd=REPO, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0 and "ten runs agree" in r.stdout, r.stderr.strip().splitlines()[-3:]
+
+
+@pytest.mark.slow
+def test_ten_master_runs_in_one_process(exported, fmu_dir, tmp_path):
+    _, archive = exported("steady.json", "PM")
+    code = textwrap.dedent("""
+        import sys
+        import numpy as np
+        from cosim.master import run_scenario
+        first = None
+        for i in range(10):
+            o = run_scenario(sys.argv[1], out=sys.argv[2], stop=0.01, algorithm="jacobi", quiet=True, plots=False)
+            if not o.ok:
+                sys.exit(f"run {i + 1}: {o.summary}")
+            t = next(iter(o.tables.values()))
+            rows = np.array([t[c] for c in t])
+            if first is None:
+                first = rows
+            elif not np.array_equal(rows, first):
+                sys.exit(f"run {i + 1} differs from run 1")
+        print("ten runs agree")
+    """)
+    r = subprocess.run([sys.executable, "-c", code, str(archive), str(tmp_path)], cwd=REPO, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0 and "ten runs agree" in r.stdout, r.stderr.strip().splitlines()[-3:]
+
+
+# -- the commands of docs/interop.md ----------------------------------------------------------------------
+def test_interop_doc_commands_run(tmp_path, fmu_dir, build_fmu):
+    doc = (REPO / "docs" / "interop.md").read_text()
+    commands = [line.strip() for block in re.findall(r"```console\n(.*?)```", doc, flags=re.S)
+                for line in block.splitlines() if line.strip()]
+    assert any("cosim.ssp export" in c for c in commands) and {"libcosim", "ecos"} <= {
+        shlex.split(c)[3] for c in commands if "cosim.engines" in c}
+    for scenario in ("steady.json", "karman.json"):
+        (tmp_path / scenario).write_text((REPO / scenario).read_text())
+    build_fmu("plant"), build_fmu("controller"), build_fmu("flowfield")
+    env = {**os.environ, "ROBOFISH_FMU_DIR": str(fmu_dir), "PYTHONPATH": str(REPO)}
+    for command in commands:
+        argv = [sys.executable if a == "python" else a for a in shlex.split(command)]
+        r = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, f"{command}: {r.stderr[-2000:]}"
+        if "-o" in argv:
+            out = tmp_path / argv[argv.index("-o") + 1]
+            assert out.is_file(), command
+            if out.suffix == ".csv":
+                assert len(read_csv(out)["time"]) == 21, command  # 0.02 s at 1 ms, with the row at t0
