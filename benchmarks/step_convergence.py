@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         raw["runs"][f"{variant}/torque-cut/{a.reference:g}"] = rows[("torque cut", a.reference)]
         for alg in ("gauss-seidel", "jacobi"):
             for h in a.steps:
-                r = run(a.scenario, variant, h, alg, a.stop, a.out)
+                r = run(a.scenario, variant, h, alg, a.stop, a.out, sets=sets)
                 raw["runs"][f"{variant}/{alg}/{h:g}"] = r
                 rows[(alg, h)] = r
                 print(f"  {alg} {h * 1e3:g} ms: {r['status']} ({r['wall_s']:.1f} s)", file=sys.stderr)

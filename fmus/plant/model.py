@@ -164,7 +164,7 @@ class FishPlantModel(Component):
         Port("head_drag_loss", "J", "Energy dissipated by the head drag, int 1/2 rho C0 A0 |w0|^3 dt (w: velocity relative to the water).", depends_on=()),
         Port("body_plate_loss", "J", "Energy dissipated by the normal drag on the body plate, int 1/2 rho C1 A1 |w1.n1|^3 dt.", depends_on=()),
         Port("tail_plate_loss", "J", "Energy dissipated by the normal drag on the tail plate, int 1/2 rho C2 A2 |w2.n2|^3 dt.", depends_on=()),
-        Port("flow_work", "J", "Work of the moving water on the fish (zero in still water): int hydro_power dt plus the three losses.", depends_on=()),
+        Port("flow_work", "J", "Work of the moving water on the fish, int F.u_flow dt (zero in still water): hydro_power integrates to it less the three losses.", depends_on=()),
     )
 
     def __init__(self, params: FishPlantParameters | None = None) -> None:
@@ -193,7 +193,7 @@ class FishPlantModel(Component):
         p = self.params
         # paper frame: X0 = -x, dX0/dt = -speed
         self._s = (p.theta10_0, p.theta21_0, -p.x_0, p.omega10_0, p.omega21_0, -p.speed_0)
-        self._w = (0.0,) * 9  # W1, W2, W1+, W2+, useful, hydro work, head, body, tail losses [J]
+        self._w = (0.0,) * 9  # W1, W2, W1+, W2+, useful, flow work, head, body, tail losses [J]
         self._torque = (0.0, 0.0)  # at the end of the last step
         self._stepped = False
         self.t = float(t0)
@@ -291,7 +291,7 @@ class FishPlantModel(Component):
             ga2, ga3, gb2, gb3 = 0.5 * ga2, ga3 / 6.0, 0.5 * gb2, gb3 / 6.0
         acc = self._rhs
         th1, th2, x, om1, om2, xd = self._s
-        w1, w2, w1p, w2p, wu, wh, dh, db, dtl = self._w
+        w1, w2, w1p, w2p, wu, wf, dh, db, dtl = self._w
         for i in range(n):
             if muscle:
                 # the command at the stage times tau0, tau0 + dt/2 and tau0 + dt of this substep
@@ -305,25 +305,25 @@ class FishPlantModel(Component):
                 rb_a, rb_b, rb_c = (gb0 + ta * (gb1 + ta * (gb2 + ta * gb3)), gb0 + tb * (gb1 + tb * (gb2 + tb * gb3)),
                                     gb0 + tc * (gb1 + tc * (gb2 + tc * gb3)))
                 M1, M2 = ka_a * (ra_a - th1), kb_a * (rb_a - th2)
-            a1, a2, a3, pha, pua, dha, dba, dta = acc(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+            a1, a2, a3, pfa, pua, dha, dba, dta = acc(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
             P1a, P2a = M1 * om1, M2 * om2
             b1o, b2o, b3o = om1 + half * a1, om2 + half * a2, xd + half * a3
             s1, s2 = th1 + half * om1, th2 + half * om2
             if muscle:
                 M1, M2 = ka_b * (ra_b - s1), kb_b * (rb_b - s2)
-            b1, b2, b3, phb, pub, dhb, dbb, dtb = acc(s1, s2, b1o, b2o, b3o, M1, M2, u0, u1, v1, u2, v2)
+            b1, b2, b3, pfb, pub, dhb, dbb, dtb = acc(s1, s2, b1o, b2o, b3o, M1, M2, u0, u1, v1, u2, v2)
             P1b, P2b = M1 * b1o, M2 * b2o
             c1o, c2o, c3o = om1 + half * b1, om2 + half * b2, xd + half * b3
             s1, s2 = th1 + half * b1o, th2 + half * b2o
             if muscle:
                 M1, M2 = ka_b * (ra_b - s1), kb_b * (rb_b - s2)
-            c1, c2, c3, phc, puc, dhc, dbc, dtc = acc(s1, s2, c1o, c2o, c3o, M1, M2, u0, u1, v1, u2, v2)
+            c1, c2, c3, pfc, puc, dhc, dbc, dtc = acc(s1, s2, c1o, c2o, c3o, M1, M2, u0, u1, v1, u2, v2)
             P1c, P2c = M1 * c1o, M2 * c2o
             d1o, d2o, d3o = om1 + dt * c1, om2 + dt * c2, xd + dt * c3
             s1, s2 = th1 + dt * c1o, th2 + dt * c2o
             if muscle:
                 M1, M2 = ka_c * (ra_c - s1), kb_c * (rb_c - s2)
-            d1, d2, d3, phd, pud, dhd, dbd, dtd = acc(s1, s2, d1o, d2o, d3o, M1, M2, u0, u1, v1, u2, v2)
+            d1, d2, d3, pfd, pud, dhd, dbd, dtd = acc(s1, s2, d1o, d2o, d3o, M1, M2, u0, u1, v1, u2, v2)
             P1d, P2d = M1 * d1o, M2 * d2o
             th1 += sixth * (om1 + 2.0 * (b1o + c1o) + d1o)
             th2 += sixth * (om2 + 2.0 * (b2o + c2o) + d2o)
@@ -339,7 +339,7 @@ class FishPlantModel(Component):
             w2p += sixth * ((P2a if P2a > 0.0 else 0.0) + 2.0 * ((P2b if P2b > 0.0 else 0.0) + (P2c if P2c > 0.0 else 0.0))
                             + (P2d if P2d > 0.0 else 0.0))
             wu += sixth * (pua + 2.0 * (pub + puc) + pud)
-            wh += sixth * (pha + 2.0 * (phb + phc) + phd)
+            wf += sixth * (pfa + 2.0 * (pfb + pfc) + pfd)
             dh += sixth * (dha + 2.0 * (dhb + dhc) + dhd)
             db += sixth * (dba + 2.0 * (dbb + dbc) + dbd)
             dtl += sixth * (dta + 2.0 * (dtb + dtc) + dtd)
@@ -355,7 +355,7 @@ class FishPlantModel(Component):
                 f"(max_omega {p.max_omega:g}), theta10 = {th1:.6g}, theta21 = {th2:.6g} rad, x = {-x:.6g} m; {cmd}"
             )
         self._s = (th1, th2, x, om1, om2, xd)
-        self._w = (w1, w2, w1p, w2p, wu, wh, dh, db, dtl)
+        self._w = (w1, w2, w1p, w2p, wu, wf, dh, db, dtl)
         # the torque acting at the end of the step, from the held command (muscle) or the held input (torque)
         self._torque = (ka_c * (ra_c - th1), kb_c * (rb_c - th2)) if muscle else (M1, M2)
         self._stepped = True
@@ -378,7 +378,7 @@ class FishPlantModel(Component):
         s20, c20 = math.sin(th20), math.cos(th20)
         c21 = math.cos(th2)
         # the same relative velocities and drag as the right-hand side (_make_rhs)
-        _, _, _, hydro, _, _, _, _ = self._rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
+        _, _, _, flow_power, _, loss0, loss1, loss2 = self._rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
         wn1 = (xd + u1) * s1 - v1 * c1 - p.Ld1 * om1
         wn2 = (xd + u2) * s20 - v2 * c20 - p.L1 * c21 * om1 - p.Ld2 * (om1 + om2)
         w0 = xd + u0
@@ -390,7 +390,7 @@ class FishPlantModel(Component):
         d23 = -self._b * s20
         ke = 0.5 * ((self._d11 + 2 * c * c21) * om1 * om1 + 2 * (self._d12 + c * c21) * om1 * om2
                     + self._d22 * om2 * om2 + self._mass * xd * xd) + (d13 * om1 + d23 * om2) * xd
-        w1, w2, w1p, w2p, wu, wh, dh, db, dtl = self._w
+        w1, w2, w1p, w2p, wu, wf, dh, db, dtl = self._w
         xw = -x  # world frame: positions and the forward direction negated
         return np.array([
             xw, -xd, th1, th2, om1, om2,
@@ -401,9 +401,9 @@ class FishPlantModel(Component):
             -f0,                        # head_force
             M1, M2, M1 * om1, M2 * om2,
             ke,
-            hydro,
+            flow_power - loss0 - loss1 - loss2,  # hydro_power, F.V: the flow's power less the dissipation
             w1, w2, w1p, w2p, wu, dh, db, dtl,
-            wh + dh + db + dtl,         # flow work: hydro work = flow work - losses
+            wf,
         ])
 
 
@@ -418,9 +418,11 @@ def _make_rhs(model: FishPlantModel):
     """The accelerations and powers as a closure over the model's constants (closure cells beat attributes).
 
     ``rhs(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2) -> (theta10ddot, theta21ddot, X0ddot,
-    hydro_power, useful_power, head_loss, body_loss, tail_loss)`` [rad/s2, rad/s2, m/s2, W, W, W, W, W] for
-    the paper-frame state and world-frame inputs (v0 does not enter). ``hydro_power`` is F0.V0 + F1.V1 +
-    F2.V2, ``useful_power`` thrust times forward speed (Eq. 11), the losses k |w.n|^3 >= 0.
+    flow_power, useful_power, head_loss, body_loss, tail_loss)`` [rad/s2, rad/s2, m/s2, W, W, W, W, W] for
+    the paper-frame state and world-frame inputs (v0 does not enter). ``flow_power`` is the power of the water
+    forces on the moving water's velocity, F.u_flow, so that the power on the fish F0.V0 + F1.V1 + F2.V2 is
+    flow_power minus the losses; ``useful_power`` is thrust times forward speed (Eq. 11), the losses
+    k |w.n|^3 >= 0.
     """
     p = model.params
     a, b, c = model._a, model._b, model._c
@@ -470,8 +472,9 @@ def _make_rhs(model: FishPlantModel):
         det = e11 * e22 - e12 * e12
         acc1 = (f1 * e22 - e12 * f2) / det
         acc2 = (e11 * f2 - e12 * f1) / det
-        # powers: F.V (ground frame), thrust x speed = (-fx)(-xd), dissipation -F.w = k |w|^3
+        # powers: of the moving water F.u_flow (F.V = F.w + F.u_flow; exactly 0 in still water), thrust x speed
+        # = (-fx)(-xd), dissipation -F.w = k |w|^3
         return (acc1, acc2, (r3 - d13 * acc1 - d23 * acc2) / m,
-                f0 * xd + fn1 * vn1 + fn2 * vn2, fx * xd, -f0 * w0, -fn1 * wn1, -fn2 * wn2)
+                fn1 * (vn1 - wn1) + fn2 * (vn2 - wn2) - f0 * u0, fx * xd, -f0 * w0, -fn1 * wn1, -fn2 * wn2)
 
     return rhs

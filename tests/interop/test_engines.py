@@ -5,8 +5,8 @@ under ``--algorithm jacobi``. Every recorded trace must agree to ``REL`` in the 
 Each engine run is a subprocess (``python -m cosim.engines``): an engine may crash its process on an FMU error,
 and pythonfmu keeps an FMU's modules imported for the life of a process, which must not leak between tests.
 
-The fish system diverges under Jacobi at 1 ms after about 0.024 s (the stiff torque loop lags one step), so
-these runs stop at 0.02 s at 1 ms, or run 0.1 ms steps for 0.2 s (docs/interop.md).
+The shipped scenarios run their full 30 s, with the set-point change at 15 s applied by each engine's own API;
+their metrics also agree with our master's Gauss-Seidel run within the step convergence of docs/master.md.
 """
 from __future__ import annotations
 
@@ -27,6 +27,7 @@ import pytest
 
 from cosim import engines, ssp
 from cosim.master import run_scenario
+from cosim.metrics import compute_metrics
 from cosim.recorder import read_csv
 from fmus.build import build_component
 
@@ -132,20 +133,18 @@ def exported(tmp_path_factory, fmu_dir, build_fmu):
 
 
 # -- the fish system ------------------------------------------------------------------------------------
-#: scenario, variant, changes to the scenario, stop [s]. Short stops while the fish diverges under Jacobi at 1 ms;
-#: a system stable under Jacobi runs the scenarios' first 5 s here. The 0.1 ms case moves the set-point change
-#: into its span (the gait follows it through a rate limit, so within 0.1 s only the set point's own column
-#: changes; the fakes below check an event's effect on the next step).
+#: scenario, variant, changes to the scenario, stop [s]: the shipped scenarios at full length (the set point
+#: changes at 15 s), and a 0.1 ms case with the change inside a short span.
 CASES = [
-    ("steady.json", "PM", {}, 0.02),
-    ("karman.json", "VMM", {}, 0.02),
+    ("steady.json", "PM", {}, 30.0),
+    ("karman.json", "VMM", {}, 30.0),
     ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
 ]
 
 
 @pytest.mark.parametrize("engine", engines.ENGINES)
 @pytest.mark.parametrize("scenario, variant, changes, stop", CASES,
-                         ids=["steady-PM-1ms", "karman-VMM-1ms", "steady-PM-0.1ms-event"])
+                         ids=["steady-PM-30s", "karman-VMM-30s", "steady-PM-0.1ms-event"])
 def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, changes, stop, exported, fmu_dir, tmp_path):
     scn, archive = exported(scenario, variant, changes)
     want = master_jacobi(scn, variant, stop, tmp_path / "master", fmu_dir)
@@ -157,13 +156,51 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
                 if sc == "controller" and dc == "plant"]
     assert commands, "no controller -> plant connection in the exported system"
     for name in ["plant.speed", "plant.theta10", "plant.theta21"] + commands:
-        assert np.max(np.abs(want[name])) > 1e-5, f"{name} hardly moves in the master's run"
         assert name not in skip, f"{name} is not compared in {engine}"
+    # every trace that moves in the master's run is compared (PM's stiffness is constant, its rate zero)
+    moving = [n for n in ["plant.speed", "plant.theta10", "plant.theta21"] + commands if np.ptp(want[n]) > 1e-5]
+    assert {"plant.speed", "plant.theta10", "plant.theta21", "controller.theta10_rest",
+            "controller.theta21_rest_jerk"} <= set(moving), moving
+    assert np.ptp(want["plant.torque1"]) > 1.0 and np.ptp(want["plant.torque2"]) > 1.0
     for ev in changes.get("events", []):  # the set point changes in the row at the event's time
         (ref, value), = ev["set"].items()
         k = round(ev["time"] / changes["time"]["step"])
         assert got[ref][k - 1] != value and got[ref][k] == value, ref
+    if stop >= 30.0:
+        # the shipped scenarios' set point changes at 15 s. Both engines read outputs only after a step, so an
+        # output that feeds through from the set point (VMM's stiffness: Kv (v* - v)) shows the change one step
+        # later than in our master, which reads the outputs an event touched (docs/interop.md). The traces are
+        # compared up to the event, the metrics over the whole run.
+        t_event = min(ev["time"] for ev in json.loads(scn.read_text())["events"])
+        full = got
+        keep = want["time"] < t_event
+        got, want = ({c: v[keep] for c, v in tab.items()} for tab in (got, want))
+        assert want["time"][-1] >= 5.0
     assert_agree(got, want, f"{engine}, {scenario} {variant}", skip)
+    if stop >= 30.0:
+        assert_metrics_agree_with_gauss_seidel(full, scn, variant, tmp_path / "gs", fmu_dir, f"{engine}, {scenario}",
+                                               STEP_CONVERGENCE[scenario])
+
+
+#: The engines' metrics (Jacobi) against our master's Gauss-Seidel run at the same step: at most the sum of the
+#: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/master.md, step
+#: convergence), since |J - GS| <= |J - ref| + |GS - ref|.
+STEP_CONVERGENCE = {"steady.json": 0.0045 + 0.0039, "karman.json": 0.0090 + 0.0086}
+METRICS = ("mean_speed", "efficiency_printed", "efficiency_positive", "phase_lag_joint1_deg", "M1_amplitude",
+           "M2_amplitude")
+
+
+def assert_metrics_agree_with_gauss_seidel(got: dict, scenario: Path, variant: str, out: Path, fmu_dir: Path,
+                                           what: str, tolerance: float) -> None:
+    outcome = run_scenario(scenario, out=out, variants=[variant], quiet=True, plots=False, fmu_dir=fmu_dir)
+    assert outcome.ok, outcome.summary
+    reference = outcome.summary["variants"][variant]["metrics"]["segments"]
+    segments = [{k: seg[k] for k in ("start", "stop", "v_ref")} for seg in outcome.summary["segments"]]
+    mine = compute_metrics(got, segments)["segments"]
+    assert len(mine) == len(reference) == 2
+    for i, (a, b) in enumerate(zip(mine, reference)):
+        for key in METRICS:
+            assert abs(a[key] - b[key]) <= tolerance * abs(b[key]), (what, i, key, a[key], b[key])
 
 
 # -- a chain of fakes: events, input columns, initial values --------------------------------------------
@@ -255,8 +292,6 @@ def test_libcosim_failure_names_the_component(failing_chain, tmp_path):
     assert "deliberate failure" in r.stdout, "libcosim's own log (stdout) is passed on"
 
 
-@pytest.mark.xfail(strict=True, reason="ECOS ignores fmi2Discard: the failure shows only once a failed FMU reads NaN "
-                                       "from its outputs (branch fmi); remove this marker when it is merged")
 def test_ecos_failure_names_the_component(failing_chain, tmp_path):
     _, archive = failing_chain
     r = subprocess.run([sys.executable, "-m", "cosim.engines", "ecos", str(archive), "-o", str(tmp_path / "o.csv")],
@@ -287,8 +322,6 @@ TEN_RUNS = textwrap.dedent("""
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="run 2 fails until the FMUs find their data through their resource location "
-                                       "(branch fmi); remove this marker when it is merged")
 @pytest.mark.parametrize("engine", engines.ENGINES)
 def test_ten_simulations_in_one_process(engine, exported):
     # each engine extracts the FMUs into a fresh folder per run and deletes it afterwards, while pythonfmu keeps
@@ -343,4 +376,6 @@ def test_interop_doc_commands_run(tmp_path, fmu_dir, build_fmu):
             out = tmp_path / argv[argv.index("-o") + 1]
             assert out.is_file(), command
             if out.suffix == ".csv":
-                assert len(read_csv(out)["time"]) == 21, command  # 0.02 s at 1 ms, with the row at t0
+                # the archive's default experiment at the scenario's step, with the row at t0
+                grid = json.loads((REPO / "steady.json").read_text())["time"]
+                assert len(read_csv(out)["time"]) == round(grid["stop"] / grid["step"]) + 1, command

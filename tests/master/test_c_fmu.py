@@ -24,7 +24,7 @@ pytestmark = pytest.mark.fmu
 
 REPO = Path(__file__).resolve().parents[2]
 STOP = 0.5
-H = 0.001
+H = json.loads((REPO / "steady.json").read_text())["time"]["step"]
 
 
 def _steady(flowfield: str, **flow_start) -> dict:
@@ -83,10 +83,10 @@ def test_an_fmu_that_ends_the_simulation_itself_ends_the_run_normally(tmp_path, 
     assert summary["status"] == "terminated"
     assert summary["error"] is None
     assert summary["note"] == "component 'flowfield' ended the simulation at t = 0.25 s"
-    assert summary["steps"] == 250 and summary["end_time"] == 0.25
+    assert summary["steps"] == round(0.25 / H) and summary["end_time"] == 0.25
     csv = read_csv(tmp_path / "ends" / "PM.csv")
-    np.testing.assert_array_equal(csv["time"], np.arange(251) * H)  # every row up to its last successful time
-    assert csv["flowfield.steps"][-1] == 250
+    np.testing.assert_array_equal(csv["time"], np.arange(round(0.25 / H) + 1) * H)  # every row up to its last successful time
+    assert csv["flowfield.steps"][-1] == round(0.25 / H)
     assert np.all(np.isfinite(csv["plant.speed"]))
 
 
@@ -97,10 +97,10 @@ def test_an_fmu_that_returns_fmi2error_fails_the_run_with_its_message(tmp_path, 
     scenario.write_text(json.dumps(data))
     assert main([str(scenario), "--variant", "PM", "--stop", "0.5", "--fmu-dir", str(fmu_dir), "--no-plots", "--quiet"]) == 1
     err = capsys.readouterr().err
-    assert "component 'flowfield' failed at t = 0.125 s: doStep(t = 0.125 s, h = 0.001 s) returned error" in err, err
+    assert f"component 'flowfield' failed at t = 0.125 s: doStep(t = 0.125 s, h = {H:g} s) returned error" in err, err
     assert "flowfield: deliberate error at t = 0.125 s (fail_at = 0.125 s)" in err, err
     summary = json.loads((tmp_path / "fails" / "summary.json").read_text())["variants"]["PM"]
-    assert summary["status"] == "failed" and summary["steps"] == 125
+    assert summary["status"] == "failed" and summary["steps"] == round(0.125 / H)
     assert read_csv(tmp_path / "fails" / "PM.csv")["time"][-1] == 0.125
 
 

@@ -230,14 +230,15 @@ def test_running_the_archive_records_the_json_runs_csv_byte_for_byte(exported, s
     b = run_scenario(archive, out=tmp_path / "ssp", stop=STOP, plots=False)
     assert a.ok and b.ok and list(b.results) == [variant]
     csv = (tmp_path / "json" / f"{variant}.csv").read_bytes()
-    assert csv.count(b"\n") == round(STOP / 0.001) + 2  # header, t0 and one row per step
+    h = json.loads((REPO / f"{scenario}.json").read_text())["time"]["step"]
+    assert csv.count(b"\n") == round(STOP / h) + 2  # header, t0 and one row per step
     assert (tmp_path / "ssp" / f"{variant}.csv").read_bytes() == csv
 
 
 def test_events_reach_the_archives_run_on_their_step(tmp_path, fmu_dir):
     spec = json.loads((REPO / "steady.json").read_text())
     spec["events"][0]["time"] = 0.03
-    spec["time"]["stop"] = 0.05
+    spec["time"].update(stop=0.05, step=0.001)
     path = tmp_path / "early.json"
     path.write_text(json.dumps(spec))
     archive = ssp.export(path, "PM", tmp_path / "early_PM.ssp", fmu_dir=fmu_dir, stream=io.StringIO())
@@ -287,13 +288,13 @@ def test_the_run_reads_the_ssd_and_ssv_not_a_copy_of_the_json(exported, tmp_path
     archive, _ = exported["steady", "PM"]
     files = members(archive)
     ssv_text = files["resources/controller.ssv"].replace(b'value="0.4"', b'value="0.45"')
-    ssd_text = files["SystemStructure.ssd"].replace(b'rfm:Event time="15.0"', b'rfm:Event time="0.02"')
+    ssd_text = files["SystemStructure.ssd"].replace(b'rfm:Event time="15.0"', b'rfm:Event time="0.1"')
     edited = rewrite(archive, tmp_path / "edited.ssp", **{"resources/controller.ssv": ssv_text,
                                                           "SystemStructure.ssd": ssd_text})
-    out = run_scenario(edited, out=tmp_path / "run", stop=0.03, plots=False)
+    out = run_scenario(edited, out=tmp_path / "run", stop=0.15, plots=False)
     assert out.ok
     v_ref = read_csv(tmp_path / "run" / "PM.csv")["controller.v_ref"]
-    assert list(v_ref[[0, 19, 20, 30]]) == [0.45, 0.45, 0.5, 0.5]
+    assert list(v_ref[[0, 19, 20, 30]]) == [0.45, 0.45, 0.5, 0.5]  # 5 ms steps: the event at 0.1 s is row 20
 
 
 def test_inline_prefixed_and_system_level_bindings_apply_in_the_standards_order(exported, tmp_path):

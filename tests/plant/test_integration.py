@@ -31,7 +31,7 @@ def _reference_and_model(torques, params, t_end):
     s = ref.state
     for k in range(int(round(t_end / H))):
         t = k * H
-        ref.set_state((t, *s))  # ref.outputs() from the reference state feeds its own torques
+        ref.set_state((t, *s, *ref.get_state()[7:]))  # ref.outputs() from the reference state feeds its own torques
         u_ref[:2] = torques(t, ref.outputs(u_ref))
         sol = solve_ivp(lambda _, z: ref.derivatives(z, u_ref), (t, t + H), s, method="DOP853",
                         rtol=1e-10, atol=1e-12)

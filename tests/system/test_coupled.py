@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from cosim.master import run_scenario
-from cosim.metrics import compute_metrics
 from cosim.recorder import read_csv
 
 REPO = Path(__file__).resolve().parents[2]
@@ -56,8 +55,10 @@ def test_halving_the_communication_step_changes_mean_speed_well_under_one_percen
     for h in (h, h / 2):
         tables = _run(tmp_path, f"h{h:g}", _scenario(flow, stop=stop, step=h, in_process=True), fmu_dir)
         for variant, table in tables.items():
-            seg = compute_metrics(table, [{"start": 0.0, "stop": stop, "v_ref": 0.4}])["segments"][0]
-            means[(variant, h)] = seg["mean_speed"]
+            # over the same fixed window in both runs: the metrics' window of whole tail beats can differ by a
+            # beat when a beat ends within a step of its start, and in the street a beat moves the mean by 4 %
+            x = np.interp([stop / 2, stop], table["time"], table["plant.x"])
+            means[(variant, h)] = (x[1] - x[0]) / (stop / 2)
     coarse_h, fine_h = sorted({k[1] for k in means}, reverse=True)
     for variant in ("PM", "VMM"):
         coarse, fine = means[(variant, coarse_h)], means[(variant, fine_h)]
