@@ -310,7 +310,7 @@ TEN_RUNS = textwrap.dedent("""
     first = None
     for i in range(10):
         try:
-            rows = engines.run(engine, archive, stop=0.01).rows
+            rows = engines.run(engine, archive, stop=1.0).rows
         except engines.EngineError as exc:
             sys.exit(f"run {i + 1}: {exc}")
         if first is None:
@@ -341,7 +341,7 @@ def test_ten_master_runs_in_one_process(exported, fmu_dir, tmp_path):
         from cosim.master import run_scenario
         first = None
         for i in range(10):
-            o = run_scenario(sys.argv[1], out=sys.argv[2], stop=0.01, algorithm="jacobi", quiet=True, plots=False)
+            o = run_scenario(sys.argv[1], out=sys.argv[2], stop=1.0, algorithm="jacobi", quiet=True, plots=False)
             if not o.ok:
                 sys.exit(f"run {i + 1}: {o.summary}")
             t = next(iter(o.tables.values()))
