@@ -77,6 +77,12 @@ class Port:
             object.__setattr__(self, "depends_on", deps)
 
 
+#: Most substeps a model's integrator takes in one communication step. A model whose substep follows from a
+#: parameter refuses a step that would need more (about 1.5 s of computing per step for the plant's RK4):
+#: a typo such as ``max_substep = 1e-300`` is an error, not a hang.
+MAX_SUBSTEPS = 10**5
+
+
 def parameter_table(params_cls: type) -> list[tuple[str, Any, str, str]]:
     """Rows ``(name, default, unit, description)`` of a parameter dataclass, for docs and checks."""
     return [
@@ -165,6 +171,15 @@ class Component(abc.ABC):
     @abc.abstractmethod
     def step(self, t: float, h: float, u: np.ndarray) -> None:
         """Advance the state from ``t`` to ``t + h`` [s] with the inputs ``u`` held over the step."""
+
+    def step_problem(self, h: float) -> str | None:
+        """Why this model cannot take communication steps of ``h`` [s], or None (the default: any step).
+
+        A model with a bound (e.g. :data:`MAX_SUBSTEPS`) says so here, as ``"<parameter>: ..."`` when a
+        parameter sets it, and refuses such a step in :meth:`step` with ``ValueError`` of the same message; a
+        master calls this before the run (``cosim.scenario.check_parameters`` does).
+        """
+        return None
 
     def get_state(self) -> Any:
         """A deep copy of everything that evolves in time (for FMI get/set FMU state)."""

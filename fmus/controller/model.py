@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..common.component import Component, Port, parameter
+from ..common.component import MAX_SUBSTEPS, Component, Port, parameter
 from .spindle import FuzzySpindle, HasanSpindle
 from .table import ROBOT_TABLE, LookupTable, bio_table, read_table_file
 
@@ -297,10 +297,21 @@ class FishControllerModel(Component):
             self._h_cache = cache
         return cache[1:]
 
+    def step_problem(self, h: float) -> str | None:
+        """Why a communication step of ``h`` [s] is refused: more than ``MAX_SUBSTEPS`` Hasan-spindle substeps."""
+        if self._hasan is not None and not h / self._hasan.max_substep <= MAX_SUBSTEPS:
+            return (f"spindle: the Hasan spindle integrates a communication step of {h!r} s in substeps of at most "
+                    f"{self._hasan.max_substep!r} s, {h / self._hasan.max_substep:.3g} of them; expected at most "
+                    f"10^{round(math.log10(MAX_SUBSTEPS))} (a step of at most {MAX_SUBSTEPS * self._hasan.max_substep:g} s)")
+        return None
+
     def step(self, t: float, h: float, u: np.ndarray) -> None:
         """Advance from ``t`` to ``t + h`` [s] with ``u`` held; filters discretised exactly (zero-order hold)."""
         if not h > 0:
             raise ValueError(f"step size: expected a positive value, got {h}")
+        problem = self.step_problem(h)
+        if problem:
+            raise ValueError(problem)
         p = self.params
         uu = tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u))
         ev, v_unsat, v_cmd, f, _, r1, r2, _, _, m1, m2, e1_raw, e2_raw = self._law(uu)

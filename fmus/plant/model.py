@@ -26,7 +26,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..common.component import Component, Port, parameter
+from ..common.component import MAX_SUBSTEPS, Component, Port, parameter
 
 _L1, _L2, _M1, _M2 = 0.24, 0.16, 0.4, 0.5  # Table 1 / Section 2.1 values, for the uniform-rod inertias
 
@@ -192,6 +192,15 @@ class FishPlantModel(Component):
         return np.array([om1, om2, xd, a1, a2, xdd])
 
     # -- stepping -------------------------------------------------------------------------------------
+    def step_problem(self, h: float) -> str | None:
+        """Why a communication step of ``h`` [s] is refused: more than ``MAX_SUBSTEPS`` substeps, or None."""
+        n = h / self.params.max_substep
+        if not n <= MAX_SUBSTEPS:
+            return (f"max_substep: a communication step of {h!r} s in substeps of at most {self.params.max_substep!r} s "
+                    f"takes {n:.3g} substeps; expected at most 10^{round(math.log10(MAX_SUBSTEPS))} "
+                    f"(max_substep >= {h / MAX_SUBSTEPS:.3g} s)")
+        return None
+
     def step(self, t: float, h: float, u: np.ndarray) -> None:
         """Advance from ``t`` to ``t + h`` [s] with ``u`` held: RK4 in ceil(h / max_substep) substeps.
 
@@ -202,6 +211,9 @@ class FishPlantModel(Component):
         """
         if h <= 0:
             raise ValueError(f"step size: expected a positive value, got {h}")
+        problem = self.step_problem(h)
+        if problem:
+            raise ValueError(problem)
         n = max(1, math.ceil(h / self.params.max_substep - 1e-9))
         dt = h / n
         half = 0.5 * dt
