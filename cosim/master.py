@@ -27,8 +27,8 @@ import numpy as np
 
 from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
 from .recorder import CsvRecorder, TableRecorder
-from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, recorded_columns,
-                       validate, _step_of)
+from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, one_line, recorded_columns,
+                       time_grid_problems, validate, _step_of)
 
 DEFAULT_VARIANT = "default"
 
@@ -225,31 +225,19 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         Missing or invalid scenario (nothing is run).
     """
     stream = stream or sys.stderr
-    scn, interfaces = validate(path, fmu_dir=fmu_dir, data=data)
-    problems: list[Problem] = []
-    if stop is not None:
-        n = _step_of(float(stop), scn.start_time, scn.step) if math.isfinite(stop) else None
-        if n is None or n < 1:
-            problems.append(Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start"))
-        else:
-            bad = [c.name for c in scn.components.values() if n % c.step_multiple]
-            if bad:
-                problems.append(Problem("--stop", f"{n} steps are not a whole number of the steps of {', '.join(bad)}"))
-            scn.n_steps, scn.stop_time = n, scn.start_time + n * scn.step
-    if algorithm is not None:
-        if algorithm not in ("jacobi", "gauss-seidel"):
-            problems.append(Problem("--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"))
-        scn.algorithm = algorithm
-    all_variants = scn.variants or {DEFAULT_VARIANT: {}}
-    chosen = variants or list(all_variants)
-    for v in chosen:
-        if v not in all_variants:
-            problems.append(Problem("--variant", f"no variant {v!r}; the scenario has {', '.join(all_variants)}"))
+    scn, interfaces = validate(path, fmu_dir=fmu_dir, data=data, out=out)
+    problems = apply_options(scn, variants=variants, stop=stop, algorithm=algorithm)
     if problems:
         raise ScenarioError(scn.source, problems)
+    all_variants = scn.variants or {DEFAULT_VARIANT: {}}
+    chosen = variants or list(all_variants)
 
     out_dir = Path(out) if out is not None else scn.output
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # checked by validate(); the file system may have changed since
+        raise ScenarioError(scn.source, [Problem("--out" if out is not None else "recording.output",
+                                                 f"{out_dir} cannot be created: {exc.strerror}")]) from None
     summary: dict[str, Any] = {
         "scenario": str(scn.path), "description": scn.description,
         "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step, "steps": scn.n_steps},
@@ -319,6 +307,44 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     return outcome
 
 
+def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float | None = None,
+                  algorithm: str | None = None) -> list[Problem]:
+    """Check the command-line overrides against a validated scenario and apply the valid ones to it.
+
+    Returns the problems, each at its option (``--stop``, ``--algorithm``, ``--variant``). ``stop`` [s] must
+    be on the step grid after the start, within the limits of :func:`cosim.scenario.time_grid_problems`.
+    """
+    problems: list[Problem] = []
+    if stop is not None:
+        stop = float(stop)
+        grid = time_grid_problems(scn.start_time, stop, scn.step, "--stop", "--stop") \
+            if math.isfinite(stop) and stop > scn.start_time else []
+        n = _step_of(stop, scn.start_time, scn.step) if math.isfinite(stop) and not grid else None
+        if not math.isfinite(stop):
+            problems.append(Problem("--stop", f"expected a finite time [s], got {stop!r}"))
+        elif grid:
+            problems += grid
+        elif n is None or n < 1:
+            problems.append(Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start"))
+        else:
+            bad = [c.name for c in scn.components.values() if n % c.step_multiple]
+            if bad:
+                problems.append(Problem("--stop", f"{n} steps are not a whole number of the steps of {', '.join(bad)}"))
+            scn.n_steps, scn.stop_time = n, scn.start_time + n * scn.step
+    if algorithm is not None:
+        if algorithm not in ("jacobi", "gauss-seidel"):
+            problems.append(Problem("--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"))
+        scn.algorithm = algorithm
+    all_variants = scn.variants or {DEFAULT_VARIANT: {}}
+    for v in variants or []:
+        if v not in all_variants:
+            problems.append(Problem("--variant", f"no variant {v!r}; the scenario has {', '.join(all_variants)}"))
+    repeated = sorted({v for v in variants or [] if (variants or []).count(v) > 1})
+    if repeated:
+        problems.append(Problem("--variant", f"{', '.join(map(repr, repeated))} given more than once; each variant runs once"))
+    return problems
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
@@ -340,8 +366,17 @@ def _write_json(path: Path, obj: Any) -> None:
 
 
 # -- the CLI --------------------------------------------------------------------------------------------
+class _UsageError(Exception):
+    """A malformed command line (argparse's message)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line and exit status 2 from main(), not usage text and SystemExit
+        raise _UsageError(message)
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
+    p = _Parser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
     p.add_argument("scenario", type=Path, help="scenario JSON file, e.g. steady.json")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)")
     p.add_argument("--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)")
@@ -373,7 +408,11 @@ def main(argv: list[str] | None = None) -> int:
     terminated run keeps its rows and summary as an interrupted one does. A second signal before that
     boundary raises at once. The previous handlers are restored on return.
     """
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except _UsageError as exc:
+        print(f"error: {one_line(str(exc))} (see python -m cosim.master --help)", file=sys.stderr)
+        return 2
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGTERM, signal.SIGINT):
@@ -398,7 +437,10 @@ def _main(args: argparse.Namespace) -> int:
 
     try:
         if args.check:
-            validate(args.scenario, fmu_dir=args.fmu_dir)
+            scn, _ = validate(args.scenario, fmu_dir=args.fmu_dir, out=args.out)
+            problems = apply_options(scn, variants=args.variant, stop=args.stop, algorithm=args.algorithm)
+            if problems:
+                raise ScenarioError(scn.source, problems)
             if not args.quiet:
                 print(f"{args.scenario}: valid", file=err)
             return 0
@@ -406,14 +448,17 @@ def _main(args: argparse.Namespace) -> int:
                                algorithm=args.algorithm, quiet=args.quiet, plots=not args.no_plots,
                                fmu_dir=args.fmu_dir, progress=err.isatty(), stream=err)
     except FileNotFoundError as exc:
-        print(f"error: {exc}", file=err)
+        print(f"error: {one_line(str(exc))}", file=err)
         return 2
     except ScenarioError as exc:
         for line in exc.lines():
             print(f"error: {line}", file=err)
         return 2
     except BuildError as exc:
-        print(f"error: {exc}", file=err)
+        print(f"error: {one_line(str(exc))}", file=err)
+        return 1
+    except OSError as exc:  # writing results failed after the checks (a full disk, a folder removed meanwhile)
+        print(f"error: {one_line(str(exc))}", file=err)
         return 1
     except Terminated:
         print("error: terminated (SIGTERM); the rows computed so far are in the CSV files", file=err)

@@ -16,7 +16,9 @@ import dataclasses
 import importlib
 import json
 import math
+import os
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,6 +38,30 @@ _RECORDING_KEYS = {"variables", "output"}
 _METRICS_KEYS = {"set_point"}
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
+# Limits that no sane run comes near; each stops a typo from hanging or overflowing (docs/reliability.md).
+#: Macro steps of a run: at the fastest measured 6-25 us per step, 10^9 steps take hours.
+MAX_STEPS = 10**9
+#: Initialization sweeps: a fixed-point iteration that has not settled in 1000 sweeps will not.
+MAX_INIT_SWEEPS = 1000
+#: Nesting levels of a scenario document (the format itself needs 4).
+MAX_DEPTH = 32
+#: Size of a scenario file [bytes]: the shipped ones are about 2 kB.
+MAX_FILE_BYTES = 16 * 2**20
+#: Values (objects, lists, scalars) in a scenario: the shipped ones have about 100.
+MAX_VALUES = 10**6
+#: Length of a variant name, which names its files (<name>.csv, <name>.log).
+MAX_VARIANT_NAME = 100
+#: Time stamps t0 + n h stay distinct in float64 if h exceeds this many float64 spacings at the run's
+#: largest time: n h and the sum are each rounded once (at most one spacing each, either way).
+TIME_RESOLUTION_SPACINGS = 4
+
+
+def _pow10(n: int) -> str:
+    return f"10^{round(math.log10(n))}"
+
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
 
 # -- problems -----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -54,8 +80,14 @@ class ScenarioError(ValueError):
         super().__init__("\n".join(self.lines()))
 
     def lines(self) -> list[str]:
-        return [f"{self.source}: {p.where}: {p.what}" if p.where else f"{self.source}: {p.what}"
+        # a control character from the file (a newline in a path, a terminal escape) never breaks the line
+        return [one_line(f"{self.source}: {p.where}: {p.what}" if p.where else f"{self.source}: {p.what}")
                 for p in self.problems]
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control character shown as an escape (``\\n``, ``\\x1b``), so it prints as one line."""
+    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
 
 
 def _key(path: str, key: str | int) -> str:
@@ -68,7 +100,7 @@ def _key(path: str, key: str | int) -> str:
 
 def _kind(value: Any) -> str:
     return {dict: "an object", list: "a list", str: "a string", bool: "true/false", type(None): "null",
-            int: "a number", float: "a number"}.get(type(value), type(value).__name__)
+            int: "a number", float: "a number"}.get(dict if isinstance(value, dict) else type(value), type(value).__name__)
 
 
 # -- the parsed scenario ------------------------------------------------------------------------------
@@ -196,8 +228,164 @@ def _values(node: Any, where: str, problems: list[Problem]) -> dict[str, Any]:
 
 
 def _step_of(t: float, t0: float, h: float) -> int | None:
-    n = round((t - t0) / h)
+    q = (t - t0) / h
+    if not math.isfinite(q):  # (t - t0) / h overflows for t far from t0 or a tiny h: never on the grid
+        return None
+    n = round(q)
     return n if math.isclose(t0 + n * h, t, rel_tol=1e-12, abs_tol=1e-9 * h) else None
+
+
+def time_grid_problems(t0: float, stop: float, h: float, where_stop: str, where_step: str) -> list[Problem]:
+    """Problems of a run from ``t0`` to ``stop`` in steps of ``h`` [s] (all finite, ``stop > t0``, ``h > 0``).
+
+    At most :data:`MAX_STEPS` macro steps, and a step above :data:`TIME_RESOLUTION_SPACINGS` float64
+    spacings at the run's largest time, so that the time stamps ``t0 + n h`` are distinct.
+    """
+    problems = []
+    steps = (stop - t0) / h  # inf when it overflows
+    if not steps <= MAX_STEPS + 0.5:
+        return [Problem(where_stop, f"(stop - start) / step = {steps:.10g} macro steps; expected at most {_pow10(MAX_STEPS)}")]
+    spacing = math.ulp(max(abs(t0), abs(stop)))
+    if not h > TIME_RESOLUTION_SPACINGS * spacing:
+        problems.append(Problem(where_step, f"{h!r} s is below the time resolution at {max(abs(t0), abs(stop))!r} s "
+                                            f"(float64 spacing {spacing:.3g} s): the time stamps start + n * step would "
+                                            f"repeat; expected a step above {TIME_RESOLUTION_SPACINGS * spacing:.3g} s"))
+    return problems
+
+
+# -- the document: size, nesting, duplicate keys, integers beyond float64 ------------------------------
+class _Object(dict):
+    """A JSON object that remembers the keys it was given more than once (the last value is kept)."""
+
+    duplicates: tuple[str, ...] = ()
+
+
+def _object(pairs: list[tuple[str, Any]]) -> _Object:
+    obj = _Object(pairs)
+    if len(obj) < len(pairs):
+        seen: set[str] = set()
+        obj.duplicates = tuple(dict.fromkeys(k for k, _ in pairs if k in seen or seen.add(k)))
+    return obj
+
+
+class _LongInteger:
+    """An integer literal too long to be a float64 (kept as its digit count, never converted)."""
+
+    def __init__(self, digits: int):
+        self.digits = digits
+
+
+def _integer(text: str) -> int | _LongInteger:
+    digits = len(text.lstrip("-"))
+    return int(text) if digits <= 309 else _LongInteger(digits)  # Python refuses to convert 4301 digits
+
+
+_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]')
+
+
+def _read_json(path: Path) -> Any:
+    """The parsed content of a scenario file; raises a one-problem ScenarioError for what cannot be parsed."""
+    src = str(path)
+    try:
+        st = os.stat(path)
+        regular, size = stat.S_ISREG(st.st_mode), st.st_size
+        # a FIFO or /dev/zero would block or never end; a huge file is no scenario
+        text = path.read_text(encoding="utf-8") if regular and size <= MAX_FILE_BYTES else ""
+    except FileNotFoundError:
+        raise FileNotFoundError(f"scenario file not found: {src}") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path; UnicodeDecodeError
+        raise ScenarioError(src, [Problem("", f"cannot read: {exc}")]) from None
+    if not regular:
+        raise ScenarioError(src, [Problem("", "cannot read: not a regular file")])
+    if size > MAX_FILE_BYTES:
+        raise ScenarioError(src, [Problem("", f"cannot read: {size} bytes; a scenario file is at most "
+                                              f"{MAX_FILE_BYTES // 2**20} MiB")])
+    depth = 0
+    for m in _TOKEN.finditer(text):  # json's C decoder recurses per level: refuse deep documents first
+        c = m.group()
+        if c in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = text.count("\n", 0, m.start()) + 1
+                col = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
+                raise ScenarioError(src, [Problem(f"line {line} column {col}",
+                                                  f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}")])
+        elif c in "]}":
+            depth -= 1
+    try:
+        return json.loads(text, object_pairs_hook=_object, parse_int=_integer)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(src, [Problem(f"line {exc.lineno} column {exc.colno}", f"invalid JSON: {exc.msg}")]) from None
+    except (RecursionError, ValueError) as exc:  # not expected after the depth scan; still one line
+        raise ScenarioError(src, [Problem("", f"invalid JSON: {exc}")]) from None
+
+
+def _document_problems(data: Any) -> tuple[list[Problem], bool]:
+    """Problems of the document as a whole, found without recursion, and whether the passes must not run.
+
+    Keys given twice are reported with the other problems (the last value is used meanwhile); nesting
+    deeper than :data:`MAX_DEPTH`, more than :data:`MAX_VALUES` values, integers beyond float64, keys that
+    are not strings and values that are not JSON (the last two only from ``data`` given in-process) stop
+    validation before the passes.
+    """
+    problems: list[Problem] = []
+    fatal = False
+    # (value, trail, depth); a trail is (parent trail, key), turned into a JSON path only for a problem
+    stack: list[tuple[Any, Any, int]] = [(data, None, 1)]
+    count = 0
+    while stack:
+        node, trail, depth = stack.pop()
+        count += 1
+        if count > MAX_VALUES:  # a shared sub-list given in-process is walked once per reference
+            return problems + [Problem("", f"more than {_pow10(MAX_VALUES)} values; expected at most that many")], True
+        if isinstance(node, (dict, list)) and depth > MAX_DEPTH:
+            where = _trail_path(trail) or "(top level)"
+            return problems + [Problem(where, f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}")], True
+        if isinstance(node, dict):
+            for k in getattr(node, "duplicates", ()):
+                problems.append(Problem(_key(_trail_path(trail), k), f"key {k!r} given more than once; each key at most "
+                                                                     "once (JSON readers disagree on which value counts)"))
+            children = []
+            for k, v in node.items():
+                if not isinstance(k, str):
+                    problems.append(Problem(_trail_path(trail) or "(top level)", f"expected string keys, got {_kind(k)} key {k!r}"[:200]))
+                    fatal = True
+                    continue
+                children.append((v, (trail, k), depth + 1))
+            stack.extend(reversed(children))
+        elif isinstance(node, list):
+            stack.extend([(v, (trail, i), depth + 1) for i, v in enumerate(node)][::-1])
+        elif isinstance(node, (str, float, bool, type(None))):
+            continue
+        elif isinstance(node, _LongInteger) or (type(node) is int and not _fits_float(node)):
+            digits = node.digits if isinstance(node, _LongInteger) else math.floor(math.log10(abs(node))) + 1
+            problems.append(Problem(_trail_path(trail) or "(top level)", f"an integer of {digits} digits is beyond "
+                                                                         "float64; expected a number of magnitude below 1.8e308"))
+            fatal = True
+        elif not isinstance(node, int):
+            problems.append(Problem(_trail_path(trail) or "(top level)", "expected a JSON value (object, list, string, "
+                                                                         f"number, true/false, null), got {type(node).__name__}"))
+            fatal = True
+    return problems, fatal
+
+
+def _trail_path(trail: Any) -> str:
+    keys = []
+    while trail is not None:
+        trail, k = trail
+        keys.append(k)
+    where = ""
+    for k in reversed(keys):
+        where = _key(where, k)
+    return where
+
+
+def _fits_float(n: int) -> bool:
+    try:
+        float(n)
+    except OverflowError:
+        return False
+    return True
 
 
 # -- pass 1: structure --------------------------------------------------------------------------------
@@ -233,17 +421,10 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
     path = Path(path)
     src = str(path)
     if data is None:
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise FileNotFoundError(f"scenario file not found: {src}") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(src, [Problem("", f"cannot read: {exc}")]) from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ScenarioError(src, [Problem(f"line {exc.lineno} column {exc.colno}", f"invalid JSON: {exc.msg}")]) from None
-    problems: list[Problem] = []
+        data = _read_json(path)
+    problems, fatal = _document_problems(data)
+    if fatal:
+        raise ScenarioError(src, problems)  # the passes below would recurse into, convert or index by such values
     if not _check_keys(data, "", _TOP_KEYS, {"components", "connections", "time"}, problems):
         raise ScenarioError(src, problems)
 
@@ -311,9 +492,12 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             problems.append(Problem("time.stop", f"expected stop > start = {t0!r}, got {tnode['stop']!r}"))
             stop = None
         if None not in (t0, stop, h):
-            n = _step_of(stop, t0, h)
+            grid = time_grid_problems(t0, stop, h, "time.stop", "time.step")
+            n = _step_of(stop, t0, h) if not grid else None
+            problems += grid
             if n is None:
-                problems.append(Problem("time.stop", f"stop - start = {stop - t0!r} s is not a whole number of steps of {h!r} s"))
+                if not grid:
+                    problems.append(Problem("time.stop", f"stop - start = {stop - t0!r} s is not a whole number of steps of {h!r} s"))
             else:
                 n_steps = n
                 for c in components.values():
@@ -360,9 +544,12 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             if not isinstance(o, list) or not all(isinstance(x, str) for x in o):
                 problems.append(Problem("algorithm.order", f"expected a list of component names, got {_kind(o)}"))
             else:
-                unknown = [x for x in o if x not in known]
-                dup = sorted({x for x in o if o.count(x) > 1})
-                missing = [x for x in known if x not in o]
+                listed: dict[str, int] = {}
+                for x in o:  # counted once: o.count per entry is quadratic in a long (hostile) list
+                    listed[x] = listed.get(x, 0) + 1
+                unknown = [x for x in listed if x not in known]
+                dup = sorted(x for x, k in listed.items() if k > 1)
+                missing = [x for x in known if x not in listed]
                 if unknown:
                     problems.append(Problem("algorithm.order", f"unknown component(s) {', '.join(map(repr, unknown))}"))
                 if dup:
@@ -374,6 +561,8 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             s = anode["init_sweeps"]
             if isinstance(s, bool) or not isinstance(s, int) or s < 1:
                 problems.append(Problem("algorithm.init_sweeps", f"expected an integer >= 1, got {s!r}"))
+            elif s > MAX_INIT_SWEEPS:
+                problems.append(Problem("algorithm.init_sweeps", f"expected at most {MAX_INIT_SWEEPS} sweeps, got {s!r}"))
             else:
                 sweeps = s
 
@@ -402,7 +591,9 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                 events.append(Event(te if te is not None else math.nan, -1, tuple(sets), w))
             continue
         n = _step_of(te, t0, h)
-        if n is None:
+        if n is None and not t0 <= te <= stop:
+            problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
+        elif n is None:
             problems.append(Problem(_key(w, "time"), f"{te!r} s is not on the step grid start + n * {h!r} s"))
         elif not 0 <= n <= n_steps:
             problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
@@ -421,6 +612,9 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
         w = _key("variants", vname)
         if not re.match(r"^[A-Za-z0-9_.-]+$", vname):
             problems.append(Problem(w, f"variant name {vname!r} must be usable as a file name (letters, digits, _ . -)"))
+            continue
+        if len(vname) > MAX_VARIANT_NAME:
+            problems.append(Problem(w, f"variant name of {len(vname)} characters; expected at most {MAX_VARIANT_NAME} (it names files)"))
             continue
         vals = _values(overrides, w, problems)
         variants[vname] = {}
@@ -451,6 +645,8 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
         if "output" in rnode:
             if not isinstance(rnode["output"], str) or not rnode["output"]:
                 problems.append(Problem("recording.output", f"expected a folder path (a string), got {_kind(rnode['output'])}"))
+            elif "\0" in rnode["output"]:
+                problems.append(Problem("recording.output", "expected a folder path, got a string with a NUL byte"))
             else:
                 output = Path(rnode["output"])
 
@@ -556,7 +752,11 @@ def load_interfaces(scn: Scenario, fmu_dir: Path | None = None, build: bool = Tr
             except Exception as exc:  # noqa: BLE001 - any import failure is the scenario's problem
                 problems.append(Problem(_key(c.where, "model"), f"cannot import {c.model!r}: {exc}"))
                 continue
-            interfaces[name] = interface_from_model(cls, c.model)
+            try:
+                interfaces[name] = interface_from_model(cls, c.model)
+            except Exception as exc:  # noqa: BLE001 - e.g. Parameters that is not a dataclass
+                problems.append(Problem(_key(c.where, "model"), f"{c.model!r} is not a component model "
+                                                                 f"(fmus.common.component.Component): {exc}"))
             continue
         if c.fmu in OUR_COMPONENTS:
             if build:
@@ -750,9 +950,10 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
                     fits, value = _parameter_value(fields[var], value)
                     if fits:
                         values[var], source[var] = value, where
-            key = (cls, tuple(sorted(values.items())))
+            h = scn.step * c.step_multiple if scn.step else None  # the component's communication step [s]
+            key = (cls, tuple(sorted(values.items())), h)
             if key not in built:
-                built[key] = _build_message(cls, values)
+                built[key] = _build_message(cls, values, h)
             message = built[key]
             if message is None:
                 continue
@@ -769,25 +970,98 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
     return problems
 
 
-def _build_message(cls: type, values: dict[str, Any]) -> str | None:
-    """None if ``cls(cls.Parameters(**values))`` builds, else the model's message."""
+def _build_message(cls: type, values: dict[str, Any], h: float | None = None) -> str | None:
+    """None if ``cls(cls.Parameters(**values))`` builds and takes steps of ``h`` [s], else the model's message."""
     try:
-        cls(cls.Parameters(**values))
+        model = cls(cls.Parameters(**values))
+        step_problem = getattr(model, "step_problem", None)  # Component's bound on a step (e.g. its substeps)
+        return step_problem(h) if h is not None and callable(step_problem) else None
     except ValueError as exc:  # the contract: a bad value raises ValueError("<field>: expected ..., got ...")
         return str(exc)
     except Exception as exc:  # noqa: BLE001 - anything else the model raises is still the scenario's problem
         return f"cannot be built: {type(exc).__name__}: {exc}"
+
+
+_FILE_KINDS = ((stat.S_ISREG, "a file"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"))
+
+
+def folder_problem(folder: str | Path, need_write: bool = True) -> str | None:
+    """Why ``folder`` cannot be used as an output folder, or None.
+
+    Usable: a sane path (no NUL byte, each name within the system's limits) that is a folder (``need_write``:
+    a writable one) or can be created (its nearest existing ancestor is a writable folder). Relative paths are
+    taken from the current directory. The message starts with the path.
+    """
+    text = str(folder)
+    if "\0" in text:
+        return f"{text!r} has a NUL byte; expected a folder path"
+    probe = os.path.abspath(text)
+    while True:
+        try:
+            st = os.stat(probe)
+            break
+        except (FileNotFoundError, NotADirectoryError):  # missing, or below a file: look further up
+            parent = os.path.dirname(probe)
+            if parent == probe:
+                return f"{text} cannot be created: no existing folder above it"
+            probe = parent
+        except OSError as exc:  # a name too long, a loop of links, no permission to look
+            return f"{text} is not a usable folder path: {exc.strerror}"
+    is_target = probe == os.path.abspath(text)
+    if not stat.S_ISDIR(st.st_mode):
+        kind = next((k for test, k in _FILE_KINDS if test(st.st_mode)), "not a folder")
+        return f"{text} is {kind}, not a folder" if is_target else f"{text} cannot be created: {probe} is {kind}, not a folder"
+    if (need_write or not is_target) and not os.access(probe, os.W_OK | os.X_OK):
+        return f"{text} is not a writable folder" if is_target else f"{text} cannot be created: {probe} is not writable"
     return None
 
 
+def output_problems(out: Path, variants: list[str], where: str) -> list[Problem]:
+    """Problems of ``out`` as the output folder of ``variants``: :func:`folder_problem`, and no folder (or other
+    non-file) in the place of a file the run writes (``<variant>.csv``, ``<variant>.log``, ``summary.json``)."""
+    reason = folder_problem(out)
+    if reason:
+        return [Problem(where, reason)]
+    problems = []
+    for name in [f"{v}{ext}" for v in variants for ext in (".csv", ".log")] + ["summary.json"]:
+        target = Path(out) / name
+        if target.exists() and not target.is_file():
+            problems.append(Problem(where, f"{target} is not a file; the run writes {name} there"))
+    return problems
+
+
 def validate(path: str | Path, fmu_dir: Path | None = None, build: bool = True,
-             data: dict | None = None) -> tuple[Scenario, dict[str, Interface]]:
+             data: dict | None = None, out: Path | None = None) -> tuple[Scenario, dict[str, Interface]]:
     """Both passes; raises :class:`ScenarioError` with every problem, else returns the scenario and interfaces.
 
     The meaning pass also runs when the structure pass found problems, on the parts that parsed (references
-    to a component whose definition is broken are not checked), so one run lists everything.
+    to a component whose definition is broken are not checked), so one run lists everything. It includes the
+    folders: the output folder (``out``, reported as ``--out``, else ``recording.output``) and, for our
+    components, the FMU folder (``fmu_dir``, reported as ``--fmu-dir``, else the default, which is written
+    only when an FMU must be built).
     """
     scn, problems = _parse(path, data)
+    if out is not None:
+        problems += output_problems(Path(out), list(scn.variants) or ["default"], "--out")
+    elif "\0" not in str(scn.output):
+        problems += output_problems(scn.output, list(scn.variants) or ["default"], "recording.output")
+    if fmu_dir is not None and not (build and any(c.fmu in OUR_COMPONENTS for c in scn.components.values())):
+        reason = folder_problem(fmu_dir, need_write=False)  # not used by this scenario, but given: a mistake
+        if reason:
+            problems.append(Problem("--fmu-dir", reason))
+    elif build and any(c.fmu in OUR_COMPONENTS for c in scn.components.values()):
+        from fmus.build import PACKAGE_DIR, default_out_dir, fmu_path, is_stale
+
+        folder = Path(fmu_dir) if fmu_dir is not None else default_out_dir()
+        ours = {c.fmu for c in scn.components.values() if c.fmu in OUR_COMPONENTS}
+        reason = folder_problem(folder, need_write=False)
+        if reason is None and any(is_stale(PACKAGE_DIR / c, fmu_path(c, folder)) for c in ours):
+            reason = folder_problem(folder, need_write=True)  # a read-only folder of built FMUs is fine
+        if reason:  # the meaning pass needs our FMUs' model descriptions: stop here
+            where = "--fmu-dir" if fmu_dir is not None else ""
+            what = reason if fmu_dir is not None else f"the FMU folder: {reason}"
+            raise ScenarioError(scn.source, problems + [Problem(where, what)])
     interfaces, more = load_interfaces(scn, fmu_dir, build)
     problems += more + check_interfaces(scn, interfaces) + check_parameters(scn, interfaces)
     if problems:
