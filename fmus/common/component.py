@@ -78,7 +78,7 @@ class Port:
 
 
 #: Most substeps a model's integrator takes in one communication step. A model whose substep follows from a
-#: parameter refuses a step that would need more (about 1.5 s of computing per step for the plant's RK4):
+#: parameter refuses a step that would need more (about 0.8 s of computing per step for the plant's RK4 here):
 #: a typo such as ``max_substep = 1e-300`` is an error, not a hang.
 MAX_SUBSTEPS = 10**5
 

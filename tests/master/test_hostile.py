@@ -416,6 +416,21 @@ def test_the_plant_refuses_a_step_of_too_many_substeps_in_any_host():
         model.step(0.0, 1e-3, model.default_inputs())
 
 
+def test_a_write_failure_during_a_run_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from cosim.recorder import CsvRecorder
+
+    def full(self, rows):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "o" / "A.csv"))
+
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(BASE))
+    monkeypatch.setattr(CsvRecorder, "write", full)  # the disk fills after the checks passed
+    assert main([str(path), "--out", str(tmp_path / "o"), "--quiet", "--no-plots"]) == 1
+    assert capsys.readouterr().err == f"error: [Errno 28] No space left on device: '{tmp_path / 'o' / 'A.csv'}'\n"
+
+
 # -- the importable API: data given in-process ------------------------------------------------------------
 def _shared(depth: int) -> list:
     node: list = [0]
