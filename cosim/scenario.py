@@ -752,6 +752,10 @@ def load_interfaces(scn: Scenario, fmu_dir: Path | None = None, build: bool = Tr
             except Exception as exc:  # noqa: BLE001 - any import failure is the scenario's problem
                 problems.append(Problem(_key(c.where, "model"), f"cannot import {c.model!r}: {exc}"))
                 continue
+            except SystemExit as exc:  # a module that is a program (e.g. a __main__) exits when imported
+                problems.append(Problem(_key(c.where, "model"), f"cannot import {c.model!r}: the module exited "
+                                                                 f"(SystemExit: {exc.code!r}) on import"))
+                continue
             try:
                 interfaces[name] = interface_from_model(cls, c.model)
             except Exception as exc:  # noqa: BLE001 - e.g. Parameters that is not a dataclass
@@ -772,7 +776,9 @@ def load_interfaces(scn: Scenario, fmu_dir: Path | None = None, build: bool = Tr
             if not path.is_absolute():
                 path = (scn.path.parent / path)
             if not path.is_file():
-                problems.append(Problem(_key(c.where, "fmu"), f"FMU file not found: {path}"))
+                problems.append(Problem(_key(c.where, "fmu"), f"{str(path)!r} has a NUL byte; expected an .fmu path"
+                                        if "\0" in str(path) else f"{path} is not a regular file" if path.exists()
+                                        else f"FMU file not found: {path}"))
                 continue
         try:
             md = read_model_description(str(path), validate=False)
