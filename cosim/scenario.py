@@ -1,5 +1,8 @@
 """Loading and validating a scenario file, in two passes.
 
+0. **The document** (:func:`_read_json`, :func:`_document_problems`): a regular file of at most
+   :data:`MAX_FILE_BYTES`, nesting of at most :data:`MAX_DEPTH` levels, no key twice in an object, integers
+   within float64; checked without recursion, so no document can exhaust the stack (docs/reliability.md).
 1. **Structure** (:func:`load_scenario`): JSON syntax, types, required keys, value ranges; unknown keys are
    errors (a typo never falls back to a default silently).
 2. **Meaning** (:func:`check_interfaces`): names, causality, types, units and settability against the

@@ -181,6 +181,22 @@ def test_runaway_state_is_an_fmi_error(build_fmu):
         s.free()
 
 
+@pytest.mark.fmu
+def test_a_step_of_too_many_substeps_is_an_fmi_error_not_a_hang(build_fmu):
+    # another host runs no scenario validation: max_substep = 1e-300 would make one doStep last forever
+    import time
+
+    s = _start(FmuSlave(build_fmu("plant"), "tiny"), max_substep=1e-300)
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(SlaveError, match=r"'tiny' failed at t = 0 s: doStep.*max_substep: a communication step "
+                                             r"of 0.001 s .* takes 1e\+297 substeps; expected at most 10\^5"):
+            s.do_step(0.0, H)
+        assert time.perf_counter() - t0 < 1.0
+    finally:
+        s.free()
+
+
 def _initialize_with(path, name: str, value: float, instance: str) -> str:
     """Initialize a plant instance with one parameter changed; return the SlaveError text ("" if none)."""
     s = FmuSlave(path, instance)
