@@ -491,22 +491,26 @@ def _cli(*args: str, cwd: Path = REPO, unprivileged: bool = False) -> subprocess
 
 
 @pytest.mark.parametrize("content,argv,expected", [
-    ("[" * 100_000, ["--check"], "line 1 column 33: nested more than 32 levels deep; expected at most 32"),
-    (base_text('"stop": 0.01', '"stop": ' + "7" * 5000), ["--check"],
-     "time.stop: an integer of 5000 digits is beyond float64; expected a number of magnitude below 1.8e308"),
-    (json.dumps(changed(**{"time/stop": 1e308, "time/step": 1e-300})), [],
-     "time.stop: (stop - start) / step = inf macro steps; expected at most 10^9"),
-    (json.dumps(BASE), ["--stop", "1e300"], "--stop: (stop - start) / step = 1e+303 macro steps; expected at most 10^9"),
-    (json.dumps(BASE), ["--fmu-dir", "/dev/null", "--out", "/dev/null"],
-     "--out: /dev/null is a character device, not a folder\nerror: {scn}: --fmu-dir: /dev/null is a character device, not a folder"),
-], ids=["deep", "5000 digits", "overflow", "--stop 1e300", "/dev/null folders"])
+    ("[" * 100_000, ["{scn}", "--check"], [e("line 1 column 33: nested more than 32 levels deep; expected at most 32")]),
+    (base_text('"stop": 0.01', '"stop": ' + "7" * 5000), ["{scn}", "--check"],
+     [e("time.stop: an integer of 5000 digits is beyond float64; expected a number of magnitude below 1.8e308")]),
+    (json.dumps(changed(**{"time/stop": 1e308, "time/step": 1e-300})), ["{scn}"],
+     [e("time.stop: (stop - start) / step = inf macro steps; expected at most 10^9")]),
+    (json.dumps(BASE), ["{scn}", "--stop", "1e300"], [e("--stop: (stop - start) / step = 1e+303 macro steps; expected at most 10^9")]),
+    (json.dumps(BASE), ["{scn}", "--fmu-dir", "/dev/null", "--out", "/dev/null"],
+     [e("--out: /dev/null is a character device, not a folder"), e("--fmu-dir: /dev/null is a character device, not a folder")]),
+    (json.dumps(BASE), ["{scn}", "--stop", "soon"],
+     ["error: argument --stop: invalid float value: 'soon' (see python -m cosim.master --help)"]),
+    (json.dumps(BASE), ["--check"],
+     ["error: the following arguments are required: scenario (see python -m cosim.master --help)"]),
+], ids=["deep", "5000 digits", "overflow", "--stop 1e300", "/dev/null folders", "--stop soon", "no scenario"])
 def test_subprocess_exit_2_without_traceback(content, argv, expected, tmp_path):
     path = tmp_path / "case.json"
     path.write_text(content)
-    proc = _cli(str(path), *argv, cwd=tmp_path)
+    proc = _cli(*[a.format(scn=path) for a in argv], cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
-    assert proc.stderr == "error: {scn}: ".format(scn=path) + expected.format(scn=path) + "\n"
+    assert proc.stderr.splitlines() == [line.format(scn=path) for line in expected]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["case.json"]
 
 
