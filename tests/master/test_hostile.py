@@ -11,6 +11,7 @@ import contextlib
 import copy
 import json
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -255,6 +256,9 @@ CASES = [
          [e("--out: o/A.csv is not a file; the run writes A.csv there")], setup=folder_at("o/A.csv")),
     Case("--out holds a folder where the summary goes", BASE, ["--check", "--out", "o"],
          [e("--out: o/summary.json is not a file; the run writes summary.json there")], setup=folder_at("o/summary.json")),
+    Case("--out holds a FIFO where a log goes (opening it would block)", BASE, ["--check", "--out", "o"],
+         [e("--out: o/A.log is not a file; the run writes A.log there")],
+         setup=lambda tmp: ((tmp / "o").mkdir(), os.mkfifo(tmp / "o" / "A.log"))),
     Case("--fmu-dir /dev/null, unused", BASE, ["--check", "--fmu-dir", "/dev/null"],
          [e("--fmu-dir: /dev/null is a character device, not a folder")]),
     Case("--fmu-dir /dev/null for our plant", changed(**{"components/p": {"fmu": "plant"}}), ["--check", "--fmu-dir", "/dev/null"],
@@ -531,3 +535,24 @@ def test_an_unwritable_output_folder(tmp_path):
         assert list(locked.iterdir()) == []
     finally:
         locked.chmod(0o755)
+
+
+@pytest.mark.fmu
+def test_a_read_only_fmu_folder_is_fine_when_nothing_must_be_built(build_fmu, tmp_path):
+    shared = tmp_path / "shared"
+    empty = tmp_path / "empty"
+    shared.mkdir()
+    empty.mkdir()
+    shutil.copy(build_fmu("plant"), shared)  # built from the current sources: not stale
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(changed(**{"components/p": {"fmu": "plant"}})))
+    for folder in (shared, empty):
+        folder.chmod(0o555)
+    try:
+        ok = _cli(str(path), "--check", "--fmu-dir", str(shared), cwd=tmp_path, unprivileged=True)
+        assert (ok.returncode, ok.stderr) == (0, f"{path}: valid\n")
+        bad = _cli(str(path), "--check", "--fmu-dir", str(empty), cwd=tmp_path, unprivileged=True)
+        assert (bad.returncode, bad.stderr) == (2, f"error: {path}: --fmu-dir: {empty} is not a writable folder\n")
+    finally:
+        for folder in (shared, empty):
+            folder.chmod(0o755)
