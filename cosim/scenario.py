@@ -1055,15 +1055,15 @@ def validate(path: str | Path, fmu_dir: Path | None = None, build: bool = True,
         problems += output_problems(Path(out), list(scn.variants) or ["default"], "--out")
     elif "\0" not in str(scn.output):
         problems += output_problems(scn.output, list(scn.variants) or ["default"], "recording.output")
-    if fmu_dir is not None and not (build and any(c.fmu in OUR_COMPONENTS for c in scn.components.values())):
+    ours = {c.fmu for c in scn.components.values() if c.fmu in OUR_COMPONENTS} if build else set()
+    if not ours and fmu_dir is not None:
         reason = folder_problem(fmu_dir, need_write=False)  # not used by this scenario, but given: a mistake
         if reason:
             problems.append(Problem("--fmu-dir", reason))
-    elif build and any(c.fmu in OUR_COMPONENTS for c in scn.components.values()):
+    elif ours:
         from fmus.build import PACKAGE_DIR, default_out_dir, fmu_path, is_stale
 
         folder = Path(fmu_dir) if fmu_dir is not None else default_out_dir()
-        ours = {c.fmu for c in scn.components.values() if c.fmu in OUR_COMPONENTS}
         reason = folder_problem(folder, need_write=False)
         if reason is None and any(is_stale(PACKAGE_DIR / c, fmu_path(c, folder)) for c in ours):
             reason = folder_problem(folder, need_write=True)  # a read-only folder of built FMUs is fine

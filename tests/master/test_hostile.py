@@ -556,3 +556,11 @@ def test_a_read_only_fmu_folder_is_fine_when_nothing_must_be_built(build_fmu, tm
     finally:
         for folder in (shared, empty):
             folder.chmod(0o755)
+
+
+def test_the_default_fmu_folder_is_checked_too(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ROBOFISH_FMU_DIR", "/dev/null")  # fmus.build.default_out_dir
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(changed(**{"components/p": {"fmu": "plant"}, "recording/output": str(tmp_path / "o")})))
+    assert main([str(path), "--check"]) == 2
+    assert capsys.readouterr().err == f"error: {path}: the FMU folder: /dev/null is a character device, not a folder\n"
