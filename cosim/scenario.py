@@ -283,7 +283,9 @@ def _integer(text: str) -> int | _LongInteger:
     return int(text) if digits <= 309 else _LongInteger(digits)  # Python refuses to convert 4301 digits
 
 
-_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]')
+# a string (possessive, and to the end of the text if unterminated: a failed match retried from every later
+# quote would be quadratic, e.g. for '"\\' repeated) or a bracket
+_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*+(?:"|\\?\Z)|[\[\]{}]', re.DOTALL)
 
 
 def _read_json(path: Path) -> Any:

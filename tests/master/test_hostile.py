@@ -135,6 +135,8 @@ CASES = [
          [e("line 1 column 161: nested more than 32 levels deep; expected at most 32")]),
     Case("deep nesting on line 3", base_text('"variants": {', '\n\n"description": ' + "[" * 40 + "]" * 40 + ', "variants": {'),
          ["--check"], [e("line 3 column 47: nested more than 32 levels deep; expected at most 32")]),
+    Case("a megabyte of escaped quotes (quadratic for a naive string scan)", '"\\' * 500_000, ["--check"],
+         [e("line 1 column 1: invalid JSON: Unterminated string starting at")]),
     Case("duplicate top-level key", base_text('"time": {', '"time": {"stop": 1.0, "step": 0.5}, "time": {'), ["--check"],
          [e(f"time: key 'time' given more than once; {DUP}")]),
     Case("duplicate key in an object", base_text('"stop": 0.01', '"stop": 0.01, "stop": 0.02'), ["--check"],
