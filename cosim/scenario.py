@@ -16,6 +16,7 @@ Every problem is collected with its location (file and JSON path) and all are ra
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import json
 import math
@@ -180,6 +181,19 @@ class Scenario:
         return self.start_time + n * self.step
 
 
+class _Names(frozenset):
+    """Component names, with their listing for messages made once (not once per bad reference)."""
+
+    @functools.cached_property
+    def listing(self) -> str:
+        names = sorted(self)
+        return ", ".join(names if len(names) <= _LISTED else names[:_LISTED] + [f"... ({len(names)} in all)"])
+
+
+def _listing(components: Any) -> str:
+    return components.listing if isinstance(components, _Names) else _Names(components).listing
+
+
 def _split_ref(ref: Any, where: str, problems: list[Problem], components: dict | None = None) -> tuple[str, str] | None:
     if not isinstance(ref, str):
         problems.append(Problem(where, f"expected \"component.variable\" (a string), got {_kind(ref)}"))
@@ -189,7 +203,7 @@ def _split_ref(ref: Any, where: str, problems: list[Problem], components: dict |
         problems.append(Problem(where, f"expected \"component.variable\", got {ref!r}"))
         return None
     if components is not None and comp not in components:
-        problems.append(Problem(where, f"unknown component {comp!r} in {ref!r}; components are {', '.join(sorted(components))}"))
+        problems.append(Problem(where, f"unknown component {comp!r} in {ref!r}; components are {_listing(components)}"))
         return None
     return comp, var
 
@@ -480,7 +494,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                     c.step_multiple = m
             if ok:
                 components[name] = c
-    known = set(comps) if isinstance(comps, dict) else set()  # references to a broken component are not re-reported
+    known = _Names(comps if isinstance(comps, dict) else ())  # references to a broken component are not re-reported
 
     # time
     t0 = stop = h = None
@@ -554,7 +568,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                     listed[x] = listed.get(x, 0) + 1
                 unknown = [x for x in listed if x not in known]
                 dup = sorted(x for x, k in listed.items() if k > 1)
-                missing = [x for x in known if x not in listed]
+                missing = [x for x in comps if x in known and x not in listed]
                 if unknown:
                     problems.append(Problem("algorithm.order", f"unknown component(s) {', '.join(map(repr, unknown))}"))
                 if dup:
@@ -928,8 +942,20 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
     interfaces = interfaces or {}
     problems: list[Problem] = []
     variants = scn.variants or {None: {}}
-    t0_sets = [(ev, comp, var, value) for ev in scn.events if ev.step == 0 for comp, var, value in ev.sets]
-    built: dict[tuple, str | None] = {}  # (class, parameter values) -> failure message or None
+    # entries grouped by component once: per component and variant, the work is that component's own entries
+    # (a loop over every variant's overrides for every component was quadratic in a large scenario)
+    overrides_of: dict[str, dict[str | None, list[tuple[str, Any, str]]]] = {}
+    for vname, overrides in variants.items():
+        for (comp, var), value in overrides.items():
+            overrides_of.setdefault(comp, {}).setdefault(vname, []).append(
+                (var, value, _key(scn.variant_where[vname], f"{comp}.{var}")))
+    t0_sets_of: dict[str, list[tuple[str, Any, str]]] = {}
+    for ev in scn.events:
+        if ev.step == 0:
+            for comp, var, value in ev.sets:
+                t0_sets_of.setdefault(comp, []).append((var, value, _key(_key(ev.where, "set"), f"{comp}.{var}")))
+    position = {v: i for i, v in enumerate(variants)}
+    built: dict[tuple, str | None] = {}  # (class, parameter values, step) -> failure message or None
     for name, c in scn.components.items():
         if c.model is not None:
             cls = interfaces[name].model_cls if name in interfaces else None
@@ -946,22 +972,21 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
         fields = {f.name: f for f in dataclasses.fields(cls.Parameters)}
         found: dict[tuple[str, str], list[str | None]] = {}  # (where, what) -> variants it occurs in
         variant_entries: set[str] = set()
-        for vname, overrides in variants.items():
+        mentioning = overrides_of.get(name, {})
+        others = len(variants) - len(mentioning)  # the variants without an override of this component
+        groups = list(mentioning.items()) + ([(_OTHER_VARIANTS, [])] if others else [])
+        start = [(var, value, _key(_key(c.where, "start"), var)) for var, value in c.start.items()]
+        t0 = t0_sets_of.get(name, [])
+        h = scn.step * c.step_multiple if scn.step else None  # the component's communication step [s]
+        for vname, own in groups:  # all variants without an override build the same model: one stands for them
             values: dict[str, Any] = {}
             source: dict[str, str] = {}
-            entries = [(var, value, _key(_key(c.where, "start"), var)) for var, value in c.start.items()]
-            own = [(var, value, _key(scn.variant_where[vname], f"{comp}.{var}"))
-                   for (comp, var), value in overrides.items() if comp == name]
             variant_entries.update(where for _, _, where in own)
-            entries += own
-            entries += [(var, value, _key(_key(ev.where, "set"), f"{comp}.{var}"))
-                        for ev, comp, var, value in t0_sets if comp == name]
-            for var, value, where in entries:
+            for var, value, where in start + own + t0:
                 if var in fields:
                     fits, value = _parameter_value(fields[var], value)
                     if fits:
                         values[var], source[var] = value, where
-            h = scn.step * c.step_multiple if scn.step else None  # the component's communication step [s]
             key = (cls, tuple(sorted(values.items())), h)
             if key not in built:
                 built[key] = _build_message(cls, values, h)
@@ -975,10 +1000,31 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
                 where, what = c.where, f"{name}: {message}"
             found.setdefault((where, what), []).append(vname)
         for (where, what), in_variants in found.items():
-            if scn.variants and where not in variant_entries and len(in_variants) < len(variants):
-                what += f" (in variant{'s' if len(in_variants) > 1 else ''} {', '.join(in_variants)})"
+            count = sum(others if v is _OTHER_VARIANTS else 1 for v in in_variants)
+            if scn.variants and where not in variant_entries and count < len(variants):
+                names = [v for v in in_variants if v is not _OTHER_VARIANTS][:_LISTED]
+                if _OTHER_VARIANTS in in_variants:  # the first few of them, without visiting them all
+                    names += _first_not_in(variants, mentioning, _LISTED)
+                names = sorted(names, key=position.__getitem__)[:_LISTED]
+                more = f" and {count - len(names)} more" if count > len(names) else ""
+                what += f" (in variant{'s' if count > 1 else ''} {', '.join(names)}{more})"
             problems.append(Problem(where, what))
     return problems
+
+
+_OTHER_VARIANTS = object()  # stands for the variants that do not override a component
+_LISTED = 10  # variant names listed in one message at most
+
+
+def _first_not_in(names: dict, excluded: dict, k: int) -> list:
+    """The first ``k`` keys of ``names`` not in ``excluded``, visiting at most ``len(excluded) + k`` keys."""
+    out = []
+    for n in names:
+        if len(out) == k:
+            break
+        if n not in excluded:
+            out.append(n)
+    return out
 
 
 def _build_message(cls: type, values: dict[str, Any], h: float | None = None) -> str | None:

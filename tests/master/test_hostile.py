@@ -566,3 +566,39 @@ def test_the_default_fmu_folder_is_checked_too(tmp_path, monkeypatch, capsys):
     path.write_text(json.dumps(changed(**{"components/p": {"fmu": "plant"}, "recording/output": str(tmp_path / "o")})))
     assert main([str(path), "--check"]) == 2
     assert capsys.readouterr().err == f"error: {path}: the FMU folder: /dev/null is a character device, not a folder\n"
+
+
+# -- size: a large scenario is checked in linear time, and messages stay short ----------------------------
+def test_a_large_scenario_is_checked_in_linear_time_with_short_lines(tmp_path, capsys):
+    # 10^4 components, variants and bad connections: checking each variant against each component, or
+    # sorting every component name for each bad reference, would take hours
+    n = 10_000
+    doc = {"components": {f"g{i}": {"model": GAIN} for i in range(n)}, "connections": [[f"x{i}.y", f"g{i}.u"] for i in range(n)],
+           "time": {"stop": 0.01, "step": 0.001}, "variants": {f"v{i}": {f"g{i}.k": 2e6 if i == 7 else 3.0} for i in range(n)},
+           "recording": {"output": str(tmp_path / "o")}}
+    path = tmp_path / "big.json"
+    path.write_text(json.dumps(doc))
+    with time_limit(120):
+        assert main([str(path), "--check"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == n + 1
+    assert err[0] == e("connections[0][0]: unknown component 'x0' in 'x0.y'; components are g0, g1, g10, g100, "
+                       "g1000, g1001, g1002, g1003, g1004, g1005, ... (10000 in all)").format(scn=path)
+    assert err[-1] == e('variants.v7["g7.k"]: g7.k: expected at most 1e6, got 2000000.0').format(scn=path)
+
+
+@pytest.mark.parametrize("fixed,other,listing", [
+    (3, 12, "o0, o1, o2, o3, o4, o5, o6, o7, o8, o9 and 2 more"),
+    (12, 3, "o0, o1, o2"),
+    (1, 1, "o0"),
+])
+def test_the_variants_a_start_value_breaks_are_listed_up_to_ten(fixed, other, listing, tmp_path):
+    # a start value fine in the variants that override the other parameter, wrong in the others
+    doc = {"components": {"k": {"model": CONTROLLER, "start": {"v_cmd_min": 1.0, "v_cmd_max": 0.8}}}, "connections": [],
+           "time": {"stop": 0.01, "step": 0.001}, "recording": {"output": str(tmp_path)},
+           "variants": {**{f"fix{i}": {"k.v_cmd_max": 2.0} for i in range(fixed)}, **{f"o{i}": {} for i in range(other)}}}
+    with pytest.raises(ScenarioError) as info:
+        validate(tmp_path / "case.json", build=False, data=doc)
+    variant = "variants" if other > 1 else "variant"
+    assert info.value.lines() == [f"{tmp_path / 'case.json'}: components.k.start.v_cmd_max: k.v_cmd_max: expected more "
+                                  f"than v_cmd_min = 1.0, got 0.8 (in {variant} {listing})"]
