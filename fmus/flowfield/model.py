@@ -164,6 +164,11 @@ def karman_street(p: FlowFieldParameters) -> Street:
     return Street(p.Gamma, p.a, h, p.Gamma / (2.0 * p.a) * math.tanh(math.pi * h / p.a))
 
 
+#: Most images a row corrects (each costs every evaluation a term; the defaults need none): more means vortex
+#: cores that overlap hundreds of vortex spacings, which is no street.
+MAX_IMAGES = 1000
+
+
 def image_bound(a: float, rc: float, n_images: int) -> float:
     """Bound B(N) [1/m] on the core corrections a row leaves out when it corrects images -N..N only.
 
@@ -200,8 +205,14 @@ def image_count(a: float, rc: float, tol: float = IMAGE_TOLERANCE) -> tuple[int,
     if rc == 0.0:
         return -1, 0.0
     n = 0
+    too_many = (f"a: a vortex spacing of {a!r} m with a core radius of {rc!r} m needs more than {MAX_IMAGES} image "
+                f"corrections per row; expected rc / a below about {MAX_IMAGES // 5}")
+    if not a / rc >= 1e-6:  # far beyond the limit (and B(N) would divide by zero)
+        raise ValueError(too_many)
     while image_bound(a, rc, n) > tol / a:
         n += 1
+        if n > MAX_IMAGES:  # N grows as about 5 rc / a: a typo such as a = 1e-9 m would never finish
+            raise ValueError(too_many)
     return n, image_bound(a, rc, n)
 
 

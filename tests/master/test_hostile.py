@@ -32,6 +32,7 @@ CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
 PLANT = "fmus.plant.model:FishPlantModel"
 CONTROLLER = "fmus.controller.model:FishControllerModel"
+FLOWFIELD = "fmus.flowfield.model:FlowFieldModel"
 
 BASE = {
     "components": {"c": {"model": CLOCK}, "g": {"model": GAIN}},
@@ -229,6 +230,14 @@ CASES = [
                     "time": {"stop": 200.0, "step": 100.0}}), ["--check"],
          [e("components.k.start.spindle: k.spindle: the Hasan spindle integrates a communication step of 100.0 s "
             "in substeps of at most 0.0005 s, 2e+05 of them; expected at most 10^5 (a step of at most 50 s)")]),
+    Case("Karman street with a vortex spacing of 1e-9 m (its image sum would never finish)",
+         changed(**{"components/f": {"model": FLOWFIELD, "start": {"kind": "karman", "a": 1e-9}}}), ["--check"],
+         [e("components.f.start.a: f.a: a vortex spacing of 1e-09 m with a core radius of 0.05 m needs more than 1000 "
+            "image corrections per row; expected rc / a below about 200")]),
+    Case("Karman street with a vortex spacing of 1e-300 m", changed(**{"components/f": {"model": FLOWFIELD,
+                                                                    "start": {"kind": "karman", "a": 1e-300}}}), ["--check"],
+         [e("components.f.start.a: f.a: a vortex spacing of 1e-300 m with a core radius of 0.05 m needs more than 1000 "
+            "image corrections per row; expected rc / a below about 200")]),
     # -- output folders (recording.output, --out) and the FMU folder (--fmu-dir)
     Case("recording.output is a file", changed(**{"recording/output": "taken"}), ["--check"],
          [e("recording.output: taken is a file, not a folder")], setup=file_at("taken")),
