@@ -5,8 +5,9 @@ its results streamed to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`), then wr
 (metrics per set-point segment from :mod:`cosim.metrics`), plots (:mod:`cosim.plots`) and prints a table
 comparing the variants. :func:`run_scenario` is the importable API; :func:`main` is a thin CLI over it.
 
-Exit status: 0 all variants ran; 1 a run failed (a component error, a build error); 2 the scenario is
-invalid or missing (every problem on its own line, no traceback); 130 interrupted (Ctrl-C, SIGINT); 143
+Exit status: 0 all variants ran; 1 a run failed (a component error, a build error, results that cannot be
+written); 2 the scenario is invalid or missing, or the command line is (every problem on its own line, no
+traceback); 130 interrupted (Ctrl-C, SIGINT); 143
 terminated (SIGTERM). An interrupted or terminated run keeps the rows it computed and its summary.
 """
 from __future__ import annotations
