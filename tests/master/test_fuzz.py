@@ -27,9 +27,9 @@ STEADY = json.loads((REPO / "steady.json").read_text())
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
 
-# no database: nothing is written into the source tree; no example may take long, and the suite's share stays
-# at about 20 s on two cores
-FUZZ = dict(database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+# no database: nothing is written into the source tree; an example slower than the deadline fails (a typical
+# one takes milliseconds), a hang is ended by LIMIT; the suite's share stays at about 20 s on two cores
+FUZZ = dict(database=None, deadline=5000, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                                                   HealthCheck.function_scoped_fixture])
 SCALE = int(os.environ.get("ROBOFISH_FUZZ_SCALE", "1"))
 LIMIT = 10  # [s] per example: a hang fails the test instead of stalling the suite
