@@ -203,7 +203,8 @@ def _split_ref(ref: Any, where: str, problems: list[Problem], components: dict |
         problems.append(Problem(where, f"expected \"component.variable\", got {ref!r}"))
         return None
     if components is not None and comp not in components:
-        problems.append(Problem(where, f"unknown component {comp!r} in {ref!r}; components are {_listing(components)}"))
+        defined = f"components are {_listing(components)}" if components else "no component is defined"
+        problems.append(Problem(where, f"unknown component {comp!r} in {ref!r}; {defined}"))
         return None
     return comp, var
 
@@ -568,7 +569,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                     listed[x] = listed.get(x, 0) + 1
                 unknown = [x for x in listed if x not in known]
                 dup = sorted(x for x, k in listed.items() if k > 1)
-                missing = [x for x in comps if x in known and x not in listed]
+                missing = [x for x in (comps if isinstance(comps, dict) else ()) if x in known and x not in listed]
                 if unknown:
                     problems.append(Problem("algorithm.order", f"unknown component(s) {', '.join(map(repr, unknown))}"))
                 if dup:

@@ -204,6 +204,12 @@ CASES = [
     Case("algorithm order of 100001 names (quadratic before)",
          changed(**{"algorithm/order": ["c", "g"] + ["c"] * 100_000 + ["x"]}), ["--check"],
          [e("algorithm.order: unknown component(s) 'x'"), e("algorithm.order: component(s) listed more than once: 'c'")]),
+    Case("components null with an algorithm order", changed(components=None, **{"algorithm/order": ["c", "g"]}), ["--check"],
+         [e("components: expected an object, got null"),
+          e("connections[0][0]: unknown component 'c' in 'c.ramp'; no component is defined"),
+          e("connections[0][1]: unknown component 'g' in 'g.u'; no component is defined"),
+          e("algorithm.order: unknown component(s) 'c', 'g'"),
+          e("variants.A[\"g.k\"]: unknown component 'g' in 'g.k'; no component is defined")]),
     # -- a parameter typo that would hang inside the step
     Case("plant max_substep 1e-300", changed(**{"components/p": {"model": PLANT, "start": {"max_substep": 1e-300}}}),
          ["--check"],
