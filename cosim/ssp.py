@@ -800,7 +800,7 @@ def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> No
         where["variants"] = _at(master)
 
 
-def validate_ssp(path: str | Path, fmu_dir: Path | None = None, build: bool = True
+def validate_ssp(path: str | Path, fmu_dir: Path | None = None, build: bool = True, out: Path | None = None
                  ) -> tuple[Scenario, dict[str, Interface]]:
     """:func:`read_ssp`, then both passes of :func:`cosim.scenario.validate` on the result.
 
@@ -810,7 +810,7 @@ def validate_ssp(path: str | Path, fmu_dir: Path | None = None, build: bool = Tr
     """
     sys_ = read_ssp(path)
     try:
-        scn, interfaces = validate(sys_.anchor, fmu_dir=fmu_dir, build=build, data=sys_.data)
+        scn, interfaces = validate(sys_.anchor, fmu_dir=fmu_dir, build=build, data=sys_.data, out=out)
     except ScenarioError as exc:
         raise ScenarioError(str(path), [sys_.relocate(p) for p in exc.problems]) from None
     problems = []
