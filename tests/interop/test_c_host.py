@@ -20,8 +20,9 @@ from fmpy.fmi2 import FMU2Slave
 
 HOST_C = Path(__file__).parent / "c_host" / "host.c"
 STEPS, H = 20, 0.001
-INPUTS = {"M1": 1.5, "M2": -0.5, "u0": 0.05}  # constant torques [N.m] and a head-on current [m/s]
-OUTPUTS = ("x", "speed", "theta10", "theta21", "omega10", "omega21", "power1", "thrust")
+#: a held muscle command (stiffness [N.m/rad], rest angle [rad]) and a head-on current [m/s]
+INPUTS = {"k1": 100.0, "theta10_rest": 0.2, "k2": 40.0, "theta21_rest": -0.3, "u0": 0.05}
+OUTPUTS = ("x", "speed", "theta10", "theta21", "omega10", "omega21", "torque1", "power1", "thrust")
 
 pytestmark = [pytest.mark.fmu, pytest.mark.engines]
 

@@ -13,6 +13,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <unistd.h>
+
 #include "fmi2Functions.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
@@ -113,5 +115,11 @@ int main(int argc, char **argv) {
     }
     CHECK(terminate(c));
     free_instance(c);
-    return 0;
+    /* End without the C library's exit handlers: at a normal exit the embedded interpreter is still alive,
+       and the destructor of numpy's bundled libgfortran aborts the process with "free(): corrupted unsorted
+       chunks" (measured: 30 of 30 runs from a plain shell, and now and then under pytest), after every FMI
+       call has returned. docs/interop.md. */
+    fflush(stdout);
+    fflush(stderr);
+    _exit(0);
 }
