@@ -15,9 +15,10 @@ in short:
   for a periodic ripple; rise time, overshoot and settling time are read from it.
 - **Efficiency** per period, in two definitions: as printed (Eq. 9-11, net joint work in the denominator)
   and with input work counted as positive joint power only (motors do not regenerate). The works are
-  differences of the plant's cumulative integrals (``work1``, ``work1_positive``, ..., ``useful_work``)
-  interpolated at the period boundaries, exact at any communication step; a plant without them falls back
-  to the trapezoid rule on the sampled powers and thrust x speed.
+  differences of the plant's cumulative integrals (``work1``, ``work1_positive``, ..., ``useful_work``),
+  linearly interpolated at the period boundaries (a period's work to about 4e-4 at a 5 ms step, and
+  unbiased over many periods); a plant without them falls back to the trapezoid rule on the sampled powers
+  and thrust x speed.
 
 Values that cannot be computed (no whole period, a missing column, no step) are ``None`` and the
 segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisable.

@@ -65,7 +65,7 @@ class FishControllerParameters:
     tau_ed: float = parameter(0.1, "s", "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).")
     filter_placement: str = parameter("reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.")
     predict_fraction: float = parameter(0.5, "1", "Torque outputs M1, M2 only (a plant in torque mode): the law uses theta + omega t_p and the rest angle at t + t_p, t_p = this fraction of the last communication step (1/2 cancels the hold's half-step delay). The muscle command needs none.")
-    gait_update: str = parameter("beat", "", "When the gait (f, a) follows the table: 'beat' (once per tail beat, where the reference phase crosses a multiple of 2 pi, as a central pattern generator) or 'step' (every communication step).")
+    gait_update: str = parameter("beat", "", "When the gait (f, a) follows the table: 'beat' (once per tail beat, from the step boundary after the reference phase crosses a multiple of 2 pi, as a central pattern generator) or 'step' (every communication step).")
     A1: float = parameter(0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4).")
     A2: float = parameter(1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4).")
     phi: float = parameter(-math.pi / 2, "rad", "Phase of theta21* relative to theta10* (Eq. 2); negative: the tail lags (head-first swimming).")
@@ -176,13 +176,13 @@ class FishControllerModel(Component):
         Port("v_cmd", "m/s", "Commanded speed: the table's input set by the speed loop.", depends_on=_GAIT),
         Port("phase", "rad", "Reference phase 2 pi int f dt (not wrapped; whole tail beats are multiples of 2 pi).", depends_on=()),
         Port("k1", "N.m/rad", "Joint 1 muscle stiffness M_max1 max(bracket_min, Kv1 (v* - v) + H1 e1 + K1) (Eq. 24).", depends_on=_J1),
-        Port("k1_rate", "N.m/(rad.s)", "d(k1)/dt from the filter states (0 while clamped, and for PM).", depends_on=_J1),
+        Port("k1_rate", "N.m/(rad.s)", "Rate of k1 over the next step, the secant of its filter updates (0 while clamped, and for PM).", depends_on=_J1),
         Port("theta10_rest", "rad", "Joint 1 muscle rest angle: theta10* after d(s) (filter_placement 'reference'), else theta10*.", depends_on=_GAIT),
         Port("theta10_rest_rate", "rad/s", "d(theta10_rest)/dt.", depends_on=_GAIT),
         Port("theta10_rest_acc", "rad/s2", "d2(theta10_rest)/dt2.", depends_on=_GAIT),
         Port("theta10_rest_jerk", "rad/s3", "d3(theta10_rest)/dt3.", depends_on=_GAIT),
         Port("k2", "N.m/rad", "Joint 2 muscle stiffness M_max2 max(bracket_min, Kv2 (v* - v) + H2 e2 + K2) (Eq. 24).", depends_on=_J2),
-        Port("k2_rate", "N.m/(rad.s)", "d(k2)/dt from the filter states (0 while clamped, and for PM).", depends_on=_J2),
+        Port("k2_rate", "N.m/(rad.s)", "Rate of k2 over the next step, the secant of its filter updates (0 while clamped, and for PM).", depends_on=_J2),
         Port("theta21_rest", "rad", "Joint 2 muscle rest angle: theta21* after d(s) (filter_placement 'reference'), else theta21*.", depends_on=_GAIT),
         Port("theta21_rest_rate", "rad/s", "d(theta21_rest)/dt.", depends_on=_GAIT),
         Port("theta21_rest_acc", "rad/s2", "d2(theta21_rest)/dt2.", depends_on=_GAIT),
@@ -225,6 +225,9 @@ class FishControllerModel(Component):
         self._y1 = self._y2 = 0.0        # torque filter starts at zero torque
         self._ef1 = self._ef2 = 0.0      # spindle low-pass starts silent
         self._tp = 0.0                   # prediction time of the torque outputs [s]; set by step()
+        # d/dt of the speed filter and spindle low-pass per unit difference: tangents until the first step
+        self._rate_factors = (1.0 / p.speed_filter_tau if p.speed_filter_tau > 0 else 0.0,
+                              1.0 / p.spindle_tau if p.spindle_tau > 0 else 0.0)
         self._law_cache = (None, None)
         if self._hasan is not None:
             self._sp1 = self._hasan.initial_state(th1, self.t)
@@ -234,12 +237,13 @@ class FishControllerModel(Component):
 
     def get_state(self) -> tuple:
         return (self.t, self._phase, self._gait, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1,
-                self._y2, self._ef1, self._ef2, self._tp, copy.deepcopy(self._sp1), copy.deepcopy(self._sp2))
+                self._y2, self._ef1, self._ef2, self._tp, self._rate_factors, copy.deepcopy(self._sp1),
+                copy.deepcopy(self._sp2))
 
     def set_state(self, state: tuple) -> None:
         self._law_cache = (None, None)
         (self.t, self._phase, self._gait, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1,
-         self._y2, self._ef1, self._ef2, self._tp, sp1, sp2) = state
+         self._y2, self._ef1, self._ef2, self._tp, self._rate_factors, sp1, sp2) = state
         self._sp1, self._sp2 = copy.deepcopy(sp1), copy.deepcopy(sp2)
 
     # -- the control law ------------------------------------------------------------------------------
@@ -283,11 +287,14 @@ class FishControllerModel(Component):
             e1 = self._hasan.feedback(self._sp1, self.t, th1, om1)
             e2 = self._hasan.feedback(self._sp2, self.t, th2, om2)
         e1_raw, e2_raw = e1, e2
-        de1 = de2 = 0.0  # d(e)/dt of the feedback that enters the stiffness (known only through its low-pass)
+        # the rates of the filtered feedback and speed over the next step (secants of the exact filter updates;
+        # before the first step, their tangents); zero without a filter (the inputs' own rates are unknown)
+        rv, re = self._rate_factors
+        de1 = de2 = 0.0
         if p.spindle_tau > 0:
             e1, e2 = self._ef1, self._ef2  # the low-passed feedback; step() feeds it the raw values
-            de1, de2 = (e1_raw - e1) / p.spindle_tau, (e2_raw - e2) / p.spindle_tau
-        dvf = (speed - self._vf) / p.speed_filter_tau if p.speed_filter_tau > 0 else 0.0
+            de1, de2 = re * (e1_raw - e1), re * (e2_raw - e2)
+        dvf = rv * (speed - self._vf)
         # stiffness bracket of Eq. 24 and its rate; PM is the same with H = Kv = 0
         if self._vmm:
             b1 = p.Kv1 * ev + p.H1 * e1 + p.K1
@@ -372,8 +379,8 @@ class FishControllerModel(Component):
         """Advance from ``t`` to ``t + h`` [s] with ``u`` held; filters discretised exactly (zero-order hold).
 
         The reference filter sees the Eq. 2 sinusoid itself, not a held sample of it. With ``gait_update =
-        'beat'`` the gait switches to the table's (f, a) for the current command where the phase crosses a
-        whole tail beat within the step.
+        'beat'`` the gait switches to the table's (f, a) for the command at the end of the step in which the
+        phase crossed a whole tail beat, so that the gait is constant over every step.
         """
         if not h > 0:
             raise ValueError(f"step size: expected a positive value, got {h}")
@@ -386,18 +393,9 @@ class FishControllerModel(Component):
         self._law_cache = (None, None)  # the state changes below
         ad, av, ae = self._factors(h)
         self._tp = p.predict_fraction * h  # the prediction of the torque outputs after this step
-        # the reference and the phase; per beat, a new gait from the beat's start (the phase a multiple of 2 pi)
-        rest = h
-        if self._per_beat:
-            while f > 0:
-                to_beat = (_TWO_PI * (math.floor(self._phase / _TWO_PI + 1e-12) + 1) - self._phase) / (_TWO_PI * f)
-                if to_beat > rest:
-                    break
-                self._advance_reference(to_beat, f, a)
-                self._phase = _TWO_PI * round(self._phase / _TWO_PI)  # exactly on the beat
-                rest -= to_beat
-                f, a = self._gait = self._table(v_cmd)
-        self._advance_reference(rest, f, a)
+        # the reference and the phase, with the gait held over the step
+        beat = math.floor(self._phase / _TWO_PI)
+        self._advance_reference(h, f, a)
         # integrator with conditional integration (anti-windup): frozen while saturated or slewing outward
         if self._table is not None:
             v_target = min(p.v_cmd_max, max(p.v_cmd_min, v_unsat))
@@ -408,6 +406,13 @@ class FishControllerModel(Component):
             if p.v_cmd_rate > 0:
                 dv = p.v_cmd_rate * h
                 self._vc = v_cmd + min(dv, max(-dv, v_target - v_cmd))
+        # per beat: a tail beat ended within this step, so the next step starts with the table's gait for the
+        # command now (the plant holds one gait per step, so the switch falls on the step boundary)
+        if self._per_beat and math.floor(self._phase / _TWO_PI) > beat:
+            self._gait = self._table(self._vc if p.v_cmd_rate > 0 else v_cmd)
+        # the stiffness's rate for the plant's hold: the secant of the filters over a step like this one
+        self._rate_factors = ((1.0 - av) / h if p.speed_filter_tau > 0 else 0.0,
+                              (1.0 - ae) / h if p.spindle_tau > 0 else 0.0)
         # d(s) = 1 / (tau s + 1) on the torque for a held input: y+ = e^(-h/tau) y + (1 - e^(-h/tau)) x (Eq. 26)
         if self._torque_filter:
             self._y1 = ad * self._y1 + (1.0 - ad) * m1

@@ -112,6 +112,8 @@ def _muscle_ports(j: int, angle: str) -> tuple[Port, ...]:
 
 _MUSCLE_INPUTS = (*_muscle_ports(1, "theta10"), *_muscle_ports(2, "theta21"))
 _N_BASE_INPUTS = 8  # M1, M2 and the six flow velocities come first
+_TORQUE1_INPUTS = ("M1", "k1", "theta10_rest")  # what the torques depend on at the start of a step
+_TORQUE2_INPUTS = ("M2", "k2", "theta21_rest")
 
 
 class FishPlantModel(Component):
@@ -148,12 +150,12 @@ class FishPlantModel(Component):
         Port("p2y", "m", "Tail pressure point P2, y (world frame).", depends_on=()),
         Port("thrust", "N", "Forward (world +x) component of the body and tail forces F1 + F2.", depends_on=("u1", "v1", "u2", "v2")),
         Port("head_force", "N", "Forward component of the head force F0 (negative when it brakes).", depends_on=("u0",)),
-        # the torques are those at the end of the last step (a state); only before the first step do they
-        # come from the inputs, which FMI's InitialUnknowns (all inputs) covers
-        Port("torque1", "N.m", "Joint 1 torque at the end of the last step (the muscle's or M1); at the start, of the initial command.", depends_on=()),
-        Port("torque2", "N.m", "Joint 2 torque at the end of the last step (the muscle's or M2); at the start, of the initial command.", depends_on=()),
-        Port("power1", "W", "Joint 1 power torque1 * omega10.", depends_on=()),
-        Port("power2", "W", "Joint 2 power torque2 * omega21.", depends_on=()),
+        # the torques are those at the end of the last step (a state); before the first step, those of the command
+        # at its start: M1 (torque mode) or k1 and theta10_rest (muscle mode), and likewise for joint 2
+        Port("torque1", "N.m", "Joint 1 torque at the end of the last step (the muscle's or M1); before the first step, of the initial command.", depends_on=_TORQUE1_INPUTS),
+        Port("torque2", "N.m", "Joint 2 torque at the end of the last step (the muscle's or M2); before the first step, of the initial command.", depends_on=_TORQUE2_INPUTS),
+        Port("power1", "W", "Joint 1 power torque1 * omega10.", depends_on=_TORQUE1_INPUTS),
+        Port("power2", "W", "Joint 2 power torque2 * omega21.", depends_on=_TORQUE2_INPUTS),
         Port("kinetic_energy", "J", "Kinetic energy of head, body and tail (1/2 qdot' D qdot).", depends_on=()),
         Port("hydro_power", "W", "Power of the water forces on the fish, F0.V0 + F1.V1 + F2.V2 (ground frame).", depends_on=("u0", "u1", "v1", "u2", "v2")),
         Port("work1", "J", "Joint 1 work int M1 omega10 dt since the start (net: work the water does on the joint counts negative).", depends_on=()),

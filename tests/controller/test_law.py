@@ -102,28 +102,30 @@ def test_reference_is_continuous_through_a_frequency_step(tmp_path):
         assert np.all(jumps <= bound), f"reference {col} jumps by {jumps.max():.3g} rad at the frequency step"
 
 
-def test_gait_changes_once_per_tail_beat_exactly_at_the_beat(tmp_path):
-    """gait_update = 'beat': a new (f, a) takes effect where the phase crosses a whole beat, inside a step."""
+def test_gait_changes_once_per_tail_beat_on_the_step_boundary_after_the_beat(tmp_path):
+    """gait_update = 'beat': a new (f, a) takes effect from the end of the step in which a tail beat ended."""
     table = write_table_file(tmp_path / "t.csv", [0.0, 1.0], [1.0, 3.0], [0.5, 1.5], ["steep"])
     p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0)
-    h = 7e-3  # not a divisor of any beat: every switch falls inside a step
+    h = 7e-3  # not a divisor of any beat: every beat ends inside a step
     n = 1000
     u = np.zeros((n, 6))
     u[:, 0] = np.where(np.arange(n) < n // 3, 0.2, 0.9)  # the table's gait jumps at t = 2.331 s
     y = run_model(p, u, h)
     f, a, phase = y[:, 6], y[:, 7], y[:, 9]
+    np.testing.assert_allclose(np.diff(phase), 2 * math.pi * f[:-1] * h, rtol=1e-12, err_msg="one gait per step")
     changes = np.nonzero(np.diff(f))[0]
-    # the gait starts at the table's for the speed at t0 (0 m/s); it takes the command's at the first beat,
-    # and the new command's at the first beat after it changed
+    # the gait starts at the table's for the speed at t0 (0 m/s); it takes the command's after the first beat,
+    # and the new command's after the first beat that ends after the command changed
     assert len(changes) == 2, changes
+    for k in changes:
+        beat = 2 * math.pi * math.floor(phase[k + 1] / (2 * math.pi))
+        assert phase[k] < beat <= phase[k + 1], "the switch follows the step in which the beat ended"
     k = changes[1]
-    beat = 2 * math.pi * math.ceil(phase[k] / (2 * math.pi))
-    assert phase[k] < beat <= phase[k + 1]
-    # within the step: the old frequency up to the beat, the new one after it
-    t_beat = (beat - phase[k]) / (2 * math.pi * f[k])
-    assert phase[k + 1] == pytest.approx(beat + 2 * math.pi * f[k + 1] * (h - t_beat), rel=1e-12)
     assert f[k + 1] == pytest.approx(2.8) and a[k + 1] == pytest.approx(1.4)
-    assert k * h >= (n // 3 - 1) * h
+    assert k >= n // 3 - 1
+    # and no switch anywhere else: between beats the gait is constant
+    beats = np.nonzero(np.floor(phase[1:] / (2 * math.pi)) > np.floor(phase[:-1] / (2 * math.pi)))[0]
+    assert set(changes) <= set(beats)
 
 
 def test_rest_angle_is_the_exact_filter_response_whatever_the_step():
@@ -287,3 +289,31 @@ def test_spindle_low_pass_is_the_exact_first_order_response():
         raw.step(k * H, H, u)
         np.testing.assert_allclose(low.outputs(u)[4:6], e_raw * -math.expm1(-(k + 1) * H / tau), rtol=1e-12)
     np.testing.assert_array_equal(raw.outputs(u)[4:6], e_raw)
+
+
+def test_the_command_held_over_a_step_ends_where_the_next_command_starts():
+    """What the plant holds over a step (k + k_rate h, the rest angle's Taylor series) meets the next command:
+    the stiffness exactly (the rate is the secant of the filters), the rest angle to the Taylor remainder, in
+    every step, including those in which a tail beat ended."""
+    h = 5e-3
+    u = synthetic_inputs(1200, h)
+    y = run_model(FishControllerParameters(mode="VMM"), u, h)
+    col = {p.name: k for k, p in enumerate(FishControllerModel.OUTPUTS)}
+    f = y[:, col["frequency"]]
+    assert np.ptp(f) > 0.1, "the gait must change (per beat), or the beat steps are not tested"
+    for j, ang in ((1, "theta10"), (2, "theta21")):
+        k, rate = y[:, col[f"k{j}"]], y[:, col[f"k{j}_rate"]]
+        assert np.ptp(k) > 1.0, "the stiffness must move"
+        # from the second step on (before the first, the rate is the filters' tangent), except where the set
+        # point itself steps (Kv (v* - v) jumps with it)
+        same = np.r_[False, u[1:-1, 0] == u[2:, 0]]
+        np.testing.assert_allclose((k[:-1] + rate[:-1] * h)[same], k[1:][same], rtol=1e-12, atol=1e-9,
+                                   err_msg=f"k{j} hold vs the next command")
+        assert same.sum() == len(same) - 2
+        g = [y[:, col[f"{ang}_rest{d}"]] for d in ("", "_rate", "_acc", "_jerk")]
+        taylor = g[0][:-1] + h * (g[1][:-1] + h * (g[2][:-1] / 2 + h * g[3][:-1] / 6))
+        # remainder of the third-order series: |g''''| h^4 / 24 with |g''''| <= (2 pi f)^4 a A (1 + 1/(w tau)...)
+        # bounded here generously by 2 (2 pi f_max)^4 a_max A h^4 / 24
+        w = 2 * math.pi * f.max()
+        bound = 2 * w ** 4 * y[:, col["amplitude"]].max() * 1.0123 * h ** 4 / 24
+        assert np.max(np.abs(taylor - g[0][1:])) < bound, f"{ang} rest angle hold vs the next command"

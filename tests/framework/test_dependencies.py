@@ -29,7 +29,9 @@ EXPECTED = {
                                      "p0x", "p0y", "p1x", "p1y", "p2x", "p2y", "kinetic_energy")},
         "thrust": ("u1", "v1", "u2", "v2"),
         "head_force": ("u0",),
-        **{name: _STATE for name in ("torque1", "torque2", "power1", "power2")},  # at the end of the last step
+        # at the end of the last step a state; before the first step, of the initial command
+        **{name: ("M1", "k1", "theta10_rest") for name in ("torque1", "power1")},
+        **{name: ("M2", "k2", "theta21_rest") for name in ("torque2", "power2")},
         "hydro_power": ("u0", "u1", "v1", "u2", "v2"),
         **{name: _STATE for name in ("work1", "work2", "work1_positive", "work2_positive", "useful_work",
                                      "head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work")},
@@ -154,7 +156,7 @@ def _flowfield_inputs(rng):
 #: cover all), random start parameters, random inputs, communication step [s] and steps before the check.
 _LIVE_CONTROLLER = {"speed_filter_tau": 0.0, "v_cmd_rate": 0.0, "spindle_tau": 0.0}
 CASES = {
-    "plant": ([{}, {"actuation": "torque"}], _plant_params, _plant_inputs, 1e-3, 5),
+    "plant": ([{}, {"actuation": "torque"}], _plant_params, _plant_inputs, 1e-3, 1),  # 0 or 1 steps: see torque1
     "controller": (
         [{}, _LIVE_CONTROLLER, {**_LIVE_CONTROLLER, "spindle": "hasan"}, {**_LIVE_CONTROLLER, "mode": "PM"},
          {**_LIVE_CONTROLLER, "filter_placement": "torque"}, {**_LIVE_CONTROLLER, "filter_placement": "none"},
