@@ -12,10 +12,14 @@ written as an integer (``42``) and a Boolean as ``0`` or ``1``, without a unit. 
 run that fails or is interrupted (Ctrl-C, SIGTERM through :func:`cosim.master.main`) leaves every row it
 computed on disk. A process killed outright (SIGKILL) loses the block being filled (up to ``batch - 1`` rows);
 a power cut can also lose what the operating system had not written yet, unless ``fsync=True``.
+
+A block that cannot be written (a full disk) is cut off again: the file is truncated to the end of the last
+complete row and :class:`RecordingError` is raised, so the file never ends in a partial row.
 """
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import math
 import os
@@ -126,8 +130,46 @@ def read_csv(path: str | Path) -> Table:
     return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units)))
 
 
+class RecordingError(Exception):
+    """A result file could not be written: which file, the operating system's reason, what is kept.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    reason : str
+        The operating system's reason (``"[Errno 28] No space left on device"``).
+    rows : int, optional
+        Complete data rows in the file (for a CSV file), ``None`` otherwise.
+    removed : bool
+        The file itself was removed during the run (with its folder, say), so nothing of it is kept.
+    """
+
+    def __init__(self, path: Path, reason: str, rows: int | None = None, removed: bool = False):
+        self.path, self.reason, self.rows, self.removed = Path(path), reason, rows, removed
+        self.summary_error: str | None = None  # why summary.json could not be written either, if it could not
+        super().__init__(path, reason)
+
+    def __str__(self) -> str:
+        text = f"cannot write {self.path}: {self.reason}"
+        if self.removed:
+            text += "; the file was removed during the run, with the rows written before"
+        elif self.rows is not None:
+            text += f"; its {self.rows} complete rows are kept"
+        if self.summary_error:
+            text += f"; summary.json not written: {self.summary_error}"
+        return text
+
+
+def os_reason(exc: OSError) -> str:
+    """``"[Errno 28] No space left on device"``: an ``OSError``'s number and text without the file name."""
+    if exc.errno is None:
+        return str(exc)
+    return f"[Errno {exc.errno}] {exc.strerror or os.strerror(exc.errno)}"
+
+
 class CsvRecorder:
-    """Streams rows to ``path`` as CSV, one flush per block of rows.
+    """Streams rows to ``path`` as CSV, one write per block of rows, always ending at a row boundary.
 
     Parameters
     ----------
@@ -135,26 +177,37 @@ class CsvRecorder:
         Output file (its folder is created; an existing file is replaced).
     fsync : bool
         Also ``os.fsync`` after each block (survives a power cut, costs a disk round trip per block).
+
+    Raises
+    ------
+    RecordingError
+        From :meth:`start` or :meth:`write` when the file cannot be written (a full disk, a removed file):
+        the file is then truncated back to its last complete row, and further writes are refused.
     """
 
     def __init__(self, path: str | Path, fsync: bool = False):
         self.path = Path(path)
         self.fsync = fsync
-        self._f: io.TextIOBase | None = None
+        self._f: io.RawIOBase | None = None
         self.rows = 0
+        self._good = 0  # bytes in the file up to the end of its last complete row
+        self._failed: RecordingError | None = None
         self._whole: list[int] = []  # columns of Integer and Boolean variables
 
     def start(self, columns: list[str], units: list[str], types: list[str] | None = None) -> None:
         self._whole = [j for j, t in enumerate(types or []) if t != "Real"]
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "w", encoding="utf-8", newline="\n")
-        self._f.write(",".join(header_cell(c, u) for c, u in zip(columns, units)) + "\n")
-        self._f.flush()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            # unbuffered: a failed write leaves nothing behind in a buffer that close() would write half of
+            self._f = open(self.path, "wb", buffering=0)
+        except OSError as exc:
+            raise RecordingError(self.path, os_reason(exc)) from None
+        self._put(",".join(header_cell(c, u) for c, u in zip(columns, units)) + "\n", 0)
 
     def write(self, rows: np.ndarray) -> None:
         r = repr
         if not self._whole:
-            self._f.write("".join(",".join(map(r, row)) + "\n" for row in rows.tolist()))
+            text = "".join(",".join(map(r, row)) + "\n" for row in rows.tolist())
         else:
             lines = []
             for row in rows.tolist():
@@ -162,16 +215,43 @@ class CsvRecorder:
                 for j in self._whole:
                     cells[j] = str(int(row[j]))
                 lines.append(",".join(cells) + "\n")
-            self._f.write("".join(lines))
-        self._f.flush()
-        if self.fsync:
-            os.fsync(self._f.fileno())
-        self.rows += len(rows)
+            text = "".join(lines)
+        self._put(text, len(rows))
+
+    def _put(self, text: str, n_rows: int) -> None:
+        """Write whole rows; on failure truncate back to the last complete row and raise RecordingError."""
+        if self._failed is not None:
+            raise self._failed
+        encoded = text.encode("utf-8")
+        data = memoryview(encoded)
+        fd = self._f.fileno()
+        try:
+            while data:
+                data = data[self._f.write(data):]  # a raw write may write part of the block and then fail
+            if self.fsync:
+                os.fsync(fd)
+            if os.fstat(fd).st_nlink == 0:  # removed (its folder deleted): rows would go nowhere
+                raise OSError(errno.ENOENT, os.strerror(errno.ENOENT))
+        except OSError as exc:
+            removed = exc.errno == errno.ENOENT
+            try:
+                os.ftruncate(fd, self._good)
+                os.lseek(fd, self._good, os.SEEK_SET)
+            except OSError:
+                pass
+            self._failed = RecordingError(self.path, os_reason(exc), None if removed else self.rows,
+                                          removed)
+            raise self._failed from None
+        self._good += len(encoded)
+        self.rows += n_rows
 
     def close(self) -> None:
         if self._f is not None:
-            self._f.close()
-            self._f = None
+            f, self._f = self._f, None
+            try:
+                f.close()
+            except OSError:  # nothing is buffered: a failure here (NFS) changes nothing that was written
+                pass
 
 
 class TableRecorder:
