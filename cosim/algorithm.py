@@ -37,6 +37,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from .recorder import RecordingError, os_reason
 from .slaves import SlaveError, SlaveTerminated
 
 
@@ -192,20 +193,28 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
         if k:
             block, k = rows[:k], 0  # emptied first: an interrupted write is never written twice
             for ob in observers:
-                ob.write(block)
+                try:
+                    ob.write(block)
+                except OSError as exc:  # an observer of another kind: still a recording failure, not a component's
+                    raise RecordingError(getattr(exc, "filename", None) or getattr(ob, "path", "?"), os_reason(exc)) from None
 
     stop = STOP
     deferring = threading.current_thread() is threading.main_thread()  # signal handlers run there only
 
     status, error, note = "ok", None, None
     phase_who = None  # the slave being called outside the hot loop (for a message naming it)
+    stage = "initialization"  # or "stepping"
     with contextlib.ExitStack() as stack:
         slots: dict[str, _Slot] = {}
         try:
             if deferring:
                 stop.pending, stop.deferring = None, True
             for cs in system.components:
-                slave = cs.factory(log)
+                phase_who = cs.name  # loading an FMU can fail (a missing binary): blame it by name
+                try:
+                    slave = cs.factory(log)
+                except SlaveError as exc:  # made before the start time is known to it
+                    raise SlaveError(cs.name, t0, exc.what) from None
                 stack.callback(slave.free)  # freed in all cases, in reverse order of creation
                 slots[cs.name] = _Slot(cs, slave)
 
@@ -294,7 +303,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             Y[0] = t0
             for name in names:
                 read(slots[name])
-            _check_finite(Y, slots, names, t0)
+            _check_finite(Y, slots, order, t0)
             np.take(Y, rec, out=rows[0])
             k = 1
             if stop.pending is not None:
@@ -333,6 +342,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             phase_who = None
             if jacobi:
                 np.take(Y, src, out=U)
+            stage = "stepping"
             for n in range(N):
                 t = t0 + n * h
                 steps, reads, others = hot[n % period]
@@ -362,7 +372,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 if n1 in event_steps:
                     _apply_events(event_steps[n1], slots, phases[n % period], t1)
                 if not isfinite(Y.dot(Y)):  # NaN or inf anywhere (a huge finite value only costs a recheck)
-                    _check_finite(Y, slots, names, t1)
+                    _check_finite(Y, slots, order, t1)  # in stepping order: the first one had finite inputs
                 if jacobi:
                     take(Y, src, out=U)
                 take(Y, rec, out=rows[k])
@@ -381,6 +391,9 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 slots[name].slave.terminate()
             if stop.pending is not None:
                 raise stop.pending
+        except RecordingError:
+            t_loop1 = _time.perf_counter()
+            raise  # the caller reports it (the file and the reason); the components are freed on the way out
         except SlaveTerminated as exc:
             # a normal end at the last recorded row (t0 + n_done h, where the refused step began)
             t_loop1 = _time.perf_counter()
@@ -394,7 +407,13 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     SlaveError(phase_who or "?", t0 + n_done * h, f"terminate: {type(exc2).__name__}: {exc2}"))
         except SlaveError as exc:
             t_loop1 = _time.perf_counter()
-            status, error = "failed", str(exc)
+            if stage == "stepping" and system.algorithm == "jacobi":
+                culprits: list[str] = []  # every input was routed from outputs checked finite
+            else:  # Gauss-Seidel routes at once; initialization routes from every output read so far
+                culprits = order[:order.index(exc.instance)] if stage == "stepping" and exc.instance in order else \
+                    [n for n in order if n != exc.instance]
+            status, error = "failed", str(_first_non_finite(exc, locals().get("Y"), slots, culprits,
+                                                            t0 + (n_done + (stage == "stepping")) * h))
         except Exception as exc:  # noqa: BLE001 - fmpy raises its own exceptions from setReal/getReal
             # `who` names the slave being called (a zero-cost try: nothing is tracked per step for this)
             t_loop1 = _time.perf_counter()
@@ -434,3 +453,19 @@ def _check_finite(Y: np.ndarray, slots: dict[str, _Slot], names: list[str], t: f
         bad = [v for v, x in zip(s.reads, Y[s.y0:s.y1]) if not math.isfinite(x)]
         if bad:
             raise SlaveError(name, t, f"non-finite output {', '.join(bad)}")
+
+
+def _first_non_finite(exc: SlaveError, Y: np.ndarray | None, slots: dict[str, _Slot], culprits: list[str], t: float
+                      ) -> SlaveError:
+    """The error to report for ``exc``: ``exc`` itself, unless one of ``culprits`` (the slaves whose outputs may
+    have been routed to the failing one already, in stepping order) holds a non-finite output: the first such
+    slave is then the one to blame. Looked for only after a failure, so the hot loop pays nothing for it.
+    """
+    if Y is None:
+        return exc
+    for name in culprits:
+        s = slots[name]
+        bad = [v for v, x in zip(s.reads, Y[s.y0:s.y1]) if not math.isfinite(x)]
+        if bad:
+            return SlaveError(name, t, f"non-finite output {', '.join(bad)}, routed to {exc.instance!r}, which then failed: {exc.what}")
+    return exc
