@@ -9,7 +9,8 @@ Exit status: 0 all variants ran (to the stop time, or, status ``terminated``, to
 simulation itself); 1 a run failed (a component error, a build error, results that cannot be written); 2 the
 scenario is invalid or missing, or the command line is (every problem on its own line, no traceback); 130
 interrupted (Ctrl-C, SIGINT); 143
-terminated (SIGTERM). An interrupted or terminated run keeps the rows it computed and its summary.
+terminated (SIGTERM); 129 hung up (SIGHUP, a closed terminal; ignored under ``nohup``). An interrupted,
+terminated or hung-up run keeps the rows it computed and its summary.
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
-from .recorder import CsvRecorder, TableRecorder
+from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
 from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, one_line, recorded_columns,
                        time_grid_problems, validate, _step_of)
 
@@ -142,17 +143,25 @@ class Progress:
         self.t0 = time.perf_counter()
 
     def __call__(self, n: int, total: int) -> None:
+        if self.stream is None:
+            return
         frac = n / total
         filled = int(round(frac * self.width))
         elapsed = time.perf_counter() - self.t0
         eta = elapsed / frac * (1 - frac) if frac > 0 else 0.0
-        self.stream.write(f"\r{self.label:>10} [{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f} %  "
-                          f"{elapsed:6.1f} s, {eta:5.1f} s left ")
-        self.stream.flush()
+        self._put(f"\r{self.label:>10} [{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f} %  "
+                  f"{elapsed:6.1f} s, {eta:5.1f} s left ")
 
     def done(self) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
+        if self.stream is not None:
+            self._put("\n")
+
+    def _put(self, text: str) -> None:
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except OSError:  # the terminal is gone (closed: SIGHUP follows): the run goes on without a bar
+            self.stream = None
 
 
 _TABLE_ROWS = (
@@ -278,24 +287,47 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         table = TableRecorder()
         csv = CsvRecorder(csv_path)
         bar = Progress(vname, stream) if progress and not quiet else None
-        with open(log_path, "w", encoding="utf-8") as log_file:
+        try:
+            log_file = open(log_path, "w", encoding="utf-8")
+        except OSError as exc:
+            raise _recording_failed(RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv) from None
+        log_failure: list[OSError] = []
+        try:
             def sink(instance: str, status: str, message: str, _f=log_file) -> None:
-                _f.write(f"{instance} [{status}] {message}\n")
-                _f.flush()
+                # called from inside an FMU (a ctypes callback): never raise
+                if not log_failure:
+                    try:
+                        _f.write(f"{instance} [{status}] {message}\n")
+                        _f.flush()
+                    except OSError as exc:
+                        log_failure.append(exc)
                 if not quiet and status not in ("ok", "pending"):
-                    stream.write(f"{vname}: {instance} [{status}] {message}\n")
+                    try:
+                        stream.write(f"{vname}: {instance} [{status}] {message}\n")
+                    except OSError:  # the terminal is gone
+                        pass
 
             try:
                 result = simulate(system, [csv, table], log=sink, progress=bar)
-            except KeyboardInterrupt:
+            except RecordingError as exc:
+                raise _recording_failed(exc, summary, out_dir, vname, csv) from None
+            except KeyboardInterrupt as exc:
                 summary["variants"][vname] = {"status": "interrupted", "steps": max(csv.rows - 1, 0),
                                               "csv": csv_path.name, "log": log_path.name}
-                _write_json(out_dir / "summary.json", summary)
+                try:
+                    _write_json(out_dir / "summary.json", summary)
+                except OSError as exc2:  # said in main()'s message
+                    exc.summary_error = os_reason(exc2)
                 raise
             finally:
                 csv.close()
                 if bar is not None:
                     bar.done()
+        finally:
+            try:
+                log_file.close()
+            except OSError as exc:  # a last buffered message that cannot be written
+                log_failure.append(exc)
         entry: dict[str, Any] = {"overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
                                  "csv": csv_path.name, "log": log_path.name}
         summary["variants"][vname] = entry
@@ -313,7 +345,9 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
             else:
                 entry["metrics"] = compute_metrics(outcome.tables[vname], segments)
         summary["segments"] = all_segments
-        _write_json(out_dir / "summary.json", summary)
+        if log_failure:
+            raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)
+        _write_summary(out_dir, summary)
         if result.status == "terminated" and not quiet:
             stream.write(f"variant {vname}: {result.note}\n")
         elif result.status not in ("ok", "terminated"):
@@ -324,11 +358,39 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         except ImportError as exc:
             summary["plots_error"] = f"cosim.plots unavailable: {exc}"
         else:
-            outcome.plots = list(plot_variants({k: v for k, v in outcome.tables.items() if len(v["time"]) > 1},
-                                               out_dir, all_segments))
+            try:
+                outcome.plots = list(plot_variants({k: v for k, v in outcome.tables.items() if len(v["time"]) > 1},
+                                                   out_dir, all_segments))
+            except OSError as exc:  # a figure that cannot be written: the summary says so, the run fails
+                failure = RecordingError(exc.filename or out_dir, os_reason(exc))
+                summary["plots_error"] = str(failure)
+                try:
+                    _write_json(out_dir / "summary.json", summary)
+                except OSError as exc2:
+                    failure.summary_error = os_reason(exc2)
+                raise failure from None
             summary["plots"] = [p.name for p in outcome.plots]
-        _write_json(out_dir / "summary.json", summary)
+        _write_summary(out_dir, summary)
     return outcome
+
+
+def _recording_failed(exc: RecordingError, summary: dict[str, Any], out_dir: Path, vname: str,
+                      csv: CsvRecorder) -> RecordingError:
+    """``exc``, after marking the variant failed in the summary and writing that where it can be."""
+    summary["variants"][vname] = {"status": "failed", "error": str(exc), "steps": max(csv.rows - 1, 0),
+                                  "csv": csv.path.name, "log": f"{vname}.log"}
+    try:
+        _write_json(out_dir / "summary.json", summary)
+    except OSError as exc2:
+        exc.summary_error = os_reason(exc2)
+    return exc
+
+
+def _write_summary(out_dir: Path, summary: dict[str, Any]) -> None:
+    try:
+        _write_json(out_dir / "summary.json", summary)
+    except OSError as exc:
+        raise RecordingError(out_dir / "summary.json", os_reason(exc)) from None
 
 
 def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float | None = None,
@@ -385,8 +447,15 @@ def _jsonable(obj: Any) -> Any:
 
 def _write_json(path: Path, obj: Any) -> None:
     tmp = path.with_suffix(".json.partial")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2) + "\n", encoding="utf-8")
-    tmp.replace(path)  # a reader never sees half a summary
+    try:
+        tmp.write_text(json.dumps(_jsonable(obj), indent=2) + "\n", encoding="utf-8")
+        tmp.replace(path)  # a reader never sees half a summary
+    except OSError:
+        try:  # a full disk: the previous summary stays, without a partial one beside it
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        raise
 
 
 # -- the CLI --------------------------------------------------------------------------------------------
@@ -416,18 +485,45 @@ def _parser() -> argparse.ArgumentParser:
 class Terminated(KeyboardInterrupt):
     """Raised in the main thread by :func:`main`'s SIGTERM handler: the run stops as on Ctrl-C."""
 
+    signal_name, verb, exit_status = "SIGTERM", "terminated", 143
+
+
+class HungUp(Terminated):
+    """Raised by :func:`main`'s SIGHUP handler (the terminal was closed): handled as SIGTERM, exit status 129."""
+
+    signal_name, verb, exit_status = "SIGHUP", "hung up", 129
+
 
 def _on_signal(signum: int, frame: Any) -> None:
     # raised between macro steps during a run (cosim.algorithm.StopRequest), at once otherwise
-    STOP.request(Terminated("SIGTERM") if signum == signal.SIGTERM else KeyboardInterrupt())
+    STOP.request({signal.SIGTERM: Terminated, signal.SIGHUP: HungUp}.get(signum, KeyboardInterrupt)())
+
+
+def _say(stream: TextIO, line: str) -> None:
+    """Print ``line``; a terminal that is gone (after SIGHUP: EIO) changes nothing about the exit status."""
+    try:
+        print(line, file=stream)
+        stream.flush()
+    except (OSError, ValueError):
+        pass
+
+
+def _stopped(exc: KeyboardInterrupt) -> str:
+    """The one line for a run stopped by a signal."""
+    what = f"{exc.verb} ({exc.signal_name})" if isinstance(exc, Terminated) else "interrupted"
+    line = f"error: {what}; the rows computed so far are in the CSV files"
+    if getattr(exc, "summary_error", None):
+        line += f"; summary.json not written: {exc.summary_error}"
+    return line
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status.
 
     0 ok (also when a component ended the simulation itself), 1 run failed, 2 bad scenario, 130 interrupted (``KeyboardInterrupt``: Ctrl-C), 143 terminated
-    (SIGTERM, 128 + 15). While it runs in the main thread, SIGTERM raises :class:`Terminated` (a
-    ``KeyboardInterrupt``) and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
+    (SIGTERM, 128 + 15), 129 hung up (SIGHUP, 128 + 1). While it runs in the main thread, SIGTERM raises
+    :class:`Terminated` (a ``KeyboardInterrupt``), SIGHUP (unless ignored, as under ``nohup``) :class:`HungUp`
+    (a :class:`Terminated`), and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
     at the next macro-step boundary, never inside an FMU (see :class:`cosim.algorithm.StopRequest`), so a
     terminated run keeps its rows and summary as an interrupted one does. A second signal before that
     boundary raises at once. The previous handlers are restored on return.
@@ -439,17 +535,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGTERM, signal.SIGINT):
+        for signum in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
             old = signal.getsignal(signum)
-            if signum == signal.SIGINT and old in (signal.SIG_IGN, None):
-                continue  # e.g. a background job: Ctrl-C is not for it
+            if signum != signal.SIGTERM and old in (signal.SIG_IGN, None):
+                continue  # e.g. a background job (Ctrl-C is not for it), nohup (a hang-up is not)
             previous[signum] = old
             signal.signal(signum, _on_signal)
     try:
         return _main(args)
-    except Terminated:  # arrived outside _main's own handling (e.g. while it printed)
-        print("error: terminated (SIGTERM); the rows computed so far are in the CSV files", file=sys.stderr)
-        return 143
+    except Terminated as exc:  # arrived outside _main's own handling (e.g. while it printed)
+        _say(sys.stderr, _stopped(exc))
+        return exc.exit_status
     finally:
         for signum, old in previous.items():
             signal.signal(signum, old)
@@ -481,14 +577,17 @@ def _main(args: argparse.Namespace) -> int:
     except BuildError as exc:
         print(f"error: {one_line(str(exc))}", file=err)
         return 1
-    except OSError as exc:  # writing results failed after the checks (a full disk, a folder removed meanwhile)
-        print(f"error: {one_line(str(exc))}", file=err)
+    except RecordingError as exc:  # writing results failed after the checks (a full disk, a folder removed meanwhile)
+        _say(err, f"error: {one_line(str(exc))}")
         return 1
-    except Terminated:
-        print("error: terminated (SIGTERM); the rows computed so far are in the CSV files", file=err)
-        return 143
-    except KeyboardInterrupt:
-        print("error: interrupted; the rows computed so far are in the CSV files", file=err)
+    except OSError as exc:
+        _say(err, f"error: {one_line(str(exc))}")
+        return 1
+    except Terminated as exc:
+        _say(err, _stopped(exc))
+        return exc.exit_status
+    except KeyboardInterrupt as exc:
+        _say(err, _stopped(exc))
         return 130
     if not args.quiet:
         print(comparison_table(outcome.summary))

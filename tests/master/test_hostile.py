@@ -459,7 +459,7 @@ def test_a_write_failure_during_a_run_is_one_line_exit_1(tmp_path, monkeypatch, 
     path.write_text(json.dumps(BASE))
     monkeypatch.setattr(CsvRecorder, "write", full)  # the disk fills after the checks passed
     assert main([str(path), "--out", str(tmp_path / "o"), "--quiet", "--no-plots"]) == 1
-    assert capsys.readouterr().err == f"error: [Errno 28] No space left on device: '{tmp_path / 'o' / 'A.csv'}'\n"
+    assert capsys.readouterr().err == f"error: cannot write {tmp_path / 'o' / 'A.csv'}: [Errno 28] No space left on device\n"
 
 
 # -- the importable API: data given in-process ------------------------------------------------------------
