@@ -14,9 +14,15 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import errno
+import fcntl
+import hashlib
 import itertools
+import os
+import re
 import shutil
 import tempfile
+import time as _time
 import weakref
 from pathlib import Path
 from typing import Any, Callable
@@ -28,25 +34,156 @@ LogSink = Callable[[str, str, str], None]  # (instance name, status, message)
 _STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
 
 
-# One extraction per FMU file and process. Python FMUs import their modules once per process from the first
-# extracted copy, so that copy must outlive every instance that was freed; it is removed at exit.
-_EXTRACTED: dict[tuple[str, int, int], str] = {}
+# -- where FMUs are extracted ------------------------------------------------------------------------------
+# Every process extracts into its own folder `pid<PID>-<random>` below one per-user root, and holds an
+# exclusive flock on the folder's `owner.lock` for as long as it lives. At exit the folder is removed; a
+# process that could not (SIGKILL, a segfault, a closed terminal's SIGHUP before the handlers) leaves its
+# folder unlocked, and the next process that extracts removes it. A folder whose lock is held is never
+# touched: pythonfmu imports an FMU's modules from the first extraction for the life of the process.
+EXTRACT_ROOT_ENV = "ROBOFISH_EXTRACT_DIR"
+_LOCK_NAME = "owner.lock"
+_OWN: tuple[int, Path, int] | None = None  # (pid, folder, fd holding the lock) of this process
+
+
+def extraction_root() -> Path:
+    """The per-user folder below which FMUs and SSP archives are extracted.
+
+    ``$ROBOFISH_EXTRACT_DIR`` if set, else ``$XDG_CACHE_HOME/robofish-cosim/extracted`` (default
+    ``~/.cache/robofish-cosim/extracted``).
+    """
+    env = os.environ.get(EXTRACT_ROOT_ENV)
+    if env:
+        return Path(env)
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "robofish-cosim" / "extracted"
+
+
+def _usable_root() -> Path:
+    root = extraction_root()
+    try:
+        root.mkdir(parents=True, exist_ok=True, mode=0o700)
+        if os.access(root, os.W_OK | os.X_OK):
+            return root
+    except OSError:
+        pass
+    # no writable home (a locked-down CI user): a per-user folder in the temp folder, if it is really ours
+    root = Path(tempfile.gettempdir()) / f"robofish-cosim-{os.getuid()}"
+    try:
+        root.mkdir(mode=0o700, exist_ok=True)
+        st = os.lstat(root)
+        if st.st_uid == os.getuid() and not os.path.islink(root) and os.access(root, os.W_OK | os.X_OK):
+            return root
+    except OSError:
+        pass
+    return Path(tempfile.mkdtemp(prefix="robofish-cosim-"))
+
+
+def remove_stale_extractions(root: Path, grace: float = 60.0) -> list[Path]:
+    """Remove the extraction folders below ``root`` whose process has ended; returns the removed folders.
+
+    A folder is stale when nobody holds the lock on its ``owner.lock``, or, lacking a lock file, when it was
+    left half-made more than ``grace`` seconds ago.
+    """
+    removed = []
+    try:
+        entries = list(os.scandir(root))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not (entry.name.startswith(("pid", ".new-")) and entry.is_dir(follow_symlinks=False)):
+            continue
+        folder = Path(entry.path)
+        try:
+            fd = os.open(folder / _LOCK_NAME, os.O_RDWR | os.O_CLOEXEC | os.O_NOFOLLOW)
+        except FileNotFoundError:
+            try:
+                if _time.time() - entry.stat(follow_symlinks=False).st_mtime > grace:
+                    shutil.rmtree(folder, ignore_errors=True)
+                    removed.append(folder)
+            except OSError:
+                pass
+            continue
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # held: its process is alive
+            os.close(fd)
+            continue
+        try:
+            shutil.rmtree(folder, ignore_errors=True)  # removed while holding its lock: nobody adopts it meanwhile
+            removed.append(folder)
+        finally:
+            os.close(fd)
+    return removed
+
+
+def process_folder() -> Path:
+    """This process's extraction folder (made, and the stale folders of ended processes removed, on first use)."""
+    global _OWN
+    if _OWN is not None and _OWN[0] == os.getpid():
+        return _OWN[1]
+    root = _usable_root()
+    remove_stale_extractions(root)
+    new = Path(tempfile.mkdtemp(prefix=".new-", dir=root))  # not taken for stale: locked before it is renamed
+    fd = os.open(new / _LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    folder = root / f"pid{os.getpid()}-{new.name[len('.new-'):]}"
+    os.rename(new, folder)
+    _OWN = (os.getpid(), folder, fd)
+    return folder
+
+
+@atexit.register
+def _remove_process_folder() -> None:
+    if _OWN is not None and _OWN[0] == os.getpid():  # not in a forked child: the parent still uses it
+        shutil.rmtree(_OWN[1], ignore_errors=True)
+        os.close(_OWN[2])
+
+
+# One extraction per FMU (by content) and process. Python FMUs import their modules once per process from the
+# first extracted copy, so that copy must outlive every instance that was freed; it is removed at exit.
+_EXTRACTED: dict[str, str] = {}
+_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+
+def fmu_digest(path: Path) -> str:
+    """SHA-256 of an FMU file (hex), cached per path, modification time and size."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _DIGESTS:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
 
 
 def _extract_once(path: Path) -> str:
     from fmpy import extract
 
-    st = path.stat()
-    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path), tempfile.mkdtemp(prefix=f"robofish_{path.stem}_"))
-    return _EXTRACTED[key]
+    digest = fmu_digest(path)
+    if digest not in _EXTRACTED:
+        _EXTRACTED[digest] = extract(str(path), tempfile.mkdtemp(prefix=f"{path.stem[:40]}-{digest[:12]}-",
+                                                                 dir=process_folder()))
+    return _EXTRACTED[digest]
 
 
-@atexit.register
-def _remove_extracted() -> None:
-    for folder in _EXTRACTED.values():
-        shutil.rmtree(folder, ignore_errors=True)
+# -- FMUs that returned fmi2Fatal ----------------------------------------------------------------------
+# FMI 2.0: after fmi2Fatal no function of the FMU may be called again, for any instance. A pythonfmu FMU
+# instantiated again after a fatal error crashed the process at exit. So a fatal status is recorded per FMU
+# (by content) for the life of the process, and such an FMU is refused before it is loaded again.
+_FATAL: dict[str, str] = {}  # digest -> what returned fatal, in which component, when
+
+
+def fatal_record(path: str | Path) -> str | None:
+    """What returned fmi2Fatal earlier in this process for the FMU at ``path`` (same content), or ``None``."""
+    try:
+        return _FATAL.get(fmu_digest(Path(path)))
+    except OSError:
+        return None
 
 
 # -- FMU log messages ------------------------------------------------------------------------------------
@@ -83,7 +220,8 @@ class SlaveError(RuntimeError):
     """A component failed: which one, when and why are in the message."""
 
     def __init__(self, instance: str, time: float, what: str, messages: list[str] | None = None):
-        detail = f"; FMU said: {' | '.join(messages)}" if messages else ""
+        # an FMU's message may span lines (a Python traceback): kept on the error's one line
+        detail = f"; FMU said: {' | '.join(m.replace(chr(13), '').replace(chr(10), ' ') for m in messages)}" if messages else ""
         super().__init__(f"component {instance!r} failed at t = {time:.6g} s: {what}{detail}")
         self.instance, self.time, self.what = instance, time, what
 
@@ -136,17 +274,29 @@ class FmuSlave(_StartUp):
         if self.md.coSimulation is None:
             raise ValueError(f"{self.path}: not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self._real_names = {v.valueReference: v.name for v in self.md.modelVariables if v.type == "Real"}
         self._sink = log
         self.messages: list[str] = []  # error/warning messages of the FMU, newest last
         self.errors_logged = 0  # messages logged with status error or fatal
-        self._dir = _extract_once(self.path)
-        self._fmu = fmi2.FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=self._dir,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            instanceName=instance_name,
-        )
+        self._fmu = None
         self._instantiated = False
+        self._digest = fmu_digest(self.path)
+        if self._digest in _FATAL:
+            raise SlaveError(instance_name, 0.0, f"{self.path} is not loaded again: it returned fmi2Fatal earlier in "
+                                                 f"this process ({_FATAL[self._digest]}), after which FMI allows no "
+                                                 "further call to it; run it in a new process")
+        self._dir = _extract_once(self.path)
+        try:
+            self._fmu = fmi2.FMU2Slave(
+                guid=self.md.guid,
+                unzipDirectory=self._dir,
+                modelIdentifier=self.md.coSimulation.modelIdentifier,
+                instanceName=instance_name,
+            )
+        except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception for a missing binary
+            # the extraction folder means nothing to the user: name the file inside the FMU instead
+            why = str(exc).replace(str(self._dir).rstrip("/") + "/", "")
+            raise SlaveError(instance_name, 0.0, f"cannot load {self.path}: {why}") from None
         self._time = 0.0
         self._error_time: float | None = None  # the time of the call during which the FMU last logged an error
         self._comp = None
@@ -173,9 +323,25 @@ class FmuSlave(_StartUp):
         if self._sink is not None:
             self._sink(self.name, level, text)
 
-    def _check(self, status: int, what: str) -> None:
+    def _check(self, status: int, what: str, cause: str = "") -> None:
         if status > 1:  # warning is fine; discard, error and fatal stop the run
-            raise SlaveError(self.name, self._time, f"{what} returned {_STATUS.get(status, status)}", self.messages[-3:])
+            if status == 4:
+                _FATAL.setdefault(self._digest, f"{what} of component {self.name!r} at t = {self._time:.6g} s")
+            raise SlaveError(self.name, self._time, f"{what} returned {_STATUS.get(status, status)}{cause}",
+                             self.messages[-3:])
+
+    def _check_values(self, status: int, call: str, vrs: Any) -> None:
+        """``_check`` for getReal/setReal, naming the variables asked for, and those the FMU did not know."""
+        names = [self._real_names.get(vr, f"#{vr}") for vr in vrs]
+        # pythonfmu reports a value reference its Python class never registered as a Python exception with the
+        # call's arguments (`[getReal] PyObject_CallMethod (999,)`): name that variable and say why
+        unknown = {int(m) for text in self.messages[-3:] for m in re.findall(r"\((\d+),\)", text)} & set(vrs)
+        cause = ""
+        if unknown:
+            cause = ": the FMU does not know " + ", ".join(
+                f"{self._real_names.get(vr, vr)} (value reference {vr})" for vr in sorted(unknown)) + \
+                ", which its modelDescription.xml declares"
+        self._check(status, f"{call}({', '.join(names)})", cause)
 
     # -- life cycle -----------------------------------------------------------------------------------
     def instantiate(self, logging_on: bool = True) -> None:
@@ -245,6 +411,8 @@ class FmuSlave(_StartUp):
         try:
             status = fn(*args)
         except Exception as exc:  # fmpy raises on error statuses
+            if getattr(exc, "status", None) == 4:
+                _FATAL.setdefault(self._digest, f"{what} of component {self.name!r} at t = {self._time:.6g} s")
             raise SlaveError(self.name, self._time, f"{what} failed ({exc})", self.messages[-3:]) from None
         self._check(status, what)
 
@@ -257,12 +425,12 @@ class FmuSlave(_StartUp):
     def set_real(self, vrs: Any, values: Any) -> None:
         status = self._f_set_real(self._comp, vrs, len(vrs), values)
         if status > 1:
-            self._check(status, "setReal")
+            self._check_values(status, "setReal", vrs)
 
     def get_real(self, vrs: Any, values: Any) -> Any:
         status = self._f_get_real(self._comp, vrs, len(vrs), values)
         if status > 1:
-            self._check(status, "getReal")
+            self._check_values(status, "getReal", vrs)
         return values
 
     def other_reader(self, names: list[str]) -> Callable[[np.ndarray], None]:
