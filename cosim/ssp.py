@@ -434,7 +434,9 @@ def _extract(path: Path) -> Path:
         raise FileNotFoundError(f"SSP file not found: {src}")
     if not zipfile.is_zipfile(path):
         raise ScenarioError(src, [Problem("", f"not a zip archive; an .ssp is a zip with {SSD_FILE} at its root")])
-    folder = Path(tempfile.mkdtemp(prefix="robofish_ssp_"))
+    from .slaves import process_folder  # removed at exit, or by a later run if this one is killed
+
+    folder = Path(tempfile.mkdtemp(prefix="ssp_", dir=process_folder()))
     _EXTRACTED.append(str(folder))
     try:
         with zipfile.ZipFile(path) as z:
