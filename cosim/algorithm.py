@@ -420,8 +420,11 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             name = locals().get("who") or phase_who
             messages = slots[name].slave.messages[-3:] if name in slots else None
             status, error = "failed", str(SlaveError(name or "?", t0 + n_done * h, f"{type(exc).__name__}: {exc}", messages))
-        except KeyboardInterrupt:
-            flush()
+        except KeyboardInterrupt as exc:
+            try:
+                flush()
+            except RecordingError as failure:  # the signal still decides the exit; the message tells the rest
+                exc.recording_error = failure
             raise
         finally:
             if deferring:

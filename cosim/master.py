@@ -512,6 +512,8 @@ def _stopped(exc: KeyboardInterrupt) -> str:
     """The one line for a run stopped by a signal."""
     what = f"{exc.verb} ({exc.signal_name})" if isinstance(exc, Terminated) else "interrupted"
     line = f"error: {what}; the rows computed so far are in the CSV files"
+    if getattr(exc, "recording_error", None):  # the last rows could not be written
+        line += f"; but {exc.recording_error}"
     if getattr(exc, "summary_error", None):
         line += f"; summary.json not written: {exc.summary_error}"
     return line

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import atexit
 import ctypes
-import errno
-import fcntl
 import hashlib
 import itertools
 import os
@@ -28,6 +26,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: each process extracts into a temporary folder, removed at exit only
+    fcntl = None
 
 LogSink = Callable[[str, str, str], None]  # (instance name, status, message)
 
@@ -67,11 +70,12 @@ def _usable_root() -> Path:
     except OSError:
         pass
     # no writable home (a locked-down CI user): a per-user folder in the temp folder, if it is really ours
-    root = Path(tempfile.gettempdir()) / f"robofish-cosim-{os.getuid()}"
+    uid = os.getuid()
+    root = Path(tempfile.gettempdir()) / f"robofish-cosim-{uid}"
     try:
         root.mkdir(mode=0o700, exist_ok=True)
         st = os.lstat(root)
-        if st.st_uid == os.getuid() and not os.path.islink(root) and os.access(root, os.W_OK | os.X_OK):
+        if st.st_uid == uid and not os.path.islink(root) and os.access(root, os.W_OK | os.X_OK):
             return root
     except OSError:
         pass
@@ -123,14 +127,25 @@ def process_folder() -> Path:
     global _OWN
     if _OWN is not None and _OWN[0] == os.getpid():
         return _OWN[1]
+    if fcntl is None:
+        _OWN = (os.getpid(), Path(tempfile.mkdtemp(prefix="robofish-cosim-")), -1)
+        return _OWN[1]
     root = _usable_root()
     remove_stale_extractions(root)
     new = Path(tempfile.mkdtemp(prefix=".new-", dir=root))  # not taken for stale: locked before it is renamed
-    fd = os.open(new / _LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
-    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    os.write(fd, f"{os.getpid()}\n".encode())
-    folder = root / f"pid{os.getpid()}-{new.name[len('.new-'):]}"
-    os.rename(new, folder)
+    try:
+        fd = os.open(new / _LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            folder = root / f"pid{os.getpid()}-{new.name[len('.new-'):]}"
+            os.rename(new, folder)
+        except OSError:
+            os.close(fd)
+            raise
+    except OSError:  # a file system without locks: this folder is removed at exit only
+        _OWN = (os.getpid(), new, -1)
+        return new
     _OWN = (os.getpid(), folder, fd)
     return folder
 
@@ -139,7 +154,8 @@ def process_folder() -> Path:
 def _remove_process_folder() -> None:
     if _OWN is not None and _OWN[0] == os.getpid():  # not in a forked child: the parent still uses it
         shutil.rmtree(_OWN[1], ignore_errors=True)
-        os.close(_OWN[2])
+        if _OWN[2] >= 0:
+            os.close(_OWN[2])
 
 
 # One extraction per FMU (by content) and process. Python FMUs import their modules once per process from the

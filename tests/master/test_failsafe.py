@@ -7,6 +7,7 @@ import errno
 import json
 import os
 import pty
+import select
 import shutil
 import signal
 import subprocess
@@ -157,6 +158,40 @@ def test_a_short_write_is_cut_back_to_the_last_whole_row(tmp_path, monkeypatch):
     assert (tmp_path / "r.csv").read_text() == "time [s],x [m]\n0.0,1.0\n0.001,2.0\n"
 
 
+def test_a_signal_on_a_full_disk_says_what_could_not_be_written(tmp_path, monkeypatch, capsys):
+    import cosim.algorithm as algorithm
+    from cosim import master
+    from cosim.master import HungUp
+
+    calls = {"n": 0}
+    real = algorithm.np.take
+
+    def hanging_up_take(*args, **kw):  # the disk fills, then SIGHUP arrives, in the middle of a block
+        calls["n"] += 1
+        if calls["n"] == 3000:
+            _QuotaFile.quota = 0
+            raise HungUp()
+        return real(*args, **kw)
+
+    def full(path, obj):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    path = write(tmp_path, LONG)
+    _QuotaFile.quota = 1 << 30
+    monkeypatch.setattr(recorder, "open", _QuotaFile, raising=False)
+    monkeypatch.setattr(algorithm.np, "take", hanging_up_take)
+    monkeypatch.setattr(master, "_write_json", full)
+    out = tmp_path / "o"
+    assert main([str(path), "--out", str(out), "--quiet", "--no-plots"]) == 129  # the signal decides the status
+    monkeypatch.undo()
+    rows = check_rows(out / "long.csv")
+    assert rows > 0 and rows % BATCH == 0, rows
+    assert capsys.readouterr().err == (
+        "error: hung up (SIGHUP); the rows computed so far are in the CSV files; but cannot write "
+        f"{out / 'long.csv'}: [Errno 28] No space left on device; its {rows} complete rows are kept; "
+        "summary.json not written: [Errno 28] No space left on device\n")
+
+
 def _wait_for_rows(proc: subprocess.Popen, csv: Path, rows: int) -> None:
     deadline = time.monotonic() + 120
     while not (csv.is_file() and csv.read_bytes().count(b"\n") > rows):
@@ -288,7 +323,8 @@ def test_sighup_with_the_terminal_gone(tmp_path):
     os.close(slave_fd)
     try:
         _wait_for_rows(proc, out / "long.csv", 1500)
-        assert os.read(master_fd, 4096)  # the progress bar
+        assert select.select([master_fd], [], [], 60)[0], "no progress bar within 60 s"
+        assert b"%" in os.read(master_fd, 4096)  # the progress bar
         os.close(master_fd)
         proc.send_signal(signal.SIGHUP)
         proc.wait(timeout=60)
