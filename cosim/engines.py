@@ -37,7 +37,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .recorder import CsvRecorder
+from .recorder import CsvRecorder, RecordingError
 from .scenario import Variable
 
 ENGINES = ("libcosim", "ecos")
@@ -503,6 +503,9 @@ def main(argv: list[str] | None = None) -> int:
     except EngineError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2 if exc.bad_input else 1
+    except RecordingError as exc:  # the CSV cannot be written (a full disk): one line, not a traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     print(f"{args.engine}: {result.steps} steps, {result.us_per_step:.1f} us per macro step; {out}")
     return 0
 
