@@ -85,8 +85,8 @@ def _usable_root() -> Path:
 def remove_stale_extractions(root: Path, grace: float = 60.0) -> list[Path]:
     """Remove the extraction folders below ``root`` whose process has ended; returns the removed folders.
 
-    A folder is stale when nobody holds the lock on its ``owner.lock``, or, lacking a lock file, when it was
-    left half-made more than ``grace`` seconds ago.
+    A folder ``pid*`` is stale when nobody holds the lock on its ``owner.lock``; a half-made one (``.new-*``,
+    being locked and renamed by its process) only when it is also more than ``grace`` seconds old.
     """
     removed = []
     try:
@@ -98,14 +98,16 @@ def remove_stale_extractions(root: Path, grace: float = 60.0) -> list[Path]:
             continue
         folder = Path(entry.path)
         try:
+            if entry.name.startswith(".new-") and _time.time() - entry.stat(follow_symlinks=False).st_mtime <= grace:
+                continue
+        except OSError:
+            continue
+        try:
             fd = os.open(folder / _LOCK_NAME, os.O_RDWR | os.O_CLOEXEC | os.O_NOFOLLOW)
-        except FileNotFoundError:
-            try:
-                if _time.time() - entry.stat(follow_symlinks=False).st_mtime > grace:
-                    shutil.rmtree(folder, ignore_errors=True)
-                    removed.append(folder)
-            except OSError:
-                pass
+        except FileNotFoundError:  # left before its lock file was made (or removed meanwhile by another sweep)
+            if entry.name.startswith(".new-"):
+                shutil.rmtree(folder, ignore_errors=True)
+                removed.append(folder)
             continue
         except OSError:
             continue
@@ -143,9 +145,10 @@ def process_folder() -> Path:
         except OSError:
             os.close(fd)
             raise
-    except OSError:  # a file system without locks: this folder is removed at exit only
-        _OWN = (os.getpid(), new, -1)
-        return new
+    except OSError:  # a file system without locks: a temporary folder outside the root, removed at exit only
+        shutil.rmtree(new, ignore_errors=True)
+        _OWN = (os.getpid(), Path(tempfile.mkdtemp(prefix="robofish-cosim-")), -1)
+        return _OWN[1]
     _OWN = (os.getpid(), folder, fd)
     return folder
 
