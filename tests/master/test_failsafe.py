@@ -140,6 +140,43 @@ def test_a_summary_that_cannot_be_written_is_said_so(tmp_path, monkeypatch, caps
         assert not (out / "summary.json").exists()
 
 
+SHORT = dict(LONG, time={"stop": 0.2, "step": H}, metrics={"set_point": "c.u"})
+
+
+def test_a_log_that_cannot_be_created_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
+    import builtins
+
+    from cosim import master
+
+    def no_log(path, *args, **kw):
+        if str(path).endswith(".log"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        return builtins.open(path, *args, **kw)
+
+    monkeypatch.setattr(master, "open", no_log, raising=False)
+    out = tmp_path / "o"
+    assert main([str(write(tmp_path, SHORT)), "--out", str(out), "--quiet", "--no-plots"]) == 1
+    assert capsys.readouterr().err == f"error: cannot write {out / 'long.log'}: [Errno 28] No space left on device\n"
+    entry = json.loads((out / "summary.json").read_text())["variants"]["long"]
+    assert entry["status"] == "failed" and entry["steps"] == 0, entry
+
+
+def test_a_figure_that_cannot_be_written_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
+    from cosim import plots
+
+    def full(tables, out_dir, segments):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out_dir / "speed.png"))
+
+    monkeypatch.setattr(plots, "plot_variants", full)
+    out = tmp_path / "o"
+    assert main([str(write(tmp_path, SHORT)), "--out", str(out), "--quiet"]) == 1
+    line = f"cannot write {out / 'speed.png'}: [Errno 28] No space left on device"
+    assert capsys.readouterr().err == f"error: {line}\n"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["plots_error"] == line and summary["variants"]["long"]["status"] == "ok"
+    check_rows(out / "long.csv", 201)
+
+
 def test_a_short_write_is_cut_back_to_the_last_whole_row(tmp_path, monkeypatch):
     # the kernel writes part of a block and then fails: the file must not end in that part
     monkeypatch.setattr(recorder, "open", _QuotaFile, raising=False)
