@@ -60,7 +60,9 @@ def plant(build_fmu, tmp_path_factory):
 def _python_env(extra: dict[str, str] | None = None, first_on_path: Path | None = None) -> dict[str, str]:
     """The environment of the C host: this interpreter's import path, so its embedded Python finds numpy."""
     env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
-    path = [p for p in sys.path if p and Path(p).is_dir()]
+    # not the resources/ folders of the pythonfmu FMUs other tests ran in this process (pythonfmu puts them on
+    # sys.path): their copies of pythonfmu and their modules would shadow the plant's own in the C host
+    path = [p for p in sys.path if p and Path(p).is_dir() and not (Path(p) / "slavemodule.txt").is_file()]
     if first_on_path is not None:
         path.insert(0, str(first_on_path))
     env["PYTHONPATH"] = os.pathsep.join(path)
