@@ -374,6 +374,12 @@ def test_sighup_with_the_terminal_gone(tmp_path):
     assert json.loads((out / "summary.json").read_text())["variants"]["long"]["steps"] == n - 1
 
 
+def test_main_restores_the_sighup_handler(tmp_path):
+    before = signal.getsignal(signal.SIGHUP)
+    assert main([str(write(tmp_path, SHORT)), "--out", str(tmp_path / "o"), "--quiet", "--no-plots"]) == 0
+    assert signal.getsignal(signal.SIGHUP) == before
+
+
 def test_sighup_ignored_under_nohup(tmp_path):
     out = tmp_path / "o"
     proc = _start(write(tmp_path, LONG), out, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
