@@ -38,6 +38,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from .slaves import SlaveError, SlaveTerminated
+from .watchdog import DEFAULT_STEP_TIMEOUT, CallTimeout, Watchdog
 
 
 class StopRequest:
@@ -47,8 +48,9 @@ class StopRequest:
     handler lands inside an FMU's ``doStep`` most of the time; pythonfmu then reports it as a fatal error
     (the run ends ``failed``, and a few such errors can crash the process). While :func:`simulate` runs in
     the main thread, :meth:`request` therefore only keeps the exception, and the run raises it at the next
-    macro-step boundary (after the step's row is recorded), from the master's own code. A second request
-    before then, or any request outside a run, raises at once (a stuck component can still be stopped).
+    macro-step boundary (after the step's row is recorded), from the master's own code. Further requests
+    before then are deferred too: a call that is stuck is ended by the run's :class:`~cosim.watchdog.Watchdog`,
+    which sees the signal even when this handler cannot run. A request outside a run raises at once.
     """
 
     def __init__(self) -> None:
@@ -57,8 +59,9 @@ class StopRequest:
 
     def request(self, exc: BaseException) -> None:
         """Called from a signal handler (main thread): defer ``exc`` during a run, else raise it."""
-        if self.deferring and self.pending is None:
-            self.pending = exc
+        if self.deferring:
+            if self.pending is None:
+                self.pending = exc
             return
         raise exc
 
@@ -102,6 +105,7 @@ class System:
     record: list[tuple[str, str]] = field(default_factory=list)
     units: dict[tuple[str, str], str] = field(default_factory=dict)
     types: dict[tuple[str, str], str] = field(default_factory=dict)  # recorded non-Real variables: "Integer", "Boolean"
+    step_timeout: float | None = DEFAULT_STEP_TIMEOUT  # [s] bound on every FMU call (cosim.watchdog); None: none
 
     @property
     def stop_time(self) -> float:
@@ -112,7 +116,7 @@ class System:
 class RunResult:
     """How a run ended."""
 
-    status: str  # "ok", "terminated" (a component ended the simulation itself), "failed", "interrupted"
+    status: str  # "ok", "terminated" (a component ended the simulation itself), "failed", "timeout", "interrupted"
     steps: int  # macro steps completed
     end_time: float  # [s] time of the last recorded row
     wall_time: float  # [s] initialization and stepping
@@ -146,7 +150,8 @@ def _view(slave_values: Any, arr: np.ndarray, a: int, b: int) -> Any:
 
 def simulate(system: System, observers: list[Observer] = (), log: Callable[[str, str, str], None] | None = None,
              progress: Callable[[int, int], None] | None = None, batch: int = 500,
-             make_slave: Callable[[ComponentSetup, Any], Any] | None = None) -> RunResult:
+             make_slave: Callable[[ComponentSetup, Any], Any] | None = None,
+             on_abandon: Callable[[str, str], None] | None = None) -> RunResult:
     """Run ``system`` and stream its recorded rows to ``observers``.
 
     Parameters
@@ -162,11 +167,19 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
         ``progress(n, N)`` about every 1 % of the run.
     batch : int
         Rows per block handed to the observers.
+    on_abandon : callable, optional
+        ``on_abandon(status, message)``, called from the watchdog thread when a call in this process is stuck
+        beyond ``system.step_timeout`` plus :data:`cosim.watchdog.GRACE` (status ``"timeout"``), or for
+        :data:`~cosim.watchdog.GRACE` after a signal (``"interrupted"``): the recorded rows have reached the
+        observers; it writes what else must survive (the summary), then the process ends (``os._exit``) with
+        status 1, or the signal's. Default: close the observers and print the message.
 
     Returns
     -------
     RunResult
-        ``status`` is ``"failed"`` with ``error`` naming component, time and cause if a slave failed, and
+        ``status`` is ``"failed"`` with ``error`` naming component, time and cause if a slave failed,
+        ``"timeout"`` with ``error`` naming component, call and time if a call exceeded ``system.step_timeout``
+        and returned (a worker process's call is ended by killing the worker), and
         ``"terminated"`` with ``note`` naming it if a slave ended the simulation itself (see
         :class:`~cosim.slaves.SlaveTerminated`): the run then ends normally at the start of that step, the
         last row recorded, every slave terminated and freed.
@@ -190,23 +203,48 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
     def flush() -> None:
         nonlocal k
         if k:
-            block, k = rows[:k], 0  # emptied first: an interrupted write is never written twice
-            for ob in observers:
-                ob.write(block)
+            cur[0] = None  # writing is not a component's call
+            with wd.lock:  # the watchdog may be writing the same rows before it ends the process
+                block, k = rows[:k], 0  # emptied first: an interrupted write is never written twice
+                for ob in observers:
+                    ob.write(block)
 
-    stop = STOP
     deferring = threading.current_thread() is threading.main_thread()  # signal handlers run there only
+    stop = STOP if deferring else StopRequest()  # the watchdog leaves a timeout here
+
+    def abandon(status: str, message: str) -> None:  # from the watchdog thread, the main one stuck in a call
+        flush()
+        if on_abandon is not None:
+            on_abandon(status, message)
+            return
+        for ob in observers:
+            close = getattr(ob, "close", None)
+            if close is not None:
+                close()
+        import sys
+
+        sys.stderr.write(f"error: {status}: {message}; the process ends\n")
+
+    phase_time = [t0]  # [s] the time named for calls outside the stepping loop
+    wd = Watchdog(system.step_timeout, lambda n: t0 + n * h if n >= 0 else phase_time[0], stop, abandon)
+    cur = wd.cur
+    marks = [0]  # counts down: each call outside the loop is told apart from the one before
+
+    def mark(name: str, call: str, slave: Any) -> None:  # a call outside the hot loop, for the watchdog
+        marks[0] -= 1
+        cur[0], cur[1] = (name, call, slave), marks[0]
 
     status, error, note = "ok", None, None
     phase_who = None  # the slave being called outside the hot loop (for a message naming it)
-    with contextlib.ExitStack() as stack:
+    with wd, contextlib.ExitStack() as stack:
         slots: dict[str, _Slot] = {}
         try:
             if deferring:
                 stop.pending, stop.deferring = None, True
             for cs in system.components:
+                mark(cs.name, "loading", None)
                 slave = cs.factory(log)
-                stack.callback(slave.free)  # freed in all cases, in reverse order of creation
+                stack.callback(_marked_free, mark, cs.name, slave)  # freed in all cases, in reverse order of creation
                 slots[cs.name] = _Slot(cs, slave)
 
             # -- layout of Y (time, then per slave: connected outputs and recorded variables) and U --------
@@ -256,8 +294,10 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 nonlocal phase_who
                 phase_who = s.name
                 if s.reads:
+                    mark(s.name, "getReal", s.slave)
                     s.slave.get_real(s.vr_out, s.val_out)
                 if s.read_others is not None:
+                    mark(s.name, "getInteger/getBoolean", s.slave)
                     s.read_others(s.Yo)
 
             def feed(s: _Slot) -> None:
@@ -265,22 +305,27 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 phase_who = s.name
                 if s.inputs:
                     np.take(Y, s.src, out=s.U)
+                    mark(s.name, "setReal", s.slave)
                     s.slave.set_real(s.vr_in, s.val_in)
 
             # -- initialization -------------------------------------------------------------------------
             t_stop = t0 + N * h
             for name in names:
                 phase_who = name
+                mark(name, "instantiate", slots[name].slave)
                 slots[name].slave.instantiate()
+                mark(name, "setupExperiment", slots[name].slave)
                 slots[name].slave.setup(t0, t_stop)
             starts = {name: dict(slots[name].setup.start) for name in names}
             for comp, var, value in system.events.get(0, []):  # an event at t0 is a start value
                 starts[comp][var] = value
             for name in names:
                 phase_who = name
+                mark(name, "setting start values", slots[name].slave)
                 slots[name].slave.set_start(starts[name])
             for name in names:
                 phase_who = name
+                mark(name, "enterInitializationMode", slots[name].slave)
                 slots[name].slave.enter_initialization()
             for name in names:
                 read(slots[name])
@@ -290,6 +335,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     read(slots[name])
             for name in order:
                 phase_who = name
+                mark(name, "exitInitializationMode", slots[name].slave)
                 slots[name].slave.exit_initialization()
             Y[0] = t0
             for name in names:
@@ -316,14 +362,17 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 steps, reads = [], []
                 # the few slaves with recorded Integer or Boolean outputs, read once their step ended; the
                 # Real path above stays as it is when there are none
-                others = [(s.read_others, s.Yo, s.name) for s, _due, pub, _H in ph if pub and s.read_others is not None]
+                others = [(s.read_others, s.Yo, s.name, (s.name, "getInteger/getBoolean", s.slave))
+                          for s, _due, pub, _H in ph if pub and s.read_others is not None]
                 for s, due, pub, H in ph:
                     feed_t = (np.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
                     read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
+                    # the watchdog's marks of this slave's calls, made once: the hot loop only stores them
+                    tags = tuple((s.name, call, s.slave) for call in ("setReal", "doStep", "getReal"))
                     if due or read_t:
-                        steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name))
+                        steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name, tags))
                     if read_t:
-                        reads.append((*read_t, s.name))
+                        reads.append((*read_t, s.name, tags[2]))
                 hot.append((steps, reads, others))
             event_steps = {n: sets for n, sets in system.events.items() if n > 0}
             tick = max(1, N // 100)
@@ -335,32 +384,40 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 np.take(Y, src, out=U)
             for n in range(N):
                 t = t0 + n * h
+                cur[1] = n
                 steps, reads, others = hot[n % period]
                 if jacobi:
-                    for ft, do_step, H, rt, who in steps:
+                    for ft, do_step, H, rt, who, tags in steps:
                         if do_step is not None:
                             if ft is not None:
+                                cur[0] = tags[0]
                                 ft[4](ft[5], ft[6])
+                            cur[0] = tags[1]
                             do_step(t, H)
-                    for get, vrs, vals, who in reads:
+                    for get, vrs, vals, who, tag in reads:
+                        cur[0] = tag
                         get(vrs, vals)
                 else:
-                    for ft, do_step, H, rt, who in steps:
+                    for ft, do_step, H, rt, who, tags in steps:
                         if do_step is not None:
                             if ft is not None:
                                 take(ft[1], ft[2], out=ft[3])
+                                cur[0] = tags[0]
                                 ft[4](ft[5], ft[6])
+                            cur[0] = tags[1]
                             do_step(t, H)
                         if rt is not None:
+                            cur[0] = tags[2]
                             rt[0](rt[1], rt[2])
                 if others:
-                    for read_others, view, who in others:
+                    for read_others, view, who, tag in others:
+                        cur[0] = tag
                         read_others(view)
                 n1 = n + 1
                 t1 = t0 + n1 * h
                 Y[0] = t1
                 if n1 in event_steps:
-                    _apply_events(event_steps[n1], slots, phases[n % period], t1)
+                    _apply_events(event_steps[n1], slots, phases[n % period], t1, cur)
                 if not isfinite(Y.dot(Y)):  # NaN or inf anywhere (a huge finite value only costs a recheck)
                     _check_finite(Y, slots, names, t1)
                 if jacobi:
@@ -376,8 +433,10 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     raise stop.pending
             t_loop1 = _time.perf_counter()
             who = None
+            phase_time[0] = t0 + n_done * h
             for name in names:
                 phase_who = name
+                mark(name, "terminate", slots[name].slave)
                 slots[name].slave.terminate()
             if stop.pending is not None:
                 raise stop.pending
@@ -385,13 +444,18 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             # a normal end at the last recorded row (t0 + n_done h, where the refused step began)
             t_loop1 = _time.perf_counter()
             status, note = "terminated", str(exc)
+            phase_time[0] = t0 + n_done * h
             try:
                 for name in names:
                     phase_who = name
+                    mark(name, "terminate", slots[name].slave)
                     slots[name].slave.terminate()
             except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
                 status, error = "failed", str(exc2) if isinstance(exc2, SlaveError) else str(
                     SlaveError(phase_who or "?", t0 + n_done * h, f"terminate: {type(exc2).__name__}: {exc2}"))
+        except CallTimeout as exc:
+            t_loop1 = _time.perf_counter()
+            status, error = "timeout", str(exc)
         except SlaveError as exc:
             t_loop1 = _time.perf_counter()
             status, error = "failed", str(exc)
@@ -408,13 +472,22 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             if deferring:
                 stop.deferring, stop.pending = False, None
             flush()
+            phase_time[0] = t0 + n_done * h
     wall = _time.perf_counter() - t_wall0
     return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error, note)
 
 
-def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float) -> None:
+def _marked_free(mark: Callable[[str, str, Any], None], name: str, slave: Any) -> None:
+    mark(name, "freeInstance", slave)
+    slave.free()
+
+
+def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float,
+                  cur: list | None = None) -> None:
     touched = []
     for comp, var, value in sets:
+        if cur is not None:
+            cur[0] = (comp, f"setting {var} (event)", slots[comp].slave)
         slots[comp].slave.set_start({var: value})
         if comp not in touched:
             touched.append(comp)
@@ -422,6 +495,8 @@ def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], pha
     for comp in touched:
         s = slots[comp]
         if comp in publishing:  # a slave in mid-step keeps showing its held outputs
+            if cur is not None:
+                cur[0] = (comp, "getReal (event)", s.slave)
             if s.reads:
                 s.slave.get_real(s.vr_out, s.val_out)
             if s.read_others is not None:

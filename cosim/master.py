@@ -6,7 +6,7 @@ its results streamed to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`), then wr
 comparing the variants. :func:`run_scenario` is the importable API; :func:`main` is a thin CLI over it.
 
 Exit status: 0 all variants ran (to the stop time, or, status ``terminated``, to where a component ended the
-simulation itself); 1 a run failed (a component error, a build error, results that cannot be written); 2 the
+simulation itself); 1 a run failed (a component error, a call beyond the step timeout, a build error, results that cannot be written); 2 the
 scenario is invalid or missing, or the command line is (every problem on its own line, no traceback); 130
 interrupted (Ctrl-C, SIGINT); 143
 terminated (SIGTERM). An interrupted or terminated run keeps the rows it computed and its summary.
@@ -29,8 +29,9 @@ import numpy as np
 
 from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
 from .recorder import CsvRecorder, TableRecorder
+from .watchdog import listen_to_signals
 from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, one_line, recorded_columns,
-                       time_grid_problems, validate, _step_of)
+                       step_timeout_problem, time_grid_problems, validate, _step_of)
 
 DEFAULT_VARIANT = "default"
 
@@ -66,11 +67,15 @@ def load(path: str | Path, fmu_dir: Path | None = None, data: dict | None = None
     return validate(path, fmu_dir=fmu_dir, data=data, out=out)
 
 
-def _factory(name: str, iface: Interface):
+def _factory(name: str, iface: Interface, worker: bool = False):
     if iface.model_cls is not None:
         from .slaves import ModelSlave
 
         return lambda log: ModelSlave(iface.model_cls, name, log=log)
+    if worker:
+        from .worker import WorkerSlave
+
+        return lambda log: WorkerSlave(iface.fmu_path, name, log=log)
     from .slaves import FmuSlave
 
     return lambda log: FmuSlave(iface.fmu_path, name, log=log)
@@ -84,7 +89,7 @@ def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[
     for name, c in scn.components.items():
         start = dict(c.start)
         start.update({var: v for (comp, var), v in variant.items() if comp == name})
-        comps.append(ComponentSetup(name, _factory(name, interfaces[name]), start, c.step_multiple))
+        comps.append(ComponentSetup(name, _factory(name, interfaces[name], c.worker), start, c.step_multiple))
     conns = [(c.src_comp, c.src_var, c.dst_comp, c.dst_var) for c in scn.connections]
     order, lagging = derive_order(list(scn.components), scn.connections)
     if scn.order:
@@ -101,7 +106,7 @@ def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[
     types = {(c, v): _RECORDED_TYPE[interfaces[c].variables[v].type] for c, v in record
              if interfaces[c].variables[v].type != "Real"}
     return System(comps, conns, scn.start_time, scn.step, scn.n_steps, scn.algorithm, order, sweeps, events,
-                  record, units, types)
+                  record, units, types, step_timeout=scn.step_timeout)
 
 
 #: How a recorded variable's FMI type is stored (an Enumeration is its integer value).
@@ -207,7 +212,8 @@ def comparison_table(summary: dict[str, Any]) -> str:
 def run_scenario(path: str | Path, out: str | Path | None = None, variants: list[str] | None = None,
                  stop: float | None = None, algorithm: str | None = None, quiet: bool = True,
                  plots: bool = True, fmu_dir: Path | None = None, progress: bool = False,
-                 stream: TextIO | None = None, data: dict | None = None) -> Outcome:
+                 stream: TextIO | None = None, data: dict | None = None, step_timeout: float | None = None,
+                 workers: bool = False) -> Outcome:
     """Validate a scenario and run its variants.
 
     Parameters
@@ -235,6 +241,10 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         Terminal output (default ``sys.stderr``).
     data : dict, optional
         Scenario content already parsed (``path`` then names it and anchors relative FMU paths).
+    step_timeout : float, optional
+        Bound on every FMU call [s], overriding ``algorithm.step_timeout`` (docs/reliability.md).
+    workers : bool
+        Run every FMU component in a worker process (as ``"worker": true`` does for one).
 
     Returns
     -------
@@ -248,7 +258,8 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     """
     stream = stream or sys.stderr
     scn, interfaces = load(path, fmu_dir=fmu_dir, data=data, out=out)
-    problems = apply_options(scn, variants=variants, stop=stop, algorithm=algorithm)
+    problems = apply_options(scn, variants=variants, stop=stop, algorithm=algorithm, step_timeout=step_timeout,
+                             workers=workers)
     if problems:
         raise ScenarioError(scn.source, problems)
     all_variants = scn.variants or {DEFAULT_VARIANT: {}}
@@ -285,11 +296,24 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
                 if not quiet and status not in ("ok", "pending"):
                     stream.write(f"{vname}: {instance} [{status}] {message}\n")
 
+            def abandon(status: str, message: str, _f=log_file, _csv=csv, _v=vname) -> None:
+                # from the watchdog: a call in this process is stuck; the process ends after this
+                _csv.close()
+                _f.flush()
+                summary["variants"][_v] = {"status": status, "error": message, "steps": max(_csv.rows - 1, 0),
+                                           "csv": _csv.path.name, "log": log_path.name}
+                _write_json(out_dir / "summary.json", summary)
+                stream.write(f"error: variant {_v}: {message}; the rows computed so far are in {_csv.path.name}, "
+                             "and the process ends\n")
+                stream.flush()
+
             try:
-                result = simulate(system, [csv, table], log=sink, progress=bar)
-            except KeyboardInterrupt:
+                result = simulate(system, [csv, table], log=sink, progress=bar, on_abandon=abandon)
+            except KeyboardInterrupt as exc:
                 summary["variants"][vname] = {"status": "interrupted", "steps": max(csv.rows - 1, 0),
                                               "csv": csv_path.name, "log": log_path.name}
+                if exc.args and " while component " in str(exc):  # the watchdog's: names the stuck call
+                    summary["variants"][vname]["error"] = str(exc)
                 _write_json(out_dir / "summary.json", summary)
                 raise
             finally:
@@ -318,6 +342,8 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
             stream.write(f"variant {vname}: {result.note}\n")
         elif result.status not in ("ok", "terminated"):
             stream.write(f"error: variant {vname}: {result.error}\n")
+        if result.status == "timeout":  # a stuck component would most likely hang the next variant too
+            break
     if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
         try:
             from .plots import plot_variants
@@ -332,7 +358,8 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
 
 
 def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float | None = None,
-                  algorithm: str | None = None) -> list[Problem]:
+                  algorithm: str | None = None, step_timeout: float | None = None, workers: bool = False
+                  ) -> list[Problem]:
     """Check the command-line overrides against a validated scenario and apply the valid ones to it.
 
     Returns the problems, each at its option (``--stop``, ``--algorithm``, ``--variant``). ``stop`` [s] must
@@ -363,6 +390,15 @@ def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float 
     for v in variants or []:
         if v not in all_variants:
             problems.append(Problem("--variant", f"no variant {v!r}; the scenario has {', '.join(all_variants)}"))
+    if step_timeout is not None:
+        value, problem = step_timeout_problem(step_timeout, "--step-timeout")
+        if problem:
+            problems.append(problem)
+        else:
+            scn.step_timeout = value
+    if workers:
+        for c in scn.components.values():
+            c.worker = c.model is None
     repeated = sorted({v for v in variants or [] if (variants or []).count(v) > 1})
     if repeated:
         problems.append(Problem("--variant", f"{', '.join(map(repr, repeated))} given more than once; each variant runs once"))
@@ -410,11 +446,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--check", action="store_true", help="validate the scenario (both passes) and exit")
     p.add_argument("--quiet", action="store_true", help="print errors only")
+    p.add_argument("--step-timeout", type=float, default=None, metavar="S",
+                   help="bound on every FMU call [s] instead of algorithm.step_timeout (default 60)")
+    p.add_argument("--workers", action="store_true", help="run every FMU in a worker process (docs/reliability.md)")
     return p
 
 
 class Terminated(KeyboardInterrupt):
     """Raised in the main thread by :func:`main`'s SIGTERM handler: the run stops as on Ctrl-C."""
+
+
+#: For the watchdog (cosim.watchdog.listen_to_signals): per signal that main() handles, the exception that a run
+#: stuck in a call ends with (from a message naming the call), the signal's name and the exit status.
+_STUCK_EXITS = {signal.SIGINT: (KeyboardInterrupt, "SIGINT", 130), signal.SIGTERM: (Terminated, "SIGTERM", 143)}
 
 
 def _on_signal(signum: int, frame: Any) -> None:
@@ -430,7 +474,10 @@ def main(argv: list[str] | None = None) -> int:
     ``KeyboardInterrupt``) and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
     at the next macro-step boundary, never inside an FMU (see :class:`cosim.algorithm.StopRequest`), so a
     terminated run keeps its rows and summary as an interrupted one does. A second signal before that
-    boundary raises at once. The previous handlers are restored on return.
+    boundary is deferred too. A call that has been stuck for :data:`cosim.watchdog.GRACE` seconds when a signal
+    arrives, or that exceeds the step timeout, is ended by the watchdog (docs/reliability.md): a worker
+    process is killed; in this process, the rows and the summary are written and the process ends with the
+    signal's status (timeout: 1). The previous handlers are restored on return.
     """
     try:
         args = _parser().parse_args(argv)
@@ -445,12 +492,15 @@ def main(argv: list[str] | None = None) -> int:
                 continue  # e.g. a background job: Ctrl-C is not for it
             previous[signum] = old
             signal.signal(signum, _on_signal)
+    undo = listen_to_signals({s: _STUCK_EXITS[s] for s in previous if s in _STUCK_EXITS}) if previous else None
     try:
         return _main(args)
     except Terminated:  # arrived outside _main's own handling (e.g. while it printed)
         print("error: terminated (SIGTERM); the rows computed so far are in the CSV files", file=sys.stderr)
         return 143
     finally:
+        if undo is not None:
+            undo()
         for signum, old in previous.items():
             signal.signal(signum, old)
 
@@ -462,7 +512,8 @@ def _main(args: argparse.Namespace) -> int:
     try:
         if args.check:
             scn, _ = load(args.scenario, fmu_dir=args.fmu_dir, out=args.out)
-            problems = apply_options(scn, variants=args.variant, stop=args.stop, algorithm=args.algorithm)
+            problems = apply_options(scn, variants=args.variant, stop=args.stop, algorithm=args.algorithm,
+                                     step_timeout=args.step_timeout, workers=args.workers)
             if problems:
                 raise ScenarioError(scn.source, problems)
             if not args.quiet:
@@ -470,7 +521,8 @@ def _main(args: argparse.Namespace) -> int:
             return 0
         outcome = run_scenario(args.scenario, out=args.out, variants=args.variant, stop=args.stop,
                                algorithm=args.algorithm, quiet=args.quiet, plots=not args.no_plots,
-                               fmu_dir=args.fmu_dir, progress=err.isatty(), stream=err)
+                               fmu_dir=args.fmu_dir, progress=err.isatty(), stream=err,
+                               step_timeout=args.step_timeout, workers=args.workers)
     except FileNotFoundError as exc:
         print(f"error: {one_line(str(exc))}", file=err)
         return 2

@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
+
 #: Our components, addressed in a scenario by these names (see fmus.build.COMPONENTS).
 OUR_COMPONENTS = ("plant", "controller", "flowfield")
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -36,9 +38,9 @@ RECORDABLE_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 
 _TOP_KEYS = {"description", "components", "connections", "time", "algorithm", "events", "variants",
              "recording", "metrics"}
-_COMPONENT_KEYS = {"fmu", "model", "start", "step_multiple"}
+_COMPONENT_KEYS = {"fmu", "model", "start", "step_multiple", "worker"}
 _TIME_KEYS = {"start", "stop", "step"}
-_ALGORITHM_KEYS = {"kind", "order", "init_sweeps"}
+_ALGORITHM_KEYS = {"kind", "order", "init_sweeps", "step_timeout"}
 _EVENT_KEYS = {"time", "set"}
 _RECORDING_KEYS = {"variables", "output"}
 _METRICS_KEYS = {"set_point"}
@@ -124,6 +126,7 @@ class ComponentSpec:
     model: str | None = None
     start: dict[str, Any] = field(default_factory=dict)
     step_multiple: int = 1
+    worker: bool = False  # run the FMU in a worker process (cosim.worker)
     where: str = ""
 
 
@@ -167,6 +170,7 @@ class Scenario:
     algorithm: str = "jacobi"
     order: list[str] | None = None
     init_sweeps: int | None = None
+    step_timeout: float = DEFAULT_STEP_TIMEOUT  # [s] bound on every FMU call (cosim.watchdog)
     events: list[Event] = field(default_factory=list)
     variants: dict[str, dict[tuple[str, str], Any]] = field(default_factory=dict)
     variant_where: dict[str, str] = field(default_factory=dict)
@@ -209,6 +213,15 @@ def _split_ref(ref: Any, where: str, problems: list[Problem], components: dict |
         problems.append(Problem(where, f"unknown component {comp!r} in {ref!r}; {defined}"))
         return None
     return comp, var
+
+
+def step_timeout_problem(value: Any, where: str) -> tuple[float | None, "Problem | None"]:
+    """(the timeout [s], None) if ``value`` is a valid bound on one FMU call, else (None, the problem)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        return None, Problem(where, f"expected a positive number of seconds, got {_kind(value)} {value!r}")
+    if value > MAX_STEP_TIMEOUT:
+        return None, Problem(where, f"expected at most {MAX_STEP_TIMEOUT:g} s (a day), got {value!r}")
+    return float(value), None
 
 
 def _check_keys(node: Any, where: str, allowed: set[str], required: set[str], problems: list[Problem]) -> bool:
@@ -495,6 +508,13 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                     problems.append(Problem(_key(w, "step_multiple"), f"expected an integer >= 1, got {m!r}"))
                 else:
                     c.step_multiple = m
+            if "worker" in spec:
+                if not isinstance(spec["worker"], bool):
+                    problems.append(Problem(_key(w, "worker"), f"expected true or false, got {_kind(spec['worker'])}"))
+                elif spec["worker"] and "model" in spec:
+                    problems.append(Problem(_key(w, "worker"), "only an FMU runs in a worker process; a \"model\" runs in the master's"))
+                else:
+                    c.worker = spec["worker"]
             if ok:
                 components[name] = c
     known = _Names(comps if isinstance(comps, dict) else ())  # references to a broken component are not re-reported
@@ -553,7 +573,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             connections.append(Connection(ra[0], ra[1], rb[0], rb[1], w))
 
     # algorithm
-    kind, order, sweeps = "jacobi", None, None
+    kind, order, sweeps, step_timeout = "jacobi", None, None, None
     anode = data.get("algorithm", {})
     if _check_keys(anode, "algorithm", _ALGORITHM_KEYS, set(), problems):
         if "kind" in anode:
@@ -587,6 +607,10 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                 problems.append(Problem("algorithm.init_sweeps", f"expected at most {MAX_INIT_SWEEPS} sweeps, got {s!r}"))
             else:
                 sweeps = s
+        if "step_timeout" in anode:
+            step_timeout, problem = step_timeout_problem(anode["step_timeout"], "algorithm.step_timeout")
+            if problem:
+                problems.append(problem)
 
     # events
     events: list[Event] = []
@@ -682,6 +706,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
     return Scenario(path=path, name=path.stem, description=description, components=components,
                     connections=connections, start_time=t0, stop_time=stop, step=h, n_steps=n_steps,
                     algorithm=kind, order=order, init_sweeps=sweeps, events=events, variants=variants,
+                    **({"step_timeout": step_timeout} if step_timeout is not None else {}),
                     variant_where=variant_where, record=record, output=output, set_point=set_point), problems
 
 
