@@ -1,0 +1,7 @@
+from fmus.common.slave import ComponentSlave
+
+from .model import FaultyModel
+
+
+class Faulty(ComponentSlave):
+    model = FaultyModel
