@@ -28,10 +28,10 @@ from typing import Any, Callable
 
 from .slaves import SlaveError
 
-#: [s] The default bound on one FMU call. Our components' longest call, the controller's initialization (it
-#: builds the gait table and the spindle model), takes about 0.1 s here and a macro step well under 1 ms, so
-#: 60 s is a margin of several hundred for a slower machine or a heavier third-party FMU, and still ends a
-#: stuck batch job within a minute. A scenario whose components legitimately take longer sets
+#: [s] The default bound on one FMU call. Our components' longest call is fmi2Instantiate (pythonfmu imports
+#: the model): 20-60 ms here; their doStep takes well under 1 ms on average and at most about 9 ms under this
+#: machine's load. 60 s is a margin of about a thousand for a slower machine or a heavier third-party FMU, and
+#: still ends a stuck batch job within a minute. A scenario whose components legitimately take longer sets
 #: ``algorithm.step_timeout``.
 DEFAULT_STEP_TIMEOUT = 60.0
 #: [s] The largest timeout accepted (a day; in effect no bound, for a debugger session).
@@ -163,7 +163,7 @@ class Watchdog:
                 exc = self._timeout_exc = CallTimeout(tag[0], self.when(n), what)
                 if hasattr(tag[2], "abort"):
                     tag[2].abort(exc)  # a worker process: killed, the call raises exc
-                else:
+                elif self.stop_request.pending is None:  # a signal's stop, already asked for, goes first
                     self.stop_request.pending = exc  # raised at the run's next boundary, if the call returns
             elif self._timed_out == sample and stuck >= self.timeout + GRACE:
                 self._end(tag, sample, None, "timeout", 1, str(self._timeout_exc))
