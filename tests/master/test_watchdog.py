@@ -255,6 +255,7 @@ def test_a_hang_in_this_process_ends_it_after_the_timeout_with_rows_and_summary(
                   "python step": ("faulty_py", {"fault": "hang", "at": AT})}[where]
     proc, out = start_cli(tmp_path, scenario(request.getfixturevalue(fmu), start), "--step-timeout", "1")
     rc, err, took = finish(proc, 60)
+    assert took < 1 + GRACE + 10, took  # the timeout, the wait for a return, and the start-up on a loaded machine
     call, t, rows = ("exitInitializationMode", "0", 0) if where == "c init" else ("doStep", "0.5", ROWS_BEFORE)
     error = f"component 'f' timed out at t = {t} s: {call} did not return within 1 s (step_timeout)"
     assert rc == 1, err
@@ -272,7 +273,7 @@ def test_a_hang_in_this_process_ends_it_after_the_timeout_with_rows_and_summary(
 def test_a_hang_in_a_worker_is_killed_at_the_timeout_and_no_further_variant_starts(tmp_path, faulty_c):
     proc, out = start_cli(tmp_path, scenario(faulty_c, {"hang_at": AT}, worker=True), "--step-timeout", "1")
     pid = wait_until_stuck(proc, out)
-    rc, err, took = finish(proc, 60)
+    rc, err, _ = finish(proc, 60)
     error = "component 'f' timed out at t = 0.5 s: doStep did not return within 1 s (step_timeout)"
     assert (rc, err.splitlines()) == (1, [f"error: variant first: {error}"])
     entry = summary(out)
@@ -287,7 +288,7 @@ def test_a_segfault_kills_the_master_in_process_but_only_the_worker_in_a_worker(
     data = scenario(faulty_c, {"crash_at": AT}, worker=worker)
     data["variants"]["second"] = {"f.crash_at": -1.0}
     proc, out = start_cli(tmp_path, data)
-    rc, err, took = finish(proc, 60)
+    rc, err, _ = finish(proc, 60)
     if not worker:
         # native code in this process: nothing can catch it; the rows of every full block are on disk, whole
         assert rc == -signal.SIGSEGV, err
@@ -347,7 +348,7 @@ def test_two_ctrl_c_during_a_stuck_python_call_end_it_cleanly(tmp_path, faulty_p
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
-    rc, err, took = finish(proc, 30)
+    rc, err, _ = finish(proc, 30)
     assert rc == 130, err
     entry = summary(out)
     assert list(entry) == ["first"] and entry["first"]["status"] == "interrupted"
@@ -362,10 +363,25 @@ def test_sigkill_during_a_stuck_call_leaves_whole_rows_and_no_worker(tmp_path, f
     proc, out = start_cli(tmp_path, scenario(faulty_c, {"hang_at": AT}, worker=worker))
     pid = wait_until_stuck(proc, out)
     proc.kill()
-    rc, err, took = finish(proc, 30)
+    rc, err, _ = finish(proc, 30)
     assert rc == -signal.SIGKILL
     assert_rows_kept(out / "first.csv", 500)  # the full blocks: the rows in memory die with the process
     deadline = time.monotonic() + 5
     while alive(pid) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive(pid), "the worker does not outlive the master"
+
+
+@pytest.mark.parametrize("start", [{"terminate_at": 0.25}, {"fail_at": 0.25}], ids=["ends itself", "fmi2Error"])
+def test_a_worker_ends_integer_outputs_and_errors_as_in_process(tmp_path, fmu_dir, uniform_c_fmu, start):
+    data = json.loads((REPO / "steady.json").read_text())
+    data["components"]["flowfield"]["fmu"] = str(uniform_c_fmu)
+    data["components"]["flowfield"]["start"].update(start)
+    data["recording"]["variables"] = ["flowfield.steps", "flowfield.still_water", "flowfield.u0", "plant.speed"]
+    runs = [run_scenario(REPO / "steady.json", out=tmp_path / str(w), variants=["PM"], stop=0.5, plots=False,
+                         fmu_dir=fmu_dir, data=data, workers=w) for w in (False, True)]
+    a, b = (r.results["PM"] for r in runs)
+    assert (a.status, a.steps) == (b.status, b.steps) == ("terminated" if "terminate_at" in start else "failed", 50)
+    assert (a.note, a.error) == (b.note, b.error)
+    for name in ("PM.csv", "PM.log"):
+        assert (tmp_path / "False" / name).read_bytes() == (tmp_path / "True" / name).read_bytes(), name
