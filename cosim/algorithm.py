@@ -21,6 +21,9 @@ A slave with ``step_multiple`` m is due every m-th macro step and steps by m h; 
 values routed at its step start, and its outputs are published (read) when its step ends, so other
 slaves see them held constant over its step (zero-order hold, no look-ahead).
 
+Every FMU call is marked for the run's :class:`~cosim.watchdog.Watchdog` (a precomputed tag stored before
+the call), which ends a call beyond ``System.step_timeout`` or stuck when a signal arrives.
+
 All values live in two flat float arrays: ``Y`` (time, then every slave's read variables) and ``U`` (every
 slave's connected inputs). Each slave's ctypes value buffer is a view into them, a connection is an index
 copy ``U[dst] = Y[src]`` (one ``numpy.take`` per routing), and a recorded row is ``Y[columns]``.
@@ -428,6 +431,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 if k == batch:
                     flush()
                 if progress is not None and n1 % tick == 0:
+                    cur[0] = None  # a terminal that blocks the bar is not a component's call
                     progress(n1, N)
                 if stop.pending is not None:
                     raise stop.pending
