@@ -129,6 +129,11 @@ class Watchdog:
     def __exit__(self, *exc: Any) -> None:
         self.cur[0] = None
         self._done.set()
+        if _SIGNAL_PIPE is not None and _SIGNALS:
+            try:
+                os.write(_SIGNAL_PIPE[1], b"\0")  # wakes the thread's select now (0 is no signal), not a tick later
+            except OSError:
+                pass
         with self.lock:  # a watchdog ending the process holds it: the run does not go on meanwhile
             pass
         self._thread.join()
