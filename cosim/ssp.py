@@ -33,6 +33,7 @@ from typing import Any, TextIO
 from urllib.parse import unquote, urlparse
 
 from .scenario import (ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, _key, validate)
+from .watchdog import DEFAULT_STEP_TIMEOUT
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -358,6 +359,8 @@ def _master_element(scn: Scenario, interfaces: dict[str, Interface], variant: st
     alg = etree.SubElement(el, m("Algorithm"), kind=scn.algorithm)
     if scn.init_sweeps is not None:
         alg.set("initSweeps", str(scn.init_sweeps))
+    if scn.step_timeout != DEFAULT_STEP_TIMEOUT:
+        alg.set("stepTimeout", repr(scn.step_timeout))
     for name in scn.order or []:
         etree.SubElement(alg, m("Order"), element=name)
     for ev in later:
@@ -762,6 +765,8 @@ def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> No
         algorithm: dict[str, Any] = {"kind": alg.get("kind")}
         if alg.get("initSweeps"):
             algorithm["init_sweeps"] = int(alg.get("initSweeps"))
+        if alg.get("stepTimeout"):  # a double by the schema; validated as the scenario key
+            algorithm["step_timeout"] = float(alg.get("stepTimeout"))
         order = [o.get("element") for o in alg.findall(m("Order"))]
         if order:
             algorithm["order"] = order

@@ -8,6 +8,7 @@ ends within a few seconds (docs/reliability.md).
 """
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
@@ -385,3 +386,35 @@ def test_a_worker_ends_integer_outputs_and_errors_as_in_process(tmp_path, fmu_di
     assert (a.note, a.error) == (b.note, b.error)
     for name in ("PM.csv", "PM.log"):
         assert (tmp_path / "False" / name).read_bytes() == (tmp_path / "True" / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("value, problem", [(0.5, None), (-2.0, "expected a positive number of seconds, got a number -2.0")])
+def test_the_step_timeout_goes_through_an_ssp_archive(tmp_path, fmu_dir, value, problem):
+    from cosim import ssp
+
+    spec = json.loads((REPO / "steady.json").read_text())
+    spec["algorithm"]["step_timeout"] = 0.5
+    path = tmp_path / "timeout.json"
+    path.write_text(json.dumps(spec))
+    archive = ssp.export(path, "PM", tmp_path / "t.ssp", fmu_dir=fmu_dir, stream=io.StringIO())
+    if value != 0.5:  # an archive written by hand: checked as the scenario key, at its element
+        with zipfile.ZipFile(archive) as z:
+            members = {n: z.read(n) for n in z.namelist()}
+        members["SystemStructure.ssd"] = members["SystemStructure.ssd"].replace(b'stepTimeout="0.5"',
+                                                                                f'stepTimeout="{value!r}"'.encode())
+        with zipfile.ZipFile(archive, "w") as z:
+            for n, data in members.items():
+                z.writestr(n, data)
+    if problem is None:
+        scn, _ = master.load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
+        assert scn.step_timeout == 0.5
+        default, _ = master.load(ssp.export(REPO / "steady.json", "PM", tmp_path / "d.ssp", fmu_dir=fmu_dir,
+                                            stream=io.StringIO()),
+                                 fmu_dir=fmu_dir, out=tmp_path / "o")
+        assert default.step_timeout == 60.0
+    else:
+        with pytest.raises(master.ScenarioError) as err:
+            master.load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
+        lines = err.value.lines()
+        assert len(lines) == 1 and re.fullmatch(rf"{re.escape(str(archive))}: SystemStructure.ssd line \d+: "
+                                                rf"{re.escape(problem)}", lines[0]), lines
