@@ -212,24 +212,34 @@ def period_averaged_speed(table: dict, columns: dict[str, str] | None = None, ph
         phase, _ = reference_phase(table, cols)
         if phase is None:
             return None
-    tm = time_at_phase(t, phase, phase - math.pi)
-    tp = time_at_phase(t, phase, phase + math.pi)
+    return _vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
+
+
+def _vbar_at(t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float,
+             v0: float) -> np.ndarray:
+    """:func:`period_averaged_speed` at the samples idx of (t, v, phase), cum the cumulative integral of v.
+
+    The arrays may be a stretch of a longer record: ``t0, v0`` are the record's first time and speed, and the
+    stretch must reach half a period beyond idx on both sides (or to the record's ends).
+    """
+    tm = time_at_phase(t, phase, phase[idx] - math.pi)
+    tp = time_at_phase(t, phase, phase[idx] + math.pi)
+    ti = t[idx]
     # Within half a period of the record's start the window reaches back before t0: take the speed there as
     # its initial value v(t0) (the run starts from a steady initial state) and make the window symmetric in time.
     early = ~np.isfinite(tm) & np.isfinite(tp)
-    tm[early] = 2.0 * t[early] - tp[early]
-    cum = _cumtrapz(t, v)
+    tm[early] = 2.0 * ti[early] - tp[early]
     dt = np.diff(t)
     slope = np.divide(np.diff(v), dt, out=np.zeros_like(dt), where=dt > 0)
 
     def cum_at(x):
         ok = np.isfinite(x)
-        xs = np.where(ok, x, t[0])
+        xs = np.where(ok, x, t0)
         i = np.clip(np.searchsorted(t, xs, side="right") - 1, 0, t.size - 2)
         tau = xs - t[i]
         inside = cum[i] + tau * (v[i] + 0.5 * slope[i] * tau)
-        before = (xs - t[0]) * v[0]  # constant initial speed before the record
-        return np.where(ok, np.where(xs < t[0], before, inside), np.nan)
+        before = (xs - t0) * v0  # constant initial speed before the record
+        return np.where(ok, np.where(xs < t0, before, inside), np.nan)
 
     with np.errstate(invalid="ignore", divide="ignore"):
         width = tp - tm
@@ -250,6 +260,38 @@ def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] |
             pj = mj * wj
         powers.append(pj)
     return powers, ""
+
+
+def _period_row(res: dict, k: int, t: np.ndarray, v: np.ndarray | None, thrust: np.ndarray | None,
+                powers: list[np.ndarray] | None, ta: float, tz: float, integ: tuple | None) -> None:
+    """Fill period k of :func:`efficiency_per_period`'s arrays from the samples around [ta, tz].
+
+    integ: the period's (useful, net, positive) works from the plant's integrals, or None (trapezoid rule).
+    """
+    T = tz - ta
+    if v is not None:
+        tw, (vw,) = _window(t, [v], ta, tz)
+        res["mean_speed"][k] = _trapz(tw, vw) / T
+    if v is None or thrust is None or (powers is None and integ is None):
+        return
+    if integ is not None:
+        tw, (vw, fw) = _window(t, [v, thrust], ta, tz)
+        useful, net, pos = integ
+    else:
+        # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
+        tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
+        useful = _trapz(tw, fv)                              # Eq. 11
+        net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
+        pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
+    product = _trapz(tw, fw) * _trapz(tw, vw) / T
+    res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = useful, net, pos
+    res["useful_work_mean_product"][k] = product
+    if net != 0.0:
+        res["efficiency_printed"][k] = useful / net      # Eq. 9
+        res["efficiency_mean_product_printed"][k] = product / net
+    if pos > 0.0:
+        res["efficiency_positive"][k] = useful / pos
+        res["efficiency_mean_product_positive"][k] = product / pos
 
 
 def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) -> dict[str, Any]:
@@ -299,31 +341,8 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     if powers is None:
         reasons.append(why)
     for k in range(n):
-        ta, tz = res["start"][k], res["stop"][k]
-        T = tz - ta
-        if v is not None:
-            tw, (vw,) = _window(t, [v], ta, tz)
-            res["mean_speed"][k] = _trapz(tw, vw) / T
-        if v is None or thrust is None or powers is None:
-            continue
-        if useful_k is not None:
-            tw, (vw, fw) = _window(t, [v, thrust], ta, tz)
-            useful, net, pos = useful_k[k], net_k[k], pos_k[k]
-        else:
-            # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
-            tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
-            useful = _trapz(tw, fv)                              # Eq. 11
-            net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
-            pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
-        product = _trapz(tw, fw) * _trapz(tw, vw) / T
-        res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = useful, net, pos
-        res["useful_work_mean_product"][k] = product
-        if net != 0.0:
-            res["efficiency_printed"][k] = useful / net      # Eq. 9
-            res["efficiency_mean_product_printed"][k] = product / net
-        if pos > 0.0:
-            res["efficiency_positive"][k] = useful / pos
-            res["efficiency_mean_product_positive"][k] = product / pos
+        integ = (useful_k[k], net_k[k], pos_k[k]) if useful_k is not None else None
+        _period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
     res["reason"] = "; ".join(reasons)
     return res
 
@@ -367,25 +386,64 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
     return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
 
 
-def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.ndarray | None, start: float,
-                  stop: float, step_from: float | None, reasons: dict[str, str]) -> None:
-    keys = ("rise_time", "overshoot", "settling_time", "peak_speed")
+def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]
+                ) -> float | None:
+    """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
     final = seg["mean_speed"]
     why = None
-    if vbar is None:
+    if not vbar_available:
         why = "no period-averaged speed (speed or reference phase missing)"
     elif final is None:
         why = "no final value: " + reasons.get("mean_speed", "mean speed unavailable")
     elif step_from is None:
         why = "no initial value for the step"
+    delta = None
     if why is None:
         seg["step_from"], seg["step_to"] = step_from, final
         delta = final - step_from
         if delta == 0.0 or abs(delta) < 1e-12 * max(abs(final), abs(step_from), 1.0):
             why = "no step: the final value equals the initial value"
     if why is not None:
-        for k in keys:
+        for k in _STEP_KEYS:
             reasons.setdefault(k, why)
+        return None
+    return delta
+
+
+_STEP_KEYS = ("rise_time", "overshoot", "settling_time", "peak_speed")
+
+
+def _step_result(seg: dict, start: float, reasons: dict[str, str], n: int, y0: float | None,
+                 t10: float | None, t90: float | None, peak_y: float, peak_v: float, last_outside: bool,
+                 any_outside: bool, settle: float | None) -> None:
+    """Write the step-response metrics of a normalised response y (0 at the initial value, 1 at the final).
+
+    n samples, y0 the first; t10/t90 the first upward crossings of 10 / 90 %; peak_y, peak_v the first
+    maximum of y and its speed; settle the last instant y enters the settling band.
+    """
+    if n < 2:
+        for k in _STEP_KEYS:
+            reasons[k] = "period-averaged speed undefined in the segment (shorter than one period)"
+        return
+    if t10 is None or t90 is None:
+        reasons["rise_time"] = ("period-averaged speed already beyond 10 % of the step where it becomes defined"
+                                if y0 >= RISE_LOW else "90 % of the step not reached in the segment")
+    else:
+        seg["rise_time"] = t90 - t10
+    seg["peak_speed"] = peak_v
+    seg["overshoot"] = 100.0 * max(0.0, peak_y - 1.0)
+    if last_outside:
+        reasons["settling_time"] = f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
+    elif not any_outside:
+        reasons["settling_time"] = "already within the band where the period-averaged speed becomes defined"
+    else:
+        seg["settling_time"] = settle - start
+
+
+def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.ndarray | None, start: float,
+                  stop: float, step_from: float | None, reasons: dict[str, str]) -> None:
+    delta = _step_setup(seg, vbar is not None, step_from, reasons)
+    if delta is None:
         return
     sign = 1.0 if delta > 0 else -1.0
     # Period-averaged speed whose averaging window lies before the segment's stop (not across the next step).
@@ -393,28 +451,47 @@ def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.n
     sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
     tt, vv = t[sel], vbar[sel]
     if tt.size < 2:
-        for k in keys:
-            reasons[k] = "period-averaged speed undefined in the segment (shorter than one period)"
+        _step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
         return
     y = sign * (vv - step_from) / abs(delta)  # normalised response: 0 at the initial value, 1 at the final
     t10, t90 = _first_crossing(tt, y - RISE_LOW), _first_crossing(tt, y - RISE_HIGH)
-    if t10 is None or t90 is None:
-        reasons["rise_time"] = ("period-averaged speed already beyond 10 % of the step where it becomes defined"
-                                if y[0] >= RISE_LOW else "90 % of the step not reached in the segment")
-    else:
-        seg["rise_time"] = t90 - t10
     peak = int(np.argmax(y))
-    seg["peak_speed"] = float(vv[peak])
-    seg["overshoot"] = 100.0 * max(0.0, float(y[peak]) - 1.0)
     outside = np.abs(y - 1.0) > SETTLING_BAND
-    if outside[-1]:
-        reasons["settling_time"] = f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
-    elif not outside.any():
-        reasons["settling_time"] = "already within the band where the period-averaged speed becomes defined"
-    else:
+    settle = None
+    if outside.any() and not outside[-1]:
         j = int(np.nonzero(outside)[0][-1])
         e0, e1 = abs(y[j] - 1.0) - SETTLING_BAND, abs(y[j + 1] - 1.0) - SETTLING_BAND
-        seg["settling_time"] = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j])) - start
+        settle = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j]))
+    _step_result(seg, start, reasons, int(tt.size), float(y[0]), t10, t90, float(y[peak]), float(vv[peak]),
+                 bool(outside[-1]), bool(outside.any()), settle)
+
+
+def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
+    """What a segment's steady window contributes, from the window's samples (see :func:`_window`).
+
+    Integrals are trapezoid sums (``*_int``), ``c_<role>`` the fundamentals of the joint angles, and per torque
+    its extremes and the integral of its square; :func:`_assemble` turns them into metrics.
+    """
+    st: dict[str, Any] = {"phase_span": float(phw[-1] - phw[0])}
+    if vw is not None:
+        st["speed_int"] = _trapz(tw, vw)
+    for r in ("theta10", "theta10_ref", "theta21", "theta21_ref"):
+        if r in ws:
+            st[f"c_{r}"] = _fundamental(phw, ws[r])
+    if "theta10" in ws:
+        st["theta10_int"] = _trapz(tw, ws["theta10"])
+    for r in ("M1", "M2"):
+        if r in ws:
+            st[f"{r}_max"], st[f"{r}_min"] = float(np.max(ws[r])), float(np.min(ws[r]))
+            st[f"{r}_sq_int"] = _trapz(tw, ws[r] ** 2)
+    return st
+
+
+def steady_window(periods: dict, start: float, stop: float, stop_eff: float) -> np.ndarray:
+    """Indices of the whole periods in the latter half of the segment [start, stop] that end by stop_eff."""
+    w0 = start + STEADY_START_FRACTION * (stop - start)
+    slack = _TIME_EPS * max(1.0, abs(stop))
+    return np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
 
 
 def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
@@ -435,7 +512,8 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
     -------
     dict
         ``{"segments": [...], "efficiency_series": {...}, "phase_source": str}``; every value is a float,
-        int, str, list or None (never NaN). Definitions: ``docs/metrics.md``.
+        int, str, list or None (never NaN). Definitions: ``docs/metrics.md``. The same metrics of a run
+        too long to hold in memory come from its CSV with :func:`cosim.streamed.metrics_from_csv`.
     """
     cols = resolve_columns(columns)
     t = _get(table, cols, "time")
@@ -452,8 +530,37 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
     vbar = period_averaged_speed(table, cols, phase) if phase is not None else None
     v = _get(table, cols, "speed")
     signals = {r: _get(table, cols, r) for r in ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")}
+    names = [r for r, y in signals.items() if y is not None]
 
+    def window(ta: float, tz: float) -> dict:
+        tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
+        return _window_stats(tw, dict(zip(names, ys)), ys[len(names)], ys[-1] if v is not None else None)
+
+    def first_speed(start: float) -> float | None:
+        return float(v[np.searchsorted(t, start, side="left").clip(0, t.size - 1)]) if v is not None and t.size else None
+
+    def steps(requests: list) -> None:
+        for seg, start, stop_eff, step_from, reasons in requests:
+            _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
+
+    t_end = float(t[-1]) if t.size else -math.inf
+    return _assemble(segments, cols, int(t.size), t_end, phase is not None, phase_source, periods,
+                     set(names) | ({"speed"} if v is not None else set()), window, first_speed, steps)
+
+
+def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: float, has_phase: bool,
+              phase_source: str, periods: dict | None, present: set[str], window, first_speed, steps) -> dict:
+    """The metrics of :func:`compute_metrics` from what a record provides, however it is read.
+
+    size, t_end: number of samples and last time [s]; has_phase, phase_source: the reference phase's
+    availability and source; periods: :func:`efficiency_per_period` (None without a phase); present: the
+    roles recorded among speed, theta10, theta10_ref, theta21, theta21_ref, M1, M2. ``window(ta, tz)``
+    gives :func:`_window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
+    t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons)``
+    in one go (after every segment's mean speed is known).
+    """
     out_segments = []
+    requests = []
     previous_mean: float | None = None
     for idx, spec in enumerate(segments):
         start, stop = float(spec["start"]), float(spec["stop"])
@@ -470,20 +577,18 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
                 reasons.setdefault(k, reasons["segment"])
             previous_mean = None
             continue
-        t_end = float(t[-1]) if t.size else -math.inf
         stop_eff = min(stop, t_end)
         # ---- steady window: whole periods in the latter half of the segment
         why = None
-        if t.size < 2 or t_end <= start:
+        if size < 2 or t_end <= start:
             why = f"no data in the segment (record ends at {t_end:g} s)"
-        elif phase is None:
+        elif not has_phase:
             why = phase_source
         sel = np.empty(0, dtype=int)
         if why is None:
-            w0 = start + STEADY_START_FRACTION * (stop - start)
-            slack = _TIME_EPS * max(1.0, abs(stop))
-            sel = np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
+            sel = steady_window(periods, start, stop, stop_eff)
             if sel.size == 0:
+                w0 = start + STEADY_START_FRACTION * (stop - start)
                 why = f"no whole tail-beat period in the steady window [{w0:g}, {stop_eff:g}] s"
         if why is not None:
             for k in _SEGMENT_KEYS:
@@ -494,21 +599,18 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
             seg["periods_used"] = int(sel.size)
             seg["window"] = [ta, tz]
             seg["mean_frequency"] = sel.size / (tz - ta)
-            names = [r for r, y in signals.items() if y is not None]
-            tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
-            ws = dict(zip(names, ys))
-            phw = ys[len(names)]
-            if v is not None:
-                seg["mean_speed"] = _trapz(tw, ys[-1]) / (tz - ta)
+            st = window(ta, tz)
+            if "speed" in present:
+                seg["mean_speed"] = st["speed_int"] / (tz - ta)
                 if seg["v_ref"]:
                     seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg["v_ref"]
                 else:
                     reasons["speed_error"] = "no non-zero v_ref given for the segment"
             else:
                 reasons["mean_speed"] = reasons["speed_error"] = f"column {cols['speed']!r} missing"
-            cycles = (phw[-1] - phw[0]) / TWO_PI
+            cycles = st["phase_span"] / TWO_PI
             for joint, (act, ref) in ((1, ("theta10", "theta10_ref")), (2, ("theta21", "theta21_ref"))):
-                c = {r: _fundamental(phw, ws[r]) for r in (act, ref) if r in ws}
+                c = {r: st[f"c_{r}"] for r in (act, ref) if r in present}
                 for r in (act, ref):
                     if r in c:
                         seg[f"{r}_amplitude"] = abs(c[r]) / (math.pi * cycles)
@@ -526,14 +628,14 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
                     reasons[key] = "no fundamental component at the tail-beat frequency"
                 else:
                     seg[key] = _wrap_deg(math.degrees(np.angle(c[ref]) - np.angle(c[act])))
-            if "theta10" in ws:
-                seg["theta10_offset"] = _trapz(tw, ws["theta10"]) / (tz - ta)
+            if "theta10" in present:
+                seg["theta10_offset"] = st["theta10_int"] / (tz - ta)
             else:
                 reasons["theta10_offset"] = f"column {cols['theta10']!r} missing"
             for r in ("M1", "M2"):
-                if r in ws:
-                    seg[f"{r}_amplitude"] = 0.5 * float(np.max(ws[r]) - np.min(ws[r]))
-                    seg[f"{r}_rms"] = math.sqrt(_trapz(tw, ws[r] ** 2) / (tz - ta))
+                if r in present:
+                    seg[f"{r}_amplitude"] = 0.5 * (st[f"{r}_max"] - st[f"{r}_min"])
+                    seg[f"{r}_rms"] = math.sqrt(st[f"{r}_sq_int"] / (tz - ta))
                 else:
                     reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = f"column {cols[r]!r} missing"
             if periods["reason"]:
@@ -556,14 +658,14 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
                         reasons[key] = f"{den.replace('_', ' ')} is zero over the window"
         # ---- step response on the period-averaged speed
         if idx == 0:
-            step_from = float(v[np.searchsorted(t, start, side="left").clip(0, t.size - 1)]) \
-                if v is not None and t.size else None
+            step_from = first_speed(start)
         else:
             step_from = previous_mean
             if step_from is None:
                 reasons.setdefault("rise_time", "previous segment has no mean speed")
-        _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
+        requests.append((seg, start, stop_eff, step_from, reasons))
         previous_mean = seg["mean_speed"]
+    steps(requests)
 
     series: dict[str, Any] = {"reason": "" if periods is not None else phase_source}
     for k in ("start", "stop", "time", "frequency", "mean_speed", "efficiency_printed", "efficiency_positive",
