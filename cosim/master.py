@@ -43,7 +43,7 @@ class Outcome:
     out_dir: Path
     summary: dict[str, Any]
     results: dict[str, RunResult] = field(default_factory=dict)
-    tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # only with run_scenario(tables=True)
     plots: list[Path] = field(default_factory=list)
 
     @property
@@ -207,7 +207,7 @@ def comparison_table(summary: dict[str, Any]) -> str:
 def run_scenario(path: str | Path, out: str | Path | None = None, variants: list[str] | None = None,
                  stop: float | None = None, algorithm: str | None = None, quiet: bool = True,
                  plots: bool = True, fmu_dir: Path | None = None, progress: bool = False,
-                 stream: TextIO | None = None, data: dict | None = None) -> Outcome:
+                 stream: TextIO | None = None, data: dict | None = None, tables: bool = False) -> Outcome:
     """Validate a scenario and run its variants.
 
     Parameters
@@ -235,11 +235,15 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         Terminal output (default ``sys.stderr``).
     data : dict, optional
         Scenario content already parsed (``path`` then names it and anchors relative FMU paths).
+    tables : bool
+        Also keep every recorded value in memory, in ``Outcome.tables`` (about 0.5 KB per macro step for
+        steady.json). Off by default: the metrics and plots are computed from the CSV files in chunks
+        (:mod:`cosim.streamed`), so memory does not grow with the run's length.
 
     Returns
     -------
     Outcome
-        Summary, per-variant results and in-memory tables.
+        Summary, per-variant results, and (with ``tables``) the in-memory tables.
 
     Raises
     ------
@@ -268,6 +272,7 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     }
     outcome = Outcome(scn, out_dir, summary)
     all_segments: list[dict] = []
+    rows: dict[str, int] = {}  # rows written per variant
     for vname in chosen:
         overrides = all_variants[vname]
         system = build_system(scn, interfaces, overrides)
@@ -275,7 +280,7 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         all_segments = all_segments or segments
         csv_path = out_dir / f"{vname}.csv"
         log_path = out_dir / f"{vname}.log"
-        table = TableRecorder()
+        table = TableRecorder() if tables else None
         csv = CsvRecorder(csv_path)
         bar = Progress(vname, stream) if progress and not quiet else None
         with open(log_path, "w", encoding="utf-8") as log_file:
@@ -286,7 +291,7 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
                     stream.write(f"{vname}: {instance} [{status}] {message}\n")
 
             try:
-                result = simulate(system, [csv, table], log=sink, progress=bar)
+                result = simulate(system, [csv] + ([table] if table is not None else []), log=sink, progress=bar)
             except KeyboardInterrupt:
                 summary["variants"][vname] = {"status": "interrupted", "steps": max(csv.rows - 1, 0),
                                               "csv": csv_path.name, "log": log_path.name}
@@ -303,15 +308,17 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
                       "end_time": result.end_time, "wall_time_s": result.wall_time,
                       "us_per_step": result.us_per_step})
         outcome.results[vname] = result
-        outcome.tables[vname] = table.table()
+        rows[vname] = csv.rows
+        if table is not None:
+            outcome.tables[vname] = table.table()
         entry["metrics"] = None
         if segments and result.steps > 0:
             try:
-                from .metrics import compute_metrics
+                from .streamed import metrics_from_csv
             except ImportError as exc:  # the metrics are optional for a run
                 entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
-            else:
-                entry["metrics"] = compute_metrics(outcome.tables[vname], segments)
+            else:  # from the CSV in chunks, not from a copy of every value in memory
+                entry["metrics"] = metrics_from_csv(csv_path, segments)
         summary["segments"] = all_segments
         _write_json(out_dir / "summary.json", summary)
         if result.status == "terminated" and not quiet:
@@ -320,12 +327,13 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
             stream.write(f"error: variant {vname}: {result.error}\n")
     if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
         try:
-            from .plots import plot_variants
+            from .plots import plot_csvs
         except ImportError as exc:
             summary["plots_error"] = f"cosim.plots unavailable: {exc}"
         else:
-            outcome.plots = list(plot_variants({k: v for k, v in outcome.tables.items() if len(v["time"]) > 1},
-                                               out_dir, all_segments))
+            drawn = [v for v in outcome.results if rows.get(v, 0) > 1]
+            outcome.plots = list(plot_csvs({v: out_dir / f"{v}.csv" for v in drawn}, out_dir, all_segments,
+                                           metrics={v: summary["variants"][v].get("metrics") for v in drawn}))
             summary["plots"] = [p.name for p in outcome.plots]
         _write_json(out_dir / "summary.json", summary)
     return outcome

@@ -6,30 +6,34 @@ Figures (file names): ``speed.png`` (forward speed, raw and period-averaged, vs 
 spindle feedback e1, e2; Fig. 10), ``efficiency.png`` (efficiency per tail-beat period, both definitions of
 ``docs/metrics.md``; Figs. 11, 15). A figure whose columns no variant recorded is skipped.
 
-Matplotlib is used through its object API with the Agg canvas (no pyplot, no display, no global state).
-Long series are decimated for drawing only; metrics always use every sample.
+Matplotlib is used through its object API with the Agg canvas (no pyplot, no display; the one rc setting it needs is set only while it saves).
+Long series are decimated for drawing only; metrics always use every sample. The figures are drawn from a
+:class:`PlotSeries` per variant, collected chunk by chunk (:mod:`cosim.streamed`) from a result CSV
+(:func:`plot_csvs`, what the master uses: memory does not grow with the run's length) or from in-memory
+tables (:func:`plot_variants`) by the same code.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from . import metrics as _m
+from . import streamed as _s
+from .streamed import Columns
 
 #: At most this many points per drawn line of a whole run.
 MAX_POINTS = 6000
+#: Vertices per piece in which Agg draws a line (bounds its memory; see :func:`_save`).
+AGG_CHUNK = 200
 #: Periods shown in each segment's zoom window.
 ZOOM_PERIODS = 3
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray")
-
-
-def _decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS):
-    stride = max(1, math.ceil(t.size / max_points))
-    return t[::stride], y[::stride]
 
 
 def _colour(k: int) -> str:
@@ -41,19 +45,33 @@ def _segment_lines(ax, segments: list[dict]) -> None:
         ax.axvline(float(seg["start"]), color="0.6", lw=0.8, ls=":")
 
 
-def _zoom_windows(tables: dict, segments: list[dict], cols: dict[str, str]) -> list[tuple[float, float]]:
+def _last_time(src: Columns, cols: dict[str, str]) -> float:
+    last = -math.inf
+    for c in src.chunks([cols["time"]]):
+        last = float(c[cols["time"]][-1])
+    return last
+
+
+def _zoom_windows(sources: dict[str, Columns], segments: list[dict], cols: dict[str, str]
+                  ) -> list[tuple[float, float]]:
     """The last ZOOM_PERIODS whole periods of each segment (from the first variant with a phase), else 1.5 s."""
     bounds = None
     t_end = -math.inf
-    for table in tables.values():
-        t = _m._get(table, cols, "time")
-        if t is None or t.size < 2:
+    for src in sources.values():
+        if cols["time"] not in src.names or src.rows < 2:
             continue
-        t_end = max(t_end, float(t[-1]))
-        if bounds is None:
+        kind = _s._phase_kind({r for r, n in cols.items() if n in src.names})
+        if bounds is None and kind is not None:
+            bounds, last = _s._boundaries(src, cols, kind)
+        elif bounds is None:
+            table = src.whole(src.names)
             phase, _ = _m.reference_phase(table, cols)
+            last = float(table[cols["time"]][-1])
             if phase is not None:
-                bounds = _m.period_boundaries(t, phase)
+                bounds = _m.period_boundaries(table[cols["time"]], phase)
+        else:
+            last = _last_time(src, cols)
+        t_end = max(t_end, last)
     windows = []
     for seg in segments:
         start, stop = float(seg["start"]), min(float(seg["stop"]), t_end)
@@ -65,11 +83,116 @@ def _zoom_windows(tables: dict, segments: list[dict], cols: dict[str, str]) -> l
     return windows
 
 
-def _set_speed(tables: dict, segments: list[dict], cols: dict[str, str]):
-    for table in tables.values():
-        t, vr = _m._get(table, cols, "time"), _m._get(table, cols, "v_ref")
-        if t is not None and vr is not None:
-            return t, vr
+#: Roles drawn: whole-run lines (decimated) and zoom windows (every sample).
+_LINE_ROLES = ("speed", "theta10", "omega21", "M2", "e1", "e2")
+_ZOOM_ROLES = ("theta10", "theta10_ref", "omega21", "M2", "e1", "e2")
+
+
+@dataclass
+class PlotSeries:
+    """What the figures draw of one variant, collected chunk by chunk (bounded by :data:`MAX_POINTS` and the
+    zoom windows, whatever the run's length).
+
+    lines: role -> (t, y) every ``stride``-th sample of the run; vbar: the period-averaged speed at the same
+    samples; zoom: role -> one (t, y) per zoom window, every sample; v_ref: the set speed's samples where it
+    changes (and the first and last); efficiency: per-period ``time``, ``efficiency_positive``,
+    ``efficiency_printed`` arrays (None when unavailable); lags: segment index -> joint-1 lag [deg].
+    """
+
+    lines: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    vbar: tuple[np.ndarray, np.ndarray] | None = None
+    zoom: dict[str, list[tuple[np.ndarray, np.ndarray]]] = field(default_factory=dict)
+    v_ref: tuple[np.ndarray, np.ndarray] | None = None
+    efficiency: dict[str, np.ndarray] | None = None
+    lags: dict[int, float] = field(default_factory=dict)
+    windows: list[tuple[float, float]] = field(default_factory=list)
+
+
+def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float]], metrics: dict | None
+            ) -> PlotSeries:
+    """The :class:`PlotSeries` of one variant's record; ``metrics`` its :func:`cosim.metrics.compute_metrics`."""
+    out = PlotSeries(windows=list(windows))
+    present = {r for r, n in cols.items() if n in src.names}
+    roles = [r for r in dict.fromkeys(_LINE_ROLES + _ZOOM_ROLES + ("v_ref",)) if r in present]
+    stride = max(1, math.ceil(src.rows / MAX_POINTS))
+    kind = _s._phase_kind(present)
+    whole_vbar = None
+    if "speed" in present and kind is not None:
+        blocks = _s._vbar_chunks(src, cols, kind, [r for r in roles if r != "speed"])
+    else:
+        if "speed" in present:  # a phase from theta10_ref crossings: the speed and its phase whole
+            whole_vbar = _m.period_averaged_speed(src.whole(src.names), cols)
+        blocks = _indexed(src, cols, roles)
+    lines: dict[str, list] = {r: [] for r in roles if r in _LINE_ROLES}
+    vbar: list = []
+    zoom: dict[str, list[list]] = {r: [[] for _ in windows] for r in roles if r in _ZOOM_ROLES}
+    vref: list = []
+    prev = None
+    for b in blocks:
+        t, i = b["time"], b["index"]
+        keep = i % stride == 0
+        for r in lines:
+            lines[r].append((t[keep], b[r][keep]))
+        if "vbar" in b:
+            vbar.append((t[keep], b["vbar"][keep]))
+        elif whole_vbar is not None:
+            vbar.append((t[keep], whole_vbar[i[keep]]))
+        for j, (ta, tb) in enumerate(windows):
+            sel = (t >= ta) & (t <= tb)
+            if sel.any():
+                for r in zoom:
+                    zoom[r][j].append((t[sel], b[r][sel]))
+        if "v_ref" in b:
+            et = t if prev is None else np.concatenate((prev[0], t))
+            ey = b["v_ref"] if prev is None else np.concatenate((prev[1], b["v_ref"]))
+            change = np.nonzero(ey[1:] != ey[:-1])[0]
+            mark = np.zeros(et.size, dtype=bool)
+            mark[change] = mark[change + 1] = True
+            if prev is None:
+                mark[0] = True
+            else:
+                mark[0] = False  # the previous block's last sample: marked there if needed
+                if change.size and change[0] == 0:
+                    vref.append((prev[0], prev[1]))
+            vref.append((et[mark], ey[mark]))
+            prev = (t[-1:], b["v_ref"][-1:])
+    cat = lambda parts: (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))  # noqa: E731
+    out.lines = {r: cat(p) for r, p in lines.items() if p}
+    if vbar:
+        out.vbar = cat(vbar)
+    out.zoom = {r: [cat(p) if p else (np.empty(0), np.empty(0)) for p in per] for r, per in zoom.items()}
+    if vref:
+        t, y = cat(vref)
+        if prev is not None and (not t.size or t[-1] != prev[0][0]):
+            t, y = np.append(t, prev[0]), np.append(y, prev[1])
+        t, idx = np.unique(t, return_index=True)  # a sample marked twice (both ends of a change) once
+        out.v_ref = (t, y[idx])
+    if metrics is not None:
+        series = metrics.get("efficiency_series") or {}
+        if not series.get("reason") and series.get("time"):
+            out.efficiency = {k: np.array([np.nan if x is None else x for x in series[k]], dtype=float)
+                              for k in ("time", "efficiency_positive", "efficiency_printed")}
+        for j, seg in enumerate(metrics.get("segments") or []):
+            if seg.get("phase_lag_joint1_deg") is not None:
+                out.lags[j] = seg["phase_lag_joint1_deg"]
+    return out
+
+
+def _indexed(src: Columns, cols: dict[str, str], roles: list[str]):
+    """Chunks ``{role: array, "index"}`` of time and ``roles``."""
+    first = 0
+    want = list(dict.fromkeys(["time"] + roles))
+    for c in src.chunks([cols[r] for r in want]):
+        b = {r: c[cols[r]] for r in want}
+        b["index"] = np.arange(first, first + b["time"].size)
+        first += b["time"].size
+        yield b
+
+
+def _set_speed(series: dict[str, PlotSeries], segments: list[dict]):
+    for s in series.values():
+        if s.v_ref is not None:
+            return s.v_ref
     if segments:
         ts = [float(s["start"]) for s in segments] + [float(segments[-1]["stop"])]
         vs = [s.get("v_ref") for s in segments]
@@ -78,22 +201,20 @@ def _set_speed(tables: dict, segments: list[dict], cols: dict[str, str]):
     return None
 
 
-def _speed_figure(tables, segments, cols) -> Figure | None:
+def _speed_figure(series: dict[str, PlotSeries], segments, cols) -> Figure | None:
     fig = Figure(figsize=(10, 5.4), layout="constrained")
     ax = fig.add_subplot()
     drawn = False
-    for k, (name, table) in enumerate(tables.items()):
-        t, v = _m._get(table, cols, "time"), _m._get(table, cols, "speed")
-        if t is None or v is None:
+    for k, (name, s) in enumerate(series.items()):
+        if "speed" not in s.lines:
             continue
         drawn = True
-        ax.plot(*_decimate(t, v), color=_colour(k), lw=0.6, alpha=0.35, label=f"{name}: v (raw)")
-        vbar = _m.period_averaged_speed(table, cols)
-        if vbar is not None:
-            ax.plot(*_decimate(t, vbar), color=_colour(k), lw=1.8, label=f"{name}: v averaged over one tail beat")
+        ax.plot(*s.lines["speed"], color=_colour(k), lw=0.6, alpha=0.35, label=f"{name}: v (raw)")
+        if s.vbar is not None:
+            ax.plot(*s.vbar, color=_colour(k), lw=1.8, label=f"{name}: v averaged over one tail beat")
     if not drawn:
         return None
-    ref = _set_speed(tables, segments, cols)
+    ref = _set_speed(series, segments)
     if ref is not None:
         ax.plot(*ref, color="k", lw=1.2, ls="--", label="set speed v*")
     _segment_lines(ax, segments)
@@ -103,45 +224,37 @@ def _speed_figure(tables, segments, cols) -> Figure | None:
     return fig
 
 
-def _oscillation_figure(tables, segments, cols, roles: list[tuple[str, str | None, str, str]], title: str
-                        ) -> Figure | None:
+def _oscillation_figure(series: dict[str, PlotSeries], segments, windows, roles: list[tuple[str, str | None, str, str]],
+                        title: str) -> Figure | None:
     """Per role: a row with the whole run and a row of zoom windows (the last periods of each segment).
 
     roles: (role, reference role or None, symbol, unit).
     """
-    present = [r for r in roles if any(cols[r[0]] in tb for tb in tables.values())]
+    present = [r for r in roles if any(r[0] in s.lines for s in series.values())]
     if not present:
         return None
-    windows = _zoom_windows(tables, segments, cols)
     nz = max(len(windows), 1)
     fig = Figure(figsize=(max(10, 3.4 * nz), 3.6 * len(present) + 0.6), layout="constrained")
     grid = fig.add_gridspec(2 * len(present), nz, height_ratios=[1.0, 1.1] * len(present))
     lags: dict[int, list[str]] = {}
     if any(r[1] == "theta10_ref" for r in present):  # joint-1 lag per segment, as in the metrics
-        for name, table in tables.items():
-            try:
-                result = _m.compute_metrics(table, segments, cols)
-            except ValueError:
-                continue
-            for j, seg in enumerate(result["segments"]):
-                if seg["phase_lag_joint1_deg"] is not None:
-                    lags.setdefault(j, []).append(f"{name} {seg['phase_lag_joint1_deg']:.1f}°")
+        for name, s in series.items():
+            for j, lag in s.lags.items():
+                lags.setdefault(j, []).append(f"{name} {lag:.1f}°")
     legend_axis = None
     for row, (role, ref_role, symbol, unit) in enumerate(present):
         full = fig.add_subplot(grid[2 * row, :])
         zooms = [fig.add_subplot(grid[2 * row + 1, j]) for j in range(len(windows))]
-        for k, (name, table) in enumerate(tables.items()):
-            t, y = _m._get(table, cols, "time"), _m._get(table, cols, role)
-            if t is None or y is None:
+        for k, (name, s) in enumerate(series.items()):
+            if role not in s.lines:
                 continue
             label = f"{name}: {symbol}"
-            full.plot(*_decimate(t, y), color=_colour(k), lw=0.7, label=label)
-            yr = _m._get(table, cols, ref_role) if ref_role else None
-            for ax, (ta, tb) in zip(zooms, windows):
-                sel = (t >= ta) & (t <= tb)
-                ax.plot(t[sel], y[sel], color=_colour(k), lw=1.4, label=label)
-                if yr is not None:
-                    ax.plot(t[sel], yr[sel], color=_colour(k), lw=1.0, ls="--", label=f"{name}: {symbol}* (reference)")
+            full.plot(*s.lines[role], color=_colour(k), lw=0.7, label=label)
+            refs = s.zoom.get(ref_role) if ref_role else None
+            for j, ax in enumerate(zooms):
+                ax.plot(*s.zoom[role][j], color=_colour(k), lw=1.4, label=label)
+                if refs is not None:
+                    ax.plot(*refs[j], color=_colour(k), lw=1.0, ls="--", label=f"{name}: {symbol}* (reference)")
         _segment_lines(full, segments)
         full.set(ylabel=f"{symbol} [{unit}]", xlabel="time t [s]", title=f"{symbol}: whole run")
         full.grid(alpha=0.3)
@@ -162,16 +275,15 @@ def _oscillation_figure(tables, segments, cols, roles: list[tuple[str, str | Non
     return fig
 
 
-def _efficiency_figure(tables, segments, cols) -> Figure | None:
+def _efficiency_figure(series: dict[str, PlotSeries], segments) -> Figure | None:
     fig = Figure(figsize=(10, 5.4), layout="constrained")
     ax = fig.add_subplot()
     values = []
-    for k, (name, table) in enumerate(tables.items()):
-        per = _m.efficiency_per_period(table, cols)
-        if per["reason"] or per["time"].size == 0:
+    for k, (name, s) in enumerate(series.items()):
+        if s.efficiency is None:
             continue
-        tm = per["time"]
-        pos, printed = 100.0 * per["efficiency_positive"], 100.0 * per["efficiency_printed"]
+        tm = s.efficiency["time"]
+        pos, printed = 100.0 * s.efficiency["efficiency_positive"], 100.0 * s.efficiency["efficiency_printed"]
         ax.plot(tm, pos, color=_colour(k), lw=1.6, marker="o", ms=2.5,
                 label=f"{name}: positive joint power only")
         ax.plot(tm, printed, color=_colour(k), lw=1.0, ls="--", marker="x", ms=3,
@@ -190,22 +302,41 @@ def _efficiency_figure(tables, segments, cols) -> Figure | None:
     return fig
 
 
-def build_figures(tables: dict[str, dict[str, np.ndarray]], segments: list[dict],
-                  columns: dict[str, str] | None = None) -> dict[str, Figure]:
-    """The figures as matplotlib objects, keyed by file stem; quantities no variant recorded are left out."""
+def collect_all(sources: dict[str, Columns], segments: list[dict], columns: dict[str, str] | None = None,
+                metrics: dict[str, dict | None] | None = None) -> dict[str, PlotSeries]:
+    """:func:`collect` of every variant, with the zoom windows shared; metrics computed where not given."""
     cols = _m.resolve_columns(columns)
+    sources = {k: src for k, src in sources.items() if cols["time"] in src.names and src.rows > 1}
+    windows = _zoom_windows(sources, segments, cols)
+    series = {}
+    for name, src in sources.items():
+        m = (metrics or {}).get(name)
+        if m is None:
+            try:
+                m = _s.metrics_from_columns(src, segments, columns)
+            except ValueError:
+                m = None
+        series[name] = collect(src, cols, windows, m)
+    return series
+
+
+def figures_of(series: dict[str, PlotSeries], segments: list[dict], windows: list[tuple[float, float]] | None = None
+               ) -> dict[str, Figure]:
+    """The figures of collected series, keyed by file stem; quantities no variant recorded are left out."""
+    if windows is None:
+        windows = next((s.windows for s in series.values()), [])
     makers = {
-        "speed": lambda: _speed_figure(tables, segments, cols),
-        "theta10": lambda: _oscillation_figure(tables, segments, cols, [("theta10", "theta10_ref", "theta10", "rad")],
+        "speed": lambda: _speed_figure(series, segments, None),
+        "theta10": lambda: _oscillation_figure(series, segments, windows, [("theta10", "theta10_ref", "theta10", "rad")],
                                                "Joint-1 angle (head to body) vs its reference"),
-        "omega21": lambda: _oscillation_figure(tables, segments, cols, [("omega21", None, "omega21", "rad/s")],
+        "omega21": lambda: _oscillation_figure(series, segments, windows, [("omega21", None, "omega21", "rad/s")],
                                                "Tail angular velocity (tail relative to body)"),
-        "M2": lambda: _oscillation_figure(tables, segments, cols, [("M2", None, "M2", "N.m")],
+        "M2": lambda: _oscillation_figure(series, segments, windows, [("M2", None, "M2", "N.m")],
                                           "Tail (joint-2) torque"),
-        "spindle": lambda: _oscillation_figure(tables, segments, cols,
+        "spindle": lambda: _oscillation_figure(series, segments, windows,
                                                [("e1", None, "e1", "1"), ("e2", None, "e2", "1")],
                                                "Virtual spindle feedback"),
-        "efficiency": lambda: _efficiency_figure(tables, segments, cols),
+        "efficiency": lambda: _efficiency_figure(series, segments),
     }
     figures = {}
     for name, make in makers.items():
@@ -213,6 +344,36 @@ def build_figures(tables: dict[str, dict[str, np.ndarray]], segments: list[dict]
         if fig is not None:
             figures[name] = fig
     return figures
+
+
+def build_figures(tables: dict[str, dict[str, np.ndarray]], segments: list[dict],
+                  columns: dict[str, str] | None = None) -> dict[str, Figure]:
+    """The figures of in-memory tables as matplotlib objects, keyed by file stem (see :func:`figures_of`)."""
+    cols = _m.resolve_columns(columns)
+    sources = {k: Columns.from_table(tb, list(cols.values())) for k, tb in tables.items()}
+    metrics = {}
+    for k, tb in tables.items():
+        try:
+            metrics[k] = _m.compute_metrics(tb, segments, cols)
+        except ValueError:
+            metrics[k] = None
+    return figures_of(collect_all(sources, segments, columns, metrics), segments)
+
+
+def _save(figures: dict[str, Figure], out_dir: Path) -> list[Path]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    # Agg rasterises a line in one piece, with memory growing with its drawn length: the whole-run line of a
+    # long run (thousands of tail beats, decimated) zigzags over the full height for hundreds of megabytes.
+    # In pieces of AGG_CHUNK vertices the peak stays that of a short run (the setting is restored after).
+    with matplotlib.rc_context({"agg.path.chunksize": AGG_CHUNK}):
+        for name, fig in figures.items():
+            FigureCanvasAgg(fig)
+            path = out_dir / f"{name}.png"
+            fig.savefig(path, dpi=110)
+            paths.append(path)
+    return paths
 
 
 def plot_variants(tables: dict[str, dict[str, np.ndarray]], out_dir: Path, segments: list[dict],
@@ -235,12 +396,18 @@ def plot_variants(tables: dict[str, dict[str, np.ndarray]], out_dir: Path, segme
     list of Path
         The files written, in the order speed, theta10, omega21, M2, spindle, efficiency (missing ones skipped).
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, fig in build_figures(tables, segments, columns).items():
-        FigureCanvasAgg(fig)
-        path = out_dir / f"{name}.png"
-        fig.savefig(path, dpi=110)
-        paths.append(path)
-    return paths
+    return _save(build_figures(tables, segments, columns), out_dir)
+
+
+def plot_csvs(csvs: dict[str, Path], out_dir: Path, segments: list[dict], columns: dict[str, str] | None = None,
+              metrics: dict[str, dict | None] | None = None) -> list[Path]:
+    """:func:`plot_variants` of result CSVs (variant name -> path), read in chunks: memory does not grow with
+    the runs' length. ``metrics``: variant name -> its metrics, if already computed (the joint-1 lags and the
+    efficiency per period are taken from them)."""
+    cols = _m.resolve_columns(columns)
+    sources = {k: Columns.from_csv(p, list(cols.values())) for k, p in csvs.items()}
+    try:
+        return _save(figures_of(collect_all(sources, segments, columns, metrics), segments), out_dir)
+    finally:
+        for src in sources.values():
+            src.close()

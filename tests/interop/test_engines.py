@@ -62,7 +62,7 @@ def engine_csv(engine: str, archive: Path, out: Path, stop: float | None = None,
 
 def master_jacobi(scenario: Path, variant: str | None, stop: float, out: Path, fmu_dir: Path) -> dict[str, np.ndarray]:
     outcome = run_scenario(scenario, out=out, variants=[variant] if variant else None, stop=stop,
-                           algorithm="jacobi", quiet=True, plots=False, fmu_dir=fmu_dir)
+                           algorithm="jacobi", quiet=True, plots=False, fmu_dir=fmu_dir, tables=True)
     assert outcome.ok, outcome.summary
     return next(iter(outcome.tables.values()))
 
@@ -341,7 +341,8 @@ def test_ten_master_runs_in_one_process(exported, fmu_dir, tmp_path):
         from cosim.master import run_scenario
         first = None
         for i in range(10):
-            o = run_scenario(sys.argv[1], out=sys.argv[2], stop=1.0, algorithm="jacobi", quiet=True, plots=False)
+            o = run_scenario(sys.argv[1], out=sys.argv[2], stop=1.0, algorithm="jacobi", quiet=True, plots=False,
+                             tables=True)
             if not o.ok:
                 sys.exit(f"run {i + 1}: {o.summary}")
             t = next(iter(o.tables.values()))

@@ -46,7 +46,7 @@ def chain(kind: str, clock: str = CLOCK, gain: str = GAIN, stop: float = 0.02, t
 def run(tmp_path: Path, data: dict, name: str = "case", **kw):
     path = tmp_path / f"{name}.json"
     path.write_text(json.dumps(data))
-    return run_scenario(path, out=tmp_path / f"out_{name}", plots=False, **kw)
+    return run_scenario(path, out=tmp_path / f"out_{name}", plots=False, tables=True, **kw)
 
 
 def table(outcome, variant: str = "default") -> dict[str, np.ndarray]:

@@ -36,7 +36,7 @@ def _steady(flowfield: str, **flow_start) -> dict:
 
 def _run(tmp_path: Path, name: str, data: dict, fmu_dir: Path):
     return run_scenario(REPO / "steady.json", out=tmp_path / name, variants=["PM"], stop=STOP, plots=False,
-                        fmu_dir=fmu_dir, data=data)
+                        fmu_dir=fmu_dir, data=data, tables=True)
 
 
 @pytest.mark.parametrize("current", [{}, {"current_u": -0.05, "current_v": 0.0125}], ids=["still", "current"])
