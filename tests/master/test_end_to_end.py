@@ -11,6 +11,8 @@ from cosim.master import run_scenario
 from cosim.metrics import compute_metrics
 from cosim.recorder import read_csv
 
+from ..metrics.test_streamed import floats_close
+
 REPO = Path(__file__).resolve().parents[2]
 
 pytestmark = [pytest.mark.fmu, pytest.mark.slow]
@@ -48,8 +50,11 @@ def test_summary_metrics_agree_with_the_csv(steady):
     assert segments == [{"start": 0.0, "stop": 15.0, "v_ref": 0.4}, {"start": 15.0, "stop": 30.0, "v_ref": 0.5}]
     for variant in ("PM", "VMM"):
         tab = read_csv(steady.out_dir / f"{variant}.csv")
-        # the CSV round trip is bit-exact, so the metrics recomputed from it are identical
-        assert compute_metrics(tab, segments) == summary["variants"][variant]["metrics"]
+        # the summary's metrics come from the CSV in chunks: the per-period values are the same doubles as on
+        # the whole table, the steady windows' integrals sums of per-chunk sums (docs/metrics.md)
+        whole, streamed = compute_metrics(tab, segments), summary["variants"][variant]["metrics"]
+        assert streamed["efficiency_series"] == whole["efficiency_series"]
+        floats_close(streamed, whole, variant)
         # and independently of cosim.metrics: the mean speed over the summary's steady window
         for seg in summary["variants"][variant]["metrics"]["segments"]:
             ta, tz = seg["window"]
