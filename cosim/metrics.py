@@ -537,7 +537,9 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
         return _window_stats(tw, dict(zip(names, ys)), ys[len(names)], ys[-1] if v is not None else None)
 
     def first_speed(start: float) -> float | None:
-        return float(v[np.searchsorted(t, start, side="left").clip(0, t.size - 1)]) if v is not None and t.size else None
+        if v is None or not t.size:
+            return None
+        return float(v[np.searchsorted(t, start, side="left").clip(0, t.size - 1)])
 
     def steps(requests: list) -> None:
         for seg, start, stop_eff, step_from, reasons in requests:

@@ -6,8 +6,8 @@ Figures (file names): ``speed.png`` (forward speed, raw and period-averaged, vs 
 spindle feedback e1, e2; Fig. 10), ``efficiency.png`` (efficiency per tail-beat period, both definitions of
 ``docs/metrics.md``; Figs. 11, 15). A figure whose columns no variant recorded is skipped.
 
-Matplotlib is used through its object API with the Agg canvas (no pyplot, no display; the one rc setting it needs is set only while it saves).
-Long series are decimated for drawing only; metrics always use every sample. The figures are drawn from a
+Matplotlib is used through its object API with the Agg canvas (no pyplot, no display; the one rc setting it
+needs is set only while it saves). Long series are decimated for drawing only; metrics always use every sample. The figures are drawn from a
 :class:`PlotSeries` per variant, collected chunk by chunk (:mod:`cosim.streamed`) from a result CSV
 (:func:`plot_csvs`, what the master uses: memory does not grow with the run's length) or from in-memory
 tables (:func:`plot_variants`) by the same code.
@@ -327,7 +327,8 @@ def figures_of(series: dict[str, PlotSeries], segments: list[dict], windows: lis
         windows = next((s.windows for s in series.values()), [])
     makers = {
         "speed": lambda: _speed_figure(series, segments, None),
-        "theta10": lambda: _oscillation_figure(series, segments, windows, [("theta10", "theta10_ref", "theta10", "rad")],
+        "theta10": lambda: _oscillation_figure(series, segments, windows,
+                                               [("theta10", "theta10_ref", "theta10", "rad")],
                                                "Joint-1 angle (head to body) vs its reference"),
         "omega21": lambda: _oscillation_figure(series, segments, windows, [("omega21", None, "omega21", "rad/s")],
                                                "Tail angular velocity (tail relative to body)"),
