@@ -82,12 +82,21 @@ class Columns:
             spool = tempfile.TemporaryFile(prefix="cosim-columns-")
             rows = 0
             chunk = list(itertools.islice(lines, chunk_rows))
-            while chunk:
-                nxt = list(itertools.islice(lines, chunk_rows))
-                arr = _parse(path, chunk, delimiter, len(names), keep, last=not nxt)
-                spool.write(np.ascontiguousarray(arr, dtype=float).tobytes())
-                rows += arr.shape[0]
-                chunk = nxt
+            try:
+                while chunk:
+                    nxt = list(itertools.islice(lines, chunk_rows))
+                    arr = _parse(path, chunk, delimiter, len(names), keep, last=not nxt)
+                    spool.write(np.ascontiguousarray(arr, dtype=float).tobytes())
+                    rows += arr.shape[0]
+                    chunk = nxt
+                spool.flush()
+            except OSError as exc:  # e.g. a full temporary folder: say which file and where
+                spool.close()
+                raise OSError(exc.errno, f"{exc.strerror}: writing a temporary copy of columns of {path} "
+                                         f"in {tempfile.gettempdir()}") from None
+            except BaseException:
+                spool.close()
+                raise
         return cls([names[j] for j in keep], rows, str(path), spool=spool, chunk_rows=chunk_rows)
 
     @classmethod

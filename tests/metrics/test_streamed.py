@@ -167,3 +167,19 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
     metrics = lean.summary["variants"]["PM"]["metrics"]
     assert metrics["segments"][1]["mean_speed"] is not None
     floats_close(metrics, compute_metrics(table, lean.summary["segments"]))
+
+
+def test_a_full_temporary_folder_is_one_line_naming_the_csv(tmp_path, monkeypatch):
+    write_csv(tmp_path / "run.csv", variant(1.0, 0.6))
+
+    class Full:
+        def write(self, data):
+            raise OSError(28, "No space left on device")
+
+        def close(self):
+            self.closed = True
+
+    monkeypatch.setattr("cosim.streamed.tempfile.TemporaryFile", lambda **kw: Full())
+    with pytest.raises(OSError, match=r"^\[Errno 28\] No space left on device: writing a temporary copy of "
+                                      r"columns of .*run\.csv in "):
+        Columns.from_csv(tmp_path / "run.csv")
