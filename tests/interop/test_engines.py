@@ -185,7 +185,7 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
 #: The engines' metrics (Jacobi) against our master's Gauss-Seidel run at the same step: at most the sum of the
 #: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/master.md, step
 #: convergence), since |J - GS| <= |J - ref| + |GS - ref|.
-STEP_CONVERGENCE = {"steady.json": 0.0045 + 0.0039, "karman.json": 0.0090 + 0.0086}
+STEP_CONVERGENCE = {"steady.json": 0.0022 + 0.0032, "karman.json": 0.0057 + 0.0076}
 METRICS = ("mean_speed", "efficiency_printed", "efficiency_positive", "phase_lag_joint1_deg", "M1_amplitude",
            "M2_amplitude")
 

@@ -164,10 +164,10 @@ def test_a_log_that_cannot_be_created_is_one_line_exit_1(tmp_path, monkeypatch, 
 def test_a_figure_that_cannot_be_written_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
     from cosim import plots
 
-    def full(tables, out_dir, segments):
+    def full(csvs, out_dir, segments, metrics=None):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out_dir / "speed.png"))
 
-    monkeypatch.setattr(plots, "plot_variants", full)
+    monkeypatch.setattr(plots, "plot_csvs", full)  # the master draws its figures from the CSV files
     out = tmp_path / "o"
     assert main([str(write(tmp_path, SHORT)), "--out", str(out), "--quiet"]) == 1
     line = f"cannot write {out / 'speed.png'}: [Errno 28] No space left on device"
