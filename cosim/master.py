@@ -32,7 +32,7 @@ from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
 from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
 from .watchdog import listen_to_signals
 from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, one_line, recorded_columns,
-                       step_timeout_problem, time_grid_problems, validate, _step_of)
+                       report_input_error, step_timeout_problem, time_grid_problems, validate, _step_of)
 
 DEFAULT_VARIANT = "default"
 
@@ -631,16 +631,8 @@ def _main(args: argparse.Namespace) -> int:
                                algorithm=args.algorithm, quiet=args.quiet, plots=not args.no_plots,
                                fmu_dir=args.fmu_dir, progress=err.isatty(), stream=err,
                                step_timeout=args.step_timeout, workers=args.workers)
-    except FileNotFoundError as exc:
-        print(f"error: {one_line(str(exc))}", file=err)
-        return 2
-    except ScenarioError as exc:
-        for line in exc.lines():
-            print(f"error: {line}", file=err)
-        return 2
-    except BuildError as exc:
-        print(f"error: {one_line(str(exc))}", file=err)
-        return 1
+    except (FileNotFoundError, ScenarioError, BuildError) as exc:
+        return report_input_error(exc, err)
     except RecordingError as exc:  # writing results failed after the checks (a full disk, a folder removed meanwhile)
         _say(err, f"error: {one_line(str(exc))}")
         return 1

@@ -25,7 +25,7 @@ import re
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from .watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
 
@@ -96,6 +96,15 @@ class ScenarioError(ValueError):
 def one_line(text: str) -> str:
     """``text`` with every control character shown as an escape (``\\n``, ``\\x1b``), so it prints as one line."""
     return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+
+
+def report_input_error(exc: Exception, stream: TextIO) -> int:
+    """For a command line: print a missing file, a bad scenario or an FMU that did not build as ``error:``
+    lines (one per problem) on ``stream``; return the exit status (2 bad input, 1 a build failure)."""
+    lines = exc.lines() if isinstance(exc, ScenarioError) else [one_line(str(exc))]
+    for line in lines:
+        print(f"error: {line}", file=stream)
+    return 2 if isinstance(exc, (FileNotFoundError, ScenarioError)) else 1
 
 
 def _key(path: str, key: str | int) -> str:

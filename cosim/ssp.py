@@ -32,7 +32,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any, TextIO
 from urllib.parse import unquote, urlparse
 
-from .scenario import (ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, _key, validate)
+from .scenario import (ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, _key, report_input_error, validate)
 from .watchdog import DEFAULT_STEP_TIMEOUT
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -855,16 +855,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = export(args.scenario, variant=args.variant, out_path=args.out, fmu_dir=args.fmu_dir,
                      reject_events=args.reject_events, stream=err)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=err)
-        return 2
-    except ScenarioError as exc:
-        for line in exc.lines():
-            print(f"error: {line}", file=err)
-        return 2
-    except BuildError as exc:
-        print(f"error: {exc}", file=err)
-        return 1
+    except (FileNotFoundError, ScenarioError, BuildError) as exc:
+        return report_input_error(exc, err)
     print(out)
     return 0
 

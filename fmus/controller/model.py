@@ -203,7 +203,7 @@ class FishControllerModel(Component):
         if p.spindle == "hasan":
             self._hasan = HasanSpindle(p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain,
                                        p.tau_ed, p.reflex_delay)
-        self._h_cache = (None, 0.0, 0.0, 0.0, 0.0)
+        self._h_cache = (None, 0.0, 0.0, 0.0)  # (h, d(s), speed filter, spindle low-pass factors)
         self._law_cache = (None, None)  # (inputs, result) of the last evaluation at the current state
         self._torque_filter = p.filter_placement == "torque"
         self._ref_filter = p.filter_placement == "reference"
