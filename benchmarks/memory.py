@@ -9,6 +9,7 @@ process). ``--tables`` runs the children through ``run_scenario(..., tables=True
 value in memory, for comparison. Prints both peaks [MB], the long run's CSV size and their ratio; the target
 is a ratio within 1.10. 600 s at 5 ms is 120,000 steps, about half a minute here.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,9 +22,11 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
-_WITH_TABLES = ("import sys; from cosim.master import run_scenario; "
-                "o = run_scenario('steady.json', out=sys.argv[2], variants=['PM'], stop=float(sys.argv[1]), "
-                "tables=True); sys.exit(0 if o.ok else 1)")
+_WITH_TABLES = (
+    "import sys; from cosim.master import run_scenario; "
+    "o = run_scenario('steady.json', out=sys.argv[2], variants=['PM'], stop=float(sys.argv[1]), "
+    "tables=True); sys.exit(0 if o.ok else 1)"
+)
 
 
 def peak_mb(stop: float, tables: bool) -> tuple[float, float, float]:
@@ -32,12 +35,24 @@ def peak_mb(stop: float, tables: bool) -> tuple[float, float, float]:
         if tables:
             cmd = [sys.executable, "-c", _WITH_TABLES, str(stop), out]
         else:
-            cmd = [sys.executable, "-m", "cosim.master", "steady.json", "--variant", "PM", "--stop", str(stop),
-                   "--out", out, "--quiet"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "cosim.master",
+                "steady.json",
+                "--variant",
+                "PM",
+                "--stop",
+                str(stop),
+                "--out",
+                out,
+                "--quiet",
+            ]
         before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
         t0 = time.perf_counter()
-        subprocess.run(cmd, cwd=REPO, check=True, env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin",
-                                                       "MPLBACKEND": "Agg"})
+        subprocess.run(
+            cmd, cwd=REPO, check=True, env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"}
+        )
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
         size = (Path(out) / "PM.csv").stat().st_size / 2**20

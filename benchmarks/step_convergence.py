@@ -5,9 +5,11 @@
 
 Runs the scenario through the built FMUs and the master at each step under Jacobi and Gauss-Seidel, and at the
 reference step under Gauss-Seidel, then prints, per variant, segment and metric, the relative deviation from
-the reference, and the same for the system cut at the joint torques (plant in torque mode) at the reference step. The table goes to ``<out>/step_convergence.md`` and the raw
+the reference, and the same for the system cut at the joint torques (plant in torque mode) at the reference step. The
+table goes to ``<out>/step_convergence.md`` and the raw
 numbers to ``<out>/step_convergence.json``; docs/master.md quotes it.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,14 +39,24 @@ METRICS = (
 def torque_cut(data: dict) -> dict:
     """The same system cut at the joint torques: the controller's M1, M2 drive a plant in torque mode."""
     data = copy.deepcopy(data)
-    data["connections"] = [c for c in data["connections"] if not (c[0].startswith("controller.") and c[1].startswith("plant."))]
+    data["connections"] = [
+        c for c in data["connections"] if not (c[0].startswith("controller.") and c[1].startswith("plant."))
+    ]
     data["connections"] += [["controller.M1", "plant.M1"], ["controller.M2", "plant.M2"]]
     data["components"]["plant"].setdefault("start", {})["actuation"] = "torque"
     return data
 
 
-def run(scenario: Path, variant: str, step: float, algorithm: str, stop: float, out: Path, cut: str = "muscle",
-        sets: dict | None = None) -> dict:
+def run(
+    scenario: Path,
+    variant: str,
+    step: float,
+    algorithm: str,
+    stop: float,
+    out: Path,
+    cut: str = "muscle",
+    sets: dict | None = None,
+) -> dict:
     data = json.loads(scenario.read_text())
     data = torque_cut(data) if cut == "torque" else copy.deepcopy(data)
     for key, value in (sets or {}).items():
@@ -52,8 +64,15 @@ def run(scenario: Path, variant: str, step: float, algorithm: str, stop: float, 
         data["components"][comp].setdefault("start", {})[var] = value
     data["time"]["step"] = step
     t0 = time.perf_counter()
-    outcome = run_scenario(scenario, out=out / f"{variant}_{algorithm}_{step:g}_{cut}", variants=[variant], stop=stop,
-                           algorithm=algorithm, plots=False, data=data)
+    outcome = run_scenario(
+        scenario,
+        out=out / f"{variant}_{algorithm}_{step:g}_{cut}",
+        variants=[variant],
+        stop=stop,
+        algorithm=algorithm,
+        plots=False,
+        data=data,
+    )
     wall = time.perf_counter() - t0
     v = outcome.summary["variants"][variant]
     if v["status"] != "ok":
@@ -76,8 +95,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference", type=float, default=1e-4)
     ap.add_argument("--stop", type=float, default=30.0)
     ap.add_argument("--out", type=Path, default=REPO / "results" / "step_convergence")
-    ap.add_argument("--set", nargs="*", default=[], metavar="COMP.VAR=VALUE",
-                    help="start values for every run, e.g. controller.gait_update=step")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="COMP.VAR=VALUE",
+        help="start values for every run, e.g. controller.gait_update=step",
+    )
     a = ap.parse_args(argv)
     sets = {}
     for item in a.set:
@@ -95,8 +119,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{variant}: reference {a.reference * 1e3:g} ms ({ref['wall_s']:.1f} s)", file=sys.stderr)
         rows = {}
         # the same reference step with the cut at the joint torques (Gauss-Seidel): the two cuts must agree
-        rows[("torque cut", a.reference)] = run(a.scenario, variant, a.reference, "gauss-seidel", a.stop, a.out,
-                                                cut="torque", sets=sets)
+        rows[("torque cut", a.reference)] = run(
+            a.scenario, variant, a.reference, "gauss-seidel", a.stop, a.out, cut="torque", sets=sets
+        )
         raw["runs"][f"{variant}/torque-cut/{a.reference:g}"] = rows[("torque cut", a.reference)]
         for alg in ("gauss-seidel", "jacobi"):
             for h in a.steps:
@@ -119,17 +144,26 @@ def main(argv: list[str] | None = None) -> int:
                     d = deviation(r["segments"][i][key], seg[key], kind)
                     cells.append("-" if d is None else f"{100 * d:+.2f} %")
                 refv = seg[key]
-                lines.append(f"| {i + 1}: {label} | {'-' if refv is None else f'{refv:.4g}'} | " + " | ".join(cells) + " |")
+                lines.append(
+                    f"| {i + 1}: {label} | {'-' if refv is None else f'{refv:.4g}'} | " + " | ".join(cells) + " |"
+                )
         worst = {}
         for c in cols:
             r = rows[c]
             if r["status"] != "ok":
                 worst[c] = None
                 continue
-            ds = [abs(deviation(r["segments"][i][k], seg[k], kind) or 0.0)
-                  for i, seg in enumerate(ref["segments"]) for k, _, kind in METRICS]
+            ds = [
+                abs(deviation(r["segments"][i][k], seg[k], kind) or 0.0)
+                for i, seg in enumerate(ref["segments"])
+                for k, _, kind in METRICS
+            ]
             worst[c] = max(ds)
-        lines.append("| largest deviation | | " + " | ".join("failed" if worst[c] is None else f"{100 * worst[c]:.2f} %" for c in cols) + " |")
+        lines.append(
+            "| largest deviation | | "
+            + " | ".join("failed" if worst[c] is None else f"{100 * worst[c]:.2f} %" for c in cols)
+            + " |"
+        )
         lines.append("")
     text = "\n".join(lines)
     (a.out / "step_convergence.md").write_text(text + "\n")

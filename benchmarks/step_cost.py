@@ -10,6 +10,7 @@
 Prints microseconds per macro step and the ratios to the bare loop. The machines are shared: compare
 ratios within one run, not absolute times between runs.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,8 +28,11 @@ from cosim.master import run_scenario  # noqa: E402
 from cosim.slaves import FmuSlave  # noqa: E402
 from fmus.build import ensure_built  # noqa: E402
 
-MODELS = {"plant": "fmus.plant.model:FishPlantModel", "controller": "fmus.controller.model:FishControllerModel",
-          "flowfield": "fmus.flowfield.model:FlowFieldModel"}
+MODELS = {
+    "plant": "fmus.plant.model:FishPlantModel",
+    "controller": "fmus.controller.model:FishControllerModel",
+    "flowfield": "fmus.flowfield.model:FlowFieldModel",
+}
 
 
 def bare_loop(fmus: dict[str, Path], steps: int, h: float) -> float:
@@ -45,9 +49,20 @@ def bare_loop(fmus: dict[str, Path], steps: int, h: float) -> float:
             links[dc].append((sc, sv, dv))
         order = scenario["algorithm"]["order"]
         # per slave: its outputs buffer, and its inputs as (source buffer, index) pairs
-        outs = {n: slaves[n].real_buffer(sorted({sv for d in links.values() for sc, sv, _ in d if sc == n})) for n in order}
-        out_pos = {n: {name: k for k, name in enumerate(sorted({sv for d in links.values() for sc, sv, _ in d if sc == n}))} for n in order}
-        ins = {n: (slaves[n].real_buffer([dv for _, _, dv in links[n]]), [(outs[sc][1], out_pos[sc][sv]) for sc, sv, _ in links[n]]) for n in order}
+        outs = {
+            n: slaves[n].real_buffer(sorted({sv for d in links.values() for sc, sv, _ in d if sc == n})) for n in order
+        }
+        out_pos = {
+            n: {name: k for k, name in enumerate(sorted({sv for d in links.values() for sc, sv, _ in d if sc == n}))}
+            for n in order
+        }
+        ins = {
+            n: (
+                slaves[n].real_buffer([dv for _, _, dv in links[n]]),
+                [(outs[sc][1], out_pos[sc][sv]) for sc, sv, _ in links[n]],
+            )
+            for n in order
+        }
         for n in order:
             slaves[n].get_real(*outs[n])
         t0 = time.perf_counter()
@@ -90,8 +105,11 @@ def main(argv: list[str] | None = None) -> int:
             spec.pop("fmu")
             spec["model"] = MODELS[comp]
         models = master_run(in_process, args.stop, Path(tmp) / "models")
-    rows = [("bare FMU loop (no recording)", bare), ("master, three FMUs, all outputs recorded", master),
-            ("master, pure models in-process (no FMI)", models)]
+    rows = [
+        ("bare FMU loop (no recording)", bare),
+        ("master, three FMUs, all outputs recorded", master),
+        ("master, pure models in-process (no FMI)", models),
+    ]
     print(f"steady.json, PM, {steps} macro steps of {h * 1e3:g} ms")
     for label, sec in rows:
         print(f"  {label:<42} {sec * 1e6:8.1f} us/step   x{sec / bare:5.2f} of the bare loop")

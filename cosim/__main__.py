@@ -1,4 +1,5 @@
 """``python -m cosim SCENARIO.json``: the same as ``python -m cosim.master``."""
+
 import sys
 
 from .master import main

@@ -28,6 +28,7 @@ All values live in two flat float arrays: ``Y`` (time, then every slave's read v
 slave's connected inputs). Each slave's ctypes value buffer is a view into them, a connection is an index
 copy ``U[dst] = Y[src]`` (one ``numpy.take`` per routing), and a recorded row is ``Y[columns]``.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -152,10 +153,15 @@ def _view(slave_values: Any, arr: np.ndarray, a: int, b: int) -> Any:
     return arr[a:b]
 
 
-def simulate(system: System, observers: list[Observer] = (), log: Callable[[str, str, str], None] | None = None,
-             progress: Callable[[int, int], None] | None = None, batch: int = 500,
-             make_slave: Callable[[ComponentSetup, Any], Any] | None = None,
-             on_abandon: Callable[[str, str], None] | None = None) -> RunResult:
+def simulate(
+    system: System,
+    observers: list[Observer] = (),
+    log: Callable[[str, str, str], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    batch: int = 500,
+    make_slave: Callable[[ComponentSetup, Any], Any] | None = None,
+    on_abandon: Callable[[str, str], None] | None = None,
+) -> RunResult:
     """Run ``system`` and stream its recorded rows to ``observers``.
 
     Parameters
@@ -214,7 +220,9 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     try:
                         ob.write(block)
                     except OSError as exc:  # an observer of another kind: still a recording failure, not a component's
-                        raise RecordingError(getattr(exc, "filename", None) or getattr(ob, "path", "?"), os_reason(exc)) from None
+                        raise RecordingError(
+                            getattr(exc, "filename", None) or getattr(ob, "path", "?"), os_reason(exc)
+                        ) from None
 
     deferring = threading.current_thread() is threading.main_thread()  # signal handlers run there only
     stop = STOP if deferring else StopRequest()  # the watchdog leaves a timeout here
@@ -260,11 +268,11 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 slots[cs.name] = _Slot(cs, slave)
 
             # -- layout of Y (time, then per slave: connected outputs and recorded variables) and U --------
-            for (sc, sv, dc, dv) in system.connections:
+            for sc, sv, dc, dv in system.connections:
                 if sv not in slots[sc].reads:
                     slots[sc].reads.append(sv)
                 slots[dc].inputs.append(dv)
-            for (c, v) in system.record:
+            for c, v in system.record:
                 names_of = slots[c].reads if system.types.get((c, v), "Real") == "Real" else slots[c].others
                 if v not in names_of:
                     names_of.append(v)
@@ -288,7 +296,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             Y = np.zeros(ny)
             U = np.zeros(nu)
             src = np.zeros(nu, dtype=np.intp)
-            for (sc, sv, dc, dv) in system.connections:
+            for sc, sv, dc, dv in system.connections:
                 src[u_pos[(dc, dv)]] = y_pos[(sc, sv)]
             rec = np.array([0] + [y_pos[cv] for cv in system.record], dtype=np.intp)
             for s in slots.values():
@@ -296,11 +304,11 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 s.vr_out, vals_out = s.slave.real_buffer(s.reads)
                 s.val_in = _view(vals_in, U, s.u0, s.u1)
                 s.val_out = _view(vals_out, Y, s.y0, s.o0)
-                s.U = U[s.u0:s.u1]
-                s.src = src[s.u0:s.u1]
+                s.U = U[s.u0 : s.u1]
+                s.src = src[s.u0 : s.u1]
                 if s.others:
                     s.read_others = s.slave.other_reader(s.others)
-                    s.Yo = Y[s.o0:s.y1]
+                    s.Yo = Y[s.o0 : s.y1]
 
             def read(s: _Slot) -> None:
                 nonlocal phase_who
@@ -374,15 +382,20 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 steps, reads = [], []
                 # the few slaves with recorded Integer or Boolean outputs, read once their step ended; the
                 # Real path above stays as it is when there are none
-                others = [(s.read_others, s.Yo, s.name, (s.name, "getInteger/getBoolean", s.slave))
-                          for s, _due, pub, _H in ph if pub and s.read_others is not None]
+                others = [
+                    (s.read_others, s.Yo, s.name, (s.name, "getInteger/getBoolean", s.slave))
+                    for s, _due, pub, _H in ph
+                    if pub and s.read_others is not None
+                ]
                 for s, due, pub, H in ph:
                     feed_t = (np.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
                     read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
                     # the watchdog's marks of this slave's calls, made once: the hot loop only stores them
                     tags = tuple((s.name, call, s.slave) for call in ("setReal", "doStep", "getReal"))
                     if due or read_t:
-                        steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name, tags))
+                        steps.append(
+                            (feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name, tags)
+                        )
                     if read_t:
                         reads.append((*read_t, s.name, tags[2]))
                 hot.append((steps, reads, others))
@@ -400,18 +413,18 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                 cur[1] = n
                 steps, reads, others = hot[n % period]
                 if jacobi:
-                    for ft, do_step, H, rt, who, tags in steps:
+                    for ft, do_step, H, _, who, tags in steps:  # noqa: B007 - `who`: read via locals() on failure
                         if do_step is not None:
                             if ft is not None:
                                 cur[0] = tags[0]
                                 ft[4](ft[5], ft[6])
                             cur[0] = tags[1]
                             do_step(t, H)
-                    for get, vrs, vals, who, tag in reads:
+                    for get, vrs, vals, who, tag in reads:  # noqa: B007 - `who`: read via locals() on failure
                         cur[0] = tag
                         get(vrs, vals)
                 else:
-                    for ft, do_step, H, rt, who, tags in steps:
+                    for ft, do_step, H, rt, who, tags in steps:  # noqa: B007 - `who`: read via locals() on failure
                         if do_step is not None:
                             if ft is not None:
                                 take(ft[1], ft[2], out=ft[3])
@@ -423,7 +436,7 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                             cur[0] = tags[2]
                             rt[0](rt[1], rt[2])
                 if others:
-                    for read_others, view, who, tag in others:
+                    for read_others, view, who, tag in others:  # noqa: B007 - `who`: read via locals() on failure
                         cur[0] = tag
                         read_others(view)
                 n1 = n + 1
@@ -468,8 +481,14 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
                     mark(name, "terminate", slots[name].slave)
                     slots[name].slave.terminate()
             except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
-                status, error = "failed", str(exc2) if isinstance(exc2, SlaveError) else str(
-                    SlaveError(phase_who or "?", t0 + n_done * h, f"terminate: {type(exc2).__name__}: {exc2}"))
+                status, error = (
+                    "failed",
+                    str(exc2)
+                    if isinstance(exc2, SlaveError)
+                    else str(
+                        SlaveError(phase_who or "?", t0 + n_done * h, f"terminate: {type(exc2).__name__}: {exc2}")
+                    ),
+                )
         except CallTimeout as exc:
             t_loop1 = _time.perf_counter()
             status, error = "timeout", str(exc)
@@ -478,16 +497,28 @@ def simulate(system: System, observers: list[Observer] = (), log: Callable[[str,
             if stage == "stepping" and system.algorithm == "jacobi":
                 culprits: list[str] = []  # every input was routed from outputs checked finite
             else:  # Gauss-Seidel routes at once; initialization routes from every output read so far
-                culprits = order[:order.index(exc.instance)] if stage == "stepping" and exc.instance in order else \
-                    [n for n in order if n != exc.instance]
-            status, error = "failed", str(_first_non_finite(exc, locals().get("Y"), slots, culprits,
-                                                            t0 + (n_done + (stage == "stepping")) * h))
+                culprits = (
+                    order[: order.index(exc.instance)]
+                    if stage == "stepping" and exc.instance in order
+                    else [n for n in order if n != exc.instance]
+                )
+            status, error = (
+                "failed",
+                str(
+                    _first_non_finite(
+                        exc, locals().get("Y"), slots, culprits, t0 + (n_done + (stage == "stepping")) * h
+                    )
+                ),
+            )
         except Exception as exc:  # noqa: BLE001 - fmpy raises its own exceptions from setReal/getReal
             # `who` names the slave being called (a zero-cost try: nothing is tracked per step for this)
             t_loop1 = _time.perf_counter()
             name = locals().get("who") or phase_who
             messages = slots[name].slave.messages[-3:] if name in slots else None
-            status, error = "failed", str(SlaveError(name or "?", t0 + n_done * h, f"{type(exc).__name__}: {exc}", messages))
+            status, error = (
+                "failed",
+                str(SlaveError(name or "?", t0 + n_done * h, f"{type(exc).__name__}: {exc}", messages)),
+            )
         except KeyboardInterrupt as exc:
             try:
                 flush()
@@ -508,8 +539,9 @@ def _marked_free(mark: Callable[[str, str, Any], None], name: str, slave: Any) -
     slave.free()
 
 
-def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float,
-                  cur: list | None = None) -> None:
+def _apply_events(
+    sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float, cur: list | None = None
+) -> None:
     touched = []
     for comp, var, value in sets:
         if cur is not None:
@@ -532,13 +564,14 @@ def _apply_events(sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], pha
 def _check_finite(Y: np.ndarray, slots: dict[str, _Slot], names: list[str], t: float) -> None:
     for name in names:
         s = slots[name]
-        bad = [v for v, x in zip(s.reads, Y[s.y0:s.y1]) if not math.isfinite(x)]
+        bad = [v for v, x in zip(s.reads, Y[s.y0 : s.y1], strict=False) if not math.isfinite(x)]
         if bad:
             raise SlaveError(name, t, f"non-finite output {', '.join(bad)}")
 
 
-def _first_non_finite(exc: SlaveError, Y: np.ndarray | None, slots: dict[str, _Slot], culprits: list[str], t: float
-                      ) -> SlaveError:
+def _first_non_finite(
+    exc: SlaveError, Y: np.ndarray | None, slots: dict[str, _Slot], culprits: list[str], t: float
+) -> SlaveError:
     """The error to report for ``exc``: ``exc`` itself, unless one of ``culprits`` (the slaves whose outputs may
     have been routed to the failing one already, in stepping order) holds a non-finite output: the first such
     slave is then the one to blame. Looked for only after a failure, so the hot loop pays nothing for it.
@@ -547,7 +580,11 @@ def _first_non_finite(exc: SlaveError, Y: np.ndarray | None, slots: dict[str, _S
         return exc
     for name in culprits:
         s = slots[name]
-        bad = [v for v, x in zip(s.reads, Y[s.y0:s.y1]) if not math.isfinite(x)]
+        bad = [v for v, x in zip(s.reads, Y[s.y0 : s.y1], strict=False) if not math.isfinite(x)]
         if bad:
-            return SlaveError(name, t, f"non-finite output {', '.join(bad)}, routed to {exc.instance!r}, which then failed: {exc.what}")
+            return SlaveError(
+                name,
+                t,
+                f"non-finite output {', '.join(bad)}, routed to {exc.instance!r}, which then failed: {exc.what}",
+            )
     return exc

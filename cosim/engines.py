@@ -17,6 +17,7 @@ Rows follow the conventions of our master's Jacobi run (``docs/interop.md`` expl
 Both engines pass each FMU its inputs from the outputs of the previous macro step (Jacobi) and resolve no
 direct feedthrough; both start from the parameter values bound in the SSD.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,8 +52,9 @@ Event = tuple[float, str, str, Any]  # (time [s], component, variable, value)
 class EngineError(RuntimeError):
     """A run in another engine failed; ``str()`` is one line naming the engine, the component and the cause."""
 
-    def __init__(self, engine: str, cause: str, component: str | None = None, time: float | None = None,
-                 bad_input: bool = False):
+    def __init__(
+        self, engine: str, cause: str, component: str | None = None, time: float | None = None, bad_input: bool = False
+    ):
         self.engine, self.cause, self.component, self.time = engine, cause, component, time
         self.bad_input = bad_input  # the file, an option or the system is wrong (exit 2), not the run (exit 1)
         where = (f"components {component}" if "," in component else f"component '{component}'") if component else ""
@@ -104,13 +106,25 @@ def read_system(ssp_path: str | Path, engine: str = "ssp") -> EngineSystem:
         raise EngineError(engine, exc.lines()[0] + more, bad_input=True) from None
     multi = [c.name for c in scn.components.values() if c.step_multiple != 1]
     if multi:
-        raise EngineError(engine, f"{path}: {', '.join(multi)} step at a multiple of the macro step; "
-                                  "the engine runners use one step for all", bad_input=True)
+        raise EngineError(
+            engine,
+            f"{path}: {', '.join(multi)} step at a multiple of the macro step; the engine runners use one step for all",
+            bad_input=True,
+        )
     components = {name: dict(interfaces[name].variables) for name in scn.components}
     connections = [(c.src_comp, c.src_var, c.dst_comp, c.dst_var) for c in scn.connections]
     events = [(ev.time, comp, var, value) for ev in scn.events if ev.step > 0 for comp, var, value in ev.sets]
-    return EngineSystem(path, scn.start_time, scn.stop_time, scn.step, components, connections, events,
-                        recorded_columns(scn, interfaces), _parameter_set_names(path))
+    return EngineSystem(
+        path,
+        scn.start_time,
+        scn.stop_time,
+        scn.step,
+        components,
+        connections,
+        events,
+        recorded_columns(scn, interfaces),
+        _parameter_set_names(path),
+    )
 
 
 def _parameter_set_names(path: Path) -> list[str]:
@@ -152,8 +166,14 @@ def _step_of(t: float, t0: float, h: float) -> int | None:
     return n if math.isclose(t0 + n * h, t, rel_tol=1e-12, abs_tol=1e-9 * h) else None
 
 
-def _plan(engine: str, system: EngineSystem, stop: float | None, step: float | None, events: list[Event] | None,
-          record: list[tuple[str, str]] | None) -> tuple[float, int, dict[int, list[tuple[str, str, Any]]], list[tuple[str, str]]]:
+def _plan(
+    engine: str,
+    system: EngineSystem,
+    stop: float | None,
+    step: float | None,
+    events: list[Event] | None,
+    record: list[tuple[str, str]] | None,
+) -> tuple[float, int, dict[int, list[tuple[str, str, Any]]], list[tuple[str, str]]]:
     """Step, number of steps, events by step, recorded columns (each defaulting to the SSP's); every problem
     raised as one EngineError."""
     step = system.step if step is None else step
@@ -164,14 +184,20 @@ def _plan(engine: str, system: EngineSystem, stop: float | None, step: float | N
     t0 = system.start_time
     n = _step_of(stop, t0, step) if math.isfinite(stop) else None
     if n is None or n < 1:
-        raise EngineError(engine, f"stop: {stop!r} s is not on the step grid {t0!r} + n * {step!r} s after the start",
-                          bad_input=True)
+        raise EngineError(
+            engine, f"stop: {stop!r} s is not on the step grid {t0!r} + n * {step!r} s after the start", bad_input=True
+        )
     by_step: dict[int, list[tuple[str, str, Any]]] = {}
     for t, comp, var, value in events:
         k = _step_of(t, t0, step)
         if k is None or k < 1:
-            raise EngineError(engine, f"event at t = {t!r} s: expected a time on the step grid after the start "
-                                      "(an event at the start is a start value: bind it in the SSD)", comp, bad_input=True)
+            raise EngineError(
+                engine,
+                f"event at t = {t!r} s: expected a time on the step grid after the start "
+                "(an event at the start is a start value: bind it in the SSD)",
+                comp,
+                bad_input=True,
+            )
         system.variable(comp, var, engine)
         if k <= n:
             by_step.setdefault(k, []).append((comp, var, value))
@@ -179,19 +205,24 @@ def _plan(engine: str, system: EngineSystem, stop: float | None, step: float | N
     for comp, var in cols:
         v = system.variable(comp, var, engine)
         if v.type != "Real":
-            raise EngineError(engine, f"{comp}.{var} is {v.type}: only Real variables can be recorded", comp,
-                              bad_input=True)
+            raise EngineError(
+                engine, f"{comp}.{var} is {v.type}: only Real variables can be recorded", comp, bad_input=True
+            )
     return step, n, by_step, cols
 
 
 def _undriven_inputs(system: EngineSystem, cols: list[tuple[str, str]]) -> list[int]:
     driven = {(dc, dv) for _, _, dc, dv in system.connections}
-    return [j for j, (c, v) in enumerate(cols)
-            if system.components[c][v].causality == "input" and (c, v) not in driven]
+    return [j for j, (c, v) in enumerate(cols) if system.components[c][v].causality == "input" and (c, v) not in driven]
 
 
-def _inputs_to_step_start(rows: np.ndarray, system: EngineSystem, cols: list[tuple[str, str]],
-                          by_step: dict[int, list[tuple[str, str, Any]]], n_steps: int) -> None:
+def _inputs_to_step_start(
+    rows: np.ndarray,
+    system: EngineSystem,
+    cols: list[tuple[str, str]],
+    by_step: dict[int, list[tuple[str, str, Any]]],
+    n_steps: int,
+) -> None:
     """Shift the columns of inputs no connection drives by one row, in place.
 
     Both engines show an input, after the step that ends at ``t_k``, as the value that step used; our master's
@@ -207,8 +238,13 @@ def _inputs_to_step_start(rows: np.ndarray, system: EngineSystem, cols: list[tup
 
 
 # -- libcosim ----------------------------------------------------------------------------------------------
-def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | None = None, events: list[Event] | None = None,
-                 record: list[tuple[str, str]] | None = None) -> EngineResult:
+def run_libcosim(
+    ssp_path: str | Path,
+    stop: float | None = None,
+    step: float | None = None,
+    events: list[Event] | None = None,
+    record: list[tuple[str, str]] | None = None,
+) -> EngineResult:
     """Run an ``.ssp`` in libcosim's fixed-step algorithm (``libcosimpy``).
 
     Start values come from the SSD's parameter bindings (libcosim applies them at initialization). Events
@@ -237,8 +273,9 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
     step, n_steps, by_step, cols = _plan(engine, system, stop, step, events, record)
     h_ns, t0_ns = round(step * 1e9), round(system.start_time * 1e9)
     if abs(h_ns - step * 1e9) > 1e-6 * max(1.0, step * 1e9) or h_ns < 1:
-        raise EngineError(engine, f"step {step!r} s is not a whole number of nanoseconds (libcosim's clock)",
-                          bad_input=True)
+        raise EngineError(
+            engine, f"step {step!r} s is not a whole number of nanoseconds (libcosim's clock)", bad_input=True
+        )
     try:
         from libcosimpy._internal import get_last_error_message, libcosimc, wrap_function
         from libcosimpy.CosimEnums import CosimVariableType
@@ -261,9 +298,12 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
     ex.add_manipulator(override)
     for c, v in cols:
         series.start_time_series(index[c], vr[c][v], CosimVariableType.REAL)
-    setters: dict[str, Callable] = {"Real": override.slave_real_values, "Integer": override.slave_integer_values,
-                                    "Boolean": override.slave_boolean_values,
-                                    "String": lambda i, r, x: override.slave_string_values(i, r, [s.encode() for s in x])}
+    setters: dict[str, Callable] = {
+        "Real": override.slave_real_values,
+        "Integer": override.slave_integer_values,
+        "Boolean": override.slave_boolean_values,
+        "String": lambda i, r, x: override.slave_string_values(i, r, [s.encode() for s in x]),
+    }
 
     step_time = 0.0
     for k in sorted(k for k in by_step if k < n_steps) + [n_steps]:  # an event at the stop changes no step
@@ -273,17 +313,29 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
             step_time += _time.perf_counter() - t
         if not ok:
             reached = ex.status().current_time
-            raise _libcosim_failure(get_last_error_message(), log(), system,
-                                    (reached - t0_ns) / 1e9 + system.start_time)
+            raise _libcosim_failure(
+                get_last_error_message(), log(), system, (reached - t0_ns) / 1e9 + system.start_time
+            )
         for comp, var, value in by_step.get(k, []) if k < n_steps else ():
             typ = system.components[comp][var].type
             if not setters[typ](index[comp], [vr[comp][var]], [value]):
                 raise EngineError(engine, f"cannot set {comp}.{var} = {value!r}: {get_last_error_message()}", comp)
 
-    get_samples = wrap_function(lib=libcosimc(), funcname="cosim_observer_slave_get_real_samples",
-                                argtypes=[ctypes.c_void_p, ctypes.c_int, ctypes.c_uint32, ctypes.c_int64,
-                                          ctypes.c_size_t, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p],
-                                restype=ctypes.c_int64)
+    get_samples = wrap_function(
+        lib=libcosimc(),
+        funcname="cosim_observer_slave_get_real_samples",
+        argtypes=[
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_uint32,
+            ctypes.c_int64,
+            ctypes.c_size_t,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+        ],
+        restype=ctypes.c_int64,
+    )
     # libcosimpy's own sample reader drops the sample of step 0 (it trims by step number != 0); read directly
     observer_ptr = ctypes.cast(series._CosimObserver__ptr, ctypes.c_void_p)
     m = n_steps + 1
@@ -292,8 +344,9 @@ def run_libcosim(ssp_path: str | Path, stop: float | None = None, step: float | 
     steps_buf, times_buf = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
     for j, (c, v) in enumerate(cols, start=1):
         vals = np.empty(m)
-        got = get_samples(observer_ptr, index[c], vr[c][v], 0, m, vals.ctypes.data, steps_buf.ctypes.data,
-                          times_buf.ctypes.data)
+        got = get_samples(
+            observer_ptr, index[c], vr[c][v], 0, m, vals.ctypes.data, steps_buf.ctypes.data, times_buf.ctypes.data
+        )
         if got != m or not np.array_equal(steps_buf, np.arange(m)):
             raise EngineError(engine, f"the time-series observer returned {got} samples of {c}.{v}, expected {m}", c)
         rows[:, j] = vals
@@ -349,8 +402,11 @@ def _preload_tbb() -> None:
     which needs it and does not find it there by itself."""
     if os.name == "nt":
         return
-    candidates = [Path(sysconfig.get_config_var("LIBDIR") or ""), Path(sys.prefix) / "lib",
-                  Path(sys.base_prefix) / "lib"]
+    candidates = [
+        Path(sysconfig.get_config_var("LIBDIR") or ""),
+        Path(sys.prefix) / "lib",
+        Path(sys.base_prefix) / "lib",
+    ]
     for folder in candidates:
         lib = folder / "libtbb.so.12"
         if lib.is_file():
@@ -359,8 +415,13 @@ def _preload_tbb() -> None:
     raise EngineError("ecos", f"libtbb.so.12 not found in {', '.join(map(str, candidates))}; pip install tbb")
 
 
-def run_ecos(ssp_path: str | Path, stop: float | None = None, step: float | None = None, events: list[Event] | None = None,
-             record: list[tuple[str, str]] | None = None) -> EngineResult:
+def run_ecos(
+    ssp_path: str | Path,
+    stop: float | None = None,
+    step: float | None = None,
+    events: list[Event] | None = None,
+    record: list[tuple[str, str]] | None = None,
+) -> EngineResult:
     """Run an ``.ssp`` in ECOS's fixed-step algorithm (``ecospy``).
 
     ECOS applies an SSD parameter set only when it is named at initialization; the system's one bound set
@@ -388,20 +449,27 @@ def run_ecos(ssp_path: str | Path, stop: float | None = None, step: float | None
     except (ImportError, OSError) as exc:
         raise EngineError(engine, f"ecospy is not importable ({exc}); pip install '.[test]'") from None
     if len(system.parameter_sets) > 1:
-        raise EngineError(engine, f"{system.path} binds parameter sets {', '.join(system.parameter_sets)}: "
-                                  "ECOS applies only one, named at initialization")
+        raise EngineError(
+            engine,
+            f"{system.path} binds parameter sets {', '.join(system.parameter_sets)}: "
+            "ECOS applies only one, named at initialization",
+        )
     try:
         sim = EcosSimulation(ssp_path=str(system.path), step_size=step)
     except Exception as exc:  # noqa: BLE001 - ecospy raises a bare Exception with ECOS's message
         raise EngineError(engine, f"cannot load {system.path}: {exc}") from None
     try:
-        if not sim.init(start_time=system.start_time,
-                        parameter_set=system.parameter_sets[0] if system.parameter_sets else None):
+        if not sim.init(
+            start_time=system.start_time, parameter_set=system.parameter_sets[0] if system.parameter_sets else None
+        ):
             raise EngineError(engine, f"initialization failed: {EcosLib.get_last_error()}")
         if sim.get_time() != system.start_time:  # ECOS 0.7.2 sets up the FMUs at start_time but steps from 0
-            raise EngineError(engine, f"the system starts at {system.start_time!r} s, but ECOS steps from "
-                                      f"{sim.get_time()!r} s whatever the start time; export it to start at 0",
-                                      bad_input=True)
+            raise EngineError(
+                engine,
+                f"the system starts at {system.start_time!r} s, but ECOS steps from "
+                f"{sim.get_time()!r} s whatever the start time; export it to start at 0",
+                bad_input=True,
+            )
         carried = {}  # an output's value read right after the step, as its connection carries it
         for sc, sv, dc, dv in system.connections:
             carried.setdefault((sc, sv), (dc, dv))
@@ -417,17 +485,30 @@ def run_ecos(ssp_path: str | Path, stop: float | None = None, step: float | None
         def read(row: np.ndarray, t: float) -> None:
             for j, ident in enumerate(ids, start=1):
                 if not get_real(handle, ident, ref):
-                    raise EngineError(engine, f"cannot read {ident.decode()}: {EcosLib.get_last_error()}", ident.decode().split("::")[0], t)
+                    raise EngineError(
+                        engine,
+                        f"cannot read {ident.decode()}: {EcosLib.get_last_error()}",
+                        ident.decode().split("::")[0],
+                        t,
+                    )
                 row[j] = box.value
             if not math.isfinite(row.dot(row)):
                 bad = [(c, [cols[j][1] for j in js if not math.isfinite(row[j + 1])]) for c, js in outputs_of.items()]
                 bad = [(c, vs) for c, vs in bad if vs]
-                def names(c: str, vs: list[str]) -> str:
-                    return f"{c}.{', '.join(vs)}" if len(vs) <= 4 else f"{c}.{', '.join(vs[:3])}, ... ({len(vs)} outputs)"
 
-                raise EngineError(engine, "non-finite " + "; ".join(names(c, vs) for c, vs in bad)
-                                  + " (ECOS ignores fmi2Discard and does not show the FMUs' log)",
-                                  ", ".join(c for c, _ in bad), t)
+                def names(c: str, vs: list[str]) -> str:
+                    return (
+                        f"{c}.{', '.join(vs)}" if len(vs) <= 4 else f"{c}.{', '.join(vs[:3])}, ... ({len(vs)} outputs)"
+                    )
+
+                raise EngineError(
+                    engine,
+                    "non-finite "
+                    + "; ".join(names(c, vs) for c, vs in bad)
+                    + " (ECOS ignores fmi2Discard and does not show the FMUs' log)",
+                    ", ".join(c for c, _ in bad),
+                    t,
+                )
 
         setters = {"Real": sim.set_real, "Integer": sim.set_integer, "Boolean": sim.set_bool, "String": sim.set_string}
         rows = np.empty((n_steps + 1, len(cols) + 1))
@@ -453,8 +534,15 @@ def run_ecos(ssp_path: str | Path, stop: float | None = None, step: float | None
     return _result(engine, system, cols, rows, n_steps, step_time, _time.perf_counter() - t_wall)
 
 
-def _result(engine: str, system: EngineSystem, cols: list[tuple[str, str]], rows: np.ndarray, n: int,
-            step_time: float, wall: float) -> EngineResult:
+def _result(
+    engine: str,
+    system: EngineSystem,
+    cols: list[tuple[str, str]],
+    rows: np.ndarray,
+    n: int,
+    step_time: float,
+    wall: float,
+) -> EngineResult:
     columns = ["time"] + [f"{c}.{v}" for c, v in cols]
     units = ["s"] + [system.components[c][v].unit for c, v in cols]
     return EngineResult(engine, columns, units, rows, n, step_time, wall)
@@ -463,9 +551,15 @@ def _result(engine: str, system: EngineSystem, cols: list[tuple[str, str]], rows
 RUNNERS = {"libcosim": run_libcosim, "ecos": run_ecos}
 
 
-def run(engine: str, ssp_path: str | Path, stop: float | None = None, step: float | None = None,
-        events: list[Event] | None = None,
-        record: list[tuple[str, str]] | None = None, out: str | Path | None = None) -> EngineResult:
+def run(
+    engine: str,
+    ssp_path: str | Path,
+    stop: float | None = None,
+    step: float | None = None,
+    events: list[Event] | None = None,
+    record: list[tuple[str, str]] | None = None,
+    out: str | Path | None = None,
+) -> EngineResult:
     """Run ``ssp_path`` in ``engine`` (one of :data:`ENGINES`) and write the CSV to ``out`` if given.
 
     ``stop``, ``step``, ``events`` and ``record`` default to the SSP's (see :func:`run_libcosim`).
@@ -489,8 +583,9 @@ def run(engine: str, ssp_path: str | Path, stop: float | None = None, step: floa
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.engines",
-                                     description="Run an exported .ssp in libcosim or ECOS (docs/interop.md).")
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.engines", description="Run an exported .ssp in libcosim or ECOS (docs/interop.md)."
+    )
     parser.add_argument("engine", choices=ENGINES)
     parser.add_argument("ssp", help="the .ssp archive (python -m cosim.ssp export ...)")
     parser.add_argument("--stop", type=float, help="stop time [s] (default: the SSD's DefaultExperiment)")

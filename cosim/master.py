@@ -6,12 +6,14 @@ its results streamed to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`), then wr
 comparing the variants. :func:`run_scenario` is the importable API; :func:`main` is a thin CLI over it.
 
 Exit status: 0 all variants ran (to the stop time, or, status ``terminated``, to where a component ended the
-simulation itself); 1 a run failed (a component error, a call beyond the step timeout, a build error, results that cannot be written); 2 the
+simulation itself); 1 a run failed (a component error, a call beyond the step timeout, a build error, results that
+cannot be written); 2 the
 scenario is invalid or missing, or the command line is (every problem on its own line, no traceback); 130
 interrupted (Ctrl-C, SIGINT); 143
 terminated (SIGTERM); 129 hung up (SIGHUP, a closed terminal; ignored under ``nohup``). An interrupted,
 terminated or hung-up run keeps the rows it computed and its summary.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,9 +32,21 @@ import numpy as np
 
 from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
 from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
+from .scenario import (
+    Interface,
+    Problem,
+    Scenario,
+    ScenarioError,
+    _step_of,
+    derive_order,
+    one_line,
+    recorded_columns,
+    report_input_error,
+    step_timeout_problem,
+    time_grid_problems,
+    validate,
+)
 from .watchdog import listen_to_signals
-from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, one_line, recorded_columns,
-                       report_input_error, step_timeout_problem, time_grid_problems, validate, _step_of)
 
 DEFAULT_VARIANT = "default"
 
@@ -54,8 +68,9 @@ class Outcome:
 
 
 # -- scenario -> system ---------------------------------------------------------------------------------
-def load(path: str | Path, fmu_dir: Path | None = None, data: dict | None = None, out: Path | None = None
-         ) -> tuple[Scenario, dict[str, Interface]]:
+def load(
+    path: str | Path, fmu_dir: Path | None = None, data: dict | None = None, out: Path | None = None
+) -> tuple[Scenario, dict[str, Interface]]:
     """A validated scenario and its components' interfaces, from a JSON file or an SSP archive (``.ssp``).
 
     An ``.ssp`` is converted by :func:`cosim.ssp.validate_ssp` into the same scenario structure and validated
@@ -82,8 +97,9 @@ def _factory(name: str, iface: Interface, worker: bool = False):
     return lambda log: FmuSlave(iface.fmu_path, name, log=log)
 
 
-def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[tuple[str, str], Any] | None = None
-                 ) -> System:
+def build_system(
+    scn: Scenario, interfaces: dict[str, Interface], variant: dict[tuple[str, str], Any] | None = None
+) -> System:
     """The runnable :class:`~cosim.algorithm.System` of a validated scenario with one variant's overrides."""
     variant = variant or {}
     comps = []
@@ -104,10 +120,26 @@ def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[
             events.setdefault(ev.step, []).extend(ev.sets)
     record = recorded_columns(scn, interfaces)
     units = {(c, v): interfaces[c].variables[v].unit or "" for c, v in record}
-    types = {(c, v): _RECORDED_TYPE[interfaces[c].variables[v].type] for c, v in record
-             if interfaces[c].variables[v].type != "Real"}
-    return System(comps, conns, scn.start_time, scn.step, scn.n_steps, scn.algorithm, order, sweeps, events,
-                  record, units, types, step_timeout=scn.step_timeout)
+    types = {
+        (c, v): _RECORDED_TYPE[interfaces[c].variables[v].type]
+        for c, v in record
+        if interfaces[c].variables[v].type != "Real"
+    }
+    return System(
+        comps,
+        conns,
+        scn.start_time,
+        scn.step,
+        scn.n_steps,
+        scn.algorithm,
+        order,
+        sweeps,
+        events,
+        record,
+        units,
+        types,
+        step_timeout=scn.step_timeout,
+    )
 
 
 #: How a recorded variable's FMI type is stored (an Enumeration is its integer value).
@@ -154,8 +186,10 @@ class Progress:
         filled = int(round(frac * self.width))
         elapsed = time.perf_counter() - self.t0
         eta = elapsed / frac * (1 - frac) if frac > 0 else 0.0
-        self._put(f"\r{self.label:>10} [{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f} %  "
-                  f"{elapsed:6.1f} s, {eta:5.1f} s left ")
+        self._put(
+            f"\r{self.label:>10} [{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f} %  "
+            f"{elapsed:6.1f} s, {eta:5.1f} s left "
+        )
 
     def done(self) -> None:
         if self.stream is not None:
@@ -199,7 +233,9 @@ def comparison_table(summary: dict[str, Any]) -> str:
     rows: list[list[str]] = []
     segs = summary.get("segments") or []
     for i, seg in enumerate(segs):
-        rows.append([f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"] + [""] * len(names))
+        rows.append(
+            [f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"] + [""] * len(names)
+        )
         for key, label, fmt in _TABLE_ROWS:
             vals = []
             for n in names:
@@ -218,11 +254,22 @@ def comparison_table(summary: dict[str, Any]) -> str:
 
 
 # -- the API --------------------------------------------------------------------------------------------
-def run_scenario(path: str | Path, out: str | Path | None = None, variants: list[str] | None = None,
-                 stop: float | None = None, algorithm: str | None = None, quiet: bool = True,
-                 plots: bool = True, fmu_dir: Path | None = None, progress: bool = False,
-                 stream: TextIO | None = None, data: dict | None = None, step_timeout: float | None = None,
-                 workers: bool = False, tables: bool = False) -> Outcome:
+def run_scenario(
+    path: str | Path,
+    out: str | Path | None = None,
+    variants: list[str] | None = None,
+    stop: float | None = None,
+    algorithm: str | None = None,
+    quiet: bool = True,
+    plots: bool = True,
+    fmu_dir: Path | None = None,
+    progress: bool = False,
+    stream: TextIO | None = None,
+    data: dict | None = None,
+    step_timeout: float | None = None,
+    workers: bool = False,
+    tables: bool = False,
+) -> Outcome:
     """Validate a scenario and run its variants.
 
     Parameters
@@ -271,8 +318,9 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     """
     stream = stream or sys.stderr
     scn, interfaces = load(path, fmu_dir=fmu_dir, data=data, out=out)
-    problems = apply_options(scn, variants=variants, stop=stop, algorithm=algorithm, step_timeout=step_timeout,
-                             workers=workers)
+    problems = apply_options(
+        scn, variants=variants, stop=stop, algorithm=algorithm, step_timeout=step_timeout, workers=workers
+    )
     if problems:
         raise ScenarioError(scn.source, problems)
     all_variants = scn.variants or {DEFAULT_VARIANT: {}}
@@ -282,12 +330,21 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:  # checked by validate(); the file system may have changed since
-        raise ScenarioError(scn.source, [Problem("--out" if out is not None else "recording.output",
-                                                 f"{out_dir} cannot be created: {exc.strerror}")]) from None
+        raise ScenarioError(
+            scn.source,
+            [
+                Problem(
+                    "--out" if out is not None else "recording.output", f"{out_dir} cannot be created: {exc.strerror}"
+                )
+            ],
+        ) from None
     summary: dict[str, Any] = {
-        "scenario": str(scn.path), "description": scn.description,
+        "scenario": str(scn.path),
+        "description": scn.description,
         "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step, "steps": scn.n_steps},
-        "algorithm": scn.algorithm, "segments": None, "variants": {},
+        "algorithm": scn.algorithm,
+        "segments": None,
+        "variants": {},
         "host": {"python": platform.python_version(), "machine": platform.machine()},
     }
     outcome = Outcome(scn, out_dir, summary)
@@ -309,39 +366,52 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
             raise _recording_failed(RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv) from None
         log_failure: list[OSError] = []
         try:
-            def sink(instance: str, status: str, message: str, _f=log_file) -> None:
+
+            def sink(instance: str, status: str, message: str, _f=log_file, _failure=log_failure, _v=vname) -> None:
                 # called from inside an FMU (a ctypes callback): never raise
-                if not log_failure:
+                if not _failure:
                     try:
                         _f.write(f"{instance} [{status}] {message}\n")
                         _f.flush()
                     except OSError as exc:
-                        log_failure.append(exc)
+                        _failure.append(exc)
                 if not quiet and status not in ("ok", "pending"):
                     try:
-                        stream.write(f"{vname}: {instance} [{status}] {message}\n")
+                        stream.write(f"{_v}: {instance} [{status}] {message}\n")
                     except OSError:  # the terminal is gone
                         pass
 
-            def abandon(status: str, message: str, _f=log_file, _csv=csv, _v=vname) -> None:
+            def abandon(status: str, message: str, _f=log_file, _csv=csv, _v=vname, _log=log_path) -> None:
                 # from the watchdog: a call in this process is stuck; the process ends after this
                 _csv.close()
                 _f.flush()
-                summary["variants"][_v] = {"status": status, "error": message, "steps": max(_csv.rows - 1, 0),
-                                           "csv": _csv.path.name, "log": log_path.name}
+                summary["variants"][_v] = {
+                    "status": status,
+                    "error": message,
+                    "steps": max(_csv.rows - 1, 0),
+                    "csv": _csv.path.name,
+                    "log": _log.name,
+                }
                 _write_json(out_dir / "summary.json", summary)
-                stream.write(f"error: variant {_v}: {message}; the rows computed so far are in {_csv.path.name}, "
-                             "and the process ends\n")
+                stream.write(
+                    f"error: variant {_v}: {message}; the rows computed so far are in {_csv.path.name}, "
+                    "and the process ends\n"
+                )
                 stream.flush()
 
             try:
-                result = simulate(system, [csv] + ([table] if table is not None else []), log=sink, progress=bar,
-                                  on_abandon=abandon)
+                result = simulate(
+                    system, [csv] + ([table] if table is not None else []), log=sink, progress=bar, on_abandon=abandon
+                )
             except RecordingError as exc:
                 raise _recording_failed(exc, summary, out_dir, vname, csv) from None
             except KeyboardInterrupt as exc:
-                summary["variants"][vname] = {"status": "interrupted", "steps": max(csv.rows - 1, 0),
-                                              "csv": csv_path.name, "log": log_path.name}
+                summary["variants"][vname] = {
+                    "status": "interrupted",
+                    "steps": max(csv.rows - 1, 0),
+                    "csv": csv_path.name,
+                    "log": log_path.name,
+                }
                 if exc.args and " while component " in str(exc):  # the watchdog's: names the stuck call
                     summary["variants"][vname]["error"] = str(exc)
                 try:
@@ -358,12 +428,23 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
                 log_file.close()
             except OSError as exc:  # a last buffered message that cannot be written
                 log_failure.append(exc)
-        entry: dict[str, Any] = {"overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
-                                 "csv": csv_path.name, "log": log_path.name}
+        entry: dict[str, Any] = {
+            "overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
+            "csv": csv_path.name,
+            "log": log_path.name,
+        }
         summary["variants"][vname] = entry
-        entry.update({"status": result.status, "error": result.error, "note": result.note, "steps": result.steps,
-                      "end_time": result.end_time, "wall_time_s": result.wall_time,
-                      "us_per_step": result.us_per_step})
+        entry.update(
+            {
+                "status": result.status,
+                "error": result.error,
+                "note": result.note,
+                "steps": result.steps,
+                "end_time": result.end_time,
+                "wall_time_s": result.wall_time,
+                "us_per_step": result.us_per_step,
+            }
+        )
         outcome.results[vname] = result
         rows[vname] = csv.rows
         if table is not None:
@@ -394,8 +475,14 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         else:
             drawn = [v for v in outcome.results if rows.get(v, 0) > 1]
             try:
-                outcome.plots = list(plot_csvs({v: out_dir / f"{v}.csv" for v in drawn}, out_dir, all_segments,
-                                               metrics={v: summary["variants"][v].get("metrics") for v in drawn}))
+                outcome.plots = list(
+                    plot_csvs(
+                        {v: out_dir / f"{v}.csv" for v in drawn},
+                        out_dir,
+                        all_segments,
+                        metrics={v: summary["variants"][v].get("metrics") for v in drawn},
+                    )
+                )
             except OSError as exc:  # a figure that cannot be written: the summary says so, the run fails
                 failure = RecordingError(exc.filename or out_dir, os_reason(exc))
                 summary["plots_error"] = str(failure)
@@ -409,11 +496,17 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     return outcome
 
 
-def _recording_failed(exc: RecordingError, summary: dict[str, Any], out_dir: Path, vname: str,
-                      csv: CsvRecorder) -> RecordingError:
+def _recording_failed(
+    exc: RecordingError, summary: dict[str, Any], out_dir: Path, vname: str, csv: CsvRecorder
+) -> RecordingError:
     """``exc``, after marking the variant failed in the summary and writing that where it can be."""
-    summary["variants"][vname] = {"status": "failed", "error": str(exc), "steps": max(csv.rows - 1, 0),
-                                  "csv": csv.path.name, "log": f"{vname}.log"}
+    summary["variants"][vname] = {
+        "status": "failed",
+        "error": str(exc),
+        "steps": max(csv.rows - 1, 0),
+        "csv": csv.path.name,
+        "log": f"{vname}.log",
+    }
     try:
         _write_json(out_dir / "summary.json", summary)
     except OSError as exc2:
@@ -428,9 +521,14 @@ def _write_summary(out_dir: Path, summary: dict[str, Any]) -> None:
         raise RecordingError(out_dir / "summary.json", os_reason(exc)) from None
 
 
-def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float | None = None,
-                  algorithm: str | None = None, step_timeout: float | None = None, workers: bool = False
-                  ) -> list[Problem]:
+def apply_options(
+    scn: Scenario,
+    variants: list[str] | None = None,
+    stop: float | None = None,
+    algorithm: str | None = None,
+    step_timeout: float | None = None,
+    workers: bool = False,
+) -> list[Problem]:
     """Check the command-line overrides against a validated scenario and apply the valid ones to it.
 
     Returns the problems, each at its option (``--stop``, ``--algorithm``, ``--variant``). ``stop`` [s] must
@@ -439,15 +537,20 @@ def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float 
     problems: list[Problem] = []
     if stop is not None:
         stop = float(stop)
-        grid = time_grid_problems(scn.start_time, stop, scn.step, "--stop", "--stop") \
-            if math.isfinite(stop) and stop > scn.start_time else []
+        grid = (
+            time_grid_problems(scn.start_time, stop, scn.step, "--stop", "--stop")
+            if math.isfinite(stop) and stop > scn.start_time
+            else []
+        )
         n = _step_of(stop, scn.start_time, scn.step) if math.isfinite(stop) and not grid else None
         if not math.isfinite(stop):
             problems.append(Problem("--stop", f"expected a finite time [s], got {stop!r}"))
         elif grid:
             problems += grid
         elif n is None or n < 1:
-            problems.append(Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start"))
+            problems.append(
+                Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start")
+            )
         else:
             bad = [c.name for c in scn.components.values() if n % c.step_multiple]
             if bad:
@@ -472,7 +575,9 @@ def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float 
             c.worker = c.model is None
     repeated = sorted({v for v in variants or [] if (variants or []).count(v) > 1})
     if repeated:
-        problems.append(Problem("--variant", f"{', '.join(map(repr, repeated))} given more than once; each variant runs once"))
+        problems.append(
+            Problem("--variant", f"{', '.join(map(repr, repeated))} given more than once; each variant runs once")
+        )
     return problems
 
 
@@ -515,17 +620,31 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
-    p.add_argument("scenario", type=Path, help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)")
-    p.add_argument("--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)")
+    p.add_argument(
+        "scenario", type=Path, help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)",
+    )
+    p.add_argument(
+        "--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)"
+    )
     p.add_argument("--stop", type=float, default=None, metavar="T", help="stop time [s] instead of time.stop")
     p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default=None, help="override algorithm.kind")
     p.add_argument("--fmu-dir", type=Path, default=None, help="where our FMUs are built (default: build/fmus)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--check", action="store_true", help="validate the scenario (both passes) and exit")
     p.add_argument("--quiet", action="store_true", help="print errors only")
-    p.add_argument("--step-timeout", type=float, default=None, metavar="S",
-                   help="bound on every FMU call [s] instead of algorithm.step_timeout (default 60)")
+    p.add_argument(
+        "--step-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="bound on every FMU call [s] instead of algorithm.step_timeout (default 60)",
+    )
     p.add_argument("--workers", action="store_true", help="run every FMU in a worker process (docs/reliability.md)")
     return p
 
@@ -544,8 +663,11 @@ class HungUp(Terminated):
 
 #: For the watchdog (cosim.watchdog.listen_to_signals): per signal that main() handles, the exception that a run
 #: stuck in a call ends with (from a message naming the call), the signal's name and the exit status.
-_STUCK_EXITS = {signal.SIGINT: (KeyboardInterrupt, "SIGINT", 130), signal.SIGTERM: (Terminated, "SIGTERM", 143),
-                signal.SIGHUP: (HungUp, "SIGHUP", 129)}
+_STUCK_EXITS = {
+    signal.SIGINT: (KeyboardInterrupt, "SIGINT", 130),
+    signal.SIGTERM: (Terminated, "SIGTERM", 143),
+    signal.SIGHUP: (HungUp, "SIGHUP", 129),
+}
 
 
 def _on_signal(signum: int, frame: Any) -> None:
@@ -576,7 +698,8 @@ def _stopped(exc: KeyboardInterrupt) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status.
 
-    0 ok (also when a component ended the simulation itself), 1 run failed, 2 bad scenario, 130 interrupted (``KeyboardInterrupt``: Ctrl-C), 143 terminated
+    0 ok (also when a component ended the simulation itself), 1 run failed, 2 bad scenario, 130 interrupted
+    (``KeyboardInterrupt``: Ctrl-C), 143 terminated
     (SIGTERM, 128 + 15), 129 hung up (SIGHUP, 128 + 1). While it runs in the main thread, SIGTERM raises
     :class:`Terminated` (a ``KeyboardInterrupt``), SIGHUP (unless ignored, as under ``nohup``) :class:`HungUp`
     (a :class:`Terminated`), and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
@@ -620,17 +743,33 @@ def _main(args: argparse.Namespace) -> int:
     try:
         if args.check:
             scn, _ = load(args.scenario, fmu_dir=args.fmu_dir, out=args.out)
-            problems = apply_options(scn, variants=args.variant, stop=args.stop, algorithm=args.algorithm,
-                                     step_timeout=args.step_timeout, workers=args.workers)
+            problems = apply_options(
+                scn,
+                variants=args.variant,
+                stop=args.stop,
+                algorithm=args.algorithm,
+                step_timeout=args.step_timeout,
+                workers=args.workers,
+            )
             if problems:
                 raise ScenarioError(scn.source, problems)
             if not args.quiet:
                 print(f"{args.scenario}: valid", file=err)
             return 0
-        outcome = run_scenario(args.scenario, out=args.out, variants=args.variant, stop=args.stop,
-                               algorithm=args.algorithm, quiet=args.quiet, plots=not args.no_plots,
-                               fmu_dir=args.fmu_dir, progress=err.isatty(), stream=err,
-                               step_timeout=args.step_timeout, workers=args.workers)
+        outcome = run_scenario(
+            args.scenario,
+            out=args.out,
+            variants=args.variant,
+            stop=args.stop,
+            algorithm=args.algorithm,
+            quiet=args.quiet,
+            plots=not args.no_plots,
+            fmu_dir=args.fmu_dir,
+            progress=err.isatty(),
+            stream=err,
+            step_timeout=args.step_timeout,
+            workers=args.workers,
+        )
     except (FileNotFoundError, ScenarioError, BuildError) as exc:
         return report_input_error(exc, err)
     except RecordingError as exc:  # writing results failed after the checks (a full disk, a folder removed meanwhile)
@@ -647,8 +786,10 @@ def _main(args: argparse.Namespace) -> int:
         return 130
     if not args.quiet:
         print(comparison_table(outcome.summary))
-        print(f"\nresults in {outcome.out_dir}/: " + ", ".join(
-            [f"{v}.csv" for v in outcome.results] + ["summary.json"] + [p.name for p in outcome.plots]))
+        print(
+            f"\nresults in {outcome.out_dir}/: "
+            + ", ".join([f"{v}.csv" for v in outcome.results] + ["summary.json"] + [p.name for p in outcome.plots])
+        )
     return 0 if outcome.ok else 1
 
 

@@ -23,6 +23,7 @@ in short:
 Values that cannot be computed (no whole period, a missing column, no step) are ``None`` and the
 segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisable.
 """
+
 from __future__ import annotations
 
 import math
@@ -75,6 +76,7 @@ _TIME_EPS = 1e-9
 # --------------------------------------------------------------------------------------------------
 # Building blocks (public: the plots use them)
 # --------------------------------------------------------------------------------------------------
+
 
 def resolve_columns(columns: dict[str, str] | None = None) -> dict[str, str]:
     """The role -> column mapping: :data:`DEFAULT_COLUMNS` updated with ``columns`` (unknown roles raise)."""
@@ -137,8 +139,10 @@ def reference_phase(table: dict, columns: dict[str, str] | None = None) -> tuple
             phase = np.where(t < tc[0], (t - tc[0]) * TWO_PI / (tc[1] - tc[0]), phase)
             phase = np.where(t > tc[-1], k[-1] + (t - tc[-1]) * TWO_PI / (tc[-1] - tc[-2]), phase)
             return phase, "theta10_ref"
-    return None, (f"no reference phase: none of the columns {cols['phase']!r}, {cols['frequency']!r}, "
-                  f"{cols['theta10_ref']!r} (with two upward zero crossings) is present")
+    return None, (
+        f"no reference phase: none of the columns {cols['phase']!r}, {cols['frequency']!r}, "
+        f"{cols['theta10_ref']!r} (with two upward zero crossings) is present"
+    )
 
 
 def time_at_phase(t: np.ndarray, phase: np.ndarray, targets) -> np.ndarray:
@@ -196,8 +200,9 @@ def _trapz_positive(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.sum(area))
 
 
-def period_averaged_speed(table: dict, columns: dict[str, str] | None = None, phase: np.ndarray | None = None
-                          ) -> np.ndarray | None:
+def period_averaged_speed(
+    table: dict, columns: dict[str, str] | None = None, phase: np.ndarray | None = None
+) -> np.ndarray | None:
     """Speed averaged over one tail-beat period centred on each sample [m/s].
 
     vbar(t) = int_{t-}^{t+} v dt / (t+ - t-), with t-/t+ the instants where the reference phase equals
@@ -216,8 +221,9 @@ def period_averaged_speed(table: dict, columns: dict[str, str] | None = None, ph
     return _vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
 
 
-def _vbar_at(t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float,
-             v0: float) -> np.ndarray:
+def _vbar_at(
+    t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float, v0: float
+) -> np.ndarray:
     """:func:`period_averaged_speed` at the samples idx of (t, v, phase), cum the cumulative integral of v.
 
     The arrays may be a stretch of a longer record: ``t0, v0`` are the record's first time and speed, and the
@@ -256,15 +262,23 @@ def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] |
         if pj is None:
             mj, wj = _get(table, cols, m), _get(table, cols, w)
             if mj is None or wj is None:
-                return None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[m]!r} and {cols[w]!r} "
-                              "are recorded")
+                return None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[m]!r} and {cols[w]!r} are recorded")
             pj = mj * wj
         powers.append(pj)
     return powers, ""
 
 
-def _period_row(res: dict, k: int, t: np.ndarray, v: np.ndarray | None, thrust: np.ndarray | None,
-                powers: list[np.ndarray] | None, ta: float, tz: float, integ: tuple | None) -> None:
+def _period_row(
+    res: dict,
+    k: int,
+    t: np.ndarray,
+    v: np.ndarray | None,
+    thrust: np.ndarray | None,
+    powers: list[np.ndarray] | None,
+    ta: float,
+    tz: float,
+    integ: tuple | None,
+) -> None:
     """Fill period k of :func:`efficiency_per_period`'s arrays from the samples around [ta, tz].
 
     integ: the period's (useful, net, positive) works from the plant's integrals, or None (trapezoid rule).
@@ -281,14 +295,14 @@ def _period_row(res: dict, k: int, t: np.ndarray, v: np.ndarray | None, thrust: 
     else:
         # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
         tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
-        useful = _trapz(tw, fv)                              # Eq. 11
-        net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
+        useful = _trapz(tw, fv)  # Eq. 11
+        net = _trapz(tw, p1) + _trapz(tw, p2)  # Eq. 10
         pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
     product = _trapz(tw, fw) * _trapz(tw, vw) / T
     res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = useful, net, pos
     res["useful_work_mean_product"][k] = product
     if net != 0.0:
-        res["efficiency_printed"][k] = useful / net      # Eq. 9
+        res["efficiency_printed"][k] = useful / net  # Eq. 9
         res["efficiency_mean_product_printed"][k] = product / net
     if pos > 0.0:
         res["efficiency_positive"][k] = useful / pos
@@ -311,9 +325,21 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     cols = resolve_columns(columns)
     t = _get(table, cols, "time")
     phase, source = reference_phase(table, cols)
-    keys = ("start", "stop", "time", "frequency", "mean_speed", "useful_work", "net_joint_work",
-            "positive_joint_work", "useful_work_mean_product", "efficiency_printed", "efficiency_positive",
-            "efficiency_mean_product_printed", "efficiency_mean_product_positive")
+    keys = (
+        "start",
+        "stop",
+        "time",
+        "frequency",
+        "mean_speed",
+        "useful_work",
+        "net_joint_work",
+        "positive_joint_work",
+        "useful_work_mean_product",
+        "efficiency_printed",
+        "efficiency_positive",
+        "efficiency_mean_product_printed",
+        "efficiency_mean_product_positive",
+    )
     out: dict[str, Any] = {k: np.empty(0) for k in keys}
     if phase is None:
         out["reason"] = source
@@ -364,15 +390,36 @@ def _wrap_deg(x: float) -> float:
 # --------------------------------------------------------------------------------------------------
 
 _SEGMENT_KEYS = (
-    "mean_speed", "speed_error", "mean_frequency", "rise_time", "overshoot", "settling_time", "peak_speed",
-    "step_from", "step_to",
-    "phase_lag_joint1_deg", "phase_lag_joint2_deg", "amplitude_ratio_joint1", "amplitude_ratio_joint2",
-    "theta10_amplitude", "theta10_ref_amplitude",
-    "theta10_offset", "theta21_amplitude", "theta21_ref_amplitude",
-    "M1_amplitude", "M1_rms", "M2_amplitude", "M2_rms",
-    "useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product",
-    "efficiency_printed", "efficiency_positive",
-    "efficiency_mean_product_printed", "efficiency_mean_product_positive",
+    "mean_speed",
+    "speed_error",
+    "mean_frequency",
+    "rise_time",
+    "overshoot",
+    "settling_time",
+    "peak_speed",
+    "step_from",
+    "step_to",
+    "phase_lag_joint1_deg",
+    "phase_lag_joint2_deg",
+    "amplitude_ratio_joint1",
+    "amplitude_ratio_joint2",
+    "theta10_amplitude",
+    "theta10_ref_amplitude",
+    "theta10_offset",
+    "theta21_amplitude",
+    "theta21_ref_amplitude",
+    "M1_amplitude",
+    "M1_rms",
+    "M2_amplitude",
+    "M2_rms",
+    "useful_work",
+    "net_joint_work",
+    "positive_joint_work",
+    "useful_work_mean_product",
+    "efficiency_printed",
+    "efficiency_positive",
+    "efficiency_mean_product_printed",
+    "efficiency_mean_product_positive",
 )
 
 
@@ -387,8 +434,7 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
     return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
 
 
-def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]
-                ) -> float | None:
+def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]) -> float | None:
     """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
     final = seg["mean_speed"]
     why = None
@@ -414,9 +460,20 @@ def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reason
 _STEP_KEYS = ("rise_time", "overshoot", "settling_time", "peak_speed")
 
 
-def _step_result(seg: dict, start: float, reasons: dict[str, str], n: int, y0: float | None,
-                 t10: float | None, t90: float | None, peak_y: float, peak_v: float, last_outside: bool,
-                 any_outside: bool, settle: float | None) -> None:
+def _step_result(
+    seg: dict,
+    start: float,
+    reasons: dict[str, str],
+    n: int,
+    y0: float | None,
+    t10: float | None,
+    t90: float | None,
+    peak_y: float,
+    peak_v: float,
+    last_outside: bool,
+    any_outside: bool,
+    settle: float | None,
+) -> None:
     """Write the step-response metrics of a normalised response y (0 at the initial value, 1 at the final).
 
     n samples, y0 the first; t10/t90 the first upward crossings of 10 / 90 %; peak_y, peak_v the first
@@ -427,22 +484,35 @@ def _step_result(seg: dict, start: float, reasons: dict[str, str], n: int, y0: f
             reasons[k] = "period-averaged speed undefined in the segment (shorter than one period)"
         return
     if t10 is None or t90 is None:
-        reasons["rise_time"] = ("period-averaged speed already beyond 10 % of the step where it becomes defined"
-                                if y0 >= RISE_LOW else "90 % of the step not reached in the segment")
+        reasons["rise_time"] = (
+            "period-averaged speed already beyond 10 % of the step where it becomes defined"
+            if y0 >= RISE_LOW
+            else "90 % of the step not reached in the segment"
+        )
     else:
         seg["rise_time"] = t90 - t10
     seg["peak_speed"] = peak_v
     seg["overshoot"] = 100.0 * max(0.0, peak_y - 1.0)
     if last_outside:
-        reasons["settling_time"] = f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
+        reasons["settling_time"] = (
+            f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
+        )
     elif not any_outside:
         reasons["settling_time"] = "already within the band where the period-averaged speed becomes defined"
     else:
         seg["settling_time"] = settle - start
 
 
-def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.ndarray | None, start: float,
-                  stop: float, step_from: float | None, reasons: dict[str, str]) -> None:
+def _step_metrics(
+    seg: dict,
+    t: np.ndarray,
+    vbar: np.ndarray | None,
+    phase: np.ndarray | None,
+    start: float,
+    stop: float,
+    step_from: float | None,
+    reasons: dict[str, str],
+) -> None:
     delta = _step_setup(seg, vbar is not None, step_from, reasons)
     if delta is None:
         return
@@ -463,8 +533,20 @@ def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.n
         j = int(np.nonzero(outside)[0][-1])
         e0, e1 = abs(y[j] - 1.0) - SETTLING_BAND, abs(y[j + 1] - 1.0) - SETTLING_BAND
         settle = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j]))
-    _step_result(seg, start, reasons, int(tt.size), float(y[0]), t10, t90, float(y[peak]), float(vv[peak]),
-                 bool(outside[-1]), bool(outside.any()), settle)
+    _step_result(
+        seg,
+        start,
+        reasons,
+        int(tt.size),
+        float(y[0]),
+        t10,
+        t90,
+        float(y[peak]),
+        float(vv[peak]),
+        bool(outside[-1]),
+        bool(outside.any()),
+        settle,
+    )
 
 
 def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
@@ -495,8 +577,7 @@ def steady_window(periods: dict, start: float, stop: float, stop_eff: float) -> 
     return np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
 
 
-def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
-                    columns: dict[str, str] | None = None) -> dict:
+def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns: dict[str, str] | None = None) -> dict:
     """Metrics of one run, per set-point segment, and the efficiency per tail-beat period.
 
     Parameters
@@ -525,8 +606,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
         raise ValueError(f"table: columns differ in length: {lengths}")
     if t.size >= 2 and np.any(np.diff(t) < 0):
         raise ValueError("table: time is not non-decreasing")
-    phase, phase_source = (reference_phase(table, cols) if t.size >= 2
-                           else (None, "fewer than 2 samples"))
+    phase, phase_source = reference_phase(table, cols) if t.size >= 2 else (None, "fewer than 2 samples")
     periods = efficiency_per_period(table, cols) if phase is not None else None
     vbar = period_averaged_speed(table, cols, phase) if phase is not None else None
     v = _get(table, cols, "speed")
@@ -535,7 +615,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
 
     def window(ta: float, tz: float) -> dict:
         tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
-        return _window_stats(tw, dict(zip(names, ys)), ys[len(names)], ys[-1] if v is not None else None)
+        return _window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
 
     def first_speed(start: float) -> float | None:
         if v is None or not t.size:
@@ -547,12 +627,34 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
             _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
 
     t_end = float(t[-1]) if t.size else -math.inf
-    return _assemble(segments, cols, int(t.size), t_end, phase is not None, phase_source, periods,
-                     set(names) | ({"speed"} if v is not None else set()), window, first_speed, steps)
+    return _assemble(
+        segments,
+        cols,
+        int(t.size),
+        t_end,
+        phase is not None,
+        phase_source,
+        periods,
+        set(names) | ({"speed"} if v is not None else set()),
+        window,
+        first_speed,
+        steps,
+    )
 
 
-def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: float, has_phase: bool,
-              phase_source: str, periods: dict | None, present: set[str], window, first_speed, steps) -> dict:
+def _assemble(
+    segments: list[dict],
+    cols: dict[str, str],
+    size: int,
+    t_end: float,
+    has_phase: bool,
+    phase_source: str,
+    periods: dict | None,
+    present: set[str],
+    window,
+    first_speed,
+    steps,
+) -> dict:
     """The metrics of :func:`compute_metrics` from what a record provides, however it is read.
 
     size, t_end: number of samples and last time [s]; has_phase, phase_source: the reference phase's
@@ -642,19 +744,29 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
                 else:
                     reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = f"column {cols[r]!r} missing"
             if periods["reason"]:
-                for k in ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product",
-                          "efficiency_printed", "efficiency_positive", "efficiency_mean_product_printed",
-                          "efficiency_mean_product_positive"):
+                for k in (
+                    "useful_work",
+                    "net_joint_work",
+                    "positive_joint_work",
+                    "useful_work_mean_product",
+                    "efficiency_printed",
+                    "efficiency_positive",
+                    "efficiency_mean_product_printed",
+                    "efficiency_mean_product_positive",
+                ):
                     reasons[k] = periods["reason"]
             else:
-                sums = {k: float(np.sum(periods[k][sel])) for k in
-                        ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product")}
+                sums = {
+                    k: float(np.sum(periods[k][sel]))
+                    for k in ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product")
+                }
                 seg.update(sums)
-                for key, num, den in (("efficiency_printed", "useful_work", "net_joint_work"),
-                                      ("efficiency_positive", "useful_work", "positive_joint_work"),
-                                      ("efficiency_mean_product_printed", "useful_work_mean_product", "net_joint_work"),
-                                      ("efficiency_mean_product_positive", "useful_work_mean_product",
-                                       "positive_joint_work")):
+                for key, num, den in (
+                    ("efficiency_printed", "useful_work", "net_joint_work"),
+                    ("efficiency_positive", "useful_work", "positive_joint_work"),
+                    ("efficiency_mean_product_printed", "useful_work_mean_product", "net_joint_work"),
+                    ("efficiency_mean_product_positive", "useful_work_mean_product", "positive_joint_work"),
+                ):
                     if sums[den] != 0.0:
                         seg[key] = sums[num] / sums[den]
                     else:
@@ -671,13 +783,29 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
     steps(requests)
 
     series: dict[str, Any] = {"reason": "" if periods is not None else phase_source}
-    for k in ("start", "stop", "time", "frequency", "mean_speed", "efficiency_printed", "efficiency_positive",
-              "useful_work", "net_joint_work", "positive_joint_work"):
+    for k in (
+        "start",
+        "stop",
+        "time",
+        "frequency",
+        "mean_speed",
+        "efficiency_printed",
+        "efficiency_positive",
+        "useful_work",
+        "net_joint_work",
+        "positive_joint_work",
+    ):
         series[k] = [] if periods is None else periods[k]
     if periods is not None and periods["reason"]:
         series["reason"] = periods["reason"]
-    return _clean({"segments": out_segments, "efficiency_series": series, "phase_source": phase_source,
-                   "definitions": "docs/metrics.md"})
+    return _clean(
+        {
+            "segments": out_segments,
+            "efficiency_series": series,
+            "phase_source": phase_source,
+            "definitions": "docs/metrics.md",
+        }
+    )
 
 
 def _clean(obj):

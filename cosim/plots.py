@@ -7,11 +7,13 @@ spindle feedback e1, e2; Fig. 10), ``efficiency.png`` (efficiency per tail-beat 
 ``docs/metrics.md``; Figs. 11, 15). A figure whose columns no variant recorded is skipped.
 
 Matplotlib is used through its object API with the Agg canvas (no pyplot, no display; the one rc setting it
-needs is set only while it saves). Long series are decimated for drawing only; metrics always use every sample. The figures are drawn from a
+needs is set only while it saves). Long series are decimated for drawing only; metrics always use every sample. The
+figures are drawn from a
 :class:`PlotSeries` per variant, collected chunk by chunk (:mod:`cosim.streamed`) from a result CSV
 (:func:`plot_csvs`, what the master uses: memory does not grow with the run's length) or from in-memory
 tables (:func:`plot_variants`) by the same code.
 """
+
 from __future__ import annotations
 
 import math
@@ -52,8 +54,7 @@ def _last_time(src: Columns, cols: dict[str, str]) -> float:
     return last
 
 
-def _zoom_windows(sources: dict[str, Columns], segments: list[dict], cols: dict[str, str]
-                  ) -> list[tuple[float, float]]:
+def _zoom_windows(sources: dict[str, Columns], segments: list[dict], cols: dict[str, str]) -> list[tuple[float, float]]:
     """The last ZOOM_PERIODS whole periods of each segment (from the first variant with a phase), else 1.5 s."""
     bounds = None
     t_end = -math.inf
@@ -108,8 +109,7 @@ class PlotSeries:
     windows: list[tuple[float, float]] = field(default_factory=list)
 
 
-def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float]], metrics: dict | None
-            ) -> PlotSeries:
+def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float]], metrics: dict | None) -> PlotSeries:
     """The :class:`PlotSeries` of one variant's record; ``metrics`` its :func:`cosim.metrics.compute_metrics`."""
     out = PlotSeries(windows=list(windows))
     present = {r for r, n in cols.items() if n in src.names}
@@ -170,8 +170,10 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
     if metrics is not None:
         series = metrics.get("efficiency_series") or {}
         if not series.get("reason") and series.get("time"):
-            out.efficiency = {k: np.array([np.nan if x is None else x for x in series[k]], dtype=float)
-                              for k in ("time", "efficiency_positive", "efficiency_printed")}
+            out.efficiency = {
+                k: np.array([np.nan if x is None else x for x in series[k]], dtype=float)
+                for k in ("time", "efficiency_positive", "efficiency_printed")
+            }
         for j, seg in enumerate(metrics.get("segments") or []):
             if seg.get("phase_lag_joint1_deg") is not None:
                 out.lags[j] = seg["phase_lag_joint1_deg"]
@@ -224,8 +226,9 @@ def _speed_figure(series: dict[str, PlotSeries], segments, cols) -> Figure | Non
     return fig
 
 
-def _oscillation_figure(series: dict[str, PlotSeries], segments, windows, roles: list[tuple[str, str | None, str, str]],
-                        title: str) -> Figure | None:
+def _oscillation_figure(
+    series: dict[str, PlotSeries], segments, windows, roles: list[tuple[str, str | None, str, str]], title: str
+) -> Figure | None:
     """Per role: a row with the whole run and a row of zoom windows (the last periods of each segment).
 
     roles: (role, reference role or None, symbol, unit).
@@ -258,7 +261,7 @@ def _oscillation_figure(series: dict[str, PlotSeries], segments, windows, roles:
         _segment_lines(full, segments)
         full.set(ylabel=f"{symbol} [{unit}]", xlabel="time t [s]", title=f"{symbol}: whole run")
         full.grid(alpha=0.3)
-        for j, (ax, (ta, tb)) in enumerate(zip(zooms, windows)):
+        for j, (ax, _) in enumerate(zip(zooms, windows, strict=False)):
             seg = segments[j] if j < len(segments) else {}
             vr = seg.get("v_ref")
             head = f"segment {j + 1}" + (f" (v* = {vr:g} m/s)" if vr is not None else "") + ", last periods"
@@ -284,10 +287,17 @@ def _efficiency_figure(series: dict[str, PlotSeries], segments) -> Figure | None
             continue
         tm = s.efficiency["time"]
         pos, printed = 100.0 * s.efficiency["efficiency_positive"], 100.0 * s.efficiency["efficiency_printed"]
-        ax.plot(tm, pos, color=_colour(k), lw=1.6, marker="o", ms=2.5,
-                label=f"{name}: positive joint power only")
-        ax.plot(tm, printed, color=_colour(k), lw=1.0, ls="--", marker="x", ms=3,
-                label=f"{name}: as printed (Eq. 9-11, net joint work)")
+        ax.plot(tm, pos, color=_colour(k), lw=1.6, marker="o", ms=2.5, label=f"{name}: positive joint power only")
+        ax.plot(
+            tm,
+            printed,
+            color=_colour(k),
+            lw=1.0,
+            ls="--",
+            marker="x",
+            ms=3,
+            label=f"{name}: as printed (Eq. 9-11, net joint work)",
+        )
         values.extend(x for x in np.concatenate((pos, printed)) if math.isfinite(x))
     if not values:
         return None
@@ -295,15 +305,22 @@ def _efficiency_figure(series: dict[str, PlotSeries], segments) -> Figure | None
     pad = 0.15 * max(hi - lo, 1.0)
     ax.set_ylim(lo - pad, hi + pad)  # keep start-up outliers of the net-work ratio from flattening the rest
     _segment_lines(ax, segments)
-    ax.set(xlabel="time t [s] (mid-period)", ylabel="propulsive efficiency eta [%]",
-           title="Propulsive efficiency per tail-beat period (both definitions)")
+    ax.set(
+        xlabel="time t [s] (mid-period)",
+        ylabel="propulsive efficiency eta [%]",
+        title="Propulsive efficiency per tail-beat period (both definitions)",
+    )
     ax.grid(alpha=0.3)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
     return fig
 
 
-def collect_all(sources: dict[str, Columns], segments: list[dict], columns: dict[str, str] | None = None,
-                metrics: dict[str, dict | None] | None = None) -> dict[str, PlotSeries]:
+def collect_all(
+    sources: dict[str, Columns],
+    segments: list[dict],
+    columns: dict[str, str] | None = None,
+    metrics: dict[str, dict | None] | None = None,
+) -> dict[str, PlotSeries]:
     """:func:`collect` of every variant, with the zoom windows shared; metrics computed where not given."""
     cols = _m.resolve_columns(columns)
     sources = {k: src for k, src in sources.items() if cols["time"] in src.names and src.rows > 1}
@@ -320,23 +337,34 @@ def collect_all(sources: dict[str, Columns], segments: list[dict], columns: dict
     return series
 
 
-def figures_of(series: dict[str, PlotSeries], segments: list[dict], windows: list[tuple[float, float]] | None = None
-               ) -> dict[str, Figure]:
+def figures_of(
+    series: dict[str, PlotSeries], segments: list[dict], windows: list[tuple[float, float]] | None = None
+) -> dict[str, Figure]:
     """The figures of collected series, keyed by file stem; quantities no variant recorded are left out."""
     if windows is None:
         windows = next((s.windows for s in series.values()), [])
     makers = {
         "speed": lambda: _speed_figure(series, segments, None),
-        "theta10": lambda: _oscillation_figure(series, segments, windows,
-                                               [("theta10", "theta10_ref", "theta10", "rad")],
-                                               "Joint-1 angle (head to body) vs its reference"),
-        "omega21": lambda: _oscillation_figure(series, segments, windows, [("omega21", None, "omega21", "rad/s")],
-                                               "Tail angular velocity (tail relative to body)"),
-        "M2": lambda: _oscillation_figure(series, segments, windows, [("M2", None, "M2", "N.m")],
-                                          "Tail (joint-2) torque"),
-        "spindle": lambda: _oscillation_figure(series, segments, windows,
-                                               [("e1", None, "e1", "1"), ("e2", None, "e2", "1")],
-                                               "Virtual spindle feedback"),
+        "theta10": lambda: _oscillation_figure(
+            series,
+            segments,
+            windows,
+            [("theta10", "theta10_ref", "theta10", "rad")],
+            "Joint-1 angle (head to body) vs its reference",
+        ),
+        "omega21": lambda: _oscillation_figure(
+            series,
+            segments,
+            windows,
+            [("omega21", None, "omega21", "rad/s")],
+            "Tail angular velocity (tail relative to body)",
+        ),
+        "M2": lambda: _oscillation_figure(
+            series, segments, windows, [("M2", None, "M2", "N.m")], "Tail (joint-2) torque"
+        ),
+        "spindle": lambda: _oscillation_figure(
+            series, segments, windows, [("e1", None, "e1", "1"), ("e2", None, "e2", "1")], "Virtual spindle feedback"
+        ),
         "efficiency": lambda: _efficiency_figure(series, segments),
     }
     figures = {}
@@ -347,8 +375,9 @@ def figures_of(series: dict[str, PlotSeries], segments: list[dict], windows: lis
     return figures
 
 
-def build_figures(tables: dict[str, dict[str, np.ndarray]], segments: list[dict],
-                  columns: dict[str, str] | None = None) -> dict[str, Figure]:
+def build_figures(
+    tables: dict[str, dict[str, np.ndarray]], segments: list[dict], columns: dict[str, str] | None = None
+) -> dict[str, Figure]:
     """The figures of in-memory tables as matplotlib objects, keyed by file stem (see :func:`figures_of`)."""
     cols = _m.resolve_columns(columns)
     sources = {k: Columns.from_table(tb, list(cols.values())) for k, tb in tables.items()}
@@ -377,8 +406,9 @@ def _save(figures: dict[str, Figure], out_dir: Path) -> list[Path]:
     return paths
 
 
-def plot_variants(tables: dict[str, dict[str, np.ndarray]], out_dir: Path, segments: list[dict],
-                  columns: dict[str, str] | None = None) -> list[Path]:
+def plot_variants(
+    tables: dict[str, dict[str, np.ndarray]], out_dir: Path, segments: list[dict], columns: dict[str, str] | None = None
+) -> list[Path]:
     """Write one PNG per quantity with all variants overlaid.
 
     Parameters
@@ -400,8 +430,13 @@ def plot_variants(tables: dict[str, dict[str, np.ndarray]], out_dir: Path, segme
     return _save(build_figures(tables, segments, columns), out_dir)
 
 
-def plot_csvs(csvs: dict[str, Path], out_dir: Path, segments: list[dict], columns: dict[str, str] | None = None,
-              metrics: dict[str, dict | None] | None = None) -> list[Path]:
+def plot_csvs(
+    csvs: dict[str, Path],
+    out_dir: Path,
+    segments: list[dict],
+    columns: dict[str, str] | None = None,
+    metrics: dict[str, dict | None] | None = None,
+) -> list[Path]:
     """:func:`plot_variants` of result CSVs (variant name -> path), read in chunks: memory does not grow with
     the runs' length. ``metrics``: variant name -> its metrics, if already computed (the joint-1 lags and the
     efficiency per period are taken from them)."""

@@ -16,6 +16,7 @@ a power cut can also lose what the operating system had not written yet, unless 
 A block that cannot be written (a full disk) is cut off again: the file is truncated to the end of the last
 complete row and :class:`RecordingError` is raised, so the file never ends in a partial row.
 """
+
 from __future__ import annotations
 
 import csv
@@ -82,8 +83,11 @@ def read_csv(path: str | Path) -> Table:
     with path.open(newline="") as fh:
         text = fh.read()
     complete = text.endswith(("\n", "\r"))  # the writer ends every row with a newline
-    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
-             if line.strip() and not line.lstrip().startswith("#")]
+    lines = [
+        (no, line)
+        for no, line in enumerate(text.splitlines(), start=1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
     if not lines:
         raise ValueError(f"{path}: no header")
     first = lines[0][1]
@@ -108,7 +112,7 @@ def read_csv(path: str | Path) -> Table:
         except ValueError:
             arr = None
         if arr is not None and arr.shape[1] == len(names):
-            return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units)))
+            return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units, strict=False)))
     data: list[list[float]] = []
     body = list(csv.reader(body_lines, delimiter=delimiter))
     for k, row in enumerate(body):
@@ -127,7 +131,7 @@ def read_csv(path: str | Path) -> Table:
                 break
             raise ValueError(f"{path}:{line_no}: not a number in {row!r}") from None
     arr = np.array(data, dtype=float).reshape(-1, len(names))
-    return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units)))
+    return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units, strict=False)))
 
 
 class RecordingError(Exception):
@@ -202,7 +206,7 @@ class CsvRecorder:
             self._f = open(self.path, "wb", buffering=0)
         except OSError as exc:
             raise RecordingError(self.path, os_reason(exc)) from None
-        self._put(",".join(header_cell(c, u) for c, u in zip(columns, units)) + "\n", 0)
+        self._put(",".join(header_cell(c, u) for c, u in zip(columns, units, strict=False)) + "\n", 0)
 
     def write(self, rows: np.ndarray) -> None:
         r = repr
@@ -227,7 +231,7 @@ class CsvRecorder:
         fd = self._f.fileno()
         try:
             while data:
-                data = data[self._f.write(data):]  # a raw write may write part of the block and then fail
+                data = data[self._f.write(data) :]  # a raw write may write part of the block and then fail
             if self.fsync:
                 os.fsync(fd)
             if os.fstat(fd).st_nlink == 0:  # removed (its folder deleted): rows would go nowhere
@@ -239,8 +243,7 @@ class CsvRecorder:
                 os.lseek(fd, self._good, os.SEEK_SET)
             except OSError:
                 pass
-            self._failed = RecordingError(self.path, os_reason(exc), None if removed else self.rows,
-                                          removed)
+            self._failed = RecordingError(self.path, os_reason(exc), None if removed else self.rows, removed)
             raise self._failed from None
         self._good += len(encoded)
         self.rows += n_rows

@@ -9,8 +9,11 @@ with no speed loop, in still water. The mean forward speed and the mean positive
 the whole tail-beat periods after a transient. The table then gives, for each speed, the cheapest gait of
 the sweep (the least positive joint power among the amplitude lines that reach that speed), with the
 frequency and amplitude then made non-decreasing along the speeds, and each row's speed read back from the
-measured surface (bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at the slowest gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the settings and the measured surface.
+measured surface (bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at
+the slowest gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the
+settings and the measured surface.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -44,8 +47,11 @@ class GaitResult:
 
 
 #: The muscle command: controller outputs -> plant inputs of the same names.
-_COMMAND = [port.name for port in FishControllerModel.OUTPUTS if port.name in
-            {q.name for q in FishPlantModel.INPUTS} and port.name not in ("M1", "M2")]
+_COMMAND = [
+    port.name
+    for port in FishControllerModel.OUTPUTS
+    if port.name in {q.name for q in FishPlantModel.INPUTS} and port.name not in ("M1", "M2")
+]
 _CMD_OUT = np.array([FishControllerModel.output_index(n) for n in _COMMAND])
 _CMD_IN = np.array([FishPlantModel.input_index(n) for n in _COMMAND])
 _MEASURED = np.array([FishPlantModel.output_index(n) for n in ("speed", "theta10", "theta21", "omega10", "omega21")])
@@ -53,8 +59,15 @@ _SPEED, _P1, _P2 = (FishPlantModel.output_index(n) for n in ("speed", "power1", 
 _PHASE = FishControllerModel.output_index("phase")
 
 
-def open_loop_run(frequency: float, amplitude: float, duration: float = 6.0, transient: float = 3.0,
-                  h: float = 1e-3, controller: dict | None = None, plant: dict | None = None) -> GaitResult:
+def open_loop_run(
+    frequency: float,
+    amplitude: float,
+    duration: float = 6.0,
+    transient: float = 3.0,
+    h: float = 1e-3,
+    controller: dict | None = None,
+    plant: dict | None = None,
+) -> GaitResult:
     """Run the plant under the PM joint law at a fixed gait and return the means over whole periods.
 
     Parameters
@@ -101,7 +114,9 @@ def open_loop_run(frequency: float, amplitude: float, duration: float = 6.0, tra
     if k1 <= k0:
         raise ValueError(f"open-loop run at f = {frequency} Hz: no whole period after the transient; lengthen the run")
     m = (phase >= 2 * math.pi * k0) & (phase < 2 * math.pi * k1)
-    return GaitResult(frequency, amplitude, float(speed[m].mean()), float(ppos[m].mean()), float(pnet[m].mean()), k1 - k0)
+    return GaitResult(
+        frequency, amplitude, float(speed[m].mean()), float(ppos[m].mean()), float(pnet[m].mean()), k1 - k0
+    )
 
 
 def sweep(frequencies, amplitudes, **run_kw) -> tuple[np.ndarray, np.ndarray]:
@@ -149,21 +164,21 @@ def build_table(frequencies, amplitudes, v, power, n_speeds: int = 25, n_amplitu
     a_best = np.empty(n_speeds)
     for k, s in enumerate(speeds):
         best = None
-        for a, (fl, vl, pl) in zip(a_fine, lines):
+        for a, (fl, vl, pl) in zip(a_fine, lines, strict=False):
             if vl[0] <= s <= vl[-1]:
                 p = np.interp(np.interp(s, vl, fl), fl, pl)
                 if best is None or p < best[0]:
                     best = (p, a)
         a_best[k] = best[1] if best is not None else a_fine[0]
     f_best = np.empty(n_speeds)
-    for k, (s, a) in enumerate(zip(speeds, a_best)):
+    for k, (s, a) in enumerate(zip(speeds, a_best, strict=False)):
         fl, vl, _ = line(a)
         f_best[k] = np.interp(s, vl, fl)
     # a monotone path through the cheapest gaits, then each row's speed read back from the surface, so that
     # every row is a measured (interpolated) point of the sweep
     a_path = np.maximum.accumulate(a_best)
     f_path = np.maximum.accumulate(f_best)
-    v_path = np.array([surface_speed(fr, am, v, f, a) for f, a in zip(f_path, a_path)])
+    v_path = np.array([surface_speed(fr, am, v, f, a) for f, a in zip(f_path, a_path, strict=False)])
     keep = [0]
     for k in range(1, n_speeds):
         if v_path[k] > v_path[keep[-1]] + 1e-9:
@@ -183,8 +198,12 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
     parser = argparse.ArgumentParser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROBOT_TABLE, help=f"table file to write (default {ROBOT_TABLE})")
-    parser.add_argument("--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]")
-    parser.add_argument("--amplitudes", type=float, nargs="+", default=list(DEFAULT_AMPLITUDES), help="amplitude scales [1]")
+    parser.add_argument(
+        "--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]"
+    )
+    parser.add_argument(
+        "--amplitudes", type=float, nargs="+", default=list(DEFAULT_AMPLITUDES), help="amplitude scales [1]"
+    )
     parser.add_argument("--duration", type=float, default=6.0, help="length of each run [s]")
     parser.add_argument("--transient", type=float, default=3.0, help="initial part left out of the means [s]")
     parser.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
@@ -197,11 +216,14 @@ def main(argv: list[str] | None = None) -> int:
     cp = FishControllerParameters()
     header = [
         "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
-        "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 references;",
-        f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = {cp.M_max2:g} N.m,"
+        "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
+        "references;",
+        f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = "
+        f"{cp.M_max2:g} N.m,"
         f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, gait update per {cp.gait_update},"
         f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults.",
-        f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after {args.transient:g} s.",
+        f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after "
+        f"{args.transient:g} s.",
         "Rule: for each speed the sweep's gait of least mean positive joint power; frequency and amplitude made",
         "non-decreasing; each row's speed read back from the measured surface (bilinear between the sweep's nodes).",
         f"Frequencies [Hz]: {' '.join(f'{f:g}' for f in fr)}",
@@ -214,9 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     ]
     write_table_file(args.out, table.v, table.f, table.a, header)
     # the run time is printed, not written: the same sweep must give the same file (it is an FMU source)
-    print(f"wrote {args.out}: {len(table.v)} rows, v_cmd {table.v[0]:.3f}..{table.v[-1]:.3f} m/s, "
-          f"f {table.f[0]:.3f}..{table.f[-1]:.3f} Hz, a {table.a[0]:.3f}..{table.a[-1]:.3f}; "
-          f"sweep {time.perf_counter() - t0:.0f} s")
+    print(
+        f"wrote {args.out}: {len(table.v)} rows, v_cmd {table.v[0]:.3f}..{table.v[-1]:.3f} m/s, "
+        f"f {table.f[0]:.3f}..{table.f[-1]:.3f} Hz, a {table.a[0]:.3f}..{table.a[-1]:.3f}; "
+        f"sweep {time.perf_counter() - t0:.0f} s"
+    )
     return 0
 
 

@@ -13,6 +13,7 @@
 Every problem is collected with its location (file and JSON path) and all are raised at once in a
 :class:`ScenarioError`, one line per problem. The scenario format is documented in ``docs/master.md``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -36,8 +37,17 @@ ALL_OUTPUTS = "all outputs"
 #: FMI types a recording can hold (a String output is left out of "all outputs").
 RECORDABLE_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 
-_TOP_KEYS = {"description", "components", "connections", "time", "algorithm", "events", "variants",
-             "recording", "metrics"}
+_TOP_KEYS = {
+    "description",
+    "components",
+    "connections",
+    "time",
+    "algorithm",
+    "events",
+    "variants",
+    "recording",
+    "metrics",
+}
 _COMPONENT_KEYS = {"fmu", "model", "start", "step_multiple", "worker"}
 _TIME_KEYS = {"start", "stop", "step"}
 _ALGORITHM_KEYS = {"kind", "order", "init_sweeps", "step_timeout"}
@@ -89,8 +99,10 @@ class ScenarioError(ValueError):
 
     def lines(self) -> list[str]:
         # a control character from the file (a newline in a path, a terminal escape) never breaks the line
-        return [one_line(f"{self.source}: {p.where}: {p.what}" if p.where else f"{self.source}: {p.what}")
-                for p in self.problems]
+        return [
+            one_line(f"{self.source}: {p.where}: {p.what}" if p.where else f"{self.source}: {p.what}")
+            for p in self.problems
+        ]
 
 
 def one_line(text: str) -> str:
@@ -116,8 +128,15 @@ def _key(path: str, key: str | int) -> str:
 
 
 def _kind(value: Any) -> str:
-    return {dict: "an object", list: "a list", str: "a string", bool: "true/false", type(None): "null",
-            int: "a number", float: "a number"}.get(dict if isinstance(value, dict) else type(value), type(value).__name__)
+    return {
+        dict: "an object",
+        list: "a list",
+        str: "a string",
+        bool: "true/false",
+        type(None): "null",
+        int: "a number",
+        float: "a number",
+    }.get(dict if isinstance(value, dict) else type(value), type(value).__name__)
 
 
 # -- the parsed scenario ------------------------------------------------------------------------------
@@ -211,11 +230,11 @@ def _listing(components: Any) -> str:
 
 def _split_ref(ref: Any, where: str, problems: list[Problem], components: dict | None = None) -> tuple[str, str] | None:
     if not isinstance(ref, str):
-        problems.append(Problem(where, f"expected \"component.variable\" (a string), got {_kind(ref)}"))
+        problems.append(Problem(where, f'expected "component.variable" (a string), got {_kind(ref)}'))
         return None
     comp, dot, var = ref.partition(".")
     if not dot or not comp or not var:
-        problems.append(Problem(where, f"expected \"component.variable\", got {ref!r}"))
+        problems.append(Problem(where, f'expected "component.variable", got {ref!r}'))
         return None
     if components is not None and comp not in components:
         defined = f"components are {_listing(components)}" if components else "no component is defined"
@@ -286,12 +305,21 @@ def time_grid_problems(t0: float, stop: float, h: float, where_stop: str, where_
     problems = []
     steps = (stop - t0) / h  # inf when it overflows
     if not steps <= MAX_STEPS + 0.5:
-        return [Problem(where_stop, f"(stop - start) / step = {steps:.10g} macro steps; expected at most {_pow10(MAX_STEPS)}")]
+        return [
+            Problem(
+                where_stop, f"(stop - start) / step = {steps:.10g} macro steps; expected at most {_pow10(MAX_STEPS)}"
+            )
+        ]
     spacing = math.ulp(max(abs(t0), abs(stop)))
     if not h > TIME_RESOLUTION_SPACINGS * spacing:
-        problems.append(Problem(where_step, f"{h!r} s is below the time resolution at {max(abs(t0), abs(stop))!r} s "
-                                            f"(float64 spacing {spacing:.3g} s): the time stamps start + n * step would "
-                                            f"repeat; expected a step above {TIME_RESOLUTION_SPACINGS * spacing:.3g} s"))
+        problems.append(
+            Problem(
+                where_step,
+                f"{h!r} s is below the time resolution at {max(abs(t0), abs(stop))!r} s "
+                f"(float64 spacing {spacing:.3g} s): the time stamps start + n * step would "
+                f"repeat; expected a step above {TIME_RESOLUTION_SPACINGS * spacing:.3g} s",
+            )
+        )
     return problems
 
 
@@ -342,8 +370,9 @@ def _read_json(path: Path) -> Any:
     if not regular:
         raise ScenarioError(src, [Problem("", "cannot read: not a regular file")])
     if size > MAX_FILE_BYTES:
-        raise ScenarioError(src, [Problem("", f"cannot read: {size} bytes; a scenario file is at most "
-                                              f"{MAX_FILE_BYTES // 2**20} MiB")])
+        raise ScenarioError(
+            src, [Problem("", f"cannot read: {size} bytes; a scenario file is at most {MAX_FILE_BYTES // 2**20} MiB")]
+        )
     depth = 0
     for m in _TOKEN.finditer(text):  # json's C decoder recurses per level: refuse deep documents first
         c = m.group()
@@ -352,14 +381,23 @@ def _read_json(path: Path) -> Any:
             if depth > MAX_DEPTH:
                 line = text.count("\n", 0, m.start()) + 1
                 col = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
-                raise ScenarioError(src, [Problem(f"line {line} column {col}",
-                                                  f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}")])
+                raise ScenarioError(
+                    src,
+                    [
+                        Problem(
+                            f"line {line} column {col}",
+                            f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}",
+                        )
+                    ],
+                )
         elif c in "]}":
             depth -= 1
     try:
         return json.loads(text, object_pairs_hook=_object, parse_int=_integer)
     except json.JSONDecodeError as exc:
-        raise ScenarioError(src, [Problem(f"line {exc.lineno} column {exc.colno}", f"invalid JSON: {exc.msg}")]) from None
+        raise ScenarioError(
+            src, [Problem(f"line {exc.lineno} column {exc.colno}", f"invalid JSON: {exc.msg}")]
+        ) from None
     except (RecursionError, ValueError) as exc:  # not expected after the depth scan; still one line
         raise ScenarioError(src, [Problem("", f"invalid JSON: {exc}")]) from None
 
@@ -384,15 +422,26 @@ def _document_problems(data: Any) -> tuple[list[Problem], bool]:
             return problems + [Problem("", f"more than {_pow10(MAX_VALUES)} values; expected at most that many")], True
         if isinstance(node, (dict, list)) and depth > MAX_DEPTH:
             where = _trail_path(trail) or "(top level)"
-            return problems + [Problem(where, f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}")], True
+            return problems + [
+                Problem(where, f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}")
+            ], True
         if isinstance(node, dict):
             for k in getattr(node, "duplicates", ()):
-                problems.append(Problem(_key(_trail_path(trail), k), f"key {k!r} given more than once; each key at most "
-                                                                     "once (JSON readers disagree on which value counts)"))
+                problems.append(
+                    Problem(
+                        _key(_trail_path(trail), k),
+                        f"key {k!r} given more than once; each key at most "
+                        "once (JSON readers disagree on which value counts)",
+                    )
+                )
             children = []
             for k, v in node.items():
                 if not isinstance(k, str):
-                    problems.append(Problem(_trail_path(trail) or "(top level)", f"expected string keys, got {_kind(k)} key {k!r}"[:200]))
+                    problems.append(
+                        Problem(
+                            _trail_path(trail) or "(top level)", f"expected string keys, got {_kind(k)} key {k!r}"[:200]
+                        )
+                    )
                     fatal = True
                     continue
                 children.append((v, (trail, k), depth + 1))
@@ -403,12 +452,21 @@ def _document_problems(data: Any) -> tuple[list[Problem], bool]:
             continue
         elif isinstance(node, _LongInteger) or (type(node) is int and not _fits_float(node)):
             digits = node.digits if isinstance(node, _LongInteger) else math.floor(math.log10(abs(node))) + 1
-            problems.append(Problem(_trail_path(trail) or "(top level)", f"an integer of {digits} digits is beyond "
-                                                                         "float64; expected a number of magnitude below 1.8e308"))
+            problems.append(
+                Problem(
+                    _trail_path(trail) or "(top level)",
+                    f"an integer of {digits} digits is beyond float64; expected a number of magnitude below 1.8e308",
+                )
+            )
             fatal = True
         elif not isinstance(node, int):
-            problems.append(Problem(_trail_path(trail) or "(top level)", "expected a JSON value (object, list, string, "
-                                                                         f"number, true/false, null), got {type(node).__name__}"))
+            problems.append(
+                Problem(
+                    _trail_path(trail) or "(top level)",
+                    "expected a JSON value (object, list, string, "
+                    f"number, true/false, null), got {type(node).__name__}",
+                )
+            )
             fatal = True
     return problems, fatal
 
@@ -485,27 +543,45 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
         for name, spec in comps.items():
             w = _key("components", name)
             if not _NAME.match(name):
-                problems.append(Problem(w, f"component name {name!r} must be an identifier (letters, digits, _; no dots)"))
+                problems.append(
+                    Problem(w, f"component name {name!r} must be an identifier (letters, digits, _; no dots)")
+                )
                 continue
             if not _check_keys(spec, w, _COMPONENT_KEYS, set(), problems):
                 continue
             c = ComponentSpec(name, where=w)
             ok = True
             if ("fmu" in spec) == ("model" in spec):
-                problems.append(Problem(w, "expected exactly one of 'fmu' (ours: plant, controller, flowfield, or a .fmu path) and 'model' (\"module:Class\")"))
+                problems.append(
+                    Problem(
+                        w,
+                        "expected exactly one of 'fmu' (ours: plant, controller, flowfield, or a .fmu path) and "
+                        "'model' (\"module:Class\")",
+                    )
+                )
                 ok = False
             if "fmu" in spec:
                 if not isinstance(spec["fmu"], str) or not spec["fmu"]:
-                    problems.append(Problem(_key(w, "fmu"), f"expected a component name or an .fmu path, got {_kind(spec['fmu'])}"))
+                    problems.append(
+                        Problem(_key(w, "fmu"), f"expected a component name or an .fmu path, got {_kind(spec['fmu'])}")
+                    )
                     ok = False
                 elif spec["fmu"] not in OUR_COMPONENTS and not spec["fmu"].endswith(".fmu"):
-                    problems.append(Problem(_key(w, "fmu"), f"expected one of {', '.join(OUR_COMPONENTS)} or a path ending in .fmu, got {spec['fmu']!r}"))
+                    problems.append(
+                        Problem(
+                            _key(w, "fmu"),
+                            f"expected one of {', '.join(OUR_COMPONENTS)} or a path ending in .fmu, got "
+                            f"{spec['fmu']!r}",
+                        )
+                    )
                     ok = False
                 else:
                     c.fmu = spec["fmu"]
             if "model" in spec:
                 if not isinstance(spec["model"], str) or ":" not in spec["model"]:
-                    problems.append(Problem(_key(w, "model"), f"expected \"package.module:Class\", got {spec['model']!r}"))
+                    problems.append(
+                        Problem(_key(w, "model"), f'expected "package.module:Class", got {spec["model"]!r}')
+                    )
                     ok = False
                 else:
                     c.model = spec["model"]
@@ -521,7 +597,11 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                 if not isinstance(spec["worker"], bool):
                     problems.append(Problem(_key(w, "worker"), f"expected true or false, got {_kind(spec['worker'])}"))
                 elif spec["worker"] and "model" in spec:
-                    problems.append(Problem(_key(w, "worker"), "only an FMU runs in a worker process; a \"model\" runs in the master's"))
+                    problems.append(
+                        Problem(
+                            _key(w, "worker"), 'only an FMU runs in a worker process; a "model" runs in the master\'s'
+                        )
+                    )
                 else:
                     c.worker = spec["worker"]
             if ok:
@@ -548,13 +628,22 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             problems += grid
             if n is None:
                 if not grid:
-                    problems.append(Problem("time.stop", f"stop - start = {stop - t0!r} s is not a whole number of steps of {h!r} s"))
+                    problems.append(
+                        Problem(
+                            "time.stop", f"stop - start = {stop - t0!r} s is not a whole number of steps of {h!r} s"
+                        )
+                    )
             else:
                 n_steps = n
                 for c in components.values():
                     if c.step_multiple > 1 and n % c.step_multiple:
-                        problems.append(Problem(_key(c.where, "step_multiple"),
-                                                f"the run's {n} steps are not a whole number of this component's steps of {c.step_multiple}"))
+                        problems.append(
+                            Problem(
+                                _key(c.where, "step_multiple"),
+                                f"the run's {n} steps are not a whole number of this component's steps of "
+                                f"{c.step_multiple}",
+                            )
+                        )
     time_ok = None not in (t0, stop, h) and n_steps > 0
 
     # connections
@@ -567,7 +656,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
         w = _key("connections", i)
         if isinstance(cn, list):
             if len(cn) != 2:
-                problems.append(Problem(w, f"expected [\"from.output\", \"to.input\"], got a list of {len(cn)}"))
+                problems.append(Problem(w, f'expected ["from.output", "to.input"], got a list of {len(cn)}'))
                 continue
             a, b, wa, wb = cn[0], cn[1], _key(w, 0), _key(w, 1)
         elif isinstance(cn, dict):
@@ -575,7 +664,9 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                 continue
             a, b, wa, wb = cn["from"], cn["to"], _key(w, "from"), _key(w, "to")
         else:
-            problems.append(Problem(w, f"expected [\"from.output\", \"to.input\"] or {{\"from\": ..., \"to\": ...}}, got {_kind(cn)}"))
+            problems.append(
+                Problem(w, f'expected ["from.output", "to.input"] or {{"from": ..., "to": ...}}, got {_kind(cn)}')
+            )
             continue
         ra, rb = _split_ref(a, wa, problems, known), _split_ref(b, wb, problems, known)
         if ra and rb:
@@ -587,7 +678,9 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
     if _check_keys(anode, "algorithm", _ALGORITHM_KEYS, set(), problems):
         if "kind" in anode:
             if anode["kind"] not in ALGORITHMS:
-                problems.append(Problem("algorithm.kind", f"expected one of {', '.join(ALGORITHMS)}, got {anode['kind']!r}"))
+                problems.append(
+                    Problem("algorithm.kind", f"expected one of {', '.join(ALGORITHMS)}, got {anode['kind']!r}")
+                )
             else:
                 kind = anode["kind"]
         if "order" in anode:
@@ -604,16 +697,26 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                 if unknown:
                     problems.append(Problem("algorithm.order", f"unknown component(s) {', '.join(map(repr, unknown))}"))
                 if dup:
-                    problems.append(Problem("algorithm.order", f"component(s) listed more than once: {', '.join(map(repr, dup))}"))
+                    problems.append(
+                        Problem("algorithm.order", f"component(s) listed more than once: {', '.join(map(repr, dup))}")
+                    )
                 if missing:
-                    problems.append(Problem("algorithm.order", f"missing component(s) {', '.join(map(repr, missing))}: the order must list every component once"))
+                    problems.append(
+                        Problem(
+                            "algorithm.order",
+                            f"missing component(s) {', '.join(map(repr, missing))}: the order must list every "
+                            "component once",
+                        )
+                    )
                 order = list(o)
         if "init_sweeps" in anode:
             s = anode["init_sweeps"]
             if isinstance(s, bool) or not isinstance(s, int) or s < 1:
                 problems.append(Problem("algorithm.init_sweeps", f"expected an integer >= 1, got {s!r}"))
             elif s > MAX_INIT_SWEEPS:
-                problems.append(Problem("algorithm.init_sweeps", f"expected at most {MAX_INIT_SWEEPS} sweeps, got {s!r}"))
+                problems.append(
+                    Problem("algorithm.init_sweeps", f"expected at most {MAX_INIT_SWEEPS} sweeps, got {s!r}")
+                )
             else:
                 sweeps = s
         if "step_timeout" in anode:
@@ -661,15 +764,23 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
     variant_where: dict[str, str] = {}
     vnode = data.get("variants", {})
     if not isinstance(vnode, dict):
-        problems.append(Problem("variants", f"expected an object of name: {{\"component.variable\": value}}, got {_kind(vnode)}"))
+        problems.append(
+            Problem("variants", f'expected an object of name: {{"component.variable": value}}, got {_kind(vnode)}')
+        )
         vnode = {}
     for vname, overrides in vnode.items():
         w = _key("variants", vname)
         if not re.match(r"^[A-Za-z0-9_.-]+$", vname):
-            problems.append(Problem(w, f"variant name {vname!r} must be usable as a file name (letters, digits, _ . -)"))
+            problems.append(
+                Problem(w, f"variant name {vname!r} must be usable as a file name (letters, digits, _ . -)")
+            )
             continue
         if len(vname) > MAX_VARIANT_NAME:
-            problems.append(Problem(w, f"variant name of {len(vname)} characters; expected at most {MAX_VARIANT_NAME} (it names files)"))
+            problems.append(
+                Problem(
+                    w, f"variant name of {len(vname)} characters; expected at most {MAX_VARIANT_NAME} (it names files)"
+                )
+            )
             continue
         vals = _values(overrides, w, problems)
         variants[vname] = {}
@@ -696,10 +807,17 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
                     elif _split_ref(ref, _key("recording.variables", j), problems, known):
                         record.append(ref)
             else:
-                problems.append(Problem("recording.variables", f"expected \"{ALL_OUTPUTS}\" or a list of \"component.variable\", got {_kind(rv)}"))
+                problems.append(
+                    Problem(
+                        "recording.variables",
+                        f'expected "{ALL_OUTPUTS}" or a list of "component.variable", got {_kind(rv)}',
+                    )
+                )
         if "output" in rnode:
             if not isinstance(rnode["output"], str) or not rnode["output"]:
-                problems.append(Problem("recording.output", f"expected a folder path (a string), got {_kind(rnode['output'])}"))
+                problems.append(
+                    Problem("recording.output", f"expected a folder path (a string), got {_kind(rnode['output'])}")
+                )
             elif "\0" in rnode["output"]:
                 problems.append(Problem("recording.output", "expected a folder path, got a string with a NUL byte"))
             else:
@@ -712,11 +830,27 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
         if _split_ref(mnode["set_point"], "metrics.set_point", problems, known):
             set_point = mnode["set_point"]
 
-    return Scenario(path=path, name=path.stem, description=description, components=components,
-                    connections=connections, start_time=t0, stop_time=stop, step=h, n_steps=n_steps,
-                    algorithm=kind, order=order, init_sweeps=sweeps, events=events, variants=variants,
-                    **({"step_timeout": step_timeout} if step_timeout is not None else {}),
-                    variant_where=variant_where, record=record, output=output, set_point=set_point), problems
+    return Scenario(
+        path=path,
+        name=path.stem,
+        description=description,
+        components=components,
+        connections=connections,
+        start_time=t0,
+        stop_time=stop,
+        step=h,
+        n_steps=n_steps,
+        algorithm=kind,
+        order=order,
+        init_sweeps=sweeps,
+        events=events,
+        variants=variants,
+        **({"step_timeout": step_timeout} if step_timeout is not None else {}),
+        variant_where=variant_where,
+        record=record,
+        output=output,
+        set_point=set_point,
+    ), problems
 
 
 # -- interfaces: what the meaning pass checks against -------------------------------------------------
@@ -757,11 +891,22 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
     units = {}
     for u in md.unitDefinitions or []:
         b = u.baseUnit
-        units[u.name] = ((tuple(sorted((k, getattr(b, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if getattr(b, k))),
-                          float(b.factor), float(b.offset)) if b is not None else ((), 1.0, 0.0))
+        units[u.name] = (
+            (
+                tuple(
+                    sorted((k, getattr(b, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if getattr(b, k))
+                ),
+                float(b.factor),
+                float(b.offset),
+            )
+            if b is not None
+            else ((), 1.0, 0.0)
+        )
     variables = {}
     for v in md.modelVariables:
-        unit = v.unit or (v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None) else None)
+        unit = v.unit or (
+            v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None) else None
+        )
         key = units.get(unit) or (_our_unit_key(unit) if unit else None) or ((("?", unit),), 1.0, 0.0) if unit else None
         variables[v.name] = Variable(v.name, v.causality, v.variability, v.type, unit, key, v.start)
     return Interface(source, variables, fmu_path=fmu_path)
@@ -774,12 +919,26 @@ def interface_from_model(model_cls: type, source: str) -> Interface:
     for f in dataclasses.fields(model_cls.Parameters):
         t = types.get(type(f.default), "Real")
         unit = f.metadata.get("unit") or None if t == "Real" else None
-        variables[f.name] = Variable(f.name, "parameter", "fixed", t,  # parameters are fixed (fmus.common.slave)
-                                     unit, _our_unit_key(unit) if unit else None, f.default)
+        variables[f.name] = Variable(
+            f.name,
+            "parameter",
+            "fixed",
+            t,  # parameters are fixed (fmus.common.slave)
+            unit,
+            _our_unit_key(unit) if unit else None,
+            f.default,
+        )
     for causality, ports in (("input", model_cls.INPUTS), ("output", model_cls.OUTPUTS)):
         for p in ports:
-            variables[p.name] = Variable(p.name, causality, "continuous", "Real", p.unit, _our_unit_key(p.unit),
-                                         p.start if causality == "input" else None)
+            variables[p.name] = Variable(
+                p.name,
+                causality,
+                "continuous",
+                "Real",
+                p.unit,
+                _our_unit_key(p.unit),
+                p.start if causality == "input" else None,
+            )
     return Interface(source, variables, model_cls=model_cls)
 
 
@@ -789,7 +948,9 @@ def import_model(ref: str) -> type:
     return getattr(importlib.import_module(module), name)
 
 
-def load_interfaces(scn: Scenario, fmu_dir: Path | None = None, build: bool = True) -> tuple[dict[str, Interface], list[Problem]]:
+def load_interfaces(
+    scn: Scenario, fmu_dir: Path | None = None, build: bool = True
+) -> tuple[dict[str, Interface], list[Problem]]:
     """Locate (building ours when missing or stale) and read every component's model description.
 
     Returns the interfaces that could be read and the problems with those that could not.
@@ -809,14 +970,22 @@ def load_interfaces(scn: Scenario, fmu_dir: Path | None = None, build: bool = Tr
                 problems.append(Problem(_key(c.where, "model"), f"cannot import {c.model!r}: {exc}"))
                 continue
             except SystemExit as exc:  # a module that is a program (e.g. a __main__) exits when imported
-                problems.append(Problem(_key(c.where, "model"), f"cannot import {c.model!r}: the module exited "
-                                                                 f"(SystemExit: {exc.code!r}) on import"))
+                problems.append(
+                    Problem(
+                        _key(c.where, "model"),
+                        f"cannot import {c.model!r}: the module exited (SystemExit: {exc.code!r}) on import",
+                    )
+                )
                 continue
             try:
                 interfaces[name] = interface_from_model(cls, c.model)
             except Exception as exc:  # noqa: BLE001 - e.g. Parameters that is not a dataclass
-                problems.append(Problem(_key(c.where, "model"), f"{c.model!r} is not a component model "
-                                                                 f"(fmus.common.component.Component): {exc}"))
+                problems.append(
+                    Problem(
+                        _key(c.where, "model"),
+                        f"{c.model!r} is not a component model (fmus.common.component.Component): {exc}",
+                    )
+                )
             continue
         if c.fmu in OUR_COMPONENTS:
             if build:
@@ -830,11 +999,18 @@ def load_interfaces(scn: Scenario, fmu_dir: Path | None = None, build: bool = Tr
         else:
             path = Path(c.fmu)
             if not path.is_absolute():
-                path = (scn.path.parent / path)
+                path = scn.path.parent / path
             if not path.is_file():
-                problems.append(Problem(_key(c.where, "fmu"), f"{str(path)!r} has a NUL byte; expected an .fmu path"
-                                        if "\0" in str(path) else f"{path} is not a regular file" if path.exists()
-                                        else f"FMU file not found: {path}"))
+                problems.append(
+                    Problem(
+                        _key(c.where, "fmu"),
+                        f"{str(path)!r} has a NUL byte; expected an .fmu path"
+                        if "\0" in str(path)
+                        else f"{path} is not a regular file"
+                        if path.exists()
+                        else f"FMU file not found: {path}",
+                    )
+                )
                 continue
         try:
             md = read_model_description(str(path), validate=False)
@@ -861,7 +1037,9 @@ def _value_ok(var: Variable, value: Any) -> bool:
     return isinstance(value, _PY_TYPE.get(var.type, ()))
 
 
-def _lookup(interfaces: dict[str, Interface], comp: str, var: str, where: str, problems: list[Problem]) -> Variable | None:
+def _lookup(
+    interfaces: dict[str, Interface], comp: str, var: str, where: str, problems: list[Problem]
+) -> Variable | None:
     if comp not in interfaces:
         return None  # unknown or unreadable component: reported where it is defined
     v = interfaces[comp].variables.get(var)
@@ -880,19 +1058,48 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
         src = _lookup(interfaces, cn.src_comp, cn.src_var, _key(cn.where, "from"), problems)
         dst = _lookup(interfaces, cn.dst_comp, cn.dst_var, _key(cn.where, "to"), problems)
         if (cn.dst_comp, cn.dst_var) in connected:
-            problems.append(Problem(cn.where, f"input {cn.dst_comp}.{cn.dst_var} is already connected by {connected[(cn.dst_comp, cn.dst_var)]}"))
+            problems.append(
+                Problem(
+                    cn.where,
+                    f"input {cn.dst_comp}.{cn.dst_var} is already connected by {connected[(cn.dst_comp, cn.dst_var)]}",
+                )
+            )
         else:
             connected[(cn.dst_comp, cn.dst_var)] = cn.where
         if src is None or dst is None:
             continue
         if src.causality != "output":
-            problems.append(Problem(cn.where, f"{cn.src_comp}.{cn.src_var} is not an output (causality {src.causality}); a connection goes from an output"))
+            problems.append(
+                Problem(
+                    cn.where,
+                    f"{cn.src_comp}.{cn.src_var} is not an output (causality {src.causality}); a connection goes from "
+                    "an output",
+                )
+            )
         if dst.causality != "input":
-            problems.append(Problem(cn.where, f"{cn.dst_comp}.{cn.dst_var} is not an input (causality {dst.causality}); a connection goes to an input"))
+            problems.append(
+                Problem(
+                    cn.where,
+                    f"{cn.dst_comp}.{cn.dst_var} is not an input (causality {dst.causality}); a connection goes to an "
+                    "input",
+                )
+            )
         if src.type != "Real" or dst.type != "Real":
-            problems.append(Problem(cn.where, f"only Real variables can be connected: {cn.src_comp}.{cn.src_var} is {src.type}, {cn.dst_comp}.{cn.dst_var} is {dst.type}"))
+            problems.append(
+                Problem(
+                    cn.where,
+                    f"only Real variables can be connected: {cn.src_comp}.{cn.src_var} is {src.type}, "
+                    f"{cn.dst_comp}.{cn.dst_var} is {dst.type}",
+                )
+            )
         elif src.unit_key != dst.unit_key:
-            problems.append(Problem(cn.where, f"units differ: {cn.src_comp}.{cn.src_var} [{src.unit or 'none'}] -> {cn.dst_comp}.{cn.dst_var} [{dst.unit or 'none'}] (connections do not convert units)"))
+            problems.append(
+                Problem(
+                    cn.where,
+                    f"units differ: {cn.src_comp}.{cn.src_var} [{src.unit or 'none'}] -> {cn.dst_comp}.{cn.dst_var} "
+                    f"[{dst.unit or 'none'}] (connections do not convert units)",
+                )
+            )
         if cn.src_comp == cn.dst_comp:
             problems.append(Problem(cn.where, f"connects component {cn.src_comp!r} to itself"))
 
@@ -901,9 +1108,20 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
         if v is None:
             return
         if v.causality not in ("parameter", "input") or v.variability == "constant":
-            problems.append(Problem(where, f"{comp}.{var} cannot be given a start value (causality {v.causality}, variability {v.variability}); only parameters and inputs can"))
+            problems.append(
+                Problem(
+                    where,
+                    f"{comp}.{var} cannot be given a start value (causality {v.causality}, variability "
+                    f"{v.variability}); only parameters and inputs can",
+                )
+            )
         elif (comp, var) in connected:
-            problems.append(Problem(where, f"{comp}.{var} is a connected input: its connection sets it, a start value would be overwritten"))
+            problems.append(
+                Problem(
+                    where,
+                    f"{comp}.{var} is a connected input: its connection sets it, a start value would be overwritten",
+                )
+            )
         elif not _value_ok(v, value):
             problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
 
@@ -922,9 +1140,21 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
             if ev.step == 0:
                 settable_start(comp, var, value, where)  # an event at the start time is a start value
             elif not (v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")):
-                problems.append(Problem(where, f"{comp}.{var} cannot be set during the run (causality {v.causality}, variability {v.variability}); only inputs and tunable parameters can"))
+                problems.append(
+                    Problem(
+                        where,
+                        f"{comp}.{var} cannot be set during the run (causality {v.causality}, variability "
+                        f"{v.variability}); only inputs and tunable parameters can",
+                    )
+                )
             elif (comp, var) in connected:
-                problems.append(Problem(where, f"{comp}.{var} is a connected input: its connection would overwrite the event's value at the next step"))
+                problems.append(
+                    Problem(
+                        where,
+                        f"{comp}.{var} is a connected input: its connection would overwrite the event's value at the "
+                        "next step",
+                    )
+                )
             elif not _value_ok(v, value):
                 problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
     if isinstance(scn.record, list):
@@ -934,12 +1164,22 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
             comp, _, var = ref.partition(".")
             v = _lookup(interfaces, comp, var, _key("recording.variables", j), problems)
             if v is not None and v.type not in RECORDABLE_TYPES:
-                problems.append(Problem(_key("recording.variables", j), f"{ref} is {v.type}; only Real, Integer, Enumeration and Boolean variables are recorded"))
+                problems.append(
+                    Problem(
+                        _key("recording.variables", j),
+                        f"{ref} is {v.type}; only Real, Integer, Enumeration and Boolean variables are recorded",
+                    )
+                )
     if scn.set_point:
         comp, _, var = scn.set_point.partition(".")
         v = _lookup(interfaces, comp, var, "metrics.set_point", problems)
         if v is not None and (v.type != "Real" or v.causality not in ("input", "parameter")):
-            problems.append(Problem("metrics.set_point", f"{scn.set_point} must be a Real input or parameter (it is {v.type} {v.causality})"))
+            problems.append(
+                Problem(
+                    "metrics.set_point",
+                    f"{scn.set_point} must be a Real input or parameter (it is {v.type} {v.causality})",
+                )
+            )
     return problems
 
 
@@ -1010,7 +1250,8 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
     for vname, overrides in variants.items():
         for (comp, var), value in overrides.items():
             overrides_of.setdefault(comp, {}).setdefault(vname, []).append(
-                (var, value, _key(scn.variant_where[vname], f"{comp}.{var}")))
+                (var, value, _key(scn.variant_where[vname], f"{comp}.{var}"))
+            )
     t0_sets_of: dict[str, list[tuple[str, Any, str]]] = {}
     for ev in scn.events:
         if ev.step == 0:
@@ -1103,8 +1344,13 @@ def _build_message(cls: type, values: dict[str, Any], h: float | None = None) ->
         return f"cannot be built: {type(exc).__name__}: {exc}"
 
 
-_FILE_KINDS = ((stat.S_ISREG, "a file"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-               (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"))
+_FILE_KINDS = (
+    (stat.S_ISREG, "a file"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+)
 
 
 def folder_problem(folder: str | Path, need_write: bool = True) -> str | None:
@@ -1132,7 +1378,11 @@ def folder_problem(folder: str | Path, need_write: bool = True) -> str | None:
     is_target = probe == os.path.abspath(text)
     if not stat.S_ISDIR(st.st_mode):
         kind = next((k for test, k in _FILE_KINDS if test(st.st_mode)), "not a folder")
-        return f"{text} is {kind}, not a folder" if is_target else f"{text} cannot be created: {probe} is {kind}, not a folder"
+        return (
+            f"{text} is {kind}, not a folder"
+            if is_target
+            else f"{text} cannot be created: {probe} is {kind}, not a folder"
+        )
     if (need_write or not is_target) and not os.access(probe, os.W_OK | os.X_OK):
         return f"{text} is not a writable folder" if is_target else f"{text} cannot be created: {probe} is not writable"
     return None
@@ -1152,8 +1402,9 @@ def output_problems(out: Path, variants: list[str], where: str) -> list[Problem]
     return problems
 
 
-def validate(path: str | Path, fmu_dir: Path | None = None, build: bool = True,
-             data: dict | None = None, out: Path | None = None) -> tuple[Scenario, dict[str, Interface]]:
+def validate(
+    path: str | Path, fmu_dir: Path | None = None, build: bool = True, data: dict | None = None, out: Path | None = None
+) -> tuple[Scenario, dict[str, Interface]]:
     """Both passes; raises :class:`ScenarioError` with every problem, else returns the scenario and interfaces.
 
     The meaning pass also runs when the structure pass found problems, on the parts that parsed (references

@@ -10,6 +10,7 @@ Both classes expose the same calls in the FMI 2.0 co-simulation order::
 
 Values are addressed by value reference (ints) in the hot loop; :meth:`vr` maps names once.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -140,7 +141,7 @@ def process_folder() -> Path:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             os.write(fd, f"{os.getpid()}\n".encode())
-            folder = root / f"pid{os.getpid()}-{new.name[len('.new-'):]}"
+            folder = root / f"pid{os.getpid()}-{new.name[len('.new-') :]}"
             os.rename(new, folder)
         except OSError:
             os.close(fd)
@@ -185,8 +186,9 @@ def _extract_once(path: Path) -> str:
 
     digest = fmu_digest(path)
     if digest not in _EXTRACTED:
-        _EXTRACTED[digest] = extract(str(path), tempfile.mkdtemp(prefix=f"{path.stem[:40]}-{digest[:12]}-",
-                                                                 dir=process_folder()))
+        _EXTRACTED[digest] = extract(
+            str(path), tempfile.mkdtemp(prefix=f"{path.stem[:40]}-{digest[:12]}-", dir=process_folder())
+        )
     return _EXTRACTED[digest]
 
 
@@ -240,7 +242,11 @@ class SlaveError(RuntimeError):
 
     def __init__(self, instance: str, time: float, what: str, messages: list[str] | None = None):
         # an FMU's message may span lines (a Python traceback): kept on the error's one line
-        detail = f"; FMU said: {' | '.join(m.replace(chr(13), '').replace(chr(10), ' ') for m in messages)}" if messages else ""
+        detail = (
+            f"; FMU said: {' | '.join(m.replace(chr(13), '').replace(chr(10), ' ') for m in messages)}"
+            if messages
+            else ""
+        )
         super().__init__(f"component {instance!r} failed at t = {time:.6g} s: {what}{detail}")
         self.instance, self.time, self.what = instance, time, what
 
@@ -259,8 +265,9 @@ class SlaveTerminated(SlaveError):
 class _StartUp:
     """The whole set-up sequence in one call, for driving a single component (tests, tools)."""
 
-    def start_up(self, start_time: float = 0.0, stop_time: float | None = None,
-                 start: dict[str, Any] | None = None) -> "_StartUp":
+    def start_up(
+        self, start_time: float = 0.0, stop_time: float | None = None, start: dict[str, Any] | None = None
+    ) -> "_StartUp":
         """instantiate, setup, set start values, enter and exit initialization mode; returns ``self``."""
         self.instantiate()
         self.setup(start_time, stop_time)
@@ -301,9 +308,13 @@ class FmuSlave(_StartUp):
         self._instantiated = False
         self._digest = fmu_digest(self.path)
         if self._digest in _FATAL:
-            raise SlaveError(instance_name, 0.0, f"{self.path} is not loaded again: it returned fmi2Fatal earlier in "
-                                                 f"this process ({_FATAL[self._digest]}), after which FMI allows no "
-                                                 "further call to it; run it in a new process")
+            raise SlaveError(
+                instance_name,
+                0.0,
+                f"{self.path} is not loaded again: it returned fmi2Fatal earlier in "
+                f"this process ({_FATAL[self._digest]}), after which FMI allows no "
+                "further call to it; run it in a new process",
+            )
         self._dir = _extract_once(self.path)
         try:
             self._fmu = fmi2.FMU2Slave(
@@ -346,8 +357,9 @@ class FmuSlave(_StartUp):
         if status > 1:  # warning is fine; discard, error and fatal stop the run
             if status == 4:
                 _FATAL.setdefault(self._digest, f"{what} of component {self.name!r} at t = {self._time:.6g} s")
-            raise SlaveError(self.name, self._time, f"{what} returned {_STATUS.get(status, status)}{cause}",
-                             self.messages[-3:])
+            raise SlaveError(
+                self.name, self._time, f"{what} returned {_STATUS.get(status, status)}{cause}", self.messages[-3:]
+            )
 
     def _check_values(self, status: int, call: str, vrs: Any) -> None:
         """``_check`` for getReal/setReal, naming the variables asked for, and those the FMU did not know."""
@@ -357,9 +369,11 @@ class FmuSlave(_StartUp):
         unknown = {int(m) for text in self.messages[-3:] for m in re.findall(r"\((\d+),\)", text)} & set(vrs)
         cause = ""
         if unknown:
-            cause = ": the FMU does not know " + ", ".join(
-                f"{self._real_names.get(vr, vr)} (value reference {vr})" for vr in sorted(unknown)) + \
-                ", which its modelDescription.xml declares"
+            cause = (
+                ": the FMU does not know "
+                + ", ".join(f"{self._real_names.get(vr, vr)} (value reference {vr})" for vr in sorted(unknown))
+                + ", which its modelDescription.xml declares"
+            )
         self._check(status, f"{call}({', '.join(names)})", cause)
 
     # -- life cycle -----------------------------------------------------------------------------------
@@ -397,8 +411,16 @@ class FmuSlave(_StartUp):
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._time = start_time
-        self._call("setupExperiment", self._fmu.fmi2SetupExperiment, self._comp, 0, 0.0, start_time,
-                   stop_time is not None, stop_time or 0.0)
+        self._call(
+            "setupExperiment",
+            self._fmu.fmi2SetupExperiment,
+            self._comp,
+            0,
+            0.0,
+            start_time,
+            stop_time is not None,
+            stop_time or 0.0,
+        )
 
     def set_start(self, values: dict[str, Any]) -> None:
         """Set start values (parameters or inputs) by name, each with its FMI type."""
@@ -406,13 +428,41 @@ class FmuSlave(_StartUp):
             v = self.variables[name]
             vr = (self._fmi2.fmi2ValueReference * 1)(v.valueReference)
             if v.type == "Real":
-                self._call(f"setReal({name})", self._fmu.fmi2SetReal, self._comp, vr, 1, (self._fmi2.fmi2Real * 1)(float(value)))
+                self._call(
+                    f"setReal({name})",
+                    self._fmu.fmi2SetReal,
+                    self._comp,
+                    vr,
+                    1,
+                    (self._fmi2.fmi2Real * 1)(float(value)),
+                )
             elif v.type in ("Integer", "Enumeration"):
-                self._call(f"setInteger({name})", self._fmu.fmi2SetInteger, self._comp, vr, 1, (self._fmi2.fmi2Integer * 1)(int(value)))
+                self._call(
+                    f"setInteger({name})",
+                    self._fmu.fmi2SetInteger,
+                    self._comp,
+                    vr,
+                    1,
+                    (self._fmi2.fmi2Integer * 1)(int(value)),
+                )
             elif v.type == "Boolean":
-                self._call(f"setBoolean({name})", self._fmu.fmi2SetBoolean, self._comp, vr, 1, (self._fmi2.fmi2Boolean * 1)(bool(value)))
+                self._call(
+                    f"setBoolean({name})",
+                    self._fmu.fmi2SetBoolean,
+                    self._comp,
+                    vr,
+                    1,
+                    (self._fmi2.fmi2Boolean * 1)(bool(value)),
+                )
             elif v.type == "String":
-                self._call(f"setString({name})", self._fmu.fmi2SetString, self._comp, vr, 1, (self._fmi2.fmi2String * 1)(str(value).encode()))
+                self._call(
+                    f"setString({name})",
+                    self._fmu.fmi2SetString,
+                    self._comp,
+                    vr,
+                    1,
+                    (self._fmi2.fmi2String * 1)(str(value).encode()),
+                )
             else:
                 raise TypeError(f"{self.name}.{name}: unsupported type {v.type}")
 
@@ -460,19 +510,34 @@ class FmuSlave(_StartUp):
         """
         fmi2 = self._fmi2
         calls = []
-        for types, ctype, fn in ((("Integer", "Enumeration"), fmi2.fmi2Integer, "fmi2GetInteger"),
-                                 (("Boolean",), fmi2.fmi2Boolean, "fmi2GetBoolean")):
+        for types, ctype, fn in (
+            (("Integer", "Enumeration"), fmi2.fmi2Integer, "fmi2GetInteger"),
+            (("Boolean",), fmi2.fmi2Boolean, "fmi2GetBoolean"),
+        ):
             pos = [k for k, n in enumerate(names) if self.variables[n].type in types]
             if not pos:
                 continue
             vrs = (fmi2.fmi2ValueReference * len(pos))(*[self.vr(names[k]) for k in pos])
             values = (ctype * len(pos))()
             f = getattr(self._fmu.dll, fn)
-            f.argtypes = [fmi2.fmi2Component, ctypes.POINTER(fmi2.fmi2ValueReference), ctypes.c_size_t,
-                          ctypes.POINTER(ctype)]
+            f.argtypes = [
+                fmi2.fmi2Component,
+                ctypes.POINTER(fmi2.fmi2ValueReference),
+                ctypes.c_size_t,
+                ctypes.POINTER(ctype),
+            ]
             f.restype = fmi2.fmi2Status
-            calls.append((f, vrs, values, np.frombuffer(values, dtype=np.int32), np.array(pos, dtype=np.intp), fn,
-                          fn == "fmi2GetBoolean"))
+            calls.append(
+                (
+                    f,
+                    vrs,
+                    values,
+                    np.frombuffer(values, dtype=np.int32),
+                    np.array(pos, dtype=np.intp),
+                    fn,
+                    fn == "fmi2GetBoolean",
+                )
+            )
         unknown = [n for n in names if self.variables[n].type not in ("Integer", "Enumeration", "Boolean")]
         if unknown:
             raise TypeError(f"{self.name}: not an Integer or Boolean variable: {', '.join(unknown)}")
@@ -483,6 +548,7 @@ class FmuSlave(_StartUp):
                 if status > 1:
                     self._check(status, fn[4:])
                 out[pos] = as_array != 0 if boolean else as_array  # any non-zero fmi2Boolean is true
+
         return read
 
     def do_step(self, t: float, h: float) -> None:
@@ -596,7 +662,7 @@ class ModelSlave(_StartUp):
         raise TypeError(f"{self.name}: a pure model has Real variables only, not {', '.join(names)}")
 
     def set_real(self, vrs: list[int], values: Any) -> None:
-        for vr, v in zip(vrs, values):
+        for vr, v in zip(vrs, values, strict=False):
             self._u[vr - self._n_par] = v
         self._y = None  # outputs may feed through from the inputs
 
@@ -606,7 +672,11 @@ class ModelSlave(_StartUp):
             y = self._y = self._ensure().outputs(self._u)
         off = self._n_par + self._n_in
         for k, vr in enumerate(vrs):
-            values[k] = y[vr - off] if vr >= off else (self._u[vr - self._n_par] if vr >= self._n_par else self._params[self._names[vr]])
+            values[k] = (
+                y[vr - off]
+                if vr >= off
+                else (self._u[vr - self._n_par] if vr >= self._n_par else self._params[self._names[vr]])
+            )
         return values
 
     def do_step(self, t: float, h: float) -> None:

@@ -17,6 +17,7 @@ converts them into the scenario dict the JSON loader reads, with the FMU paths r
 folder; :func:`validate_ssp` runs that dict through :func:`cosim.scenario.validate`, so an SSP system gets the
 JSON scenario's validation and run path. Format and limits: ``docs/ssp.md``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,7 +33,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any, TextIO
 from urllib.parse import unquote, urlparse
 
-from .scenario import (ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, _key, report_input_error, validate)
+from .scenario import ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, _key, report_input_error, validate
 from .watchdog import DEFAULT_STEP_TIMEOUT
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -120,7 +121,9 @@ def _value_element(vtype: str) -> str:
 def _choose_variant(scn: Scenario, variant: str | None, problems: list[Problem]) -> tuple[str | None, dict]:
     if not scn.variants:
         if variant not in (None, "default"):
-            problems.append(Problem("--variant", f"no variant {variant!r}; the scenario has none (its one run is 'default')"))
+            problems.append(
+                Problem("--variant", f"no variant {variant!r}; the scenario has none (its one run is 'default')")
+            )
         return None, {}
     if variant is None:
         problems.append(Problem("--variant", f"expected one of the scenario's variants: {', '.join(scn.variants)}"))
@@ -138,13 +141,22 @@ def _event_text(ev: Any) -> str:
 def events_warning(out: Path, later: list) -> str:
     """The one line :func:`export` prints when events after the start go into the annotation only."""
     which = "the event at " if len(later) == 1 else "the events at "
-    return (f"warning: {out}: SSP 1.0 has no events; {which}" + "; ".join(_event_text(ev) for ev in later)
-            + f" {'is' if len(later) == 1 else 'are'} kept in the {ANNOTATION_TYPE} annotation only: "
-            "our master applies it, other tools ignore it")
+    return (
+        f"warning: {out}: SSP 1.0 has no events; {which}"
+        + "; ".join(_event_text(ev) for ev in later)
+        + f" {'is' if len(later) == 1 else 'are'} kept in the {ANNOTATION_TYPE} annotation only: "
+        "our master applies it, other tools ignore it"
+    )
 
 
-def export(scenario_path: str | Path, variant: str | None = None, out_path: str | Path | None = None,
-           fmu_dir: Path | None = None, reject_events: bool = False, stream: TextIO | None = None) -> Path:
+def export(
+    scenario_path: str | Path,
+    variant: str | None = None,
+    out_path: str | Path | None = None,
+    fmu_dir: Path | None = None,
+    reject_events: bool = False,
+    stream: TextIO | None = None,
+) -> Path:
     """Write one variant of a scenario as an SSP 1.0 archive.
 
     Parameters
@@ -183,11 +195,18 @@ def export(scenario_path: str | Path, variant: str | None = None, out_path: str 
     vname, overrides = _choose_variant(scn, variant, problems)
     for c in scn.components.values():
         if c.model is not None:
-            problems.append(Problem(_key(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs"))
+            problems.append(
+                Problem(_key(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs")
+            )
     later = [ev for ev in scn.events if ev.step > 0]
     if later and reject_events:
-        problems.append(Problem(later[0].where, "SSP 1.0 has no events (--reject-events), and the scenario sets values at "
-                                + "; ".join(_event_text(ev) for ev in later)))
+        problems.append(
+            Problem(
+                later[0].where,
+                "SSP 1.0 has no events (--reject-events), and the scenario sets values at "
+                + "; ".join(_event_text(ev) for ev in later),
+            )
+        )
     if problems:
         raise ScenarioError(scn.source, problems)
     set_name = vname or "default"
@@ -204,8 +223,9 @@ def export(scenario_path: str | Path, variant: str | None = None, out_path: str 
 
     ssd = functools.partial(_q, SSD_NS)
     system_name = scn.name + (f"_{vname}" if vname else "")
-    root = etree.Element(ssd("SystemStructureDescription"), nsmap={"ssd": SSD_NS, "ssc": SSC_NS},
-                         version="1.0", name=system_name)
+    root = etree.Element(
+        ssd("SystemStructureDescription"), nsmap={"ssd": SSD_NS, "ssc": SSC_NS}, version="1.0", name=system_name
+    )
     if scn.description:
         root.set("description", scn.description)
     root.set("generationTool", "robofish-cosim (python -m cosim.ssp export)")
@@ -220,21 +240,30 @@ def export(scenario_path: str | Path, variant: str | None = None, out_path: str 
     if scn.connections:
         connections = etree.SubElement(system, ssd("Connections"))
         for cn in scn.connections:
-            etree.SubElement(connections, ssd("Connection"), startElement=cn.src_comp, startConnector=cn.src_var,
-                             endElement=cn.dst_comp, endConnector=cn.dst_var)
+            etree.SubElement(
+                connections,
+                ssd("Connection"),
+                startElement=cn.src_comp,
+                startConnector=cn.src_var,
+                endElement=cn.dst_comp,
+                endConnector=cn.dst_var,
+            )
     units = _units_element(root.iterfind(f".//{{{SSC_NS}}}Real"), mds.values())
     if units is not None:
         root.append(units)
     etree.SubElement(root, ssd("DefaultExperiment"), startTime=repr(scn.start_time), stopTime=repr(scn.stop_time))
-    annotation = etree.SubElement(etree.SubElement(root, ssd("Annotations")), _q(SSC_NS, "Annotation"),
-                                  type=ANNOTATION_TYPE)
+    annotation = etree.SubElement(
+        etree.SubElement(root, ssd("Annotations")), _q(SSC_NS, "Annotation"), type=ANNOTATION_TYPE
+    )
     annotation.append(_master_element(scn, interfaces, vname, later))
 
     problems = schema_problems(ssd_schema(), root, SSD_FILE) + schema_problems(master_schema(), annotation[0], SSD_FILE)
     for arc, data in ssv_files.items():
         problems += schema_problems(ssv_schema(), etree.fromstring(data), arc)
     if problems:  # our own output: a bug, not the user's scenario
-        raise RuntimeError("the exported system does not validate: " + "; ".join(f"{p.where}: {p.what}" for p in problems))
+        raise RuntimeError(
+            "the exported system does not validate: " + "; ".join(f"{p.where}: {p.what}" for p in problems)
+        )
 
     out = Path(out_path) if out_path is not None else Path(f"{system_name}.ssp")
     members = {SSD_FILE: etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True), **ssv_files}
@@ -277,8 +306,12 @@ def _component_element(name: str, source: str, md: Any, iface: Interface, ssv_ar
             etree.SubElement(conn, ssc(v.type))
     if not len(connectors):
         comp.remove(connectors)
-    etree.SubElement(etree.SubElement(comp, ssd("ParameterBindings")), ssd("ParameterBinding"),
-                     type=PARAMETER_SET_TYPE, source=ssv_arc)
+    etree.SubElement(
+        etree.SubElement(comp, ssd("ParameterBindings")),
+        ssd("ParameterBinding"),
+        type=PARAMETER_SET_TYPE,
+        source=ssv_arc,
+    )
     return comp
 
 
@@ -334,6 +367,7 @@ def _write_zip(out: Path, members: dict[str, bytes], files: dict[str, Path]) -> 
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f".{out.name}.partial")
     with zipfile.ZipFile(partial, "w") as z:
+
         def put(arc: str, data: bytes, compress: int) -> None:
             info = zipfile.ZipInfo(arc, _ZIP_TIME)
             info.compress_type = compress
@@ -369,7 +403,7 @@ def _master_element(scn: Scenario, interfaces: dict[str, Interface], variant: st
             vtype = _value_element(interfaces[comp].variables[var].type)
             etree.SubElement(e, m("Set"), element=comp, variable=var, type=vtype, value=_format_value(vtype, value))
     rec = etree.SubElement(el, m("Recording"))  # no output folder: an SSP run writes to results/<archive stem>
-    for ref in ([ALL_OUTPUTS] if scn.record == ALL_OUTPUTS else scn.record):
+    for ref in [ALL_OUTPUTS] if scn.record == ALL_OUTPUTS else scn.record:
         if ref == ALL_OUTPUTS:
             etree.SubElement(rec, m("AllOutputs"))
         else:
@@ -527,15 +561,23 @@ def _at(el: Any, arc: str = SSD_FILE) -> str:
     return f"{arc} line {el.sourceline}"
 
 
-def _read_parameter_set(pset: Any, arc: str, prefix: str, problems: list[Problem]) -> list[tuple[str, Any, str, str | None]]:
+def _read_parameter_set(
+    pset: Any, arc: str, prefix: str, problems: list[Problem]
+) -> list[tuple[str, Any, str, str | None]]:
     """``(name, value, location, unit)`` of every parameter of an ``ssv:ParameterSet`` element."""
     v = functools.partial(_q, SSV_NS)
     out = []
     for p in pset.iter(v("Parameter")):
         where = _at(p, arc)
         name = prefix + p.get("name")
-        value_el = next((c for c in p if isinstance(c.tag, str) and c.tag.startswith(f"{{{SSV_NS}}}")
-                         and c.tag != v("Annotations")), None)
+        value_el = next(
+            (
+                c
+                for c in p
+                if isinstance(c.tag, str) and c.tag.startswith(f"{{{SSV_NS}}}") and c.tag != v("Annotations")
+            ),
+            None,
+        )
         if value_el is None:
             problems.append(Problem(where, f"parameter {name!r} has no value"))
             continue
@@ -556,18 +598,22 @@ def _bindings(owner: Any, sys_: SspSystem, problems: list[Problem]) -> list[tupl
     d = functools.partial(_q, SSD_NS)
     out = []
     pbs = owner.find(d("ParameterBindings"))
-    for pb in (pbs if pbs is not None else []):
+    for pb in pbs if pbs is not None else []:
         if pb.tag != d("ParameterBinding"):
             continue
         where = _at(pb)
         if pb.get("type", PARAMETER_SET_TYPE) != PARAMETER_SET_TYPE:
-            problems.append(Problem(where, f"parameter binding of type {pb.get('type')!r}; expected {PARAMETER_SET_TYPE}"))
+            problems.append(
+                Problem(where, f"parameter binding of type {pb.get('type')!r}; expected {PARAMETER_SET_TYPE}")
+            )
             continue
         if pb.find(d("ParameterMapping")) is not None:
             problems.append(Problem(where, "ssd:ParameterMapping is not supported: name parameters as the FMU does"))
             continue
         if pb.get("sourceBase", "SSD") != "SSD":
-            problems.append(Problem(where, "sourceBase='component' is not supported: give the source relative to the SSD"))
+            problems.append(
+                Problem(where, "sourceBase='component' is not supported: give the source relative to the SSD")
+            )
             continue
         prefix = pb.get("prefix", "")
         source = pb.get("source")
@@ -615,11 +661,15 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
     components: dict[str, dict] = {}
     declared: dict[str, dict[str, Any]] = {}
     elements = system.find(d("Elements"))
-    for el in (elements if elements is not None else []):
+    for el in elements if elements is not None else []:
         if not isinstance(el.tag, str):
             continue
         if el.tag != d("Component"):
-            problems.append(Problem(_at(el), f"{_short(el.tag)} is not supported: the master runs one flat system of FMU components"))
+            problems.append(
+                Problem(
+                    _at(el), f"{_short(el.tag)} is not supported: the master runs one flat system of FMU components"
+                )
+            )
             continue
         name = el.get("name")
         w = _key("components", name)
@@ -629,11 +679,15 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
             problems.append(Problem(_at(el), f"component {name!r} has type {ctype!r}; expected {FMU_TYPE} (an FMU)"))
             continue
         if el.get("implementation", "any") == "ModelExchange":
-            problems.append(Problem(_at(el), f"component {name!r} asks for implementation='ModelExchange'; the master co-simulates"))
+            problems.append(
+                Problem(_at(el), f"component {name!r} asks for implementation='ModelExchange'; the master co-simulates")
+            )
             continue
         file, arc = _member(sys_.folder, el.get("source"))
         if file is None:
-            problems.append(Problem(_at(el), f"component {name!r}: source {el.get('source')!r} is not a path inside the archive"))
+            problems.append(
+                Problem(_at(el), f"component {name!r}: source {el.get('source')!r} is not a path inside the archive")
+            )
             continue
         if not arc.lower().endswith(".fmu"):
             problems.append(Problem(_at(el), f"component {name!r}: source {arc!r} is not an .fmu"))
@@ -644,7 +698,7 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
         components[name] = {"fmu": arc}
         conns = el.find(d("Connectors"))
         declared[name] = {}
-        for cn in (conns if conns is not None else []):
+        for cn in conns if conns is not None else []:
             if cn.tag == d("Connector"):
                 declared[name][cn.get("name")] = cn
                 real = cn.find(c("Real"))
@@ -662,7 +716,9 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
     for var, value, loc, unit in _bindings(system, sys_, problems):
         comp, dot, rest = var.partition(".")
         if not dot or comp not in components:
-            problems.append(Problem(loc, f"system parameter {var!r} does not name a component's variable (\"component.variable\")"))
+            problems.append(
+                Problem(loc, f'system parameter {var!r} does not name a component\'s variable ("component.variable")')
+            )
             continue
         components[comp].setdefault("start", {})[rest] = value
         where[_key(_key(_key("components", comp), "start"), rest)] = loc
@@ -673,22 +729,30 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
     # connections
     connections = []
     conns = system.find(d("Connections"))
-    for cn in (conns if conns is not None else []):
+    for cn in conns if conns is not None else []:
         if cn.tag != d("Connection"):
             continue
         loc = _at(cn)
         a, b = cn.get("startElement"), cn.get("endElement")
         if not a or not b:
-            problems.append(Problem(loc, "a connection to the system's own connectors is not supported; connect components"))
+            problems.append(
+                Problem(loc, "a connection to the system's own connectors is not supported; connect components")
+            )
             continue
         transform = [t for t in cn if isinstance(t.tag, str) and t.tag.startswith(f"{{{SSC_NS}}}")]
         if transform:
-            problems.append(Problem(loc, f"{_short(transform[0].tag)} is not supported: connections do not transform or convert values"))
+            problems.append(
+                Problem(
+                    loc, f"{_short(transform[0].tag)} is not supported: connections do not transform or convert values"
+                )
+            )
             continue
         bad = False
         for elem, conn in ((a, cn.get("startConnector")), (b, cn.get("endConnector"))):
             if elem in declared and declared[elem] and conn not in declared[elem]:
-                problems.append(Problem(loc, f"connector {conn!r} is not declared in component {elem!r}'s ssd:Connectors"))
+                problems.append(
+                    Problem(loc, f"connector {conn!r} is not declared in component {elem!r}'s ssd:Connectors")
+                )
                 bad = True
         if bad:
             continue
@@ -700,8 +764,12 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
     experiment = root.find(d("DefaultExperiment"))
     time: dict[str, Any] = {}
     if experiment is None or experiment.get("stopTime") is None:
-        problems.append(Problem(_at(experiment if experiment is not None else root),
-                                "no stop time: expected <ssd:DefaultExperiment stopTime=...>"))
+        problems.append(
+            Problem(
+                _at(experiment if experiment is not None else root),
+                "no stop time: expected <ssd:DefaultExperiment stopTime=...>",
+            )
+        )
     else:
         where["time"] = _at(experiment)
         time["stop"] = float(experiment.get("stopTime"))
@@ -715,12 +783,23 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
     elif ours:
         children = [x for x in ours[0] if isinstance(x.tag, str)]
         if len(children) != 1 or children[0].tag != _q(MASTER_NS, "Master"):
-            problems.append(Problem(_at(ours[0]), f"expected one rfm:Master element ({MASTER_NS}) in the {ANNOTATION_TYPE} annotation"))
+            problems.append(
+                Problem(
+                    _at(ours[0]), f"expected one rfm:Master element ({MASTER_NS}) in the {ANNOTATION_TYPE} annotation"
+                )
+            )
         else:
             master = children[0]
-            bad = schema_problems(master_schema(), etree.ElementTree(etree.fromstring(etree.tostring(master))), SSD_FILE)
+            bad = schema_problems(
+                master_schema(), etree.ElementTree(etree.fromstring(etree.tostring(master))), SSD_FILE
+            )
             if bad:
-                problems.append(Problem(_at(master), f"the {ANNOTATION_TYPE} annotation does not match cosim/data/ssp_master.xsd: {bad[0].what}"))
+                problems.append(
+                    Problem(
+                        _at(master),
+                        f"the {ANNOTATION_TYPE} annotation does not match cosim/data/ssp_master.xsd: {bad[0].what}",
+                    )
+                )
                 master = None
     if master is not None:
         time["step"] = float(master.get("stepSize"))
@@ -730,8 +809,13 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
         if step is not None:
             time["step"] = step
         else:
-            problems.append(Problem(_at(root), f"no communication step size: SSP 1.0 has none; give it as stepSize in an "
-                                    f"ssc:Annotation of type {ANNOTATION_TYPE} (docs/ssp.md)"))
+            problems.append(
+                Problem(
+                    _at(root),
+                    f"no communication step size: SSP 1.0 has none; give it as stepSize in an "
+                    f"ssc:Annotation of type {ANNOTATION_TYPE} (docs/ssp.md)",
+                )
+            )
     data["time"] = time
     if master is not None:
         _convert_master(master, sys_, problems)
@@ -790,8 +874,11 @@ def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> No
     rec = master.find(m("Recording"))
     if rec is not None:
         recording: dict[str, Any] = {}
-        refs = [ALL_OUTPUTS if r.tag == m("AllOutputs") else f"{r.get('element')}.{r.get('name')}"
-                for r in rec if isinstance(r.tag, str)]
+        refs = [
+            ALL_OUTPUTS if r.tag == m("AllOutputs") else f"{r.get('element')}.{r.get('name')}"
+            for r in rec
+            if isinstance(r.tag, str)
+        ]
         if refs:
             recording["variables"] = refs
         if rec.get("output"):
@@ -807,8 +894,9 @@ def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> No
         where["variants"] = _at(master)
 
 
-def validate_ssp(path: str | Path, fmu_dir: Path | None = None, build: bool = True, out: Path | None = None
-                 ) -> tuple[Scenario, dict[str, Interface]]:
+def validate_ssp(
+    path: str | Path, fmu_dir: Path | None = None, build: bool = True, out: Path | None = None
+) -> tuple[Scenario, dict[str, Interface]]:
     """:func:`read_ssp`, then both passes of :func:`cosim.scenario.validate` on the result.
 
     Problems are reported against the archive, at the SSD or SSV line they come from. The returned
@@ -824,8 +912,13 @@ def validate_ssp(path: str | Path, fmu_dir: Path | None = None, build: bool = Tr
     for comp, var, unit, loc in sys_.units:
         v = interfaces[comp].variables.get(var)
         if v is not None and v.type == "Real" and unit != (v.unit or ""):
-            problems.append(Problem(loc, f"{comp}.{var}: unit {unit!r} here, {v.unit or 'none'!r} in the FMU "
-                                    "(the master does not convert units)"))
+            problems.append(
+                Problem(
+                    loc,
+                    f"{comp}.{var}: unit {unit!r} here, {v.unit or 'none'!r} in the FMU "
+                    "(the master does not convert units)",
+                )
+            )
     if problems:
         raise ScenarioError(str(path), problems)
     scn.path = Path(path)
@@ -834,15 +927,32 @@ def validate_ssp(path: str | Path, fmu_dir: Path | None = None, build: bool = Tr
 
 # -- the CLI --------------------------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m cosim.ssp", description="SSP 1.0 export of a scenario variant (docs/ssp.md).")
+    p = argparse.ArgumentParser(
+        prog="python -m cosim.ssp", description="SSP 1.0 export of a scenario variant (docs/ssp.md)."
+    )
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("export", help="write one variant of a scenario as an .ssp archive")
     e.add_argument("scenario", type=Path, help="scenario JSON file, e.g. steady.json")
-    e.add_argument("--variant", default=None, metavar="NAME", help="the variant to export (required if the scenario has variants)")
-    e.add_argument("-o", "--out", type=Path, default=None, metavar="FILE.ssp", help="the archive to write (default: <scenario>_<variant>.ssp)")
+    e.add_argument(
+        "--variant", default=None, metavar="NAME", help="the variant to export (required if the scenario has variants)"
+    )
+    e.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        default=None,
+        metavar="FILE.ssp",
+        help="the archive to write (default: <scenario>_<variant>.ssp)",
+    )
     e.add_argument("--fmu-dir", type=Path, default=None, help="where our FMUs are built (default: build/fmus)")
-    e.add_argument("--reject-events", action="store_true",
-                   help="fail if the scenario has events after the start time (SSP 1.0 has none; by default they go into our annotation only)")
+    e.add_argument(
+        "--reject-events",
+        action="store_true",
+        help=(
+            "fail if the scenario has events after the start time "
+            "(SSP 1.0 has none; by default they go into our annotation only)"
+        ),
+    )
     return p
 
 
@@ -853,8 +963,14 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     err = sys.stderr
     try:
-        out = export(args.scenario, variant=args.variant, out_path=args.out, fmu_dir=args.fmu_dir,
-                     reject_events=args.reject_events, stream=err)
+        out = export(
+            args.scenario,
+            variant=args.variant,
+            out_path=args.out,
+            fmu_dir=args.fmu_dir,
+            reject_events=args.reject_events,
+            stream=err,
+        )
     except (FileNotFoundError, ScenarioError, BuildError) as exc:
         return report_input_error(exc, err)
     print(out)

@@ -19,6 +19,7 @@ may differ from the in-memory ones in the last bits (relative 1e-12 at most; tes
 Memory stays flat as long as the reference phase advances (a buffer holds about a period); a reference phase
 taken from ``theta10_ref`` crossings (neither a phase nor a frequency recorded) reads the needed columns whole.
 """
+
 from __future__ import annotations
 
 import csv
@@ -52,8 +53,15 @@ class Columns:
         Number of rows.
     """
 
-    def __init__(self, names: list[str], rows: int, label: str, spool=None, table: dict | None = None,
-                 chunk_rows: int = CHUNK_ROWS):
+    def __init__(
+        self,
+        names: list[str],
+        rows: int,
+        label: str,
+        spool=None,
+        table: dict | None = None,
+        chunk_rows: int = CHUNK_ROWS,
+    ):
         self.names, self.rows, self.label = names, rows, label
         self._spool, self._table, self.chunk_rows = spool, table, chunk_rows
 
@@ -67,8 +75,9 @@ class Columns:
         """
         path = Path(path)
         with path.open(newline="") as fh:
-            lines = ((no, line) for no, line in enumerate(fh, start=1)
-                     if line.strip() and not line.lstrip().startswith("#"))
+            lines = (
+                (no, line) for no, line in enumerate(fh, start=1) if line.strip() and not line.lstrip().startswith("#")
+            )
             try:
                 _, first = next(lines)
             except StopIteration:
@@ -92,8 +101,10 @@ class Columns:
                 spool.flush()
             except OSError as exc:  # e.g. a full temporary folder: say which file and where
                 spool.close()
-                raise OSError(exc.errno, f"{exc.strerror}: writing a temporary copy of columns of {path} "
-                                         f"in {tempfile.gettempdir()}") from None
+                raise OSError(
+                    exc.errno,
+                    f"{exc.strerror}: writing a temporary copy of columns of {path} in {tempfile.gettempdir()}",
+                ) from None
             except BaseException:
                 spool.close()
                 raise
@@ -104,15 +115,16 @@ class Columns:
         """The columns ``wanted`` of an in-memory table, in chunks (for tables and tests)."""
         names = [n for n in table if wanted is None or n in wanted]
         rows = len(next(iter(table.values()))) if table else 0
-        return cls(names, rows, "table", table={n: np.asarray(table[n], dtype=float) for n in names},
-                   chunk_rows=chunk_rows)
+        return cls(
+            names, rows, "table", table={n: np.asarray(table[n], dtype=float) for n in names}, chunk_rows=chunk_rows
+        )
 
     def chunks(self, names: list[str]) -> Iterator[dict[str, np.ndarray]]:
         """Consecutive chunks ``{name: array}`` of the columns ``names`` (all held), covering every row."""
         step = self.chunk_rows
         if self._table is not None:
             for a in range(0, self.rows, step):
-                yield {n: self._table[n][a:a + step] for n in names}
+                yield {n: self._table[n][a : a + step] for n in names}
             return
         idx = [self.names.index(n) for n in names]
         width = len(self.names)
@@ -120,7 +132,7 @@ class Columns:
         for a in range(0, self.rows, step):
             block = np.fromfile(self._spool, dtype=float, count=min(step, self.rows - a) * width)
             block = block.reshape(-1, width)
-            yield {n: block[:, j].copy() for n, j in zip(names, idx)}
+            yield {n: block[:, j].copy() for n, j in zip(names, idx, strict=False)}
 
     def whole(self, names: list[str]) -> dict[str, np.ndarray]:
         """The columns ``names`` in full (for the rare cases that need them all at once)."""
@@ -133,8 +145,9 @@ class Columns:
             self._spool = None
 
 
-def _parse(path: Path, chunk: list[tuple[int, str]], delimiter: str, width: int, keep: list[int],
-           last: bool) -> np.ndarray:
+def _parse(
+    path: Path, chunk: list[tuple[int, str]], delimiter: str, width: int, keep: list[int], last: bool
+) -> np.ndarray:
     complete = chunk[-1][1].endswith(("\n", "\r"))
     if complete or not last:
         text = [line for _, line in chunk]
@@ -259,9 +272,9 @@ def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarr
 def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
     """Blocks ``{role: array, "phi", "vbar", "index"}`` of consecutive samples, with the period-averaged speed."""
     buf: dict[str, np.ndarray] | None = None
-    done = 0       # samples of the buffer already handed out
-    offset = 0     # record index of the buffer's first sample
-    carry = 0.0    # cumulative integral of the speed at the last sample read
+    done = 0  # samples of the buffer already handed out
+    offset = 0  # record index of the buffer's first sample
+    carry = 0.0  # cumulative integral of the speed at the last sample read
     t0 = v0 = None
     chunks = _with_phase(src, cols, kind, ["speed"] + roles)
     for c in itertools.chain(chunks, [None]):
@@ -330,16 +343,17 @@ class _WindowAcc:
         t = et[own]
         inner = (t > self.ta) & (t < self.tz)
         tw = [np.array([self.carry[0]]), t[inner]]
-        ys = [[np.array([y0]), e[r][own][inner]] for y0, r in zip(self.carry[1], roles)]
+        ys = [[np.array([y0]), e[r][own][inner]] for y0, r in zip(self.carry[1], roles, strict=False)]
         if et[-1] >= self.tz:
             tw.append(np.array([self.tz]))
-            for y, r in zip(ys, roles):
+            for y, r in zip(ys, roles, strict=False):
                 y.append(np.array([np.interp(self.tz, et, e[r])]))
             self.done = True
         tw = np.concatenate(tw)
         ys = [np.concatenate(y) for y in ys]
-        part = _m._window_stats(tw, dict(zip(self.names, ys)), ys[len(self.names)],
-                                ys[-1] if self.speed else None)
+        part = _m._window_stats(
+            tw, dict(zip(self.names, ys, strict=False)), ys[len(self.names)], ys[-1] if self.speed else None
+        )
         for k, x in part.items():
             if k.endswith("_max"):
                 self.st[k] = max(self.st.get(k, -math.inf), x)
@@ -356,8 +370,9 @@ _WINDOW_ROLES = ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")
 _INTEGRALS = ("useful_work", "work1", "work2", "work1_positive", "work2_positive")
 
 
-def metrics_from_csv(path: str | Path, segments: list[dict], columns: dict[str, str] | None = None,
-                     chunk_rows: int = CHUNK_ROWS) -> dict:
+def metrics_from_csv(
+    path: str | Path, segments: list[dict], columns: dict[str, str] | None = None, chunk_rows: int = CHUNK_ROWS
+) -> dict:
     """:func:`cosim.metrics.compute_metrics` of a result CSV, read in chunks (see the module's notes).
 
     Parameters
@@ -388,9 +403,21 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
         return _m.compute_metrics(src.whole(list(src.names)), segments, columns)
     tb, t_end = _boundaries(src, cols, kind)
     n = max(tb.size - 1, 0)
-    keys = ("start", "stop", "time", "frequency", "mean_speed", "useful_work", "net_joint_work",
-            "positive_joint_work", "useful_work_mean_product", "efficiency_printed", "efficiency_positive",
-            "efficiency_mean_product_printed", "efficiency_mean_product_positive")
+    keys = (
+        "start",
+        "stop",
+        "time",
+        "frequency",
+        "mean_speed",
+        "useful_work",
+        "net_joint_work",
+        "positive_joint_work",
+        "useful_work_mean_product",
+        "efficiency_printed",
+        "efficiency_positive",
+        "efficiency_mean_product_printed",
+        "efficiency_mean_product_positive",
+    )
     periods: dict[str, Any] = {k: np.full(n, np.nan) for k in keys}
     periods["start"], periods["stop"] = tb[:-1].copy(), tb[1:].copy()
     periods["time"] = 0.5 * (periods["start"] + periods["stop"])
@@ -406,8 +433,10 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
             elif mm in present and w in present:
                 power_roles.append((mm, w))
             else:
-                power_roles, why = None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and "
-                                          f"{cols[w]!r} are recorded")
+                power_roles, why = (
+                    None,
+                    (f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and {cols[w]!r} are recorded"),
+                )
                 break
     reasons = []
     if "speed" not in present:
@@ -428,12 +457,19 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
         if stop > start and src.rows >= 2 and t_end > start:
             sel = _m.steady_window(periods, start, stop, stop_effs[idx])
             if sel.size:
-                accs[idx] = _WindowAcc(float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names,
-                                       "speed" in present)
+                accs[idx] = _WindowAcc(
+                    float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names, "speed" in present
+                )
     first_speed: dict[float, float] = {}
     phase_stop: dict[float, float] = {}  # by the segment's effective stop
-    need = [r for r in ["speed", "thrust"] + list(_INTEGRALS if integrals else ())
-            + [r for pr in (power_roles or []) for r in pr] + names if r in present]
+    need = [
+        r
+        for r in ["speed", "thrust"]
+        + list(_INTEGRALS if integrals else ())
+        + [r for pr in (power_roles or []) for r in pr]
+        + names
+        if r in present
+    ]
     need = list(dict.fromkeys(need))
     buf: dict[str, np.ndarray] | None = None
     k = 0
@@ -465,8 +501,11 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
             powers = None
             if integrals:
                 at = [np.interp([ta, tz], bt, buf[r]) for r in _INTEGRALS]
-                integ = (at[0][1] - at[0][0], (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
-                         (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]))
+                integ = (
+                    at[0][1] - at[0][0],
+                    (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
+                    (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]),
+                )
             elif power_roles is not None:
                 powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
             _m._period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
@@ -498,8 +537,19 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
         for tr in trackers:
             tr.finish()
 
-    return _m._assemble(segments, cols, src.rows, t_end, True, kind, periods, set(names) | (
-        {"speed"} if "speed" in present else set()), window, lambda start: first_speed.get(start), steps)
+    return _m._assemble(
+        segments,
+        cols,
+        src.rows,
+        t_end,
+        True,
+        kind,
+        periods,
+        set(names) | ({"speed"} if "speed" in present else set()),
+        window,
+        lambda start: first_speed.get(start),
+        steps,
+    )
 
 
 class _StepTracker:
@@ -555,6 +605,17 @@ class _StepTracker:
         self.prev = (float(tt[-1]), float(y[-1]))
 
     def finish(self) -> None:
-        _m._step_result(self.seg, self.start, self.reasons, self.n, self.y0, self.cross.get(_m.RISE_LOW),
-                        self.cross.get(_m.RISE_HIGH), self.peak_y, self.peak_v, self.last_out, self.any_out,
-                        self.settle if not self.last_out else None)
+        _m._step_result(
+            self.seg,
+            self.start,
+            self.reasons,
+            self.n,
+            self.y0,
+            self.cross.get(_m.RISE_LOW),
+            self.cross.get(_m.RISE_HIGH),
+            self.peak_y,
+            self.peak_v,
+            self.last_out,
+            self.any_out,
+            self.settle if not self.last_out else None,
+        )

@@ -16,6 +16,7 @@ interrupted safely: after a timeout the run stops when the call returns (the rea
 macro-step boundary); if it does not return within :data:`GRACE` seconds more, the watchdog writes the rows
 recorded so far and the summary (``on_abandon``), and ends the process with ``os._exit``.
 """
+
 from __future__ import annotations
 
 import os
@@ -108,8 +109,9 @@ class Watchdog:
         ``abandon(status, message)``: writes what is recorded and the summary before the process ends.
     """
 
-    def __init__(self, timeout: float | None, when: Callable[[int], float], stop: Any,
-                 abandon: Callable[[str, str], None]) -> None:
+    def __init__(
+        self, timeout: float | None, when: Callable[[int], float], stop: Any, abandon: Callable[[str, str], None]
+    ) -> None:
         self.timeout, self.when, self.stop_request, self.abandon = timeout, when, stop, abandon
         #: [tag of the call in progress or None, macro step]; a tag is (component, call, slave)
         self.cur: list[Any] = [None, -1]

@@ -13,6 +13,7 @@ The answer to ``step`` carries the outputs of every buffer the master has read s
 step: the master's getReal calls that follow are then answered without a round trip, until
 any other call could change the outputs. So a macro step costs one round trip per FMU.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -69,9 +70,13 @@ class WorkerSlave:
         env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
         try:
             # its own session: a Ctrl-C at the terminal goes to the master, which decides what the worker does
-            self._proc = subprocess.Popen([sys.executable, "-m", "cosim.worker", str(child.fileno())],
-                                          pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL,
-                                          start_new_session=True)
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "cosim.worker", str(child.fileno())],
+                pass_fds=(child.fileno(),),
+                env=env,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
         finally:
             child.close()
         self._conn = Connection(parent.detach())
@@ -93,8 +98,9 @@ class WorkerSlave:
             code = self._proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
             code = None
-        return SlaveError(self.name, self._time, f"its worker process ended during {what} ({_signal_name(code)})",
-                          self.messages[-3:])
+        return SlaveError(
+            self.name, self._time, f"its worker process ended during {what} ({_signal_name(code)})", self.messages[-3:]
+        )
 
     def _send(self, msg: tuple, what: str) -> None:
         if self._abort is not None:
@@ -169,6 +175,7 @@ class WorkerSlave:
 
         def read(out: np.ndarray) -> None:
             out[:] = np.frombuffer(self._ask("read_others", key, what="getInteger/getBoolean"), dtype=float)
+
         return read
 
     def do_step(self, t: float, h: float) -> None:

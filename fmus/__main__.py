@@ -1,4 +1,5 @@
 """``python -m fmus`` is ``python -m fmus.build``."""
+
 import sys
 
 from .build import main

@@ -16,6 +16,7 @@ For a component folder it
 An FMU is rebuilt only when it is missing or its recorded source digest (all staged files, this script, the
 pythonfmu version) differs from the sources now. The master calls :func:`ensure_built` for the same check.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -63,7 +64,12 @@ def _source_files(component_dir: Path) -> list[tuple[str, Path]]:
     files = []
     for root, arc in ((COMMON_DIR, "common"), (component_dir, component_dir.name)):
         for f in sorted(root.rglob("*")):
-            if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc" and "tests" not in f.relative_to(root).parts:
+            if (
+                f.is_file()
+                and "__pycache__" not in f.parts
+                and f.suffix != ".pyc"
+                and "tests" not in f.relative_to(root).parts
+            ):
                 files.append((f"{arc}/{f.relative_to(root).as_posix()}", f))
     return files
 
@@ -140,7 +146,7 @@ def _write_output_dependencies(structure: ET.Element, variables: ET.Element, mod
     ``InitialUnknowns`` get none: during initialization an output may depend on the parameters as well.
     """
     try:
-        deps = dict(zip((p.name for p in model_cls.OUTPUTS), model_cls.output_dependencies()))
+        deps = dict(zip((p.name for p in model_cls.OUTPUTS), model_cls.output_dependencies(), strict=False))
     except (TypeError, ValueError) as exc:
         raise BuildError(str(exc)) from exc
     svs = variables.findall("ScalarVariable")
@@ -152,7 +158,7 @@ def _write_output_dependencies(structure: ET.Element, variables: ET.Element, mod
             raise BuildError(f"{model_cls.__name__}: input {port.name!r} is not an input ScalarVariable")
         input_index.append(i)
     outputs = structure.find("Outputs")
-    for unknown in (outputs.findall("Unknown") if outputs is not None else []):
+    for unknown in outputs.findall("Unknown") if outputs is not None else []:
         name = svs[int(unknown.get("index")) - 1].get("name")
         if name not in deps:
             raise BuildError(f"{model_cls.__name__}: ModelStructure output {name!r} is not one of the model's OUTPUTS")
@@ -245,8 +251,11 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
         sys.path.insert(0, str(stage))
         try:
             built = pythonfmu.FmuBuilder.build_FMU(
-                script, dest=raw, project_files=[pkg, info],
-                canGetAndSetFMUstate=True, canSerializeFMUstate=True,
+                script,
+                dest=raw,
+                project_files=[pkg, info],
+                canGetAndSetFMUstate=True,
+                canSerializeFMUstate=True,
             )
             model_cls = importlib.import_module(f"{package}.{component}.fmu").__dict__[class_name].model
         except Exception as exc:
@@ -269,7 +278,9 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
     return target
 
 
-def ensure_built(components: list[str] | None = None, out_dir: Path | None = None, force: bool = False) -> dict[str, Path]:
+def ensure_built(
+    components: list[str] | None = None, out_dir: Path | None = None, force: bool = False
+) -> dict[str, Path]:
     """Build our components that are missing or stale; return their FMU paths by component name."""
     out_dir = Path(out_dir or default_out_dir())
     paths = {}
@@ -286,8 +297,9 @@ def ensure_built(components: list[str] | None = None, out_dir: Path | None = Non
 def main(argv: list[str] | None = None) -> int:
     """Command line: build the named components (default all) when missing or stale."""
     parser = argparse.ArgumentParser(prog="python -m fmus.build", description=__doc__.split("\n\n")[0])
-    parser.add_argument("components", nargs="*", metavar="COMPONENT",
-                        help=f"any of {', '.join(COMPONENTS)} (default: all)")
+    parser.add_argument(
+        "components", nargs="*", metavar="COMPONENT", help=f"any of {', '.join(COMPONENTS)} (default: all)"
+    )
     parser.add_argument("--out", type=Path, default=None, help=f"output folder (default: {default_out_dir()})")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = parser.parse_args(argv)

@@ -6,6 +6,7 @@ replacement-interface tables of ``docs/interop.md`` (FMI types and causalities, 
 scenarios set). The tests check that the docs carry exactly these tables, so a parameter or port changed in
 code without its docs fails.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -110,9 +111,11 @@ def replacement_table(component: str) -> str:
     rows = [REPLACEMENT_HEADER, "|---|---|---|---|---|---|---|"]
 
     def row(name: str, causality: str, ftype: str, unit: str, start: str) -> str:
-        return (f"| `{name}` | {causality} | {ftype} | {unit or '-'} | {start} | "
-                f"{', '.join(f'`{x}`' for x in links.get(name, [])) or '-'} | "
-                f"{_cell('; '.join(settings.get(name, []))) or '-'} |")
+        return (
+            f"| `{name}` | {causality} | {ftype} | {unit or '-'} | {start} | "
+            f"{', '.join(f'`{x}`' for x in links.get(name, [])) or '-'} | "
+            f"{_cell('; '.join(settings.get(name, []))) or '-'} |"
+        )
 
     rows += [row(p.name, "input", "Real", p.unit, _default(float(p.start))) for p in model.INPUTS]
     rows += [row(p.name, "output", "Real", p.unit, "-") for p in model.OUTPUTS]
@@ -152,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     for component in MODELS:
         model = model_class(component)
         if not args.write:
-            print(f"## {component}\n\n{interface_table(model)}\n{parameter_table(model)}\n{replacement_table(component)}")
+            print(
+                f"## {component}\n\n{interface_table(model)}\n{parameter_table(model)}\n{replacement_table(component)}"
+            )
             continue
         doc = REPO / "docs" / f"{component}.md"
         text = _replace_table(doc.read_text(), INTERFACE_HEADER, interface_table(model), doc)

@@ -1,4 +1,5 @@
 """Each component's docs carry its interface and parameter tables exactly as the model defines them."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -32,8 +33,9 @@ def test_a_pipe_in_a_description_does_not_break_the_table():
 def test_interop_doc_carries_the_replacement_interface(component):
     doc = (REPO / "docs" / "interop.md").read_text()
     table = replacement_table(component)
-    assert f"{replacement_marker(component)}\n\n{table}" in doc, \
+    assert f"{replacement_marker(component)}\n\n{table}" in doc, (
         "docs/interop.md: replacement interface table out of date; regenerate with: python -m fmus.doc_tables --write"
+    )
 
 
 def test_replacement_table_lists_what_the_scenarios_set():

@@ -1,4 +1,5 @@
 """The README's commands work as written, and CI runs the README's test command."""
+
 from __future__ import annotations
 
 import os
@@ -29,8 +30,9 @@ def test_the_two_commands_are_there_and_ci_runs_the_test_command():
 
 
 def _runnable(command: str) -> bool:
-    return command.startswith("python -m") and ("--check" in command or "--stop" in command
-                                                or "fmus.build" in command or "cosim.ssp export" in command)
+    return command.startswith("python -m") and (
+        "--check" in command or "--stop" in command or "fmus.build" in command or "cosim.ssp export" in command
+    )
 
 
 @pytest.mark.fmu

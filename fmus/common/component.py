@@ -3,6 +3,7 @@
 Nothing here imports pythonfmu or fmpy: a model is plain Python and numpy, testable on its own and
 importable by the master for a monolithic reference run.
 """
+
 from __future__ import annotations
 
 import abc
@@ -153,8 +154,10 @@ class Component(abc.ABC):
                 continue
             unknown = [n for n in p.depends_on if n not in names]
             if unknown:
-                raise ValueError(f"{cls.__name__}: output {p.name}: depends_on names no input: {', '.join(unknown)} "
-                                 f"(inputs: {', '.join(names) or 'none'})")
+                raise ValueError(
+                    f"{cls.__name__}: output {p.name}: depends_on names no input: {', '.join(unknown)} "
+                    f"(inputs: {', '.join(names) or 'none'})"
+                )
             result.append(tuple(sorted(names.index(n) for n in p.depends_on)))
         return tuple(result)
 

@@ -10,6 +10,7 @@ refuses to go on: invalid parameters are logged when the model is built (at the 
 is left), and so is setting a parameter after that (all are ``fixed``); outputs read then are NaN, and every
 ``do_step`` returns ``False`` (fmi2Discard).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -185,7 +186,7 @@ class ComponentSlave(Fmi2Slave):
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         try:
-            for vr, value in zip(vrs, values):
+            for vr, value in zip(vrs, values, strict=False):
                 if vr >= self._vr_in and vr < self._vr_out:
                     self._u[vr - self._vr_in] = value
                 elif vr < self._vr_in and isinstance(self.vars[vr], Real):
@@ -217,19 +218,21 @@ class ComponentSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._failed:
-            self.log(f"{self.instance_name}: step from t = {current_time:.6g} s refused after an earlier failure",
-                     Fmi2Status.error)
+            self.log(
+                f"{self.instance_name}: step from t = {current_time:.6g} s refused after an earlier failure",
+                Fmi2Status.error,
+            )
             return False
         try:
             model = self._impl
             if model is None or not self._initialized:
                 raise RuntimeError("doStep called before initialization")
-            bad = [p.name for p, v in zip(type(self).model.INPUTS, self._u) if not math.isfinite(v)]
+            bad = [p.name for p, v in zip(type(self).model.INPUTS, self._u, strict=False) if not math.isfinite(v)]
             if bad:
                 raise ValueError(f"non-finite input {', '.join(bad)} at t = {current_time:.6g} s")
             model.step(current_time, step_size, self._u.copy())
             y = model.outputs(self._u)
-            bad = [p.name for p, v in zip(type(self).model.OUTPUTS, y) if not math.isfinite(v)]
+            bad = [p.name for p, v in zip(type(self).model.OUTPUTS, y, strict=False) if not math.isfinite(v)]
             if bad:
                 raise FloatingPointError(f"non-finite output {', '.join(bad)} at t = {current_time + step_size:.6g} s")
             self._y = y

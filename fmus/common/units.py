@@ -5,6 +5,7 @@ parenthesised denominator where it has several factors: ``m/s``, ``kg.m2``, ``N.
 The factors below are enough for this project; an unknown factor is an error at build time, so a typo
 never reaches a model description.
 """
+
 from __future__ import annotations
 
 import re

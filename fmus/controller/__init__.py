@@ -3,6 +3,7 @@
 The pure model is :class:`~.model.FishControllerModel`; ``fmu.py`` wraps it as the ``FishController`` FMU.
 Equations and interface: ``README.md`` here and ``docs/controller.md``.
 """
+
 from .model import FishControllerModel, FishControllerParameters
 
 __all__ = ["FishControllerModel", "FishControllerParameters"]

@@ -8,6 +8,7 @@ Both are plain scalar ``math`` code (they run every communication step for two j
 - :class:`HasanSpindle`: the physiological spindle of Eq. 15-17 with Hasan's (1983) cubed polar-region
   term, the encoder r = N (mu + tau_ed dmu/dt) and an exact reflex delay on a line of past samples.
 """
+
 from __future__ import annotations
 
 import math
@@ -35,9 +36,7 @@ def fuzzy_rule_table() -> tuple[tuple[float, ...], ...]:
     being stretched faster, with the sub-linear velocity dependence of real spindle afferents.
     """
     g = [math.copysign(abs(c) ** FUZZY_VELOCITY_EXPONENT, c) if c else 0.0 for c in FUZZY_CENTRES]
-    return tuple(
-        tuple(FUZZY_W_ANGLE * ci + FUZZY_W_VELOCITY * gj for gj in g) for ci in FUZZY_CENTRES
-    )
+    return tuple(tuple(FUZZY_W_ANGLE * ci + FUZZY_W_VELOCITY * gj for gj in g) for ci in FUZZY_CENTRES)
 
 
 class FuzzySpindle:
@@ -65,8 +64,8 @@ class FuzzySpindle:
             raise ValueError("FuzzySpindle: the fast evaluation needs centres -1, -0.5, 0, 0.5, 1")
         g = [math.copysign(abs(c) ** FUZZY_VELOCITY_EXPONENT, c) if c else 0.0 for c in FUZZY_CENTRES]
         self._cw = [math.exp(k * c * c) for c in FUZZY_CENTRES]  # exp(k c_m^2)
-        self._ca = [w * FUZZY_W_ANGLE * c for w, c in zip(self._cw, FUZZY_CENTRES)]
-        self._cv = [w * FUZZY_W_VELOCITY * gj for w, gj in zip(self._cw, g)]
+        self._ca = [w * FUZZY_W_ANGLE * c for w, c in zip(self._cw, FUZZY_CENTRES, strict=False)]
+        self._cv = [w * FUZZY_W_VELOCITY * gj for w, gj in zip(self._cw, g, strict=False)]
 
     def memberships(self, x: float) -> tuple[float, ...]:
         """Gaussian membership degrees of ``x`` in the five labels (unnormalised)."""
@@ -111,8 +110,18 @@ class HasanSpindle:
     Before the start time the spindle is taken at rest at the initial length.
     """
 
-    def __init__(self, b: float, c: float, g: float, N: float, x0: float, strain_per_rad: float,
-                 tau_ed: float, delay: float, max_substep: float = 5e-4) -> None:
+    def __init__(
+        self,
+        b: float,
+        c: float,
+        g: float,
+        N: float,
+        x0: float,
+        strain_per_rad: float,
+        tau_ed: float,
+        delay: float,
+        max_substep: float = 5e-4,
+    ) -> None:
         self.b, self.c, self.g, self.N = b, c, g, N
         self.x0, self.eps, self.tau_ed, self.delay = x0, strain_per_rad, tau_ed, delay
         self.max_substep = max_substep
@@ -211,7 +220,9 @@ class HasanSpindle:
                 if abs(dm) <= 1e-14 * (1.0 + abs(m)):
                     break
             else:
-                raise FloatingPointError(f"Hasan spindle: implicit step did not converge at t = {t:.6g} s (mu = {m:.6g})")
+                raise FloatingPointError(
+                    f"Hasan spindle: implicit step did not converge at t = {t:.6g} s (mu = {m:.6g})"
+                )
             mu, x = m, x1
             f0 = self.rate(mu, x, xdot)
         state["mu"] = mu

@@ -15,6 +15,7 @@ Two sources:
 
 Between nodes the table is linear; outside it is clamped to the end values.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -95,8 +96,17 @@ def bainbridge_frequency(U: float, body_length: float) -> float:
     return (4.0 * U / body_length + 4.0) / 3.0
 
 
-def bio_table(body_length: float, strouhal: float, A1: float, A2: float, phi: float, L1: float, L2: float,
-              v_max: float, n: int = 201) -> LookupTable:
+def bio_table(
+    body_length: float,
+    strouhal: float,
+    A1: float,
+    A2: float,
+    phi: float,
+    L1: float,
+    L2: float,
+    v_max: float,
+    n: int = 201,
+) -> LookupTable:
     """The biological table: Bainbridge frequency and Strouhal amplitude for speeds 0..v_max [m/s]."""
     v = np.linspace(0.0, v_max, n)
     f = np.array([bainbridge_frequency(U, body_length) for U in v])
@@ -121,7 +131,9 @@ def read_table_file(path: str | Path) -> LookupTable:
     """
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"table: expected 'bio', 'robot' or the path of a table file, got {str(path)!r} (no such file)")
+        raise ValueError(
+            f"table: expected 'bio', 'robot' or the path of a table file, got {str(path)!r} (no such file)"
+        )
     rows = []
     for number, line in enumerate(path.read_text().splitlines(), start=1):
         text = line.split("#", 1)[0].strip()
@@ -149,6 +161,6 @@ def write_table_file(path: str | Path, v, frequency, amplitude, header_lines: li
     path.parent.mkdir(parents=True, exist_ok=True)
     lines = [f"# {h}" if h else "#" for h in header_lines]
     lines.append("v_cmd_m_per_s,frequency_Hz,amplitude_1")
-    lines += [f"{vi:.6g},{fi:.6g},{ai:.6g}" for vi, fi, ai in zip(v, frequency, amplitude)]
+    lines += [f"{vi:.6g},{fi:.6g},{ai:.6g}" for vi, fi, ai in zip(v, frequency, amplitude, strict=False)]
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -1,4 +1,5 @@
 """FMU wrapper of the flow field: the shared :class:`ComponentSlave` naming :class:`FlowFieldModel`."""
+
 from ..common.slave import ComponentSlave
 from .model import FlowFieldModel
 

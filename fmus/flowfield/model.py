@@ -13,6 +13,7 @@ Sign conventions (complex velocity w = u - i v, circulation positive counter-clo
 
 Full derivations, the choice of defaults and the error bounds are in docs/flowfield.md.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -50,38 +51,89 @@ def _finite(name: str, value: float) -> None:
 class FlowFieldParameters:
     """Constants of the flow field; which ones matter depends on ``kind`` (see docs/flowfield.md)."""
 
-    kind: str = parameter("uniform", "", "Field kind: 'uniform' (still water if the current is zero), 'karman' or 'recorded'.")
-    current_u: float = parameter(0.0, "m/s", "Uniform current, x component (kinds uniform and karman: the street rides on it).")
+    kind: str = parameter(
+        "uniform", "", "Field kind: 'uniform' (still water if the current is zero), 'karman' or 'recorded'."
+    )
+    current_u: float = parameter(
+        0.0, "m/s", "Uniform current, x component (kinds uniform and karman: the street rides on it)."
+    )
     current_v: float = parameter(0.0, "m/s", "Uniform current, y component (kinds uniform and karman).")
     # -- Karman street ---------------------------------------------------------------------------------
     Gamma: float = parameter(0.25, "m2/s", "Karman: circulation magnitude of each vortex (ignored if cylinder_D > 0).")
-    a: float = parameter(0.6, "m", "Karman: vortex spacing along each row, the street's wavelength (ignored if cylinder_D > 0).")
-    h_over_a: float = parameter(H_OVER_A_STABLE, "1", "Karman: row spacing over vortex spacing, h / a (von Karman's stable 0.28055).")
-    rc: float = parameter(0.05, "m", "Karman: Lamb-Oseen core radius, v = Gamma/(2 pi r) (1 - exp(-r^2/rc^2)); 0 = point vortices.")
-    x_vortex: float = parameter(0.0, "m", "Karman: x of one vortex of the row at y_centre + h/2 at t = 0 (the street's phase).")
+    a: float = parameter(
+        0.6, "m", "Karman: vortex spacing along each row, the street's wavelength (ignored if cylinder_D > 0)."
+    )
+    h_over_a: float = parameter(
+        H_OVER_A_STABLE, "1", "Karman: row spacing over vortex spacing, h / a (von Karman's stable 0.28055)."
+    )
+    rc: float = parameter(
+        0.05, "m", "Karman: Lamb-Oseen core radius, v = Gamma/(2 pi r) (1 - exp(-r^2/rc^2)); 0 = point vortices."
+    )
+    x_vortex: float = parameter(
+        0.0, "m", "Karman: x of one vortex of the row at y_centre + h/2 at t = 0 (the street's phase)."
+    )
     y_centre: float = parameter(0.0, "m", "Karman: y of the street's centreline at t = 0.")
-    stream_sign: int = parameter(-1, "", "Karman: direction (+1: +x, -1: -x) of the stream that shed the street; -1 = wake of a body ahead of the fish.")
-    drift: bool = parameter(True, "", "Karman: the street moves at its self-induced speed (Gamma/2a) tanh(pi h/a) relative to the water, against the shedding stream.")
-    cylinder_D: float = parameter(0.0, "m", "Karman: if > 0, derive Gamma and a from a cylinder of this diameter (Roshko's Strouhal relation).")
+    stream_sign: int = parameter(
+        -1,
+        "",
+        "Karman: direction (+1: +x, -1: -x) of the stream that shed the street; -1 = wake of a body ahead of the fish.",
+    )
+    drift: bool = parameter(
+        True,
+        "",
+        "Karman: the street moves at its self-induced speed (Gamma/2a) tanh(pi h/a) relative to the water, against "
+        "the shedding stream.",
+    )
+    cylinder_D: float = parameter(
+        0.0, "m", "Karman: if > 0, derive Gamma and a from a cylinder of this diameter (Roshko's Strouhal relation)."
+    )
     cylinder_U: float = parameter(1.0, "m/s", "Karman: speed of the stream past the cylinder (with cylinder_D > 0).")
-    street_speed_ratio: float = parameter(0.85, "1", "Karman: speed of the street relative to the cylinder over cylinder_U (with cylinder_D > 0).")
+    street_speed_ratio: float = parameter(
+        0.85, "1", "Karman: speed of the street relative to the cylinder over cylinder_U (with cylinder_D > 0)."
+    )
     nu: float = parameter(1.0e-6, "m2/s", "Karman: kinematic viscosity of the water, for the cylinder Reynolds number.")
     # -- recorded field -------------------------------------------------------------------------------
-    data_file: str = parameter("", "", "Recorded: .npz or .csv grid file; relative paths look in the component's data/ folder, then the working directory.")
+    data_file: str = parameter(
+        "",
+        "",
+        "Recorded: .npz or .csv grid file; relative paths look in the component's data/ folder, then the working "
+        "directory.",
+    )
     periodic: bool = parameter(True, "", "Recorded: repeat the recording in time with period `period`.")
     period: float = parameter(0.0, "s", "Recorded: time period; 0 = t[-1] - t[0] (the last frame closes the cycle).")
     t_offset: float = parameter(0.0, "s", "Recorded: recording time at simulation time 0 (t_grid = t + t_offset).")
-    x_offset: float = parameter(0.0, "m", "Recorded: world x of the grid origin at t = 0 (x_grid = x - x_offset - frame_u t).")
-    y_offset: float = parameter(0.0, "m", "Recorded: world y of the grid origin at t = 0 (y_grid = y - y_offset - frame_v t).")
+    x_offset: float = parameter(
+        0.0, "m", "Recorded: world x of the grid origin at t = 0 (x_grid = x - x_offset - frame_u t)."
+    )
+    y_offset: float = parameter(
+        0.0, "m", "Recorded: world y of the grid origin at t = 0 (y_grid = y - y_offset - frame_v t)."
+    )
     frame_u: float = parameter(0.0, "m/s", "Recorded: x velocity of the grid window in the world frame.")
     frame_v: float = parameter(0.0, "m/s", "Recorded: y velocity of the grid window in the world frame.")
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {self.kind!r}")
-        for name in ("current_u", "current_v", "Gamma", "a", "h_over_a", "rc", "x_vortex", "y_centre", "cylinder_D",
-                     "cylinder_U", "street_speed_ratio", "nu", "period", "t_offset", "x_offset", "y_offset",
-                     "frame_u", "frame_v"):
+        for name in (
+            "current_u",
+            "current_v",
+            "Gamma",
+            "a",
+            "h_over_a",
+            "rc",
+            "x_vortex",
+            "y_centre",
+            "cylinder_D",
+            "cylinder_U",
+            "street_speed_ratio",
+            "nu",
+            "period",
+            "t_offset",
+            "x_offset",
+            "y_offset",
+            "frame_u",
+            "frame_v",
+        ):
             _finite(name, getattr(self, name))
         if self.kind == "karman":
             if self.rc < 0:
@@ -101,8 +153,10 @@ class FlowFieldParameters:
                     raise ValueError(f"street_speed_ratio: expected in (0, 1), got {self.street_speed_ratio}")
                 reynolds = self.cylinder_U * self.cylinder_D / self.nu
                 if reynolds <= 19.7:
-                    raise ValueError(f"cylinder_D: Reynolds number U D / nu = {reynolds:.4g} gives no shedding "
-                                     "(Roshko's relation needs Re > 19.7; it is fitted for 250 < Re < 2e5)")
+                    raise ValueError(
+                        f"cylinder_D: Reynolds number U D / nu = {reynolds:.4g} gives no shedding "
+                        "(Roshko's relation needs Re > 19.7; it is fitted for 250 < Re < 2e5)"
+                    )
             else:
                 if self.Gamma < 0:
                     raise ValueError(f"Gamma: expected a circulation magnitude >= 0 m2/s, got {self.Gamma}")
@@ -113,8 +167,10 @@ class FlowFieldParameters:
                 raise ValueError("data_file: expected a file path for kind 'recorded', got ''")
             for name in ("current_u", "current_v"):
                 if getattr(self, name) != 0.0:
-                    raise ValueError(f"{name}: expected 0 for kind 'recorded' (the recording is the total velocity), "
-                                     f"got {getattr(self, name)}")
+                    raise ValueError(
+                        f"{name}: expected 0 for kind 'recorded' (the recording is the total velocity), "
+                        f"got {getattr(self, name)}"
+                    )
             if self.period < 0:
                 raise ValueError(f"period: expected >= 0 s, got {self.period}")
 
@@ -205,8 +261,10 @@ def image_count(a: float, rc: float, tol: float = IMAGE_TOLERANCE) -> tuple[int,
     if rc == 0.0:
         return -1, 0.0
     n = 0
-    too_many = (f"a: a vortex spacing of {a!r} m with a core radius of {rc!r} m needs more than {MAX_IMAGES} image "
-                f"corrections per row; expected rc / a below about {MAX_IMAGES // 5}")
+    too_many = (
+        f"a: a vortex spacing of {a!r} m with a core radius of {rc!r} m needs more than {MAX_IMAGES} image "
+        f"corrections per row; expected rc / a below about {MAX_IMAGES // 5}"
+    )
     if not a / rc >= 1e-6:  # far beyond the limit (and B(N) would divide by zero)
         raise ValueError(too_many)
     while image_bound(a, rc, n) > tol / a:
@@ -236,13 +294,17 @@ class RecordedField:
         for name, arr, minimum in (("x", x, 2), ("y", y, 2), ("t", t, 1)):
             arr = np.asarray(arr, dtype=float)
             if arr.ndim != 1 or arr.size < minimum:
-                raise ValueError(f"{source}: axis {name}: expected a 1-D array of at least {minimum} values, got shape {arr.shape}")
+                raise ValueError(
+                    f"{source}: axis {name}: expected a 1-D array of at least {minimum} values, got shape {arr.shape}"
+                )
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{source}: axis {name}: non-finite values")
             if np.any(np.diff(arr) <= 0):
                 k = int(np.argmax(np.diff(arr) <= 0))
-                raise ValueError(f"{source}: axis {name}: expected strictly increasing values, "
-                                 f"got {name}[{k}] = {arr[k]:.6g} then {name}[{k + 1}] = {arr[k + 1]:.6g}")
+                raise ValueError(
+                    f"{source}: axis {name}: expected strictly increasing values, "
+                    f"got {name}[{k}] = {arr[k]:.6g} then {name}[{k + 1}] = {arr[k + 1]:.6g}"
+                )
             axes[name] = arr
         shape = (axes["t"].size, axes["y"].size, axes["x"].size)
         fields = {}
@@ -349,7 +411,9 @@ def _read_long_csv(path: Path, label: str) -> dict[str, np.ndarray]:
     axes = {n: np.unique(col[n]) for n in ("x", "y", "t")}
     nx, ny, nt = axes["x"].size, axes["y"].size, axes["t"].size
     if table.shape[0] != nx * ny * nt:
-        raise ValueError(f"{label}: {table.shape[0]} rows do not form a full grid of {nt} x {ny} x {nx} (t, y, x) points")
+        raise ValueError(
+            f"{label}: {table.shape[0]} rows do not form a full grid of {nt} x {ny} x {nx} (t, y, x) points"
+        )
     idx = [np.searchsorted(axes[n], col[n]) for n in ("t", "y", "x")]
     flat = (idx[0] * ny + idx[1]) * nx + idx[2]
     if np.unique(flat).size != flat.size:
@@ -418,7 +482,9 @@ class FlowFieldModel(Component):
             span = rec.t[-1] - rec.t[0]
             self.period = (p.period or span) if p.periodic and rec.nt > 1 else math.inf
             if p.periodic and rec.nt > 1 and self.period < span:
-                raise ValueError(f"period: expected >= the recording's span t[-1] - t[0] = {span:.6g} s, got {p.period}")
+                raise ValueError(
+                    f"period: expected >= the recording's span t[-1] - t[0] = {span:.6g} s, got {p.period}"
+                )
             self._velocity = self._recorded
 
     # -- Karman street -------------------------------------------------------------------------------
@@ -525,8 +591,10 @@ class FlowFieldModel(Component):
                 return rec.nt - 1, 0, (tau - ts[-1]) / gap
         located = rec.locate(ts, tau)
         if located is None:
-            raise ValueError(f"recorded field {rec.source}: time t = {t:.6g} s maps to recording time {tau:.6g} s, "
-                             f"outside [{ts[0]:.6g}, {ts[-1]:.6g}] s (set periodic = true or t_offset)")
+            raise ValueError(
+                f"recorded field {rec.source}: time t = {t:.6g} s maps to recording time {tau:.6g} s, "
+                f"outside [{ts[0]:.6g}, {ts[-1]:.6g}] s (set periodic = true or t_offset)"
+            )
         k, w = located
         return k, k + 1, w
 
@@ -540,9 +608,11 @@ class FlowFieldModel(Component):
             uv = rec.sample(xg, yg, k0, k1, wt)
             if uv is None:
                 raise ValueError(
-                    f"recorded field {rec.source}: point {_POINTS[n]} = ({u[i]:.6g}, {u[i + 1]:.6g}) m at t = {t:.6g} s "
+                    f"recorded field {rec.source}: point {_POINTS[n]} = ({u[i]:.6g}, {u[i + 1]:.6g}) m at t = {t:.6g} "
+                    "s "
                     f"is grid point ({xg:.6g}, {yg:.6g}) m, outside x in [{rec.x[0]:.6g}, {rec.x[-1]:.6g}], "
-                    f"y in [{rec.y[0]:.6g}, {rec.y[-1]:.6g}] m")
+                    f"y in [{rec.y[0]:.6g}, {rec.y[-1]:.6g}] m"
+                )
             out += uv
         return out
 

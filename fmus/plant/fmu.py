@@ -1,4 +1,5 @@
 """The ``FishPlant`` FMU: the shared wrapper around :class:`~.model.FishPlantModel`."""
+
 from ..common.slave import ComponentSlave
 from .model import FishPlantModel
 

@@ -32,6 +32,7 @@ The right-hand side is scalar ``math`` code (the 3x3 system is solved by elimina
 rule on the remaining 2x2), integrated by classical fourth-order Runge-Kutta in substeps of at most
 ``max_substep``.
 """
+
 from __future__ import annotations
 
 import math
@@ -59,8 +60,16 @@ class FishPlantParameters:
     Ld1: float = parameter(0.12, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).")
     Lc2: float = parameter(0.12, "m", "Joint 2 to tail centre of mass (Table 1; exceeds L2/2).")
     Ld2: float = parameter(0.12, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).")
-    Jc1: float = parameter(_M1 * _L1**2 / 12, "kg.m2", "Body inertia about its centre of mass (uniform rod m1 L1^2/12 of the defaults; not in the paper).")
-    Jc2: float = parameter(_M2 * _L2**2 / 12, "kg.m2", "Tail inertia about its centre of mass (uniform rod m2 L2^2/12 of the defaults; not in the paper).")
+    Jc1: float = parameter(
+        _M1 * _L1**2 / 12,
+        "kg.m2",
+        "Body inertia about its centre of mass (uniform rod m1 L1^2/12 of the defaults; not in the paper).",
+    )
+    Jc2: float = parameter(
+        _M2 * _L2**2 / 12,
+        "kg.m2",
+        "Tail inertia about its centre of mass (uniform rod m2 L2^2/12 of the defaults; not in the paper).",
+    )
     A0: float = parameter(0.03, "m2", "Head maximum cross-section (Table 1).")
     A1: float = parameter(0.05, "m2", "Body plate area (Table 1).")
     A2: float = parameter(0.05, "m2", "Tail plate area (Table 1).")
@@ -74,10 +83,21 @@ class FishPlantParameters:
     omega21_0: float = parameter(0.0, "rad/s", "Initial d(theta21)/dt.")
     x_0: float = parameter(0.0, "m", "Initial head position (world frame).")
     speed_0: float = parameter(0.0, "m/s", "Initial forward speed dx/dt (world frame).")
-    actuation: str = parameter("muscle", "", "Joint drive: 'muscle' (M_i = k_i (theta_i* - theta_i) from the muscle command inputs, at every integrator stage) or 'torque' (the inputs M1, M2 held over the step).")
-    max_substep: float = parameter(5e-4, "s", "Largest Runge-Kutta substep; a communication step is split into ceil(h / max_substep) equal substeps.")
+    actuation: str = parameter(
+        "muscle",
+        "",
+        "Joint drive: 'muscle' (M_i = k_i (theta_i* - theta_i) from the muscle command inputs, at every integrator "
+        "stage) or 'torque' (the inputs M1, M2 held over the step).",
+    )
+    max_substep: float = parameter(
+        5e-4,
+        "s",
+        "Largest Runge-Kutta substep; a communication step is split into ceil(h / max_substep) equal substeps.",
+    )
     max_speed: float = parameter(20.0, "m/s", "Runaway guard: a step ending with |speed| above this fails.")
-    max_omega: float = parameter(500.0, "rad/s", "Runaway guard: a step ending with |omega10| or |omega21| above this fails.")
+    max_omega: float = parameter(
+        500.0, "rad/s", "Runaway guard: a step ending with |omega10| or |omega21| above this fails."
+    )
 
     def __post_init__(self) -> None:
         if self.actuation not in ACTUATIONS:
@@ -92,21 +112,43 @@ class FishPlantParameters:
         for name in ("Jc1", "Jc2", "A0", "A1", "A2", "C0", "C1", "C2", "rho"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected a non-negative value, got {getattr(self, name)}")
-        for name, link, length in (("Lc1", "L1", self.L1), ("Ld1", "L1", self.L1),
-                                   ("Lc2", "L2", self.L2), ("Ld2", "L2", self.L2)):
+        for name, link, length in (
+            ("Lc1", "L1", self.L1),
+            ("Ld1", "L1", self.L1),
+            ("Lc2", "L2", self.L2),
+            ("Ld2", "L2", self.L2),
+        ):
             if not 0 <= getattr(self, name) <= length:
-                raise ValueError(f"{name}: expected a point on the link, 0 <= {name} <= {link} = {length}, got {getattr(self, name)}")
+                raise ValueError(
+                    f"{name}: expected a point on the link, 0 <= {name} <= {link} = {length}, got {getattr(self, name)}"
+                )
 
 
 def _muscle_ports(j: int, angle: str) -> tuple[Port, ...]:
     """The six muscle-command inputs of joint ``j`` (angle ``angle``), held over a step from its start."""
     return (
-        Port(f"k{j}", "N.m/rad", f"Joint {j} muscle stiffness k{j} at the step start (Eq. 24: M_max{j} times the bracket)."),
-        Port(f"k{j}_rate", "N.m/(rad.s)", f"d(k{j})/dt at the step start (first-order hold; k{j} is clamped at zero within the step)."),
-        Port(f"{angle}_rest", "rad", f"Joint {j} muscle rest angle {angle}* at the step start (the d(s)-filtered reference)."),
+        Port(
+            f"k{j}",
+            "N.m/rad",
+            f"Joint {j} muscle stiffness k{j} at the step start (Eq. 24: M_max{j} times the bracket).",
+        ),
+        Port(
+            f"k{j}_rate",
+            "N.m/(rad.s)",
+            f"d(k{j})/dt at the step start (first-order hold; k{j} is clamped at zero within the step).",
+        ),
+        Port(
+            f"{angle}_rest",
+            "rad",
+            f"Joint {j} muscle rest angle {angle}* at the step start (the d(s)-filtered reference).",
+        ),
         Port(f"{angle}_rest_rate", "rad/s", f"d({angle}*)/dt at the step start."),
         Port(f"{angle}_rest_acc", "rad/s2", f"d2({angle}*)/dt2 at the step start."),
-        Port(f"{angle}_rest_jerk", "rad/s3", f"d3({angle}*)/dt3 at the step start (third-order Taylor hold of the rest angle)."),
+        Port(
+            f"{angle}_rest_jerk",
+            "rad/s3",
+            f"d3({angle}*)/dt3 at the step start (third-order Taylor hold of the rest angle).",
+        ),
     )
 
 
@@ -128,7 +170,11 @@ class FishPlantModel(Component):
         Port("M1", "N.m", "Joint 1 torque, head on body; positive increases theta10 (actuation 'torque' only)."),
         Port("M2", "N.m", "Joint 2 torque, body on tail; positive increases theta21 (actuation 'torque' only)."),
         Port("u0", "m/s", "Water velocity x at the head point P0 (world frame)."),
-        Port("v0", "m/s", "Water velocity y at the head point P0 (world frame; no effect: the head only feels axial drag)."),
+        Port(
+            "v0",
+            "m/s",
+            "Water velocity y at the head point P0 (world frame; no effect: the head only feels axial drag).",
+        ),
         Port("u1", "m/s", "Water velocity x at the body pressure point P1 (world frame)."),
         Port("v1", "m/s", "Water velocity y at the body pressure point P1 (world frame)."),
         Port("u2", "m/s", "Water velocity x at the tail pressure point P2 (world frame)."),
@@ -148,25 +194,85 @@ class FishPlantModel(Component):
         Port("p1y", "m", "Body pressure point P1, y (world frame).", depends_on=()),
         Port("p2x", "m", "Tail pressure point P2, x (world frame).", depends_on=()),
         Port("p2y", "m", "Tail pressure point P2, y (world frame).", depends_on=()),
-        Port("thrust", "N", "Forward (world +x) component of the body and tail forces F1 + F2.", depends_on=("u1", "v1", "u2", "v2")),
-        Port("head_force", "N", "Forward component of the head force F0 (negative when it brakes).", depends_on=("u0",)),
+        Port(
+            "thrust",
+            "N",
+            "Forward (world +x) component of the body and tail forces F1 + F2.",
+            depends_on=("u1", "v1", "u2", "v2"),
+        ),
+        Port(
+            "head_force", "N", "Forward component of the head force F0 (negative when it brakes).", depends_on=("u0",)
+        ),
         # the torques are those at the end of the last step (a state); before the first step, those of the command
         # at its start: M1 (torque mode) or k1 and theta10_rest (muscle mode), and likewise for joint 2
-        Port("torque1", "N.m", "Joint 1 torque at the end of the last step (the muscle's or M1); before the first step, of the initial command.", depends_on=_TORQUE1_INPUTS),
-        Port("torque2", "N.m", "Joint 2 torque at the end of the last step (the muscle's or M2); before the first step, of the initial command.", depends_on=_TORQUE2_INPUTS),
+        Port(
+            "torque1",
+            "N.m",
+            "Joint 1 torque at the end of the last step (the muscle's or M1); before the first step, of the initial "
+            "command.",
+            depends_on=_TORQUE1_INPUTS,
+        ),
+        Port(
+            "torque2",
+            "N.m",
+            "Joint 2 torque at the end of the last step (the muscle's or M2); before the first step, of the initial "
+            "command.",
+            depends_on=_TORQUE2_INPUTS,
+        ),
         Port("power1", "W", "Joint 1 power torque1 * omega10.", depends_on=_TORQUE1_INPUTS),
         Port("power2", "W", "Joint 2 power torque2 * omega21.", depends_on=_TORQUE2_INPUTS),
         Port("kinetic_energy", "J", "Kinetic energy of head, body and tail (1/2 qdot' D qdot).", depends_on=()),
-        Port("hydro_power", "W", "Power of the water forces on the fish, F0.V0 + F1.V1 + F2.V2 (ground frame).", depends_on=("u0", "u1", "v1", "u2", "v2")),
-        Port("work1", "J", "Joint 1 work int M1 omega10 dt since the start (net: work the water does on the joint counts negative).", depends_on=()),
+        Port(
+            "hydro_power",
+            "W",
+            "Power of the water forces on the fish, F0.V0 + F1.V1 + F2.V2 (ground frame).",
+            depends_on=("u0", "u1", "v1", "u2", "v2"),
+        ),
+        Port(
+            "work1",
+            "J",
+            "Joint 1 work int M1 omega10 dt since the start (net: work the water does on the joint counts negative).",
+            depends_on=(),
+        ),
         Port("work2", "J", "Joint 2 work int M2 omega21 dt since the start.", depends_on=()),
-        Port("work1_positive", "J", "Joint 1 positive work int max(M1 omega10, 0) dt since the start (motors do not regenerate).", depends_on=()),
+        Port(
+            "work1_positive",
+            "J",
+            "Joint 1 positive work int max(M1 omega10, 0) dt since the start (motors do not regenerate).",
+            depends_on=(),
+        ),
         Port("work2_positive", "J", "Joint 2 positive work int max(M2 omega21, 0) dt since the start.", depends_on=()),
-        Port("useful_work", "J", "Useful work of Eq. 11, int (F1x + F2x) V0 dt (thrust times forward speed) since the start.", depends_on=()),
-        Port("head_drag_loss", "J", "Energy dissipated by the head drag, int 1/2 rho C0 A0 |w0|^3 dt (w: velocity relative to the water).", depends_on=()),
-        Port("body_plate_loss", "J", "Energy dissipated by the normal drag on the body plate, int 1/2 rho C1 A1 |w1.n1|^3 dt.", depends_on=()),
-        Port("tail_plate_loss", "J", "Energy dissipated by the normal drag on the tail plate, int 1/2 rho C2 A2 |w2.n2|^3 dt.", depends_on=()),
-        Port("flow_work", "J", "Work of the moving water on the fish, int F.u_flow dt (zero in still water): hydro_power integrates to it less the three losses.", depends_on=()),
+        Port(
+            "useful_work",
+            "J",
+            "Useful work of Eq. 11, int (F1x + F2x) V0 dt (thrust times forward speed) since the start.",
+            depends_on=(),
+        ),
+        Port(
+            "head_drag_loss",
+            "J",
+            "Energy dissipated by the head drag, int 1/2 rho C0 A0 |w0|^3 dt (w: velocity relative to the water).",
+            depends_on=(),
+        ),
+        Port(
+            "body_plate_loss",
+            "J",
+            "Energy dissipated by the normal drag on the body plate, int 1/2 rho C1 A1 |w1.n1|^3 dt.",
+            depends_on=(),
+        ),
+        Port(
+            "tail_plate_loss",
+            "J",
+            "Energy dissipated by the normal drag on the tail plate, int 1/2 rho C2 A2 |w2.n2|^3 dt.",
+            depends_on=(),
+        ),
+        Port(
+            "flow_work",
+            "J",
+            "Work of the moving water on the fish, int F.u_flow dt (zero in still water): hydro_power integrates to "
+            "it less the three losses.",
+            depends_on=(),
+        ),
     )
 
     def __init__(self, params: FishPlantParameters | None = None) -> None:
@@ -176,12 +282,12 @@ class FishPlantModel(Component):
     def _setup_constants(self) -> None:
         p = self.params
         self._a = p.m1 * p.Lc1 + p.m2 * p.L1  # first moment of body and tail about joint 1 along the body
-        self._b = p.m2 * p.Lc2                # first moment of the tail about joint 2
+        self._b = p.m2 * p.Lc2  # first moment of the tail about joint 2
         self._c = p.m2 * p.L1 * p.Lc2
         self._d11 = p.Jc1 + p.Jc2 + p.m1 * p.Lc1**2 + p.m2 * (p.L1**2 + p.Lc2**2)  # D11 without 2c cos(theta21)
-        self._d12 = p.Jc2 + p.m2 * p.Lc2**2                                           # D12 without c cos(theta21)
+        self._d12 = p.Jc2 + p.m2 * p.Lc2**2  # D12 without c cos(theta21)
         self._d22 = p.Jc2 + p.m2 * p.Lc2**2
-        self._mass = p.m0 + p.m1 + p.m2                                               # D33
+        self._mass = p.m0 + p.m1 + p.m2  # D33
         self._k0 = 0.5 * p.rho * p.C0 * p.A0
         self._k1 = 0.5 * p.rho * p.C1 * p.A1
         self._k2 = 0.5 * p.rho * p.C2 * p.A2
@@ -217,8 +323,9 @@ class FishPlantModel(Component):
         """Current state ``[theta10, theta21, X0, omega10, omega21, X0dot]`` (paper frame) [rad, m, rad/s, m/s]."""
         return np.array(self._s)
 
-    def joint_torques(self, u, tau: float = 0.0, theta10: float | None = None,
-                      theta21: float | None = None) -> tuple[float, float]:
+    def joint_torques(
+        self, u, tau: float = 0.0, theta10: float | None = None, theta21: float | None = None
+    ) -> tuple[float, float]:
         """The joint torques (M1, M2) [N.m] for inputs ``u`` at ``tau`` [s] after the hold's start.
 
         Torque mode: the inputs M1, M2. Muscle mode: ``max(k + k_rate tau, 0) (rest(tau) - theta)`` with the
@@ -238,21 +345,25 @@ class FishPlantModel(Component):
         c21, s1, s20 = math.cos(theta21), math.sin(theta10), math.sin(theta10 + theta21)
         d13 = -self._a * s1 - self._b * s20
         d23 = -self._b * s20
-        return np.array([
-            [self._d11 + 2 * self._c * c21, self._d12 + self._c * c21, d13],
-            [self._d12 + self._c * c21, self._d22, d23],
-            [d13, d23, self._mass],
-        ])
+        return np.array(
+            [
+                [self._d11 + 2 * self._c * c21, self._d12 + self._c * c21, d13],
+                [self._d12 + self._c * c21, self._d22, d23],
+                [d13, d23, self._mass],
+            ]
+        )
 
     def bias_forces(self, theta10: float, theta21: float, omega10: float, omega21: float) -> np.ndarray:
         """Centrifugal and Coriolis vector H(q, qdot) of Eq. 8 [N.m, N.m, N] (it does not depend on X0dot)."""
         s21 = math.sin(theta21)
         om20 = omega10 + omega21
-        return np.array([
-            -self._c * s21 * (2 * omega10 * omega21 + omega21**2),
-            self._c * s21 * omega10**2,
-            -self._a * math.cos(theta10) * omega10**2 - self._b * math.cos(theta10 + theta21) * om20**2,
-        ])
+        return np.array(
+            [
+                -self._c * s21 * (2 * omega10 * omega21 + omega21**2),
+                self._c * s21 * omega10**2,
+                -self._a * math.cos(theta10) * omega10**2 - self._b * math.cos(theta10 + theta21) * om20**2,
+            ]
+        )
 
     def derivatives(self, state, u, tau: float = 0.0) -> np.ndarray:
         """d(state)/dt for a state (paper frame, as :attr:`state`) and inputs ``u`` (ordered as INPUTS).
@@ -271,9 +382,11 @@ class FishPlantModel(Component):
         """Why a communication step of ``h`` [s] is refused: more than ``MAX_SUBSTEPS`` substeps, or None."""
         n = h / self.params.max_substep
         if not n <= MAX_SUBSTEPS:
-            return (f"max_substep: a communication step of {h!r} s in substeps of at most {self.params.max_substep!r} s "
-                    f"takes {n:.3g} substeps; expected at most 10^{round(math.log10(MAX_SUBSTEPS))} "
-                    f"(max_substep >= {h / MAX_SUBSTEPS:.3g} s)")
+            return (
+                f"max_substep: a communication step of {h!r} s in substeps of at most {self.params.max_substep!r} s "
+                f"takes {n:.3g} substeps; expected at most 10^{round(math.log10(MAX_SUBSTEPS))} "
+                f"(max_substep >= {h / MAX_SUBSTEPS:.3g} s)"
+            )
         return None
 
     def step(self, t: float, h: float, u: np.ndarray) -> None:
@@ -301,7 +414,7 @@ class FishPlantModel(Component):
         muscle = self._muscle
         if muscle:
             # k(tau) = k + kr tau (clamped at 0), rest(tau) = g0 + g1 tau + g2 tau^2 / 2 + g3 tau^3 / 6
-            ka, kra, ga0, ga1, ga2, ga3, kb, krb, gb0, gb1, gb2, gb3 = uu[_N_BASE_INPUTS:_N_BASE_INPUTS + 12]
+            ka, kra, ga0, ga1, ga2, ga3, kb, krb, gb0, gb1, gb2, gb3 = uu[_N_BASE_INPUTS : _N_BASE_INPUTS + 12]
             ga2, ga3, gb2, gb3 = 0.5 * ga2, ga3 / 6.0, 0.5 * gb2, gb3 / 6.0
         acc = self._rhs
         th1, th2, x, om1, om2, xd = self._s
@@ -312,12 +425,26 @@ class FishPlantModel(Component):
                 ta, tb, tc = i * dt, i * dt + half, (i + 1) * dt
                 ka_a, ka_b, ka_c = ka + kra * ta, ka + kra * tb, ka + kra * tc
                 kb_a, kb_b, kb_c = kb + krb * ta, kb + krb * tb, kb + krb * tc
-                ka_a, ka_b, ka_c = (ka_a if ka_a > 0.0 else 0.0), (ka_b if ka_b > 0.0 else 0.0), (ka_c if ka_c > 0.0 else 0.0)
-                kb_a, kb_b, kb_c = (kb_a if kb_a > 0.0 else 0.0), (kb_b if kb_b > 0.0 else 0.0), (kb_c if kb_c > 0.0 else 0.0)
-                ra_a, ra_b, ra_c = (ga0 + ta * (ga1 + ta * (ga2 + ta * ga3)), ga0 + tb * (ga1 + tb * (ga2 + tb * ga3)),
-                                    ga0 + tc * (ga1 + tc * (ga2 + tc * ga3)))
-                rb_a, rb_b, rb_c = (gb0 + ta * (gb1 + ta * (gb2 + ta * gb3)), gb0 + tb * (gb1 + tb * (gb2 + tb * gb3)),
-                                    gb0 + tc * (gb1 + tc * (gb2 + tc * gb3)))
+                ka_a, ka_b, ka_c = (
+                    (ka_a if ka_a > 0.0 else 0.0),
+                    (ka_b if ka_b > 0.0 else 0.0),
+                    (ka_c if ka_c > 0.0 else 0.0),
+                )
+                kb_a, kb_b, kb_c = (
+                    (kb_a if kb_a > 0.0 else 0.0),
+                    (kb_b if kb_b > 0.0 else 0.0),
+                    (kb_c if kb_c > 0.0 else 0.0),
+                )
+                ra_a, ra_b, ra_c = (
+                    ga0 + ta * (ga1 + ta * (ga2 + ta * ga3)),
+                    ga0 + tb * (ga1 + tb * (ga2 + tb * ga3)),
+                    ga0 + tc * (ga1 + tc * (ga2 + tc * ga3)),
+                )
+                rb_a, rb_b, rb_c = (
+                    gb0 + ta * (gb1 + ta * (gb2 + ta * gb3)),
+                    gb0 + tb * (gb1 + tb * (gb2 + tb * gb3)),
+                    gb0 + tc * (gb1 + tc * (gb2 + tc * gb3)),
+                )
                 M1, M2 = ka_a * (ra_a - th1), kb_a * (rb_a - th2)
             a1, a2, a3, pfa, pua, dha, dba, dta = acc(th1, th2, om1, om2, xd, M1, M2, u0, u1, v1, u2, v2)
             P1a, P2a = M1 * om1, M2 * om2
@@ -348,10 +475,16 @@ class FishPlantModel(Component):
             # quadrature states: the same RK4 weights on the stage powers
             w1 += sixth * (P1a + 2.0 * (P1b + P1c) + P1d)
             w2 += sixth * (P2a + 2.0 * (P2b + P2c) + P2d)
-            w1p += sixth * ((P1a if P1a > 0.0 else 0.0) + 2.0 * ((P1b if P1b > 0.0 else 0.0) + (P1c if P1c > 0.0 else 0.0))
-                            + (P1d if P1d > 0.0 else 0.0))
-            w2p += sixth * ((P2a if P2a > 0.0 else 0.0) + 2.0 * ((P2b if P2b > 0.0 else 0.0) + (P2c if P2c > 0.0 else 0.0))
-                            + (P2d if P2d > 0.0 else 0.0))
+            w1p += sixth * (
+                (P1a if P1a > 0.0 else 0.0)
+                + 2.0 * ((P1b if P1b > 0.0 else 0.0) + (P1c if P1c > 0.0 else 0.0))
+                + (P1d if P1d > 0.0 else 0.0)
+            )
+            w2p += sixth * (
+                (P2a if P2a > 0.0 else 0.0)
+                + 2.0 * ((P2b if P2b > 0.0 else 0.0) + (P2c if P2c > 0.0 else 0.0))
+                + (P2d if P2d > 0.0 else 0.0)
+            )
             wu += sixth * (pua + 2.0 * (pub + puc) + pud)
             wf += sixth * (pfa + 2.0 * (pfb + pfc) + pfd)
             dh += sixth * (dha + 2.0 * (dhb + dhc) + dhd)
@@ -359,10 +492,20 @@ class FishPlantModel(Component):
             dtl += sixth * (dta + 2.0 * (dtb + dtc) + dtd)
         p = self.params
         # "not (|v| <= limit)" is also true for NaN
-        if not (abs(xd) <= p.max_speed and abs(om1) <= p.max_omega and abs(om2) <= p.max_omega
-                and math.isfinite(x) and math.isfinite(th1) and math.isfinite(th2) and math.isfinite(w1 + w2)):
-            cmd = (f"muscle command k1 = {ka:.6g}, k2 = {kb:.6g} N.m/rad" if muscle
-                   else f"inputs M1 = {M1:.6g}, M2 = {M2:.6g} N.m")
+        if not (
+            abs(xd) <= p.max_speed
+            and abs(om1) <= p.max_omega
+            and abs(om2) <= p.max_omega
+            and math.isfinite(x)
+            and math.isfinite(th1)
+            and math.isfinite(th2)
+            and math.isfinite(w1 + w2)
+        ):
+            cmd = (
+                f"muscle command k1 = {ka:.6g}, k2 = {kb:.6g} N.m/rad"
+                if muscle
+                else f"inputs M1 = {M1:.6g}, M2 = {M2:.6g} N.m"
+            )
             raise FloatingPointError(
                 f"runaway or non-finite plant state at t = {t + h:.6g} s: speed = {-xd:.6g} m/s "
                 f"(max_speed {p.max_speed:g}), omega10 = {om1:.6g}, omega21 = {om2:.6g} rad/s "
@@ -402,23 +545,51 @@ class FishPlantModel(Component):
         c = self._c
         d13 = -self._a * s1 - self._b * s20
         d23 = -self._b * s20
-        ke = 0.5 * ((self._d11 + 2 * c * c21) * om1 * om1 + 2 * (self._d12 + c * c21) * om1 * om2
-                    + self._d22 * om2 * om2 + self._mass * xd * xd) + (d13 * om1 + d23 * om2) * xd
+        ke = (
+            0.5
+            * (
+                (self._d11 + 2 * c * c21) * om1 * om1
+                + 2 * (self._d12 + c * c21) * om1 * om2
+                + self._d22 * om2 * om2
+                + self._mass * xd * xd
+            )
+            + (d13 * om1 + d23 * om2) * xd
+        )
         w1, w2, w1p, w2p, wu, wf, dh, db, dtl = self._w
         xw = -x  # world frame: positions and the forward direction negated
-        return np.array([
-            xw, -xd, th1, th2, om1, om2,
-            xw, 0.0,
-            xw - p.Ld1 * c1, -p.Ld1 * s1,
-            xw - p.L1 * c1 - p.Ld2 * c20, -p.L1 * s1 - p.Ld2 * s20,
-            -(fn1 * s1 + fn2 * s20),   # thrust: forward component of F1 + F2 (F = fn n)
-            -f0,                        # head_force
-            M1, M2, M1 * om1, M2 * om2,
-            ke,
-            flow_power - loss0 - loss1 - loss2,  # hydro_power, F.V: the flow's power less the dissipation
-            w1, w2, w1p, w2p, wu, dh, db, dtl,
-            wf,
-        ])
+        return np.array(
+            [
+                xw,
+                -xd,
+                th1,
+                th2,
+                om1,
+                om2,
+                xw,
+                0.0,
+                xw - p.Ld1 * c1,
+                -p.Ld1 * s1,
+                xw - p.L1 * c1 - p.Ld2 * c20,
+                -p.L1 * s1 - p.Ld2 * s20,
+                -(fn1 * s1 + fn2 * s20),  # thrust: forward component of F1 + F2 (F = fn n)
+                -f0,  # head_force
+                M1,
+                M2,
+                M1 * om1,
+                M2 * om2,
+                ke,
+                flow_power - loss0 - loss1 - loss2,  # hydro_power, F.V: the flow's power less the dissipation
+                w1,
+                w2,
+                w1p,
+                w2p,
+                wu,
+                dh,
+                db,
+                dtl,
+                wf,
+            ]
+        )
 
 
 def _muscle(command, tau: float, theta: float) -> float:
@@ -457,8 +628,8 @@ def _make_rhs(model: FishPlantModel):
         om20 = om1 + om2
         # Relative velocity w = V - u_flow with u_flow(paper) = -(u, v)(world); normal components w.n,
         # n1 = (sin th10, -cos th10), n2 = (sin th20, -cos th20) (Eq. 6-7 with the levers Ld1, Ld2, not L1)
-        vn1 = xd * s1 - Ld1 * om1                       # V_P1 . n1 (ground frame)
-        vn2 = xd * s20 - L1 * c21 * om1 - Ld2 * om20    # V_P2 . n2
+        vn1 = xd * s1 - Ld1 * om1  # V_P1 . n1 (ground frame)
+        vn2 = xd * s20 - L1 * c21 * om1 - Ld2 * om20  # V_P2 . n2
         wn1 = vn1 + u1 * s1 - v1 * c1
         wn2 = vn2 + u2 * s20 - v2 * c20
         w0 = xd + u0
@@ -488,7 +659,15 @@ def _make_rhs(model: FishPlantModel):
         acc2 = (e11 * f2 - e12 * f1) / det
         # powers: of the moving water F.u_flow (F.V = F.w + F.u_flow; exactly 0 in still water), thrust x speed
         # = (-fx)(-xd), dissipation -F.w = k |w|^3
-        return (acc1, acc2, (r3 - d13 * acc1 - d23 * acc2) / m,
-                fn1 * (vn1 - wn1) + fn2 * (vn2 - wn2) - f0 * u0, fx * xd, -f0 * w0, -fn1 * wn1, -fn2 * wn2)
+        return (
+            acc1,
+            acc2,
+            (r3 - d13 * acc1 - d23 * acc2) / m,
+            fn1 * (vn1 - wn1) + fn2 * (vn2 - wn2) - f0 * u0,
+            fx * xd,
+            -f0 * w0,
+            -fn1 * wn1,
+            -fn2 * wn2,
+        )
 
     return rhs

@@ -1,4 +1,5 @@
 """Helpers for the controller tests: drive the pure model with prescribed inputs."""
+
 from __future__ import annotations
 
 import math
@@ -22,8 +23,9 @@ def synthetic_inputs(n: int, h: float, v_ref: float = 0.4) -> np.ndarray:
     return u
 
 
-def run_model(params: FishControllerParameters, u: np.ndarray, h: float, model: FishControllerModel | None = None,
-              k0: int = 0) -> np.ndarray:
+def run_model(
+    params: FishControllerParameters, u: np.ndarray, h: float, model: FishControllerModel | None = None, k0: int = 0
+) -> np.ndarray:
     """Outputs at every step for the input rows ``u`` (outputs(u_k), then step(t_k, h, u_k))."""
     if model is None:
         model = FishControllerModel(params)

@@ -1,4 +1,5 @@
 """The built FishController FMU: validates, equals the pure model through fmpy, restores its state."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,7 +16,7 @@ OUT = [p.name for p in FishControllerModel.OUTPUTS]
 
 
 def _start(path, params: dict, u0):
-    return FmuSlave(path, "controller").start_up(0.0, None, {**params, **dict(zip(IN, u0))})
+    return FmuSlave(path, "controller").start_up(0.0, None, {**params, **dict(zip(IN, u0, strict=False))})
 
 
 def _run(s, u, k0=0):

@@ -1,4 +1,5 @@
 """The joint law, the filter, the references, the speed loop and the model state."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -15,12 +16,15 @@ from .helpers import run_model, synthetic_inputs
 H = 1e-3
 
 
-@pytest.mark.parametrize("extra", [
-    {},
-    {"spindle": "hasan"},
-    {"filter_placement": "torque"},
-    {"filter_placement": "none", "table": "bio"},
-])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        {},
+        {"spindle": "hasan"},
+        {"filter_placement": "torque"},
+        {"filter_placement": "none", "table": "bio"},
+    ],
+)
 def test_vmm_with_zero_H_and_Kv_equals_pm_bit_for_bit(extra):
     u = synthetic_inputs(3000, H)
     pm = run_model(FishControllerParameters(mode="PM", **extra), u, H)
@@ -37,8 +41,9 @@ def _filter_response(freq: float, h: float, periods: int = 12) -> tuple[float, f
     With A1 = 0 the joint-1 reference is zero and M1 = d(s)[M_max1 K1 (0 - theta10)]; theta10 = -sin(w t)
     makes the filter input sin(w t).
     """
-    p = FishControllerParameters(mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, predict_fraction=0.0,
-                                 open_loop_frequency=1.0)
+    p = FishControllerParameters(
+        mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, predict_fraction=0.0, open_loop_frequency=1.0
+    )
     m = FishControllerModel(p)
     w = 2 * math.pi * freq
     n = int(round(periods / freq / h))
@@ -65,8 +70,18 @@ def test_filter_unit_dc_gain_and_minus_3_db_at_corner():
     assert lag == pytest.approx(math.pi / 4 + 2 * math.pi * fc * h / 2, abs=2e-3), f"phase lag at the corner {lag}"
     assert 20 * math.log10(gain) == pytest.approx(-3.0103, abs=0.05)
     # DC: a constant input settles to itself exactly (fixed point of the recursion)
-    m = FishControllerModel(dataclasses.replace(p, mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0,
-                                                predict_fraction=0.0, open_loop_frequency=1.0))
+    m = FishControllerModel(
+        dataclasses.replace(
+            p,
+            mode="PM",
+            filter_placement="torque",
+            M_max1=1.0,
+            K1=1.0,
+            A1=0.0,
+            predict_fraction=0.0,
+            open_loop_frequency=1.0,
+        )
+    )
     u = np.array([0, 0, -1.0, 0, 0, 0])
     m.initialize(0.0, u)
     for k in range(3000):  # 30 tau
@@ -75,8 +90,9 @@ def test_filter_unit_dc_gain_and_minus_3_db_at_corner():
 
 
 def test_filter_one_step_is_exact_for_a_held_input():
-    p = FishControllerParameters(mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, predict_fraction=0.0,
-                                 open_loop_frequency=1.0)
+    p = FishControllerParameters(
+        mode="PM", filter_placement="torque", M_max1=1.0, K1=1.0, A1=0.0, predict_fraction=0.0, open_loop_frequency=1.0
+    )
     m = FishControllerModel(p)
     u = np.array([0, 0, -2.0, 0, 0, 0])
     m.initialize(0.0, u)
@@ -86,8 +102,9 @@ def test_filter_one_step_is_exact_for_a_held_input():
 
 def test_reference_is_continuous_through_a_frequency_step(tmp_path):
     table = write_table_file(tmp_path / "t.csv", [0.0, 1.0], [1.0, 3.0], [1.0, 1.0], ["constant amplitude"])
-    p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0,
-                                 gait_update="step")  # a sudden step in f
+    p = FishControllerParameters(
+        table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0, gait_update="step"
+    )  # a sudden step in f
     n = 2000
     u = np.zeros((n, 6))
     u[:, 0] = np.where(np.arange(n) < n // 2, 0.2, 0.9)  # f: 1.4 Hz -> 2.8 Hz at t = 1 s
@@ -162,9 +179,9 @@ def test_rest_angle_derivatives_are_those_of_the_filter_response():
         m2.set_state(m.get_state())
         m2.step(0.3, h, u)
         got = m2.outputs(u)[FishControllerModel.output_index("theta10_rest")]
-        taylor = g0 + h * g1 + h * h / 2 * g2 + h ** 3 / 6 * g3
+        taylor = g0 + h * g1 + h * h / 2 * g2 + h**3 / 6 * g3
         # the Taylor remainder: the 4th derivative, about (w^4 + ...) A h^4 / 24
-        assert abs(got - taylor) < 2.0 * (2 * math.pi * 2.0) ** 4 * 0.38 * h ** 4 / 24 + 1e-15
+        assert abs(got - taylor) < 2.0 * (2 * math.pi * 2.0) ** 4 * 0.38 * h**4 / 24 + 1e-15
 
 
 def test_reference_is_eq2():
@@ -239,15 +256,18 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
     assert np.array_equal(first, again)
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("mode", "XYZ", "mode: expected one of PM, VMM, got 'XYZ'"),
-    ("tau_ed", -0.1, "tau_ed: expected a positive value, got -0.1"),
-    ("table", "no/such/table.csv", "table: expected 'bio', 'robot' or the path of an existing table file"),
-    ("filter_placement", "after", "filter_placement: expected one of"),
-    ("spindle", "golgi", "spindle: expected one of fuzzy, hasan"),
-    ("v_cmd_max", -1.0, "v_cmd_max: expected more than v_cmd_min"),
-    ("hasan_c", 0.5, "hasan_c: expected more than 1"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("mode", "XYZ", "mode: expected one of PM, VMM, got 'XYZ'"),
+        ("tau_ed", -0.1, "tau_ed: expected a positive value, got -0.1"),
+        ("table", "no/such/table.csv", "table: expected 'bio', 'robot' or the path of an existing table file"),
+        ("filter_placement", "after", "filter_placement: expected one of"),
+        ("spindle", "golgi", "spindle: expected one of fuzzy, hasan"),
+        ("v_cmd_max", -1.0, "v_cmd_max: expected more than v_cmd_min"),
+        ("hasan_c", 0.5, "hasan_c: expected more than 1"),
+    ],
+)
 def test_invalid_parameters_give_a_clear_error(field, value, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
         FishControllerParameters(**{field: value})
@@ -307,13 +327,14 @@ def test_the_command_held_over_a_step_ends_where_the_next_command_starts():
         # from the second step on (before the first, the rate is the filters' tangent), except where the set
         # point itself steps (Kv (v* - v) jumps with it)
         same = np.r_[False, u[1:-1, 0] == u[2:, 0]]
-        np.testing.assert_allclose((k[:-1] + rate[:-1] * h)[same], k[1:][same], rtol=1e-12, atol=1e-9,
-                                   err_msg=f"k{j} hold vs the next command")
+        np.testing.assert_allclose(
+            (k[:-1] + rate[:-1] * h)[same], k[1:][same], rtol=1e-12, atol=1e-9, err_msg=f"k{j} hold vs the next command"
+        )
         assert same.sum() == len(same) - 2
         g = [y[:, col[f"{ang}_rest{d}"]] for d in ("", "_rate", "_acc", "_jerk")]
         taylor = g[0][:-1] + h * (g[1][:-1] + h * (g[2][:-1] / 2 + h * g[3][:-1] / 6))
         # remainder of the third-order series: |g''''| h^4 / 24 with |g''''| <= (2 pi f)^4 a A (1 + 1/(w tau)...)
         # bounded here generously by 2 (2 pi f_max)^4 a_max A h^4 / 24
         w = 2 * math.pi * f.max()
-        bound = 2 * w ** 4 * y[:, col["amplitude"]].max() * 1.0123 * h ** 4 / 24
+        bound = 2 * w**4 * y[:, col["amplitude"]].max() * 1.0123 * h**4 / 24
         assert np.max(np.abs(taylor - g[0][1:])) < bound, f"{ang} rest angle hold vs the next command"

@@ -1,4 +1,5 @@
 """The table-measuring command on a tiny sweep, and the closed loop on the plant model."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,8 +11,24 @@ from fmus.controller.table import read_table_file
 
 def test_robot_table_command_on_a_tiny_sweep(tmp_path):
     out = tmp_path / "table.csv"
-    rc = main(["--out", str(out), "--frequencies", "1.0", "2.0", "--amplitudes", "0.5", "1.0",
-               "--duration", "3.0", "--transient", "1.0", "--speeds", "6"])
+    rc = main(
+        [
+            "--out",
+            str(out),
+            "--frequencies",
+            "1.0",
+            "2.0",
+            "--amplitudes",
+            "0.5",
+            "1.0",
+            "--duration",
+            "3.0",
+            "--transient",
+            "1.0",
+            "--speeds",
+            "6",
+        ]
+    )
     assert rc == 0
     table = read_table_file(out)
     text = out.read_text()
@@ -32,7 +49,7 @@ def test_build_table_rows_lie_on_the_measured_surface():
     v = np.array([[0.1, 0.2, 0.25], [0.12, 0.3, 0.4]])
     pw = np.array([[1.0, 2.0, 3.0], [3.0, 6.0, 9.0]])
     t = build_table(fr, am, v, pw, n_speeds=9)
-    for vi, fi, ai in zip(t.v, t.f, t.a):
+    for vi, fi, ai in zip(t.v, t.f, t.a, strict=False):
         col = [np.interp(ai, am, v[:, j]) for j in range(3)]
         assert np.interp(fi, fr, col) == pytest.approx(vi, abs=1e-12)
     assert t.a[0] == 0.5  # the cheap small amplitude at low speed

@@ -1,4 +1,5 @@
 """The fuzzy spindle surface and Hasan's spindle (Eq. 15-17) against independent references."""
+
 from __future__ import annotations
 
 import math
@@ -37,7 +38,9 @@ def test_fuzzy_surface_is_bounded_odd_and_monotone():
     odd = np.array([[fz(-x, -y) for y in GRID] for x in GRID])
     np.testing.assert_allclose(odd, -e, atol=1e-15, err_msg="e(-x, -y) = -e(x, y)")
     assert abs(fz(0.0, 0.0)) < 1e-16
-    assert np.all(np.diff(e, axis=0) >= -1e-15) and np.all(np.diff(e, axis=1) >= -1e-15), "rises with stretch and velocity"
+    assert np.all(np.diff(e, axis=0) >= -1e-15) and np.all(np.diff(e, axis=1) >= -1e-15), (
+        "rises with stretch and velocity"
+    )
 
 
 def test_fuzzy_surface_is_smooth():
@@ -62,7 +65,7 @@ def test_fuzzy_is_fast():
     fz = FuzzySpindle()
     n = 20000
     t0 = time.perf_counter()
-    for i in range(n):
+    for _ in range(n):
         fz(0.3, -0.7)
     per_call = (time.perf_counter() - t0) / n
     assert per_call < 20e-6, f"{per_call * 1e6:.1f} us per call"
@@ -70,7 +73,9 @@ def test_fuzzy_is_fast():
 
 def _hasan():
     p = FishControllerParameters(spindle="hasan")
-    return p, HasanSpindle(p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain, p.tau_ed, p.reflex_delay)
+    return p, HasanSpindle(
+        p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain, p.tau_ed, p.reflex_delay
+    )
 
 
 def _ramp(h: float, omega: float = 3.0, duration: float = 0.6):

@@ -1,4 +1,5 @@
 """The gait tables: the biological default against its formulas, the robot file against its rows."""
+
 from __future__ import annotations
 
 import math

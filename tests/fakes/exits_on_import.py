@@ -1,4 +1,5 @@
 """A module that is a program: importing it exits (as a ``__main__`` module may)."""
+
 import sys
 
 sys.exit(3)

@@ -1,4 +1,5 @@
 """The built FlowField FMU: validates, runs in fmpy, equals the pure model, fails cleanly."""
+
 from __future__ import annotations
 
 import zipfile
@@ -38,23 +39,39 @@ def test_fmu_validates_with_units(fmu):
         root = ET.fromstring(z.read("modelDescription.xml"))
         names = z.namelist()
     assert root.get("modelName") == "FlowField"
-    units = {sv.get("name"): sv.find("Real").get("unit") for sv in root.iter("ScalarVariable") if sv.find("Real") is not None}
+    units = {
+        sv.get("name"): sv.find("Real").get("unit") for sv in root.iter("ScalarVariable") if sv.find("Real") is not None
+    }
     assert units["u0"] == "m/s" and units["p2y"] == "m" and units["Gamma"] == "m2/s" and units["rc"] == "m"
     assert any(n.endswith("flowfield/data/karman_window.npz") for n in names)
 
 
-@pytest.mark.parametrize("params", [
-    {"kind": "uniform", "current_u": 0.07, "current_v": -0.02},
-    {"kind": "karman"},
-    {"kind": "karman", "cylinder_D": 0.1, "cylinder_U": 0.8, "stream_sign": 1, "current_u": -0.1, "y_centre": 0.03},
-    {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},  # resolves inside the FMU's data/
-])
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"kind": "uniform", "current_u": 0.07, "current_v": -0.02},
+        {"kind": "karman"},
+        {"kind": "karman", "cylinder_D": 0.1, "cylinder_U": 0.8, "stream_sign": 1, "current_u": -0.1, "y_centre": 0.03},
+        {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},  # resolves inside the FMU's data/
+    ],
+)
 def test_fmu_outputs_equal_the_pure_model(fmu, params):
     s = start(fmu, params)
     h = 1e-3
     try:
-        path = lambda t: np.array([0.45 * t, 0.05 * np.sin(14 * t), 0.45 * t - 0.12, 0.1 * np.sin(14 * t - 1),  # noqa: E731
-                                   0.45 * t - 0.36, 0.2 * np.sin(14 * t - 2)])
+
+        def path(t):
+            return np.array(
+                [
+                    0.45 * t,
+                    0.05 * np.sin(14 * t),
+                    0.45 * t - 0.12,
+                    0.1 * np.sin(14 * t - 1),
+                    0.45 * t - 0.36,
+                    0.2 * np.sin(14 * t - 2),
+                ]
+            )
+
         vin, bin_ = s.real_buffer(INPUTS)
         vout, bout = s.real_buffer(OUTPUTS)
         bin_[:] = path(0.0)
@@ -69,8 +86,9 @@ def test_fmu_outputs_equal_the_pure_model(fmu, params):
             bin_[:] = path(t + h)
             s.do_step(t, h)
             s.set_real(vin, bin_)
-            np.testing.assert_allclose(s.get_real(vout, bout), model.outputs(path(t + h)), rtol=0, atol=1e-12,
-                                       err_msg=f"t = {t + h}")
+            np.testing.assert_allclose(
+                s.get_real(vout, bout), model.outputs(path(t + h)), rtol=0, atol=1e-12, err_msg=f"t = {t + h}"
+            )
         s.terminate()
     finally:
         s.free()
@@ -106,12 +124,15 @@ def run_bad(fmu, params):
         s.free()
 
 
-@pytest.mark.parametrize("params, text", [
-    ({"kind": "karman", "rc": -0.02}, "rc: expected a core radius >= 0 m, got -0.02"),
-    ({"kind": "recorded", "data_file": "no_such_field.npz"}, "data_file: no such file 'no_such_field.npz'"),
-    ({"kind": "recorded", "data_file": "BAD"}, "axis x: expected strictly increasing"),
-    ({"kind": "recorded", "data_file": "SHAPE"}, "u: expected shape (nt, ny, nx)"),
-])
+@pytest.mark.parametrize(
+    "params, text",
+    [
+        ({"kind": "karman", "rc": -0.02}, "rc: expected a core radius >= 0 m, got -0.02"),
+        ({"kind": "recorded", "data_file": "no_such_field.npz"}, "data_file: no such file 'no_such_field.npz'"),
+        ({"kind": "recorded", "data_file": "BAD"}, "axis x: expected strictly increasing"),
+        ({"kind": "recorded", "data_file": "SHAPE"}, "u: expected shape (nt, ny, nx)"),
+    ],
+)
 def test_bad_parameters_fail_exit_initialization_with_message(fmu, tmp_path, params, text):
     x, y, t = np.array([0.0, 1.0, 0.5]), np.array([0.0, 1.0]), np.array([0.0])
     if params.get("data_file") == "BAD":

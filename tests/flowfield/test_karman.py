@@ -1,4 +1,5 @@
 """The von Karman street against independent oracles: plain image sums, closed forms, conservation laws."""
+
 from __future__ import annotations
 
 import math
@@ -23,8 +24,16 @@ def centres(m: FlowFieldModel, t: float) -> tuple[complex, complex]:
     return zu, zu + complex(0.5 * s.a, -s.h)
 
 
-def plain_sum(z: complex, zu: complex, zl: complex, gamma_upper: float, a: float, m_images: int,
-              rc: float = 0.0, skip: complex | None = None) -> tuple[complex, float]:
+def plain_sum(
+    z: complex,
+    zu: complex,
+    zl: complex,
+    gamma_upper: float,
+    a: float,
+    m_images: int,
+    rc: float = 0.0,
+    skip: complex | None = None,
+) -> tuple[complex, float]:
     """Oracle: velocity u - i v from images -M..M of each row summed one by one, and a bound on the rest.
 
     Each vortex is a point vortex (rc = 0) or an exact Lamb-Oseen vortex, w = Gamma/(2 pi i zeta) (1 - exp(-r^2/rc^2)).
@@ -38,7 +47,7 @@ def plain_sum(z: complex, zu: complex, zl: complex, gamma_upper: float, a: float
         zeta = z - z0 - n
         if skip is not None:
             zeta = zeta[np.abs(z0 + n - skip) > 1e-12]
-        factor = 1.0 if rc == 0 else -np.expm1(-np.abs(zeta) ** 2 / rc**2)
+        factor = 1.0 if rc == 0 else -np.expm1(-(np.abs(zeta) ** 2) / rc**2)
         w += np.sum(g / (2j * np.pi * zeta) * factor)
     r = max(abs(z - zu), abs(z - zl))
     tail = abs(gamma_upper) * abs(zu - zl) / (math.pi * a * a * (m_images - r / a))
@@ -64,19 +73,24 @@ def test_far_from_cores_equals_plain_point_vortex_sum(rc):
     for _ in range(150):
         z = complex(rng.uniform(-3, 3), rng.uniform(-0.8, 0.8))
         # distance to the nearest centre of either row (the rows are periodic in x)
-        d = min(abs(complex((z - c).real - m.street.a * round((z - c).real / m.street.a), (z - c).imag)) for c in (zu, zl))
+        d = min(
+            abs(complex((z - c).real - m.street.a * round((z - c).real / m.street.a), (z - c).imag)) for c in (zu, zl)
+        )
         if d < 6 * max(rc, 0.01):  # exp(-36) core remnant: below rounding
             continue
         w_ref, tail = plain_sum(z, zu, zl, m._gamma_upper, m.street.a, 100_000)
         u, v = m.velocity(z.real, z.imag, t)
         tol = tail + 1e-12
-        np.testing.assert_allclose([u, v], [w_ref.real, -w_ref.imag], rtol=0, atol=tol,
-                                   err_msg=f"z = {z}, oracle tail bound {tail:.2g} m/s")
+        np.testing.assert_allclose(
+            [u, v], [w_ref.real, -w_ref.imag], rtol=0, atol=tol, err_msg=f"z = {z}, oracle tail bound {tail:.2g} m/s"
+        )
         checked += 1
     assert checked > 50
 
 
-def core_part(z: complex, zu: complex, zl: complex, gamma_upper: float, a: float, rc: float, m_images: int = 60) -> complex:
+def core_part(
+    z: complex, zu: complex, zl: complex, gamma_upper: float, a: float, rc: float, m_images: int = 60
+) -> complex:
     """Oracle: the Lamb-Oseen street minus the point-vortex street, summed vortex by vortex over -M..M.
 
     Each vortex differs from a point vortex by -Gamma exp(-r^2/rc^2) / (2 pi i zeta): a Gaussian decay, so
@@ -86,7 +100,7 @@ def core_part(z: complex, zu: complex, zl: complex, gamma_upper: float, a: float
     w = 0j
     for z0, g in ((zu, gamma_upper), (zl, -gamma_upper)):
         zeta = z - z0 - n
-        w -= np.sum(g * np.exp(-np.abs(zeta) ** 2 / rc**2) / (2j * np.pi * zeta))
+        w -= np.sum(g * np.exp(-(np.abs(zeta) ** 2) / rc**2) / (2j * np.pi * zeta))
     return w
 
 
@@ -163,19 +177,29 @@ def test_circulation_around_one_core(stream_sign):
     th = 2 * np.pi * np.arange(n) / n
     for z0, sign in ((zu, -stream_sign), (zl, stream_sign)):
         circ = 0.0
-        for c, s in zip(np.cos(th), np.sin(th)):
+        for c, s in zip(np.cos(th), np.sin(th), strict=True):
             u, v = m.velocity(z0.real + R * c, z0.imag + R * s, t)
             circ += (-u * s + v * c) * R * (2 * np.pi / n)  # (u, v) . tangent ds
         d = abs(zu - zl)
-        leak = 4 * gamma * math.exp(-((d - R) / rc) ** 2)
-        expected = sign * gamma * -math.expm1(-(R / rc) ** 2)
-        assert circ == pytest.approx(expected, abs=leak + 1e-10), f"circulation {circ} vs {expected} (leak bound {leak:.2g})"
+        leak = 4 * gamma * math.exp(-(((d - R) / rc) ** 2))
+        expected = sign * gamma * -math.expm1(-((R / rc) ** 2))
+        assert circ == pytest.approx(expected, abs=leak + 1e-10), (
+            f"circulation {circ} vs {expected} (leak bound {leak:.2g})"
+        )
     # point vortices: exactly Gamma around the centre, any radius below the neighbours
     m0 = street(rc=0.0, stream_sign=stream_sign)
     zu, _ = centres(m0, 0.0)
-    circ = sum((-m0.velocity(zu.real + 0.1 * c, zu.imag + 0.1 * s, 0.0)[0] * s
-                + m0.velocity(zu.real + 0.1 * c, zu.imag + 0.1 * s, 0.0)[1] * c) * 0.1 * 2 * np.pi / 2000
-               for c, s in zip(np.cos(th[::2]), np.sin(th[::2])))
+    circ = sum(
+        (
+            -m0.velocity(zu.real + 0.1 * c, zu.imag + 0.1 * s, 0.0)[0] * s
+            + m0.velocity(zu.real + 0.1 * c, zu.imag + 0.1 * s, 0.0)[1] * c
+        )
+        * 0.1
+        * 2
+        * np.pi
+        / 2000
+        for c, s in zip(np.cos(th[::2]), np.sin(th[::2]), strict=True)
+    )
     assert circ == pytest.approx(-stream_sign * m0.street.Gamma, abs=1e-10)
 
 
@@ -264,5 +288,9 @@ def test_induced_velocity_at_the_fish_is_comparable_to_its_speed():
     ts = np.linspace(0, 30, 3001)
     uv = np.array([m.velocity(0.5 * t, 0.0, t) for t in ts])
     speed = np.hypot(uv[:, 0], uv[:, 1])
-    assert 0.35 < speed.min() and speed.max() < 0.6 and 0.4 < speed.mean() < 0.55, (speed.min(), speed.mean(), speed.max())
+    assert 0.35 < speed.min() and speed.max() < 0.6 and 0.4 < speed.mean() < 0.55, (
+        speed.min(),
+        speed.mean(),
+        speed.max(),
+    )
     assert 0.25 < np.abs(uv[:, 1]).max() < 0.35

@@ -1,4 +1,5 @@
 """The flow-field component's contract: kinds, parameters, time, state, interface, docs."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -66,21 +67,30 @@ def test_runs_behind_the_model_slave():
         np.testing.assert_array_equal(buf_out, ref.outputs(np.array(buf_in)))
 
 
-@pytest.mark.parametrize("kw, message", [
-    ({"kind": "vortex"}, r"kind: expected one of uniform, karman, recorded, got 'vortex'"),
-    ({"kind": "karman", "rc": -0.01}, r"rc: expected a core radius >= 0 m, got -0.01"),
-    ({"kind": "karman", "a": 0.0}, r"a: expected a vortex spacing > 0 m"),
-    ({"kind": "karman", "Gamma": -1.0}, r"Gamma: expected a circulation magnitude >= 0"),
-    ({"kind": "karman", "h_over_a": 0.0}, r"h_over_a: expected > 0"),
-    ({"kind": "karman", "stream_sign": 0}, r"stream_sign: expected \+1 or -1, got 0"),
-    ({"kind": "karman", "cylinder_D": -0.1}, r"cylinder_D: expected >= 0 m"),
-    ({"kind": "karman", "cylinder_D": 1e-5, "cylinder_U": 1.0}, r"cylinder_D: Reynolds number .* gives no shedding"),
-    ({"kind": "karman", "cylinder_D": 0.1, "street_speed_ratio": 1.0}, r"street_speed_ratio: expected in \(0, 1\)"),
-    ({"kind": "karman", "current_u": float("nan")}, r"current_u: expected a finite number, got nan"),
-    ({"kind": "recorded"}, r"data_file: expected a file path for kind 'recorded'"),
-    ({"kind": "recorded", "data_file": "karman_window.npz", "current_u": 0.1}, r"current_u: expected 0 for kind 'recorded'"),
-    ({"kind": "recorded", "data_file": "karman_window.npz", "period": -1.0}, r"period: expected >= 0 s"),
-])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"kind": "vortex"}, r"kind: expected one of uniform, karman, recorded, got 'vortex'"),
+        ({"kind": "karman", "rc": -0.01}, r"rc: expected a core radius >= 0 m, got -0.01"),
+        ({"kind": "karman", "a": 0.0}, r"a: expected a vortex spacing > 0 m"),
+        ({"kind": "karman", "Gamma": -1.0}, r"Gamma: expected a circulation magnitude >= 0"),
+        ({"kind": "karman", "h_over_a": 0.0}, r"h_over_a: expected > 0"),
+        ({"kind": "karman", "stream_sign": 0}, r"stream_sign: expected \+1 or -1, got 0"),
+        ({"kind": "karman", "cylinder_D": -0.1}, r"cylinder_D: expected >= 0 m"),
+        (
+            {"kind": "karman", "cylinder_D": 1e-5, "cylinder_U": 1.0},
+            r"cylinder_D: Reynolds number .* gives no shedding",
+        ),
+        ({"kind": "karman", "cylinder_D": 0.1, "street_speed_ratio": 1.0}, r"street_speed_ratio: expected in \(0, 1\)"),
+        ({"kind": "karman", "current_u": float("nan")}, r"current_u: expected a finite number, got nan"),
+        ({"kind": "recorded"}, r"data_file: expected a file path for kind 'recorded'"),
+        (
+            {"kind": "recorded", "data_file": "karman_window.npz", "current_u": 0.1},
+            r"current_u: expected 0 for kind 'recorded'",
+        ),
+        ({"kind": "recorded", "data_file": "karman_window.npz", "period": -1.0}, r"period: expected >= 0 s"),
+    ],
+)
 def test_bad_parameters_name_the_field(kw, message):
     with pytest.raises(ValueError, match="^" + message):
         FlowFieldModel(FlowFieldParameters(**kw))

@@ -1,4 +1,5 @@
 """Recorded fields: replay against the analytic street within the stated interpolation bound; formats; errors."""
+
 from __future__ import annotations
 
 import json
@@ -123,10 +124,15 @@ def test_trilinear_is_exact_for_trilinear_fields(tmp_path):
     """f = c0 + c1 x + c2 y + c3 t + c4 x y + c5 y t + c6 x t + c7 x y t is reproduced to rounding."""
     x, y, t, _, _ = small_grid()
     c = np.arange(1.0, 9.0)
-    f = lambda X, Y, T: c[0] + c[1] * X + c[2] * Y + c[3] * T + c[4] * X * Y + c[5] * Y * T + c[6] * X * T + c[7] * X * Y * T  # noqa: E731
+
+    def f(X, Y, T):
+        return c[0] + c[1] * X + c[2] * Y + c[3] * T + c[4] * X * Y + c[5] * Y * T + c[6] * X * T + c[7] * X * Y * T
+
     T_, Y_, X_ = np.meshgrid(t, y, x, indexing="ij")
     np.savez(tmp_path / "lin.npz", x=x, y=y, t=t, u=f(X_, Y_, T_), v=-f(X_, Y_, T_))
-    m = recorded(tmp_path / "lin.npz", periodic=False, x_offset=2.0, y_offset=-0.5, frame_u=0.1, frame_v=0.05, t_offset=0.5)
+    m = recorded(
+        tmp_path / "lin.npz", periodic=False, x_offset=2.0, y_offset=-0.5, frame_u=0.1, frame_v=0.05, t_offset=0.5
+    )
     rng = np.random.default_rng(0)
     for _ in range(50):
         s = rng.uniform(0, 2.5)
@@ -140,7 +146,9 @@ def test_periodic_wrap_and_time_range(tmp_path):
     np.savez(tmp_path / "g.npz", x=x, y=y, t=t, u=u, v=v)
     m = recorded(tmp_path / "g.npz", period=4.0)  # open cycle: t = 3 -> 4 interpolates back to the first frame
     for s in (3.5, 7.5, -0.5):
-        np.testing.assert_allclose(m.velocity(0.0, -1.0, s), (0.5 * (u[2, 0, 0] + u[0, 0, 0]), 0.5 * (v[2, 0, 0] + v[0, 0, 0])), atol=1e-15)
+        np.testing.assert_allclose(
+            m.velocity(0.0, -1.0, s), (0.5 * (u[2, 0, 0] + u[0, 0, 0]), 0.5 * (v[2, 0, 0] + v[0, 0, 0])), atol=1e-15
+        )
     np.testing.assert_allclose(m.velocity(0.5, 1.0, 9.0), (u[1, 1, 1], v[1, 1, 1]), atol=1e-15)  # 9 = 1 + 2 periods
     closed = recorded(tmp_path / "g.npz")  # period 0: t[-1] - t[0], the last frame closes the cycle
     assert closed.period == 3.0
@@ -154,10 +162,16 @@ def test_periodic_wrap_and_time_range(tmp_path):
 
 def test_long_csv_equals_npz(tmp_path):
     x, y, t, u, v = small_grid()
-    rows = [(float(xi), float(yj), float(tk), float(u[k, j, i]), float(v[k, j, i])) for k, tk in enumerate(t) for j, yj in enumerate(y) for i, xi in enumerate(x)]
+    rows = [
+        (float(xi), float(yj), float(tk), float(u[k, j, i]), float(v[k, j, i]))
+        for k, tk in enumerate(t)
+        for j, yj in enumerate(y)
+        for i, xi in enumerate(x)
+    ]
     order = np.random.default_rng(2).permutation(len(rows))
     lines = ["# exported velocity field", "t, x, u, y, v"] + [
-        f"{rows[n][2]!r}, {rows[n][0]!r}, {rows[n][3]!r}, {rows[n][1]!r}, {rows[n][4]!r}" for n in order]
+        f"{rows[n][2]!r}, {rows[n][0]!r}, {rows[n][3]!r}, {rows[n][1]!r}, {rows[n][4]!r}" for n in order
+    ]
     (tmp_path / "f.csv").write_text("\n".join(lines) + "\n")
     np.savez(tmp_path / "f.npz", x=x, y=y, t=t, u=u, v=v)
     a, b = recorded(tmp_path / "f.csv"), recorded(tmp_path / "f.npz")
@@ -175,16 +189,19 @@ def test_long_csv_equals_npz(tmp_path):
         recorded(tmp_path / "hdr.csv")
 
 
-@pytest.mark.parametrize("change, message", [
-    (lambda d: d.update(x=d["x"][::-1].copy()), r"axis x: expected strictly increasing"),
-    (lambda d: d.update(y=np.array([0.0, 0.0])), r"axis y: expected strictly increasing"),
-    (lambda d: d.update(u=d["u"][:, :, :2]), r"u: expected shape \(nt, ny, nx\) = \(3, 2, 3\), got \(3, 2, 2\)"),
-    (lambda d: d.update(v=d["v"][:2]), r"v: expected shape .* got \(2, 2, 3\)"),
-    (lambda d: d.pop("t"), r"missing array\(s\) t"),
-    (lambda d: d["u"].__setitem__((0, 0, 0), np.nan), r"u: non-finite"),
-    (lambda d: d.update(x=np.array([1.0])), r"axis x: expected a 1-D array of at least 2"),
-    (lambda d: d.update(meta=np.array(json.dumps({"units": {"u": "cm/s"}}))), r"u in 'cm/s', expected SI 'm/s'"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda d: d.update(x=d["x"][::-1].copy()), r"axis x: expected strictly increasing"),
+        (lambda d: d.update(y=np.array([0.0, 0.0])), r"axis y: expected strictly increasing"),
+        (lambda d: d.update(u=d["u"][:, :, :2]), r"u: expected shape \(nt, ny, nx\) = \(3, 2, 3\), got \(3, 2, 2\)"),
+        (lambda d: d.update(v=d["v"][:2]), r"v: expected shape .* got \(2, 2, 3\)"),
+        (lambda d: d.pop("t"), r"missing array\(s\) t"),
+        (lambda d: d["u"].__setitem__((0, 0, 0), np.nan), r"u: non-finite"),
+        (lambda d: d.update(x=np.array([1.0])), r"axis x: expected a 1-D array of at least 2"),
+        (lambda d: d.update(meta=np.array(json.dumps({"units": {"u": "cm/s"}}))), r"u in 'cm/s', expected SI 'm/s'"),
+    ],
+)
 def test_malformed_grid_is_rejected_naming_data_file(tmp_path, change, message):
     x, y, t, u, v = small_grid()
     d = dict(x=x, y=y, t=t, u=u, v=v)

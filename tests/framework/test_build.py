@@ -1,4 +1,5 @@
 """The shared build path: units, InitialUnknowns, validation, staleness."""
+
 from __future__ import annotations
 
 import shutil
@@ -33,7 +34,11 @@ def test_built_fmu_validates_and_carries_units(gain_fmu):
     assert validate_fmu(str(gain_fmu)) == []
     root = _model_description(gain_fmu)
     units = {u.get("name") for u in root.find("UnitDefinitions")}
-    reals = [(sv.get("name"), sv.find("Real").get("unit")) for sv in root.iter("ScalarVariable") if sv.find("Real") is not None]
+    reals = [
+        (sv.get("name"), sv.find("Real").get("unit"))
+        for sv in root.iter("ScalarVariable")
+        if sv.find("Real") is not None
+    ]
     assert dict(reals) == {"k": "1", "fail_at": "s", "u": "m", "y": "m", "n": "1"}
     assert units == {"1", "m", "s"}
     m = root.find("UnitDefinitions/Unit[@name='m']/BaseUnit")

@@ -5,6 +5,7 @@ model, one input at a time is perturbed and the outputs are compared bit for bit
 independent of an input must never change; an output declared dependent must change at least once (across
 the parameter variants and states), so that no declaration is more conservative than the code.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -25,16 +26,44 @@ _STATE = ()
 #: The direct dependencies each FMU must declare, by output name (from reading each model's outputs()).
 EXPECTED = {
     "plant": {
-        **{name: _STATE for name in ("x", "speed", "theta10", "theta21", "omega10", "omega21",
-                                     "p0x", "p0y", "p1x", "p1y", "p2x", "p2y", "kinetic_energy")},
+        **{
+            name: _STATE
+            for name in (
+                "x",
+                "speed",
+                "theta10",
+                "theta21",
+                "omega10",
+                "omega21",
+                "p0x",
+                "p0y",
+                "p1x",
+                "p1y",
+                "p2x",
+                "p2y",
+                "kinetic_energy",
+            )
+        },
         "thrust": ("u1", "v1", "u2", "v2"),
         "head_force": ("u0",),
         # at the end of the last step a state; before the first step, of the initial command
         **{name: ("M1", "k1", "theta10_rest") for name in ("torque1", "power1")},
         **{name: ("M2", "k2", "theta21_rest") for name in ("torque2", "power2")},
         "hydro_power": ("u0", "u1", "v1", "u2", "v2"),
-        **{name: _STATE for name in ("work1", "work2", "work1_positive", "work2_positive", "useful_work",
-                                     "head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work")},
+        **{
+            name: _STATE
+            for name in (
+                "work1",
+                "work2",
+                "work1_positive",
+                "work2_positive",
+                "useful_work",
+                "head_drag_loss",
+                "body_plate_loss",
+                "tail_plate_loss",
+                "flow_work",
+            )
+        },
     },
     "controller": {
         "M1": ("v_ref", "speed", "theta10", "omega10"),
@@ -54,9 +83,12 @@ EXPECTED = {
         **{f"{a}_rest{d}": ("v_ref", "speed") for a in ("theta10", "theta21") for d in ("", "_rate", "_acc", "_jerk")},
     },
     "flowfield": {
-        "u0": ("p0x", "p0y"), "v0": ("p0x", "p0y"),
-        "u1": ("p1x", "p1y"), "v1": ("p1x", "p1y"),
-        "u2": ("p2x", "p2y"), "v2": ("p2x", "p2y"),
+        "u0": ("p0x", "p0y"),
+        "v0": ("p0x", "p0y"),
+        "u1": ("p1x", "p1y"),
+        "v1": ("p1x", "p1y"),
+        "u2": ("p2x", "p2y"),
+        "v2": ("p2x", "p2y"),
     },
 }
 
@@ -105,12 +137,22 @@ class _NoParameters:
     k: float = parameter(1.0, "1", "Unused.")
 
 
-def _component(outputs, inputs=(Port("u", "m", "Input."),)):
-    return type("Fake", (Component,), {
-        "Parameters": _NoParameters, "INPUTS": inputs, "OUTPUTS": outputs,
-        "initialize": lambda self, t0, u: None, "outputs": lambda self, u: np.zeros(len(outputs)),
-        "step": lambda self, t, h, u: None,
-    })
+_ONE_INPUT = (Port("u", "m", "Input."),)
+
+
+def _component(outputs, inputs=_ONE_INPUT):
+    return type(
+        "Fake",
+        (Component,),
+        {
+            "Parameters": _NoParameters,
+            "INPUTS": inputs,
+            "OUTPUTS": outputs,
+            "initialize": lambda self, t0, u: None,
+            "outputs": lambda self, u: np.zeros(len(outputs)),
+            "step": lambda self, t, h, u: None,
+        },
+    )
 
 
 def test_a_misspelt_dependency_fails_at_class_definition():
@@ -122,29 +164,53 @@ def test_a_misspelt_dependency_fails_at_class_definition():
         Port("y", "m", "Output.", depends_on="u")
     with pytest.raises(ValueError, match="port y: depends_on: repeated input names"):
         Port("y", "m", "Output.", depends_on=("u", "u"))
-    fake = _component((Port("y", "m", "Output.", depends_on=("u",)), Port("z", "m", "Output."),
-                       Port("w", "m", "Output.", depends_on=())))
+    fake = _component(
+        (
+            Port("y", "m", "Output.", depends_on=("u",)),
+            Port("z", "m", "Output."),
+            Port("w", "m", "Output.", depends_on=()),
+        )
+    )
     assert fake.output_dependencies() == ((0,), None, ())
 
 
 # -- the declarations are true: perturb one input at a time ----------------------------------------------
 def _plant_inputs(rng):
     def command():  # k, k_rate, rest and its three derivatives of one joint
-        return [rng.uniform(5.0, 50.0), rng.normal(0.0, 10.0), rng.uniform(-0.5, 0.5), rng.normal(0.0, 3.0),
-                rng.normal(0.0, 30.0), rng.normal(0.0, 300.0)]
+        return [
+            rng.uniform(5.0, 50.0),
+            rng.normal(0.0, 10.0),
+            rng.uniform(-0.5, 0.5),
+            rng.normal(0.0, 3.0),
+            rng.normal(0.0, 30.0),
+            rng.normal(0.0, 300.0),
+        ]
 
     return np.concatenate([rng.normal(0.0, 3.0, 2), rng.uniform(-0.5, 0.5, 6), command(), command()])
 
 
 def _plant_params(rng):
-    return {"theta10_0": rng.uniform(-0.6, 0.6), "theta21_0": rng.uniform(-1.0, 1.0),
-            "omega10_0": rng.uniform(-4.0, 4.0), "omega21_0": rng.uniform(-8.0, 8.0),
-            "x_0": rng.uniform(-1.0, 1.0), "speed_0": rng.uniform(-0.2, 0.8)}
+    return {
+        "theta10_0": rng.uniform(-0.6, 0.6),
+        "theta21_0": rng.uniform(-1.0, 1.0),
+        "omega10_0": rng.uniform(-4.0, 4.0),
+        "omega21_0": rng.uniform(-8.0, 8.0),
+        "x_0": rng.uniform(-1.0, 1.0),
+        "speed_0": rng.uniform(-0.2, 0.8),
+    }
 
 
 def _controller_inputs(rng):
-    return np.array([rng.uniform(0.0, 1.2), rng.uniform(0.0, 1.2), rng.uniform(-0.4, 0.4),
-                     rng.uniform(-1.0, 1.0), rng.uniform(-4.0, 4.0), rng.uniform(-10.0, 10.0)])
+    return np.array(
+        [
+            rng.uniform(0.0, 1.2),
+            rng.uniform(0.0, 1.2),
+            rng.uniform(-0.4, 0.4),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-4.0, 4.0),
+            rng.uniform(-10.0, 10.0),
+        ]
+    )
 
 
 def _flowfield_inputs(rng):
@@ -158,16 +224,35 @@ _LIVE_CONTROLLER = {"speed_filter_tau": 0.0, "v_cmd_rate": 0.0, "spindle_tau": 0
 CASES = {
     "plant": ([{}, {"actuation": "torque"}], _plant_params, _plant_inputs, 1e-3, 1),  # 0 or 1 steps: see torque1
     "controller": (
-        [{}, _LIVE_CONTROLLER, {**_LIVE_CONTROLLER, "spindle": "hasan"}, {**_LIVE_CONTROLLER, "mode": "PM"},
-         {**_LIVE_CONTROLLER, "filter_placement": "torque"}, {**_LIVE_CONTROLLER, "filter_placement": "none"},
-         {**_LIVE_CONTROLLER, "open_loop_frequency": 1.5}, {"spindle": "hasan"},
-         {"gait_update": "step", "v_cmd_rate": 0.0}, {**_LIVE_CONTROLLER, "gait_update": "step"}, {**_LIVE_CONTROLLER, "gait_update": "step", "filter_placement": "none"}],
-        lambda rng: {}, _controller_inputs, 1e-3, 60,  # > reflex_delay 0.03 s: the Hasan spindle sees theta
+        [
+            {},
+            _LIVE_CONTROLLER,
+            {**_LIVE_CONTROLLER, "spindle": "hasan"},
+            {**_LIVE_CONTROLLER, "mode": "PM"},
+            {**_LIVE_CONTROLLER, "filter_placement": "torque"},
+            {**_LIVE_CONTROLLER, "filter_placement": "none"},
+            {**_LIVE_CONTROLLER, "open_loop_frequency": 1.5},
+            {"spindle": "hasan"},
+            {"gait_update": "step", "v_cmd_rate": 0.0},
+            {**_LIVE_CONTROLLER, "gait_update": "step"},
+            {**_LIVE_CONTROLLER, "gait_update": "step", "filter_placement": "none"},
+        ],
+        lambda rng: {},
+        _controller_inputs,
+        1e-3,
+        60,  # > reflex_delay 0.03 s: the Hasan spindle sees theta
     ),
     "flowfield": (
-        [{"kind": "uniform", "current_u": 0.2, "current_v": -0.1}, {"kind": "karman"},
-         {"kind": "karman", "rc": 0.0}, {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45}],
-        lambda rng: {}, _flowfield_inputs, 1e-2, 20,
+        [
+            {"kind": "uniform", "current_u": 0.2, "current_v": -0.1},
+            {"kind": "karman"},
+            {"kind": "karman", "rc": 0.0},
+            {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},
+        ],
+        lambda rng: {},
+        _flowfield_inputs,
+        1e-2,
+        20,
     ),
 }
 TRIALS = 12  # random states per parameter variant
@@ -200,9 +285,11 @@ def test_declared_dependencies_match_the_outputs_numerically(component):
                 wrong = diff & ~declared[:, j]
                 assert not wrong.any(), (
                     f"{component} {variant}: outputs {[cls.OUTPUTS[i].name for i in np.flatnonzero(wrong)]} changed "
-                    f"when input {cls.INPUTS[j].name} changed, but they declare no dependence on it")
+                    f"when input {cls.INPUTS[j].name} changed, but they declare no dependence on it"
+                )
                 changed[:, j] |= diff
             assert np.array_equal(model.outputs(u.copy()), y), f"{component}: outputs() changed the state"
     unseen = declared & ~changed
     assert not unseen.any(), f"{component}: declared dependencies never seen: " + ", ".join(
-        f"{cls.OUTPUTS[i].name} on {cls.INPUTS[j].name}" for i, j in zip(*np.nonzero(unseen)))
+        f"{cls.OUTPUTS[i].name} on {cls.INPUTS[j].name}" for i, j in zip(*np.nonzero(unseen), strict=True)
+    )

@@ -6,6 +6,7 @@ instance was extracted to. A host that extracts each instance to a fresh folder 
 interpreter: in this one the packages may already be imported from a folder that still exists, which would
 hide the fault.
 """
+
 from __future__ import annotations
 
 import json
@@ -38,7 +39,9 @@ _HOST = textwrap.dedent("""
         folder = extract(path, tempfile.mkdtemp(prefix="fresh_host_"))
         messages = []
         callbacks = fmi2.fmi2CallbackFunctions()
-        callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: messages.append(msg.decode()))
+        callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(
+            lambda env, name, status, cat, msg: messages.append(msg.decode())
+        )
         callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
         callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
         fmu = fmi2.FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -91,24 +94,45 @@ def test_instances_extracted_to_fresh_folders_that_the_host_deletes_find_their_d
     flow_out = ["u0", "v0", "u1", "v1", "u2", "v2"]
     jobs = [
         # the default gait table, 'robot': data/robot_table.csv inside the FMU
-        {"path": str(build_fmu("controller")), "start": {"table": "robot"}, "inputs": controller_in,
-         "outputs": controller_out, "steps": STEPS, "h": H},
+        {
+            "path": str(build_fmu("controller")),
+            "start": {"table": "robot"},
+            "inputs": controller_in,
+            "outputs": controller_out,
+            "steps": STEPS,
+            "h": H,
+        },
         # a relative data_file is looked up in the FMU's data folder
-        {"path": str(build_fmu("flowfield")), "start": {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},
-         "inputs": flow_in, "outputs": flow_out, "steps": STEPS, "h": H},
+        {
+            "path": str(build_fmu("flowfield")),
+            "start": {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},
+            "inputs": flow_in,
+            "outputs": flow_out,
+            "steps": STEPS,
+            "h": H,
+        },
     ]
-    proc = subprocess.run([sys.executable, "-c", _HOST, json.dumps(jobs), str(CYCLES)], capture_output=True, text=True,
-                          cwd=REPO / "tests", timeout=300)  # not the repository: no fallback to its data folders
+    proc = subprocess.run(
+        [sys.executable, "-c", _HOST, json.dumps(jobs), str(CYCLES)],
+        capture_output=True,
+        text=True,
+        cwd=REPO / "tests",
+        timeout=300,
+    )  # not the repository: no fallback to its data folders
     assert proc.returncode == 0, proc.stderr[-2000:]
     cycles = json.loads(proc.stdout)
     assert len(cycles) == CYCLES
     expected = [
         _pure(FishControllerModel, FishControllerParameters(table="robot"), controller_in, controller_out),
-        _pure(FlowFieldModel, FlowFieldParameters(kind="recorded", data_file="karman_window.npz", frame_u=0.45),
-              flow_in, flow_out),
+        _pure(
+            FlowFieldModel,
+            FlowFieldParameters(kind="recorded", data_file="karman_window.npz", frame_u=0.45),
+            flow_in,
+            flow_out,
+        ),
     ]
     for k, results in enumerate(cycles):
-        for job, result, want in zip(jobs, results, expected):
+        for job, result, want in zip(jobs, results, expected, strict=False):
             assert result["messages"] == [], f"cycle {k}, {Path(job['path']).name}: {result['messages']}"
             np.testing.assert_array_equal(result["rows"], want, err_msg=f"cycle {k}, {Path(job['path']).name}")
 

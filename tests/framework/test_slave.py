@@ -1,4 +1,5 @@
 """The shared FMU wrapper, through built FMUs driven by fmpy, and the pure-model slave beside it."""
+
 from __future__ import annotations
 
 import math
@@ -194,7 +195,7 @@ def test_parameters_can_change_until_initialization_ends(gain_fmu):
         vrs, vals = s.real_buffer(["y"])
         assert list(s.get_real(vrs, vals)) == [6.0]  # the model is built for this read...
         s.enter_initialization()
-        s.set_start({"k": 4.0})                      # ...and rebuilt after a change in initialization mode
+        s.set_start({"k": 4.0})  # ...and rebuilt after a change in initialization mode
         assert list(s.get_real(vrs, vals)) == [8.0]
         s.set_start({"k": 5.0})
         s.exit_initialization()

@@ -1,4 +1,5 @@
 """The unit parser against hand-derived SI exponents."""
+
 import pytest
 
 from fmus.common.units import base_exponents

@@ -4,6 +4,7 @@ pythonfmu's binary embeds the host's CPython but does not link libpython: a C ho
 symbols first (LD_PRELOAD or dlopen RTLD_GLOBAL), and the FMU's model needs numpy importable in that
 interpreter. ``c_host/host.c`` is compiled with gcc against fmpy's FMI 2.0 headers into a temporary folder.
 """
+
 from __future__ import annotations
 
 import os
@@ -42,8 +43,12 @@ def host(tmp_path_factory) -> Path:
     assert gcc, "gcc is needed to compile the C host"
     out = tmp_path_factory.mktemp("c_host") / "host"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([gcc, "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{headers}", "-o", str(out), str(HOST_C), "-ldl"],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(
+        [gcc, "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{headers}", "-o", str(out), str(HOST_C), "-ldl"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return out
 
 
@@ -86,8 +91,12 @@ def _fmpy_reference(plant) -> np.ndarray:
     """The same call sequence through fmpy in this process: the oracle."""
     binary, resources, md = plant
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(resources.parent),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="host")
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=str(resources.parent),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="host",
+    )
     fmu.instantiate()
     try:
         fmu.setupExperiment(startTime=0.0)

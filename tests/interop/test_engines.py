@@ -8,6 +8,7 @@ and pythonfmu keeps an FMU's modules imported for the life of a process, which m
 The shipped scenarios run their full 30 s, with the set-point change at 15 s applied by each engine's own API;
 their metrics also agree with our master's Gauss-Seidel run within the step convergence of docs/master.md.
 """
+
 from __future__ import annotations
 
 import io
@@ -46,8 +47,9 @@ def rel_error(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), SCALE))
 
 
-def engine_csv(engine: str, archive: Path, out: Path, stop: float | None = None,
-               step: float | None = None) -> dict[str, np.ndarray]:
+def engine_csv(
+    engine: str, archive: Path, out: Path, stop: float | None = None, step: float | None = None
+) -> dict[str, np.ndarray]:
     """Run ``python -m cosim.engines ENGINE ARCHIVE`` in a subprocess and read its CSV."""
     args = [sys.executable, "-m", "cosim.engines", engine, str(archive), "-o", str(out)]
     if stop is not None:
@@ -61,8 +63,17 @@ def engine_csv(engine: str, archive: Path, out: Path, stop: float | None = None,
 
 
 def master_jacobi(scenario: Path, variant: str | None, stop: float, out: Path, fmu_dir: Path) -> dict[str, np.ndarray]:
-    outcome = run_scenario(scenario, out=out, variants=[variant] if variant else None, stop=stop,
-                           algorithm="jacobi", quiet=True, plots=False, fmu_dir=fmu_dir, tables=True)
+    outcome = run_scenario(
+        scenario,
+        out=out,
+        variants=[variant] if variant else None,
+        stop=stop,
+        algorithm="jacobi",
+        quiet=True,
+        plots=False,
+        fmu_dir=fmu_dir,
+        tables=True,
+    )
     assert outcome.ok, outcome.summary
     return next(iter(outcome.tables.values()))
 
@@ -74,8 +85,10 @@ def rows_differ_by_reread(archive: Path) -> set[str]:
     ``Unknown`` without ``dependencies`` depends on every input)."""
     with zipfile.ZipFile(archive) as z:
         ssd = ET.fromstring(z.read("SystemStructure.ssd"))
-        connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
-                       for c in ssd.iter(f"{SSD}Connection")]
+        connections = [
+            (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+            for c in ssd.iter(f"{SSD}Connection")
+        ]
         carried = {(sc, sv) for sc, sv, _, _ in connections}
         driven = {(dc, dv) for _, _, dc, dv in connections}
         out = set()
@@ -125,8 +138,12 @@ def exported(tmp_path_factory, fmu_dir, build_fmu):
         if key not in cache:
             tmp = tmp_path_factory.mktemp(f"{Path(scenario).stem}_{variant}")
             scn = _variant_scenario(REPO / scenario, tmp, changes or {})
-            cache[key] = scn, ssp.export(scn, variant, tmp / f"{Path(scenario).stem}_{variant}.ssp", fmu_dir=fmu_dir,
-                                         stream=io.StringIO())
+            cache[key] = (
+                scn,
+                ssp.export(
+                    scn, variant, tmp / f"{Path(scenario).stem}_{variant}.ssp", fmu_dir=fmu_dir, stream=io.StringIO()
+                ),
+            )
         return cache[key]
 
     return _export
@@ -143,8 +160,9 @@ CASES = [
 
 
 @pytest.mark.parametrize("engine", engines.ENGINES)
-@pytest.mark.parametrize("scenario, variant, changes, stop", CASES,
-                         ids=["steady-PM-30s", "karman-VMM-30s", "steady-PM-0.1ms-event"])
+@pytest.mark.parametrize(
+    "scenario, variant, changes, stop", CASES, ids=["steady-PM-30s", "karman-VMM-30s", "steady-PM-0.1ms-event"]
+)
 def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, changes, stop, exported, fmu_dir, tmp_path):
     scn, archive = exported(scenario, variant, changes)
     want = master_jacobi(scn, variant, stop, tmp_path / "master", fmu_dir)
@@ -152,18 +170,26 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
     # ECOS may differ only where its re-read can show (the FMUs declare a superset of their true dependencies)
     skip = rows_differ_by_reread(archive) if engine == "ecos" else set()
     # the traces that matter must move, or agreeing says little: speed, joint angles, the controller's commands
-    commands = [f"{sc}.{sv}" for sc, sv, dc, _ in engines.read_system(archive).connections
-                if sc == "controller" and dc == "plant"]
+    commands = [
+        f"{sc}.{sv}"
+        for sc, sv, dc, _ in engines.read_system(archive).connections
+        if sc == "controller" and dc == "plant"
+    ]
     assert commands, "no controller -> plant connection in the exported system"
     for name in ["plant.speed", "plant.theta10", "plant.theta21"] + commands:
         assert name not in skip, f"{name} is not compared in {engine}"
     # every trace that moves in the master's run is compared (PM's stiffness is constant, its rate zero)
     moving = [n for n in ["plant.speed", "plant.theta10", "plant.theta21"] + commands if np.ptp(want[n]) > 1e-5]
-    assert {"plant.speed", "plant.theta10", "plant.theta21", "controller.theta10_rest",
-            "controller.theta21_rest_jerk"} <= set(moving), moving
+    assert {
+        "plant.speed",
+        "plant.theta10",
+        "plant.theta21",
+        "controller.theta10_rest",
+        "controller.theta21_rest_jerk",
+    } <= set(moving), moving
     assert np.ptp(want["plant.torque1"]) > 1.0 and np.ptp(want["plant.torque2"]) > 1.0
     for ev in changes.get("events", []):  # the set point changes in the row at the event's time
-        (ref, value), = ev["set"].items()
+        ((ref, value),) = ev["set"].items()
         k = round(ev["time"] / changes["time"]["step"])
         assert got[ref][k - 1] != value and got[ref][k] == value, ref
     if stop >= 30.0:
@@ -178,27 +204,35 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
         assert want["time"][-1] >= 5.0
     assert_agree(got, want, f"{engine}, {scenario} {variant}", skip)
     if stop >= 30.0:
-        assert_metrics_agree_with_gauss_seidel(full, scn, variant, tmp_path / "gs", fmu_dir, f"{engine}, {scenario}",
-                                               STEP_CONVERGENCE[scenario])
+        assert_metrics_agree_with_gauss_seidel(
+            full, scn, variant, tmp_path / "gs", fmu_dir, f"{engine}, {scenario}", STEP_CONVERGENCE[scenario]
+        )
 
 
 #: The engines' metrics (Jacobi) against our master's Gauss-Seidel run at the same step: at most the sum of the
 #: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/master.md, step
 #: convergence), since |J - GS| <= |J - ref| + |GS - ref|.
 STEP_CONVERGENCE = {"steady.json": 0.0022 + 0.0032, "karman.json": 0.0057 + 0.0076}
-METRICS = ("mean_speed", "efficiency_printed", "efficiency_positive", "phase_lag_joint1_deg", "M1_amplitude",
-           "M2_amplitude")
+METRICS = (
+    "mean_speed",
+    "efficiency_printed",
+    "efficiency_positive",
+    "phase_lag_joint1_deg",
+    "M1_amplitude",
+    "M2_amplitude",
+)
 
 
-def assert_metrics_agree_with_gauss_seidel(got: dict, scenario: Path, variant: str, out: Path, fmu_dir: Path,
-                                           what: str, tolerance: float) -> None:
+def assert_metrics_agree_with_gauss_seidel(
+    got: dict, scenario: Path, variant: str, out: Path, fmu_dir: Path, what: str, tolerance: float
+) -> None:
     outcome = run_scenario(scenario, out=out, variants=[variant], quiet=True, plots=False, fmu_dir=fmu_dir)
     assert outcome.ok, outcome.summary
     reference = outcome.summary["variants"][variant]["metrics"]["segments"]
     segments = [{k: seg[k] for k in ("start", "stop", "v_ref")} for seg in outcome.summary["segments"]]
     mine = compute_metrics(got, segments)["segments"]
     assert len(mine) == len(reference) == 2
-    for i, (a, b) in enumerate(zip(mine, reference)):
+    for i, (a, b) in enumerate(zip(mine, reference, strict=False)):
         for key in METRICS:
             assert abs(a[key] - b[key]) <= tolerance * abs(b[key]), (what, i, key, a[key], b[key])
 
@@ -206,17 +240,25 @@ def assert_metrics_agree_with_gauss_seidel(got: dict, scenario: Path, variant: s
 # -- a chain of fakes: events, input columns, initial values --------------------------------------------
 def _chain(tmp: Path, fmu_dir: Path, gain_fmu: Path, gain_start: dict) -> tuple[Path, Path]:
     """clock.u_held -> gain.u, clock.u set at the start and by events at 0.3 s and 0.6 s; exported as .ssp."""
-    clock = build_component(REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "fakes", package="robofish_fake_clock")
+    clock = build_component(
+        REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "fakes", package="robofish_fake_clock"
+    )
     scn = tmp / "chain.json"
-    scn.write_text(json.dumps({
-        "components": {"clock": {"fmu": str(clock), "start": {"u": 3.0}},
-                       "gain": {"fmu": str(gain_fmu), "start": {"k": 2.0, **gain_start}}},
-        "connections": [["clock.u_held", "gain.u"]],
-        "time": {"start": 0.0, "stop": 0.6, "step": 0.1},
-        "algorithm": {"kind": "jacobi"},
-        "events": [{"time": 0.3, "set": {"clock.u": 7.0}}, {"time": 0.6, "set": {"clock.u": 9.0}}],
-        "recording": {"variables": ["all outputs", "clock.u"]},
-    }))
+    scn.write_text(
+        json.dumps(
+            {
+                "components": {
+                    "clock": {"fmu": str(clock), "start": {"u": 3.0}},
+                    "gain": {"fmu": str(gain_fmu), "start": {"k": 2.0, **gain_start}},
+                },
+                "connections": [["clock.u_held", "gain.u"]],
+                "time": {"start": 0.0, "stop": 0.6, "step": 0.1},
+                "algorithm": {"kind": "jacobi"},
+                "events": [{"time": 0.3, "set": {"clock.u": 7.0}}, {"time": 0.6, "set": {"clock.u": 9.0}}],
+                "recording": {"variables": ["all outputs", "clock.u"]},
+            }
+        )
+    )
     return scn, ssp.export(scn, None, tmp / "chain.ssp", fmu_dir=fmu_dir, stream=io.StringIO())
 
 
@@ -271,10 +313,18 @@ def test_bad_input_is_one_line_and_exit_2(engine, exported, tmp_path):
     _, archive = exported("steady.json", "PM")
     not_zip = tmp_path / "x.ssp"
     not_zip.write_text("hello")
-    for args, needle in (([str(tmp_path / "missing.ssp")], "not found"), ([str(not_zip)], "not a zip"),
-                         ([str(archive), "--stop", "0.0105"], "not on the step grid")):
-        r = subprocess.run([sys.executable, "-m", "cosim.engines", engine, *args, "-o", str(tmp_path / "o.csv")],
-                           cwd=REPO, capture_output=True, text=True, timeout=120)
+    for args, needle in (
+        ([str(tmp_path / "missing.ssp")], "not found"),
+        ([str(not_zip)], "not a zip"),
+        ([str(archive), "--stop", "0.0105"], "not on the step grid"),
+    ):
+        r = subprocess.run(
+            [sys.executable, "-m", "cosim.engines", engine, *args, "-o", str(tmp_path / "o.csv")],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert r.returncode == 2, (args, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"error: {engine}: ") and needle in lines[0], r.stderr
@@ -282,23 +332,36 @@ def test_bad_input_is_one_line_and_exit_2(engine, exported, tmp_path):
 
 def test_libcosim_failure_names_the_component(failing_chain, tmp_path):
     _, archive = failing_chain
-    r = subprocess.run([sys.executable, "-m", "cosim.engines", "libcosim", str(archive), "-o", str(tmp_path / "o.csv")],
-                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "cosim.engines", "libcosim", str(archive), "-o", str(tmp_path / "o.csv")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 1, r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: libcosim: component 'gain' at t = 0.3 s: gain: Step not "
-                                                   "complete; FMU said: gain: "), r.stderr
+    assert len(lines) == 1 and lines[0].startswith(
+        "error: libcosim: component 'gain' at t = 0.3 s: gain: Step not complete; FMU said: gain: "
+    ), r.stderr
     assert lines[0].endswith("deliberate failure"), r.stderr
     assert "deliberate failure" in r.stdout, "libcosim's own log (stdout) is passed on"
 
 
 def test_ecos_failure_names_the_component(failing_chain, tmp_path):
     _, archive = failing_chain
-    r = subprocess.run([sys.executable, "-m", "cosim.engines", "ecos", str(archive), "-o", str(tmp_path / "o.csv")],
-                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "cosim.engines", "ecos", str(archive), "-o", str(tmp_path / "o.csv")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 1, r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ecos: component 'gain' at t = 0.4 s: non-finite gain.y"), r.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: ecos: component 'gain' at t = 0.4 s: non-finite gain.y"), (
+        r.stderr
+    )
 
 
 # -- ten simulations in one process ---------------------------------------------------------------------
@@ -327,8 +390,9 @@ def test_ten_simulations_in_one_process(engine, exported):
     # each engine extracts the FMUs into a fresh folder per run and deletes it afterwards, while pythonfmu keeps
     # the FMU's modules imported: the controller must find its data through the instance's resource location
     _, archive = exported("steady.json", "PM")
-    r = subprocess.run([sys.executable, "-c", TEN_RUNS, engine, str(archive)], cwd=REPO, capture_output=True,
-                       text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-c", TEN_RUNS, engine, str(archive)], cwd=REPO, capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0 and "ten runs agree" in r.stdout, r.stderr.strip().splitlines()[-3:]
 
 
@@ -353,18 +417,24 @@ def test_ten_master_runs_in_one_process(exported, fmu_dir, tmp_path):
                 sys.exit(f"run {i + 1} differs from run 1")
         print("ten runs agree")
     """)
-    r = subprocess.run([sys.executable, "-c", code, str(archive), str(tmp_path)], cwd=REPO, capture_output=True,
-                       text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(archive), str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0 and "ten runs agree" in r.stdout, r.stderr.strip().splitlines()[-3:]
 
 
 # -- the commands of docs/interop.md ----------------------------------------------------------------------
 def test_interop_doc_commands_run(tmp_path, fmu_dir, build_fmu):
     doc = (REPO / "docs" / "interop.md").read_text()
-    commands = [line.strip() for block in re.findall(r"```console\n(.*?)```", doc, flags=re.S)
-                for line in block.splitlines() if line.strip()]
+    commands = [
+        line.strip()
+        for block in re.findall(r"```console\n(.*?)```", doc, flags=re.S)
+        for line in block.splitlines()
+        if line.strip()
+    ]
     assert any("cosim.ssp export" in c for c in commands) and {"libcosim", "ecos"} <= {
-        shlex.split(c)[3] for c in commands if "cosim.engines" in c}
+        shlex.split(c)[3] for c in commands if "cosim.engines" in c
+    }
     for scenario in ("steady.json", "karman.json"):
         (tmp_path / scenario).write_text((REPO / scenario).read_text())
     build_fmu("plant"), build_fmu("controller"), build_fmu("flowfield")

@@ -4,6 +4,7 @@ The fakes: ``tests/fakes/gain`` (y = k u, n = steps taken, fail_at) and ``tests/
 the input held over its last step, its step count n and ramp = n metres, its last step size), each run
 in-process (ModelSlave) and as an FMU built for the test.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,7 +28,9 @@ H = 0.001
 
 @pytest.fixture(scope="module")
 def clock_fmu(fmu_dir: Path) -> Path:
-    return build_component(REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "fakes", package="robofish_fake_clock")
+    return build_component(
+        REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "fakes", package="robofish_fake_clock"
+    )
 
 
 def chain(kind: str, clock: str = CLOCK, gain: str = GAIN, stop: float = 0.02, t0: float = 0.0) -> dict:
@@ -35,7 +38,11 @@ def chain(kind: str, clock: str = CLOCK, gain: str = GAIN, stop: float = 0.02, t
     key = "fmu" if clock.endswith(".fmu") else "model"
     gkey = "fmu" if gain.endswith(".fmu") else "model"
     return {
-        "components": {"c": {key: clock}, "g": {gkey: gain, "start": {"k": 2.0}}, "g2": {gkey: gain, "start": {"k": 2.0}}},
+        "components": {
+            "c": {key: clock},
+            "g": {gkey: gain, "start": {"k": 2.0}},
+            "g2": {gkey: gain, "start": {"k": 2.0}},
+        },
         "connections": [["c.ramp", "g.u"], ["g.y", "g2.u"]],
         "time": {"start": t0, "stop": stop, "step": H},
         "algorithm": {"kind": kind},
@@ -54,7 +61,9 @@ def table(outcome, variant: str = "default") -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize("where", ["python", "fmu"])
-def test_one_step_of_delay_per_link_under_jacobi_and_none_along_the_gauss_seidel_order(where, tmp_path, gain_fmu, clock_fmu):
+def test_one_step_of_delay_per_link_under_jacobi_and_none_along_the_gauss_seidel_order(
+    where, tmp_path, gain_fmu, clock_fmu
+):
     args = {} if where == "python" else {"clock": str(clock_fmu), "gain": str(gain_fmu)}
     j = table(run(tmp_path, chain("jacobi", **args), "j"))
     gs = table(run(tmp_path, chain("gauss-seidel", **args), "gs"))
@@ -94,14 +103,19 @@ def test_time_stamps_are_exact_multiples_of_the_step(tmp_path):
 
 def test_events_land_on_their_step(tmp_path):
     data = chain("jacobi")
-    data["events"] = [{"time": 0.007, "set": {"c.u": 3.0}}, {"time": 0.0, "set": {"c.u": 1.0}},
-                      {"time": 0.012, "set": {"c.u": -2.0}}]
+    data["events"] = [
+        {"time": 0.007, "set": {"c.u": 3.0}},
+        {"time": 0.0, "set": {"c.u": 1.0}},
+        {"time": 0.012, "set": {"c.u": -2.0}},
+    ]
     tab = table(run(tmp_path, data))
     n = np.arange(21)
     # the recorded input: the value in force from its event's row on
     np.testing.assert_array_equal(tab["c.u"], np.where(n < 7, 1.0, np.where(n < 12, 3.0, -2.0)))
     # the clock held the new value over the step that starts at the event: seen in the next row
-    np.testing.assert_array_equal(tab["c.u_held"], np.where(n < 8, np.where(n == 0, 1.0, 1.0), np.where(n < 13, 3.0, -2.0)))
+    np.testing.assert_array_equal(
+        tab["c.u_held"], np.where(n < 8, np.where(n == 0, 1.0, 1.0), np.where(n < 13, 3.0, -2.0))
+    )
 
 
 @pytest.mark.parametrize("kind", ["jacobi", "gauss-seidel"])
@@ -119,14 +133,18 @@ def test_multi_rate_component_steps_at_its_rate_and_samples_inputs_at_its_step_s
     j = np.arange(21)
     np.testing.assert_array_equal(tab["slow.n"], j // m, err_msg="one slow step per m macro steps")
     np.testing.assert_array_equal(tab["slow.h_last"], np.where(j >= m, m * H, 0.0), err_msg="slow steps are m h")
-    np.testing.assert_array_equal(tab["slow.t_last"], [max(k // m - 1, 0) * m * H for k in j],
-                                  err_msg="slow steps start on its own grid, at t0 + n h")
+    np.testing.assert_array_equal(
+        tab["slow.t_last"],
+        [max(k // m - 1, 0) * m * H for k in j],
+        err_msg="slow steps start on its own grid, at t0 + n h",
+    )
     # slow samples fast.ramp at its step start k = m * (j // m - 1); fast.ramp(t_k) = k under Jacobi,
     # and k too under Gauss-Seidel (the fast component ahead in the order has not stepped past t_k + h yet)
     start = m * (j // m - 1)
     lag = 0 if kind == "jacobi" else 1
-    np.testing.assert_array_equal(tab["slow.u_held"], np.where(j >= m, start + lag, 0.0),
-                                  err_msg="inputs sampled at the slow step's start")
+    np.testing.assert_array_equal(
+        tab["slow.u_held"], np.where(j >= m, start + lag, 0.0), err_msg="inputs sampled at the slow step's start"
+    )
     # the probe sees slow.ramp held constant between slow steps (no look-ahead)
     seen = tab["probe.u_held"]
     d = 1 if kind == "jacobi" else 0
@@ -151,7 +169,9 @@ def test_initialization_propagates_start_values_through_connections(tmp_path):
         "algorithm": {"kind": "jacobi"},
     }
     tab = table(run(tmp_path, data))
-    assert tab["g.y"][0] == 3.0 and tab["g2.y"][0] == 9.0, "row t0: g2's input came from g's output during initialization"
+    assert tab["g.y"][0] == 3.0 and tab["g2.y"][0] == 9.0, (
+        "row t0: g2's input came from g's output during initialization"
+    )
     np.testing.assert_array_equal(tab["g2.y"], [9.0, 9.0, 9.0])
 
 
@@ -211,11 +231,15 @@ def test_every_slave_is_freed_on_failure_and_on_interruption():
             if fail == "create":
                 raise SlaveError(name, 0.0, "cannot load")
             return _Tracked(GainModel, name, log)
+
         return make
 
     def system(third):
-        comps = [ComponentSetup("a", factory("a")), ComponentSetup("b", factory("b"), {"fail_at": 0.003}),
-                 ComponentSetup("c", third)]
+        comps = [
+            ComponentSetup("a", factory("a")),
+            ComponentSetup("b", factory("b"), {"fail_at": 0.003}),
+            ComponentSetup("c", third),
+        ]
         return System(comps, [("a", "y", "b", "u")], 0.0, H, 10, record=[("b", "n")])
 
     _Tracked.freed = []
@@ -256,7 +280,10 @@ def test_speed_per_macro_step_with_three_fmus(tmp_path, gain_fmu, clock_fmu, cap
         data["algorithm"]["kind"] = kind
         rows[kind] = run(tmp_path, data, kind).results["default"].us_per_step
     with capsys.disabled():
-        print(f"\n    us per macro step, 3 fake FMUs: Jacobi {rows['jacobi']:.1f}, Gauss-Seidel {rows['gauss-seidel']:.1f}")
+        print(
+            f"\n    us per macro step, 3 fake FMUs: Jacobi {rows['jacobi']:.1f}, Gauss-Seidel "
+            f"{rows['gauss-seidel']:.1f}"
+        )
     assert all(v < 1000 for v in rows.values()), rows
 
 
@@ -267,6 +294,9 @@ def test_no_module_from_a_deleted_fmu_folder_survives_a_run(tmp_path, gain_fmu):
     import sys
 
     run(tmp_path, chain("jacobi", gain=str(gain_fmu)))
-    stale = [n for n, m in list(sys.modules.items())
-             if "robofish_" in (getattr(m, "__file__", None) or "") and not os.path.exists(m.__file__)]
+    stale = [
+        n
+        for n, m in list(sys.modules.items())
+        if "robofish_" in (getattr(m, "__file__", None) or "") and not os.path.exists(m.__file__)
+    ]
     assert stale == []

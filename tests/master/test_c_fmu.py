@@ -5,6 +5,7 @@ swapping it into steady.json must give the same doubles. It also exercises what 
 a log message with printf arguments, ending the simulation itself (fmi2Discard with fmi2Terminated), failing
 with fmi2Error, and Integer and Boolean outputs.
 """
+
 from __future__ import annotations
 
 import json
@@ -35,13 +36,22 @@ def _steady(flowfield: str, **flow_start) -> dict:
 
 
 def _run(tmp_path: Path, name: str, data: dict, fmu_dir: Path):
-    return run_scenario(REPO / "steady.json", out=tmp_path / name, variants=["PM"], stop=STOP, plots=False,
-                        fmu_dir=fmu_dir, data=data, tables=True)
+    return run_scenario(
+        REPO / "steady.json",
+        out=tmp_path / name,
+        variants=["PM"],
+        stop=STOP,
+        plots=False,
+        fmu_dir=fmu_dir,
+        data=data,
+        tables=True,
+    )
 
 
 @pytest.mark.parametrize("current", [{}, {"current_u": -0.05, "current_v": 0.0125}], ids=["still", "current"])
-def test_the_c_flow_field_gives_the_python_flow_fields_result_bit_for_bit(tmp_path, build_fmu, fmu_dir, uniform_c_fmu,
-                                                                          current):
+def test_the_c_flow_field_gives_the_python_flow_fields_result_bit_for_bit(
+    tmp_path, build_fmu, fmu_dir, uniform_c_fmu, current
+):
     build_fmu("flowfield")
     python = _run(tmp_path, "python", _steady("flowfield", **current), fmu_dir)
     c = _run(tmp_path, "c", _steady(str(uniform_c_fmu), **current), fmu_dir)
@@ -54,7 +64,9 @@ def test_the_c_flow_field_gives_the_python_flow_fields_result_bit_for_bit(tmp_pa
         np.testing.assert_array_equal(c_csv[name], py_csv[name], err_msg=name)
     assert c_csv.units == {**py_csv.units, "flowfield.steps": "", "flowfield.still_water": ""}
     if current:
-        assert np.all(py_csv["flowfield.u2"] == current["current_u"]) and np.all(py_csv["flowfield.v0"] == current["current_v"])
+        assert np.all(py_csv["flowfield.u2"] == current["current_u"]) and np.all(
+            py_csv["flowfield.v0"] == current["current_v"]
+        )
     # the C FMU's message, formatted from its printf arguments by fmpy's logger proxy
     u, v = current.get("current_u", 0.0), current.get("current_v", 0.0)
     log = (c.out_dir / "PM.log").read_text()
@@ -78,14 +90,19 @@ def test_an_fmu_that_ends_the_simulation_itself_ends_the_run_normally(tmp_path, 
     data = _steady(str(uniform_c_fmu), terminate_at=0.25)
     data["recording"]["output"] = str(tmp_path / "ends")
     scenario.write_text(json.dumps(data))
-    assert main([str(scenario), "--variant", "PM", "--stop", "0.5", "--fmu-dir", str(fmu_dir), "--no-plots", "--quiet"]) == 0
+    assert (
+        main([str(scenario), "--variant", "PM", "--stop", "0.5", "--fmu-dir", str(fmu_dir), "--no-plots", "--quiet"])
+        == 0
+    )
     summary = json.loads((tmp_path / "ends" / "summary.json").read_text())["variants"]["PM"]
     assert summary["status"] == "terminated"
     assert summary["error"] is None
     assert summary["note"] == "component 'flowfield' ended the simulation at t = 0.25 s"
     assert summary["steps"] == round(0.25 / H) and summary["end_time"] == 0.25
     csv = read_csv(tmp_path / "ends" / "PM.csv")
-    np.testing.assert_array_equal(csv["time"], np.arange(round(0.25 / H) + 1) * H)  # every row up to its last successful time
+    np.testing.assert_array_equal(
+        csv["time"], np.arange(round(0.25 / H) + 1) * H
+    )  # every row up to its last successful time
     assert csv["flowfield.steps"][-1] == round(0.25 / H)
     assert np.all(np.isfinite(csv["plant.speed"]))
 
@@ -95,7 +112,10 @@ def test_an_fmu_that_returns_fmi2error_fails_the_run_with_its_message(tmp_path, 
     data = _steady(str(uniform_c_fmu), fail_at=0.125)
     data["recording"]["output"] = str(tmp_path / "fails")
     scenario.write_text(json.dumps(data))
-    assert main([str(scenario), "--variant", "PM", "--stop", "0.5", "--fmu-dir", str(fmu_dir), "--no-plots", "--quiet"]) == 1
+    assert (
+        main([str(scenario), "--variant", "PM", "--stop", "0.5", "--fmu-dir", str(fmu_dir), "--no-plots", "--quiet"])
+        == 1
+    )
     err = capsys.readouterr().err
     assert f"component 'flowfield' failed at t = 0.125 s: doStep(t = 0.125 s, h = {H:g} s) returned error" in err, err
     assert "flowfield: deliberate error at t = 0.125 s (fail_at = 0.125 s)" in err, err
@@ -115,11 +135,12 @@ def test_the_c_fmu_validates_and_exports_every_common_and_co_simulation_function
     assert validate_fmu(str(uniform_c_fmu)) == []
 
     header = (Path(fmpy.__file__).parent / "c-code" / "fmi2Functions.h").read_text()
-    declarations = header[header.index("FMI2_Export fmi2GetTypesPlatformTYPE"):]
+    declarations = header[header.index("FMI2_Export fmi2GetTypesPlatformTYPE") :]
     model_exchange = declarations.index("Functions for FMI2 for Model Exchange")
     co_simulation = declarations.index("Functions for FMI2 for Co-Simulation")
-    wanted = re.findall(r"FMI2_Export\s+\w+TYPE\s+(fmi2\w+);",
-                        declarations[:model_exchange] + declarations[co_simulation:])
+    wanted = re.findall(
+        r"FMI2_Export\s+\w+TYPE\s+(fmi2\w+);", declarations[:model_exchange] + declarations[co_simulation:]
+    )
     assert len(wanted) == 34
     with zipfile.ZipFile(uniform_c_fmu) as z:
         z.extract("binaries/linux64/UniformFlow.so", tmp_path)
@@ -135,8 +156,10 @@ def test_log_messages_of_two_instances_reach_their_own_slave(uniform_c_fmu):
     try:
         a.start_up(0.0, 1.0, {"current_u": 0.5})
         b.start_up(0.0, 1.0, {"current_u": -0.5})
-        assert got == [("a", "a", "ok", "a: kind: uniform, current (0.5, 0) m/s"),
-                       ("b", "b", "ok", "b: kind: uniform, current (-0.5, 0) m/s")]
+        assert got == [
+            ("a", "a", "ok", "a: kind: uniform, current (0.5, 0) m/s"),
+            ("b", "b", "ok", "b: kind: uniform, current (-0.5, 0) m/s"),
+        ]
         with pytest.raises(SlaveError, match="kind: expected 'uniform', got 'karman'"):
             FmuSlave(uniform_c_fmu, "k").start_up(0.0, 1.0, {"kind": "karman"})
     finally:

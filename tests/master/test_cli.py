@@ -1,4 +1,5 @@
 """The command line and the output folder, with in-process fakes (fast) and the shipped scenarios' shape."""
+
 from __future__ import annotations
 
 import io
@@ -58,7 +59,10 @@ def test_cli_runs_every_variant_and_writes_the_output_folder(tmp_path, capsys, m
     np.testing.assert_array_equal(high["g.y"], 3 * low["g.y"])
     summary = json.loads((out / "summary.json").read_text())
     assert list(summary["variants"]) == ["low", "high"]
-    assert summary["segments"] == [{"start": 0.0, "stop": 0.02, "v_ref": 0.0}, {"start": 0.02, "stop": 0.05, "v_ref": 0.5}]
+    assert summary["segments"] == [
+        {"start": 0.0, "stop": 0.02, "v_ref": 0.0},
+        {"start": 0.02, "stop": 0.05, "v_ref": 0.5},
+    ]
     for v in ("low", "high"):
         entry = summary["variants"][v]
         assert entry["status"] == "ok" and entry["steps"] == 50 and entry["csv"] == f"{v}.csv"
@@ -112,8 +116,13 @@ def _run_until_rows_then_signal(tmp_path: Path, data: dict, signum: int, min_row
     """Run the CLI on ``data`` in a subprocess, send ``signum`` once the CSV has ``min_rows`` rows; (rc, stderr)."""
     path = write(tmp_path, data)
     out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--quiet", "--no-plots"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--quiet", "--no-plots"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     csv = out / "long.csv"
     deadline = time.monotonic() + 120
     try:
@@ -135,11 +144,19 @@ def test_sigterm_keeps_the_rows_and_the_summary(where, tmp_path, request):
     # long enough never to finish (1e6 steps); the gain as an FMU puts most of the step inside pythonfmu,
     # where a KeyboardInterrupt raised at once would be reported by pythonfmu as a fatal doStep error
     gain = {"model": GAIN} if where == "in-process" else {"fmu": str(request.getfixturevalue("gain_fmu"))}
-    data = dict(SCENARIO, components={"c": {"model": CLOCK}, "g": gain}, time={"stop": 1000.0, "step": 0.001},
-                events=[], variants={"long": {"g.k": 3.0}}, recording={"variables": ["c.ramp", "g.y"]})
+    data = dict(
+        SCENARIO,
+        components={"c": {"model": CLOCK}, "g": gain},
+        time={"stop": 1000.0, "step": 0.001},
+        events=[],
+        variants={"long": {"g.k": 3.0}},
+        recording={"variables": ["c.ramp", "g.y"]},
+    )
     rc, err, out = _run_until_rows_then_signal(tmp_path, data, signal.SIGTERM)
     assert rc == 143, err
-    assert err.strip().splitlines() == ["error: terminated (SIGTERM); the rows computed so far are in the CSV files"], err
+    assert err.strip().splitlines() == ["error: terminated (SIGTERM); the rows computed so far are in the CSV files"], (
+        err
+    )
     text = (out / "long.csv").read_text()
     assert text.endswith("\n"), "the run stops between macro steps: no half-written row"
     tab = read_csv(out / "long.csv")

@@ -1,4 +1,5 @@
 """steady.json through the real FMUs: both set speeds reached, and the summary agrees with the CSV."""
+
 from __future__ import annotations
 
 import json
@@ -40,8 +41,9 @@ def test_steady_reaches_both_set_speeds(steady):
         for t_end, v_ref in ((15.0, 0.4), (30.0, 0.5)):
             sel = (t > t_end - LAST_PART) & (t <= t_end)
             mean = np.trapezoid(v[sel], t[sel]) / (t[sel][-1] - t[sel][0])
-            assert abs(mean - v_ref) <= SPEED_TOLERANCE * v_ref, \
+            assert abs(mean - v_ref) <= SPEED_TOLERANCE * v_ref, (
                 f"{variant}: mean speed {mean:.4f} m/s over [{t_end - LAST_PART}, {t_end}] s, set {v_ref} m/s"
+            )
 
 
 def test_summary_metrics_agree_with_the_csv(steady):
@@ -101,8 +103,10 @@ def _check_window_efficiency_and_lag(tab, seg, variant):
     assert seg["periods_used"] == last - first, where
 
     # the works are differences of the plant's cumulative integrals, interpolated at the period boundaries
-    at = {n: np.interp([ta, tz], t, tab[f"plant.{n}"]) for n in
-          ("useful_work", "work1", "work2", "work1_positive", "work2_positive")}
+    at = {
+        n: np.interp([ta, tz], t, tab[f"plant.{n}"])
+        for n in ("useful_work", "work1", "work2", "work1_positive", "work2_positive")
+    }
     d = {n: float(v[1] - v[0]) for n, v in at.items()}
     useful, net, positive = d["useful_work"], d["work1"] + d["work2"], d["work1_positive"] + d["work2_positive"]
     assert useful > 0 and positive >= net > useful, (where, useful, net, positive)
@@ -110,8 +114,16 @@ def _check_window_efficiency_and_lag(tab, seg, variant):
     assert useful / positive == pytest.approx(seg["efficiency_positive"], rel=1e-9), where
     # and they agree with the trapezoid rule on the sampled powers, to its error at the recording step
     tw, (useful_power, p1, p2, th, th_ref, ph) = _window(
-        t, ta, tz, tab["plant.thrust"] * tab["plant.speed"], tab["plant.power1"], tab["plant.power2"],
-        tab["plant.theta10"], tab["controller.theta10_ref"], phi)
+        t,
+        ta,
+        tz,
+        tab["plant.thrust"] * tab["plant.speed"],
+        tab["plant.power1"],
+        tab["plant.power2"],
+        tab["plant.theta10"],
+        tab["controller.theta10_ref"],
+        phi,
+    )
     dt = np.diff(tw)
     trap = lambda y: float(np.sum(0.5 * (y[1:] + y[:-1]) * dt))  # noqa: E731
     assert trap(useful_power) == pytest.approx(useful, rel=SAMPLED_TOLERANCE), where
@@ -131,4 +143,8 @@ def test_karman_follows_both_set_speeds_in_closed_loop(tmp_path, fmu_dir):
     for variant in ("PM", "VMM"):
         for seg in summary["variants"][variant]["metrics"]["segments"]:
             # the street's vortices pass every 2-3 s, so the tail-beat mean of the steady window is the measure
-            assert abs(seg["mean_speed"] - seg["v_ref"]) <= SPEED_TOLERANCE * seg["v_ref"], (variant, seg["v_ref"], seg["mean_speed"])
+            assert abs(seg["mean_speed"] - seg["v_ref"]) <= SPEED_TOLERANCE * seg["v_ref"], (
+                variant,
+                seg["v_ref"],
+                seg["mean_speed"],
+            )

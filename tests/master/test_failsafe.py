@@ -1,5 +1,6 @@
 """Failures around a run: a full disk, a folder removed mid-run, the component to blame, a fatal FMU not
 loaded again, SIGHUP (also with the terminal gone), and the extraction folders a killed run leaves."""
+
 from __future__ import annotations
 
 import contextlib
@@ -90,8 +91,13 @@ def full_disk(tmp_path: Path, monkeypatch, size_kib: int):
     that many bytes only (the write error injected below the recorder). Yields (folder, kind)."""
     mnt = tmp_path / "small"
     mnt.mkdir()
-    mounted = os.geteuid() == 0 and subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(mnt)], capture_output=True).returncode == 0
+    mounted = (
+        os.geteuid() == 0
+        and subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(mnt)], capture_output=True
+        ).returncode
+        == 0
+    )
     try:
         if not mounted:
             _QuotaFile.quota = size_kib * 1024
@@ -110,13 +116,16 @@ def test_a_full_disk_leaves_whole_rows_and_one_line_exit_1(tmp_path, monkeypatch
         err = capsys.readouterr().err
         rows = check_rows(out / "long.csv")
         assert rows > 0 and rows % BATCH == 0, (kind, rows)  # whole blocks only: the failing one was cut off again
-        line = f"error: cannot write {out / 'long.csv'}: [Errno 28] No space left on device; its {rows} complete rows are kept"
+        line = (
+            f"error: cannot write {out / 'long.csv'}: [Errno 28] No space left on device; "
+            f"its {rows} complete rows are kept"
+        )
         # the summary fits in what cutting the CSV back freed, or the line says it could not be written
         if (out / "summary.json").exists():
             assert err == line + "\n", (kind, err)
             entry = json.loads((out / "summary.json").read_text())["variants"]["long"]
             assert entry["status"] == "failed" and entry["steps"] == rows - 1, entry
-            assert entry["error"] == line[len("error: "):]
+            assert entry["error"] == line[len("error: ") :]
         else:
             assert err == line + "; summary.json not written: [Errno 28] No space left on device\n", (kind, err)
         assert not list(out.glob("*.partial"))
@@ -136,7 +145,8 @@ def test_a_summary_that_cannot_be_written_is_said_so(tmp_path, monkeypatch, caps
         rows = check_rows(out / "long.csv")
         assert capsys.readouterr().err == (
             f"error: cannot write {out / 'long.csv'}: [Errno 28] No space left on device; its {rows} complete rows "
-            f"are kept; summary.json not written: [Errno 28] No space left on device\n"), kind
+            f"are kept; summary.json not written: [Errno 28] No space left on device\n"
+        ), kind
         assert not (out / "summary.json").exists()
 
 
@@ -186,8 +196,10 @@ def test_a_short_write_is_cut_back_to_the_last_whole_row(tmp_path, monkeypatch):
     rec.write(np.array([[0.0, 1.0], [0.001, 2.0]]))
     with pytest.raises(RecordingError) as info:
         rec.write(np.array([[0.002, 1.0 / 3.0], [0.003, 2.0 / 3.0]] * 4))
-    assert str(info.value) == f"cannot write {tmp_path / 'r.csv'}: [Errno 28] No space left on device; " \
-                              "its 2 complete rows are kept"
+    assert (
+        str(info.value) == f"cannot write {tmp_path / 'r.csv'}: [Errno 28] No space left on device; "
+        "its 2 complete rows are kept"
+    )
     assert (tmp_path / "r.csv").read_text() == "time [s],x [m]\n0.0,1.0\n0.001,2.0\n"
     with pytest.raises(RecordingError):  # and nothing more is written after a failure
         rec.write(np.array([[0.004, 0.0]]))
@@ -226,7 +238,8 @@ def test_a_signal_on_a_full_disk_says_what_could_not_be_written(tmp_path, monkey
     assert capsys.readouterr().err == (
         "error: hung up (SIGHUP); the rows computed so far are in the CSV files; but cannot write "
         f"{out / 'long.csv'}: [Errno 28] No space left on device; its {rows} complete rows are kept; "
-        "summary.json not written: [Errno 28] No space left on device\n")
+        "summary.json not written: [Errno 28] No space left on device\n"
+    )
 
 
 def _wait_for_rows(proc: subprocess.Popen, csv: Path, rows: int) -> None:
@@ -240,8 +253,13 @@ def _wait_for_rows(proc: subprocess.Popen, csv: Path, rows: int) -> None:
 def test_an_output_folder_removed_mid_run_is_one_line_exit_1(tmp_path):
     path = write(tmp_path, LONG)
     out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--quiet", "--no-plots"],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--quiet", "--no-plots"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         _wait_for_rows(proc, out / "long.csv", 1500)
         shutil.rmtree(out)
@@ -251,9 +269,11 @@ def test_an_output_folder_removed_mid_run_is_one_line_exit_1(tmp_path):
             proc.kill()
             proc.wait()
     assert proc.returncode == 1, err  # not 2, the code of a bad scenario
-    assert err == f"error: cannot write {out / 'long.csv'}: [Errno 2] No such file or directory; the file was " \
-                  "removed during the run, with the rows written before; summary.json not written: [Errno 2] " \
-                  "No such file or directory\n"
+    assert (
+        err == f"error: cannot write {out / 'long.csv'}: [Errno 2] No such file or directory; the file was "
+        "removed during the run, with the rows written before; summary.json not written: [Errno 2] "
+        "No such file or directory\n"
+    )
 
 
 # -- the component to blame --------------------------------------------------------------------------------
@@ -264,22 +284,28 @@ def plain_nan_fmu(fmu_dir: Path) -> Path:
 
 @pytest.mark.fmu
 @pytest.mark.parametrize("downstream", ["model", "fmu"])
-def test_a_non_finite_output_is_blamed_on_its_component_under_gauss_seidel(downstream, tmp_path, plain_nan_fmu,
-                                                                         gain_fmu):
+def test_a_non_finite_output_is_blamed_on_its_component_under_gauss_seidel(
+    downstream, tmp_path, plain_nan_fmu, gain_fmu
+):
     # the third-party FMU `src` checks nothing; Gauss-Seidel routes its NaN to g at once, and g fails on it
     # (in-process: a non-finite output; as our FMU: "non-finite input u"). `src` is declared last, so an
     # end-of-step check in declaration order would have blamed g.
     gain = {"model": GAIN} if downstream == "model" else {"fmu": str(gain_fmu)}
-    data = {"components": {"g": gain, "src": {"fmu": str(plain_nan_fmu), "start": {"nan_at": 0.005}}},
-            "connections": [["src.y", "g.u"]], "time": {"stop": 0.02, "step": H},
-            "algorithm": {"kind": "gauss-seidel", "order": ["src", "g"]}, "recording": {"variables": ["g.y"]}}
+    data = {
+        "components": {"g": gain, "src": {"fmu": str(plain_nan_fmu), "start": {"nan_at": 0.005}}},
+        "connections": [["src.y", "g.u"]],
+        "time": {"stop": 0.02, "step": H},
+        "algorithm": {"kind": "gauss-seidel", "order": ["src", "g"]},
+        "recording": {"variables": ["g.y"]},
+    }
     from cosim.master import run_scenario
 
     outcome = run_scenario(write(tmp_path, data), out=tmp_path / "o", plots=False)
     res = outcome.results["default"]
     assert res.status == "failed" and res.steps == 4, (res.steps, res.error)
-    assert res.error.startswith("component 'src' failed at t = 0.005 s: non-finite output y, routed to 'g', which "
-                                "then failed: "), res.error
+    assert res.error.startswith(
+        "component 'src' failed at t = 0.005 s: non-finite output y, routed to 'g', which then failed: "
+    ), res.error
     data["algorithm"]["kind"] = "jacobi"  # Jacobi checks before it routes: src is blamed by the end-of-step check
     res = run_scenario(write(tmp_path, data, "j"), out=tmp_path / "oj", plots=False).results["default"]
     assert res.error == "component 'src' failed at t = 0.005 s: non-finite output y", res.error
@@ -299,28 +325,44 @@ def test_a_missing_binary_names_the_component(tmp_path, plain_nan_fmu):
 
     res = run_scenario(write(tmp_path, data), out=tmp_path / "o", plots=False).results["default"]
     assert res.status == "failed"
-    assert res.error == f"component 'src' failed at t = 0 s: cannot load {fmu}: Cannot find shared library " \
-                        "binaries/linux64/PlainNan.so.", res.error
+    assert (
+        res.error == f"component 'src' failed at t = 0 s: cannot load {fmu}: Cannot find shared library "
+        "binaries/linux64/PlainNan.so."
+    ), res.error
 
 
 @pytest.mark.fmu
 def test_an_unknown_variable_and_a_fatal_fmu_not_loaded_again(tmp_path, fmu_dir):
     # in a process of its own: a pythonfmu FMU loaded again after fmi2Fatal crashed the process at exit
     ghost = build_ghost(fmu_dir / "plain_ghost")
-    data = {"components": {"src": {"fmu": str(ghost)}, "c": {"model": CLOCK}}, "connections": [], "time": {"stop": 0.01, "step": H},
-            "variants": {"first": {}, "second": {"c.scale": 2.0}}, "recording": {"variables": ["src.ghost", "c.t"]}}
+    data = {
+        "components": {"src": {"fmu": str(ghost)}, "c": {"model": CLOCK}},
+        "connections": [],
+        "time": {"stop": 0.01, "step": H},
+        "variants": {"first": {}, "second": {"c.scale": 2.0}},
+        "recording": {"variables": ["src.ghost", "c.t"]},
+    }
     path = write(tmp_path, data)
-    r = subprocess.run([sys.executable, "-m", "cosim.master", str(path), "--out", str(tmp_path / "o"), "--quiet",
-                        "--no-plots"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "cosim.master", str(path), "--out", str(tmp_path / "o"), "--quiet", "--no-plots"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 1, (r.returncode, r.stderr)
     lines = r.stderr.splitlines()
     assert len(lines) == 2 and "Traceback" not in r.stderr, r.stderr
-    assert lines[0].startswith("error: variant first: component 'src' failed at t = 0 s: getReal(ghost) returned "
-                               "fatal: the FMU does not know ghost (value reference 999), which its "
-                               "modelDescription.xml declares; FMU said: "), lines[0]
-    assert lines[1] == (f"error: variant second: component 'src' failed at t = 0 s: {ghost} is not loaded again: it "
-                        "returned fmi2Fatal earlier in this process (getReal(ghost) of component 'src' at t = 0 s), "
-                        "after which FMI allows no further call to it; run it in a new process"), lines[1]
+    assert lines[0].startswith(
+        "error: variant first: component 'src' failed at t = 0 s: getReal(ghost) returned "
+        "fatal: the FMU does not know ghost (value reference 999), which its "
+        "modelDescription.xml declares; FMU said: "
+    ), lines[0]
+    assert lines[1] == (
+        f"error: variant second: component 'src' failed at t = 0 s: {ghost} is not loaded again: it "
+        "returned fmi2Fatal earlier in this process (getReal(ghost) of component 'src' at t = 0 s), "
+        "after which FMI allows no further call to it; run it in a new process"
+    ), lines[1]
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert [v["status"] for v in summary["variants"].values()] == ["failed", "failed"]
     for name in ("first", "second"):
@@ -329,8 +371,20 @@ def test_an_unknown_variable_and_a_fatal_fmu_not_loaded_again(tmp_path, fmu_dir)
 
 # -- SIGHUP ------------------------------------------------------------------------------------------------
 def _start(path: Path, out: Path, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--no-plots", *kw.pop("args", ["--quiet"])],
-                            cwd=REPO, **kw)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cosim.master",
+            str(path),
+            "--out",
+            str(out),
+            "--no-plots",
+            *kw.pop("args", ["--quiet"]),
+        ],
+        cwd=REPO,
+        **kw,
+    )
 
 
 def test_sighup_keeps_the_rows_and_the_summary_exit_129(tmp_path):
@@ -382,8 +436,14 @@ def test_main_restores_the_sighup_handler(tmp_path):
 
 def test_sighup_ignored_under_nohup(tmp_path):
     out = tmp_path / "o"
-    proc = _start(write(tmp_path, LONG), out, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                  preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+    proc = _start(
+        write(tmp_path, LONG),
+        out,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN),
+    )
     try:
         _wait_for_rows(proc, out / "long.csv", 1500)
         proc.send_signal(signal.SIGHUP)
@@ -413,8 +473,9 @@ _EXTRACT_AND = textwrap.dedent("""
 
 def _extract_in_subprocess(fmu: Path, root: Path, then: str, **kw):
     env = dict(os.environ, ROBOFISH_EXTRACT_DIR=str(root), PYTHONPATH=str(REPO))
-    return subprocess.Popen([sys.executable, "-c", _EXTRACT_AND, str(fmu), then], env=env, stdout=subprocess.PIPE,
-                            text=True, cwd=REPO, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-c", _EXTRACT_AND, str(fmu), then], env=env, stdout=subprocess.PIPE, text=True, cwd=REPO, **kw
+    )
 
 
 @pytest.mark.fmu

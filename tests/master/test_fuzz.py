@@ -4,6 +4,7 @@ never a hang (each example runs under a time limit).
 
 ``ROBOFISH_FUZZ_SCALE=20 python -m pytest tests/master/test_fuzz.py`` runs 20 times the examples of the suite.
 """
+
 from __future__ import annotations
 
 import copy
@@ -29,25 +30,84 @@ GAIN = "tests.fakes.gain.model:GainModel"
 
 # no database: nothing is written into the source tree; an example slower than the deadline fails (a typical
 # one takes milliseconds), a hang is ended by LIMIT; the suite's share stays at about 20 s on two cores
-FUZZ = dict(database=None, deadline=5000, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                                                  HealthCheck.function_scoped_fixture])
+FUZZ = dict(
+    database=None,
+    deadline=5000,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.function_scoped_fixture],
+)
 SCALE = int(os.environ.get("ROBOFISH_FUZZ_SCALE", "1"))
 LIMIT = 10  # [s] per example: a hang fails the test instead of stalling the suite
 
 # keys of the format (so that random documents reach the deeper checks) and random text; never "model",
 # whose value a scenario imports: a fuzzer must not import arbitrary modules
-VOCABULARY = ["description", "components", "connections", "time", "algorithm", "events", "variants", "recording",
-              "metrics", "fmu", "start", "step_multiple", "stop", "step", "kind", "order", "init_sweeps", "set",
-              "variables", "output", "set_point", "from", "to", "plant", "controller", "flowfield", "v_ref",
-              "controller.v_ref", "plant.m0", "max_substep", "c", "g"]
+VOCABULARY = [
+    "description",
+    "components",
+    "connections",
+    "time",
+    "algorithm",
+    "events",
+    "variants",
+    "recording",
+    "metrics",
+    "fmu",
+    "start",
+    "step_multiple",
+    "stop",
+    "step",
+    "kind",
+    "order",
+    "init_sweeps",
+    "set",
+    "variables",
+    "output",
+    "set_point",
+    "from",
+    "to",
+    "plant",
+    "controller",
+    "flowfield",
+    "v_ref",
+    "controller.v_ref",
+    "plant.m0",
+    "max_substep",
+    "c",
+    "g",
+]
 keys = st.one_of(st.sampled_from(VOCABULARY), st.text(max_size=12)).filter(lambda k: k != "model")
-numbers = st.one_of(st.integers(), st.integers(min_value=-10**400, max_value=10**400),
-                    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0, 1, -1, 0.001, 1e-300, 1e308, 10**9]))
-scalars = st.one_of(st.none(), st.booleans(), numbers, st.text(max_size=20),
-                    st.sampled_from(["plant", "controller", "flowfield", "x.fmu", "all outputs", "jacobi", "gauss-seidel",
-                                     "plant.speed", "controller.M1", "/dev/null", "out\0put", "a\nb"]))
-documents = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=5),
-                                                          st.dictionaries(keys, inner, max_size=6)), max_leaves=40)
+numbers = st.one_of(
+    st.integers(),
+    st.integers(min_value=-(10**400), max_value=10**400),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0, 1, -1, 0.001, 1e-300, 1e308, 10**9]),
+)
+scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    numbers,
+    st.text(max_size=20),
+    st.sampled_from(
+        [
+            "plant",
+            "controller",
+            "flowfield",
+            "x.fmu",
+            "all outputs",
+            "jacobi",
+            "gauss-seidel",
+            "plant.speed",
+            "controller.M1",
+            "/dev/null",
+            "out\0put",
+            "a\nb",
+        ]
+    ),
+)
+documents = st.recursive(
+    scalars,
+    lambda inner: st.one_of(st.lists(inner, max_size=5), st.dictionaries(keys, inner, max_size=6)),
+    max_leaves=40,
+)
 
 
 def checked(source: Path, **kw: Any) -> None:
@@ -140,12 +200,33 @@ def test_mutations_of_steady_json(doc, our_fmus, tmp_path):
 
 @pytest.mark.fmu
 @settings(max_examples=30 * SCALE, **FUZZ)
-@given(doc=steady_mutations(), options=st.lists(st.sampled_from([
-    ["--stop", "5"], ["--stop", "1e300"], ["--stop", "nan"], ["--stop", "-0"], ["--stop", "x"], ["--variant", "PM"],
-    ["--variant", "nope"], ["--algorithm", "jacobi"], ["--algorithm", "x"], ["--out", "/dev/null"], ["--out", "o"],
-    ["--out", "steady.json/o"], ["--quiet"], ["--bogus"]]), max_size=3))
-def test_check_on_mutations_of_steady_json_exits_0_or_2_with_one_line_each(doc, options, our_fmus, tmp_path, capsys,
-                                                                          monkeypatch):
+@given(
+    doc=steady_mutations(),
+    options=st.lists(
+        st.sampled_from(
+            [
+                ["--stop", "5"],
+                ["--stop", "1e300"],
+                ["--stop", "nan"],
+                ["--stop", "-0"],
+                ["--stop", "x"],
+                ["--variant", "PM"],
+                ["--variant", "nope"],
+                ["--algorithm", "jacobi"],
+                ["--algorithm", "x"],
+                ["--out", "/dev/null"],
+                ["--out", "o"],
+                ["--out", "steady.json/o"],
+                ["--quiet"],
+                ["--bogus"],
+            ]
+        ),
+        max_size=3,
+    ),
+)
+def test_check_on_mutations_of_steady_json_exits_0_or_2_with_one_line_each(
+    doc, options, our_fmus, tmp_path, capsys, monkeypatch
+):
     monkeypatch.chdir(tmp_path)
     path = tmp_path / "steady.json"
     path.write_text(json.dumps(doc, allow_nan=True))
@@ -163,13 +244,20 @@ def test_check_on_mutations_of_steady_json_exits_0_or_2_with_one_line_each(doc, 
 
 # -- the time grid: an accepted run has distinct time stamps (the oracle: the stamps themselves) --------------
 @settings(max_examples=300 * SCALE, **FUZZ)
-@given(t0=st.one_of(st.floats(-1e12, 1e12), st.sampled_from([0.0, 1.7e9, -1e6, 2.0**40])),
-       h=st.floats(1e-15, 1e3), n=st.integers(1, 2000))
+@given(
+    t0=st.one_of(st.floats(-1e12, 1e12), st.sampled_from([0.0, 1.7e9, -1e6, 2.0**40])),
+    h=st.floats(1e-15, 1e3),
+    n=st.integers(1, 2000),
+)
 def test_an_accepted_time_grid_has_distinct_time_stamps(t0, h, n, tmp_path):
     stop = t0 + n * h
     assume(math.isfinite(stop) and stop > t0)
-    data = {"components": {"c": {"model": CLOCK}, "g": {"model": GAIN}}, "connections": [["c.ramp", "g.u"]],
-            "time": {"start": t0, "stop": stop, "step": h}, "recording": {"output": str(tmp_path)}}
+    data = {
+        "components": {"c": {"model": CLOCK}, "g": {"model": GAIN}},
+        "connections": [["c.ramp", "g.u"]],
+        "time": {"start": t0, "stop": stop, "step": h},
+        "recording": {"output": str(tmp_path)},
+    }
     with time_limit(LIMIT):
         try:
             scn, _ = validate(tmp_path / "grid.json", build=False, data=data)

@@ -1,5 +1,6 @@
 """SSP 1.0 export and import (docs/ssp.md): schema-valid archives that say what the JSON says, and runs of them
 that record the JSON run's CSV byte for byte."""
+
 from __future__ import annotations
 
 import io
@@ -23,10 +24,12 @@ from fmus.build import build_component, fmu_path
 
 REPO = Path(__file__).resolve().parents[2]
 SCHEMAS = Path(fmpy.__file__).parent / "ssp" / "schema"
-NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "rfm": "urn:org.robofish-cosim:ssp-master:1"}
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "rfm": "urn:org.robofish-cosim:ssp-master:1",
+}
 #: Short runs: 100 macro steps of 1 ms.
 STOP = 0.1
 
@@ -70,8 +73,12 @@ def ssv_values(archive: Path) -> dict[str, dict[str, object]]:
             for p in etree.fromstring(files[pb.get("source")]).iterfind(".//ssv:Parameter", NS):
                 (v,) = list(p)
                 kind, text = etree.QName(v).localname, v.get("value")
-                values[p.get("name")] = {"Real": float, "Integer": int, "String": str,
-                                         "Boolean": lambda s: s == "true"}[kind](text)
+                values[p.get("name")] = {
+                    "Real": float,
+                    "Integer": int,
+                    "String": str,
+                    "Boolean": lambda s: s == "true",
+                }[kind](text)
         out[comp.get("name")] = values
     return out
 
@@ -83,15 +90,18 @@ def exported(tmp_path_factory, fmu_dir):
     result = {}
     for scenario, variant in (("steady", "PM"), ("karman", "VMM")):
         stream = io.StringIO()
-        path = ssp.export(REPO / f"{scenario}.json", variant, out / f"{scenario}_{variant}.ssp", fmu_dir=fmu_dir,
-                          stream=stream)
+        path = ssp.export(
+            REPO / f"{scenario}.json", variant, out / f"{scenario}_{variant}.ssp", fmu_dir=fmu_dir, stream=stream
+        )
         result[scenario, variant] = path, stream.getvalue()
     return result
 
 
 @pytest.fixture(scope="module")
 def clock_fmu(fmu_dir: Path) -> Path:
-    return build_component(REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "ssp_fakes", package="robofish_fake_clock")
+    return build_component(
+        REPO / "tests" / "fakes" / "clock", "Clock", fmu_dir / "ssp_fakes", package="robofish_fake_clock"
+    )
 
 
 # -- export ---------------------------------------------------------------------------------------------
@@ -122,8 +132,10 @@ def test_the_archive_says_what_the_scenario_says(exported, scenario, variant, fm
     assert [c.get("name") for c in comps] == list(spec["components"])
     for c in comps:  # the FMU the master builds, byte for byte
         assert files[c.get("source")] == fmu_path(spec["components"][c.get("name")]["fmu"], fmu_dir).read_bytes()
-    conns = [[f"{c.get('startElement')}.{c.get('startConnector')}", f"{c.get('endElement')}.{c.get('endConnector')}"]
-             for c in root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)]
+    conns = [
+        [f"{c.get('startElement')}.{c.get('startConnector')}", f"{c.get('endElement')}.{c.get('endConnector')}"]
+        for c in root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)
+    ]
     assert conns == spec["connections"]
     # each connected connector is declared with the unit of the FMU's variable
     for end in (0, 1):
@@ -148,7 +160,10 @@ def test_the_archive_says_what_the_scenario_says(exported, scenario, variant, fm
         for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
             assert int(base.get(k, 0)) == (getattr(defined[name], k) if defined[name] else 0), (name, k)
     exp = root.find("ssd:DefaultExperiment", NS)
-    assert (float(exp.get("startTime")), float(exp.get("stopTime"))) == (spec["time"].get("start", 0.0), spec["time"]["stop"])
+    assert (float(exp.get("startTime")), float(exp.get("stopTime"))) == (
+        spec["time"].get("start", 0.0),
+        spec["time"]["stop"],
+    )
     # parameter values: start values, then the variant's overrides
     expected = {name: dict(c.get("start", {})) for name, c in spec["components"].items()}
     for ref, value in spec["variants"][variant].items():
@@ -160,8 +175,10 @@ def test_the_archive_says_what_the_scenario_says(exported, scenario, variant, fm
     alg = master.find("rfm:Algorithm", NS)
     assert alg.get("kind") == spec["algorithm"]["kind"]
     assert [o.get("element") for o in alg.findall("rfm:Order", NS)] == spec["algorithm"]["order"]
-    events = [(float(e.get("time")), [(s.get("element"), s.get("variable"), float(s.get("value"))) for s in e])
-              for e in master.findall("rfm:Event", NS)]
+    events = [
+        (float(e.get("time")), [(s.get("element"), s.get("variable"), float(s.get("value"))) for s in e])
+        for e in master.findall("rfm:Event", NS)
+    ]
     assert events == [(ev["time"], [(*k.split("."), v) for k, v in ev["set"].items()]) for ev in spec["events"]]
 
 
@@ -174,12 +191,25 @@ def test_export_warns_in_one_line_that_events_are_for_our_master_only(exported):
 
 def test_reject_events_fails_with_one_line_naming_the_events(tmp_path, capsys, fmu_dir):
     out = tmp_path / "x.ssp"
-    rc = ssp.main(["export", str(REPO / "steady.json"), "--variant", "PM", "-o", str(out), "--reject-events",
-                   "--fmu-dir", str(fmu_dir)])
+    rc = ssp.main(
+        [
+            "export",
+            str(REPO / "steady.json"),
+            "--variant",
+            "PM",
+            "-o",
+            str(out),
+            "--reject-events",
+            "--fmu-dir",
+            str(fmu_dir),
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and not out.exists()
-    assert err.splitlines() == [f"error: {REPO / 'steady.json'}: events[0]: SSP 1.0 has no events (--reject-events), "
-                                "and the scenario sets values at t = 15 s (controller.v_ref = 0.5)"]
+    assert err.splitlines() == [
+        f"error: {REPO / 'steady.json'}: events[0]: SSP 1.0 has no events (--reject-events), "
+        "and the scenario sets values at t = 15 s (controller.v_ref = 0.5)"
+    ]
 
 
 def test_an_event_at_the_start_is_a_start_value_and_needs_no_warning(tmp_path, fmu_dir):
@@ -200,12 +230,17 @@ def test_export_is_deterministic(exported, tmp_path, fmu_dir):
     assert again.read_bytes() == archive.read_bytes()
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--variant", "PMX"], "steady.json: --variant: no variant 'PMX'; the scenario has PM, VMM, PM_open_loop_bio"),
-    ([], "steady.json: --variant: expected one of the scenario's variants: PM, VMM, PM_open_loop_bio"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--variant", "PMX"], "steady.json: --variant: no variant 'PMX'; the scenario has PM, VMM, PM_open_loop_bio"),
+        ([], "steady.json: --variant: expected one of the scenario's variants: PM, VMM, PM_open_loop_bio"),
+    ],
+)
 def test_export_of_a_variant_that_does_not_exist_is_one_line_and_exit_2(args, message, tmp_path, capsys, fmu_dir):
-    rc = ssp.main(["export", str(REPO / "steady.json"), "-o", str(tmp_path / "x.ssp"), "--fmu-dir", str(fmu_dir)] + args)
+    rc = ssp.main(
+        ["export", str(REPO / "steady.json"), "-o", str(tmp_path / "x.ssp"), "--fmu-dir", str(fmu_dir)] + args
+    )
     err = capsys.readouterr().err
     assert rc == 2 and err.splitlines() == [f"error: {REPO}/{message}"]
 
@@ -214,19 +249,28 @@ def test_export_of_a_missing_scenario_or_an_in_process_model_is_refused(tmp_path
     assert ssp.main(["export", str(tmp_path / "none.json")]) == 2
     assert capsys.readouterr().err.splitlines() == [f"error: scenario file not found: {tmp_path / 'none.json'}"]
     path = tmp_path / "inproc.json"
-    path.write_text(json.dumps({"components": {"c": {"model": "tests.fakes.clock.model:ClockModel"}},
-                                "connections": [], "time": {"stop": 0.01, "step": 0.001}}))
+    path.write_text(
+        json.dumps(
+            {
+                "components": {"c": {"model": "tests.fakes.clock.model:ClockModel"}},
+                "connections": [],
+                "time": {"stop": 0.01, "step": 0.001},
+            }
+        )
+    )
     assert ssp.main(["export", str(path), "-o", str(tmp_path / "x.ssp")]) == 2
     assert capsys.readouterr().err.splitlines() == [
-        f"error: {path}: components.c.model: runs in-process and has no FMU; an SSP system is made of FMUs"]
+        f"error: {path}: components.c.model: runs in-process and has no FMU; an SSP system is made of FMUs"
+    ]
 
 
 # -- import: the same run ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("scenario, variant", [("steady", "PM"), ("karman", "VMM")])
 def test_running_the_archive_records_the_json_runs_csv_byte_for_byte(exported, scenario, variant, tmp_path, fmu_dir):
     archive, _ = exported[scenario, variant]
-    a = run_scenario(REPO / f"{scenario}.json", out=tmp_path / "json", variants=[variant], stop=STOP, plots=False,
-                     fmu_dir=fmu_dir)
+    a = run_scenario(
+        REPO / f"{scenario}.json", out=tmp_path / "json", variants=[variant], stop=STOP, plots=False, fmu_dir=fmu_dir
+    )
     b = run_scenario(archive, out=tmp_path / "ssp", stop=STOP, plots=False)
     assert a.ok and b.ok and list(b.results) == [variant]
     csv = (tmp_path / "json" / f"{variant}.csv").read_bytes()
@@ -256,9 +300,11 @@ def test_a_system_of_third_party_fmus_round_trips_every_master_setting(tmp_path,
     events at and after the start, a recording list and the set point."""
     spec = {
         "description": "clock -> gain -> gain",
-        "components": {"c": {"fmu": str(clock_fmu), "step_multiple": 2, "start": {"scale": 2}},
-                       "g": {"fmu": str(gain_fmu), "start": {"k": 3.0, "label": "first"}},
-                       "g2": {"fmu": str(gain_fmu)}},
+        "components": {
+            "c": {"fmu": str(clock_fmu), "step_multiple": 2, "start": {"scale": 2}},
+            "g": {"fmu": str(gain_fmu), "start": {"k": 3.0, "label": "first"}},
+            "g2": {"fmu": str(gain_fmu)},
+        },
         "connections": [["c.ramp", "g.u"], ["g.y", "g2.u"]],
         "time": {"start": 0.5, "stop": 0.52, "step": 0.001},
         "algorithm": {"kind": "jacobi", "init_sweeps": 2},
@@ -289,8 +335,9 @@ def test_the_run_reads_the_ssd_and_ssv_not_a_copy_of_the_json(exported, tmp_path
     files = members(archive)
     ssv_text = files["resources/controller.ssv"].replace(b'value="0.4"', b'value="0.45"')
     ssd_text = files["SystemStructure.ssd"].replace(b'rfm:Event time="15.0"', b'rfm:Event time="0.1"')
-    edited = rewrite(archive, tmp_path / "edited.ssp", **{"resources/controller.ssv": ssv_text,
-                                                          "SystemStructure.ssd": ssd_text})
+    edited = rewrite(
+        archive, tmp_path / "edited.ssp", **{"resources/controller.ssv": ssv_text, "SystemStructure.ssd": ssd_text}
+    )
     out = run_scenario(edited, out=tmp_path / "run", stop=0.15, plots=False)
     assert out.ok
     v_ref = read_csv(tmp_path / "run" / "PM.csv")["controller.v_ref"]
@@ -301,16 +348,22 @@ def test_inline_prefixed_and_system_level_bindings_apply_in_the_standards_order(
     archive, _ = exported["steady", "PM"]
     ssd = members(archive)["SystemStructure.ssd"]
     own = b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/controller.ssv"/>'
-    inline = (own + b'<ssd:ParameterBinding prefix="v_"><ssd:ParameterValues>'
-              b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="PM">'
-              b'<ssv:Parameters><ssv:Parameter name="ref"><ssv:Real value="0.41"/></ssv:Parameter>'
-              b'<ssv:Parameter name="cmd_max"><ssv:Real value="1.5"/></ssv:Parameter></ssv:Parameters>'
-              b'</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>')
-    system_level = (b'<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
-                    b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="PM">'
-                    b'<ssv:Parameters><ssv:Parameter name="controller.v_ref"><ssv:Real value="0.42"/></ssv:Parameter>'
-                    b'<ssv:Parameter name="flowfield.drift"><ssv:Boolean value="false"/></ssv:Parameter></ssv:Parameters>'
-                    b'</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>')
+    inline = (
+        own + b'<ssd:ParameterBinding prefix="v_"><ssd:ParameterValues>'
+        b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" '
+        b'name="PM">'
+        b'<ssv:Parameters><ssv:Parameter name="ref"><ssv:Real value="0.41"/></ssv:Parameter>'
+        b'<ssv:Parameter name="cmd_max"><ssv:Real value="1.5"/></ssv:Parameter></ssv:Parameters>'
+        b"</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>"
+    )
+    system_level = (
+        b"<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+        b'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" '
+        b'name="PM">'
+        b'<ssv:Parameters><ssv:Parameter name="controller.v_ref"><ssv:Real value="0.42"/></ssv:Parameter>'
+        b'<ssv:Parameter name="flowfield.drift"><ssv:Boolean value="false"/></ssv:Parameter></ssv:Parameters>'
+        b"</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
+    )
     assert own in ssd
     changed = ssd.replace(own, inline).replace(b"<ssd:Elements>", system_level + b"<ssd:Elements>", 1)
     scn, _ = ssp.validate_ssp(rewrite(archive, tmp_path / "bound.ssp", **{"SystemStructure.ssd": changed}))
@@ -318,7 +371,9 @@ def test_inline_prefixed_and_system_level_bindings_apply_in_the_standards_order(
     assert scn.components["flowfield"].start["drift"] is False
 
 
-def test_without_our_annotation_the_step_comes_from_an_osp_annotation_or_the_archive_is_refused(exported, tmp_path, capsys):
+def test_without_our_annotation_the_step_comes_from_an_osp_annotation_or_the_archive_is_refused(
+    exported, tmp_path, capsys
+):
     archive, _ = exported["steady", "PM"]
     root = ssd_of(archive)
     root.remove(root.find("ssd:Annotations", NS))
@@ -326,13 +381,18 @@ def test_without_our_annotation_the_step_comes_from_an_osp_annotation_or_the_arc
     assert master_main([str(bare), "--check"]) == 2
     assert capsys.readouterr().err.splitlines() == [
         f"error: {bare}: SystemStructure.ssd line 1: no communication step size: SSP 1.0 has none; give it as stepSize "
-        "in an ssc:Annotation of type org.robofish-cosim.master (docs/ssp.md)"]
+        "in an ssc:Annotation of type org.robofish-cosim.master (docs/ssp.md)"
+    ]
     exp = root.find("ssd:DefaultExperiment", NS)
-    exp.append(etree.fromstring(
-        '<ssd:Annotations xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
-        'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"><ssc:Annotation type="com.opensimulationplatform">'
-        '<osp:Algorithm xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">'
-        '<osp:FixedStepAlgorithm baseStepSize="0.002"/></osp:Algorithm></ssc:Annotation></ssd:Annotations>'))
+    exp.append(
+        etree.fromstring(
+            '<ssd:Annotations xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+            'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"><ssc:Annotation '
+            'type="com.opensimulationplatform">'
+            '<osp:Algorithm xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">'
+            '<osp:FixedStepAlgorithm baseStepSize="0.002"/></osp:Algorithm></ssc:Annotation></ssd:Annotations>'
+        )
+    )
     osp = rewrite(archive, tmp_path / "osp.ssp", **{"SystemStructure.ssd": etree.tostring(root)})
     scn, _ = ssp.validate_ssp(osp)
     assert (scn.step, scn.n_steps, scn.algorithm, scn.events, scn.variants) == (0.002, 15000, "jacobi", [], {})
@@ -357,33 +417,64 @@ def _wrong_unit(files: dict[str, bytes], comp: str, var: str) -> dict[str, bytes
 
 #: (case, change of the archive's members, expected message; ``{n}``: the line of the SSD's first changed byte)
 BAD = [
-    ("not a zip", lambda files: b"just text",
-     "{p}: not a zip archive; an .ssp is a zip with SystemStructure.ssd at its root"),
-    ("no SSD", lambda files: {k: v for k, v in files.items() if k != "SystemStructure.ssd"},
-     "{p}: no SystemStructure.ssd at the archive's root (SSP 1.0 requires one)"),
-    ("SSD not XML", lambda files: {**files, "SystemStructure.ssd": b"<ssd:System"},
-     "{p}: SystemStructure.ssd line 1: not well-formed XML: "),
-    ("SSD fails the XSD", _ssd_edit(b'<ssd:DefaultExperiment startTime', b'<ssd:DefaultExperiment startTme'),
-     "{p}: SystemStructure.ssd line {n}: Element 'ssd:DefaultExperiment', attribute 'startTme': "
-     "The attribute 'startTme' is not allowed."),
-    ("unknown component type", _ssd_edit(b'type="application/x-fmu-sharedlibrary"', b'type="application/x-ssp-package"'),
-     "{p}: SystemStructure.ssd line {n}: component 'plant' has type 'application/x-ssp-package'; "
-     "expected application/x-fmu-sharedlibrary (an FMU)"),
-    ("a parameter the FMU does not have", lambda files: {**files, "resources/controller.ssv":
-                                                          files["resources/controller.ssv"].replace(b'"v_ref"', b'"v_reff"')},
-     "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'"),
-    ("a parameter value our model rejects", lambda files: {**files, "resources/controller.ssv":
-                                                            files["resources/controller.ssv"].replace(b'"PM"', b'"PMX"')},
-     "{p}: resources/controller.ssv line 7: controller.mode: expected one of PM, VMM, got 'PMX'"),
-    ("a member outside the archive", lambda files: {**files, "../evil.txt": b"x"},
-     "{p}: ../evil.txt: archive member outside the archive's folder"),
-    ("a connector unit the FMU does not have", lambda files: _wrong_unit(files, *FIRST_INPUT),
-     "{p}: SystemStructure.ssd line {n}: %s.%s: unit 'furlong' here, " % FIRST_INPUT),
+    (
+        "not a zip",
+        lambda files: b"just text",
+        "{p}: not a zip archive; an .ssp is a zip with SystemStructure.ssd at its root",
+    ),
+    (
+        "no SSD",
+        lambda files: {k: v for k, v in files.items() if k != "SystemStructure.ssd"},
+        "{p}: no SystemStructure.ssd at the archive's root (SSP 1.0 requires one)",
+    ),
+    (
+        "SSD not XML",
+        lambda files: {**files, "SystemStructure.ssd": b"<ssd:System"},
+        "{p}: SystemStructure.ssd line 1: not well-formed XML: ",
+    ),
+    (
+        "SSD fails the XSD",
+        _ssd_edit(b"<ssd:DefaultExperiment startTime", b"<ssd:DefaultExperiment startTme"),
+        "{p}: SystemStructure.ssd line {n}: Element 'ssd:DefaultExperiment', attribute 'startTme': "
+        "The attribute 'startTme' is not allowed.",
+    ),
+    (
+        "unknown component type",
+        _ssd_edit(b'type="application/x-fmu-sharedlibrary"', b'type="application/x-ssp-package"'),
+        "{p}: SystemStructure.ssd line {n}: component 'plant' has type 'application/x-ssp-package'; "
+        "expected application/x-fmu-sharedlibrary (an FMU)",
+    ),
+    (
+        "a parameter the FMU does not have",
+        lambda files: {
+            **files,
+            "resources/controller.ssv": files["resources/controller.ssv"].replace(b'"v_ref"', b'"v_reff"'),
+        },
+        "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'",
+    ),
+    (
+        "a parameter value our model rejects",
+        lambda files: {
+            **files,
+            "resources/controller.ssv": files["resources/controller.ssv"].replace(b'"PM"', b'"PMX"'),
+        },
+        "{p}: resources/controller.ssv line 7: controller.mode: expected one of PM, VMM, got 'PMX'",
+    ),
+    (
+        "a member outside the archive",
+        lambda files: {**files, "../evil.txt": b"x"},
+        "{p}: ../evil.txt: archive member outside the archive's folder",
+    ),
+    (
+        "a connector unit the FMU does not have",
+        lambda files: _wrong_unit(files, *FIRST_INPUT),
+        "{p}: SystemStructure.ssd line {n}: %s.%s: unit 'furlong' here, " % FIRST_INPUT,
+    ),
 ]
 
 
 def _line_of(data: bytes, old: bytes) -> int:
-    return data[:data.index(old)].count(b"\n") + 1
+    return data[: data.index(old)].count(b"\n") + 1
 
 
 @pytest.mark.parametrize("case, change, expected", BAD, ids=[b[0] for b in BAD])
@@ -399,7 +490,7 @@ def test_bad_archives_get_one_line_naming_the_file_and_exit_2(case, change, expe
         rewrite(archive, bad, **{k: None for k in files if k not in changed}, **changed)
         old, new = files["SystemStructure.ssd"], changed.get("SystemStructure.ssd", b"")
         if new != old and new.startswith(old[:100]):
-            n = new[:next(i for i in range(len(old)) if old[i] != new[i])].count(b"\n") + 1
+            n = new[: next(i for i in range(len(old)) if old[i] != new[i])].count(b"\n") + 1
     rc = master_main([str(bad), "--check"])
     err = capsys.readouterr().err
     assert rc == 2, err
@@ -410,7 +501,9 @@ def test_bad_archives_get_one_line_naming_the_file_and_exit_2(case, change, expe
 def test_running_a_variant_the_archive_does_not_have_is_one_line_and_exit_2(exported, tmp_path, capsys):
     archive, _ = exported["steady", "PM"]
     assert master_main([str(archive), "--variant", "VMM", "--out", str(tmp_path)]) == 2
-    assert capsys.readouterr().err.splitlines() == [f"error: {archive}: --variant: no variant 'VMM'; the scenario has PM"]
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: {archive}: --variant: no variant 'VMM'; the scenario has PM"
+    ]
     assert list(tmp_path.iterdir()) == []
 
 
@@ -419,8 +512,11 @@ def test_only_builds_of_the_current_sources_are_checked_as_ours(build_fmu, gain_
     assert our_build_of(controller) == "controller" and our_build_of(gain_fmu) is None
     files = members(controller)
     info = json.loads(files["resources/robofish_build.json"])
-    other = rewrite(controller, tmp_path / "FishController.fmu", **{"resources/robofish_build.json":
-                                                                   json.dumps({**info, "source_digest": "0" * 64}).encode()})
+    other = rewrite(
+        controller,
+        tmp_path / "FishController.fmu",
+        **{"resources/robofish_build.json": json.dumps({**info, "source_digest": "0" * 64}).encode()},
+    )
     assert our_build_of(other) is None and our_build_of(tmp_path / "none.fmu") is None
 
 
@@ -433,7 +529,9 @@ def test_a_connection_with_a_transformation_is_refused(exported, tmp_path, capsy
     archive, _ = exported["steady", "PM"]
     ssd = members(archive)["SystemStructure.ssd"]
     (a, b) = (ref.split(".") for ref in json.loads((REPO / "steady.json").read_text())["connections"][0])
-    tag = f'<ssd:Connection startElement="{a[0]}" startConnector="{a[1]}" endElement="{b[0]}" endConnector="{b[1]}"'.encode()
+    tag = (
+        f'<ssd:Connection startElement="{a[0]}" startConnector="{a[1]}" endElement="{b[0]}" endConnector="{b[1]}"'
+    ).encode()
     old, new = tag + b"/>", tag + b'><ssc:LinearTransformation factor="2"/></ssd:Connection>'
 
     assert old in ssd
@@ -441,13 +539,17 @@ def test_a_connection_with_a_transformation_is_refused(exported, tmp_path, capsy
     assert master_main([str(bad), "--check"]) == 2
     assert capsys.readouterr().err.splitlines() == [
         f"error: {bad}: SystemStructure.ssd line {_line_of(ssd, old)}: ssc:LinearTransformation is not supported: "
-        "connections do not transform or convert values"]
+        "connections do not transform or convert values"
+    ]
 
 
 def test_the_command_line_prints_no_traceback_for_a_bad_archive(tmp_path):
     bad = tmp_path / "bad.ssp"
     bad.write_text("not a zip")
-    proc = subprocess.run([sys.executable, "-m", "cosim.master", str(bad)], capture_output=True, text=True,
-                          cwd=REPO, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim.master", str(bad)], capture_output=True, text=True, cwd=REPO, timeout=120
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert proc.stderr.splitlines() == [f"error: {bad}: not a zip archive; an .ssp is a zip with SystemStructure.ssd at its root"]
+    assert proc.stderr.splitlines() == [
+        f"error: {bad}: not a zip archive; an .ssp is a zip with SystemStructure.ssd at its root"
+    ]

@@ -6,6 +6,7 @@ it may not: hangs in a step and in initialization, a segfault, signals (SIGINT, 
 while a call is stuck, in-process and in a worker process. The timeouts here are 0.3-1 s, so each stuck run
 ends within a few seconds (docs/reliability.md).
 """
+
 from __future__ import annotations
 
 import io
@@ -48,8 +49,9 @@ def faulty_c(fmu_dir: Path) -> Path:
 def faulty_py(fmu_dir: Path) -> Path:
     from fmus.build import build_component
 
-    return build_component(REPO / "tests" / "fakes" / "faulty", "Faulty", fmu_dir / "fakes" / "py",
-                           package="robofish_fake_faulty")
+    return build_component(
+        REPO / "tests" / "fakes" / "faulty", "Faulty", fmu_dir / "fakes" / "py", package="robofish_fake_faulty"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +65,10 @@ def ghost_py(faulty_py: Path, fmu_dir: Path) -> Path:
             if item.filename == "modelDescription.xml":
                 xml = data.decode()
                 n = xml.count("<ScalarVariable ")
-                ghost = (f'<ScalarVariable name="ghost" valueReference="{n + 100}" causality="output" '
-                         'variability="continuous" initial="exact"><Real start="0.0"/></ScalarVariable>')
+                ghost = (
+                    f'<ScalarVariable name="ghost" valueReference="{n + 100}" causality="output" '
+                    'variability="continuous" initial="exact"><Real start="0.0"/></ScalarVariable>'
+                )
                 xml = xml.replace("</ModelVariables>", ghost + "</ModelVariables>")
                 data = xml.encode()
             dst.writestr(item, data)
@@ -75,9 +79,14 @@ def scenario(fmu: Path | str, start: dict, worker: bool = False, stop: float = 2
     f = {"model": fmu} if fmu == FAULTY_MODEL else {"fmu": str(fmu)}
     if worker:
         f["worker"] = True
-    return {"components": {"c": {"model": CLOCK}, "f": {**f, "start": start}},
-            "connections": [["c.ramp", "f.u"]], "time": {"stop": stop, "step": H},
-            "variants": {"first": {}, "second": {}}, "recording": {"variables": ["c.ramp", "f.y"]}, **extra}
+    return {
+        "components": {"c": {"model": CLOCK}, "f": {**f, "start": start}},
+        "connections": [["c.ramp", "f.u"]],
+        "time": {"stop": stop, "step": H},
+        "variants": {"first": {}, "second": {}},
+        "recording": {"variables": ["c.ramp", "f.y"]},
+        **extra,
+    }
 
 
 def write(tmp_path: Path, data: dict) -> Path:
@@ -102,13 +111,16 @@ def summary(out: Path) -> dict:
 
 
 # -- validation ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("value, message", [
-    (0, "expected a positive number of seconds, got a number 0"),
-    (-1.5, "expected a positive number of seconds, got a number -1.5"),
-    ("10", "expected a positive number of seconds, got a string '10'"),
-    (True, "expected a positive number of seconds, got true/false True"),
-    (1e6, "expected at most 86400 s (a day), got 1000000.0"),
-])
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        (0, "expected a positive number of seconds, got a number 0"),
+        (-1.5, "expected a positive number of seconds, got a number -1.5"),
+        ("10", "expected a positive number of seconds, got a string '10'"),
+        (True, "expected a positive number of seconds, got true/false True"),
+        (1e6, "expected at most 86400 s (a day), got 1000000.0"),
+    ],
+)
 def test_a_bad_step_timeout_is_one_line_at_its_json_path(tmp_path, capsys, value, message):
     data = scenario(FAULTY_MODEL, {}, algorithm={"step_timeout": value})
     path = write(tmp_path, data)
@@ -123,12 +135,14 @@ def test_a_bad_step_timeout_option_and_worker_key_are_one_line_each(tmp_path, ca
     path = write(tmp_path, data)
     assert main([str(path), "--check"]) == 2
     assert capsys.readouterr().err.splitlines() == [
-        f"error: {path}: components.c.worker: only an FMU runs in a worker process; a \"model\" runs in the master's",
-        f"error: {path}: components.f.worker: expected true or false, got a string"]
+        f'error: {path}: components.c.worker: only an FMU runs in a worker process; a "model" runs in the master\'s',
+        f"error: {path}: components.f.worker: expected true or false, got a string",
+    ]
     path = write(tmp_path, scenario(faulty_c, {}))
     assert main([str(path), "--check", "--step-timeout", "0"]) == 2
     assert capsys.readouterr().err.splitlines() == [
-        f"error: {path}: --step-timeout: expected a positive number of seconds, got a number 0.0"]
+        f"error: {path}: --step-timeout: expected a positive number of seconds, got a number 0.0"
+    ]
     assert main([str(path), "--check", "--step-timeout", "2.5", "--workers"]) == 0
 
 
@@ -136,17 +150,42 @@ def test_a_bad_step_timeout_option_and_worker_key_are_one_line_each(tmp_path, ca
 FAILURES = {
     # fault: (component, start values, the error, the rows before it); our wrapper reports a non-finite output
     # itself, as a failed step
-    "raise": ("py", {"fault": "raise", "at": AT}, "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
-              "returned discard; FMU said: f: step from t = 0.5 s failed: deliberate failure at t = 0.5 s", ROWS_BEFORE),
-    "nan": ("py", {"fault": "nan", "at": AT}, "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
-            "returned discard; FMU said: f: step from t = 0.5 s failed: non-finite output y at t = 0.501 s", ROWS_BEFORE),
-    "inf": ("py", {"fault": "inf", "at": AT}, "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
-            "returned discard; FMU said: f: step from t = 0.5 s failed: non-finite output y at t = 0.501 s", ROWS_BEFORE),
-    "error status": ("c", {"error_at": AT}, "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
-                     "returned error; FMU said: f: deliberate error at t = 0.5 s", ROWS_BEFORE),
+    "raise": (
+        "py",
+        {"fault": "raise", "at": AT},
+        "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
+        "returned discard; FMU said: f: step from t = 0.5 s failed: deliberate failure at t = 0.5 s",
+        ROWS_BEFORE,
+    ),
+    "nan": (
+        "py",
+        {"fault": "nan", "at": AT},
+        "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
+        "returned discard; FMU said: f: step from t = 0.5 s failed: non-finite output y at t = 0.501 s",
+        ROWS_BEFORE,
+    ),
+    "inf": (
+        "py",
+        {"fault": "inf", "at": AT},
+        "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
+        "returned discard; FMU said: f: step from t = 0.5 s failed: non-finite output y at t = 0.501 s",
+        ROWS_BEFORE,
+    ),
+    "error status": (
+        "c",
+        {"error_at": AT},
+        "component 'f' failed at t = 0.5 s: doStep(t = 0.5 s, h = 0.001 s) "
+        "returned error; FMU said: f: deliberate error at t = 0.5 s",
+        ROWS_BEFORE,
+    ),
     # pythonfmu logs the unknown value reference with status error (and returns a status below error)
-    "missing variable": ("ghost", {}, "component 'f' failed at t = 0 s: initialization failed; FMU said: "
-                         "f: getReal([4, 105]) failed: KeyError(105) | f: getReal([4, 105]) failed: KeyError(105)", 0),
+    "missing variable": (
+        "ghost",
+        {},
+        "component 'f' failed at t = 0 s: initialization failed; FMU said: "
+        "f: getReal([4, 105]) failed: KeyError(105) | f: getReal([4, 105]) failed: KeyError(105)",
+        0,
+    ),
 }
 
 
@@ -176,8 +215,9 @@ def test_a_failing_fmu_is_stopped_with_its_rows_and_the_next_variant_runs(tmp_pa
 
 
 def test_a_call_that_returns_after_its_timeout_stops_the_run_at_the_next_step(tmp_path):
-    data = scenario(FAULTY_MODEL, {"fault": "sleep", "at": 0.01, "seconds": 0.8}, stop=1.0,
-                    algorithm={"step_timeout": 0.3})
+    data = scenario(
+        FAULTY_MODEL, {"fault": "sleep", "at": 0.01, "seconds": 0.8}, stop=1.0, algorithm={"step_timeout": 0.3}
+    )
     t0 = time.monotonic()
     out = run_scenario(tmp_path / "s.json", out=tmp_path / "o", plots=False, data=data)
     assert time.monotonic() - t0 < 0.8 + GRACE, "the call returned: nothing waits beyond it"
@@ -194,8 +234,9 @@ def test_the_worker_path_gives_the_in_process_doubles(tmp_path, build_fmu, fmu_d
     for c in ("plant", "controller", "flowfield"):
         build_fmu(c)
     a = run_scenario(REPO / "steady.json", out=tmp_path / "a", variants=["PM"], stop=0.25, plots=False, fmu_dir=fmu_dir)
-    b = run_scenario(REPO / "steady.json", out=tmp_path / "b", variants=["PM"], stop=0.25, plots=False, fmu_dir=fmu_dir,
-                     workers=True)
+    b = run_scenario(
+        REPO / "steady.json", out=tmp_path / "b", variants=["PM"], stop=0.25, plots=False, fmu_dir=fmu_dir, workers=True
+    )
     assert a.results["PM"].status == b.results["PM"].status == "ok"
     assert (tmp_path / "a" / "PM.csv").read_bytes() == (tmp_path / "b" / "PM.csv").read_bytes()
     assert (tmp_path / "a" / "PM.log").read_text() == (tmp_path / "b" / "PM.log").read_text()
@@ -205,9 +246,14 @@ def test_the_worker_path_gives_the_in_process_doubles(tmp_path, build_fmu, fmu_d
 def start_cli(tmp_path: Path, data: dict, *options: str) -> tuple[subprocess.Popen, Path]:
     path = write(tmp_path, data)
     out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--quiet",
-                             "--no-plots", *options], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim.master", str(path), "--out", str(out), "--quiet", "--no-plots", *options],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     return proc, out
 
 
@@ -249,21 +295,34 @@ def alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.parametrize("where", ["c step", pytest.param("c init", marks=pytest.mark.slow),
-                                   pytest.param("python step", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "where",
+    ["c step", pytest.param("c init", marks=pytest.mark.slow), pytest.param("python step", marks=pytest.mark.slow)],
+)
 def test_a_hang_in_this_process_ends_it_after_the_timeout_with_rows_and_summary(tmp_path, request, where):
-    fmu, start = {"c step": ("faulty_c", {"hang_at": AT}), "c init": ("faulty_c", {"hang_in_init": 1.0}),
-                  "python step": ("faulty_py", {"fault": "hang", "at": AT})}[where]
+    fmu, start = {
+        "c step": ("faulty_c", {"hang_at": AT}),
+        "c init": ("faulty_c", {"hang_in_init": 1.0}),
+        "python step": ("faulty_py", {"fault": "hang", "at": AT}),
+    }[where]
     proc, out = start_cli(tmp_path, scenario(request.getfixturevalue(fmu), start), "--step-timeout", "1")
     rc, err, took = finish(proc, 60)
     assert took < 1 + GRACE + 10, took  # the timeout, the wait for a return, and the start-up on a loaded machine
     call, t, rows = ("exitInitializationMode", "0", 0) if where == "c init" else ("doStep", "0.5", ROWS_BEFORE)
     error = f"component 'f' timed out at t = {t} s: {call} did not return within 1 s (step_timeout)"
     assert rc == 1, err
-    assert err.splitlines() == [f"error: variant first: {error}; the rows computed so far are in first.csv, and the "
-                                "process ends"]
-    assert summary(out) == {"first": {"status": "timeout", "error": error, "steps": max(rows - 1, 0),
-                                      "csv": "first.csv", "log": "first.log"}}, "no further variant started"
+    assert err.splitlines() == [
+        f"error: variant first: {error}; the rows computed so far are in first.csv, and the process ends"
+    ]
+    assert summary(out) == {
+        "first": {
+            "status": "timeout",
+            "error": error,
+            "steps": max(rows - 1, 0),
+            "csv": "first.csv",
+            "log": "first.log",
+        }
+    }, "no further variant started"
     if rows:
         assert_rows_kept(out / "first.csv", rows)
     else:
@@ -325,8 +384,10 @@ def test_a_signal_during_a_stuck_c_call_ends_the_run_within_the_grace_period(tmp
         assert took < GRACE + 5, took
         entry = summary(out)
         assert list(entry) == ["first"] and entry["first"]["status"] == "interrupted", entry
-        assert re.fullmatch(rf"{signum.name} while component 'f' was stuck in doStep at t = 0.5 s for \d+\.\d s",
-                            entry["first"]["error"]), entry
+        assert re.fullmatch(
+            rf"{signum.name} while component 'f' was stuck in doStep at t = 0.5 s for \d+\.\d s",
+            entry["first"]["error"],
+        ), entry
         assert_rows_kept(out / "first.csv", ROWS_BEFORE)
     if worker:
         deadline = time.monotonic() + 5
@@ -353,8 +414,9 @@ def test_two_ctrl_c_during_a_stuck_python_call_end_it_cleanly(tmp_path, faulty_p
     assert rc == 130, err
     entry = summary(out)
     assert list(entry) == ["first"] and entry["first"]["status"] == "interrupted"
-    assert re.fullmatch(r"SIGINT while component 'f' was stuck in doStep at t = 0.5 s for \d+\.\d s",
-                        entry["first"]["error"]), entry
+    assert re.fullmatch(
+        r"SIGINT while component 'f' was stuck in doStep at t = 0.5 s for \d+\.\d s", entry["first"]["error"]
+    ), entry
     assert_rows_kept(out / "first.csv", ROWS_BEFORE)
 
 
@@ -379,8 +441,19 @@ def test_a_worker_ends_integer_outputs_and_errors_as_in_process(tmp_path, fmu_di
     data["components"]["flowfield"]["fmu"] = str(uniform_c_fmu)
     data["components"]["flowfield"]["start"].update(start)
     data["recording"]["variables"] = ["flowfield.steps", "flowfield.still_water", "flowfield.u0", "plant.speed"]
-    runs = [run_scenario(REPO / "steady.json", out=tmp_path / str(w), variants=["PM"], stop=0.5, plots=False,
-                         fmu_dir=fmu_dir, data=data, workers=w) for w in (False, True)]
+    runs = [
+        run_scenario(
+            REPO / "steady.json",
+            out=tmp_path / str(w),
+            variants=["PM"],
+            stop=0.5,
+            plots=False,
+            fmu_dir=fmu_dir,
+            data=data,
+            workers=w,
+        )
+        for w in (False, True)
+    ]
     a, b = (r.results["PM"] for r in runs)
     assert (a.status, a.steps) == (b.status, b.steps) == ("terminated" if "terminate_at" in start else "failed", 50)
     assert (a.note, a.error) == (b.note, b.error)
@@ -388,7 +461,9 @@ def test_a_worker_ends_integer_outputs_and_errors_as_in_process(tmp_path, fmu_di
         assert (tmp_path / "False" / name).read_bytes() == (tmp_path / "True" / name).read_bytes(), name
 
 
-@pytest.mark.parametrize("value, problem", [(0.5, None), (-2.0, "expected a positive number of seconds, got a number -2.0")])
+@pytest.mark.parametrize(
+    "value, problem", [(0.5, None), (-2.0, "expected a positive number of seconds, got a number -2.0")]
+)
 def test_the_step_timeout_goes_through_an_ssp_archive(tmp_path, fmu_dir, value, problem):
     from cosim import ssp
 
@@ -400,21 +475,27 @@ def test_the_step_timeout_goes_through_an_ssp_archive(tmp_path, fmu_dir, value, 
     if value != 0.5:  # an archive written by hand: checked as the scenario key, at its element
         with zipfile.ZipFile(archive) as z:
             members = {n: z.read(n) for n in z.namelist()}
-        members["SystemStructure.ssd"] = members["SystemStructure.ssd"].replace(b'stepTimeout="0.5"',
-                                                                                f'stepTimeout="{value!r}"'.encode())
+        members["SystemStructure.ssd"] = members["SystemStructure.ssd"].replace(
+            b'stepTimeout="0.5"', f'stepTimeout="{value!r}"'.encode()
+        )
         with zipfile.ZipFile(archive, "w") as z:
             for n, data in members.items():
                 z.writestr(n, data)
     if problem is None:
         scn, _ = master.load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
         assert scn.step_timeout == 0.5
-        default, _ = master.load(ssp.export(REPO / "steady.json", "PM", tmp_path / "d.ssp", fmu_dir=fmu_dir,
-                                            stream=io.StringIO()),
-                                 fmu_dir=fmu_dir, out=tmp_path / "o")
+        default, _ = master.load(
+            ssp.export(REPO / "steady.json", "PM", tmp_path / "d.ssp", fmu_dir=fmu_dir, stream=io.StringIO()),
+            fmu_dir=fmu_dir,
+            out=tmp_path / "o",
+        )
         assert default.step_timeout == 60.0
     else:
         with pytest.raises(master.ScenarioError) as err:
             master.load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
         lines = err.value.lines()
-        assert len(lines) == 1 and re.fullmatch(rf"{re.escape(str(archive))}: SystemStructure.ssd line \d+: "
-                                                rf"{re.escape(problem)}", lines[0]), lines
+        assert len(lines) == 1 and re.fullmatch(
+            rf"{re.escape(str(archive))}: SystemStructure.ssd line \d+: "
+            rf"{re.escape(problem)}",
+            lines[0],
+        ), lines

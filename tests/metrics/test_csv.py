@@ -1,4 +1,5 @@
 """The result-CSV reader: both header styles, delimiters, truncated last rows, and metrics after a round trip."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +14,9 @@ def write(path, text):
 
 
 def test_one_row_header_with_units_in_brackets(tmp_path):
-    p = write(tmp_path / "a.csv", "time [s],plant.speed [m/s],controller.phase [rad],flag\n"
-                                  "0,0.1,0,1\n0.001,0.2,0.5,0\n")
+    p = write(
+        tmp_path / "a.csv", "time [s],plant.speed [m/s],controller.phase [rad],flag\n0,0.1,0,1\n0.001,0.2,0.5,0\n"
+    )
     table = read_csv(p)
     assert list(table) == ["time", "plant.speed", "controller.phase", "flag"]
     assert table.units == {"time": "s", "plant.speed": "m/s", "controller.phase": "rad", "flag": ""}
@@ -30,7 +32,7 @@ def test_two_row_header_names_then_units(tmp_path):
 
 
 def test_semicolon_comments_blank_lines_and_quotes(tmp_path):
-    p = write(tmp_path / "c.csv", "# produced by a run\n\"time [s]\";\"a.b [N.m]\"\n\n0;1e-3\n# note\n1;-2.5\n")
+    p = write(tmp_path / "c.csv", '# produced by a run\n"time [s]";"a.b [N.m]"\n\n0;1e-3\n# note\n1;-2.5\n')
     table = read_csv(p)
     assert table.units == {"time": "s", "a.b": "N.m"}
     np.testing.assert_array_equal(table["a.b"], [1e-3, -2.5])
@@ -67,11 +69,26 @@ def test_header_only_and_duplicates(tmp_path):
 def test_metrics_survive_the_round_trip(tmp_path, style):
     t = np.arange(0, 8.0 + 5e-4, 1e-3)
     ph = 2 * np.pi * 2.2 * t
-    table = {"time": t, "controller.phase": ph, "plant.speed": 0.4 + 0.1 * np.sin(2 * ph),
-             "plant.theta10": 0.3 * np.sin(ph - 0.5), "controller.theta10_ref": 0.3 * np.sin(ph),
-             "plant.thrust": 1 + np.sin(2 * ph), "plant.power1": 1 + np.sin(ph), "plant.power2": np.cos(ph)}
-    units = {"time": "s", "controller.phase": "rad", "plant.speed": "m/s", "plant.theta10": "rad",
-             "controller.theta10_ref": "rad", "plant.thrust": "N", "plant.power1": "W", "plant.power2": "W"}
+    table = {
+        "time": t,
+        "controller.phase": ph,
+        "plant.speed": 0.4 + 0.1 * np.sin(2 * ph),
+        "plant.theta10": 0.3 * np.sin(ph - 0.5),
+        "controller.theta10_ref": 0.3 * np.sin(ph),
+        "plant.thrust": 1 + np.sin(2 * ph),
+        "plant.power1": 1 + np.sin(ph),
+        "plant.power2": np.cos(ph),
+    }
+    units = {
+        "time": "s",
+        "controller.phase": "rad",
+        "plant.speed": "m/s",
+        "plant.theta10": "rad",
+        "controller.theta10_ref": "rad",
+        "plant.thrust": "N",
+        "plant.power1": "W",
+        "plant.power2": "W",
+    }
     names = list(table)
     if style == "one-row":
         header = ",".join(f"{n} [{units[n]}]" for n in names) + "\n"

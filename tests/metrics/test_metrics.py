@@ -1,4 +1,5 @@
 """Metrics against synthetic signals with closed-form answers."""
+
 from __future__ import annotations
 
 import json
@@ -7,8 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import (compute_metrics, efficiency_per_period, period_averaged_speed, period_boundaries,
-                           reference_phase)
+from cosim.metrics import (
+    compute_metrics,
+    efficiency_per_period,
+    period_averaged_speed,
+    period_boundaries,
+    reference_phase,
+)
 
 DT = 1e-3
 
@@ -37,6 +43,7 @@ def dumps(result):
 
 # ---------------------------------------------------------------- periods
 
+
 def test_linear_phase_ramp_gives_exact_period_boundaries():
     f, offset = 2.5, 0.3
     t, fv, ph = run(10.0, f, phase0=offset)
@@ -58,11 +65,10 @@ def test_chirp_boundaries_within_interpolation_error():
     t, fv, ph = run(20.0, lambda t: f0 + c * t)
     tb = period_boundaries(t, ph)
     k = np.arange(0, int(ph[-1] / (2 * np.pi)) + 1)
-    exact = (-f0 + np.sqrt(f0 ** 2 + 2 * c * k)) / c  # f0 t + c t^2 / 2 = k
+    exact = (-f0 + np.sqrt(f0**2 + 2 * c * k)) / c  # f0 t + c t^2 / 2 = k
     # linear interpolation of phi between samples: time error <= phi'' dt^2 / (8 phi') = c dt^2 / (8 f)
     assert tb.size == exact.size
-    np.testing.assert_allclose(tb, exact, atol=c * DT ** 2 / (8 * f0) + 1e-12,
-                               err_msg="chirp period boundaries")
+    np.testing.assert_allclose(tb, exact, atol=c * DT**2 / (8 * f0) + 1e-12, err_msg="chirp period boundaries")
 
 
 def test_phase_from_frequency_and_from_reference_zero_crossings():
@@ -80,6 +86,7 @@ def test_phase_from_frequency_and_from_reference_zero_crossings():
 
 
 # ---------------------------------------------------------------- phase lag, amplitudes, torques
+
 
 @pytest.mark.parametrize("lag_deg", [30.0, 38.0, -20.0, 170.0])
 def test_phase_lag_recovered(lag_deg):
@@ -117,12 +124,13 @@ def test_torque_amplitude_and_rms():
     peak_err = A * (1 - math.cos(np.pi * f * DT))  # a sample may miss the crest by dt / 2
     assert seg["M1_amplitude"] == pytest.approx(A, abs=peak_err + 1e-12)
     assert seg["M2_amplitude"] == pytest.approx(A, abs=peak_err + 1e-12)
-    assert seg["M1_rms"] == pytest.approx(math.sqrt(c ** 2 + A ** 2 / 2), rel=1e-5)
+    assert seg["M1_rms"] == pytest.approx(math.sqrt(c**2 + A**2 / 2), rel=1e-5)
     assert seg["M2_rms"] == pytest.approx(A / math.sqrt(2), rel=1e-5)
     assert seg["periods_used"] == 8  # whole periods in [4, 8]: boundaries at 4.0, 4.5, ..., 8.0
 
 
 # ---------------------------------------------------------------- speed: mean, step response
+
 
 def ripple(ph):
     return 0.08 * np.sin(ph) + 0.05 * np.sin(2 * ph + 0.4)  # a periodic tail-beat ripple [m/s]
@@ -131,7 +139,7 @@ def ripple(ph):
 def ripple_residual_bound(f, dt):
     # error of the period average of a piecewise-linear interpolant of the ripple: <= max|r''| dt^2 / 8
     w = 2 * np.pi * f
-    return (0.08 * w ** 2 + 0.05 * (2 * w) ** 2) * dt ** 2 / 8
+    return (0.08 * w**2 + 0.05 * (2 * w) ** 2) * dt**2 / 8
 
 
 def test_mean_speed_over_whole_periods_ignores_ripple():
@@ -186,34 +194,39 @@ def test_second_order_overshoot():
     f, zeta, wn, v0, dv, t_step = 10.0, 0.3, 2.0, 0.4, 0.1, 5.0
     t, fv, ph = run(25.0, f)
     s = np.clip(t - t_step, 0.0, None)
-    wd = wn * math.sqrt(1 - zeta ** 2)
-    y = 1 - np.exp(-zeta * wn * s) * (np.cos(wd * s) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * s))
+    wd = wn * math.sqrt(1 - zeta**2)
+    y = 1 - np.exp(-zeta * wn * s) * (np.cos(wd * s) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * s))
     table = base_table(t, fv, ph, **{"plant.speed": v0 + dv * y + ripple(ph)})
     segs = [{"start": 0.0, "stop": t_step, "v_ref": v0}, {"start": t_step, "stop": 25.0, "v_ref": v0 + dv}]
     seg = compute_metrics(table, segs)["segments"][1]
-    os_exact = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+    os_exact = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
     # averaging over P = 1/f attenuates the peak by about wn^2 P^2 / 24; allow twice that plus the ripple residual
-    tol = os_exact * wn ** 2 / f ** 2 / 12 + 100 * ripple_residual_bound(f, DT) / dv
+    tol = os_exact * wn**2 / f**2 / 12 + 100 * ripple_residual_bound(f, DT) / dv
     assert seg["overshoot"] == pytest.approx(os_exact, abs=tol), (seg["overshoot"], os_exact)
     assert seg["peak_speed"] == pytest.approx(v0 + dv * (1 + os_exact / 100), abs=tol * dv / 100 + 1e-9)
     # settling oracle: last exit from the +-5 % band of the raw closed form, found by brute force on a fine grid
     ss = np.linspace(0.0, 20.0, 2_000_001)
-    yy = 1 - np.exp(-zeta * wn * ss) * (np.cos(wd * ss) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * ss))
+    yy = 1 - np.exp(-zeta * wn * ss) * (np.cos(wd * ss) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * ss))
     ts = ss[np.nonzero(np.abs(yy - 1) > 0.05)[0][-1]]
     # the average attenuates the oscillation by ~ wn^2 P^2 / 24 (x2 margin); the crossing moves by that / |y'(ts)|
-    slope = wn / math.sqrt(1 - zeta ** 2) * math.exp(-zeta * wn * ts) * abs(math.sin(wd * ts))
-    tol_ts = 0.05 * wn ** 2 / f ** 2 / 12 / slope + 1e-5 + DT
+    slope = wn / math.sqrt(1 - zeta**2) * math.exp(-zeta * wn * ts) * abs(math.sin(wd * ts))
+    tol_ts = 0.05 * wn**2 / f**2 / 12 / slope + 1e-5 + DT
     assert seg["settling_time"] == pytest.approx(ts, abs=tol_ts), (seg["settling_time"], ts, tol_ts)
 
 
 # ---------------------------------------------------------------- efficiency
 
+
 def test_constant_signals_give_exact_efficiency():
     f, F, v, P1, P2 = 2.0, 1.5, 0.4, 2.0, -0.5
     t, fv, ph = run(10.0, f)
     one = np.ones_like(t)
-    table = base_table(t, fv, ph, **{"plant.thrust": F * one, "plant.speed": v * one,
-                                     "plant.power1": P1 * one, "plant.power2": P2 * one})
+    table = base_table(
+        t,
+        fv,
+        ph,
+        **{"plant.thrust": F * one, "plant.speed": v * one, "plant.power1": P1 * one, "plant.power2": P2 * one},
+    )
     res = compute_metrics(table, [{"start": 0.0, "stop": 10.0, "v_ref": 0.4}])
     seg = res["segments"][0]
     assert seg["efficiency_printed"] == pytest.approx(F * v / (P1 + P2), rel=1e-12)
@@ -225,8 +238,14 @@ def test_constant_signals_give_exact_efficiency():
     np.testing.assert_allclose(series["time"], (np.arange(20) + 0.5) / f, atol=1e-9)
     # without power columns the joint powers are M * omega
     del table["plant.power1"], table["plant.power2"]
-    table.update({"plant.torque1": 4.0 * one, "plant.omega10": 0.5 * one,
-                  "plant.torque2": -1.0 * one, "plant.omega21": 0.5 * one})
+    table.update(
+        {
+            "plant.torque1": 4.0 * one,
+            "plant.omega10": 0.5 * one,
+            "plant.torque2": -1.0 * one,
+            "plant.omega21": 0.5 * one,
+        }
+    )
     seg = compute_metrics(table, [{"start": 0.0, "stop": 10.0, "v_ref": 0.4}])["segments"][0]
     assert seg["efficiency_printed"] == pytest.approx(F * v / (P1 + P2), rel=1e-12)
     assert seg["efficiency_positive"] == pytest.approx(F * v / P1, rel=1e-12)
@@ -236,17 +255,26 @@ def test_positive_only_differs_from_printed_as_by_hand():
     f, a, b, c, F, v = 2.0, 0.5, 1.5, 0.8, 1.0, 0.4
     t, fv, ph = run(10.0, f)
     p1 = a + b * np.sin(ph)  # negative over part of each period (b > a)
-    p2 = c * np.cos(ph)      # zero net work, positive half
-    table = base_table(t, fv, ph, **{"plant.thrust": F * (1 + np.sin(ph)), "plant.speed": v * (1 + np.sin(ph)),
-                                     "plant.power1": p1, "plant.power2": p2})
+    p2 = c * np.cos(ph)  # zero net work, positive half
+    table = base_table(
+        t,
+        fv,
+        ph,
+        **{
+            "plant.thrust": F * (1 + np.sin(ph)),
+            "plant.speed": v * (1 + np.sin(ph)),
+            "plant.power1": p1,
+            "plant.power2": p2,
+        },
+    )
     per = efficiency_per_period(table)
     T = 1 / f
     # by hand, per period: int max(a + b sin, 0) dphi = a (pi + 2 asin(a/b)) + 2 sqrt(b^2 - a^2); int max(c cos, 0) = 2c
     positive = T / (2 * np.pi) * (a * (np.pi + 2 * math.asin(a / b)) + 2 * math.sqrt(b * b - a * a) + 2 * c)
     net = a * T
-    useful = F * v * T * 1.5                 # int (1 + sin)^2 = 3/2 per unit period
-    product = F * v * T                      # mean thrust x mean speed x T
-    rtol = (2 * np.pi * f * DT) ** 2         # trapezoid on sampled sinusoids
+    useful = F * v * T * 1.5  # int (1 + sin)^2 = 3/2 per unit period
+    product = F * v * T  # mean thrust x mean speed x T
+    rtol = (2 * np.pi * f * DT) ** 2  # trapezoid on sampled sinusoids
     np.testing.assert_allclose(per["positive_joint_work"], positive, rtol=rtol, err_msg="positive joint work")
     np.testing.assert_allclose(per["net_joint_work"], net, rtol=rtol, err_msg="net joint work")
     np.testing.assert_allclose(per["useful_work"], useful, rtol=rtol)
@@ -260,8 +288,17 @@ def test_negative_net_work_gives_negative_printed_efficiency():
     f = 2.0
     t, fv, ph = run(6.0, f)
     one = np.ones_like(t)
-    table = base_table(t, fv, ph, **{"plant.thrust": 0.5 * one, "plant.speed": 0.4 * one,
-                                     "plant.power1": 0.3 * np.sin(ph) - 0.1, "plant.power2": 0.0 * one})
+    table = base_table(
+        t,
+        fv,
+        ph,
+        **{
+            "plant.thrust": 0.5 * one,
+            "plant.speed": 0.4 * one,
+            "plant.power1": 0.3 * np.sin(ph) - 0.1,
+            "plant.power2": 0.0 * one,
+        },
+    )
     seg = compute_metrics(table, [{"start": 0.0, "stop": 6.0, "v_ref": 0.4}])["segments"][0]
     assert seg["efficiency_printed"] == pytest.approx(0.2 / -0.1, rel=1e-4)
     assert seg["efficiency_positive"] > 0
@@ -269,14 +306,15 @@ def test_negative_net_work_gives_negative_printed_efficiency():
 
 # ---------------------------------------------------------------- robustness
 
+
 def test_too_little_data_gives_none_with_reason():
     f = 2.0
     t, fv, ph = run(0.3, f)
     one = np.ones_like(t)
-    table = base_table(t, fv, ph, **{"plant.speed": 0.1 * one, "plant.thrust": one,
-                                     "plant.power1": one, "plant.power2": one})
-    res = compute_metrics(table, [{"start": 0.0, "stop": 0.3, "v_ref": 0.4},
-                                  {"start": 0.3, "stop": 1.0, "v_ref": 0.5}])
+    table = base_table(
+        t, fv, ph, **{"plant.speed": 0.1 * one, "plant.thrust": one, "plant.power1": one, "plant.power2": one}
+    )
+    res = compute_metrics(table, [{"start": 0.0, "stop": 0.3, "v_ref": 0.4}, {"start": 0.3, "stop": 1.0, "v_ref": 0.5}])
     dumps(res)
     for seg in res["segments"]:
         for key in ("mean_speed", "phase_lag_joint1_deg", "efficiency_printed", "efficiency_positive", "rise_time"):
@@ -309,8 +347,14 @@ def test_missing_columns_give_none_with_reason():
 def test_columns_override_and_realistic_run_is_json_clean():
     t, fv, ph = run(30.0, lambda t: np.where(t < 15, 2.22, 2.44))
     vm = np.where(t < 15, 0.4 * (1 - np.exp(-t / 1.5)), 0.4 + 0.1 * (1 - np.exp(-(t - 15) / 1.5)))
-    table = {"t": t, "ref_phase": ph, "v": vm * (1 + 0.3 * np.sin(2 * ph)), "thrust": 2 * vm * (1 + np.sin(2 * ph)),
-             "P1": 0.5 + np.sin(ph), "P2": 0.2 + np.cos(ph)}
+    table = {
+        "t": t,
+        "ref_phase": ph,
+        "v": vm * (1 + 0.3 * np.sin(2 * ph)),
+        "thrust": 2 * vm * (1 + np.sin(2 * ph)),
+        "P1": 0.5 + np.sin(ph),
+        "P2": 0.2 + np.cos(ph),
+    }
     columns = {"time": "t", "phase": "ref_phase", "speed": "v", "thrust": "thrust", "power1": "P1", "power2": "P2"}
     segs = [{"start": 0.0, "stop": 15.0, "v_ref": 0.4}, {"start": 15.0, "stop": 30.0, "v_ref": 0.5}]
     res = compute_metrics(table, segs, columns)

@@ -1,4 +1,5 @@
 """The figures: one PNG per quantity, every variant in each legend, missing quantities skipped."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,11 +17,22 @@ def variant(scale: float, lag: float):
     vm = np.where(t < 6, 0.4 * (1 - np.exp(-t)), 0.4 + 0.1 * (1 - np.exp(-(t - 6))))
     M1, M2 = scale * np.sin(ph + 0.3), scale * 0.7 * np.sin(ph - 1.0)
     w10, w21 = 2 * np.cos(ph - lag), 5 * np.cos(ph - 1.8)
-    return {"time": t, "controller.phase": ph, "controller.frequency": f, "controller.v_ref": np.where(t < 6, 0.4, 0.5),
-            "plant.speed": vm * (1 + 0.3 * np.sin(2 * ph)), "plant.theta10": 0.3 * np.sin(ph - lag),
-            "controller.theta10_ref": 0.31 * np.sin(ph), "plant.omega21": w21, "plant.omega10": w10,
-            "plant.torque1": M1, "plant.torque2": M2, "plant.thrust": 2 * vm * (1 + np.sin(2 * ph)),
-            "controller.e1": np.tanh(np.sin(ph)), "controller.e2": np.tanh(np.cos(ph))}
+    return {
+        "time": t,
+        "controller.phase": ph,
+        "controller.frequency": f,
+        "controller.v_ref": np.where(t < 6, 0.4, 0.5),
+        "plant.speed": vm * (1 + 0.3 * np.sin(2 * ph)),
+        "plant.theta10": 0.3 * np.sin(ph - lag),
+        "controller.theta10_ref": 0.31 * np.sin(ph),
+        "plant.omega21": w21,
+        "plant.omega10": w10,
+        "plant.torque1": M1,
+        "plant.torque2": M2,
+        "plant.thrust": 2 * vm * (1 + np.sin(2 * ph)),
+        "controller.e1": np.tanh(np.sin(ph)),
+        "controller.e2": np.tanh(np.cos(ph)),
+    }
 
 
 def legend_texts(fig):

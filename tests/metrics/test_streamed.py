@@ -1,4 +1,5 @@
 """Metrics and plot data read from the CSV in chunks against the same computed on the whole in-memory table."""
+
 from __future__ import annotations
 
 import json
@@ -38,7 +39,7 @@ def floats_close(a, b, path="", rel=1e-12):
             floats_close(a[k], b[k], f"{path}.{k}", rel)
     elif isinstance(a, list):
         assert len(a) == len(b), f"{path}: {len(a)} != {len(b)} items"
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=False)):
             floats_close(x, y, f"{path}[{i}]", rel)
     elif isinstance(a, float) and isinstance(b, float):
         assert math.isclose(a, b, rel_tol=rel, abs_tol=1e-12), f"{path}: {a!r} != {b!r}"
@@ -52,8 +53,13 @@ def tables():
     base = variant(1.0, 0.6)
     rng = np.random.default_rng(3)
     t = base["time"]
-    full = dict(base, **{"plant.power1": base["plant.torque1"] * base["plant.omega10"],
-                         "plant.power2": base["plant.torque2"] * base["plant.omega21"]})
+    full = dict(
+        base,
+        **{
+            "plant.power1": base["plant.torque1"] * base["plant.omega10"],
+            "plant.power2": base["plant.torque2"] * base["plant.omega21"],
+        },
+    )
     dt = np.diff(t)
     for name, p in (("plant.work1", full["plant.power1"]), ("plant.work2", full["plant.power2"])):
         full[name] = np.concatenate(([0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * dt)))
@@ -78,7 +84,7 @@ def test_metrics_from_the_csv_equal_those_of_the_whole_table(tmp_path, case):
         streamed = metrics_from_csv(tmp_path / "run.csv", SEGMENTS, chunk_rows=rows)
         # per-period values are the same doubles: the same code on the same samples
         assert streamed["efficiency_series"] == whole["efficiency_series"], f"{case}, {rows} rows per chunk"
-        for a, b in zip(streamed["segments"], whole["segments"]):
+        for a, b in zip(streamed["segments"], whole["segments"], strict=False):
             assert (a["window"], a["periods_used"], a["reasons"]) == (b["window"], b["periods_used"], b["reasons"])
         # window integrals are sums of per-chunk sums: equal to rounding
         floats_close(streamed, whole, f"{case}/{rows}")
@@ -92,8 +98,9 @@ def test_period_averaged_speed_in_chunks_is_the_same_double():
         blocks = list(_vbar_chunks(Columns.from_table(table, chunk_rows=rows), cols, "phase", []))
         index = np.concatenate([b["index"] for b in blocks])
         np.testing.assert_array_equal(index, np.arange(whole.size), err_msg="every sample once, in order")
-        np.testing.assert_array_equal(np.concatenate([b["vbar"] for b in blocks]), whole,
-                                      err_msg=f"{rows} rows per chunk")
+        np.testing.assert_array_equal(
+            np.concatenate([b["vbar"] for b in blocks]), whole, err_msg=f"{rows} rows per chunk"
+        )
 
 
 def test_truncated_last_row_is_dropped_as_by_read_csv(tmp_path):
@@ -123,7 +130,7 @@ def test_plot_series_from_the_csv_equal_those_of_the_table(tmp_path):
         assert a.windows == b.windows and a.lags == b.lags
         for role in a.lines:
             np.testing.assert_array_equal(a.lines[role], b.lines[role], err_msg=role)
-            for j, (za, zb) in enumerate(zip(a.zoom.get(role, []), b.zoom.get(role, []))):
+            for j, (za, zb) in enumerate(zip(a.zoom.get(role, []), b.zoom.get(role, []), strict=False)):
                 np.testing.assert_array_equal(za, zb, err_msg=f"{role} zoom {j}")
         np.testing.assert_array_equal(a.vbar, b.vbar)
         np.testing.assert_array_equal(a.efficiency["time"], b.efficiency["time"])
@@ -152,13 +159,28 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         m.setattr(cosim.recorder, "read_csv", forbidden)
         m.setattr(cosim.metrics, "read_csv", forbidden)
         m.setattr(cosim.metrics, "compute_metrics", forbidden)
-        lean = cosim.master.run_scenario(tmp_path / "steady.json", out=tmp_path / "lean", variants=["PM"], stop=3.0,
-                                         data=data, fmu_dir=fmu_dir)
+        lean = cosim.master.run_scenario(
+            tmp_path / "steady.json", out=tmp_path / "lean", variants=["PM"], stop=3.0, data=data, fmu_dir=fmu_dir
+        )
     assert lean.ok and lean.tables == {}
-    assert {p.name for p in lean.plots} == {"speed.png", "theta10.png", "omega21.png", "M2.png", "spindle.png",
-                                            "efficiency.png"}
-    full = cosim.master.run_scenario(tmp_path / "steady.json", out=tmp_path / "full", variants=["PM"], stop=3.0,
-                                     data=data, fmu_dir=fmu_dir, plots=False, tables=True)
+    assert {p.name for p in lean.plots} == {
+        "speed.png",
+        "theta10.png",
+        "omega21.png",
+        "M2.png",
+        "spindle.png",
+        "efficiency.png",
+    }
+    full = cosim.master.run_scenario(
+        tmp_path / "steady.json",
+        out=tmp_path / "full",
+        variants=["PM"],
+        stop=3.0,
+        data=data,
+        fmu_dir=fmu_dir,
+        plots=False,
+        tables=True,
+    )
     table = full.tables["PM"]
     on_disk = read_csv(tmp_path / "lean" / "PM.csv")
     assert set(table) == set(on_disk)
@@ -180,6 +202,9 @@ def test_a_full_temporary_folder_is_one_line_naming_the_csv(tmp_path, monkeypatc
             self.closed = True
 
     monkeypatch.setattr("cosim.streamed.tempfile.TemporaryFile", lambda **kw: Full())
-    with pytest.raises(OSError, match=r"^\[Errno 28\] No space left on device: writing a temporary copy of "
-                                      r"columns of .*run\.csv in "):
+    with pytest.raises(
+        OSError,
+        match=r"^\[Errno 28\] No space left on device: writing a temporary copy of "
+        r"columns of .*run\.csv in ",
+    ):
         Columns.from_csv(tmp_path / "run.csv")

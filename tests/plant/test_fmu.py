@@ -1,4 +1,5 @@
 """The FishPlant FMU: the wrapper class in-process, then the built FMU driven through fmpy."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -16,15 +17,52 @@ from fmus.plant.model import FishPlantModel, FishPlantParameters
 H = 1e-3
 INPUTS = [p.name for p in FishPlantModel.INPUTS]
 OUTPUTS = [p.name for p in FishPlantModel.OUTPUTS]
-ISSUE_INPUTS = {"M1": "N.m", "M2": "N.m", **{n: "m/s" for n in ("u0", "v0", "u1", "v1", "u2", "v2")},
-                **{n: u for j, a in ((1, "theta10"), (2, "theta21")) for n, u in (
-                    (f"k{j}", "N.m/rad"), (f"k{j}_rate", "N.m/(rad.s)"), (f"{a}_rest", "rad"), (f"{a}_rest_rate", "rad/s"),
-                    (f"{a}_rest_acc", "rad/s2"), (f"{a}_rest_jerk", "rad/s3"))}}
-ISSUE_OUTPUTS = {"x": "m", "speed": "m/s", "theta10": "rad", "theta21": "rad", "omega10": "rad/s",
-                 "omega21": "rad/s", **{n: "m" for n in ("p0x", "p0y", "p1x", "p1y", "p2x", "p2y")},
-                 "thrust": "N", "head_force": "N", "torque1": "N.m", "torque2": "N.m", "power1": "W", "power2": "W",
-                 **{n: "J" for n in ("work1", "work2", "work1_positive", "work2_positive", "useful_work",
-                                     "head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work")}}
+ISSUE_INPUTS = {
+    "M1": "N.m",
+    "M2": "N.m",
+    **{n: "m/s" for n in ("u0", "v0", "u1", "v1", "u2", "v2")},
+    **{
+        n: u
+        for j, a in ((1, "theta10"), (2, "theta21"))
+        for n, u in (
+            (f"k{j}", "N.m/rad"),
+            (f"k{j}_rate", "N.m/(rad.s)"),
+            (f"{a}_rest", "rad"),
+            (f"{a}_rest_rate", "rad/s"),
+            (f"{a}_rest_acc", "rad/s2"),
+            (f"{a}_rest_jerk", "rad/s3"),
+        )
+    },
+}
+ISSUE_OUTPUTS = {
+    "x": "m",
+    "speed": "m/s",
+    "theta10": "rad",
+    "theta21": "rad",
+    "omega10": "rad/s",
+    "omega21": "rad/s",
+    **{n: "m" for n in ("p0x", "p0y", "p1x", "p1y", "p2x", "p2y")},
+    "thrust": "N",
+    "head_force": "N",
+    "torque1": "N.m",
+    "torque2": "N.m",
+    "power1": "W",
+    "power2": "W",
+    **{
+        n: "J"
+        for n in (
+            "work1",
+            "work2",
+            "work1_positive",
+            "work2_positive",
+            "useful_work",
+            "head_drag_loss",
+            "body_plate_loss",
+            "tail_plate_loss",
+            "flow_work",
+        )
+    },
+}
 N_MUSCLE = len(INPUTS) - 8  # the muscle command inputs follow M1, M2 and the flow
 
 
@@ -67,7 +105,7 @@ def test_wrapper_registers_the_interface_and_steps_like_the_model():
     s.exit_initialization_mode()
     expected = _pure_run(50, m0=1.1)
     for k in range(50):
-        for name, value in zip(INPUTS, _inputs(k)):
+        for name, value in zip(INPUTS, _inputs(k), strict=False):
             by_name[name].setter(value)
         assert s.do_step(k * H, H)
         got = [by_name[n].getter() for n in OUTPUTS]
@@ -204,8 +242,11 @@ def test_a_step_of_too_many_substeps_is_an_fmi_error_not_a_hang(build_fmu):
     s = _start(FmuSlave(build_fmu("plant"), "tiny"), max_substep=1e-300)
     try:
         t0 = time.perf_counter()
-        with pytest.raises(SlaveError, match=r"'tiny' failed at t = 0 s: doStep.*max_substep: a communication step "
-                                             r"of 0.001 s .* takes 1e\+297 substeps; expected at most 10\^5"):
+        with pytest.raises(
+            SlaveError,
+            match=r"'tiny' failed at t = 0 s: doStep.*max_substep: a communication step "
+            r"of 0.001 s .* takes 1e\+297 substeps; expected at most 10\^5",
+        ):
             s.do_step(0.0, H)
         assert time.perf_counter() - t0 < 1.0
     finally:

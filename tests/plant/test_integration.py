@@ -1,4 +1,5 @@
 """The integrator inside step() against scipy's DOP853, the runaway guard, parameter checks and FMU state."""
+
 from __future__ import annotations
 
 import math
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fmus.plant.model import FishPlantModel, FishPlantParameters
+from fmus.plant.model import FishPlantModel
 
 from .gait import gait_parameters, pd_torques, torque_inputs, torque_parameters
 
@@ -33,8 +34,7 @@ def _reference_and_model(torques, params, t_end):
         t = k * H
         ref.set_state((t, *s, *ref.get_state()[7:]))  # ref.outputs() from the reference state feeds its own torques
         u_ref[:2] = torques(t, ref.outputs(u_ref))
-        sol = solve_ivp(lambda _, z: ref.derivatives(z, u_ref), (t, t + H), s, method="DOP853",
-                        rtol=1e-10, atol=1e-12)
+        sol = solve_ivp(lambda _, z: ref.derivatives(z, u_ref), (t, t + H), s, method="DOP853", rtol=1e-10, atol=1e-12)
         s = sol.y[:, -1]
         u[:2] = torques(t, model.outputs(u))
         model.step(t, H, u)
@@ -101,13 +101,16 @@ def test_nan_input_is_an_error_not_garbage():
         model.step(0.0, H, np.array([math.nan, 0, 0, 0, 0, 0, 0, 0]))
 
 
-@pytest.mark.parametrize("name, value, expected", [
-    ("m0", -0.8, "m0: expected a positive value"),
-    ("Jc1", -1e-3, "Jc1: expected a non-negative value"),
-    ("rho", math.nan, "rho: expected a finite number"),
-    ("Ld2", 0.2, "Ld2: expected a point on the link"),
-    ("max_substep", 0.0, "max_substep: expected a positive value"),
-])
+@pytest.mark.parametrize(
+    "name, value, expected",
+    [
+        ("m0", -0.8, "m0: expected a positive value"),
+        ("Jc1", -1e-3, "Jc1: expected a non-negative value"),
+        ("rho", math.nan, "rho: expected a finite number"),
+        ("Ld2", 0.2, "Ld2: expected a point on the link"),
+        ("max_substep", 0.0, "max_substep: expected a positive value"),
+    ],
+)
 def test_invalid_parameters_name_the_field(name, value, expected):
     with pytest.raises(ValueError, match=expected):
         torque_parameters(**{name: value})

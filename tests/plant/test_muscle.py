@@ -5,6 +5,7 @@
 - Energy integrals: the joint work, the useful work of Eq. 11, the losses and the flow work close the energy
   balance at any communication step, and agree with quadratures of a fine reference solution.
 """
+
 from __future__ import annotations
 
 import math
@@ -18,7 +19,7 @@ from fmus.plant.model import FishPlantModel, FishPlantParameters
 from .gait import torque_inputs, torque_parameters
 
 NAMES = [p.name for p in FishPlantModel.OUTPUTS]
-I = {n: k for k, n in enumerate(NAMES)}
+IDX = {n: k for k, n in enumerate(NAMES)}
 IN = {p.name: k for k, p in enumerate(FishPlantModel.INPUTS)}
 FLOW = (0.05, 0.0, 0.04, 0.1, -0.02, 0.15)  # a uniform-ish current with shear: the flow does work
 
@@ -33,7 +34,7 @@ def _command(t: float, f: float = 2.2) -> dict[str, float]:
         cmd[f"{ang}_rest"] = amp * math.sin(w * t + ph)
         cmd[f"{ang}_rest_rate"] = amp * w * math.cos(w * t + ph)
         cmd[f"{ang}_rest_acc"] = -amp * w * w * math.sin(w * t + ph)
-        cmd[f"{ang}_rest_jerk"] = -amp * w ** 3 * math.cos(w * t + ph)
+        cmd[f"{ang}_rest_jerk"] = -amp * w**3 * math.cos(w * t + ph)
     return cmd
 
 
@@ -50,8 +51,12 @@ def _hold_torque(cmd: dict, tau: float, th1: float, th2: float) -> tuple[float, 
     out = []
     for j, ang, th in ((1, "theta10", th1), (2, "theta21", th2)):
         k = max(cmd[f"k{j}"] + cmd[f"k{j}_rate"] * tau, 0.0)
-        rest = (cmd[f"{ang}_rest"] + cmd[f"{ang}_rest_rate"] * tau + cmd[f"{ang}_rest_acc"] * tau ** 2 / 2
-                + cmd[f"{ang}_rest_jerk"] * tau ** 3 / 6)
+        rest = (
+            cmd[f"{ang}_rest"]
+            + cmd[f"{ang}_rest_rate"] * tau
+            + cmd[f"{ang}_rest_acc"] * tau**2 / 2
+            + cmd[f"{ang}_rest_jerk"] * tau**3 / 6
+        )
         out.append(k * (rest - th))
     return out[0], out[1]
 
@@ -59,8 +64,12 @@ def _hold_torque(cmd: dict, tau: float, th1: float, th2: float) -> tuple[float, 
 def _on_the_rest_trajectory() -> FishPlantParameters:
     """Muscle-mode parameters starting where the command's rest angles are at t = 0 (no start-up kick)."""
     c = _command(0.0)
-    return FishPlantParameters(theta10_0=c["theta10_rest"], theta21_0=c["theta21_rest"],
-                               omega10_0=c["theta10_rest_rate"], omega21_0=c["theta21_rest_rate"])
+    return FishPlantParameters(
+        theta10_0=c["theta10_rest"],
+        theta21_0=c["theta21_rest"],
+        omega10_0=c["theta10_rest_rate"],
+        omega21_0=c["theta21_rest_rate"],
+    )
 
 
 def _run_muscle(h: float, t_end: float) -> np.ndarray:
@@ -79,7 +88,9 @@ def test_muscle_mode_matches_a_reference_solution_of_the_held_command():
     h, t_end = 5e-3, 1.0
     got = _run_muscle(h, t_end)
     p = _on_the_rest_trajectory()
-    torque = FishPlantModel(torque_parameters(**{k: getattr(p, k) for k in ("theta10_0", "theta21_0", "omega10_0", "omega21_0")}))
+    torque = FishPlantModel(
+        torque_parameters(**{k: getattr(p, k) for k in ("theta10_0", "theta21_0", "omega10_0", "omega21_0")})
+    )
     y = torque.state
     for n in range(int(round(t_end / h))):
         t = n * h
@@ -90,11 +101,11 @@ def test_muscle_mode_matches_a_reference_solution_of_the_held_command():
             return torque.derivatives(s, torque_inputs(m1, m2, FLOW))
 
         y = solve_ivp(rhs, (t, t + h), y, method="DOP853", rtol=1e-11, atol=1e-12).y[:, -1]
-    assert np.ptp(got[:, I["theta21"]]) > 0.5, "the muscle must really move the tail"
+    assert np.ptp(got[:, IDX["theta21"]]) > 0.5, "the muscle must really move the tail"
     # RK4 at the 0.5 ms substep against DOP853 after 1 s: measured 4e-9 rad, x 6e-9 m, speed 6e-8 m/s
-    np.testing.assert_allclose(got[-1, [I["theta10"], I["theta21"]]], y[:2], rtol=0, atol=3e-8)
-    assert abs(got[-1, I["x"]] - (-y[2])) < 3e-8
-    assert abs(got[-1, I["speed"]] - (-y[5])) < 3e-7
+    np.testing.assert_allclose(got[-1, [IDX["theta10"], IDX["theta21"]]], y[:2], rtol=0, atol=3e-8)
+    assert abs(got[-1, IDX["x"]] - (-y[2])) < 3e-8
+    assert abs(got[-1, IDX["speed"]] - (-y[5])) < 3e-7
 
 
 def test_torque_output_is_the_muscle_torque_at_the_end_of_the_step():
@@ -102,27 +113,27 @@ def test_torque_output_is_the_muscle_torque_at_the_end_of_the_step():
     u = _muscle_inputs(0.0)
     y0 = model.outputs(u)
     s = model.state
-    assert (y0[I["torque1"]], y0[I["torque2"]]) == _hold_torque(_command(0.0), 0.0, s[0], s[1])
+    assert (y0[IDX["torque1"]], y0[IDX["torque2"]]) == _hold_torque(_command(0.0), 0.0, s[0], s[1])
     h = 4e-3
     model.step(0.0, h, u)
     y1 = model.outputs(u)  # the same inputs: the torque at the end of the step, from the held command
     s = model.state
-    assert y1[I["torque1"]] == pytest.approx(_hold_torque(_command(0.0), h, s[0], s[1])[0], rel=1e-12)
-    assert y1[I["power2"]] == pytest.approx(y1[I["torque2"]] * y1[I["omega21"]], rel=1e-12)
+    assert y1[IDX["torque1"]] == pytest.approx(_hold_torque(_command(0.0), h, s[0], s[1])[0], rel=1e-12)
+    assert y1[IDX["power2"]] == pytest.approx(y1[IDX["torque2"]] * y1[IDX["omega21"]], rel=1e-12)
     y2 = model.outputs(_muscle_inputs(h))  # a new command does not change what acted at the end of the step
-    assert np.array_equal(y2[[I["torque1"], I["torque2"]]], y1[[I["torque1"], I["torque2"]]])
+    assert np.array_equal(y2[[IDX["torque1"], IDX["torque2"]]], y1[[IDX["torque1"], IDX["torque2"]]])
 
 
 @pytest.mark.parametrize("h", [1e-3, 10e-3])
 def test_energy_integrals_close_the_balance_at_any_step(h):
     """work1 + work2 + flow_work - losses = change of kinetic energy, to rounding, whatever the step."""
     rows = _run_muscle(h, 2.0)
-    ke = rows[:, I["kinetic_energy"]]
-    joint = rows[:, I["work1"]] + rows[:, I["work2"]]
-    losses = rows[:, I["head_drag_loss"]] + rows[:, I["body_plate_loss"]] + rows[:, I["tail_plate_loss"]]
-    balance = joint + rows[:, I["flow_work"]] - losses - (ke - ke[0])
-    throughput = rows[-1, I["work1_positive"]] + rows[-1, I["work2_positive"]] + losses[-1]
-    assert abs(rows[-1, I["flow_work"]]) > 1e-3, "the flow must do work"
+    ke = rows[:, IDX["kinetic_energy"]]
+    joint = rows[:, IDX["work1"]] + rows[:, IDX["work2"]]
+    losses = rows[:, IDX["head_drag_loss"]] + rows[:, IDX["body_plate_loss"]] + rows[:, IDX["tail_plate_loss"]]
+    balance = joint + rows[:, IDX["flow_work"]] - losses - (ke - ke[0])
+    throughput = rows[-1, IDX["work1_positive"]] + rows[-1, IDX["work2_positive"]] + losses[-1]
+    assert abs(rows[-1, IDX["flow_work"]]) > 1e-3, "the flow must do work"
     assert throughput > 10.0
     # RK4's local error on the quadrature states, O(dt^5) per substep: measured 1.0e-9 of the throughput at both steps
     assert np.abs(balance).max() < 1e-8 * throughput
@@ -133,19 +144,21 @@ def test_energy_integrals_against_quadratures_of_a_fine_run():
     coarse = _run_muscle(5e-3, 1.0)
     fine = _run_muscle(1e-4, 1.0)
     t = np.linspace(0.0, 1.0, fine.shape[0])
-    P1, P2 = fine[:, I["power1"]], fine[:, I["power2"]]
-    thrust_speed = fine[:, I["thrust"]] * fine[:, I["speed"]]
+    P1, P2 = fine[:, IDX["power1"]], fine[:, IDX["power2"]]
+    thrust_speed = fine[:, IDX["thrust"]] * fine[:, IDX["speed"]]
     quad = {
-        "work1": np.trapezoid(P1, t), "work2": np.trapezoid(P2, t),
-        "work1_positive": np.trapezoid(np.maximum(P1, 0.0), t), "work2_positive": np.trapezoid(np.maximum(P2, 0.0), t),
+        "work1": np.trapezoid(P1, t),
+        "work2": np.trapezoid(P2, t),
+        "work1_positive": np.trapezoid(np.maximum(P1, 0.0), t),
+        "work2_positive": np.trapezoid(np.maximum(P2, 0.0), t),
         "useful_work": np.trapezoid(thrust_speed, t),
     }
     for name, value in quad.items():
         # the trapezoid rule at 0.1 ms on a ~40 Hz-rich power: about 1e-5 relative
-        assert coarse[-1, I[name]] == pytest.approx(value, rel=2e-4, abs=1e-4), name
-    assert coarse[-1, I["work1_positive"]] >= coarse[-1, I["work1"]]
+        assert coarse[-1, IDX[name]] == pytest.approx(value, rel=2e-4, abs=1e-4), name
+    assert coarse[-1, IDX["work1_positive"]] >= coarse[-1, IDX["work1"]]
     # the same command held per 5 ms or 0.1 ms differs only by the hold: the integrals agree closely
-    assert coarse[-1, I["useful_work"]] == pytest.approx(fine[-1, I["useful_work"]], rel=2e-3)
+    assert coarse[-1, IDX["useful_work"]] == pytest.approx(fine[-1, IDX["useful_work"]], rel=2e-3)
 
 
 def test_still_water_has_no_flow_work_and_losses_are_the_dissipation():
@@ -157,8 +170,8 @@ def test_still_water_has_no_flow_work_and_losses_are_the_dissipation():
         cmd_u[2:8] = 0.0
         model.step(n * 5e-3, 5e-3, cmd_u)
     y = model.outputs(cmd_u)
-    assert abs(y[I["flow_work"]]) < 1e-10 * y[I["tail_plate_loss"]]
-    assert min(y[I["head_drag_loss"]], y[I["body_plate_loss"]], y[I["tail_plate_loss"]]) > 0.0
+    assert abs(y[IDX["flow_work"]]) < 1e-10 * y[IDX["tail_plate_loss"]]
+    assert min(y[IDX["head_drag_loss"]], y[IDX["body_plate_loss"]], y[IDX["tail_plate_loss"]]) > 0.0
 
 
 def test_negative_stiffness_is_clamped_to_a_slack_muscle():
@@ -168,7 +181,7 @@ def test_negative_stiffness_is_clamped_to_a_slack_muscle():
     u[IN["theta21_rest"]] = -1.0
     model.step(0.0, 0.01, u)
     y = model.outputs(u)
-    assert y[I["torque2"]] == 0.0 and y[I["work2"]] == 0.0
+    assert y[IDX["torque2"]] == 0.0 and y[IDX["work2"]] == 0.0
 
 
 def test_torque_mode_ignores_the_muscle_command_and_muscle_mode_the_torques():

@@ -4,6 +4,7 @@ Checks 1-8 of the model notes that concern the plant. Prescribed kinematics (Eq.
 PD law sampled per step (tests/plant/gait.py). The tolerances follow from the integrator (RK4, substep
 ``max_substep`` = 0.5 ms: a local error O(dt^5)) or from floating-point rounding where a symmetry is exact.
 """
+
 from __future__ import annotations
 
 import math
@@ -11,12 +12,12 @@ import math
 import numpy as np
 import pytest
 
-from fmus.plant.model import FishPlantModel, FishPlantParameters
+from fmus.plant.model import FishPlantModel
 
 from .gait import gait_parameters, mean_speed, pd_torques, run_gait, torque_inputs, torque_parameters
 
 NAMES = [p.name for p in FishPlantModel.OUTPUTS]
-I = {n: k for k, n in enumerate(NAMES)}
+IDX = {n: k for k, n in enumerate(NAMES)}
 H = 1e-3  # communication step [s]
 P = torque_parameters()
 
@@ -33,14 +34,28 @@ def _free_run(params, t_end, u=None, h=H):
 
 def _com_momentum_and_energy(y, p=P):
     """x-momentum [kg.m/s] and kinetic energy [J] from the link geometry, written independently of D."""
-    th1, th2, w1, w2, v = y[:, I["theta10"]], y[:, I["theta21"]], y[:, I["omega10"]], y[:, I["omega21"]], y[:, I["speed"]]
+    th1, th2, w1, w2, v = (
+        y[:, IDX["theta10"]],
+        y[:, IDX["theta21"]],
+        y[:, IDX["omega10"]],
+        y[:, IDX["omega21"]],
+        y[:, IDX["speed"]],
+    )
     th20, w20 = th1 + th2, w1 + w2
     # world frame: body CoM at x - Lc1 (cos th10, sin th10), tail CoM at x - L1 (...) - Lc2 (cos th20, sin th20)
     vc1 = (v + p.Lc1 * np.sin(th1) * w1, -p.Lc1 * np.cos(th1) * w1)
-    vc2 = (v + p.L1 * np.sin(th1) * w1 + p.Lc2 * np.sin(th20) * w20, -p.L1 * np.cos(th1) * w1 - p.Lc2 * np.cos(th20) * w20)
+    vc2 = (
+        v + p.L1 * np.sin(th1) * w1 + p.Lc2 * np.sin(th20) * w20,
+        -p.L1 * np.cos(th1) * w1 - p.Lc2 * np.cos(th20) * w20,
+    )
     px = p.m0 * v + p.m1 * vc1[0] + p.m2 * vc2[0]
-    ke = 0.5 * (p.m0 * v**2 + p.m1 * (vc1[0]**2 + vc1[1]**2) + p.Jc1 * w1**2
-                + p.m2 * (vc2[0]**2 + vc2[1]**2) + p.Jc2 * w20**2)
+    ke = 0.5 * (
+        p.m0 * v**2
+        + p.m1 * (vc1[0] ** 2 + vc1[1] ** 2)
+        + p.Jc1 * w1**2
+        + p.m2 * (vc2[0] ** 2 + vc2[1] ** 2)
+        + p.Jc2 * w20**2
+    )
     return px, ke
 
 
@@ -48,8 +63,8 @@ def test_energy_and_x_momentum_are_conserved_without_forces():
     params = torque_parameters(rho=0.0, theta10_0=0.3, theta21_0=-0.4, omega10_0=3.0, omega21_0=-5.0, speed_0=0.2)
     y = _free_run(params, 5.0)
     px, ke = _com_momentum_and_energy(y, params)
-    assert np.ptp(y[:, I["theta10"]]) > 3.0, "the links must really move"
-    np.testing.assert_allclose(y[:, I["kinetic_energy"]], ke, rtol=1e-12, err_msg="kinetic_energy output vs geometry")
+    assert np.ptp(y[:, IDX["theta10"]]) > 3.0, "the links must really move"
+    np.testing.assert_allclose(y[:, IDX["kinetic_energy"]], ke, rtol=1e-12, err_msg="kinetic_energy output vs geometry")
     # RK4 at dt = 0.5 ms: measured relative drift 7e-12 (1.2e-10 at 1 ms, order 4); bound 1e-10
     np.testing.assert_allclose(ke, ke[0], rtol=1e-10, err_msg="kinetic energy drifts")
     np.testing.assert_allclose(px, px[0], rtol=0, atol=1e-10 * abs(px[0]) + 1e-13, err_msg="x-momentum drifts")
@@ -65,7 +80,7 @@ def _simpson_work(model, u, h):
         model.step(j * h / 4, h / 4, u)
         samples.append(model.outputs(u))
     y = np.array(samples)
-    p = np.column_stack([u[0] * y[:, I["omega10"]], u[1] * y[:, I["omega21"]], y[:, I["hydro_power"]]])
+    p = np.column_stack([u[0] * y[:, IDX["omega10"]], u[1] * y[:, IDX["omega21"]], y[:, IDX["hydro_power"]]])
     return h / 12 * (p[0] + 4 * p[1] + 2 * p[2] + 4 * p[3] + p[4]), samples[-1]
 
 
@@ -76,7 +91,7 @@ def test_energy_balance_joint_work_plus_water_work_equals_kinetic_energy_change(
     model = FishPlantModel(gait_parameters(f, phi, max_substep=H / 4))
     u = torque_inputs(flow=flow)
     y = model.outputs(u)
-    ke0 = y[I["kinetic_energy"]]
+    ke0 = y[IDX["kinetic_energy"]]
     work = np.zeros(3)
     throughput = 0.0
     for k in range(3000):
@@ -84,12 +99,13 @@ def test_energy_balance_joint_work_plus_water_work_equals_kinetic_energy_change(
         dw, y = _simpson_work(model, u, H)
         work += dw
         throughput += np.abs(dw).sum()
-    dke = y[I["kinetic_energy"]] - ke0
+    dke = y[IDX["kinetic_energy"]] - ke0
     assert work[2] < -1.0, "the water must take a real share of the joint work"
     # The imbalance is the quadrature's: it falls 16-fold per halving of the panels (measured 4.8e-8 of the
     # throughput with h/2 panels, 3e-9 with h/4), while RK4 contributes ~2e-10 of it
     assert abs(work.sum() - dke) < 3e-8 * throughput, (
-        f"joint work {work[:2]} + water work {work[2]} J != delta KE {dke} J (throughput {throughput} J)")
+        f"joint work {work[:2]} + water work {work[2]} J != delta KE {dke} J (throughput {throughput} J)"
+    )
 
 
 def test_coast_down_with_straight_joints_follows_the_closed_form():
@@ -103,18 +119,18 @@ def test_coast_down_with_straight_joints_follows_the_closed_form():
     x = m / k * np.log1p(k * v0 * t / m)
     # straight joints, no velocity normal to the plates: no torque, no coupling, they stay exactly straight
     for name in ("theta10", "theta21", "omega10", "omega21", "p1y", "p2y", "thrust"):
-        np.testing.assert_array_equal(y[:, I[name]], 0.0, err_msg=name)
+        np.testing.assert_array_equal(y[:, IDX[name]], 0.0, err_msg=name)
     # RK4 on v' = -k v^2 / m with k v0 dt / m = 4e-6 per substep: relative error ~1e-20 per step
-    np.testing.assert_allclose(y[:, I["speed"]], v, rtol=1e-12, err_msg="coast-down speed")
-    np.testing.assert_allclose(y[:, I["x"]], x, rtol=1e-12, atol=1e-15, err_msg="coast-down distance")
-    np.testing.assert_allclose(y[:, I["head_force"]], -k * v**2, rtol=1e-11, err_msg="head drag")
+    np.testing.assert_allclose(y[:, IDX["speed"]], v, rtol=1e-12, err_msg="coast-down speed")
+    np.testing.assert_allclose(y[:, IDX["x"]], x, rtol=1e-12, atol=1e-15, err_msg="coast-down distance")
+    np.testing.assert_allclose(y[:, IDX["head_force"]], -k * v**2, rtol=1e-11, err_msg="head drag")
 
 
 @pytest.mark.parametrize("angles", [(0.0, 0.0), (0.4, -0.7)], ids=["straight", "bent"])
 def test_no_flapping_from_rest_stays_at_rest(angles):
     y = _free_run(torque_parameters(theta10_0=angles[0], theta21_0=angles[1]), 2.0)
     np.testing.assert_array_equal(y, np.repeat(y[:1], len(y), axis=0), err_msg="a fish at rest moved")
-    assert y[0, I["x"]] == 0.0 and y[0, I["kinetic_energy"]] == 0.0
+    assert y[0, IDX["x"]] == 0.0 and y[0, IDX["kinetic_energy"]] == 0.0
 
 
 def test_mirror_symmetry_negated_gait_gives_the_same_x():
@@ -123,10 +139,10 @@ def test_mirror_symmetry_negated_gait_gives_the_same_x():
     b = run_gait(gait_parameters(f, phi, a1=-0.3144, a2=-1.0123), f, phi, 3.0, a1=-0.3144, a2=-1.0123)
     # sin, cos, abs and the arithmetic are exactly odd/even in IEEE floats: the mirror is exact
     for name in ("x", "speed", "p0x", "p1x", "p2x", "thrust", "head_force", "kinetic_energy", "power1", "power2"):
-        np.testing.assert_allclose(b[:, I[name]], a[:, I[name]], rtol=0, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(b[:, IDX[name]], a[:, IDX[name]], rtol=0, atol=1e-12, err_msg=name)
     for name in ("theta10", "theta21", "omega10", "omega21", "p1y", "p2y"):
-        np.testing.assert_allclose(b[:, I[name]], -a[:, I[name]], rtol=0, atol=1e-12, err_msg=name)
-    assert a[-1, I["x"]] > 0.5
+        np.testing.assert_allclose(b[:, IDX[name]], -a[:, IDX[name]], rtol=0, atol=1e-12, err_msg=name)
+    assert a[-1, IDX["x"]] > 0.5
 
 
 def test_uniform_current_drifts_the_still_water_trajectory():
@@ -135,10 +151,10 @@ def test_uniform_current_drifts_the_still_water_trajectory():
     moving = run_gait(gait_parameters(f, phi, speed_0=U), f, phi, 3.0, flow=(U, 0.0, U, 0.0, U, 0.0))
     t = np.arange(len(still)) * H
     for name in ("x", "p0x", "p1x", "p2x"):
-        np.testing.assert_allclose(moving[:, I[name]], still[:, I[name]] + U * t, rtol=0, atol=1e-11, err_msg=name)
-    np.testing.assert_allclose(moving[:, I["speed"]], still[:, I["speed"]] + U, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(moving[:, IDX[name]], still[:, IDX[name]] + U * t, rtol=0, atol=1e-11, err_msg=name)
+    np.testing.assert_allclose(moving[:, IDX["speed"]], still[:, IDX["speed"]] + U, rtol=0, atol=1e-11)
     for name in ("theta10", "theta21", "omega10", "omega21", "thrust", "head_force", "power1", "power2"):
-        np.testing.assert_allclose(moving[:, I[name]], still[:, I[name]], rtol=0, atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(moving[:, IDX[name]], still[:, IDX[name]], rtol=0, atol=1e-9, err_msg=name)
 
 
 @pytest.mark.parametrize("phi, sign", [(-math.pi / 2, 1.0), (math.pi / 2, -1.0)], ids=["lagging-tail", "leading-tail"])
@@ -149,14 +165,14 @@ def test_phase_sign_decides_head_first_or_tail_first(phi, sign):
     assert sign * v > 0.1, f"phi = {phi:+.3f}: mean speed {v:.4f} m/s, expected sign {sign:+.0f}"
     # the joints really follow the prescribed kinematics (tracking error a few % of the amplitudes)
     t = np.arange(len(rows)) * H
-    assert np.max(np.abs(rows[2000:, I["theta21"]] - 1.0123 * np.sin(2 * np.pi * f * t[2000:] + phi))) < 0.03
+    assert np.max(np.abs(rows[2000:, IDX["theta21"]] - 1.0123 * np.sin(2 * np.pi * f * t[2000:] + phi))) < 0.03
 
 
 def _efficiency(rows, h, f, periods):
     n = int(round(periods / f / h))
-    seg = rows[-n - 1:]
-    joint = np.trapezoid(np.maximum(seg[:, I["power1"]], 0) + np.maximum(seg[:, I["power2"]], 0), dx=h)
-    useful = np.trapezoid(seg[:, I["thrust"]] * seg[:, I["speed"]], dx=h)
+    seg = rows[-n - 1 :]
+    joint = np.trapezoid(np.maximum(seg[:, IDX["power1"]], 0) + np.maximum(seg[:, IDX["power2"]], 0), dx=h)
+    useful = np.trapezoid(seg[:, IDX["thrust"]] * seg[:, IDX["speed"]], dx=h)
     return useful / joint
 
 

@@ -1,4 +1,5 @@
 """The coupled system: FMUs against the same models in-process, and convergence in the communication step."""
+
 from __future__ import annotations
 
 import copy
@@ -12,8 +13,11 @@ from cosim.master import run_scenario
 from cosim.recorder import read_csv
 
 REPO = Path(__file__).resolve().parents[2]
-MODELS = {"plant": "fmus.plant.model:FishPlantModel", "controller": "fmus.controller.model:FishControllerModel",
-          "flowfield": "fmus.flowfield.model:FlowFieldModel"}
+MODELS = {
+    "plant": "fmus.plant.model:FishPlantModel",
+    "controller": "fmus.controller.model:FishControllerModel",
+    "flowfield": "fmus.flowfield.model:FlowFieldModel",
+}
 
 pytestmark = pytest.mark.slow
 
@@ -52,18 +56,19 @@ def test_halving_the_communication_step_changes_mean_speed_well_under_one_percen
     # check 10 of the model notes, from each scenario's shipped step (docs/master.md has the full table)
     stop = 8.0
     means = {}
-    for h in (h, h / 2):
-        tables = _run(tmp_path, f"h{h:g}", _scenario(flow, stop=stop, step=h, in_process=True), fmu_dir)
+    for step in (h, h / 2):
+        tables = _run(tmp_path, f"h{step:g}", _scenario(flow, stop=stop, step=step, in_process=True), fmu_dir)
         for variant, table in tables.items():
             # over the same fixed window in both runs: the metrics' window of whole tail beats can differ by a
             # beat when a beat ends within a step of its start, and in the street a beat moves the mean by 4 %
             x = np.interp([stop / 2, stop], table["time"], table["plant.x"])
-            means[(variant, h)] = (x[1] - x[0]) / (stop / 2)
+            means[(variant, step)] = (x[1] - x[0]) / (stop / 2)
     coarse_h, fine_h = sorted({k[1] for k in means}, reverse=True)
     for variant in ("PM", "VMM"):
         coarse, fine = means[(variant, coarse_h)], means[(variant, fine_h)]
-        assert abs(coarse - fine) < 0.01 * fine, (f"{flow} {variant}: mean speed {coarse:.5f} at {coarse_h * 1e3:g} ms, "
-                                                  f"{fine:.5f} at {fine_h * 1e3:g} ms")
+        assert abs(coarse - fine) < 0.01 * fine, (
+            f"{flow} {variant}: mean speed {coarse:.5f} at {coarse_h * 1e3:g} ms, {fine:.5f} at {fine_h * 1e3:g} ms"
+        )
 
 
 @pytest.mark.fmu

@@ -18,6 +18,7 @@ file against the analytic street also checks one implementation against the othe
 
 Run ``python make_example_field.py [OUT]`` (numpy only; deterministic, byte for byte).
 """
+
 from __future__ import annotations
 
 import io
@@ -60,7 +61,7 @@ def street_velocity(x: np.ndarray, y: np.ndarray, t: float) -> tuple[np.ndarray,
         w_row = np.cos(np.pi * zeta / A) / np.sin(np.pi * zeta / A) / (2j * A)  # point vortices, closed form
         for n in range(-IMAGES, IMAGES + 1):
             zn = zeta - n * A
-            w_row -= np.exp(-np.abs(zn) ** 2 / RC**2) / (2j * np.pi * zn)  # Lamb-Oseen cores
+            w_row -= np.exp(-(np.abs(zn) ** 2) / RC**2) / (2j * np.pi * zn)  # Lamb-Oseen cores
         w += sign * GAMMA_UPPER * w_row
     return w.real, -w.imag
 
@@ -81,11 +82,28 @@ def metadata() -> dict:
     return {
         "units": {"x": "m", "y": "m", "t": "s", "u": "m/s", "v": "m/s"},
         "description": "Default von Karman street (Lamb-Oseen cores) sampled on a window moving at 0.45 m/s along +x; "
-                       "one period, the last frame closes the cycle.",
-        "street": {"Gamma": GAMMA, "a": A, "h": H, "rc": RC, "x_vortex": X_VORTEX, "y_centre": Y_CENTRE,
-                   "stream_sign": -1, "drift_speed": DRIFT},
-        "replay": {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": FRAME_U, "frame_v": 0.0,
-                   "x_offset": 0.0, "y_offset": 0.0, "t_offset": 0.0, "periodic": True, "period": 0.0},
+        "one period, the last frame closes the cycle.",
+        "street": {
+            "Gamma": GAMMA,
+            "a": A,
+            "h": H,
+            "rc": RC,
+            "x_vortex": X_VORTEX,
+            "y_centre": Y_CENTRE,
+            "stream_sign": -1,
+            "drift_speed": DRIFT,
+        },
+        "replay": {
+            "kind": "recorded",
+            "data_file": "karman_window.npz",
+            "frame_u": FRAME_U,
+            "frame_v": 0.0,
+            "x_offset": 0.0,
+            "y_offset": 0.0,
+            "t_offset": 0.0,
+            "periodic": True,
+            "period": 0.0,
+        },
         "generator": "fmus/flowfield/data/make_example_field.py",
     }
 

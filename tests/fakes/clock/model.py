@@ -1,5 +1,6 @@
 """A clock: t = its own time, u_held = the input held over its last step, n = steps taken, ramp = n metres,
 t_last = the time its last step started at."""
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,10 +23,14 @@ class ClockModel(Component):
 
     Parameters = ClockParameters
     INPUTS = (Port("u", "m", "Any input; sampled at each step start."),)
-    OUTPUTS = (Port("t", "s", "Own time (scaled)."), Port("u_held", "m", "Input held over the last step."),
-               Port("n", "1", "Steps taken."), Port("h_last", "s", "Size of the last step."),
-               Port("ramp", "m", "Steps taken times 1 m (a source for chains of gains)."),
-               Port("t_last", "s", "Start time the last step was called with."))
+    OUTPUTS = (
+        Port("t", "s", "Own time (scaled)."),
+        Port("u_held", "m", "Input held over the last step."),
+        Port("n", "1", "Steps taken."),
+        Port("h_last", "s", "Size of the last step."),
+        Port("ramp", "m", "Steps taken times 1 m (a source for chains of gains)."),
+        Port("t_last", "s", "Start time the last step was called with."),
+    )
 
     def initialize(self, t0, u):
         self.t, self.u_held, self.n, self.h_last, self.t_last = t0, float(u[0]), 0, 0.0, t0

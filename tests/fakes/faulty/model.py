@@ -5,6 +5,7 @@ Its output ``y`` is its own time; from the step that starts at ``at`` on, ``faul
 ``step`` that never returns), ``sleep`` (``step`` takes ``seconds`` once, then goes on). ``hang_init`` loops
 forever in initialization instead.
 """
+
 import time
 from dataclasses import dataclass
 

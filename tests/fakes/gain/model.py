@@ -1,4 +1,5 @@
 """A static gain with a step counter: y = k * u, n = number of steps taken."""
+
 from dataclasses import dataclass
 
 import numpy as np

@@ -1,4 +1,5 @@
 """A third-party-style pythonfmu FMU (none of our wrapper's checks): y = t, NaN once t reaches ``nan_at``."""
+
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 

@@ -1,6 +1,7 @@
 """Build ``PlainNan.fmu`` (y in metres, so it connects to the gain's input), and ``PlainGhost.fmu``: the same
 FMU whose model description declares one more output, ``ghost`` (value reference 999), that the Python class
 never registered."""
+
 from __future__ import annotations
 
 import re
@@ -11,8 +12,10 @@ from typing import Callable
 HERE = Path(__file__).resolve().parent
 
 UNITS = '<UnitDefinitions><Unit name="m"><BaseUnit m="1"/></Unit></UnitDefinitions>'
-GHOST = ('<ScalarVariable name="ghost" valueReference="999" causality="output" variability="continuous" '
-         'initial="exact"><Real start="0.0"/></ScalarVariable>')
+GHOST = (
+    '<ScalarVariable name="ghost" valueReference="999" causality="output" variability="continuous" '
+    'initial="exact"><Real start="0.0"/></ScalarVariable>'
+)
 
 
 def _rewrite(src: Path, dst: Path, edit: Callable[[str], str]) -> Path:
@@ -45,6 +48,7 @@ def build(out_dir: Path) -> Path:
 
 def build_ghost(out_dir: Path) -> Path:
     """``<out_dir>/PlainGhost.fmu``: PlainNan.fmu with ``ghost`` added to its model description only."""
+
     def add_ghost(text: str) -> str:
         assert text.count("</ModelVariables>") == 1
         return text.replace("</ModelVariables>", GHOST + "</ModelVariables>")
