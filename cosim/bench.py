@@ -1,0 +1,481 @@
+"""How fast the co-simulation runs against the models themselves and against other engines, in one command.
+
+``python -m cosim.bench [--quick] [--repeat N]`` measures, in the same run, ``steady.json`` variant PM at its
+shipped 5 ms step (``docs/performance.md`` has the figures and what limits each):
+
+=====================  ===========================================================================================
+monolithic             the same pure plant, flow-field and controller models stepped in one plain Python loop
+                       (:func:`monolithic`: Gauss-Seidel in the scenario's order, no FMI, no master, no recording)
+master over the FMUs   :func:`cosim.master.run_scenario` on ``steady.json``, 30 s, recording as shipped, no plots
+master over the SSP    the same, on the variant exported by :func:`cosim.ssp.export`
+libcosim, ECOS         :func:`cosim.engines.run_libcosim` and :func:`cosim.engines.run_ecos` on that ``.ssp``
+sweep                  8 points of ``cosim.sweep.run_sweep``: 2 dask workers, then serially in this process
+memory                 peak resident memory of ``python -m cosim.master steady.json --variant PM`` (plots
+                       included) at 600 s and at 30 s, each in its own child process
+=====================  ===========================================================================================
+
+Time per macro step is the wall time of the stepping loop divided by the steps: :attr:`RunResult.step_time
+<cosim.algorithm.RunResult.step_time>` for our master (routing, recording and the watchdog's marks included;
+loading, initialization, metrics and figures not), the time spent in the engines' stepping calls for
+libcosim (whose time-series observer records inside them) and ECOS (the values are read after each call, outside
+the time), and the loop itself for the monolithic run. ``--repeat N`` takes the best of N of every time.
+
+The last line printed is always, with numbers for R, P, S and M (``n/a (reason)`` for one that could not be
+measured)::
+
+    bench: fmus/monolithic R, ours/libcosim R, ours/ecos R, overhead P %, sweep 2 workers S x, memory 600s/30s M
+
+e.g. ``bench: fmus/monolithic 1.21, ours/libcosim 0.62, ours/ecos 0.71, overhead 11 %, sweep 2 workers 1.86 x,
+memory 600s/30s 1.04``, where
+
+- ``fmus/monolithic`` = master-over-FMUs time per step / monolithic time per step;
+- ``ours/libcosim``, ``ours/ecos`` = master-over-SSP time per step / that engine's time per step;
+- ``overhead`` = 100 (T - C) / T, the share of our master's time over the FMUs (T per step) spent outside the
+  components' own computation, C per step: the time inside the pure models' ``initialize``, ``outputs`` and
+  ``step`` calls, each call timed in a second monolithic run of the same steps (the FMUs make exactly the same
+  calls with the same values: the trajectories agree). ``initialize`` runs before the loop, so C is
+  ``outputs`` and ``step``;
+- ``sweep`` = wall time of the 8 points run serially / wall time on the 2-worker cluster (the cluster is started
+  and warmed before the clock starts; every point then loads its FMUs in its worker);
+- ``memory`` = peak RSS of the 600 s run / that of the 30 s run.
+
+``--quick`` shortens every run (1 s of simulated time, sweep points of 1 s, memory at 10 s over 2 s) to check the
+command itself; its ratios mean little.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import inspect
+import io
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIO = REPO / "steady.json"
+VARIANT = "PM"
+
+
+# -- the monolithic loop ----------------------------------------------------------------------------------
+@dataclass
+class Monolithic:
+    """A monolithic run: its cost and where it ended."""
+
+    steps: int
+    step: float  # [s] macro step
+    step_time: float  # [s] wall time of the stepping loop
+    outputs: dict[str, np.ndarray]  # component -> outputs (ordered as its OUTPUTS) at the end
+    component_time: dict[str, float] = field(default_factory=dict)  # [s] in outputs/step calls (timed runs only)
+
+    @property
+    def per_step(self) -> float:
+        """Wall time per macro step [s]."""
+        return self.step_time / self.steps
+
+
+def _system(path: Path, variant: str | None, stop: float | None) -> tuple[Any, Any]:
+    from .master import apply_options, build_system, load
+
+    scn, interfaces = load(path)
+    problems = apply_options(scn, variants=[variant] if variant else None, stop=stop)
+    if problems:
+        raise ValueError("; ".join(f"{p.where}: {p.message}" for p in problems))
+    overrides = (scn.variants or {}).get(variant, {}) if variant else {}
+    return scn, build_system(scn, interfaces, overrides)
+
+
+def monolithic(
+    path: str | Path = SCENARIO, variant: str | None = VARIANT, stop: float | None = None, timed: bool = False
+) -> Monolithic:
+    """Step the scenario's pure models in one plain Python loop, as the master steps their FMUs.
+
+    Every component must be one of ours (``{"fmu": "plant"}`` etc., run here as
+    :func:`cosim.scenario.our_model_class`) or a ``"model"``, with ``step_multiple`` 1. The calls are those
+    the FMU wrapper makes for the master's calls, in the same order, so the numbers are the master's:
+    initialization builds each model from its start values and initializes it, reads every output, routes
+    ``init_sweeps`` times in the stepping order, initializes again with the final inputs and reads every
+    output; each macro step then routes a component's connected inputs from the freshest outputs
+    (Gauss-Seidel; all from the outputs at the step's start under Jacobi), calls ``step(t, h, u)`` and reads
+    ``outputs(u)``; an event sets an input and reads that component's outputs again.
+
+    Parameters
+    ----------
+    path : str or Path
+        Scenario JSON file.
+    variant : str, optional
+        Variant whose overrides apply (``None``: a scenario without variants).
+    stop : float, optional
+        Stop time [s] instead of the scenario's.
+    timed : bool
+        Time every ``outputs`` and ``step`` call (into :attr:`Monolithic.component_time`); the loop's own
+        time then includes the timers.
+
+    Returns
+    -------
+    Monolithic
+    """
+    from .scenario import import_model, our_model_class
+
+    scn, system = _system(Path(path), variant, stop)
+    h, t0, n_steps = system.step, system.start_time, system.n_steps
+    names = [c.name for c in system.components]
+    order = system.order or names
+    models, inputs, y, y0 = {}, {}, {}, {}
+    ny = 0
+    for cs in system.components:
+        spec = scn.components[cs.name]
+        if cs.step_multiple != 1:
+            raise ValueError(f"component {cs.name}: the monolithic loop steps every component every macro step")
+        cls = import_model(spec.model) if spec.model else our_model_class(spec.fmu)
+        start = dict(cs.start)
+        start.update({var: value for comp, var, value in system.events.get(0, []) if comp == cs.name})
+        fields = {f.name for f in dataclasses.fields(cls.Parameters)}
+        u = cls.default_inputs()
+        for var, value in start.items():
+            if var not in fields:
+                u[cls.input_index(var)] = value
+        models[cs.name] = (cls, cls.Parameters(**{k: v for k, v in start.items() if k in fields}))
+        inputs[cs.name] = u
+        y0[cs.name] = ny
+        ny += len(cls.OUTPUTS)
+    # all outputs in one flat array, so that a component's inputs are one gather from it
+    Y = np.zeros(ny)
+    routes: dict[str, list[tuple[int, int]]] = {n: [] for n in names}
+    for sc, sv, dc, dv in system.connections:
+        routes[dc].append((models[dc][0].input_index(dv), y0[sc] + models[sc][0].output_index(sv)))
+    gather = {
+        n: (np.array([i for i, _ in r], dtype=np.intp), np.array([j for _, j in r], dtype=np.intp))
+        for n, r in routes.items()
+    }
+    for n in names:  # enter initialization: the model is built and initialized, then its outputs read
+        cls, params = models[n]
+        models[n] = cls(params)
+        models[n].initialize(t0, inputs[n].copy())
+    for n in names:
+        y[n] = models[n].outputs(inputs[n])
+        Y[y0[n] : y0[n] + len(y[n])] = y[n]
+    for _ in range(system.init_sweeps):
+        for n in order:
+            dst, src = gather[n]
+            inputs[n][dst] = Y[src]
+            y[n] = models[n].outputs(inputs[n])
+            Y[y0[n] : y0[n] + len(y[n])] = y[n]
+    for n in order:  # exit initialization: the inputs are final
+        models[n].initialize(t0, inputs[n].copy())
+    for n in names:
+        y[n] = models[n].outputs(inputs[n])
+        Y[y0[n] : y0[n] + len(y[n])] = y[n]
+    events = {k: [(c, models[c].input_index(v), x) for c, v, x in sets] for k, sets in system.events.items() if k > 0}
+    # the loop: per component (model, its inputs, gather indices, its slice of Y)
+    plan = [
+        (models[n], inputs[n], gather[n][0], gather[n][1], slice(y0[n], y0[n] + len(models[n].OUTPUTS)), n)
+        for n in order
+    ]
+    jacobi = system.algorithm == "jacobi"
+    spent = dict.fromkeys(names, 0.0)
+    perf = time.perf_counter
+    t_start = perf()
+    if timed:
+        for k in range(n_steps):
+            t = t0 + k * h
+            if jacobi:
+                for _, u, dst, src, _, _ in plan:
+                    u[dst] = Y[src]
+            for model, u, dst, src, out, n in plan:
+                if not jacobi:
+                    u[dst] = Y[src]
+                c0 = perf()
+                model.step(t, h, u)
+                yn = model.outputs(u)
+                spent[n] += perf() - c0
+                Y[out] = yn
+            for c, i, x in events.get(k + 1, ()):
+                inputs[c][i] = x
+                c0 = perf()
+                yn = models[c].outputs(inputs[c])
+                spent[c] += perf() - c0
+                Y[y0[c] : y0[c] + len(yn)] = yn
+    else:
+        for k in range(n_steps):
+            t = t0 + k * h
+            if jacobi:
+                for _, u, dst, src, _, _ in plan:
+                    u[dst] = Y[src]
+            for model, u, dst, src, out, _ in plan:
+                if not jacobi:
+                    u[dst] = Y[src]
+                model.step(t, h, u)
+                Y[out] = model.outputs(u)
+            if k + 1 in events:
+                for c, i, x in events[k + 1]:
+                    inputs[c][i] = x
+                    yn = models[c].outputs(inputs[c])
+                    Y[y0[c] : y0[c] + len(yn)] = yn
+    elapsed = perf() - t_start
+    outputs = {n: Y[y0[n] : y0[n] + len(models[n].OUTPUTS)].copy() for n in names}
+    return Monolithic(n_steps, h, elapsed, outputs, spent if timed else {})
+
+
+# -- the master, the other engines ------------------------------------------------------------------------
+def _best(repeat: int, measure: Callable[[], float]) -> float:
+    return min(measure() for _ in range(max(1, repeat)))
+
+
+def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT) -> float:
+    """Our master's stepping time per macro step [s]: :func:`cosim.master.run_scenario`, no plots, in a
+    temporary folder (recording as the scenario says)."""
+    from .master import run_scenario
+
+    with tempfile.TemporaryDirectory(prefix="cosim-bench-") as out:
+        outcome = run_scenario(path, out=out, variants=[variant] if variant else None, stop=stop, plots=False)
+    (result,) = outcome.results.values()
+    if result.status != "ok":
+        raise RuntimeError(f"{path}: run {result.status}: {result.error}")
+    return result.step_time / result.steps
+
+
+def export_ssp(folder: Path, variant: str = VARIANT) -> Path:
+    """``steady.json``'s ``variant`` as an SSP archive in ``folder`` (:func:`cosim.ssp.export`)."""
+    from .ssp import export
+
+    return export(SCENARIO, variant=variant, out_path=folder / f"steady_{variant}.ssp", stream=io.StringIO())
+
+
+def engine_per_step(engine: str, ssp: Path, stop: float) -> float:
+    """Time per macro step [s] inside ``engine``'s stepping calls on ``ssp`` (:mod:`cosim.engines`)."""
+    from .engines import run
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        result = run(engine, ssp, stop=stop)
+    return result.step_time / result.steps
+
+
+# -- the sweep ------------------------------------------------------------------------------------------------
+def sweep_spec(stop: float, points: int = 8) -> dict:
+    """An ``points``-point sweep of ``steady.json`` PM over the joint-2 stiffness ``K2``, ``stop`` [s] each."""
+    return {
+        "description": "cosim.bench: joint-2 stiffness of PM in still water",
+        "scenario": str(SCENARIO),
+        "axes": {"controller.K2": {"start": 8.0, "stop": 24.0, "num": points}},
+        "variants": [VARIANT],
+        "time": {"stop": stop},
+        "metrics": ["mean_speed"],
+    }
+
+
+def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float, float]:
+    """Wall times [s] of the same 8-point sweep run serially and on a ``workers``-worker dask LocalCluster.
+
+    The cluster (one thread per worker process) is started, and each worker has imported the master, before
+    the clock starts: what is measured is the sweep, not the cluster's start-up.
+    """
+    from distributed import Client, LocalCluster
+
+    from .sweep import run_sweep
+
+    optional = inspect.signature(run_sweep).parameters
+    extra = {"plots": False} if "plots" in optional else {}
+    spec = sweep_spec(stop)
+
+    def timed(**kw: Any) -> float:
+        with tempfile.TemporaryDirectory(prefix="cosim-bench-sweep-") as out:
+            t0 = time.perf_counter()
+            result = run_sweep(spec, out=out, **kw, **extra)
+            elapsed = time.perf_counter() - t0
+        failed = getattr(result, "failed", None)
+        if failed:
+            raise RuntimeError(f"sweep: {len(failed)} points failed")
+        return elapsed
+
+    serial = _best(repeat, lambda: timed(serial=True))
+    with (
+        contextlib.redirect_stderr(io.StringIO()),
+        LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        client.run(lambda: __import__("cosim.master"))
+        parallel = _best(repeat, lambda: timed(workers=workers, scheduler=cluster.scheduler_address))
+    return serial, parallel
+
+
+# -- memory ---------------------------------------------------------------------------------------------------
+def peak_rss(stop: float, tables: bool = False) -> tuple[float, float]:
+    """Peak resident memory [MB] and wall time [s] of ``steady.json`` PM to ``stop`` [s], plots included, in a
+    fresh child process (``python -m cosim.master``, or ``run_scenario(tables=True)`` with ``tables``).
+
+    The peak is the child's own ``ru_maxrss`` as ``os.wait4`` returns it (the kernel's high-water mark of that
+    process), so other children of this process (dask workers) do not enter.
+    """
+    with tempfile.TemporaryDirectory(prefix="cosim-memory-") as out:
+        if tables:
+            code = (
+                "import sys; from cosim.master import run_scenario; "
+                "o = run_scenario('steady.json', out=sys.argv[2], variants=['PM'], stop=float(sys.argv[1]), "
+                "tables=True); sys.exit(0 if o.ok else 1)"
+            )
+            cmd = [sys.executable, "-c", code, str(stop), out]
+        else:
+            cmd = [sys.executable, "-m", "cosim.master", "steady.json", "--variant", VARIANT, "--stop", str(stop)]
+            cmd += ["--out", out, "--quiet"]
+        env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+        t0 = time.perf_counter()
+        child = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL)
+        _, status, usage = os.wait4(child.pid, 0)
+        child.returncode = os.waitstatus_to_exitcode(status)
+        wall = time.perf_counter() - t0
+    if child.returncode != 0:
+        raise RuntimeError(f"the {stop:g} s run exited with status {child.returncode}")
+    return usage.ru_maxrss / 1024.0, wall  # [KiB on Linux]
+
+
+# -- the command -------------------------------------------------------------------------------------------------
+@dataclass
+class Figures:
+    """Everything one bench run measured (times per macro step [s], sweep wall times [s], peaks [MB])."""
+
+    step: float
+    steps: int
+    monolithic: float
+    components: dict[str, float]  # [s] per macro step inside each pure model's outputs/step calls
+    master_fmus: float
+    master_ssp: float | None = None
+    engines: dict[str, float | str] = field(default_factory=dict)  # engine -> time per step, or why not
+    sweep: tuple[float, float] | str | None = None  # (serial, parallel) or why not
+    memory: tuple[tuple[float, float], tuple[float, float], float, float] | str | None = None
+
+    @property
+    def component_time(self) -> float:
+        return sum(self.components.values())
+
+    def ratios(self) -> dict[str, float | str]:
+        def ratio(engine: str) -> float | str:
+            t = self.engines.get(engine)
+            if isinstance(t, str) or t is None or self.master_ssp is None:
+                return f"n/a ({t or 'not run'})"
+            return self.master_ssp / t
+
+        sweep = self.sweep if isinstance(self.sweep, tuple) else None
+        memory = self.memory if isinstance(self.memory, tuple) else None
+        return {
+            "fmus/monolithic": self.master_fmus / self.monolithic,
+            "ours/libcosim": ratio("libcosim"),
+            "ours/ecos": ratio("ecos"),
+            "overhead": 100.0 * (self.master_fmus - self.component_time) / self.master_fmus,
+            "sweep": sweep[0] / sweep[1] if sweep else f"n/a ({self.sweep or 'not run'})",
+            "memory": memory[1][0] / memory[0][0] if memory else f"n/a ({self.memory or 'not run'})",
+        }
+
+
+def last_line(ratios: dict[str, float | str]) -> str:
+    """The command's last line (the format is in the module docstring; a figure not measured is ``n/a (why)``,
+    without its unit)."""
+
+    def fmt(key: str, digits: int, unit: str = "") -> str:
+        value = ratios[key]
+        return value if isinstance(value, str) else f"{value:.{digits}f}{unit}"
+
+    return (
+        f"bench: fmus/monolithic {fmt('fmus/monolithic', 2)}, ours/libcosim {fmt('ours/libcosim', 2)}"
+        f", ours/ecos {fmt('ours/ecos', 2)}, overhead {fmt('overhead', 0, ' %')}"
+        f", sweep 2 workers {fmt('sweep', 2, ' x')}, memory 600s/30s {fmt('memory', 2)}"
+    )
+
+
+def measure(quick: bool = False, repeat: int = 1, log: Callable[[str], None] = lambda s: None) -> Figures:
+    """Run every measurement of the bench (see the module docstring) and return the figures."""
+    from fmus.build import ensure_built
+
+    stop = 1.0 if quick else 30.0
+    sweep_stop = 1.0 if quick else 30.0
+    short, long_ = (2.0, 10.0) if quick else (30.0, 600.0)
+    ensure_built()
+    log("monolithic loop")
+    mono = [monolithic(stop=stop) for _ in range(max(1, repeat))]
+    timed = min((monolithic(stop=stop, timed=True) for _ in range(max(1, repeat))), key=lambda m: m.step_time)
+    fig = Figures(
+        step=mono[0].step,
+        steps=mono[0].steps,
+        monolithic=min(m.per_step for m in mono),
+        components={n: s / timed.steps for n, s in timed.component_time.items()},
+        master_fmus=0.0,
+    )
+    log("master over the FMUs")
+    fig.master_fmus = _best(repeat, lambda: master_per_step(SCENARIO, stop))
+    with tempfile.TemporaryDirectory(prefix="cosim-bench-ssp-") as tmp:
+        ssp = export_ssp(Path(tmp))
+        log("master over the SSP")
+        fig.master_ssp = _best(repeat, lambda: master_per_step(ssp, stop, variant=None))
+        for engine in ("libcosim", "ecos"):
+            log(engine)
+            try:
+                fig.engines[engine] = _best(repeat, lambda e=engine: engine_per_step(e, ssp, stop))
+            except Exception as exc:  # noqa: BLE001 - an engine that does not run here is a figure not measured
+                fig.engines[engine] = f"{engine} failed: {exc}"
+    log("sweep")
+    try:
+        fig.sweep = sweep_speedup(sweep_stop, repeat)
+    except ImportError as exc:
+        fig.sweep = f"cosim.sweep or dask not importable: {exc}"
+    log("memory")
+    peak_short, peak_long = peak_rss(short), peak_rss(long_)
+    fig.memory = (peak_short, peak_long, short, long_)
+    return fig
+
+
+def table(fig: Figures) -> str:
+    """The figures as a text table: per-step times, real-time factors, peak memory."""
+    h = fig.step
+    lines = [f"steady.json {VARIANT}, {fig.steps} macro steps of {h * 1e3:g} ms", ""]
+    lines.append(f"  {'':<40} {'us/step':>9} {'x real time':>12}")
+
+    def row(label: str, t: float | str) -> None:
+        if isinstance(t, str):
+            lines.append(f"  {label:<40} {t}")
+        else:
+            lines.append(f"  {label:<40} {t * 1e6:9.1f} {h / t:12.1f}")
+
+    row("monolithic loop (pure models, no FMI)", fig.monolithic)
+    for name, t in fig.components.items():
+        row(f"  of which in {name} (outputs, step)", t)
+    row("master over the FMUs (steady.json)", fig.master_fmus)
+    if fig.master_ssp is not None:
+        row("master over the exported SSP", fig.master_ssp)
+    for engine, t in fig.engines.items():
+        row(f"{engine} over the exported SSP", t)
+    if isinstance(fig.sweep, tuple):
+        lines.append(f"  sweep of 8 points: serial {fig.sweep[0]:.2f} s, 2 dask workers {fig.sweep[1]:.2f} s")
+    if isinstance(fig.memory, tuple):
+        (p0, w0), (p1, w1), s0, s1 = fig.memory
+        lines.append(f"  peak memory, plots included: {s0:g} s run {p0:.1f} MB ({w0:.1f} s wall)")
+        lines.append(f"  {'':<29} {s1:g} s run {p1:.1f} MB ({w1:.1f} s wall)")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="short runs, to check the command (ratios mean little)")
+    parser.add_argument("--repeat", type=int, default=1, metavar="N", help="take the best of N of every time")
+    args = parser.parse_args(argv)
+    if args.repeat < 1:
+        print(f"error: --repeat: expected a whole number >= 1, got {args.repeat}", file=sys.stderr)
+        return 2
+    fig = measure(args.quick, args.repeat, log=lambda s: print(f"measuring: {s}", file=sys.stderr, flush=True))
+    ratios = fig.ratios()
+    print(table(fig))
+    print()
+    print(last_line(ratios))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
