@@ -28,6 +28,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from fmus.common.adapter import ModelAdapter, ModelFailure
+
 try:
     import fcntl
 except ImportError:  # not POSIX: each process extracts into a temporary folder, removed at exit only
@@ -602,101 +604,85 @@ class FmuSlave(_StartUp):
 class ModelSlave(_StartUp):
     """A pure :class:`~fmus.common.component.Component` behind the same interface as :class:`FmuSlave`.
 
-    Used for monolithic reference runs and for fake components in tests. Value references are the
-    positions in ``parameters + inputs + outputs``, as the FMU wrapper numbers them.
+    Used for monolithic reference runs and for fake components in tests. A thin shell over
+    :class:`fmus.common.adapter.ModelAdapter`, the same adapter our FMUs' wrapper delegates to: the value
+    references (parameters, inputs, outputs), when the model is built, the output cache and the failures are
+    the FMU's. A failure is reported to ``log`` as the FMU logs it (``<instance>: <message>``, status error)
+    and raised as :class:`SlaveError` from the calls where the FMU returns an error status to the master
+    (initialization, a step, restoring a state).
     """
 
     def __init__(self, model_cls: type, instance_name: str, log: LogSink | None = None) -> None:
-        import dataclasses
-
         self.model_cls = model_cls
         self.name = instance_name
-        self._param_names = [f.name for f in dataclasses.fields(model_cls.Parameters)]
-        self._params = {f.name: f.default for f in dataclasses.fields(model_cls.Parameters)}
-        self._names = self._param_names + [p.name for p in model_cls.INPUTS] + [p.name for p in model_cls.OUTPUTS]
-        self._n_par, self._n_in = len(self._param_names), len(model_cls.INPUTS)
-        self._u = model_cls.default_inputs()
-        self._model = None
-        self._y: np.ndarray | None = None  # outputs for the current state and inputs, once computed
-        self._time = 0.0
-        self.messages: list[str] = []
+        self._sink = log
+        self.messages: list[str] = []  # the failures reported, as the FMU logs them, newest last
+        self._adapter = ModelAdapter(model_cls, self._on_failure)
+
+    def _on_failure(self, message: str) -> None:
+        text = f"{self.name}: {message}"
+        self.messages.append(text)
+        if self._sink is not None:
+            self._sink(self.name, "error", text)
+
+    def _raise(self, time: float, what: str, messages: bool = False) -> None:
+        raise SlaveError(self.name, time, what, self.messages[-3:] if messages else None) from None
+
+    @property
+    def _time(self) -> float:
+        return self._adapter.time
 
     def vr(self, name: str) -> int:
-        return self._names.index(name)
+        return self._adapter.vr(name)
 
     def instantiate(self, logging_on: bool = True) -> None:
         pass
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
-        self._time = start_time
+        self._adapter.setup(start_time)
 
     def set_start(self, values: dict[str, Any]) -> None:
         for name, value in values.items():
-            if name in self._params:
-                self._params[name] = value
-                self._model = None
-            else:
-                self._u[self.vr(name) - self._n_par] = value
-        self._y = None
-
-    def _ensure(self) -> Any:
-        if self._model is None:
-            try:
-                self._model = self.model_cls(self.model_cls.Parameters(**self._params))
-                self._model.initialize(self._time, self._u.copy())
-            except Exception as exc:
-                raise SlaveError(self.name, self._time, f"invalid parameters: {exc}") from None
-        return self._model
+            self._adapter.set_by_name(name, value)
 
     def enter_initialization(self) -> None:
-        pass
+        self._adapter.enter_initialization()
 
     def exit_initialization(self) -> None:
-        self._ensure().initialize(self._time, self._u.copy())
-        self._y = None
+        try:
+            self._adapter.exit_initialization()
+        except ModelFailure as exc:
+            self._raise(exc.time, "initialization failed", messages=True)
+        if self._adapter.failed:  # a failure during set-up (a parameter, an output) fails it, as for the FMU
+            self._raise(self._adapter.t0, "initialization failed", messages=True)
 
-    def real_buffer(self, names: list[str]) -> tuple[list[int], np.ndarray]:
-        return [self.vr(n) for n in names], np.zeros(len(names))
+    def real_buffer(self, names: list[str]) -> tuple[tuple[int, ...], np.ndarray]:
+        return tuple(self._adapter.vr(n) for n in names), np.zeros(len(names))
 
     def other_reader(self, names: list[str]) -> Callable[[np.ndarray], None]:
         raise TypeError(f"{self.name}: a pure model has Real variables only, not {', '.join(names)}")
 
-    def set_real(self, vrs: list[int], values: Any) -> None:
-        for vr, v in zip(vrs, values, strict=False):
-            self._u[vr - self._n_par] = v
-        self._y = None  # outputs may feed through from the inputs
+    def set_real(self, vrs: Any, values: Any) -> None:
+        self._adapter.set_real(vrs, values)
 
-    def get_real(self, vrs: list[int], values: Any) -> Any:
-        y = self._y
-        if y is None:
-            y = self._y = self._ensure().outputs(self._u)
-        off = self._n_par + self._n_in
-        for k, vr in enumerate(vrs):
-            values[k] = (
-                y[vr - off]
-                if vr >= off
-                else (self._u[vr - self._n_par] if vr >= self._n_par else self._params[self._names[vr]])
-            )
+    def get_real(self, vrs: Any, values: Any) -> Any:
+        values[: len(vrs)] = self._adapter.get_real(vrs)
         return values
 
     def do_step(self, t: float, h: float) -> None:
-        self._time = t
         try:
-            self._model.step(t, h, self._u.copy())
-            y = self._model.outputs(self._u)
-        except Exception as exc:
-            raise SlaveError(self.name, t, f"step failed: {exc}") from None
-        if not np.isfinite(y).all():
-            raise SlaveError(self.name, t + h, "non-finite output")
-        self._y = y  # the outputs at t + h for the held inputs, until an input changes
+            self._adapter.do_step(t, h)
+        except ModelFailure as exc:
+            self._raise(exc.time, str(exc))
 
     def get_state(self) -> Any:
-        return (self._u.copy(), self._model.get_state())
+        return self._adapter.get_state()
 
     def set_state(self, state: Any) -> None:
-        self._u = state[0].copy()
-        self._model.set_state(state[1])
-        self._y = None
+        try:
+            self._adapter.set_state(state)
+        except ModelFailure as exc:
+            self._raise(exc.time, str(exc))
 
     def free_state(self, state: Any) -> None:
         pass
@@ -705,4 +691,4 @@ class ModelSlave(_StartUp):
         pass
 
     def free(self) -> None:
-        self._model = None
+        self._adapter.model = None

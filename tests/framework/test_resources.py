@@ -148,8 +148,8 @@ def test_the_wrapper_passes_the_instance_resource_folder_to_the_model(tmp_path):
     slave.setup_experiment(0.0, None, None)
     slave.enter_initialization_mode()
     slave.exit_initialization_mode()
-    frequency = slave.get_real([slave._vr_out + FishControllerModel.output_index("frequency")])[0]
-    assert slave._impl.data_dir == data
+    frequency = slave.get_real([slave._adapter.vr_out + FishControllerModel.output_index("frequency")])[0]
+    assert slave._adapter.model.data_dir == data
     assert frequency == 1.0  # v_ref 0 -> the first row of this table, not of the shipped one
     # without a resource location (in-process) the model uses its package's own data folder
     assert FishControllerModel().data_dir == FishControllerModel.default_data_dir()

@@ -214,7 +214,9 @@ def test_non_finite_output_stops_the_run(tmp_path):
     assert res.status == "failed" and res.error == "component 'c' failed at t = 0 s: non-finite output t", res.error
     data["components"]["c"]["start"] = {"nan_at": 0.005}
     res = run(tmp_path, data, "later").results["default"]
-    assert res.status == "failed" and "component 'c' failed at t = 0.005 s: non-finite output" in res.error, res.error
+    # the step from 0.004 s fails, as the component's FMU reports it (one adapter, fmus.common.adapter)
+    want = "component 'c' failed at t = 0.004 s: step from t = 0.004 s failed: non-finite output t at t = 0.005 s"
+    assert res.status == "failed" and res.error == want, res.error
 
 
 class _Tracked(ModelSlave):
