@@ -388,7 +388,7 @@ def simulate(
                     if pub and s.read_others is not None
                 ]
                 for s, due, pub, H in ph:
-                    feed_t = (np.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
+                    feed_t = (Y.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
                     read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
                     # the watchdog's marks of this slave's calls, made once: the hot loop only stores them
                     tags = tuple((s.name, call, s.slave) for call in ("setReal", "doStep", "getReal"))
@@ -401,7 +401,7 @@ def simulate(
                 hot.append((steps, reads, others))
             event_steps = {n: sets for n, sets in system.events.items() if n > 0}
             tick = max(1, N // 100)
-            take = np.take
+            take = Y.take  # the bound method: np.take adds a Python-level wrapper per call
             isfinite = math.isfinite
             t_loop0 = _time.perf_counter()
             phase_who = None
@@ -427,7 +427,7 @@ def simulate(
                     for ft, do_step, H, rt, who, tags in steps:  # noqa: B007 - `who`: read via locals() on failure
                         if do_step is not None:
                             if ft is not None:
-                                take(ft[1], ft[2], out=ft[3])
+                                ft[0](ft[2], out=ft[3])  # Y.take: the bound method, without np.take's wrapper
                                 cur[0] = tags[0]
                                 ft[4](ft[5], ft[6])
                             cur[0] = tags[1]
@@ -447,8 +447,8 @@ def simulate(
                 if not isfinite(Y.dot(Y)):  # NaN or inf anywhere (a huge finite value only costs a recheck)
                     _check_finite(Y, slots, order, t1)  # in stepping order: the first one had finite inputs
                 if jacobi:
-                    take(Y, src, out=U)
-                take(Y, rec, out=rows[k])
+                    take(src, out=U)
+                take(rec, out=rows[k])
                 k += 1
                 n_done = n1
                 if k == batch:

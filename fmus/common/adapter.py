@@ -184,6 +184,12 @@ class ModelAdapter:
                 return lambda: [self.outputs()[p]]
             pick = itemgetter(*pos)
             return lambda: list(pick(self.outputs()))
+        if vrs and all(self.vr_in <= vr < self.vr_end for vr in vrs):
+            # outputs and inputs (a master recording an input): one selection from the outputs then the inputs
+            pick = itemgetter(*[vr - self.vr_out if vr >= self.vr_out else self._n_out + vr - self.vr_in for vr in vrs])
+            if len(vrs) == 1:
+                return lambda: [pick(self.outputs() + self.u.tolist())]
+            return lambda: list(pick(self.outputs() + self.u.tolist()))
         getters = []
         for vr in vrs:
             if self.vr_out <= vr < self.vr_end:
