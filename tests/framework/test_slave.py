@@ -203,3 +203,66 @@ def test_parameters_can_change_until_initialization_ends(gain_fmu):
         assert _run(s, 2.0, 2) == [[10.0, 1.0], [10.0, 2.0]]
     finally:
         s.free()
+
+
+# -- one adapter: the same calls through the FMU and through the in-process slave ---------------------------
+def _outcome(call):
+    """What a call gave: its values (NaN as the string "nan", so that runs compare), or the error's class."""
+    try:
+        result = call()
+    except SlaveError:
+        return "SlaveError"
+    if result is None:
+        return None
+    return [repr(float(v)) for v in result]
+
+
+def _read(slave, *names):
+    vrs, vals = slave.real_buffer(list(names))
+    return slave.get_real(vrs, vals)
+
+
+def _set(slave, name, value):
+    vrs, vals = slave.real_buffer([name])
+    vals[0] = value
+    slave.set_real(vrs, vals)
+
+
+CASES = {
+    "a normal run": ({"k": 3.0}, [lambda s: _set(s, "u", 2.0), lambda s: s.do_step(0.0, 0.1)]),
+    "a failing step": ({"fail_at": 0.1}, [lambda s: s.do_step(0.0, 0.1), lambda s: s.do_step(0.1, 0.1)]),
+    "a non-finite input": ({}, [lambda s: _set(s, "u", math.nan), lambda s: s.do_step(0.0, 0.1)]),
+    "an invalid parameter": ({"k": 1e9}, []),
+    "a parameter after initialization": ({"k": 3.0}, [lambda s: s.set_start({"k": 5.0})]),
+    "setting an output": ({}, [lambda s: _set(s, "y", 1.0)]),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_fmu_and_the_in_process_slave_give_the_same_values_and_fail_alike(case, gain_fmu):
+    start, calls = CASES[case]
+    traces = []
+    for slave in (FmuSlave(gain_fmu, "g"), ModelSlave(GainModel, "g")):
+        try:
+            trace = [_outcome(lambda s=slave: _start(s, **start) and None)]
+            for call in calls:
+                trace.append(_outcome(lambda s=slave, c=call: c(s)))
+                trace.append(_outcome(lambda s=slave: _read(s, "y", "n", "u", "k")))
+            trace.append(_outcome(lambda s=slave: s.do_step(0.5, 0.1)))  # refused by both once failed
+            trace.append(_outcome(lambda s=slave: _read(s, "y", "n", "u", "k")))
+            traces.append((trace, list(slave.messages)))
+        finally:
+            slave.free()
+    assert traces[0] == traces[1], f"{case}: FMU {traces[0]} != in-process {traces[1]}"
+    if case != "a normal run":
+        assert traces[0][1], f"{case}: the failure is reported"
+        assert traces[0][0][-1][:2] == ["nan", "nan"], f"{case}: a failed instance's outputs are NaN"
+
+
+def test_the_fmu_numbers_its_variables_as_the_adapter_does(gain_fmu):
+    from fmus.common.adapter import ModelAdapter
+
+    adapter = ModelAdapter(GainModel)
+    md = read_model_description(str(gain_fmu))
+    assert {v.name: v.valueReference for v in md.modelVariables} == {n: adapter.vr(n) for n in adapter.names}
+    assert ModelSlave(GainModel, "g").vr("y") == adapter.vr("y") == adapter.vr_out
