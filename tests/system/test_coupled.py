@@ -69,14 +69,3 @@ def test_halving_the_communication_step_changes_mean_speed_well_under_one_percen
         assert abs(coarse - fine) < 0.01 * fine, (
             f"{flow} {variant}: mean speed {coarse:.5f} at {coarse_h * 1e3:g} ms, {fine:.5f} at {fine_h * 1e3:g} ms"
         )
-
-
-@pytest.mark.fmu
-def test_step_cost_benchmark_runs(capsys, monkeypatch, fmu_dir):
-    import runpy
-
-    monkeypatch.setenv("ROBOFISH_FMU_DIR", str(fmu_dir / "bench"))
-    bench = runpy.run_path(str(REPO / "benchmarks" / "step_cost.py"))
-    assert bench["main"](["--stop", "0.05"]) == 0
-    out = capsys.readouterr().out
-    assert "us/step" in out and "x 1.00 of the bare loop" in out

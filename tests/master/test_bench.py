@@ -1,0 +1,69 @@
+"""``python -m cosim.bench``: the monolithic loop against the master, and the command's last line."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import re
+
+import pytest
+
+from cosim.bench import SCENARIO, main, monolithic
+from cosim.master import run_scenario
+from cosim.scenario import our_model_class
+
+_FIG = r"(?:n/a \(.*?\)|-?\d+(?:\.\d+)?)"  # a number, or n/a with the reason
+LAST_LINE = re.compile(
+    rf"bench: fmus/monolithic (?P<mono>{_FIG}), ours/libcosim (?P<libcosim>{_FIG}), ours/ecos (?P<ecos>{_FIG}), "
+    rf"overhead (?P<overhead>{_FIG})(?: %)?, sweep 2 workers (?P<sweep>{_FIG})(?: x)?, "
+    rf"memory 600s/30s (?P<memory>{_FIG})"
+)
+
+
+@pytest.mark.fmu
+def test_the_monolithic_loop_ends_where_the_master_over_the_fmus_does(tmp_path):
+    mono = monolithic(stop=1.0)
+    outcome = run_scenario(SCENARIO, out=tmp_path, variants=["PM"], stop=1.0, plots=False, tables=True)
+    table = outcome.tables["PM"]
+    assert mono.steps == outcome.results["PM"].steps == 200
+    compared = 0
+    for comp, y in mono.outputs.items():
+        for port, value in zip(our_model_class(comp).OUTPUTS, y, strict=True):
+            recorded = table[f"{comp}.{port.name}"][-1]  # every output is recorded in steady.json
+            assert abs(value - recorded) <= 1e-9 * max(1.0, abs(recorded)), f"{comp}.{port.name}"
+            compared += 1
+    assert compared == sum(len(our_model_class(c).OUTPUTS) for c in mono.outputs)
+    # the run moved: a loop that skipped steps would not end at the master's state either
+    assert table["plant.x"][-1] > 1e-3 and table["plant.speed"][-1] > 0.01
+
+
+def test_the_timed_monolithic_loop_computes_the_same_numbers():
+    plain, timed = monolithic(stop=0.1), monolithic(stop=0.1, timed=True)
+    for comp in plain.outputs:
+        assert plain.outputs[comp].tolist() == timed.outputs[comp].tolist(), comp
+    assert set(timed.component_time) == set(plain.outputs) and all(t > 0 for t in timed.component_time.values())
+    assert sum(timed.component_time.values()) <= timed.step_time
+
+
+@pytest.mark.slow
+@pytest.mark.fmu
+@pytest.mark.engines
+def test_quick_bench_ends_with_the_line_of_finite_ratios(capsys):
+    assert main(["--quick"]) == 0
+    out = capsys.readouterr().out.rstrip("\n").splitlines()
+    m = LAST_LINE.fullmatch(out[-1])
+    assert m, out[-1]
+    figures = m.groupdict()
+    if importlib.util.find_spec("cosim.sweep") is None:  # the sweep runner is not part of this tree yet
+        assert figures.pop("sweep").startswith("n/a (cosim.sweep")
+    numbers = {name: float(text) for name, text in figures.items()}  # n/a fails here: every figure measured
+    assert all(math.isfinite(v) for v in numbers.values()), out[-1]
+    assert all(v > 0 for name, v in numbers.items() if name != "overhead"), out[-1]
+    assert -100 < numbers["overhead"] < 100, out[-1]
+    assert re.search(r" %, sweep 2 workers .* x, memory", out[-1]) or "sweep" not in numbers
+    assert "us/step" in "\n".join(out)
+
+
+def test_repeat_must_be_positive(capsys):
+    assert main(["--repeat", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --repeat: expected a whole number >= 1, got 0"
