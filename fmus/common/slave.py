@@ -84,6 +84,10 @@ class ComponentSlave(Fmi2Slave):
             )
         if [v.name for v in self.vars.values()] != a.names:  # one numbering: the adapter's
             raise RuntimeError(f"{cls.__name__}: the FMU's value references differ from the model adapter's")
+        # pythonfmu's C side looks the methods up on the instance at every call: the adapter's own bound
+        # methods there save a Python call per getReal/setReal (they never raise, see the adapter)
+        self.get_real = a.get_real
+        self.set_real = a.set_real
 
     def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug: Any = None) -> None:
         """Log through the host's callback; a ``%`` is doubled, since FMI 2.0 makes the message a printf format.
@@ -111,6 +115,7 @@ class ComponentSlave(Fmi2Slave):
         return Path(self.resources).joinpath(*cls.__module__.split(".")[:-1], "data")
 
     # -- Real values: the hot path of a master, without pythonfmu's per-variable lookups -------------------
+    # (bound to the adapter's methods on the instance in __init__; these are the same, for the class's readers)
     def get_real(self, vrs: list[int]) -> list[float]:
         return self._adapter.get_real(vrs)
 
