@@ -18,7 +18,11 @@ Time per macro step is the wall time of the stepping loop divided by the steps: 
 <cosim.algorithm.RunResult.step_time>` for our master (routing, recording and the watchdog's marks included;
 loading, initialization, metrics and figures not), the time spent in the engines' stepping calls for
 libcosim (whose time-series observer records inside them) and ECOS (the values are read after each call, outside
-the time), and the loop itself for the monolithic run. ``--repeat N`` takes the best of N of every time.
+the time), and the loop itself for the monolithic run. ``--repeat N`` takes the best of N of every time (in N
+rounds of one of each). ``--cpu`` takes these times as the process's CPU time (``time.process_time``: every
+thread of the process, the engines' own threads included) instead of wall time: on a loaded shared machine it
+leaves out the time other processes held the cores; an engine whose threads wait by spinning is charged for it.
+The sweep and memory figures are wall time and peak RSS either way.
 
 The last line printed is always, with numbers for R, P, S and M (``n/a (reason)`` for one that could not be
 measured)::
@@ -35,8 +39,8 @@ memory 600s/30s 1.04``, where
   ``step`` calls, each call timed in a second monolithic run of the same steps (the FMUs make exactly the same
   calls with the same values: the trajectories agree). ``initialize`` runs before the loop, so C is
   ``outputs`` and ``step``;
-- ``sweep`` = wall time of the 8 points run serially / wall time on the 2-worker cluster (the cluster is started
-  and warmed before the clock starts; every point then loads its FMUs in its worker);
+- ``sweep`` = wall time of the 8-point sweep run serially / its wall time on a 2-worker cluster (both whole
+  ``run_sweep`` calls: the cluster's start-up is inside the time, as a user waits for it);
 - ``memory`` = peak RSS of the 600 s run / that of the 30 s run.
 
 ``--quick`` shortens every run (1 s of simulated time, sweep points of 1 s, memory at 10 s over 2 s) to check the
@@ -276,11 +280,10 @@ def sweep_spec(stop: float, points: int = 8) -> dict:
 def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float, float]:
     """Wall times [s] of the same 8-point sweep run serially and on a ``workers``-worker dask LocalCluster.
 
-    The cluster (one thread per worker process) is started, and each worker has imported the master, before
-    the clock starts: what is measured is the sweep, not the cluster's start-up.
+    Both are whole :func:`cosim.sweep.run_sweep` calls, each into a fresh folder (nothing is skipped as done):
+    ``serial=True`` in this process, then ``workers=workers`` on the local cluster that ``run_sweep`` starts
+    (its start-up is part of what a user waits for, so it is inside the time).
     """
-    from distributed import Client, LocalCluster
-
     from .sweep import run_sweep
 
     optional = inspect.signature(run_sweep).parameters
@@ -290,21 +293,16 @@ def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float
     def timed(**kw: Any) -> float:
         with tempfile.TemporaryDirectory(prefix="cosim-bench-sweep-") as out:
             t0 = time.perf_counter()
-            result = run_sweep(spec, out=out, **kw, **extra)
+            with contextlib.redirect_stderr(io.StringIO()):
+                result = run_sweep(spec, out=out, **kw, **extra)
             elapsed = time.perf_counter() - t0
-        failed = getattr(result, "failed", None)
+        failed = getattr(result, "failed", 0)  # the number of failed points
         if failed:
-            raise RuntimeError(f"sweep: {len(failed)} points failed")
+            raise RuntimeError(f"sweep: {failed if isinstance(failed, int) else len(failed)} of 8 points failed")
         return elapsed
 
     serial = _best(repeat, lambda: timed(serial=True))
-    with (
-        contextlib.redirect_stderr(io.StringIO()),
-        LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
-        Client(cluster) as client,
-    ):
-        client.run(lambda: __import__("cosim.master"))
-        parallel = _best(repeat, lambda: timed(workers=workers, scheduler=cluster.scheduler_address))
+    parallel = _best(repeat, lambda: timed(workers=workers))
     return serial, parallel
 
 
@@ -352,6 +350,7 @@ class Figures:
     engines: dict[str, float | str] = field(default_factory=dict)  # engine -> time per step, or why not
     sweep: tuple[float, float] | str | None = None  # (serial, parallel) or why not
     memory: tuple[tuple[float, float], tuple[float, float], float, float] | str | None = None
+    clock: str = "wall time"  # what the per-step times are
 
     @property
     def component_time(self) -> float:
@@ -391,36 +390,73 @@ def last_line(ratios: dict[str, float | str]) -> str:
     )
 
 
-def measure(quick: bool = False, repeat: int = 1, log: Callable[[str], None] = lambda s: None) -> Figures:
-    """Run every measurement of the bench (see the module docstring) and return the figures."""
+@contextlib.contextmanager
+def _clock(cpu: bool):
+    """With ``cpu``, every time the run takes through ``time.perf_counter`` (the master's, the engines' runners',
+    the monolithic loop's) is this process's CPU time instead (``time.process_time``, all its threads)."""
+    if not cpu:
+        yield
+        return
+    wall = time.perf_counter
+    time.perf_counter = time.process_time
+    try:
+        yield
+    finally:
+        time.perf_counter = wall
+
+
+def measure(
+    quick: bool = False, repeat: int = 1, log: Callable[[str], None] = lambda s: None, cpu: bool = False
+) -> Figures:
+    """Run every measurement of the bench (see the module docstring) and return the figures.
+
+    The per-step times are taken in rounds, one of each per round, ``repeat`` rounds, and the best of each is
+    kept: a change of the machine's load then falls on all of them alike.
+    """
     from fmus.build import ensure_built
 
     stop = 1.0 if quick else 30.0
     sweep_stop = 1.0 if quick else 30.0
     short, long_ = (2.0, 10.0) if quick else (30.0, 600.0)
     ensure_built()
-    log("monolithic loop")
-    mono = [monolithic(stop=stop) for _ in range(max(1, repeat))]
-    timed = min((monolithic(stop=stop, timed=True) for _ in range(max(1, repeat))), key=lambda m: m.step_time)
-    fig = Figures(
-        step=mono[0].step,
-        steps=mono[0].steps,
-        monolithic=min(m.per_step for m in mono),
-        components={n: s / timed.steps for n, s in timed.component_time.items()},
-        master_fmus=0.0,
-    )
-    log("master over the FMUs")
-    fig.master_fmus = _best(repeat, lambda: master_per_step(SCENARIO, stop))
+    best: dict[str, float | str] = {}
+    timed: Monolithic | None = None
+
+    def keep(key: str, measure_once: Callable[[], float]) -> None:
+        try:
+            value = measure_once()
+        except Exception as exc:  # noqa: BLE001 - an engine that does not run here is a figure not measured
+            if key in ("libcosim", "ecos"):
+                if not isinstance(best.get(key), float):  # a round that ran keeps its figure
+                    best[key] = f"{key} failed: {exc}"
+                return
+            raise
+        old = best.get(key)
+        best[key] = value if old is None or isinstance(old, str) or value < old else old
+
     with tempfile.TemporaryDirectory(prefix="cosim-bench-ssp-") as tmp:
         ssp = export_ssp(Path(tmp))
-        log("master over the SSP")
-        fig.master_ssp = _best(repeat, lambda: master_per_step(ssp, stop, variant=None))
-        for engine in ("libcosim", "ecos"):
-            log(engine)
-            try:
-                fig.engines[engine] = _best(repeat, lambda e=engine: engine_per_step(e, ssp, stop))
-            except Exception as exc:  # noqa: BLE001 - an engine that does not run here is a figure not measured
-                fig.engines[engine] = f"{engine} failed: {exc}"
+        for r in range(max(1, repeat)):
+            log(f"round {r + 1} of {max(1, repeat)}: monolithic loop, master (FMUs, SSP), libcosim, ECOS")
+            with _clock(cpu):
+                keep("monolithic", lambda: monolithic(stop=stop).per_step)
+                run = monolithic(stop=stop, timed=True)
+                if timed is None or run.step_time < timed.step_time:
+                    timed = run
+                keep("master_fmus", lambda: master_per_step(SCENARIO, stop))
+                keep("master_ssp", lambda: master_per_step(ssp, stop, variant=None))
+                for engine in ("libcosim", "ecos"):
+                    keep(engine, lambda e=engine: engine_per_step(e, ssp, stop))
+    fig = Figures(
+        step=timed.step,
+        steps=timed.steps,
+        monolithic=best["monolithic"],
+        components={n: s / timed.steps for n, s in timed.component_time.items()},
+        master_fmus=best["master_fmus"],
+        master_ssp=best["master_ssp"],
+        engines={e: best[e] for e in ("libcosim", "ecos")},
+        clock="CPU time of this process" if cpu else "wall time",
+    )
     log("sweep")
     try:
         fig.sweep = sweep_speedup(sweep_stop, repeat)
@@ -435,7 +471,7 @@ def measure(quick: bool = False, repeat: int = 1, log: Callable[[str], None] = l
 def table(fig: Figures) -> str:
     """The figures as a text table: per-step times, real-time factors, peak memory."""
     h = fig.step
-    lines = [f"steady.json {VARIANT}, {fig.steps} macro steps of {h * 1e3:g} ms", ""]
+    lines = [f"steady.json {VARIANT}, {fig.steps} macro steps of {h * 1e3:g} ms; times per step are {fig.clock}", ""]
     lines.append(f"  {'':<40} {'us/step':>9} {'x real time':>12}")
 
     def row(label: str, t: float | str) -> None:
@@ -465,11 +501,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs, to check the command (ratios mean little)")
     parser.add_argument("--repeat", type=int, default=1, metavar="N", help="take the best of N of every time")
+    parser.add_argument(
+        "--cpu",
+        action="store_true",
+        help="per-step times as this process's CPU time, not wall time (a loaded shared machine; see the docstring)",
+    )
     args = parser.parse_args(argv)
     if args.repeat < 1:
         print(f"error: --repeat: expected a whole number >= 1, got {args.repeat}", file=sys.stderr)
         return 2
-    fig = measure(args.quick, args.repeat, log=lambda s: print(f"measuring: {s}", file=sys.stderr, flush=True))
+    fig = measure(
+        args.quick, args.repeat, log=lambda s: print(f"measuring: {s}", file=sys.stderr, flush=True), cpu=args.cpu
+    )
     ratios = fig.ratios()
     print(table(fig))
     print()
