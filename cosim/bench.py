@@ -35,16 +35,18 @@ memory 600s/30s 1.04``, where
 - ``fmus/monolithic`` = master-over-FMUs time per step / monolithic time per step;
 - ``ours/libcosim``, ``ours/ecos`` = master-over-SSP time per step / that engine's time per step;
 - ``overhead`` = 100 (T - C) / T, the share of our master's time over the FMUs (T per step) spent outside the
-  components' own computation, C per step: the time inside the pure models' ``initialize``, ``outputs`` and
-  ``step`` calls, each call timed in a second monolithic run of the same steps (the FMUs make exactly the same
-  calls with the same values: the trajectories agree). ``initialize`` runs before the loop, so C is
-  ``outputs`` and ``step``;
+  components' own computation, C per step: the time of the pure models' ``outputs`` and ``step`` calls
+  (``initialize`` runs before the loop), measured in the same run as the monolithic loop's time less the time of
+  the same loop with every model replaced by a stand-in that computes nothing and returns its outputs
+  (:func:`monolithic` ``replay=True``), so no timer sits in the loop. The FMUs make exactly the same model calls
+  with the same values (the trajectories agree). A third monolithic run times every call, only to split C
+  between the components in the table;
 - ``sweep`` = wall time of the 8-point sweep run serially / its wall time on a 2-worker cluster (both whole
   ``run_sweep`` calls: the cluster's start-up is inside the time, as a user waits for it);
 - ``memory`` = peak RSS of the 600 s run / that of the 30 s run.
 
-``--quick`` shortens every run (1 s of simulated time, sweep points of 1 s, memory at 10 s over 2 s) to check the
-command itself; its ratios mean little.
+``--quick`` shortens every run (0.5 s of simulated time, sweep points of 0.25 s, memory at 2 s over 1 s) to check
+the command itself; its ratios mean little.
 """
 
 from __future__ import annotations
@@ -99,7 +101,11 @@ def _system(path: Path, variant: str | None, stop: float | None) -> tuple[Any, A
 
 
 def monolithic(
-    path: str | Path = SCENARIO, variant: str | None = VARIANT, stop: float | None = None, timed: bool = False
+    path: str | Path = SCENARIO,
+    variant: str | None = VARIANT,
+    stop: float | None = None,
+    timed: bool = False,
+    replay: bool = False,
 ) -> Monolithic:
     """Step the scenario's pure models in one plain Python loop, as the master steps their FMUs.
 
@@ -123,6 +129,10 @@ def monolithic(
     timed : bool
         Time every ``outputs`` and ``step`` call (into :attr:`Monolithic.component_time`); the loop's own
         time then includes the timers.
+    replay : bool
+        After initialization, replace every model by a stand-in whose ``step`` does nothing and whose
+        ``outputs`` returns the model's outputs at the start: the loop's time is then what the loop itself
+        costs (routing, calls), without the models' computation.
 
     Returns
     -------
@@ -180,6 +190,8 @@ def monolithic(
         y[n] = models[n].outputs(inputs[n])
         Y[y0[n] : y0[n] + len(y[n])] = y[n]
     events = {k: [(c, models[c].input_index(v), x) for c, v, x in sets] for k, sets in system.events.items() if k > 0}
+    if replay:
+        models = {n: _Replay(Y[y0[n] : y0[n] + len(models[n].OUTPUTS)].copy()) for n in names}
     # the loop: per component (model, its inputs, gather indices, its slice of Y)
     plan = [
         (models[n], inputs[n], gather[n][0], gather[n][1], slice(y0[n], y0[n] + len(models[n].OUTPUTS)), n)
@@ -228,6 +240,20 @@ def monolithic(
     elapsed = perf() - t_start
     outputs = {n: Y[y0[n] : y0[n] + len(models[n].OUTPUTS)].copy() for n in names}
     return Monolithic(n_steps, h, elapsed, outputs, spent if timed else {})
+
+
+class _Replay:
+    """A model's stand-in for :func:`monolithic` ``(replay=True)``: no computation, fixed outputs."""
+
+    def __init__(self, y: np.ndarray):
+        self.y = y
+        self.OUTPUTS = y  # only its length is used
+
+    def step(self, t: float, h: float, u: np.ndarray) -> None:
+        pass
+
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        return self.y
 
 
 # -- the master, the other engines ------------------------------------------------------------------------
@@ -344,7 +370,8 @@ class Figures:
     step: float
     steps: int
     monolithic: float
-    components: dict[str, float]  # [s] per macro step inside each pure model's outputs/step calls
+    loop: float  # the monolithic loop with the models replayed (its own cost)
+    components: dict[str, float]  # [s] per macro step: the models' computation, split by the timed run's shares
     master_fmus: float
     master_ssp: float | None = None
     engines: dict[str, float | str] = field(default_factory=dict)  # engine -> time per step, or why not
@@ -354,7 +381,8 @@ class Figures:
 
     @property
     def component_time(self) -> float:
-        return sum(self.components.values())
+        """C [s] per macro step: the monolithic loop's time less that of the same loop with the models replayed."""
+        return self.monolithic - self.loop
 
     def ratios(self) -> dict[str, float | str]:
         def ratio(engine: str) -> float | str:
@@ -415,9 +443,9 @@ def measure(
     """
     from fmus.build import ensure_built
 
-    stop = 1.0 if quick else 30.0
-    sweep_stop = 1.0 if quick else 30.0
-    short, long_ = (2.0, 10.0) if quick else (30.0, 600.0)
+    stop = 0.5 if quick else 30.0
+    sweep_stop = 0.25 if quick else 30.0
+    short, long_ = (1.0, 2.0) if quick else (30.0, 600.0)
     ensure_built()
     best: dict[str, float | str] = {}
     timed: Monolithic | None = None
@@ -440,6 +468,7 @@ def measure(
             log(f"round {r + 1} of {max(1, repeat)}: monolithic loop, master (FMUs, SSP), libcosim, ECOS")
             with _clock(cpu):
                 keep("monolithic", lambda: monolithic(stop=stop).per_step)
+                keep("loop", lambda: monolithic(stop=stop, replay=True).per_step)
                 run = monolithic(stop=stop, timed=True)
                 if timed is None or run.step_time < timed.step_time:
                     timed = run
@@ -451,12 +480,15 @@ def measure(
         step=timed.step,
         steps=timed.steps,
         monolithic=best["monolithic"],
-        components={n: s / timed.steps for n, s in timed.component_time.items()},
+        loop=best["loop"],
+        components={},
         master_fmus=best["master_fmus"],
         master_ssp=best["master_ssp"],
         engines={e: best[e] for e in ("libcosim", "ecos")},
         clock="CPU time of this process" if cpu else "wall time",
     )
+    spent = sum(timed.component_time.values())
+    fig.components = {n: fig.component_time * x / spent for n, x in timed.component_time.items()}
     log("sweep")
     try:
         fig.sweep = sweep_speedup(sweep_stop, repeat)
@@ -481,8 +513,9 @@ def table(fig: Figures) -> str:
             lines.append(f"  {label:<40} {t * 1e6:9.1f} {h / t:12.1f}")
 
     row("monolithic loop (pure models, no FMI)", fig.monolithic)
+    row("  the same loop, the models replayed", fig.loop)
     for name, t in fig.components.items():
-        row(f"  of which in {name} (outputs, step)", t)
+        row(f"  the models' computation: {name}", t)
     row("master over the FMUs (steady.json)", fig.master_fmus)
     if fig.master_ssp is not None:
         row("master over the exported SSP", fig.master_ssp)

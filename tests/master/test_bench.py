@@ -45,6 +45,15 @@ def test_the_timed_monolithic_loop_computes_the_same_numbers():
     assert sum(timed.component_time.values()) <= timed.step_time
 
 
+def test_the_replayed_loop_computes_nothing_and_costs_less():
+    plain, replay = monolithic(stop=0.2), monolithic(stop=0.2, replay=True)
+    start = monolithic(stop=0.005)  # the replayed outputs are those after initialization; one step moves them
+    assert replay.outputs["plant"].tolist() != start.outputs["plant"].tolist()
+    assert replay.outputs["plant"][our_model_class("plant").output_index("x")] == 0.0
+    assert plain.outputs["plant"][our_model_class("plant").output_index("x")] != 0.0
+    assert replay.step_time < plain.step_time
+
+
 @pytest.mark.slow
 @pytest.mark.fmu
 @pytest.mark.engines
