@@ -374,9 +374,16 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     return res
 
 
-def _fundamental(phw: np.ndarray, y: np.ndarray) -> complex:
-    """c = int y exp(-i phi) dphi over whole cycles; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2))."""
+def fundamental(phw: np.ndarray, y: np.ndarray) -> complex:
+    """Fundamental of ``y`` against the reference phase ``phw`` [rad] spanning N whole cycles (trapezoid rule).
+
+    c = int y exp(-i phi) dphi; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2)), so abs(c) / (N pi)
+    is the amplitude and angle(c) + pi/2 the phase of the first harmonic.
+    """
     return complex(np.sum(0.5 * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1])) * np.diff(phw)))
+
+
+_fundamental = fundamental
 
 
 def _wrap_deg(x: float) -> float:
