@@ -208,12 +208,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--transient", type=float, default=3.0, help="initial part left out of the means [s]")
     parser.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     parser.add_argument("--speeds", type=int, default=25, help="rows of the table")
+    parser.add_argument(
+        "--shape",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("A1", "A2", "PHI"),
+        help="Eq. 2 shape [rad] instead of the controller's defaults (written to the file as its gait shape)",
+    )
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     fr, am = sorted(args.frequencies), sorted(args.amplitudes)
-    v, pw = sweep(fr, am, duration=args.duration, transient=args.transient, h=args.step)
+    shape = dict(zip(("A1", "A2", "phi"), args.shape, strict=True)) if args.shape else {}
+    try:
+        cp = FishControllerParameters(**shape)
+    except ValueError as exc:
+        print(f"error: --shape: {exc}", file=sys.stderr)
+        return 2
+    v, pw = sweep(fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape)
     table = build_table(fr, am, v, pw, args.speeds)
-    cp = FishControllerParameters()
     header = [
         "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
@@ -234,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         *[f"  a = {a:g}: " + " ".join(f"{x:.3f}" for x in pw[i]) for i, a in enumerate(am)],
         "Columns: commanded speed v_cmd [m/s], tail-beat frequency [Hz], amplitude scale [1].",
     ]
-    write_table_file(args.out, table.v, table.f, table.a, header)
+    write_table_file(args.out, table.v, table.f, table.a, header, shape=tuple(args.shape) if args.shape else None)
     # the run time is printed, not written: the same sweep must give the same file (it is an FMU source)
     print(
         f"wrote {args.out}: {len(table.v)} rows, v_cmd {table.v[0]:.3f}..{table.v[-1]:.3f} m/s, "

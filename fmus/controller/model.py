@@ -36,12 +36,15 @@ import numpy as np
 
 from ..common.component import MAX_SUBSTEPS, Component, Port, parameter
 from .spindle import FuzzySpindle, HasanSpindle
-from .table import ROBOT_TABLE, LookupTable, bio_table, read_table_file
+from .table import BEST_SHAPE_TABLE, ROBOT_TABLE, LookupTable, bio_table, read_table_file
 
 MODES = ("PM", "VMM")
 PLACEMENTS = ("reference", "torque", "none")
 SPINDLES = ("fuzzy", "hasan")
 GAIT_UPDATES = ("beat", "step")
+#: The shipped table files by name of the ``table`` parameter (besides 'bio', computed, and a file path).
+_TABLE_FILES = {"robot": ROBOT_TABLE, "best_shape": BEST_SHAPE_TABLE}
+TABLES = ("bio", *_TABLE_FILES)
 
 #: Muscle strength (torque scale) of each joint [N.m]; see docs/controller.md, "Torque scale". Joint 1 carries
 #: the tail's hydrodynamic reaction at a 0.36 m lever, so it needs the larger scale to follow its reference.
@@ -113,8 +116,9 @@ class FishControllerParameters:
     table: str = parameter(
         "robot",
         "",
-        "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'bio' (Bainbridge frequency, Strouhal "
-        "amplitude) or a table file path.",
+        "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'best_shape' "
+        "(data/best_shape_table.csv, measured on the plant for the gait map's most efficient shape; needs A1, A2, "
+        "phi set to that shape), 'bio' (Bainbridge frequency, Strouhal amplitude) or a table file path.",
     )
     strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.")
     body_length: float = parameter(0.6, "m", "Fish length L of Bainbridge's relation (bio table).")
@@ -217,10 +221,10 @@ class FishControllerParameters:
             raise ValueError(f"hasan_c: expected more than 1 (c = 1 + k_sensory / k_polar), got {self.hasan_c}")
         if not 0 < self.hasan_g < self.hasan_x0:
             raise ValueError(f"hasan_g: expected 0 < g < hasan_x0 = {self.hasan_x0}, got {self.hasan_g}")
-        if self.table not in ("bio", "robot") and not Path(self.table).is_file():
+        if self.table not in TABLES and not Path(self.table).is_file():
             raise ValueError(
-                f"table: expected 'bio', 'robot' or the path of an existing table file, got {self.table!r} (no such "
-                "file)"
+                f"table: expected 'bio', 'robot', 'best_shape' or the path of an existing table file, "
+                f"got {self.table!r} (no such file)"
             )
 
 
@@ -230,12 +234,26 @@ def _bio_table_cached(*args: float) -> LookupTable:
 
 
 def make_table(p: FishControllerParameters, data_dir: Path | None = None) -> LookupTable:
-    """The gait table selected by the parameters ``p`` (see :mod:`.table`); 'robot' is read from ``data_dir``."""
+    """The gait table selected by the parameters ``p`` (see :mod:`.table`); the shipped files from ``data_dir``.
+
+    Raises ValueError if the table was measured for an Eq. 2 shape other than the controller's A1, A2, phi.
+    """
     if p.table == "bio":
         return _bio_table_cached(p.body_length, p.strouhal, p.A1, p.A2, p.phi, p.L1, p.L2, max(p.v_cmd_max, 0.1))
-    if p.table == "robot":
-        return read_table_file(ROBOT_TABLE if data_dir is None else Path(data_dir) / ROBOT_TABLE.name)
-    return read_table_file(p.table)
+    if p.table in _TABLE_FILES:
+        name = _TABLE_FILES[p.table].name
+        table = read_table_file(_TABLE_FILES[p.table] if data_dir is None else Path(data_dir) / name)
+    else:
+        table = read_table_file(p.table)
+    if table.shape is not None and not all(
+        math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12) for x, y in zip(table.shape, (p.A1, p.A2, p.phi), strict=True)
+    ):
+        a1, a2, phi = table.shape
+        raise ValueError(
+            f"table {p.table!r}: measured for A1 = {a1!r}, A2 = {a2!r}, phi = {phi!r} rad; expected the controller's "
+            f"A1, A2, phi to match (got {p.A1!r}, {p.A2!r}, {p.phi!r})"
+        )
+    return table
 
 
 _TWO_PI = 2.0 * math.pi

@@ -11,7 +11,11 @@ Two sources:
   A_pp at the tail tip (lateral excursion of L1 sin(theta10) + L2 sin(theta10 + theta21) relative to the
   head axis over a period), found by inverting the monotone map a -> A_pp(a) on a fine grid.
 - a table file (CSV, ``#`` comment lines, columns ``v_cmd [m/s], frequency [Hz], amplitude [1]``), such as
-  ``data/robot_table.csv`` measured on the plant by ``python -m cosim.robot_table``.
+  ``data/robot_table.csv`` measured on the plant by ``python -m cosim.robot_table``, or
+  ``data/best_shape_table.csv`` measured the same way for the most efficient Eq. 2 shape of the gait map
+  (docs/gait_map.md). A table measured for a shape other than the controller's defaults says so in a comment
+  line ``# gait shape: A1 = <rad>, A2 = <rad>, phi = <rad>`` (:attr:`LookupTable.shape`); the controller then
+  requires its ``A1``, ``A2``, ``phi`` to match.
 
 Between nodes the table is linear; outside it is clamped to the end values.
 """
@@ -20,12 +24,17 @@ from __future__ import annotations
 
 import bisect
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 ROBOT_TABLE = DATA_DIR / "robot_table.csv"
+BEST_SHAPE_TABLE = DATA_DIR / "best_shape_table.csv"
+_SHAPE_LINE = re.compile(
+    r"^#\s*gait shape:\s*A1\s*=\s*(\S+)\s*rad,\s*A2\s*=\s*(\S+)\s*rad,\s*phi\s*=\s*(\S+)\s*rad\s*$"
+)
 
 
 class LookupTable:
@@ -41,9 +50,11 @@ class LookupTable:
         Amplitude scale at each node [1], non-negative and non-decreasing.
     source : str
         Where the values come from (for messages).
+    shape : tuple of float, optional
+        The Eq. 2 shape (A1 [rad], A2 [rad], phi [rad]) the table was measured for, if it says so.
     """
 
-    def __init__(self, v, frequency, amplitude, source: str = "table") -> None:
+    def __init__(self, v, frequency, amplitude, source: str = "table", shape: tuple | None = None) -> None:
         v, f, a = (np.asarray(z, dtype=float).ravel() for z in (v, frequency, amplitude))
         if not (len(v) == len(f) == len(a)) or len(v) < 2:
             raise ValueError(f"table {source}: expected at least two rows of v_cmd, frequency, amplitude, got {len(v)}")
@@ -56,6 +67,7 @@ class LookupTable:
         if np.any(a < 0) or np.any(np.diff(a) < 0):
             raise ValueError(f"table {source}: expected non-negative, non-decreasing amplitudes")
         self.source = source
+        self.shape = None if shape is None else tuple(float(x) for x in shape)
         self.v, self.f, self.a = v, f, a
         self._v, self._f, self._a = v.tolist(), f.tolist(), a.tolist()  # scalar lookups in plain Python
 
@@ -135,7 +147,14 @@ def read_table_file(path: str | Path) -> LookupTable:
             f"table: expected 'bio', 'robot' or the path of a table file, got {str(path)!r} (no such file)"
         )
     rows = []
+    shape = None
     for number, line in enumerate(path.read_text().splitlines(), start=1):
+        match = _SHAPE_LINE.match(line.strip())
+        if match:
+            try:
+                shape = tuple(float(g) for g in match.groups())
+            except ValueError:
+                raise ValueError(f"table {path}: line {number}: expected three numbers in the gait shape") from None
         text = line.split("#", 1)[0].strip()
         if not text:
             continue
@@ -152,14 +171,21 @@ def read_table_file(path: str | Path) -> LookupTable:
     if not rows:
         raise ValueError(f"table {path}: no rows")
     data = np.array(rows)
-    return LookupTable(data[:, 0], data[:, 1], data[:, 2], source=str(path))
+    return LookupTable(data[:, 0], data[:, 1], data[:, 2], source=str(path), shape=shape)
 
 
-def write_table_file(path: str | Path, v, frequency, amplitude, header_lines: list[str]) -> Path:
-    """Write a table file readable by :func:`read_table_file` with ``header_lines`` as ``#`` comments."""
+def write_table_file(
+    path: str | Path, v, frequency, amplitude, header_lines: list[str], shape: tuple | None = None
+) -> Path:
+    """Write a table file readable by :func:`read_table_file` with ``header_lines`` as ``#`` comments.
+
+    ``shape`` (A1, A2, phi) [rad], if given, is written as the ``# gait shape:`` line the controller checks.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     lines = [f"# {h}" if h else "#" for h in header_lines]
+    if shape is not None:
+        lines.append("# gait shape: A1 = {!r} rad, A2 = {!r} rad, phi = {!r} rad".format(*(float(x) for x in shape)))
     lines.append("v_cmd_m_per_s,frequency_Hz,amplitude_1")
     lines += [f"{vi:.6g},{fi:.6g},{ai:.6g}" for vi, fi, ai in zip(v, frequency, amplitude, strict=False)]
     path.write_text("\n".join(lines) + "\n")

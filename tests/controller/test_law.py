@@ -261,7 +261,11 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
     [
         ("mode", "XYZ", "mode: expected one of PM, VMM, got 'XYZ'"),
         ("tau_ed", -0.1, "tau_ed: expected a positive value, got -0.1"),
-        ("table", "no/such/table.csv", "table: expected 'bio', 'robot' or the path of an existing table file"),
+        (
+            "table",
+            "no/such/table.csv",
+            "table: expected 'bio', 'robot', 'best_shape' or the path of an existing table file",
+        ),
         ("filter_placement", "after", "filter_placement: expected one of"),
         ("spindle", "golgi", "spindle: expected one of fuzzy, hasan"),
         ("v_cmd_max", -1.0, "v_cmd_max: expected more than v_cmd_min"),
