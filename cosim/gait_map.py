@@ -27,8 +27,8 @@ w times a function of s alone, the torques scale as w^2 and the powers as w^3, s
 eta_tow does not depend on f (docs/gait_map.md).
 
 The command line maps eta_tow over a grid of (A2/A1, phi) at the table's A1 and at one other A1, refines the
-best shape, measures the gaits the closed loops realise in recorded runs (``<runs>/steady/*.csv``,
-``<runs>/karman/*.csv``), and writes ``gait_map.csv``, ``best.csv``, ``realised.csv`` and ``gait_map.png``.
+best shape, measures the gaits the closed loops realise in recorded runs (``<runs>/<folder>/*.csv`` for the folders of
+:data:`RUN_FOLDERS`), and writes ``gait_map.csv``, ``best.csv``, ``realised.csv`` and ``gait_map.png``.
 """
 
 from __future__ import annotations
@@ -56,6 +56,10 @@ DEFAULT_PHIS_DEG = tuple(np.round(np.arange(-180.0, 0.001, 7.5), 6))
 OTHER_A1 = 0.15
 #: Runge-Kutta steps per period: eta_tow changes by < 1e-6 (relative) from 128 to 256 (docs/gait_map.md).
 DEFAULT_STEPS = 128
+#: Recorded runs whose realised gaits are measured: ``<runs>/<folder>/*.csv`` (scenario outputs).
+RUN_FOLDERS = ("steady", "karman", "steady_best_shape")
+#: Their markers on the map.
+_MARKERS = {"steady": "^", "karman": "s", "steady_best_shape": "D"}
 #: Frequency of the map's runs [Hz]; any other gives the same eta_tow (the scaling argument).
 DEFAULT_FREQUENCY = 2.0
 
@@ -429,14 +433,13 @@ def plot_map(
             mec="k",
             label=f"best: {b.ratio:.2f}, {math.degrees(b.phi):.0f}° ({100 * b.eta_tow:.1f} %)",
         )
-        markers = {"steady": "^", "karman": "s"}
         for r in realised:
             kind = r["run"].split("/")[0]
             if min(maps, key=lambda x: abs(x - r["a1"])) != a1:
                 continue  # a realised gait is drawn on the panel of the nearest A1 only
-            ax.plot([r["phi_deg"]], [r["ratio"]], markers.get(kind, "D"), ms=7, mfc="none", mec="orange", mew=1.5)
-        ax.plot([], [], "^", mfc="none", mec="orange", label="realised (nearest A1), steady.json")
-        ax.plot([], [], "s", mfc="none", mec="orange", label="realised (nearest A1), karman.json")
+            ax.plot([r["phi_deg"]], [r["ratio"]], _MARKERS.get(kind, "o"), ms=7, mfc="none", mec="orange", mew=1.5)
+        for kind, marker in _MARKERS.items():
+            ax.plot([], [], marker, mfc="none", mec="orange", label=f"realised (nearest A1), {kind}.json")
         ax.set_xlabel("phi: phase of theta21 relative to theta10 [deg]")
         ax.set_ylabel("A2 / A1")
         ax.set_title(f"eta_tow [%], prescribed kinematics, A1 = {a1:g} rad")
@@ -458,7 +461,7 @@ def main(argv: list[str] | None = None) -> int:
         "--runs",
         type=Path,
         default=Path("results"),
-        help="folder with the recorded runs steady/*.csv and karman/*.csv (default results)",
+        help="folder with the recorded runs <folder>/*.csv, folders " + ", ".join(RUN_FOLDERS) + " (default results)",
     )
     ap.add_argument("--a1", type=float, nargs="+", default=[TABLE_A1, OTHER_A1], help="joint-1 amplitudes [rad]")
     ap.add_argument("--ratios", type=float, nargs="+", default=list(DEFAULT_RATIOS), help="A2/A1 values")
@@ -482,7 +485,7 @@ def main(argv: list[str] | None = None) -> int:
         maps[a1] = efficiency_map(a1, ratios, phis, args.frequency, steps=args.steps)
         best[a1] = refine_best(a1, maps[a1], args.frequency, steps=args.steps)
     eq2 = {a1: prescribed_gait(a1, EQ2_RATIO * a1, EQ2_PHI, args.frequency, steps=args.steps) for a1 in args.a1}
-    runs = sorted((args.runs / "steady").glob("*.csv")) + sorted((args.runs / "karman").glob("*.csv"))
+    runs = [path for folder in RUN_FOLDERS for path in sorted((args.runs / folder).glob("*.csv"))]
     realised = realised_gaits(runs)
     common = [
         "Prescribed Eq. 2 kinematics on the plant model (plant defaults), still water, periodic steady state;",
