@@ -451,6 +451,24 @@ def plot_map(
     return path
 
 
+def _argument_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the command-line values, or None."""
+    for name in ("a1", "ratios"):
+        bad = [v for v in getattr(args, name) if not (math.isfinite(v) and v > 0)]
+        if bad:
+            return f"--{name}: expected positive numbers, got {bad[0]}"
+    bad = [v for v in args.phis if not math.isfinite(v)]
+    if bad:
+        return f"--phis: expected finite phases [deg], got {bad[0]}"
+    if not (math.isfinite(args.frequency) and args.frequency > 0):
+        return f"--frequency: expected a positive number [Hz], got {args.frequency}"
+    if args.steps < 8:
+        return f"--steps: expected at least 8 steps per period, got {args.steps}"
+    if args.out.exists() and not args.out.is_dir():
+        return f"--out: expected a folder, got the file {args.out}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: map, refine, measure the realised gaits, write the CSVs and the PNG."""
     ap = argparse.ArgumentParser(prog="python -m cosim.gait_map", description=__doc__.split("\n\n")[0])
@@ -469,15 +487,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="Runge-Kutta steps per period")
     ap.add_argument("--frequency", type=float, default=DEFAULT_FREQUENCY, help="tail-beat frequency [Hz]")
     args = ap.parse_args(argv)
-    for name in ("a1", "ratios"):
-        bad = [v for v in getattr(args, name) if not (math.isfinite(v) and v > 0)]
-        if bad:
-            print(f"error: --{name}: expected positive numbers, got {bad[0]}", file=sys.stderr)
-            return 2
-    if not (math.isfinite(args.frequency) and args.frequency > 0) or args.steps < 8:
-        print("error: --frequency: expected a positive number, --steps: at least 8", file=sys.stderr)
+    problem = _argument_problem(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
-    args.out.mkdir(parents=True, exist_ok=True)
+    # the recorded runs first: a bad file fails before the long computation
+    runs = [path for folder in RUN_FOLDERS for path in sorted((args.runs / folder).glob("*.csv"))]
+    try:
+        realised = realised_gaits(runs)
+        args.out.mkdir(parents=True, exist_ok=True)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not runs:
+        print(f"no recorded runs in {args.runs}/{{{','.join(RUN_FOLDERS)}}}: the map shows no realised gaits")
     phis = np.radians(sorted(args.phis))
     ratios = sorted(args.ratios)
     maps, best = {}, {}
@@ -485,8 +508,6 @@ def main(argv: list[str] | None = None) -> int:
         maps[a1] = efficiency_map(a1, ratios, phis, args.frequency, steps=args.steps)
         best[a1] = refine_best(a1, maps[a1], args.frequency, steps=args.steps)
     eq2 = {a1: prescribed_gait(a1, EQ2_RATIO * a1, EQ2_PHI, args.frequency, steps=args.steps) for a1 in args.a1}
-    runs = [path for folder in RUN_FOLDERS for path in sorted((args.runs / folder).glob("*.csv"))]
-    realised = realised_gaits(runs)
     common = [
         "Prescribed Eq. 2 kinematics on the plant model (plant defaults), still water, periodic steady state;",
         f"inverse dynamics, RK4 with {args.steps} steps per period at f = {args.frequency:g} Hz",

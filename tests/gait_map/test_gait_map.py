@@ -197,8 +197,26 @@ def test_cli_writes_the_map(tmp_path, capsys):
     assert "best A2/A1" in capsys.readouterr().out
 
 
-def test_cli_bad_input_is_one_line(tmp_path, capsys):
-    """A non-positive amplitude: exit 2 and a one-line error naming the option."""
-    assert gait_map.main(["--out", str(tmp_path), "--a1", "-1"]) == 2
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--a1", "-1"], "error: --a1: expected positive numbers, got -1.0"),
+        (["--phis", "nan"], "error: --phis: expected finite phases [deg], got nan"),
+        (["--steps", "4"], "error: --steps: expected at least 8 steps per period, got 4"),
+        (["--frequency", "0"], "error: --frequency: expected a positive number [Hz], got 0.0"),
+    ],
+)
+def test_cli_bad_input_is_one_line(tmp_path, capsys, args, message):
+    """Bad values: exit 2 and a one-line error naming the option, before any computation."""
+    assert gait_map.main(["--out", str(tmp_path), *args]) == 2
+    assert capsys.readouterr().err.strip() == message
+
+
+def test_cli_bad_recorded_run_is_one_line(tmp_path, capsys):
+    """A recorded CSV without the needed columns: exit 2, one line naming the file and the columns."""
+    bad = tmp_path / "runs" / "steady" / "PM.csv"
+    bad.parent.mkdir(parents=True)
+    bad.write_text("time [s],plant.speed [m/s]\n0,0\n")
+    assert gait_map.main(["--out", str(tmp_path / "out"), "--runs", str(tmp_path / "runs")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: --a1") and "\n" not in err
+    assert err.startswith(f"error: {bad}: expected the columns plant.theta10, ") and "\n" not in err
