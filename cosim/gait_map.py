@@ -115,7 +115,6 @@ class PrescribedGait:
         self.a1, self.a2, self.phi, self.frequency = float(a1), float(a2), float(phi), float(frequency)
         self.omega = TWO_PI * self.frequency
         self._u = self.model.default_inputs()  # zero torques, still water
-        self._u[:2] = 0.0
 
     def kinematics(self, t: float) -> tuple[float, float, float, float, float, float]:
         """(theta10, theta21 [rad], omega10, omega21 [rad/s], their accelerations [rad/s2]) at ``t`` [s]."""
@@ -217,20 +216,20 @@ class PrescribedGait:
         tow = 0.5 * p.rho * p.C0 * p.A0 * speed**3
         ppos = (ib[3] + ib[4]) / period
         return GaitResult(
-            self.a1,
-            self.a2,
-            self.phi,
-            self.frequency,
-            speed,
-            -xb,
-            ppos,
-            ib[3] / period,
-            ib[4] / period,
-            (ib[1] + ib[2]) / period,
-            tow,
-            tow / ppos if ppos > 0 else float("nan"),
-            abs(gb),
-            n,
+            a1=self.a1,
+            a2=self.a2,
+            phi=self.phi,
+            frequency=self.frequency,
+            speed=float(speed),
+            speed_start=float(-xb),
+            power_pos=float(ppos),
+            power_pos1=float(ib[3] / period),
+            power_pos2=float(ib[4] / period),
+            power_net=float((ib[1] + ib[2]) / period),
+            tow_power=float(tow),
+            eta_tow=float(tow / ppos) if ppos > 0 else float("nan"),
+            residual=float(abs(gb)),
+            periods=n,
         )
 
 
