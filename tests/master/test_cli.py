@@ -93,17 +93,21 @@ def test_interrupted_run_keeps_its_rows(tmp_path, monkeypatch):
     import cosim.algorithm as algorithm
 
     calls = {"n": 0}
-    real = algorithm.np.take
 
-    def interrupting_take(*args, **kw):  # Ctrl-C arrives in the middle of the loop
-        calls["n"] += 1
-        if calls["n"] == 3000:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
+    class InterruptingMath:  # the stepping loop's finite check, once per macro step
+        def __getattr__(self, name):
+            return getattr(math, name)
+
+        @staticmethod
+        def isfinite(x):  # Ctrl-C arrives in the middle of the loop
+            calls["n"] += 1
+            if calls["n"] == 3000:
+                raise KeyboardInterrupt
+            return math.isfinite(x)
 
     data = dict(SCENARIO, time={"stop": 5.0, "step": 0.001}, variants={"low": {"g.k": 1.0}})
     path = write(tmp_path, data)
-    monkeypatch.setattr(algorithm.np, "take", interrupting_take)
+    monkeypatch.setattr(algorithm, "math", InterruptingMath())
     assert main([str(path), "--out", str(tmp_path / "o"), "--quiet", "--no-plots"]) == 130
     monkeypatch.undo()
     tab = read_csv(tmp_path / "o" / "low.csv")

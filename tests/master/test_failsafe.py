@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import json
+import math
 import os
 import pty
 import select
@@ -213,14 +214,18 @@ def test_a_signal_on_a_full_disk_says_what_could_not_be_written(tmp_path, monkey
     from cosim.master import HungUp
 
     calls = {"n": 0}
-    real = algorithm.np.take
 
-    def hanging_up_take(*args, **kw):  # the disk fills, then SIGHUP arrives, in the middle of a block
-        calls["n"] += 1
-        if calls["n"] == 3000:
-            _QuotaFile.quota = 0
-            raise HungUp()
-        return real(*args, **kw)
+    class HangingUpMath:  # the stepping loop's finite check, once per macro step
+        def __getattr__(self, name):
+            return getattr(math, name)
+
+        @staticmethod
+        def isfinite(x):  # the disk fills, then SIGHUP arrives, in the middle of a block
+            calls["n"] += 1
+            if calls["n"] == 3000:
+                _QuotaFile.quota = 0
+                raise HungUp()
+            return math.isfinite(x)
 
     def full(path, obj):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
@@ -228,7 +233,7 @@ def test_a_signal_on_a_full_disk_says_what_could_not_be_written(tmp_path, monkey
     path = write(tmp_path, LONG)
     _QuotaFile.quota = 1 << 30
     monkeypatch.setattr(recorder, "open", _QuotaFile, raising=False)
-    monkeypatch.setattr(algorithm.np, "take", hanging_up_take)
+    monkeypatch.setattr(algorithm, "math", HangingUpMath())
     monkeypatch.setattr(master, "_write_json", full)
     out = tmp_path / "o"
     assert main([str(path), "--out", str(out), "--quiet", "--no-plots"]) == 129  # the signal decides the status
