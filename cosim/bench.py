@@ -1,6 +1,6 @@
 """How fast the co-simulation runs against the models themselves and against other engines, in one command.
 
-``python -m cosim.bench [--quick] [--repeat N]`` measures, in the same run, ``steady.json`` variant PM at its
+``python -m cosim.bench [--quick] [--repeat N] [--cpu]`` measures, in the same run, ``steady.json`` variant PM at its
 shipped 5 ms step (``docs/performance.md`` has the figures and what limits each):
 
 =====================  ===========================================================================================
@@ -9,7 +9,7 @@ monolithic             the same pure plant, flow-field and controller models ste
 master over the FMUs   :func:`cosim.master.run_scenario` on ``steady.json``, 30 s, recording as shipped, no plots
 master over the SSP    the same, on the variant exported by :func:`cosim.ssp.export`
 libcosim, ECOS         :func:`cosim.engines.run_libcosim` and :func:`cosim.engines.run_ecos` on that ``.ssp``
-sweep                  8 points of ``cosim.sweep.run_sweep``: 2 dask workers, then serially in this process
+sweep                  8 points of ``cosim.sweep.run_sweep``: serially in this process, then on 2 dask workers
 memory                 peak resident memory of ``python -m cosim.master steady.json --variant PM`` (plots
                        included) at 600 s and at 30 s, each in its own child process
 =====================  ===========================================================================================
@@ -29,7 +29,8 @@ measured)::
 
     bench: fmus/monolithic R, ours/libcosim R, ours/ecos R, overhead P %, sweep 2 workers S x, memory 600s/30s M
 
-e.g. ``bench: fmus/monolithic 1.21, ours/libcosim 0.62, ours/ecos 0.71, overhead 11 %, sweep 2 workers 1.86 x,
+for example (the format, not measured figures)
+``bench: fmus/monolithic 1.21, ours/libcosim 0.62, ours/ecos 0.71, overhead 11 %, sweep 2 workers 1.86 x,
 memory 600s/30s 1.04``, where
 
 - ``fmus/monolithic`` = master-over-FMUs time per step / monolithic time per step;
