@@ -544,6 +544,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeat < 1:
         print(f"error: --repeat: expected a whole number >= 1, got {args.repeat}", file=sys.stderr)
         return 2
+    if not SCENARIO.is_file():  # an installed package without the repository's scenarios
+        print(f"error: {SCENARIO}: not found; the bench runs from a source checkout", file=sys.stderr)
+        return 2
     fig = measure(
         args.quick, args.repeat, log=lambda s: print(f"measuring: {s}", file=sys.stderr, flush=True), cpu=args.cpu
     )
