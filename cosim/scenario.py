@@ -914,10 +914,11 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
 
 def interface_from_model(model_cls: type, source: str) -> Interface:
     """Interface of a pure :class:`~fmus.common.component.Component` class, numbered as the FMU wrapper does."""
-    types = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
+    from fmus.common.component import fmi_type
+
     variables = {}
     for f in dataclasses.fields(model_cls.Parameters):
-        t = types.get(type(f.default), "Real")
+        t = fmi_type(f.default)
         unit = f.metadata.get("unit") or None if t == "Real" else None
         variables[f.name] = Variable(
             f.name,

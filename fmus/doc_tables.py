@@ -17,6 +17,8 @@ import re
 import sys
 from pathlib import Path
 
+from .common.component import fmi_type
+
 REPO = Path(__file__).resolve().parents[1]
 MODELS = {"plant": "FishPlantModel", "controller": "FishControllerModel", "flowfield": "FlowFieldModel"}
 INTERFACE_HEADER = "| name | causality | unit | description |"
@@ -59,10 +61,6 @@ def parameter_table(model: type) -> str:
         unit = f.metadata.get("unit") or "-"
         rows.append(f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(f.metadata.get('description', ''))} |")
     return "\n".join(rows) + "\n"
-
-
-def _fmi_type(value: object) -> str:
-    return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(type(value), "Real")
 
 
 def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
@@ -123,7 +121,7 @@ def replacement_table(component: str) -> str:
     for name in settings:
         if name in fields:
             f = fields[name]
-            rows.append(row(name, "parameter", _fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
+            rows.append(row(name, "parameter", fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
         elif name not in {p.name for p in model.INPUTS}:
             raise ValueError(f"{component}: the scenarios set {name!r}, which is no input or parameter of the model")
     return "\n".join(rows) + "\n"

@@ -18,6 +18,23 @@ import numpy as np
 
 from .units import base_exponents
 
+#: The FMI 2.0 type of a parameter, by the Python type of its default (``bool`` before ``int``: it is one).
+FMI_TYPES: dict[type, str] = {float: "Real", int: "Integer", bool: "Boolean", str: "String"}
+
+
+def fmi_type(value: Any) -> str:
+    """The FMI type name (Real, Integer, Boolean, String) of a parameter value or default.
+
+    Raises
+    ------
+    TypeError
+        For a value of another Python type.
+    """
+    try:
+        return FMI_TYPES[type(value)]
+    except KeyError:
+        raise TypeError(f"no FMI type for a {type(value).__name__} value {value!r}") from None
+
 
 def parameter(default: Any, unit: str, description: str) -> Any:
     """A field of a frozen parameter dataclass, with the metadata the FMU and the docs are made from.
@@ -29,13 +46,13 @@ def parameter(default: Any, unit: str, description: str) -> Any:
     Parameters
     ----------
     default : float, int, bool or str
-        Default value (SI units); its type sets the FMI type (Real, Integer, Boolean, String).
+        Default value (SI units); its type sets the FMI type (:data:`FMI_TYPES`).
     unit : str
         SI unit (see :mod:`fmus.common.units`); ``"1"`` for dimensionless, ``""`` for non-Real.
     description : str
         One line, shown in the model description and in the docs' parameter table.
     """
-    if isinstance(default, float) and unit:
+    if fmi_type(default) == "Real" and unit:  # fmi_type: fail at import for a type FMI has not
         base_exponents(unit)  # fail at import for a unit typo
     return dataclasses.field(default=default, metadata={"unit": unit, "description": description})
 

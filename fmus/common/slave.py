@@ -21,13 +21,12 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+import pythonfmu
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from .component import Component
-
-_FMI_TYPE = {bool: Boolean, int: Integer, float: Real, str: String}
+from .component import Component, fmi_type
 
 
 class ComponentSlave(Fmi2Slave):
@@ -52,9 +51,9 @@ class ComponentSlave(Fmi2Slave):
         self._param_values: dict[str, Any] = {}
         for f in dataclasses.fields(cls.Parameters):
             self._param_values[f.name] = f.default
-            fmi_type = _FMI_TYPE[type(f.default)]
+            variable_class = getattr(pythonfmu, fmi_type(f.default))  # pythonfmu.Real, .Integer, ...
             self.register_variable(
-                fmi_type(
+                variable_class(
                     f.name,
                     causality=Fmi2Causality.parameter,
                     variability=Fmi2Variability.fixed,  # the model is built from them once
