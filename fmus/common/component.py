@@ -2,6 +2,23 @@
 
 Nothing here imports pythonfmu or fmpy: a model is plain Python and numpy, testable on its own and
 importable by the master for a monolithic reference run.
+
+Lifecycle, the same for every component (plant, controller, flow field)::
+
+    params = Model.Parameters(**values)   # 1. checks the values alone
+    model = Model(params[, data_dir])      # 2. _setup(): derived constants, tables, data files
+    model.initialize(t0, u0)               # 3. the state at t0
+    y = model.outputs(u); model.step(t, h, u); ...
+
+1. The parameter dataclass's ``__post_init__`` checks each value and the conditions between values; nothing
+   there reads a file.
+2. :class:`Component`'s constructor stores the parameters and calls the model's ``_setup()`` once: it computes
+   the constants derived from the parameters and reads the data files; a problem found only then (a missing
+   file, a recording shorter than its period) is a ``ValueError`` naming the parameter, as in step 1.
+3. :meth:`Component.initialize` sets the state only; it may be called again to restart from new inputs.
+
+Every check raises ``ValueError("<parameter>: expected ..., got ...")``; the FMU wrapper and the master's
+scenario check report that one line.
 """
 
 from __future__ import annotations
@@ -116,13 +133,14 @@ class Component(abc.ABC):
 
     Subclasses set ``Parameters`` (a frozen dataclass whose fields are made with :func:`parameter` and whose
     ``__post_init__`` raises ``ValueError`` naming the field for a bad value), ``INPUTS`` and ``OUTPUTS``
-    (tuples of :class:`Port`), and implement the three methods below. A model that reads data files takes
-    ``data_dir`` as a second constructor argument, hands it to this class and finds its files in
-    ``self.data_dir``; the FMU wrapper then passes the instance's resource folder.
+    (tuples of :class:`Port`), and implement the three methods below and, if anything follows from the
+    parameters, ``_setup``. A model that reads data files takes ``data_dir`` as a second constructor
+    argument, hands it to this class and finds its files in ``self.data_dir``; the FMU wrapper then passes
+    the instance's resource folder.
 
-    Call order, the same in the FMU wrapper and in a monolithic loop::
+    Call order, the same in the FMU wrapper and in a monolithic loop (see the module docstring)::
 
-        model = Model(params)            # validates parameters, loads data files (from data_dir)
+        model = Model(params)            # _setup(): derived constants, data files (from data_dir)
         model.initialize(t0, u0)         # state at t0 from the parameters and the inputs at t0
         y = model.outputs(u)             # outputs at the current time for inputs u (direct feedthrough allowed)
         model.step(t, h, u)              # advance from t to t + h with u held; then outputs() again
@@ -143,6 +161,14 @@ class Component(abc.ABC):
         #: FMU the wrapper passes the instance's own resource folder instead: the module stays imported from the
         #: first extraction folder, which a host may delete before the next instance is made.
         self.data_dir = Path(data_dir) if data_dir is not None else self.default_data_dir()
+        self._setup()
+
+    def _setup(self) -> None:  # noqa: B027 - optional: a model without derived constants builds nothing
+        """Build what follows from the parameters alone, once: derived constants, tables, data files.
+
+        Raises ``ValueError`` naming the parameter for a problem that shows only here (a missing data file).
+        Nothing that evolves in time is set here (that is :meth:`initialize`'s). The default builds nothing.
+        """
 
     @classmethod
     def default_data_dir(cls) -> Path:

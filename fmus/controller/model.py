@@ -217,11 +217,6 @@ class FishControllerParameters:
             raise ValueError(f"hasan_c: expected more than 1 (c = 1 + k_sensory / k_polar), got {self.hasan_c}")
         if not 0 < self.hasan_g < self.hasan_x0:
             raise ValueError(f"hasan_g: expected 0 < g < hasan_x0 = {self.hasan_x0}, got {self.hasan_g}")
-        if self.table not in ("bio", "robot") and not Path(self.table).is_file():
-            raise ValueError(
-                f"table: expected 'bio', 'robot' or the path of an existing table file, got {self.table!r} (no such "
-                "file)"
-            )
 
 
 @functools.lru_cache(maxsize=16)
@@ -235,6 +230,10 @@ def make_table(p: FishControllerParameters, data_dir: Path | None = None) -> Loo
         return _bio_table_cached(p.body_length, p.strouhal, p.A1, p.A2, p.phi, p.L1, p.L2, max(p.v_cmd_max, 0.1))
     if p.table == "robot":
         return read_table_file(ROBOT_TABLE if data_dir is None else Path(data_dir) / ROBOT_TABLE.name)
+    if not Path(p.table).is_file():
+        raise ValueError(
+            f"table: expected 'bio', 'robot' or the path of an existing table file, got {p.table!r} (no such file)"
+        )
     return read_table_file(p.table)
 
 
@@ -337,7 +336,6 @@ class FishControllerModel(Component):
 
     def __init__(self, params: FishControllerParameters | None = None, data_dir: Path | None = None) -> None:
         super().__init__(params, data_dir)
-        self.initialize(0.0, self.default_inputs())
 
     # -- set-up ---------------------------------------------------------------------------------------
     def _setup(self) -> None:
@@ -358,7 +356,6 @@ class FishControllerModel(Component):
 
     def initialize(self, t0: float, u: np.ndarray) -> None:
         """State at ``t0`` [s]: phase 0, integrator 0, filters at rest at the measured angles and speed."""
-        self._setup()
         p = self.params
         _, speed, th1, th2, _, _ = (float(v) for v in u)
         self.t = float(t0)

@@ -467,8 +467,9 @@ class FlowFieldModel(Component):
 
     def __init__(self, params: FlowFieldParameters | None = None, data_dir: Path | None = None) -> None:
         super().__init__(params, data_dir)
+
+    def _setup(self) -> None:
         p = self.params
-        self.t = 0.0
         self.street: Street | None = None
         self.recorded: RecordedField | None = None
         if p.kind == "uniform":
@@ -632,11 +633,15 @@ class FlowFieldModel(Component):
 
     def velocity(self, x: float, y: float, t: float) -> tuple[float, float]:
         """Water velocity (u, v) [m/s] at one point (x, y) [m] at time t [s], for tests and scripts."""
-        saved, self.t = self.t, t
+        saved = self.__dict__.get("t")  # None before initialize()
+        self.t = t
         try:
             out = self._velocity([x, y, x, y, x, y])
         finally:
-            self.t = saved
+            if saved is None:
+                del self.t
+            else:
+                self.t = saved
         return out[0], out[1]
 
     def get_state(self) -> Any:

@@ -277,9 +277,8 @@ class FishPlantModel(Component):
 
     def __init__(self, params: FishPlantParameters | None = None) -> None:
         super().__init__(params)
-        self.initialize(0.0, self.default_inputs())  # usable at once; initialize() again resets
 
-    def _setup_constants(self) -> None:
+    def _setup(self) -> None:
         p = self.params
         self._a = p.m1 * p.Lc1 + p.m2 * p.L1  # first moment of body and tail about joint 1 along the body
         self._b = p.m2 * p.Lc2  # first moment of the tail about joint 2
@@ -297,7 +296,6 @@ class FishPlantModel(Component):
     # -- state ----------------------------------------------------------------------------------------
     def initialize(self, t0: float, u: np.ndarray) -> None:
         """Set the state at ``t0`` [s] from the initial-state parameters (the inputs do not enter)."""
-        self._setup_constants()
         p = self.params
         # paper frame: X0 = -x, dX0/dt = -speed
         self._s = (p.theta10_0, p.theta21_0, -p.x_0, p.omega10_0, p.omega21_0, -p.speed_0)

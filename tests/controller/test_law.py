@@ -269,8 +269,9 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
     ],
 )
 def test_invalid_parameters_give_a_clear_error(field, value, message):
+    # the values are checked by the parameters, the table file when the model reads it
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        FishControllerParameters(**{field: value})
+        FishControllerModel(FishControllerParameters(**{field: value}))
 
 
 def test_commanded_speed_slews_at_the_rate_limit_without_winding_up():

@@ -231,6 +231,7 @@ def test_outputs_match_the_world_frame_derivation(world_frame):
         (th1, th2, x, w1, w2, xd), u = _random_world_case()
         params = torque_parameters(theta10_0=th1, theta21_0=th2, x_0=x, omega10_0=w1, omega21_0=w2, speed_0=xd)
         model = FishPlantModel(params)
+        model.initialize(0.0, model.default_inputs())
         M1, M2, u0, v0, u1, v1, u2, v2 = u
         expected = np.array(out_ref(th1, th2, x, w1, w2, xd, M1, M2, u0, u1, v1, u2, v2), float).ravel()
         got = model.outputs(np.array(u))

@@ -82,6 +82,7 @@ def _flow(k: int) -> list[float]:
 
 def _pure_run(steps: int, **params) -> np.ndarray:
     model = FishPlantModel(FishPlantParameters(**{"actuation": "torque", **params}))
+    model.initialize(0.0, model.default_inputs())
     u = model.default_inputs()
     rows = []
     for k in range(steps):

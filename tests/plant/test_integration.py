@@ -28,6 +28,8 @@ def _pd_gait(t, y):
 def _reference_and_model(torques, params, t_end):
     """The same ODE with the torques held per 1 ms step: DOP853 (rtol 1e-10) per step vs the model."""
     ref, model = FishPlantModel(params), FishPlantModel(params)
+    ref.initialize(0.0, ref.default_inputs())
+    model.initialize(0.0, model.default_inputs())
     u_ref, u = torque_inputs(), torque_inputs()
     s = ref.state
     for k in range(int(round(t_end / H))):
@@ -58,6 +60,8 @@ def test_substeps_follow_max_substep():
     u = np.array([0.7, -0.3, 0.05, 0.0, 0.1, -0.1, 0.0, 0.2])
     p = torque_parameters(omega10_0=2.0, speed_0=0.3)
     a, b = FishPlantModel(p), FishPlantModel(p)
+    a.initialize(0.0, a.default_inputs())
+    b.initialize(0.0, b.default_inputs())
     a.step(0.0, 1e-3, u)
     b.step(0.0, 5e-4, u)
     b.step(5e-4, 5e-4, u)
@@ -67,6 +71,7 @@ def test_substeps_follow_max_substep():
 
 def test_state_round_trip_reproduces_the_run():
     model = FishPlantModel(gait_parameters(2.2, -math.pi / 2))
+    model.initialize(0.0, model.default_inputs())
     u = torque_inputs()
     for k in range(100):
         u[:2] = _pd_gait(k * H, model.outputs(u))
@@ -86,10 +91,12 @@ def test_state_round_trip_reproduces_the_run():
 
 def test_runaway_is_an_error_with_a_message():
     model = FishPlantModel(torque_parameters())
+    model.initialize(0.0, model.default_inputs())
     with pytest.raises(FloatingPointError, match="runaway.*max_omega"):
         for k in range(1000):
             model.step(k * H, H, np.array([1e4, 0, 0, 0, 0, 0, 0, 0]))
     model = FishPlantModel(torque_parameters(max_speed=0.5))
+    model.initialize(0.0, model.default_inputs())
     with pytest.raises(FloatingPointError, match=r"speed = 0\.5.*max_speed 0\.5"):
         for k in range(10000):
             model.step(k * H, H, np.array([0, 0, 2.0, 0, 2.0, 0, 2.0, 0]))  # a 2 m/s tail current pushes it
@@ -97,6 +104,7 @@ def test_runaway_is_an_error_with_a_message():
 
 def test_nan_input_is_an_error_not_garbage():
     model = FishPlantModel(torque_parameters())
+    model.initialize(0.0, model.default_inputs())
     with pytest.raises(FloatingPointError, match="non-finite"):
         model.step(0.0, H, np.array([math.nan, 0, 0, 0, 0, 0, 0, 0]))
 

@@ -74,6 +74,7 @@ def _on_the_rest_trajectory() -> FishPlantParameters:
 
 def _run_muscle(h: float, t_end: float) -> np.ndarray:
     model = FishPlantModel(_on_the_rest_trajectory())
+    model.initialize(0.0, model.default_inputs())
     rows = [model.outputs(_muscle_inputs(0.0))]
     for n in range(int(round(t_end / h))):
         t = n * h
@@ -91,6 +92,7 @@ def test_muscle_mode_matches_a_reference_solution_of_the_held_command():
     torque = FishPlantModel(
         torque_parameters(**{k: getattr(p, k) for k in ("theta10_0", "theta21_0", "omega10_0", "omega21_0")})
     )
+    torque.initialize(0.0, torque.default_inputs())
     y = torque.state
     for n in range(int(round(t_end / h))):
         t = n * h
@@ -110,6 +112,7 @@ def test_muscle_mode_matches_a_reference_solution_of_the_held_command():
 
 def test_torque_output_is_the_muscle_torque_at_the_end_of_the_step():
     model = FishPlantModel(FishPlantParameters())
+    model.initialize(0.0, model.default_inputs())
     u = _muscle_inputs(0.0)
     y0 = model.outputs(u)
     s = model.state
@@ -163,6 +166,7 @@ def test_energy_integrals_against_quadratures_of_a_fine_run():
 
 def test_still_water_has_no_flow_work_and_losses_are_the_dissipation():
     model = FishPlantModel(FishPlantParameters())
+    model.initialize(0.0, model.default_inputs())
     u = _muscle_inputs(0.0)
     u[2:8] = 0.0
     for n in range(400):
@@ -176,6 +180,7 @@ def test_still_water_has_no_flow_work_and_losses_are_the_dissipation():
 
 def test_negative_stiffness_is_clamped_to_a_slack_muscle():
     model = FishPlantModel(FishPlantParameters(theta21_0=0.3))
+    model.initialize(0.0, model.default_inputs())
     u = FishPlantModel.default_inputs()
     u[IN["k2"]], u[IN["k2_rate"]] = -50.0, -10.0  # a slack muscle: no torque at all
     u[IN["theta21_rest"]] = -1.0
@@ -188,12 +193,16 @@ def test_torque_mode_ignores_the_muscle_command_and_muscle_mode_the_torques():
     u = _muscle_inputs(0.0)
     u[IN["M1"]], u[IN["M2"]] = 3.0, -1.0
     a = FishPlantModel(torque_parameters())
+    a.initialize(0.0, a.default_inputs())
     b = FishPlantModel(torque_parameters())
+    b.initialize(0.0, b.default_inputs())
     a.step(0.0, 0.01, u)
     b.step(0.0, 0.01, torque_inputs(3.0, -1.0, FLOW))
     assert np.array_equal(a.state, b.state)
     c = FishPlantModel(FishPlantParameters())
+    c.initialize(0.0, c.default_inputs())
     d = FishPlantModel(FishPlantParameters())
+    d.initialize(0.0, d.default_inputs())
     c.step(0.0, 0.01, u)
     u[IN["M1"]] = u[IN["M2"]] = 0.0
     d.step(0.0, 0.01, u)

@@ -24,6 +24,7 @@ P = torque_parameters()
 
 def _free_run(params, t_end, u=None, h=H):
     model = FishPlantModel(params)
+    model.initialize(0.0, model.default_inputs())
     u = torque_inputs() if u is None else np.asarray(u, float)
     rows = [model.outputs(u)]
     for k in range(int(round(t_end / h))):
@@ -89,6 +90,7 @@ def test_energy_balance_joint_work_plus_water_work_equals_kinetic_energy_change(
     f, phi = 2.2, -math.pi / 2
     # max_substep = h/4: the quarter steps integrate exactly as one communication step would
     model = FishPlantModel(gait_parameters(f, phi, max_substep=H / 4))
+    model.initialize(0.0, model.default_inputs())
     u = torque_inputs(flow=flow)
     y = model.outputs(u)
     ke0 = y[IDX["kinetic_energy"]]
