@@ -8,9 +8,10 @@ For a component folder it
    two FMUs loaded in one process never share a module by accident (pythonfmu runs every FMU in the host's
    interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
-3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real,
-   ``ModelStructure/InitialUnknowns`` (pythonfmu writes neither), and the ``dependencies`` of each output
-   on the inputs it feeds through from, declared by the ports' ``depends_on``;
+3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, the declared
+   ``min`` / ``max`` of the parameters and ``ModelStructure/InitialUnknowns`` (pythonfmu writes none of
+   them), and the ``dependencies`` of each output on the inputs it feeds through from, declared by the
+   ports' ``depends_on``;
 4. checks the result with ``fmpy.validation.validate_fmu`` and fails on any problem.
 
 An FMU is rebuilt only when it is missing or its recorded source digest (all staged files, this script, the
@@ -34,6 +35,7 @@ from xml.etree import ElementTree as ET
 
 import pythonfmu
 
+from .common.component import bounds_of
 from .common.units import base_exponents
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -139,6 +141,30 @@ def _unit_and_start(model_cls: type, name: str) -> tuple[str | None, float | Non
     return None, None
 
 
+def _write_bounds(variables: ET.Element, model_cls: type) -> None:
+    """FMI ``min`` / ``max`` on each parameter declared with bounds (pythonfmu 0.7.0 writes neither).
+
+    FMI's bounds are inclusive: an exclusive bound (``> 0``) is written as the bound itself and enforced by
+    the parameter check (see :class:`fmus.common.component.Bounds`).
+    """
+    fields = {f.name: f for f in dataclasses.fields(model_cls.Parameters)}
+    for sv in variables.findall("ScalarVariable"):
+        field = fields.get(sv.get("name")) if sv.get("causality") == "parameter" else None
+        if field is None:
+            continue
+        bounds = bounds_of(field)
+        real, integer = sv.find("Real"), sv.find("Integer")
+        element = real if real is not None else integer
+        for attribute, value in (("min", bounds.min), ("max", bounds.max)):
+            if value is None:
+                continue
+            if element is None:
+                raise BuildError(
+                    f"{model_cls.__name__}: parameter {field.name!r} has bounds but is not Real or Integer"
+                )
+            element.set(attribute, repr(float(value)) if real is not None else str(int(value)))
+
+
 def _write_output_dependencies(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
     """``dependencies`` / ``dependenciesKind`` on each ``Outputs/Unknown`` from the ports' ``depends_on``.
 
@@ -194,6 +220,7 @@ def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
     root.insert(position, unit_defs)
 
     # FMI 2.0: outputs whose initial is not exact, and calculated parameters, belong to InitialUnknowns.
+    _write_bounds(variables, model_cls)
     structure = root.find("ModelStructure")
     _write_output_dependencies(structure, variables, model_cls)
     unknowns = ET.Element("InitialUnknowns")

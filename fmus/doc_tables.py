@@ -17,12 +17,12 @@ import re
 import sys
 from pathlib import Path
 
-from .common.component import fmi_type
+from .common.component import bounds_of, fmi_type
 
 REPO = Path(__file__).resolve().parents[1]
 MODELS = {"plant": "FishPlantModel", "controller": "FishControllerModel", "flowfield": "FlowFieldModel"}
 INTERFACE_HEADER = "| name | causality | unit | description |"
-PARAMETER_HEADER = "| name | default | unit | description |"
+PARAMETER_HEADER = "| name | default | unit | range | description |"
 REPLACEMENT_HEADER = "| name | causality | FMI type | unit | start | connected to | the scenarios set |"
 FMU_NAMES = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 #: The shipped scenarios whose settings the replacement tables list.
@@ -55,11 +55,14 @@ def interface_table(model: type) -> str:
 
 
 def parameter_table(model: type) -> str:
-    """Markdown table of the model's parameters with their defaults and units."""
-    rows = [PARAMETER_HEADER, "|---|---|---|---|"]
+    """Markdown table of the model's parameters with their defaults, units and declared ranges."""
+    rows = [PARAMETER_HEADER, "|---|---|---|---|---|"]
     for f in dataclasses.fields(model.Parameters):
         unit = f.metadata.get("unit") or "-"
-        rows.append(f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(f.metadata.get('description', ''))} |")
+        rows.append(
+            f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(bounds_of(f).text())} | "
+            f"{_cell(f.metadata.get('description', ''))} |"
+        )
     return "\n".join(rows) + "\n"
 
 

@@ -26,7 +26,7 @@ def test_a_pipe_in_a_description_does_not_break_the_table():
     from fmus.plant.model import FishPlantModel
 
     rows = parameter_table(FishPlantModel).splitlines()
-    assert all(row.replace("\\|", "").count("|") == 5 for row in rows)
+    assert all(row.replace("\\|", "").count("|") == 6 for row in rows)
 
 
 @pytest.mark.parametrize("component", list(MODELS))

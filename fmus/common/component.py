@@ -10,8 +10,10 @@ Lifecycle, the same for every component (plant, controller, flow field)::
     model.initialize(t0, u0)               # 3. the state at t0
     y = model.outputs(u); model.step(t, h, u); ...
 
-1. The parameter dataclass's ``__post_init__`` checks each value and the conditions between values; nothing
-   there reads a file.
+1. The parameter dataclass's ``__post_init__`` first calls :func:`check_declared_ranges` (every float finite,
+   every value inside the interval declared with :func:`parameter`'s ``min`` / ``max``), then checks what is
+   no plain interval (a choice among names, a bound set by another parameter, a rule of one kind). Nothing
+   here reads a file.
 2. :class:`Component`'s constructor stores the parameters and calls the model's ``_setup()`` once: it computes
    the constants derived from the parameters and reads the data files; a problem found only then (a missing
    file, a recording shorter than its period) is a ``ValueError`` naming the parameter, as in step 1.
@@ -26,6 +28,7 @@ from __future__ import annotations
 import abc
 import copy
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,8 +56,58 @@ def fmi_type(value: Any) -> str:
         raise TypeError(f"no FMI type for a {type(value).__name__} value {value!r}") from None
 
 
-def parameter(default: Any, unit: str, description: str) -> Any:
-    """A field of a frozen parameter dataclass, with the metadata the FMU and the docs are made from.
+def _number(x: float) -> str:
+    """A bound as written in messages and docs: short where that is exact (``0``, ``1``, ``0.5``)."""
+    short = f"{x:g}"
+    return short if float(short) == x else repr(x)
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The interval a parameter's value must lie in, declared with :func:`parameter`.
+
+    FMI 2.0's ``min`` and ``max`` are inclusive; an exclusive bound (``> 0``) is written to the model
+    description as the bound itself, the closure of the interval, and the exclusivity is enforced by
+    :meth:`problem` (the nearest double inside, e.g. 5e-324 above 0, is subnormal: C's ``strtod`` reports a
+    range error for it, so a tool's parser may reject it).
+    """
+
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    max_exclusive: bool = False
+
+    def problem(self, value: float) -> str | None:
+        """``"expected > 0, got -1.0"`` for a value outside, or None (NaN is outside every declared bound)."""
+        if self.min is not None and not (value > self.min if self.min_exclusive else value >= self.min):
+            return f"expected {'>' if self.min_exclusive else '>='} {_number(self.min)}"
+        if self.max is not None and not (value < self.max if self.max_exclusive else value <= self.max):
+            return f"expected {'<' if self.max_exclusive else '<='} {_number(self.max)}"
+        return None
+
+    def text(self) -> str:
+        """The interval for the docs: ``> 0``, ``>= 0``, ``(0, 1)``; ``-`` for none."""
+        lo, hi = self.min, self.max
+        if lo is None and hi is None:
+            return "-"
+        if hi is None:
+            return f"{'>' if self.min_exclusive else '>='} {_number(lo)}"
+        if lo is None:
+            return f"{'<' if self.max_exclusive else '<='} {_number(hi)}"
+        return f"{'(' if self.min_exclusive else '['}{_number(lo)}, {_number(hi)}{')' if self.max_exclusive else ']'}"
+
+
+def parameter(
+    default: Any,
+    unit: str,
+    description: str,
+    min: float | None = None,  # noqa: A002 - the FMI attribute's name
+    max: float | None = None,  # noqa: A002
+    *,
+    min_exclusive: bool = False,
+    max_exclusive: bool = False,
+) -> Any:
+    """A field of a frozen parameter dataclass, with the metadata the FMU, the checks and the docs are made from.
 
     Every parameter is FMI ``fixed``: it may be set after instantiation and during initialization mode, and
     the model is built from the values in effect when initialization mode is left. (A ``tunable`` parameter
@@ -68,10 +121,52 @@ def parameter(default: Any, unit: str, description: str) -> Any:
         SI unit (see :mod:`fmus.common.units`); ``"1"`` for dimensionless, ``""`` for non-Real.
     description : str
         One line, shown in the model description and in the docs' parameter table.
+    min, max : float, optional
+        Bounds of the value (Real or Integer parameters), in the parameter's unit: checked by
+        :func:`check_declared_ranges`, written as the FMI ``min`` / ``max`` attributes and shown in the docs.
+    min_exclusive, max_exclusive : bool
+        The bound itself is outside (``> min`` rather than ``>= min``); see :class:`Bounds`.
     """
-    if fmi_type(default) == "Real" and unit:  # fmi_type: fail at import for a type FMI has not
+    kind = fmi_type(default)  # fail at import for a type FMI has not
+    if kind == "Real" and unit:
         base_exponents(unit)  # fail at import for a unit typo
-    return dataclasses.field(default=default, metadata={"unit": unit, "description": description})
+    bounds = Bounds(min, max, min_exclusive, max_exclusive)
+    if (min is not None or max is not None) and kind not in ("Real", "Integer"):
+        raise TypeError(f"bounds on a {kind} parameter (default {default!r}); only Real and Integer have them")
+    if (min_exclusive and min is None) or (max_exclusive and max is None):
+        raise TypeError("an exclusive bound needs its value (min_exclusive with min, max_exclusive with max)")
+    problem = bounds.problem(default)
+    if problem:
+        raise ValueError(f"default {default!r}: {problem}")
+    return dataclasses.field(default=default, metadata={"unit": unit, "description": description, "bounds": bounds})
+
+
+def bounds_of(field: dataclasses.Field) -> Bounds:
+    """The declared :class:`Bounds` of a parameter field (none for a field not made with :func:`parameter`)."""
+    return field.metadata.get("bounds") or Bounds()
+
+
+def check_declared_ranges(params: Any) -> None:
+    """Check what :func:`parameter` declares: every float field finite, every value within its bounds.
+
+    Called first by each parameter dataclass's ``__post_init__``.
+
+    Raises
+    ------
+    ValueError
+        ``"<name>: expected > 0 s, got -0.1"``: the first field out of range, its bound (and unit) and value.
+    """
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{f.name}: expected a finite number, got {value}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        problem = bounds_of(f).problem(value)
+        if problem:
+            unit = f.metadata.get("unit", "")
+            unit = f" {unit}" if unit and unit != "1" else ""
+            raise ValueError(f"{f.name}: {problem}{unit}, got {value}")
 
 
 @dataclass(frozen=True)
@@ -132,11 +227,11 @@ class Component(abc.ABC):
     """A co-simulation component as a pure model.
 
     Subclasses set ``Parameters`` (a frozen dataclass whose fields are made with :func:`parameter` and whose
-    ``__post_init__`` raises ``ValueError`` naming the field for a bad value), ``INPUTS`` and ``OUTPUTS``
-    (tuples of :class:`Port`), and implement the three methods below and, if anything follows from the
-    parameters, ``_setup``. A model that reads data files takes ``data_dir`` as a second constructor
-    argument, hands it to this class and finds its files in ``self.data_dir``; the FMU wrapper then passes
-    the instance's resource folder.
+    ``__post_init__`` calls :func:`check_declared_ranges`, then raises ``ValueError`` naming the field for a
+    bad value that is no plain interval), ``INPUTS`` and ``OUTPUTS`` (tuples of :class:`Port`), and implement
+    the three methods below and, if anything follows from the parameters, ``_setup``. A model that reads data
+    files takes ``data_dir`` as a second constructor argument, hands it to this class and finds its files in
+    ``self.data_dir``; the FMU wrapper then passes the instance's resource folder.
 
     Call order, the same in the FMU wrapper and in a monolithic loop (see the module docstring)::
 

@@ -29,12 +29,12 @@ from __future__ import annotations
 import copy
 import functools
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..common.component import MAX_SUBSTEPS, Component, Port, parameter
+from ..common.component import MAX_SUBSTEPS, Component, Port, check_declared_ranges, parameter
 from .spindle import FuzzySpindle, HasanSpindle
 from .table import ROBOT_TABLE, LookupTable, bio_table, read_table_file
 
@@ -54,25 +54,48 @@ class FishControllerParameters:
     """Parameters of the controller (Table 2 gains as printed, per unit of the torque scale), SI units."""
 
     mode: str = parameter("VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0).")
-    K1: float = parameter(5.0, "1/rad", "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.")
-    K2: float = parameter(16.0, "1/rad", "Joint 2 stiffness (Table 2), per unit of M_max2.")
-    H1: float = parameter(1.0, "1/rad", "Joint 1 spindle feedback intensity (Table 2), per unit of M_max1 (VMM only).")
-    H2: float = parameter(9.0, "1/rad", "Joint 2 spindle feedback intensity (Table 2), per unit of M_max2 (VMM only).")
-    Kv1: float = parameter(0.1, "s/(m.rad)", "Joint 1 speed-deviation gain (Table 2), per unit of M_max1 (VMM only).")
-    Kv2: float = parameter(0.1, "s/(m.rad)", "Joint 2 speed-deviation gain (Table 2), per unit of M_max2 (VMM only).")
+    K1: float = parameter(
+        5.0, "1/rad", "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.", min=0.0
+    )
+    K2: float = parameter(16.0, "1/rad", "Joint 2 stiffness (Table 2), per unit of M_max2.", min=0.0)
+    H1: float = parameter(
+        1.0, "1/rad", "Joint 1 spindle feedback intensity (Table 2), per unit of M_max1 (VMM only).", min=0.0
+    )
+    H2: float = parameter(
+        9.0, "1/rad", "Joint 2 spindle feedback intensity (Table 2), per unit of M_max2 (VMM only).", min=0.0
+    )
+    Kv1: float = parameter(
+        0.1, "s/(m.rad)", "Joint 1 speed-deviation gain (Table 2), per unit of M_max1 (VMM only).", min=0.0
+    )
+    Kv2: float = parameter(
+        0.1, "s/(m.rad)", "Joint 2 speed-deviation gain (Table 2), per unit of M_max2 (VMM only).", min=0.0
+    )
     M_max1: float = parameter(
-        DEFAULT_M_MAX1, "N.m", "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24."
+        DEFAULT_M_MAX1,
+        "N.m",
+        "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.",
+        min=0.0,
+        min_exclusive=True,
     )
     M_max2: float = parameter(
-        DEFAULT_M_MAX2, "N.m", "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24."
+        DEFAULT_M_MAX2,
+        "N.m",
+        "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.",
+        min=0.0,
+        min_exclusive=True,
     )
     bracket_min: float = parameter(
-        0.0, "1/rad", "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness)."
+        0.0,
+        "1/rad",
+        "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness).",
+        min=0.0,
     )
     tau_ed: float = parameter(
         0.1,
         "s",
         "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).",
+        min=0.0,
+        min_exclusive=True,
     )
     filter_placement: str = parameter(
         "reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'."
@@ -83,6 +106,7 @@ class FishControllerParameters:
         "Torque outputs M1, M2 only (a plant in torque mode): the law uses theta + omega t_p and the rest angle at t "
         "+ t_p, t_p = this fraction of the last communication step (1/2 cancels the hold's half-step delay). The "
         "muscle command needs none.",
+        min=0.0,
     )
     gait_update: str = parameter(
         "beat",
@@ -91,24 +115,30 @@ class FishControllerParameters:
         "reference phase crosses a multiple of 2 pi, as a central pattern generator) or 'step' (every communication "
         "step).",
     )
-    A1: float = parameter(0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4).")
-    A2: float = parameter(1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4).")
+    A1: float = parameter(0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4).", min=0.0)
+    A2: float = parameter(1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4).", min=0.0)
     phi: float = parameter(
         -math.pi / 2,
         "rad",
         "Phase of theta21* relative to theta10* (Eq. 2); negative: the tail lags (head-first swimming).",
     )
-    Kp: float = parameter(0.5, "1", "Speed loop proportional gain on the commanded speed.")
-    Ki: float = parameter(1.0, "1/s", "Speed loop integral gain on the commanded speed.")
+    Kp: float = parameter(0.5, "1", "Speed loop proportional gain on the commanded speed.", min=0.0)
+    Ki: float = parameter(1.0, "1/s", "Speed loop integral gain on the commanded speed.", min=0.0)
     speed_filter_tau: float = parameter(
-        0.2, "s", "Time constant of a first-order filter on the measured speed used by the speed loop and Kv (0: none)."
+        0.2,
+        "s",
+        "Time constant of a first-order filter on the measured speed used by the speed loop and Kv (0: none).",
+        min=0.0,
     )
     v_cmd_min: float = parameter(
-        0.0, "m/s", "Lower limit of the commanded speed (table input); the integrator stops at the limits."
+        0.0, "m/s", "Lower limit of the commanded speed (table input); the integrator stops at the limits.", min=0.0
     )
     v_cmd_max: float = parameter(2.0, "m/s", "Upper limit of the commanded speed (table input).")
     v_cmd_rate: float = parameter(
-        0.2, "m/s2", "Slew-rate limit of the commanded speed, so the gait changes over several tail beats (0: none)."
+        0.2,
+        "m/s2",
+        "Slew-rate limit of the commanded speed, so the gait changes over several tail beats (0: none).",
+        min=0.0,
     )
     table: str = parameter(
         "robot",
@@ -116,15 +146,29 @@ class FishControllerParameters:
         "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'bio' (Bainbridge frequency, Strouhal "
         "amplitude) or a table file path.",
     )
-    strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.")
-    body_length: float = parameter(0.6, "m", "Fish length L of Bainbridge's relation (bio table).")
-    L1: float = parameter(0.24, "m", "Body link length, for the tail-tip excursion of the bio table's amplitude.")
-    L2: float = parameter(0.16, "m", "Tail link length, for the tail-tip excursion of the bio table's amplitude.")
+    strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.", min=0.0)
+    body_length: float = parameter(
+        0.6, "m", "Fish length L of Bainbridge's relation (bio table).", min=0.0, min_exclusive=True
+    )
+    L1: float = parameter(
+        0.24,
+        "m",
+        "Body link length, for the tail-tip excursion of the bio table's amplitude.",
+        min=0.0,
+        min_exclusive=True,
+    )
+    L2: float = parameter(
+        0.16,
+        "m",
+        "Tail link length, for the tail-tip excursion of the bio table's amplitude.",
+        min=0.0,
+        min_exclusive=True,
+    )
     open_loop_frequency: float = parameter(
-        0.0, "Hz", "If positive: fixed tail-beat frequency, no table and no speed loop (open-loop gait)."
+        0.0, "Hz", "If positive: fixed tail-beat frequency, no table and no speed loop (open-loop gait).", min=0.0
     )
     open_loop_amplitude: float = parameter(
-        1.0, "1", "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0)."
+        1.0, "1", "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0).", min=0.0
     )
     spindle: str = parameter(
         "fuzzy", "", "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17)."
@@ -134,32 +178,52 @@ class FishControllerParameters:
         "s",
         "Time constant of a first-order low-pass on the spindle feedback e before it enters the stiffness (0: none); "
         "keeps the velocity-dependent stiffness from chattering at a 1 ms step.",
+        min=0.0,
     )
     fuzzy_min_frequency: float = parameter(
-        0.5, "Hz", "Floor of the frequency that normalises the fuzzy spindle's velocity input."
+        0.5,
+        "Hz",
+        "Floor of the frequency that normalises the fuzzy spindle's velocity input.",
+        min=0.0,
+        min_exclusive=True,
     )
     fuzzy_min_amplitude: float = parameter(
-        0.05, "1", "Floor of the amplitude scale that normalises the fuzzy spindle's inputs."
+        0.05,
+        "1",
+        "Floor of the amplitude scale that normalises the fuzzy spindle's inputs.",
+        min=0.0,
+        min_exclusive=True,
     )
     hasan_b: float = parameter(
-        1.0, "1/s", "Hasan spindle: polar-region velocity constant b of Eq. 15 (lengths per rest length)."
+        1.0,
+        "1/s",
+        "Hasan spindle: polar-region velocity constant b of Eq. 15 (lengths per rest length).",
+        min=0.0,
+        min_exclusive=True,
     )
-    hasan_c: float = parameter(2.0, "1", "Hasan spindle: c = 1 + k_sensory / k_polar of Eq. 15 (> 1).")
+    hasan_c: float = parameter(
+        2.0, "1", "Hasan spindle: c = 1 + k_sensory / k_polar of Eq. 15 (> 1).", min=1.0, min_exclusive=True
+    )
     hasan_g: float = parameter(
-        0.5, "1", "Hasan spindle: polar-region rest length g of Eq. 15 (per rest length; 0 < g < x0)."
+        0.5,
+        "1",
+        "Hasan spindle: polar-region rest length g of Eq. 15 (per rest length; 0 < g < x0).",
+        min=0.0,
+        min_exclusive=True,
     )
-    hasan_N: float = parameter(3.0, "1", "Hasan spindle: encoder sensitivity N of Eq. 16 (per rest length).")
-    hasan_x0: float = parameter(1.0, "1", "Hasan spindle: muscle length at theta = 0 (normalised: 1).")
+    hasan_N: float = parameter(
+        3.0, "1", "Hasan spindle: encoder sensitivity N of Eq. 16 (per rest length).", min=0.0, min_exclusive=True
+    )
+    hasan_x0: float = parameter(
+        1.0, "1", "Hasan spindle: muscle length at theta = 0 (normalised: 1).", min=0.0, min_exclusive=True
+    )
     hasan_strain: float = parameter(
-        0.05, "1/rad", "Hasan spindle: muscle strain per radian of joint angle (moment arm / rest length)."
+        0.05, "1/rad", "Hasan spindle: muscle strain per radian of joint angle (moment arm / rest length).", min=0.0
     )
-    reflex_delay: float = parameter(0.03, "s", "Hasan spindle: spinal reflex delay of Eq. 17.")
+    reflex_delay: float = parameter(0.03, "s", "Hasan spindle: spinal reflex delay of Eq. 17.", min=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ValueError(f"{f.name}: expected a finite number, got {value}")
+        check_declared_ranges(self)
         if self.mode not in MODES:
             raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
         if self.filter_placement not in PLACEMENTS:
@@ -168,54 +232,11 @@ class FishControllerParameters:
             )
         if self.spindle not in SPINDLES:
             raise ValueError(f"spindle: expected one of {', '.join(SPINDLES)}, got {self.spindle!r}")
-        for name in (
-            "tau_ed",
-            "M_max1",
-            "M_max2",
-            "body_length",
-            "L1",
-            "L2",
-            "hasan_b",
-            "hasan_N",
-            "hasan_x0",
-            "fuzzy_min_frequency",
-            "fuzzy_min_amplitude",
-        ):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
         if self.gait_update not in GAIT_UPDATES:
             raise ValueError(f"gait_update: expected one of {', '.join(GAIT_UPDATES)}, got {self.gait_update!r}")
-        for name in (
-            "bracket_min",
-            "predict_fraction",
-            "Kp",
-            "Ki",
-            "speed_filter_tau",
-            "strouhal",
-            "open_loop_frequency",
-            "open_loop_amplitude",
-            "reflex_delay",
-            "v_cmd_rate",
-            "spindle_tau",
-            "K1",
-            "K2",
-            "H1",
-            "H2",
-            "Kv1",
-            "Kv2",
-            "A1",
-            "A2",
-            "hasan_strain",
-        ):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name}: expected a non-negative value, got {getattr(self, name)}")
         if self.v_cmd_max <= self.v_cmd_min:
             raise ValueError(f"v_cmd_max: expected more than v_cmd_min = {self.v_cmd_min}, got {self.v_cmd_max}")
-        if self.v_cmd_min < 0:
-            raise ValueError(f"v_cmd_min: expected a non-negative value, got {self.v_cmd_min}")
-        if self.hasan_c <= 1:
-            raise ValueError(f"hasan_c: expected more than 1 (c = 1 + k_sensory / k_polar), got {self.hasan_c}")
-        if not 0 < self.hasan_g < self.hasan_x0:
+        if not self.hasan_g < self.hasan_x0:
             raise ValueError(f"hasan_g: expected 0 < g < hasan_x0 = {self.hasan_x0}, got {self.hasan_g}")
 
 

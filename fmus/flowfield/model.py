@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..common.component import Component, Port, parameter
+from ..common.component import Component, Port, check_declared_ranges, parameter
 
 KINDS = ("uniform", "karman", "recorded")
 
@@ -42,11 +42,6 @@ IMAGE_TOLERANCE = 1e-13
 RECORDED_UNITS = {"x": "m", "y": "m", "t": "s", "u": "m/s", "v": "m/s"}
 
 
-def _finite(name: str, value: float) -> None:
-    if not math.isfinite(value):
-        raise ValueError(f"{name}: expected a finite number, got {value}")
-
-
 @dataclass(frozen=True)
 class FlowFieldParameters:
     """Constants of the flow field; which ones matter depends on ``kind`` (see docs/flowfield.md)."""
@@ -59,15 +54,28 @@ class FlowFieldParameters:
     )
     current_v: float = parameter(0.0, "m/s", "Uniform current, y component (kinds uniform and karman).")
     # -- Karman street ---------------------------------------------------------------------------------
-    Gamma: float = parameter(0.25, "m2/s", "Karman: circulation magnitude of each vortex (ignored if cylinder_D > 0).")
+    Gamma: float = parameter(
+        0.25, "m2/s", "Karman: circulation magnitude of each vortex (ignored if cylinder_D > 0).", min=0.0
+    )
     a: float = parameter(
-        0.6, "m", "Karman: vortex spacing along each row, the street's wavelength (ignored if cylinder_D > 0)."
+        0.6,
+        "m",
+        "Karman: vortex spacing along each row, the street's wavelength (ignored if cylinder_D > 0).",
+        min=0.0,
+        min_exclusive=True,
     )
     h_over_a: float = parameter(
-        H_OVER_A_STABLE, "1", "Karman: row spacing over vortex spacing, h / a (von Karman's stable 0.28055)."
+        H_OVER_A_STABLE,
+        "1",
+        "Karman: row spacing over vortex spacing, h / a (von Karman's stable 0.28055).",
+        min=0.0,
+        min_exclusive=True,
     )
     rc: float = parameter(
-        0.05, "m", "Karman: Lamb-Oseen core radius, v = Gamma/(2 pi r) (1 - exp(-r^2/rc^2)); 0 = point vortices."
+        0.05,
+        "m",
+        "Karman: Lamb-Oseen core radius, v = Gamma/(2 pi r) (1 - exp(-r^2/rc^2)); 0 = point vortices.",
+        min=0.0,
     )
     x_vortex: float = parameter(
         0.0, "m", "Karman: x of one vortex of the row at y_centre + h/2 at t = 0 (the street's phase)."
@@ -85,13 +93,30 @@ class FlowFieldParameters:
         "the shedding stream.",
     )
     cylinder_D: float = parameter(
-        0.0, "m", "Karman: if > 0, derive Gamma and a from a cylinder of this diameter (Roshko's Strouhal relation)."
+        0.0,
+        "m",
+        "Karman: if > 0, derive Gamma and a from a cylinder of this diameter (Roshko's Strouhal relation).",
+        min=0.0,
     )
-    cylinder_U: float = parameter(1.0, "m/s", "Karman: speed of the stream past the cylinder (with cylinder_D > 0).")
+    cylinder_U: float = parameter(
+        1.0, "m/s", "Karman: speed of the stream past the cylinder (with cylinder_D > 0).", min=0.0, min_exclusive=True
+    )
     street_speed_ratio: float = parameter(
-        0.85, "1", "Karman: speed of the street relative to the cylinder over cylinder_U (with cylinder_D > 0)."
+        0.85,
+        "1",
+        "Karman: speed of the street relative to the cylinder over cylinder_U (with cylinder_D > 0).",
+        min=0.0,
+        max=1.0,
+        min_exclusive=True,
+        max_exclusive=True,
     )
-    nu: float = parameter(1.0e-6, "m2/s", "Karman: kinematic viscosity of the water, for the cylinder Reynolds number.")
+    nu: float = parameter(
+        1.0e-6,
+        "m2/s",
+        "Karman: kinematic viscosity of the water, for the cylinder Reynolds number.",
+        min=0.0,
+        min_exclusive=True,
+    )
     # -- recorded field -------------------------------------------------------------------------------
     data_file: str = parameter(
         "",
@@ -100,7 +125,9 @@ class FlowFieldParameters:
         "directory.",
     )
     periodic: bool = parameter(True, "", "Recorded: repeat the recording in time with period `period`.")
-    period: float = parameter(0.0, "s", "Recorded: time period; 0 = t[-1] - t[0] (the last frame closes the cycle).")
+    period: float = parameter(
+        0.0, "s", "Recorded: time period; 0 = t[-1] - t[0] (the last frame closes the cycle).", min=0.0
+    )
     t_offset: float = parameter(0.0, "s", "Recorded: recording time at simulation time 0 (t_grid = t + t_offset).")
     x_offset: float = parameter(
         0.0, "m", "Recorded: world x of the grid origin at t = 0 (x_grid = x - x_offset - frame_u t)."
@@ -112,56 +139,19 @@ class FlowFieldParameters:
     frame_v: float = parameter(0.0, "m/s", "Recorded: y velocity of the grid window in the world frame.")
 
     def __post_init__(self) -> None:
+        check_declared_ranges(self)
         if self.kind not in KINDS:
             raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {self.kind!r}")
-        for name in (
-            "current_u",
-            "current_v",
-            "Gamma",
-            "a",
-            "h_over_a",
-            "rc",
-            "x_vortex",
-            "y_centre",
-            "cylinder_D",
-            "cylinder_U",
-            "street_speed_ratio",
-            "nu",
-            "period",
-            "t_offset",
-            "x_offset",
-            "y_offset",
-            "frame_u",
-            "frame_v",
-        ):
-            _finite(name, getattr(self, name))
         if self.kind == "karman":
-            if self.rc < 0:
-                raise ValueError(f"rc: expected a core radius >= 0 m, got {self.rc}")
-            if self.h_over_a <= 0:
-                raise ValueError(f"h_over_a: expected > 0, got {self.h_over_a}")
             if self.stream_sign not in (-1, 1):
                 raise ValueError(f"stream_sign: expected +1 or -1, got {self.stream_sign}")
-            if self.cylinder_D < 0:
-                raise ValueError(f"cylinder_D: expected >= 0 m (0 = give Gamma and a directly), got {self.cylinder_D}")
             if self.cylinder_D > 0:
-                if self.cylinder_U <= 0:
-                    raise ValueError(f"cylinder_U: expected > 0 m/s, got {self.cylinder_U}")
-                if self.nu <= 0:
-                    raise ValueError(f"nu: expected > 0 m2/s, got {self.nu}")
-                if not 0 < self.street_speed_ratio < 1:
-                    raise ValueError(f"street_speed_ratio: expected in (0, 1), got {self.street_speed_ratio}")
                 reynolds = self.cylinder_U * self.cylinder_D / self.nu
                 if reynolds <= 19.7:
                     raise ValueError(
                         f"cylinder_D: Reynolds number U D / nu = {reynolds:.4g} gives no shedding "
                         "(Roshko's relation needs Re > 19.7; it is fitted for 250 < Re < 2e5)"
                     )
-            else:
-                if self.Gamma < 0:
-                    raise ValueError(f"Gamma: expected a circulation magnitude >= 0 m2/s, got {self.Gamma}")
-                if self.a <= 0:
-                    raise ValueError(f"a: expected a vortex spacing > 0 m, got {self.a}")
         if self.kind == "recorded":
             if not self.data_file:
                 raise ValueError("data_file: expected a file path for kind 'recorded', got ''")
@@ -171,8 +161,6 @@ class FlowFieldParameters:
                         f"{name}: expected 0 for kind 'recorded' (the recording is the total velocity), "
                         f"got {getattr(self, name)}"
                     )
-            if self.period < 0:
-                raise ValueError(f"period: expected >= 0 s, got {self.period}")
 
 
 @dataclass(frozen=True)

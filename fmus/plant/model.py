@@ -36,11 +36,11 @@ rule on the remaining 2x2), integrated by classical fourth-order Runge-Kutta in 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..common.component import MAX_SUBSTEPS, Component, Port, parameter
+from ..common.component import MAX_SUBSTEPS, Component, Port, check_declared_ranges, parameter
 
 ACTUATIONS = ("muscle", "torque")
 
@@ -51,32 +51,34 @@ _L1, _L2, _M1, _M2 = 0.24, 0.16, 0.4, 0.5  # Table 1 / Section 2.1 values, for t
 class FishPlantParameters:
     """Parameters of the fish plant (Table 1, Table 2 and the documented additions), SI units."""
 
-    m0: float = parameter(0.8, "kg", "Head mass (Table 1).")
-    m1: float = parameter(_M1, "kg", "Body link mass (Table 1).")
-    m2: float = parameter(_M2, "kg", "Tail link mass (Table 1).")
-    L1: float = parameter(_L1, "m", "Body link length, joint 1 to joint 2 (Section 2.1).")
-    L2: float = parameter(_L2, "m", "Tail link length (Section 2.1).")
-    Lc1: float = parameter(0.12, "m", "Joint 1 to body centre of mass (Table 1).")
-    Ld1: float = parameter(0.12, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).")
-    Lc2: float = parameter(0.12, "m", "Joint 2 to tail centre of mass (Table 1; exceeds L2/2).")
-    Ld2: float = parameter(0.12, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).")
+    m0: float = parameter(0.8, "kg", "Head mass (Table 1).", min=0.0, min_exclusive=True)
+    m1: float = parameter(_M1, "kg", "Body link mass (Table 1).", min=0.0, min_exclusive=True)
+    m2: float = parameter(_M2, "kg", "Tail link mass (Table 1).", min=0.0, min_exclusive=True)
+    L1: float = parameter(_L1, "m", "Body link length, joint 1 to joint 2 (Section 2.1).", min=0.0, min_exclusive=True)
+    L2: float = parameter(_L2, "m", "Tail link length (Section 2.1).", min=0.0, min_exclusive=True)
+    Lc1: float = parameter(0.12, "m", "Joint 1 to body centre of mass (Table 1).", min=0.0)
+    Ld1: float = parameter(0.12, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).", min=0.0)
+    Lc2: float = parameter(0.12, "m", "Joint 2 to tail centre of mass (Table 1; exceeds L2/2).", min=0.0)
+    Ld2: float = parameter(0.12, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).", min=0.0)
     Jc1: float = parameter(
         _M1 * _L1**2 / 12,
         "kg.m2",
         "Body inertia about its centre of mass (uniform rod m1 L1^2/12 of the defaults; not in the paper).",
+        min=0.0,
     )
     Jc2: float = parameter(
         _M2 * _L2**2 / 12,
         "kg.m2",
         "Tail inertia about its centre of mass (uniform rod m2 L2^2/12 of the defaults; not in the paper).",
+        min=0.0,
     )
-    A0: float = parameter(0.03, "m2", "Head maximum cross-section (Table 1).")
-    A1: float = parameter(0.05, "m2", "Body plate area (Table 1).")
-    A2: float = parameter(0.05, "m2", "Tail plate area (Table 1).")
-    C0: float = parameter(0.9, "1", "Head drag coefficient (Table 2).")
-    C1: float = parameter(1.54, "1", "Body normal drag coefficient (Table 2).")
-    C2: float = parameter(1.54, "1", "Tail normal drag coefficient (Table 2).")
-    rho: float = parameter(1000.0, "kg/m3", "Water density (Table 2).")
+    A0: float = parameter(0.03, "m2", "Head maximum cross-section (Table 1).", min=0.0)
+    A1: float = parameter(0.05, "m2", "Body plate area (Table 1).", min=0.0)
+    A2: float = parameter(0.05, "m2", "Tail plate area (Table 1).", min=0.0)
+    C0: float = parameter(0.9, "1", "Head drag coefficient (Table 2).", min=0.0)
+    C1: float = parameter(1.54, "1", "Body normal drag coefficient (Table 2).", min=0.0)
+    C2: float = parameter(1.54, "1", "Tail normal drag coefficient (Table 2).", min=0.0)
+    rho: float = parameter(1000.0, "kg/m3", "Water density (Table 2).", min=0.0)
     theta10_0: float = parameter(0.0, "rad", "Initial body angle relative to the head axis.")
     theta21_0: float = parameter(0.0, "rad", "Initial tail angle relative to the body.")
     omega10_0: float = parameter(0.0, "rad/s", "Initial d(theta10)/dt.")
@@ -93,25 +95,24 @@ class FishPlantParameters:
         5e-4,
         "s",
         "Largest Runge-Kutta substep; a communication step is split into ceil(h / max_substep) equal substeps.",
+        min=0.0,
+        min_exclusive=True,
     )
-    max_speed: float = parameter(20.0, "m/s", "Runaway guard: a step ending with |speed| above this fails.")
+    max_speed: float = parameter(
+        20.0, "m/s", "Runaway guard: a step ending with |speed| above this fails.", min=0.0, min_exclusive=True
+    )
     max_omega: float = parameter(
-        500.0, "rad/s", "Runaway guard: a step ending with |omega10| or |omega21| above this fails."
+        500.0,
+        "rad/s",
+        "Runaway guard: a step ending with |omega10| or |omega21| above this fails.",
+        min=0.0,
+        min_exclusive=True,
     )
 
     def __post_init__(self) -> None:
+        check_declared_ranges(self)
         if self.actuation not in ACTUATIONS:
             raise ValueError(f"actuation: expected one of {', '.join(ACTUATIONS)}, got {self.actuation!r}")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ValueError(f"{f.name}: expected a finite number, got {value}")
-        for name in ("m0", "m1", "m2", "L1", "L2", "max_substep", "max_speed", "max_omega"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
-        for name in ("Jc1", "Jc2", "A0", "A1", "A2", "C0", "C1", "C2", "rho"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name}: expected a non-negative value, got {getattr(self, name)}")
         for name, link, length in (
             ("Lc1", "L1", self.L1),
             ("Ld1", "L1", self.L1),

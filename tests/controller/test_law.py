@@ -260,12 +260,14 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
     "field, value, message",
     [
         ("mode", "XYZ", "mode: expected one of PM, VMM, got 'XYZ'"),
-        ("tau_ed", -0.1, "tau_ed: expected a positive value, got -0.1"),
+        ("tau_ed", -0.1, "tau_ed: expected > 0 s, got -0.1"),
+        ("Kp", -0.5, "Kp: expected >= 0, got -0.5"),
         ("table", "no/such/table.csv", "table: expected 'bio', 'robot' or the path of an existing table file"),
         ("filter_placement", "after", "filter_placement: expected one of"),
         ("spindle", "golgi", "spindle: expected one of fuzzy, hasan"),
         ("v_cmd_max", -1.0, "v_cmd_max: expected more than v_cmd_min"),
-        ("hasan_c", 0.5, "hasan_c: expected more than 1"),
+        ("hasan_c", 1.0, "hasan_c: expected > 1, got 1.0"),
+        ("hasan_g", 1.5, "hasan_g: expected 0 < g < hasan_x0 = 1.0, got 1.5"),
     ],
 )
 def test_invalid_parameters_give_a_clear_error(field, value, message):

@@ -127,7 +127,7 @@ def run_bad(fmu, params):
 @pytest.mark.parametrize(
     "params, text",
     [
-        ({"kind": "karman", "rc": -0.02}, "rc: expected a core radius >= 0 m, got -0.02"),
+        ({"kind": "karman", "rc": -0.02}, "rc: expected >= 0 m, got -0.02"),
         ({"kind": "recorded", "data_file": "no_such_field.npz"}, "data_file: no such file 'no_such_field.npz'"),
         ({"kind": "recorded", "data_file": "BAD"}, "axis x: expected strictly increasing"),
         ({"kind": "recorded", "data_file": "SHAPE"}, "u: expected shape (nt, ny, nx)"),

@@ -71,24 +71,30 @@ def test_runs_behind_the_model_slave():
     "kw, message",
     [
         ({"kind": "vortex"}, r"kind: expected one of uniform, karman, recorded, got 'vortex'"),
-        ({"kind": "karman", "rc": -0.01}, r"rc: expected a core radius >= 0 m, got -0.01"),
-        ({"kind": "karman", "a": 0.0}, r"a: expected a vortex spacing > 0 m"),
-        ({"kind": "karman", "Gamma": -1.0}, r"Gamma: expected a circulation magnitude >= 0"),
-        ({"kind": "karman", "h_over_a": 0.0}, r"h_over_a: expected > 0"),
+        ({"kind": "karman", "rc": -0.01}, r"rc: expected >= 0 m, got -0.01$"),
+        ({"kind": "karman", "a": 0.0}, r"a: expected > 0 m, got 0.0$"),
+        ({"kind": "karman", "Gamma": -1.0}, r"Gamma: expected >= 0 m2/s, got -1.0$"),
+        ({"kind": "karman", "h_over_a": 0.0}, r"h_over_a: expected > 0, got 0.0$"),
         ({"kind": "karman", "stream_sign": 0}, r"stream_sign: expected \+1 or -1, got 0"),
-        ({"kind": "karman", "cylinder_D": -0.1}, r"cylinder_D: expected >= 0 m"),
+        ({"kind": "karman", "cylinder_D": -0.1}, r"cylinder_D: expected >= 0 m, got -0.1$"),
         (
             {"kind": "karman", "cylinder_D": 1e-5, "cylinder_U": 1.0},
             r"cylinder_D: Reynolds number .* gives no shedding",
         ),
-        ({"kind": "karman", "cylinder_D": 0.1, "street_speed_ratio": 1.0}, r"street_speed_ratio: expected in \(0, 1\)"),
+        (
+            {"kind": "karman", "cylinder_D": 0.1, "street_speed_ratio": 1.0},
+            r"street_speed_ratio: expected < 1, got 1.0$",
+        ),
+        ({"kind": "karman", "street_speed_ratio": 0.0}, r"street_speed_ratio: expected > 0, got 0.0$"),
+        # a declared interval holds whatever the kind: a negative core radius is a typo also in still water
+        ({"kind": "uniform", "rc": -0.01}, r"rc: expected >= 0 m, got -0.01$"),
         ({"kind": "karman", "current_u": float("nan")}, r"current_u: expected a finite number, got nan"),
         ({"kind": "recorded"}, r"data_file: expected a file path for kind 'recorded'"),
         (
             {"kind": "recorded", "data_file": "karman_window.npz", "current_u": 0.1},
             r"current_u: expected 0 for kind 'recorded'",
         ),
-        ({"kind": "recorded", "data_file": "karman_window.npz", "period": -1.0}, r"period: expected >= 0 s"),
+        ({"kind": "recorded", "data_file": "karman_window.npz", "period": -1.0}, r"period: expected >= 0 s, got -1.0$"),
     ],
 )
 def test_bad_parameters_name_the_field(kw, message):

@@ -486,7 +486,7 @@ PARAMETER_CASES = [
     (
         "bad value in a start value",
         mutate(**{"components/plant/start/m0": -0.8}),
-        ["components.plant.start.m0: plant.m0: expected a positive value, got -0.8"],
+        ["components.plant.start.m0: plant.m0: expected > 0 kg, got -0.8"],
     ),
     (
         "bad value in one variant only: the message names the variant",
@@ -583,7 +583,7 @@ def test_parameter_problems_are_reported_together_by_check_exit_2(our_fmu_dir, t
     assert main([str(path), "--check", "--fmu-dir", str(our_fmu_dir)]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err == [
-        f"error: {path}: components.plant.start.m0: plant.m0: expected a positive value, got -0.8",
+        f"error: {path}: components.plant.start.m0: plant.m0: expected > 0 kg, got -0.8",
         f"error: {path}: variants.PM[\"controller.table\"]: controller.table: expected 'bio', 'robot' or the path of "
         "an existing table file, got 'no_such_table.csv' (no such file)",
         f"error: {path}: variants.VMM[\"controller.mode\"]: controller.mode: expected one of PM, VMM, got 'PMX'",

@@ -112,11 +112,12 @@ def test_nan_input_is_an_error_not_garbage():
 @pytest.mark.parametrize(
     "name, value, expected",
     [
-        ("m0", -0.8, "m0: expected a positive value"),
-        ("Jc1", -1e-3, "Jc1: expected a non-negative value"),
+        ("m0", -0.8, r"^m0: expected > 0 kg, got -0\.8$"),
+        ("Jc1", -1e-3, r"^Jc1: expected >= 0 kg\.m2, got -0\.001$"),
+        ("Lc1", -0.1, r"^Lc1: expected >= 0 m, got -0\.1$"),
         ("rho", math.nan, "rho: expected a finite number"),
         ("Ld2", 0.2, "Ld2: expected a point on the link"),
-        ("max_substep", 0.0, "max_substep: expected a positive value"),
+        ("max_substep", 0.0, r"^max_substep: expected > 0 s, got 0\.0$"),
     ],
 )
 def test_invalid_parameters_name_the_field(name, value, expected):
