@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from fmus.flowfield.model import H_OVER_A_STABLE, FlowFieldModel, FlowFieldParameters, image_bound
+from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
+from fmus.flowfield.street import H_OVER_A_STABLE, image_bound
 
 EPS = np.finfo(float).eps
 
@@ -19,7 +20,7 @@ def street(**kw) -> FlowFieldModel:
 def centres(m: FlowFieldModel, t: float) -> tuple[complex, complex]:
     """One vortex of the upper row (circulation -stream_sign Gamma) and one of the lower row at time t."""
     p, s = m.params, m.street
-    cu, cv = m.street_velocity
+    cu, cv = m.field.street_velocity
     zu = complex(p.x_vortex + cu * t, p.y_centre + 0.5 * s.h + cv * t)
     return zu, zu + complex(0.5 * s.a, -s.h)
 
@@ -78,7 +79,7 @@ def test_far_from_cores_equals_plain_point_vortex_sum(rc):
         )
         if d < 6 * max(rc, 0.01):  # exp(-36) core remnant: below rounding
             continue
-        w_ref, tail = plain_sum(z, zu, zl, m._gamma_upper, m.street.a, 100_000)
+        w_ref, tail = plain_sum(z, zu, zl, m.field.gamma_upper, m.street.a, 100_000)
         u, v = m.velocity(z.real, z.imag, t)
         tol = tail + 1e-12
         np.testing.assert_allclose(
@@ -115,14 +116,14 @@ def test_truncation_bound_holds_against_brute_force_core_sum():
     points = [complex(rng.uniform(-1, 1), rng.uniform(-0.4, 0.4)) for _ in range(40)]
     for n_images in (0, 1, 2):
         m = street(rc=0.3)
-        m.n_images = n_images
-        m._w = m._make_evaluator()
+        m.field.n_images = n_images
+        m.field._w = m.field.make_evaluator()
         m0 = street(rc=0.0)
         bound = 2 * m.street.Gamma * image_bound(m.street.a, m.params.rc, n_images)
         zu, zl = centres(m, t)
         worst = 0.0
         for z in points:
-            w_ref = core_part(z, zu, zl, m._gamma_upper, m.street.a, m.params.rc)
+            w_ref = core_part(z, zu, zl, m.field.gamma_upper, m.street.a, m.params.rc)
             u, v = np.subtract(m.velocity(z.real, z.imag, t), m0.velocity(z.real, z.imag, t))
             err = max(abs(u - w_ref.real), abs(v + w_ref.imag))
             assert err <= bound + 1e-14, f"N = {n_images}: error {err:.3g} > bound {bound:.3g} at z = {z}"
@@ -131,10 +132,10 @@ def test_truncation_bound_holds_against_brute_force_core_sum():
         assert worst > 0.1 * bound, f"N = {n_images}: worst error {worst:.3g} vs bound {bound:.3g}"
     # the default street: the nearest image only, bound below rounding; full brute force agrees to its tail
     m = street()
-    assert m.n_images == 0 and m.truncation_bound < 1e-15
+    assert m.field.n_images == 0 and m.field.truncation_bound < 1e-15
     zu, zl = centres(m, t)
     for z in points[:10]:
-        w_ref, tail = plain_sum(z, zu, zl, m._gamma_upper, m.street.a, 100_000, rc=m.params.rc)
+        w_ref, tail = plain_sum(z, zu, zl, m.field.gamma_upper, m.street.a, 100_000, rc=m.params.rc)
         np.testing.assert_allclose(m.velocity(z.real, z.imag, t), (w_ref.real, -w_ref.imag), atol=tail + 1e-12)
 
 
@@ -240,13 +241,13 @@ def test_street_drifts_at_its_self_induced_speed(stream_sign):
     s = m.street
     V = s.Gamma / (2 * s.a) * math.tanh(math.pi * s.h / s.a)
     assert s.drift_speed == pytest.approx(V, rel=1e-15)
-    cu, cv = m.street_velocity
+    cu, cv = m.field.street_velocity
     assert (cu, cv) == pytest.approx((0.1 - stream_sign * V, -0.02), abs=1e-15)
     for t in (0.0, 3.3, 29.0):
         zu, zl = centres(m, t)
         for z0 in (zu, zl):
             u, v = m.velocity(z0.real, z0.imag, t)
-            w_ref, tail = plain_sum(z0, zu, zl, m._gamma_upper, s.a, 100_000, skip=z0)
+            w_ref, tail = plain_sum(z0, zu, zl, m.field.gamma_upper, s.a, 100_000, skip=z0)
             np.testing.assert_allclose((u - 0.1, v + 0.02), (w_ref.real, -w_ref.imag), atol=tail + 1e-12)
             np.testing.assert_allclose((u, v), (cu, cv), atol=1e-12, err_msg=f"centre {z0} at t = {t}")
     rng = np.random.default_rng(4)
@@ -255,7 +256,7 @@ def test_street_drifts_at_its_self_induced_speed(stream_sign):
         np.testing.assert_allclose(m.velocity(x + cu * t, y + cv * t, t), m.velocity(x, y, 0.0), atol=1e-12)
     # drift off: the street is frozen in the water (moves with the current only)
     m = street(stream_sign=stream_sign, drift=False)
-    assert m.street_velocity == (0.0, 0.0)
+    assert m.field.street_velocity == (0.0, 0.0)
     np.testing.assert_allclose(m.velocity(0.3, 0.1, 12.0), m.velocity(0.3, 0.1, 0.0), atol=1e-15)
 
 

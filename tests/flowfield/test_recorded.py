@@ -9,7 +9,8 @@ import runpy
 import numpy as np
 import pytest
 
-from fmus.flowfield.model import DATA_DIR, FlowFieldModel, FlowFieldParameters
+from fmus.flowfield.grid import DATA_DIR
+from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
 
 EXAMPLE = DATA_DIR / "karman_window.npz"
 SCRIPT = DATA_DIR / "make_example_field.py"
@@ -55,7 +56,7 @@ def interpolation_bound(f, xg, yg, tg, cell, n_sub=5):
 
 def check_replay(rec: FlowFieldModel, street: FlowFieldModel, frame_u: float, n_points: int, rng, float32=False):
     grid = rec.recorded
-    period = rec.period
+    period = rec.field.period
     worst = 0.0
     for _ in range(n_points):
         xg, yg = rng.uniform(grid.x[0], grid.x[-1]), rng.uniform(grid.y[0], grid.y[-1])
@@ -82,7 +83,7 @@ def test_replay_of_sampled_street_within_interpolation_bound(tmp_path):
     within (h^2/8) max|f''| per axis."""
     street = FlowFieldModel(FlowFieldParameters(kind="karman"))
     frame_u = 0.3
-    V = street.street_velocity[0]
+    V = street.field.street_velocity[0]
     T = street.street.a / abs(V - frame_u)
     x = np.linspace(-0.5, 0.5, 41)
     y = np.linspace(-0.3, 0.3, 25)
@@ -92,7 +93,7 @@ def test_replay_of_sampled_street_within_interpolation_bound(tmp_path):
     path = tmp_path / "street.npz"
     np.savez(path, x=x, y=y, t=t, u=u, v=v)
     rec = recorded(path, frame_u=frame_u, period=T)
-    assert rec.period == T
+    assert rec.field.period == T
     worst = check_replay(rec, street, frame_u, 60, np.random.default_rng(7))
     assert worst > 0.01  # the bound is not vacuous
 
@@ -151,7 +152,7 @@ def test_periodic_wrap_and_time_range(tmp_path):
         )
     np.testing.assert_allclose(m.velocity(0.5, 1.0, 9.0), (u[1, 1, 1], v[1, 1, 1]), atol=1e-15)  # 9 = 1 + 2 periods
     closed = recorded(tmp_path / "g.npz")  # period 0: t[-1] - t[0], the last frame closes the cycle
-    assert closed.period == 3.0
+    assert closed.field.period == 3.0
     np.testing.assert_allclose(closed.velocity(1.5, 1.0, 4.0), (u[1, 1, 2], v[1, 1, 2]), atol=1e-15)
     once = recorded(tmp_path / "g.npz", periodic=False)
     with pytest.raises(ValueError, match=r"time t = 3\.5 s .* outside \[0, 3\] s"):
