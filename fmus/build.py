@@ -4,9 +4,9 @@
 
 For a component folder it
 
-1. stages the folder and ``fmus/common`` as a package of the component's own name (``robofish_plant``...), so
-   two FMUs loaded in one process never share a module by accident (pythonfmu runs every FMU in the host's
-   interpreter);
+1. stages the folder, ``fmus/common`` and the component folders its model imports (:data:`IMPORTS`) as a
+   package of the component's own name (``robofish_plant``...), so two FMUs loaded in one process never share
+   a module by accident (pythonfmu runs every FMU in the host's interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
 3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, the declared
    ``min`` / ``max`` of the parameters and ``ModelStructure/InitialUnknowns`` (pythonfmu writes none of
@@ -44,6 +44,10 @@ COMMON_DIR = PACKAGE_DIR / "common"
 #: Our components: folder name -> FMU model name (also the FMU file name and the entry class).
 COMPONENTS = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 
+#: Other component folders a component's model imports, staged beside it: the plant's parameter defaults are
+#: the controller's link lengths and the flow field's start positions.
+IMPORTS = {"controller": ("plant",), "flowfield": ("plant",)}
+
 BUILD_INFO = "robofish_build.json"
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests")
 
@@ -62,9 +66,15 @@ def default_out_dir() -> Path:
     return Path.home() / ".cache" / "robofish-cosim" / "fmus"
 
 
+def _staged_dirs(component_dir: Path) -> list[tuple[Path, str]]:
+    """``(folder, name in the staged package)`` of everything a component's FMU is made from."""
+    others = IMPORTS.get(component_dir.name, ())
+    return [(COMMON_DIR, "common"), (component_dir, component_dir.name), *((PACKAGE_DIR / o, o) for o in others)]
+
+
 def _source_files(component_dir: Path) -> list[tuple[str, Path]]:
     files = []
-    for root, arc in ((COMMON_DIR, "common"), (component_dir, component_dir.name)):
+    for root, arc in _staged_dirs(component_dir):
         for f in sorted(root.rglob("*")):
             if (
                 f.is_file()
@@ -268,8 +278,8 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
         pkg = stage / package
         pkg.mkdir(parents=True)
         (pkg / "__init__.py").write_text(f'"""{class_name} FMU sources (staged by fmus/build.py)."""\n')
-        shutil.copytree(COMMON_DIR, pkg / "common", ignore=_IGNORE)
-        shutil.copytree(component_dir, pkg / component, ignore=_IGNORE)
+        for folder, name in _staged_dirs(component_dir):
+            shutil.copytree(folder, pkg / name, ignore=_IGNORE)
         info = stage / BUILD_INFO
         info.write_text(json.dumps({"source_digest": digest, "component": component, "package": package}))
         script = stage / f"{class_name}.py"

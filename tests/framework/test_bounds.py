@@ -161,3 +161,17 @@ def test_the_docs_range_column_shows_each_declaration(component):
     expected = {"plant": ("m0", "> 0"), "controller": ("hasan_c", "> 1"), "flowfield": ("street_speed_ratio", "(0, 1)")}
     name, text = expected[component]
     assert rows[name][3] == text
+
+
+def test_plant_derived_defaults_follow_the_plant():
+    plant = FishPlantModel(FishPlantParameters())
+    u = plant.default_inputs()
+    plant.initialize(0.0, u)
+    y = plant.outputs(u)
+    # the flow field is first queried where the plant's pressure points are at rest (the plant's kinematics)
+    for port in FlowFieldModel.INPUTS:
+        assert port.start == y[FishPlantModel.output_index(port.name)], port.name
+    assert (FishControllerParameters().L1, FishControllerParameters().L2) == (
+        FishPlantParameters().L1,
+        FishPlantParameters().L2,
+    )

@@ -114,3 +114,16 @@ def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu,
     assert float(ex.stepSize) == min(grid["step"] for grid in grids)
     tags = [child.tag for child in _model_description(path)]
     assert tags.index("DefaultExperiment") == tags.index("ModelVariables") - 1  # FMI 2.0 element order
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("component", ["controller", "flowfield"])
+def test_a_component_that_imports_the_plant_ships_and_tracks_it(build_fmu, component):
+    """Their defaults come from the plant's parameters: the plant's model is in the FMU and in its source digest."""
+    from fmus.build import PACKAGE_DIR, _source_files
+
+    sources = {arc for arc, _ in _source_files(PACKAGE_DIR / component)}
+    assert "plant/model.py" in sources and f"{component}/model.py" in sources
+    assert not any(arc.startswith(("controller/", "flowfield/")) for arc, _ in _source_files(PACKAGE_DIR / "plant"))
+    with zipfile.ZipFile(build_fmu(component)) as z:
+        assert f"resources/robofish_{component}/plant/model.py" in z.namelist()
