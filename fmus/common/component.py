@@ -16,7 +16,7 @@ Lifecycle, the same for every component (plant, controller, flow field)::
    here reads a file.
 2. :class:`Component`'s constructor stores the parameters and calls the model's ``_setup()`` once: it computes
    the constants derived from the parameters and reads the data files; a problem found only then (a missing
-   file, a recording shorter than its period) is a ``ValueError`` naming the parameter, as in step 1.
+   file, a period shorter than its recording) is a ``ValueError`` naming the parameter, as in step 1.
 3. :meth:`Component.initialize` sets the state only; it may be called again to restart from new inputs.
 
 Every check raises ``ValueError("<parameter>: expected ..., got ...")``; the FMU wrapper and the master's
@@ -38,7 +38,7 @@ import numpy as np
 
 from .units import base_exponents
 
-#: The FMI 2.0 type of a parameter, by the Python type of its default (``bool`` before ``int``: it is one).
+#: The FMI 2.0 type of a parameter, by the exact Python type of its default (a ``bool`` is no Integer).
 FMI_TYPES: dict[type, str] = {float: "Real", int: "Integer", bool: "Boolean", str: "String"}
 
 
@@ -78,7 +78,7 @@ class Bounds:
     max_exclusive: bool = False
 
     def problem(self, value: float) -> str | None:
-        """``"expected > 0, got -1.0"`` for a value outside, or None (NaN is outside every declared bound)."""
+        """``"expected > 0"`` for a value outside, or None (NaN is outside every declared bound)."""
         if self.min is not None and not (value > self.min if self.min_exclusive else value >= self.min):
             return f"expected {'>' if self.min_exclusive else '>='} {_number(self.min)}"
         if self.max is not None and not (value < self.max if self.max_exclusive else value <= self.max):
@@ -101,8 +101,8 @@ def parameter(
     default: Any,
     unit: str,
     description: str,
-    min: float | None = None,  # noqa: A002 - the FMI attribute's name
-    max: float | None = None,  # noqa: A002
+    min: float | None = None,  # named as the FMI attributes (the builtins are not needed here)
+    max: float | None = None,
     *,
     min_exclusive: bool = False,
     max_exclusive: bool = False,
