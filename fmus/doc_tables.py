@@ -17,10 +17,12 @@ import re
 import sys
 from pathlib import Path
 
+from .common.component import bounds_of, fmi_type
+
 REPO = Path(__file__).resolve().parents[1]
 MODELS = {"plant": "FishPlantModel", "controller": "FishControllerModel", "flowfield": "FlowFieldModel"}
 INTERFACE_HEADER = "| name | causality | unit | description |"
-PARAMETER_HEADER = "| name | default | unit | description |"
+PARAMETER_HEADER = "| name | default | unit | range | description |"
 REPLACEMENT_HEADER = "| name | causality | FMI type | unit | start | connected to | the scenarios set |"
 FMU_NAMES = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 #: The shipped scenarios whose settings the replacement tables list.
@@ -53,16 +55,15 @@ def interface_table(model: type) -> str:
 
 
 def parameter_table(model: type) -> str:
-    """Markdown table of the model's parameters with their defaults and units."""
-    rows = [PARAMETER_HEADER, "|---|---|---|---|"]
+    """Markdown table of the model's parameters with their defaults, units and declared ranges."""
+    rows = [PARAMETER_HEADER, "|---|---|---|---|---|"]
     for f in dataclasses.fields(model.Parameters):
         unit = f.metadata.get("unit") or "-"
-        rows.append(f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(f.metadata.get('description', ''))} |")
+        rows.append(
+            f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(bounds_of(f).text())} | "
+            f"{_cell(f.metadata.get('description', ''))} |"
+        )
     return "\n".join(rows) + "\n"
-
-
-def _fmi_type(value: object) -> str:
-    return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(type(value), "Real")
 
 
 def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
@@ -123,7 +124,7 @@ def replacement_table(component: str) -> str:
     for name in settings:
         if name in fields:
             f = fields[name]
-            rows.append(row(name, "parameter", _fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
+            rows.append(row(name, "parameter", fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
         elif name not in {p.name for p in model.INPUTS}:
             raise ValueError(f"{component}: the scenarios set {name!r}, which is no input or parameter of the model")
     return "\n".join(rows) + "\n"

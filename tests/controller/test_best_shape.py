@@ -73,7 +73,7 @@ def test_robot_table_command_measures_a_given_shape(tmp_path):
 def test_robot_table_command_rejects_a_bad_shape(tmp_path, capsys):
     assert robot_table_main(["--out", str(tmp_path / "t.csv"), "--shape", "0.3", "-1", "0"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == "error: --shape: A2: expected a non-negative value, got -1.0"
+    assert err == "error: --shape: A2: expected >= 0 rad, got -1.0"
 
 
 @pytest.mark.fmu
