@@ -96,7 +96,7 @@ class ComponentSetup:
 
 @dataclass
 class System:
-    """Everything :func:`simulate` needs; built from a scenario by :func:`cosim.master.build_system`."""
+    """Everything :func:`simulate` needs; built from a scenario by :func:`cosim.system.build_system`."""
 
     components: list[ComponentSetup]
     connections: list[tuple[str, str, str, str]]  # (src comp, src var, dst comp, dst var)

@@ -39,7 +39,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .recorder import CsvRecorder, RecordingError
-from .scenario import Variable
+from .scenario import Variable, step_index
 
 ENGINES = ("libcosim", "ecos")
 
@@ -161,11 +161,6 @@ class EngineResult:
         return {c: self.rows[:, j].copy() for j, c in enumerate(self.columns)}
 
 
-def _step_of(t: float, t0: float, h: float) -> int | None:
-    n = round((t - t0) / h)
-    return n if math.isclose(t0 + n * h, t, rel_tol=1e-12, abs_tol=1e-9 * h) else None
-
-
 def _plan(
     engine: str,
     system: EngineSystem,
@@ -182,14 +177,14 @@ def _plan(
     if not (math.isfinite(step) and step > 0):
         raise EngineError(engine, f"step: expected a positive number of seconds, got {step!r}", bad_input=True)
     t0 = system.start_time
-    n = _step_of(stop, t0, step) if math.isfinite(stop) else None
+    n = step_index(stop, t0, step) if math.isfinite(stop) else None
     if n is None or n < 1:
         raise EngineError(
             engine, f"stop: {stop!r} s is not on the step grid {t0!r} + n * {step!r} s after the start", bad_input=True
         )
     by_step: dict[int, list[tuple[str, str, Any]]] = {}
     for t, comp, var, value in events:
-        k = _step_of(t, t0, step)
+        k = step_index(t, t0, step)
         if k is None or k < 1:
             raise EngineError(
                 engine,

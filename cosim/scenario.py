@@ -288,7 +288,14 @@ def _values(node: Any, where: str, problems: list[Problem]) -> dict[str, Any]:
     return out
 
 
-def _step_of(t: float, t0: float, h: float) -> int | None:
+def step_index(t: float, t0: float, h: float) -> int | None:
+    """The macro step ``n`` with ``t0 + n h == t`` (within 1e-12 relative, 1e-9 h absolute), or None off the grid.
+
+    Parameters
+    ----------
+    t, t0, h : float
+        A time, the start time and the macro step [s].
+    """
     q = (t - t0) / h
     if not math.isfinite(q):  # (t - t0) / h overflows for t far from t0 or a tiny h: never on the grid
         return None
@@ -624,7 +631,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             stop = None
         if None not in (t0, stop, h):
             grid = time_grid_problems(t0, stop, h, "time.stop", "time.step")
-            n = _step_of(stop, t0, h) if not grid else None
+            n = step_index(stop, t0, h) if not grid else None
             problems += grid
             if n is None:
                 if not grid:
@@ -748,7 +755,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             if sets:  # kept for the meaning pass; the scenario is invalid anyway
                 events.append(Event(te if te is not None else math.nan, -1, tuple(sets), w))
             continue
-        n = _step_of(te, t0, h)
+        n = step_index(te, t0, h)
         if n is None and not t0 <= te <= stop:
             problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
         elif n is None:

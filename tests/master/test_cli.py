@@ -14,9 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import Progress, main, segments_of
+from cosim.master import main
 from cosim.recorder import read_csv
+from cosim.report import Progress
 from cosim.scenario import load_scenario
+from cosim.system import segments_of
 
 REPO = Path(__file__).resolve().parents[2]
 CLOCK = "tests.fakes.clock.model:ClockModel"

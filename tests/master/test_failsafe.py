@@ -132,14 +132,14 @@ def test_a_full_disk_leaves_whole_rows_and_one_line_exit_1(tmp_path, monkeypatch
 
 
 def test_a_summary_that_cannot_be_written_is_said_so(tmp_path, monkeypatch, capsys):
-    from cosim import master
+    from cosim import report
 
     def full(path, obj):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
 
     path = write(tmp_path, LONG)
     with full_disk(tmp_path, monkeypatch, 64) as (mnt, kind):
-        monkeypatch.setattr(master, "_write_json", full)
+        monkeypatch.setattr(report, "write_json", full)
         out = mnt / "o"
         assert main([str(path), "--out", str(out), "--quiet", "--no-plots"]) == 1
         rows = check_rows(out / "long.csv")
@@ -156,14 +156,14 @@ SHORT = dict(LONG, time={"stop": 0.2, "step": H}, metrics={"set_point": "c.u"})
 def test_a_log_that_cannot_be_created_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
     import builtins
 
-    from cosim import master
+    from cosim import run
 
     def no_log(path, *args, **kw):
         if str(path).endswith(".log"):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         return builtins.open(path, *args, **kw)
 
-    monkeypatch.setattr(master, "open", no_log, raising=False)
+    monkeypatch.setattr(run, "open", no_log, raising=False)
     out = tmp_path / "o"
     assert main([str(write(tmp_path, SHORT)), "--out", str(out), "--quiet", "--no-plots"]) == 1
     assert capsys.readouterr().err == f"error: cannot write {out / 'long.log'}: [Errno 28] No space left on device\n"
@@ -209,7 +209,7 @@ def test_a_short_write_is_cut_back_to_the_last_whole_row(tmp_path, monkeypatch):
 
 def test_a_signal_on_a_full_disk_says_what_could_not_be_written(tmp_path, monkeypatch, capsys):
     import cosim.algorithm as algorithm
-    from cosim import master
+    from cosim import report
     from cosim.master import HungUp
 
     calls = {"n": 0}
@@ -229,7 +229,7 @@ def test_a_signal_on_a_full_disk_says_what_could_not_be_written(tmp_path, monkey
     _QuotaFile.quota = 1 << 30
     monkeypatch.setattr(recorder, "open", _QuotaFile, raising=False)
     monkeypatch.setattr(algorithm.np, "take", hanging_up_take)
-    monkeypatch.setattr(master, "_write_json", full)
+    monkeypatch.setattr(report, "write_json", full)
     out = tmp_path / "o"
     assert main([str(path), "--out", str(out), "--quiet", "--no-plots"]) == 129  # the signal decides the status
     monkeypatch.undo()

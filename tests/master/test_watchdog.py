@@ -26,6 +26,8 @@ import pytest
 from cosim import master
 from cosim.master import main, run_scenario
 from cosim.recorder import read_csv
+from cosim.scenario import ScenarioError
+from cosim.system import load
 from cosim.watchdog import GRACE
 
 REPO = Path(__file__).resolve().parents[2]
@@ -364,8 +366,8 @@ def test_a_segfault_kills_the_master_in_process_but_only_the_worker_in_a_worker(
     assert_rows_kept(out / "second.csv", 2001)
 
 
-#: The exit status and summary the master gives a signal it handles (cosim.master._STUCK_EXITS).
-HANDLED = {s: code for s, (_exc, _name, code) in master._STUCK_EXITS.items()}
+#: The exit status and summary the master gives a signal it handles (cosim.master.STUCK_EXITS).
+HANDLED = {s: code for s, (_exc, _name, code) in master.STUCK_EXITS.items()}
 
 
 @pytest.mark.slow
@@ -482,17 +484,17 @@ def test_the_step_timeout_goes_through_an_ssp_archive(tmp_path, fmu_dir, value, 
             for n, data in members.items():
                 z.writestr(n, data)
     if problem is None:
-        scn, _ = master.load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
+        scn, _ = load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
         assert scn.step_timeout == 0.5
-        default, _ = master.load(
+        default, _ = load(
             ssp.export(REPO / "steady.json", "PM", tmp_path / "d.ssp", fmu_dir=fmu_dir, stream=io.StringIO()),
             fmu_dir=fmu_dir,
             out=tmp_path / "o",
         )
         assert default.step_timeout == 60.0
     else:
-        with pytest.raises(master.ScenarioError) as err:
-            master.load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
+        with pytest.raises(ScenarioError) as err:
+            load(archive, fmu_dir=fmu_dir, out=tmp_path / "o")
         lines = err.value.lines()
         assert len(lines) == 1 and re.fullmatch(
             rf"{re.escape(str(archive))}: SystemStructure.ssd line \d+: "

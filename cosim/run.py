@@ -1,0 +1,302 @@
+"""The importable API: :func:`run_scenario` validates a scenario, runs its variants and writes their results.
+
+Every variant's rows stream to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`) and its FMU messages to
+``<variant>.log``; ``summary.json`` (:mod:`cosim.report`) holds the metrics per set-point segment
+(:mod:`cosim.streamed`), how each run ended and the provenance; the figures come from :mod:`cosim.plots`.
+:mod:`cosim.master` is the command line over it (and re-exports :func:`run_scenario` and :class:`Outcome`).
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from . import report
+from .algorithm import RunResult, simulate
+from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
+from .report import SCHEMA_VERSION, Progress, provenance, write_summary
+from .scenario import Problem, Scenario, ScenarioError
+from .system import DEFAULT_VARIANT, apply_options, build_system, load, segments_of
+
+
+@dataclass
+class Outcome:
+    """What :func:`run_scenario` produced."""
+
+    scenario: Scenario
+    out_dir: Path
+    summary: dict[str, Any]
+    results: dict[str, RunResult] = field(default_factory=dict)
+    tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # only with run_scenario(tables=True)
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(r.status in ("ok", "terminated") for r in self.results.values())
+
+
+def run_scenario(
+    path: str | Path,
+    out: str | Path | None = None,
+    variants: list[str] | None = None,
+    stop: float | None = None,
+    algorithm: str | None = None,
+    quiet: bool = True,
+    plots: bool = True,
+    fmu_dir: Path | None = None,
+    progress: bool = False,
+    stream: TextIO | None = None,
+    data: dict | None = None,
+    step_timeout: float | None = None,
+    workers: bool = False,
+    tables: bool = False,
+) -> Outcome:
+    """Validate a scenario and run its variants.
+
+    Parameters
+    ----------
+    path : str or Path
+        Scenario JSON file, or an SSP archive (``.ssp``; see :func:`load`).
+    out : str or Path, optional
+        Output folder; default ``recording.output`` of the scenario, else ``results/<scenario name>``,
+        relative to the current directory.
+    variants : list of str, optional
+        Run only these variants (default: all; a scenario without variants has one, ``"default"``).
+    stop : float, optional
+        Stop time [s] overriding ``time.stop`` (on the step grid).
+    algorithm : {"jacobi", "gauss-seidel"}, optional
+        Overrides ``algorithm.kind``.
+    quiet : bool
+        Print nothing but errors (FMU warnings and errors still go to ``<out>/<variant>.log``).
+    plots : bool
+        Write the PNG figures.
+    fmu_dir : Path, optional
+        Where our FMUs are built (default :func:`fmus.build.default_out_dir`).
+    progress : bool
+        Draw a progress bar on ``stream``.
+    stream : file, optional
+        Terminal output (default ``sys.stderr``).
+    data : dict, optional
+        Scenario content already parsed (``path`` then names it and anchors relative FMU paths).
+    step_timeout : float, optional
+        Bound on every FMU call [s], overriding ``algorithm.step_timeout`` (docs/reliability.md).
+    workers : bool
+        Run every FMU component in a worker process (as ``"worker": true`` does for one).
+    tables : bool
+        Also keep every recorded value in memory, in ``Outcome.tables`` (about 0.5 KB per macro step for
+        steady.json). Off by default: the metrics and plots are computed from the CSV files in chunks
+        (:mod:`cosim.streamed`), so memory does not grow with the run's length.
+
+    Returns
+    -------
+    Outcome
+        Summary, per-variant results, and (with ``tables``) the in-memory tables.
+
+    Raises
+    ------
+    FileNotFoundError, ScenarioError
+        Missing or invalid scenario (nothing is run).
+    """
+    stream = stream or sys.stderr
+    scn, interfaces = load(path, fmu_dir=fmu_dir, data=data, out=out)
+    problems = apply_options(
+        scn, variants=variants, stop=stop, algorithm=algorithm, step_timeout=step_timeout, workers=workers
+    )
+    if problems:
+        raise ScenarioError(scn.source, problems)
+    all_variants = scn.variants or {DEFAULT_VARIANT: {}}
+    chosen = variants or list(all_variants)
+
+    out_dir = Path(out) if out is not None else scn.output
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # checked by validate(); the file system may have changed since
+        raise ScenarioError(
+            scn.source,
+            [
+                Problem(
+                    "--out" if out is not None else "recording.output", f"{out_dir} cannot be created: {exc.strerror}"
+                )
+            ],
+        ) from None
+    summary: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "scenario": str(scn.path),
+        "description": scn.description,
+        "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step, "steps": scn.n_steps},
+        "algorithm": scn.algorithm,
+        "segments": None,
+        "variants": {},
+        "host": {"python": platform.python_version(), "machine": platform.machine()},
+        "provenance": provenance(scn.path, interfaces, data),
+    }
+    outcome = Outcome(scn, out_dir, summary)
+    all_segments: list[dict] = []
+    rows: dict[str, int] = {}  # rows written per variant
+    for vname in chosen:
+        overrides = all_variants[vname]
+        system = build_system(scn, interfaces, overrides)
+        segments = segments_of(scn, interfaces, overrides)
+        all_segments = all_segments or segments
+        csv_path = out_dir / f"{vname}.csv"
+        log_path = out_dir / f"{vname}.log"
+        table = TableRecorder() if tables else None
+        csv = CsvRecorder(csv_path)
+        bar = Progress(vname, stream) if progress and not quiet else None
+        try:
+            log_file = open(log_path, "w", encoding="utf-8")
+        except OSError as exc:
+            raise _recording_failed(RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv) from None
+        log_failure: list[OSError] = []
+        try:
+
+            def sink(instance: str, status: str, message: str, _f=log_file, _failure=log_failure, _v=vname) -> None:
+                # called from inside an FMU (a ctypes callback): never raise
+                if not _failure:
+                    try:
+                        _f.write(f"{instance} [{status}] {message}\n")
+                        _f.flush()
+                    except OSError as exc:
+                        _failure.append(exc)
+                if not quiet and status not in ("ok", "pending"):
+                    try:
+                        stream.write(f"{_v}: {instance} [{status}] {message}\n")
+                    except OSError:  # the terminal is gone
+                        pass
+
+            def abandon(status: str, message: str, _f=log_file, _csv=csv, _v=vname, _log=log_path) -> None:
+                # from the watchdog: a call in this process is stuck; the process ends after this
+                _csv.close()
+                _f.flush()
+                summary["variants"][_v] = {
+                    "status": status,
+                    "error": message,
+                    "steps": max(_csv.rows - 1, 0),
+                    "csv": _csv.path.name,
+                    "log": _log.name,
+                }
+                report.write_json(out_dir / "summary.json", summary)
+                stream.write(
+                    f"error: variant {_v}: {message}; the rows computed so far are in {_csv.path.name}, "
+                    "and the process ends\n"
+                )
+                stream.flush()
+
+            try:
+                result = simulate(
+                    system, [csv] + ([table] if table is not None else []), log=sink, progress=bar, on_abandon=abandon
+                )
+            except RecordingError as exc:
+                raise _recording_failed(exc, summary, out_dir, vname, csv) from None
+            except KeyboardInterrupt as exc:
+                summary["variants"][vname] = {
+                    "status": "interrupted",
+                    "steps": max(csv.rows - 1, 0),
+                    "csv": csv_path.name,
+                    "log": log_path.name,
+                }
+                if exc.args and " while component " in str(exc):  # the watchdog's: names the stuck call
+                    summary["variants"][vname]["error"] = str(exc)
+                try:
+                    report.write_json(out_dir / "summary.json", summary)
+                except OSError as exc2:  # said in main()'s message
+                    exc.summary_error = os_reason(exc2)
+                raise
+            finally:
+                csv.close()
+                if bar is not None:
+                    bar.done()
+        finally:
+            try:
+                log_file.close()
+            except OSError as exc:  # a last buffered message that cannot be written
+                log_failure.append(exc)
+        entry: dict[str, Any] = {
+            "overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
+            "csv": csv_path.name,
+            "log": log_path.name,
+        }
+        summary["variants"][vname] = entry
+        entry.update(
+            {
+                "status": result.status,
+                "error": result.error,
+                "note": result.note,
+                "steps": result.steps,
+                "end_time": result.end_time,
+                "wall_time_s": result.wall_time,
+                "us_per_step": result.us_per_step,
+            }
+        )
+        outcome.results[vname] = result
+        rows[vname] = csv.rows
+        if table is not None:
+            outcome.tables[vname] = table.table()
+        entry["metrics"] = None
+        if segments and result.steps > 0:
+            try:
+                from .streamed import metrics_from_csv
+            except ImportError as exc:  # the metrics are optional for a run
+                entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
+            else:  # from the CSV in chunks, not from a copy of every value in memory
+                entry["metrics"] = metrics_from_csv(csv_path, segments)
+        summary["segments"] = all_segments
+        if log_failure:
+            raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)
+        write_summary(out_dir, summary)
+        if result.status == "terminated" and not quiet:
+            stream.write(f"variant {vname}: {result.note}\n")
+        elif result.status not in ("ok", "terminated"):
+            stream.write(f"error: variant {vname}: {result.error}\n")
+        if result.status == "timeout":  # a stuck component would most likely hang the next variant too
+            break
+    if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
+        try:
+            from .plots import plot_csvs
+        except ImportError as exc:
+            summary["plots_error"] = f"cosim.plots unavailable: {exc}"
+        else:
+            drawn = [v for v in outcome.results if rows.get(v, 0) > 1]
+            try:
+                outcome.plots = list(
+                    plot_csvs(
+                        {v: out_dir / f"{v}.csv" for v in drawn},
+                        out_dir,
+                        all_segments,
+                        metrics={v: summary["variants"][v].get("metrics") for v in drawn},
+                    )
+                )
+            except OSError as exc:  # a figure that cannot be written: the summary says so, the run fails
+                failure = RecordingError(exc.filename or out_dir, os_reason(exc))
+                summary["plots_error"] = str(failure)
+                try:
+                    report.write_json(out_dir / "summary.json", summary)
+                except OSError as exc2:
+                    failure.summary_error = os_reason(exc2)
+                raise failure from None
+            summary["plots"] = [p.name for p in outcome.plots]
+        write_summary(out_dir, summary)
+    return outcome
+
+
+def _recording_failed(
+    exc: RecordingError, summary: dict[str, Any], out_dir: Path, vname: str, csv: CsvRecorder
+) -> RecordingError:
+    """``exc``, after marking the variant failed in the summary and writing that where it can be."""
+    summary["variants"][vname] = {
+        "status": "failed",
+        "error": str(exc),
+        "steps": max(csv.rows - 1, 0),
+        "csv": csv.path.name,
+        "log": f"{vname}.log",
+    }
+    try:
+        report.write_json(out_dir / "summary.json", summary)
+    except OSError as exc2:
+        exc.summary_error = os_reason(exc2)
+    return exc
