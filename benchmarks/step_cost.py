@@ -26,13 +26,8 @@ sys.path.insert(0, str(REPO))
 
 from cosim.master import run_scenario  # noqa: E402
 from cosim.slaves import FmuSlave  # noqa: E402
+from fmus import model_reference  # noqa: E402
 from fmus.build import ensure_built  # noqa: E402
-
-MODELS = {
-    "plant": "fmus.plant.model:FishPlantModel",
-    "controller": "fmus.controller.model:FishControllerModel",
-    "flowfield": "fmus.flowfield.model:FlowFieldModel",
-}
 
 
 def bare_loop(fmus: dict[str, Path], steps: int, h: float) -> float:
@@ -103,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         in_process = json.loads(json.dumps(scenario))
         for comp, spec in in_process["components"].items():
             spec.pop("fmu")
-            spec["model"] = MODELS[comp]
+            spec["model"] = model_reference(comp)
         models = master_run(in_process, args.stop, Path(tmp) / "models")
     rows = [
         ("bare FMU loop (no recording)", bare),

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .recorder import Table, read_csv  # noqa: F401 - part of this module's API
+from .report import jsonable
 
 TWO_PI = 2.0 * math.pi
 
@@ -809,23 +810,21 @@ def _assemble(
 
 
 def _clean(obj):
-    """Plain Python types for JSON; non-finite floats become None."""
+    """JSON-ready (:func:`cosim.report.jsonable`: non-finite floats become None), after saying in each dict's
+    ``reasons`` which of its values were not finite."""
+    _note_non_finite(obj)
+    return jsonable(obj)
+
+
+def _note_non_finite(obj) -> None:
     if isinstance(obj, dict):
-        cleaned = {k: _clean(v) for k, v in obj.items()}
-        reasons = cleaned.get("reasons")
+        reasons = obj.get("reasons")
         if isinstance(reasons, dict):
             for k, v in obj.items():
                 if isinstance(v, (float, np.floating)) and not math.isfinite(v):
                     reasons.setdefault(k, "not finite")
-        return cleaned
-    if isinstance(obj, np.ndarray):
-        return [_clean(x) for x in obj.tolist()]
-    if isinstance(obj, (list, tuple)):
-        return [_clean(x) for x in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
+        for v in obj.values():
+            _note_non_finite(v)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            _note_non_finite(v)

@@ -28,10 +28,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from fmus import COMPONENTS, model_reference
+
 from .watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
 
-#: Our components, addressed in a scenario by these names (see fmus.build.COMPONENTS).
-OUR_COMPONENTS = ("plant", "controller", "flowfield")
+#: Our components, addressed in a scenario by these names (fmus.COMPONENTS).
+OUR_COMPONENTS = tuple(COMPONENTS)
 ALGORITHMS = ("jacobi", "gauss-seidel")
 ALL_OUTPUTS = "all outputs"
 #: FMI types a recording can hold (a String output is left out of "all outputs").
@@ -1192,9 +1194,7 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
 
 def our_model_class(component: str) -> type:
     """The pure model class of one of :data:`OUR_COMPONENTS`: ``fmus.<component>.model:<FMU model name>Model``."""
-    from fmus.build import COMPONENTS
-
-    return import_model(f"fmus.{component}.model:{COMPONENTS[component]}Model")
+    return import_model(model_reference(component))
 
 
 def our_build_of(fmu: Path | None) -> str | None:

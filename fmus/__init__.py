@@ -9,3 +9,24 @@ Each component folder (``plant``, ``controller``, ``flowfield``) has the same sh
 Code inside a component uses relative imports only: the build ships each component as a package of its
 own name inside its FMU (see :mod:`fmus.build`), so the same files import both here and there.
 """
+
+#: Our components: folder name -> FMU model name (the FMU's file name and entry class; the pure model is the
+#: class ``<FMU model name>Model`` in ``fmus/<folder>/model.py``). The one map of them: the build, the scenario
+#: loader, the benchmarks and the tests read it.
+COMPONENTS = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
+
+
+def model_reference(component: str) -> str:
+    """The pure model of one of :data:`COMPONENTS` as a scenario's ``"model"`` key names it.
+
+    Parameters
+    ----------
+    component : str
+        ``"plant"``, ``"controller"`` or ``"flowfield"``.
+
+    Returns
+    -------
+    str
+        ``"fmus.<component>.model:<FMU model name>Model"``, e.g. ``"fmus.plant.model:FishPlantModel"``.
+    """
+    return f"fmus.{component}.model:{COMPONENTS[component]}Model"

@@ -34,13 +34,12 @@ from xml.etree import ElementTree as ET
 
 import pythonfmu
 
+from . import COMPONENTS
 from .common.units import base_exponents
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 COMMON_DIR = PACKAGE_DIR / "common"
 
-#: Our components: folder name -> FMU model name (also the FMU file name and the entry class).
-COMPONENTS = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 
 BUILD_INFO = "robofish_build.json"
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests")

@@ -17,19 +17,20 @@ import re
 import sys
 from pathlib import Path
 
+from . import COMPONENTS, model_reference
+
 REPO = Path(__file__).resolve().parents[1]
-MODELS = {"plant": "FishPlantModel", "controller": "FishControllerModel", "flowfield": "FlowFieldModel"}
 INTERFACE_HEADER = "| name | causality | unit | description |"
 PARAMETER_HEADER = "| name | default | unit | description |"
 REPLACEMENT_HEADER = "| name | causality | FMI type | unit | start | connected to | the scenarios set |"
-FMU_NAMES = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 #: The shipped scenarios whose settings the replacement tables list.
 SCENARIOS = ("steady.json", "karman.json")
 
 
 def model_class(component: str) -> type:
     """The pure model class of one of our components."""
-    return getattr(importlib.import_module(f"fmus.{component}.model"), MODELS[component])
+    module, _, name = model_reference(component).partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def _cell(text: str) -> str:
@@ -152,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fmus.doc_tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("--write", action="store_true", help="update the tables in the docs in place")
     args = parser.parse_args(argv)
-    for component in MODELS:
+    for component in COMPONENTS:
         model = model_class(component)
         if not args.write:
             print(
@@ -167,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.write:
         interop = REPO / "docs" / "interop.md"
         text = interop.read_text()
-        for component in MODELS:
+        for component in COMPONENTS:
             text = _replace_marked_table(text, replacement_marker(component), replacement_table(component), interop)
         interop.write_text(text)
     return 0

@@ -6,12 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from fmus.doc_tables import MODELS, interface_table, model_class, parameter_table, replacement_marker, replacement_table
+from fmus import COMPONENTS
+from fmus.doc_tables import interface_table, model_class, parameter_table, replacement_marker, replacement_table
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("component", list(MODELS))
+@pytest.mark.parametrize("component", list(COMPONENTS))
 def test_docs_carry_the_models_tables(component):
     model = model_class(component)
     doc = (REPO / "docs" / f"{component}.md").read_text()
@@ -29,7 +30,7 @@ def test_a_pipe_in_a_description_does_not_break_the_table():
     assert all(row.replace("\\|", "").count("|") == 5 for row in rows)
 
 
-@pytest.mark.parametrize("component", list(MODELS))
+@pytest.mark.parametrize("component", list(COMPONENTS))
 def test_interop_doc_carries_the_replacement_interface(component):
     doc = (REPO / "docs" / "interop.md").read_text()
     table = replacement_table(component)

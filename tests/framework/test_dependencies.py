@@ -17,10 +17,9 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from cosim.scenario import our_model_class
+from fmus import COMPONENTS
 from fmus.common.component import Component, Port, parameter
-from fmus.controller.model import FishControllerModel
-from fmus.flowfield.model import FlowFieldModel
-from fmus.plant.model import FishPlantModel
 
 _STATE = ()
 #: The direct dependencies each FMU must declare, by output name (from reading each model's outputs()).
@@ -92,7 +91,7 @@ EXPECTED = {
     },
 }
 
-MODELS = {"plant": FishPlantModel, "controller": FishControllerModel, "flowfield": FlowFieldModel}
+MODELS = {c: our_model_class(c) for c in COMPONENTS}
 
 
 # -- what the built FMUs declare ----------------------------------------------------------------------

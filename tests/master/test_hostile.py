@@ -26,13 +26,12 @@ import pytest
 
 from cosim.master import main, run_scenario
 from cosim.scenario import MAX_STEPS, ScenarioError, validate
+from fmus import model_reference
 
 REPO = Path(__file__).resolve().parents[2]
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
-PLANT = "fmus.plant.model:FishPlantModel"
-CONTROLLER = "fmus.controller.model:FishControllerModel"
-FLOWFIELD = "fmus.flowfield.model:FlowFieldModel"
+PLANT, CONTROLLER, FLOWFIELD = (model_reference(c) for c in ("plant", "controller", "flowfield"))
 
 BASE = {
     "components": {"c": {"model": CLOCK}, "g": {"model": GAIN}},

@@ -11,13 +11,9 @@ import pytest
 
 from cosim.master import run_scenario
 from cosim.recorder import read_csv
+from fmus import model_reference
 
 REPO = Path(__file__).resolve().parents[2]
-MODELS = {
-    "plant": "fmus.plant.model:FishPlantModel",
-    "controller": "fmus.controller.model:FishControllerModel",
-    "flowfield": "fmus.flowfield.model:FlowFieldModel",
-}
 
 pytestmark = pytest.mark.slow
 
@@ -30,7 +26,7 @@ def _scenario(name: str, *, stop: float, step: float = 1e-3, in_process: bool = 
     if in_process:
         for comp, spec in data["components"].items():
             spec.pop("fmu")
-            spec["model"] = MODELS[comp]
+            spec["model"] = model_reference(comp)
     return data
 
 
