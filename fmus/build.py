@@ -42,7 +42,10 @@ COMMON_DIR = PACKAGE_DIR / "common"
 
 
 BUILD_INFO = "robofish_build.json"
-_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests")
+#: Host-side tools kept beside a component's data (they run the models through :mod:`cosim`, which an FMU does
+#: not have): neither shipped in the FMU nor part of its source digest.
+HOST_TOOLS = ("robot_table.py",)
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", *HOST_TOOLS)
 
 
 class BuildError(RuntimeError):
@@ -67,6 +70,7 @@ def _source_files(component_dir: Path) -> list[tuple[str, Path]]:
                 f.is_file()
                 and "__pycache__" not in f.parts
                 and f.suffix != ".pyc"
+                and f.name not in HOST_TOOLS
                 and "tests" not in f.relative_to(root).parts
             ):
                 files.append((f"{arc}/{f.relative_to(root).as_posix()}", f))

@@ -11,7 +11,7 @@ Two sources:
   A_pp at the tail tip (lateral excursion of L1 sin(theta10) + L2 sin(theta10 + theta21) relative to the
   head axis over a period), found by inverting the monotone map a -> A_pp(a) on a fine grid.
 - a table file (CSV, ``#`` comment lines, columns ``v_cmd [m/s], frequency [Hz], amplitude [1]``), such as
-  ``data/robot_table.csv`` measured on the plant by ``python -m cosim.robot_table``.
+  ``data/robot_table.csv`` measured on the plant by ``python -m fmus.controller.robot_table``.
 
 Between nodes the table is linear; outside it is clamped to the end values.
 """

@@ -1,12 +1,17 @@
-"""The table-measuring command on a tiny sweep, and the closed loop on the plant model."""
+"""The table-measuring command on a tiny sweep, its coupling against a hand-written loop, and the closed loop."""
 
 from __future__ import annotations
+
+import math
+import zipfile
 
 import numpy as np
 import pytest
 
-from cosim.robot_table import build_table, main, open_loop_run
+from fmus.controller.model import FishControllerModel, FishControllerParameters
+from fmus.controller.robot_table import COMMAND, MEASURED, build_table, coupled_run, main, open_loop_run
 from fmus.controller.table import read_table_file
+from fmus.plant.model import FishPlantModel
 
 
 def test_robot_table_command_on_a_tiny_sweep(tmp_path):
@@ -56,33 +61,67 @@ def test_build_table_rows_lie_on_the_measured_surface():
     assert t.v[-1] == pytest.approx(0.4)
 
 
+def _hand_coupled(frequency: float, amplitude: float, n: int, h: float = 1e-3) -> dict[str, np.ndarray]:
+    """The plant and controller stepped by hand over the same Jacobi coupling: the independent reference."""
+    ctl = FishControllerModel(
+        FishControllerParameters(mode="PM", open_loop_frequency=frequency, open_loop_amplitude=amplitude)
+    )
+    fish = FishPlantModel()
+    cin = {p.name: k for k, p in enumerate(FishControllerModel.INPUTS)}
+    cout = {p.name: k for k, p in enumerate(FishControllerModel.OUTPUTS)}
+    pin = {p.name: k for k, p in enumerate(FishPlantModel.INPUTS)}
+    pout = {p.name: k for k, p in enumerate(FishPlantModel.OUTPUTS)}
+    up, uc = np.zeros(len(pin)), np.zeros(len(cin))
+    fish.initialize(0.0, up)
+    yp = fish.outputs(up)
+    for v in MEASURED:
+        uc[cin[v]] = yp[pout[v]]
+    ctl.initialize(0.0, uc)
+    out = {k: np.empty(n) for k in ("speed", "power1", "power2", "phase")}
+    for k in range(n):
+        yc = ctl.outputs(uc)
+        for v in COMMAND:
+            up[pin[v]] = yc[cout[v]]
+        yp = fish.outputs(up)
+        for v in ("speed", "power1", "power2"):
+            out[v][k] = yp[pout[v]]
+        out["phase"][k] = yc[cout["phase"]]
+        ctl.step(k * h, h, uc.copy())
+        fish.step(k * h, h, up.copy())
+        yp = fish.outputs(up)
+        for v in MEASURED:
+            uc[cin[v]] = yp[pout[v]]
+    return out
+
+
+def test_the_master_couples_the_models_as_the_hand_written_loop_does():
+    n = 400
+    ref = _hand_coupled(2.0, 1.0, n)
+    cols = coupled_run((n - 1) * 1e-3, controller={"v_ref": 0.0, "open_loop_frequency": 2.0, "mode": "PM"})
+    assert cols["time"].size == n
+    for name, col in (("speed", "plant.speed"), ("phase", "controller.phase")):
+        np.testing.assert_array_equal(cols[col], ref[name], err_msg=name)
+    # the torques (and powers) before the first step are those of the command at its start (a sample in the
+    # transient, which the table leaves out); after it, those at the end of the step, in both
+    for name in ("power1", "power2"):
+        np.testing.assert_array_equal(cols[f"plant.{name}"][1:], ref[name][1:], err_msg=name)
+    assert np.ptp(ref["speed"]) > 0.01 and math.isfinite(ref["power1"].sum())
+
+
+@pytest.mark.fmu
+def test_the_table_tool_is_not_shipped_in_the_controller_fmu(build_fmu):
+    names = zipfile.ZipFile(build_fmu("controller")).namelist()
+    assert any(n.endswith("controller/table.py") for n in names) and any(n.endswith("robot_table.csv") for n in names)
+    assert not [n for n in names if n.endswith("robot_table.py")], names
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["PM", "VMM"])
 def test_closed_loop_reaches_the_set_speed_on_the_plant(mode):
-    from fmus.controller.model import FishControllerModel, FishControllerParameters
-    from fmus.plant.model import FishPlantModel
-
-    h = 1e-3
-    ctl, fish = FishControllerModel(FishControllerParameters(mode=mode)), FishPlantModel()
-    from cosim.robot_table import _CMD_IN, _CMD_OUT, _MEASURED, _PHASE, _SPEED
-
-    up = fish.default_inputs()
-    fish.initialize(0.0, up)
-    yp = fish.outputs(up)
-    uc = np.array([0.4, *yp[_MEASURED]])
-    ctl.initialize(0.0, uc)
-    n = 8000
-    speed, phase = np.empty(n), np.empty(n)
-    for k in range(n):
-        uc[1:] = yp[_MEASURED]
-        yc = ctl.outputs(uc)
-        up[_CMD_IN] = yc[_CMD_OUT]
-        speed[k], phase[k] = yp[_SPEED], yc[_PHASE]
-        ctl.step(k * h, h, uc)
-        fish.step(k * h, h, up)
-        yp = fish.outputs(up)
+    cols = coupled_run(8.0, controller={"mode": mode, "v_ref": 0.4})
+    speed, phase = cols["plant.speed"], cols["controller.phase"]
     # mean over the whole tail beats of the last 3 s
-    last = phase >= phase[n - 3000]
+    last = phase >= phase[-3000]
     k0, k1 = np.ceil(phase[last][0] / (2 * np.pi)), np.floor(phase[-1] / (2 * np.pi))
     m = (phase >= 2 * np.pi * k0) & (phase < 2 * np.pi * k1)
     assert speed[m].mean() == pytest.approx(0.4, abs=0.01), f"{mode}: mean speed {speed[m].mean():.4f} m/s"

@@ -1,9 +1,12 @@
 """Measure the robot's own gait table (speed -> tail-beat frequency, amplitude scale) on the plant model.
 
-``python -m cosim.robot_table [--out fmus/controller/data/robot_table.csv] [--frequencies ...] [--amplitudes ...]``
+``python -m fmus.controller.robot_table [--out fmus/controller/data/robot_table.csv] [--frequencies ...]
+[--amplitudes ...]``
 
-For every (frequency f, amplitude scale a) of a sweep, the pure plant and controller models run open loop
-in one process at the scenarios' communication step (1 ms): the controller's joint law (PM, i.e. Eq. 26
+A tool beside the table it writes, not part of the controller FMU (:mod:`fmus.build` leaves it out): it runs
+the models through the master (:mod:`cosim`). For every (frequency f, amplitude scale a) of a sweep, the pure
+plant and controller models run open loop in one process, coupled by the master's algorithm
+(:func:`coupled_system`) at a communication step of 1 ms: the controller's joint law (PM, i.e. Eq. 26
 with H = Kv = 0, its torque scale and d(s) placement) tracks the Eq. 2 references at the fixed f and a,
 with no speed loop, in still water. The mean forward speed and the mean positive joint power are taken over
 the whole tail-beat periods after a transient. The table then gives, for each speed, the cheapest gait of
@@ -27,7 +30,7 @@ import numpy as np
 
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
-from fmus.plant.model import FishPlantModel, FishPlantParameters
+from fmus.plant.model import FishPlantModel
 
 DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
 #: Amplitude scales swept; at most 1.5 so that the commanded tail angle a A2 stays below 90 degrees.
@@ -46,17 +49,77 @@ class GaitResult:
     periods: int  #: whole periods averaged
 
 
-#: The muscle command: controller outputs -> plant inputs of the same names.
-_COMMAND = [
+#: What the plant measures for the controller (plant output -> controller input of the same name).
+MEASURED = ("speed", "theta10", "theta21", "omega10", "omega21")
+#: The muscle command (controller output -> plant input of the same name); the torques M1, M2 are the plant's own.
+COMMAND = tuple(
     port.name
     for port in FishControllerModel.OUTPUTS
     if port.name in {q.name for q in FishPlantModel.INPUTS} and port.name not in ("M1", "M2")
-]
-_CMD_OUT = np.array([FishControllerModel.output_index(n) for n in _COMMAND])
-_CMD_IN = np.array([FishPlantModel.input_index(n) for n in _COMMAND])
-_MEASURED = np.array([FishPlantModel.output_index(n) for n in ("speed", "theta10", "theta21", "omega10", "omega21")])
-_SPEED, _P1, _P2 = (FishPlantModel.output_index(n) for n in ("speed", "power1", "power2"))
-_PHASE = FishControllerModel.output_index("phase")
+)
+#: The columns a gait run records.
+RECORDED = (("plant", "speed"), ("plant", "power1"), ("plant", "power2"), ("controller", "phase"))
+
+
+def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = None, plant: dict | None = None):
+    """The plant and the controller as pure models, coupled in still water by the master's algorithm.
+
+    Fixed-step Jacobi (:func:`cosim.algorithm.simulate`): over each step, the controller steps from the plant's
+    measurements at its start and the plant under the muscle command at its start, the coupling of the
+    scenarios' plant and controller without the flow field.
+
+    Parameters
+    ----------
+    duration : float
+        Run length [s], a whole number of steps ``h``.
+    h : float
+        Communication step [s].
+    controller, plant : dict, optional
+        Start values (parameters, inputs such as ``v_ref`` [m/s]) of the two models.
+
+    Returns
+    -------
+    cosim.algorithm.System
+        Recording :data:`RECORDED` (``plant.speed`` [m/s], ``plant.power1``, ``plant.power2`` [W],
+        ``controller.phase`` [rad]) at ``0, h, ..., duration``.
+    """
+    from cosim.algorithm import ComponentSetup, System
+    from cosim.slaves import ModelSlave
+
+    def setup(name: str, cls: type, start: dict | None) -> ComponentSetup:
+        return ComponentSetup(name, lambda log: ModelSlave(cls, name, log=log), dict(start or {}))
+
+    connections = [("plant", v, "controller", v) for v in MEASURED] + [("controller", v, "plant", v) for v in COMMAND]
+    return System(
+        [setup("plant", FishPlantModel, plant), setup("controller", FishControllerModel, controller)],
+        connections,
+        start_time=0.0,
+        step=h,
+        n_steps=int(round(duration / h)),
+        algorithm="jacobi",
+        order=["plant", "controller"],
+        init_sweeps=1,  # the plant's measurements reach the controller; its command reaches the plant at its first step
+        record=list(RECORDED),
+        step_timeout=None,  # pure models in this process: nothing to bound
+    )
+
+
+def coupled_run(duration: float, h: float = 1e-3, controller: dict | None = None, plant: dict | None = None):
+    """Run :func:`coupled_system` and return its recorded columns ``{"plant.speed": array, ...}``.
+
+    Raises
+    ------
+    RuntimeError
+        The run did not end normally (a model's error, with its time).
+    """
+    from cosim.algorithm import simulate
+    from cosim.recorder import TableRecorder
+
+    rec = TableRecorder()
+    result = simulate(coupled_system(duration, h, controller, plant), [rec])
+    if result.status != "ok":
+        raise RuntimeError(f"coupled run of the plant and controller: {result.status}: {result.error}")
+    return rec.table()
 
 
 def open_loop_run(
@@ -82,33 +145,12 @@ def open_loop_run(
         Parameter overrides of the two models.
     """
     ckw = {"mode": "PM", **(controller or {}), "open_loop_frequency": frequency, "open_loop_amplitude": amplitude}
-    ctl = FishControllerModel(FishControllerParameters(**ckw))
-    fish = FishPlantModel(FishPlantParameters(**(plant or {})))
-    up = np.zeros(len(FishPlantModel.INPUTS))
-    fish.initialize(0.0, up)
-    yp = fish.outputs(up)
-    uc = np.array([0.0, *yp[_MEASURED]])
-    ctl.initialize(0.0, uc)
-    n = int(round(duration / h))
+    # the samples at 0, h, ..., duration - h: the state after each step but the last
+    cols = coupled_run(duration - h, h, {"v_ref": 0.0, **ckw}, plant)
     start = int(round(transient / h))
-    speed = np.empty(n - start)
-    ppos = np.empty(n - start)
-    pnet = np.empty(n - start)
-    phase = np.empty(n - start)
-    for k in range(n):
-        t = k * h  # counted, not accumulated
-        uc[1:] = yp[_MEASURED]
-        yc = ctl.outputs(uc)
-        up[_CMD_IN] = yc[_CMD_OUT]
-        yp = fish.outputs(up)  # the joint powers of the new command at its start
-        if k >= start:
-            j = k - start
-            p1, p2 = yp[_P1], yp[_P2]
-            speed[j], phase[j] = yp[_SPEED], yc[_PHASE]
-            ppos[j], pnet[j] = max(p1, 0.0) + max(p2, 0.0), p1 + p2
-        ctl.step(t, h, uc)
-        fish.step(t, h, up)
-        yp = fish.outputs(up)
+    speed, phase = cols["plant.speed"][start:], cols["controller.phase"][start:]
+    p1, p2 = cols["plant.power1"][start:], cols["plant.power2"][start:]
+    ppos, pnet = np.maximum(p1, 0.0) + np.maximum(p2, 0.0), p1 + p2
     k0 = math.ceil(phase[0] / (2 * math.pi))
     k1 = math.floor(phase[-1] / (2 * math.pi))
     if k1 <= k0:
@@ -196,7 +238,7 @@ def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
-    parser = argparse.ArgumentParser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m fmus.controller.robot_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROBOT_TABLE, help=f"table file to write (default {ROBOT_TABLE})")
     parser.add_argument(
         "--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]"
@@ -215,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     table = build_table(fr, am, v, pw, args.speeds)
     cp = FishControllerParameters()
     header = [
-        "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
+        "Gait table of the robotic fish measured on its plant model by `python -m fmus.controller.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
         "references;",
         f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = "
