@@ -24,6 +24,10 @@ slaves see them held constant over its step (zero-order hold, no look-ahead).
 Every FMU call is marked for the run's :class:`~cosim.watchdog.Watchdog` (a precomputed tag stored before
 the call), which ends a call beyond ``System.step_timeout`` or stuck when a signal arrives.
 
+:func:`simulate` runs these phases as methods of one run's state (``_Run``): set-up (``load``: make the
+slaves; ``lay_out``: the flat arrays and each slave's views into them), ``initialize``, ``step_loop`` (the hot
+loop over precomputed tuples, ``plan``) and ``terminate_all``; it keeps the failure handling in one place.
+
 All values live in two flat float arrays: ``Y`` (time, then every slave's read variables) and ``U`` (every
 slave's connected inputs). Each slave's ctypes value buffer is a view into them, a connection is an index
 copy ``U[dst] = Y[src]`` (one ``numpy.take`` per routing), and a recorded row is ``Y[columns]``.
@@ -196,39 +200,13 @@ def simulate(
         ``KeyboardInterrupt`` is re-raised after the rows done so far reached the observers; one requested
         through :data:`STOP` is raised at the next macro-step boundary.
     """
-    h, t0, N = system.step, system.start_time, system.n_steps
-    names = [c.name for c in system.components]
-    order = system.order or names
-    columns = ["time"] + [f"{c}.{v}" for c, v in system.record]
-    units = ["s"] + [system.units.get(cv, "") for cv in system.record]
-    types = ["Real"] + [system.types.get(cv, "Real") for cv in system.record]
-    for ob in observers:
-        ob.start(columns, units, types)
-    rows = np.empty((batch, len(columns)))
-    k = 0  # rows filled in the current block
-    n_done = 0
-    t_wall0 = _time.perf_counter()
-    t_loop0 = t_loop1 = t_wall0
-
-    def flush() -> None:
-        nonlocal k
-        if k:
-            cur[0] = None  # writing is not a component's call
-            with wd.lock:  # the watchdog may be writing the same rows before it ends the process
-                block, k = rows[:k], 0  # emptied first: an interrupted write is never written twice
-                for ob in observers:
-                    try:
-                        ob.write(block)
-                    except OSError as exc:  # an observer of another kind: still a recording failure, not a component's
-                        raise RecordingError(
-                            getattr(exc, "filename", None) or getattr(ob, "path", "?"), os_reason(exc)
-                        ) from None
-
     deferring = threading.current_thread() is threading.main_thread()  # signal handlers run there only
     stop = STOP if deferring else StopRequest()  # the watchdog leaves a timeout here
+    run = _Run(system, observers, batch, stop)
+    t0, h = system.start_time, system.step
 
     def abandon(status: str, message: str) -> None:  # from the watchdog thread, the main one stuck in a call
-        flush()
+        run.flush()
         if on_abandon is not None:
             on_abandon(status, message)
             return
@@ -240,191 +218,306 @@ def simulate(
 
         sys.stderr.write(f"error: {status}: {message}; the process ends\n")
 
-    phase_time = [t0]  # [s] the time named for calls outside the stepping loop
-    wd = Watchdog(system.step_timeout, lambda n: t0 + n * h if n >= 0 else phase_time[0], stop, abandon)
-    cur = wd.cur
-    marks = [0]  # counts down: each call outside the loop is told apart from the one before
-
-    def mark(name: str, call: str, slave: Any) -> None:  # a call outside the hot loop, for the watchdog
-        marks[0] -= 1
-        cur[0], cur[1] = (name, call, slave), marks[0]
-
+    wd = run.wd = Watchdog(system.step_timeout, lambda n: t0 + n * h if n >= 0 else run.phase_time, stop, abandon)
+    run.cur = wd.cur
+    t_wall0 = run.t_loop0 = run.t_loop1 = _time.perf_counter()
     status, error, note = "ok", None, None
-    phase_who = None  # the slave being called outside the hot loop (for a message naming it)
-    stage = "initialization"  # or "stepping"
     with wd, contextlib.ExitStack() as stack:
-        slots: dict[str, _Slot] = {}
         try:
             if deferring:
                 stop.pending, stop.deferring = None, True
-            for cs in system.components:
-                mark(cs.name, "loading", None)
-                phase_who = cs.name  # loading an FMU can fail (a missing binary): blame it by name
-                try:
-                    slave = cs.factory(log)
-                except SlaveError as exc:  # made before the start time is known to it
-                    raise SlaveError(cs.name, t0, exc.what) from None
-                stack.callback(_marked_free, mark, cs.name, slave)  # freed in all cases, in reverse order of creation
-                slots[cs.name] = _Slot(cs, slave)
-
-            # -- layout of Y (time, then per slave: connected outputs and recorded variables) and U --------
-            for sc, sv, dc, dv in system.connections:
-                if sv not in slots[sc].reads:
-                    slots[sc].reads.append(sv)
-                slots[dc].inputs.append(dv)
-            for c, v in system.record:
-                names_of = slots[c].reads if system.types.get((c, v), "Real") == "Real" else slots[c].others
-                if v not in names_of:
-                    names_of.append(v)
-            y_pos: dict[tuple[str, str], int] = {}
-            u_pos: dict[tuple[str, str], int] = {}
-            ny, nu = 1, 0
-            for name in names:
-                s = slots[name]
-                s.y0, s.u0 = ny, nu
-                for v in s.reads:
-                    y_pos[(name, v)] = ny
-                    ny += 1
-                s.o0 = ny  # the non-Real recorded values follow, read by their own call
-                for v in s.others:
-                    y_pos[(name, v)] = ny
-                    ny += 1
-                for v in s.inputs:
-                    u_pos[(name, v)] = nu
-                    nu += 1
-                s.y1, s.u1 = ny, nu
-            Y = np.zeros(ny)
-            U = np.zeros(nu)
-            src = np.zeros(nu, dtype=np.intp)
-            for sc, sv, dc, dv in system.connections:
-                src[u_pos[(dc, dv)]] = y_pos[(sc, sv)]
-            rec = np.array([0] + [y_pos[cv] for cv in system.record], dtype=np.intp)
-            for s in slots.values():
-                s.vr_in, vals_in = s.slave.real_buffer(s.inputs)
-                s.vr_out, vals_out = s.slave.real_buffer(s.reads)
-                s.val_in = _view(vals_in, U, s.u0, s.u1)
-                s.val_out = _view(vals_out, Y, s.y0, s.o0)
-                s.U = U[s.u0 : s.u1]
-                s.src = src[s.u0 : s.u1]
-                if s.others:
-                    s.read_others = s.slave.other_reader(s.others)
-                    s.Yo = Y[s.o0 : s.y1]
-
-            def read(s: _Slot) -> None:
-                nonlocal phase_who
-                phase_who = s.name
-                if s.reads:
-                    mark(s.name, "getReal", s.slave)
-                    s.slave.get_real(s.vr_out, s.val_out)
-                if s.read_others is not None:
-                    mark(s.name, "getInteger/getBoolean", s.slave)
-                    s.read_others(s.Yo)
-
-            def feed(s: _Slot) -> None:
-                nonlocal phase_who
-                phase_who = s.name
-                if s.inputs:
-                    np.take(Y, s.src, out=s.U)
-                    mark(s.name, "setReal", s.slave)
-                    s.slave.set_real(s.vr_in, s.val_in)
-
-            # -- initialization -------------------------------------------------------------------------
-            t_stop = t0 + N * h
-            for name in names:
-                phase_who = name
-                mark(name, "instantiate", slots[name].slave)
-                slots[name].slave.instantiate()
-                mark(name, "setupExperiment", slots[name].slave)
-                slots[name].slave.setup(t0, t_stop)
-            starts = {name: dict(slots[name].setup.start) for name in names}
-            for comp, var, value in system.events.get(0, []):  # an event at t0 is a start value
-                starts[comp][var] = value
-            for name in names:
-                phase_who = name
-                mark(name, "setting start values", slots[name].slave)
-                slots[name].slave.set_start(starts[name])
-            for name in names:
-                phase_who = name
-                mark(name, "enterInitializationMode", slots[name].slave)
-                slots[name].slave.enter_initialization()
-            for name in names:
-                read(slots[name])
-            for _ in range(system.init_sweeps):
-                for name in order:
-                    feed(slots[name])
-                    read(slots[name])
-            for name in order:
-                phase_who = name
-                mark(name, "exitInitializationMode", slots[name].slave)
-                slots[name].slave.exit_initialization()
-            Y[0] = t0
-            for name in names:
-                read(slots[name])
-            _check_finite(Y, slots, order, t0)
-            np.take(Y, rec, out=rows[0])
-            k = 1
-            if stop.pending is not None:
-                raise stop.pending
-
-            # -- stepping -------------------------------------------------------------------------------
-            period = math.lcm(*(s.m for s in slots.values()))
-            seq = [slots[n] for n in order]
-
-            def plan(r: int) -> list[tuple]:
-                # per phase r of the multi-rate period: (slave, due to step, publishes at the end of this step)
-                return [(s, r % s.m == 0, (r + 1) % s.m == 0, s.m * h) for s in seq]
-
-            phases = [plan(r) for r in range(period)]
-            jacobi = system.algorithm == "jacobi"
-            # hot-loop tuples of bound methods; one list per phase
-            hot = []
-            for ph in phases:
-                steps, reads = [], []
-                # the few slaves with recorded Integer or Boolean outputs, read once their step ended; the
-                # Real path above stays as it is when there are none
-                others = [
-                    (s.read_others, s.Yo, s.name, (s.name, "getInteger/getBoolean", s.slave))
-                    for s, _due, pub, _H in ph
-                    if pub and s.read_others is not None
-                ]
-                for s, due, pub, H in ph:
-                    feed_t = (np.take, Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
-                    read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
-                    # the watchdog's marks of this slave's calls, made once: the hot loop only stores them
-                    tags = tuple((s.name, call, s.slave) for call in ("setReal", "doStep", "getReal"))
-                    if due or read_t:
-                        steps.append(
-                            (feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name, tags)
+            run.load(stack, log)
+            run.lay_out()
+            run.initialize()
+            run.step_loop(progress)
+            run.terminate_all()
+        except RecordingError:
+            run.t_loop1 = _time.perf_counter()
+            raise  # the caller reports it (the file and the reason); the components are freed on the way out
+        except SlaveTerminated as exc:
+            # a normal end at the last recorded row (t0 + n_done h, where the refused step began)
+            run.t_loop1 = _time.perf_counter()
+            status, note = "terminated", str(exc)
+            try:
+                run.terminate_all(honour_stop=False)
+            except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
+                status, error = (
+                    "failed",
+                    str(exc2)
+                    if isinstance(exc2, SlaveError)
+                    else str(
+                        SlaveError(
+                            run.phase_who or "?", t0 + run.n_done * h, f"terminate: {type(exc2).__name__}: {exc2}"
                         )
-                    if read_t:
-                        reads.append((*read_t, s.name, tags[2]))
-                hot.append((steps, reads, others))
-            event_steps = {n: sets for n, sets in system.events.items() if n > 0}
-            tick = max(1, N // 100)
-            take = np.take
-            isfinite = math.isfinite
-            t_loop0 = _time.perf_counter()
-            phase_who = None
-            if jacobi:
-                np.take(Y, src, out=U)
-            stage = "stepping"
+                    ),
+                )
+        except CallTimeout as exc:
+            run.t_loop1 = _time.perf_counter()
+            status, error = "timeout", str(exc)
+        except SlaveError as exc:
+            run.t_loop1 = _time.perf_counter()
+            status, error = "failed", str(run.blame(exc))
+        except Exception as exc:  # noqa: BLE001 - fmpy raises its own exceptions from setReal/getReal
+            # `who` names the slave being called (a zero-cost try: nothing is tracked per step for this)
+            run.t_loop1 = _time.perf_counter()
+            name = run.who or run.phase_who
+            messages = run.slots[name].slave.messages[-3:] if name in run.slots else None
+            status, error = (
+                "failed",
+                str(SlaveError(name or "?", t0 + run.n_done * h, f"{type(exc).__name__}: {exc}", messages)),
+            )
+        except KeyboardInterrupt as exc:
+            try:
+                run.flush()
+            except RecordingError as failure:  # the signal still decides the exit; the message tells the rest
+                exc.recording_error = failure
+            raise
+        finally:
+            if deferring:
+                stop.deferring, stop.pending = False, None
+            run.flush()
+            run.phase_time = t0 + run.n_done * h
+    wall = _time.perf_counter() - t_wall0
+    n_done = run.n_done
+    return RunResult(status, n_done, t0 + n_done * h, wall, max(run.t_loop1 - run.t_loop0, 0.0), error, note)
+
+
+class _Run:
+    """The state of one :func:`simulate` run, shared by its phases (set-up, initialization, stepping, ending),
+    the failure handling and the watchdog thread (which writes the rows done when it ends a stuck run)."""
+
+    def __init__(self, system: System, observers: list[Observer], batch: int, stop: StopRequest) -> None:
+        self.system, self.observers, self.batch, self.stop = system, observers, batch, stop
+        self.names = [c.name for c in system.components]
+        self.order = system.order or self.names
+        columns = ["time"] + [f"{c}.{v}" for c, v in system.record]
+        units = ["s"] + [system.units.get(cv, "") for cv in system.record]
+        types = ["Real"] + [system.types.get(cv, "Real") for cv in system.record]
+        for ob in observers:
+            ob.start(columns, units, types)
+        self.rows = np.empty((batch, len(columns)))
+        self.k = 0  # rows filled in the current block
+        self.n_done = 0  # macro steps completed
+        self.slots: dict[str, _Slot] = {}
+        self.Y: np.ndarray | None = None
+        self.phase_time = system.start_time  # [s] the time named for calls outside the stepping loop
+        self.phase_who: str | None = None  # the slave being called outside the hot loop (for a message naming it)
+        self.who: str | None = None  # the slave being called in the hot loop when it raised
+        self.stage = "initialization"  # or "stepping"
+        self.marks = 0  # counts down: each call outside the loop is told apart from the one before
+        self.wd: Watchdog | None = None
+        self.cur: list = [None, -1]
+
+    def flush(self) -> None:
+        """Hand the rows of the current block to the observers (the block is emptied first: an interrupted
+        write is never written twice)."""
+        if self.k:
+            self.cur[0] = None  # writing is not a component's call
+            with self.wd.lock:  # the watchdog may be writing the same rows before it ends the process
+                block, self.k = self.rows[: self.k], 0
+                for ob in self.observers:
+                    try:
+                        ob.write(block)
+                    except OSError as exc:  # an observer of another kind: still a recording failure, not a component's
+                        raise RecordingError(
+                            getattr(exc, "filename", None) or getattr(ob, "path", "?"), os_reason(exc)
+                        ) from None
+
+    def mark(self, name: str, call: str, slave: Any) -> None:
+        """Tell the watchdog about a call outside the hot loop."""
+        self.marks -= 1
+        self.cur[0], self.cur[1] = (name, call, slave), self.marks
+        self.phase_who = name
+
+    # -- set-up -----------------------------------------------------------------------------------------------
+    def load(self, stack: contextlib.ExitStack, log: Any) -> None:
+        """Make every slave (loading its FMU); each is freed on the way out of ``stack``, in reverse order."""
+        t0 = self.system.start_time
+        for cs in self.system.components:
+            self.mark(cs.name, "loading", None)  # loading an FMU can fail (a missing binary): blame it by name
+            try:
+                slave = cs.factory(log)
+            except SlaveError as exc:  # made before the start time is known to it
+                raise SlaveError(cs.name, t0, exc.what) from None
+            stack.callback(_marked_free, self.mark, cs.name, slave)
+            self.slots[cs.name] = _Slot(cs, slave)
+
+    def lay_out(self) -> None:
+        """Place every value in the flat arrays ``Y`` (time, then per slave: read outputs, then recorded
+        Integer/Boolean values) and ``U`` (connected inputs), and give each slave its views into them."""
+        system, slots = self.system, self.slots
+        for sc, sv, dc, dv in system.connections:
+            if sv not in slots[sc].reads:
+                slots[sc].reads.append(sv)
+            slots[dc].inputs.append(dv)
+        for c, v in system.record:
+            names_of = slots[c].reads if system.types.get((c, v), "Real") == "Real" else slots[c].others
+            if v not in names_of:
+                names_of.append(v)
+        y_pos: dict[tuple[str, str], int] = {}
+        u_pos: dict[tuple[str, str], int] = {}
+        ny, nu = 1, 0
+        for name in self.names:
+            s = slots[name]
+            s.y0, s.u0 = ny, nu
+            for v in s.reads:
+                y_pos[(name, v)] = ny
+                ny += 1
+            s.o0 = ny  # the non-Real recorded values follow, read by their own call
+            for v in s.others:
+                y_pos[(name, v)] = ny
+                ny += 1
+            for v in s.inputs:
+                u_pos[(name, v)] = nu
+                nu += 1
+            s.y1, s.u1 = ny, nu
+        Y = self.Y = np.zeros(ny)
+        U = self.U = np.zeros(nu)
+        src = self.src = np.zeros(nu, dtype=np.intp)
+        for sc, sv, dc, dv in system.connections:
+            src[u_pos[(dc, dv)]] = y_pos[(sc, sv)]
+        self.rec = np.array([0] + [y_pos[cv] for cv in system.record], dtype=np.intp)
+        for s in slots.values():
+            s.vr_in, vals_in = s.slave.real_buffer(s.inputs)
+            s.vr_out, vals_out = s.slave.real_buffer(s.reads)
+            s.val_in = _view(vals_in, U, s.u0, s.u1)
+            s.val_out = _view(vals_out, Y, s.y0, s.o0)
+            s.U = U[s.u0 : s.u1]
+            s.src = src[s.u0 : s.u1]
+            if s.others:
+                s.read_others = s.slave.other_reader(s.others)
+                s.Yo = Y[s.o0 : s.y1]
+
+    def read(self, s: _Slot) -> None:
+        """Get a slave's read outputs into ``Y`` (outside the hot loop)."""
+        if s.reads:
+            self.mark(s.name, "getReal", s.slave)
+            s.slave.get_real(s.vr_out, s.val_out)
+        if s.read_others is not None:
+            self.mark(s.name, "getInteger/getBoolean", s.slave)
+            s.read_others(s.Yo)
+
+    def feed(self, s: _Slot) -> None:
+        """Route a slave's connected inputs from ``Y`` and set them (outside the hot loop)."""
+        if s.inputs:
+            np.take(self.Y, s.src, out=s.U)
+            self.mark(s.name, "setReal", s.slave)
+            s.slave.set_real(s.vr_in, s.val_in)
+
+    # -- initialization ---------------------------------------------------------------------------------------
+    def initialize(self) -> None:
+        """Instantiate, set up, set start values, initialize in sweeps; record the row at the start time."""
+        system, slots, names, order = self.system, self.slots, self.names, self.order
+        t0, N, h = system.start_time, system.n_steps, system.step
+        t_stop = t0 + N * h
+        for name in names:
+            self.mark(name, "instantiate", slots[name].slave)
+            slots[name].slave.instantiate()
+            self.mark(name, "setupExperiment", slots[name].slave)
+            slots[name].slave.setup(t0, t_stop)
+        starts = {name: dict(slots[name].setup.start) for name in names}
+        for comp, var, value in system.events.get(0, []):  # an event at t0 is a start value
+            starts[comp][var] = value
+        for name in names:
+            self.mark(name, "setting start values", slots[name].slave)
+            slots[name].slave.set_start(starts[name])
+        for name in names:
+            self.mark(name, "enterInitializationMode", slots[name].slave)
+            slots[name].slave.enter_initialization()
+        for name in names:
+            self.read(slots[name])
+        for _ in range(system.init_sweeps):
+            for name in order:
+                self.feed(slots[name])
+                self.read(slots[name])
+        for name in order:
+            self.mark(name, "exitInitializationMode", slots[name].slave)
+            slots[name].slave.exit_initialization()
+        self.Y[0] = t0
+        for name in names:
+            self.read(slots[name])
+        _check_finite(self.Y, slots, order, t0)
+        np.take(self.Y, self.rec, out=self.rows[0])
+        self.k = 1
+        if self.stop.pending is not None:
+            raise self.stop.pending
+
+    # -- stepping ---------------------------------------------------------------------------------------------
+    def plan(self) -> tuple[list[list[tuple]], list[tuple]]:
+        """Per phase of the multi-rate period: the slaves' plan ``(slave, due, publishes, H)`` and the hot
+        loop's tuples of bound methods (steps, reads, other reads), made once before the loop."""
+        slots, h = self.slots, self.system.step
+        period = math.lcm(*(s.m for s in slots.values()))
+        seq = [slots[n] for n in self.order]
+        # per phase r of the multi-rate period: (slave, due to step, publishes at the end of this step)
+        phases = [[(s, r % s.m == 0, (r + 1) % s.m == 0, s.m * h) for s in seq] for r in range(period)]
+        hot = []
+        for ph in phases:
+            steps, reads = [], []
+            # the few slaves with recorded Integer or Boolean outputs, read once their step ended; the
+            # Real path above stays as it is when there are none
+            others = [
+                (s.read_others, s.Yo, s.name, (s.name, "getInteger/getBoolean", s.slave))
+                for s, _due, pub, _H in ph
+                if pub and s.read_others is not None
+            ]
+            for s, due, pub, H in ph:
+                feed_t = (np.take, self.Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
+                read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
+                # the watchdog's marks of this slave's calls, made once: the hot loop only stores them
+                tags = tuple((s.name, call, s.slave) for call in ("setReal", "doStep", "getReal"))
+                if due or read_t:
+                    steps.append((feed_t if due else None, s.slave.do_step if due else None, H, read_t, s.name, tags))
+                if read_t:
+                    reads.append((*read_t, s.name, tags[2]))
+            hot.append((steps, reads, others))
+        return phases, hot
+
+    def step_loop(self, progress: Callable[[int, int], None] | None) -> None:
+        """The macro steps 0 .. N-1 (the hot loop: locals and precomputed tuples only)."""
+        system = self.system
+        h, t0, N = system.step, system.start_time, system.n_steps
+        phases, hot = self.plan()
+        period = len(phases)
+        slots, order, stop, cur, rows, batch, flush = (
+            self.slots,
+            self.order,
+            self.stop,
+            self.cur,
+            self.rows,
+            self.batch,
+            self.flush,
+        )
+        Y, U, src, rec = self.Y, self.U, self.src, self.rec
+        jacobi = system.algorithm == "jacobi"
+        event_steps = {n: sets for n, sets in system.events.items() if n > 0}
+        tick = max(1, N // 100)
+        take = np.take
+        isfinite = math.isfinite
+        who = None
+        self.t_loop0 = _time.perf_counter()
+        self.phase_who = None
+        if jacobi:
+            np.take(Y, src, out=U)
+        self.stage = "stepping"
+        try:
             for n in range(N):
                 t = t0 + n * h
                 cur[1] = n
                 steps, reads, others = hot[n % period]
                 if jacobi:
-                    for ft, do_step, H, _, who, tags in steps:  # noqa: B007 - `who`: read via locals() on failure
+                    for ft, do_step, H, _, who, tags in steps:  # noqa: B007 - `who`: kept for a failure's message
                         if do_step is not None:
                             if ft is not None:
                                 cur[0] = tags[0]
                                 ft[4](ft[5], ft[6])
                             cur[0] = tags[1]
                             do_step(t, H)
-                    for get, vrs, vals, who, tag in reads:  # noqa: B007 - `who`: read via locals() on failure
+                    for get, vrs, vals, who, tag in reads:  # noqa: B007 - `who`: kept for a failure's message
                         cur[0] = tag
                         get(vrs, vals)
                 else:
-                    for ft, do_step, H, rt, who, tags in steps:  # noqa: B007 - `who`: read via locals() on failure
+                    for ft, do_step, H, rt, who, tags in steps:  # noqa: B007 - `who`: kept for a failure's message
                         if do_step is not None:
                             if ft is not None:
                                 take(ft[1], ft[2], out=ft[3])
@@ -436,7 +529,7 @@ def simulate(
                             cur[0] = tags[2]
                             rt[0](rt[1], rt[2])
                 if others:
-                    for read_others, view, who, tag in others:  # noqa: B007 - `who`: read via locals() on failure
+                    for read_others, view, who, tag in others:  # noqa: B007 - `who`: kept for a failure's message
                         cur[0] = tag
                         read_others(view)
                 n1 = n + 1
@@ -448,90 +541,46 @@ def simulate(
                     _check_finite(Y, slots, order, t1)  # in stepping order: the first one had finite inputs
                 if jacobi:
                     take(Y, src, out=U)
+                k = self.k
                 take(Y, rec, out=rows[k])
-                k += 1
-                n_done = n1
-                if k == batch:
+                self.k = k + 1
+                self.n_done = n1
+                if k + 1 == batch:
                     flush()
                 if progress is not None and n1 % tick == 0:
                     cur[0] = None  # a terminal that blocks the bar is not a component's call
                     progress(n1, N)
                 if stop.pending is not None:
                     raise stop.pending
-            t_loop1 = _time.perf_counter()
-            who = None
-            phase_time[0] = t0 + n_done * h
-            for name in names:
-                phase_who = name
-                mark(name, "terminate", slots[name].slave)
-                slots[name].slave.terminate()
-            if stop.pending is not None:
-                raise stop.pending
-        except RecordingError:
-            t_loop1 = _time.perf_counter()
-            raise  # the caller reports it (the file and the reason); the components are freed on the way out
-        except SlaveTerminated as exc:
-            # a normal end at the last recorded row (t0 + n_done h, where the refused step began)
-            t_loop1 = _time.perf_counter()
-            status, note = "terminated", str(exc)
-            phase_time[0] = t0 + n_done * h
-            try:
-                for name in names:
-                    phase_who = name
-                    mark(name, "terminate", slots[name].slave)
-                    slots[name].slave.terminate()
-            except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
-                status, error = (
-                    "failed",
-                    str(exc2)
-                    if isinstance(exc2, SlaveError)
-                    else str(
-                        SlaveError(phase_who or "?", t0 + n_done * h, f"terminate: {type(exc2).__name__}: {exc2}")
-                    ),
-                )
-        except CallTimeout as exc:
-            t_loop1 = _time.perf_counter()
-            status, error = "timeout", str(exc)
-        except SlaveError as exc:
-            t_loop1 = _time.perf_counter()
-            if stage == "stepping" and system.algorithm == "jacobi":
-                culprits: list[str] = []  # every input was routed from outputs checked finite
-            else:  # Gauss-Seidel routes at once; initialization routes from every output read so far
-                culprits = (
-                    order[: order.index(exc.instance)]
-                    if stage == "stepping" and exc.instance in order
-                    else [n for n in order if n != exc.instance]
-                )
-            status, error = (
-                "failed",
-                str(
-                    _first_non_finite(
-                        exc, locals().get("Y"), slots, culprits, t0 + (n_done + (stage == "stepping")) * h
-                    )
-                ),
-            )
-        except Exception as exc:  # noqa: BLE001 - fmpy raises its own exceptions from setReal/getReal
-            # `who` names the slave being called (a zero-cost try: nothing is tracked per step for this)
-            t_loop1 = _time.perf_counter()
-            name = locals().get("who") or phase_who
-            messages = slots[name].slave.messages[-3:] if name in slots else None
-            status, error = (
-                "failed",
-                str(SlaveError(name or "?", t0 + n_done * h, f"{type(exc).__name__}: {exc}", messages)),
-            )
-        except KeyboardInterrupt as exc:
-            try:
-                flush()
-            except RecordingError as failure:  # the signal still decides the exit; the message tells the rest
-                exc.recording_error = failure
+        except BaseException:
+            self.who = who  # the slave whose call raised, for the message (nothing is tracked per step for it)
             raise
-        finally:
-            if deferring:
-                stop.deferring, stop.pending = False, None
-            flush()
-            phase_time[0] = t0 + n_done * h
-    wall = _time.perf_counter() - t_wall0
-    return RunResult(status, n_done, t0 + n_done * h, wall, max(t_loop1 - t_loop0, 0.0), error, note)
+        self.t_loop1 = _time.perf_counter()
+
+    # -- the end ----------------------------------------------------------------------------------------------
+    def terminate_all(self, honour_stop: bool = True) -> None:
+        """fmi2Terminate every slave at the last recorded row (after the loop, or after a slave ended the run);
+        then raise a stop requested meanwhile, unless ``honour_stop`` is false (a run that ended itself)."""
+        self.phase_time = self.system.start_time + self.n_done * self.system.step
+        for name in self.names:
+            self.mark(name, "terminate", self.slots[name].slave)
+            self.slots[name].slave.terminate()
+        if honour_stop and self.stop.pending is not None:
+            raise self.stop.pending
+
+    def blame(self, exc: SlaveError) -> SlaveError:
+        """The error to report for a slave's failure (see :func:`_first_non_finite`)."""
+        order = self.order
+        if self.stage == "stepping" and self.system.algorithm == "jacobi":
+            culprits: list[str] = []  # every input was routed from outputs checked finite
+        else:  # Gauss-Seidel routes at once; initialization routes from every output read so far
+            culprits = (
+                order[: order.index(exc.instance)]
+                if self.stage == "stepping" and exc.instance in order
+                else [n for n in order if n != exc.instance]
+            )
+        t = self.system.start_time + (self.n_done + (self.stage == "stepping")) * self.system.step
+        return _first_non_finite(exc, self.Y, self.slots, culprits, t)
 
 
 def _marked_free(mark: Callable[[str, str, Any], None], name: str, slave: Any) -> None:
