@@ -22,10 +22,12 @@ from __future__ import annotations
 import csv
 import errno
 import io
+import itertools
 import math
 import os
 import re
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -59,8 +61,35 @@ def _to_float(cell: str) -> float:
     return float(cell) if cell else math.nan
 
 
+#: Rows per block that :func:`scan_csv` parses at once.
+CHUNK_ROWS = 4096
+
+
 def read_csv(path: str | Path) -> Table:
     """Read a result CSV into a :class:`Table` (a dict of float arrays with ``.units``).
+
+    The format is the one :func:`scan_csv` reads (this is its rows gathered in memory).
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+
+    Returns
+    -------
+    Table
+        Column name -> 1-D float array, all of equal length; ``table.units[name]`` is the unit string.
+    """
+    parts = list(scan_csv(path, chunk_rows=1 << 16))
+    names, units = parts[0][0], parts[0][1]
+    arr = np.concatenate([block for _, _, block in parts]) if len(parts) > 1 else parts[0][2]
+    return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, units)
+
+
+def scan_csv(
+    path: str | Path, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS
+) -> Iterator[tuple[list[str], dict[str, str], np.ndarray]]:
+    """Parse a result CSV block by block, never holding more than ``chunk_rows`` of its lines: the one CSV reader.
 
     The header is either one row of ``name [unit]`` cells (a cell without brackets has unit ``""``), or two
     rows: the names, then the units (recognised because at least one cell of the second row is not a number,
@@ -73,65 +102,82 @@ def read_csv(path: str | Path) -> Table:
     ----------
     path : str or Path
         The CSV file.
+    wanted : list of str, optional
+        The columns to keep (default all), in the file's order.
+    chunk_rows : int
+        Rows per block.
 
-    Returns
-    -------
-    Table
-        Column name -> 1-D float array, all of equal length; ``table.units[name]`` is the unit string.
+    Yields
+    ------
+    names : list of str
+        The kept columns' names (the same every time).
+    units : dict
+        Kept column name -> unit string.
+    block : numpy.ndarray
+        The next rows, shape ``(rows, len(names))``; a file without rows yields one empty block.
     """
     path = Path(path)
     with path.open(newline="") as fh:
-        text = fh.read()
-    complete = text.endswith(("\n", "\r"))  # the writer ends every row with a newline
-    lines = [
-        (no, line)
-        for no, line in enumerate(text.splitlines(), start=1)
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not lines:
-        raise ValueError(f"{path}: no header")
-    first = lines[0][1]
-    delimiter = next((d for d in (",", ";", "\t") if d in first), ",")
-    rows = list(csv.reader([line for _, line in lines[:2]], delimiter=delimiter))
-    header = [c.strip() for c in rows[0]]
-    names, units = [], []
-    for cell in header:
-        m = _NAME_UNIT.match(cell)
-        names.append(m.group(1) if m else cell)
-        units.append(m.group(2).strip() if m else "")
-    if len(set(names)) != len(names):
-        raise ValueError(f"{path}: duplicate column names in the header")
-    start = 1
-    if len(rows) > 1 and len(rows[1]) == len(names) and not all(_is_number(c) or not c.strip() for c in rows[1]):
-        units = [c.strip() for c in rows[1]]
-        start = 2
-    body_lines = [line for _, line in lines[start:]]
-    if body_lines and complete:
-        try:  # fast path: a well-formed body (the usual case); the row-by-row loop below explains failures
-            arr = np.loadtxt(body_lines, delimiter=delimiter, ndmin=2, dtype=float, comments=None)
+        lines = (
+            (no, line) for no, line in enumerate(fh, start=1) if line.strip() and not line.lstrip().startswith("#")
+        )
+        head = list(itertools.islice(lines, 2))
+        if not head:
+            raise ValueError(f"{path}: no header")
+        first = head[0][1]
+        delimiter = next((d for d in (",", ";", "\t") if d in first), ",")
+        rows = list(csv.reader([line for _, line in head], delimiter=delimiter))
+        names, units = [], []
+        for cell in (c.strip() for c in rows[0]):
+            m = _NAME_UNIT.match(cell)
+            names.append(m.group(1) if m else cell)
+            units.append(m.group(2).strip() if m else "")
+        if len(set(names)) != len(names):
+            raise ValueError(f"{path}: duplicate column names in the header")
+        pending = head[1:]
+        if len(rows) > 1 and len(rows[1]) == len(names) and not all(_is_number(c) or not c.strip() for c in rows[1]):
+            units, pending = [c.strip() for c in rows[1]], []
+        keep = [j for j, n in enumerate(names) if wanted is None or n in wanted]
+        kept = [names[j] for j in keep]
+        kept_units = {names[j]: units[j] for j in keep}
+        chunk = pending + list(itertools.islice(lines, chunk_rows - len(pending)))
+        if not chunk:
+            yield kept, kept_units, np.empty((0, len(keep)))
+        while chunk:
+            nxt = list(itertools.islice(lines, chunk_rows))
+            yield kept, kept_units, _parse_rows(path, chunk, delimiter, len(names), keep, last=not nxt)
+            chunk = nxt
+
+
+def _parse_rows(
+    path: Path, chunk: list[tuple[int, str]], delimiter: str, width: int, keep: list[int], last: bool
+) -> np.ndarray:
+    """The columns ``keep`` of the numbered lines ``chunk``; ``last``: the file's final lines (may be truncated)."""
+    complete = chunk[-1][1].endswith(("\n", "\r"))  # the writer ends every row with a newline
+    if complete or not last:
+        text = [line for _, line in chunk]
+        try:  # fast path: a well-formed chunk (the usual case); the loop below explains failures
+            if all(line.count(delimiter) == width - 1 for line in text):
+                return np.loadtxt(text, delimiter=delimiter, ndmin=2, dtype=float, comments=None, usecols=keep)
         except ValueError:
-            arr = None
-        if arr is not None and arr.shape[1] == len(names):
-            return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units, strict=False)))
-    data: list[list[float]] = []
-    body = list(csv.reader(body_lines, delimiter=delimiter))
-    for k, row in enumerate(body):
-        line_no = lines[start + k][0]
-        last = k == len(body) - 1
-        if last and not complete and any(not c.strip() for c in row):
+            pass
+    data = []
+    for k, (no, line) in enumerate(chunk):
+        row = next(csv.reader([line], delimiter=delimiter))
+        final = last and k == len(chunk) - 1
+        if final and not complete and any(not c.strip() for c in row):
             break  # truncated by an interrupted run
-        if len(row) != len(names):
-            if last:
-                break  # truncated by an interrupted run
-            raise ValueError(f"{path}:{line_no}: expected {len(names)} fields, got {len(row)}")
+        if len(row) != width:
+            if final:
+                break
+            raise ValueError(f"{path}:{no}: expected {width} fields, got {len(row)}")
         try:
             data.append([_to_float(c) for c in row])
         except ValueError:
-            if last:
+            if final:
                 break
-            raise ValueError(f"{path}:{line_no}: not a number in {row!r}") from None
-    arr = np.array(data, dtype=float).reshape(-1, len(names))
-    return Table({n: arr[:, j].copy() for j, n in enumerate(names)}, dict(zip(names, units, strict=False)))
+            raise ValueError(f"{path}:{no}: not a number in {row!r}") from None
+    return np.array(data, dtype=float).reshape(-1, width)[:, keep]
 
 
 class RecordingError(Exception):

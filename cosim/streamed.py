@@ -22,7 +22,6 @@ taken from ``theta10_ref`` crossings (neither a phase nor a frequency recorded) 
 
 from __future__ import annotations
 
-import csv
 import itertools
 import math
 import tempfile
@@ -32,7 +31,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from . import metrics as _m
-from .recorder import _NAME_UNIT
+from .recorder import scan_csv
 
 #: Rows per chunk (about 0.2 MB per chunk for the 25 columns the metrics use).
 CHUNK_ROWS = 1024
@@ -71,44 +70,31 @@ class Columns:
 
         Blank lines and ``#`` comments are skipped; a truncated last row (an interrupted run) is dropped, as by
         :func:`cosim.recorder.read_csv`; any other malformed row raises ``ValueError`` naming its line. The
-        header must be one row of ``name [unit]`` cells.
+        file is read by :func:`cosim.recorder.scan_csv`, block by block.
         """
         path = Path(path)
-        with path.open(newline="") as fh:
-            lines = (
-                (no, line) for no, line in enumerate(fh, start=1) if line.strip() and not line.lstrip().startswith("#")
-            )
-            try:
-                _, first = next(lines)
-            except StopIteration:
-                raise ValueError(f"{path}: no header") from None
-            delimiter = next((d for d in (",", ";", "\t") if d in first), ",")
-            header = [c.strip() for c in next(csv.reader([first], delimiter=delimiter))]
-            names = [(m.group(1) if (m := _NAME_UNIT.match(c)) else c) for c in header]
-            if len(set(names)) != len(names):
-                raise ValueError(f"{path}: duplicate column names in the header")
-            keep = [j for j, n in enumerate(names) if wanted is None or n in wanted]
-            spool = tempfile.TemporaryFile(prefix="cosim-columns-")
-            rows = 0
-            chunk = list(itertools.islice(lines, chunk_rows))
-            try:
-                while chunk:
-                    nxt = list(itertools.islice(lines, chunk_rows))
-                    arr = _parse(path, chunk, delimiter, len(names), keep, last=not nxt)
-                    spool.write(np.ascontiguousarray(arr, dtype=float).tobytes())
-                    rows += arr.shape[0]
-                    chunk = nxt
-                spool.flush()
-            except OSError as exc:  # e.g. a full temporary folder: say which file and where
-                spool.close()
-                raise OSError(
-                    exc.errno,
-                    f"{exc.strerror}: writing a temporary copy of columns of {path} in {tempfile.gettempdir()}",
-                ) from None
-            except BaseException:
-                spool.close()
-                raise
-        return cls([names[j] for j in keep], rows, str(path), spool=spool, chunk_rows=chunk_rows)
+        blocks = scan_csv(path, wanted, chunk_rows)  # the one reader (cosim.recorder): its header first
+        names, _units, block = next(blocks)
+        spool = tempfile.TemporaryFile(prefix="cosim-columns-")
+        rows = 0
+        try:
+            while block is not None:
+                spool.write(np.ascontiguousarray(block, dtype=float).tobytes())
+                rows += block.shape[0]
+                block = next(blocks, (None, None, None))[2]
+            spool.flush()
+        except OSError as exc:  # e.g. a full temporary folder: say which file and where
+            spool.close()
+            raise OSError(
+                exc.errno,
+                f"{exc.strerror}: writing a temporary copy of columns of {path} in {tempfile.gettempdir()}",
+            ) from None
+        except BaseException:
+            spool.close()
+            raise
+        finally:
+            blocks.close()
+        return cls(names, rows, str(path), spool=spool, chunk_rows=chunk_rows)
 
     @classmethod
     def from_table(cls, table: dict, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS) -> "Columns":
@@ -143,36 +129,6 @@ class Columns:
         if self._spool is not None:
             self._spool.close()
             self._spool = None
-
-
-def _parse(
-    path: Path, chunk: list[tuple[int, str]], delimiter: str, width: int, keep: list[int], last: bool
-) -> np.ndarray:
-    complete = chunk[-1][1].endswith(("\n", "\r"))
-    if complete or not last:
-        text = [line for _, line in chunk]
-        try:  # fast path: a well-formed chunk (the usual case); the loop below explains failures
-            if all(line.count(delimiter) == width - 1 for line in text):
-                return np.loadtxt(text, delimiter=delimiter, ndmin=2, dtype=float, comments=None, usecols=keep)
-        except ValueError:
-            pass
-    data = []
-    for k, (no, line) in enumerate(chunk):
-        row = next(csv.reader([line], delimiter=delimiter))
-        final = last and k == len(chunk) - 1
-        if final and not complete and any(not c.strip() for c in row):
-            break  # truncated by an interrupted run
-        if len(row) != width:
-            if final:
-                break
-            raise ValueError(f"{path}:{no}: expected {width} fields, got {len(row)}")
-        try:
-            data.append([float(c) if c.strip() else math.nan for c in row])
-        except ValueError:
-            if final:
-                break
-            raise ValueError(f"{path}:{no}: not a number in {row!r}") from None
-    return np.array(data, dtype=float).reshape(-1, width)[:, keep]
 
 
 # -- pass 1: the reference phase and the period boundaries -----------------------------------------------

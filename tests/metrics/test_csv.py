@@ -1,4 +1,5 @@
-"""The result-CSV reader: both header styles, delimiters, truncated last rows, and metrics after a round trip."""
+"""The result-CSV reader (cosim.recorder.scan_csv, whole or in blocks): both header styles, delimiters, truncated
+last rows, and metrics after a round trip."""
 
 from __future__ import annotations
 
@@ -100,3 +101,41 @@ def test_metrics_survive_the_round_trip(tmp_path, style):
     assert back.units == units
     segs = [{"start": 0.0, "stop": 8.0, "v_ref": 0.4}]
     assert compute_metrics(back, segs) == compute_metrics(table, segs)
+
+
+CASES = {
+    "one-row": "time [s],v [m/s],w\n0,1,2\n0.5,,3\n1,2,4\n1.5,3,5\n2,4,6\n",
+    "two-row": "time,v,w\ns,m/s,1\n0,1,2\n1,2,3\n2,3,4\n",
+    "comments": "# a run\ntime [s];v [m/s];w\n\n0;1;2\n# note\n1;2;3\n2;3;4\n",
+    "truncated": "time [s],v [m/s],w\n0,1,2\n1,2,3\n2,3,",
+    "header only": "time [s],v [m/s],w\n",
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("chunk_rows", [1, 2, 1000])
+def test_the_streamed_columns_read_what_read_csv_reads(tmp_path, case, chunk_rows):
+    from cosim.recorder import scan_csv
+    from cosim.streamed import Columns
+
+    p = write(tmp_path / "x.csv", CASES[case])
+    whole = read_csv(p)
+    blocks = list(scan_csv(p, ["time", "w"], chunk_rows=chunk_rows))
+    assert all(names == ["time", "w"] and units == {k: whole.units[k] for k in names} for names, units, _ in blocks)
+    got = np.concatenate([b for _, _, b in blocks])
+    np.testing.assert_array_equal(got, np.column_stack([whole["time"], whole["w"]]).reshape(-1, 2))
+    cols = Columns.from_csv(p, ["v", "time"], chunk_rows=chunk_rows)
+    try:
+        assert cols.names == ["time", "v"] and cols.rows == whole["time"].size
+        back = cols.whole(["time", "v"])
+        np.testing.assert_array_equal(back["v"], whole["v"])
+    finally:
+        cols.close()
+
+
+def test_a_bad_row_in_a_later_block_is_named_by_its_line(tmp_path):
+    from cosim.recorder import scan_csv
+
+    p = write(tmp_path / "bad.csv", "time [s],v [m/s]\n0,1\n1,2\n2,3\n3,x\n4,5\n")
+    with pytest.raises(ValueError, match=r"bad\.csv:5: not a number"):
+        list(scan_csv(p, chunk_rows=2))

@@ -12,6 +12,7 @@ import pytest
 import cosim.master
 import cosim.metrics
 import cosim.recorder
+import cosim.run
 from cosim.metrics import compute_metrics, period_averaged_speed, read_csv, resolve_columns
 from cosim.plots import collect_all
 from cosim.recorder import CsvRecorder
@@ -155,7 +156,7 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         raise AssertionError("a whole table was built")
 
     with monkeypatch.context() as m:
-        m.setattr(cosim.master, "TableRecorder", forbidden)
+        m.setattr(cosim.run, "TableRecorder", forbidden)
         m.setattr(cosim.recorder, "read_csv", forbidden)
         m.setattr(cosim.metrics, "read_csv", forbidden)
         m.setattr(cosim.metrics, "compute_metrics", forbidden)
