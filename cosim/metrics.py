@@ -219,10 +219,10 @@ def period_averaged_speed(
         phase, _ = reference_phase(table, cols)
         if phase is None:
             return None
-    return _vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
+    return vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
 
 
-def _vbar_at(
+def vbar_at(
     t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float, v0: float
 ) -> np.ndarray:
     """:func:`period_averaged_speed` at the samples idx of (t, v, phase), cum the cumulative integral of v.
@@ -269,7 +269,7 @@ def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] |
     return powers, ""
 
 
-def _period_row(
+def period_row(
     res: dict,
     k: int,
     t: np.ndarray,
@@ -370,7 +370,7 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
         reasons.append(why)
     for k in range(n):
         integ = (useful_k[k], net_k[k], pos_k[k]) if useful_k is not None else None
-        _period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
+        period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
     res["reason"] = "; ".join(reasons)
     return res
 
@@ -435,7 +435,7 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
     return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
 
 
-def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]) -> float | None:
+def step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]) -> float | None:
     """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
     final = seg["mean_speed"]
     why = None
@@ -461,7 +461,7 @@ def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reason
 _STEP_KEYS = ("rise_time", "overshoot", "settling_time", "peak_speed")
 
 
-def _step_result(
+def step_result(
     seg: dict,
     start: float,
     reasons: dict[str, str],
@@ -514,7 +514,7 @@ def _step_metrics(
     step_from: float | None,
     reasons: dict[str, str],
 ) -> None:
-    delta = _step_setup(seg, vbar is not None, step_from, reasons)
+    delta = step_setup(seg, vbar is not None, step_from, reasons)
     if delta is None:
         return
     sign = 1.0 if delta > 0 else -1.0
@@ -523,7 +523,7 @@ def _step_metrics(
     sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
     tt, vv = t[sel], vbar[sel]
     if tt.size < 2:
-        _step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
+        step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
         return
     y = sign * (vv - step_from) / abs(delta)  # normalised response: 0 at the initial value, 1 at the final
     t10, t90 = _first_crossing(tt, y - RISE_LOW), _first_crossing(tt, y - RISE_HIGH)
@@ -534,7 +534,7 @@ def _step_metrics(
         j = int(np.nonzero(outside)[0][-1])
         e0, e1 = abs(y[j] - 1.0) - SETTLING_BAND, abs(y[j + 1] - 1.0) - SETTLING_BAND
         settle = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j]))
-    _step_result(
+    step_result(
         seg,
         start,
         reasons,
@@ -550,11 +550,11 @@ def _step_metrics(
     )
 
 
-def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
+def window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
     """What a segment's steady window contributes, from the window's samples (see :func:`_window`).
 
     Integrals are trapezoid sums (``*_int``), ``c_<role>`` the fundamentals of the joint angles, and per torque
-    its extremes and the integral of its square; :func:`_assemble` turns them into metrics.
+    its extremes and the integral of its square; :func:`assemble` turns them into metrics.
     """
     st: dict[str, Any] = {"phase_span": float(phw[-1] - phw[0])}
     if vw is not None:
@@ -616,7 +616,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
 
     def window(ta: float, tz: float) -> dict:
         tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
-        return _window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
+        return window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
 
     def first_speed(start: float) -> float | None:
         if v is None or not t.size:
@@ -628,7 +628,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
             _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
 
     t_end = float(t[-1]) if t.size else -math.inf
-    return _assemble(
+    return assemble(
         segments,
         cols,
         int(t.size),
@@ -643,7 +643,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
     )
 
 
-def _assemble(
+def assemble(
     segments: list[dict],
     cols: dict[str, str],
     size: int,
@@ -661,7 +661,7 @@ def _assemble(
     size, t_end: number of samples and last time [s]; has_phase, phase_source: the reference phase's
     availability and source; periods: :func:`efficiency_per_period` (None without a phase); present: the
     roles recorded among speed, theta10, theta10_ref, theta21, theta21_ref, M1, M2. ``window(ta, tz)``
-    gives :func:`_window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
+    gives :func:`window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
     t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons)``
     in one go (after every segment's mean speed is known).
     """

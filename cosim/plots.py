@@ -61,9 +61,9 @@ def _zoom_windows(sources: dict[str, Columns], segments: list[dict], cols: dict[
     for src in sources.values():
         if cols["time"] not in src.names or src.rows < 2:
             continue
-        kind = _s._phase_kind({r for r, n in cols.items() if n in src.names})
+        kind = _s.phase_kind({r for r, n in cols.items() if n in src.names})
         if bounds is None and kind is not None:
-            bounds, last = _s._boundaries(src, cols, kind)
+            bounds, last = _s.boundaries(src, cols, kind)
         elif bounds is None:
             table = src.whole(src.names)
             phase, _ = _m.reference_phase(table, cols)
@@ -115,10 +115,10 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
     present = {r for r, n in cols.items() if n in src.names}
     roles = [r for r in dict.fromkeys(_LINE_ROLES + _ZOOM_ROLES + ("v_ref",)) if r in present]
     stride = max(1, math.ceil(src.rows / MAX_POINTS))
-    kind = _s._phase_kind(present)
+    kind = _s.phase_kind(present)
     whole_vbar = None
     if "speed" in present and kind is not None:
-        blocks = _s._vbar_chunks(src, cols, kind, [r for r in roles if r != "speed"])
+        blocks = _s.vbar_chunks(src, cols, kind, [r for r in roles if r != "speed"])
     else:
         if "speed" in present:  # a phase from theta10_ref crossings: the speed and its phase whole
             whole_vbar = _m.period_averaged_speed(src.whole(src.names), cols)

@@ -172,7 +172,9 @@ class _Phase:
         return out
 
 
-def _phase_kind(present: set[str]) -> str | None:
+def phase_kind(present: set[str]) -> str | None:
+    """Where the reference phase comes from, given the roles a record has: ``"phase"``, else ``"frequency"``
+    (integrated), else None (then only ``theta10_ref`` crossings, which need the whole column)."""
     return "phase" if "phase" in present else "frequency" if "frequency" in present else None
 
 
@@ -186,7 +188,7 @@ def _with_phase(src: Columns, cols: dict[str, str], kind: str, roles: list[str])
         yield chunk
 
 
-def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
+def boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
     """:func:`cosim.metrics.period_boundaries` of the whole record, and its last time [s]."""
     found: list[np.ndarray] = []
     next_k = None
@@ -225,7 +227,7 @@ def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarr
 
 
 # -- the period-averaged speed, half a period of buffer either side ------------------------------------------
-def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
+def vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
     """Blocks ``{role: array, "phi", "vbar", "index"}`` of consecutive samples, with the period-averaged speed."""
     buf: dict[str, np.ndarray] | None = None
     done = 0  # samples of the buffer already handed out
@@ -259,7 +261,7 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
         if ready > done:
             idx = np.arange(done, ready)
             if buf["time"].size >= 2:
-                vbar = _m._vbar_at(buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0)
+                vbar = _m.vbar_at(buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0)
             else:
                 vbar = np.full(idx.size, np.nan)
             block = {k: buf[k][done:ready] for k in buf}
@@ -279,7 +281,7 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
 
 # -- pass 2: the per-period works and the steady windows ---------------------------------------------------
 class _WindowAcc:
-    """A steady window's :func:`cosim.metrics._window_stats`, accumulated over the chunks that cover it."""
+    """A steady window's :func:`cosim.metrics.window_stats`, accumulated over the chunks that cover it."""
 
     def __init__(self, ta: float, tz: float, names: list[str], speed: bool):
         self.ta, self.tz, self.names, self.speed = ta, tz, names, speed
@@ -307,7 +309,7 @@ class _WindowAcc:
             self.done = True
         tw = np.concatenate(tw)
         ys = [np.concatenate(y) for y in ys]
-        part = _m._window_stats(
+        part = _m.window_stats(
             tw, dict(zip(self.names, ys, strict=False)), ys[len(self.names)], ys[-1] if self.speed else None
         )
         for k, x in part.items():
@@ -354,10 +356,10 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     present = {r for r, n in cols.items() if n in src.names}
     if "time" not in present:
         raise ValueError(f"{src.label}: no {cols['time']!r} column")
-    kind = _phase_kind(present)
+    kind = phase_kind(present)
     if kind is None or src.rows < 2:  # theta10_ref crossings need the whole column; or too short to matter
         return _m.compute_metrics(src.whole(list(src.names)), segments, columns)
-    tb, t_end = _boundaries(src, cols, kind)
+    tb, t_end = boundaries(src, cols, kind)
     n = max(tb.size - 1, 0)
     keys = (
         "start",
@@ -464,7 +466,7 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
                 )
             elif power_roles is not None:
                 powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
-            _m._period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
+            _m.period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
             k += 1
         if c is None:
             break
@@ -482,18 +484,18 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     def steps(requests: list) -> None:
         trackers = []
         for seg, start, stop_eff, step_from, reasons_ in requests:
-            delta = _m._step_setup(seg, "speed" in present, step_from, reasons_)
+            delta = _m.step_setup(seg, "speed" in present, step_from, reasons_)
             if delta is not None:
                 trackers.append(_StepTracker(seg, start, reasons_, step_from, delta, phase_stop[stop_eff]))
         if not trackers:
             return
-        for b in _vbar_chunks(src, cols, kind, []):
+        for b in vbar_chunks(src, cols, kind, []):
             for tr in trackers:
                 tr.feed(b["time"], b["phi"], b["vbar"])
         for tr in trackers:
             tr.finish()
 
-    return _m._assemble(
+    return _m.assemble(
         segments,
         cols,
         src.rows,
@@ -561,7 +563,7 @@ class _StepTracker:
         self.prev = (float(tt[-1]), float(y[-1]))
 
     def finish(self) -> None:
-        _m._step_result(
+        _m.step_result(
             self.seg,
             self.start,
             self.reasons,

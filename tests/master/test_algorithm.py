@@ -263,12 +263,18 @@ def test_every_slave_is_freed_on_failure_and_on_interruption():
 
 
 def test_observers_get_every_row_in_blocks():
-    rec = TableRecorder()
+    class Blocks(TableRecorder):
+        def write(self, rows):
+            sizes.append(len(rows))
+            super().write(rows)
+
+    sizes: list[int] = []
+    rec = Blocks()
     comps = [ComponentSetup("g", lambda log: ModelSlave(GainModel, "g", log), {"u": 1.0})]
     res = simulate(System(comps, [], 0.0, H, 1234, record=[("g", "n")]), [rec], batch=100)
     assert res.status == "ok" and res.steps == 1234
     np.testing.assert_array_equal(rec.table()["g.n"], np.arange(1235.0))
-    assert len(rec._blocks) == 13
+    assert sizes == [100] * 12 + [35]
 
 
 @pytest.mark.fmu

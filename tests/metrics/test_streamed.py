@@ -16,7 +16,7 @@ import cosim.run
 from cosim.metrics import compute_metrics, period_averaged_speed, read_csv, resolve_columns
 from cosim.plots import collect_all
 from cosim.recorder import CsvRecorder
-from cosim.streamed import Columns, _vbar_chunks, metrics_from_columns, metrics_from_csv
+from cosim.streamed import Columns, metrics_from_columns, metrics_from_csv, vbar_chunks
 
 from .test_plots import SEGMENTS, variant
 
@@ -96,7 +96,7 @@ def test_period_averaged_speed_in_chunks_is_the_same_double():
     cols = resolve_columns()
     whole = period_averaged_speed(table)
     for rows in CHUNKS:
-        blocks = list(_vbar_chunks(Columns.from_table(table, chunk_rows=rows), cols, "phase", []))
+        blocks = list(vbar_chunks(Columns.from_table(table, chunk_rows=rows), cols, "phase", []))
         index = np.concatenate([b["index"] for b in blocks])
         np.testing.assert_array_equal(index, np.arange(whole.size), err_msg="every sample once, in order")
         np.testing.assert_array_equal(
