@@ -70,8 +70,8 @@ RISE_LOW, RISE_HIGH = 0.10, 0.90
 #: Settling band: +-5 % of the step around the final value.
 SETTLING_BAND = 0.05
 
-# Relative slack when comparing time instants (period boundaries interpolated in floating point).
-_TIME_EPS = 1e-9
+#: Relative slack when comparing time instants (period boundaries interpolated in floating point) [1].
+TIME_EPS = 1e-9
 
 
 # --------------------------------------------------------------------------------------------------
@@ -527,7 +527,7 @@ def _step_metrics(
     sign = 1.0 if delta > 0 else -1.0
     # Period-averaged speed whose averaging window lies before the segment's stop (not across the next step).
     phase_stop = float(np.interp(stop, t, phase))
-    sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
+    sel = (t >= start - TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
     tt, vv = t[sel], vbar[sel]
     if tt.size < 2:
         step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
@@ -581,7 +581,7 @@ def window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw:
 def steady_window(periods: dict, start: float, stop: float, stop_eff: float) -> np.ndarray:
     """Indices of the whole periods in the latter half of the segment [start, stop] that end by stop_eff."""
     w0 = start + STEADY_START_FRACTION * (stop - start)
-    slack = _TIME_EPS * max(1.0, abs(stop))
+    slack = TIME_EPS * max(1.0, abs(stop))
     return np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
 
 

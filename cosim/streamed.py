@@ -528,7 +528,7 @@ class _StepTracker:
         self.settle = None
 
     def feed(self, t: np.ndarray, phi: np.ndarray, vbar: np.ndarray) -> None:
-        sel = (t >= self.start - _m._TIME_EPS) & (phi + math.pi <= self.phase_stop + 1e-9) & np.isfinite(vbar)
+        sel = (t >= self.start - _m.TIME_EPS) & (phi + math.pi <= self.phase_stop + 1e-9) & np.isfinite(vbar)
         tt, vv = t[sel], vbar[sel]
         if not tt.size:
             return
