@@ -233,7 +233,7 @@ def provenance(scenario_path: Path, interfaces: dict[str, Any], data: dict | Non
 
     if data is not None:
         content = "data"
-        digest = hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+        digest = hashlib.sha256(json.dumps(jsonable(data), sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     else:
         content = "file"
         try:
