@@ -137,12 +137,12 @@ def jsonable(obj: Any) -> Any:
     return obj
 
 
-def write_json(path: Path, obj: Any) -> None:
-    """Write ``jsonable(obj)`` to ``path`` through a temporary file beside it, so a reader sees the old file or
-    the new one, never a part; an ``OSError`` leaves no partial file behind."""
+def write_json(path: Path, obj: Any, indent: int = 2) -> None:
+    """Write ``jsonable(obj)`` (``indent`` spaces per level) to ``path`` through a temporary file beside it, so a
+    reader sees the old file or the new one, never a part; an ``OSError`` leaves no partial file behind."""
     tmp = path.with_suffix(".json.partial")
     try:
-        tmp.write_text(json.dumps(jsonable(obj), indent=2) + "\n", encoding="utf-8")
+        tmp.write_text(json.dumps(jsonable(obj), indent=indent) + "\n", encoding="utf-8")
         tmp.replace(path)  # a reader never sees half a summary
     except OSError:
         try:  # a full disk: the previous summary stays, without a partial one beside it
