@@ -35,21 +35,23 @@ from xml.etree import ElementTree as ET
 
 import pythonfmu
 
+from . import COMPONENTS
 from .common.component import bounds_of
 from .common.units import base_exponents
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 COMMON_DIR = PACKAGE_DIR / "common"
 
-#: Our components: folder name -> FMU model name (also the FMU file name and the entry class).
-COMPONENTS = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 
 #: Other component folders a component's model imports, staged beside it: the plant's parameter defaults are
 #: the controller's link lengths and the flow field's start positions.
 IMPORTS = {"controller": ("plant",), "flowfield": ("plant",)}
 
 BUILD_INFO = "robofish_build.json"
-_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests")
+#: Host-side tools kept beside a component's data (they run the models through :mod:`cosim`, which an FMU does
+#: not have): neither shipped in the FMU nor part of its source digest.
+HOST_TOOLS = ("robot_table.py",)
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", *HOST_TOOLS)
 
 
 class BuildError(RuntimeError):
@@ -80,6 +82,7 @@ def _source_files(component_dir: Path) -> list[tuple[str, Path]]:
                 f.is_file()
                 and "__pycache__" not in f.parts
                 and f.suffix != ".pyc"
+                and f.name not in HOST_TOOLS
                 and "tests" not in f.relative_to(root).parts
             ):
                 files.append((f"{arc}/{f.relative_to(root).as_posix()}", f))
