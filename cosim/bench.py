@@ -91,12 +91,12 @@ class Monolithic:
 
 
 def _system(path: Path, variant: str | None, stop: float | None) -> tuple[Any, Any]:
-    from .master import apply_options, build_system, load
+    from .system import apply_options, build_system, load
 
     scn, interfaces = load(path)
     problems = apply_options(scn, variants=[variant] if variant else None, stop=stop)
     if problems:
-        raise ValueError("; ".join(f"{p.where}: {p.message}" for p in problems))
+        raise ValueError("; ".join(f"{p.where}: {p.what}" for p in problems))
     overrides = (scn.variants or {}).get(variant, {}) if variant else {}
     return scn, build_system(scn, interfaces, overrides)
 
@@ -265,7 +265,7 @@ def _best(repeat: int, measure: Callable[[], float]) -> float:
 def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT) -> float:
     """Our master's stepping time per macro step [s]: :func:`cosim.master.run_scenario`, no plots, in a
     temporary folder (recording as the scenario says)."""
-    from .master import run_scenario
+    from .run import run_scenario
 
     with tempfile.TemporaryDirectory(prefix="cosim-bench-") as out:
         outcome = run_scenario(path, out=out, variants=[variant] if variant else None, stop=stop, plots=False)

@@ -306,15 +306,16 @@ _REALISED_COLUMNS = (
 
 
 def _read_columns(path: Path, names) -> dict[str, np.ndarray]:
-    """The named columns of a recorded CSV (header ``name [unit]``)."""
-    with open(path) as fh:
-        header = [c.split(" [", 1)[0].strip() for c in fh.readline().strip().split(",")]
-    missing = [n for n in names if n not in header]
+    """The named columns of a recorded CSV (read by :func:`cosim.recorder.scan_csv`, the master's own reader)."""
+    from .recorder import scan_csv
+
+    blocks = list(scan_csv(path, list(names)))
+    got = blocks[0][0]
+    missing = [n for n in names if n not in got]
     if missing:
         raise ValueError(f"{path}: expected the columns {', '.join(missing)}")
-    idx = [header.index(n) for n in names]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=idx, ndmin=2)
-    return {n: data[:, i] for i, n in enumerate(names)}
+    data = np.concatenate([block for _, _, block in blocks])
+    return {n: data[:, got.index(n)] for n in names}
 
 
 def realised_gait(phase: np.ndarray, theta10: np.ndarray, theta21: np.ndarray) -> tuple[float, float, float]:

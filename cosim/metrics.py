@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .recorder import Table, read_csv  # noqa: F401 - part of this module's API
+from .report import jsonable
 
 TWO_PI = 2.0 * math.pi
 
@@ -69,8 +70,8 @@ RISE_LOW, RISE_HIGH = 0.10, 0.90
 #: Settling band: +-5 % of the step around the final value.
 SETTLING_BAND = 0.05
 
-# Relative slack when comparing time instants (period boundaries interpolated in floating point).
-_TIME_EPS = 1e-9
+#: Relative slack when comparing time instants (period boundaries interpolated in floating point) [1].
+TIME_EPS = 1e-9
 
 
 # --------------------------------------------------------------------------------------------------
@@ -218,10 +219,10 @@ def period_averaged_speed(
         phase, _ = reference_phase(table, cols)
         if phase is None:
             return None
-    return _vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
+    return vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
 
 
-def _vbar_at(
+def vbar_at(
     t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float, v0: float
 ) -> np.ndarray:
     """:func:`period_averaged_speed` at the samples idx of (t, v, phase), cum the cumulative integral of v.
@@ -268,7 +269,7 @@ def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] |
     return powers, ""
 
 
-def _period_row(
+def period_row(
     res: dict,
     k: int,
     t: np.ndarray,
@@ -369,7 +370,7 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
         reasons.append(why)
     for k in range(n):
         integ = (useful_k[k], net_k[k], pos_k[k]) if useful_k is not None else None
-        _period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
+        period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
     res["reason"] = "; ".join(reasons)
     return res
 
@@ -441,7 +442,7 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
     return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
 
 
-def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]) -> float | None:
+def step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]) -> float | None:
     """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
     final = seg["mean_speed"]
     why = None
@@ -467,7 +468,7 @@ def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reason
 _STEP_KEYS = ("rise_time", "overshoot", "settling_time", "peak_speed")
 
 
-def _step_result(
+def step_result(
     seg: dict,
     start: float,
     reasons: dict[str, str],
@@ -520,16 +521,16 @@ def _step_metrics(
     step_from: float | None,
     reasons: dict[str, str],
 ) -> None:
-    delta = _step_setup(seg, vbar is not None, step_from, reasons)
+    delta = step_setup(seg, vbar is not None, step_from, reasons)
     if delta is None:
         return
     sign = 1.0 if delta > 0 else -1.0
     # Period-averaged speed whose averaging window lies before the segment's stop (not across the next step).
     phase_stop = float(np.interp(stop, t, phase))
-    sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
+    sel = (t >= start - TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
     tt, vv = t[sel], vbar[sel]
     if tt.size < 2:
-        _step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
+        step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
         return
     y = sign * (vv - step_from) / abs(delta)  # normalised response: 0 at the initial value, 1 at the final
     t10, t90 = _first_crossing(tt, y - RISE_LOW), _first_crossing(tt, y - RISE_HIGH)
@@ -540,7 +541,7 @@ def _step_metrics(
         j = int(np.nonzero(outside)[0][-1])
         e0, e1 = abs(y[j] - 1.0) - SETTLING_BAND, abs(y[j + 1] - 1.0) - SETTLING_BAND
         settle = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j]))
-    _step_result(
+    step_result(
         seg,
         start,
         reasons,
@@ -556,11 +557,11 @@ def _step_metrics(
     )
 
 
-def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
+def window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
     """What a segment's steady window contributes, from the window's samples (see :func:`_window`).
 
     Integrals are trapezoid sums (``*_int``), ``c_<role>`` the fundamentals of the joint angles, and per torque
-    its extremes and the integral of its square; :func:`_assemble` turns them into metrics.
+    its extremes and the integral of its square; :func:`assemble` turns them into metrics.
     """
     st: dict[str, Any] = {"phase_span": float(phw[-1] - phw[0])}
     if vw is not None:
@@ -580,7 +581,7 @@ def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw
 def steady_window(periods: dict, start: float, stop: float, stop_eff: float) -> np.ndarray:
     """Indices of the whole periods in the latter half of the segment [start, stop] that end by stop_eff."""
     w0 = start + STEADY_START_FRACTION * (stop - start)
-    slack = _TIME_EPS * max(1.0, abs(stop))
+    slack = TIME_EPS * max(1.0, abs(stop))
     return np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
 
 
@@ -622,7 +623,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
 
     def window(ta: float, tz: float) -> dict:
         tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
-        return _window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
+        return window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
 
     def first_speed(start: float) -> float | None:
         if v is None or not t.size:
@@ -634,7 +635,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
             _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
 
     t_end = float(t[-1]) if t.size else -math.inf
-    return _assemble(
+    return assemble(
         segments,
         cols,
         int(t.size),
@@ -649,7 +650,7 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
     )
 
 
-def _assemble(
+def assemble(
     segments: list[dict],
     cols: dict[str, str],
     size: int,
@@ -667,7 +668,7 @@ def _assemble(
     size, t_end: number of samples and last time [s]; has_phase, phase_source: the reference phase's
     availability and source; periods: :func:`efficiency_per_period` (None without a phase); present: the
     roles recorded among speed, theta10, theta10_ref, theta21, theta21_ref, M1, M2. ``window(ta, tz)``
-    gives :func:`_window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
+    gives :func:`window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
     t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons)``
     in one go (after every segment's mean speed is known).
     """
@@ -816,23 +817,21 @@ def _assemble(
 
 
 def _clean(obj):
-    """Plain Python types for JSON; non-finite floats become None."""
+    """JSON-ready (:func:`cosim.report.jsonable`: non-finite floats become None), after saying in each dict's
+    ``reasons`` which of its values were not finite."""
+    _note_non_finite(obj)
+    return jsonable(obj)
+
+
+def _note_non_finite(obj) -> None:
     if isinstance(obj, dict):
-        cleaned = {k: _clean(v) for k, v in obj.items()}
-        reasons = cleaned.get("reasons")
+        reasons = obj.get("reasons")
         if isinstance(reasons, dict):
             for k, v in obj.items():
                 if isinstance(v, (float, np.floating)) and not math.isfinite(v):
                     reasons.setdefault(k, "not finite")
-        return cleaned
-    if isinstance(obj, np.ndarray):
-        return [_clean(x) for x in obj.tolist()]
-    if isinstance(obj, (list, tuple)):
-        return [_clean(x) for x in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
+        for v in obj.values():
+            _note_non_finite(v)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            _note_non_finite(v)

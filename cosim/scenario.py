@@ -28,10 +28,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from fmus import COMPONENTS, model_reference
+
 from .watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
 
-#: Our components, addressed in a scenario by these names (see fmus.build.COMPONENTS).
-OUR_COMPONENTS = ("plant", "controller", "flowfield")
+#: Our components, addressed in a scenario by these names (fmus.COMPONENTS).
+OUR_COMPONENTS = tuple(COMPONENTS)
 ALGORITHMS = ("jacobi", "gauss-seidel")
 ALL_OUTPUTS = "all outputs"
 #: FMI types a recording can hold (a String output is left out of "all outputs").
@@ -288,7 +290,14 @@ def _values(node: Any, where: str, problems: list[Problem]) -> dict[str, Any]:
     return out
 
 
-def _step_of(t: float, t0: float, h: float) -> int | None:
+def step_index(t: float, t0: float, h: float) -> int | None:
+    """The macro step ``n`` with ``t0 + n h == t`` (within 1e-12 relative, 1e-9 h absolute), or None off the grid.
+
+    Parameters
+    ----------
+    t, t0, h : float
+        A time, the start time and the macro step [s].
+    """
     q = (t - t0) / h
     if not math.isfinite(q):  # (t - t0) / h overflows for t far from t0 or a tiny h: never on the grid
         return None
@@ -624,7 +633,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             stop = None
         if None not in (t0, stop, h):
             grid = time_grid_problems(t0, stop, h, "time.stop", "time.step")
-            n = _step_of(stop, t0, h) if not grid else None
+            n = step_index(stop, t0, h) if not grid else None
             problems += grid
             if n is None:
                 if not grid:
@@ -748,7 +757,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
             if sets:  # kept for the meaning pass; the scenario is invalid anyway
                 events.append(Event(te if te is not None else math.nan, -1, tuple(sets), w))
             continue
-        n = _step_of(te, t0, h)
+        n = step_index(te, t0, h)
         if n is None and not t0 <= te <= stop:
             problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
         elif n is None:
@@ -914,10 +923,11 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
 
 def interface_from_model(model_cls: type, source: str) -> Interface:
     """Interface of a pure :class:`~fmus.common.component.Component` class, numbered as the FMU wrapper does."""
-    types = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
+    from fmus.common.component import fmi_type
+
     variables = {}
     for f in dataclasses.fields(model_cls.Parameters):
-        t = types.get(type(f.default), "Real")
+        t = fmi_type(f.default)
         unit = f.metadata.get("unit") or None if t == "Real" else None
         variables[f.name] = Variable(
             f.name,
@@ -1185,9 +1195,7 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
 
 def our_model_class(component: str) -> type:
     """The pure model class of one of :data:`OUR_COMPONENTS`: ``fmus.<component>.model:<FMU model name>Model``."""
-    from fmus.build import COMPONENTS
-
-    return import_model(f"fmus.{component}.model:{COMPONENTS[component]}Model")
+    return import_model(model_reference(component))
 
 
 def our_build_of(fmu: Path | None) -> str | None:

@@ -17,19 +17,21 @@ import re
 import sys
 from pathlib import Path
 
+from . import COMPONENTS, model_reference
+from .common.component import bounds_of, fmi_type
+
 REPO = Path(__file__).resolve().parents[1]
-MODELS = {"plant": "FishPlantModel", "controller": "FishControllerModel", "flowfield": "FlowFieldModel"}
 INTERFACE_HEADER = "| name | causality | unit | description |"
-PARAMETER_HEADER = "| name | default | unit | description |"
+PARAMETER_HEADER = "| name | default | unit | range | description |"
 REPLACEMENT_HEADER = "| name | causality | FMI type | unit | start | connected to | the scenarios set |"
-FMU_NAMES = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 #: The shipped scenarios whose settings the replacement tables list.
 SCENARIOS = ("steady.json", "karman.json")
 
 
 def model_class(component: str) -> type:
     """The pure model class of one of our components."""
-    return getattr(importlib.import_module(f"fmus.{component}.model"), MODELS[component])
+    module, _, name = model_reference(component).partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def _cell(text: str) -> str:
@@ -53,16 +55,15 @@ def interface_table(model: type) -> str:
 
 
 def parameter_table(model: type) -> str:
-    """Markdown table of the model's parameters with their defaults and units."""
-    rows = [PARAMETER_HEADER, "|---|---|---|---|"]
+    """Markdown table of the model's parameters with their defaults, units and declared ranges."""
+    rows = [PARAMETER_HEADER, "|---|---|---|---|---|"]
     for f in dataclasses.fields(model.Parameters):
         unit = f.metadata.get("unit") or "-"
-        rows.append(f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(f.metadata.get('description', ''))} |")
+        rows.append(
+            f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(bounds_of(f).text())} | "
+            f"{_cell(f.metadata.get('description', ''))} |"
+        )
     return "\n".join(rows) + "\n"
-
-
-def _fmi_type(value: object) -> str:
-    return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(type(value), "Real")
 
 
 def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
@@ -123,7 +124,7 @@ def replacement_table(component: str) -> str:
     for name in settings:
         if name in fields:
             f = fields[name]
-            rows.append(row(name, "parameter", _fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
+            rows.append(row(name, "parameter", fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
         elif name not in {p.name for p in model.INPUTS}:
             raise ValueError(f"{component}: the scenarios set {name!r}, which is no input or parameter of the model")
     return "\n".join(rows) + "\n"
@@ -152,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fmus.doc_tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("--write", action="store_true", help="update the tables in the docs in place")
     args = parser.parse_args(argv)
-    for component in MODELS:
+    for component in COMPONENTS:
         model = model_class(component)
         if not args.write:
             print(
@@ -167,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.write:
         interop = REPO / "docs" / "interop.md"
         text = interop.read_text()
-        for component in MODELS:
+        for component in COMPONENTS:
             text = _replace_marked_table(text, replacement_marker(component), replacement_table(component), interop)
         interop.write_text(text)
     return 0

@@ -19,14 +19,13 @@ import pickle
 from pathlib import Path
 from typing import Any, ClassVar
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+import pythonfmu
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from .adapter import ModelAdapter, ModelFailure
-from .component import Component
-
-_FMI_TYPE = {bool: Boolean, int: Integer, float: Real, str: String}
+from .component import Component, fmi_type
 
 
 class ComponentSlave(Fmi2Slave):
@@ -54,7 +53,7 @@ class ComponentSlave(Fmi2Slave):
         # registered in the adapter's value-reference order: parameters, then inputs, then outputs
         for f in dataclasses.fields(cls.Parameters):
             self.register_variable(
-                _FMI_TYPE[type(f.default)](
+                getattr(pythonfmu, fmi_type(f.default))(  # pythonfmu.Real, .Integer, ...
                     f.name,
                     causality=Fmi2Causality.parameter,
                     variability=Fmi2Variability.fixed,  # the model is built from them once

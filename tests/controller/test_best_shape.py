@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.robot_table import main as robot_table_main
 from fmus.controller.model import FishControllerParameters, make_table
+from fmus.controller.robot_table import main as robot_table_main
 from fmus.controller.table import BEST_SHAPE_TABLE, ROBOT_TABLE, read_table_file, write_table_file
 
 REPO = Path(__file__).resolve().parents[2]
@@ -73,7 +73,7 @@ def test_robot_table_command_measures_a_given_shape(tmp_path):
 def test_robot_table_command_rejects_a_bad_shape(tmp_path, capsys):
     assert robot_table_main(["--out", str(tmp_path / "t.csv"), "--shape", "0.3", "-1", "0"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == "error: --shape: A2: expected a non-negative value, got -1.0"
+    assert err == "error: --shape: A2: expected >= 0 rad, got -1.0"
 
 
 @pytest.mark.fmu

@@ -59,6 +59,7 @@ def _plant_period(shape, f, h=2e-4, wn=300.0, zeta=0.7):
     )
     plant = FishPlantModel(p)
     u = plant.default_inputs()
+    plant.initialize(0.0, u)
     m0 = plant.mass_matrix(0.0, 0.0)[:2, :2]
     ix = {n.name: k for k, n in enumerate(FishPlantModel.OUTPUTS)}
     y = y0 = plant.outputs(u)

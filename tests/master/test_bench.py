@@ -9,7 +9,7 @@ import re
 import pytest
 
 from cosim.bench import SCENARIO, main, monolithic
-from cosim.master import run_scenario
+from cosim.run import run_scenario
 from cosim.scenario import our_model_class
 
 _FIG = r"(?:n/a \(.*?\)|-?\d+(?:\.\d+)?)"  # a number, or n/a with the reason
