@@ -37,13 +37,16 @@ import math
 import threading
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
 from .recorder import RecordingError, os_reason
 from .slaves import SlaveError, SlaveTerminated
 from .watchdog import DEFAULT_STEP_TIMEOUT, CallTimeout, Watchdog
+
+if TYPE_CHECKING:
+    from .scenario import Connection
 
 
 class StopRequest:
@@ -588,3 +591,26 @@ def _first_non_finite(
                 f"non-finite output {', '.join(bad)}, routed to {exc.instance!r}, which then failed: {exc.what}",
             )
     return exc
+
+
+def derive_order(components: list[str], connections: list[Connection]) -> tuple[list[str], list[Connection]]:
+    """A Gauss-Seidel order from the connection graph, and the connections that lag by a step in it.
+
+    Kahn's topological sort; components ready together are taken in the scenario's order. When every
+    remaining component waits for another (a cycle), the one with the fewest distinct unplaced sources is
+    placed next (ties: scenario order), which breaks the cycle at its inputs from those sources.
+    """
+    sources = {c: set() for c in components}
+    for cn in connections:
+        if cn.src_comp != cn.dst_comp and cn.src_comp in sources and cn.dst_comp in sources:
+            sources[cn.dst_comp].add(cn.src_comp)
+    placed: list[str] = []
+    remaining = list(components)
+    while remaining:
+        ready = [c for c in remaining if not (sources[c] - set(placed))]
+        pick = ready[0] if ready else min(remaining, key=lambda c: (len(sources[c] - set(placed)), remaining.index(c)))
+        placed.append(pick)
+        remaining.remove(pick)
+    pos = {c: i for i, c in enumerate(placed)}
+    lagging = [cn for cn in connections if pos[cn.src_comp] >= pos[cn.dst_comp]]
+    return placed, lagging

@@ -93,7 +93,8 @@ def read_system(ssp_path: str | Path, engine: str = "ssp") -> EngineSystem:
         The file is missing or is not a valid SSP system (the first problem, one line; ``python -m
         cosim.master X.ssp --check`` lists them all), or it uses what the engines lack (step multiples).
     """
-    from .scenario import ScenarioError, recorded_columns
+    from .recorder import recorded_columns
+    from .scenario import ScenarioError
     from .ssp import validate_ssp
 
     path = Path(ssp_path)

@@ -30,17 +30,15 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
-from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
+from .algorithm import STOP, ComponentSetup, RunResult, System, derive_order, simulate
+from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason, recorded_columns
 from .scenario import (
     Interface,
     Problem,
     Scenario,
     ScenarioError,
     _step_of,
-    derive_order,
     one_line,
-    recorded_columns,
     report_input_error,
     step_timeout_problem,
     time_grid_problems,

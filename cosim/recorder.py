@@ -26,8 +26,14 @@ import math
 import os
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .scenario import ALL_OUTPUTS, RECORDABLE_TYPES
+
+if TYPE_CHECKING:
+    from .scenario import Interface, Scenario
 
 
 def header_cell(name: str, unit: str) -> str:
@@ -285,3 +291,24 @@ class TableRecorder:
     def table(self) -> dict[str, np.ndarray]:
         data = self.array()
         return {c: data[:, j].copy() for j, c in enumerate(self.columns)}
+
+
+def recorded_columns(scn: Scenario, interfaces: dict[str, Interface]) -> list[tuple[str, str]]:
+    """The recorded ``(component, variable)`` pairs in column order (``time`` comes first, not listed).
+
+    ``"all outputs"`` means every Real, Integer, Enumeration and Boolean output of every component, in the
+    scenario's component order and each component's model-description order.
+    """
+    entries = [ALL_OUTPUTS] if scn.record == ALL_OUTPUTS else scn.record
+    cols: list[tuple[str, str]] = []
+    for ref in entries:
+        if ref == ALL_OUTPUTS:
+            for name in scn.components:
+                for v in interfaces[name].variables.values():
+                    if v.causality == "output" and v.type in RECORDABLE_TYPES:
+                        cols.append((name, v.name))
+        else:
+            comp, _, var = ref.partition(".")
+            cols.append((comp, var))
+    seen: set = set()
+    return [c for c in cols if not (c in seen or seen.add(c))]

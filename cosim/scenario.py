@@ -3,8 +3,11 @@
 0. **The document** (:func:`_read_json`, :func:`_document_problems`): a regular file of at most
    :data:`MAX_FILE_BYTES`, nesting of at most :data:`MAX_DEPTH` levels, no key twice in an object, integers
    within float64; checked without recursion, so no document can exhaust the stack (docs/reliability.md).
-1. **Structure** (:func:`load_scenario`): JSON syntax, types, required keys, value ranges; unknown keys are
-   errors (a typo never falls back to a default silently).
+1. **Structure** (:func:`load_scenario`): a scenario that ``extends`` a base scenario is merged with it
+   (:func:`_resolved`); then the JSON Schema ``cosim/data/scenario.schema.json`` (:data:`SCHEMA_PATH`) checks
+   types, required keys, value ranges and key names, unknown keys being errors (a typo never falls back to a
+   default silently); one short reader per top-level section then checks what a schema cannot (references
+   to defined components, the time grid, events on it) and builds the :class:`Scenario`.
 2. **Meaning** (:func:`check_interfaces`): names, causality, types, units and settability against the
    components' model descriptions (``fmpy.read_model_description`` for FMUs, the class attributes for
    in-process models); then (:func:`check_parameters`) the parameter values of our components and of
@@ -17,6 +20,7 @@ Every problem is collected with its location (file and JSON path) and all are ra
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import importlib
 import json
@@ -26,7 +30,7 @@ import re
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Callable, TextIO
 
 from .watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
 
@@ -37,23 +41,6 @@ ALL_OUTPUTS = "all outputs"
 #: FMI types a recording can hold (a String output is left out of "all outputs").
 RECORDABLE_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 
-_TOP_KEYS = {
-    "description",
-    "components",
-    "connections",
-    "time",
-    "algorithm",
-    "events",
-    "variants",
-    "recording",
-    "metrics",
-}
-_COMPONENT_KEYS = {"fmu", "model", "start", "step_multiple", "worker"}
-_TIME_KEYS = {"start", "stop", "step"}
-_ALGORITHM_KEYS = {"kind", "order", "init_sweeps", "step_timeout"}
-_EVENT_KEYS = {"time", "set"}
-_RECORDING_KEYS = {"variables", "output"}
-_METRICS_KEYS = {"set_point"}
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 # Limits that no sane run comes near; each stops a typo from hanging or overflowing (docs/reliability.md).
@@ -84,10 +71,12 @@ _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 # -- problems -----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Problem:
-    """One thing wrong with a scenario: where (JSON path) and what."""
+    """One thing wrong with a scenario: where (JSON path) and what; ``source`` names the file when it is not the
+    scenario's own (a base scenario it extends)."""
 
     where: str
     what: str
+    source: str = ""
 
 
 class ScenarioError(ValueError):
@@ -100,7 +89,9 @@ class ScenarioError(ValueError):
     def lines(self) -> list[str]:
         # a control character from the file (a newline in a path, a terminal escape) never breaks the line
         return [
-            one_line(f"{self.source}: {p.where}: {p.what}" if p.where else f"{self.source}: {p.what}")
+            one_line(
+                f"{p.source or self.source}: {p.where}: {p.what}" if p.where else f"{p.source or self.source}: {p.what}"
+            )
             for p in self.problems
         ]
 
@@ -228,21 +219,6 @@ def _listing(components: Any) -> str:
     return components.listing if isinstance(components, _Names) else _Names(components).listing
 
 
-def _split_ref(ref: Any, where: str, problems: list[Problem], components: dict | None = None) -> tuple[str, str] | None:
-    if not isinstance(ref, str):
-        problems.append(Problem(where, f'expected "component.variable" (a string), got {_kind(ref)}'))
-        return None
-    comp, dot, var = ref.partition(".")
-    if not dot or not comp or not var:
-        problems.append(Problem(where, f'expected "component.variable", got {ref!r}'))
-        return None
-    if components is not None and comp not in components:
-        defined = f"components are {_listing(components)}" if components else "no component is defined"
-        problems.append(Problem(where, f"unknown component {comp!r} in {ref!r}; {defined}"))
-        return None
-    return comp, var
-
-
 def step_timeout_problem(value: Any, where: str) -> tuple[float | None, "Problem | None"]:
     """(the timeout [s], None) if ``value`` is a valid bound on one FMU call, else (None, the problem)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
@@ -250,42 +226,6 @@ def step_timeout_problem(value: Any, where: str) -> tuple[float | None, "Problem
     if value > MAX_STEP_TIMEOUT:
         return None, Problem(where, f"expected at most {MAX_STEP_TIMEOUT:g} s (a day), got {value!r}")
     return float(value), None
-
-
-def _check_keys(node: Any, where: str, allowed: set[str], required: set[str], problems: list[Problem]) -> bool:
-    if not isinstance(node, dict):
-        problems.append(Problem(where, f"expected an object, got {_kind(node)}"))
-        return False
-    for k in node:
-        if k not in allowed:
-            problems.append(Problem(_key(where, k), f"unknown key {k!r}; allowed: {', '.join(sorted(allowed))}"))
-    for k in sorted(required - set(node)):
-        problems.append(Problem(where or "(top level)", f"missing required key {k!r}"))
-    return True
-
-
-def _number(node: dict, key: str, where: str, problems: list[Problem], default: float | None = None) -> float | None:
-    if key not in node:
-        return default
-    v = node[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        problems.append(Problem(_key(where, key), f"expected a finite number, got {_kind(v)} {v!r}"))
-        return None
-    return float(v)
-
-
-def _values(node: Any, where: str, problems: list[Problem]) -> dict[str, Any]:
-    """An object of variable -> value (number, true/false or string)."""
-    if not isinstance(node, dict):
-        problems.append(Problem(where, f"expected an object of variable: value, got {_kind(node)}"))
-        return {}
-    out = {}
-    for k, v in node.items():
-        if isinstance(v, (bool, int, float, str)) and not (isinstance(v, float) and not math.isfinite(v)):
-            out[k] = v
-        else:
-            problems.append(Problem(_key(where, k), f"expected a number, true/false or a string, got {_kind(v)}"))
-    return out
 
 
 def _step_of(t: float, t0: float, h: float) -> int | None:
@@ -491,6 +431,179 @@ def _fits_float(n: int) -> bool:
 
 
 # -- pass 1: structure --------------------------------------------------------------------------------
+#: The scenario format as a JSON Schema (draft 2020-12): the structure pass below checks it, editors can too.
+SCHEMA_PATH = Path(__file__).with_name("data") / "scenario.schema.json"
+#: The top-level sections, in the order their problems are listed.
+SECTIONS = (
+    "description",
+    "components",
+    "time",
+    "connections",
+    "algorithm",
+    "events",
+    "variants",
+    "recording",
+    "metrics",
+)
+#: How many base scenarios a chain of "extends" may have.
+MAX_EXTENDS = 16
+_TYPE_WORDS = {
+    "object": "an object",
+    "array": "a list",
+    "string": "a string",
+    "number": "a number",
+    "integer": "an integer",
+    "boolean": "true or false",
+    "null": "null",
+}
+
+
+@functools.cache
+def _schema_validator() -> Any:
+    """The schema's validator, reading numbers as the loader does: a number is finite (Python's JSON reader
+    accepts Infinity and NaN), an integer has no fraction part (JSON Schema takes 1.0 as an integer)."""
+    import jsonschema
+
+    base = jsonschema.Draft202012Validator
+    checker = base.TYPE_CHECKER.redefine_many(
+        {
+            "number": lambda _, x: isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x),
+            "integer": lambda _, x: isinstance(x, int) and not isinstance(x, bool),
+        }
+    )
+    schema = json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
+    return jsonschema.validators.extend(base, type_checker=checker)(schema)
+
+
+class _Failures:
+    """Where the schema failed: JSON paths (tuples of keys) with the keywords that failed there."""
+
+    def __init__(self) -> None:
+        self.at: dict[tuple, set[str]] = {}
+        self.under: set[tuple] = set()  # every failed path and its ancestors
+
+    def add(self, path: tuple, keyword: str) -> None:
+        self.at.setdefault(path, set()).add(keyword)
+        for i in range(len(path) + 1):
+            self.under.add(path[:i])
+
+    def failed(self, path: tuple, *keywords: str) -> bool:
+        """Whether ``path`` itself failed (one of ``keywords``, if given)."""
+        return bool(self.at.get(path, set()) & set(keywords)) if keywords else path in self.at
+
+    def ok(self, path: tuple) -> bool:
+        """Whether nothing at ``path`` or below it failed."""
+        return path not in self.under
+
+
+def _where(path: tuple) -> str:
+    where = ""
+    for k in path:
+        where = _key(where, k)
+    return where
+
+
+def _message(error: Any, default: str, **fields: Any) -> str:
+    """The schema node's ``x-message`` for the failed keyword (else ``default``) with its fields filled in."""
+    custom = error.schema.get("x-message")
+    if isinstance(custom, dict):
+        custom = custom.get(error.validator)
+    # one pass, so that a key or value that itself reads "{kind}" is not filled in again
+    return _FIELD.sub(lambda m: str(fields[m.group(1)]) if m.group(1) in fields else m.group(), custom or default)
+
+
+_FIELD = re.compile(r"\{(kind|value|key|length)\}")
+
+
+def _schema_problems(data: dict) -> tuple[dict[str, list[Problem]], _Failures]:
+    """The schema's verdict on ``data``: problems by top-level section ("" for the top level), and where."""
+    failures = _Failures()
+    found: list[tuple[tuple, str, str]] = []  # (path, keyword, message)
+    for error in _schema_validator().iter_errors(data):
+        path, inst = tuple(error.absolute_path), error.instance
+        if "propertyNames" in error.absolute_schema_path:  # the instance is the key itself
+            path += (inst,)
+        value = repr(inst) if isinstance(inst, (str, int, float, bool)) or inst is None else _kind(inst)
+        fields = {"kind": _kind(inst), "value": value, "length": len(inst) if hasattr(inst, "__len__") else ""}
+        if error.validator == "additionalProperties" and error.validator_value is False:
+            allowed = sorted(error.schema.get("properties", {}))
+            patterns = list(error.schema.get("patternProperties", {}))
+            for k in inst:
+                if k not in allowed and not any(re.search(p, k) for p in patterns):
+                    close = _close(k, allowed)
+                    hint = f"; did you mean {close[0]!r}?" if close else ""
+                    default = f"unknown key {{key}}; allowed: {', '.join(allowed)}{hint}"
+                    found.append((path + (k,), "additionalProperties", _message(error, default, key=repr(k), **fields)))
+        elif error.validator == "required":
+            for k in error.validator_value:
+                if isinstance(inst, dict) and k not in inst:
+                    found.append((path, "required", f"missing required key {k!r}"))
+        elif error.validator == "type":
+            types = error.validator_value if isinstance(error.validator_value, list) else [error.validator_value]
+            default = f"expected {' or '.join(_TYPE_WORDS[t] for t in types)}, got {{kind}}"
+            found.append((path, "type", _message(error, default, **fields)))
+        else:
+            found.append((path, error.validator, _message(error, error.message, **fields)))
+    typed = {path for path, keyword, _ in found if keyword == "type"}
+    by_section: dict[str, list[Problem]] = {}
+    seen: set[tuple[tuple, str]] = set()
+    index: dict[int, dict] = {}
+    for path, keyword, what in sorted(found, key=lambda f: _document_order(data, f[0], index)):
+        # a value of the wrong type gets one message, not also the consequences for the other keywords
+        if (path in typed and keyword != "type") or (path, what) in seen or (keyword == "type" and (path, "") in seen):
+            continue
+        seen.update({(path, what), (path, "" if keyword == "type" else what)})
+        failures.add(path, keyword)
+        where = _where(path) or ("(top level)" if keyword == "required" else "")
+        by_section.setdefault(path[0] if path and path[0] in SECTIONS else "", []).append(Problem(where, what))
+    return by_section, failures
+
+
+def _document_order(data: Any, path: tuple, index: dict[int, dict]) -> tuple:
+    """A sort key that lists problems in the order their places appear in the document (``index``: the
+    position of each key, by object, filled in as needed)."""
+    key, node = [], data
+    for k in path:
+        if isinstance(node, list) and isinstance(k, int):
+            key.append(k)
+            node = node[k]
+        elif isinstance(node, dict) and k in node:
+            if id(node) not in index:
+                index[id(node)] = {key: i for i, key in enumerate(node)}
+            key.append(index[id(node)][k])
+            node = node[k]
+        else:  # a key that is missing (or a property name): after the node's own problems
+            key.append(math.inf)
+            break
+    return tuple(key)
+
+
+@dataclass
+class _Pass1:
+    """What the section readers share: the document, the schema's verdict, the problems found so far."""
+
+    data: dict
+    failures: _Failures
+    problems: list[Problem]
+    known: "_Names" = None  # component names defined (also broken ones: their references are not re-reported)
+
+    def node(self, section: str, kind: type) -> Any:
+        """The section's value if it is of the right type, else an empty one."""
+        value = self.data.get(section, kind())
+        return value if isinstance(value, kind) else kind()
+
+    def reference(self, ref: str, path: tuple) -> tuple[str, str] | None:
+        """``(component, variable)`` of a reference that passed the schema, if its component is defined."""
+        if not self.failures.ok(path):
+            return None
+        comp, _, var = ref.partition(".")
+        if comp not in self.known:
+            defined = f"components are {_listing(self.known)}" if self.known else "no component is defined"
+            self.problems.append(Problem(_where(path), f"unknown component {comp!r} in {ref!r}; {defined}"))
+            return None
+        return comp, var
+
+
 def load_scenario(path: str | Path, data: dict | None = None) -> Scenario:
     """Read and structurally validate a scenario file (pass 1 only).
 
@@ -512,325 +625,34 @@ def load_scenario(path: str | Path, data: dict | None = None) -> Scenario:
     ScenarioError
         With every structural problem found.
     """
-    scn, problems = _parse(path, data)
+    scn, problems, named = _parse(path, data)
     if problems:
-        raise ScenarioError(str(path), problems)
+        raise ScenarioError(str(path), named(problems))
     return scn
 
 
-def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]]:
-    """Pass 1: the scenario as far as it parses, and the structural problems found."""
+def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem], Callable]:
+    """Pass 1: the scenario as far as it parses, the structural problems found, and the function that names
+    the base scenario in the problems whose place comes from one (:func:`_resolved`)."""
     path = Path(path)
     src = str(path)
-    if data is None:
-        data = _read_json(path)
-    problems, fatal = _document_problems(data)
-    if fatal:
-        raise ScenarioError(src, problems)  # the passes below would recurse into, convert or index by such values
-    if not _check_keys(data, "", _TOP_KEYS, {"components", "connections", "time"}, problems):
-        raise ScenarioError(src, problems)
-
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        problems.append(Problem("description", f"expected a string, got {_kind(description)}"))
-
-    # components
-    components: dict[str, ComponentSpec] = {}
-    comps = data.get("components", {})
-    if _check_keys(comps, "components", set(comps) if isinstance(comps, dict) else set(), set(), problems):
-        if not comps:
-            problems.append(Problem("components", "expected at least one component"))
-        for name, spec in comps.items():
-            w = _key("components", name)
-            if not _NAME.match(name):
-                problems.append(
-                    Problem(w, f"component name {name!r} must be an identifier (letters, digits, _; no dots)")
-                )
-                continue
-            if not _check_keys(spec, w, _COMPONENT_KEYS, set(), problems):
-                continue
-            c = ComponentSpec(name, where=w)
-            ok = True
-            if ("fmu" in spec) == ("model" in spec):
-                problems.append(
-                    Problem(
-                        w,
-                        "expected exactly one of 'fmu' (ours: plant, controller, flowfield, or a .fmu path) and "
-                        "'model' (\"module:Class\")",
-                    )
-                )
-                ok = False
-            if "fmu" in spec:
-                if not isinstance(spec["fmu"], str) or not spec["fmu"]:
-                    problems.append(
-                        Problem(_key(w, "fmu"), f"expected a component name or an .fmu path, got {_kind(spec['fmu'])}")
-                    )
-                    ok = False
-                elif spec["fmu"] not in OUR_COMPONENTS and not spec["fmu"].endswith(".fmu"):
-                    problems.append(
-                        Problem(
-                            _key(w, "fmu"),
-                            f"expected one of {', '.join(OUR_COMPONENTS)} or a path ending in .fmu, got "
-                            f"{spec['fmu']!r}",
-                        )
-                    )
-                    ok = False
-                else:
-                    c.fmu = spec["fmu"]
-            if "model" in spec:
-                if not isinstance(spec["model"], str) or ":" not in spec["model"]:
-                    problems.append(
-                        Problem(_key(w, "model"), f'expected "package.module:Class", got {spec["model"]!r}')
-                    )
-                    ok = False
-                else:
-                    c.model = spec["model"]
-            if "start" in spec:
-                c.start = _values(spec["start"], _key(w, "start"), problems)
-            if "step_multiple" in spec:
-                m = spec["step_multiple"]
-                if isinstance(m, bool) or not isinstance(m, int) or m < 1:
-                    problems.append(Problem(_key(w, "step_multiple"), f"expected an integer >= 1, got {m!r}"))
-                else:
-                    c.step_multiple = m
-            if "worker" in spec:
-                if not isinstance(spec["worker"], bool):
-                    problems.append(Problem(_key(w, "worker"), f"expected true or false, got {_kind(spec['worker'])}"))
-                elif spec["worker"] and "model" in spec:
-                    problems.append(
-                        Problem(
-                            _key(w, "worker"), 'only an FMU runs in a worker process; a "model" runs in the master\'s'
-                        )
-                    )
-                else:
-                    c.worker = spec["worker"]
-            if ok:
-                components[name] = c
-    known = _Names(comps if isinstance(comps, dict) else ())  # references to a broken component are not re-reported
-
-    # time
-    t0 = stop = h = None
-    n_steps = 0
-    tnode = data.get("time", {})
-    if _check_keys(tnode, "time", _TIME_KEYS, {"stop", "step"}, problems):
-        t0 = _number(tnode, "start", "time", problems, 0.0)
-        stop = _number(tnode, "stop", "time", problems)
-        h = _number(tnode, "step", "time", problems)
-        if h is not None and h <= 0:
-            problems.append(Problem("time.step", f"expected a positive step, got {tnode['step']!r}"))
-            h = None
-        if None not in (t0, stop) and stop <= t0:
-            problems.append(Problem("time.stop", f"expected stop > start = {t0!r}, got {tnode['stop']!r}"))
-            stop = None
-        if None not in (t0, stop, h):
-            grid = time_grid_problems(t0, stop, h, "time.stop", "time.step")
-            n = _step_of(stop, t0, h) if not grid else None
-            problems += grid
-            if n is None:
-                if not grid:
-                    problems.append(
-                        Problem(
-                            "time.stop", f"stop - start = {stop - t0!r} s is not a whole number of steps of {h!r} s"
-                        )
-                    )
-            else:
-                n_steps = n
-                for c in components.values():
-                    if c.step_multiple > 1 and n % c.step_multiple:
-                        problems.append(
-                            Problem(
-                                _key(c.where, "step_multiple"),
-                                f"the run's {n} steps are not a whole number of this component's steps of "
-                                f"{c.step_multiple}",
-                            )
-                        )
-    time_ok = None not in (t0, stop, h) and n_steps > 0
-
-    # connections
-    connections: list[Connection] = []
-    conns = data.get("connections", [])
-    if not isinstance(conns, list):
-        problems.append(Problem("connections", f"expected a list, got {_kind(conns)}"))
-        conns = []
-    for i, cn in enumerate(conns):
-        w = _key("connections", i)
-        if isinstance(cn, list):
-            if len(cn) != 2:
-                problems.append(Problem(w, f'expected ["from.output", "to.input"], got a list of {len(cn)}'))
-                continue
-            a, b, wa, wb = cn[0], cn[1], _key(w, 0), _key(w, 1)
-        elif isinstance(cn, dict):
-            if not _check_keys(cn, w, {"from", "to"}, {"from", "to"}, problems) or not {"from", "to"} <= set(cn):
-                continue
-            a, b, wa, wb = cn["from"], cn["to"], _key(w, "from"), _key(w, "to")
-        else:
-            problems.append(
-                Problem(w, f'expected ["from.output", "to.input"] or {{"from": ..., "to": ...}}, got {_kind(cn)}')
-            )
-            continue
-        ra, rb = _split_ref(a, wa, problems, known), _split_ref(b, wb, problems, known)
-        if ra and rb:
-            connections.append(Connection(ra[0], ra[1], rb[0], rb[1], w))
-
-    # algorithm
-    kind, order, sweeps, step_timeout = "jacobi", None, None, None
-    anode = data.get("algorithm", {})
-    if _check_keys(anode, "algorithm", _ALGORITHM_KEYS, set(), problems):
-        if "kind" in anode:
-            if anode["kind"] not in ALGORITHMS:
-                problems.append(
-                    Problem("algorithm.kind", f"expected one of {', '.join(ALGORITHMS)}, got {anode['kind']!r}")
-                )
-            else:
-                kind = anode["kind"]
-        if "order" in anode:
-            o = anode["order"]
-            if not isinstance(o, list) or not all(isinstance(x, str) for x in o):
-                problems.append(Problem("algorithm.order", f"expected a list of component names, got {_kind(o)}"))
-            else:
-                listed: dict[str, int] = {}
-                for x in o:  # counted once: o.count per entry is quadratic in a long (hostile) list
-                    listed[x] = listed.get(x, 0) + 1
-                unknown = [x for x in listed if x not in known]
-                dup = sorted(x for x, k in listed.items() if k > 1)
-                missing = [x for x in (comps if isinstance(comps, dict) else ()) if x in known and x not in listed]
-                if unknown:
-                    problems.append(Problem("algorithm.order", f"unknown component(s) {', '.join(map(repr, unknown))}"))
-                if dup:
-                    problems.append(
-                        Problem("algorithm.order", f"component(s) listed more than once: {', '.join(map(repr, dup))}")
-                    )
-                if missing:
-                    problems.append(
-                        Problem(
-                            "algorithm.order",
-                            f"missing component(s) {', '.join(map(repr, missing))}: the order must list every "
-                            "component once",
-                        )
-                    )
-                order = list(o)
-        if "init_sweeps" in anode:
-            s = anode["init_sweeps"]
-            if isinstance(s, bool) or not isinstance(s, int) or s < 1:
-                problems.append(Problem("algorithm.init_sweeps", f"expected an integer >= 1, got {s!r}"))
-            elif s > MAX_INIT_SWEEPS:
-                problems.append(
-                    Problem("algorithm.init_sweeps", f"expected at most {MAX_INIT_SWEEPS} sweeps, got {s!r}")
-                )
-            else:
-                sweeps = s
-        if "step_timeout" in anode:
-            step_timeout, problem = step_timeout_problem(anode["step_timeout"], "algorithm.step_timeout")
-            if problem:
-                problems.append(problem)
-
-    # events
-    events: list[Event] = []
-    enodes = data.get("events", [])
-    if not isinstance(enodes, list):
-        problems.append(Problem("events", f"expected a list, got {_kind(enodes)}"))
-        enodes = []
-    for i, ev in enumerate(enodes):
-        w = _key("events", i)
-        if not _check_keys(ev, w, _EVENT_KEYS, _EVENT_KEYS, problems):
-            continue
-        te = _number(ev, "time", w, problems)
-        sets = []
-        if "set" in ev:
-            vals = _values(ev["set"], _key(w, "set"), problems)
-            if isinstance(ev["set"], dict) and not ev["set"]:
-                problems.append(Problem(_key(w, "set"), "expected at least one variable to set"))
-            for ref, v in vals.items():
-                r = _split_ref(ref, _key(_key(w, "set"), ref), problems, known)
-                if r:
-                    sets.append((r[0], r[1], v))
-        if te is None or not time_ok:
-            if sets:  # kept for the meaning pass; the scenario is invalid anyway
-                events.append(Event(te if te is not None else math.nan, -1, tuple(sets), w))
-            continue
-        n = _step_of(te, t0, h)
-        if n is None and not t0 <= te <= stop:
-            problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
-        elif n is None:
-            problems.append(Problem(_key(w, "time"), f"{te!r} s is not on the step grid start + n * {h!r} s"))
-        elif not 0 <= n <= n_steps:
-            problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
-        elif sets:
-            events.append(Event(t0 + n * h, n, tuple(sets), w))
-    events.sort(key=lambda e: e.step)  # stable: events at one step keep their file order
-
-    # variants
-    variants: dict[str, dict[tuple[str, str], Any]] = {}
-    variant_where: dict[str, str] = {}
-    vnode = data.get("variants", {})
-    if not isinstance(vnode, dict):
-        problems.append(
-            Problem("variants", f'expected an object of name: {{"component.variable": value}}, got {_kind(vnode)}')
-        )
-        vnode = {}
-    for vname, overrides in vnode.items():
-        w = _key("variants", vname)
-        if not re.match(r"^[A-Za-z0-9_.-]+$", vname):
-            problems.append(
-                Problem(w, f"variant name {vname!r} must be usable as a file name (letters, digits, _ . -)")
-            )
-            continue
-        if len(vname) > MAX_VARIANT_NAME:
-            problems.append(
-                Problem(
-                    w, f"variant name of {len(vname)} characters; expected at most {MAX_VARIANT_NAME} (it names files)"
-                )
-            )
-            continue
-        vals = _values(overrides, w, problems)
-        variants[vname] = {}
-        variant_where[vname] = w
-        for ref, v in vals.items():
-            r = _split_ref(ref, _key(w, ref), problems, known)
-            if r:
-                variants[vname][r] = v
-
-    # recording
-    record: list[str] | str = ALL_OUTPUTS
-    output = Path("results") / path.stem
-    rnode = data.get("recording", {})
-    if _check_keys(rnode, "recording", _RECORDING_KEYS, set(), problems):
-        if "variables" in rnode:
-            rv = rnode["variables"]
-            if rv == ALL_OUTPUTS:
-                record = ALL_OUTPUTS
-            elif isinstance(rv, list) and all(isinstance(x, str) for x in rv):
-                record = []
-                for j, ref in enumerate(rv):
-                    if ref == ALL_OUTPUTS:
-                        record.append(ref)
-                    elif _split_ref(ref, _key("recording.variables", j), problems, known):
-                        record.append(ref)
-            else:
-                problems.append(
-                    Problem(
-                        "recording.variables",
-                        f'expected "{ALL_OUTPUTS}" or a list of "component.variable", got {_kind(rv)}',
-                    )
-                )
-        if "output" in rnode:
-            if not isinstance(rnode["output"], str) or not rnode["output"]:
-                problems.append(
-                    Problem("recording.output", f"expected a folder path (a string), got {_kind(rnode['output'])}")
-                )
-            elif "\0" in rnode["output"]:
-                problems.append(Problem("recording.output", "expected a folder path, got a string with a NUL byte"))
-            else:
-                output = Path(rnode["output"])
-
-    # metrics
-    set_point = None
-    mnode = data.get("metrics", {})
-    if _check_keys(mnode, "metrics", _METRICS_KEYS, set(), problems) and "set_point" in mnode:
-        if _split_ref(mnode["set_point"], "metrics.set_point", problems, known):
-            set_point = mnode["set_point"]
-
-    return Scenario(
+    data, problems, origin = _resolved(path, data)
+    schema_problems, failures = _schema_problems(data)
+    if failures.failed((), "type"):
+        raise ScenarioError(src, schema_problems[""])
+    p = _Pass1(data, failures, problems + schema_problems.get("", []))
+    p.known = _Names(p.node("components", dict))
+    section = functools.partial(_section, p, schema_problems)
+    description = section("description", _description)
+    components = section("components", _components)
+    t0, stop, h, n_steps = section("time", _time, components)
+    connections = section("connections", _connections)
+    kind, order, sweeps, step_timeout = section("algorithm", _algorithm)
+    events = section("events", _events, t0, stop, h, n_steps)
+    variants, variant_where = section("variants", _variants)
+    record, output = section("recording", _recording, path)
+    set_point = section("metrics", _metrics)
+    scn = Scenario(
         path=path,
         name=path.stem,
         description=description,
@@ -850,7 +672,298 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
         record=record,
         output=output,
         set_point=set_point,
-    ), problems
+    )
+    return scn, p.problems, origin
+
+
+def _section(p: _Pass1, schema_problems: dict[str, list[Problem]], name: str, read: Any, *args: Any) -> Any:
+    """Read one top-level section: its schema problems first, then those its reader finds."""
+    p.problems += schema_problems.get(name, [])
+    return read(p, *args)
+
+
+def _description(p: _Pass1) -> str:
+    return p.data.get("description", "") if p.failures.ok(("description",)) else ""
+
+
+def _components(p: _Pass1) -> dict[str, ComponentSpec]:
+    components: dict[str, ComponentSpec] = {}
+    for name, spec in p.node("components", dict).items():
+        at = ("components", name)
+        if not _NAME.match(name) or p.failures.failed(at, "type", "oneOf"):
+            continue
+        if not (p.failures.ok(at + ("fmu",)) and p.failures.ok(at + ("model",))):
+            continue  # no such component: its references are not checked
+        c = ComponentSpec(name, fmu=spec.get("fmu"), model=spec.get("model"), where=_where(at))
+        if not p.failures.failed(at + ("start",), "type"):
+            c.start = {k: v for k, v in spec.get("start", {}).items() if p.failures.ok(at + ("start", k))}
+        if p.failures.ok(at + ("step_multiple",)):
+            c.step_multiple = spec.get("step_multiple", 1)
+        if p.failures.ok(at + ("worker",)):
+            c.worker = spec.get("worker", False)
+        components[name] = c
+    return components
+
+
+def _time(p: _Pass1, components: dict[str, ComponentSpec]) -> tuple[float | None, float | None, float | None, int]:
+    """(start, stop, step) [s] as far as they are valid, and the number of macro steps (0 if unknown)."""
+    if p.failures.failed(("time",), "type"):
+        return None, None, None, 0
+    tnode = p.node("time", dict)
+
+    def number(key: str, default: float | None = None) -> float | None:
+        ok = key in tnode and p.failures.ok(("time", key))
+        return float(tnode[key]) if ok else (default if key not in tnode else None)
+
+    t0, stop, h = number("start", 0.0), number("stop"), number("step")
+    if None not in (t0, stop) and stop <= t0:
+        p.problems.append(Problem("time.stop", f"expected stop > start = {t0!r}, got {tnode['stop']!r}"))
+        stop = None
+    if None in (t0, stop, h):
+        return t0, stop, h, 0
+    grid = time_grid_problems(t0, stop, h, "time.stop", "time.step")
+    p.problems += grid
+    n = _step_of(stop, t0, h) if not grid else None
+    if n is None:
+        if not grid:
+            p.problems.append(
+                Problem("time.stop", f"stop - start = {stop - t0!r} s is not a whole number of steps of {h!r} s")
+            )
+        return t0, stop, h, 0
+    for c in components.values():
+        if c.step_multiple > 1 and n % c.step_multiple:
+            p.problems.append(
+                Problem(
+                    _key(c.where, "step_multiple"),
+                    f"the run's {n} steps are not a whole number of this component's steps of {c.step_multiple}",
+                )
+            )
+    return t0, stop, h, n
+
+
+def _connections(p: _Pass1) -> list[Connection]:
+    connections: list[Connection] = []
+    for i, cn in enumerate(p.node("connections", list)):
+        at = ("connections", i)
+        if p.failures.failed(at, "type", "required", "minItems", "maxItems"):
+            continue
+        ends = (0, 1) if isinstance(cn, list) else ("from", "to")
+        refs = [p.reference(cn[e], at + (e,)) for e in ends]  # both: each may report a problem
+        if refs[0] and refs[1]:
+            connections.append(Connection(*refs[0], *refs[1], _where(at)))
+    return connections
+
+
+def _algorithm(p: _Pass1) -> tuple[str, list[str] | None, int | None, float | None]:
+    """(kind, order, init_sweeps, step_timeout), each None (the kind "jacobi") where not given or invalid."""
+    anode = p.node("algorithm", dict)
+    given = {k: v for k, v in anode.items() if p.failures.ok(("algorithm", k))}
+    order = given.get("order")
+    if order is not None:
+        listed: dict[str, int] = {}
+        for x in order:  # counted once: order.count per entry is quadratic in a long (hostile) list
+            listed[x] = listed.get(x, 0) + 1
+        unknown = [x for x in listed if x not in p.known]
+        dup = sorted(x for x, k in listed.items() if k > 1)
+        missing = [x for x in p.node("components", dict) if x not in listed]
+        if unknown:
+            p.problems.append(Problem("algorithm.order", f"unknown component(s) {', '.join(map(repr, unknown))}"))
+        if dup:
+            p.problems.append(
+                Problem("algorithm.order", f"component(s) listed more than once: {', '.join(map(repr, dup))}")
+            )
+        if missing:
+            p.problems.append(
+                Problem(
+                    "algorithm.order",
+                    f"missing component(s) {', '.join(map(repr, missing))}: the order must list every component once",
+                )
+            )
+        order = list(order)
+    timeout = given.get("step_timeout")
+    return given.get("kind", "jacobi"), order, given.get("init_sweeps"), None if timeout is None else float(timeout)
+
+
+def _events(p: _Pass1, t0: float | None, stop: float | None, h: float | None, n_steps: int) -> list[Event]:
+    events: list[Event] = []
+    time_ok = None not in (t0, stop, h) and n_steps > 0
+    for i, ev in enumerate(p.node("events", list)):
+        at = ("events", i)
+        if p.failures.failed(at, "type"):
+            continue
+        te = float(ev["time"]) if "time" in ev and p.failures.ok(at + ("time",)) else None
+        sets = []
+        if "set" in ev and not p.failures.failed(at + ("set",), "type"):
+            for ref, v in ev["set"].items():
+                r = p.reference(ref, at + ("set", ref))
+                if r:
+                    sets.append((r[0], r[1], v))
+        w = _where(at)
+        if te is None or not time_ok:
+            if sets:  # kept for the meaning pass; the scenario is invalid anyway
+                events.append(Event(te if te is not None else math.nan, -1, tuple(sets), w))
+            continue
+        n = _step_of(te, t0, h)
+        if n is None and not t0 <= te <= stop:
+            p.problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
+        elif n is None:
+            p.problems.append(Problem(_key(w, "time"), f"{te!r} s is not on the step grid start + n * {h!r} s"))
+        elif not 0 <= n <= n_steps:
+            p.problems.append(Problem(_key(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
+        elif sets:
+            events.append(Event(t0 + n * h, n, tuple(sets), w))
+    events.sort(key=lambda e: e.step)  # stable: events at one step keep their file order
+    return events
+
+
+def _variants(p: _Pass1) -> tuple[dict[str, dict[tuple[str, str], Any]], dict[str, str]]:
+    """The variants' overrides by name, and each variant's JSON path."""
+    variants: dict[str, dict[tuple[str, str], Any]] = {}
+    variant_where: dict[str, str] = {}
+    for vname, overrides in p.node("variants", dict).items():
+        at = ("variants", vname)
+        if p.failures.failed(at, "pattern", "maxLength"):  # a name that cannot name its files
+            continue
+        variants[vname], variant_where[vname] = {}, _where(at)
+        if p.failures.failed(at, "type"):
+            continue
+        for ref, v in overrides.items():
+            r = p.reference(ref, at + (ref,))
+            if r:
+                variants[vname][r] = v
+    return variants, variant_where
+
+
+def _recording(p: _Pass1, path: Path) -> tuple[list[str] | str, Path]:
+    """The recorded variables (``"all outputs"`` or a list of references and that word) and the output folder."""
+    rnode = p.node("recording", dict)
+    record: list[str] | str = ALL_OUTPUTS
+    rv = rnode.get("variables")
+    if isinstance(rv, list) and not p.failures.failed(("recording", "variables"), "type"):
+        record = []
+        for j, ref in enumerate(rv):
+            if ref == ALL_OUTPUTS or (isinstance(ref, str) and p.reference(ref, ("recording", "variables", j))):
+                record.append(ref)
+    ok = "output" in rnode and p.failures.ok(("recording", "output"))
+    return record, Path(rnode["output"]) if ok else Path("results") / path.stem
+
+
+def _metrics(p: _Pass1) -> str | None:
+    set_point = p.node("metrics", dict).get("set_point")
+    return set_point if set_point is not None and p.reference(set_point, ("metrics", "set_point")) else None
+
+
+# -- a scenario that extends another ------------------------------------------------------------------
+def scenario_document(path: str | Path) -> dict:
+    """The JSON document of a scenario file with its base scenarios (``extends``) merged in: what the
+    structure pass checks. Raises ``FileNotFoundError`` or :class:`ScenarioError` if it cannot be read."""
+    return _resolved(Path(path), None)[0]
+
+
+def _resolved(path: Path, data: Any) -> tuple[Any, list[Problem], Any]:
+    """The scenario document with its chain of ``extends`` merged in, the problems of the documents, and a
+    function that names the base file in a problem whose place comes from a base.
+
+    Raises :class:`ScenarioError` (naming the file at fault) for what stops validation: an unreadable or
+    invalid document, a bad ``extends``, a cycle.
+    """
+    src = str(path)
+    if data is None:
+        data = _read_json(path)
+    problems, fatal = _document_problems(data)
+    if fatal:
+        raise ScenarioError(src, problems)  # the passes would recurse into, convert or index by such values
+    chain = [(path, data)]  # the scenario, then its base, then the base's base...
+    while isinstance(chain[-1][1], dict) and "extends" in chain[-1][1]:
+        here, doc = chain[-1]
+        base_path = _base_path(here, doc["extends"], [c[0] for c in chain])
+        try:
+            base = _read_json(base_path)
+        except FileNotFoundError:
+            raise ScenarioError(str(here), [Problem("extends", f"base scenario not found: {base_path}")]) from None
+        more, fatal = _document_problems(base)
+        more = [dataclasses.replace(m, source=str(base_path)) for m in more]
+        if fatal:
+            raise ScenarioError(str(base_path), more)
+        problems += more
+        chain.append((base_path, base))
+    if len(chain) == 1:
+        return data, problems, lambda found: found
+    # relative .fmu paths are relative to the file that names them: make them relative to the scenario's
+    docs = [(str(f), doc if f is path else _rebased(doc, f.parent, path.parent)) for f, doc in chain]
+    merged, origin = docs[-1][1], docs[-1][0]
+    for name, doc in reversed(docs[:-1]):
+        merged, origin = _merge(merged, origin, doc, name)
+    merged = _Object((k, v) for k, v in merged.items() if k != "extends") if isinstance(merged, dict) else merged
+
+    def name_the_base(found: list[Problem]) -> list[Problem]:
+        sources = _sources(merged, origin) if found else {}
+        return [
+            dataclasses.replace(q, source=sources[q.where]) if not q.source and sources.get(q.where, src) != src else q
+            for q in found
+        ]
+
+    return merged, problems, name_the_base
+
+
+def _base_path(here: Path, ref: Any, chain: list[Path]) -> Path:
+    """The base scenario that ``here`` extends (``ref``, relative to it); a bad or cyclic one raises."""
+    if not isinstance(ref, str) or not ref or "\0" in ref:
+        what = f"got {_kind(ref)}" if not isinstance(ref, str) else f"got {ref!r}"
+        raise ScenarioError(str(here), [Problem("extends", f"expected the path of a base scenario (a string), {what}")])
+    base = Path(os.path.normpath(here.parent / ref))
+    if any(os.path.normpath(c) == str(base) for c in chain):
+        cycle = " -> ".join(str(c) for c in chain + [base])
+        raise ScenarioError(str(here), [Problem("extends", f"the scenarios extend each other in a cycle: {cycle}")])
+    if len(chain) > MAX_EXTENDS:
+        raise ScenarioError(str(here), [Problem("extends", f"more than {MAX_EXTENDS} base scenarios in a chain")])
+    return base
+
+
+def _merge(base: Any, base_origin: Any, over: Any, src: str) -> tuple[Any, Any]:
+    """``over`` merged onto ``base``: objects key by key (recursively), anything else replaces, a null value
+    deletes the key. Also the merged document's origin: a file name for a value taken whole from that file, or
+    ``(file, {key: origin})`` for a merged object (the object itself counts as the overlay's)."""
+    if not (isinstance(base, dict) and isinstance(over, dict)):
+        return over, src
+    kids = base_origin[1] if isinstance(base_origin, tuple) else {}
+    merged, origin = _Object(base), {k: kids.get(k, base_origin) for k in base}
+    for k, v in over.items():
+        if v is None:
+            merged.pop(k, None)
+            origin.pop(k, None)
+        elif k in merged:
+            merged[k], origin[k] = _merge(merged[k], origin[k], v, src)
+        else:
+            merged[k], origin[k] = v, src
+    return merged, (src, origin)
+
+
+def _rebased(doc: Any, base_dir: Path, top_dir: Path) -> Any:
+    """``doc`` with its relative ``.fmu`` paths (relative to ``base_dir``) made relative to ``top_dir``."""
+    comps = doc.get("components") if isinstance(doc, dict) else None
+    if not isinstance(comps, dict) or os.path.normpath(base_dir) == os.path.normpath(top_dir):
+        return doc
+    out = dict(comps)
+    for name, spec in comps.items():
+        fmu = spec.get("fmu") if isinstance(spec, dict) else None
+        if isinstance(fmu, str) and fmu.endswith(".fmu") and "\0" not in fmu and not os.path.isabs(fmu):
+            out[name] = _Object(spec, fmu=os.path.relpath(base_dir / fmu, top_dir))
+    return _Object(doc, components=_Object(out))
+
+
+def _sources(doc: Any, origin: Any) -> dict[str, str]:
+    """The file each JSON path of a merged document comes from (walked without recursion)."""
+    sources: dict[str, str] = {}
+    stack = [(doc, origin, "")]
+    while stack:
+        node, org, where = stack.pop()
+        src, kids = org if isinstance(org, tuple) else (org, None)
+        sources[where or "(top level)"] = src
+        items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+        for k, v in items:
+            stack.append((v, kids.get(k, src) if kids is not None else src, _key(where, k)))
+    return sources
 
 
 # -- interfaces: what the meaning pass checks against -------------------------------------------------
@@ -1044,10 +1157,19 @@ def _lookup(
         return None  # unknown or unreadable component: reported where it is defined
     v = interfaces[comp].variables.get(var)
     if v is None:
-        near = [n for n in interfaces[comp].variables if n.lower() == var.lower()]
+        near = [n for n in interfaces[comp].variables if n.lower() == var.lower()] or _close(
+            var, interfaces[comp].variables
+        )
         hint = f" (did you mean {near[0]!r}?)" if near else ""
         problems.append(Problem(where, f"component {comp!r} has no variable {var!r}{hint}"))
     return v
+
+
+def _close(name: str, names: Any) -> list[str]:
+    """The name most like ``name`` (a typo: a slip, a swap, a letter too many or few), if one is close."""
+    if len(name) > 200:  # no typo of a variable name; difflib's cost grows with the product of the lengths
+        return []
+    return difflib.get_close_matches(name, [n for n in names if abs(len(n) - len(name)) <= 3], n=1, cutoff=0.75)
 
 
 def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Problem]:
@@ -1413,7 +1535,7 @@ def validate(
     components, the FMU folder (``fmu_dir``, reported as ``--fmu-dir``, else the default, which is written
     only when an FMU must be built).
     """
-    scn, problems = _parse(path, data)
+    scn, problems, named = _parse(path, data)
     if out is not None:
         problems += output_problems(Path(out), list(scn.variants) or ["default"], "--out")
     elif "\0" not in str(scn.output):
@@ -1433,53 +1555,9 @@ def validate(
         if reason:  # the meaning pass needs our FMUs' model descriptions: stop here
             where = "--fmu-dir" if fmu_dir is not None else ""
             what = reason if fmu_dir is not None else f"the FMU folder: {reason}"
-            raise ScenarioError(scn.source, problems + [Problem(where, what)])
+            raise ScenarioError(scn.source, named(problems + [Problem(where, what)]))
     interfaces, more = load_interfaces(scn, fmu_dir, build)
     problems += more + check_interfaces(scn, interfaces) + check_parameters(scn, interfaces)
     if problems:
-        raise ScenarioError(scn.source, problems)
+        raise ScenarioError(scn.source, named(problems))
     return scn, interfaces
-
-
-def recorded_columns(scn: Scenario, interfaces: dict[str, Interface]) -> list[tuple[str, str]]:
-    """The recorded ``(component, variable)`` pairs in column order (``time`` comes first, not listed).
-
-    ``"all outputs"`` means every Real, Integer, Enumeration and Boolean output of every component, in the
-    scenario's component order and each component's model-description order.
-    """
-    entries = [ALL_OUTPUTS] if scn.record == ALL_OUTPUTS else scn.record
-    cols: list[tuple[str, str]] = []
-    for ref in entries:
-        if ref == ALL_OUTPUTS:
-            for name in scn.components:
-                for v in interfaces[name].variables.values():
-                    if v.causality == "output" and v.type in RECORDABLE_TYPES:
-                        cols.append((name, v.name))
-        else:
-            comp, _, var = ref.partition(".")
-            cols.append((comp, var))
-    seen: set = set()
-    return [c for c in cols if not (c in seen or seen.add(c))]
-
-
-def derive_order(components: list[str], connections: list[Connection]) -> tuple[list[str], list[Connection]]:
-    """A Gauss-Seidel order from the connection graph, and the connections that lag by a step in it.
-
-    Kahn's topological sort; components ready together are taken in the scenario's order. When every
-    remaining component waits for another (a cycle), the one with the fewest distinct unplaced sources is
-    placed next (ties: scenario order), which breaks the cycle at its inputs from those sources.
-    """
-    sources = {c: set() for c in components}
-    for cn in connections:
-        if cn.src_comp != cn.dst_comp and cn.src_comp in sources and cn.dst_comp in sources:
-            sources[cn.dst_comp].add(cn.src_comp)
-    placed: list[str] = []
-    remaining = list(components)
-    while remaining:
-        ready = [c for c in remaining if not (sources[c] - set(placed))]
-        pick = ready[0] if ready else min(remaining, key=lambda c: (len(sources[c] - set(placed)), remaining.index(c)))
-        placed.append(pick)
-        remaining.remove(pick)
-    pos = {c: i for i, c in enumerate(placed)}
-    lagging = [cn for cn in connections if pos[cn.src_comp] >= pos[cn.dst_comp]]
-    return placed, lagging

@@ -7,8 +7,9 @@ import json
 
 import pytest
 
+from cosim.algorithm import derive_order
 from cosim.master import main, run_scenario
-from cosim.scenario import Connection, ScenarioError, derive_order, load_scenario, validate
+from cosim.scenario import Connection, ScenarioError, load_scenario, validate
 
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
