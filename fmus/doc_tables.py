@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
-import json
 import re
 import sys
 from pathlib import Path
@@ -68,9 +67,11 @@ def _fmi_type(value: object) -> str:
 def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
     """``variable -> ["steady.json: 0.4; 0.5 at 15 s", ...]``: what each shipped scenario sets on ``component``
     (its start values, each variant's overrides, and events), read from the scenario files."""
+    from cosim.scenario import scenario_document  # the merged document: karman.json extends steady.json
+
     out: dict[str, list[str]] = {}
     for name in scenarios:
-        data = json.loads((REPO / name).read_text())
+        data = scenario_document(REPO / name)
         values: dict[str, list[str]] = {}
         comp = data.get("components", {}).get(component, {})
         for var, v in comp.get("start", {}).items():
@@ -92,9 +93,11 @@ def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) ->
 
 def scenario_connections(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
     """``variable -> ["plant.theta10", ...]``: the other ends of ``component``'s connections in the scenarios."""
+    from cosim.scenario import scenario_document
+
     out: dict[str, list[str]] = {}
     for name in scenarios:
-        for src, dst in json.loads((REPO / name).read_text()).get("connections", []):
+        for src, dst in scenario_document(REPO / name).get("connections", []):
             for mine, other in ((src, dst), (dst, src)):
                 c, _, var = mine.partition(".")
                 if c == component and other not in out.setdefault(var, []):

@@ -19,7 +19,7 @@ from cosim import ssp
 from cosim.master import main as master_main
 from cosim.master import run_scenario
 from cosim.recorder import read_csv
-from cosim.scenario import our_build_of
+from cosim.scenario import our_build_of, scenario_document
 from fmus.build import build_component, fmu_path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -125,7 +125,7 @@ def test_every_exported_ssd_and_ssv_validates_against_the_ssp_schemas(exported):
 @pytest.mark.parametrize("scenario, variant", [("steady", "PM"), ("karman", "VMM")])
 def test_the_archive_says_what_the_scenario_says(exported, scenario, variant, fmu_dir):
     archive, _ = exported[scenario, variant]
-    spec = json.loads((REPO / f"{scenario}.json").read_text())
+    spec = scenario_document(REPO / f"{scenario}.json")
     root = ssd_of(archive)
     files = members(archive)
     comps = root.findall("ssd:System/ssd:Elements/ssd:Component", NS)
@@ -274,7 +274,7 @@ def test_running_the_archive_records_the_json_runs_csv_byte_for_byte(exported, s
     b = run_scenario(archive, out=tmp_path / "ssp", stop=STOP, plots=False)
     assert a.ok and b.ok and list(b.results) == [variant]
     csv = (tmp_path / "json" / f"{variant}.csv").read_bytes()
-    h = json.loads((REPO / f"{scenario}.json").read_text())["time"]["step"]
+    h = scenario_document(REPO / f"{scenario}.json")["time"]["step"]
     assert csv.count(b"\n") == round(STOP / h) + 2  # header, t0 and one row per step
     assert (tmp_path / "ssp" / f"{variant}.csv").read_bytes() == csv
 
