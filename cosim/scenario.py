@@ -27,6 +27,7 @@ import json
 import math
 import os
 import re
+import reprlib
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -512,6 +513,8 @@ def _message(error: Any, default: str, **fields: Any) -> str:
     return _FIELD.sub(lambda m: str(fields[m.group(1)]) if m.group(1) in fields else m.group(), custom or default)
 
 
+_REPR = reprlib.Repr()  # keyword arguments only from Python 3.12
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring = 2, 4, 4, 40
 _FIELD = re.compile(r"\{(kind|value|key|length)\}")
 
 
@@ -523,7 +526,7 @@ def _schema_problems(data: dict) -> tuple[dict[str, list[Problem]], _Failures]:
         path, inst = tuple(error.absolute_path), error.instance
         if "propertyNames" in error.absolute_schema_path:  # the instance is the key itself
             path += (inst,)
-        value = repr(inst) if isinstance(inst, (str, int, float, bool)) or inst is None else _kind(inst)
+        value = _REPR.repr(inst) if isinstance(inst, (dict, list)) else repr(inst)  # a container abbreviated
         fields = {"kind": _kind(inst), "value": value, "length": len(inst) if hasattr(inst, "__len__") else ""}
         if error.validator == "additionalProperties" and error.validator_value is False:
             allowed = sorted(error.schema.get("properties", {}))

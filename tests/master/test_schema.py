@@ -120,6 +120,10 @@ def test_mdoe_for_mode_gets_a_suggestion(build_fmu, fmu_dir, tmp_path):
 # (mutation of BASE, the problem lines after "case.json: "): the schema's keywords in the project's words
 CASES = [
     (
+        {"time": {"stop": list(range(100)), "step": 0.001}},
+        ["time.stop: expected a finite number, got a list [0, 1, 2, 3, ...]"],
+    ),
+    (
         {"time": {"stop": 0.01, "step": 0.001, "start": True}},
         ["time.start: expected a finite number, got true/false True"],
     ),
