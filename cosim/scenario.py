@@ -547,15 +547,16 @@ def _schema_problems(data: dict) -> tuple[dict[str, list[Problem]], _Failures]:
             found.append((path, "type", _message(error, default, **fields)))
         else:
             found.append((path, error.validator, _message(error, error.message, **fields)))
+    # a value of the wrong type gets one message, not also the consequences for the other keywords
     typed = {path for path, keyword, _ in found if keyword == "type"}
     by_section: dict[str, list[Problem]] = {}
-    seen: set[tuple[tuple, str]] = set()
+    seen: set[tuple] = set()  # paths with their type message, (path, message) for the others
     index: dict[int, dict] = {}
     for path, keyword, what in sorted(found, key=lambda f: _document_order(data, f[0], index)):
-        # a value of the wrong type gets one message, not also the consequences for the other keywords
-        if (path in typed and keyword != "type") or (path, what) in seen or (keyword == "type" and (path, "") in seen):
+        once = path if keyword == "type" else (path, what)
+        if once in seen or (keyword != "type" and path in typed):
             continue
-        seen.update({(path, what), (path, "" if keyword == "type" else what)})
+        seen.add(once)
         failures.add(path, keyword)
         where = _where(path) or ("(top level)" if keyword == "required" else "")
         by_section.setdefault(path[0] if path and path[0] in SECTIONS else "", []).append(Problem(where, what))
@@ -572,10 +573,10 @@ def _document_order(data: Any, path: tuple, index: dict[int, dict]) -> tuple:
             node = node[k]
         elif isinstance(node, dict) and k in node:
             if id(node) not in index:
-                index[id(node)] = {key: i for i, key in enumerate(node)}
+                index[id(node)] = {name: i for i, name in enumerate(node)}
             key.append(index[id(node)][k])
             node = node[k]
-        else:  # a key that is missing (or a property name): after the node's own problems
+        else:  # a missing key (a required one): after the places that are there
             key.append(math.inf)
             break
     return tuple(key)
@@ -588,7 +589,7 @@ class _Pass1:
     data: dict
     failures: _Failures
     problems: list[Problem]
-    known: "_Names" = None  # component names defined (also broken ones: their references are not re-reported)
+    known: _Names  # component names defined (also broken ones: their references are not re-reported)
 
     def node(self, section: str, kind: type) -> Any:
         """The section's value if it is of the right type, else an empty one."""
@@ -643,8 +644,8 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
     schema_problems, failures = _schema_problems(data)
     if failures.failed((), "type"):
         raise ScenarioError(src, schema_problems[""])
-    p = _Pass1(data, failures, problems + schema_problems.get("", []))
-    p.known = _Names(p.node("components", dict))
+    comps = data.get("components")
+    p = _Pass1(data, failures, problems + schema_problems.get("", []), _Names(comps if isinstance(comps, dict) else ()))
     section = functools.partial(_section, p, schema_problems)
     description = section("description", _description)
     components = section("components", _components)
