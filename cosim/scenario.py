@@ -473,7 +473,23 @@ def _schema_validator() -> Any:
         }
     )
     schema = json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
-    return jsonschema.validators.extend(base, type_checker=checker)(schema)
+    return jsonschema.validators.extend(base, type_checker=checker)(_inlined(schema, schema["$defs"]))
+
+
+def _inlined(node: Any, defs: dict) -> Any:
+    """The schema with each ``{"$ref": "#/$defs/name", ...}`` replaced by that definition (wrapped in an
+    ``allOf`` beside the node's other keywords): the same meaning, but validating a large scenario takes a
+    third of the time (a ``$ref`` is looked up anew at every use). The schema's refs are all to ``$defs``."""
+    if isinstance(node, list):
+        return [_inlined(v, defs) for v in node]
+    if not isinstance(node, dict):
+        return node
+    out = {k: _inlined(v, defs) for k, v in node.items() if k not in ("$ref", "$defs")}
+    if "$ref" not in node:
+        return out
+    target = _inlined(defs[node["$ref"].removeprefix("#/$defs/")], defs)
+    rest = {k: v for k, v in out.items() if k != "description"}
+    return {"allOf": [target], **rest} if rest else target
 
 
 class _Failures:
