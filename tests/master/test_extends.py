@@ -144,3 +144,11 @@ def test_the_cli_checks_a_scenario_that_extends_another(tmp_path, capsys):
     assert main([str(top), "--check"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err == [f"error: {top}: components.g.start.k: g.k is Real, got a string 'x'"]
+
+
+def test_a_chain_is_bounded(tmp_path):
+    for i in range(20):
+        write(tmp_path / f"s{i}.json", {"extends": f"s{i + 1}.json"})
+    write(tmp_path / "s20.json", BASE)
+    lines = lines_of(tmp_path / "s0.json")
+    assert len(lines) == 1 and lines[0].endswith("extends: more than 16 base scenarios in a chain"), lines
