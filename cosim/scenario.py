@@ -905,6 +905,8 @@ def _resolved(path: Path, data: Any) -> tuple[Any, list[Problem], Any]:
         more = [dataclasses.replace(m, source=str(base_path)) for m in more]
         if fatal:
             raise ScenarioError(str(base_path), more)
+        if not isinstance(base, dict):  # it would be replaced whole, not merged: a mistake, not a base
+            raise ScenarioError(str(base_path), [Problem("", f"expected an object, got {_kind(base)}")])
         problems += more
         chain.append((base_path, base))
     if len(chain) == 1:

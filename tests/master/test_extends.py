@@ -108,6 +108,8 @@ def test_a_broken_base_file_is_named(tmp_path):
     assert lines_of(top) == [
         f"{tmp_path / 'base.json'}: line 1 column 21: invalid JSON: Expecting property name enclosed in double quotes"
     ]
+    (tmp_path / "base.json").write_text("[1]")
+    assert lines_of(top) == [f"{tmp_path / 'base.json'}: expected an object, got a list"]
     (tmp_path / "base.json").write_text('{"description": "a", "description": "b"}')
     assert lines_of(top)[0].startswith(f"{tmp_path / 'base.json'}: description: key 'description' given more than")
 
