@@ -23,6 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from cosim.master import run_scenario  # noqa: E402
+from cosim.scenario import scenario_document  # noqa: E402
 
 #: (summary key, label, kind): every number is compared relatively to the reference.
 METRICS = (
@@ -57,7 +58,7 @@ def run(
     cut: str = "muscle",
     sets: dict | None = None,
 ) -> dict:
-    data = json.loads(scenario.read_text())
+    data = scenario_document(scenario)  # karman.json extends steady.json: the merged document
     data = torque_cut(data) if cut == "torque" else copy.deepcopy(data)
     for key, value in (sets or {}).items():
         comp, _, var = key.partition(".")
