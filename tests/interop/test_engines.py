@@ -30,6 +30,7 @@ from cosim import engines, ssp
 from cosim.master import run_scenario
 from cosim.metrics import compute_metrics
 from cosim.recorder import read_csv
+from cosim.scenario import scenario_document
 from fmus.build import build_component
 
 REPO = Path(__file__).resolve().parents[2]
@@ -117,8 +118,9 @@ def assert_agree(got: dict, want: dict, what: str, skip: set[str] = frozenset())
 
 # -- fixtures -------------------------------------------------------------------------------------------
 def _variant_scenario(src: Path, tmp: Path, changes: dict) -> Path:
-    """A copy of the scenario ``src`` with top-level keys updated (``time`` merged, others replaced)."""
-    data = json.loads(src.read_text())
+    """A copy of the scenario ``src`` (its base scenarios merged in) with top-level keys updated (``time``
+    merged, others replaced)."""
+    data = scenario_document(src)
     for key, value in changes.items():
         data[key] = {**data[key], **value} if key == "time" else value
     out = tmp / src.name
