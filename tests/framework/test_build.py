@@ -100,14 +100,14 @@ def test_real_start_values_round_trip_exactly(build_fmu):
 @pytest.mark.fmu
 @pytest.mark.parametrize("component", ["plant", "controller", "flowfield"])
 def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu, component):
-    import json
-
     from fmpy import read_model_description
+
+    from cosim.scenario import scenario_document
 
     path = build_fmu(component)
     assert validate_fmu(str(path)) == []
     ex = read_model_description(str(path)).defaultExperiment
-    grids = [json.loads((REPO / scenario).read_text())["time"] for scenario in ("steady.json", "karman.json")]
+    grids = [scenario_document(REPO / scenario)["time"] for scenario in ("steady.json", "karman.json")]
     for grid in grids:
         assert (float(ex.startTime), float(ex.stopTime)) == (grid["start"], grid["stop"])
     # the step that stays within 1 % of the converged numbers in both flows (docs/master.md): the smallest

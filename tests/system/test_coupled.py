@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import copy
-import json
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +9,7 @@ import pytest
 
 from cosim.master import run_scenario
 from cosim.recorder import read_csv
+from cosim.scenario import scenario_document
 
 REPO = Path(__file__).resolve().parents[2]
 MODELS = {
@@ -23,8 +22,7 @@ pytestmark = pytest.mark.slow
 
 
 def _scenario(name: str, *, stop: float, step: float = 1e-3, in_process: bool = False) -> dict:
-    data = json.loads((REPO / name).read_text())
-    data = copy.deepcopy(data)
+    data = scenario_document(REPO / name)  # its base scenarios merged in
     data["time"].update(stop=stop, step=step)
     data["events"] = [e for e in data.get("events", []) if e["time"] < stop]
     if in_process:
