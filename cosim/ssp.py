@@ -33,7 +33,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any, TextIO
 from urllib.parse import unquote, urlparse
 
-from .scenario import ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, _key, report_input_error, validate
+from .scenario import ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, key_path, report_input_error, validate
 from .watchdog import DEFAULT_STEP_TIMEOUT
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -196,7 +196,7 @@ def export(
     for c in scn.components.values():
         if c.model is not None:
             problems.append(
-                Problem(_key(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs")
+                Problem(key_path(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs")
             )
     later = [ev for ev in scn.events if ev.step > 0]
     if later and reject_events:
@@ -672,7 +672,7 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
             )
             continue
         name = el.get("name")
-        w = _key("components", name)
+        w = key_path("components", name)
         where[w] = _at(el)
         ctype = el.get("type", FMU_TYPE)
         if ctype != FMU_TYPE:
@@ -707,7 +707,7 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
         start: dict[str, Any] = {}
         for var, value, loc, unit in _bindings(el, sys_, problems):
             start[var] = value
-            where[_key(_key(w, "start"), var)] = loc
+            where[key_path(key_path(w, "start"), var)] = loc
             if unit:
                 sys_.units.append((name, var, unit, loc))
         if start:
@@ -721,7 +721,7 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
             )
             continue
         components[comp].setdefault("start", {})[rest] = value
-        where[_key(_key(_key("components", comp), "start"), rest)] = loc
+        where[key_path(key_path(key_path("components", comp), "start"), rest)] = loc
         if unit:
             sys_.units.append((comp, rest, unit, loc))
     data["components"] = components
@@ -756,7 +756,7 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
                 bad = True
         if bad:
             continue
-        where[_key("connections", len(connections))] = loc
+        where[key_path("connections", len(connections))] = loc
         connections.append([f"{a}.{cn.get('startConnector')}", f"{b}.{cn.get('endConnector')}"])
     data["connections"] = connections
 
@@ -845,7 +845,7 @@ def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> No
             problems.append(Problem(_at(el), f"rfm:Element names no component: {name!r}"))
             continue
         data["components"][name]["step_multiple"] = int(el.get("stepMultiple"))
-        where[_key(_key("components", name), "step_multiple")] = _at(el)
+        where[key_path(key_path("components", name), "step_multiple")] = _at(el)
     alg = master.find(m("Algorithm"))
     if alg is not None:
         algorithm: dict[str, Any] = {"kind": alg.get("kind")}
@@ -867,7 +867,7 @@ def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> No
                 sets[ref] = _typed(s.get("type"), s.get("value"))
             except ValueError as exc:
                 problems.append(Problem(_at(s), f"{ref}: {exc}"))
-        where[_key("events", len(events))] = _at(ev)
+        where[key_path("events", len(events))] = _at(ev)
         events.append({"time": float(ev.get("time")), "set": sets})
     if events:
         data["events"] = events

@@ -11,13 +11,12 @@ import math
 from pathlib import Path
 from typing import Any
 
-from .algorithm import ComponentSetup, System
+from .algorithm import ComponentSetup, System, derive_order
+from .recorder import recorded_columns
 from .scenario import (
     Interface,
     Problem,
     Scenario,
-    derive_order,
-    recorded_columns,
     step_index,
     step_timeout_problem,
     time_grid_problems,
