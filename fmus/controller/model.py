@@ -23,6 +23,7 @@ Timing (FMI): the outputs at t_k are computed from the state at t_k and the inpu
 the speed error feed through directly; with ``spindle_tau`` > 0 and ``speed_filter_tau`` > 0 the stiffness
 itself is a function of filter states, and only its rate feeds through.
 """
+
 from __future__ import annotations
 
 import copy
@@ -40,6 +41,7 @@ from .table import ROBOT_TABLE, LookupTable, bio_table, read_table_file
 MODES = ("PM", "VMM")
 PLACEMENTS = ("reference", "torque", "none")
 SPINDLES = ("fuzzy", "hasan")
+NORMALISATIONS = ("followed", "given")
 GAIT_UPDATES = ("beat", "step")
 
 #: Muscle strength (torque scale) of each joint [N.m]; see docs/controller.md, "Torque scale". Joint 1 carries
@@ -52,47 +54,190 @@ DEFAULT_M_MAX2 = 60.0
 class FishControllerParameters:
     """Parameters of the controller (Table 2 gains as printed, per unit of the torque scale), SI units."""
 
-    mode: str = parameter("VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0).")
-    K1: float = parameter(5.0, "1/rad", "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.")
-    K2: float = parameter(16.0, "1/rad", "Joint 2 stiffness (Table 2), per unit of M_max2.")
-    H1: float = parameter(1.0, "1/rad", "Joint 1 spindle feedback intensity (Table 2), per unit of M_max1 (VMM only).")
-    H2: float = parameter(9.0, "1/rad", "Joint 2 spindle feedback intensity (Table 2), per unit of M_max2 (VMM only).")
-    Kv1: float = parameter(0.1, "s/(m.rad)", "Joint 1 speed-deviation gain (Table 2), per unit of M_max1 (VMM only).")
-    Kv2: float = parameter(0.1, "s/(m.rad)", "Joint 2 speed-deviation gain (Table 2), per unit of M_max2 (VMM only).")
-    M_max1: float = parameter(DEFAULT_M_MAX1, "N.m", "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.")
-    M_max2: float = parameter(DEFAULT_M_MAX2, "N.m", "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.")
-    bracket_min: float = parameter(0.0, "1/rad", "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness).")
-    tau_ed: float = parameter(0.1, "s", "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).")
-    filter_placement: str = parameter("reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.")
-    predict_fraction: float = parameter(0.5, "1", "Torque outputs M1, M2 only (a plant in torque mode): the law uses theta + omega t_p and the rest angle at t + t_p, t_p = this fraction of the last communication step (1/2 cancels the hold's half-step delay). The muscle command needs none.")
-    gait_update: str = parameter("beat", "", "When the gait (f, a) follows the table: 'beat' (once per tail beat, from the step boundary after the reference phase crosses a multiple of 2 pi, as a central pattern generator) or 'step' (every communication step).")
-    A1: float = parameter(0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4).")
-    A2: float = parameter(1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4).")
-    phi: float = parameter(-math.pi / 2, "rad", "Phase of theta21* relative to theta10* (Eq. 2); negative: the tail lags (head-first swimming).")
-    Kp: float = parameter(0.5, "1", "Speed loop proportional gain on the commanded speed.")
-    Ki: float = parameter(1.0, "1/s", "Speed loop integral gain on the commanded speed.")
-    speed_filter_tau: float = parameter(0.2, "s", "Time constant of a first-order filter on the measured speed used by the speed loop and Kv (0: none).")
-    v_cmd_min: float = parameter(0.0, "m/s", "Lower limit of the commanded speed (table input); the integrator stops at the limits.")
-    v_cmd_max: float = parameter(2.0, "m/s", "Upper limit of the commanded speed (table input).")
-    v_cmd_rate: float = parameter(0.2, "m/s2", "Slew-rate limit of the commanded speed, so the gait changes over several tail beats (0: none).")
-    table: str = parameter("robot", "", "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'bio' (Bainbridge frequency, Strouhal amplitude) or a table file path.")
-    strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.")
-    body_length: float = parameter(0.6, "m", "Fish length L of Bainbridge's relation (bio table).")
-    L1: float = parameter(0.24, "m", "Body link length, for the tail-tip excursion of the bio table's amplitude.")
-    L2: float = parameter(0.16, "m", "Tail link length, for the tail-tip excursion of the bio table's amplitude.")
-    open_loop_frequency: float = parameter(0.0, "Hz", "If positive: fixed tail-beat frequency, no table and no speed loop (open-loop gait).")
-    open_loop_amplitude: float = parameter(1.0, "1", "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0).")
-    spindle: str = parameter("fuzzy", "", "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17).")
-    spindle_tau: float = parameter(0.01, "s", "Time constant of a first-order low-pass on the spindle feedback e before it enters the stiffness (0: none); keeps the velocity-dependent stiffness from chattering at a 1 ms step.")
-    fuzzy_min_frequency: float = parameter(0.5, "Hz", "Floor of the frequency that normalises the fuzzy spindle's velocity input.")
-    fuzzy_min_amplitude: float = parameter(0.05, "1", "Floor of the amplitude scale that normalises the fuzzy spindle's inputs.")
-    hasan_b: float = parameter(1.0, "1/s", "Hasan spindle: polar-region velocity constant b of Eq. 15 (lengths per rest length).")
-    hasan_c: float = parameter(2.0, "1", "Hasan spindle: c = 1 + k_sensory / k_polar of Eq. 15 (> 1).")
-    hasan_g: float = parameter(0.5, "1", "Hasan spindle: polar-region rest length g of Eq. 15 (per rest length; 0 < g < x0).")
-    hasan_N: float = parameter(3.0, "1", "Hasan spindle: encoder sensitivity N of Eq. 16 (per rest length).")
-    hasan_x0: float = parameter(1.0, "1", "Hasan spindle: muscle length at theta = 0 (normalised: 1).")
-    hasan_strain: float = parameter(0.05, "1/rad", "Hasan spindle: muscle strain per radian of joint angle (moment arm / rest length).")
-    reflex_delay: float = parameter(0.03, "s", "Hasan spindle: spinal reflex delay of Eq. 17.")
+    mode: str = parameter(
+        "VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0)."
+    )
+    K1: float = parameter(
+        5.0,
+        "1/rad",
+        "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.",
+    )
+    K2: float = parameter(
+        16.0, "1/rad", "Joint 2 stiffness (Table 2), per unit of M_max2."
+    )
+    H1: float = parameter(
+        1.0,
+        "1/rad",
+        "Joint 1 spindle feedback intensity (Table 2), per unit of M_max1 (VMM only).",
+    )
+    H2: float = parameter(
+        9.0,
+        "1/rad",
+        "Joint 2 spindle feedback intensity (Table 2), per unit of M_max2 (VMM only).",
+    )
+    Kv1: float = parameter(
+        0.1,
+        "s/(m.rad)",
+        "Joint 1 speed-deviation gain (Table 2), per unit of M_max1 (VMM only).",
+    )
+    Kv2: float = parameter(
+        0.1,
+        "s/(m.rad)",
+        "Joint 2 speed-deviation gain (Table 2), per unit of M_max2 (VMM only).",
+    )
+    M_max1: float = parameter(
+        DEFAULT_M_MAX1,
+        "N.m",
+        "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.",
+    )
+    M_max2: float = parameter(
+        DEFAULT_M_MAX2,
+        "N.m",
+        "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.",
+    )
+    bracket_min: float = parameter(
+        0.0,
+        "1/rad",
+        "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness).",
+    )
+    tau_ed: float = parameter(
+        0.1,
+        "s",
+        "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).",
+    )
+    filter_placement: str = parameter(
+        "reference",
+        "",
+        "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.",
+    )
+    predict_fraction: float = parameter(
+        0.5,
+        "1",
+        "Torque outputs M1, M2 only (a plant in torque mode): the law uses theta + omega t_p and the rest angle at t + t_p, t_p = this fraction of the last communication step (1/2 cancels the hold's half-step delay). The muscle command needs none.",
+    )
+    gait_update: str = parameter(
+        "beat",
+        "",
+        "When the gait (f, a) follows the table: 'beat' (once per tail beat, from the step boundary after the reference phase crosses a multiple of 2 pi, as a central pattern generator) or 'step' (every communication step).",
+    )
+    A1: float = parameter(
+        0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4)."
+    )
+    A2: float = parameter(
+        1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4)."
+    )
+    phi: float = parameter(
+        -math.pi / 2,
+        "rad",
+        "Phase of theta21* relative to theta10* (Eq. 2); negative: the tail lags (head-first swimming).",
+    )
+    Kp: float = parameter(
+        0.5, "1", "Speed loop proportional gain on the commanded speed."
+    )
+    Ki: float = parameter(
+        1.0, "1/s", "Speed loop integral gain on the commanded speed."
+    )
+    speed_filter_tau: float = parameter(
+        0.2,
+        "s",
+        "Time constant of a first-order filter on the measured speed used by the speed loop and Kv (0: none).",
+    )
+    v_cmd_min: float = parameter(
+        0.0,
+        "m/s",
+        "Lower limit of the commanded speed (table input); the integrator stops at the limits.",
+    )
+    v_cmd_max: float = parameter(
+        2.0, "m/s", "Upper limit of the commanded speed (table input)."
+    )
+    v_cmd_rate: float = parameter(
+        0.2,
+        "m/s2",
+        "Slew-rate limit of the commanded speed, so the gait changes over several tail beats (0: none).",
+    )
+    table: str = parameter(
+        "robot",
+        "",
+        "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'bio' (Bainbridge frequency, Strouhal amplitude) or a table file path.",
+    )
+    strouhal: float = parameter(
+        0.3, "1", "Strouhal number f A_pp / U of the bio table."
+    )
+    body_length: float = parameter(
+        0.6, "m", "Fish length L of Bainbridge's relation (bio table)."
+    )
+    L1: float = parameter(
+        0.24,
+        "m",
+        "Body link length, for the tail-tip excursion of the bio table's amplitude.",
+    )
+    L2: float = parameter(
+        0.16,
+        "m",
+        "Tail link length, for the tail-tip excursion of the bio table's amplitude.",
+    )
+    open_loop_frequency: float = parameter(
+        0.0,
+        "Hz",
+        "If positive: fixed tail-beat frequency, no table and no speed loop (open-loop gait).",
+    )
+    open_loop_amplitude: float = parameter(
+        1.0,
+        "1",
+        "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0).",
+    )
+    spindle: str = parameter(
+        "fuzzy",
+        "",
+        "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17).",
+    )
+    spindle_tau: float = parameter(
+        0.01,
+        "s",
+        "Time constant of a first-order low-pass on the spindle feedback e before it enters the stiffness (0: none); keeps the velocity-dependent stiffness from chattering at a 1 ms step.",
+    )
+    fuzzy_min_frequency: float = parameter(
+        0.5,
+        "Hz",
+        "Floor of the frequency that normalises the fuzzy spindle's velocity input.",
+    )
+    fuzzy_min_amplitude: float = parameter(
+        0.05,
+        "1",
+        "Floor of the amplitude scale that normalises the fuzzy spindle's inputs.",
+    )
+    spindle_normalisation: str = parameter(
+        "followed",
+        "",
+        "Amplitude that normalises the fuzzy spindle's inputs: 'followed' (the d(s)-filtered reference's, |d(j 2 pi f)| a A_i, which the joint tracks) or 'given' (the Eq. 2 amplitude a A_i before d(s)).",
+    )
+    hasan_b: float = parameter(
+        1.0,
+        "1/s",
+        "Hasan spindle: polar-region velocity constant b of Eq. 15 (lengths per rest length).",
+    )
+    hasan_c: float = parameter(
+        2.0, "1", "Hasan spindle: c = 1 + k_sensory / k_polar of Eq. 15 (> 1)."
+    )
+    hasan_g: float = parameter(
+        0.5,
+        "1",
+        "Hasan spindle: polar-region rest length g of Eq. 15 (per rest length; 0 < g < x0).",
+    )
+    hasan_N: float = parameter(
+        3.0, "1", "Hasan spindle: encoder sensitivity N of Eq. 16 (per rest length)."
+    )
+    hasan_x0: float = parameter(
+        1.0, "1", "Hasan spindle: muscle length at theta = 0 (normalised: 1)."
+    )
+    hasan_strain: float = parameter(
+        0.05,
+        "1/rad",
+        "Hasan spindle: muscle strain per radian of joint angle (moment arm / rest length).",
+    )
+    reflex_delay: float = parameter(
+        0.03, "s", "Hasan spindle: spinal reflex delay of Eq. 17."
+    )
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -100,31 +245,89 @@ class FishControllerParameters:
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"{f.name}: expected a finite number, got {value}")
         if self.mode not in MODES:
-            raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
+            raise ValueError(
+                f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}"
+            )
         if self.filter_placement not in PLACEMENTS:
-            raise ValueError(f"filter_placement: expected one of {', '.join(PLACEMENTS)}, got {self.filter_placement!r}")
+            raise ValueError(
+                f"filter_placement: expected one of {', '.join(PLACEMENTS)}, got {self.filter_placement!r}"
+            )
         if self.spindle not in SPINDLES:
-            raise ValueError(f"spindle: expected one of {', '.join(SPINDLES)}, got {self.spindle!r}")
-        for name in ("tau_ed", "M_max1", "M_max2", "body_length", "L1", "L2", "hasan_b", "hasan_N",
-                     "hasan_x0", "fuzzy_min_frequency", "fuzzy_min_amplitude"):
+            raise ValueError(
+                f"spindle: expected one of {', '.join(SPINDLES)}, got {self.spindle!r}"
+            )
+        for name in (
+            "tau_ed",
+            "M_max1",
+            "M_max2",
+            "body_length",
+            "L1",
+            "L2",
+            "hasan_b",
+            "hasan_N",
+            "hasan_x0",
+            "fuzzy_min_frequency",
+            "fuzzy_min_amplitude",
+        ):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name}: expected a positive value, got {getattr(self, name)}")
+                raise ValueError(
+                    f"{name}: expected a positive value, got {getattr(self, name)}"
+                )
+        if self.spindle_normalisation not in NORMALISATIONS:
+            raise ValueError(
+                f"spindle_normalisation: expected one of {', '.join(NORMALISATIONS)}, "
+                f"got {self.spindle_normalisation!r}"
+            )
         if self.gait_update not in GAIT_UPDATES:
-            raise ValueError(f"gait_update: expected one of {', '.join(GAIT_UPDATES)}, got {self.gait_update!r}")
-        for name in ("bracket_min", "predict_fraction", "Kp", "Ki", "speed_filter_tau", "strouhal", "open_loop_frequency",
-                     "open_loop_amplitude", "reflex_delay", "v_cmd_rate", "spindle_tau", "K1", "K2", "H1", "H2", "Kv1", "Kv2", "A1", "A2", "hasan_strain"):
+            raise ValueError(
+                f"gait_update: expected one of {', '.join(GAIT_UPDATES)}, got {self.gait_update!r}"
+            )
+        for name in (
+            "bracket_min",
+            "predict_fraction",
+            "Kp",
+            "Ki",
+            "speed_filter_tau",
+            "strouhal",
+            "open_loop_frequency",
+            "open_loop_amplitude",
+            "reflex_delay",
+            "v_cmd_rate",
+            "spindle_tau",
+            "K1",
+            "K2",
+            "H1",
+            "H2",
+            "Kv1",
+            "Kv2",
+            "A1",
+            "A2",
+            "hasan_strain",
+        ):
             if getattr(self, name) < 0:
-                raise ValueError(f"{name}: expected a non-negative value, got {getattr(self, name)}")
+                raise ValueError(
+                    f"{name}: expected a non-negative value, got {getattr(self, name)}"
+                )
         if self.v_cmd_max <= self.v_cmd_min:
-            raise ValueError(f"v_cmd_max: expected more than v_cmd_min = {self.v_cmd_min}, got {self.v_cmd_max}")
+            raise ValueError(
+                f"v_cmd_max: expected more than v_cmd_min = {self.v_cmd_min}, got {self.v_cmd_max}"
+            )
         if self.v_cmd_min < 0:
-            raise ValueError(f"v_cmd_min: expected a non-negative value, got {self.v_cmd_min}")
+            raise ValueError(
+                f"v_cmd_min: expected a non-negative value, got {self.v_cmd_min}"
+            )
         if self.hasan_c <= 1:
-            raise ValueError(f"hasan_c: expected more than 1 (c = 1 + k_sensory / k_polar), got {self.hasan_c}")
+            raise ValueError(
+                f"hasan_c: expected more than 1 (c = 1 + k_sensory / k_polar), got {self.hasan_c}"
+            )
         if not 0 < self.hasan_g < self.hasan_x0:
-            raise ValueError(f"hasan_g: expected 0 < g < hasan_x0 = {self.hasan_x0}, got {self.hasan_g}")
+            raise ValueError(
+                f"hasan_g: expected 0 < g < hasan_x0 = {self.hasan_x0}, got {self.hasan_g}"
+            )
         if self.table not in ("bio", "robot") and not Path(self.table).is_file():
-            raise ValueError(f"table: expected 'bio', 'robot' or the path of an existing table file, got {self.table!r} (no such file)")
+            raise ValueError(
+                f"table: expected 'bio', 'robot' or the path of an existing table file, got {self.table!r} (no such file)"
+            )
 
 
 @functools.lru_cache(maxsize=16)
@@ -132,12 +335,25 @@ def _bio_table_cached(*args: float) -> LookupTable:
     return bio_table(*args)
 
 
-def make_table(p: FishControllerParameters, data_dir: Path | None = None) -> LookupTable:
+def make_table(
+    p: FishControllerParameters, data_dir: Path | None = None
+) -> LookupTable:
     """The gait table selected by the parameters ``p`` (see :mod:`.table`); 'robot' is read from ``data_dir``."""
     if p.table == "bio":
-        return _bio_table_cached(p.body_length, p.strouhal, p.A1, p.A2, p.phi, p.L1, p.L2, max(p.v_cmd_max, 0.1))
+        return _bio_table_cached(
+            p.body_length,
+            p.strouhal,
+            p.A1,
+            p.A2,
+            p.phi,
+            p.L1,
+            p.L2,
+            max(p.v_cmd_max, 0.1),
+        )
     if p.table == "robot":
-        return read_table_file(ROBOT_TABLE if data_dir is None else Path(data_dir) / ROBOT_TABLE.name)
+        return read_table_file(
+            ROBOT_TABLE if data_dir is None else Path(data_dir) / ROBOT_TABLE.name
+        )
     return read_table_file(p.table)
 
 
@@ -165,49 +381,152 @@ class FishControllerModel(Component):
     _J2 = ("v_ref", "speed", "theta21", "omega21")
     _GAIT = ("v_ref", "speed")
     OUTPUTS = (
-        Port("M1", "N.m", "Joint 1 torque k1 (theta10_rest - theta10), predicted t_p ahead, for a plant in torque mode (filter_placement 'torque': d(s) of it).", depends_on=_J1),
-        Port("M2", "N.m", "Joint 2 torque k2 (theta21_rest - theta21), predicted t_p ahead, for a plant in torque mode (filter_placement 'torque': d(s) of it).", depends_on=_J2),
-        Port("theta10_ref", "rad", "Given angle theta10* of Eq. 2 (before d(s)).", depends_on=_GAIT),
-        Port("theta21_ref", "rad", "Given angle theta21* of Eq. 2 (before d(s)).", depends_on=_GAIT),
-        Port("e1", "1", "Joint 1 spindle feedback e1(theta10, omega10), as it enters k1.", depends_on=_J1),
-        Port("e2", "1", "Joint 2 spindle feedback e2(theta21, omega21), as it enters k2.", depends_on=_J2),
-        Port("frequency", "Hz", "Tail-beat frequency f in force (from the table).", depends_on=_GAIT),
-        Port("amplitude", "1", "Amplitude scale a in force (theta10* amplitude a A1, theta21* a A2).", depends_on=_GAIT),
-        Port("v_cmd", "m/s", "Commanded speed: the table's input set by the speed loop.", depends_on=_GAIT),
-        Port("phase", "rad", "Reference phase 2 pi int f dt (not wrapped; whole tail beats are multiples of 2 pi).", depends_on=()),
-        Port("k1", "N.m/rad", "Joint 1 muscle stiffness M_max1 max(bracket_min, Kv1 (v* - v) + H1 e1 + K1) (Eq. 24).", depends_on=_J1),
-        Port("k1_rate", "N.m/(rad.s)", "Rate of k1 over the next step, the secant of its filter updates (0 while clamped, and for PM).", depends_on=_J1),
-        Port("theta10_rest", "rad", "Joint 1 muscle rest angle: theta10* after d(s) (filter_placement 'reference'), else theta10*.", depends_on=_GAIT),
+        Port(
+            "M1",
+            "N.m",
+            "Joint 1 torque k1 (theta10_rest - theta10), predicted t_p ahead, for a plant in torque mode (filter_placement 'torque': d(s) of it).",
+            depends_on=_J1,
+        ),
+        Port(
+            "M2",
+            "N.m",
+            "Joint 2 torque k2 (theta21_rest - theta21), predicted t_p ahead, for a plant in torque mode (filter_placement 'torque': d(s) of it).",
+            depends_on=_J2,
+        ),
+        Port(
+            "theta10_ref",
+            "rad",
+            "Given angle theta10* of Eq. 2 (before d(s)).",
+            depends_on=_GAIT,
+        ),
+        Port(
+            "theta21_ref",
+            "rad",
+            "Given angle theta21* of Eq. 2 (before d(s)).",
+            depends_on=_GAIT,
+        ),
+        Port(
+            "e1",
+            "1",
+            "Joint 1 spindle feedback e1(theta10, omega10), as it enters k1.",
+            depends_on=_J1,
+        ),
+        Port(
+            "e2",
+            "1",
+            "Joint 2 spindle feedback e2(theta21, omega21), as it enters k2.",
+            depends_on=_J2,
+        ),
+        Port(
+            "frequency",
+            "Hz",
+            "Tail-beat frequency f in force (from the table).",
+            depends_on=_GAIT,
+        ),
+        Port(
+            "amplitude",
+            "1",
+            "Amplitude scale a in force (theta10* amplitude a A1, theta21* a A2).",
+            depends_on=_GAIT,
+        ),
+        Port(
+            "v_cmd",
+            "m/s",
+            "Commanded speed: the table's input set by the speed loop.",
+            depends_on=_GAIT,
+        ),
+        Port(
+            "phase",
+            "rad",
+            "Reference phase 2 pi int f dt (not wrapped; whole tail beats are multiples of 2 pi).",
+            depends_on=(),
+        ),
+        Port(
+            "k1",
+            "N.m/rad",
+            "Joint 1 muscle stiffness M_max1 max(bracket_min, Kv1 (v* - v) + H1 e1 + K1) (Eq. 24).",
+            depends_on=_J1,
+        ),
+        Port(
+            "k1_rate",
+            "N.m/(rad.s)",
+            "Rate of k1 over the next step, the secant of its filter updates (0 while clamped, and for PM).",
+            depends_on=_J1,
+        ),
+        Port(
+            "theta10_rest",
+            "rad",
+            "Joint 1 muscle rest angle: theta10* after d(s) (filter_placement 'reference'), else theta10*.",
+            depends_on=_GAIT,
+        ),
         Port("theta10_rest_rate", "rad/s", "d(theta10_rest)/dt.", depends_on=_GAIT),
         Port("theta10_rest_acc", "rad/s2", "d2(theta10_rest)/dt2.", depends_on=_GAIT),
         Port("theta10_rest_jerk", "rad/s3", "d3(theta10_rest)/dt3.", depends_on=_GAIT),
-        Port("k2", "N.m/rad", "Joint 2 muscle stiffness M_max2 max(bracket_min, Kv2 (v* - v) + H2 e2 + K2) (Eq. 24).", depends_on=_J2),
-        Port("k2_rate", "N.m/(rad.s)", "Rate of k2 over the next step, the secant of its filter updates (0 while clamped, and for PM).", depends_on=_J2),
-        Port("theta21_rest", "rad", "Joint 2 muscle rest angle: theta21* after d(s) (filter_placement 'reference'), else theta21*.", depends_on=_GAIT),
+        Port(
+            "k2",
+            "N.m/rad",
+            "Joint 2 muscle stiffness M_max2 max(bracket_min, Kv2 (v* - v) + H2 e2 + K2) (Eq. 24).",
+            depends_on=_J2,
+        ),
+        Port(
+            "k2_rate",
+            "N.m/(rad.s)",
+            "Rate of k2 over the next step, the secant of its filter updates (0 while clamped, and for PM).",
+            depends_on=_J2,
+        ),
+        Port(
+            "theta21_rest",
+            "rad",
+            "Joint 2 muscle rest angle: theta21* after d(s) (filter_placement 'reference'), else theta21*.",
+            depends_on=_GAIT,
+        ),
         Port("theta21_rest_rate", "rad/s", "d(theta21_rest)/dt.", depends_on=_GAIT),
         Port("theta21_rest_acc", "rad/s2", "d2(theta21_rest)/dt2.", depends_on=_GAIT),
         Port("theta21_rest_jerk", "rad/s3", "d3(theta21_rest)/dt3.", depends_on=_GAIT),
     )
 
-    def __init__(self, params: FishControllerParameters | None = None, data_dir: Path | None = None) -> None:
+    def __init__(
+        self,
+        params: FishControllerParameters | None = None,
+        data_dir: Path | None = None,
+    ) -> None:
         super().__init__(params, data_dir)
         self.initialize(0.0, self.default_inputs())
 
     # -- set-up ---------------------------------------------------------------------------------------
     def _setup(self) -> None:
         p = self.params
-        self._table = None if p.open_loop_frequency > 0 else make_table(p, self.data_dir)
+        self._table = (
+            None if p.open_loop_frequency > 0 else make_table(p, self.data_dir)
+        )
         self._vmm = p.mode == "VMM"
         self._fuzzy = FuzzySpindle() if p.spindle == "fuzzy" else None
         self._hasan = None
         if p.spindle == "hasan":
-            self._hasan = HasanSpindle(p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain,
-                                       p.tau_ed, p.reflex_delay)
-        self._h_cache = (None, 0.0, 0.0, 0.0)  # (h, d(s), speed filter, spindle low-pass factors)
-        self._law_cache = (None, None)  # (inputs, result) of the last evaluation at the current state
+            self._hasan = HasanSpindle(
+                p.hasan_b,
+                p.hasan_c,
+                p.hasan_g,
+                p.hasan_N,
+                p.hasan_x0,
+                p.hasan_strain,
+                p.tau_ed,
+                p.reflex_delay,
+            )
+        self._h_cache = (
+            None,
+            0.0,
+            0.0,
+            0.0,
+        )  # (h, d(s), speed filter, spindle low-pass factors)
+        self._law_cache = (
+            None,
+            None,
+        )  # (inputs, result) of the last evaluation at the current state
         self._torque_filter = p.filter_placement == "torque"
         self._ref_filter = p.filter_placement == "reference"
         self._per_beat = p.gait_update == "beat" and self._table is not None
+        self._follow_gain = p.spindle_normalisation == "followed" and self._ref_filter
 
     def initialize(self, t0: float, u: np.ndarray) -> None:
         """State at ``t0`` [s]: phase 0, integrator 0, filters at rest at the measured angles and speed."""
@@ -220,14 +539,18 @@ class FishControllerModel(Component):
         self._vf = speed
         # the slewed command starts at the gait that matches the speed the fish has now
         self._vc = min(p.v_cmd_max, max(p.v_cmd_min, speed))
-        self._gait = self._table(self._vc) if self._per_beat else (0.0, 0.0)  # (f, a) latched per beat
+        self._gait = (
+            self._table(self._vc) if self._per_beat else (0.0, 0.0)
+        )  # (f, a) latched per beat
         self._rf1, self._rf2 = th1, th2  # reference filter starts at the current pose
-        self._y1 = self._y2 = 0.0        # torque filter starts at zero torque
-        self._ef1 = self._ef2 = 0.0      # spindle low-pass starts silent
-        self._tp = 0.0                   # prediction time of the torque outputs [s]; set by step()
+        self._y1 = self._y2 = 0.0  # torque filter starts at zero torque
+        self._ef1 = self._ef2 = 0.0  # spindle low-pass starts silent
+        self._tp = 0.0  # prediction time of the torque outputs [s]; set by step()
         # d/dt of the speed filter and spindle low-pass per unit difference: tangents until the first step
-        self._rate_factors = (1.0 / p.speed_filter_tau if p.speed_filter_tau > 0 else 0.0,
-                              1.0 / p.spindle_tau if p.spindle_tau > 0 else 0.0)
+        self._rate_factors = (
+            1.0 / p.speed_filter_tau if p.speed_filter_tau > 0 else 0.0,
+            1.0 / p.spindle_tau if p.spindle_tau > 0 else 0.0,
+        )
         self._law_cache = (None, None)
         if self._hasan is not None:
             self._sp1 = self._hasan.initial_state(th1, self.t)
@@ -236,14 +559,45 @@ class FishControllerModel(Component):
             self._sp1 = self._sp2 = None
 
     def get_state(self) -> tuple:
-        return (self.t, self._phase, self._gait, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1,
-                self._y2, self._ef1, self._ef2, self._tp, self._rate_factors, copy.deepcopy(self._sp1),
-                copy.deepcopy(self._sp2))
+        return (
+            self.t,
+            self._phase,
+            self._gait,
+            self._integral,
+            self._vf,
+            self._vc,
+            self._rf1,
+            self._rf2,
+            self._y1,
+            self._y2,
+            self._ef1,
+            self._ef2,
+            self._tp,
+            self._rate_factors,
+            copy.deepcopy(self._sp1),
+            copy.deepcopy(self._sp2),
+        )
 
     def set_state(self, state: tuple) -> None:
         self._law_cache = (None, None)
-        (self.t, self._phase, self._gait, self._integral, self._vf, self._vc, self._rf1, self._rf2, self._y1,
-         self._y2, self._ef1, self._ef2, self._tp, self._rate_factors, sp1, sp2) = state
+        (
+            self.t,
+            self._phase,
+            self._gait,
+            self._integral,
+            self._vf,
+            self._vc,
+            self._rf1,
+            self._rf2,
+            self._y1,
+            self._y2,
+            self._ef1,
+            self._ef2,
+            self._tp,
+            self._rate_factors,
+            sp1,
+            sp2,
+        ) = state
         self._sp1, self._sp2 = copy.deepcopy(sp1), copy.deepcopy(sp2)
 
     # -- the control law ------------------------------------------------------------------------------
@@ -268,18 +622,25 @@ class FishControllerModel(Component):
             v_unsat = v_ref + p.Kp * ev + p.Ki * self._integral
             v_cmd = min(p.v_cmd_max, max(p.v_cmd_min, v_unsat))
             if p.v_cmd_rate > 0:
-                v_cmd = self._vc  # the slewed command; step() moves it toward the PI's value
+                v_cmd = (
+                    self._vc
+                )  # the slewed command; step() moves it toward the PI's value
             f, a = self._gait if self._per_beat else self._table(v_cmd)
         ph = self._phase
         w = _TWO_PI * f
         sn1, cs1 = math.sin(ph), math.cos(ph)
         sn2, cs2 = math.sin(ph + p.phi), math.cos(ph + p.phi)
         A1, A2 = a * p.A1, a * p.A2
-        r1, r2 = A1 * sn1, A2 * sn2                        # Eq. 2
+        r1, r2 = A1 * sn1, A2 * sn2  # Eq. 2
         # spindle feedback e_i(theta_i, omega_i) (Eq. 26: the second argument is the angular velocity)
         if self._fuzzy is not None:
             sa = max(a, p.fuzzy_min_amplitude)
             wn = _TWO_PI * max(f, p.fuzzy_min_frequency)
+            if self._follow_gain:
+                # the joint follows the d(s)-filtered reference, whose amplitude is |d(j w)| a A_i: normalised by
+                # it, angle and velocity span about +-1 over a beat (by a A_i only +-0.54 at 2.5 Hz)
+                wt = wn * p.tau_ed
+                sa /= math.sqrt(1.0 + wt * wt)
             s1, s2 = sa * p.A1, sa * p.A2
             e1 = self._fuzzy(th1 / s1, om1 / (wn * s1)) if s1 > 0 else 0.0
             e2 = self._fuzzy(th2 / s2, om2 / (wn * s2)) if s2 > 0 else 0.0
@@ -292,7 +653,10 @@ class FishControllerModel(Component):
         rv, re = self._rate_factors
         de1 = de2 = 0.0
         if p.spindle_tau > 0:
-            e1, e2 = self._ef1, self._ef2  # the low-passed feedback; step() feeds it the raw values
+            e1, e2 = (
+                self._ef1,
+                self._ef2,
+            )  # the low-passed feedback; step() feeds it the raw values
             de1, de2 = re * (e1_raw - e1), re * (e2_raw - e2)
         dvf = rv * (speed - self._vf)
         # stiffness bracket of Eq. 24 and its rate; PM is the same with H = Kv = 0
@@ -323,17 +687,49 @@ class FishControllerModel(Component):
         # the torque law (Eq. 24 / 26 with the torque scale), t_p ahead: it is held over the next step
         tp = self._tp
         if tp > 0:
-            m1 = k1 * (g1 + tp * (g1d + tp * (0.5 * g1dd + tp * g1ddd / 6.0)) - th1 - om1 * tp)
-            m2 = k2 * (g2 + tp * (g2d + tp * (0.5 * g2dd + tp * g2ddd / 6.0)) - th2 - om2 * tp)
+            m1 = k1 * (
+                g1 + tp * (g1d + tp * (0.5 * g1dd + tp * g1ddd / 6.0)) - th1 - om1 * tp
+            )
+            m2 = k2 * (
+                g2 + tp * (g2d + tp * (0.5 * g2dd + tp * g2ddd / 6.0)) - th2 - om2 * tp
+            )
         else:
             m1, m2 = k1 * (g1 - th1), k2 * (g2 - th2)
-        return (ev, v_unsat, v_cmd, f, a, r1, r2, e1, e2, m1, m2, e1_raw, e2_raw,
-                (k1, p.M_max1 * db1, g1, g1d, g1dd, g1ddd, k2, p.M_max2 * db2, g2, g2d, g2dd, g2ddd))
+        return (
+            ev,
+            v_unsat,
+            v_cmd,
+            f,
+            a,
+            r1,
+            r2,
+            e1,
+            e2,
+            m1,
+            m2,
+            e1_raw,
+            e2_raw,
+            (
+                k1,
+                p.M_max1 * db1,
+                g1,
+                g1d,
+                g1dd,
+                g1ddd,
+                k2,
+                p.M_max2 * db2,
+                g2,
+                g2d,
+                g2dd,
+                g2ddd,
+            ),
+        )
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         """Outputs ordered as OUTPUTS at the current time for the inputs ``u`` (ordered as INPUTS)."""
-        (_, _, v_cmd, f, a, r1, r2, e1, e2, m1, m2, _, _,
-         muscle) = self._law(tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u)))
+        (_, _, v_cmd, f, a, r1, r2, e1, e2, m1, m2, _, _, muscle) = self._law(
+            tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u))
+        )
         if self._torque_filter:
             m1, m2 = self._y1, self._y2  # Eq. 26: the torque is the filter's state
         return np.array([m1, m2, r1, r2, e1, e2, f, a, v_cmd, self._phase, *muscle])
@@ -343,9 +739,12 @@ class FishControllerModel(Component):
         cache = self._h_cache
         if cache[0] != h:
             p = self.params
-            cache = (h, math.exp(-h / p.tau_ed),
-                     math.exp(-h / p.speed_filter_tau) if p.speed_filter_tau > 0 else 0.0,
-                     math.exp(-h / p.spindle_tau) if p.spindle_tau > 0 else 0.0)
+            cache = (
+                h,
+                math.exp(-h / p.tau_ed),
+                math.exp(-h / p.speed_filter_tau) if p.speed_filter_tau > 0 else 0.0,
+                math.exp(-h / p.spindle_tau) if p.spindle_tau > 0 else 0.0,
+            )
             self._h_cache = cache
         return cache[1:]
 
@@ -359,7 +758,9 @@ class FishControllerModel(Component):
         ph0, ph1 = self._phase, self._phase + _TWO_PI * f * dt
         if self._ref_filter:
             wt = _TWO_PI * f * p.tau_ed
-            gain = a / (1.0 + wt * wt)  # g_ss = a A (sin psi - w tau cos psi) / (1 + (w tau)^2)
+            gain = a / (
+                1.0 + wt * wt
+            )  # g_ss = a A (sin psi - w tau cos psi) / (1 + (w tau)^2)
             decay = math.exp(-dt / p.tau_ed)
             for attr, amp, off in (("_rf1", p.A1, 0.0), ("_rf2", p.A2, p.phi)):
                 ss0 = gain * amp * (math.sin(ph0 + off) - wt * math.cos(ph0 + off))
@@ -370,9 +771,11 @@ class FishControllerModel(Component):
     def step_problem(self, h: float) -> str | None:
         """Why a communication step of ``h`` [s] is refused: more than ``MAX_SUBSTEPS`` Hasan-spindle substeps."""
         if self._hasan is not None and not h / self._hasan.max_substep <= MAX_SUBSTEPS:
-            return (f"spindle: the Hasan spindle integrates a communication step of {h!r} s in substeps of at most "
-                    f"{self._hasan.max_substep!r} s, {h / self._hasan.max_substep:.3g} of them; expected at most "
-                    f"10^{round(math.log10(MAX_SUBSTEPS))} (a step of at most {MAX_SUBSTEPS * self._hasan.max_substep:g} s)")
+            return (
+                f"spindle: the Hasan spindle integrates a communication step of {h!r} s in substeps of at most "
+                f"{self._hasan.max_substep!r} s, {h / self._hasan.max_substep:.3g} of them; expected at most "
+                f"10^{round(math.log10(MAX_SUBSTEPS))} (a step of at most {MAX_SUBSTEPS * self._hasan.max_substep:g} s)"
+            )
         return None
 
     def step(self, t: float, h: float, u: np.ndarray) -> None:
@@ -389,10 +792,14 @@ class FishControllerModel(Component):
             raise ValueError(problem)
         p = self.params
         uu = tuple(u.tolist()) if isinstance(u, np.ndarray) else tuple(map(float, u))
-        ev, v_unsat, v_cmd, f, a, r1, r2, _, _, m1, m2, e1_raw, e2_raw, _ = self._law(uu)
+        ev, v_unsat, v_cmd, f, a, r1, r2, _, _, m1, m2, e1_raw, e2_raw, _ = self._law(
+            uu
+        )
         self._law_cache = (None, None)  # the state changes below
         ad, av, ae = self._factors(h)
-        self._tp = p.predict_fraction * h  # the prediction of the torque outputs after this step
+        self._tp = (
+            p.predict_fraction * h
+        )  # the prediction of the torque outputs after this step
         # the reference and the phase, with the gait held over the step
         beat = math.floor(self._phase / _TWO_PI)
         self._advance_reference(h, f, a)
@@ -400,7 +807,9 @@ class FishControllerModel(Component):
         if self._table is not None:
             v_target = min(p.v_cmd_max, max(p.v_cmd_min, v_unsat))
             held_up = v_unsat >= p.v_cmd_max or (p.v_cmd_rate > 0 and v_target > v_cmd)
-            held_down = v_unsat <= p.v_cmd_min or (p.v_cmd_rate > 0 and v_target < v_cmd)
+            held_down = v_unsat <= p.v_cmd_min or (
+                p.v_cmd_rate > 0 and v_target < v_cmd
+            )
             if not ((held_up and ev > 0) or (held_down and ev < 0)):
                 self._integral += ev * h
             if p.v_cmd_rate > 0:
@@ -411,8 +820,10 @@ class FishControllerModel(Component):
         if self._per_beat and math.floor(self._phase / _TWO_PI) > beat:
             self._gait = self._table(self._vc if p.v_cmd_rate > 0 else v_cmd)
         # the stiffness's rate for the plant's hold: the secant of the filters over a step like this one
-        self._rate_factors = ((1.0 - av) / h if p.speed_filter_tau > 0 else 0.0,
-                              (1.0 - ae) / h if p.spindle_tau > 0 else 0.0)
+        self._rate_factors = (
+            (1.0 - av) / h if p.speed_filter_tau > 0 else 0.0,
+            (1.0 - ae) / h if p.spindle_tau > 0 else 0.0,
+        )
         # d(s) = 1 / (tau s + 1) on the torque for a held input: y+ = e^(-h/tau) y + (1 - e^(-h/tau)) x (Eq. 26)
         if self._torque_filter:
             self._y1 = ad * self._y1 + (1.0 - ad) * m1

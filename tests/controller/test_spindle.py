@@ -1,4 +1,5 @@
 """The fuzzy spindle surface and Hasan's spindle (Eq. 15-17) against independent references."""
+
 from __future__ import annotations
 
 import math
@@ -9,7 +10,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from fmus.controller.model import FishControllerModel, FishControllerParameters
-from fmus.controller.spindle import FUZZY_CENTRES, FUZZY_SIGMA, FuzzySpindle, HasanSpindle
+from fmus.controller.spindle import (
+    FUZZY_CENTRES,
+    FUZZY_SIGMA,
+    FuzzySpindle,
+    HasanSpindle,
+)
 
 GRID = np.linspace(-4.0, 4.0, 161)
 
@@ -25,7 +31,9 @@ def _sugeno(rules, x, y):
 
 def test_fuzzy_equals_the_written_out_rule_base():
     fz = FuzzySpindle()
-    worst = max(abs(fz(x, y) - _sugeno(fz.rules, x, y)) for x in GRID[::4] for y in GRID[::4])
+    worst = max(
+        abs(fz(x, y) - _sugeno(fz.rules, x, y)) for x in GRID[::4] for y in GRID[::4]
+    )
     assert worst < 1e-14
 
 
@@ -37,7 +45,9 @@ def test_fuzzy_surface_is_bounded_odd_and_monotone():
     odd = np.array([[fz(-x, -y) for y in GRID] for x in GRID])
     np.testing.assert_allclose(odd, -e, atol=1e-15, err_msg="e(-x, -y) = -e(x, y)")
     assert abs(fz(0.0, 0.0)) < 1e-16
-    assert np.all(np.diff(e, axis=0) >= -1e-15) and np.all(np.diff(e, axis=1) >= -1e-15), "rises with stretch and velocity"
+    assert np.all(np.diff(e, axis=0) >= -1e-15) and np.all(
+        np.diff(e, axis=1) >= -1e-15
+    ), "rises with stretch and velocity"
 
 
 def test_fuzzy_surface_is_smooth():
@@ -70,7 +80,16 @@ def test_fuzzy_is_fast():
 
 def _hasan():
     p = FishControllerParameters(spindle="hasan")
-    return p, HasanSpindle(p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain, p.tau_ed, p.reflex_delay)
+    return p, HasanSpindle(
+        p.hasan_b,
+        p.hasan_c,
+        p.hasan_g,
+        p.hasan_N,
+        p.hasan_x0,
+        p.hasan_strain,
+        p.tau_ed,
+        p.reflex_delay,
+    )
 
 
 def _ramp(h: float, omega: float = 3.0, duration: float = 0.6):
@@ -97,7 +116,9 @@ def _eq15_reference(p, t, omega):
         return [eps * omega - p.hasan_b * q**3]
 
     mu0 = (p.hasan_x0 - p.hasan_g) / p.hasan_c
-    sol = solve_ivp(rhs, (t[0], t[-1]), [mu0], t_eval=t, method="Radau", rtol=1e-11, atol=1e-13)
+    sol = solve_ivp(
+        rhs, (t[0], t[-1]), [mu0], t_eval=t, method="Radau", rtol=1e-11, atol=1e-13
+    )
     return sol.y[0]
 
 
@@ -122,7 +143,9 @@ def test_hasan_ramp_reaches_the_velocity_plateau_of_eq15():
     q = (p.hasan_c * mu[-1] - x_end + p.hasan_g) / (x_end - mu[-1] - p.hasan_g)
     xdot = p.hasan_strain * omega
     # quasi-steady only: x - mu - g keeps growing along the ramp, so q trails the plateau by a few per cent
-    assert q == pytest.approx((xdot * (1 - 1 / p.hasan_c) / p.hasan_b) ** (1 / 3), rel=0.1)
+    assert q == pytest.approx(
+        (xdot * (1 - 1 / p.hasan_c) / p.hasan_b) ** (1 / 3), rel=0.1
+    )
     # at the onset q = 0: the polar region does not yield and the sensory region takes all the stretch;
     # later it takes a falling share, towards 1/c
     assert (mu[1] - mu[0]) / (t[1] - t[0]) == pytest.approx(xdot, rel=1e-3)
@@ -131,7 +154,9 @@ def test_hasan_ramp_reaches_the_velocity_plateau_of_eq15():
 
 
 def _delay_run(h: float, n: int):
-    p = FishControllerParameters(spindle="hasan", open_loop_frequency=2.0, spindle_tau=0.0)  # the raw spindle
+    p = FishControllerParameters(
+        spindle="hasan", open_loop_frequency=2.0, spindle_tau=0.0
+    )  # the raw spindle
     m = FishControllerModel(p)
     t = np.arange(n) * h
     u = np.zeros(6)
@@ -157,4 +182,62 @@ def test_hasan_reflex_delay_is_exactly_30_ms():
 def test_hasan_reflex_delay_interpolates_between_steps():
     sp, t, r, e = _delay_run(7e-4, 500)
     k = t >= 0.03 + 7e-4
-    np.testing.assert_allclose(e[k], np.interp(t[k] - 0.03, t, r) - sp.r_rest, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        e[k], np.interp(t[k] - 0.03, t, r) - sp.r_rest, rtol=0, atol=1e-12
+    )
+
+
+@pytest.mark.parametrize(
+    "placement, normalisation, followed",
+    [
+        (
+            "reference",
+            "followed",
+            True,
+        ),  # the joint follows d(s) of Eq. 2: inputs normalised by |d(j w)| a A
+        (
+            "reference",
+            "given",
+            False,
+        ),  # by the Eq. 2 amplitude a A: the inputs span only |d(j w)|
+        ("none", "followed", True),  # no filter: the followed reference is Eq. 2 itself
+    ],
+)
+def test_fuzzy_inputs_span_plus_minus_one_on_the_followed_reference(
+    placement, normalisation, followed
+):
+    f, a, tau = 2.5, 0.8, 0.1
+    p = FishControllerParameters(
+        mode="VMM",
+        open_loop_frequency=f,
+        open_loop_amplitude=a,
+        spindle_tau=0.0,
+        tau_ed=tau,
+        filter_placement=placement,
+        spindle_normalisation=normalisation,
+    )
+    model = FishControllerModel(p)
+    w = 2 * math.pi * f
+    gain = (
+        abs(1.0 / (1.0 + 1j * w * tau)) if placement == "reference" else 1.0
+    )  # |d(j w)|
+    scale = 1.0 if followed else gain  # the normalised amplitude the spindle sees
+    fuzzy = FuzzySpindle()
+    for psi in np.linspace(0.0, 2 * math.pi, 17):
+        # both joints exactly on the steady response to their reference (any phase offset: e is memoryless)
+        th1, th2 = (
+            gain * a * p.A1 * math.sin(psi),
+            gain * a * p.A2 * math.sin(psi + 0.3),
+        )
+        om1, om2 = (
+            gain * a * p.A1 * w * math.cos(psi),
+            gain * a * p.A2 * w * math.cos(psi + 0.3),
+        )
+        y = model.outputs(np.array([0.4, 0.4, th1, th2, om1, om2]))
+        e1, e2 = y[4], y[5]
+        assert e1 == pytest.approx(
+            fuzzy(scale * math.sin(psi), scale * math.cos(psi)), abs=1e-12
+        )
+        assert e2 == pytest.approx(
+            fuzzy(scale * math.sin(psi + 0.3), scale * math.cos(psi + 0.3)), abs=1e-12
+        )
