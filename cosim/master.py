@@ -12,6 +12,7 @@ interrupted (Ctrl-C, SIGINT); 143
 terminated (SIGTERM); 129 hung up (SIGHUP, a closed terminal; ignored under ``nohup``). An interrupted,
 terminated or hung-up run keeps the rows it computed and its summary.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,8 +32,20 @@ import numpy as np
 from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
 from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
 from .watchdog import listen_to_signals
-from .scenario import (Interface, Problem, Scenario, ScenarioError, derive_order, one_line, recorded_columns,
-                       report_input_error, step_timeout_problem, time_grid_problems, validate, _step_of)
+from .scenario import (
+    Interface,
+    Problem,
+    Scenario,
+    ScenarioError,
+    derive_order,
+    one_line,
+    recorded_columns,
+    report_input_error,
+    step_timeout_problem,
+    time_grid_problems,
+    validate,
+    _step_of,
+)
 
 DEFAULT_VARIANT = "default"
 
@@ -45,7 +58,9 @@ class Outcome:
     out_dir: Path
     summary: dict[str, Any]
     results: dict[str, RunResult] = field(default_factory=dict)
-    tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # only with run_scenario(tables=True)
+    tables: dict[str, dict[str, np.ndarray]] = field(
+        default_factory=dict
+    )  # only with run_scenario(tables=True)
     plots: list[Path] = field(default_factory=list)
 
     @property
@@ -54,8 +69,12 @@ class Outcome:
 
 
 # -- scenario -> system ---------------------------------------------------------------------------------
-def load(path: str | Path, fmu_dir: Path | None = None, data: dict | None = None, out: Path | None = None
-         ) -> tuple[Scenario, dict[str, Interface]]:
+def load(
+    path: str | Path,
+    fmu_dir: Path | None = None,
+    data: dict | None = None,
+    out: Path | None = None,
+) -> tuple[Scenario, dict[str, Interface]]:
     """A validated scenario and its components' interfaces, from a JSON file or an SSP archive (``.ssp``).
 
     An ``.ssp`` is converted by :func:`cosim.ssp.validate_ssp` into the same scenario structure and validated
@@ -82,15 +101,22 @@ def _factory(name: str, iface: Interface, worker: bool = False):
     return lambda log: FmuSlave(iface.fmu_path, name, log=log)
 
 
-def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[tuple[str, str], Any] | None = None
-                 ) -> System:
+def build_system(
+    scn: Scenario,
+    interfaces: dict[str, Interface],
+    variant: dict[tuple[str, str], Any] | None = None,
+) -> System:
     """The runnable :class:`~cosim.algorithm.System` of a validated scenario with one variant's overrides."""
     variant = variant or {}
     comps = []
     for name, c in scn.components.items():
         start = dict(c.start)
         start.update({var: v for (comp, var), v in variant.items() if comp == name})
-        comps.append(ComponentSetup(name, _factory(name, interfaces[name], c.worker), start, c.step_multiple))
+        comps.append(
+            ComponentSetup(
+                name, _factory(name, interfaces[name], c.worker), start, c.step_multiple
+            )
+        )
     conns = [(c.src_comp, c.src_var, c.dst_comp, c.dst_var) for c in scn.connections]
     order, lagging = derive_order(list(scn.components), scn.connections)
     if scn.order:
@@ -104,17 +130,35 @@ def build_system(scn: Scenario, interfaces: dict[str, Interface], variant: dict[
             events.setdefault(ev.step, []).extend(ev.sets)
     record = recorded_columns(scn, interfaces)
     units = {(c, v): interfaces[c].variables[v].unit or "" for c, v in record}
-    types = {(c, v): _RECORDED_TYPE[interfaces[c].variables[v].type] for c, v in record
-             if interfaces[c].variables[v].type != "Real"}
-    return System(comps, conns, scn.start_time, scn.step, scn.n_steps, scn.algorithm, order, sweeps, events,
-                  record, units, types, step_timeout=scn.step_timeout)
+    types = {
+        (c, v): _RECORDED_TYPE[interfaces[c].variables[v].type]
+        for c, v in record
+        if interfaces[c].variables[v].type != "Real"
+    }
+    return System(
+        comps,
+        conns,
+        scn.start_time,
+        scn.step,
+        scn.n_steps,
+        scn.algorithm,
+        order,
+        sweeps,
+        events,
+        record,
+        units,
+        types,
+        step_timeout=scn.step_timeout,
+    )
 
 
 #: How a recorded variable's FMI type is stored (an Enumeration is its integer value).
 _RECORDED_TYPE = {"Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 
 
-def segments_of(scn: Scenario, interfaces: dict[str, Interface], variant: dict | None = None) -> list[dict]:
+def segments_of(
+    scn: Scenario, interfaces: dict[str, Interface], variant: dict | None = None
+) -> list[dict]:
     """Set-point segments ``[{"start", "stop", "v_ref"}]`` from ``metrics.set_point``'s start value and events."""
     if not scn.set_point:
         return []
@@ -139,6 +183,35 @@ def segments_of(scn: Scenario, interfaces: dict[str, Interface], variant: dict |
     return segs
 
 
+def plant_parameters(
+    scn: Scenario,
+    interfaces: dict[str, Interface],
+    variant: dict | None = None,
+    names: tuple[str, ...] = ("rho", "C0", "A0"),
+) -> dict | None:
+    """The plant's parameters ``names`` in force for a variant (its start values after the scenario's and the
+    variant's settings), from the component whose ``speed`` the metrics read; None if one is missing."""
+    from .metrics import DEFAULT_COLUMNS
+
+    comp = DEFAULT_COLUMNS["speed"].partition(".")[0]
+    if comp not in scn.components or comp not in interfaces:
+        return None
+    values = {}
+    for name in names:
+        var = interfaces[comp].variables.get(name)
+        value = scn.components[comp].start.get(
+            name, var.start if var is not None else None
+        )
+        value = (variant or {}).get((comp, name), value)
+        try:  # an FMU's model description gives its start values as text
+            values[name] = float(value) if not isinstance(value, bool) else math.nan
+        except (TypeError, ValueError):
+            return None
+        if not math.isfinite(values[name]):
+            return None
+    return values
+
+
 # -- terminal output ----------------------------------------------------------------------------------
 class Progress:
     """A one-line progress bar on a terminal (``\\r`` redraws); nothing on a pipe or file."""
@@ -154,8 +227,10 @@ class Progress:
         filled = int(round(frac * self.width))
         elapsed = time.perf_counter() - self.t0
         eta = elapsed / frac * (1 - frac) if frac > 0 else 0.0
-        self._put(f"\r{self.label:>10} [{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f} %  "
-                  f"{elapsed:6.1f} s, {eta:5.1f} s left ")
+        self._put(
+            f"\r{self.label:>10} [{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f} %  "
+            f"{elapsed:6.1f} s, {eta:5.1f} s left "
+        )
 
     def done(self) -> None:
         if self.stream is not None:
@@ -173,7 +248,7 @@ _TABLE_ROWS = (
     ("mean_speed", "mean speed [m/s]", "{:.4f}"),
     ("speed_error", "speed error [%]", "{:+.2%}"),
     ("rise_time", "rise time [s]", "{:.2f}"),
-    ("overshoot", "overshoot [%]", "{:.1f}"),
+    ("overshoot", "overshoot [%]", "{:.1%}"),
     ("settling_time", "settling time [s]", "{:.2f}"),
     ("mean_frequency", "tail-beat frequency [Hz]", "{:.3f}"),
     ("phase_lag_joint1_deg", "joint-1 lag [deg]", "{:.1f}"),
@@ -183,6 +258,10 @@ _TABLE_ROWS = (
     ("efficiency_printed", "efficiency as printed [%]", "{:.2%}"),
     ("efficiency_positive", "efficiency, positive power [%]", "{:.2%}"),
     ("efficiency_mean_product_positive", "  mean thrust x mean speed [%]", "{:.2%}"),
+    ("positive_joint_power", "positive joint power [W]", "{:.3f}"),
+    ("mean_thrust_x_mean_speed", "mean thrust x mean speed [W]", "{:.4f}"),
+    ("eta_tow", "tow-power efficiency [%]", "{:.2%}"),
+    ("settled_at", "speed settled at [s]", "{:.2f}"),
 )
 
 
@@ -199,7 +278,12 @@ def comparison_table(summary: dict[str, Any]) -> str:
     rows: list[list[str]] = []
     segs = summary.get("segments") or []
     for i, seg in enumerate(segs):
-        rows.append([f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"] + [""] * len(names))
+        rows.append(
+            [
+                f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"
+            ]
+            + [""] * len(names)
+        )
         for key, label, fmt in _TABLE_ROWS:
             vals = []
             for n in names:
@@ -209,20 +293,41 @@ def comparison_table(summary: dict[str, Any]) -> str:
             rows.append(["  " + label] + vals)
     rows.append(["status"] + [summary["variants"][n]["status"] for n in names])
     rows.append(["steps"] + [str(summary["variants"][n]["steps"]) for n in names])
-    rows.append(["wall time [s]"] + [f"{summary['variants'][n]['wall_time_s']:.2f}" for n in names])
-    rows.append(["us per macro step"] + [f"{summary['variants'][n]['us_per_step']:.1f}" for n in names])
+    rows.append(
+        ["wall time [s]"]
+        + [f"{summary['variants'][n]['wall_time_s']:.2f}" for n in names]
+    )
+    rows.append(
+        ["us per macro step"]
+        + [f"{summary['variants'][n]['us_per_step']:.1f}" for n in names]
+    )
     header = [""] + names
     widths = [max(len(r[j]) for r in rows + [header]) for j in range(len(header))]
-    line = lambda r: "  ".join(c.ljust(widths[0]) if j == 0 else c.rjust(widths[j]) for j, c in enumerate(r))  # noqa: E731
-    return "\n".join([line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
+    line = lambda r: "  ".join(
+        c.ljust(widths[0]) if j == 0 else c.rjust(widths[j]) for j, c in enumerate(r)
+    )  # noqa: E731
+    return "\n".join(
+        [line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows]
+    )
 
 
 # -- the API --------------------------------------------------------------------------------------------
-def run_scenario(path: str | Path, out: str | Path | None = None, variants: list[str] | None = None,
-                 stop: float | None = None, algorithm: str | None = None, quiet: bool = True,
-                 plots: bool = True, fmu_dir: Path | None = None, progress: bool = False,
-                 stream: TextIO | None = None, data: dict | None = None, step_timeout: float | None = None,
-                 workers: bool = False, tables: bool = False) -> Outcome:
+def run_scenario(
+    path: str | Path,
+    out: str | Path | None = None,
+    variants: list[str] | None = None,
+    stop: float | None = None,
+    algorithm: str | None = None,
+    quiet: bool = True,
+    plots: bool = True,
+    fmu_dir: Path | None = None,
+    progress: bool = False,
+    stream: TextIO | None = None,
+    data: dict | None = None,
+    step_timeout: float | None = None,
+    workers: bool = False,
+    tables: bool = False,
+) -> Outcome:
     """Validate a scenario and run its variants.
 
     Parameters
@@ -271,8 +376,14 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     """
     stream = stream or sys.stderr
     scn, interfaces = load(path, fmu_dir=fmu_dir, data=data, out=out)
-    problems = apply_options(scn, variants=variants, stop=stop, algorithm=algorithm, step_timeout=step_timeout,
-                             workers=workers)
+    problems = apply_options(
+        scn,
+        variants=variants,
+        stop=stop,
+        algorithm=algorithm,
+        step_timeout=step_timeout,
+        workers=workers,
+    )
     if problems:
         raise ScenarioError(scn.source, problems)
     all_variants = scn.variants or {DEFAULT_VARIANT: {}}
@@ -281,13 +392,30 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     out_dir = Path(out) if out is not None else scn.output
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:  # checked by validate(); the file system may have changed since
-        raise ScenarioError(scn.source, [Problem("--out" if out is not None else "recording.output",
-                                                 f"{out_dir} cannot be created: {exc.strerror}")]) from None
+    except (
+        OSError
+    ) as exc:  # checked by validate(); the file system may have changed since
+        raise ScenarioError(
+            scn.source,
+            [
+                Problem(
+                    "--out" if out is not None else "recording.output",
+                    f"{out_dir} cannot be created: {exc.strerror}",
+                )
+            ],
+        ) from None
     summary: dict[str, Any] = {
-        "scenario": str(scn.path), "description": scn.description,
-        "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step, "steps": scn.n_steps},
-        "algorithm": scn.algorithm, "segments": None, "variants": {},
+        "scenario": str(scn.path),
+        "description": scn.description,
+        "time": {
+            "start": scn.start_time,
+            "stop": scn.stop_time,
+            "step": scn.step,
+            "steps": scn.n_steps,
+        },
+        "algorithm": scn.algorithm,
+        "segments": None,
+        "variants": {},
         "host": {"python": platform.python_version(), "machine": platform.machine()},
     }
     outcome = Outcome(scn, out_dir, summary)
@@ -306,9 +434,12 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         try:
             log_file = open(log_path, "w", encoding="utf-8")
         except OSError as exc:
-            raise _recording_failed(RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv) from None
+            raise _recording_failed(
+                RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv
+            ) from None
         log_failure: list[OSError] = []
         try:
+
             def sink(instance: str, status: str, message: str, _f=log_file) -> None:
                 # called from inside an FMU (a ctypes callback): never raise
                 if not log_failure:
@@ -323,26 +454,46 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
                     except OSError:  # the terminal is gone
                         pass
 
-            def abandon(status: str, message: str, _f=log_file, _csv=csv, _v=vname) -> None:
+            def abandon(
+                status: str, message: str, _f=log_file, _csv=csv, _v=vname
+            ) -> None:
                 # from the watchdog: a call in this process is stuck; the process ends after this
                 _csv.close()
                 _f.flush()
-                summary["variants"][_v] = {"status": status, "error": message, "steps": max(_csv.rows - 1, 0),
-                                           "csv": _csv.path.name, "log": log_path.name}
+                summary["variants"][_v] = {
+                    "status": status,
+                    "error": message,
+                    "steps": max(_csv.rows - 1, 0),
+                    "csv": _csv.path.name,
+                    "log": log_path.name,
+                }
                 _write_json(out_dir / "summary.json", summary)
-                stream.write(f"error: variant {_v}: {message}; the rows computed so far are in {_csv.path.name}, "
-                             "and the process ends\n")
+                stream.write(
+                    f"error: variant {_v}: {message}; the rows computed so far are in {_csv.path.name}, "
+                    "and the process ends\n"
+                )
                 stream.flush()
 
             try:
-                result = simulate(system, [csv] + ([table] if table is not None else []), log=sink, progress=bar,
-                                  on_abandon=abandon)
+                result = simulate(
+                    system,
+                    [csv] + ([table] if table is not None else []),
+                    log=sink,
+                    progress=bar,
+                    on_abandon=abandon,
+                )
             except RecordingError as exc:
                 raise _recording_failed(exc, summary, out_dir, vname, csv) from None
             except KeyboardInterrupt as exc:
-                summary["variants"][vname] = {"status": "interrupted", "steps": max(csv.rows - 1, 0),
-                                              "csv": csv_path.name, "log": log_path.name}
-                if exc.args and " while component " in str(exc):  # the watchdog's: names the stuck call
+                summary["variants"][vname] = {
+                    "status": "interrupted",
+                    "steps": max(csv.rows - 1, 0),
+                    "csv": csv_path.name,
+                    "log": log_path.name,
+                }
+                if exc.args and " while component " in str(
+                    exc
+                ):  # the watchdog's: names the stuck call
                     summary["variants"][vname]["error"] = str(exc)
                 try:
                     _write_json(out_dir / "summary.json", summary)
@@ -358,12 +509,23 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
                 log_file.close()
             except OSError as exc:  # a last buffered message that cannot be written
                 log_failure.append(exc)
-        entry: dict[str, Any] = {"overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
-                                 "csv": csv_path.name, "log": log_path.name}
+        entry: dict[str, Any] = {
+            "overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
+            "csv": csv_path.name,
+            "log": log_path.name,
+        }
         summary["variants"][vname] = entry
-        entry.update({"status": result.status, "error": result.error, "note": result.note, "steps": result.steps,
-                      "end_time": result.end_time, "wall_time_s": result.wall_time,
-                      "us_per_step": result.us_per_step})
+        entry.update(
+            {
+                "status": result.status,
+                "error": result.error,
+                "note": result.note,
+                "steps": result.steps,
+                "end_time": result.end_time,
+                "wall_time_s": result.wall_time,
+                "us_per_step": result.us_per_step,
+            }
+        )
         outcome.results[vname] = result
         rows[vname] = csv.rows
         if table is not None:
@@ -375,18 +537,34 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
             except ImportError as exc:  # the metrics are optional for a run
                 entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
             else:  # from the CSV in chunks, not from a copy of every value in memory
-                entry["metrics"] = metrics_from_csv(csv_path, segments)
+                entry["metrics"] = metrics_from_csv(
+                    csv_path,
+                    segments,
+                    head_drag=plant_parameters(scn, interfaces, overrides),
+                )
         summary["segments"] = all_segments
         if log_failure:
-            raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)
+            raise _recording_failed(
+                RecordingError(log_path, os_reason(log_failure[0])),
+                summary,
+                out_dir,
+                vname,
+                csv,
+            )
         _write_summary(out_dir, summary)
         if result.status == "terminated" and not quiet:
             stream.write(f"variant {vname}: {result.note}\n")
         elif result.status not in ("ok", "terminated"):
             stream.write(f"error: variant {vname}: {result.error}\n")
-        if result.status == "timeout":  # a stuck component would most likely hang the next variant too
+        if (
+            result.status == "timeout"
+        ):  # a stuck component would most likely hang the next variant too
             break
-    if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
+    if (
+        plots
+        and all_segments is not None
+        and any(r.steps > 0 for r in outcome.results.values())
+    ):
         try:
             from .plots import plot_csvs
         except ImportError as exc:
@@ -394,8 +572,16 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
         else:
             drawn = [v for v in outcome.results if rows.get(v, 0) > 1]
             try:
-                outcome.plots = list(plot_csvs({v: out_dir / f"{v}.csv" for v in drawn}, out_dir, all_segments,
-                                               metrics={v: summary["variants"][v].get("metrics") for v in drawn}))
+                outcome.plots = list(
+                    plot_csvs(
+                        {v: out_dir / f"{v}.csv" for v in drawn},
+                        out_dir,
+                        all_segments,
+                        metrics={
+                            v: summary["variants"][v].get("metrics") for v in drawn
+                        },
+                    )
+                )
             except OSError as exc:  # a figure that cannot be written: the summary says so, the run fails
                 failure = RecordingError(exc.filename or out_dir, os_reason(exc))
                 summary["plots_error"] = str(failure)
@@ -409,11 +595,21 @@ def run_scenario(path: str | Path, out: str | Path | None = None, variants: list
     return outcome
 
 
-def _recording_failed(exc: RecordingError, summary: dict[str, Any], out_dir: Path, vname: str,
-                      csv: CsvRecorder) -> RecordingError:
+def _recording_failed(
+    exc: RecordingError,
+    summary: dict[str, Any],
+    out_dir: Path,
+    vname: str,
+    csv: CsvRecorder,
+) -> RecordingError:
     """``exc``, after marking the variant failed in the summary and writing that where it can be."""
-    summary["variants"][vname] = {"status": "failed", "error": str(exc), "steps": max(csv.rows - 1, 0),
-                                  "csv": csv.path.name, "log": f"{vname}.log"}
+    summary["variants"][vname] = {
+        "status": "failed",
+        "error": str(exc),
+        "steps": max(csv.rows - 1, 0),
+        "csv": csv.path.name,
+        "log": f"{vname}.log",
+    }
     try:
         _write_json(out_dir / "summary.json", summary)
     except OSError as exc2:
@@ -428,9 +624,14 @@ def _write_summary(out_dir: Path, summary: dict[str, Any]) -> None:
         raise RecordingError(out_dir / "summary.json", os_reason(exc)) from None
 
 
-def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float | None = None,
-                  algorithm: str | None = None, step_timeout: float | None = None, workers: bool = False
-                  ) -> list[Problem]:
+def apply_options(
+    scn: Scenario,
+    variants: list[str] | None = None,
+    stop: float | None = None,
+    algorithm: str | None = None,
+    step_timeout: float | None = None,
+    workers: bool = False,
+) -> list[Problem]:
     """Check the command-line overrides against a validated scenario and apply the valid ones to it.
 
     Returns the problems, each at its option (``--stop``, ``--algorithm``, ``--variant``). ``stop`` [s] must
@@ -439,28 +640,56 @@ def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float 
     problems: list[Problem] = []
     if stop is not None:
         stop = float(stop)
-        grid = time_grid_problems(scn.start_time, stop, scn.step, "--stop", "--stop") \
-            if math.isfinite(stop) and stop > scn.start_time else []
-        n = _step_of(stop, scn.start_time, scn.step) if math.isfinite(stop) and not grid else None
+        grid = (
+            time_grid_problems(scn.start_time, stop, scn.step, "--stop", "--stop")
+            if math.isfinite(stop) and stop > scn.start_time
+            else []
+        )
+        n = (
+            _step_of(stop, scn.start_time, scn.step)
+            if math.isfinite(stop) and not grid
+            else None
+        )
         if not math.isfinite(stop):
-            problems.append(Problem("--stop", f"expected a finite time [s], got {stop!r}"))
+            problems.append(
+                Problem("--stop", f"expected a finite time [s], got {stop!r}")
+            )
         elif grid:
             problems += grid
         elif n is None or n < 1:
-            problems.append(Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start"))
+            problems.append(
+                Problem(
+                    "--stop",
+                    f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start",
+                )
+            )
         else:
             bad = [c.name for c in scn.components.values() if n % c.step_multiple]
             if bad:
-                problems.append(Problem("--stop", f"{n} steps are not a whole number of the steps of {', '.join(bad)}"))
+                problems.append(
+                    Problem(
+                        "--stop",
+                        f"{n} steps are not a whole number of the steps of {', '.join(bad)}",
+                    )
+                )
             scn.n_steps, scn.stop_time = n, scn.start_time + n * scn.step
     if algorithm is not None:
         if algorithm not in ("jacobi", "gauss-seidel"):
-            problems.append(Problem("--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"))
+            problems.append(
+                Problem(
+                    "--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"
+                )
+            )
         scn.algorithm = algorithm
     all_variants = scn.variants or {DEFAULT_VARIANT: {}}
     for v in variants or []:
         if v not in all_variants:
-            problems.append(Problem("--variant", f"no variant {v!r}; the scenario has {', '.join(all_variants)}"))
+            problems.append(
+                Problem(
+                    "--variant",
+                    f"no variant {v!r}; the scenario has {', '.join(all_variants)}",
+                )
+            )
     if step_timeout is not None:
         value, problem = step_timeout_problem(step_timeout, "--step-timeout")
         if problem:
@@ -472,7 +701,12 @@ def apply_options(scn: Scenario, variants: list[str] | None = None, stop: float 
             c.worker = c.model is None
     repeated = sorted({v for v in variants or [] if (variants or []).count(v) > 1})
     if repeated:
-        problems.append(Problem("--variant", f"{', '.join(map(repr, repeated))} given more than once; each variant runs once"))
+        problems.append(
+            Problem(
+                "--variant",
+                f"{', '.join(map(repr, repeated))} given more than once; each variant runs once",
+            )
+        )
     return problems
 
 
@@ -509,24 +743,73 @@ class _UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line and exit status 2 from main(), not usage text and SystemExit
+    def error(
+        self, message: str
+    ) -> None:  # one line and exit status 2 from main(), not usage text and SystemExit
         raise _UsageError(message)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
-    p.add_argument("scenario", type=Path, help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)")
-    p.add_argument("--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)")
-    p.add_argument("--stop", type=float, default=None, metavar="T", help="stop time [s] instead of time.stop")
-    p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default=None, help="override algorithm.kind")
-    p.add_argument("--fmu-dir", type=Path, default=None, help="where our FMUs are built (default: build/fmus)")
+    p = _Parser(
+        prog="python -m cosim.master",
+        description="Run a co-simulation scenario (docs/master.md).",
+    )
+    p.add_argument(
+        "scenario",
+        type=Path,
+        help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)",
+    )
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="run only this variant (repeatable)",
+    )
+    p.add_argument(
+        "--stop",
+        type=float,
+        default=None,
+        metavar="T",
+        help="stop time [s] instead of time.stop",
+    )
+    p.add_argument(
+        "--algorithm",
+        choices=("jacobi", "gauss-seidel"),
+        default=None,
+        help="override algorithm.kind",
+    )
+    p.add_argument(
+        "--fmu-dir",
+        type=Path,
+        default=None,
+        help="where our FMUs are built (default: build/fmus)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    p.add_argument("--check", action="store_true", help="validate the scenario (both passes) and exit")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="validate the scenario (both passes) and exit",
+    )
     p.add_argument("--quiet", action="store_true", help="print errors only")
-    p.add_argument("--step-timeout", type=float, default=None, metavar="S",
-                   help="bound on every FMU call [s] instead of algorithm.step_timeout (default 60)")
-    p.add_argument("--workers", action="store_true", help="run every FMU in a worker process (docs/reliability.md)")
+    p.add_argument(
+        "--step-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="bound on every FMU call [s] instead of algorithm.step_timeout (default 60)",
+    )
+    p.add_argument(
+        "--workers",
+        action="store_true",
+        help="run every FMU in a worker process (docs/reliability.md)",
+    )
     return p
 
 
@@ -544,13 +827,20 @@ class HungUp(Terminated):
 
 #: For the watchdog (cosim.watchdog.listen_to_signals): per signal that main() handles, the exception that a run
 #: stuck in a call ends with (from a message naming the call), the signal's name and the exit status.
-_STUCK_EXITS = {signal.SIGINT: (KeyboardInterrupt, "SIGINT", 130), signal.SIGTERM: (Terminated, "SIGTERM", 143),
-                signal.SIGHUP: (HungUp, "SIGHUP", 129)}
+_STUCK_EXITS = {
+    signal.SIGINT: (KeyboardInterrupt, "SIGINT", 130),
+    signal.SIGTERM: (Terminated, "SIGTERM", 143),
+    signal.SIGHUP: (HungUp, "SIGHUP", 129),
+}
 
 
 def _on_signal(signum: int, frame: Any) -> None:
     # raised between macro steps during a run (cosim.algorithm.StopRequest), at once otherwise
-    STOP.request({signal.SIGTERM: Terminated, signal.SIGHUP: HungUp}.get(signum, KeyboardInterrupt)())
+    STOP.request(
+        {signal.SIGTERM: Terminated, signal.SIGHUP: HungUp}.get(
+            signum, KeyboardInterrupt
+        )()
+    )
 
 
 def _say(stream: TextIO, line: str) -> None:
@@ -564,7 +854,11 @@ def _say(stream: TextIO, line: str) -> None:
 
 def _stopped(exc: KeyboardInterrupt) -> str:
     """The one line for a run stopped by a signal."""
-    what = f"{exc.verb} ({exc.signal_name})" if isinstance(exc, Terminated) else "interrupted"
+    what = (
+        f"{exc.verb} ({exc.signal_name})"
+        if isinstance(exc, Terminated)
+        else "interrupted"
+    )
     line = f"error: {what}; the rows computed so far are in the CSV files"
     if getattr(exc, "recording_error", None):  # the last rows could not be written
         line += f"; but {exc.recording_error}"
@@ -590,7 +884,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
     except _UsageError as exc:
-        print(f"error: {one_line(str(exc))} (see python -m cosim.master --help)", file=sys.stderr)
+        print(
+            f"error: {one_line(str(exc))} (see python -m cosim.master --help)",
+            file=sys.stderr,
+        )
         return 2
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
@@ -600,10 +897,16 @@ def main(argv: list[str] | None = None) -> int:
                 continue  # e.g. a background job (Ctrl-C is not for it), nohup (a hang-up is not)
             previous[signum] = old
             signal.signal(signum, _on_signal)
-    undo = listen_to_signals({s: _STUCK_EXITS[s] for s in previous if s in _STUCK_EXITS}) if previous else None
+    undo = (
+        listen_to_signals({s: _STUCK_EXITS[s] for s in previous if s in _STUCK_EXITS})
+        if previous
+        else None
+    )
     try:
         return _main(args)
-    except Terminated as exc:  # arrived outside _main's own handling (e.g. while it printed)
+    except (
+        Terminated
+    ) as exc:  # arrived outside _main's own handling (e.g. while it printed)
         _say(sys.stderr, _stopped(exc))
         return exc.exit_status
     finally:
@@ -620,17 +923,33 @@ def _main(args: argparse.Namespace) -> int:
     try:
         if args.check:
             scn, _ = load(args.scenario, fmu_dir=args.fmu_dir, out=args.out)
-            problems = apply_options(scn, variants=args.variant, stop=args.stop, algorithm=args.algorithm,
-                                     step_timeout=args.step_timeout, workers=args.workers)
+            problems = apply_options(
+                scn,
+                variants=args.variant,
+                stop=args.stop,
+                algorithm=args.algorithm,
+                step_timeout=args.step_timeout,
+                workers=args.workers,
+            )
             if problems:
                 raise ScenarioError(scn.source, problems)
             if not args.quiet:
                 print(f"{args.scenario}: valid", file=err)
             return 0
-        outcome = run_scenario(args.scenario, out=args.out, variants=args.variant, stop=args.stop,
-                               algorithm=args.algorithm, quiet=args.quiet, plots=not args.no_plots,
-                               fmu_dir=args.fmu_dir, progress=err.isatty(), stream=err,
-                               step_timeout=args.step_timeout, workers=args.workers)
+        outcome = run_scenario(
+            args.scenario,
+            out=args.out,
+            variants=args.variant,
+            stop=args.stop,
+            algorithm=args.algorithm,
+            quiet=args.quiet,
+            plots=not args.no_plots,
+            fmu_dir=args.fmu_dir,
+            progress=err.isatty(),
+            stream=err,
+            step_timeout=args.step_timeout,
+            workers=args.workers,
+        )
     except (FileNotFoundError, ScenarioError, BuildError) as exc:
         return report_input_error(exc, err)
     except RecordingError as exc:  # writing results failed after the checks (a full disk, a folder removed meanwhile)
@@ -647,8 +966,14 @@ def _main(args: argparse.Namespace) -> int:
         return 130
     if not args.quiet:
         print(comparison_table(outcome.summary))
-        print(f"\nresults in {outcome.out_dir}/: " + ", ".join(
-            [f"{v}.csv" for v in outcome.results] + ["summary.json"] + [p.name for p in outcome.plots]))
+        print(
+            f"\nresults in {outcome.out_dir}/: "
+            + ", ".join(
+                [f"{v}.csv" for v in outcome.results]
+                + ["summary.json"]
+                + [p.name for p in outcome.plots]
+            )
+        )
     return 0 if outcome.ok else 1
 
 

@@ -8,8 +8,10 @@ in short:
 - **Tail-beat periods** run between the instants where the reference phase ``phi = 2 pi int f dt`` crosses
   a multiple of 2 pi (crossing instants interpolated linearly between samples). All integrals are taken
   over whole periods, with the trapezoid rule on the piecewise-linear interpolant of the samples.
-- **Steady window** of a segment: the whole periods that lie in its latter half. Mean speed, its error,
-  phase lags, amplitudes, torques and the segment's efficiencies come from that window.
+- **Steady window** of a segment: the whole periods from the instant the speed loop has settled (the first
+  of 5 consecutive beats whose mean speeds are within 2 % of the set speed; no earlier than a tenth of the
+  segment) to the segment's end; the latter half if it never settles. Mean speed, its error, phase lags,
+  amplitudes, torques, the efficiencies and the power budget come from that window.
 - **Period-averaged speed** ``vbar(t)``: the mean of the speed over one tail-beat period centred on ``t``
   (from phase ``phi(t) - pi`` to ``phi(t) + pi``). It removes the tail-beat ripple of the surge speed exactly
   for a periodic ripple; rise time, overshoot and settling time are read from it.
@@ -23,6 +25,7 @@ in short:
 Values that cannot be computed (no whole period, a missing column, no step) are ``None`` and the
 segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisable.
 """
+
 from __future__ import annotations
 
 import math
@@ -55,13 +58,25 @@ DEFAULT_COLUMNS: dict[str, str] = {
     "work1_positive": "plant.work1_positive",
     "work2_positive": "plant.work2_positive",
     "useful_work": "plant.useful_work",
+    "head_drag_loss": "plant.head_drag_loss",
+    "body_plate_loss": "plant.body_plate_loss",
+    "tail_plate_loss": "plant.tail_plate_loss",
+    "flow_work": "plant.flow_work",
+    "kinetic_energy": "plant.kinetic_energy",
     "phase": "controller.phase",
     "frequency": "controller.frequency",
     "e1": "controller.e1",
     "e2": "controller.e2",
 }
 
-#: Fraction of a segment, from its start, excluded from the steady window (the latter half is used).
+#: Settling of the speed loop: the steady window starts with the first run of SETTLE_PERIODS consecutive whole
+#: tail beats whose mean speeds are all within SETTLE_TOLERANCE (a fraction) of the segment's set speed.
+SETTLE_TOLERANCE = 0.02
+SETTLE_PERIODS = 5
+#: Floor of the window's start, as a fraction of the segment from its start (a set point the speed is already
+#: near still leaves the first beats of the new gait out).
+STEADY_FLOOR_FRACTION = 0.1
+#: Without settling (or without a set speed) the window is the segment's latter half.
 STEADY_START_FRACTION = 0.5
 #: Rise time: from 10 % to 90 % of the step.
 RISE_LOW, RISE_HIGH = 0.10, 0.90
@@ -76,13 +91,16 @@ _TIME_EPS = 1e-9
 # Building blocks (public: the plots use them)
 # --------------------------------------------------------------------------------------------------
 
+
 def resolve_columns(columns: dict[str, str] | None = None) -> dict[str, str]:
     """The role -> column mapping: :data:`DEFAULT_COLUMNS` updated with ``columns`` (unknown roles raise)."""
     merged = dict(DEFAULT_COLUMNS)
     if columns:
         unknown = sorted(set(columns) - set(DEFAULT_COLUMNS))
         if unknown:
-            raise ValueError(f"columns: unknown roles {unknown}; known: {sorted(DEFAULT_COLUMNS)}")
+            raise ValueError(
+                f"columns: unknown roles {unknown}; known: {sorted(DEFAULT_COLUMNS)}"
+            )
         merged.update(columns)
     return merged
 
@@ -100,7 +118,9 @@ def _cumtrapz(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def reference_phase(table: dict, columns: dict[str, str] | None = None) -> tuple[np.ndarray | None, str]:
+def reference_phase(
+    table: dict, columns: dict[str, str] | None = None
+) -> tuple[np.ndarray | None, str]:
     """The reference phase phi(t) [rad], made non-decreasing, and where it came from.
 
     Sources, in order: the ``phase`` column (unwrapped, so a phase wrapped to [0, 2 pi) also works); the
@@ -135,10 +155,14 @@ def reference_phase(table: dict, columns: dict[str, str] | None = None) -> tuple
             phase = np.interp(t, tc, k)
             # linear extrapolation at the first / last period's rate, so the phase keeps rising at the ends
             phase = np.where(t < tc[0], (t - tc[0]) * TWO_PI / (tc[1] - tc[0]), phase)
-            phase = np.where(t > tc[-1], k[-1] + (t - tc[-1]) * TWO_PI / (tc[-1] - tc[-2]), phase)
+            phase = np.where(
+                t > tc[-1], k[-1] + (t - tc[-1]) * TWO_PI / (tc[-1] - tc[-2]), phase
+            )
             return phase, "theta10_ref"
-    return None, (f"no reference phase: none of the columns {cols['phase']!r}, {cols['frequency']!r}, "
-                  f"{cols['theta10_ref']!r} (with two upward zero crossings) is present")
+    return None, (
+        f"no reference phase: none of the columns {cols['phase']!r}, {cols['frequency']!r}, "
+        f"{cols['theta10_ref']!r} (with two upward zero crossings) is present"
+    )
 
 
 def time_at_phase(t: np.ndarray, phase: np.ndarray, targets) -> np.ndarray:
@@ -178,7 +202,10 @@ def _window(t: np.ndarray, ys: list[np.ndarray], ta: float, tb: float):
     i0 = np.searchsorted(t, ta, side="right")
     i1 = np.searchsorted(t, tb, side="left")
     tw = np.concatenate(([ta], t[i0:i1], [tb]))
-    return tw, [np.concatenate(([np.interp(ta, t, y)], y[i0:i1], [np.interp(tb, t, y)])) for y in ys]
+    return tw, [
+        np.concatenate(([np.interp(ta, t, y)], y[i0:i1], [np.interp(tb, t, y)]))
+        for y in ys
+    ]
 
 
 def _trapz(t: np.ndarray, y: np.ndarray) -> float:
@@ -196,8 +223,9 @@ def _trapz_positive(t: np.ndarray, y: np.ndarray) -> float:
     return float(np.sum(area))
 
 
-def period_averaged_speed(table: dict, columns: dict[str, str] | None = None, phase: np.ndarray | None = None
-                          ) -> np.ndarray | None:
+def period_averaged_speed(
+    table: dict, columns: dict[str, str] | None = None, phase: np.ndarray | None = None
+) -> np.ndarray | None:
     """Speed averaged over one tail-beat period centred on each sample [m/s].
 
     vbar(t) = int_{t-}^{t+} v dt / (t+ - t-), with t-/t+ the instants where the reference phase equals
@@ -213,11 +241,20 @@ def period_averaged_speed(table: dict, columns: dict[str, str] | None = None, ph
         phase, _ = reference_phase(table, cols)
         if phase is None:
             return None
-    return _vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
+    return _vbar_at(
+        t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0])
+    )
 
 
-def _vbar_at(t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float,
-             v0: float) -> np.ndarray:
+def _vbar_at(
+    t: np.ndarray,
+    v: np.ndarray,
+    phase: np.ndarray,
+    cum: np.ndarray,
+    idx: np.ndarray,
+    t0: float,
+    v0: float,
+) -> np.ndarray:
     """:func:`period_averaged_speed` at the samples idx of (t, v, phase), cum the cumulative integral of v.
 
     The arrays may be a stretch of a longer record: ``t0, v0`` are the record's first time and speed, and the
@@ -249,22 +286,37 @@ def _vbar_at(t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, i
     return vbar
 
 
-def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] | None, str]:
+def _joint_powers(
+    table: dict, cols: dict[str, str]
+) -> tuple[list[np.ndarray] | None, str]:
     powers = []
-    for j, (p, m, w) in enumerate((("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1):
+    for j, (p, m, w) in enumerate(
+        (("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1
+    ):
         pj = _get(table, cols, p)
         if pj is None:
             mj, wj = _get(table, cols, m), _get(table, cols, w)
             if mj is None or wj is None:
-                return None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[m]!r} and {cols[w]!r} "
-                              "are recorded")
+                return None, (
+                    f"joint {j} power: neither {cols[p]!r} nor both {cols[m]!r} and {cols[w]!r} "
+                    "are recorded"
+                )
             pj = mj * wj
         powers.append(pj)
     return powers, ""
 
 
-def _period_row(res: dict, k: int, t: np.ndarray, v: np.ndarray | None, thrust: np.ndarray | None,
-                powers: list[np.ndarray] | None, ta: float, tz: float, integ: tuple | None) -> None:
+def _period_row(
+    res: dict,
+    k: int,
+    t: np.ndarray,
+    v: np.ndarray | None,
+    thrust: np.ndarray | None,
+    powers: list[np.ndarray] | None,
+    ta: float,
+    tz: float,
+    integ: tuple | None,
+) -> None:
     """Fill period k of :func:`efficiency_per_period`'s arrays from the samples around [ta, tz].
 
     integ: the period's (useful, net, positive) works from the plant's integrals, or None (trapezoid rule).
@@ -280,22 +332,79 @@ def _period_row(res: dict, k: int, t: np.ndarray, v: np.ndarray | None, thrust: 
         useful, net, pos = integ
     else:
         # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
-        tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
-        useful = _trapz(tw, fv)                              # Eq. 11
-        net = _trapz(tw, p1) + _trapz(tw, p2)                # Eq. 10
+        tw, (vw, fw, fv, p1, p2) = _window(
+            t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz
+        )
+        useful = _trapz(tw, fv)  # Eq. 11
+        net = _trapz(tw, p1) + _trapz(tw, p2)  # Eq. 10
         pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
     product = _trapz(tw, fw) * _trapz(tw, vw) / T
-    res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = useful, net, pos
+    res["mean_thrust"][k] = _trapz(tw, fw) / T
+    res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = (
+        useful,
+        net,
+        pos,
+    )
     res["useful_work_mean_product"][k] = product
     if net != 0.0:
-        res["efficiency_printed"][k] = useful / net      # Eq. 9
+        res["efficiency_printed"][k] = useful / net  # Eq. 9
         res["efficiency_mean_product_printed"][k] = product / net
     if pos > 0.0:
         res["efficiency_positive"][k] = useful / pos
         res["efficiency_mean_product_positive"][k] = product / pos
 
 
-def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) -> dict[str, Any]:
+#: What :func:`efficiency_per_period` gives per period.
+PERIOD_KEYS = (
+    "start",
+    "stop",
+    "time",
+    "frequency",
+    "mean_speed",
+    "useful_work",
+    "net_joint_work",
+    "positive_joint_work",
+    "useful_work_mean_product",
+    "efficiency_printed",
+    "efficiency_positive",
+    "efficiency_mean_product_printed",
+    "efficiency_mean_product_positive",
+    "mean_thrust",
+)
+#: The plant's cumulative energy terms of the power budget (``kinetic_energy`` is a level, not an integral: its
+#: difference over a period is the change of kinetic energy) and the per-period keys they give.
+BUDGET_ROLES = (
+    "tail_plate_loss",
+    "body_plate_loss",
+    "head_drag_loss",
+    "kinetic_energy",
+    "flow_work",
+)
+BUDGET_KEYS = (
+    "tail_plate_loss",
+    "body_plate_loss",
+    "head_drag_loss",
+    "kinetic_energy_change",
+    "flow_work",
+)
+
+
+def budget_per_period(
+    tb: np.ndarray, t: np.ndarray, table: dict, cols: dict[str, str]
+) -> dict | None:
+    """Per-period differences of the plant's budget integrals between the boundaries ``tb`` [J], or None.
+
+    The boundaries are interpolated linearly between samples, as for the works (the integrals are smooth).
+    """
+    levels = [_get(table, cols, r) for r in BUDGET_ROLES]
+    if any(y is None for y in levels):
+        return None
+    return {k: np.diff(np.interp(tb, t, y)) for k, y in zip(BUDGET_KEYS, levels, strict=True)}
+
+
+def efficiency_per_period(
+    table: dict, columns: dict[str, str] | None = None
+) -> dict[str, Any]:
     """Work and efficiency of every whole tail-beat period in the record.
 
     Returns
@@ -311,12 +420,12 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     cols = resolve_columns(columns)
     t = _get(table, cols, "time")
     phase, source = reference_phase(table, cols)
-    keys = ("start", "stop", "time", "frequency", "mean_speed", "useful_work", "net_joint_work",
-            "positive_joint_work", "useful_work_mean_product", "efficiency_printed", "efficiency_positive",
-            "efficiency_mean_product_printed", "efficiency_mean_product_positive")
+    keys = PERIOD_KEYS
     out: dict[str, Any] = {k: np.empty(0) for k in keys}
     if phase is None:
-        out["reason"] = source
+        out["reason"] = out["budget_reason"] = source
+        for k in BUDGET_KEYS:
+            out[k] = np.empty(0)
         return out
     tb = period_boundaries(t, phase)
     n = max(tb.size - 1, 0)
@@ -325,15 +434,34 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     res["time"] = 0.5 * (res["start"] + res["stop"])
     res["frequency"] = 1.0 / (res["stop"] - res["start"]) if n else np.empty(0)
     v, thrust = _get(table, cols, "speed"), _get(table, cols, "thrust")
-    integrals = [_get(table, cols, r) for r in ("useful_work", "work1", "work2", "work1_positive", "work2_positive")]
+    integrals = [
+        _get(table, cols, r)
+        for r in ("useful_work", "work1", "work2", "work1_positive", "work2_positive")
+    ]
     if all(w is not None for w in integrals):
         # the plant's own integrals, cut at the period boundaries (linear between samples)
         at = [np.interp(tb, t, w) for w in integrals]
-        useful_k, net_k, pos_k = np.diff(at[0]), np.diff(at[1] + at[2]), np.diff(at[3] + at[4])
+        useful_k, net_k, pos_k = (
+            np.diff(at[0]),
+            np.diff(at[1] + at[2]),
+            np.diff(at[3] + at[4]),
+        )
         powers, why = [], ""
     else:
         useful_k = None
         powers, why = _joint_powers(table, cols)
+    budget = budget_per_period(tb, t, table, cols)
+    for k in BUDGET_KEYS:
+        res[k] = budget[k] if budget is not None else np.full(n, np.nan)
+    res["budget_reason"] = (
+        ""
+        if budget is not None
+        else (
+            "the plant's energy integrals "
+            + ", ".join(repr(cols[r]) for r in BUDGET_ROLES)
+            + " are not all recorded"
+        )
+    )
     reasons = []
     if v is None:
         reasons.append(f"column {cols['speed']!r} missing")
@@ -343,14 +471,22 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
         reasons.append(why)
     for k in range(n):
         integ = (useful_k[k], net_k[k], pos_k[k]) if useful_k is not None else None
-        _period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
+        _period_row(
+            res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ
+        )
     res["reason"] = "; ".join(reasons)
     return res
 
 
 def _fundamental(phw: np.ndarray, y: np.ndarray) -> complex:
     """c = int y exp(-i phi) dphi over whole cycles; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2))."""
-    return complex(np.sum(0.5 * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1])) * np.diff(phw)))
+    return complex(
+        np.sum(
+            0.5
+            * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1]))
+            * np.diff(phw)
+        )
+    )
 
 
 def _wrap_deg(x: float) -> float:
@@ -364,15 +500,42 @@ def _wrap_deg(x: float) -> float:
 # --------------------------------------------------------------------------------------------------
 
 _SEGMENT_KEYS = (
-    "mean_speed", "speed_error", "mean_frequency", "rise_time", "overshoot", "settling_time", "peak_speed",
-    "step_from", "step_to",
-    "phase_lag_joint1_deg", "phase_lag_joint2_deg", "amplitude_ratio_joint1", "amplitude_ratio_joint2",
-    "theta10_amplitude", "theta10_ref_amplitude",
-    "theta10_offset", "theta21_amplitude", "theta21_ref_amplitude",
-    "M1_amplitude", "M1_rms", "M2_amplitude", "M2_rms",
-    "useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product",
-    "efficiency_printed", "efficiency_positive",
-    "efficiency_mean_product_printed", "efficiency_mean_product_positive",
+    "mean_speed",
+    "speed_error",
+    "mean_frequency",
+    "rise_time",
+    "overshoot",
+    "settling_time",
+    "peak_speed",
+    "step_from",
+    "step_to",
+    "phase_lag_joint1_deg",
+    "phase_lag_joint2_deg",
+    "amplitude_ratio_joint1",
+    "amplitude_ratio_joint2",
+    "theta10_amplitude",
+    "theta10_ref_amplitude",
+    "theta10_offset",
+    "theta21_amplitude",
+    "theta21_ref_amplitude",
+    "M1_amplitude",
+    "M1_rms",
+    "M2_amplitude",
+    "M2_rms",
+    "useful_work",
+    "net_joint_work",
+    "positive_joint_work",
+    "useful_work_mean_product",
+    "efficiency_printed",
+    "efficiency_positive",
+    "efficiency_mean_product_printed",
+    "efficiency_mean_product_positive",
+    "settled_at",
+    "positive_joint_power",
+    "net_joint_power",
+    "mean_thrust",
+    "mean_thrust_x_mean_speed",
+    "eta_tow",
 )
 
 
@@ -387,10 +550,14 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
     return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
 
 
-def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]
-                ) -> float | None:
+def _step_setup(
+    seg: dict,
+    vbar_available: bool,
+    step_from: float | None,
+    reasons: dict[str, str],
+    final: float | None,
+) -> float | None:
     """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
-    final = seg["mean_speed"]
     why = None
     if not vbar_available:
         why = "no period-averaged speed (speed or reference phase missing)"
@@ -414,9 +581,20 @@ def _step_setup(seg: dict, vbar_available: bool, step_from: float | None, reason
 _STEP_KEYS = ("rise_time", "overshoot", "settling_time", "peak_speed")
 
 
-def _step_result(seg: dict, start: float, reasons: dict[str, str], n: int, y0: float | None,
-                 t10: float | None, t90: float | None, peak_y: float, peak_v: float, last_outside: bool,
-                 any_outside: bool, settle: float | None) -> None:
+def _step_result(
+    seg: dict,
+    start: float,
+    reasons: dict[str, str],
+    n: int,
+    y0: float | None,
+    t10: float | None,
+    t90: float | None,
+    peak_y: float,
+    peak_v: float,
+    last_outside: bool,
+    any_outside: bool,
+    settle: float | None,
+) -> None:
     """Write the step-response metrics of a normalised response y (0 at the initial value, 1 at the final).
 
     n samples, y0 the first; t10/t90 the first upward crossings of 10 / 90 %; peak_y, peak_v the first
@@ -424,37 +602,76 @@ def _step_result(seg: dict, start: float, reasons: dict[str, str], n: int, y0: f
     """
     if n < 2:
         for k in _STEP_KEYS:
-            reasons[k] = "period-averaged speed undefined in the segment (shorter than one period)"
+            reasons[k] = (
+                "period-averaged speed undefined in the segment (shorter than one period)"
+            )
         return
     if t10 is None or t90 is None:
-        reasons["rise_time"] = ("period-averaged speed already beyond 10 % of the step where it becomes defined"
-                                if y0 >= RISE_LOW else "90 % of the step not reached in the segment")
+        reasons["rise_time"] = (
+            "period-averaged speed already beyond 10 % of the step where it becomes defined"
+            if y0 >= RISE_LOW
+            else "90 % of the step not reached in the segment"
+        )
     else:
         seg["rise_time"] = t90 - t10
     seg["peak_speed"] = peak_v
-    seg["overshoot"] = 100.0 * max(0.0, peak_y - 1.0)
+    seg["overshoot"] = max(
+        0.0, peak_y - 1.0
+    )  # a fraction of the step, as every dimensionless metric
     if last_outside:
-        reasons["settling_time"] = f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
+        reasons["settling_time"] = (
+            f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
+        )
     elif not any_outside:
-        reasons["settling_time"] = "already within the band where the period-averaged speed becomes defined"
+        reasons["settling_time"] = (
+            "already within the band where the period-averaged speed becomes defined"
+        )
     else:
         seg["settling_time"] = settle - start
 
 
-def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.ndarray | None, start: float,
-                  stop: float, step_from: float | None, reasons: dict[str, str]) -> None:
-    delta = _step_setup(seg, vbar is not None, step_from, reasons)
+def _step_metrics(
+    seg: dict,
+    t: np.ndarray,
+    vbar: np.ndarray | None,
+    phase: np.ndarray | None,
+    start: float,
+    stop: float,
+    step_from: float | None,
+    reasons: dict[str, str],
+    final: float | None,
+) -> None:
+    delta = _step_setup(seg, vbar is not None, step_from, reasons, final)
     if delta is None:
         return
     sign = 1.0 if delta > 0 else -1.0
     # Period-averaged speed whose averaging window lies before the segment's stop (not across the next step).
     phase_stop = float(np.interp(stop, t, phase))
-    sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
+    sel = (
+        (t >= start - _TIME_EPS)
+        & (phase + math.pi <= phase_stop + 1e-9)
+        & np.isfinite(vbar)
+    )
     tt, vv = t[sel], vbar[sel]
     if tt.size < 2:
-        _step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
+        _step_result(
+            seg,
+            start,
+            reasons,
+            int(tt.size),
+            None,
+            None,
+            None,
+            0.0,
+            0.0,
+            False,
+            False,
+            None,
+        )
         return
-    y = sign * (vv - step_from) / abs(delta)  # normalised response: 0 at the initial value, 1 at the final
+    y = (
+        sign * (vv - step_from) / abs(delta)
+    )  # normalised response: 0 at the initial value, 1 at the final
     t10, t90 = _first_crossing(tt, y - RISE_LOW), _first_crossing(tt, y - RISE_HIGH)
     peak = int(np.argmax(y))
     outside = np.abs(y - 1.0) > SETTLING_BAND
@@ -463,11 +680,25 @@ def _step_metrics(seg: dict, t: np.ndarray, vbar: np.ndarray | None, phase: np.n
         j = int(np.nonzero(outside)[0][-1])
         e0, e1 = abs(y[j] - 1.0) - SETTLING_BAND, abs(y[j + 1] - 1.0) - SETTLING_BAND
         settle = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j]))
-    _step_result(seg, start, reasons, int(tt.size), float(y[0]), t10, t90, float(y[peak]), float(vv[peak]),
-                 bool(outside[-1]), bool(outside.any()), settle)
+    _step_result(
+        seg,
+        start,
+        reasons,
+        int(tt.size),
+        float(y[0]),
+        t10,
+        t90,
+        float(y[peak]),
+        float(vv[peak]),
+        bool(outside[-1]),
+        bool(outside.any()),
+        settle,
+    )
 
 
-def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
+def _window_stats(
+    tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None
+) -> dict:
     """What a segment's steady window contributes, from the window's samples (see :func:`_window`).
 
     Integrals are trapezoid sums (``*_int``), ``c_<role>`` the fundamentals of the joint angles, and per torque
@@ -488,15 +719,61 @@ def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw
     return st
 
 
-def steady_window(periods: dict, start: float, stop: float, stop_eff: float) -> np.ndarray:
-    """Indices of the whole periods in the latter half of the segment [start, stop] that end by stop_eff."""
-    w0 = start + STEADY_START_FRACTION * (stop - start)
+def settling_start(
+    periods: dict, inside: np.ndarray, v_ref: float | None
+) -> tuple[float | None, str]:
+    """Start [s] of the first run of SETTLE_PERIODS consecutive periods (indices ``inside``) whose mean speeds are
+    all within SETTLE_TOLERANCE of ``v_ref`` [m/s]; or None and why not."""
+    if not v_ref:
+        return None, "no non-zero set speed for the segment"
+    ok = np.abs(periods["mean_speed"][inside] - v_ref) <= SETTLE_TOLERANCE * abs(
+        v_ref
+    )  # NaN: not settled
+    n = SETTLE_PERIODS
+    if ok.size >= n:
+        runs = np.convolve(ok.astype(int), np.ones(n, dtype=int), mode="valid") == n
+        if runs.any():
+            return float(periods["start"][inside[int(np.argmax(runs))]]), ""
+    return None, (
+        f"the mean speed of {n} consecutive whole tail beats is never within "
+        f"+-{100 * SETTLE_TOLERANCE:g} % of v_ref in the segment"
+    )
+
+
+def steady_window(
+    periods: dict,
+    start: float,
+    stop: float,
+    stop_eff: float,
+    v_ref: float | None = None,
+) -> tuple[np.ndarray, dict]:
+    """The steady window of the segment [start, stop] (record up to stop_eff) [s], set speed ``v_ref`` [m/s].
+
+    Returns the indices of its whole periods and ``{"settled_at", "window_from", "rule", "why"}``: the window
+    holds the periods that start at or after ``window_from`` = max(settled_at, floor) (rule ``"settled"`` or
+    ``"floor"``), or, if the speed never settles, after the segment's middle (rule ``"latter half"``); the
+    periods end by stop_eff. ``settled_at`` comes from :func:`settling_start`; ``why`` says why it is None.
+    """
     slack = _TIME_EPS * max(1.0, abs(stop))
-    return np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
+    inside = np.nonzero(
+        (periods["start"] >= start - slack) & (periods["stop"] <= stop_eff + slack)
+    )[0]
+    settled, why = settling_start(periods, inside, v_ref)
+    floor = start + STEADY_FLOOR_FRACTION * (stop - start)
+    if settled is not None:
+        w0, rule = max(settled, floor), ("settled" if settled >= floor else "floor")
+    else:
+        w0, rule = start + STEADY_START_FRACTION * (stop - start), "latter half"
+    sel = inside[periods["start"][inside] >= w0 - slack]
+    return sel, {"settled_at": settled, "window_from": w0, "rule": rule, "why": why}
 
 
-def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
-                    columns: dict[str, str] | None = None) -> dict:
+def compute_metrics(
+    table: dict[str, np.ndarray],
+    segments: list[dict],
+    columns: dict[str, str] | None = None,
+    head_drag: dict | None = None,
+) -> dict:
     """Metrics of one run, per set-point segment, and the efficiency per tail-beat period.
 
     Parameters
@@ -508,6 +785,9 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
         ``{"start": t0, "stop": t1, "v_ref": v}`` [s, s, m/s], in time order.
     columns : dict of str to str, optional
         Role -> column name overrides (roles are the keys of :data:`DEFAULT_COLUMNS`).
+    head_drag : dict, optional
+        The plant's head-drag parameters ``{"rho": [kg/m3], "C0": [1], "A0": [m2]}``, for ``eta_tow``
+        (without them it is None, with a reason).
 
     Returns
     -------
@@ -525,17 +805,28 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
         raise ValueError(f"table: columns differ in length: {lengths}")
     if t.size >= 2 and np.any(np.diff(t) < 0):
         raise ValueError("table: time is not non-decreasing")
-    phase, phase_source = (reference_phase(table, cols) if t.size >= 2
-                           else (None, "fewer than 2 samples"))
+    phase, phase_source = (
+        reference_phase(table, cols) if t.size >= 2 else (None, "fewer than 2 samples")
+    )
     periods = efficiency_per_period(table, cols) if phase is not None else None
     vbar = period_averaged_speed(table, cols, phase) if phase is not None else None
     v = _get(table, cols, "speed")
-    signals = {r: _get(table, cols, r) for r in ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")}
+    signals = {
+        r: _get(table, cols, r)
+        for r in ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")
+    }
     names = [r for r, y in signals.items() if y is not None]
 
     def window(ta: float, tz: float) -> dict:
-        tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
-        return _window_stats(tw, dict(zip(names, ys)), ys[len(names)], ys[-1] if v is not None else None)
+        tw, ys = _window(
+            t,
+            [signals[r] for r in names] + [phase] + ([v] if v is not None else []),
+            ta,
+            tz,
+        )
+        return _window_stats(
+            tw, dict(zip(names, ys)), ys[len(names)], ys[-1] if v is not None else None
+        )
 
     def first_speed(start: float) -> float | None:
         if v is None or not t.size:
@@ -543,23 +834,108 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict],
         return float(v[np.searchsorted(t, start, side="left").clip(0, t.size - 1)])
 
     def steps(requests: list) -> None:
-        for seg, start, stop_eff, step_from, reasons in requests:
-            _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
+        for seg, start, stop_eff, step_from, reasons, final in requests:
+            _step_metrics(
+                seg, t, vbar, phase, start, stop_eff, step_from, reasons, final
+            )
 
     t_end = float(t[-1]) if t.size else -math.inf
-    return _assemble(segments, cols, int(t.size), t_end, phase is not None, phase_source, periods,
-                     set(names) | ({"speed"} if v is not None else set()), window, first_speed, steps)
+    return _assemble(
+        segments,
+        cols,
+        int(t.size),
+        t_end,
+        phase is not None,
+        phase_source,
+        periods,
+        set(names) | ({"speed"} if v is not None else set()),
+        window,
+        first_speed,
+        steps,
+        head_drag,
+    )
 
 
-def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: float, has_phase: bool,
-              phase_source: str, periods: dict | None, present: set[str], window, first_speed, steps) -> dict:
+def _final_speed(
+    periods: dict, sel: np.ndarray, start: float, stop: float
+) -> float | None:
+    """Final value of a segment's step response [m/s]: the mean speed over the window's periods that start in
+    the segment's latter half (all of them if the window starts later). The settling band is 2 % of the set
+    speed, 10-20 % of a 0.1 m/s step; a window that starts there would bias the final value by its tail."""
+    w0 = start + STEADY_START_FRACTION * (stop - start)
+    slack = _TIME_EPS * max(1.0, abs(stop))
+    late = sel[periods["start"][sel] >= w0 - slack]
+    late = late if late.size else sel
+    T = periods["stop"][late] - periods["start"][late]
+    v = periods["mean_speed"][late]
+    return float(np.sum(v * T) / np.sum(T)) if np.all(np.isfinite(v)) else None
+
+
+def _tow_power_factor(head_drag: dict | None) -> tuple[float | None, str]:
+    """1/2 rho C0 A0 [kg/m] of the head drag, from the plant's parameters, or None and why."""
+    if head_drag is None:
+        return None, "the plant's head-drag parameters rho, C0, A0 are not known"
+    try:
+        k = (
+            0.5
+            * float(head_drag["rho"])
+            * float(head_drag["C0"])
+            * float(head_drag["A0"])
+        )
+    except (KeyError, TypeError, ValueError):
+        return (
+            None,
+            f"head-drag parameters: expected numbers rho, C0, A0, got {head_drag!r}",
+        )
+    return k, ""
+
+
+def _budget(seg: dict, periods: dict, sel: np.ndarray, reasons: dict[str, str]) -> None:
+    """The power budget of a steady window: shares of the net joint work (see docs/metrics.md)."""
+    if periods["budget_reason"] or periods["reason"]:
+        reasons["power_budget"] = periods["budget_reason"] or periods["reason"]
+        return
+    net = float(np.sum(periods["net_joint_work"][sel]))
+    if net == 0.0:
+        reasons["power_budget"] = "net joint work is zero over the window"
+        return
+    e = {k: float(np.sum(periods[k][sel])) for k in BUDGET_KEYS}
+    # work1 + work2 + flow_work = losses + change of kinetic energy (the plant's energy balance)
+    shares = {
+        "tail_plate_loss": e["tail_plate_loss"] / net,
+        "body_plate_loss": e["body_plate_loss"] / net,
+        "head_drag_loss": e["head_drag_loss"] / net,
+        "kinetic_energy_change": e["kinetic_energy_change"] / net,
+        "flow_work": -e["flow_work"] / net,
+    }
+    shares["residual"] = 1.0 - sum(shares.values())
+    shares["useful_work"] = (
+        float(np.sum(periods["useful_work"][sel])) / net
+    )  # not a sink of its own
+    seg["power_budget"] = shares
+
+
+def _assemble(
+    segments: list[dict],
+    cols: dict[str, str],
+    size: int,
+    t_end: float,
+    has_phase: bool,
+    phase_source: str,
+    periods: dict | None,
+    present: set[str],
+    window,
+    first_speed,
+    steps,
+    head_drag: dict | None = None,
+) -> dict:
     """The metrics of :func:`compute_metrics` from what a record provides, however it is read.
 
     size, t_end: number of samples and last time [s]; has_phase, phase_source: the reference phase's
     availability and source; periods: :func:`efficiency_per_period` (None without a phase); present: the
     roles recorded among speed, theta10, theta10_ref, theta21, theta21_ref, M1, M2. ``window(ta, tz)``
     gives :func:`_window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
-    t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons)``
+    t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons, final)``
     in one go (after every segment's mean speed is known).
     """
     out_segments = []
@@ -571,6 +947,8 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
         seg.update({k: None for k in _SEGMENT_KEYS})
         seg["periods_used"] = 0
         seg["window"] = None
+        seg["window_rule"] = None
+        seg["power_budget"] = None
         reasons: dict[str, str] = {}
         seg["reasons"] = reasons
         out_segments.append(seg)
@@ -581,7 +959,7 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
             previous_mean = None
             continue
         stop_eff = min(stop, t_end)
-        # ---- steady window: whole periods in the latter half of the segment
+        # ---- steady window: whole periods from where the speed settled (docs/metrics.md)
         why = None
         if size < 2 or t_end <= start:
             why = f"no data in the segment (record ends at {t_end:g} s)"
@@ -589,14 +967,24 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
             why = phase_source
         sel = np.empty(0, dtype=int)
         if why is None:
-            sel = steady_window(periods, start, stop, stop_eff)
+            sel, info = steady_window(periods, start, stop, stop_eff, seg["v_ref"])
+            seg["settled_at"], seg["window_rule"] = info["settled_at"], info["rule"]
+            if info["settled_at"] is None:
+                reasons["settled_at"] = info["why"]
             if sel.size == 0:
-                w0 = start + STEADY_START_FRACTION * (stop - start)
-                why = f"no whole tail-beat period in the steady window [{w0:g}, {stop_eff:g}] s"
+                why = f"no whole tail-beat period in the steady window [{info['window_from']:g}, {stop_eff:g}] s"
         if why is not None:
             for k in _SEGMENT_KEYS:
-                if k not in ("rise_time", "overshoot", "settling_time", "peak_speed", "step_from", "step_to"):
+                if k not in (
+                    "rise_time",
+                    "overshoot",
+                    "settling_time",
+                    "peak_speed",
+                    "step_from",
+                    "step_to",
+                ):
                     reasons.setdefault(k, why)
+            reasons.setdefault("power_budget", why)
         else:
             ta, tz = float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]])
             seg["periods_used"] = int(sel.size)
@@ -606,13 +994,20 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
             if "speed" in present:
                 seg["mean_speed"] = st["speed_int"] / (tz - ta)
                 if seg["v_ref"]:
-                    seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg["v_ref"]
+                    seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg[
+                        "v_ref"
+                    ]
                 else:
                     reasons["speed_error"] = "no non-zero v_ref given for the segment"
             else:
-                reasons["mean_speed"] = reasons["speed_error"] = f"column {cols['speed']!r} missing"
+                reasons["mean_speed"] = reasons["speed_error"] = (
+                    f"column {cols['speed']!r} missing"
+                )
             cycles = st["phase_span"] / TWO_PI
-            for joint, (act, ref) in ((1, ("theta10", "theta10_ref")), (2, ("theta21", "theta21_ref"))):
+            for joint, (act, ref) in (
+                (1, ("theta10", "theta10_ref")),
+                (2, ("theta21", "theta21_ref")),
+            ):
                 c = {r: st[f"c_{r}"] for r in (act, ref) if r in present}
                 for r in (act, ref):
                     if r in c:
@@ -621,16 +1016,22 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
                         reasons[f"{r}_amplitude"] = f"column {cols[r]!r} missing"
                 ratio = f"amplitude_ratio_joint{joint}"
                 if len(c) == 2 and abs(c[ref]) > 0.0:
-                    seg[ratio] = abs(c[act]) / abs(c[ref])  # fundamental amplitudes, joint over its reference
+                    seg[ratio] = abs(c[act]) / abs(
+                        c[ref]
+                    )  # fundamental amplitudes, joint over its reference
                 else:
-                    reasons[ratio] = f"columns {cols[act]!r} and {cols[ref]!r} needed, with a non-zero reference"
+                    reasons[ratio] = (
+                        f"columns {cols[act]!r} and {cols[ref]!r} needed, with a non-zero reference"
+                    )
                 key = f"phase_lag_joint{joint}_deg"
                 if len(c) < 2:
                     reasons[key] = f"columns {cols[act]!r} and {cols[ref]!r} needed"
                 elif abs(c[act]) == 0.0 or abs(c[ref]) == 0.0:
                     reasons[key] = "no fundamental component at the tail-beat frequency"
                 else:
-                    seg[key] = _wrap_deg(math.degrees(np.angle(c[ref]) - np.angle(c[act])))
+                    seg[key] = _wrap_deg(
+                        math.degrees(np.angle(c[ref]) - np.angle(c[act]))
+                    )
             if "theta10" in present:
                 seg["theta10_offset"] = st["theta10_int"] / (tz - ta)
             else:
@@ -640,25 +1041,92 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
                     seg[f"{r}_amplitude"] = 0.5 * (st[f"{r}_max"] - st[f"{r}_min"])
                     seg[f"{r}_rms"] = math.sqrt(st[f"{r}_sq_int"] / (tz - ta))
                 else:
-                    reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = f"column {cols[r]!r} missing"
+                    reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = (
+                        f"column {cols[r]!r} missing"
+                    )
             if periods["reason"]:
-                for k in ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product",
-                          "efficiency_printed", "efficiency_positive", "efficiency_mean_product_printed",
-                          "efficiency_mean_product_positive"):
+                for k in (
+                    "useful_work",
+                    "net_joint_work",
+                    "positive_joint_work",
+                    "useful_work_mean_product",
+                    "efficiency_printed",
+                    "efficiency_positive",
+                    "efficiency_mean_product_printed",
+                    "efficiency_mean_product_positive",
+                    "positive_joint_power",
+                    "net_joint_power",
+                    "mean_thrust",
+                    "mean_thrust_x_mean_speed",
+                    "eta_tow",
+                ):
                     reasons[k] = periods["reason"]
             else:
-                sums = {k: float(np.sum(periods[k][sel])) for k in
-                        ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product")}
+                sums = {
+                    k: float(np.sum(periods[k][sel]))
+                    for k in (
+                        "useful_work",
+                        "net_joint_work",
+                        "positive_joint_work",
+                        "useful_work_mean_product",
+                    )
+                }
                 seg.update(sums)
-                for key, num, den in (("efficiency_printed", "useful_work", "net_joint_work"),
-                                      ("efficiency_positive", "useful_work", "positive_joint_work"),
-                                      ("efficiency_mean_product_printed", "useful_work_mean_product", "net_joint_work"),
-                                      ("efficiency_mean_product_positive", "useful_work_mean_product",
-                                       "positive_joint_work")):
+                for key, num, den in (
+                    ("efficiency_printed", "useful_work", "net_joint_work"),
+                    ("efficiency_positive", "useful_work", "positive_joint_work"),
+                    (
+                        "efficiency_mean_product_printed",
+                        "useful_work_mean_product",
+                        "net_joint_work",
+                    ),
+                    (
+                        "efficiency_mean_product_positive",
+                        "useful_work_mean_product",
+                        "positive_joint_work",
+                    ),
+                ):
                     if sums[den] != 0.0:
                         seg[key] = sums[num] / sums[den]
                     else:
-                        reasons[key] = f"{den.replace('_', ' ')} is zero over the window"
+                        reasons[key] = (
+                            f"{den.replace('_', ' ')} is zero over the window"
+                        )
+                tw_ = tz - ta
+                seg["positive_joint_power"] = sums["positive_joint_work"] / tw_
+                seg["net_joint_power"] = sums["net_joint_work"] / tw_
+                seg["mean_thrust"] = (
+                    float(
+                        np.sum(
+                            periods["mean_thrust"][sel]
+                            * (periods["stop"][sel] - periods["start"][sel])
+                        )
+                    )
+                    / tw_
+                )
+                if seg["mean_speed"] is not None:
+                    seg["mean_thrust_x_mean_speed"] = (
+                        seg["mean_thrust"] * seg["mean_speed"]
+                    )
+                    k_tow, why_tow = _tow_power_factor(head_drag)
+                    if k_tow is None:
+                        reasons["eta_tow"] = why_tow
+                    elif seg["positive_joint_power"] > 0.0:
+                        # the power to tow the head at the mean speed over the power the joints put in
+                        seg["eta_tow"] = (
+                            k_tow
+                            * abs(seg["mean_speed"]) ** 3
+                            / seg["positive_joint_power"]
+                        )
+                    else:
+                        reasons["eta_tow"] = (
+                            "positive joint work is zero over the window"
+                        )
+                else:
+                    reasons["mean_thrust_x_mean_speed"] = reasons["eta_tow"] = (
+                        "no mean speed"
+                    )
+            _budget(seg, periods, sel, reasons)
         # ---- step response on the period-averaged speed
         if idx == 0:
             step_from = first_speed(start)
@@ -666,18 +1134,39 @@ def _assemble(segments: list[dict], cols: dict[str, str], size: int, t_end: floa
             step_from = previous_mean
             if step_from is None:
                 reasons.setdefault("rise_time", "previous segment has no mean speed")
-        requests.append((seg, start, stop_eff, step_from, reasons))
-        previous_mean = seg["mean_speed"]
+        final = (
+            _final_speed(periods, sel, start, stop)
+            if sel.size and seg["mean_speed"] is not None
+            else None
+        )
+        requests.append((seg, start, stop_eff, step_from, reasons, final))
+        previous_mean = final
     steps(requests)
 
     series: dict[str, Any] = {"reason": "" if periods is not None else phase_source}
-    for k in ("start", "stop", "time", "frequency", "mean_speed", "efficiency_printed", "efficiency_positive",
-              "useful_work", "net_joint_work", "positive_joint_work"):
+    for k in (
+        "start",
+        "stop",
+        "time",
+        "frequency",
+        "mean_speed",
+        "efficiency_printed",
+        "efficiency_positive",
+        "useful_work",
+        "net_joint_work",
+        "positive_joint_work",
+    ):
         series[k] = [] if periods is None else periods[k]
     if periods is not None and periods["reason"]:
         series["reason"] = periods["reason"]
-    return _clean({"segments": out_segments, "efficiency_series": series, "phase_source": phase_source,
-                   "definitions": "docs/metrics.md"})
+    return _clean(
+        {
+            "segments": out_segments,
+            "efficiency_series": series,
+            "phase_source": phase_source,
+            "definitions": "docs/metrics.md",
+        }
+    )
 
 
 def _clean(obj):

@@ -7,9 +7,11 @@ temporary file of float64 rows (:class:`Columns`), and every pass then reads tha
 
 1. time and phase: the reference phase (unwrapped and made non-decreasing with the state carried from one
    chunk to the next) and the tail-beat period boundaries;
-2. every column: the per-period works and mean speeds (from a buffer that holds the periods not yet
-   complete), the steady windows' integrals, fundamentals and extremes (accumulated chunk by chunk);
-3. time, speed and phase: the period-averaged speed (from a buffer reaching half a period either side, with
+2. the per-period works, energy-budget terms and mean speeds (from a buffer that holds the periods not yet
+   complete);
+3. the steady windows' integrals, fundamentals and extremes (accumulated chunk by chunk; the windows start
+   where the per-period mean speeds show the speed loop settled, so they are known only after pass 2);
+4. time, speed and phase: the period-averaged speed (from a buffer reaching half a period either side, with
    the cumulative integral of the speed carried) and the step responses.
 
 Every per-sample and per-period value is computed by the same code on the same samples as in memory, so it
@@ -19,6 +21,7 @@ may differ from the in-memory ones in the last bits (relative 1e-12 at most; tes
 Memory stays flat as long as the reference phase advances (a buffer holds about a period); a reference phase
 taken from ``theta10_ref`` crossings (neither a phase nor a frequency recorded) reads the needed columns whole.
 """
+
 from __future__ import annotations
 
 import csv
@@ -52,13 +55,25 @@ class Columns:
         Number of rows.
     """
 
-    def __init__(self, names: list[str], rows: int, label: str, spool=None, table: dict | None = None,
-                 chunk_rows: int = CHUNK_ROWS):
+    def __init__(
+        self,
+        names: list[str],
+        rows: int,
+        label: str,
+        spool=None,
+        table: dict | None = None,
+        chunk_rows: int = CHUNK_ROWS,
+    ):
         self.names, self.rows, self.label = names, rows, label
         self._spool, self._table, self.chunk_rows = spool, table, chunk_rows
 
     @classmethod
-    def from_csv(cls, path: str | Path, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS) -> "Columns":
+    def from_csv(
+        cls,
+        path: str | Path,
+        wanted: list[str] | None = None,
+        chunk_rows: int = CHUNK_ROWS,
+    ) -> "Columns":
         """Parse the columns ``wanted`` (default: all) of a result CSV (the format of :mod:`cosim.recorder`).
 
         Blank lines and ``#`` comments are skipped; a truncated last row (an interrupted run) is dropped, as by
@@ -67,8 +82,11 @@ class Columns:
         """
         path = Path(path)
         with path.open(newline="") as fh:
-            lines = ((no, line) for no, line in enumerate(fh, start=1)
-                     if line.strip() and not line.lstrip().startswith("#"))
+            lines = (
+                (no, line)
+                for no, line in enumerate(fh, start=1)
+                if line.strip() and not line.lstrip().startswith("#")
+            )
             try:
                 _, first = next(lines)
             except StopIteration:
@@ -90,42 +108,65 @@ class Columns:
                     rows += arr.shape[0]
                     chunk = nxt
                 spool.flush()
-            except OSError as exc:  # e.g. a full temporary folder: say which file and where
+            except (
+                OSError
+            ) as exc:  # e.g. a full temporary folder: say which file and where
                 spool.close()
-                raise OSError(exc.errno, f"{exc.strerror}: writing a temporary copy of columns of {path} "
-                                         f"in {tempfile.gettempdir()}") from None
+                raise OSError(
+                    exc.errno,
+                    f"{exc.strerror}: writing a temporary copy of columns of {path} "
+                    f"in {tempfile.gettempdir()}",
+                ) from None
             except BaseException:
                 spool.close()
                 raise
-        return cls([names[j] for j in keep], rows, str(path), spool=spool, chunk_rows=chunk_rows)
+        return cls(
+            [names[j] for j in keep],
+            rows,
+            str(path),
+            spool=spool,
+            chunk_rows=chunk_rows,
+        )
 
     @classmethod
-    def from_table(cls, table: dict, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS) -> "Columns":
+    def from_table(
+        cls, table: dict, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS
+    ) -> "Columns":
         """The columns ``wanted`` of an in-memory table, in chunks (for tables and tests)."""
         names = [n for n in table if wanted is None or n in wanted]
         rows = len(next(iter(table.values()))) if table else 0
-        return cls(names, rows, "table", table={n: np.asarray(table[n], dtype=float) for n in names},
-                   chunk_rows=chunk_rows)
+        return cls(
+            names,
+            rows,
+            "table",
+            table={n: np.asarray(table[n], dtype=float) for n in names},
+            chunk_rows=chunk_rows,
+        )
 
     def chunks(self, names: list[str]) -> Iterator[dict[str, np.ndarray]]:
         """Consecutive chunks ``{name: array}`` of the columns ``names`` (all held), covering every row."""
         step = self.chunk_rows
         if self._table is not None:
             for a in range(0, self.rows, step):
-                yield {n: self._table[n][a:a + step] for n in names}
+                yield {n: self._table[n][a : a + step] for n in names}
             return
         idx = [self.names.index(n) for n in names]
         width = len(self.names)
         self._spool.seek(0)
         for a in range(0, self.rows, step):
-            block = np.fromfile(self._spool, dtype=float, count=min(step, self.rows - a) * width)
+            block = np.fromfile(
+                self._spool, dtype=float, count=min(step, self.rows - a) * width
+            )
             block = block.reshape(-1, width)
             yield {n: block[:, j].copy() for n, j in zip(names, idx)}
 
     def whole(self, names: list[str]) -> dict[str, np.ndarray]:
         """The columns ``names`` in full (for the rare cases that need them all at once)."""
         parts = list(self.chunks(names))
-        return {n: np.concatenate([p[n] for p in parts]) if parts else np.empty(0) for n in names}
+        return {
+            n: np.concatenate([p[n] for p in parts]) if parts else np.empty(0)
+            for n in names
+        }
 
     def close(self) -> None:
         if self._spool is not None:
@@ -133,14 +174,27 @@ class Columns:
             self._spool = None
 
 
-def _parse(path: Path, chunk: list[tuple[int, str]], delimiter: str, width: int, keep: list[int],
-           last: bool) -> np.ndarray:
+def _parse(
+    path: Path,
+    chunk: list[tuple[int, str]],
+    delimiter: str,
+    width: int,
+    keep: list[int],
+    last: bool,
+) -> np.ndarray:
     complete = chunk[-1][1].endswith(("\n", "\r"))
     if complete or not last:
         text = [line for _, line in chunk]
         try:  # fast path: a well-formed chunk (the usual case); the loop below explains failures
             if all(line.count(delimiter) == width - 1 for line in text):
-                return np.loadtxt(text, delimiter=delimiter, ndmin=2, dtype=float, comments=None, usecols=keep)
+                return np.loadtxt(
+                    text,
+                    delimiter=delimiter,
+                    ndmin=2,
+                    dtype=float,
+                    comments=None,
+                    usecols=keep,
+                )
         except ValueError:
             pass
     data = []
@@ -204,10 +258,18 @@ class _Phase:
 
 
 def _phase_kind(present: set[str]) -> str | None:
-    return "phase" if "phase" in present else "frequency" if "frequency" in present else None
+    return (
+        "phase"
+        if "phase" in present
+        else "frequency"
+        if "frequency" in present
+        else None
+    )
 
 
-def _with_phase(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
+def _with_phase(
+    src: Columns, cols: dict[str, str], kind: str, roles: list[str]
+) -> Iterator[dict[str, np.ndarray]]:
     """Chunks ``{role: array}`` of time, ``roles`` and ``"phi"`` (the reference phase), in order."""
     ph = _Phase(kind)
     want = list(dict.fromkeys(["time", kind] + roles))
@@ -217,7 +279,9 @@ def _with_phase(src: Columns, cols: dict[str, str], kind: str, roles: list[str])
         yield chunk
 
 
-def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
+def _boundaries(
+    src: Columns, cols: dict[str, str], kind: str
+) -> tuple[np.ndarray, float]:
     """:func:`cosim.metrics.period_boundaries` of the whole record, and its last time [s]."""
     found: list[np.ndarray] = []
     next_k = None
@@ -241,7 +305,9 @@ def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarr
             next_k = int(ks[-1]) + 1
         j = int(np.searchsorted(ep, hi, side="left"))
         if not (j == 0 and last_value == hi):
-            t_reached = float(et[j])  # the first instant the phase reached its current last value
+            t_reached = float(
+                et[j]
+            )  # the first instant the phase reached its current last value
         last_value = hi
         prev_t, prev_p = t[-1:], p[-1:]
     if prev_t is None:
@@ -256,12 +322,14 @@ def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarr
 
 
 # -- the period-averaged speed, half a period of buffer either side ------------------------------------------
-def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
+def _vbar_chunks(
+    src: Columns, cols: dict[str, str], kind: str, roles: list[str]
+) -> Iterator[dict[str, np.ndarray]]:
     """Blocks ``{role: array, "phi", "vbar", "index"}`` of consecutive samples, with the period-averaged speed."""
     buf: dict[str, np.ndarray] | None = None
-    done = 0       # samples of the buffer already handed out
-    offset = 0     # record index of the buffer's first sample
-    carry = 0.0    # cumulative integral of the speed at the last sample read
+    done = 0  # samples of the buffer already handed out
+    offset = 0  # record index of the buffer's first sample
+    carry = 0.0  # cumulative integral of the speed at the last sample read
     t0 = v0 = None
     chunks = _with_phase(src, cols, kind, ["speed"] + roles)
     for c in itertools.chain(chunks, [None]):
@@ -269,11 +337,16 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
             t, v = c["time"], c["speed"]
             if buf is None:
                 inc = 0.5 * (v[1:] + v[:-1]) * np.diff(t)
-                c["cum"] = np.cumsum(np.concatenate(([0.0], inc)))  # = cosim.metrics._cumtrapz
+                c["cum"] = np.cumsum(
+                    np.concatenate(([0.0], inc))
+                )  # = cosim.metrics._cumtrapz
                 t0, v0 = float(t[0]), float(v[0])
                 buf = c
             else:
-                ev, et = np.concatenate((buf["speed"][-1:], v)), np.concatenate((buf["time"][-1:], t))
+                ev, et = (
+                    np.concatenate((buf["speed"][-1:], v)),
+                    np.concatenate((buf["time"][-1:], t)),
+                )
                 inc = 0.5 * (ev[1:] + ev[:-1]) * np.diff(et)
                 c["cum"] = np.cumsum(np.concatenate(([carry], inc)))[1:]
                 buf = {k: np.concatenate((buf[k], c[k])) for k in buf}
@@ -290,7 +363,9 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
         if ready > done:
             idx = np.arange(done, ready)
             if buf["time"].size >= 2:
-                vbar = _m._vbar_at(buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0)
+                vbar = _m._vbar_at(
+                    buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0
+                )
             else:
                 vbar = np.full(idx.size, np.nan)
             block = {k: buf[k][done:ready] for k in buf}
@@ -301,7 +376,16 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
             return
         # keep half a period before the next sample to hand out (and at least one sample)
         nxt = min(done, buf["time"].size - 1)
-        keep = max(0, min(int(np.searchsorted(buf["phi"], buf["phi"][nxt] - math.pi, side="right")) - 1, nxt))
+        keep = max(
+            0,
+            min(
+                int(
+                    np.searchsorted(buf["phi"], buf["phi"][nxt] - math.pi, side="right")
+                )
+                - 1,
+                nxt,
+            ),
+        )
         if keep:
             buf = {k: a[keep:] for k, a in buf.items()}
             done -= keep
@@ -338,8 +422,12 @@ class _WindowAcc:
             self.done = True
         tw = np.concatenate(tw)
         ys = [np.concatenate(y) for y in ys]
-        part = _m._window_stats(tw, dict(zip(self.names, ys)), ys[len(self.names)],
-                                ys[-1] if self.speed else None)
+        part = _m._window_stats(
+            tw,
+            dict(zip(self.names, ys)),
+            ys[len(self.names)],
+            ys[-1] if self.speed else None,
+        )
         for k, x in part.items():
             if k.endswith("_max"):
                 self.st[k] = max(self.st.get(k, -math.inf), x)
@@ -356,8 +444,13 @@ _WINDOW_ROLES = ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")
 _INTEGRALS = ("useful_work", "work1", "work2", "work1_positive", "work2_positive")
 
 
-def metrics_from_csv(path: str | Path, segments: list[dict], columns: dict[str, str] | None = None,
-                     chunk_rows: int = CHUNK_ROWS) -> dict:
+def metrics_from_csv(
+    path: str | Path,
+    segments: list[dict],
+    columns: dict[str, str] | None = None,
+    chunk_rows: int = CHUNK_ROWS,
+    head_drag: dict | None = None,
+) -> dict:
     """:func:`cosim.metrics.compute_metrics` of a result CSV, read in chunks (see the module's notes).
 
     Parameters
@@ -368,46 +461,64 @@ def metrics_from_csv(path: str | Path, segments: list[dict], columns: dict[str, 
         As for :func:`cosim.metrics.compute_metrics`.
     chunk_rows : int
         Rows per chunk.
+    head_drag : dict, optional
+        The plant's ``rho``, ``C0``, ``A0``, as for :func:`cosim.metrics.compute_metrics`.
     """
     cols = _m.resolve_columns(columns)
     src = Columns.from_csv(path, list(cols.values()), chunk_rows=chunk_rows)
     try:
-        return metrics_from_columns(src, segments, columns)
+        return metrics_from_columns(src, segments, columns, head_drag)
     finally:
         src.close()
 
 
-def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, str] | None = None) -> dict:
+def metrics_from_columns(
+    src: Columns,
+    segments: list[dict],
+    columns: dict[str, str] | None = None,
+    head_drag: dict | None = None,
+) -> dict:
     """:func:`cosim.metrics.compute_metrics` of the record held by ``src``, pass by pass over its chunks."""
     cols = _m.resolve_columns(columns)
     present = {r for r, n in cols.items() if n in src.names}
     if "time" not in present:
         raise ValueError(f"{src.label}: no {cols['time']!r} column")
     kind = _phase_kind(present)
-    if kind is None or src.rows < 2:  # theta10_ref crossings need the whole column; or too short to matter
-        return _m.compute_metrics(src.whole(list(src.names)), segments, columns)
+    if (
+        kind is None or src.rows < 2
+    ):  # theta10_ref crossings need the whole column; or too short to matter
+        return _m.compute_metrics(
+            src.whole(list(src.names)), segments, columns, head_drag
+        )
     tb, t_end = _boundaries(src, cols, kind)
     n = max(tb.size - 1, 0)
-    keys = ("start", "stop", "time", "frequency", "mean_speed", "useful_work", "net_joint_work",
-            "positive_joint_work", "useful_work_mean_product", "efficiency_printed", "efficiency_positive",
-            "efficiency_mean_product_printed", "efficiency_mean_product_positive")
+    keys = _m.PERIOD_KEYS + _m.BUDGET_KEYS
     periods: dict[str, Any] = {k: np.full(n, np.nan) for k in keys}
     periods["start"], periods["stop"] = tb[:-1].copy(), tb[1:].copy()
     periods["time"] = 0.5 * (periods["start"] + periods["stop"])
-    periods["frequency"] = 1.0 / (periods["stop"] - periods["start"]) if n else np.empty(0)
+    periods["frequency"] = (
+        1.0 / (periods["stop"] - periods["start"]) if n else np.empty(0)
+    )
     integrals = all(r in present for r in _INTEGRALS)
     if integrals:
         power_roles, why = [], ""
     else:
         power_roles, why = [], ""
-        for j, (p, mm, w) in enumerate((("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1):
+        for j, (p, mm, w) in enumerate(
+            (("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1
+        ):
             if p in present:
                 power_roles.append((p,))
             elif mm in present and w in present:
                 power_roles.append((mm, w))
             else:
-                power_roles, why = None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and "
-                                          f"{cols[w]!r} are recorded")
+                power_roles, why = (
+                    None,
+                    (
+                        f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and "
+                        f"{cols[w]!r} are recorded"
+                    ),
+                )
                 break
     reasons = []
     if "speed" not in present:
@@ -417,23 +528,31 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     if power_roles is None:
         reasons.append(why)
     periods["reason"] = "; ".join(reasons)
+    budget = all(r in present for r in _m.BUDGET_ROLES)
+    periods["budget_reason"] = (
+        ""
+        if budget
+        else (
+            "the plant's energy integrals "
+            + ", ".join(repr(cols[r]) for r in _m.BUDGET_ROLES)
+            + " are not all recorded"
+        )
+    )
 
-    # the steady windows (they depend on the boundaries only) and the other per-segment needs
     names = [r for r in _WINDOW_ROLES if r in present]
-    accs: dict[int, _WindowAcc] = {}
-    stop_effs = {}
-    for idx, spec in enumerate(segments):
-        start, stop = float(spec["start"]), float(spec["stop"])
-        stop_effs[idx] = min(stop, t_end)
-        if stop > start and src.rows >= 2 and t_end > start:
-            sel = _m.steady_window(periods, start, stop, stop_effs[idx])
-            if sel.size:
-                accs[idx] = _WindowAcc(float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names,
-                                       "speed" in present)
+    stop_effs = {
+        idx: min(float(spec["stop"]), t_end) for idx, spec in enumerate(segments)
+    }
     first_speed: dict[float, float] = {}
     phase_stop: dict[float, float] = {}  # by the segment's effective stop
-    need = [r for r in ["speed", "thrust"] + list(_INTEGRALS if integrals else ())
-            + [r for pr in (power_roles or []) for r in pr] + names if r in present]
+    need = [
+        r
+        for r in ["speed", "thrust"]
+        + list(_INTEGRALS if integrals else ())
+        + list(_m.BUDGET_ROLES if budget else ())
+        + [r for pr in (power_roles or []) for r in pr]
+        if r in present
+    ]
     need = list(dict.fromkeys(need))
     buf: dict[str, np.ndarray] | None = None
     k = 0
@@ -442,14 +561,15 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     for c in itertools.chain(_with_phase(src, cols, kind, need), [None]):
         if c is not None:
             e = c if prev is None else {r: np.concatenate((prev[r], c[r])) for r in c}
-            own = slice(0, None) if prev is None else slice(1, None)
             et = e["time"]
-            for acc in accs.values():
-                acc.feed(et, e, own)
             for se in stop_effs.values():
                 if se not in phase_stop and et[-1] >= se:
                     phase_stop[se] = float(np.interp(se, et, e["phi"]))
-            if starts0 is not None and "speed" in present and starts0 not in first_speed:
+            if (
+                starts0 is not None
+                and "speed" in present
+                and starts0 not in first_speed
+            ):
                 hit = np.nonzero(c["time"] >= starts0)[0]
                 if hit.size:
                     first_speed[starts0] = float(c["speed"][hit[0]])
@@ -465,31 +585,82 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
             powers = None
             if integrals:
                 at = [np.interp([ta, tz], bt, buf[r]) for r in _INTEGRALS]
-                integ = (at[0][1] - at[0][0], (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
-                         (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]))
+                integ = (
+                    at[0][1] - at[0][0],
+                    (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
+                    (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]),
+                )
             elif power_roles is not None:
-                powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
+                powers = [
+                    buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]]
+                    for pr in power_roles
+                ]
             _m._period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
+            if budget:
+                for key, r in zip(_m.BUDGET_KEYS, _m.BUDGET_ROLES, strict=True):
+                    a0, a1 = np.interp([ta, tz], bt, buf[r])
+                    periods[key][k] = a1 - a0
             k += 1
         if c is None:
             break
         # keep the samples from the one at or before the next period's start
-        cut = int(np.searchsorted(bt, periods["start"][k], side="right")) - 1 if k < n else bt.size - 1
+        cut = (
+            int(np.searchsorted(bt, periods["start"][k], side="right")) - 1
+            if k < n
+            else bt.size - 1
+        )
         cut = max(0, min(cut, bt.size - 1))
         if cut:
             buf = {r: a[cut:] for r, a in buf.items()}
-    if starts0 is not None and "speed" in present and starts0 not in first_speed and prev is not None:
+    if (
+        starts0 is not None
+        and "speed" in present
+        and starts0 not in first_speed
+        and prev is not None
+    ):
         first_speed[starts0] = float(prev["speed"][-1])
+
+    # the steady windows start where the speed has settled (from the per-period mean speeds): one more pass
+    accs: dict[int, _WindowAcc] = {}
+    for idx, spec in enumerate(segments):
+        start, stop = float(spec["start"]), float(spec["stop"])
+        if stop > start and src.rows >= 2 and t_end > start:
+            sel, _ = _m.steady_window(
+                periods, start, stop, stop_effs[idx], spec.get("v_ref")
+            )
+            if sel.size:
+                accs[idx] = _WindowAcc(
+                    float(periods["start"][sel[0]]),
+                    float(periods["stop"][sel[-1]]),
+                    names,
+                    "speed" in present,
+                )
+    if accs:
+        prev = None
+        for c in _with_phase(
+            src, cols, kind, [r for r in ["speed"] + names if r in present]
+        ):
+            e = c if prev is None else {r: np.concatenate((prev[r], c[r])) for r in c}
+            own = slice(0, None) if prev is None else slice(1, None)
+            for acc in accs.values():
+                acc.feed(e["time"], e, own)
+            if all(a.done for a in accs.values()):
+                break
+            prev = {r: a[-1:] for r, a in c.items()}
 
     def window(ta: float, tz: float) -> dict:
         return next(a.st for a in accs.values() if a.ta == ta and a.tz == tz)
 
     def steps(requests: list) -> None:
         trackers = []
-        for seg, start, stop_eff, step_from, reasons_ in requests:
-            delta = _m._step_setup(seg, "speed" in present, step_from, reasons_)
+        for seg, start, stop_eff, step_from, reasons_, final in requests:
+            delta = _m._step_setup(seg, "speed" in present, step_from, reasons_, final)
             if delta is not None:
-                trackers.append(_StepTracker(seg, start, reasons_, step_from, delta, phase_stop[stop_eff]))
+                trackers.append(
+                    _StepTracker(
+                        seg, start, reasons_, step_from, delta, phase_stop[stop_eff]
+                    )
+                )
         if not trackers:
             return
         for b in _vbar_chunks(src, cols, kind, []):
@@ -498,8 +669,20 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
         for tr in trackers:
             tr.finish()
 
-    return _m._assemble(segments, cols, src.rows, t_end, True, kind, periods, set(names) | (
-        {"speed"} if "speed" in present else set()), window, lambda start: first_speed.get(start), steps)
+    return _m._assemble(
+        segments,
+        cols,
+        src.rows,
+        t_end,
+        True,
+        kind,
+        periods,
+        set(names) | ({"speed"} if "speed" in present else set()),
+        window,
+        lambda start: first_speed.get(start),
+        steps,
+        head_drag,
+    )
 
 
 class _StepTracker:
@@ -520,7 +703,11 @@ class _StepTracker:
         self.settle = None
 
     def feed(self, t: np.ndarray, phi: np.ndarray, vbar: np.ndarray) -> None:
-        sel = (t >= self.start - _m._TIME_EPS) & (phi + math.pi <= self.phase_stop + 1e-9) & np.isfinite(vbar)
+        sel = (
+            (t >= self.start - _m._TIME_EPS)
+            & (phi + math.pi <= self.phase_stop + 1e-9)
+            & np.isfinite(vbar)
+        )
         tt, vv = t[sel], vbar[sel]
         if not tt.size:
             return
@@ -539,7 +726,10 @@ class _StepTracker:
             i = np.nonzero(s >= 0.0)[0]
             if i.size:
                 i = int(i[0])
-                self.cross[level] = float(et[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (et[i] - et[i - 1]))
+                self.cross[level] = float(
+                    et[i - 1]
+                    + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (et[i] - et[i - 1])
+                )
         p = int(np.argmax(y))
         if y[p] > self.peak_y:
             self.peak_y, self.peak_v = float(y[p]), float(vv[p])
@@ -548,13 +738,27 @@ class _StepTracker:
         j = np.nonzero(out[:-1] & ~out[1:])[0]
         if j.size:
             j = int(j[-1])
-            e0, e1 = abs(ey[j] - 1.0) - _m.SETTLING_BAND, abs(ey[j + 1] - 1.0) - _m.SETTLING_BAND
+            e0, e1 = (
+                abs(ey[j] - 1.0) - _m.SETTLING_BAND,
+                abs(ey[j + 1] - 1.0) - _m.SETTLING_BAND,
+            )
             self.settle = float(et[j] + e0 / (e0 - e1) * (et[j + 1] - et[j]))
         self.last_out = bool(out[-1])
         self.n += int(tt.size)
         self.prev = (float(tt[-1]), float(y[-1]))
 
     def finish(self) -> None:
-        _m._step_result(self.seg, self.start, self.reasons, self.n, self.y0, self.cross.get(_m.RISE_LOW),
-                        self.cross.get(_m.RISE_HIGH), self.peak_y, self.peak_v, self.last_out, self.any_out,
-                        self.settle if not self.last_out else None)
+        _m._step_result(
+            self.seg,
+            self.start,
+            self.reasons,
+            self.n,
+            self.y0,
+            self.cross.get(_m.RISE_LOW),
+            self.cross.get(_m.RISE_HIGH),
+            self.peak_y,
+            self.peak_v,
+            self.last_out,
+            self.any_out,
+            self.settle if not self.last_out else None,
+        )
