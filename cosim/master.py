@@ -6,7 +6,8 @@ its results streamed to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`), then wr
 comparing the variants. :func:`run_scenario` is the importable API; :func:`main` is a thin CLI over it.
 
 Exit status: 0 all variants ran (to the stop time, or, status ``terminated``, to where a component ended the
-simulation itself); 1 a run failed (a component error, a call beyond the step timeout, a build error, results that cannot be written); 2 the
+simulation itself); 1 a run failed (a component error, a call beyond the step timeout, a build error, results that
+cannot be written); 2 the
 scenario is invalid or missing, or the command line is (every problem on its own line, no traceback); 130
 interrupted (Ctrl-C, SIGINT); 143
 terminated (SIGTERM); 129 hung up (SIGHUP, a closed terminal; ignored under ``nohup``). An interrupted,
@@ -31,12 +32,12 @@ import numpy as np
 
 from .algorithm import STOP, ComponentSetup, RunResult, System, simulate
 from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
-from .watchdog import listen_to_signals
 from .scenario import (
     Interface,
     Problem,
     Scenario,
     ScenarioError,
+    _step_of,
     derive_order,
     one_line,
     recorded_columns,
@@ -44,8 +45,8 @@ from .scenario import (
     step_timeout_problem,
     time_grid_problems,
     validate,
-    _step_of,
 )
+from .watchdog import listen_to_signals
 
 DEFAULT_VARIANT = "default"
 
@@ -58,9 +59,7 @@ class Outcome:
     out_dir: Path
     summary: dict[str, Any]
     results: dict[str, RunResult] = field(default_factory=dict)
-    tables: dict[str, dict[str, np.ndarray]] = field(
-        default_factory=dict
-    )  # only with run_scenario(tables=True)
+    tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # only with run_scenario(tables=True)
     plots: list[Path] = field(default_factory=list)
 
     @property
@@ -70,10 +69,7 @@ class Outcome:
 
 # -- scenario -> system ---------------------------------------------------------------------------------
 def load(
-    path: str | Path,
-    fmu_dir: Path | None = None,
-    data: dict | None = None,
-    out: Path | None = None,
+    path: str | Path, fmu_dir: Path | None = None, data: dict | None = None, out: Path | None = None
 ) -> tuple[Scenario, dict[str, Interface]]:
     """A validated scenario and its components' interfaces, from a JSON file or an SSP archive (``.ssp``).
 
@@ -102,9 +98,7 @@ def _factory(name: str, iface: Interface, worker: bool = False):
 
 
 def build_system(
-    scn: Scenario,
-    interfaces: dict[str, Interface],
-    variant: dict[tuple[str, str], Any] | None = None,
+    scn: Scenario, interfaces: dict[str, Interface], variant: dict[tuple[str, str], Any] | None = None
 ) -> System:
     """The runnable :class:`~cosim.algorithm.System` of a validated scenario with one variant's overrides."""
     variant = variant or {}
@@ -112,11 +106,7 @@ def build_system(
     for name, c in scn.components.items():
         start = dict(c.start)
         start.update({var: v for (comp, var), v in variant.items() if comp == name})
-        comps.append(
-            ComponentSetup(
-                name, _factory(name, interfaces[name], c.worker), start, c.step_multiple
-            )
-        )
+        comps.append(ComponentSetup(name, _factory(name, interfaces[name], c.worker), start, c.step_multiple))
     conns = [(c.src_comp, c.src_var, c.dst_comp, c.dst_var) for c in scn.connections]
     order, lagging = derive_order(list(scn.components), scn.connections)
     if scn.order:
@@ -156,9 +146,7 @@ def build_system(
 _RECORDED_TYPE = {"Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 
 
-def segments_of(
-    scn: Scenario, interfaces: dict[str, Interface], variant: dict | None = None
-) -> list[dict]:
+def segments_of(scn: Scenario, interfaces: dict[str, Interface], variant: dict | None = None) -> list[dict]:
     """Set-point segments ``[{"start", "stop", "v_ref"}]`` from ``metrics.set_point``'s start value and events."""
     if not scn.set_point:
         return []
@@ -199,9 +187,7 @@ def plant_parameters(
     values = {}
     for name in names:
         var = interfaces[comp].variables.get(name)
-        value = scn.components[comp].start.get(
-            name, var.start if var is not None else None
-        )
+        value = scn.components[comp].start.get(name, var.start if var is not None else None)
         value = (variant or {}).get((comp, name), value)
         try:  # an FMU's model description gives its start values as text
             values[name] = float(value) if not isinstance(value, bool) else math.nan
@@ -279,10 +265,7 @@ def comparison_table(summary: dict[str, Any]) -> str:
     segs = summary.get("segments") or []
     for i, seg in enumerate(segs):
         rows.append(
-            [
-                f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"
-            ]
-            + [""] * len(names)
+            [f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"] + [""] * len(names)
         )
         for key, label, fmt in _TABLE_ROWS:
             vals = []
@@ -293,22 +276,12 @@ def comparison_table(summary: dict[str, Any]) -> str:
             rows.append(["  " + label] + vals)
     rows.append(["status"] + [summary["variants"][n]["status"] for n in names])
     rows.append(["steps"] + [str(summary["variants"][n]["steps"]) for n in names])
-    rows.append(
-        ["wall time [s]"]
-        + [f"{summary['variants'][n]['wall_time_s']:.2f}" for n in names]
-    )
-    rows.append(
-        ["us per macro step"]
-        + [f"{summary['variants'][n]['us_per_step']:.1f}" for n in names]
-    )
+    rows.append(["wall time [s]"] + [f"{summary['variants'][n]['wall_time_s']:.2f}" for n in names])
+    rows.append(["us per macro step"] + [f"{summary['variants'][n]['us_per_step']:.1f}" for n in names])
     header = [""] + names
     widths = [max(len(r[j]) for r in rows + [header]) for j in range(len(header))]
-    line = lambda r: "  ".join(
-        c.ljust(widths[0]) if j == 0 else c.rjust(widths[j]) for j, c in enumerate(r)
-    )  # noqa: E731
-    return "\n".join(
-        [line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows]
-    )
+    line = lambda r: "  ".join(c.ljust(widths[0]) if j == 0 else c.rjust(widths[j]) for j, c in enumerate(r))  # noqa: E731
+    return "\n".join([line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
 
 
 # -- the API --------------------------------------------------------------------------------------------
@@ -377,12 +350,7 @@ def run_scenario(
     stream = stream or sys.stderr
     scn, interfaces = load(path, fmu_dir=fmu_dir, data=data, out=out)
     problems = apply_options(
-        scn,
-        variants=variants,
-        stop=stop,
-        algorithm=algorithm,
-        step_timeout=step_timeout,
-        workers=workers,
+        scn, variants=variants, stop=stop, algorithm=algorithm, step_timeout=step_timeout, workers=workers
     )
     if problems:
         raise ScenarioError(scn.source, problems)
@@ -392,27 +360,19 @@ def run_scenario(
     out_dir = Path(out) if out is not None else scn.output
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-    except (
-        OSError
-    ) as exc:  # checked by validate(); the file system may have changed since
+    except OSError as exc:  # checked by validate(); the file system may have changed since
         raise ScenarioError(
             scn.source,
             [
                 Problem(
-                    "--out" if out is not None else "recording.output",
-                    f"{out_dir} cannot be created: {exc.strerror}",
+                    "--out" if out is not None else "recording.output", f"{out_dir} cannot be created: {exc.strerror}"
                 )
             ],
         ) from None
     summary: dict[str, Any] = {
         "scenario": str(scn.path),
         "description": scn.description,
-        "time": {
-            "start": scn.start_time,
-            "stop": scn.stop_time,
-            "step": scn.step,
-            "steps": scn.n_steps,
-        },
+        "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step, "steps": scn.n_steps},
         "algorithm": scn.algorithm,
         "segments": None,
         "variants": {},
@@ -434,29 +394,25 @@ def run_scenario(
         try:
             log_file = open(log_path, "w", encoding="utf-8")
         except OSError as exc:
-            raise _recording_failed(
-                RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv
-            ) from None
+            raise _recording_failed(RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv) from None
         log_failure: list[OSError] = []
         try:
 
-            def sink(instance: str, status: str, message: str, _f=log_file) -> None:
+            def sink(instance: str, status: str, message: str, _f=log_file, _failure=log_failure, _v=vname) -> None:
                 # called from inside an FMU (a ctypes callback): never raise
-                if not log_failure:
+                if not _failure:
                     try:
                         _f.write(f"{instance} [{status}] {message}\n")
                         _f.flush()
                     except OSError as exc:
-                        log_failure.append(exc)
+                        _failure.append(exc)
                 if not quiet and status not in ("ok", "pending"):
                     try:
-                        stream.write(f"{vname}: {instance} [{status}] {message}\n")
+                        stream.write(f"{_v}: {instance} [{status}] {message}\n")
                     except OSError:  # the terminal is gone
                         pass
 
-            def abandon(
-                status: str, message: str, _f=log_file, _csv=csv, _v=vname
-            ) -> None:
+            def abandon(status: str, message: str, _f=log_file, _csv=csv, _v=vname, _log=log_path) -> None:
                 # from the watchdog: a call in this process is stuck; the process ends after this
                 _csv.close()
                 _f.flush()
@@ -465,7 +421,7 @@ def run_scenario(
                     "error": message,
                     "steps": max(_csv.rows - 1, 0),
                     "csv": _csv.path.name,
-                    "log": log_path.name,
+                    "log": _log.name,
                 }
                 _write_json(out_dir / "summary.json", summary)
                 stream.write(
@@ -476,11 +432,7 @@ def run_scenario(
 
             try:
                 result = simulate(
-                    system,
-                    [csv] + ([table] if table is not None else []),
-                    log=sink,
-                    progress=bar,
-                    on_abandon=abandon,
+                    system, [csv] + ([table] if table is not None else []), log=sink, progress=bar, on_abandon=abandon
                 )
             except RecordingError as exc:
                 raise _recording_failed(exc, summary, out_dir, vname, csv) from None
@@ -491,9 +443,7 @@ def run_scenario(
                     "csv": csv_path.name,
                     "log": log_path.name,
                 }
-                if exc.args and " while component " in str(
-                    exc
-                ):  # the watchdog's: names the stuck call
+                if exc.args and " while component " in str(exc):  # the watchdog's: names the stuck call
                     summary["variants"][vname]["error"] = str(exc)
                 try:
                     _write_json(out_dir / "summary.json", summary)
@@ -538,33 +488,19 @@ def run_scenario(
                 entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
             else:  # from the CSV in chunks, not from a copy of every value in memory
                 entry["metrics"] = metrics_from_csv(
-                    csv_path,
-                    segments,
-                    head_drag=plant_parameters(scn, interfaces, overrides),
+                    csv_path, segments, head_drag=plant_parameters(scn, interfaces, overrides)
                 )
         summary["segments"] = all_segments
         if log_failure:
-            raise _recording_failed(
-                RecordingError(log_path, os_reason(log_failure[0])),
-                summary,
-                out_dir,
-                vname,
-                csv,
-            )
+            raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)
         _write_summary(out_dir, summary)
         if result.status == "terminated" and not quiet:
             stream.write(f"variant {vname}: {result.note}\n")
         elif result.status not in ("ok", "terminated"):
             stream.write(f"error: variant {vname}: {result.error}\n")
-        if (
-            result.status == "timeout"
-        ):  # a stuck component would most likely hang the next variant too
+        if result.status == "timeout":  # a stuck component would most likely hang the next variant too
             break
-    if (
-        plots
-        and all_segments is not None
-        and any(r.steps > 0 for r in outcome.results.values())
-    ):
+    if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
         try:
             from .plots import plot_csvs
         except ImportError as exc:
@@ -577,9 +513,7 @@ def run_scenario(
                         {v: out_dir / f"{v}.csv" for v in drawn},
                         out_dir,
                         all_segments,
-                        metrics={
-                            v: summary["variants"][v].get("metrics") for v in drawn
-                        },
+                        metrics={v: summary["variants"][v].get("metrics") for v in drawn},
                     )
                 )
             except OSError as exc:  # a figure that cannot be written: the summary says so, the run fails
@@ -596,11 +530,7 @@ def run_scenario(
 
 
 def _recording_failed(
-    exc: RecordingError,
-    summary: dict[str, Any],
-    out_dir: Path,
-    vname: str,
-    csv: CsvRecorder,
+    exc: RecordingError, summary: dict[str, Any], out_dir: Path, vname: str, csv: CsvRecorder
 ) -> RecordingError:
     """``exc``, after marking the variant failed in the summary and writing that where it can be."""
     summary["variants"][vname] = {
@@ -645,51 +575,28 @@ def apply_options(
             if math.isfinite(stop) and stop > scn.start_time
             else []
         )
-        n = (
-            _step_of(stop, scn.start_time, scn.step)
-            if math.isfinite(stop) and not grid
-            else None
-        )
+        n = _step_of(stop, scn.start_time, scn.step) if math.isfinite(stop) and not grid else None
         if not math.isfinite(stop):
-            problems.append(
-                Problem("--stop", f"expected a finite time [s], got {stop!r}")
-            )
+            problems.append(Problem("--stop", f"expected a finite time [s], got {stop!r}"))
         elif grid:
             problems += grid
         elif n is None or n < 1:
             problems.append(
-                Problem(
-                    "--stop",
-                    f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start",
-                )
+                Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start")
             )
         else:
             bad = [c.name for c in scn.components.values() if n % c.step_multiple]
             if bad:
-                problems.append(
-                    Problem(
-                        "--stop",
-                        f"{n} steps are not a whole number of the steps of {', '.join(bad)}",
-                    )
-                )
+                problems.append(Problem("--stop", f"{n} steps are not a whole number of the steps of {', '.join(bad)}"))
             scn.n_steps, scn.stop_time = n, scn.start_time + n * scn.step
     if algorithm is not None:
         if algorithm not in ("jacobi", "gauss-seidel"):
-            problems.append(
-                Problem(
-                    "--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"
-                )
-            )
+            problems.append(Problem("--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"))
         scn.algorithm = algorithm
     all_variants = scn.variants or {DEFAULT_VARIANT: {}}
     for v in variants or []:
         if v not in all_variants:
-            problems.append(
-                Problem(
-                    "--variant",
-                    f"no variant {v!r}; the scenario has {', '.join(all_variants)}",
-                )
-            )
+            problems.append(Problem("--variant", f"no variant {v!r}; the scenario has {', '.join(all_variants)}"))
     if step_timeout is not None:
         value, problem = step_timeout_problem(step_timeout, "--step-timeout")
         if problem:
@@ -702,10 +609,7 @@ def apply_options(
     repeated = sorted({v for v in variants or [] if (variants or []).count(v) > 1})
     if repeated:
         problems.append(
-            Problem(
-                "--variant",
-                f"{', '.join(map(repr, repeated))} given more than once; each variant runs once",
-            )
+            Problem("--variant", f"{', '.join(map(repr, repeated))} given more than once; each variant runs once")
         )
     return problems
 
@@ -743,21 +647,14 @@ class _UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(
-        self, message: str
-    ) -> None:  # one line and exit status 2 from main(), not usage text and SystemExit
+    def error(self, message: str) -> None:  # one line and exit status 2 from main(), not usage text and SystemExit
         raise _UsageError(message)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(
-        prog="python -m cosim.master",
-        description="Run a co-simulation scenario (docs/master.md).",
-    )
+    p = _Parser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
     p.add_argument(
-        "scenario",
-        type=Path,
-        help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)",
+        "scenario", type=Path, help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)"
     )
     p.add_argument(
         "--out",
@@ -766,37 +663,13 @@ def _parser() -> argparse.ArgumentParser:
         help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)",
     )
     p.add_argument(
-        "--variant",
-        action="append",
-        default=None,
-        metavar="NAME",
-        help="run only this variant (repeatable)",
+        "--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)"
     )
-    p.add_argument(
-        "--stop",
-        type=float,
-        default=None,
-        metavar="T",
-        help="stop time [s] instead of time.stop",
-    )
-    p.add_argument(
-        "--algorithm",
-        choices=("jacobi", "gauss-seidel"),
-        default=None,
-        help="override algorithm.kind",
-    )
-    p.add_argument(
-        "--fmu-dir",
-        type=Path,
-        default=None,
-        help="where our FMUs are built (default: build/fmus)",
-    )
+    p.add_argument("--stop", type=float, default=None, metavar="T", help="stop time [s] instead of time.stop")
+    p.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default=None, help="override algorithm.kind")
+    p.add_argument("--fmu-dir", type=Path, default=None, help="where our FMUs are built (default: build/fmus)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    p.add_argument(
-        "--check",
-        action="store_true",
-        help="validate the scenario (both passes) and exit",
-    )
+    p.add_argument("--check", action="store_true", help="validate the scenario (both passes) and exit")
     p.add_argument("--quiet", action="store_true", help="print errors only")
     p.add_argument(
         "--step-timeout",
@@ -805,11 +678,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="S",
         help="bound on every FMU call [s] instead of algorithm.step_timeout (default 60)",
     )
-    p.add_argument(
-        "--workers",
-        action="store_true",
-        help="run every FMU in a worker process (docs/reliability.md)",
-    )
+    p.add_argument("--workers", action="store_true", help="run every FMU in a worker process (docs/reliability.md)")
     return p
 
 
@@ -836,11 +705,7 @@ _STUCK_EXITS = {
 
 def _on_signal(signum: int, frame: Any) -> None:
     # raised between macro steps during a run (cosim.algorithm.StopRequest), at once otherwise
-    STOP.request(
-        {signal.SIGTERM: Terminated, signal.SIGHUP: HungUp}.get(
-            signum, KeyboardInterrupt
-        )()
-    )
+    STOP.request({signal.SIGTERM: Terminated, signal.SIGHUP: HungUp}.get(signum, KeyboardInterrupt)())
 
 
 def _say(stream: TextIO, line: str) -> None:
@@ -854,11 +719,7 @@ def _say(stream: TextIO, line: str) -> None:
 
 def _stopped(exc: KeyboardInterrupt) -> str:
     """The one line for a run stopped by a signal."""
-    what = (
-        f"{exc.verb} ({exc.signal_name})"
-        if isinstance(exc, Terminated)
-        else "interrupted"
-    )
+    what = f"{exc.verb} ({exc.signal_name})" if isinstance(exc, Terminated) else "interrupted"
     line = f"error: {what}; the rows computed so far are in the CSV files"
     if getattr(exc, "recording_error", None):  # the last rows could not be written
         line += f"; but {exc.recording_error}"
@@ -870,7 +731,8 @@ def _stopped(exc: KeyboardInterrupt) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status.
 
-    0 ok (also when a component ended the simulation itself), 1 run failed, 2 bad scenario, 130 interrupted (``KeyboardInterrupt``: Ctrl-C), 143 terminated
+    0 ok (also when a component ended the simulation itself), 1 run failed, 2 bad scenario, 130 interrupted
+    (``KeyboardInterrupt``: Ctrl-C), 143 terminated
     (SIGTERM, 128 + 15), 129 hung up (SIGHUP, 128 + 1). While it runs in the main thread, SIGTERM raises
     :class:`Terminated` (a ``KeyboardInterrupt``), SIGHUP (unless ignored, as under ``nohup``) :class:`HungUp`
     (a :class:`Terminated`), and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
@@ -884,10 +746,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
     except _UsageError as exc:
-        print(
-            f"error: {one_line(str(exc))} (see python -m cosim.master --help)",
-            file=sys.stderr,
-        )
+        print(f"error: {one_line(str(exc))} (see python -m cosim.master --help)", file=sys.stderr)
         return 2
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
@@ -897,16 +756,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue  # e.g. a background job (Ctrl-C is not for it), nohup (a hang-up is not)
             previous[signum] = old
             signal.signal(signum, _on_signal)
-    undo = (
-        listen_to_signals({s: _STUCK_EXITS[s] for s in previous if s in _STUCK_EXITS})
-        if previous
-        else None
-    )
+    undo = listen_to_signals({s: _STUCK_EXITS[s] for s in previous if s in _STUCK_EXITS}) if previous else None
     try:
         return _main(args)
-    except (
-        Terminated
-    ) as exc:  # arrived outside _main's own handling (e.g. while it printed)
+    except Terminated as exc:  # arrived outside _main's own handling (e.g. while it printed)
         _say(sys.stderr, _stopped(exc))
         return exc.exit_status
     finally:
@@ -968,11 +821,7 @@ def _main(args: argparse.Namespace) -> int:
         print(comparison_table(outcome.summary))
         print(
             f"\nresults in {outcome.out_dir}/: "
-            + ", ".join(
-                [f"{v}.csv" for v in outcome.results]
-                + ["summary.json"]
-                + [p.name for p in outcome.plots]
-            )
+            + ", ".join([f"{v}.csv" for v in outcome.results] + ["summary.json"] + [p.name for p in outcome.plots])
         )
     return 0 if outcome.ok else 1
 

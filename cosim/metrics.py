@@ -98,9 +98,7 @@ def resolve_columns(columns: dict[str, str] | None = None) -> dict[str, str]:
     if columns:
         unknown = sorted(set(columns) - set(DEFAULT_COLUMNS))
         if unknown:
-            raise ValueError(
-                f"columns: unknown roles {unknown}; known: {sorted(DEFAULT_COLUMNS)}"
-            )
+            raise ValueError(f"columns: unknown roles {unknown}; known: {sorted(DEFAULT_COLUMNS)}")
         merged.update(columns)
     return merged
 
@@ -118,9 +116,7 @@ def _cumtrapz(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
-def reference_phase(
-    table: dict, columns: dict[str, str] | None = None
-) -> tuple[np.ndarray | None, str]:
+def reference_phase(table: dict, columns: dict[str, str] | None = None) -> tuple[np.ndarray | None, str]:
     """The reference phase phi(t) [rad], made non-decreasing, and where it came from.
 
     Sources, in order: the ``phase`` column (unwrapped, so a phase wrapped to [0, 2 pi) also works); the
@@ -155,9 +151,7 @@ def reference_phase(
             phase = np.interp(t, tc, k)
             # linear extrapolation at the first / last period's rate, so the phase keeps rising at the ends
             phase = np.where(t < tc[0], (t - tc[0]) * TWO_PI / (tc[1] - tc[0]), phase)
-            phase = np.where(
-                t > tc[-1], k[-1] + (t - tc[-1]) * TWO_PI / (tc[-1] - tc[-2]), phase
-            )
+            phase = np.where(t > tc[-1], k[-1] + (t - tc[-1]) * TWO_PI / (tc[-1] - tc[-2]), phase)
             return phase, "theta10_ref"
     return None, (
         f"no reference phase: none of the columns {cols['phase']!r}, {cols['frequency']!r}, "
@@ -202,10 +196,7 @@ def _window(t: np.ndarray, ys: list[np.ndarray], ta: float, tb: float):
     i0 = np.searchsorted(t, ta, side="right")
     i1 = np.searchsorted(t, tb, side="left")
     tw = np.concatenate(([ta], t[i0:i1], [tb]))
-    return tw, [
-        np.concatenate(([np.interp(ta, t, y)], y[i0:i1], [np.interp(tb, t, y)]))
-        for y in ys
-    ]
+    return tw, [np.concatenate(([np.interp(ta, t, y)], y[i0:i1], [np.interp(tb, t, y)])) for y in ys]
 
 
 def _trapz(t: np.ndarray, y: np.ndarray) -> float:
@@ -241,19 +232,11 @@ def period_averaged_speed(
         phase, _ = reference_phase(table, cols)
         if phase is None:
             return None
-    return _vbar_at(
-        t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0])
-    )
+    return _vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
 
 
 def _vbar_at(
-    t: np.ndarray,
-    v: np.ndarray,
-    phase: np.ndarray,
-    cum: np.ndarray,
-    idx: np.ndarray,
-    t0: float,
-    v0: float,
+    t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float, v0: float
 ) -> np.ndarray:
     """:func:`period_averaged_speed` at the samples idx of (t, v, phase), cum the cumulative integral of v.
 
@@ -286,21 +269,14 @@ def _vbar_at(
     return vbar
 
 
-def _joint_powers(
-    table: dict, cols: dict[str, str]
-) -> tuple[list[np.ndarray] | None, str]:
+def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] | None, str]:
     powers = []
-    for j, (p, m, w) in enumerate(
-        (("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1
-    ):
+    for j, (p, m, w) in enumerate((("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1):
         pj = _get(table, cols, p)
         if pj is None:
             mj, wj = _get(table, cols, m), _get(table, cols, w)
             if mj is None or wj is None:
-                return None, (
-                    f"joint {j} power: neither {cols[p]!r} nor both {cols[m]!r} and {cols[w]!r} "
-                    "are recorded"
-                )
+                return None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[m]!r} and {cols[w]!r} are recorded")
             pj = mj * wj
         powers.append(pj)
     return powers, ""
@@ -332,19 +308,13 @@ def _period_row(
         useful, net, pos = integ
     else:
         # thrust x speed is formed at the samples, then cut at the period boundaries like the powers
-        tw, (vw, fw, fv, p1, p2) = _window(
-            t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz
-        )
+        tw, (vw, fw, fv, p1, p2) = _window(t, [v, thrust, thrust * v, powers[0], powers[1]], ta, tz)
         useful = _trapz(tw, fv)  # Eq. 11
         net = _trapz(tw, p1) + _trapz(tw, p2)  # Eq. 10
         pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
     product = _trapz(tw, fw) * _trapz(tw, vw) / T
     res["mean_thrust"][k] = _trapz(tw, fw) / T
-    res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = (
-        useful,
-        net,
-        pos,
-    )
+    res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = (useful, net, pos)
     res["useful_work_mean_product"][k] = product
     if net != 0.0:
         res["efficiency_printed"][k] = useful / net  # Eq. 9
@@ -373,25 +343,11 @@ PERIOD_KEYS = (
 )
 #: The plant's cumulative energy terms of the power budget (``kinetic_energy`` is a level, not an integral: its
 #: difference over a period is the change of kinetic energy) and the per-period keys they give.
-BUDGET_ROLES = (
-    "tail_plate_loss",
-    "body_plate_loss",
-    "head_drag_loss",
-    "kinetic_energy",
-    "flow_work",
-)
-BUDGET_KEYS = (
-    "tail_plate_loss",
-    "body_plate_loss",
-    "head_drag_loss",
-    "kinetic_energy_change",
-    "flow_work",
-)
+BUDGET_ROLES = ("tail_plate_loss", "body_plate_loss", "head_drag_loss", "kinetic_energy", "flow_work")
+BUDGET_KEYS = ("tail_plate_loss", "body_plate_loss", "head_drag_loss", "kinetic_energy_change", "flow_work")
 
 
-def budget_per_period(
-    tb: np.ndarray, t: np.ndarray, table: dict, cols: dict[str, str]
-) -> dict | None:
+def budget_per_period(tb: np.ndarray, t: np.ndarray, table: dict, cols: dict[str, str]) -> dict | None:
     """Per-period differences of the plant's budget integrals between the boundaries ``tb`` [J], or None.
 
     The boundaries are interpolated linearly between samples, as for the works (the integrals are smooth).
@@ -402,9 +358,7 @@ def budget_per_period(
     return {k: np.diff(np.interp(tb, t, y)) for k, y in zip(BUDGET_KEYS, levels, strict=True)}
 
 
-def efficiency_per_period(
-    table: dict, columns: dict[str, str] | None = None
-) -> dict[str, Any]:
+def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) -> dict[str, Any]:
     """Work and efficiency of every whole tail-beat period in the record.
 
     Returns
@@ -434,18 +388,11 @@ def efficiency_per_period(
     res["time"] = 0.5 * (res["start"] + res["stop"])
     res["frequency"] = 1.0 / (res["stop"] - res["start"]) if n else np.empty(0)
     v, thrust = _get(table, cols, "speed"), _get(table, cols, "thrust")
-    integrals = [
-        _get(table, cols, r)
-        for r in ("useful_work", "work1", "work2", "work1_positive", "work2_positive")
-    ]
+    integrals = [_get(table, cols, r) for r in ("useful_work", "work1", "work2", "work1_positive", "work2_positive")]
     if all(w is not None for w in integrals):
         # the plant's own integrals, cut at the period boundaries (linear between samples)
         at = [np.interp(tb, t, w) for w in integrals]
-        useful_k, net_k, pos_k = (
-            np.diff(at[0]),
-            np.diff(at[1] + at[2]),
-            np.diff(at[3] + at[4]),
-        )
+        useful_k, net_k, pos_k = (np.diff(at[0]), np.diff(at[1] + at[2]), np.diff(at[3] + at[4]))
         powers, why = [], ""
     else:
         useful_k = None
@@ -457,9 +404,7 @@ def efficiency_per_period(
         ""
         if budget is not None
         else (
-            "the plant's energy integrals "
-            + ", ".join(repr(cols[r]) for r in BUDGET_ROLES)
-            + " are not all recorded"
+            "the plant's energy integrals " + ", ".join(repr(cols[r]) for r in BUDGET_ROLES) + " are not all recorded"
         )
     )
     reasons = []
@@ -471,22 +416,14 @@ def efficiency_per_period(
         reasons.append(why)
     for k in range(n):
         integ = (useful_k[k], net_k[k], pos_k[k]) if useful_k is not None else None
-        _period_row(
-            res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ
-        )
+        _period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
     res["reason"] = "; ".join(reasons)
     return res
 
 
 def _fundamental(phw: np.ndarray, y: np.ndarray) -> complex:
     """c = int y exp(-i phi) dphi over whole cycles; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2))."""
-    return complex(
-        np.sum(
-            0.5
-            * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1]))
-            * np.diff(phw)
-        )
-    )
+    return complex(np.sum(0.5 * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1])) * np.diff(phw)))
 
 
 def _wrap_deg(x: float) -> float:
@@ -551,11 +488,7 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
 
 
 def _step_setup(
-    seg: dict,
-    vbar_available: bool,
-    step_from: float | None,
-    reasons: dict[str, str],
-    final: float | None,
+    seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str], final: float | None
 ) -> float | None:
     """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
     why = None
@@ -602,9 +535,7 @@ def _step_result(
     """
     if n < 2:
         for k in _STEP_KEYS:
-            reasons[k] = (
-                "period-averaged speed undefined in the segment (shorter than one period)"
-            )
+            reasons[k] = "period-averaged speed undefined in the segment (shorter than one period)"
         return
     if t10 is None or t90 is None:
         reasons["rise_time"] = (
@@ -615,17 +546,13 @@ def _step_result(
     else:
         seg["rise_time"] = t90 - t10
     seg["peak_speed"] = peak_v
-    seg["overshoot"] = max(
-        0.0, peak_y - 1.0
-    )  # a fraction of the step, as every dimensionless metric
+    seg["overshoot"] = max(0.0, peak_y - 1.0)  # a fraction of the step, as every dimensionless metric
     if last_outside:
         reasons["settling_time"] = (
             f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
         )
     elif not any_outside:
-        reasons["settling_time"] = (
-            "already within the band where the period-averaged speed becomes defined"
-        )
+        reasons["settling_time"] = "already within the band where the period-averaged speed becomes defined"
     else:
         seg["settling_time"] = settle - start
 
@@ -647,31 +574,12 @@ def _step_metrics(
     sign = 1.0 if delta > 0 else -1.0
     # Period-averaged speed whose averaging window lies before the segment's stop (not across the next step).
     phase_stop = float(np.interp(stop, t, phase))
-    sel = (
-        (t >= start - _TIME_EPS)
-        & (phase + math.pi <= phase_stop + 1e-9)
-        & np.isfinite(vbar)
-    )
+    sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
     tt, vv = t[sel], vbar[sel]
     if tt.size < 2:
-        _step_result(
-            seg,
-            start,
-            reasons,
-            int(tt.size),
-            None,
-            None,
-            None,
-            0.0,
-            0.0,
-            False,
-            False,
-            None,
-        )
+        _step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
         return
-    y = (
-        sign * (vv - step_from) / abs(delta)
-    )  # normalised response: 0 at the initial value, 1 at the final
+    y = sign * (vv - step_from) / abs(delta)  # normalised response: 0 at the initial value, 1 at the final
     t10, t90 = _first_crossing(tt, y - RISE_LOW), _first_crossing(tt, y - RISE_HIGH)
     peak = int(np.argmax(y))
     outside = np.abs(y - 1.0) > SETTLING_BAND
@@ -696,9 +604,7 @@ def _step_metrics(
     )
 
 
-def _window_stats(
-    tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None
-) -> dict:
+def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
     """What a segment's steady window contributes, from the window's samples (see :func:`_window`).
 
     Integrals are trapezoid sums (``*_int``), ``c_<role>`` the fundamentals of the joint angles, and per torque
@@ -719,16 +625,12 @@ def _window_stats(
     return st
 
 
-def settling_start(
-    periods: dict, inside: np.ndarray, v_ref: float | None
-) -> tuple[float | None, str]:
+def settling_start(periods: dict, inside: np.ndarray, v_ref: float | None) -> tuple[float | None, str]:
     """Start [s] of the first run of SETTLE_PERIODS consecutive periods (indices ``inside``) whose mean speeds are
     all within SETTLE_TOLERANCE of ``v_ref`` [m/s]; or None and why not."""
     if not v_ref:
         return None, "no non-zero set speed for the segment"
-    ok = np.abs(periods["mean_speed"][inside] - v_ref) <= SETTLE_TOLERANCE * abs(
-        v_ref
-    )  # NaN: not settled
+    ok = np.abs(periods["mean_speed"][inside] - v_ref) <= SETTLE_TOLERANCE * abs(v_ref)  # NaN: not settled
     n = SETTLE_PERIODS
     if ok.size >= n:
         runs = np.convolve(ok.astype(int), np.ones(n, dtype=int), mode="valid") == n
@@ -741,11 +643,7 @@ def settling_start(
 
 
 def steady_window(
-    periods: dict,
-    start: float,
-    stop: float,
-    stop_eff: float,
-    v_ref: float | None = None,
+    periods: dict, start: float, stop: float, stop_eff: float, v_ref: float | None = None
 ) -> tuple[np.ndarray, dict]:
     """The steady window of the segment [start, stop] (record up to stop_eff) [s], set speed ``v_ref`` [m/s].
 
@@ -755,9 +653,7 @@ def steady_window(
     periods end by stop_eff. ``settled_at`` comes from :func:`settling_start`; ``why`` says why it is None.
     """
     slack = _TIME_EPS * max(1.0, abs(stop))
-    inside = np.nonzero(
-        (periods["start"] >= start - slack) & (periods["stop"] <= stop_eff + slack)
-    )[0]
+    inside = np.nonzero((periods["start"] >= start - slack) & (periods["stop"] <= stop_eff + slack))[0]
     settled, why = settling_start(periods, inside, v_ref)
     floor = start + STEADY_FLOOR_FRACTION * (stop - start)
     if settled is not None:
@@ -805,28 +701,16 @@ def compute_metrics(
         raise ValueError(f"table: columns differ in length: {lengths}")
     if t.size >= 2 and np.any(np.diff(t) < 0):
         raise ValueError("table: time is not non-decreasing")
-    phase, phase_source = (
-        reference_phase(table, cols) if t.size >= 2 else (None, "fewer than 2 samples")
-    )
+    phase, phase_source = reference_phase(table, cols) if t.size >= 2 else (None, "fewer than 2 samples")
     periods = efficiency_per_period(table, cols) if phase is not None else None
     vbar = period_averaged_speed(table, cols, phase) if phase is not None else None
     v = _get(table, cols, "speed")
-    signals = {
-        r: _get(table, cols, r)
-        for r in ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")
-    }
+    signals = {r: _get(table, cols, r) for r in ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")}
     names = [r for r, y in signals.items() if y is not None]
 
     def window(ta: float, tz: float) -> dict:
-        tw, ys = _window(
-            t,
-            [signals[r] for r in names] + [phase] + ([v] if v is not None else []),
-            ta,
-            tz,
-        )
-        return _window_stats(
-            tw, dict(zip(names, ys)), ys[len(names)], ys[-1] if v is not None else None
-        )
+        tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
+        return _window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
 
     def first_speed(start: float) -> float | None:
         if v is None or not t.size:
@@ -835,9 +719,7 @@ def compute_metrics(
 
     def steps(requests: list) -> None:
         for seg, start, stop_eff, step_from, reasons, final in requests:
-            _step_metrics(
-                seg, t, vbar, phase, start, stop_eff, step_from, reasons, final
-            )
+            _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons, final)
 
     t_end = float(t[-1]) if t.size else -math.inf
     return _assemble(
@@ -856,9 +738,7 @@ def compute_metrics(
     )
 
 
-def _final_speed(
-    periods: dict, sel: np.ndarray, start: float, stop: float
-) -> float | None:
+def _final_speed(periods: dict, sel: np.ndarray, start: float, stop: float) -> float | None:
     """Final value of a segment's step response [m/s]: the mean speed over the window's periods that start in
     the segment's latter half (all of them if the window starts later). The settling band is 2 % of the set
     speed, 10-20 % of a 0.1 m/s step; a window that starts there would bias the final value by its tail."""
@@ -876,17 +756,9 @@ def _tow_power_factor(head_drag: dict | None) -> tuple[float | None, str]:
     if head_drag is None:
         return None, "the plant's head-drag parameters rho, C0, A0 are not known"
     try:
-        k = (
-            0.5
-            * float(head_drag["rho"])
-            * float(head_drag["C0"])
-            * float(head_drag["A0"])
-        )
+        k = 0.5 * float(head_drag["rho"]) * float(head_drag["C0"]) * float(head_drag["A0"])
     except (KeyError, TypeError, ValueError):
-        return (
-            None,
-            f"head-drag parameters: expected numbers rho, C0, A0, got {head_drag!r}",
-        )
+        return (None, f"head-drag parameters: expected numbers rho, C0, A0, got {head_drag!r}")
     return k, ""
 
 
@@ -909,9 +781,7 @@ def _budget(seg: dict, periods: dict, sel: np.ndarray, reasons: dict[str, str]) 
         "flow_work": -e["flow_work"] / net,
     }
     shares["residual"] = 1.0 - sum(shares.values())
-    shares["useful_work"] = (
-        float(np.sum(periods["useful_work"][sel])) / net
-    )  # not a sink of its own
+    shares["useful_work"] = float(np.sum(periods["useful_work"][sel])) / net  # not a sink of its own
     seg["power_budget"] = shares
 
 
@@ -975,14 +845,7 @@ def _assemble(
                 why = f"no whole tail-beat period in the steady window [{info['window_from']:g}, {stop_eff:g}] s"
         if why is not None:
             for k in _SEGMENT_KEYS:
-                if k not in (
-                    "rise_time",
-                    "overshoot",
-                    "settling_time",
-                    "peak_speed",
-                    "step_from",
-                    "step_to",
-                ):
+                if k not in ("rise_time", "overshoot", "settling_time", "peak_speed", "step_from", "step_to"):
                     reasons.setdefault(k, why)
             reasons.setdefault("power_budget", why)
         else:
@@ -994,20 +857,13 @@ def _assemble(
             if "speed" in present:
                 seg["mean_speed"] = st["speed_int"] / (tz - ta)
                 if seg["v_ref"]:
-                    seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg[
-                        "v_ref"
-                    ]
+                    seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg["v_ref"]
                 else:
                     reasons["speed_error"] = "no non-zero v_ref given for the segment"
             else:
-                reasons["mean_speed"] = reasons["speed_error"] = (
-                    f"column {cols['speed']!r} missing"
-                )
+                reasons["mean_speed"] = reasons["speed_error"] = f"column {cols['speed']!r} missing"
             cycles = st["phase_span"] / TWO_PI
-            for joint, (act, ref) in (
-                (1, ("theta10", "theta10_ref")),
-                (2, ("theta21", "theta21_ref")),
-            ):
+            for joint, (act, ref) in ((1, ("theta10", "theta10_ref")), (2, ("theta21", "theta21_ref"))):
                 c = {r: st[f"c_{r}"] for r in (act, ref) if r in present}
                 for r in (act, ref):
                     if r in c:
@@ -1016,22 +872,16 @@ def _assemble(
                         reasons[f"{r}_amplitude"] = f"column {cols[r]!r} missing"
                 ratio = f"amplitude_ratio_joint{joint}"
                 if len(c) == 2 and abs(c[ref]) > 0.0:
-                    seg[ratio] = abs(c[act]) / abs(
-                        c[ref]
-                    )  # fundamental amplitudes, joint over its reference
+                    seg[ratio] = abs(c[act]) / abs(c[ref])  # fundamental amplitudes, joint over its reference
                 else:
-                    reasons[ratio] = (
-                        f"columns {cols[act]!r} and {cols[ref]!r} needed, with a non-zero reference"
-                    )
+                    reasons[ratio] = f"columns {cols[act]!r} and {cols[ref]!r} needed, with a non-zero reference"
                 key = f"phase_lag_joint{joint}_deg"
                 if len(c) < 2:
                     reasons[key] = f"columns {cols[act]!r} and {cols[ref]!r} needed"
                 elif abs(c[act]) == 0.0 or abs(c[ref]) == 0.0:
                     reasons[key] = "no fundamental component at the tail-beat frequency"
                 else:
-                    seg[key] = _wrap_deg(
-                        math.degrees(np.angle(c[ref]) - np.angle(c[act]))
-                    )
+                    seg[key] = _wrap_deg(math.degrees(np.angle(c[ref]) - np.angle(c[act])))
             if "theta10" in present:
                 seg["theta10_offset"] = st["theta10_int"] / (tz - ta)
             else:
@@ -1041,9 +891,7 @@ def _assemble(
                     seg[f"{r}_amplitude"] = 0.5 * (st[f"{r}_max"] - st[f"{r}_min"])
                     seg[f"{r}_rms"] = math.sqrt(st[f"{r}_sq_int"] / (tz - ta))
                 else:
-                    reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = (
-                        f"column {cols[r]!r} missing"
-                    )
+                    reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = f"column {cols[r]!r} missing"
             if periods["reason"]:
                 for k in (
                     "useful_work",
@@ -1064,68 +912,37 @@ def _assemble(
             else:
                 sums = {
                     k: float(np.sum(periods[k][sel]))
-                    for k in (
-                        "useful_work",
-                        "net_joint_work",
-                        "positive_joint_work",
-                        "useful_work_mean_product",
-                    )
+                    for k in ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product")
                 }
                 seg.update(sums)
                 for key, num, den in (
                     ("efficiency_printed", "useful_work", "net_joint_work"),
                     ("efficiency_positive", "useful_work", "positive_joint_work"),
-                    (
-                        "efficiency_mean_product_printed",
-                        "useful_work_mean_product",
-                        "net_joint_work",
-                    ),
-                    (
-                        "efficiency_mean_product_positive",
-                        "useful_work_mean_product",
-                        "positive_joint_work",
-                    ),
+                    ("efficiency_mean_product_printed", "useful_work_mean_product", "net_joint_work"),
+                    ("efficiency_mean_product_positive", "useful_work_mean_product", "positive_joint_work"),
                 ):
                     if sums[den] != 0.0:
                         seg[key] = sums[num] / sums[den]
                     else:
-                        reasons[key] = (
-                            f"{den.replace('_', ' ')} is zero over the window"
-                        )
+                        reasons[key] = f"{den.replace('_', ' ')} is zero over the window"
                 tw_ = tz - ta
                 seg["positive_joint_power"] = sums["positive_joint_work"] / tw_
                 seg["net_joint_power"] = sums["net_joint_work"] / tw_
                 seg["mean_thrust"] = (
-                    float(
-                        np.sum(
-                            periods["mean_thrust"][sel]
-                            * (periods["stop"][sel] - periods["start"][sel])
-                        )
-                    )
-                    / tw_
+                    float(np.sum(periods["mean_thrust"][sel] * (periods["stop"][sel] - periods["start"][sel]))) / tw_
                 )
                 if seg["mean_speed"] is not None:
-                    seg["mean_thrust_x_mean_speed"] = (
-                        seg["mean_thrust"] * seg["mean_speed"]
-                    )
+                    seg["mean_thrust_x_mean_speed"] = seg["mean_thrust"] * seg["mean_speed"]
                     k_tow, why_tow = _tow_power_factor(head_drag)
                     if k_tow is None:
                         reasons["eta_tow"] = why_tow
                     elif seg["positive_joint_power"] > 0.0:
                         # the power to tow the head at the mean speed over the power the joints put in
-                        seg["eta_tow"] = (
-                            k_tow
-                            * abs(seg["mean_speed"]) ** 3
-                            / seg["positive_joint_power"]
-                        )
+                        seg["eta_tow"] = k_tow * abs(seg["mean_speed"]) ** 3 / seg["positive_joint_power"]
                     else:
-                        reasons["eta_tow"] = (
-                            "positive joint work is zero over the window"
-                        )
+                        reasons["eta_tow"] = "positive joint work is zero over the window"
                 else:
-                    reasons["mean_thrust_x_mean_speed"] = reasons["eta_tow"] = (
-                        "no mean speed"
-                    )
+                    reasons["mean_thrust_x_mean_speed"] = reasons["eta_tow"] = "no mean speed"
             _budget(seg, periods, sel, reasons)
         # ---- step response on the period-averaged speed
         if idx == 0:
@@ -1134,11 +951,7 @@ def _assemble(
             step_from = previous_mean
             if step_from is None:
                 reasons.setdefault("rise_time", "previous segment has no mean speed")
-        final = (
-            _final_speed(periods, sel, start, stop)
-            if sel.size and seg["mean_speed"] is not None
-            else None
-        )
+        final = _final_speed(periods, sel, start, stop) if sel.size and seg["mean_speed"] is not None else None
         requests.append((seg, start, stop_eff, step_from, reasons, final))
         previous_mean = final
     steps(requests)
