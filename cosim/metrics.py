@@ -67,6 +67,8 @@ DEFAULT_COLUMNS: dict[str, str] = {
     "frequency": "controller.frequency",
     "e1": "controller.e1",
     "e2": "controller.e2",
+    "k1": "controller.k1",
+    "k2": "controller.k2",
 }
 
 #: Settling of the speed loop: the steady window starts with the first run of SETTLE_PERIODS consecutive whole

@@ -4,7 +4,13 @@ Figures (file names): ``speed.png`` (forward speed, raw and period-averaged, vs 
 ``theta10.png`` (joint-1 angle vs its reference, a few periods at the end of each segment; Figs. 7, 14),
 ``omega21.png`` (tail angular velocity; Fig. 8), ``M2.png`` (tail torque; Fig. 9), ``spindle.png`` (virtual
 spindle feedback e1, e2; Fig. 10), ``efficiency.png`` (efficiency per tail-beat period, both definitions of
-``docs/metrics.md``; Figs. 11, 15). A figure whose columns no variant recorded is skipped.
+``docs/metrics.md``; Figs. 11, 15), ``gait_table.png`` (the controller's gait tables, frequency and amplitude
+against the commanded speed, with each variant's steady operating points; Fig. 4), ``power_budget.png`` (where
+the net joint work goes, per variant and segment). A figure whose columns no variant recorded is skipped.
+
+Variants that coincide stay visible: each has its own colour and line style (later ones dashed over earlier
+ones), and with both a ``PM`` and a ``VMM`` variant the speed and oscillation figures add a VMM − PM panel.
+The spindle figure leaves out variants whose recorded stiffness never changes (PM: the spindle does not act).
 
 Matplotlib is used through its object API with the Agg canvas (no pyplot, no display; the one rc setting it
 needs is set only while it saves). Long series are decimated for drawing only; metrics always use every sample. The
@@ -38,8 +44,30 @@ ZOOM_PERIODS = 3
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray")
 
 
+#: Line style per variant: solid first, later ones dashed, dash-dotted, dotted, so coinciding lines show both.
+_STYLES = ("-", (0, (5, 2.5)), "-.", ":")
+#: The difference panels compare these two variants when both are drawn.
+_DIFFERENCE = ("VMM", "PM")
+
+
 def _colour(k: int) -> str:
     return _COLOURS[k % len(_COLOURS)]
+
+
+def _style(k: int, lw: float) -> dict:
+    """Colour, line style and width of variant k: the first drawn widest, so a dashed line on top shows both."""
+    return {"color": _colour(k), "ls": _STYLES[k % len(_STYLES)], "lw": lw * (1.5 if k == 0 else 1.0)}
+
+
+def _difference(series: dict[str, "PlotSeries"], get) -> tuple[np.ndarray, np.ndarray] | None:
+    """VMM - PM of the line ``get(series)`` gives ((t, y) or None), on PM's samples; None unless both exist."""
+    a, b = (series.get(n) for n in _DIFFERENCE)
+    la, lb = (get(x) if x is not None else None for x in (a, b))
+    if la is None or lb is None or la[0].size < 2 or lb[0].size < 2:
+        return None
+    t = lb[0]
+    inside = (t >= la[0][0]) & (t <= la[0][-1])
+    return t[inside], np.interp(t[inside], la[0], la[1]) - lb[1][inside]
 
 
 def _segment_lines(ax, segments: list[dict]) -> None:
@@ -107,13 +135,18 @@ class PlotSeries:
     efficiency: dict[str, np.ndarray] | None = None
     lags: dict[int, float] = field(default_factory=dict)
     windows: list[tuple[float, float]] = field(default_factory=list)
+    #: whether the recorded stiffness k1 or k2 ever changed (the spindle acts); None without those columns
+    stiffness_varies: bool | None = None
+    #: per segment: the metrics' steady values (mean_speed, mean_frequency, theta10_ref_amplitude, power_budget)
+    steady: list[dict] = field(default_factory=list)
 
 
 def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float]], metrics: dict | None) -> PlotSeries:
     """The :class:`PlotSeries` of one variant's record; ``metrics`` its :func:`cosim.metrics.compute_metrics`."""
     out = PlotSeries(windows=list(windows))
     present = {r for r, n in cols.items() if n in src.names}
-    roles = [r for r in dict.fromkeys(_LINE_ROLES + _ZOOM_ROLES + ("v_ref",)) if r in present]
+    roles = [r for r in dict.fromkeys(_LINE_ROLES + _ZOOM_ROLES + ("v_ref", "k1", "k2")) if r in present]
+    k_range = {r: [math.inf, -math.inf] for r in ("k1", "k2") if r in present}
     stride = max(1, math.ceil(src.rows / MAX_POINTS))
     kind = _s._phase_kind(present)
     whole_vbar = None
@@ -133,6 +166,8 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
         keep = i % stride == 0
         for r in lines:
             lines[r].append((t[keep], b[r][keep]))
+        for r, rng in k_range.items():
+            rng[0], rng[1] = min(rng[0], float(np.min(b[r]))), max(rng[1], float(np.max(b[r])))
         if "vbar" in b:
             vbar.append((t[keep], b["vbar"][keep]))
         elif whole_vbar is not None:
@@ -167,7 +202,11 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
             t, y = np.append(t, prev[0]), np.append(y, prev[1])
         t, idx = np.unique(t, return_index=True)  # a sample marked twice (both ends of a change) once
         out.v_ref = (t, y[idx])
+    if k_range:
+        out.stiffness_varies = any(hi > lo for lo, hi in k_range.values())
     if metrics is not None:
+        keys = ("mean_speed", "mean_frequency", "theta10_ref_amplitude", "power_budget", "start", "stop", "v_ref")
+        out.steady = [{k: seg.get(k) for k in keys} for seg in metrics.get("segments") or []]
         series = metrics.get("efficiency_series") or {}
         if not series.get("reason") and series.get("time"):
             out.efficiency = {
@@ -204,18 +243,27 @@ def _set_speed(series: dict[str, PlotSeries], segments: list[dict]):
 
 
 def _speed_figure(series: dict[str, PlotSeries], segments, cols) -> Figure | None:
-    fig = Figure(figsize=(10, 5.4), layout="constrained")
-    ax = fig.add_subplot()
-    drawn = False
+    if not any("speed" in s.lines for s in series.values()):
+        return None
+    diff = _difference(series, lambda s: s.vbar)
+    fig = Figure(figsize=(10, 7.4 if diff is not None else 5.4), layout="constrained")
+    if diff is not None:
+        ax, dax = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1])
+    else:
+        ax, dax = fig.add_subplot(), None
     for k, (name, s) in enumerate(series.items()):
         if "speed" not in s.lines:
             continue
-        drawn = True
         ax.plot(*s.lines["speed"], color=_colour(k), lw=0.6, alpha=0.35, label=f"{name}: v (raw)")
         if s.vbar is not None:
-            ax.plot(*s.vbar, color=_colour(k), lw=1.8, label=f"{name}: v averaged over one tail beat")
-    if not drawn:
-        return None
+            ax.plot(*s.vbar, **_style(k, 1.6), label=f"{name}: v averaged over one tail beat")
+    if dax is not None:
+        dax.plot(*diff, color="k", lw=1.0)
+        dax.axhline(0.0, color="0.6", lw=0.8)
+        _segment_lines(dax, segments)
+        dax.set(xlabel="time t [s]", ylabel="VMM - PM [m/s]", title="Difference of the beat-averaged speeds")
+        dax.title.set_fontsize(9)
+        dax.grid(alpha=0.3)
     ref = _set_speed(series, segments)
     if ref is not None:
         ax.plot(*ref, color="k", lw=1.2, ls="--", label="set speed v*")
@@ -237,8 +285,11 @@ def _oscillation_figure(
     if not present:
         return None
     nz = max(len(windows), 1)
-    fig = Figure(figsize=(max(10, 3.4 * nz), 3.6 * len(present) + 0.6), layout="constrained")
-    grid = fig.add_gridspec(2 * len(present), nz, height_ratios=[1.0, 1.1] * len(present))
+    diffs = {r[0]: _difference(series, lambda s, role=r[0]: s.lines.get(role)) for r in present}
+    rows = 3 if any(d is not None for d in diffs.values()) else 2
+    fig = Figure(figsize=(max(10, 3.4 * nz), 1.8 * rows * len(present) + 0.6), layout="constrained")
+    ratios = [1.0, 1.1, 0.6][:rows] * len(present)
+    grid = fig.add_gridspec(rows * len(present), nz, height_ratios=ratios)
     lags: dict[int, list[str]] = {}
     if any(r[1] == "theta10_ref" for r in present):  # joint-1 lag per segment, as in the metrics
         for name, s in series.items():
@@ -246,18 +297,29 @@ def _oscillation_figure(
                 lags.setdefault(j, []).append(f"{name} {lag:.1f}°")
     legend_axis = None
     for row, (role, ref_role, symbol, unit) in enumerate(present):
-        full = fig.add_subplot(grid[2 * row, :])
-        zooms = [fig.add_subplot(grid[2 * row + 1, j]) for j in range(len(windows))]
+        full = fig.add_subplot(grid[rows * row, :])
+        zooms = [fig.add_subplot(grid[rows * row + 1, j]) for j in range(len(windows))]
         for k, (name, s) in enumerate(series.items()):
             if role not in s.lines:
                 continue
             label = f"{name}: {symbol}"
-            full.plot(*s.lines[role], color=_colour(k), lw=0.7, label=label)
+            full.plot(*s.lines[role], **_style(k, 0.6), label=label)
             refs = s.zoom.get(ref_role) if ref_role else None
             for j, ax in enumerate(zooms):
-                ax.plot(*s.zoom[role][j], color=_colour(k), lw=1.4, label=label)
+                ax.plot(*s.zoom[role][j], **_style(k, 1.3), label=label)
                 if refs is not None:
-                    ax.plot(*refs[j], color=_colour(k), lw=1.0, ls="--", label=f"{name}: {symbol}* (reference)")
+                    ax.plot(
+                        *refs[j], color=_colour(k), lw=0.9, ls=":", alpha=0.8, label=f"{name}: {symbol}* (reference)"
+                    )
+        if rows == 3:
+            dax = fig.add_subplot(grid[rows * row + 2, :], sharex=full)
+            if diffs[role] is not None:
+                dax.plot(*diffs[role], color="k", lw=0.6)
+            dax.axhline(0.0, color="0.6", lw=0.8)
+            _segment_lines(dax, segments)
+            dax.set(xlabel="time t [s]", ylabel=f"VMM - PM [{unit}]", title=f"{symbol}: VMM - PM")
+            dax.title.set_fontsize(9)
+            dax.grid(alpha=0.3)
         _segment_lines(full, segments)
         full.set(ylabel=f"{symbol} [{unit}]", xlabel="time t [s]", title=f"{symbol}: whole run")
         full.grid(alpha=0.3)
@@ -287,12 +349,21 @@ def _efficiency_figure(series: dict[str, PlotSeries], segments) -> Figure | None
             continue
         tm = s.efficiency["time"]
         pos, printed = 100.0 * s.efficiency["efficiency_positive"], 100.0 * s.efficiency["efficiency_printed"]
-        ax.plot(tm, pos, color=_colour(k), lw=1.6, marker="o", ms=2.5, label=f"{name}: positive joint power only")
+        marks = ("o", "s", "^", "D")[k % 4]
+        ax.plot(
+            tm,
+            pos,
+            **_style(k, 1.3),
+            marker=marks,
+            ms=3.5 - k % 2,
+            mfc="none" if k else None,
+            label=f"{name}: positive joint power only",
+        )
         ax.plot(
             tm,
             printed,
             color=_colour(k),
-            lw=1.0,
+            lw=0.9,
             ls="--",
             marker="x",
             ms=3,
@@ -312,6 +383,105 @@ def _efficiency_figure(series: dict[str, PlotSeries], segments) -> Figure | None
     )
     ax.grid(alpha=0.3)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
+    return fig
+
+
+#: The power budget's terms in the order they are stacked, with their labels and colours.
+_BUDGET_TERMS = (
+    ("tail_plate_loss", "tail plate drag loss", "tab:blue"),
+    ("body_plate_loss", "body plate drag loss", "tab:cyan"),
+    ("head_drag_loss", "head drag loss", "tab:orange"),
+    ("kinetic_energy_change", "change of kinetic energy", "tab:gray"),
+    ("flow_work", "work of the flow (minus)", "tab:green"),
+)
+
+
+def _gait_table_figure(series: dict[str, PlotSeries]) -> Figure:
+    """The controller's gait tables (Fig. 4): frequency and amplitude scale against the commanded speed, at the
+    controller's default parameters, with each variant's steady operating points."""
+    from fmus.controller.model import FishControllerParameters, make_table
+
+    p = FishControllerParameters()
+    tables = (
+        (make_table(p), "robot table (measured on the plant, default)", "-"),
+        (make_table(FishControllerParameters(table="bio", v_cmd_max=0.7)), "bio table (Bainbridge, St = 0.3)", "--"),
+    )
+    fig = Figure(figsize=(10, 6.4), layout="constrained")
+    af, aa = fig.subplots(2, 1, sharex=True)
+    for tb, label, ls in tables:
+        af.plot(tb.v, tb.f, color="k", ls=ls, lw=1.2, marker="." if ls == "-" else None, ms=4, label=label)
+        aa.plot(tb.v, tb.a, color="k", ls=ls, lw=1.2, marker="." if ls == "-" else None, ms=4, label=label)
+    for k, (name, s) in enumerate(series.items()):
+        pts = [x for x in s.steady if x.get("mean_speed") is not None and x.get("mean_frequency") is not None]
+        if not pts:
+            continue
+        v = [x["mean_speed"] for x in pts]
+        marker = ("o", "s", "^", "D")[k % 4]
+        style = {"color": _colour(k), "marker": marker, "ls": "none", "ms": 8 - 2 * (k % 3), "mfc": "none"}
+        af.plot(v, [x["mean_frequency"] for x in pts], **style, label=f"{name}: steady (mean speed, frequency)")
+        amp = [(x["mean_speed"], x["theta10_ref_amplitude"] / p.A1) for x in pts if x.get("theta10_ref_amplitude")]
+        if amp:
+            aa.plot(*zip(*amp, strict=True), **style, label=f"{name}: steady (mean speed, a)")
+    af.set(
+        xlabel="commanded speed v_cmd [m/s]",
+        ylabel="tail-beat frequency f [Hz]",
+        title="Gait table (Fig. 4): the speed loop's command to the gait",
+    )
+    aa.set(xlabel="commanded speed v_cmd; operating points at the mean speed [m/s]", ylabel="amplitude scale a [1]")
+    for ax in (af, aa):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def _power_budget_figure(series: dict[str, PlotSeries]) -> Figure | None:
+    """Stacked shares of the net joint work per variant and segment, and the small terms with the useful work."""
+    bars = [(name, j, x) for name, s in series.items() for j, x in enumerate(s.steady) if x.get("power_budget")]
+    if not bars:
+        return None
+    fig = Figure(figsize=(max(10, 1.3 * len(bars) + 4), 5.6), layout="constrained")
+    ax, small = fig.subplots(1, 2, width_ratios=[1, 1.4])
+    labels = [
+        f"{name}\nseg. {j + 1}" + (f"\n{x['v_ref']:g} m/s" if x.get("v_ref") is not None else "") for name, j, x in bars
+    ]
+    pos = np.arange(len(bars))
+    up, down = np.zeros(len(bars)), np.zeros(len(bars))
+    for key, label, colour in _BUDGET_TERMS:
+        share = np.array([x["power_budget"][key] or 0.0 for _, _, x in bars])
+        bottom = np.where(share >= 0, up, down)
+        ax.bar(pos, share, 0.6, bottom=bottom, color=colour, label=label)
+        up, down = up + np.maximum(share, 0), down + np.minimum(share, 0)
+    ax.axhline(1.0, color="k", lw=0.8, ls=":")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set(xticks=pos, ylabel="share of the net joint work [1]", title="Power budget (sums to 1)")
+    ax.set_xticklabels(labels, fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    terms = [t for t in _BUDGET_TERMS[1:]] + [("useful_work", "useful work (thrust x speed, Eq. 11)", "tab:red")]
+    width = 0.8 / len(terms)
+    for i, (key, label, colour) in enumerate(terms):
+        share = [x["power_budget"].get(key) or 0.0 for _, _, x in bars]
+        hatch = "//" if key == "useful_work" else None
+        small.bar(
+            pos + (i - (len(terms) - 1) / 2) * width,
+            share,
+            width,
+            color=colour,
+            hatch=hatch,
+            label=label,
+            edgecolor="k" if hatch else None,
+            lw=0.5,
+        )
+    small.axhline(0.0, color="k", lw=0.8)
+    small.set(
+        xticks=pos,
+        ylabel="share of the net joint work [1]",
+        title="The smaller terms, and the useful work (not a further sink)",
+    )
+    small.set_xticklabels(labels, fontsize=8)
+    small.grid(alpha=0.3, axis="y")
+    handles, names = ax.get_legend_handles_labels()
+    h2, n2 = small.get_legend_handles_labels()
+    fig.legend(handles + h2[-1:], names + n2[-1:], loc="outside lower center", ncol=3, fontsize=8)
     return fig
 
 
@@ -363,9 +533,15 @@ def figures_of(
             series, segments, windows, [("M2", None, "M2", "N.m")], "Tail (joint-2) torque"
         ),
         "spindle": lambda: _oscillation_figure(
-            series, segments, windows, [("e1", None, "e1", "1"), ("e2", None, "e2", "1")], "Virtual spindle feedback"
+            {n: s for n, s in series.items() if s.stiffness_varies is not False},  # the spindle acts: VMM
+            segments,
+            windows,
+            [("e1", None, "e1", "1"), ("e2", None, "e2", "1")],
+            "Virtual spindle feedback (variants where it changes the stiffness)",
         ),
         "efficiency": lambda: _efficiency_figure(series, segments),
+        "gait_table": lambda: _gait_table_figure(series) if any(s.lines for s in series.values()) else None,
+        "power_budget": lambda: _power_budget_figure(series),
     }
     figures = {}
     for name, make in makers.items():
@@ -425,7 +601,8 @@ def plot_variants(
     Returns
     -------
     list of Path
-        The files written, in the order speed, theta10, omega21, M2, spindle, efficiency (missing ones skipped).
+        The files written, in the order speed, theta10, omega21, M2, spindle, efficiency, gait_table,
+        power_budget (missing ones skipped).
     """
     return _save(build_figures(tables, segments, columns), out_dir)
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from cosim.plots import build_figures, plot_variants
+from fmus.controller.table import ROBOT_TABLE
 
 SEGMENTS = [{"start": 0.0, "stop": 6.0, "v_ref": 0.4}, {"start": 6.0, "stop": 12.0, "v_ref": 0.5}]
-ALL = {"speed", "theta10", "omega21", "M2", "spindle", "efficiency"}
+ALL = {"speed", "theta10", "omega21", "M2", "spindle", "efficiency", "gait_table"}
 
 
 def variant(scale: float, lag: float):
@@ -71,7 +73,7 @@ def test_missing_columns_skip_figures_and_variants(tmp_path):
     texts = " | ".join(legend_texts(figures["omega21"]))
     assert "PM" in texts and "VMM" not in texts
     paths = plot_variants(tables, tmp_path, SEGMENTS)
-    assert len(paths) == 4 and all(p.stat().st_size > 0 for p in paths)
+    assert len(paths) == 5 and all(p.stat().st_size > 0 for p in paths)
     # nothing plottable at all: no files, no crash
     assert plot_variants({"X": {"time": np.arange(5.0)}}, tmp_path / "empty", SEGMENTS) == []
 
@@ -82,3 +84,88 @@ def test_efficiency_figure_shows_both_definitions():
     assert any("positive joint power" in t for t in texts) and any("as printed" in t for t in texts)
     (ax,) = fig.axes
     assert len(ax.get_lines()) >= 2
+
+
+def test_coinciding_variants_stay_visible_and_their_difference_is_drawn():
+    tables = {"PM": variant(1.0, 0.6), "VMM": variant(1.0, 0.6)}  # identical runs
+    figures = build_figures(tables, SEGMENTS)
+    for name in ("speed", "M2"):
+        lines = {ln.get_label(): ln for ax in figures[name].axes for ln in ax.get_lines()}
+        pm = next(ln for label, ln in lines.items() if label.startswith("PM: ") and "raw" not in label)
+        vmm = next(ln for label, ln in lines.items() if label.startswith("VMM: ") and "raw" not in label)
+        assert (pm.get_linestyle(), pm.get_linewidth()) != (vmm.get_linestyle(), vmm.get_linewidth()), name
+        diff = [ax for ax in figures[name].axes if "VMM - PM" in ax.get_ylabel()]
+        assert len(diff) == 1, f"{name}: one difference panel"
+        (line,) = diff[0].get_lines()[:1]
+        d = line.get_xydata()[:, 1]
+        d = d[np.isfinite(d)]  # the beat-averaged speed is undefined in the record's last half period
+        assert d.size > 100 and np.all(d == 0.0), "identical runs"
+    # a single variant: no difference panel
+    single = build_figures({"PM": variant(1.0, 0.6)}, SEGMENTS)
+    assert not any("VMM - PM" in ax.get_ylabel() for ax in single["speed"].axes)
+
+
+def test_spindle_figure_leaves_out_variants_whose_stiffness_never_changes():
+    pm, vmm = variant(1.0, 0.6), variant(0.8, 0.5)
+    n = pm["time"].size
+    pm["controller.k1"], pm["controller.k2"] = np.full(n, 1000.0), np.full(n, 960.0)  # PM: k fixed
+    vmm["controller.k1"], vmm["controller.k2"] = 1000.0 + 200.0 * vmm["controller.e1"], np.full(n, 960.0)
+    texts = " | ".join(legend_texts(build_figures({"PM": pm, "VMM": vmm}, SEGMENTS)["spindle"]))
+    assert "VMM" in texts and "PM" not in texts
+    # the other figures keep both
+    texts = " | ".join(legend_texts(build_figures({"PM": pm, "VMM": vmm}, SEGMENTS)["M2"]))
+    assert "VMM" in texts and "PM" in texts
+
+
+def test_gait_table_figure_draws_the_robot_table_file():
+    rows = np.loadtxt(
+        ROBOT_TABLE,
+        delimiter=",",
+        comments="#",
+        skiprows=1 + sum(1 for line in ROBOT_TABLE.read_text().splitlines() if line.startswith("#")),
+    )
+    fig = build_figures({"PM": variant(1.0, 0.6)}, SEGMENTS)["gait_table"]
+    freq_ax, amp_ax = fig.axes
+    robot_f = next(ln for ln in freq_ax.get_lines() if ln.get_label().startswith("robot table"))
+    robot_a = next(ln for ln in amp_ax.get_lines() if ln.get_label().startswith("robot table"))
+    np.testing.assert_allclose(robot_f.get_xydata(), rows[:, [0, 1]], rtol=1e-12)
+    np.testing.assert_allclose(robot_a.get_xydata(), rows[:, [0, 2]], rtol=1e-12)
+    assert "[" in freq_ax.get_ylabel() and "[" in amp_ax.get_ylabel() and "[" in amp_ax.get_xlabel()
+    # the variant's steady operating points: (mean speed, mean frequency) of each segment
+    pts = next(ln for ln in freq_ax.get_lines() if ln.get_label().startswith("PM"))
+    assert pts.get_xydata().shape == (2, 2)
+    np.testing.assert_allclose(pts.get_xydata()[:, 1], [2.2, 2.4], rtol=1e-9)
+
+
+def test_power_budget_figure_stacks_the_metrics_shares_to_one():
+    # constant powers that close the balance W + flow = losses (+ no change of kinetic energy): the joints put in
+    # 14 W, the flow 0.5 W; the tail plate dissipates 11 W, the body plate 1.5 W, the head 2 W
+    table = variant(1.0, 0.6)
+    t = table["time"]
+    table.update(
+        {
+            "plant.work1": 10.0 * t,
+            "plant.work2": 4.0 * t,
+            "plant.work1_positive": 10.0 * t,
+            "plant.work2_positive": 4.5 * t,
+            "plant.useful_work": 0.7 * t,
+            "plant.tail_plate_loss": 11.0 * t,
+            "plant.body_plate_loss": 1.5 * t,
+            "plant.head_drag_loss": 2.0 * t,
+            "plant.flow_work": 0.5 * t,
+            "plant.kinetic_energy": np.zeros_like(t),
+        }
+    )
+    fig = build_figures({"VMM": table}, SEGMENTS)["power_budget"]
+    stack, small = fig.axes[:2]
+    by_x: dict[float, list[float]] = {}
+    for bar in stack.patches:
+        by_x.setdefault(round(bar.get_x() + bar.get_width() / 2, 6), []).append(bar.get_height())
+    assert len(by_x) == 2  # one bar per segment
+    for heights in by_x.values():
+        # tail, body, head, kinetic energy, flow (negative: the water gives energy)
+        np.testing.assert_allclose(heights, [11 / 14, 1.5 / 14, 2 / 14, 0.0, -0.5 / 14], atol=1e-12)
+        assert sum(heights) == pytest.approx(1.0, abs=1e-12)
+    # the useful work is drawn apart (hatched), at its share of the net joint work
+    useful = [b.get_height() for b in small.patches if b.get_hatch()]
+    np.testing.assert_allclose(useful, [0.7 / 14] * 2, atol=1e-12)

@@ -175,9 +175,10 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         "theta10.png",
         "omega21.png",
         "M2.png",
-        "spindle.png",
         "efficiency.png",
-    }
+        "gait_table.png",
+        "power_budget.png",
+    }  # no spindle figure: in PM the spindle does not act
     full = cosim.master.run_scenario(
         tmp_path / "steady.json",
         out=tmp_path / "full",
