@@ -11,6 +11,7 @@ import pytest
 from cosim.master import run_scenario
 from cosim.metrics import compute_metrics
 from cosim.recorder import read_csv
+from fmus.plant.model import FishPlantParameters
 
 from ..metrics.test_streamed import floats_close
 
@@ -54,7 +55,9 @@ def test_summary_metrics_agree_with_the_csv(steady):
         tab = read_csv(steady.out_dir / f"{variant}.csv")
         # the summary's metrics come from the CSV in chunks: the per-period values are the same doubles as on
         # the whole table, the steady windows' integrals sums of per-chunk sums (docs/metrics.md)
-        whole, streamed = compute_metrics(tab, segments), summary["variants"][variant]["metrics"]
+        p = FishPlantParameters()  # the master gives the metrics the plant's head-drag parameters
+        drag = {"rho": p.rho, "C0": p.C0, "A0": p.A0}
+        whole, streamed = compute_metrics(tab, segments, head_drag=drag), summary["variants"][variant]["metrics"]
         assert streamed["efficiency_series"] == whole["efficiency_series"]
         floats_close(streamed, whole, variant)
         # and independently of cosim.metrics: the mean speed over the summary's steady window
@@ -95,9 +98,25 @@ def _check_window_efficiency_and_lag(tab, seg, variant):
     target = 2 * np.pi * k
     i = np.clip(np.searchsorted(phi, target) - 1, 0, len(t) - 2)
     bounds = t[i] + (target - phi[i]) / (phi[i + 1] - phi[i]) * (t[i + 1] - t[i])
-    # the steady window: the whole periods inside the latter half of the segment
-    first = np.flatnonzero(bounds >= seg["start"] + 0.5 * (seg["stop"] - seg["start"]))[0]
-    last = np.flatnonzero(bounds <= min(seg["stop"], t[-1]))[-1]
+    # the steady window (docs/metrics.md): from the first of 5 consecutive whole periods whose mean speeds are
+    # within 2 % of v_ref (no earlier than a tenth of the segment), else from the segment's middle
+    start, stop = seg["start"], min(seg["stop"], t[-1])
+    inside = np.flatnonzero((bounds >= start - 1e-9) & (bounds <= stop + 1e-9))
+    v = tab["plant.speed"]
+    means = []
+    for a, b in zip(bounds[inside[:-1]], bounds[inside[1:]], strict=True):
+        tw, (vw,) = _window(t, a, b, v)
+        means.append(np.trapezoid(vw, tw) / (b - a))
+    ok = np.abs(np.array(means) - seg["v_ref"]) <= 0.02 * seg["v_ref"]
+    runs = [j for j in range(len(ok) - 4) if ok[j : j + 5].all()]
+    if runs:
+        w0 = max(bounds[inside[runs[0]]], start + 0.1 * (seg["stop"] - seg["start"]))
+        assert seg["settled_at"] == pytest.approx(bounds[inside[runs[0]]], abs=1e-9), where
+    else:
+        w0 = start + 0.5 * (seg["stop"] - seg["start"])
+        assert seg["settled_at"] is None, where
+    first = np.flatnonzero(bounds >= w0 - 1e-9)[0]
+    last = np.flatnonzero(bounds <= stop + 1e-9)[-1]
     ta, tz = bounds[first], bounds[last]
     np.testing.assert_allclose(seg["window"], [ta, tz], rtol=0, atol=1e-9, err_msg=where)
     assert seg["periods_used"] == last - first, where
