@@ -210,9 +210,10 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
 
 
 #: The engines' metrics (Jacobi) against our master's Gauss-Seidel run at the same step: at most the sum of the
-#: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/master.md, step
-#: convergence), since |J - GS| <= |J - ref| + |GS - ref|.
-STEP_CONVERGENCE = {"steady.json": 0.0022 + 0.0032, "karman.json": 0.0057 + 0.0076}
+#: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/step_convergence.md),
+#: since |J - GS| <= |J - ref| + |GS - ref|. karman.json runs VMM here: its re-measured deviations since the
+#: spindle normalisation (1.09 % GS, 0.68 % Jacobi, on the tail-torque amplitude).
+STEP_CONVERGENCE = {"steady.json": 0.0022 + 0.0032, "karman.json": 0.0109 + 0.0068}
 METRICS = (
     "mean_speed",
     "efficiency_printed",
