@@ -21,7 +21,7 @@ from .algorithm import RunResult, simulate
 from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
 from .report import SCHEMA_VERSION, Progress, provenance, write_summary
 from .scenario import Problem, Scenario, ScenarioError
-from .system import DEFAULT_VARIANT, apply_options, build_system, load, segments_of
+from .system import DEFAULT_VARIANT, apply_options, build_system, load, plant_parameters, segments_of
 
 
 @dataclass
@@ -244,7 +244,9 @@ def run_scenario(
             except ImportError as exc:  # the metrics are optional for a run
                 entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
             else:  # from the CSV in chunks, not from a copy of every value in memory
-                entry["metrics"] = metrics_from_csv(csv_path, segments)
+                entry["metrics"] = metrics_from_csv(
+                    csv_path, segments, head_drag=plant_parameters(scn, interfaces, overrides)
+                )
         summary["segments"] = all_segments
         if log_failure:
             raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)

@@ -7,9 +7,11 @@ temporary file of float64 rows (:class:`Columns`), and every pass then reads tha
 
 1. time and phase: the reference phase (unwrapped and made non-decreasing with the state carried from one
    chunk to the next) and the tail-beat period boundaries;
-2. every column: the per-period works and mean speeds (from a buffer that holds the periods not yet
-   complete), the steady windows' integrals, fundamentals and extremes (accumulated chunk by chunk);
-3. time, speed and phase: the period-averaged speed (from a buffer reaching half a period either side, with
+2. the per-period works, energy-budget terms and mean speeds (from a buffer that holds the periods not yet
+   complete);
+3. the steady windows' integrals, fundamentals and extremes (accumulated chunk by chunk; the windows start
+   where the per-period mean speeds show the speed loop settled, so they are known only after pass 2);
+4. time, speed and phase: the period-averaged speed (from a buffer reaching half a period either side, with
    the cumulative integral of the speed carried) and the step responses.
 
 Every per-sample and per-period value is computed by the same code on the same samples as in memory, so it
@@ -244,7 +246,7 @@ def vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str])
                 t0, v0 = float(t[0]), float(v[0])
                 buf = c
             else:
-                ev, et = np.concatenate((buf["speed"][-1:], v)), np.concatenate((buf["time"][-1:], t))
+                ev, et = (np.concatenate((buf["speed"][-1:], v)), np.concatenate((buf["time"][-1:], t)))
                 inc = 0.5 * (ev[1:] + ev[:-1]) * np.diff(et)
                 c["cum"] = np.cumsum(np.concatenate(([carry], inc)))[1:]
                 buf = {k: np.concatenate((buf[k], c[k])) for k in buf}
@@ -329,7 +331,11 @@ _INTEGRALS = ("useful_work", "work1", "work2", "work1_positive", "work2_positive
 
 
 def metrics_from_csv(
-    path: str | Path, segments: list[dict], columns: dict[str, str] | None = None, chunk_rows: int = CHUNK_ROWS
+    path: str | Path,
+    segments: list[dict],
+    columns: dict[str, str] | None = None,
+    chunk_rows: int = CHUNK_ROWS,
+    head_drag: dict | None = None,
 ) -> dict:
     """:func:`cosim.metrics.compute_metrics` of a result CSV, read in chunks (see the module's notes).
 
@@ -341,16 +347,20 @@ def metrics_from_csv(
         As for :func:`cosim.metrics.compute_metrics`.
     chunk_rows : int
         Rows per chunk.
+    head_drag : dict, optional
+        The plant's ``rho``, ``C0``, ``A0``, as for :func:`cosim.metrics.compute_metrics`.
     """
     cols = _m.resolve_columns(columns)
     src = Columns.from_csv(path, list(cols.values()), chunk_rows=chunk_rows)
     try:
-        return metrics_from_columns(src, segments, columns)
+        return metrics_from_columns(src, segments, columns, head_drag)
     finally:
         src.close()
 
 
-def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, str] | None = None) -> dict:
+def metrics_from_columns(
+    src: Columns, segments: list[dict], columns: dict[str, str] | None = None, head_drag: dict | None = None
+) -> dict:
     """:func:`cosim.metrics.compute_metrics` of the record held by ``src``, pass by pass over its chunks."""
     cols = _m.resolve_columns(columns)
     present = {r for r, n in cols.items() if n in src.names}
@@ -358,24 +368,10 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
         raise ValueError(f"{src.label}: no {cols['time']!r} column")
     kind = phase_kind(present)
     if kind is None or src.rows < 2:  # theta10_ref crossings need the whole column; or too short to matter
-        return _m.compute_metrics(src.whole(list(src.names)), segments, columns)
+        return _m.compute_metrics(src.whole(list(src.names)), segments, columns, head_drag)
     tb, t_end = boundaries(src, cols, kind)
     n = max(tb.size - 1, 0)
-    keys = (
-        "start",
-        "stop",
-        "time",
-        "frequency",
-        "mean_speed",
-        "useful_work",
-        "net_joint_work",
-        "positive_joint_work",
-        "useful_work_mean_product",
-        "efficiency_printed",
-        "efficiency_positive",
-        "efficiency_mean_product_printed",
-        "efficiency_mean_product_positive",
-    )
+    keys = _m.PERIOD_KEYS + _m.BUDGET_KEYS
     periods: dict[str, Any] = {k: np.full(n, np.nan) for k in keys}
     periods["start"], periods["stop"] = tb[:-1].copy(), tb[1:].copy()
     periods["time"] = 0.5 * (periods["start"] + periods["stop"])
@@ -404,28 +400,27 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     if power_roles is None:
         reasons.append(why)
     periods["reason"] = "; ".join(reasons)
+    budget = all(r in present for r in _m.BUDGET_ROLES)
+    periods["budget_reason"] = (
+        ""
+        if budget
+        else (
+            "the plant's energy integrals "
+            + ", ".join(repr(cols[r]) for r in _m.BUDGET_ROLES)
+            + " are not all recorded"
+        )
+    )
 
-    # the steady windows (they depend on the boundaries only) and the other per-segment needs
     names = [r for r in _WINDOW_ROLES if r in present]
-    accs: dict[int, _WindowAcc] = {}
-    stop_effs = {}
-    for idx, spec in enumerate(segments):
-        start, stop = float(spec["start"]), float(spec["stop"])
-        stop_effs[idx] = min(stop, t_end)
-        if stop > start and src.rows >= 2 and t_end > start:
-            sel = _m.steady_window(periods, start, stop, stop_effs[idx])
-            if sel.size:
-                accs[idx] = _WindowAcc(
-                    float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names, "speed" in present
-                )
+    stop_effs = {idx: min(float(spec["stop"]), t_end) for idx, spec in enumerate(segments)}
     first_speed: dict[float, float] = {}
     phase_stop: dict[float, float] = {}  # by the segment's effective stop
     need = [
         r
         for r in ["speed", "thrust"]
         + list(_INTEGRALS if integrals else ())
+        + list(_m.BUDGET_ROLES if budget else ())
         + [r for pr in (power_roles or []) for r in pr]
-        + names
         if r in present
     ]
     need = list(dict.fromkeys(need))
@@ -436,10 +431,7 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     for c in itertools.chain(_with_phase(src, cols, kind, need), [None]):
         if c is not None:
             e = c if prev is None else {r: np.concatenate((prev[r], c[r])) for r in c}
-            own = slice(0, None) if prev is None else slice(1, None)
             et = e["time"]
-            for acc in accs.values():
-                acc.feed(et, e, own)
             for se in stop_effs.values():
                 if se not in phase_stop and et[-1] >= se:
                     phase_stop[se] = float(np.interp(se, et, e["phi"]))
@@ -467,6 +459,10 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
             elif power_roles is not None:
                 powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
             _m.period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
+            if budget:
+                for key, r in zip(_m.BUDGET_KEYS, _m.BUDGET_ROLES, strict=True):
+                    a0, a1 = np.interp([ta, tz], bt, buf[r])
+                    periods[key][k] = a1 - a0
             k += 1
         if c is None:
             break
@@ -478,13 +474,34 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     if starts0 is not None and "speed" in present and starts0 not in first_speed and prev is not None:
         first_speed[starts0] = float(prev["speed"][-1])
 
+    # the steady windows start where the speed has settled (from the per-period mean speeds): one more pass
+    accs: dict[int, _WindowAcc] = {}
+    for idx, spec in enumerate(segments):
+        start, stop = float(spec["start"]), float(spec["stop"])
+        if stop > start and src.rows >= 2 and t_end > start:
+            sel, _ = _m.steady_window(periods, start, stop, stop_effs[idx], spec.get("v_ref"))
+            if sel.size:
+                accs[idx] = _WindowAcc(
+                    float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names, "speed" in present
+                )
+    if accs:
+        prev = None
+        for c in _with_phase(src, cols, kind, [r for r in ["speed"] + names if r in present]):
+            e = c if prev is None else {r: np.concatenate((prev[r], c[r])) for r in c}
+            own = slice(0, None) if prev is None else slice(1, None)
+            for acc in accs.values():
+                acc.feed(e["time"], e, own)
+            if all(a.done for a in accs.values()):
+                break
+            prev = {r: a[-1:] for r, a in c.items()}
+
     def window(ta: float, tz: float) -> dict:
         return next(a.st for a in accs.values() if a.ta == ta and a.tz == tz)
 
     def steps(requests: list) -> None:
         trackers = []
-        for seg, start, stop_eff, step_from, reasons_ in requests:
-            delta = _m.step_setup(seg, "speed" in present, step_from, reasons_)
+        for seg, start, stop_eff, step_from, reasons_, final in requests:
+            delta = _m.step_setup(seg, "speed" in present, step_from, reasons_, final)
             if delta is not None:
                 trackers.append(_StepTracker(seg, start, reasons_, step_from, delta, phase_stop[stop_eff]))
         if not trackers:
@@ -507,6 +524,7 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
         window,
         lambda start: first_speed.get(start),
         steps,
+        head_drag,
     )
 
 
@@ -556,7 +574,7 @@ class _StepTracker:
         j = np.nonzero(out[:-1] & ~out[1:])[0]
         if j.size:
             j = int(j[-1])
-            e0, e1 = abs(ey[j] - 1.0) - _m.SETTLING_BAND, abs(ey[j + 1] - 1.0) - _m.SETTLING_BAND
+            e0, e1 = (abs(ey[j] - 1.0) - _m.SETTLING_BAND, abs(ey[j + 1] - 1.0) - _m.SETTLING_BAND)
             self.settle = float(et[j] + e0 / (e0 - e1) * (et[j + 1] - et[j]))
         self.last_out = bool(out[-1])
         self.n += int(tt.size)

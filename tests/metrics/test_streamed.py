@@ -17,6 +17,7 @@ from cosim.metrics import compute_metrics, period_averaged_speed, read_csv, reso
 from cosim.plots import collect_all
 from cosim.recorder import CsvRecorder
 from cosim.streamed import Columns, metrics_from_columns, metrics_from_csv, vbar_chunks
+from fmus.plant.model import FishPlantParameters
 
 from .test_plots import SEGMENTS, variant
 
@@ -68,6 +69,9 @@ def tables():
         full[name + "_positive"] = np.concatenate(([0.0], np.cumsum(0.5 * (pos[1:] + pos[:-1]) * dt)))
     fv = full["plant.thrust"] * full["plant.speed"]
     full["plant.useful_work"] = np.concatenate(([0.0], np.cumsum(0.5 * (fv[1:] + fv[:-1]) * dt)))
+    for name in ("head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work"):  # the budget's integrals
+        full[f"plant.{name}"] = np.cumsum(rng.random(t.size)) * 1e-3
+    full["plant.kinetic_energy"] = 0.5 + 0.1 * np.sin(full["controller.phase"])
     full["plant.speed"] = full["plant.speed"] + 1e-3 * rng.standard_normal(t.size)  # no exact symmetries
     wrapped = dict(base, **{"controller.phase": np.mod(base["controller.phase"], 2 * np.pi)})
     frequency = {k: v for k, v in base.items() if k != "controller.phase"}
@@ -79,10 +83,13 @@ def tables():
 def test_metrics_from_the_csv_equal_those_of_the_whole_table(tmp_path, case):
     table = tables()[case]
     write_csv(tmp_path / "run.csv", table)
-    whole = compute_metrics(read_csv(tmp_path / "run.csv"), SEGMENTS)
+    drag = {"rho": 1000.0, "C0": 0.9, "A0": 0.03}
+    whole = compute_metrics(read_csv(tmp_path / "run.csv"), SEGMENTS, head_drag=drag)
     assert whole["segments"][1]["mean_speed"] is not None, "the case must exercise the steady window"
+    if case in ("integrals", "cut"):
+        assert whole["segments"][1]["power_budget"] is not None, "the case must exercise the power budget"
     for rows in CHUNKS:
-        streamed = metrics_from_csv(tmp_path / "run.csv", SEGMENTS, chunk_rows=rows)
+        streamed = metrics_from_csv(tmp_path / "run.csv", SEGMENTS, chunk_rows=rows, head_drag=drag)
         # per-period values are the same doubles: the same code on the same samples
         assert streamed["efficiency_series"] == whole["efficiency_series"], f"{case}, {rows} rows per chunk"
         for a, b in zip(streamed["segments"], whole["segments"], strict=False):
@@ -169,9 +176,10 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         "theta10.png",
         "omega21.png",
         "M2.png",
-        "spindle.png",
         "efficiency.png",
-    }
+        "gait_table.png",
+        "power_budget.png",
+    }  # no spindle figure: in PM the spindle does not act
     full = cosim.master.run_scenario(
         tmp_path / "steady.json",
         out=tmp_path / "full",
@@ -189,7 +197,10 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         np.testing.assert_array_equal(table[name], on_disk[name], err_msg=name)
     metrics = lean.summary["variants"]["PM"]["metrics"]
     assert metrics["segments"][1]["mean_speed"] is not None
-    floats_close(metrics, compute_metrics(table, lean.summary["segments"]))
+    p = FishPlantParameters()  # the master reads the plant's head-drag parameters from its start values
+    floats_close(
+        metrics, compute_metrics(table, lean.summary["segments"], head_drag={"rho": p.rho, "C0": p.C0, "A0": p.A0})
+    )
 
 
 def test_a_full_temporary_folder_is_one_line_naming_the_csv(tmp_path, monkeypatch):
