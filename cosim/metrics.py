@@ -8,8 +8,10 @@ in short:
 - **Tail-beat periods** run between the instants where the reference phase ``phi = 2 pi int f dt`` crosses
   a multiple of 2 pi (crossing instants interpolated linearly between samples). All integrals are taken
   over whole periods, with the trapezoid rule on the piecewise-linear interpolant of the samples.
-- **Steady window** of a segment: the whole periods that lie in its latter half. Mean speed, its error,
-  phase lags, amplitudes, torques and the segment's efficiencies come from that window.
+- **Steady window** of a segment: the whole periods from the instant the speed loop has settled (the first
+  of 5 consecutive beats whose mean speeds are within 2 % of the set speed; no earlier than a tenth of the
+  segment) to the segment's end; the latter half if it never settles. Mean speed, its error, phase lags,
+  amplitudes, torques, the efficiencies and the power budget come from that window.
 - **Period-averaged speed** ``vbar(t)``: the mean of the speed over one tail-beat period centred on ``t``
   (from phase ``phi(t) - pi`` to ``phi(t) + pi``). It removes the tail-beat ripple of the surge speed exactly
   for a periodic ripple; rise time, overshoot and settling time are read from it.
@@ -57,13 +59,27 @@ DEFAULT_COLUMNS: dict[str, str] = {
     "work1_positive": "plant.work1_positive",
     "work2_positive": "plant.work2_positive",
     "useful_work": "plant.useful_work",
+    "head_drag_loss": "plant.head_drag_loss",
+    "body_plate_loss": "plant.body_plate_loss",
+    "tail_plate_loss": "plant.tail_plate_loss",
+    "flow_work": "plant.flow_work",
+    "kinetic_energy": "plant.kinetic_energy",
     "phase": "controller.phase",
     "frequency": "controller.frequency",
     "e1": "controller.e1",
     "e2": "controller.e2",
+    "k1": "controller.k1",
+    "k2": "controller.k2",
 }
 
-#: Fraction of a segment, from its start, excluded from the steady window (the latter half is used).
+#: Settling of the speed loop: the steady window starts with the first run of SETTLE_PERIODS consecutive whole
+#: tail beats whose mean speeds are all within SETTLE_TOLERANCE (a fraction) of the segment's set speed.
+SETTLE_TOLERANCE = 0.02
+SETTLE_PERIODS = 5
+#: Floor of the window's start, as a fraction of the segment from its start (a set point the speed is already
+#: near still leaves the first beats of the new gait out).
+STEADY_FLOOR_FRACTION = 0.1
+#: Without settling (or without a set speed) the window is the segment's latter half.
 STEADY_START_FRACTION = 0.5
 #: Rise time: from 10 % to 90 % of the step.
 RISE_LOW, RISE_HIGH = 0.10, 0.90
@@ -300,7 +316,8 @@ def period_row(
         net = _trapz(tw, p1) + _trapz(tw, p2)  # Eq. 10
         pos = _trapz_positive(tw, p1) + _trapz_positive(tw, p2)
     product = _trapz(tw, fw) * _trapz(tw, vw) / T
-    res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = useful, net, pos
+    res["mean_thrust"][k] = _trapz(tw, fw) / T
+    res["useful_work"][k], res["net_joint_work"][k], res["positive_joint_work"][k] = (useful, net, pos)
     res["useful_work_mean_product"][k] = product
     if net != 0.0:
         res["efficiency_printed"][k] = useful / net  # Eq. 9
@@ -308,6 +325,40 @@ def period_row(
     if pos > 0.0:
         res["efficiency_positive"][k] = useful / pos
         res["efficiency_mean_product_positive"][k] = product / pos
+
+
+#: What :func:`efficiency_per_period` gives per period.
+PERIOD_KEYS = (
+    "start",
+    "stop",
+    "time",
+    "frequency",
+    "mean_speed",
+    "useful_work",
+    "net_joint_work",
+    "positive_joint_work",
+    "useful_work_mean_product",
+    "efficiency_printed",
+    "efficiency_positive",
+    "efficiency_mean_product_printed",
+    "efficiency_mean_product_positive",
+    "mean_thrust",
+)
+#: The plant's cumulative energy terms of the power budget (``kinetic_energy`` is a level, not an integral: its
+#: difference over a period is the change of kinetic energy) and the per-period keys they give.
+BUDGET_ROLES = ("tail_plate_loss", "body_plate_loss", "head_drag_loss", "kinetic_energy", "flow_work")
+BUDGET_KEYS = ("tail_plate_loss", "body_plate_loss", "head_drag_loss", "kinetic_energy_change", "flow_work")
+
+
+def budget_per_period(tb: np.ndarray, t: np.ndarray, table: dict, cols: dict[str, str]) -> dict | None:
+    """Per-period differences of the plant's budget integrals between the boundaries ``tb`` [J], or None.
+
+    The boundaries are interpolated linearly between samples, as for the works (the integrals are smooth).
+    """
+    levels = [_get(table, cols, r) for r in BUDGET_ROLES]
+    if any(y is None for y in levels):
+        return None
+    return {k: np.diff(np.interp(tb, t, y)) for k, y in zip(BUDGET_KEYS, levels, strict=True)}
 
 
 def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) -> dict[str, Any]:
@@ -326,24 +377,12 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     cols = resolve_columns(columns)
     t = _get(table, cols, "time")
     phase, source = reference_phase(table, cols)
-    keys = (
-        "start",
-        "stop",
-        "time",
-        "frequency",
-        "mean_speed",
-        "useful_work",
-        "net_joint_work",
-        "positive_joint_work",
-        "useful_work_mean_product",
-        "efficiency_printed",
-        "efficiency_positive",
-        "efficiency_mean_product_printed",
-        "efficiency_mean_product_positive",
-    )
+    keys = PERIOD_KEYS
     out: dict[str, Any] = {k: np.empty(0) for k in keys}
     if phase is None:
-        out["reason"] = source
+        out["reason"] = out["budget_reason"] = source
+        for k in BUDGET_KEYS:
+            out[k] = np.empty(0)
         return out
     tb = period_boundaries(t, phase)
     n = max(tb.size - 1, 0)
@@ -356,11 +395,21 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     if all(w is not None for w in integrals):
         # the plant's own integrals, cut at the period boundaries (linear between samples)
         at = [np.interp(tb, t, w) for w in integrals]
-        useful_k, net_k, pos_k = np.diff(at[0]), np.diff(at[1] + at[2]), np.diff(at[3] + at[4])
+        useful_k, net_k, pos_k = (np.diff(at[0]), np.diff(at[1] + at[2]), np.diff(at[3] + at[4]))
         powers, why = [], ""
     else:
         useful_k = None
         powers, why = _joint_powers(table, cols)
+    budget = budget_per_period(tb, t, table, cols)
+    for k in BUDGET_KEYS:
+        res[k] = budget[k] if budget is not None else np.full(n, np.nan)
+    res["budget_reason"] = (
+        ""
+        if budget is not None
+        else (
+            "the plant's energy integrals " + ", ".join(repr(cols[r]) for r in BUDGET_ROLES) + " are not all recorded"
+        )
+    )
     reasons = []
     if v is None:
         reasons.append(f"column {cols['speed']!r} missing")
@@ -428,6 +477,12 @@ _SEGMENT_KEYS = (
     "efficiency_positive",
     "efficiency_mean_product_printed",
     "efficiency_mean_product_positive",
+    "settled_at",
+    "positive_joint_power",
+    "net_joint_power",
+    "mean_thrust",
+    "mean_thrust_x_mean_speed",
+    "eta_tow",
 )
 
 
@@ -442,9 +497,10 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
     return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
 
 
-def step_setup(seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str]) -> float | None:
+def step_setup(
+    seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str], final: float | None
+) -> float | None:
     """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
-    final = seg["mean_speed"]
     why = None
     if not vbar_available:
         why = "no period-averaged speed (speed or reference phase missing)"
@@ -500,7 +556,7 @@ def step_result(
     else:
         seg["rise_time"] = t90 - t10
     seg["peak_speed"] = peak_v
-    seg["overshoot"] = 100.0 * max(0.0, peak_y - 1.0)
+    seg["overshoot"] = max(0.0, peak_y - 1.0)  # a fraction of the step, as every dimensionless metric
     if last_outside:
         reasons["settling_time"] = (
             f"period-averaged speed not within +-{100 * SETTLING_BAND:g} % of the step at the segment's end"
@@ -520,8 +576,9 @@ def _step_metrics(
     stop: float,
     step_from: float | None,
     reasons: dict[str, str],
+    final: float | None,
 ) -> None:
-    delta = step_setup(seg, vbar is not None, step_from, reasons)
+    delta = step_setup(seg, vbar is not None, step_from, reasons, final)
     if delta is None:
         return
     sign = 1.0 if delta > 0 else -1.0
@@ -578,14 +635,51 @@ def window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw:
     return st
 
 
-def steady_window(periods: dict, start: float, stop: float, stop_eff: float) -> np.ndarray:
-    """Indices of the whole periods in the latter half of the segment [start, stop] that end by stop_eff."""
-    w0 = start + STEADY_START_FRACTION * (stop - start)
+def settling_start(periods: dict, inside: np.ndarray, v_ref: float | None) -> tuple[float | None, str]:
+    """Start [s] of the first run of SETTLE_PERIODS consecutive periods (indices ``inside``) whose mean speeds are
+    all within SETTLE_TOLERANCE of ``v_ref`` [m/s]; or None and why not."""
+    if not v_ref:
+        return None, "no non-zero set speed for the segment"
+    ok = np.abs(periods["mean_speed"][inside] - v_ref) <= SETTLE_TOLERANCE * abs(v_ref)  # NaN: not settled
+    n = SETTLE_PERIODS
+    if ok.size >= n:
+        runs = np.convolve(ok.astype(int), np.ones(n, dtype=int), mode="valid") == n
+        if runs.any():
+            return float(periods["start"][inside[int(np.argmax(runs))]]), ""
+    return None, (
+        f"the mean speed of {n} consecutive whole tail beats is never within "
+        f"+-{100 * SETTLE_TOLERANCE:g} % of v_ref in the segment"
+    )
+
+
+def steady_window(
+    periods: dict, start: float, stop: float, stop_eff: float, v_ref: float | None = None
+) -> tuple[np.ndarray, dict]:
+    """The steady window of the segment [start, stop] (record up to stop_eff) [s], set speed ``v_ref`` [m/s].
+
+    Returns the indices of its whole periods and ``{"settled_at", "window_from", "rule", "why"}``: the window
+    holds the periods that start at or after ``window_from`` = max(settled_at, floor) (rule ``"settled"`` or
+    ``"floor"``), or, if the speed never settles, after the segment's middle (rule ``"latter half"``); the
+    periods end by stop_eff. ``settled_at`` comes from :func:`settling_start`; ``why`` says why it is None.
+    """
     slack = TIME_EPS * max(1.0, abs(stop))
-    return np.nonzero((periods["start"] >= w0 - slack) & (periods["stop"] <= stop_eff + slack))[0]
+    inside = np.nonzero((periods["start"] >= start - slack) & (periods["stop"] <= stop_eff + slack))[0]
+    settled, why = settling_start(periods, inside, v_ref)
+    floor = start + STEADY_FLOOR_FRACTION * (stop - start)
+    if settled is not None:
+        w0, rule = max(settled, floor), ("settled" if settled >= floor else "floor")
+    else:
+        w0, rule = start + STEADY_START_FRACTION * (stop - start), "latter half"
+    sel = inside[periods["start"][inside] >= w0 - slack]
+    return sel, {"settled_at": settled, "window_from": w0, "rule": rule, "why": why}
 
 
-def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns: dict[str, str] | None = None) -> dict:
+def compute_metrics(
+    table: dict[str, np.ndarray],
+    segments: list[dict],
+    columns: dict[str, str] | None = None,
+    head_drag: dict | None = None,
+) -> dict:
     """Metrics of one run, per set-point segment, and the efficiency per tail-beat period.
 
     Parameters
@@ -597,6 +691,9 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
         ``{"start": t0, "stop": t1, "v_ref": v}`` [s, s, m/s], in time order.
     columns : dict of str to str, optional
         Role -> column name overrides (roles are the keys of :data:`DEFAULT_COLUMNS`).
+    head_drag : dict, optional
+        The plant's head-drag parameters ``{"rho": [kg/m3], "C0": [1], "A0": [m2]}``, for ``eta_tow``
+        (without them it is None, with a reason).
 
     Returns
     -------
@@ -631,8 +728,8 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
         return float(v[np.searchsorted(t, start, side="left").clip(0, t.size - 1)])
 
     def steps(requests: list) -> None:
-        for seg, start, stop_eff, step_from, reasons in requests:
-            _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons)
+        for seg, start, stop_eff, step_from, reasons, final in requests:
+            _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons, final)
 
     t_end = float(t[-1]) if t.size else -math.inf
     return assemble(
@@ -647,7 +744,55 @@ def compute_metrics(table: dict[str, np.ndarray], segments: list[dict], columns:
         window,
         first_speed,
         steps,
+        head_drag,
     )
+
+
+def _final_speed(periods: dict, sel: np.ndarray, start: float, stop: float) -> float | None:
+    """Final value of a segment's step response [m/s]: the mean speed over the window's periods that start in
+    the segment's latter half (all of them if the window starts later). The settling band is 2 % of the set
+    speed, 10-20 % of a 0.1 m/s step; a window that starts there would bias the final value by its tail."""
+    w0 = start + STEADY_START_FRACTION * (stop - start)
+    slack = TIME_EPS * max(1.0, abs(stop))
+    late = sel[periods["start"][sel] >= w0 - slack]
+    late = late if late.size else sel
+    T = periods["stop"][late] - periods["start"][late]
+    v = periods["mean_speed"][late]
+    return float(np.sum(v * T) / np.sum(T)) if np.all(np.isfinite(v)) else None
+
+
+def _tow_power_factor(head_drag: dict | None) -> tuple[float | None, str]:
+    """1/2 rho C0 A0 [kg/m] of the head drag, from the plant's parameters, or None and why."""
+    if head_drag is None:
+        return None, "the plant's head-drag parameters rho, C0, A0 are not known"
+    try:
+        k = 0.5 * float(head_drag["rho"]) * float(head_drag["C0"]) * float(head_drag["A0"])
+    except (KeyError, TypeError, ValueError):
+        return (None, f"head-drag parameters: expected numbers rho, C0, A0, got {head_drag!r}")
+    return k, ""
+
+
+def _budget(seg: dict, periods: dict, sel: np.ndarray, reasons: dict[str, str]) -> None:
+    """The power budget of a steady window: shares of the net joint work (see docs/metrics.md)."""
+    if periods["budget_reason"] or periods["reason"]:
+        reasons["power_budget"] = periods["budget_reason"] or periods["reason"]
+        return
+    net = float(np.sum(periods["net_joint_work"][sel]))
+    if net == 0.0:
+        reasons["power_budget"] = "net joint work is zero over the window"
+        return
+    e = {k: float(np.sum(periods[k][sel])) for k in BUDGET_KEYS}
+    # work1 + work2 + flow_work = losses + change of kinetic energy (the plant's energy balance)
+    shares = {
+        "tail_plate_loss": e["tail_plate_loss"] / net,
+        "body_plate_loss": e["body_plate_loss"] / net,
+        "head_drag_loss": e["head_drag_loss"] / net,
+        "kinetic_energy_change": e["kinetic_energy_change"] / net,
+        "flow_work": -e["flow_work"] / net,
+    }
+    shares["residual"] = 1.0 - sum(shares.values())
+    shares["useful_work"] = float(np.sum(periods["useful_work"][sel])) / net  # not a sink of its own
+    seg["power_budget"] = shares
 
 
 def assemble(
@@ -662,6 +807,7 @@ def assemble(
     window,
     first_speed,
     steps,
+    head_drag: dict | None = None,
 ) -> dict:
     """The metrics of :func:`compute_metrics` from what a record provides, however it is read.
 
@@ -669,7 +815,7 @@ def assemble(
     availability and source; periods: :func:`efficiency_per_period` (None without a phase); present: the
     roles recorded among speed, theta10, theta10_ref, theta21, theta21_ref, M1, M2. ``window(ta, tz)``
     gives :func:`window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
-    t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons)``
+    t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons, final)``
     in one go (after every segment's mean speed is known).
     """
     out_segments = []
@@ -681,6 +827,8 @@ def assemble(
         seg.update({k: None for k in _SEGMENT_KEYS})
         seg["periods_used"] = 0
         seg["window"] = None
+        seg["window_rule"] = None
+        seg["power_budget"] = None
         reasons: dict[str, str] = {}
         seg["reasons"] = reasons
         out_segments.append(seg)
@@ -691,7 +839,7 @@ def assemble(
             previous_mean = None
             continue
         stop_eff = min(stop, t_end)
-        # ---- steady window: whole periods in the latter half of the segment
+        # ---- steady window: whole periods from where the speed settled (docs/metrics.md)
         why = None
         if size < 2 or t_end <= start:
             why = f"no data in the segment (record ends at {t_end:g} s)"
@@ -699,14 +847,17 @@ def assemble(
             why = phase_source
         sel = np.empty(0, dtype=int)
         if why is None:
-            sel = steady_window(periods, start, stop, stop_eff)
+            sel, info = steady_window(periods, start, stop, stop_eff, seg["v_ref"])
+            seg["settled_at"], seg["window_rule"] = info["settled_at"], info["rule"]
+            if info["settled_at"] is None:
+                reasons["settled_at"] = info["why"]
             if sel.size == 0:
-                w0 = start + STEADY_START_FRACTION * (stop - start)
-                why = f"no whole tail-beat period in the steady window [{w0:g}, {stop_eff:g}] s"
+                why = f"no whole tail-beat period in the steady window [{info['window_from']:g}, {stop_eff:g}] s"
         if why is not None:
             for k in _SEGMENT_KEYS:
                 if k not in ("rise_time", "overshoot", "settling_time", "peak_speed", "step_from", "step_to"):
                     reasons.setdefault(k, why)
+            reasons.setdefault("power_budget", why)
         else:
             ta, tz = float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]])
             seg["periods_used"] = int(sel.size)
@@ -761,6 +912,11 @@ def assemble(
                     "efficiency_positive",
                     "efficiency_mean_product_printed",
                     "efficiency_mean_product_positive",
+                    "positive_joint_power",
+                    "net_joint_power",
+                    "mean_thrust",
+                    "mean_thrust_x_mean_speed",
+                    "eta_tow",
                 ):
                     reasons[k] = periods["reason"]
             else:
@@ -779,6 +935,25 @@ def assemble(
                         seg[key] = sums[num] / sums[den]
                     else:
                         reasons[key] = f"{den.replace('_', ' ')} is zero over the window"
+                tw_ = tz - ta
+                seg["positive_joint_power"] = sums["positive_joint_work"] / tw_
+                seg["net_joint_power"] = sums["net_joint_work"] / tw_
+                seg["mean_thrust"] = (
+                    float(np.sum(periods["mean_thrust"][sel] * (periods["stop"][sel] - periods["start"][sel]))) / tw_
+                )
+                if seg["mean_speed"] is not None:
+                    seg["mean_thrust_x_mean_speed"] = seg["mean_thrust"] * seg["mean_speed"]
+                    k_tow, why_tow = _tow_power_factor(head_drag)
+                    if k_tow is None:
+                        reasons["eta_tow"] = why_tow
+                    elif seg["positive_joint_power"] > 0.0:
+                        # the power to tow the head at the mean speed over the power the joints put in
+                        seg["eta_tow"] = k_tow * abs(seg["mean_speed"]) ** 3 / seg["positive_joint_power"]
+                    else:
+                        reasons["eta_tow"] = "positive joint work is zero over the window"
+                else:
+                    reasons["mean_thrust_x_mean_speed"] = reasons["eta_tow"] = "no mean speed"
+            _budget(seg, periods, sel, reasons)
         # ---- step response on the period-averaged speed
         if idx == 0:
             step_from = first_speed(start)
@@ -786,8 +961,9 @@ def assemble(
             step_from = previous_mean
             if step_from is None:
                 reasons.setdefault("rise_time", "previous segment has no mean speed")
-        requests.append((seg, start, stop_eff, step_from, reasons))
-        previous_mean = seg["mean_speed"]
+        final = _final_speed(periods, sel, start, stop) if sel.size and seg["mean_speed"] is not None else None
+        requests.append((seg, start, stop_eff, step_from, reasons, final))
+        previous_mean = final
     steps(requests)
 
     series: dict[str, Any] = {"reason": "" if periods is not None else phase_source}

@@ -65,7 +65,7 @@ _TABLE_ROWS = (
     ("mean_speed", "mean speed [m/s]", "{:.4f}"),
     ("speed_error", "speed error [%]", "{:+.2%}"),
     ("rise_time", "rise time [s]", "{:.2f}"),
-    ("overshoot", "overshoot [%]", "{:.1f}"),
+    ("overshoot", "overshoot [%]", "{:.1%}"),
     ("settling_time", "settling time [s]", "{:.2f}"),
     ("mean_frequency", "tail-beat frequency [Hz]", "{:.3f}"),
     ("phase_lag_joint1_deg", "joint-1 lag [deg]", "{:.1f}"),
@@ -75,6 +75,10 @@ _TABLE_ROWS = (
     ("efficiency_printed", "efficiency as printed [%]", "{:.2%}"),
     ("efficiency_positive", "efficiency, positive power [%]", "{:.2%}"),
     ("efficiency_mean_product_positive", "  mean thrust x mean speed [%]", "{:.2%}"),
+    ("positive_joint_power", "positive joint power [W]", "{:.3f}"),
+    ("mean_thrust_x_mean_speed", "mean thrust x mean speed [W]", "{:.4f}"),
+    ("eta_tow", "tow-power efficiency [%]", "{:.2%}"),
+    ("settled_at", "speed settled at [s]", "{:.2f}"),
 )
 
 
