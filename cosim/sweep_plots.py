@@ -1,0 +1,193 @@
+"""Figures of a sweep (:mod:`cosim.sweep`): each metric against each axis, and heat maps over two axes.
+
+Line figures: one per metric and axis, ``<metric>_vs_<axis>.png``, the metric against the axis's values with
+one line per variant (and per set-point segment when the scenario has several). When other axes vary too, each
+combination of their values is a line of its own while there are at most :data:`MAX_LINES` of them per
+variant, otherwise the line is the median over them with their range shaded. A zip group is drawn against its
+first key. Text values (a variant name, an events list, a scenario file) are evenly spaced categories.
+
+Heat maps: with exactly two axes, ``<metric>_map.png``, one panel per variant and segment. Failed points are
+gaps (no line point, a blank cell).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+#: Lines per variant before the other axes' combinations are summarised as a median and a range.
+MAX_LINES = 6
+
+_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+_STYLES = ("-", "--", ":", "-.")
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def _label(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list):
+        return "no events" if not value else f"{len(value)} events"
+    return str(value)
+
+
+def _positions(values: list[Any]) -> tuple[np.ndarray, list[str] | None]:
+    """x positions of an axis's values: the numbers themselves, or categories 0, 1, ... with their labels."""
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, dtype=float), None
+    return np.arange(len(values), dtype=float), [_label(v) for v in values]
+
+
+def _number(x: Any) -> float:
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else math.nan
+
+
+def _groups(rows: list[dict]) -> list[tuple[str, int | None, str]]:
+    """(variant, segment, legend label) in order of appearance; the segment only when there are several."""
+    segments = sorted({r["segment"] for r in rows if r.get("segment") not in (None, "")})
+    v_ref = {r["segment"]: r.get("v_ref") for r in rows if r.get("segment") not in (None, "")}
+    seen = []
+    for r in rows:
+        if r["variant"] not in seen:
+            seen.append(r["variant"])
+    if len(segments) <= 1:
+        return [(v, None, v) for v in seen]
+    return [
+        (v, s, f"{v}, segment {s}" + (f" (v_ref {_label(v_ref[s])})" if v_ref.get(s) not in (None, "") else ""))
+        for v in seen
+        for s in segments
+    ]
+
+
+def _select(rows: list[dict], variant: str, segment: int | None) -> list[dict]:
+    return [r for r in rows if r["variant"] == variant and (segment is None or r.get("segment") in (segment, None))]
+
+
+def plot_sweep(sweep, rows: list[dict], out_dir: Path) -> list[Path]:
+    """Write the figures of a sweep's results (``rows`` as in results.csv); return their paths."""
+    axes = [a for a in sweep.axes if len(a.values) > 1]  # an axis of one value is a constant, not an axis
+    written: list[Path] = []
+    for m in sweep.metrics:
+        for axis in axes:
+            written.append(_line_figure(sweep, rows, m, axis, [a for a in axes if a is not axis], out_dir))
+        if len(axes) == 2:
+            written.append(_heat_map(rows, m, axes[0], axes[1], out_dir))
+    return written
+
+
+def _axis_value(row: dict, axis) -> tuple:
+    return tuple(_hashable(row.get(k)) for k in axis.keys)
+
+
+def _hashable(v: Any) -> Any:
+    return repr(v) if isinstance(v, (list, dict)) else v
+
+
+def _axis_cells(axis) -> list[tuple]:
+    # the values as results.csv holds them (a scenario path by its file name)
+    from .sweep import SCENARIO_AXIS
+
+    return [
+        tuple(_hashable(Path(x).name if k == SCENARIO_AXIS else x) for k, x in zip(axis.keys, v, strict=True))
+        for v in axis.values
+    ]
+
+
+def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) -> Path:
+    cells = _axis_cells(axis)
+    xs, ticks = _positions([c[0] for c in cells])
+    index = {c: j for j, c in enumerate(cells)}
+    fig = Figure(figsize=(7.0, 4.2))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for g, (variant, segment, label) in enumerate(_groups(rows)):
+        colour = _COLOURS[g % len(_COLOURS)]
+        lines: dict[tuple, np.ndarray] = {}
+        for r in _select(rows, variant, segment):
+            rest = tuple(v for o in others for v in _axis_value(r, o))
+            y = lines.setdefault(rest, np.full(len(cells), np.nan))
+            j = index.get(_axis_value(r, axis))
+            if j is not None:
+                y[j] = _number(r.get(metric))
+        if not lines:
+            continue
+        order = np.argsort(xs, kind="stable")
+        if len(lines) <= MAX_LINES:
+            for k, (rest, y) in enumerate(lines.items()):
+                name = (
+                    label
+                    if len(lines) == 1
+                    else f"{label}; "
+                    + ", ".join(
+                        f"{key}={_label(v)}" for key, v in zip([k2 for o in others for k2 in o.keys], rest, strict=True)
+                    )
+                )
+                ax.plot(xs[order], y[order], _STYLES[k % len(_STYLES)], marker="o", ms=3, color=colour, label=name)
+        else:
+            stack = np.vstack(list(lines.values()))
+            with warnings.catch_warnings():  # a value no combination has (all failed) is a gap
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med, lo, hi = np.nanmedian(stack, axis=0), np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
+            ax.plot(
+                xs[order],
+                med[order],
+                marker="o",
+                ms=3,
+                color=colour,
+                label=f"{label} (median over {len(lines)} combinations of the other axes)",
+            )
+            ax.fill_between(xs[order], lo[order], hi[order], color=colour, alpha=0.15, lw=0)
+    if ticks is not None:
+        ax.set_xticks(xs, ticks)
+    ax.set_xlabel(" = ".join(axis.keys) if len(axis.keys) == 1 else f"{axis.keys[0]} (zip: {', '.join(axis.keys[1:])})")
+    ax.set_ylabel(metric)
+    ax.grid(True, alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out_dir / f"{_safe(metric)}_vs_{_safe(axis.keys[0])}.png"
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _heat_map(rows, metric: str, ax_a, ax_b, out_dir: Path) -> Path:
+    ca, cb = _axis_cells(ax_a), _axis_cells(ax_b)
+    ia, ib = {c: j for j, c in enumerate(ca)}, {c: j for j, c in enumerate(cb)}
+    groups = _groups(rows)
+    ncol = min(len(groups), 3)
+    nrow = math.ceil(len(groups) / ncol)
+    fig = Figure(figsize=(4.2 * ncol, 3.6 * nrow))
+    FigureCanvasAgg(fig)
+    grids = []
+    for variant, segment, label in groups:
+        z = np.full((len(cb), len(ca)), np.nan)
+        for r in _select(rows, variant, segment):
+            j, k = ia.get(_axis_value(r, ax_a)), ib.get(_axis_value(r, ax_b))
+            if j is not None and k is not None:
+                z[k, j] = _number(r.get(metric))
+        grids.append((label, z))
+    finite = np.concatenate([z[np.isfinite(z)] for _, z in grids]) if grids else np.empty(0)
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    for n, (label, z) in enumerate(grids):
+        ax = fig.add_subplot(nrow, ncol, n + 1)
+        image = ax.imshow(np.ma.masked_invalid(z), origin="lower", aspect="auto", vmin=vmin, vmax=vmax, cmap="viridis")
+        ax.set_xticks(np.arange(len(ca)), [_label(c[0]) for c in ca], fontsize=7, rotation=45)
+        ax.set_yticks(np.arange(len(cb)), [_label(c[0]) for c in cb], fontsize=7)
+        ax.set_xlabel(ax_a.keys[0])
+        ax.set_ylabel(ax_b.keys[0])
+        ax.set_title(label, fontsize=9)
+        fig.colorbar(image, ax=ax, label=metric)
+    fig.tight_layout()
+    path = out_dir / f"{_safe(metric)}_map.png"
+    fig.savefig(path, dpi=110)
+    return path

@@ -1,0 +1,112 @@
+"""The sweep on a real dask cluster (the ``dask scheduler`` and ``dask worker`` command lines on loopback) gives
+exactly the numbers of the same sweep run serially in this process."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cosim.sweep import main
+
+from .conftest import REPO
+
+SWEEP = {
+    "axes": {"controller.K2": [8.0, 12.0, 16.0, 24.0]},
+    "variants": ["PM"],
+    "time": {"stop": 3.0},
+    "events": [],
+    "metrics": ["mean_speed", "mean_frequency", "M1_amplitude", "M2_amplitude", "efficiency_positive", "steps"],
+}
+
+
+@pytest.fixture
+def cluster(tmp_path: Path):
+    """A scheduler on a free loopback port and two one-thread workers, all separate processes; its address."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "dask",
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    "0",
+                    "--no-dashboard",
+                    "--scheduler-file",
+                    str(file),
+                ],
+                cwd=tmp_path,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        "dask",
+                        "worker",
+                        "--scheduler-file",
+                        str(file),
+                        "--host",
+                        "127.0.0.1",
+                        "--nthreads",
+                        "1",
+                        "--nworkers",
+                        "1",
+                        "--no-dashboard",
+                    ],
+                    cwd=tmp_path,
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
+        deadline = time.monotonic() + 60
+        while not file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        from dask.distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+            assert len(client.scheduler_info()["workers"]) == 2
+        yield address
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.mark.slow
+def test_scheduler_gives_the_serial_numbers(cluster, write_sweep, tmp_path):
+    path = write_sweep(SWEEP)
+    assert main([str(path), "--out", str(tmp_path / "dist"), "--scheduler", cluster, "--quiet", "--no-plots"]) == 0
+    assert main([str(path), "--out", str(tmp_path / "serial"), "--serial", "--quiet", "--no-plots"]) == 0
+    dist = (tmp_path / "dist" / "results.csv").read_text()
+    serial = (tmp_path / "serial" / "results.csv").read_text()
+    assert dist == serial  # every digit: the same code on the same inputs, wherever it runs
+    lines = serial.splitlines()
+    assert len(lines) == 5 and lines[0].startswith("point,controller.K2,variant,segment,v_ref,mean_speed")
+    assert all(",ok," in line for line in lines[1:])
+    assert len({line.split(",")[5] for line in lines[1:]}) == 4  # K2 changes the speed: not one run four times
