@@ -81,7 +81,7 @@ class Sweep:
         for axis in self.axes:
             if SCENARIO_AXIS in axis.keys:
                 j = axis.keys.index(SCENARIO_AXIS)
-                return list(dict.fromkeys(v[j] for v in axis.values))
+                return list(dict.fromkeys(Path(v[j]) for v in axis.values))
         return [self.scenario]
 
 

@@ -1,0 +1,1057 @@
+"""The paper's Section 4 reproduced: ``python -m cosim.study [--reduced] [--out DIR] [--workers N]``.
+
+Runs the study's sweep files (``sweeps/study_*.json``: the parameter studies of Figs. 16-18, the Karman street's
+positions and phases, PM and VMM tuned over their gains) through :func:`cosim.sweep.run_sweep`, then the runs
+that depend on their results (the best-tuned PM and VMM at the street's other phases and positions, the key
+comparison points at half the communication step, both written as sweep files into the output folder), and the
+two shipped scenarios with their figures. From the sweeps' ``results.csv`` it derives the measures of the
+comparison rule in docs/results.md (P+, P+ at the set speed, eta_tow), applies the rule, and writes
+``<out>/tables.json`` (every number docs/results.md quotes), ``<out>/tables.md`` (the same as markdown tables)
+and the figures. ``--analyse`` redoes only the analysis from the results on disk.
+
+``--reduced`` runs one value of every axis (a few points, a minute or so): the test of this command checks that
+those points give the numbers the full results hold. Finished points are not run again (the sweeps resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import shutil
+import sys
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+SWEEPS_DIR = REPO / "sweeps"
+DEFAULT_OUT = REPO / "results" / "study"
+#: The sweep file each sweep's output folder holds (the sweep writes its own ``sweep.json`` there).
+SPEC_NAME = "spec.json"
+
+#: Stage-1 sweep files (stems in sweeps/), in the order they run: the comparison first.
+STAGE1 = (
+    "study_tune_pm",
+    "study_tune_vmm",
+    "study_street",
+    "study_K1",
+    "study_K2",
+    "study_H1",
+    "study_H2",
+    "study_Kv1",
+    "study_Kv2",
+)
+#: The parameter studies of Figs. 16-18: axis key -> (sweep stem, the paper's figure, the paper's finding).
+PARAMETER_STUDIES = {
+    "K1": ("study_K1", "16a", "maximum at K1 = 5, minimum at 25"),
+    "K2": ("study_K2", "16b", "fluctuates; large overshoot at large K2; K2 = 16 chosen"),
+    "H1": ("study_H1", "17a", "rises with H1"),
+    "H2": ("study_H2", "17b", "maximum at H2 = 9"),
+    "Kv1": ("study_Kv1", "18a", "falls with Kv1; speed not held below 0.07"),
+    "Kv2": ("study_Kv2", "18b", "maximum at Kv2 = 0.1"),
+}
+#: Table 2's controller gains (the shipped values).
+TABLE2 = {"K1": 5.0, "K2": 16.0, "H1": 1.0, "H2": 9.0, "Kv1": 0.1, "Kv2": 0.1}
+FLOWS = ("steady", "karman")
+SPEEDS = (0.4, 0.5)
+#: The street: karman.json's centreline position [m] and the positions within 1 cm of it (rule, criterion c).
+SHIPPED_Y = -0.15
+NEAR_Y = (-0.16, -0.15, -0.14)
+SHIPPED_PHASE = 0.0
+#: The rule's thresholds (docs/results.md): speed held within 2 %, VMM better by at least 0.5 efficiency points.
+SPEED_TOLERANCE = 0.02
+MIN_EFFICIENCY_GAIN = 0.005
+#: Used for the still-water threshold of criterion (a) until the half-step runs exist.
+CONVERGENCE_BAR = 0.01
+#: The paper's numbers (Section 4): efficiency [1] per flow, speed and controller; "about" values from the text.
+PAPER_EFFICIENCY = {
+    ("steady", 0.4): {"PM": None, "VMM": None, "note": "VMM about 1 point above PM (Fig. 11)"},
+    ("steady", 0.5): {"PM": 0.286, "VMM": 0.32, "note": "Fig. 11"},
+    ("karman", 0.4): {"PM": 0.36, "VMM": 0.47, "note": "Fig. 15"},
+    ("karman", 0.5): {"PM": 0.33, "VMM": 0.40, "note": "Fig. 15"},
+}
+#: Every number the tables report per run, with its format (the test's rounding tolerance follows from it).
+MEASURES = (
+    ("mean_speed", "mean speed [m/s]", "{:.4f}"),
+    ("speed_error_pct", "speed error [%]", "{:+.2f}"),
+    ("P_plus", "P+ [W]", "{:.2f}"),
+    ("P_plus_star", "P+ at v* [W]", "{:.2f}"),
+    ("efficiency_printed_pct", "efficiency as printed [%]", "{:.3f}"),
+    ("efficiency_positive_pct", "efficiency, positive power [%]", "{:.3f}"),
+    ("efficiency_mean_product_pct", "mean thrust x mean speed / P+ [%]", "{:.3f}"),
+    ("eta_tow_pct", "eta_tow [%]", "{:.3f}"),
+    ("mean_frequency", "tail-beat frequency [Hz]", "{:.3f}"),
+    ("rise_time", "rise time from rest [s]", "{:.2f}"),
+    ("overshoot", "overshoot [%]", "{:.1f}"),
+    ("phase_lag_joint1_deg", "joint-1 lag [deg]", "{:.1f}"),
+    ("theta10_offset", "joint-1 offset [rad]", "{:+.4f}"),
+    ("M1_amplitude", "M1 amplitude [N.m]", "{:.2f}"),
+    ("M2_amplitude", "M2 amplitude [N.m]", "{:.2f}"),
+)
+#: The numbers the half-step check compares (relative change).
+CONVERGED = (
+    "mean_speed",
+    "P_plus",
+    "P_plus_star",
+    "efficiency_printed",
+    "efficiency_positive",
+    "efficiency_mean_product_positive",
+    "eta_tow",
+    "phase_lag_joint1_deg",
+    "M1_amplitude",
+    "M2_amplitude",
+)
+
+
+# -- reading results ------------------------------------------------------------------------------------
+#: results.csv columns that hold text whatever they look like (a point id can read as a number, e.g. 1e45).
+TEXT_COLUMNS = ("point", "scenario", "variant", "status", "error")
+
+
+def _number(text: str) -> Any:
+    if text == "":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_results(path: Path) -> list[dict[str, Any]]:
+    """The rows of a sweep's ``results.csv`` with numbers as floats, empty cells as None, and the derived
+    measures of :func:`derive` added to each row that ran."""
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = [{k: (v if k in TEXT_COLUMNS else _number(v)) for k, v in row.items()} for row in csv.DictReader(f)]
+    for row in rows:
+        derive(row)
+    return rows
+
+
+def _head_drag_constant() -> float:
+    """1/2 rho C0 A0 of the plant's defaults [kg/m]: the head's drag per unit squared speed."""
+    from fmus.plant.model import FishPlantParameters
+
+    d = {f.name: f.default for f in fields(FishPlantParameters)}
+    return 0.5 * d["rho"] * d["C0"] * d["A0"]
+
+
+def derive(row: dict[str, Any]) -> dict[str, Any]:
+    """Add the rule's measures to one result row (in place), from the window's works and mean speed.
+
+    ``window_s`` [s] = periods_used / mean_frequency (the window's duration, by the metric's definition of
+    the mean frequency); ``P_plus`` [W] = positive joint work / window_s; ``P_plus_star`` [W] = P_plus (v* /
+    vbar)^3, P+ at the set speed; ``eta_tow`` [1] = (1/2 rho C0 A0 vbar^3) / P_plus; ``flow`` = the base
+    scenario's name; ``held`` = |speed error| < 2 %; percentages for the tables.
+    """
+    scenario = row.get("scenario")
+    if isinstance(scenario, str):
+        row["flow"] = Path(scenario).stem.removesuffix("_half")
+    for key in ("controller.v_ref", "v_ref"):
+        if isinstance(row.get(key), float):
+            row["v_star"] = row[key]
+            break
+    n, f, w = row.get("periods_used"), row.get("mean_frequency"), row.get("positive_joint_work")
+    v = row.get("mean_speed")
+    if not all(isinstance(x, float) for x in (n, f, w, v)) or f <= 0 or n <= 0 or v <= 0:
+        row["held"] = False
+        return row
+    row["window_s"] = n / f
+    row["P_plus"] = w / row["window_s"]
+    row["P_plus_star"] = row["P_plus"] * (row["v_star"] / v) ** 3
+    row["eta_tow"] = _head_drag_constant() * v**3 / row["P_plus"]
+    err = row.get("speed_error")
+    row["held"] = isinstance(err, float) and abs(err) < SPEED_TOLERANCE
+    if isinstance(err, float):
+        row["speed_error_pct"] = 100.0 * err
+    for key, pct in (
+        ("efficiency_printed", "efficiency_printed_pct"),
+        ("efficiency_positive", "efficiency_positive_pct"),
+        ("efficiency_mean_product_positive", "efficiency_mean_product_pct"),
+        ("eta_tow", "eta_tow_pct"),
+    ):
+        if isinstance(row.get(key), float):
+            row[pct] = 100.0 * row[key]
+    return row
+
+
+def _ok(row: dict) -> bool:
+    return row.get("status") == "ok" and isinstance(row.get("P_plus"), float)
+
+
+def _get(rows: list[dict], **match: Any) -> list[dict]:
+    """Rows whose values equal ``match`` (floats compared to 1e-9); keys with dots are given with __."""
+    out = []
+    for row in rows:
+        for k, want in match.items():
+            have = row.get(k.replace("__", "."))
+            if isinstance(want, float):
+                if not isinstance(have, float) or abs(have - want) > 1e-9:
+                    break
+            elif have != want:
+                break
+        else:
+            out.append(row)
+    return out
+
+
+def _gains(row: dict) -> dict[str, float]:
+    """The controller gains of a row (axis values, else Table 2)."""
+    return {
+        k: row.get(f"controller.{k}") if isinstance(row.get(f"controller.{k}"), float) else v for k, v in TABLE2.items()
+    }
+
+
+def _pick(row: dict | None) -> dict | None:
+    """The reported measures of one row (raw and table units)."""
+    if row is None:
+        return None
+    keys = [m for m, _, _ in MEASURES] + list(CONVERGED) + ["held", "window_s", "periods_used", "status"]
+    out = {k: row.get(k) for k in keys}
+    out["gains"] = _gains(row)
+    return out
+
+
+# -- the analysis ---------------------------------------------------------------------------------------
+def _spread(values: list[float]) -> float:
+    """Half the range [same unit]: the error bar over street phases."""
+    return 0.5 * (max(values) - min(values)) if values else float("nan")
+
+
+def _mean(values: list[float]) -> float:
+    return sum(values) / len(values) if values else float("nan")
+
+
+def street_cell(
+    rows: list[dict], v: float, y: float, gains_pm: dict | None = None, gains_vmm: dict | None = None
+) -> dict | None:
+    """PM against VMM at one set speed and street position, over the street phases found in ``rows``.
+
+    Returns the phase means and spreads of P+* and eta+ per controller, the paired difference of P+*
+    (PM - VMM, mean over phases), whether the speed is held on the phase mean, and the phases used.
+    """
+    per = {}
+    for variant in ("PM", "VMM"):
+        sel = [r for r in _get(rows, variant=variant, v_star=v, flowfield__y_centre=y) if _ok(r)]
+        per[variant] = {r["flowfield.x_vortex"]: r for r in sel}
+    phases = sorted(set(per["PM"]) & set(per["VMM"]))
+    if not phases:
+        return None
+    out: dict[str, Any] = {"v_star": v, "y_centre": y, "phases": phases}
+    for variant in ("PM", "VMM"):
+        rs = [per[variant][p] for p in phases]
+        err = _mean([r["speed_error"] for r in rs])
+        out[variant] = {
+            "P_plus_star": _mean([r["P_plus_star"] for r in rs]),
+            "P_plus_star_spread": _spread([r["P_plus_star"] for r in rs]),
+            "efficiency_positive": _mean([r["efficiency_positive"] for r in rs]),
+            "efficiency_positive_spread": _spread([r["efficiency_positive"] for r in rs]),
+            "efficiency_printed": _mean([r["efficiency_printed"] for r in rs]),
+            "eta_tow": _mean([r["eta_tow"] for r in rs]),
+            "speed_error": err,
+            "held": abs(err) < SPEED_TOLERANCE,
+            "gains": _gains(rs[0]),
+        }
+    out["dP_plus_star"] = _mean([per["PM"][p]["P_plus_star"] - per["VMM"][p]["P_plus_star"] for p in phases])
+    out["d_efficiency_positive"] = out["VMM"]["efficiency_positive"] - out["PM"]["efficiency_positive"]
+    out["spread"] = max(out["PM"]["P_plus_star_spread"], out["VMM"]["P_plus_star_spread"])
+    return out
+
+
+def judge(d_power: float, threshold: float, d_eta: float, held: bool, near: list[tuple[float, float]] | None) -> dict:
+    """The rule of docs/results.md for one comparison.
+
+    ``d_power`` = P+*(PM) - P+*(VMM) [W]; ``threshold`` [W] the spread (street) or the half-step change (still
+    water); ``d_eta`` = eta+(VMM) - eta+(PM) [1]; ``near``: (d_power, spread) at each street position within
+    1 cm (None in still water), for criterion (c). Returns the criteria for VMM better (a, b, c) and for PM
+    better (a_pm, b_pm, c_pm), and the verdict.
+    """
+    a_vmm, a_pm = d_power > threshold, -d_power > threshold
+    b_vmm, b_pm = d_eta >= MIN_EFFICIENCY_GAIN, -d_eta >= MIN_EFFICIENCY_GAIN
+    c_vmm = True if near is None else all(d > s for d, s in near)
+    c_pm = True if near is None else all(-d > s for d, s in near)
+    if not held:
+        verdict = "speed not held"
+    elif a_vmm and b_vmm and c_vmm:
+        verdict = "VMM better"
+    elif a_pm and b_pm and c_pm:
+        verdict = "PM better"
+    else:
+        verdict = "no difference"
+    return {
+        "dP_plus_star": d_power,
+        "threshold": threshold,
+        "d_efficiency_positive": d_eta,
+        "a": a_vmm,
+        "b": b_vmm,
+        "c": c_vmm,
+        "a_pm": a_pm,
+        "b_pm": b_pm,
+        "c_pm": c_pm,
+        "held": held,
+        "verdict": verdict,
+    }
+
+
+def _best(rows: list[dict], variant: str, flow: str, v: float) -> dict | None:
+    """The run of least P+* among those that hold the speed (street: at the shipped position and phase)."""
+    cand = [r for r in _get(rows, variant=variant, flow=flow, v_star=v) if _ok(r) and r["held"]]
+    if flow == "karman":
+        cand = [r for r in cand if _at_shipped_street(r)]
+    return min(cand, key=lambda r: r["P_plus_star"]) if cand else None
+
+
+def _at_shipped_street(row: dict) -> bool:
+    y, x = row.get("flowfield.y_centre"), row.get("flowfield.x_vortex")
+    return (y is None or abs(y - SHIPPED_Y) < 1e-9) and (x is None or abs(x - SHIPPED_PHASE) < 1e-9)
+
+
+def _shipped(rows: list[dict], variant: str, flow: str, v: float) -> dict | None:
+    """The run at Table 2's gains (and, in the street, the shipped position and phase)."""
+    for r in _get(rows, variant=variant, flow=flow, v_star=v):
+        if _ok(r) and _gains(r) == TABLE2 and _at_shipped_street(r):
+            return r
+    return None
+
+
+def load_all(out: Path) -> dict[str, list[dict]]:
+    """Every sweep's rows found under ``out`` (stage 1 and 2), by sweep name; missing sweeps are absent."""
+    found = {}
+    for d in sorted(p for p in out.iterdir() if p.is_dir()) if out.is_dir() else []:
+        csv_path = d / "results.csv"
+        if csv_path.is_file():
+            rows = read_results(csv_path)
+            scenario = _scenario_of(d)
+            for r in rows:  # sweeps with a fixed base scenario have no scenario column
+                if "flow" not in r and scenario:
+                    r["flow"] = scenario
+            found[d.name] = rows
+    return found
+
+
+def _scenario_of(folder: Path) -> str | None:
+    spec = folder / SPEC_NAME
+    if spec.is_file():
+        data = json.loads(spec.read_text())
+        if isinstance(data.get("scenario"), str):
+            return Path(data["scenario"]).stem.removesuffix("_half")
+    return None
+
+
+def analyse(out: Path) -> dict:
+    """All tables docs/results.md quotes, from the results under ``out``."""
+    sweeps = load_all(out)
+    every = [r for rows in sweeps.values() for r in rows if _ok(r)]
+    tables: dict[str, Any] = {"sweeps": {k: len(v) for k, v in sweeps.items()}}
+    stage1 = [r for name, rows in sweeps.items() if name in STAGE1 for r in rows if _ok(r)]
+    street = [r for r in sweeps.get("study_street", []) if _ok(r)]
+
+    # convergence: the half-step runs against the same points at the shipped step
+    conv = []
+    for name in ("convergence_pm", "convergence_vmm"):
+        for r in sweeps.get(name, []):
+            if not _ok(r):
+                continue
+            full = _matching_full(stage1, r)
+            if full is None:
+                continue
+            change = {
+                k: (r[k] - full[k]) / abs(full[k])
+                for k in CONVERGED
+                if isinstance(r.get(k), float) and isinstance(full.get(k), float) and full[k] != 0
+            }
+            conv.append(
+                {
+                    "variant": r["variant"],
+                    "flow": r["flow"],
+                    "v_star": r["v_star"],
+                    "gains": _gains(r),
+                    "change": change,
+                    "largest": max(abs(x) for x in change.values()) if change else None,
+                }
+            )
+    tables["convergence"] = conv
+    steady_changes = [
+        abs(c["change"]["P_plus_star"]) for c in conv if c["flow"] == "steady" and "P_plus_star" in c["change"]
+    ]
+    steady_threshold_rel = max(steady_changes) if steady_changes else CONVERGENCE_BAR
+    tables["steady_threshold_rel"] = steady_threshold_rel
+
+    # 1. shipped gains, per flow and speed
+    shipped = {}
+    for flow in FLOWS:
+        for v in SPEEDS:
+            key = f"{flow} {v:g}"
+            pm, vmm = _shipped(every, "PM", flow, v), _shipped(every, "VMM", flow, v)
+            cell = {"PM": _pick(pm), "VMM": _pick(vmm), "paper": PAPER_EFFICIENCY[(flow, v)]}
+            if pm and vmm:
+                if flow == "steady":
+                    thr = steady_threshold_rel * pm["P_plus_star"]
+                    cell["judge"] = judge(
+                        pm["P_plus_star"] - vmm["P_plus_star"],
+                        thr,
+                        vmm["efficiency_positive"] - pm["efficiency_positive"],
+                        pm["held"] and vmm["held"],
+                        None,
+                    )
+                else:
+                    cells = {y: street_cell(street, v, y) for y in NEAR_Y}
+                    c0 = cells.get(SHIPPED_Y)
+                    if c0 is not None:
+                        near = [
+                            (cells[y]["dP_plus_star"], cells[y]["spread"]) if cells[y] else (0.0, math.inf)
+                            for y in NEAR_Y
+                        ]
+                        cell["street"] = c0
+                        cell["judge"] = judge(
+                            c0["dP_plus_star"],
+                            c0["spread"],
+                            c0["d_efficiency_positive"],
+                            c0["PM"]["held"] and c0["VMM"]["held"],
+                            near,
+                        )
+            shipped[key] = cell
+    tables["shipped"] = shipped
+
+    # the street: every position, both speeds (shipped gains)
+    positions = sorted({r["flowfield.y_centre"] for r in street})
+    tables["street"] = {f"{v:g}": [c for y in positions if (c := street_cell(street, v, y))] for v in SPEEDS}
+
+    # 2. each tuned over its own gains
+    tuning_rows = [
+        r for name, rows in sweeps.items() if name in STAGE1 and name != "study_street" for r in rows if _ok(r)
+    ]
+    tuned = {}
+    for flow in FLOWS:
+        for v in SPEEDS:
+            key = f"{flow} {v:g}"
+            pm, vmm = _best(tuning_rows, "PM", flow, v), _best(tuning_rows, "VMM", flow, v)
+            cell: dict[str, Any] = {"PM": _pick(pm), "VMM": _pick(vmm)}
+            if pm and vmm:
+                if flow == "steady":
+                    thr = steady_threshold_rel * pm["P_plus_star"]
+                    cell["judge"] = judge(
+                        pm["P_plus_star"] - vmm["P_plus_star"],
+                        thr,
+                        vmm["efficiency_positive"] - pm["efficiency_positive"],
+                        True,
+                        None,
+                    )
+                else:
+                    ev = [
+                        r
+                        for name in ("street_tuned_pm", "street_tuned_vmm")
+                        for r in sweeps.get(name, [])
+                        if _ok(r) and abs(r["v_star"] - v) < 1e-9
+                    ]
+                    cells = {y: street_cell(ev, v, y) for y in NEAR_Y}
+                    c0 = cells.get(SHIPPED_Y)
+                    if c0 is not None and all(cells.values()):
+                        near = [(cells[y]["dP_plus_star"], cells[y]["spread"]) for y in NEAR_Y]
+                        cell["street"] = cells
+                        cell["judge"] = judge(
+                            c0["dP_plus_star"],
+                            c0["spread"],
+                            c0["d_efficiency_positive"],
+                            c0["PM"]["held"] and c0["VMM"]["held"],
+                            near,
+                        )
+            tuned[key] = cell
+    tables["tuned"] = tuned
+
+    # 3. equal mean stiffness: each VMM run against the PM run with the same K1, K2 (same flow, speed, street)
+    pairs = []
+    for r in tuning_rows:
+        if r["variant"] != "VMM" or not r["held"]:
+            continue
+        g = _gains(r)
+        same = [
+            p
+            for p in _get(tuning_rows, variant="PM", flow=r["flow"], v_star=r["v_star"])
+            if p["held"]
+            and _gains(p)["K1"] == g["K1"]
+            and _gains(p)["K2"] == g["K2"]
+            and _at_shipped_street(p)
+            and _at_shipped_street(r)
+        ]
+        if same:
+            p = same[0]
+            pairs.append(
+                {
+                    "flow": r["flow"],
+                    "v_star": r["v_star"],
+                    "gains": g,
+                    "dP_plus_star_rel": (p["P_plus_star"] - r["P_plus_star"]) / p["P_plus_star"],
+                    "d_efficiency_positive": r["efficiency_positive"] - p["efficiency_positive"],
+                }
+            )
+    tables["equal_stiffness"] = pairs
+    summary = {}
+    for flow in FLOWS:
+        for v in SPEEDS:
+            sel = [p for p in pairs if p["flow"] == flow and abs(p["v_star"] - v) < 1e-9]
+            if sel:
+                hi = max(sel, key=lambda p: p["dP_plus_star_rel"])
+                lo = min(sel, key=lambda p: p["dP_plus_star_rel"])
+                summary[f"{flow} {v:g}"] = {
+                    "pairs": len(sel),
+                    "largest_gain_rel": hi["dP_plus_star_rel"],
+                    "largest_gain_gains": hi["gains"],
+                    "largest_gain_d_eta": hi["d_efficiency_positive"],
+                    "largest_loss_rel": lo["dP_plus_star_rel"],
+                    "largest_loss_gains": lo["gains"],
+                    "max_d_eta": max(p["d_efficiency_positive"] for p in sel),
+                }
+    tables["equal_stiffness_summary"] = summary
+
+    # the parameter studies: eta+ and P+* per value, the peak among runs that hold the speed
+    studies = {}
+    for name, (stem, fig, finding) in PARAMETER_STUDIES.items():
+        rows = [r for r in sweeps.get(stem, []) if _ok(r)]
+        cell = {"figure": fig, "paper": finding, "curves": {}}
+        for flow in FLOWS:
+            for v in SPEEDS:
+                for variant in ("VMM", "PM"):
+                    sel = sorted(
+                        _get(rows, variant=variant, flow=flow, v_star=v), key=lambda r: r[f"controller.{name}"]
+                    )
+                    if not sel:
+                        continue
+                    held = [r for r in sel if r["held"]]
+                    peak = max(held, key=lambda r: r["efficiency_positive"]) if held else None
+                    cell["curves"][f"{flow} {v:g} {variant}"] = {
+                        "values": [r[f"controller.{name}"] for r in sel],
+                        "efficiency_positive": [r["efficiency_positive"] for r in sel],
+                        "efficiency_printed": [r["efficiency_printed"] for r in sel],
+                        "P_plus_star": [r["P_plus_star"] for r in sel],
+                        "held": [r["held"] for r in sel],
+                        "peak_at": peak[f"controller.{name}"] if peak else None,
+                        "peak_efficiency_positive": peak["efficiency_positive"] if peak else None,
+                    }
+        studies[name] = cell
+    tables["parameter_studies"] = studies
+    tables["tuning_grid"] = [
+        {
+            "variant": r["variant"],
+            "flow": r["flow"],
+            "v_star": r["v_star"],
+            "gains": _gains(r),
+            "P_plus_star": r["P_plus_star"],
+            "efficiency_positive": r["efficiency_positive"],
+            "held": r["held"],
+        }
+        for name in ("study_tune_pm", "study_tune_vmm")
+        for r in sweeps.get(name, [])
+        if _ok(r)
+    ]
+    tables["budget"] = _read_json(out / "budget.json")
+    tables["mean_stiffness"] = _read_json(out / "mean_stiffness.json")
+    return tables
+
+
+def _read_json(path: Path) -> Any:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _matching_full(rows: list[dict], half: dict) -> dict | None:
+    """The stage-1 run of the same variant, flow, set speed, gains and street position and phase."""
+    for r in _get(rows, variant=half["variant"], flow=half["flow"], v_star=half["v_star"]):
+        if _gains(r) == _gains(half) and _at_shipped_street(r):
+            return r
+    return None
+
+
+# -- stage 2: the sweeps that depend on stage 1 ---------------------------------------------------------
+def _relpath(target: Path, start: Path) -> str:
+    return os.path.relpath(target, start).replace(os.sep, "/")
+
+
+def _metrics() -> list[str]:
+    return json.loads((SWEEPS_DIR / "study_street.json").read_text())["metrics"]
+
+
+def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
+    """The sweep files that depend on stage 1: the best-tuned PM and VMM at the street positions within 1 cm
+    and all 4 phases, and the key comparison points at half the communication step."""
+    sweeps = load_all(out)
+    tuning_rows = [
+        r for name, rows in sweeps.items() if name in STAGE1 and name != "study_street" for r in rows if _ok(r)
+    ]
+    every = [r for name, rows in sweeps.items() if name in STAGE1 for r in rows if _ok(r)]
+    phases = [0.0, 0.15, 0.3, 0.45]
+    near = list(NEAR_Y)
+    speeds = list(SPEEDS)
+    flows = list(FLOWS)
+    if reduced:
+        phases, near, speeds, flows = [0.0], [SHIPPED_Y], [0.4], ["steady"]
+    specs: dict[str, dict] = {}
+    for variant in ("PM", "VMM"):
+        best = [(v, _best(tuning_rows, variant, "karman", v)) for v in speeds]
+        best = [(v, r) for v, r in best if r is not None]
+        if best:
+            keys = ("K1", "K2") if variant == "PM" else ("K1", "K2", "H1", "H2")
+            group = {"controller.v_ref": [v for v, _ in best]}
+            group.update({f"controller.{k}": [_gains(r)[k] for _, r in best] for k in keys})
+            specs[f"street_tuned_{variant.lower()}"] = {
+                "description": f"The best-tuned {variant} of each set speed (least P+ at the set speed at "
+                "karman.json's street position and phase) at the street positions within 1 cm of it and 4 phases.",
+                "scenario": "karman.json",
+                "axes": {"zip": group, "flowfield.y_centre": near, "flowfield.x_vortex": phases},
+                "variants": [variant],
+                "time": {"stop": 20.0},
+                "events": [],
+                "metrics": _metrics(),
+            }
+    for variant in ("PM", "VMM"):
+        points = []
+        for flow in flows:
+            for v in speeds:
+                for r in (_shipped(every, variant, flow, v), _best(tuning_rows, variant, flow, v)):
+                    if r is not None and (flow, v, _gains(r)) not in [(p[0], p[1], p[2]) for p in points]:
+                        points.append((flow, v, _gains(r)))
+        if points:
+            group = {
+                "scenario": [f"{flow}_half.json" for flow, _, _ in points],
+                "controller.v_ref": [v for _, v, _ in points],
+            }
+            group.update({f"controller.{k}": [g[k] for _, _, g in points] for k in TABLE2})
+            specs[f"convergence_{variant.lower()}"] = {
+                "description": f"{variant}'s key comparison points (Table 2's gains and the best-tuned) at half the "
+                "communication step, against the same points at the shipped step.",
+                "axes": {"zip": group},
+                "variants": [variant],
+                "time": {"stop": 20.0},
+                "events": [],
+                "metrics": _metrics(),
+            }
+    return specs
+
+
+def _half_step_scenarios(folder: Path) -> None:
+    """steady_half.json and karman_half.json: the shipped scenarios at half their communication step."""
+    for flow in FLOWS:
+        data = json.loads((REPO / f"{flow}.json").read_text())
+        data["time"]["step"] = data["time"]["step"] / 2
+        data["description"] = f"{flow}.json at half its communication step ({data['time']['step'] * 1e3:g} ms)."
+        (folder / f"{flow}_half.json").write_text(json.dumps(data, indent=1) + "\n")
+
+
+# -- running --------------------------------------------------------------------------------------------
+#: The value of each axis a reduced run keeps (else its first value).
+REDUCED_PICK = {
+    "scenario": "steady",
+    "controller.v_ref": 0.4,
+    "flowfield.y_centre": SHIPPED_Y,
+    "flowfield.x_vortex": SHIPPED_PHASE,
+}
+
+
+def reduce_axes(axes: dict) -> dict:
+    """One value of every axis (and one tuple of every zip group): a few points of the full sweep."""
+
+    def pick(key: str, values: list) -> int:
+        want = REDUCED_PICK.get(key)
+        for j, v in enumerate(values):
+            if want is not None and (v == want or (isinstance(v, str) and Path(v).stem == want)):
+                return j
+        return 0
+
+    out = {}
+    for key, spec in axes.items():
+        if key == "zip":
+            groups = spec if isinstance(spec, list) else [spec]
+            new = []
+            for g in groups:
+                first = next(iter(g))
+                j = pick(first, g[first])
+                new.append({k: [vals[j]] for k, vals in g.items()})
+            out[key] = new if isinstance(spec, list) else new[0]
+        else:
+            out[key] = [spec[pick(key, spec)]]
+    return out
+
+
+def prepare(name: str, spec: dict, source_dir: Path, out: Path, reduced: bool) -> Path:
+    """Write ``<out>/<name>/spec.json``: ``spec`` with its scenario paths made relative to that folder (the
+    sweep's own ``sweep.json`` beside it lists the points)."""
+    folder = out / name
+    folder.mkdir(parents=True, exist_ok=True)
+    spec = json.loads(json.dumps(spec))
+    if isinstance(spec.get("scenario"), str):
+        spec["scenario"] = _relpath((source_dir / spec["scenario"]).resolve(), folder)
+    axes = spec["axes"]
+    for group in [axes] + (axes["zip"] if isinstance(axes.get("zip"), list) else [axes.get("zip") or {}]):
+        if "scenario" in group:
+            group["scenario"] = [_relpath((source_dir / s).resolve(), folder) for s in group["scenario"]]
+    if reduced:
+        spec["axes"] = reduce_axes(axes)
+    path = folder / SPEC_NAME
+    path.write_text(json.dumps(spec, indent=1) + "\n")
+    return path
+
+
+def run_sweeps(paths: list[Path], workers: int, serial: bool, keep_runs: bool = False) -> None:
+    from .sweep import run_sweep
+
+    for path in paths:
+        print(f"study: {path.parent.name}", file=sys.stderr)
+        run_sweep(path, out=path.parent, workers=workers, serial=serial, progress=False, keep_runs=keep_runs)
+
+
+def _window_mask(t, window):
+    return (t >= window[0]) & (t <= window[1])
+
+
+def _delta(table: dict, ta: float, tb: float, col: str) -> float:
+    """The change of a recorded cumulative integral between two instants (linear between samples)."""
+    import numpy as np
+
+    t, y = table["time"], table[col]
+    return float(np.interp(tb, t, y) - np.interp(ta, t, y))
+
+
+def extract_runs(out: Path) -> None:
+    """From the kept runs of the half-step sweeps: the power budget (the plant's energy integrals over the
+    window) and the mean muscle stiffness; written to budget.json and mean_stiffness.json, then the runs (large
+    CSVs) are removed."""
+    import numpy as np
+
+    from fmus.controller.model import FishControllerParameters
+
+    from .metrics import read_csv
+
+    defaults = {f.name: f.default for f in fields(FishControllerParameters)}
+    m_max = (defaults["M_max1"], defaults["M_max2"])
+    budget, stiffness = [], []
+    for name in ("convergence_pm", "convergence_vmm"):
+        runs = out / name / "runs"
+        rows = (
+            {str(r["point"]): r for r in read_results(out / name / "results.csv")}
+            if (out / name / "results.csv").is_file()
+            else {}
+        )
+        for summary_path in sorted(runs.glob("*/summary.json")) if runs.is_dir() else []:
+            summary = json.loads(summary_path.read_text())
+            row = rows.get(summary_path.parent.name)
+            for variant, entry in summary["variants"].items():
+                seg = ((entry.get("metrics") or {}).get("segments") or [None])[0]
+                csv_path = summary_path.parent / f"{variant}.csv"
+                if not seg or not seg.get("window") or not csv_path.is_file():
+                    continue
+                table = read_csv(csv_path)
+                t = table["time"]
+                ta, tb = seg["window"]
+
+                net = _delta(table, ta, tb, "plant.work1") + _delta(table, ta, tb, "plant.work2")
+                pos = _delta(table, ta, tb, "plant.work1_positive") + _delta(table, ta, tb, "plant.work2_positive")
+                entry_out = {
+                    "variant": variant,
+                    "flow": row["flow"] if row else None,
+                    "v_star": row["v_star"] if row else None,
+                    "gains": _gains(row) if row else None,
+                    "window": [ta, tb],
+                    "net_joint_work": net,
+                    "positive_joint_work": pos,
+                }
+                for col in ("head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work", "useful_work"):
+                    entry_out[col] = _delta(table, ta, tb, f"plant.{col}")
+                entry_out["kinetic_energy_change"] = _delta(table, ta, tb, "plant.kinetic_energy")
+                budget.append(entry_out)
+                m = _window_mask(t, (ta, tb))
+                mean_k = {k: float(np.mean(table[f"controller.{k}"][m])) for k in ("k1", "k2")}
+                if row:  # over the PM stiffness of the same K: M_max K
+                    g = _gains(row)
+                    mean_k["k1_over_pm"] = mean_k["k1"] / (m_max[0] * g["K1"])
+                    mean_k["k2_over_pm"] = mean_k["k2"] / (m_max[1] * g["K2"])
+                stiffness.append(
+                    {
+                        "variant": variant,
+                        "flow": entry_out["flow"],
+                        "v_star": entry_out["v_star"],
+                        "gains": entry_out["gains"],
+                        **mean_k,
+                    }
+                )
+        if runs.is_dir():
+            shutil.rmtree(runs)
+    if budget:
+        (out / "budget.json").write_text(json.dumps(budget, indent=1) + "\n")
+        (out / "mean_stiffness.json").write_text(json.dumps(stiffness, indent=1) + "\n")
+
+
+def run_scenarios(out: Path, reduced: bool) -> None:
+    """The two shipped scenarios (set-point step at 15 s) with their figures, into ``<out>/scenarios/``."""
+    from .master import run_scenario
+
+    for flow in FLOWS if not reduced else ():
+        run_scenario(REPO / f"{flow}.json", out=out / "scenarios" / flow, plots=True, quiet=True)
+
+
+def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = False) -> dict:
+    """Run the whole study into ``out`` (resuming what is there), analyse it and write the tables and figures."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [prepare(n, json.loads((SWEEPS_DIR / f"{n}.json").read_text()), SWEEPS_DIR, out, reduced) for n in STAGE1]
+    run_sweeps(paths, workers, serial)
+    specs = stage2_sweeps(out, reduced)
+    paths = []
+    for name, spec in specs.items():
+        if name.startswith("convergence"):
+            (out / name).mkdir(parents=True, exist_ok=True)
+            _half_step_scenarios(out / name)
+            src = out / name
+        else:
+            src = REPO
+        paths.append(prepare(name, spec, src, out, reduced=False))
+    run_sweeps([p for p in paths if not p.parent.name.startswith("convergence")], workers, serial)
+    run_sweeps([p for p in paths if p.parent.name.startswith("convergence")], workers, serial, keep_runs=True)
+    extract_runs(out)
+    run_scenarios(out, reduced)
+    return write_outputs(out)
+
+
+def write_outputs(out: Path) -> dict:
+    tables = analyse(out)
+    (out / "tables.json").write_text(json.dumps(_clean(tables), indent=1, allow_nan=False) + "\n")
+    (out / "tables.md").write_text(render_markdown(tables))
+    from .study_plots import plot_all
+
+    plot_all(tables, out)
+    return tables
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj
+
+
+# -- markdown -------------------------------------------------------------------------------------------
+def fmt(value: Any, spec: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return spec.format(value)
+
+
+def _gains_text(g: dict | None, variant: str = "VMM") -> str:
+    """The gains that act: PM uses K1, K2 only."""
+    if not g:
+        return "-"
+    return ", ".join(f"{k} {g[k]:g}" for k in (TABLE2 if variant == "VMM" else ("K1", "K2")))
+
+
+def render_markdown(tables: dict) -> str:
+    """The tables docs/results.md quotes, each under a ``<!-- table: NAME -->`` marker."""
+    lines: list[str] = []
+
+    def table(name: str, head: list[str], rows: list[list[str]]) -> None:
+        lines.extend([f"<!-- table: {name} -->", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)])
+        lines.extend("| " + " | ".join(r) + " |" for r in rows)
+        lines.append("")
+
+    for kind in ("shipped", "tuned"):
+        for key, cell in tables[kind].items():
+            if not cell.get("PM") or not cell.get("VMM"):
+                continue
+            rows = []
+            if kind == "shipped":
+                paper = cell["paper"]
+                rows.append(
+                    ["paper's efficiency [%]", fmt(_pct(paper["PM"]), "{:.1f}"), fmt(_pct(paper["VMM"]), "{:.1f}")]
+                )
+            rows.append(["gains", _gains_text(cell["PM"]["gains"], "PM"), _gains_text(cell["VMM"]["gains"])])
+            for m, label, spec in MEASURES:
+                rows.append([label, fmt(cell["PM"].get(m), spec), fmt(cell["VMM"].get(m), spec)])
+            table(f"{kind} {key}", ["", "PM", "VMM"], rows)
+    # the street over phases, per position
+    for v, cells in tables["street"].items():
+        rows = [
+            [
+                f"{c['y_centre']:+.2f}",
+                fmt(c["PM"]["P_plus_star"], "{:.2f}"),
+                fmt(c["PM"]["P_plus_star_spread"], "{:.2f}"),
+                fmt(c["VMM"]["P_plus_star"], "{:.2f}"),
+                fmt(c["VMM"]["P_plus_star_spread"], "{:.2f}"),
+                fmt(c["dP_plus_star"], "{:+.2f}"),
+                fmt(_pct(c["PM"]["efficiency_positive"]), "{:.3f}"),
+                fmt(_pct(c["VMM"]["efficiency_positive"]), "{:.3f}"),
+                fmt(_pct(c["PM"]["speed_error"]), "{:+.2f}"),
+                fmt(_pct(c["VMM"]["speed_error"]), "{:+.2f}"),
+            ]
+            for c in cells
+        ]
+        table(
+            f"street {v}",
+            [
+                "y_centre [m]",
+                "PM P+* [W]",
+                "± phases",
+                "VMM P+* [W]",
+                "± phases",
+                "PM - VMM [W]",
+                "PM eta+ [%]",
+                "VMM eta+ [%]",
+                "PM speed error [%]",
+                "VMM speed error [%]",
+            ],
+            rows,
+        )
+    # the verdict
+    rows = []
+    for kind, label in (("shipped", "Table 2's gains"), ("tuned", "each tuned")):
+        for key, cell in tables[kind].items():
+            j = cell.get("judge")
+            if not j:
+                continue
+            rows.append(
+                [
+                    label,
+                    key,
+                    fmt(j["dP_plus_star"], "{:+.2f}"),
+                    fmt(j["threshold"], "{:.2f}"),
+                    fmt(100 * j["d_efficiency_positive"], "{:+.3f}"),
+                    fmt(j["a"], ""),
+                    fmt(j["b"], ""),
+                    fmt(j["c"], "") if key.startswith("karman") else "n/a",
+                    j["verdict"],
+                ]
+            )
+    table(
+        "verdict",
+        [
+            "comparison",
+            "flow, v* [m/s]",
+            "P+*(PM) - P+*(VMM) [W]",
+            "threshold [W]",
+            "eta+(VMM) - eta+(PM) [points]",
+            "(a)",
+            "(b)",
+            "(c)",
+            "verdict",
+        ],
+        rows,
+    )
+    rows = [
+        [
+            key,
+            str(s["pairs"]),
+            fmt(100 * s["largest_gain_rel"], "{:+.2f}"),
+            _gains_text(s["largest_gain_gains"]),
+            fmt(100 * s["largest_loss_rel"], "{:+.2f}"),
+            _gains_text(s["largest_loss_gains"]),
+            fmt(100 * s["max_d_eta"], "{:+.3f}"),
+        ]
+        for key, s in tables["equal_stiffness_summary"].items()
+    ]
+    table(
+        "equal stiffness",
+        [
+            "flow, v* [m/s]",
+            "pairs",
+            "largest P+* saving of VMM [%]",
+            "at",
+            "smallest [%]",
+            "at",
+            "largest eta+ gain [points]",
+        ],
+        rows,
+    )
+    # the parameter studies
+    for name, cell in tables["parameter_studies"].items():
+        curves = cell["curves"]
+        if not curves:
+            continue
+        values = next(iter(curves.values()))["values"]
+        head = [f"{name} (Fig. {cell['figure']})"] + [f"{v:g}" for v in values] + ["peak at"]
+        rows = []
+        for ckey, c in curves.items():
+            cells = [
+                fmt(_pct(e), "{:.3f}") + ("" if h else "*")
+                for e, h in zip(c["efficiency_positive"], c["held"], strict=True)
+            ]
+            rows.append([f"{ckey} eta+ [%]"] + cells + [fmt(c["peak_at"], "{:g}")])
+        table(f"study {name}", head, rows)
+    # convergence
+    rows = []
+    for c in tables["convergence"]:
+        ch = c["change"]
+        rows.append(
+            [c["variant"], f"{c['flow']} {c['v_star']:g}", _gains_text(c["gains"], c["variant"])]
+            + [fmt(_pct(ch.get(k)), "{:+.2f}") for k in CONVERGED]
+            + [fmt(_pct(c["largest"]), "{:.2f}")]
+        )
+    if rows:
+        table("convergence", ["", "flow, v* [m/s]", "gains"] + [k for k in CONVERGED] + ["largest [%]"], rows)
+    # power budget
+    if tables.get("budget"):
+        rows = []
+        for b in tables["budget"]:
+            net = b["net_joint_work"]
+            rows.append(
+                [
+                    b["variant"],
+                    f"{b['flow']} {b['v_star']:g}",
+                    _gains_text(b["gains"], b["variant"]),
+                    fmt(b["positive_joint_work"] / net, "{:.3f}"),
+                    fmt(100 * b["tail_plate_loss"] / net, "{:.1f}"),
+                    fmt(100 * b["body_plate_loss"] / net, "{:.1f}"),
+                    fmt(100 * b["head_drag_loss"] / net, "{:.1f}"),
+                    fmt(100 * b["flow_work"] / net, "{:+.1f}"),
+                    fmt(100 * b["useful_work"] / net, "{:.1f}"),
+                ]
+            )
+        table(
+            "budget",
+            [
+                "",
+                "flow, v* [m/s]",
+                "gains",
+                "positive / net joint work",
+                "tail plate [%]",
+                "body plate [%]",
+                "head drag [%]",
+                "flow work [%]",
+                "useful work, Eq. 11 [%]",
+            ],
+            rows,
+        )
+    return "\n".join(lines)
+
+
+def _pct(x: Any) -> Any:
+    return 100.0 * x if isinstance(x, float) else None
+
+
+# -- command line ---------------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point; returns the exit status (0 done, 2 bad input)."""
+    ap = argparse.ArgumentParser(prog="python -m cosim.study", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default results/study)")
+    ap.add_argument("--reduced", action="store_true", help="one value of every axis: a few points")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes of the sweeps (default 2)")
+    ap.add_argument("--serial", action="store_true", help="run the points one after the other in this process")
+    ap.add_argument("--analyse", action="store_true", help="only analyse the results already in --out")
+    a = ap.parse_args(argv)
+    if a.workers < 1:
+        print(f"error: --workers: expected a whole number >= 1, got {a.workers}", file=sys.stderr)
+        return 2
+    if a.analyse:
+        if not a.out.is_dir():
+            print(f"error: --out {a.out}: no such folder (run without --analyse first)", file=sys.stderr)
+            return 2
+        write_outputs(a.out)
+    else:
+        run_all(a.out, reduced=a.reduced, workers=a.workers, serial=a.serial)
+    print(f"study: tables in {a.out / 'tables.md'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
