@@ -171,6 +171,33 @@ def segments_of(scn: Scenario, interfaces: dict[str, Interface], variant: dict |
     return segs
 
 
+def plant_parameters(
+    scn: Scenario,
+    interfaces: dict[str, Interface],
+    variant: dict | None = None,
+    names: tuple[str, ...] = ("rho", "C0", "A0"),
+) -> dict | None:
+    """The plant's parameters ``names`` in force for a variant (its start values after the scenario's and the
+    variant's settings), from the component whose ``speed`` the metrics read; None if one is missing."""
+    from .metrics import DEFAULT_COLUMNS
+
+    comp = DEFAULT_COLUMNS["speed"].partition(".")[0]
+    if comp not in scn.components or comp not in interfaces:
+        return None
+    values = {}
+    for name in names:
+        var = interfaces[comp].variables.get(name)
+        value = scn.components[comp].start.get(name, var.start if var is not None else None)
+        value = (variant or {}).get((comp, name), value)
+        try:  # an FMU's model description gives its start values as text
+            values[name] = float(value) if not isinstance(value, bool) else math.nan
+        except (TypeError, ValueError):
+            return None
+        if not math.isfinite(values[name]):
+            return None
+    return values
+
+
 # -- terminal output ----------------------------------------------------------------------------------
 class Progress:
     """A one-line progress bar on a terminal (``\\r`` redraws); nothing on a pipe or file."""
@@ -207,7 +234,7 @@ _TABLE_ROWS = (
     ("mean_speed", "mean speed [m/s]", "{:.4f}"),
     ("speed_error", "speed error [%]", "{:+.2%}"),
     ("rise_time", "rise time [s]", "{:.2f}"),
-    ("overshoot", "overshoot [%]", "{:.1f}"),
+    ("overshoot", "overshoot [%]", "{:.1%}"),
     ("settling_time", "settling time [s]", "{:.2f}"),
     ("mean_frequency", "tail-beat frequency [Hz]", "{:.3f}"),
     ("phase_lag_joint1_deg", "joint-1 lag [deg]", "{:.1f}"),
@@ -217,6 +244,10 @@ _TABLE_ROWS = (
     ("efficiency_printed", "efficiency as printed [%]", "{:.2%}"),
     ("efficiency_positive", "efficiency, positive power [%]", "{:.2%}"),
     ("efficiency_mean_product_positive", "  mean thrust x mean speed [%]", "{:.2%}"),
+    ("positive_joint_power", "positive joint power [W]", "{:.3f}"),
+    ("mean_thrust_x_mean_speed", "mean thrust x mean speed [W]", "{:.4f}"),
+    ("eta_tow", "tow-power efficiency [%]", "{:.2%}"),
+    ("settled_at", "speed settled at [s]", "{:.2f}"),
 )
 
 
@@ -456,7 +487,9 @@ def run_scenario(
             except ImportError as exc:  # the metrics are optional for a run
                 entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
             else:  # from the CSV in chunks, not from a copy of every value in memory
-                entry["metrics"] = metrics_from_csv(csv_path, segments)
+                entry["metrics"] = metrics_from_csv(
+                    csv_path, segments, head_drag=plant_parameters(scn, interfaces, overrides)
+                )
         summary["segments"] = all_segments
         if log_failure:
             raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)

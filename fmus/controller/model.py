@@ -55,46 +55,20 @@ class FishControllerParameters:
     """Parameters of the controller (Table 2 gains as printed, per unit of the torque scale), SI units."""
 
     mode: str = parameter("VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0).")
-    K1: float = parameter(
-        5.0,
-        "1/rad",
-        "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.",
-    )
+    K1: float = parameter(5.0, "1/rad", "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.")
     K2: float = parameter(16.0, "1/rad", "Joint 2 stiffness (Table 2), per unit of M_max2.")
-    H1: float = parameter(
-        1.0,
-        "1/rad",
-        "Joint 1 spindle feedback intensity (Table 2), per unit of M_max1 (VMM only).",
-    )
-    H2: float = parameter(
-        9.0,
-        "1/rad",
-        "Joint 2 spindle feedback intensity (Table 2), per unit of M_max2 (VMM only).",
-    )
-    Kv1: float = parameter(
-        0.1,
-        "s/(m.rad)",
-        "Joint 1 speed-deviation gain (Table 2), per unit of M_max1 (VMM only).",
-    )
-    Kv2: float = parameter(
-        0.1,
-        "s/(m.rad)",
-        "Joint 2 speed-deviation gain (Table 2), per unit of M_max2 (VMM only).",
-    )
+    H1: float = parameter(1.0, "1/rad", "Joint 1 spindle feedback intensity (Table 2), per unit of M_max1 (VMM only).")
+    H2: float = parameter(9.0, "1/rad", "Joint 2 spindle feedback intensity (Table 2), per unit of M_max2 (VMM only).")
+    Kv1: float = parameter(0.1, "s/(m.rad)", "Joint 1 speed-deviation gain (Table 2), per unit of M_max1 (VMM only).")
+    Kv2: float = parameter(0.1, "s/(m.rad)", "Joint 2 speed-deviation gain (Table 2), per unit of M_max2 (VMM only).")
     M_max1: float = parameter(
-        DEFAULT_M_MAX1,
-        "N.m",
-        "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.",
+        DEFAULT_M_MAX1, "N.m", "Joint 1 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24."
     )
     M_max2: float = parameter(
-        DEFAULT_M_MAX2,
-        "N.m",
-        "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24.",
+        DEFAULT_M_MAX2, "N.m", "Joint 2 muscle strength (Eq. 19-21): torque scale of the bracket of Eq. 24."
     )
     bracket_min: float = parameter(
-        0.0,
-        "1/rad",
-        "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness).",
+        0.0, "1/rad", "Lower clamp of the stiffness bracket Kv (v* - v) + H e + K (>= 0: no negative stiffness)."
     )
     tau_ed: float = parameter(
         0.1,
@@ -102,9 +76,7 @@ class FishControllerParameters:
         "Time constant of the low-pass d(s) = 1 / (tau_ed s + 1) (Eq. 25) and of the spindle encoder (Eq. 16).",
     )
     filter_placement: str = parameter(
-        "reference",
-        "",
-        "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.",
+        "reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'."
     )
     predict_fraction: float = parameter(
         0.5,
@@ -130,20 +102,14 @@ class FishControllerParameters:
     Kp: float = parameter(0.5, "1", "Speed loop proportional gain on the commanded speed.")
     Ki: float = parameter(1.0, "1/s", "Speed loop integral gain on the commanded speed.")
     speed_filter_tau: float = parameter(
-        0.2,
-        "s",
-        "Time constant of a first-order filter on the measured speed used by the speed loop and Kv (0: none).",
+        0.2, "s", "Time constant of a first-order filter on the measured speed used by the speed loop and Kv (0: none)."
     )
     v_cmd_min: float = parameter(
-        0.0,
-        "m/s",
-        "Lower limit of the commanded speed (table input); the integrator stops at the limits.",
+        0.0, "m/s", "Lower limit of the commanded speed (table input); the integrator stops at the limits."
     )
     v_cmd_max: float = parameter(2.0, "m/s", "Upper limit of the commanded speed (table input).")
     v_cmd_rate: float = parameter(
-        0.2,
-        "m/s2",
-        "Slew-rate limit of the commanded speed, so the gait changes over several tail beats (0: none).",
+        0.2, "m/s2", "Slew-rate limit of the commanded speed, so the gait changes over several tail beats (0: none)."
     )
     table: str = parameter(
         "robot",
@@ -153,30 +119,16 @@ class FishControllerParameters:
     )
     strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.")
     body_length: float = parameter(0.6, "m", "Fish length L of Bainbridge's relation (bio table).")
-    L1: float = parameter(
-        0.24,
-        "m",
-        "Body link length, for the tail-tip excursion of the bio table's amplitude.",
-    )
-    L2: float = parameter(
-        0.16,
-        "m",
-        "Tail link length, for the tail-tip excursion of the bio table's amplitude.",
-    )
+    L1: float = parameter(0.24, "m", "Body link length, for the tail-tip excursion of the bio table's amplitude.")
+    L2: float = parameter(0.16, "m", "Tail link length, for the tail-tip excursion of the bio table's amplitude.")
     open_loop_frequency: float = parameter(
-        0.0,
-        "Hz",
-        "If positive: fixed tail-beat frequency, no table and no speed loop (open-loop gait).",
+        0.0, "Hz", "If positive: fixed tail-beat frequency, no table and no speed loop (open-loop gait)."
     )
     open_loop_amplitude: float = parameter(
-        1.0,
-        "1",
-        "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0).",
+        1.0, "1", "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0)."
     )
     spindle: str = parameter(
-        "fuzzy",
-        "",
-        "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17).",
+        "fuzzy", "", "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17)."
     )
     spindle_tau: float = parameter(
         0.01,
@@ -185,14 +137,10 @@ class FishControllerParameters:
         "keeps the velocity-dependent stiffness from chattering at a 1 ms step.",
     )
     fuzzy_min_frequency: float = parameter(
-        0.5,
-        "Hz",
-        "Floor of the frequency that normalises the fuzzy spindle's velocity input.",
+        0.5, "Hz", "Floor of the frequency that normalises the fuzzy spindle's velocity input."
     )
     fuzzy_min_amplitude: float = parameter(
-        0.05,
-        "1",
-        "Floor of the amplitude scale that normalises the fuzzy spindle's inputs.",
+        0.05, "1", "Floor of the amplitude scale that normalises the fuzzy spindle's inputs."
     )
     spindle_normalisation: str = parameter(
         "followed",
@@ -201,22 +149,16 @@ class FishControllerParameters:
         "|d(j 2 pi f)| a A_i, which the joint tracks) or 'given' (the Eq. 2 amplitude a A_i before d(s)).",
     )
     hasan_b: float = parameter(
-        1.0,
-        "1/s",
-        "Hasan spindle: polar-region velocity constant b of Eq. 15 (lengths per rest length).",
+        1.0, "1/s", "Hasan spindle: polar-region velocity constant b of Eq. 15 (lengths per rest length)."
     )
     hasan_c: float = parameter(2.0, "1", "Hasan spindle: c = 1 + k_sensory / k_polar of Eq. 15 (> 1).")
     hasan_g: float = parameter(
-        0.5,
-        "1",
-        "Hasan spindle: polar-region rest length g of Eq. 15 (per rest length; 0 < g < x0).",
+        0.5, "1", "Hasan spindle: polar-region rest length g of Eq. 15 (per rest length; 0 < g < x0)."
     )
     hasan_N: float = parameter(3.0, "1", "Hasan spindle: encoder sensitivity N of Eq. 16 (per rest length).")
     hasan_x0: float = parameter(1.0, "1", "Hasan spindle: muscle length at theta = 0 (normalised: 1).")
     hasan_strain: float = parameter(
-        0.05,
-        "1/rad",
-        "Hasan spindle: muscle strain per radian of joint angle (moment arm / rest length).",
+        0.05, "1/rad", "Hasan spindle: muscle strain per radian of joint angle (moment arm / rest length)."
     )
     reflex_delay: float = parameter(0.03, "s", "Hasan spindle: spinal reflex delay of Eq. 17.")
 
@@ -302,16 +244,7 @@ def _bio_table_cached(*args: float) -> LookupTable:
 def make_table(p: FishControllerParameters, data_dir: Path | None = None) -> LookupTable:
     """The gait table selected by the parameters ``p`` (see :mod:`.table`); 'robot' is read from ``data_dir``."""
     if p.table == "bio":
-        return _bio_table_cached(
-            p.body_length,
-            p.strouhal,
-            p.A1,
-            p.A2,
-            p.phi,
-            p.L1,
-            p.L2,
-            max(p.v_cmd_max, 0.1),
-        )
+        return _bio_table_cached(p.body_length, p.strouhal, p.A1, p.A2, p.phi, p.L1, p.L2, max(p.v_cmd_max, 0.1))
     if p.table == "robot":
         return read_table_file(ROBOT_TABLE if data_dir is None else Path(data_dir) / ROBOT_TABLE.name)
     return read_table_file(p.table)
@@ -355,48 +288,15 @@ class FishControllerModel(Component):
             "(filter_placement 'torque': d(s) of it).",
             depends_on=_J2,
         ),
+        Port("theta10_ref", "rad", "Given angle theta10* of Eq. 2 (before d(s)).", depends_on=_GAIT),
+        Port("theta21_ref", "rad", "Given angle theta21* of Eq. 2 (before d(s)).", depends_on=_GAIT),
+        Port("e1", "1", "Joint 1 spindle feedback e1(theta10, omega10), as it enters k1.", depends_on=_J1),
+        Port("e2", "1", "Joint 2 spindle feedback e2(theta21, omega21), as it enters k2.", depends_on=_J2),
+        Port("frequency", "Hz", "Tail-beat frequency f in force (from the table).", depends_on=_GAIT),
         Port(
-            "theta10_ref",
-            "rad",
-            "Given angle theta10* of Eq. 2 (before d(s)).",
-            depends_on=_GAIT,
+            "amplitude", "1", "Amplitude scale a in force (theta10* amplitude a A1, theta21* a A2).", depends_on=_GAIT
         ),
-        Port(
-            "theta21_ref",
-            "rad",
-            "Given angle theta21* of Eq. 2 (before d(s)).",
-            depends_on=_GAIT,
-        ),
-        Port(
-            "e1",
-            "1",
-            "Joint 1 spindle feedback e1(theta10, omega10), as it enters k1.",
-            depends_on=_J1,
-        ),
-        Port(
-            "e2",
-            "1",
-            "Joint 2 spindle feedback e2(theta21, omega21), as it enters k2.",
-            depends_on=_J2,
-        ),
-        Port(
-            "frequency",
-            "Hz",
-            "Tail-beat frequency f in force (from the table).",
-            depends_on=_GAIT,
-        ),
-        Port(
-            "amplitude",
-            "1",
-            "Amplitude scale a in force (theta10* amplitude a A1, theta21* a A2).",
-            depends_on=_GAIT,
-        ),
-        Port(
-            "v_cmd",
-            "m/s",
-            "Commanded speed: the table's input set by the speed loop.",
-            depends_on=_GAIT,
-        ),
+        Port("v_cmd", "m/s", "Commanded speed: the table's input set by the speed loop.", depends_on=_GAIT),
         Port(
             "phase",
             "rad",
@@ -447,11 +347,7 @@ class FishControllerModel(Component):
         Port("theta21_rest_jerk", "rad/s3", "d3(theta21_rest)/dt3.", depends_on=_GAIT),
     )
 
-    def __init__(
-        self,
-        params: FishControllerParameters | None = None,
-        data_dir: Path | None = None,
-    ) -> None:
+    def __init__(self, params: FishControllerParameters | None = None, data_dir: Path | None = None) -> None:
         super().__init__(params, data_dir)
         self.initialize(0.0, self.default_inputs())
 
@@ -464,25 +360,10 @@ class FishControllerModel(Component):
         self._hasan = None
         if p.spindle == "hasan":
             self._hasan = HasanSpindle(
-                p.hasan_b,
-                p.hasan_c,
-                p.hasan_g,
-                p.hasan_N,
-                p.hasan_x0,
-                p.hasan_strain,
-                p.tau_ed,
-                p.reflex_delay,
+                p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain, p.tau_ed, p.reflex_delay
             )
-        self._h_cache = (
-            None,
-            0.0,
-            0.0,
-            0.0,
-        )  # (h, d(s), speed filter, spindle low-pass factors)
-        self._law_cache = (
-            None,
-            None,
-        )  # (inputs, result) of the last evaluation at the current state
+        self._h_cache = (None, 0.0, 0.0, 0.0)  # (h, d(s), speed filter, spindle low-pass factors)
+        self._law_cache = (None, None)  # (inputs, result) of the last evaluation at the current state
         self._torque_filter = p.filter_placement == "torque"
         self._ref_filter = p.filter_placement == "reference"
         self._per_beat = p.gait_update == "beat" and self._table is not None
@@ -609,10 +490,7 @@ class FishControllerModel(Component):
         rv, re = self._rate_factors
         de1 = de2 = 0.0
         if p.spindle_tau > 0:
-            e1, e2 = (
-                self._ef1,
-                self._ef2,
-            )  # the low-passed feedback; step() feeds it the raw values
+            e1, e2 = (self._ef1, self._ef2)  # the low-passed feedback; step() feeds it the raw values
             de1, de2 = re * (e1_raw - e1), re * (e2_raw - e2)
         dvf = rv * (speed - self._vf)
         # stiffness bracket of Eq. 24 and its rate; PM is the same with H = Kv = 0
@@ -661,20 +539,7 @@ class FishControllerModel(Component):
             m2,
             e1_raw,
             e2_raw,
-            (
-                k1,
-                p.M_max1 * db1,
-                g1,
-                g1d,
-                g1dd,
-                g1ddd,
-                k2,
-                p.M_max2 * db2,
-                g2,
-                g2d,
-                g2dd,
-                g2ddd,
-            ),
+            (k1, p.M_max1 * db1, g1, g1d, g1dd, g1ddd, k2, p.M_max2 * db2, g2, g2d, g2dd, g2ddd),
         )
 
     def outputs(self, u: np.ndarray) -> np.ndarray:

@@ -10,12 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from fmus.controller.model import FishControllerModel, FishControllerParameters
-from fmus.controller.spindle import (
-    FUZZY_CENTRES,
-    FUZZY_SIGMA,
-    FuzzySpindle,
-    HasanSpindle,
-)
+from fmus.controller.spindle import FUZZY_CENTRES, FUZZY_SIGMA, FuzzySpindle, HasanSpindle
 
 GRID = np.linspace(-4.0, 4.0, 161)
 
@@ -79,14 +74,7 @@ def test_fuzzy_is_fast():
 def _hasan():
     p = FishControllerParameters(spindle="hasan")
     return p, HasanSpindle(
-        p.hasan_b,
-        p.hasan_c,
-        p.hasan_g,
-        p.hasan_N,
-        p.hasan_x0,
-        p.hasan_strain,
-        p.tau_ed,
-        p.reflex_delay,
+        p.hasan_b, p.hasan_c, p.hasan_g, p.hasan_N, p.hasan_x0, p.hasan_strain, p.tau_ed, p.reflex_delay
     )
 
 
@@ -180,16 +168,8 @@ def test_hasan_reflex_delay_interpolates_between_steps():
 @pytest.mark.parametrize(
     "placement, normalisation, followed",
     [
-        (
-            "reference",
-            "followed",
-            True,
-        ),  # the joint follows d(s) of Eq. 2: inputs normalised by |d(j w)| a A
-        (
-            "reference",
-            "given",
-            False,
-        ),  # by the Eq. 2 amplitude a A: the inputs span only |d(j w)|
+        ("reference", "followed", True),  # the joint follows d(s) of Eq. 2: inputs normalised by |d(j w)| a A
+        ("reference", "given", False),  # by the Eq. 2 amplitude a A: the inputs span only |d(j w)|
         ("none", "followed", True),  # no filter: the followed reference is Eq. 2 itself
     ],
 )
@@ -211,14 +191,8 @@ def test_fuzzy_inputs_span_plus_minus_one_on_the_followed_reference(placement, n
     fuzzy = FuzzySpindle()
     for psi in np.linspace(0.0, 2 * math.pi, 17):
         # both joints exactly on the steady response to their reference (any phase offset: e is memoryless)
-        th1, th2 = (
-            gain * a * p.A1 * math.sin(psi),
-            gain * a * p.A2 * math.sin(psi + 0.3),
-        )
-        om1, om2 = (
-            gain * a * p.A1 * w * math.cos(psi),
-            gain * a * p.A2 * w * math.cos(psi + 0.3),
-        )
+        th1, th2 = (gain * a * p.A1 * math.sin(psi), gain * a * p.A2 * math.sin(psi + 0.3))
+        om1, om2 = (gain * a * p.A1 * w * math.cos(psi), gain * a * p.A2 * w * math.cos(psi + 0.3))
         y = model.outputs(np.array([0.4, 0.4, th1, th2, om1, om2]))
         e1, e2 = y[4], y[5]
         assert e1 == pytest.approx(fuzzy(scale * math.sin(psi), scale * math.cos(psi)), abs=1e-12)
