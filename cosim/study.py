@@ -37,6 +37,7 @@ STAGE1 = (
     "study_tune_pm",
     "study_tune_vmm",
     "study_street",
+    # the sweeps above are all the stage-2 sweeps need; those below are the parameter studies
     "study_K1",
     "study_K2",
     "study_H1",
@@ -44,6 +45,8 @@ STAGE1 = (
     "study_Kv1",
     "study_Kv2",
 )
+#: The sweeps whose runs the best-tuned controllers are chosen from.
+TUNING = ("study_tune_pm", "study_tune_vmm")
 #: The parameter studies of Figs. 16-18: axis key -> (sweep stem, the paper's figure, the paper's finding).
 PARAMETER_STUDIES = {
     "K1": ("study_K1", "16a", "maximum at K1 = 5, minimum at 25"),
@@ -84,8 +87,9 @@ MEASURES = (
     ("efficiency_mean_product_pct", "mean thrust x mean speed / P+ [%]", "{:.3f}"),
     ("eta_tow_pct", "eta_tow [%]", "{:.3f}"),
     ("mean_frequency", "tail-beat frequency [Hz]", "{:.3f}"),
+    ("settled_at", "speed settled at [s] (window start)", "{:.2f}"),
     ("rise_time", "rise time from rest [s]", "{:.2f}"),
-    ("overshoot", "overshoot [%]", "{:.1f}"),
+    ("overshoot_pct", "overshoot [%]", "{:.1f}"),
     ("phase_lag_joint1_deg", "joint-1 lag [deg]", "{:.1f}"),
     ("theta10_offset", "joint-1 offset [rad]", "{:+.4f}"),
     ("M1_amplitude", "M1 amplitude [N.m]", "{:.2f}"),
@@ -108,7 +112,17 @@ CONVERGED = (
 
 # -- reading results ------------------------------------------------------------------------------------
 #: results.csv columns that hold text whatever they look like (a point id can read as a number, e.g. 1e45).
-TEXT_COLUMNS = ("point", "scenario", "variant", "status", "error")
+TEXT_COLUMNS = ("point", "scenario", "variant", "status", "error", "window_rule")
+#: results.csv columns that hold JSON (a segment's dict-valued metrics).
+JSON_COLUMNS = ("power_budget",)
+
+
+def _cell(key: str, text: str) -> Any:
+    if key in TEXT_COLUMNS:
+        return text
+    if key in JSON_COLUMNS:
+        return json.loads(text) if text else None
+    return _number(text)
 
 
 def _number(text: str) -> Any:
@@ -124,7 +138,7 @@ def read_results(path: Path) -> list[dict[str, Any]]:
     """The rows of a sweep's ``results.csv`` with numbers as floats, empty cells as None, and the derived
     measures of :func:`derive` added to each row that ran."""
     with open(path, newline="", encoding="utf-8") as f:
-        rows = [{k: (v if k in TEXT_COLUMNS else _number(v)) for k, v in row.items()} for row in csv.DictReader(f)]
+        rows = [{k: _cell(k, v) for k, v in row.items()} for row in csv.DictReader(f)]
     for row in rows:
         derive(row)
     return rows
@@ -159,9 +173,13 @@ def derive(row: dict[str, Any]) -> dict[str, Any]:
         row["held"] = False
         return row
     row["window_s"] = n / f
-    row["P_plus"] = w / row["window_s"]
+    # P+ and eta_tow as the metrics give them; the same from the window's work and duration where they are absent
+    row["P_plus"] = row["positive_joint_power"] if isinstance(row.get("positive_joint_power"), float) else w / (n / f)
     row["P_plus_star"] = row["P_plus"] * (row["v_star"] / v) ** 3
-    row["eta_tow"] = _head_drag_constant() * v**3 / row["P_plus"]
+    if not isinstance(row.get("eta_tow"), float):
+        row["eta_tow"] = _head_drag_constant() * v**3 / row["P_plus"]
+    if isinstance(row.get("overshoot"), float):
+        row["overshoot_pct"] = 100.0 * row["overshoot"]
     err = row.get("speed_error")
     row["held"] = isinstance(err, float) and abs(err) < SPEED_TOLERANCE
     if isinstance(err, float):
@@ -208,7 +226,17 @@ def _pick(row: dict | None) -> dict | None:
     """The reported measures of one row (raw and table units)."""
     if row is None:
         return None
-    keys = [m for m, _, _ in MEASURES] + list(CONVERGED) + ["held", "window_s", "periods_used", "status"]
+    keys = [m for m, _, _ in MEASURES] + list(CONVERGED)
+    keys += [
+        "held",
+        "window_s",
+        "periods_used",
+        "status",
+        "window_rule",
+        "power_budget",
+        "positive_joint_work",
+        "net_joint_work",
+    ]
     out = {k: row.get(k) for k in keys}
     out["gains"] = _gains(row)
     return out
@@ -423,11 +451,12 @@ def analyse(out: Path) -> dict:
     tuning_rows = [
         r for name, rows in sweeps.items() if name in STAGE1 and name != "study_street" for r in rows if _ok(r)
     ]
+    grids = [r for name in TUNING for r in sweeps.get(name, []) if _ok(r)]
     tuned = {}
     for flow in FLOWS:
         for v in SPEEDS:
             key = f"{flow} {v:g}"
-            pm, vmm = _best(tuning_rows, "PM", flow, v), _best(tuning_rows, "VMM", flow, v)
+            pm, vmm = _best(grids, "PM", flow, v), _best(grids, "VMM", flow, v)
             cell: dict[str, Any] = {"PM": _pick(pm), "VMM": _pick(vmm)}
             if pm and vmm:
                 if flow == "steady":
@@ -476,7 +505,7 @@ def analyse(out: Path) -> dict:
             and _at_shipped_street(p)
             and _at_shipped_street(r)
         ]
-        if same:
+        if same and all(g[f"H{i}"] < g[f"K{i}"] for i in (1, 2)):  # |e| <= 1: the bracket never clamps
             p = same[0]
             pairs.append(
                 {
@@ -546,7 +575,23 @@ def analyse(out: Path) -> dict:
         for r in sweeps.get(name, [])
         if _ok(r)
     ]
-    tables["budget"] = _read_json(out / "budget.json")
+    budget = []
+    for kind in ("shipped", "tuned"):
+        for key, cell in tables[kind].items():
+            for variant in ("PM", "VMM"):
+                r = cell.get(variant)
+                if r and isinstance(r.get("power_budget"), dict):
+                    budget.append(
+                        {
+                            "kind": kind,
+                            "case": key,
+                            "variant": variant,
+                            "gains": r["gains"],
+                            "positive_over_net": r["positive_joint_work"] / r["net_joint_work"],
+                            **r["power_budget"],
+                        }
+                    )
+    tables["budget"] = budget
     tables["mean_stiffness"] = _read_json(out / "mean_stiffness.json")
     return tables
 
@@ -576,9 +621,7 @@ def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
     """The sweep files that depend on stage 1: the best-tuned PM and VMM at the street positions within 1 cm
     and all 4 phases, and the key comparison points at half the communication step."""
     sweeps = load_all(out)
-    tuning_rows = [
-        r for name, rows in sweeps.items() if name in STAGE1 and name != "study_street" for r in rows if _ok(r)
-    ]
+    tuning_rows = [r for name in TUNING for r in sweeps.get(name, []) if _ok(r)]
     every = [r for name, rows in sweeps.items() if name in STAGE1 for r in rows if _ok(r)]
     phases = [0.0, 0.15, 0.3, 0.45]
     near = list(NEAR_Y)
@@ -700,22 +743,9 @@ def run_sweeps(paths: list[Path], workers: int, serial: bool, keep_runs: bool = 
         run_sweep(path, out=path.parent, workers=workers, serial=serial, progress=False, keep_runs=keep_runs)
 
 
-def _window_mask(t, window):
-    return (t >= window[0]) & (t <= window[1])
-
-
-def _delta(table: dict, ta: float, tb: float, col: str) -> float:
-    """The change of a recorded cumulative integral between two instants (linear between samples)."""
-    import numpy as np
-
-    t, y = table["time"], table[col]
-    return float(np.interp(tb, t, y) - np.interp(ta, t, y))
-
-
 def extract_runs(out: Path) -> None:
-    """From the kept runs of the half-step sweeps: the power budget (the plant's energy integrals over the
-    window) and the mean muscle stiffness; written to budget.json and mean_stiffness.json, then the runs (large
-    CSVs) are removed."""
+    """The mean muscle stiffness over the window of each kept half-step VMM run (against PM's M_max K), into
+    ``mean_stiffness.json``; then the runs (large CSVs) are removed."""
     import numpy as np
 
     from fmus.controller.model import FishControllerParameters
@@ -724,61 +754,40 @@ def extract_runs(out: Path) -> None:
 
     defaults = {f.name: f.default for f in fields(FishControllerParameters)}
     m_max = (defaults["M_max1"], defaults["M_max2"])
-    budget, stiffness = [], []
+    found = []
     for name in ("convergence_pm", "convergence_vmm"):
-        runs = out / name / "runs"
-        rows = (
-            {str(r["point"]): r for r in read_results(out / name / "results.csv")}
-            if (out / name / "results.csv").is_file()
-            else {}
-        )
+        runs, table_path = out / name / "runs", out / name / "results.csv"
+        rows = {r["point"]: r for r in read_results(table_path)} if table_path.is_file() else {}
         for summary_path in sorted(runs.glob("*/summary.json")) if runs.is_dir() else []:
             summary = json.loads(summary_path.read_text())
             row = rows.get(summary_path.parent.name)
             for variant, entry in summary["variants"].items():
                 seg = ((entry.get("metrics") or {}).get("segments") or [None])[0]
                 csv_path = summary_path.parent / f"{variant}.csv"
-                if not seg or not seg.get("window") or not csv_path.is_file():
+                if not row or not seg or not seg.get("window") or not csv_path.is_file():
                     continue
                 table = read_csv(csv_path)
                 t = table["time"]
-                ta, tb = seg["window"]
-
-                net = _delta(table, ta, tb, "plant.work1") + _delta(table, ta, tb, "plant.work2")
-                pos = _delta(table, ta, tb, "plant.work1_positive") + _delta(table, ta, tb, "plant.work2_positive")
-                entry_out = {
-                    "variant": variant,
-                    "flow": row["flow"] if row else None,
-                    "v_star": row["v_star"] if row else None,
-                    "gains": _gains(row) if row else None,
-                    "window": [ta, tb],
-                    "net_joint_work": net,
-                    "positive_joint_work": pos,
-                }
-                for col in ("head_drag_loss", "body_plate_loss", "tail_plate_loss", "flow_work", "useful_work"):
-                    entry_out[col] = _delta(table, ta, tb, f"plant.{col}")
-                entry_out["kinetic_energy_change"] = _delta(table, ta, tb, "plant.kinetic_energy")
-                budget.append(entry_out)
-                m = _window_mask(t, (ta, tb))
-                mean_k = {k: float(np.mean(table[f"controller.{k}"][m])) for k in ("k1", "k2")}
-                if row:  # over the PM stiffness of the same K: M_max K
-                    g = _gains(row)
-                    mean_k["k1_over_pm"] = mean_k["k1"] / (m_max[0] * g["K1"])
-                    mean_k["k2_over_pm"] = mean_k["k2"] / (m_max[1] * g["K2"])
-                stiffness.append(
+                inside = (t >= seg["window"][0]) & (t <= seg["window"][1])
+                g = _gains(row)
+                k1 = float(np.mean(table["controller.k1"][inside]))
+                k2 = float(np.mean(table["controller.k2"][inside]))
+                found.append(
                     {
                         "variant": variant,
-                        "flow": entry_out["flow"],
-                        "v_star": entry_out["v_star"],
-                        "gains": entry_out["gains"],
-                        **mean_k,
+                        "flow": row["flow"],
+                        "v_star": row["v_star"],
+                        "gains": g,
+                        "k1": k1,
+                        "k2": k2,
+                        "k1_over_pm": k1 / (m_max[0] * g["K1"]),
+                        "k2_over_pm": k2 / (m_max[1] * g["K2"]),
                     }
                 )
         if runs.is_dir():
             shutil.rmtree(runs)
-    if budget:
-        (out / "budget.json").write_text(json.dumps(budget, indent=1) + "\n")
-        (out / "mean_stiffness.json").write_text(json.dumps(stiffness, indent=1) + "\n")
+    if found:
+        (out / "mean_stiffness.json").write_text(json.dumps(found, indent=1) + "\n")
 
 
 def run_scenarios(out: Path, reduced: bool) -> None:
@@ -793,9 +802,10 @@ def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = F
     """Run the whole study into ``out`` (resuming what is there), analyse it and write the tables and figures."""
     out.mkdir(parents=True, exist_ok=True)
     paths = [prepare(n, json.loads((SWEEPS_DIR / f"{n}.json").read_text()), SWEEPS_DIR, out, reduced) for n in STAGE1]
-    run_sweeps(paths, workers, serial)
+    first = [p for p in paths if p.parent.name in TUNING + ("study_street",)]
+    run_sweeps(first, workers, serial)
     specs = stage2_sweeps(out, reduced)
-    paths = []
+    second = []
     for name, spec in specs.items():
         if name.startswith("convergence"):
             (out / name).mkdir(parents=True, exist_ok=True)
@@ -803,10 +813,11 @@ def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = F
             src = out / name
         else:
             src = REPO
-        paths.append(prepare(name, spec, src, out, reduced=False))
-    run_sweeps([p for p in paths if not p.parent.name.startswith("convergence")], workers, serial)
-    run_sweeps([p for p in paths if p.parent.name.startswith("convergence")], workers, serial, keep_runs=True)
+        second.append(prepare(name, spec, src, out, reduced=False))
+    run_sweeps([p for p in second if not p.parent.name.startswith("convergence")], workers, serial)
+    run_sweeps([p for p in second if p.parent.name.startswith("convergence")], workers, serial, keep_runs=True)
     extract_runs(out)
+    run_sweeps([p for p in paths if p not in first], workers, serial)
     run_scenarios(out, reduced)
     return write_outputs(out)
 
@@ -990,33 +1001,39 @@ def render_markdown(tables: dict) -> str:
     if rows:
         table("convergence", ["", "flow, v* [m/s]", "gains"] + [k for k in CONVERGED] + ["largest [%]"], rows)
     # power budget
-    if tables.get("budget"):
-        rows = []
-        for b in tables["budget"]:
-            net = b["net_joint_work"]
-            rows.append(
-                [
-                    b["variant"],
-                    f"{b['flow']} {b['v_star']:g}",
-                    _gains_text(b["gains"], b["variant"]),
-                    fmt(b["positive_joint_work"] / net, "{:.3f}"),
-                    fmt(100 * b["tail_plate_loss"] / net, "{:.1f}"),
-                    fmt(100 * b["body_plate_loss"] / net, "{:.1f}"),
-                    fmt(100 * b["head_drag_loss"] / net, "{:.1f}"),
-                    fmt(100 * b["flow_work"] / net, "{:+.1f}"),
-                    fmt(100 * b["useful_work"] / net, "{:.1f}"),
-                ]
-            )
+    rows = []
+    for b in tables.get("budget") or []:
+        rows.append(
+            [
+                f"{b['kind']} {b['case']}",
+                b["variant"],
+                _gains_text(b["gains"], b["variant"]),
+                fmt(b["positive_over_net"], "{:.3f}"),
+            ]
+            + [
+                fmt(_pct(b.get(k)), "{:.2f}")
+                for k in (
+                    "tail_plate_loss",
+                    "body_plate_loss",
+                    "head_drag_loss",
+                    "kinetic_energy_change",
+                    "flow_work",
+                    "useful_work",
+                )
+            ]
+        )
+    if rows:
         table(
             "budget",
             [
+                "case",
                 "",
-                "flow, v* [m/s]",
                 "gains",
                 "positive / net joint work",
                 "tail plate [%]",
                 "body plate [%]",
                 "head drag [%]",
+                "kinetic energy change [%]",
                 "flow work [%]",
                 "useful work, Eq. 11 [%]",
             ],
