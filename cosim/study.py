@@ -76,6 +76,29 @@ PAPER_EFFICIENCY = {
     ("karman", 0.4): {"PM": 0.36, "VMM": 0.47, "note": "Fig. 15"},
     ("karman", 0.5): {"PM": 0.33, "VMM": 0.40, "note": "Fig. 15"},
 }
+#: The paper's statements per quantity (Section 4), by (flow, set speed), for the side-by-side table.
+PAPER_SIDE_BY_SIDE = (
+    (
+        "efficiency_printed_pct",
+        {
+            ("steady", 0.4): "VMM about 1 point above PM",
+            ("steady", 0.5): "28.6 / 32",
+            ("karman", 0.4): "36 / 47",
+            ("karman", 0.5): "33 / 40",
+        },
+    ),
+    ("rise_time", {("steady", 0.4): "VMM and PM very close", ("karman", 0.4): "VMM 0.4 s shorter"}),
+    ("overshoot_pct", {("karman", 0.4): "VMM 18 % greater"}),
+    (
+        "phase_lag_joint1_deg",
+        {("steady", 0.4): "30 (both)", ("steady", 0.5): "30 (both)", ("karman", 0.4): "38", ("karman", 0.5): "38"},
+    ),
+    (
+        "theta10_offset",
+        {("steady", 0.4): "VMM offset, size not given", ("karman", 0.4): "1.5 rad", ("karman", 0.5): "1.5 rad"},
+    ),
+    ("M2_amplitude", {("steady", 0.4): "VMM 0.5 N.m smaller", ("steady", 0.5): "VMM 0.5 N.m smaller"}),
+)
 #: Every number the tables report per run, with its format (the test's rounding tolerance follows from it).
 MEASURES = (
     ("mean_speed", "mean speed [m/s]", "{:.4f}"),
@@ -881,6 +904,54 @@ def render_markdown(tables: dict) -> str:
             for m, label, spec in MEASURES:
                 rows.append([label, fmt(cell["PM"].get(m), spec), fmt(cell["VMM"].get(m), spec)])
             table(f"{kind} {key}", ["", "PM", "VMM"], rows)
+    # the paper against the model, per experiment (shipped gains; the street at the shipped position, mean
+    # over phases where the street table has them)
+    rows = []
+    for key, paper in PAPER_SIDE_BY_SIDE:
+        for flow in FLOWS:
+            for v in SPEEDS:
+                cell = tables["shipped"].get(f"{flow} {v:g}") or {}
+                pm, vmm = cell.get("PM"), cell.get("VMM")
+                text = paper.get((flow, v))
+                if text is None or not pm or not vmm:
+                    continue
+                m, label, spec = next(x for x in MEASURES if x[0] == key)
+                a, b = pm.get(m), vmm.get(m)
+                diff = b - a if isinstance(a, float) and isinstance(b, float) else None
+                rows.append([label, f"{flow} {v:g}", text, fmt(a, spec), fmt(b, spec), fmt(diff, "{:+.3f}")])
+    table("paper vs model", ["quantity", "flow, v* [m/s]", "paper", "model PM", "model VMM", "model VMM - PM"], rows)
+    # the parameter studies' peaks against the paper's
+    rows = []
+    for name, cell in tables["parameter_studies"].items():
+        for ckey, c in cell["curves"].items():
+            if not ckey.endswith("VMM"):
+                continue
+            eff = [e for e, h in zip(c["efficiency_positive"], c["held"], strict=True) if h]
+            span = 100 * (max(eff) - min(eff)) if eff else None
+            rows.append(
+                [
+                    f"{name} (Fig. {cell['figure']})",
+                    ckey.removesuffix(" VMM"),
+                    cell["paper"],
+                    fmt(c["peak_at"], "{:g}"),
+                    fmt(_pct(c["peak_efficiency_positive"]), "{:.3f}"),
+                    fmt(span, "{:.3f}"),
+                    str(sum(1 for h in c["held"] if not h)),
+                ]
+            )
+    table(
+        "study peaks",
+        [
+            "gain",
+            "flow, v* [m/s]",
+            "paper",
+            "model: eta+ peak at",
+            "peak eta+ [%]",
+            "range of eta+ over the values [points]",
+            "values where the speed is not held",
+        ],
+        rows,
+    )
     # the street over phases, per position
     for v, cells in tables["street"].items():
         rows = [
@@ -999,7 +1070,51 @@ def render_markdown(tables: dict) -> str:
             + [fmt(_pct(c["largest"]), "{:.2f}")]
         )
     if rows:
-        table("convergence", ["", "flow, v* [m/s]", "gains"] + [k for k in CONVERGED] + ["largest [%]"], rows)
+        labels = {
+            "mean_speed": "mean speed",
+            "P_plus": "P+",
+            "P_plus_star": "P+ at v*",
+            "efficiency_printed": "eta printed",
+            "efficiency_positive": "eta+",
+            "efficiency_mean_product_positive": "mean thrust x mean speed / P+",
+            "eta_tow": "eta_tow",
+            "phase_lag_joint1_deg": "joint-1 lag",
+            "M1_amplitude": "M1 amplitude",
+            "M2_amplitude": "M2 amplitude",
+        }
+        table(
+            "convergence",
+            ["", "flow, v* [m/s]", "gains"] + [f"{labels[k]} [%]" for k in CONVERGED] + ["largest [%]"],
+            rows,
+        )
+    # the VMM runs' mean stiffness against PM's of the same K (from the kept half-step runs)
+    rows = [
+        [
+            m["variant"],
+            f"{m['flow']} {m['v_star']:g}",
+            _gains_text(m["gains"], m["variant"]),
+            fmt(m["k1"], "{:.1f}"),
+            fmt(m["k1_over_pm"], "{:.4f}"),
+            fmt(m["k2"], "{:.1f}"),
+            fmt(m["k2_over_pm"], "{:.4f}"),
+        ]
+        for m in tables.get("mean_stiffness") or []
+        if m["variant"] == "VMM"
+    ]
+    if rows:
+        table(
+            "mean stiffness",
+            [
+                "",
+                "flow, v* [m/s]",
+                "gains",
+                "mean k1 [N.m/rad]",
+                "over M_max1 K1",
+                "mean k2 [N.m/rad]",
+                "over M_max2 K2",
+            ],
+            rows,
+        )
     # power budget
     rows = []
     for b in tables.get("budget") or []:
@@ -1046,6 +1161,46 @@ def _pct(x: Any) -> Any:
     return 100.0 * x if isinstance(x, float) else None
 
 
+def update_doc(doc: Path, generated: str) -> list[str]:
+    """Replace every table that follows a ``<!-- table: NAME -->`` marker in ``doc`` by the generated one of the
+    same name; returns the names replaced. A marker with no generated table is an error (the doc would quote
+    numbers the results do not give)."""
+    made = _blocks(generated)
+    lines = doc.read_text(encoding="utf-8").splitlines()
+    out, names, i = [], [], 0
+    while i < len(lines):
+        line = lines[i]
+        out.append(line)
+        i += 1
+        if not line.startswith("<!-- table: "):
+            continue
+        name = line.removeprefix("<!-- table: ").removesuffix(" -->")
+        if name not in made:
+            raise ValueError(f"{doc}: table {name!r} is not among the generated tables")
+        for is_part in (lambda x: not x.strip(), lambda x: x.startswith("|"), lambda x: not x.strip()):
+            while i < len(lines) and is_part(lines[i]):  # the old table and the blank lines around it
+                i += 1
+        out.extend(["", *made[name], ""])
+        names.append(name)
+    doc.write_text("\n".join(out).rstrip("\n") + "\n", encoding="utf-8")
+    return names
+
+
+def _blocks(markdown: str) -> dict[str, list[str]]:
+    """The table lines after each marker of a generated markdown text."""
+    blocks: dict[str, list[str]] = {}
+    name = None
+    for line in markdown.splitlines():
+        if line.startswith("<!-- table: "):
+            name = line.removeprefix("<!-- table: ").removesuffix(" -->")
+            blocks[name] = []
+        elif name is not None and line.startswith("|"):
+            blocks[name].append(line)
+        elif name is not None and blocks[name]:
+            name = None
+    return blocks
+
+
 # -- command line ---------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status (0 done, 2 bad input)."""
@@ -1055,6 +1210,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="worker processes of the sweeps (default 2)")
     ap.add_argument("--serial", action="store_true", help="run the points one after the other in this process")
     ap.add_argument("--analyse", action="store_true", help="only analyse the results already in --out")
+    ap.add_argument(
+        "--write-doc",
+        type=Path,
+        metavar="MD",
+        help="also replace the marked tables of this markdown file (docs/results.md) by the generated ones",
+    )
     a = ap.parse_args(argv)
     if a.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {a.workers}", file=sys.stderr)
@@ -1066,6 +1227,13 @@ def main(argv: list[str] | None = None) -> int:
         write_outputs(a.out)
     else:
         run_all(a.out, reduced=a.reduced, workers=a.workers, serial=a.serial)
+    if a.write_doc:
+        try:
+            names = update_doc(a.write_doc, (a.out / "tables.md").read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            print(f"error: --write-doc: {exc}", file=sys.stderr)
+            return 2
+        print(f"study: {len(names)} tables written into {a.write_doc}", file=sys.stderr)
     print(f"study: tables in {a.out / 'tables.md'}", file=sys.stderr)
     return 0
 
