@@ -515,15 +515,14 @@ def analyse(out: Path) -> dict:
 
     # 3. equal mean stiffness: each VMM run against the PM run with the same K1, K2 (same flow, speed, street)
     pairs = []
-    for r in tuning_rows:
-        if r["variant"] != "VMM" or not r["held"]:
+    for r in tuning_rows:  # every pair, held or not (P+* is at the set speed); the summary counts the held ones
+        if r["variant"] != "VMM":
             continue
         g = _gains(r)
         same = [
             p
             for p in _get(tuning_rows, variant="PM", flow=r["flow"], v_star=r["v_star"])
-            if p["held"]
-            and _gains(p)["K1"] == g["K1"]
+            if _gains(p)["K1"] == g["K1"]
             and _gains(p)["K2"] == g["K2"]
             and _at_shipped_street(p)
             and _at_shipped_street(r)
@@ -537,6 +536,9 @@ def analyse(out: Path) -> dict:
                     "gains": g,
                     "dP_plus_star_rel": (p["P_plus_star"] - r["P_plus_star"]) / p["P_plus_star"],
                     "d_efficiency_positive": r["efficiency_positive"] - p["efficiency_positive"],
+                    "held": r["held"] and p["held"],
+                    "speed_error_pm": p["speed_error"],
+                    "speed_error_vmm": r["speed_error"],
                 }
             )
     tables["equal_stiffness"] = pairs
@@ -549,6 +551,8 @@ def analyse(out: Path) -> dict:
                 lo = min(sel, key=lambda p: p["dP_plus_star_rel"])
                 summary[f"{flow} {v:g}"] = {
                     "pairs": len(sel),
+                    "held": sum(1 for p in sel if p["held"]),
+                    "mean_gain_rel": _mean([p["dP_plus_star_rel"] for p in sel]),
                     "largest_gain_rel": hi["dP_plus_star_rel"],
                     "largest_gain_gains": hi["gains"],
                     "largest_gain_d_eta": hi["d_efficiency_positive"],
@@ -1023,7 +1027,8 @@ def render_markdown(tables: dict) -> str:
     rows = [
         [
             key,
-            str(s["pairs"]),
+            f"{s['pairs']} ({s['held']})",
+            fmt(100 * s["mean_gain_rel"], "{:+.2f}"),
             fmt(100 * s["largest_gain_rel"], "{:+.2f}"),
             _gains_text(s["largest_gain_gains"]),
             fmt(100 * s["largest_loss_rel"], "{:+.2f}"),
@@ -1036,7 +1041,8 @@ def render_markdown(tables: dict) -> str:
         "equal stiffness",
         [
             "flow, v* [m/s]",
-            "pairs",
+            "pairs (speed held in both)",
+            "mean P+* saving of VMM [%]",
             "largest P+* saving of VMM [%]",
             "at",
             "smallest [%]",

@@ -63,7 +63,8 @@ def test_results_doc_quotes_the_committed_results():
     tables = study.analyse(RESULTS)
     made = parse_tables(study.render_markdown(tables))
     doc = parse_tables(DOC.read_text(encoding="utf-8"))
-    wanted = {"verdict", "street 0.4", "street 0.5", "equal stiffness", "convergence", "budget"}
+    wanted = {"verdict", "street 0.4", "street 0.5", "equal stiffness", "mean stiffness", "convergence", "budget"}
+    wanted |= {"paper vs model", "study peaks"}
     wanted |= {
         f"{kind} {flow} {v}" for kind in ("shipped", "tuned") for flow in ("steady", "karman") for v in (0.4, 0.5)
     }
