@@ -813,8 +813,14 @@ def extract_runs(out: Path) -> None:
                 )
         if runs.is_dir():
             shutil.rmtree(runs)
-    if found:
-        (out / "mean_stiffness.json").write_text(json.dumps(found, indent=1) + "\n")
+    if found:  # added to what earlier runs found (their runs are gone)
+        path = out / "mean_stiffness.json"
+        merged = {_stiffness_key(m): m for m in (_read_json(path) or []) + found}
+        path.write_text(json.dumps(sorted(merged.values(), key=_stiffness_key), indent=1) + "\n")
+
+
+def _stiffness_key(m: dict) -> str:
+    return json.dumps([m["variant"], m["flow"], m["v_star"], m["gains"]], sort_keys=True)
 
 
 def run_scenarios(out: Path, reduced: bool) -> None:
@@ -822,7 +828,8 @@ def run_scenarios(out: Path, reduced: bool) -> None:
     from .master import run_scenario
 
     for flow in FLOWS if not reduced else ():
-        run_scenario(REPO / f"{flow}.json", out=out / "scenarios" / flow, plots=True, quiet=True)
+        if not (out / "scenarios" / flow / "summary.json").is_file():  # done by an earlier run
+            run_scenario(REPO / f"{flow}.json", out=out / "scenarios" / flow, plots=True, quiet=True)
 
 
 def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = False) -> dict:

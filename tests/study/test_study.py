@@ -65,9 +65,8 @@ def test_results_doc_quotes_the_committed_results():
     doc = parse_tables(DOC.read_text(encoding="utf-8"))
     wanted = {"verdict", "street 0.4", "street 0.5", "equal stiffness", "mean stiffness", "convergence", "budget"}
     wanted |= {"paper vs model", "study peaks"}
-    wanted |= {
-        f"{kind} {flow} {v}" for kind in ("shipped", "tuned") for flow in ("steady", "karman") for v in (0.4, 0.5)
-    }
+    wanted |= {f"shipped {flow} {v}" for flow in ("steady", "karman") for v in (0.4, 0.5)}
+    wanted |= {"tuned steady 0.4", "tuned steady 0.5", "tuned karman 0.4"}  # no run holds 0.5 m/s in the street
     wanted |= {f"study {name}" for name in study.PARAMETER_STUDIES}
     assert wanted <= set(doc), f"docs/results.md lacks the tables {sorted(wanted - set(doc))}"
     for name, rows in doc.items():
