@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from .recorder import Table, read_csv  # noqa: F401 - part of this module's API
+from .report import jsonable
 
 TWO_PI = 2.0 * math.pi
 
@@ -67,6 +68,8 @@ DEFAULT_COLUMNS: dict[str, str] = {
     "frequency": "controller.frequency",
     "e1": "controller.e1",
     "e2": "controller.e2",
+    "k1": "controller.k1",
+    "k2": "controller.k2",
 }
 
 #: Settling of the speed loop: the steady window starts with the first run of SETTLE_PERIODS consecutive whole
@@ -83,8 +86,8 @@ RISE_LOW, RISE_HIGH = 0.10, 0.90
 #: Settling band: +-5 % of the step around the final value.
 SETTLING_BAND = 0.05
 
-# Relative slack when comparing time instants (period boundaries interpolated in floating point).
-_TIME_EPS = 1e-9
+#: Relative slack when comparing time instants (period boundaries interpolated in floating point) [1].
+TIME_EPS = 1e-9
 
 
 # --------------------------------------------------------------------------------------------------
@@ -232,10 +235,10 @@ def period_averaged_speed(
         phase, _ = reference_phase(table, cols)
         if phase is None:
             return None
-    return _vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
+    return vbar_at(t, v, phase, _cumtrapz(t, v), np.arange(t.size), float(t[0]), float(v[0]))
 
 
-def _vbar_at(
+def vbar_at(
     t: np.ndarray, v: np.ndarray, phase: np.ndarray, cum: np.ndarray, idx: np.ndarray, t0: float, v0: float
 ) -> np.ndarray:
     """:func:`period_averaged_speed` at the samples idx of (t, v, phase), cum the cumulative integral of v.
@@ -282,7 +285,7 @@ def _joint_powers(table: dict, cols: dict[str, str]) -> tuple[list[np.ndarray] |
     return powers, ""
 
 
-def _period_row(
+def period_row(
     res: dict,
     k: int,
     t: np.ndarray,
@@ -416,14 +419,21 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
         reasons.append(why)
     for k in range(n):
         integ = (useful_k[k], net_k[k], pos_k[k]) if useful_k is not None else None
-        _period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
+        period_row(res, k, t, v, thrust, powers, res["start"][k], res["stop"][k], integ)
     res["reason"] = "; ".join(reasons)
     return res
 
 
-def _fundamental(phw: np.ndarray, y: np.ndarray) -> complex:
-    """c = int y exp(-i phi) dphi over whole cycles; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2))."""
+def fundamental(phw: np.ndarray, y: np.ndarray) -> complex:
+    """Fundamental of ``y`` against the reference phase ``phw`` [rad] spanning N whole cycles (trapezoid rule).
+
+    c = int y exp(-i phi) dphi; y = A sin(phi + d) + ... gives c = N pi A exp(i(d - pi/2)), so abs(c) / (N pi)
+    is the amplitude and angle(c) + pi/2 the phase of the first harmonic.
+    """
     return complex(np.sum(0.5 * (y[1:] * np.exp(-1j * phw[1:]) + y[:-1] * np.exp(-1j * phw[:-1])) * np.diff(phw)))
+
+
+_fundamental = fundamental
 
 
 def _wrap_deg(x: float) -> float:
@@ -487,7 +497,7 @@ def _first_crossing(t: np.ndarray, s: np.ndarray) -> float | None:
     return float(t[i - 1] + (0.0 - s[i - 1]) / (s[i] - s[i - 1]) * (t[i] - t[i - 1]))
 
 
-def _step_setup(
+def step_setup(
     seg: dict, vbar_available: bool, step_from: float | None, reasons: dict[str, str], final: float | None
 ) -> float | None:
     """The step size final - initial of a segment's speed response, or None (reasons set) if there is none."""
@@ -514,7 +524,7 @@ def _step_setup(
 _STEP_KEYS = ("rise_time", "overshoot", "settling_time", "peak_speed")
 
 
-def _step_result(
+def step_result(
     seg: dict,
     start: float,
     reasons: dict[str, str],
@@ -568,16 +578,16 @@ def _step_metrics(
     reasons: dict[str, str],
     final: float | None,
 ) -> None:
-    delta = _step_setup(seg, vbar is not None, step_from, reasons, final)
+    delta = step_setup(seg, vbar is not None, step_from, reasons, final)
     if delta is None:
         return
     sign = 1.0 if delta > 0 else -1.0
     # Period-averaged speed whose averaging window lies before the segment's stop (not across the next step).
     phase_stop = float(np.interp(stop, t, phase))
-    sel = (t >= start - _TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
+    sel = (t >= start - TIME_EPS) & (phase + math.pi <= phase_stop + 1e-9) & np.isfinite(vbar)
     tt, vv = t[sel], vbar[sel]
     if tt.size < 2:
-        _step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
+        step_result(seg, start, reasons, int(tt.size), None, None, None, 0.0, 0.0, False, False, None)
         return
     y = sign * (vv - step_from) / abs(delta)  # normalised response: 0 at the initial value, 1 at the final
     t10, t90 = _first_crossing(tt, y - RISE_LOW), _first_crossing(tt, y - RISE_HIGH)
@@ -588,7 +598,7 @@ def _step_metrics(
         j = int(np.nonzero(outside)[0][-1])
         e0, e1 = abs(y[j] - 1.0) - SETTLING_BAND, abs(y[j + 1] - 1.0) - SETTLING_BAND
         settle = float(tt[j] + e0 / (e0 - e1) * (tt[j + 1] - tt[j]))
-    _step_result(
+    step_result(
         seg,
         start,
         reasons,
@@ -604,11 +614,11 @@ def _step_metrics(
     )
 
 
-def _window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
+def window_stats(tw: np.ndarray, ws: dict[str, np.ndarray], phw: np.ndarray, vw: np.ndarray | None) -> dict:
     """What a segment's steady window contributes, from the window's samples (see :func:`_window`).
 
     Integrals are trapezoid sums (``*_int``), ``c_<role>`` the fundamentals of the joint angles, and per torque
-    its extremes and the integral of its square; :func:`_assemble` turns them into metrics.
+    its extremes and the integral of its square; :func:`assemble` turns them into metrics.
     """
     st: dict[str, Any] = {"phase_span": float(phw[-1] - phw[0])}
     if vw is not None:
@@ -652,7 +662,7 @@ def steady_window(
     ``"floor"``), or, if the speed never settles, after the segment's middle (rule ``"latter half"``); the
     periods end by stop_eff. ``settled_at`` comes from :func:`settling_start`; ``why`` says why it is None.
     """
-    slack = _TIME_EPS * max(1.0, abs(stop))
+    slack = TIME_EPS * max(1.0, abs(stop))
     inside = np.nonzero((periods["start"] >= start - slack) & (periods["stop"] <= stop_eff + slack))[0]
     settled, why = settling_start(periods, inside, v_ref)
     floor = start + STEADY_FLOOR_FRACTION * (stop - start)
@@ -710,7 +720,7 @@ def compute_metrics(
 
     def window(ta: float, tz: float) -> dict:
         tw, ys = _window(t, [signals[r] for r in names] + [phase] + ([v] if v is not None else []), ta, tz)
-        return _window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
+        return window_stats(tw, dict(zip(names, ys, strict=False)), ys[len(names)], ys[-1] if v is not None else None)
 
     def first_speed(start: float) -> float | None:
         if v is None or not t.size:
@@ -722,7 +732,7 @@ def compute_metrics(
             _step_metrics(seg, t, vbar, phase, start, stop_eff, step_from, reasons, final)
 
     t_end = float(t[-1]) if t.size else -math.inf
-    return _assemble(
+    return assemble(
         segments,
         cols,
         int(t.size),
@@ -743,7 +753,7 @@ def _final_speed(periods: dict, sel: np.ndarray, start: float, stop: float) -> f
     the segment's latter half (all of them if the window starts later). The settling band is 2 % of the set
     speed, 10-20 % of a 0.1 m/s step; a window that starts there would bias the final value by its tail."""
     w0 = start + STEADY_START_FRACTION * (stop - start)
-    slack = _TIME_EPS * max(1.0, abs(stop))
+    slack = TIME_EPS * max(1.0, abs(stop))
     late = sel[periods["start"][sel] >= w0 - slack]
     late = late if late.size else sel
     T = periods["stop"][late] - periods["start"][late]
@@ -785,7 +795,7 @@ def _budget(seg: dict, periods: dict, sel: np.ndarray, reasons: dict[str, str]) 
     seg["power_budget"] = shares
 
 
-def _assemble(
+def assemble(
     segments: list[dict],
     cols: dict[str, str],
     size: int,
@@ -804,7 +814,7 @@ def _assemble(
     size, t_end: number of samples and last time [s]; has_phase, phase_source: the reference phase's
     availability and source; periods: :func:`efficiency_per_period` (None without a phase); present: the
     roles recorded among speed, theta10, theta10_ref, theta21, theta21_ref, M1, M2. ``window(ta, tz)``
-    gives :func:`_window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
+    gives :func:`window_stats` of a steady window, ``first_speed(t)`` the first recorded speed at or after
     t, and ``steps(requests)`` computes the step responses of ``(seg, start, stop_eff, step_from, reasons, final)``
     in one go (after every segment's mean speed is known).
     """
@@ -983,23 +993,21 @@ def _assemble(
 
 
 def _clean(obj):
-    """Plain Python types for JSON; non-finite floats become None."""
+    """JSON-ready (:func:`cosim.report.jsonable`: non-finite floats become None), after saying in each dict's
+    ``reasons`` which of its values were not finite."""
+    _note_non_finite(obj)
+    return jsonable(obj)
+
+
+def _note_non_finite(obj) -> None:
     if isinstance(obj, dict):
-        cleaned = {k: _clean(v) for k, v in obj.items()}
-        reasons = cleaned.get("reasons")
+        reasons = obj.get("reasons")
         if isinstance(reasons, dict):
             for k, v in obj.items():
                 if isinstance(v, (float, np.floating)) and not math.isfinite(v):
                     reasons.setdefault(k, "not finite")
-        return cleaned
-    if isinstance(obj, np.ndarray):
-        return [_clean(x) for x in obj.tolist()]
-    if isinstance(obj, (list, tuple)):
-        return [_clean(x) for x in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
+        for v in obj.values():
+            _note_non_finite(v)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            _note_non_finite(v)

@@ -24,7 +24,6 @@ taken from ``theta10_ref`` crossings (neither a phase nor a frequency recorded) 
 
 from __future__ import annotations
 
-import csv
 import itertools
 import math
 import tempfile
@@ -34,7 +33,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from . import metrics as _m
-from .recorder import _NAME_UNIT
+from .recorder import scan_csv
 
 #: Rows per chunk (about 0.2 MB per chunk for the 25 columns the metrics use).
 CHUNK_ROWS = 1024
@@ -73,44 +72,31 @@ class Columns:
 
         Blank lines and ``#`` comments are skipped; a truncated last row (an interrupted run) is dropped, as by
         :func:`cosim.recorder.read_csv`; any other malformed row raises ``ValueError`` naming its line. The
-        header must be one row of ``name [unit]`` cells.
+        file is read by :func:`cosim.recorder.scan_csv`, block by block.
         """
         path = Path(path)
-        with path.open(newline="") as fh:
-            lines = (
-                (no, line) for no, line in enumerate(fh, start=1) if line.strip() and not line.lstrip().startswith("#")
-            )
-            try:
-                _, first = next(lines)
-            except StopIteration:
-                raise ValueError(f"{path}: no header") from None
-            delimiter = next((d for d in (",", ";", "\t") if d in first), ",")
-            header = [c.strip() for c in next(csv.reader([first], delimiter=delimiter))]
-            names = [(m.group(1) if (m := _NAME_UNIT.match(c)) else c) for c in header]
-            if len(set(names)) != len(names):
-                raise ValueError(f"{path}: duplicate column names in the header")
-            keep = [j for j, n in enumerate(names) if wanted is None or n in wanted]
-            spool = tempfile.TemporaryFile(prefix="cosim-columns-")
-            rows = 0
-            chunk = list(itertools.islice(lines, chunk_rows))
-            try:
-                while chunk:
-                    nxt = list(itertools.islice(lines, chunk_rows))
-                    arr = _parse(path, chunk, delimiter, len(names), keep, last=not nxt)
-                    spool.write(np.ascontiguousarray(arr, dtype=float).tobytes())
-                    rows += arr.shape[0]
-                    chunk = nxt
-                spool.flush()
-            except OSError as exc:  # e.g. a full temporary folder: say which file and where
-                spool.close()
-                raise OSError(
-                    exc.errno,
-                    f"{exc.strerror}: writing a temporary copy of columns of {path} in {tempfile.gettempdir()}",
-                ) from None
-            except BaseException:
-                spool.close()
-                raise
-        return cls([names[j] for j in keep], rows, str(path), spool=spool, chunk_rows=chunk_rows)
+        blocks = scan_csv(path, wanted, chunk_rows)  # the one reader (cosim.recorder): its header first
+        names, _units, block = next(blocks)
+        spool = tempfile.TemporaryFile(prefix="cosim-columns-")
+        rows = 0
+        try:
+            while block is not None:
+                spool.write(np.ascontiguousarray(block, dtype=float).tobytes())
+                rows += block.shape[0]
+                block = next(blocks, (None, None, None))[2]
+            spool.flush()
+        except OSError as exc:  # e.g. a full temporary folder: say which file and where
+            spool.close()
+            raise OSError(
+                exc.errno,
+                f"{exc.strerror}: writing a temporary copy of columns of {path} in {tempfile.gettempdir()}",
+            ) from None
+        except BaseException:
+            spool.close()
+            raise
+        finally:
+            blocks.close()
+        return cls(names, rows, str(path), spool=spool, chunk_rows=chunk_rows)
 
     @classmethod
     def from_table(cls, table: dict, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS) -> "Columns":
@@ -145,36 +131,6 @@ class Columns:
         if self._spool is not None:
             self._spool.close()
             self._spool = None
-
-
-def _parse(
-    path: Path, chunk: list[tuple[int, str]], delimiter: str, width: int, keep: list[int], last: bool
-) -> np.ndarray:
-    complete = chunk[-1][1].endswith(("\n", "\r"))
-    if complete or not last:
-        text = [line for _, line in chunk]
-        try:  # fast path: a well-formed chunk (the usual case); the loop below explains failures
-            if all(line.count(delimiter) == width - 1 for line in text):
-                return np.loadtxt(text, delimiter=delimiter, ndmin=2, dtype=float, comments=None, usecols=keep)
-        except ValueError:
-            pass
-    data = []
-    for k, (no, line) in enumerate(chunk):
-        row = next(csv.reader([line], delimiter=delimiter))
-        final = last and k == len(chunk) - 1
-        if final and not complete and any(not c.strip() for c in row):
-            break  # truncated by an interrupted run
-        if len(row) != width:
-            if final:
-                break
-            raise ValueError(f"{path}:{no}: expected {width} fields, got {len(row)}")
-        try:
-            data.append([float(c) if c.strip() else math.nan for c in row])
-        except ValueError:
-            if final:
-                break
-            raise ValueError(f"{path}:{no}: not a number in {row!r}") from None
-    return np.array(data, dtype=float).reshape(-1, width)[:, keep]
 
 
 # -- pass 1: the reference phase and the period boundaries -----------------------------------------------
@@ -218,7 +174,9 @@ class _Phase:
         return out
 
 
-def _phase_kind(present: set[str]) -> str | None:
+def phase_kind(present: set[str]) -> str | None:
+    """Where the reference phase comes from, given the roles a record has: ``"phase"``, else ``"frequency"``
+    (integrated), else None (then only ``theta10_ref`` crossings, which need the whole column)."""
     return "phase" if "phase" in present else "frequency" if "frequency" in present else None
 
 
@@ -232,7 +190,7 @@ def _with_phase(src: Columns, cols: dict[str, str], kind: str, roles: list[str])
         yield chunk
 
 
-def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
+def boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
     """:func:`cosim.metrics.period_boundaries` of the whole record, and its last time [s]."""
     found: list[np.ndarray] = []
     next_k = None
@@ -271,7 +229,7 @@ def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarr
 
 
 # -- the period-averaged speed, half a period of buffer either side ------------------------------------------
-def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
+def vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
     """Blocks ``{role: array, "phi", "vbar", "index"}`` of consecutive samples, with the period-averaged speed."""
     buf: dict[str, np.ndarray] | None = None
     done = 0  # samples of the buffer already handed out
@@ -305,7 +263,7 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
         if ready > done:
             idx = np.arange(done, ready)
             if buf["time"].size >= 2:
-                vbar = _m._vbar_at(buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0)
+                vbar = _m.vbar_at(buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0)
             else:
                 vbar = np.full(idx.size, np.nan)
             block = {k: buf[k][done:ready] for k in buf}
@@ -325,7 +283,7 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
 
 # -- pass 2: the per-period works and the steady windows ---------------------------------------------------
 class _WindowAcc:
-    """A steady window's :func:`cosim.metrics._window_stats`, accumulated over the chunks that cover it."""
+    """A steady window's :func:`cosim.metrics.window_stats`, accumulated over the chunks that cover it."""
 
     def __init__(self, ta: float, tz: float, names: list[str], speed: bool):
         self.ta, self.tz, self.names, self.speed = ta, tz, names, speed
@@ -353,7 +311,7 @@ class _WindowAcc:
             self.done = True
         tw = np.concatenate(tw)
         ys = [np.concatenate(y) for y in ys]
-        part = _m._window_stats(
+        part = _m.window_stats(
             tw, dict(zip(self.names, ys, strict=False)), ys[len(self.names)], ys[-1] if self.speed else None
         )
         for k, x in part.items():
@@ -408,10 +366,10 @@ def metrics_from_columns(
     present = {r for r, n in cols.items() if n in src.names}
     if "time" not in present:
         raise ValueError(f"{src.label}: no {cols['time']!r} column")
-    kind = _phase_kind(present)
+    kind = phase_kind(present)
     if kind is None or src.rows < 2:  # theta10_ref crossings need the whole column; or too short to matter
         return _m.compute_metrics(src.whole(list(src.names)), segments, columns, head_drag)
-    tb, t_end = _boundaries(src, cols, kind)
+    tb, t_end = boundaries(src, cols, kind)
     n = max(tb.size - 1, 0)
     keys = _m.PERIOD_KEYS + _m.BUDGET_KEYS
     periods: dict[str, Any] = {k: np.full(n, np.nan) for k in keys}
@@ -500,7 +458,7 @@ def metrics_from_columns(
                 )
             elif power_roles is not None:
                 powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
-            _m._period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
+            _m.period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
             if budget:
                 for key, r in zip(_m.BUDGET_KEYS, _m.BUDGET_ROLES, strict=True):
                     a0, a1 = np.interp([ta, tz], bt, buf[r])
@@ -543,18 +501,18 @@ def metrics_from_columns(
     def steps(requests: list) -> None:
         trackers = []
         for seg, start, stop_eff, step_from, reasons_, final in requests:
-            delta = _m._step_setup(seg, "speed" in present, step_from, reasons_, final)
+            delta = _m.step_setup(seg, "speed" in present, step_from, reasons_, final)
             if delta is not None:
                 trackers.append(_StepTracker(seg, start, reasons_, step_from, delta, phase_stop[stop_eff]))
         if not trackers:
             return
-        for b in _vbar_chunks(src, cols, kind, []):
+        for b in vbar_chunks(src, cols, kind, []):
             for tr in trackers:
                 tr.feed(b["time"], b["phi"], b["vbar"])
         for tr in trackers:
             tr.finish()
 
-    return _m._assemble(
+    return _m.assemble(
         segments,
         cols,
         src.rows,
@@ -588,7 +546,7 @@ class _StepTracker:
         self.settle = None
 
     def feed(self, t: np.ndarray, phi: np.ndarray, vbar: np.ndarray) -> None:
-        sel = (t >= self.start - _m._TIME_EPS) & (phi + math.pi <= self.phase_stop + 1e-9) & np.isfinite(vbar)
+        sel = (t >= self.start - _m.TIME_EPS) & (phi + math.pi <= self.phase_stop + 1e-9) & np.isfinite(vbar)
         tt, vv = t[sel], vbar[sel]
         if not tt.size:
             return
@@ -623,7 +581,7 @@ class _StepTracker:
         self.prev = (float(tt[-1]), float(y[-1]))
 
     def finish(self) -> None:
-        _m._step_result(
+        _m.step_result(
             self.seg,
             self.start,
             self.reasons,

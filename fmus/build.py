@@ -4,13 +4,14 @@
 
 For a component folder it
 
-1. stages the folder and ``fmus/common`` as a package of the component's own name (``robofish_plant``...), so
-   two FMUs loaded in one process never share a module by accident (pythonfmu runs every FMU in the host's
-   interpreter);
+1. stages the folder, ``fmus/common`` and the component folders its model imports (:data:`IMPORTS`) as a
+   package of the component's own name (``robofish_plant``...), so two FMUs loaded in one process never share
+   a module by accident (pythonfmu runs every FMU in the host's interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
-3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real,
-   ``ModelStructure/InitialUnknowns`` (pythonfmu writes neither), and the ``dependencies`` of each output
-   on the inputs it feeds through from, declared by the ports' ``depends_on``;
+3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, the declared
+   ``min`` / ``max`` of the parameters and ``ModelStructure/InitialUnknowns`` (pythonfmu writes none of
+   them), and the ``dependencies`` of each output on the inputs it feeds through from, declared by the
+   ports' ``depends_on``;
 4. checks the result with ``fmpy.validation.validate_fmu`` and fails on any problem.
 
 An FMU is rebuilt only when it is missing or its recorded source digest (all staged files, this script, the
@@ -34,16 +35,23 @@ from xml.etree import ElementTree as ET
 
 import pythonfmu
 
+from . import COMPONENTS
+from .common.component import bounds_of
 from .common.units import base_exponents
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 COMMON_DIR = PACKAGE_DIR / "common"
 
-#: Our components: folder name -> FMU model name (also the FMU file name and the entry class).
-COMPONENTS = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
+
+#: Other component folders a component's model imports, staged beside it: the plant's parameter defaults are
+#: the controller's link lengths and the flow field's start positions.
+IMPORTS = {"controller": ("plant",), "flowfield": ("plant",)}
 
 BUILD_INFO = "robofish_build.json"
-_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests")
+#: Host-side tools kept beside a component's data (they run the models through :mod:`cosim`, which an FMU does
+#: not have): neither shipped in the FMU nor part of its source digest.
+HOST_TOOLS = ("robot_table.py",)
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", *HOST_TOOLS)
 
 
 class BuildError(RuntimeError):
@@ -60,14 +68,21 @@ def default_out_dir() -> Path:
     return Path.home() / ".cache" / "robofish-cosim" / "fmus"
 
 
+def _staged_dirs(component_dir: Path) -> list[tuple[Path, str]]:
+    """``(folder, name in the staged package)`` of everything a component's FMU is made from."""
+    others = IMPORTS.get(component_dir.name, ())
+    return [(COMMON_DIR, "common"), (component_dir, component_dir.name), *((PACKAGE_DIR / o, o) for o in others)]
+
+
 def _source_files(component_dir: Path) -> list[tuple[str, Path]]:
     files = []
-    for root, arc in ((COMMON_DIR, "common"), (component_dir, component_dir.name)):
+    for root, arc in _staged_dirs(component_dir):
         for f in sorted(root.rglob("*")):
             if (
                 f.is_file()
                 and "__pycache__" not in f.parts
                 and f.suffix != ".pyc"
+                and f.name not in HOST_TOOLS
                 and "tests" not in f.relative_to(root).parts
             ):
                 files.append((f"{arc}/{f.relative_to(root).as_posix()}", f))
@@ -139,6 +154,30 @@ def _unit_and_start(model_cls: type, name: str) -> tuple[str | None, float | Non
     return None, None
 
 
+def _write_bounds(variables: ET.Element, model_cls: type) -> None:
+    """FMI ``min`` / ``max`` on each parameter declared with bounds (pythonfmu 0.7.0 writes neither).
+
+    FMI's bounds are inclusive: an exclusive bound (``> 0``) is written as the bound itself and enforced by
+    the parameter check (see :class:`fmus.common.component.Bounds`).
+    """
+    fields = {f.name: f for f in dataclasses.fields(model_cls.Parameters)}
+    for sv in variables.findall("ScalarVariable"):
+        field = fields.get(sv.get("name")) if sv.get("causality") == "parameter" else None
+        if field is None:
+            continue
+        bounds = bounds_of(field)
+        real, integer = sv.find("Real"), sv.find("Integer")
+        element = real if real is not None else integer
+        for attribute, value in (("min", bounds.min), ("max", bounds.max)):
+            if value is None:
+                continue
+            if element is None:
+                raise BuildError(
+                    f"{model_cls.__name__}: parameter {field.name!r} has bounds but is not Real or Integer"
+                )
+            element.set(attribute, repr(float(value)) if real is not None else str(int(value)))
+
+
 def _write_output_dependencies(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
     """``dependencies`` / ``dependenciesKind`` on each ``Outputs/Unknown`` from the ports' ``depends_on``.
 
@@ -194,6 +233,7 @@ def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
     root.insert(position, unit_defs)
 
     # FMI 2.0: outputs whose initial is not exact, and calculated parameters, belong to InitialUnknowns.
+    _write_bounds(variables, model_cls)
     structure = root.find("ModelStructure")
     _write_output_dependencies(structure, variables, model_cls)
     unknowns = ET.Element("InitialUnknowns")
@@ -241,8 +281,8 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
         pkg = stage / package
         pkg.mkdir(parents=True)
         (pkg / "__init__.py").write_text(f'"""{class_name} FMU sources (staged by fmus/build.py)."""\n')
-        shutil.copytree(COMMON_DIR, pkg / "common", ignore=_IGNORE)
-        shutil.copytree(component_dir, pkg / component, ignore=_IGNORE)
+        for folder, name in _staged_dirs(component_dir):
+            shutil.copytree(folder, pkg / name, ignore=_IGNORE)
         info = stage / BUILD_INFO
         info.write_text(json.dumps({"source_digest": digest, "component": component, "package": package}))
         script = stage / f"{class_name}.py"

@@ -12,24 +12,25 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
-import json
 import re
 import sys
 from pathlib import Path
 
+from . import COMPONENTS, model_reference
+from .common.component import bounds_of, fmi_type
+
 REPO = Path(__file__).resolve().parents[1]
-MODELS = {"plant": "FishPlantModel", "controller": "FishControllerModel", "flowfield": "FlowFieldModel"}
 INTERFACE_HEADER = "| name | causality | unit | description |"
-PARAMETER_HEADER = "| name | default | unit | description |"
+PARAMETER_HEADER = "| name | default | unit | range | description |"
 REPLACEMENT_HEADER = "| name | causality | FMI type | unit | start | connected to | the scenarios set |"
-FMU_NAMES = {"plant": "FishPlant", "controller": "FishController", "flowfield": "FlowField"}
 #: The shipped scenarios whose settings the replacement tables list.
 SCENARIOS = ("steady.json", "karman.json")
 
 
 def model_class(component: str) -> type:
     """The pure model class of one of our components."""
-    return getattr(importlib.import_module(f"fmus.{component}.model"), MODELS[component])
+    module, _, name = model_reference(component).partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def _cell(text: str) -> str:
@@ -53,24 +54,25 @@ def interface_table(model: type) -> str:
 
 
 def parameter_table(model: type) -> str:
-    """Markdown table of the model's parameters with their defaults and units."""
-    rows = [PARAMETER_HEADER, "|---|---|---|---|"]
+    """Markdown table of the model's parameters with their defaults, units and declared ranges."""
+    rows = [PARAMETER_HEADER, "|---|---|---|---|---|"]
     for f in dataclasses.fields(model.Parameters):
         unit = f.metadata.get("unit") or "-"
-        rows.append(f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(f.metadata.get('description', ''))} |")
+        rows.append(
+            f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(bounds_of(f).text())} | "
+            f"{_cell(f.metadata.get('description', ''))} |"
+        )
     return "\n".join(rows) + "\n"
-
-
-def _fmi_type(value: object) -> str:
-    return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(type(value), "Real")
 
 
 def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
     """``variable -> ["steady.json: 0.4; 0.5 at 15 s", ...]``: what each shipped scenario sets on ``component``
     (its start values, each variant's overrides, and events), read from the scenario files."""
+    from cosim.scenario import scenario_document  # the merged document: karman.json extends steady.json
+
     out: dict[str, list[str]] = {}
     for name in scenarios:
-        data = json.loads((REPO / name).read_text())
+        data = scenario_document(REPO / name)
         values: dict[str, list[str]] = {}
         comp = data.get("components", {}).get(component, {})
         for var, v in comp.get("start", {}).items():
@@ -92,9 +94,11 @@ def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) ->
 
 def scenario_connections(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
     """``variable -> ["plant.theta10", ...]``: the other ends of ``component``'s connections in the scenarios."""
+    from cosim.scenario import scenario_document
+
     out: dict[str, list[str]] = {}
     for name in scenarios:
-        for src, dst in json.loads((REPO / name).read_text()).get("connections", []):
+        for src, dst in scenario_document(REPO / name).get("connections", []):
             for mine, other in ((src, dst), (dst, src)):
                 c, _, var = mine.partition(".")
                 if c == component and other not in out.setdefault(var, []):
@@ -123,7 +127,7 @@ def replacement_table(component: str) -> str:
     for name in settings:
         if name in fields:
             f = fields[name]
-            rows.append(row(name, "parameter", _fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
+            rows.append(row(name, "parameter", fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
         elif name not in {p.name for p in model.INPUTS}:
             raise ValueError(f"{component}: the scenarios set {name!r}, which is no input or parameter of the model")
     return "\n".join(rows) + "\n"
@@ -152,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fmus.doc_tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("--write", action="store_true", help="update the tables in the docs in place")
     args = parser.parse_args(argv)
-    for component in MODELS:
+    for component in COMPONENTS:
         model = model_class(component)
         if not args.write:
             print(
@@ -167,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.write:
         interop = REPO / "docs" / "interop.md"
         text = interop.read_text()
-        for component in MODELS:
+        for component in COMPONENTS:
             text = _replace_marked_table(text, replacement_marker(component), replacement_table(component), interop)
         interop.write_text(text)
     return 0

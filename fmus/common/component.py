@@ -2,6 +2,25 @@
 
 Nothing here imports pythonfmu or fmpy: a model is plain Python and numpy, testable on its own and
 importable by the master for a monolithic reference run.
+
+Lifecycle, the same for every component (plant, controller, flow field)::
+
+    params = Model.Parameters(**values)   # 1. checks the values alone
+    model = Model(params[, data_dir])      # 2. _setup(): derived constants, tables, data files
+    model.initialize(t0, u0)               # 3. the state at t0
+    y = model.outputs(u); model.step(t, h, u); ...
+
+1. The parameter dataclass's ``__post_init__`` first calls :func:`check_declared_ranges` (every float finite,
+   every value inside the interval declared with :func:`parameter`'s ``min`` / ``max``), then checks what is
+   no plain interval (a choice among names, a bound set by another parameter, a rule of one kind). Nothing
+   here reads a file.
+2. :class:`Component`'s constructor stores the parameters and calls the model's ``_setup()`` once: it computes
+   the constants derived from the parameters and reads the data files; a problem found only then (a missing
+   file, a period shorter than its recording) is a ``ValueError`` naming the parameter, as in step 1.
+3. :meth:`Component.initialize` sets the state only; it may be called again to restart from new inputs.
+
+Every check raises ``ValueError("<parameter>: expected ..., got ...")``; the FMU wrapper and the master's
+scenario check report that one line.
 """
 
 from __future__ import annotations
@@ -9,6 +28,7 @@ from __future__ import annotations
 import abc
 import copy
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,9 +38,76 @@ import numpy as np
 
 from .units import base_exponents
 
+#: The FMI 2.0 type of a parameter, by the exact Python type of its default (a ``bool`` is no Integer).
+FMI_TYPES: dict[type, str] = {float: "Real", int: "Integer", bool: "Boolean", str: "String"}
 
-def parameter(default: Any, unit: str, description: str) -> Any:
-    """A field of a frozen parameter dataclass, with the metadata the FMU and the docs are made from.
+
+def fmi_type(value: Any) -> str:
+    """The FMI type name (Real, Integer, Boolean, String) of a parameter value or default.
+
+    Raises
+    ------
+    TypeError
+        For a value of another Python type.
+    """
+    try:
+        return FMI_TYPES[type(value)]
+    except KeyError:
+        raise TypeError(f"no FMI type for a {type(value).__name__} value {value!r}") from None
+
+
+def _number(x: float) -> str:
+    """A bound as written in messages and docs: short where that is exact (``0``, ``1``, ``0.5``)."""
+    short = f"{x:g}"
+    return short if float(short) == x else repr(x)
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The interval a parameter's value must lie in, declared with :func:`parameter`.
+
+    FMI 2.0's ``min`` and ``max`` are inclusive; an exclusive bound (``> 0``) is written to the model
+    description as the bound itself, the closure of the interval, and the exclusivity is enforced by
+    :meth:`problem` (the nearest double inside, e.g. 5e-324 above 0, is subnormal: C's ``strtod`` reports a
+    range error for it, so a tool's parser may reject it).
+    """
+
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    max_exclusive: bool = False
+
+    def problem(self, value: float) -> str | None:
+        """``"expected > 0"`` for a value outside, or None (NaN is outside every declared bound)."""
+        if self.min is not None and not (value > self.min if self.min_exclusive else value >= self.min):
+            return f"expected {'>' if self.min_exclusive else '>='} {_number(self.min)}"
+        if self.max is not None and not (value < self.max if self.max_exclusive else value <= self.max):
+            return f"expected {'<' if self.max_exclusive else '<='} {_number(self.max)}"
+        return None
+
+    def text(self) -> str:
+        """The interval for the docs: ``> 0``, ``>= 0``, ``(0, 1)``; ``-`` for none."""
+        lo, hi = self.min, self.max
+        if lo is None and hi is None:
+            return "-"
+        if hi is None:
+            return f"{'>' if self.min_exclusive else '>='} {_number(lo)}"
+        if lo is None:
+            return f"{'<' if self.max_exclusive else '<='} {_number(hi)}"
+        return f"{'(' if self.min_exclusive else '['}{_number(lo)}, {_number(hi)}{')' if self.max_exclusive else ']'}"
+
+
+def parameter(
+    default: Any,
+    unit: str,
+    description: str,
+    min: float | None = None,  # named as the FMI attributes (the builtins are not needed here)
+    max: float | None = None,
+    *,
+    min_exclusive: bool = False,
+    max_exclusive: bool = False,
+) -> Any:
+    """A field of a frozen parameter dataclass, with the metadata the FMU, the checks and the docs are made from.
 
     Every parameter is FMI ``fixed``: it may be set after instantiation and during initialization mode, and
     the model is built from the values in effect when initialization mode is left. (A ``tunable`` parameter
@@ -29,15 +116,57 @@ def parameter(default: Any, unit: str, description: str) -> Any:
     Parameters
     ----------
     default : float, int, bool or str
-        Default value (SI units); its type sets the FMI type (Real, Integer, Boolean, String).
+        Default value (SI units); its type sets the FMI type (:data:`FMI_TYPES`).
     unit : str
         SI unit (see :mod:`fmus.common.units`); ``"1"`` for dimensionless, ``""`` for non-Real.
     description : str
         One line, shown in the model description and in the docs' parameter table.
+    min, max : float, optional
+        Bounds of the value (Real or Integer parameters), in the parameter's unit: checked by
+        :func:`check_declared_ranges`, written as the FMI ``min`` / ``max`` attributes and shown in the docs.
+    min_exclusive, max_exclusive : bool
+        The bound itself is outside (``> min`` rather than ``>= min``); see :class:`Bounds`.
     """
-    if isinstance(default, float) and unit:
+    kind = fmi_type(default)  # fail at import for a type FMI has not
+    if kind == "Real" and unit:
         base_exponents(unit)  # fail at import for a unit typo
-    return dataclasses.field(default=default, metadata={"unit": unit, "description": description})
+    bounds = Bounds(min, max, min_exclusive, max_exclusive)
+    if (min is not None or max is not None) and kind not in ("Real", "Integer"):
+        raise TypeError(f"bounds on a {kind} parameter (default {default!r}); only Real and Integer have them")
+    if (min_exclusive and min is None) or (max_exclusive and max is None):
+        raise TypeError("an exclusive bound needs its value (min_exclusive with min, max_exclusive with max)")
+    problem = bounds.problem(default)
+    if problem:
+        raise ValueError(f"default {default!r}: {problem}")
+    return dataclasses.field(default=default, metadata={"unit": unit, "description": description, "bounds": bounds})
+
+
+def bounds_of(field: dataclasses.Field) -> Bounds:
+    """The declared :class:`Bounds` of a parameter field (none for a field not made with :func:`parameter`)."""
+    return field.metadata.get("bounds") or Bounds()
+
+
+def check_declared_ranges(params: Any) -> None:
+    """Check what :func:`parameter` declares: every float field finite, every value within its bounds.
+
+    Called first by each parameter dataclass's ``__post_init__``.
+
+    Raises
+    ------
+    ValueError
+        ``"<name>: expected > 0 s, got -0.1"``: the first field out of range, its bound (and unit) and value.
+    """
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{f.name}: expected a finite number, got {value}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        problem = bounds_of(f).problem(value)
+        if problem:
+            unit = f.metadata.get("unit", "")
+            unit = f" {unit}" if unit and unit != "1" else ""
+            raise ValueError(f"{f.name}: {problem}{unit}, got {value}")
 
 
 @dataclass(frozen=True)
@@ -98,14 +227,15 @@ class Component(abc.ABC):
     """A co-simulation component as a pure model.
 
     Subclasses set ``Parameters`` (a frozen dataclass whose fields are made with :func:`parameter` and whose
-    ``__post_init__`` raises ``ValueError`` naming the field for a bad value), ``INPUTS`` and ``OUTPUTS``
-    (tuples of :class:`Port`), and implement the three methods below. A model that reads data files takes
-    ``data_dir`` as a second constructor argument, hands it to this class and finds its files in
+    ``__post_init__`` calls :func:`check_declared_ranges`, then raises ``ValueError`` naming the field for a
+    bad value that is no plain interval), ``INPUTS`` and ``OUTPUTS`` (tuples of :class:`Port`), and implement
+    the three methods below and, if anything follows from the parameters, ``_setup``. A model that reads data
+    files takes ``data_dir`` as a second constructor argument, hands it to this class and finds its files in
     ``self.data_dir``; the FMU wrapper then passes the instance's resource folder.
 
-    Call order, the same in the FMU wrapper and in a monolithic loop::
+    Call order, the same in the FMU wrapper and in a monolithic loop (see the module docstring)::
 
-        model = Model(params)            # validates parameters, loads data files (from data_dir)
+        model = Model(params)            # _setup(): derived constants, data files (from data_dir)
         model.initialize(t0, u0)         # state at t0 from the parameters and the inputs at t0
         y = model.outputs(u)             # outputs at the current time for inputs u (direct feedthrough allowed)
         model.step(t, h, u)              # advance from t to t + h with u held; then outputs() again
@@ -126,6 +256,14 @@ class Component(abc.ABC):
         #: FMU the wrapper passes the instance's own resource folder instead: the module stays imported from the
         #: first extraction folder, which a host may delete before the next instance is made.
         self.data_dir = Path(data_dir) if data_dir is not None else self.default_data_dir()
+        self._setup()
+
+    def _setup(self) -> None:  # noqa: B027 - optional: a model without derived constants builds nothing
+        """Build what follows from the parameters alone, once: derived constants, tables, data files.
+
+        Raises ``ValueError`` naming the parameter for a problem that shows only here (a missing data file).
+        Nothing that evolves in time is set here (that is :meth:`initialize`'s). The default builds nothing.
+        """
 
     @classmethod
     def default_data_dir(cls) -> Path:

@@ -185,6 +185,7 @@ def test_fuzzy_inputs_span_plus_minus_one_on_the_followed_reference(placement, n
         spindle_normalisation=normalisation,
     )
     model = FishControllerModel(p)
+    model.initialize(0.0, model.default_inputs())
     w = 2 * math.pi * f
     gain = abs(1.0 / (1.0 + 1j * w * tau)) if placement == "reference" else 1.0  # |d(j w)|
     scale = 1.0 if followed else gain  # the normalised amplitude the spindle sees

@@ -30,6 +30,7 @@ from cosim import engines, ssp
 from cosim.master import run_scenario
 from cosim.metrics import compute_metrics
 from cosim.recorder import read_csv
+from cosim.scenario import scenario_document
 from fmus.build import build_component
 
 REPO = Path(__file__).resolve().parents[2]
@@ -117,8 +118,9 @@ def assert_agree(got: dict, want: dict, what: str, skip: set[str] = frozenset())
 
 # -- fixtures -------------------------------------------------------------------------------------------
 def _variant_scenario(src: Path, tmp: Path, changes: dict) -> Path:
-    """A copy of the scenario ``src`` with top-level keys updated (``time`` merged, others replaced)."""
-    data = json.loads(src.read_text())
+    """A copy of the scenario ``src`` (its base scenarios merged in) with top-level keys updated (``time``
+    merged, others replaced)."""
+    data = scenario_document(src)
     for key, value in changes.items():
         data[key] = {**data[key], **value} if key == "time" else value
     out = tmp / src.name
@@ -210,9 +212,10 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
 
 
 #: The engines' metrics (Jacobi) against our master's Gauss-Seidel run at the same step: at most the sum of the
-#: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/master.md, step
-#: convergence), since |J - GS| <= |J - ref| + |GS - ref|.
-STEP_CONVERGENCE = {"steady.json": 0.0022 + 0.0032, "karman.json": 0.0057 + 0.0076}
+#: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/step_convergence.md),
+#: since |J - GS| <= |J - ref| + |GS - ref|. karman.json runs VMM here: its re-measured deviations since the
+#: spindle normalisation (1.09 % GS, 0.68 % Jacobi, on the tail-torque amplitude).
+STEP_CONVERGENCE = {"steady.json": 0.0022 + 0.0032, "karman.json": 0.0109 + 0.0068}
 METRICS = (
     "mean_speed",
     "efficiency_printed",

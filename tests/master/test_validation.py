@@ -7,8 +7,9 @@ import json
 
 import pytest
 
+from cosim.algorithm import derive_order
 from cosim.master import main, run_scenario
-from cosim.scenario import Connection, ScenarioError, derive_order, load_scenario, validate
+from cosim.scenario import Connection, ScenarioError, load_scenario, validate
 
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
@@ -486,7 +487,7 @@ PARAMETER_CASES = [
     (
         "bad value in a start value",
         mutate(**{"components/plant/start/m0": -0.8}),
-        ["components.plant.start.m0: plant.m0: expected a positive value, got -0.8"],
+        ["components.plant.start.m0: plant.m0: expected > 0 kg, got -0.8"],
     ),
     (
         "bad value in one variant only: the message names the variant",
@@ -502,8 +503,8 @@ PARAMETER_CASES = [
         "missing gait table file",
         mutate(**{"components/controller/start/table": "no_such_table.csv"}),
         [
-            "components.controller.start.table: controller.table: expected 'bio', 'robot' or the path of an existing "
-            "table file, got 'no_such_table.csv' (no such file)"
+            "components.controller.start.table: controller.table: expected 'bio', 'robot', 'best_shape' or the path "
+            "of an existing table file, got 'no_such_table.csv' (no such file)"
         ],
     ),
     (
@@ -583,9 +584,9 @@ def test_parameter_problems_are_reported_together_by_check_exit_2(our_fmu_dir, t
     assert main([str(path), "--check", "--fmu-dir", str(our_fmu_dir)]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err == [
-        f"error: {path}: components.plant.start.m0: plant.m0: expected a positive value, got -0.8",
-        f"error: {path}: variants.PM[\"controller.table\"]: controller.table: expected 'bio', 'robot' or the path of "
-        "an existing table file, got 'no_such_table.csv' (no such file)",
+        f"error: {path}: components.plant.start.m0: plant.m0: expected > 0 kg, got -0.8",
+        f"error: {path}: variants.PM[\"controller.table\"]: controller.table: expected 'bio', 'robot', 'best_shape' "
+        "or the path of an existing table file, got 'no_such_table.csv' (no such file)",
         f"error: {path}: variants.VMM[\"controller.mode\"]: controller.mode: expected one of PM, VMM, got 'PMX'",
         f"error: {path}: components.flowfield.start.kind: flowfield.kind: expected one of uniform, karman, recorded, "
         "got 'bogus'",

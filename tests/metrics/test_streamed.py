@@ -12,10 +12,11 @@ import pytest
 import cosim.master
 import cosim.metrics
 import cosim.recorder
+import cosim.run
 from cosim.metrics import compute_metrics, period_averaged_speed, read_csv, resolve_columns
 from cosim.plots import collect_all
 from cosim.recorder import CsvRecorder
-from cosim.streamed import Columns, _vbar_chunks, metrics_from_columns, metrics_from_csv
+from cosim.streamed import Columns, metrics_from_columns, metrics_from_csv, vbar_chunks
 from fmus.plant.model import FishPlantParameters
 
 from .test_plots import SEGMENTS, variant
@@ -102,7 +103,7 @@ def test_period_averaged_speed_in_chunks_is_the_same_double():
     cols = resolve_columns()
     whole = period_averaged_speed(table)
     for rows in CHUNKS:
-        blocks = list(_vbar_chunks(Columns.from_table(table, chunk_rows=rows), cols, "phase", []))
+        blocks = list(vbar_chunks(Columns.from_table(table, chunk_rows=rows), cols, "phase", []))
         index = np.concatenate([b["index"] for b in blocks])
         np.testing.assert_array_equal(index, np.arange(whole.size), err_msg="every sample once, in order")
         np.testing.assert_array_equal(
@@ -162,7 +163,7 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         raise AssertionError("a whole table was built")
 
     with monkeypatch.context() as m:
-        m.setattr(cosim.master, "TableRecorder", forbidden)
+        m.setattr(cosim.run, "TableRecorder", forbidden)
         m.setattr(cosim.recorder, "read_csv", forbidden)
         m.setattr(cosim.metrics, "read_csv", forbidden)
         m.setattr(cosim.metrics, "compute_metrics", forbidden)
@@ -175,9 +176,10 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         "theta10.png",
         "omega21.png",
         "M2.png",
-        "spindle.png",
         "efficiency.png",
-    }
+        "gait_table.png",
+        "power_budget.png",
+    }  # no spindle figure: in PM the spindle does not act
     full = cosim.master.run_scenario(
         tmp_path / "steady.json",
         out=tmp_path / "full",
