@@ -981,35 +981,42 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             yield p, run_point(task)
         return
     import logging
+    import multiprocessing
 
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
-        )
-    try:
-        with Client(scheduler or cluster, set_as_default=False) as client:
-            by_future = {
-                client.submit(run_point, task, pure=False): (p, task) for (p, _), task in zip(todo, tasks, strict=True)
-            }
-            for fut in as_completed(by_future, loop=client.loop):
-                p, task = by_future.pop(fut)
-                try:
-                    rec = fut.result()
-                except Exception as exc:  # the worker died (a crash inside an FMU), the scheduler went away
-                    rec = {
-                        "id": p.id,
-                        "status": "failed",
-                        "segments": None,
-                        "variants": {},
-                        "error": one_line(f"the point's worker failed: {type(exc).__name__}: {exc}"),
-                    }
-                yield p, rec
-    finally:
-        if cluster is not None:
-            cluster.close()
+    with contextlib.ExitStack() as stack:
+        if scheduler is None:
+            # fork, where there is one: a worker starts in a fraction of a second with this process's modules (numpy,
+            # fmpy, the master) already imported, where spawn takes seconds per worker to import them again, and a
+            # script calling run_sweep needs no __main__ guard. Set for the cluster's life: a restarted worker too.
+            if "fork" in multiprocessing.get_all_start_methods():
+                stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": "fork"}))
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            )
+        try:
+            client = stack.enter_context(Client(scheduler or cluster, set_as_default=False, timeout=30))
+        except OSError as exc:
+            raise OSError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        futures = {
+            client.submit(run_point, task, pure=False): (p, task) for (p, _), task in zip(todo, tasks, strict=True)
+        }
+        for fut in as_completed(futures, loop=client.loop):
+            p, task = futures.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as exc:  # the worker died (a crash inside an FMU), the scheduler went away
+                error = one_line(f"the point's worker failed: {type(exc).__name__}: {exc}")
+                rec = {"id": p.id, "status": "failed", "segments": None, "variants": {}, "error": error}
+            yield p, rec
 
 
 # -- the CLI ----------------------------------------------------------------------------------------------

@@ -67,8 +67,7 @@ def cluster(tmp_path: Path):
                         "127.0.0.1",
                         "--nthreads",
                         "1",
-                        "--nworkers",
-                        "1",
+                        "--no-nanny",  # one process per worker: nothing left behind when it is stopped
                         "--no-dashboard",
                     ],
                     cwd=tmp_path,
@@ -87,10 +86,10 @@ def cluster(tmp_path: Path):
             client.wait_for_workers(2, timeout=60)
             assert len(client.scheduler_info()["workers"]) == 2
         yield address
-    finally:
-        for p in procs:
+    finally:  # the workers first: a worker whose scheduler is gone keeps trying to reach it
+        for p in procs[::-1]:
             p.terminate()
-        for p in procs:
+        for p in procs[::-1]:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
