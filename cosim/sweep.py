@@ -81,7 +81,7 @@ class Sweep:
         for axis in self.axes:
             if SCENARIO_AXIS in axis.keys:
                 j = axis.keys.index(SCENARIO_AXIS)
-                return list(dict.fromkeys(v[j] for v in axis.values))
+                return list(dict.fromkeys(Path(v[j]) for v in axis.values))
         return [self.scenario]
 
 
@@ -998,7 +998,7 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
                     n_workers=workers,
                     threads_per_worker=1,
                     processes=True,
-                    dashboard_address=None,
+                    dashboard_address="127.0.0.1:0",  # None would still bind the HTTP port 8787, and warn if taken
                     silence_logs=logging.ERROR,
                 )
             )

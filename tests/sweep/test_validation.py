@@ -127,3 +127,26 @@ def test_the_shipped_example_is_valid(capsys):
     example = REPO / "sweeps" / "example_steady_K2.json"
     assert main([str(example), "--check"]) == 0
     assert capsys.readouterr().err.strip() == f"{example}: valid, 5 points"
+
+
+def test_the_base_scenario_as_an_axis(tmp_path, capsys):
+    # steady vs karman flow, a zip group of set speed and gain, and a third axis: 2 x 2 x 2 points
+    sweep = {
+        "axes": {
+            "scenario": [str(REPO / "steady.json"), str(REPO / "karman.json")],
+            "zip": {"controller.v_ref": [0.3, 0.4], "controller.Kv1": [0.1, 0.2]},
+            "controller.H1": [1.0, 2.0],
+        },
+        "events": [],
+        "time": {"stop": 2.0},
+        "variants": ["VMM"],
+        "metrics": ["mean_speed"],
+    }
+    path = tmp_path / "k.json"
+    path.write_text(json.dumps(sweep), encoding="utf-8")
+    assert main([str(path), "--check"]) == 0
+    assert capsys.readouterr().err.strip() == f"{path}: valid, 8 points"
+    path.write_text(json.dumps({**sweep, "variants": ["PM_open_loop_bio"]}), encoding="utf-8")
+    assert main([str(path), "--check"]) == 2  # steady.json has it, karman.json does not
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: {path}: variants: karman.json has no variant 'PM_open_loop_bio' (it has PM, VMM)"]
