@@ -105,8 +105,10 @@ def _key(path: str, key: str | int) -> str:
 
 
 def _suggest(name: str, known: Iterable[str]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)
-    return f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+    close = [repr(c) for c in difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)]
+    if not close:
+        return ""
+    return f"; did you mean {close[0] if len(close) == 1 else ', '.join(close[:-1]) + ' or ' + close[-1]}?"
 
 
 def _is_number(x: Any) -> bool:

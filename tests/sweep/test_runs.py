@@ -121,3 +121,21 @@ def test_plots_of_one_and_two_axes(write_sweep, tmp_path):
     names = sorted(p.name for p in res.plots)
     assert names == ["M2_amplitude_map.png", "M2_amplitude_vs_controller.H2.png", "M2_amplitude_vs_controller.K2.png"]
     assert all(p.stat().st_size > 10_000 for p in res.plots)
+
+
+def test_a_variant_added_later_runs_alone(write_sweep, tmp_path):
+    out = tmp_path / "o"
+    first = run_sweep(write_sweep({**SMALL, "axes": {"controller.K2": [12.0]}}), out=out, serial=True, plots=False)
+    (point,) = (out / "points").glob("*.json")
+    before = json.loads(point.read_text())["variants"]["PM"]
+    both = run_sweep(
+        write_sweep({**SMALL, "variants": ["PM", "VMM"], "axes": {"controller.K2": [12.0]}}, "b.json"),
+        out=out,
+        serial=True,
+        plots=False,
+    )
+    assert both.ran == 1 and [r["variant"] for r in both.rows] == ["PM", "VMM"]
+    assert both.rows[0] == first.rows[0]
+    after = json.loads(point.read_text())["variants"]
+    assert after["PM"]["wall_time_s"] == before["wall_time_s"]  # kept, not run again
+    assert after["VMM"]["status"] == "ok" and both.rows[1]["M2_amplitude"] != both.rows[0]["M2_amplitude"]
