@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -139,3 +144,33 @@ def test_a_variant_added_later_runs_alone(write_sweep, tmp_path):
     after = json.loads(point.read_text())["variants"]
     assert after["PM"]["wall_time_s"] == before["wall_time_s"]  # kept, not run again
     assert after["VMM"]["status"] == "ok" and both.rows[1]["M2_amplitude"] != both.rows[0]["M2_amplitude"]
+
+
+@pytest.mark.slow
+def test_terminated_sweep_keeps_its_points_and_resumes(write_sweep, tmp_path):
+    path = write_sweep({**SMALL, "time": {"stop": 6.0}, "axes": {"controller.K2": [8.0, 12.0, 16.0]}})
+    out = tmp_path / "o"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim.sweep", str(path), "--out", str(out), "--serial", "--no-plots"],
+        cwd=tmp_path,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "points").glob("*.json")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 143, err
+    assert "sweep [" in err and err.strip().endswith("run the same command to resume")
+    done = len(list((out / "points").glob("*.json")))
+    assert 1 <= done < 3 and len(read_rows(out / "results.csv")) == done
+    resumed = run_sweep(path, out=out, serial=True, plots=False)
+    assert (resumed.ran, resumed.skipped) == (3 - done, done) and resumed.ok
