@@ -203,11 +203,26 @@ def _read_json(path: Path) -> Any:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), [Problem("", f"cannot read: {getattr(exc, 'strerror', None) or exc}")]) from None
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise ScenarioError(
             str(path), [Problem("", f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}")]
         ) from None
+    except _DuplicateKey as exc:  # json would keep the last silently: a second axis of the same key, say
+        raise ScenarioError(str(path), [Problem("", f"key {exc.args[0]!r} appears twice in one object")]) from None
+
+
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
 
 
 def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
@@ -487,6 +502,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     problems: list[Problem] = []
     bases: dict[Path, dict] = {}
     variants: dict[Path, list[str]] = {}
+    reals: set[str] = set()
     where_of = {k: a.where if len(a.keys) == 1 else _key(a.where, k) for a in sweep.axes for k in a.keys}
     values_of = {k: [v[a.keys.index(k)] for v in a.values] for a in sweep.axes for k in a.keys}
     for base in sweep.bases():
@@ -549,6 +565,8 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 if not _type_ok(v.type, value):
                     problems.append(Problem(_key(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
                     break
+            if v.type == "Real":
+                reals.add(key)
         for name in sweep.variants or []:
             if name not in variants[base]:
                 problems.append(
@@ -576,6 +594,10 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                         ]
     if problems:
         raise ScenarioError(sweep.source, problems)
+    for axis in sweep.axes:  # 8 and 8.0 are one value of a Real: one point id, one way in the table
+        axis.values = [
+            tuple(float(x) if k in reals else x for k, x in zip(axis.keys, v, strict=True)) for v in axis.values
+        ]
     return bases, variants
 
 

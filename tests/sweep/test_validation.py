@@ -150,3 +150,25 @@ def test_the_base_scenario_as_an_axis(tmp_path, capsys):
     assert main([str(path), "--check"]) == 2  # steady.json has it, karman.json does not
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"error: {path}: variants: karman.json has no variant 'PM_open_loop_bio' (it has PM, VMM)"]
+
+
+def test_a_key_given_twice_is_rejected(tmp_path, capsys):
+    path = tmp_path / "twice.json"
+    path.write_text(
+        f'{{"scenario": "{REPO / "steady.json"}", "axes": {{"controller.K1": [1.0], "controller.K1": [2.0]}}, '
+        '"metrics": ["mean_speed"]}',
+        encoding="utf-8",
+    )
+    assert main([str(path), "--check"]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {path}: key 'controller.K1' appears twice in one object"
+
+
+def test_whole_numbers_of_a_real_are_floats(write_sweep):
+    from cosim.sweep import expand
+
+    ints = load_sweep(write_sweep({**GOOD, "axes": {"controller.K2": [8, 16]}}))
+    bases, _ = check(ints)
+    floats = load_sweep(write_sweep(GOOD, "f.json"))
+    check(floats)
+    assert [p.id for p in expand(ints, bases)] == [p.id for p in expand(floats, bases)]
+    assert [p.values["controller.K2"] for p in expand(ints, bases)] == [8.0, 16.0]
