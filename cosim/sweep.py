@@ -683,11 +683,10 @@ class SweepResult:
     results_csv: Path
     plots: list[Path] = field(default_factory=list)
     wall_time_s: float = 0.0
-    interrupted: bool = False
 
     @property
     def ok(self) -> bool:
-        return self.failed == 0 and not self.interrupted
+        return self.failed == 0
 
 
 def _write_json(path: Path, obj: Any) -> None:
@@ -866,13 +865,13 @@ def run_sweep(
     out_dir = Path(out) if out is not None else (spec.output or default_out)
     if workers is None or isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ScenarioError(spec.source, [Problem("--workers", f"expected a whole number >= 1, got {workers!r}")])
-    try:
+    bases, variants = check(spec, fmu_dir)
+    points = expand(spec, bases)
+    try:  # after the checks: an invalid sweep leaves no folder behind
         (out_dir / "points").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         where = "--out" if out is not None else "output"
         raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
-    bases, variants = check(spec, fmu_dir)
-    points = expand(spec, bases)
 
     records: dict[str, dict] = {}
     todo: list[tuple[Point, list[str]]] = []
@@ -907,7 +906,6 @@ def run_sweep(
     )
     bar = SweepProgress(total, total - len(todo), stream) if progress else None
     ran = 0
-    interrupted = False
     try:
         for p, rec in _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             earlier = records.get(p.id)
@@ -920,10 +918,7 @@ def run_sweep(
             ran += 1
             if bar is not None:
                 bar.update(rec["status"] != "ok")
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
-    finally:
+    finally:  # also when interrupted: the table of the points finished so far
         if bar is not None:
             bar.close()
         columns, rows = table_rows(spec, points, records, variants)
@@ -945,7 +940,6 @@ def run_sweep(
         out_dir / "results.csv",
         figures,
         time.perf_counter() - t_start,
-        interrupted,
     )
 
 

@@ -79,7 +79,7 @@ def test_cli_exit_2_no_traceback(write_sweep, tmp_path, capsys):
         f"error: {path}: metrics[0]: unknown metric 'efficency_positive'; did you mean 'efficiency_positive'"
     )
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "o" / "points").exists() or not any((tmp_path / "o" / "points").iterdir())
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_bad_json_and_missing_file(tmp_path, capsys):
