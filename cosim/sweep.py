@@ -93,9 +93,8 @@ def metric_names() -> list[str]:
     from .metrics import compute_metrics
 
     seg = compute_metrics({"time": np.array([0.0, 1.0])}, [{"start": 0.0, "stop": 1.0, "v_ref": 0.0}])["segments"][0]
-    per_segment = [k for k, v in seg.items() if k not in ("start", "stop", "v_ref") and not isinstance(v, (dict, list))]
-    per_segment = [k for k in per_segment if k != "window"]
-    return per_segment + list(RUN_METRICS)
+    not_metrics = ("start", "stop", "v_ref", "window", "reasons")  # the segment itself, and what is not a number
+    return [k for k in seg if k not in not_metrics] + list(RUN_METRICS)
 
 
 def _key(path: str, key: str | int) -> str:
