@@ -109,3 +109,14 @@ def test_scheduler_gives_the_serial_numbers(cluster, write_sweep, tmp_path):
     assert len(lines) == 5 and lines[0].startswith("point,controller.K2,variant,segment,v_ref,mean_speed")
     assert all(",ok," in line for line in lines[1:])
     assert len({line.split(",")[5] for line in lines[1:]}) == 4  # K2 changes the speed: not one run four times
+
+
+@pytest.mark.slow
+def test_local_cluster_gives_the_serial_numbers(write_sweep, tmp_path):
+    from cosim.sweep import run_sweep
+
+    path = write_sweep({**SWEEP, "axes": {"controller.K2": [8.0, 24.0]}})
+    local = run_sweep(path, out=tmp_path / "local", workers=2, plots=False)
+    serial = run_sweep(path, out=tmp_path / "serial", serial=True, plots=False)
+    assert (local.total, local.ran, local.failed) == (2, 2, 0)
+    assert local.rows == serial.rows and local.rows[0]["mean_speed"] != local.rows[1]["mean_speed"]
