@@ -1008,7 +1008,9 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             # fork, where there is one: a worker starts in a fraction of a second with this process's modules (numpy,
             # fmpy, the master) already imported, where spawn takes seconds per worker to import them again, and a
             # script calling run_sweep needs no __main__ guard. Set for the cluster's life: a restarted worker too.
-            if "fork" in multiprocessing.get_all_start_methods():
+            # Only over dask's default (spawn): a method chosen in dask's config (forkserver, say) is kept.
+            method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
+            if method == "spawn" and "fork" in multiprocessing.get_all_start_methods():
                 stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": "fork"}))
             cluster = stack.enter_context(
                 LocalCluster(
