@@ -36,9 +36,21 @@ def _safe(name: str) -> str:
 def _label(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:g}"
-    if isinstance(value, list):
-        return "no events" if not value else f"{len(value)} events"
+    if isinstance(value, list):  # an events list
+        if not value:
+            return "no events"
+        text = "; ".join(_event_label(e) for e in value)
+        return text if len(text) <= 40 else text[:39] + "..."
     return str(value)
+
+
+def _event_label(event: Any) -> str:
+    if not isinstance(event, dict):
+        return str(event)
+    sets = event.get("set") if isinstance(event.get("set"), dict) else {}
+    return f"{_label(event.get('time'))} s: " + ", ".join(
+        f"{k.partition('.')[2] or k}={_label(v)}" for k, v in sets.items()
+    )
 
 
 def _positions(values: list[Any]) -> tuple[np.ndarray, list[str] | None]:
@@ -93,19 +105,22 @@ def _hashable(v: Any) -> Any:
     return repr(v) if isinstance(v, (list, dict)) else v
 
 
-def _axis_cells(axis) -> list[tuple]:
+def _axis_shown(axis) -> list[tuple]:
     # the values as results.csv holds them (a scenario path by its file name)
     from .sweep import SCENARIO_AXIS
 
     return [
-        tuple(_hashable(Path(x).name if k == SCENARIO_AXIS else x) for k, x in zip(axis.keys, v, strict=True))
-        for v in axis.values
+        tuple(Path(x).name if k == SCENARIO_AXIS else x for k, x in zip(axis.keys, v, strict=True)) for v in axis.values
     ]
+
+
+def _axis_cells(axis) -> list[tuple]:
+    return [tuple(_hashable(x) for x in v) for v in _axis_shown(axis)]
 
 
 def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) -> Path:
     cells = _axis_cells(axis)
-    xs, ticks = _positions([c[0] for c in cells])
+    xs, ticks = _positions([v[0] for v in _axis_shown(axis)])
     index = {c: j for j, c in enumerate(cells)}
     fig = Figure(figsize=(7.0, 4.2))
     FigureCanvasAgg(fig)
@@ -181,8 +196,8 @@ def _heat_map(rows, metric: str, ax_a, ax_b, out_dir: Path) -> Path:
     for n, (label, z) in enumerate(grids):
         ax = fig.add_subplot(nrow, ncol, n + 1)
         image = ax.imshow(np.ma.masked_invalid(z), origin="lower", aspect="auto", vmin=vmin, vmax=vmax, cmap="viridis")
-        ax.set_xticks(np.arange(len(ca)), [_label(c[0]) for c in ca], fontsize=7, rotation=45)
-        ax.set_yticks(np.arange(len(cb)), [_label(c[0]) for c in cb], fontsize=7)
+        ax.set_xticks(np.arange(len(ca)), [_label(v[0]) for v in _axis_shown(ax_a)], fontsize=7, rotation=45)
+        ax.set_yticks(np.arange(len(cb)), [_label(v[0]) for v in _axis_shown(ax_b)], fontsize=7)
         ax.set_xlabel(ax_a.keys[0])
         ax.set_ylabel(ax_b.keys[0])
         ax.set_title(label, fontsize=9)
