@@ -117,14 +117,15 @@ def test_plots_of_one_and_two_axes(write_sweep, tmp_path):
     path = write_sweep(
         {
             **SMALL,
+            "time": {"stop": 1.0},  # the figures' code, not the numbers: the run's own step count will do
             "variants": ["PM", "VMM"],
-            "metrics": ["M2_amplitude"],
+            "metrics": ["steps"],
             "axes": {"controller.K2": [8.0, 16.0], "controller.H2": [4.0, 9.0]},
         }
     )
     res = run_sweep(path, out=tmp_path / "o", serial=True)
     names = sorted(p.name for p in res.plots)
-    assert names == ["M2_amplitude_map.png", "M2_amplitude_vs_controller.H2.png", "M2_amplitude_vs_controller.K2.png"]
+    assert names == ["steps_map.png", "steps_vs_controller.H2.png", "steps_vs_controller.K2.png"]
     assert all(p.stat().st_size > 10_000 for p in res.plots)
 
 
