@@ -1068,8 +1068,13 @@ class _Terminated(KeyboardInterrupt):
     pass
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated()
+def _on_signal(signum: int, frame: Any) -> None:
+    # Through the master's stop request: during a run in this process (--serial) it is raised at the next macro
+    # step, from the master's code, not inside an FMU's doStep (where pythonfmu would report a fatal error and the
+    # point would be recorded as failed); at once otherwise.
+    from .algorithm import STOP
+
+    STOP.request(_Terminated() if signum == signal.SIGTERM else KeyboardInterrupt())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1086,8 +1091,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {args.workers}", file=err)
         return 2
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            old = signal.getsignal(signum)
+            if signum == signal.SIGINT and old in (signal.SIG_IGN, None):
+                continue  # a background job: Ctrl-C is not for it
+            previous[signum] = old
+            signal.signal(signum, _on_signal)
     from fmus.build import BuildError
 
     try:
@@ -1123,8 +1134,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {one_line(str(exc))}", file=err)
         return 1
     finally:
-        if in_main:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, old in previous.items():
+            signal.signal(signum, old)
     if result.failed:
         print(
             f"error: {result.failed} of {result.total} points failed (status and error in {result.results_csv})",
