@@ -19,9 +19,9 @@ may differ from the in-memory ones in the last bits (relative 1e-12 at most; tes
 Memory stays flat as long as the reference phase advances (a buffer holds about a period); a reference phase
 taken from ``theta10_ref`` crossings (neither a phase nor a frequency recorded) reads the needed columns whole.
 """
+
 from __future__ import annotations
 
-import csv
 import itertools
 import math
 import tempfile
@@ -31,7 +31,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from . import metrics as _m
-from .recorder import _NAME_UNIT
+from .recorder import scan_csv
 
 #: Rows per chunk (about 0.2 MB per chunk for the 25 columns the metrics use).
 CHUNK_ROWS = 1024
@@ -52,8 +52,15 @@ class Columns:
         Number of rows.
     """
 
-    def __init__(self, names: list[str], rows: int, label: str, spool=None, table: dict | None = None,
-                 chunk_rows: int = CHUNK_ROWS):
+    def __init__(
+        self,
+        names: list[str],
+        rows: int,
+        label: str,
+        spool=None,
+        table: dict | None = None,
+        chunk_rows: int = CHUNK_ROWS,
+    ):
         self.names, self.rows, self.label = names, rows, label
         self._spool, self._table, self.chunk_rows = spool, table, chunk_rows
 
@@ -63,56 +70,47 @@ class Columns:
 
         Blank lines and ``#`` comments are skipped; a truncated last row (an interrupted run) is dropped, as by
         :func:`cosim.recorder.read_csv`; any other malformed row raises ``ValueError`` naming its line. The
-        header must be one row of ``name [unit]`` cells.
+        file is read by :func:`cosim.recorder.scan_csv`, block by block.
         """
         path = Path(path)
-        with path.open(newline="") as fh:
-            lines = ((no, line) for no, line in enumerate(fh, start=1)
-                     if line.strip() and not line.lstrip().startswith("#"))
-            try:
-                _, first = next(lines)
-            except StopIteration:
-                raise ValueError(f"{path}: no header") from None
-            delimiter = next((d for d in (",", ";", "\t") if d in first), ",")
-            header = [c.strip() for c in next(csv.reader([first], delimiter=delimiter))]
-            names = [(m.group(1) if (m := _NAME_UNIT.match(c)) else c) for c in header]
-            if len(set(names)) != len(names):
-                raise ValueError(f"{path}: duplicate column names in the header")
-            keep = [j for j, n in enumerate(names) if wanted is None or n in wanted]
-            spool = tempfile.TemporaryFile(prefix="cosim-columns-")
-            rows = 0
-            chunk = list(itertools.islice(lines, chunk_rows))
-            try:
-                while chunk:
-                    nxt = list(itertools.islice(lines, chunk_rows))
-                    arr = _parse(path, chunk, delimiter, len(names), keep, last=not nxt)
-                    spool.write(np.ascontiguousarray(arr, dtype=float).tobytes())
-                    rows += arr.shape[0]
-                    chunk = nxt
-                spool.flush()
-            except OSError as exc:  # e.g. a full temporary folder: say which file and where
-                spool.close()
-                raise OSError(exc.errno, f"{exc.strerror}: writing a temporary copy of columns of {path} "
-                                         f"in {tempfile.gettempdir()}") from None
-            except BaseException:
-                spool.close()
-                raise
-        return cls([names[j] for j in keep], rows, str(path), spool=spool, chunk_rows=chunk_rows)
+        blocks = scan_csv(path, wanted, chunk_rows)  # the one reader (cosim.recorder): its header first
+        names, _units, block = next(blocks)
+        spool = tempfile.TemporaryFile(prefix="cosim-columns-")
+        rows = 0
+        try:
+            while block is not None:
+                spool.write(np.ascontiguousarray(block, dtype=float).tobytes())
+                rows += block.shape[0]
+                block = next(blocks, (None, None, None))[2]
+            spool.flush()
+        except OSError as exc:  # e.g. a full temporary folder: say which file and where
+            spool.close()
+            raise OSError(
+                exc.errno,
+                f"{exc.strerror}: writing a temporary copy of columns of {path} in {tempfile.gettempdir()}",
+            ) from None
+        except BaseException:
+            spool.close()
+            raise
+        finally:
+            blocks.close()
+        return cls(names, rows, str(path), spool=spool, chunk_rows=chunk_rows)
 
     @classmethod
     def from_table(cls, table: dict, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS) -> "Columns":
         """The columns ``wanted`` of an in-memory table, in chunks (for tables and tests)."""
         names = [n for n in table if wanted is None or n in wanted]
         rows = len(next(iter(table.values()))) if table else 0
-        return cls(names, rows, "table", table={n: np.asarray(table[n], dtype=float) for n in names},
-                   chunk_rows=chunk_rows)
+        return cls(
+            names, rows, "table", table={n: np.asarray(table[n], dtype=float) for n in names}, chunk_rows=chunk_rows
+        )
 
     def chunks(self, names: list[str]) -> Iterator[dict[str, np.ndarray]]:
         """Consecutive chunks ``{name: array}`` of the columns ``names`` (all held), covering every row."""
         step = self.chunk_rows
         if self._table is not None:
             for a in range(0, self.rows, step):
-                yield {n: self._table[n][a:a + step] for n in names}
+                yield {n: self._table[n][a : a + step] for n in names}
             return
         idx = [self.names.index(n) for n in names]
         width = len(self.names)
@@ -120,7 +118,7 @@ class Columns:
         for a in range(0, self.rows, step):
             block = np.fromfile(self._spool, dtype=float, count=min(step, self.rows - a) * width)
             block = block.reshape(-1, width)
-            yield {n: block[:, j].copy() for n, j in zip(names, idx)}
+            yield {n: block[:, j].copy() for n, j in zip(names, idx, strict=False)}
 
     def whole(self, names: list[str]) -> dict[str, np.ndarray]:
         """The columns ``names`` in full (for the rare cases that need them all at once)."""
@@ -131,35 +129,6 @@ class Columns:
         if self._spool is not None:
             self._spool.close()
             self._spool = None
-
-
-def _parse(path: Path, chunk: list[tuple[int, str]], delimiter: str, width: int, keep: list[int],
-           last: bool) -> np.ndarray:
-    complete = chunk[-1][1].endswith(("\n", "\r"))
-    if complete or not last:
-        text = [line for _, line in chunk]
-        try:  # fast path: a well-formed chunk (the usual case); the loop below explains failures
-            if all(line.count(delimiter) == width - 1 for line in text):
-                return np.loadtxt(text, delimiter=delimiter, ndmin=2, dtype=float, comments=None, usecols=keep)
-        except ValueError:
-            pass
-    data = []
-    for k, (no, line) in enumerate(chunk):
-        row = next(csv.reader([line], delimiter=delimiter))
-        final = last and k == len(chunk) - 1
-        if final and not complete and any(not c.strip() for c in row):
-            break  # truncated by an interrupted run
-        if len(row) != width:
-            if final:
-                break
-            raise ValueError(f"{path}:{no}: expected {width} fields, got {len(row)}")
-        try:
-            data.append([float(c) if c.strip() else math.nan for c in row])
-        except ValueError:
-            if final:
-                break
-            raise ValueError(f"{path}:{no}: not a number in {row!r}") from None
-    return np.array(data, dtype=float).reshape(-1, width)[:, keep]
 
 
 # -- pass 1: the reference phase and the period boundaries -----------------------------------------------
@@ -203,7 +172,9 @@ class _Phase:
         return out
 
 
-def _phase_kind(present: set[str]) -> str | None:
+def phase_kind(present: set[str]) -> str | None:
+    """Where the reference phase comes from, given the roles a record has: ``"phase"``, else ``"frequency"``
+    (integrated), else None (then only ``theta10_ref`` crossings, which need the whole column)."""
     return "phase" if "phase" in present else "frequency" if "frequency" in present else None
 
 
@@ -217,7 +188,7 @@ def _with_phase(src: Columns, cols: dict[str, str], kind: str, roles: list[str])
         yield chunk
 
 
-def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
+def boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
     """:func:`cosim.metrics.period_boundaries` of the whole record, and its last time [s]."""
     found: list[np.ndarray] = []
     next_k = None
@@ -256,12 +227,12 @@ def _boundaries(src: Columns, cols: dict[str, str], kind: str) -> tuple[np.ndarr
 
 
 # -- the period-averaged speed, half a period of buffer either side ------------------------------------------
-def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
+def vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]) -> Iterator[dict[str, np.ndarray]]:
     """Blocks ``{role: array, "phi", "vbar", "index"}`` of consecutive samples, with the period-averaged speed."""
     buf: dict[str, np.ndarray] | None = None
-    done = 0       # samples of the buffer already handed out
-    offset = 0     # record index of the buffer's first sample
-    carry = 0.0    # cumulative integral of the speed at the last sample read
+    done = 0  # samples of the buffer already handed out
+    offset = 0  # record index of the buffer's first sample
+    carry = 0.0  # cumulative integral of the speed at the last sample read
     t0 = v0 = None
     chunks = _with_phase(src, cols, kind, ["speed"] + roles)
     for c in itertools.chain(chunks, [None]):
@@ -290,7 +261,7 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
         if ready > done:
             idx = np.arange(done, ready)
             if buf["time"].size >= 2:
-                vbar = _m._vbar_at(buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0)
+                vbar = _m.vbar_at(buf["time"], buf["speed"], buf["phi"], buf["cum"], idx, t0, v0)
             else:
                 vbar = np.full(idx.size, np.nan)
             block = {k: buf[k][done:ready] for k in buf}
@@ -310,7 +281,7 @@ def _vbar_chunks(src: Columns, cols: dict[str, str], kind: str, roles: list[str]
 
 # -- pass 2: the per-period works and the steady windows ---------------------------------------------------
 class _WindowAcc:
-    """A steady window's :func:`cosim.metrics._window_stats`, accumulated over the chunks that cover it."""
+    """A steady window's :func:`cosim.metrics.window_stats`, accumulated over the chunks that cover it."""
 
     def __init__(self, ta: float, tz: float, names: list[str], speed: bool):
         self.ta, self.tz, self.names, self.speed = ta, tz, names, speed
@@ -330,16 +301,17 @@ class _WindowAcc:
         t = et[own]
         inner = (t > self.ta) & (t < self.tz)
         tw = [np.array([self.carry[0]]), t[inner]]
-        ys = [[np.array([y0]), e[r][own][inner]] for y0, r in zip(self.carry[1], roles)]
+        ys = [[np.array([y0]), e[r][own][inner]] for y0, r in zip(self.carry[1], roles, strict=False)]
         if et[-1] >= self.tz:
             tw.append(np.array([self.tz]))
-            for y, r in zip(ys, roles):
+            for y, r in zip(ys, roles, strict=False):
                 y.append(np.array([np.interp(self.tz, et, e[r])]))
             self.done = True
         tw = np.concatenate(tw)
         ys = [np.concatenate(y) for y in ys]
-        part = _m._window_stats(tw, dict(zip(self.names, ys)), ys[len(self.names)],
-                                ys[-1] if self.speed else None)
+        part = _m.window_stats(
+            tw, dict(zip(self.names, ys, strict=False)), ys[len(self.names)], ys[-1] if self.speed else None
+        )
         for k, x in part.items():
             if k.endswith("_max"):
                 self.st[k] = max(self.st.get(k, -math.inf), x)
@@ -356,8 +328,9 @@ _WINDOW_ROLES = ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")
 _INTEGRALS = ("useful_work", "work1", "work2", "work1_positive", "work2_positive")
 
 
-def metrics_from_csv(path: str | Path, segments: list[dict], columns: dict[str, str] | None = None,
-                     chunk_rows: int = CHUNK_ROWS) -> dict:
+def metrics_from_csv(
+    path: str | Path, segments: list[dict], columns: dict[str, str] | None = None, chunk_rows: int = CHUNK_ROWS
+) -> dict:
     """:func:`cosim.metrics.compute_metrics` of a result CSV, read in chunks (see the module's notes).
 
     Parameters
@@ -383,14 +356,26 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     present = {r for r, n in cols.items() if n in src.names}
     if "time" not in present:
         raise ValueError(f"{src.label}: no {cols['time']!r} column")
-    kind = _phase_kind(present)
+    kind = phase_kind(present)
     if kind is None or src.rows < 2:  # theta10_ref crossings need the whole column; or too short to matter
         return _m.compute_metrics(src.whole(list(src.names)), segments, columns)
-    tb, t_end = _boundaries(src, cols, kind)
+    tb, t_end = boundaries(src, cols, kind)
     n = max(tb.size - 1, 0)
-    keys = ("start", "stop", "time", "frequency", "mean_speed", "useful_work", "net_joint_work",
-            "positive_joint_work", "useful_work_mean_product", "efficiency_printed", "efficiency_positive",
-            "efficiency_mean_product_printed", "efficiency_mean_product_positive")
+    keys = (
+        "start",
+        "stop",
+        "time",
+        "frequency",
+        "mean_speed",
+        "useful_work",
+        "net_joint_work",
+        "positive_joint_work",
+        "useful_work_mean_product",
+        "efficiency_printed",
+        "efficiency_positive",
+        "efficiency_mean_product_printed",
+        "efficiency_mean_product_positive",
+    )
     periods: dict[str, Any] = {k: np.full(n, np.nan) for k in keys}
     periods["start"], periods["stop"] = tb[:-1].copy(), tb[1:].copy()
     periods["time"] = 0.5 * (periods["start"] + periods["stop"])
@@ -406,8 +391,10 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
             elif mm in present and w in present:
                 power_roles.append((mm, w))
             else:
-                power_roles, why = None, (f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and "
-                                          f"{cols[w]!r} are recorded")
+                power_roles, why = (
+                    None,
+                    (f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and {cols[w]!r} are recorded"),
+                )
                 break
     reasons = []
     if "speed" not in present:
@@ -428,12 +415,19 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
         if stop > start and src.rows >= 2 and t_end > start:
             sel = _m.steady_window(periods, start, stop, stop_effs[idx])
             if sel.size:
-                accs[idx] = _WindowAcc(float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names,
-                                       "speed" in present)
+                accs[idx] = _WindowAcc(
+                    float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names, "speed" in present
+                )
     first_speed: dict[float, float] = {}
     phase_stop: dict[float, float] = {}  # by the segment's effective stop
-    need = [r for r in ["speed", "thrust"] + list(_INTEGRALS if integrals else ())
-            + [r for pr in (power_roles or []) for r in pr] + names if r in present]
+    need = [
+        r
+        for r in ["speed", "thrust"]
+        + list(_INTEGRALS if integrals else ())
+        + [r for pr in (power_roles or []) for r in pr]
+        + names
+        if r in present
+    ]
     need = list(dict.fromkeys(need))
     buf: dict[str, np.ndarray] | None = None
     k = 0
@@ -465,11 +459,14 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
             powers = None
             if integrals:
                 at = [np.interp([ta, tz], bt, buf[r]) for r in _INTEGRALS]
-                integ = (at[0][1] - at[0][0], (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
-                         (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]))
+                integ = (
+                    at[0][1] - at[0][0],
+                    (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
+                    (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]),
+                )
             elif power_roles is not None:
                 powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
-            _m._period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
+            _m.period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
             k += 1
         if c is None:
             break
@@ -487,19 +484,30 @@ def metrics_from_columns(src: Columns, segments: list[dict], columns: dict[str, 
     def steps(requests: list) -> None:
         trackers = []
         for seg, start, stop_eff, step_from, reasons_ in requests:
-            delta = _m._step_setup(seg, "speed" in present, step_from, reasons_)
+            delta = _m.step_setup(seg, "speed" in present, step_from, reasons_)
             if delta is not None:
                 trackers.append(_StepTracker(seg, start, reasons_, step_from, delta, phase_stop[stop_eff]))
         if not trackers:
             return
-        for b in _vbar_chunks(src, cols, kind, []):
+        for b in vbar_chunks(src, cols, kind, []):
             for tr in trackers:
                 tr.feed(b["time"], b["phi"], b["vbar"])
         for tr in trackers:
             tr.finish()
 
-    return _m._assemble(segments, cols, src.rows, t_end, True, kind, periods, set(names) | (
-        {"speed"} if "speed" in present else set()), window, lambda start: first_speed.get(start), steps)
+    return _m.assemble(
+        segments,
+        cols,
+        src.rows,
+        t_end,
+        True,
+        kind,
+        periods,
+        set(names) | ({"speed"} if "speed" in present else set()),
+        window,
+        lambda start: first_speed.get(start),
+        steps,
+    )
 
 
 class _StepTracker:
@@ -520,7 +528,7 @@ class _StepTracker:
         self.settle = None
 
     def feed(self, t: np.ndarray, phi: np.ndarray, vbar: np.ndarray) -> None:
-        sel = (t >= self.start - _m._TIME_EPS) & (phi + math.pi <= self.phase_stop + 1e-9) & np.isfinite(vbar)
+        sel = (t >= self.start - _m.TIME_EPS) & (phi + math.pi <= self.phase_stop + 1e-9) & np.isfinite(vbar)
         tt, vv = t[sel], vbar[sel]
         if not tt.size:
             return
@@ -555,6 +563,17 @@ class _StepTracker:
         self.prev = (float(tt[-1]), float(y[-1]))
 
     def finish(self) -> None:
-        _m._step_result(self.seg, self.start, self.reasons, self.n, self.y0, self.cross.get(_m.RISE_LOW),
-                        self.cross.get(_m.RISE_HIGH), self.peak_y, self.peak_v, self.last_out, self.any_out,
-                        self.settle if not self.last_out else None)
+        _m.step_result(
+            self.seg,
+            self.start,
+            self.reasons,
+            self.n,
+            self.y0,
+            self.cross.get(_m.RISE_LOW),
+            self.cross.get(_m.RISE_HIGH),
+            self.peak_y,
+            self.peak_v,
+            self.last_out,
+            self.any_out,
+            self.settle if not self.last_out else None,
+        )

@@ -1,16 +1,18 @@
 """Each component's docs carry its interface and parameter tables exactly as the model defines them."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
 
-from fmus.doc_tables import MODELS, interface_table, model_class, parameter_table, replacement_marker, replacement_table
+from fmus import COMPONENTS
+from fmus.doc_tables import interface_table, model_class, parameter_table, replacement_marker, replacement_table
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("component", list(MODELS))
+@pytest.mark.parametrize("component", list(COMPONENTS))
 def test_docs_carry_the_models_tables(component):
     model = model_class(component)
     doc = (REPO / "docs" / f"{component}.md").read_text()
@@ -25,15 +27,16 @@ def test_a_pipe_in_a_description_does_not_break_the_table():
     from fmus.plant.model import FishPlantModel
 
     rows = parameter_table(FishPlantModel).splitlines()
-    assert all(row.replace("\\|", "").count("|") == 5 for row in rows)
+    assert all(row.replace("\\|", "").count("|") == 6 for row in rows)
 
 
-@pytest.mark.parametrize("component", list(MODELS))
+@pytest.mark.parametrize("component", list(COMPONENTS))
 def test_interop_doc_carries_the_replacement_interface(component):
     doc = (REPO / "docs" / "interop.md").read_text()
     table = replacement_table(component)
-    assert f"{replacement_marker(component)}\n\n{table}" in doc, \
+    assert f"{replacement_marker(component)}\n\n{table}" in doc, (
         "docs/interop.md: replacement interface table out of date; regenerate with: python -m fmus.doc_tables --write"
+    )
 
 
 def test_replacement_table_lists_what_the_scenarios_set():

@@ -10,6 +10,7 @@ refuses to go on: invalid parameters are logged when the model is built (at the 
 is left), and so is setting a parameter after that (all are ``fixed``); outputs read then are NaN, and every
 ``do_step`` returns ``False`` (fmi2Discard).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -20,13 +21,12 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+import pythonfmu
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from .component import Component
-
-_FMI_TYPE = {bool: Boolean, int: Integer, float: Real, str: String}
+from .component import Component, fmi_type
 
 
 class ComponentSlave(Fmi2Slave):
@@ -51,9 +51,9 @@ class ComponentSlave(Fmi2Slave):
         self._param_values: dict[str, Any] = {}
         for f in dataclasses.fields(cls.Parameters):
             self._param_values[f.name] = f.default
-            fmi_type = _FMI_TYPE[type(f.default)]
+            variable_class = getattr(pythonfmu, fmi_type(f.default))  # pythonfmu.Real, .Integer, ...
             self.register_variable(
-                fmi_type(
+                variable_class(
                     f.name,
                     causality=Fmi2Causality.parameter,
                     variability=Fmi2Variability.fixed,  # the model is built from them once
@@ -185,7 +185,7 @@ class ComponentSlave(Fmi2Slave):
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         try:
-            for vr, value in zip(vrs, values):
+            for vr, value in zip(vrs, values, strict=False):
                 if vr >= self._vr_in and vr < self._vr_out:
                     self._u[vr - self._vr_in] = value
                 elif vr < self._vr_in and isinstance(self.vars[vr], Real):
@@ -217,19 +217,21 @@ class ComponentSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._failed:
-            self.log(f"{self.instance_name}: step from t = {current_time:.6g} s refused after an earlier failure",
-                     Fmi2Status.error)
+            self.log(
+                f"{self.instance_name}: step from t = {current_time:.6g} s refused after an earlier failure",
+                Fmi2Status.error,
+            )
             return False
         try:
             model = self._impl
             if model is None or not self._initialized:
                 raise RuntimeError("doStep called before initialization")
-            bad = [p.name for p, v in zip(type(self).model.INPUTS, self._u) if not math.isfinite(v)]
+            bad = [p.name for p, v in zip(type(self).model.INPUTS, self._u, strict=False) if not math.isfinite(v)]
             if bad:
                 raise ValueError(f"non-finite input {', '.join(bad)} at t = {current_time:.6g} s")
             model.step(current_time, step_size, self._u.copy())
             y = model.outputs(self._u)
-            bad = [p.name for p, v in zip(type(self).model.OUTPUTS, y) if not math.isfinite(v)]
+            bad = [p.name for p, v in zip(type(self).model.OUTPUTS, y, strict=False) if not math.isfinite(v)]
             if bad:
                 raise FloatingPointError(f"non-finite output {', '.join(bad)} at t = {current_time + step_size:.6g} s")
             self._y = y

@@ -1,4 +1,6 @@
-"""The result-CSV reader: both header styles, delimiters, truncated last rows, and metrics after a round trip."""
+"""The result-CSV reader (cosim.recorder.scan_csv, whole or in blocks): both header styles, delimiters, truncated
+last rows, and metrics after a round trip."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +15,9 @@ def write(path, text):
 
 
 def test_one_row_header_with_units_in_brackets(tmp_path):
-    p = write(tmp_path / "a.csv", "time [s],plant.speed [m/s],controller.phase [rad],flag\n"
-                                  "0,0.1,0,1\n0.001,0.2,0.5,0\n")
+    p = write(
+        tmp_path / "a.csv", "time [s],plant.speed [m/s],controller.phase [rad],flag\n0,0.1,0,1\n0.001,0.2,0.5,0\n"
+    )
     table = read_csv(p)
     assert list(table) == ["time", "plant.speed", "controller.phase", "flag"]
     assert table.units == {"time": "s", "plant.speed": "m/s", "controller.phase": "rad", "flag": ""}
@@ -30,7 +33,7 @@ def test_two_row_header_names_then_units(tmp_path):
 
 
 def test_semicolon_comments_blank_lines_and_quotes(tmp_path):
-    p = write(tmp_path / "c.csv", "# produced by a run\n\"time [s]\";\"a.b [N.m]\"\n\n0;1e-3\n# note\n1;-2.5\n")
+    p = write(tmp_path / "c.csv", '# produced by a run\n"time [s]";"a.b [N.m]"\n\n0;1e-3\n# note\n1;-2.5\n')
     table = read_csv(p)
     assert table.units == {"time": "s", "a.b": "N.m"}
     np.testing.assert_array_equal(table["a.b"], [1e-3, -2.5])
@@ -67,11 +70,26 @@ def test_header_only_and_duplicates(tmp_path):
 def test_metrics_survive_the_round_trip(tmp_path, style):
     t = np.arange(0, 8.0 + 5e-4, 1e-3)
     ph = 2 * np.pi * 2.2 * t
-    table = {"time": t, "controller.phase": ph, "plant.speed": 0.4 + 0.1 * np.sin(2 * ph),
-             "plant.theta10": 0.3 * np.sin(ph - 0.5), "controller.theta10_ref": 0.3 * np.sin(ph),
-             "plant.thrust": 1 + np.sin(2 * ph), "plant.power1": 1 + np.sin(ph), "plant.power2": np.cos(ph)}
-    units = {"time": "s", "controller.phase": "rad", "plant.speed": "m/s", "plant.theta10": "rad",
-             "controller.theta10_ref": "rad", "plant.thrust": "N", "plant.power1": "W", "plant.power2": "W"}
+    table = {
+        "time": t,
+        "controller.phase": ph,
+        "plant.speed": 0.4 + 0.1 * np.sin(2 * ph),
+        "plant.theta10": 0.3 * np.sin(ph - 0.5),
+        "controller.theta10_ref": 0.3 * np.sin(ph),
+        "plant.thrust": 1 + np.sin(2 * ph),
+        "plant.power1": 1 + np.sin(ph),
+        "plant.power2": np.cos(ph),
+    }
+    units = {
+        "time": "s",
+        "controller.phase": "rad",
+        "plant.speed": "m/s",
+        "plant.theta10": "rad",
+        "controller.theta10_ref": "rad",
+        "plant.thrust": "N",
+        "plant.power1": "W",
+        "plant.power2": "W",
+    }
     names = list(table)
     if style == "one-row":
         header = ",".join(f"{n} [{units[n]}]" for n in names) + "\n"
@@ -83,3 +101,41 @@ def test_metrics_survive_the_round_trip(tmp_path, style):
     assert back.units == units
     segs = [{"start": 0.0, "stop": 8.0, "v_ref": 0.4}]
     assert compute_metrics(back, segs) == compute_metrics(table, segs)
+
+
+CASES = {
+    "one-row": "time [s],v [m/s],w\n0,1,2\n0.5,,3\n1,2,4\n1.5,3,5\n2,4,6\n",
+    "two-row": "time,v,w\ns,m/s,1\n0,1,2\n1,2,3\n2,3,4\n",
+    "comments": "# a run\ntime [s];v [m/s];w\n\n0;1;2\n# note\n1;2;3\n2;3;4\n",
+    "truncated": "time [s],v [m/s],w\n0,1,2\n1,2,3\n2,3,",
+    "header only": "time [s],v [m/s],w\n",
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("chunk_rows", [1, 2, 1000])
+def test_the_streamed_columns_read_what_read_csv_reads(tmp_path, case, chunk_rows):
+    from cosim.recorder import scan_csv
+    from cosim.streamed import Columns
+
+    p = write(tmp_path / "x.csv", CASES[case])
+    whole = read_csv(p)
+    blocks = list(scan_csv(p, ["time", "w"], chunk_rows=chunk_rows))
+    assert all(names == ["time", "w"] and units == {k: whole.units[k] for k in names} for names, units, _ in blocks)
+    got = np.concatenate([b for _, _, b in blocks])
+    np.testing.assert_array_equal(got, np.column_stack([whole["time"], whole["w"]]).reshape(-1, 2))
+    cols = Columns.from_csv(p, ["v", "time"], chunk_rows=chunk_rows)
+    try:
+        assert cols.names == ["time", "v"] and cols.rows == whole["time"].size
+        back = cols.whole(["time", "v"])
+        np.testing.assert_array_equal(back["v"], whole["v"])
+    finally:
+        cols.close()
+
+
+def test_a_bad_row_in_a_later_block_is_named_by_its_line(tmp_path):
+    from cosim.recorder import scan_csv
+
+    p = write(tmp_path / "bad.csv", "time [s],v [m/s]\n0,1\n1,2\n2,3\n3,x\n4,5\n")
+    with pytest.raises(ValueError, match=r"bad\.csv:5: not a number"):
+        list(scan_csv(p, chunk_rows=2))

@@ -1,8 +1,7 @@
 """The coupled system: FMUs against the same models in-process, and convergence in the communication step."""
+
 from __future__ import annotations
 
-import copy
-import json
 from pathlib import Path
 
 import numpy as np
@@ -10,23 +9,22 @@ import pytest
 
 from cosim.master import run_scenario
 from cosim.recorder import read_csv
+from cosim.scenario import scenario_document
+from fmus import model_reference
 
 REPO = Path(__file__).resolve().parents[2]
-MODELS = {"plant": "fmus.plant.model:FishPlantModel", "controller": "fmus.controller.model:FishControllerModel",
-          "flowfield": "fmus.flowfield.model:FlowFieldModel"}
 
 pytestmark = pytest.mark.slow
 
 
 def _scenario(name: str, *, stop: float, step: float = 1e-3, in_process: bool = False) -> dict:
-    data = json.loads((REPO / name).read_text())
-    data = copy.deepcopy(data)
+    data = scenario_document(REPO / name)  # its base scenarios merged in
     data["time"].update(stop=stop, step=step)
     data["events"] = [e for e in data.get("events", []) if e["time"] < stop]
     if in_process:
         for comp, spec in data["components"].items():
             spec.pop("fmu")
-            spec["model"] = MODELS[comp]
+            spec["model"] = model_reference(comp)
     return data
 
 
@@ -52,18 +50,19 @@ def test_halving_the_communication_step_changes_mean_speed_well_under_one_percen
     # check 10 of the model notes, from each scenario's shipped step (docs/master.md has the full table)
     stop = 8.0
     means = {}
-    for h in (h, h / 2):
-        tables = _run(tmp_path, f"h{h:g}", _scenario(flow, stop=stop, step=h, in_process=True), fmu_dir)
+    for step in (h, h / 2):
+        tables = _run(tmp_path, f"h{step:g}", _scenario(flow, stop=stop, step=step, in_process=True), fmu_dir)
         for variant, table in tables.items():
             # over the same fixed window in both runs: the metrics' window of whole tail beats can differ by a
             # beat when a beat ends within a step of its start, and in the street a beat moves the mean by 4 %
             x = np.interp([stop / 2, stop], table["time"], table["plant.x"])
-            means[(variant, h)] = (x[1] - x[0]) / (stop / 2)
+            means[(variant, step)] = (x[1] - x[0]) / (stop / 2)
     coarse_h, fine_h = sorted({k[1] for k in means}, reverse=True)
     for variant in ("PM", "VMM"):
         coarse, fine = means[(variant, coarse_h)], means[(variant, fine_h)]
-        assert abs(coarse - fine) < 0.01 * fine, (f"{flow} {variant}: mean speed {coarse:.5f} at {coarse_h * 1e3:g} ms, "
-                                                  f"{fine:.5f} at {fine_h * 1e3:g} ms")
+        assert abs(coarse - fine) < 0.01 * fine, (
+            f"{flow} {variant}: mean speed {coarse:.5f} at {coarse_h * 1e3:g} ms, {fine:.5f} at {fine_h * 1e3:g} ms"
+        )
 
 
 @pytest.mark.fmu
