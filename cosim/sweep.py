@@ -496,7 +496,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     FileNotFoundError, ScenarioError
         A missing or invalid base scenario (its problems, at their place in it), or problems of the sweep.
     """
-    from .scenario import validate
+    from .scenario import scenario_document, validate
 
     problems: list[Problem] = []
     bases: dict[Path, dict] = {}
@@ -518,7 +518,8 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                     )
                 ],
             )
-        data = _read_json(base)
+        # with its base scenarios ("extends") merged in: a point's content, and so its id, includes theirs
+        data = scenario_document(base)
         if not isinstance(data, dict):
             raise ScenarioError(str(base), [Problem("", f"expected a JSON object, got {_kind(data)}")])
         bases[base] = data

@@ -172,3 +172,17 @@ def test_whole_numbers_of_a_real_are_floats(write_sweep):
     check(floats)
     assert [p.id for p in expand(ints, bases)] == [p.id for p in expand(floats, bases)]
     assert [p.values["controller.K2"] for p in expand(ints, bases)] == [8.0, 16.0]
+
+
+def test_a_base_that_extends_another_is_merged(write_sweep):
+    # karman.json extends steady.json: a point holds the whole merged scenario, so its id covers steady.json too
+    from cosim.scenario import scenario_document
+    from cosim.sweep import expand
+
+    spec = load_sweep(write_sweep({**GOOD, "scenario": str(REPO / "karman.json"), "variants": ["VMM"]}))
+    bases, variants = check(spec)
+    assert variants[REPO / "karman.json"] == ["PM", "VMM"]
+    (point, _) = expand(spec, bases)
+    merged = scenario_document(REPO / "karman.json")
+    assert "extends" not in point.data and point.data["connections"] == merged["connections"]
+    assert point.data["time"]["step"] == 0.001 and point.data["components"]["controller"]["start"]["K2"] == 8.0
