@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, TextIO
 
-from .scenario import Problem, ScenarioError, one_line, report_input_error
+from .scenario import Problem, ScenarioError, key_path, one_line, report_input_error
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
 SCENARIO_AXIS, EVENTS_AXIS = "scenario", "events"
@@ -97,12 +97,6 @@ def metric_names() -> list[str]:
     return [k for k in seg if k not in not_metrics] + list(RUN_METRICS)
 
 
-def _key(path: str, key: str | int) -> str:
-    if isinstance(key, int):
-        return f"{path}[{key}]"
-    return f"{path}[{json.dumps(key)}]" if not key.isidentifier() else (f"{path}.{key}" if path else key)
-
-
 def _suggest(name: str, known: Iterable[str]) -> str:
     close = [repr(c) for c in difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)]
     if not close:
@@ -123,7 +117,7 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         bad = [j for j, v in enumerate(spec) if not _value_shape_ok(key, v)]
         if bad:
             j = bad[0]
-            problems.append(Problem(_key(where, j), f"expected {_value_kind(key)}, got {json.dumps(spec[j])}"))
+            problems.append(Problem(key_path(where, j), f"expected {_value_kind(key)}, got {json.dumps(spec[j])}"))
             return None
         return list(spec)
     if isinstance(spec, dict):
@@ -134,7 +128,7 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         for k in unknown:
             problems.append(
                 Problem(
-                    _key(where, k),
+                    key_path(where, k),
                     f"unknown key{_suggest(k, ('start', 'stop', 'num'))} "
                     '(a grid is {"start": a, "stop": b, "num": n})',
                 )
@@ -148,10 +142,12 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         ok = True
         for k, v in (("start", a), ("stop", b)):
             if not _is_number(v) or not math.isfinite(v):
-                problems.append(Problem(_key(where, k), f"expected a finite number, got {json.dumps(v)}"))
+                problems.append(Problem(key_path(where, k), f"expected a finite number, got {json.dumps(v)}"))
                 ok = False
         if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            problems.append(Problem(_key(where, "num"), f"expected a whole number of values >= 1, got {json.dumps(n)}"))
+            problems.append(
+                Problem(key_path(where, "num"), f"expected a whole number of values >= 1, got {json.dumps(n)}")
+            )
             ok = False
         if not ok:
             return None
@@ -251,7 +247,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     for k in data:
         if k not in SWEEP_KEYS:
             problems.append(
-                Problem(_key("", k), f"unknown key{_suggest(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})")
+                Problem(key_path("", k), f"unknown key{_suggest(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})")
             )
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -277,11 +273,11 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
         return True
 
     for key, spec in raw_axes.items():
-        where = _key("axes", key)
+        where = key_path("axes", key)
         if key == "zip":
             groups = spec if isinstance(spec, list) else [spec]
             for g, group in enumerate(groups):
-                gwhere = _key(where, g) if isinstance(spec, list) else where
+                gwhere = key_path(where, g) if isinstance(spec, list) else where
                 if not isinstance(group, dict) or not group:
                     problems.append(
                         Problem(
@@ -294,7 +290,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                     continue
                 columns, lengths = [], {}
                 for k, s in group.items():
-                    kw = _key(gwhere, k)
+                    kw = key_path(gwhere, k)
                     if not add(k, kw):
                         continue
                     vals = _axis_values(s, kw, k, problems)
@@ -359,7 +355,8 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                 if k != "stop":
                     problems.append(
                         Problem(
-                            _key("time", k), f"unknown key{_suggest(k, ('stop',))}; a sweep overrides only time.stop"
+                            key_path("time", k),
+                            f"unknown key{_suggest(k, ('stop',))}; a sweep overrides only time.stop",
                         )
                     )
             if "stop" in t:
@@ -391,7 +388,9 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     for j, m in enumerate(metrics):
         if m not in known:
             problems.append(
-                Problem(_key("metrics", j), f"unknown metric {m!r}{_suggest(m, known)} (docs/metrics.md lists them)")
+                Problem(
+                    key_path("metrics", j), f"unknown metric {m!r}{_suggest(m, known)} (docs/metrics.md lists them)"
+                )
             )
     if len(set(metrics)) < len(metrics):
         problems.append(Problem("metrics", "a metric is named more than once"))
@@ -502,7 +501,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     bases: dict[Path, dict] = {}
     variants: dict[Path, list[str]] = {}
     reals: set[str] = set()
-    where_of = {k: a.where if len(a.keys) == 1 else _key(a.where, k) for a in sweep.axes for k in a.keys}
+    where_of = {k: a.where if len(a.keys) == 1 else key_path(a.where, k) for a in sweep.axes for k in a.keys}
     values_of = {k: [v[a.keys.index(k)] for v in a.values] for a in sweep.axes for k in a.keys}
     for base in sweep.bases():
         if not base.is_file():
@@ -563,7 +562,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 continue
             for j, value in enumerate(values_of[key]):
                 if not _type_ok(v.type, value):
-                    problems.append(Problem(_key(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
+                    problems.append(Problem(key_path(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
                     break
             if v.type == "Real":
                 reals.add(key)
@@ -588,7 +587,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                         )
                     except ScenarioError as exc:
                         problems += [
-                            Problem(_key(where_of[EVENTS_AXIS], j), f"{p.where}: {p.what}")
+                            Problem(key_path(where_of[EVENTS_AXIS], j), f"{p.where}: {p.what}")
                             for p in exc.problems
                             if p.where.startswith("events")
                         ]
