@@ -188,3 +188,30 @@ def apply_options(
             Problem("--variant", f"{', '.join(map(repr, repeated))} given more than once; each variant runs once")
         )
     return problems
+
+
+def plant_parameters(
+    scn: Scenario,
+    interfaces: dict[str, Interface],
+    variant: dict | None = None,
+    names: tuple[str, ...] = ("rho", "C0", "A0"),
+) -> dict | None:
+    """The plant's parameters ``names`` in force for a variant (its start values after the scenario's and the
+    variant's settings), from the component whose ``speed`` the metrics read; None if one is missing."""
+    from .metrics import DEFAULT_COLUMNS
+
+    comp = DEFAULT_COLUMNS["speed"].partition(".")[0]
+    if comp not in scn.components or comp not in interfaces:
+        return None
+    values = {}
+    for name in names:
+        var = interfaces[comp].variables.get(name)
+        value = scn.components[comp].start.get(name, var.start if var is not None else None)
+        value = (variant or {}).get((comp, name), value)
+        try:  # an FMU's model description gives its start values as text
+            values[name] = float(value) if not isinstance(value, bool) else math.nan
+        except (TypeError, ValueError):
+            return None
+        if not math.isfinite(values[name]):
+            return None
+    return values

@@ -42,6 +42,7 @@ from .table import BEST_SHAPE_TABLE, ROBOT_TABLE, LookupTable, bio_table, read_t
 MODES = ("PM", "VMM")
 PLACEMENTS = ("reference", "torque", "none")
 SPINDLES = ("fuzzy", "hasan")
+NORMALISATIONS = ("followed", "given")
 GAIT_UPDATES = ("beat", "step")
 #: The shipped table files by name of the ``table`` parameter (besides 'bio', computed, and a file path).
 _TABLE_FILES = {"robot": ROBOT_TABLE, "best_shape": BEST_SHAPE_TABLE}
@@ -202,6 +203,12 @@ class FishControllerParameters:
         min=0.0,
         min_exclusive=True,
     )
+    spindle_normalisation: str = parameter(
+        "followed",
+        "",
+        "Amplitude that normalises the fuzzy spindle's inputs: 'followed' (the d(s)-filtered reference's, "
+        "|d(j 2 pi f)| a A_i, which the joint tracks) or 'given' (the Eq. 2 amplitude a A_i before d(s)).",
+    )
     hasan_b: float = parameter(
         1.0,
         "1/s",
@@ -240,6 +247,11 @@ class FishControllerParameters:
             )
         if self.spindle not in SPINDLES:
             raise ValueError(f"spindle: expected one of {', '.join(SPINDLES)}, got {self.spindle!r}")
+        if self.spindle_normalisation not in NORMALISATIONS:
+            raise ValueError(
+                f"spindle_normalisation: expected one of {', '.join(NORMALISATIONS)}, "
+                f"got {self.spindle_normalisation!r}"
+            )
         if self.gait_update not in GAIT_UPDATES:
             raise ValueError(f"gait_update: expected one of {', '.join(GAIT_UPDATES)}, got {self.gait_update!r}")
         if self.v_cmd_max <= self.v_cmd_min:
@@ -397,6 +409,7 @@ class FishControllerModel(Component):
         self._torque_filter = p.filter_placement == "torque"
         self._ref_filter = p.filter_placement == "reference"
         self._per_beat = p.gait_update == "beat" and self._table is not None
+        self._follow_gain = p.spindle_normalisation == "followed" and self._ref_filter
 
     def initialize(self, t0: float, u: np.ndarray) -> None:
         """State at ``t0`` [s]: phase 0, integrator 0, filters at rest at the measured angles and speed."""
@@ -501,6 +514,11 @@ class FishControllerModel(Component):
         if self._fuzzy is not None:
             sa = max(a, p.fuzzy_min_amplitude)
             wn = _TWO_PI * max(f, p.fuzzy_min_frequency)
+            if self._follow_gain:
+                # the joint follows the d(s)-filtered reference, whose amplitude is |d(j w)| a A_i: normalised by
+                # it, angle and velocity span about +-1 over a beat (by a A_i only +-0.54 at 2.5 Hz)
+                wt = wn * p.tau_ed
+                sa /= math.sqrt(1.0 + wt * wt)
             s1, s2 = sa * p.A1, sa * p.A2
             e1 = self._fuzzy(th1 / s1, om1 / (wn * s1)) if s1 > 0 else 0.0
             e2 = self._fuzzy(th2 / s2, om2 / (wn * s2)) if s2 > 0 else 0.0
@@ -513,7 +531,7 @@ class FishControllerModel(Component):
         rv, re = self._rate_factors
         de1 = de2 = 0.0
         if p.spindle_tau > 0:
-            e1, e2 = self._ef1, self._ef2  # the low-passed feedback; step() feeds it the raw values
+            e1, e2 = (self._ef1, self._ef2)  # the low-passed feedback; step() feeds it the raw values
             de1, de2 = re * (e1_raw - e1), re * (e2_raw - e2)
         dvf = rv * (speed - self._vf)
         # stiffness bracket of Eq. 24 and its rate; PM is the same with H = Kv = 0

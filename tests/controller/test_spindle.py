@@ -163,3 +163,38 @@ def test_hasan_reflex_delay_interpolates_between_steps():
     sp, t, r, e = _delay_run(7e-4, 500)
     k = t >= 0.03 + 7e-4
     np.testing.assert_allclose(e[k], np.interp(t[k] - 0.03, t, r) - sp.r_rest, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "placement, normalisation, followed",
+    [
+        ("reference", "followed", True),  # the joint follows d(s) of Eq. 2: inputs normalised by |d(j w)| a A
+        ("reference", "given", False),  # by the Eq. 2 amplitude a A: the inputs span only |d(j w)|
+        ("none", "followed", True),  # no filter: the followed reference is Eq. 2 itself
+    ],
+)
+def test_fuzzy_inputs_span_plus_minus_one_on_the_followed_reference(placement, normalisation, followed):
+    f, a, tau = 2.5, 0.8, 0.1
+    p = FishControllerParameters(
+        mode="VMM",
+        open_loop_frequency=f,
+        open_loop_amplitude=a,
+        spindle_tau=0.0,
+        tau_ed=tau,
+        filter_placement=placement,
+        spindle_normalisation=normalisation,
+    )
+    model = FishControllerModel(p)
+    model.initialize(0.0, model.default_inputs())
+    w = 2 * math.pi * f
+    gain = abs(1.0 / (1.0 + 1j * w * tau)) if placement == "reference" else 1.0  # |d(j w)|
+    scale = 1.0 if followed else gain  # the normalised amplitude the spindle sees
+    fuzzy = FuzzySpindle()
+    for psi in np.linspace(0.0, 2 * math.pi, 17):
+        # both joints exactly on the steady response to their reference (any phase offset: e is memoryless)
+        th1, th2 = (gain * a * p.A1 * math.sin(psi), gain * a * p.A2 * math.sin(psi + 0.3))
+        om1, om2 = (gain * a * p.A1 * w * math.cos(psi), gain * a * p.A2 * w * math.cos(psi + 0.3))
+        y = model.outputs(np.array([0.4, 0.4, th1, th2, om1, om2]))
+        e1, e2 = y[4], y[5]
+        assert e1 == pytest.approx(fuzzy(scale * math.sin(psi), scale * math.cos(psi)), abs=1e-12)
+        assert e2 == pytest.approx(fuzzy(scale * math.sin(psi + 0.3), scale * math.cos(psi + 0.3)), abs=1e-12)

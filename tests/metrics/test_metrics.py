@@ -171,7 +171,7 @@ def test_first_order_step_response(dv):
     assert seg["rise_time"] == pytest.approx(T * math.log(9.0), abs=2 * res * T / 0.1 + 1e-6), seg["rise_time"]
     assert seg["rise_time"] == pytest.approx(2.197 * T, abs=1e-3)
     assert seg["settling_time"] == pytest.approx(T * math.log(20.0), abs=shift + res * T / 0.05 + 1e-6)
-    assert seg["overshoot"] == pytest.approx(0.0, abs=100 * res + 1e-6)
+    assert seg["overshoot"] == pytest.approx(0.0, abs=res + 1e-8)
     assert seg["step_to"] == pytest.approx(v0 + dv, abs=1e-6)
 
 
@@ -184,7 +184,12 @@ def test_first_order_rise_from_rest_in_first_segment():
     assert seg["step_from"] == 0.0
     # final value = mean over [10, 20]: dv (1 - T (e^-5 - e^-10) / 10); use it as the oracle's 100 %
     final = dv * (1 - T * (math.exp(-10 / T) - math.exp(-20 / T)) / 10)
-    assert seg["mean_speed"] == pytest.approx(final, rel=1e-7)
+    assert seg["step_to"] == pytest.approx(final, rel=1e-7)
+    # the steady window starts where the speed settled: its mean is that of the closed form over it
+    ta, tz = seg["window"]
+    assert seg["mean_speed"] == pytest.approx(
+        dv * (1 - T * (math.exp(-ta / T) - math.exp(-tz / T)) / (tz - ta)), rel=1e-7
+    )
     a = final / dv
     exact = T * math.log((1 - 0.1 * a) / (1 - 0.9 * a))
     assert seg["rise_time"] == pytest.approx(exact, abs=2 * res * T / 0.1 + 1e-6), seg["rise_time"]
@@ -199,11 +204,11 @@ def test_second_order_overshoot():
     table = base_table(t, fv, ph, **{"plant.speed": v0 + dv * y + ripple(ph)})
     segs = [{"start": 0.0, "stop": t_step, "v_ref": v0}, {"start": t_step, "stop": 25.0, "v_ref": v0 + dv}]
     seg = compute_metrics(table, segs)["segments"][1]
-    os_exact = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    os_exact = math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))  # a fraction of the step
     # averaging over P = 1/f attenuates the peak by about wn^2 P^2 / 24; allow twice that plus the ripple residual
-    tol = os_exact * wn**2 / f**2 / 12 + 100 * ripple_residual_bound(f, DT) / dv
+    tol = os_exact * wn**2 / f**2 / 12 + ripple_residual_bound(f, DT) / dv
     assert seg["overshoot"] == pytest.approx(os_exact, abs=tol), (seg["overshoot"], os_exact)
-    assert seg["peak_speed"] == pytest.approx(v0 + dv * (1 + os_exact / 100), abs=tol * dv / 100 + 1e-9)
+    assert seg["peak_speed"] == pytest.approx(v0 + dv * (1 + os_exact), abs=tol * dv + 1e-9)
     # settling oracle: last exit from the +-5 % band of the raw closed form, found by brute force on a fine grid
     ss = np.linspace(0.0, 20.0, 2_000_001)
     yy = 1 - np.exp(-zeta * wn * ss) * (np.cos(wd * ss) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * ss))
@@ -231,7 +236,14 @@ def test_constant_signals_give_exact_efficiency():
     seg = res["segments"][0]
     assert seg["efficiency_printed"] == pytest.approx(F * v / (P1 + P2), rel=1e-12)
     assert seg["efficiency_positive"] == pytest.approx(F * v / P1, rel=1e-12)
-    assert seg["useful_work"] == pytest.approx(F * v * 5.0, rel=1e-9)  # 10 whole periods in [5, 10]
+    # the speed is on its set point from the start: the window starts at the floor, a tenth of the segment
+    assert seg["window"] == pytest.approx([1.0, 10.0], abs=1e-9)
+    assert seg["window_rule"] == "floor"
+    assert seg["useful_work"] == pytest.approx(F * v * 9.0, rel=1e-9)  # 18 whole periods in [1, 10]
+    assert seg["positive_joint_power"] == pytest.approx(P1, rel=1e-12)
+    assert seg["net_joint_power"] == pytest.approx(P1 + P2, rel=1e-12)
+    assert seg["mean_thrust"] == pytest.approx(F, rel=1e-12)
+    assert seg["mean_thrust_x_mean_speed"] == pytest.approx(F * v, rel=1e-12)
     series = res["efficiency_series"]
     assert len(series["time"]) == 20  # boundaries at k / 2 s, k = 0 .. 20 (the last one ends the record)
     np.testing.assert_allclose(series["efficiency_printed"], F * v / (P1 + P2), rtol=1e-12)
