@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, TextIO
 
-from .scenario import Problem, ScenarioError, one_line, report_input_error
+from .scenario import Problem, ScenarioError, key_path, one_line, report_input_error
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
 SCENARIO_AXIS, EVENTS_AXIS = "scenario", "events"
@@ -93,20 +93,15 @@ def metric_names() -> list[str]:
     from .metrics import compute_metrics
 
     seg = compute_metrics({"time": np.array([0.0, 1.0])}, [{"start": 0.0, "stop": 1.0, "v_ref": 0.0}])["segments"][0]
-    per_segment = [k for k, v in seg.items() if k not in ("start", "stop", "v_ref") and not isinstance(v, (dict, list))]
-    per_segment = [k for k in per_segment if k != "window"]
-    return per_segment + list(RUN_METRICS)
-
-
-def _key(path: str, key: str | int) -> str:
-    if isinstance(key, int):
-        return f"{path}[{key}]"
-    return f"{path}[{json.dumps(key)}]" if not key.isidentifier() else (f"{path}.{key}" if path else key)
+    not_metrics = ("start", "stop", "v_ref", "window", "reasons")  # the segment itself, and what is not a number
+    return [k for k in seg if k not in not_metrics] + list(RUN_METRICS)
 
 
 def _suggest(name: str, known: Iterable[str]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)
-    return f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+    close = [repr(c) for c in difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)]
+    if not close:
+        return ""
+    return f"; did you mean {close[0] if len(close) == 1 else ', '.join(close[:-1]) + ' or ' + close[-1]}?"
 
 
 def _is_number(x: Any) -> bool:
@@ -122,7 +117,7 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         bad = [j for j, v in enumerate(spec) if not _value_shape_ok(key, v)]
         if bad:
             j = bad[0]
-            problems.append(Problem(_key(where, j), f"expected {_value_kind(key)}, got {json.dumps(spec[j])}"))
+            problems.append(Problem(key_path(where, j), f"expected {_value_kind(key)}, got {json.dumps(spec[j])}"))
             return None
         return list(spec)
     if isinstance(spec, dict):
@@ -133,7 +128,7 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         for k in unknown:
             problems.append(
                 Problem(
-                    _key(where, k),
+                    key_path(where, k),
                     f"unknown key{_suggest(k, ('start', 'stop', 'num'))} "
                     '(a grid is {"start": a, "stop": b, "num": n})',
                 )
@@ -147,10 +142,12 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         ok = True
         for k, v in (("start", a), ("stop", b)):
             if not _is_number(v) or not math.isfinite(v):
-                problems.append(Problem(_key(where, k), f"expected a finite number, got {json.dumps(v)}"))
+                problems.append(Problem(key_path(where, k), f"expected a finite number, got {json.dumps(v)}"))
                 ok = False
         if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            problems.append(Problem(_key(where, "num"), f"expected a whole number of values >= 1, got {json.dumps(n)}"))
+            problems.append(
+                Problem(key_path(where, "num"), f"expected a whole number of values >= 1, got {json.dumps(n)}")
+            )
             ok = False
         if not ok:
             return None
@@ -201,11 +198,26 @@ def _read_json(path: Path) -> Any:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), [Problem("", f"cannot read: {getattr(exc, 'strerror', None) or exc}")]) from None
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise ScenarioError(
             str(path), [Problem("", f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}")]
         ) from None
+    except _DuplicateKey as exc:  # json would keep the last silently: a second axis of the same key, say
+        raise ScenarioError(str(path), [Problem("", f"key {exc.args[0]!r} appears twice in one object")]) from None
+
+
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
 
 
 def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
@@ -235,7 +247,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     for k in data:
         if k not in SWEEP_KEYS:
             problems.append(
-                Problem(_key("", k), f"unknown key{_suggest(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})")
+                Problem(key_path("", k), f"unknown key{_suggest(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})")
             )
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -261,11 +273,11 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
         return True
 
     for key, spec in raw_axes.items():
-        where = _key("axes", key)
+        where = key_path("axes", key)
         if key == "zip":
             groups = spec if isinstance(spec, list) else [spec]
             for g, group in enumerate(groups):
-                gwhere = _key(where, g) if isinstance(spec, list) else where
+                gwhere = key_path(where, g) if isinstance(spec, list) else where
                 if not isinstance(group, dict) or not group:
                     problems.append(
                         Problem(
@@ -278,7 +290,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                     continue
                 columns, lengths = [], {}
                 for k, s in group.items():
-                    kw = _key(gwhere, k)
+                    kw = key_path(gwhere, k)
                     if not add(k, kw):
                         continue
                     vals = _axis_values(s, kw, k, problems)
@@ -343,7 +355,8 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                 if k != "stop":
                     problems.append(
                         Problem(
-                            _key("time", k), f"unknown key{_suggest(k, ('stop',))}; a sweep overrides only time.stop"
+                            key_path("time", k),
+                            f"unknown key{_suggest(k, ('stop',))}; a sweep overrides only time.stop",
                         )
                     )
             if "stop" in t:
@@ -375,7 +388,9 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     for j, m in enumerate(metrics):
         if m not in known:
             problems.append(
-                Problem(_key("metrics", j), f"unknown metric {m!r}{_suggest(m, known)} (docs/metrics.md lists them)")
+                Problem(
+                    key_path("metrics", j), f"unknown metric {m!r}{_suggest(m, known)} (docs/metrics.md lists them)"
+                )
             )
     if len(set(metrics)) < len(metrics):
         problems.append(Problem("metrics", "a metric is named more than once"))
@@ -480,12 +495,13 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     FileNotFoundError, ScenarioError
         A missing or invalid base scenario (its problems, at their place in it), or problems of the sweep.
     """
-    from .scenario import validate
+    from .scenario import scenario_document, validate
 
     problems: list[Problem] = []
     bases: dict[Path, dict] = {}
     variants: dict[Path, list[str]] = {}
-    where_of = {k: a.where if len(a.keys) == 1 else _key(a.where, k) for a in sweep.axes for k in a.keys}
+    reals: set[str] = set()
+    where_of = {k: a.where if len(a.keys) == 1 else key_path(a.where, k) for a in sweep.axes for k in a.keys}
     values_of = {k: [v[a.keys.index(k)] for v in a.values] for a in sweep.axes for k in a.keys}
     for base in sweep.bases():
         if not base.is_file():
@@ -501,7 +517,8 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                     )
                 ],
             )
-        data = _read_json(base)
+        # with its base scenarios ("extends") merged in: a point's content, and so its id, includes theirs
+        data = scenario_document(base)
         if not isinstance(data, dict):
             raise ScenarioError(str(base), [Problem("", f"expected a JSON object, got {_kind(data)}")])
         bases[base] = data
@@ -545,8 +562,10 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 continue
             for j, value in enumerate(values_of[key]):
                 if not _type_ok(v.type, value):
-                    problems.append(Problem(_key(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
+                    problems.append(Problem(key_path(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
                     break
+            if v.type == "Real":
+                reals.add(key)
         for name in sweep.variants or []:
             if name not in variants[base]:
                 problems.append(
@@ -568,12 +587,16 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                         )
                     except ScenarioError as exc:
                         problems += [
-                            Problem(_key(where_of[EVENTS_AXIS], j), f"{p.where}: {p.what}")
+                            Problem(key_path(where_of[EVENTS_AXIS], j), f"{p.where}: {p.what}")
                             for p in exc.problems
                             if p.where.startswith("events")
                         ]
     if problems:
         raise ScenarioError(sweep.source, problems)
+    for axis in sweep.axes:  # 8 and 8.0 are one value of a Real: one point id, one way in the table
+        axis.values = [
+            tuple(float(x) if k in reals else x for k, x in zip(axis.keys, v, strict=True)) for v in axis.values
+        ]
     return bases, variants
 
 
@@ -659,11 +682,10 @@ class SweepResult:
     results_csv: Path
     plots: list[Path] = field(default_factory=list)
     wall_time_s: float = 0.0
-    interrupted: bool = False
 
     @property
     def ok(self) -> bool:
-        return self.failed == 0 and not self.interrupted
+        return self.failed == 0
 
 
 def _write_json(path: Path, obj: Any) -> None:
@@ -842,13 +864,13 @@ def run_sweep(
     out_dir = Path(out) if out is not None else (spec.output or default_out)
     if workers is None or isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ScenarioError(spec.source, [Problem("--workers", f"expected a whole number >= 1, got {workers!r}")])
-    try:
+    bases, variants = check(spec, fmu_dir)
+    points = expand(spec, bases)
+    try:  # after the checks: an invalid sweep leaves no folder behind
         (out_dir / "points").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         where = "--out" if out is not None else "output"
         raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
-    bases, variants = check(spec, fmu_dir)
-    points = expand(spec, bases)
 
     records: dict[str, dict] = {}
     todo: list[tuple[Point, list[str]]] = []
@@ -883,7 +905,6 @@ def run_sweep(
     )
     bar = SweepProgress(total, total - len(todo), stream) if progress else None
     ran = 0
-    interrupted = False
     try:
         for p, rec in _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             earlier = records.get(p.id)
@@ -896,10 +917,7 @@ def run_sweep(
             ran += 1
             if bar is not None:
                 bar.update(rec["status"] != "ok")
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
-    finally:
+    finally:  # also when interrupted: the table of the points finished so far
         if bar is not None:
             bar.close()
         columns, rows = table_rows(spec, points, records, variants)
@@ -921,7 +939,6 @@ def run_sweep(
         out_dir / "results.csv",
         figures,
         time.perf_counter() - t_start,
-        interrupted,
     )
 
 
@@ -981,35 +998,44 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             yield p, run_point(task)
         return
     import logging
+    import multiprocessing
 
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
-        )
-    try:
-        with Client(scheduler or cluster, set_as_default=False) as client:
-            by_future = {
-                client.submit(run_point, task, pure=False): (p, task) for (p, _), task in zip(todo, tasks, strict=True)
-            }
-            for fut in as_completed(by_future, loop=client.loop):
-                p, task = by_future.pop(fut)
-                try:
-                    rec = fut.result()
-                except Exception as exc:  # the worker died (a crash inside an FMU), the scheduler went away
-                    rec = {
-                        "id": p.id,
-                        "status": "failed",
-                        "segments": None,
-                        "variants": {},
-                        "error": one_line(f"the point's worker failed: {type(exc).__name__}: {exc}"),
-                    }
-                yield p, rec
-    finally:
-        if cluster is not None:
-            cluster.close()
+    with contextlib.ExitStack() as stack:
+        if scheduler is None:
+            # fork, where there is one: a worker starts in a fraction of a second with this process's modules (numpy,
+            # fmpy, the master) already imported, where spawn takes seconds per worker to import them again, and a
+            # script calling run_sweep needs no __main__ guard. Set for the cluster's life: a restarted worker too.
+            # Only over dask's default (spawn): a method chosen in dask's config (forkserver, say) is kept.
+            method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
+            if method == "spawn" and "fork" in multiprocessing.get_all_start_methods():
+                stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": "fork"}))
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address="127.0.0.1:0",  # None would still bind the HTTP port 8787, and warn if taken
+                    silence_logs=logging.ERROR,
+                )
+            )
+        try:
+            client = stack.enter_context(Client(scheduler or cluster, set_as_default=False, timeout=30))
+        except OSError as exc:
+            raise OSError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        futures = {
+            client.submit(run_point, task, pure=False): (p, task) for (p, _), task in zip(todo, tasks, strict=True)
+        }
+        for fut in as_completed(futures, loop=client.loop):
+            p, task = futures.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as exc:  # the worker died (a crash inside an FMU), the scheduler went away
+                error = one_line(f"the point's worker failed: {type(exc).__name__}: {exc}")
+                rec = {"id": p.id, "status": "failed", "segments": None, "variants": {}, "error": error}
+            yield p, rec
 
 
 # -- the CLI ----------------------------------------------------------------------------------------------
@@ -1042,8 +1068,13 @@ class _Terminated(KeyboardInterrupt):
     pass
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated()
+def _on_signal(signum: int, frame: Any) -> None:
+    # Through the master's stop request: during a run in this process (--serial) it is raised at the next macro
+    # step, from the master's code, not inside an FMU's doStep (where pythonfmu would report a fatal error and the
+    # point would be recorded as failed); at once otherwise.
+    from .algorithm import STOP
+
+    STOP.request(_Terminated() if signum == signal.SIGTERM else KeyboardInterrupt())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1060,8 +1091,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {args.workers}", file=err)
         return 2
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            old = signal.getsignal(signum)
+            if signum == signal.SIGINT and old in (signal.SIG_IGN, None):
+                continue  # a background job: Ctrl-C is not for it
+            previous[signum] = old
+            signal.signal(signum, _on_signal)
     from fmus.build import BuildError
 
     try:
@@ -1097,8 +1134,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {one_line(str(exc))}", file=err)
         return 1
     finally:
-        if in_main:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, old in previous.items():
+            signal.signal(signum, old)
     if result.failed:
         print(
             f"error: {result.failed} of {result.total} points failed (status and error in {result.results_csv})",

@@ -67,8 +67,7 @@ def cluster(tmp_path: Path):
                         "127.0.0.1",
                         "--nthreads",
                         "1",
-                        "--nworkers",
-                        "1",
+                        "--no-nanny",  # one process per worker: nothing left behind when it is stopped
                         "--no-dashboard",
                     ],
                     cwd=tmp_path,
@@ -87,10 +86,10 @@ def cluster(tmp_path: Path):
             client.wait_for_workers(2, timeout=60)
             assert len(client.scheduler_info()["workers"]) == 2
         yield address
-    finally:
-        for p in procs:
+    finally:  # the workers first: a worker whose scheduler is gone keeps trying to reach it
+        for p in procs[::-1]:
             p.terminate()
-        for p in procs:
+        for p in procs[::-1]:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
@@ -110,3 +109,14 @@ def test_scheduler_gives_the_serial_numbers(cluster, write_sweep, tmp_path):
     assert len(lines) == 5 and lines[0].startswith("point,controller.K2,variant,segment,v_ref,mean_speed")
     assert all(",ok," in line for line in lines[1:])
     assert len({line.split(",")[5] for line in lines[1:]}) == 4  # K2 changes the speed: not one run four times
+
+
+@pytest.mark.slow
+def test_local_cluster_gives_the_serial_numbers(write_sweep, tmp_path):
+    from cosim.sweep import run_sweep
+
+    path = write_sweep({**SWEEP, "axes": {"controller.K2": [8.0, 24.0]}})
+    local = run_sweep(path, out=tmp_path / "local", workers=2, plots=False)
+    serial = run_sweep(path, out=tmp_path / "serial", serial=True, plots=False)
+    assert (local.total, local.ran, local.failed) == (2, 2, 0)
+    assert local.rows == serial.rows and local.rows[0]["mean_speed"] != local.rows[1]["mean_speed"]

@@ -79,7 +79,7 @@ def test_cli_exit_2_no_traceback(write_sweep, tmp_path, capsys):
         f"error: {path}: metrics[0]: unknown metric 'efficency_positive'; did you mean 'efficiency_positive'"
     )
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "o" / "points").exists() or not any((tmp_path / "o" / "points").iterdir())
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_bad_json_and_missing_file(tmp_path, capsys):
@@ -127,3 +127,62 @@ def test_the_shipped_example_is_valid(capsys):
     example = REPO / "sweeps" / "example_steady_K2.json"
     assert main([str(example), "--check"]) == 0
     assert capsys.readouterr().err.strip() == f"{example}: valid, 5 points"
+
+
+def test_the_base_scenario_as_an_axis(tmp_path, capsys):
+    # steady vs karman flow, a zip group of set speed and gain, and a third axis: 2 x 2 x 2 points
+    sweep = {
+        "axes": {
+            "scenario": [str(REPO / "steady.json"), str(REPO / "karman.json")],
+            "zip": {"controller.v_ref": [0.3, 0.4], "controller.Kv1": [0.1, 0.2]},
+            "controller.H1": [1.0, 2.0],
+        },
+        "events": [],
+        "time": {"stop": 2.0},
+        "variants": ["VMM"],
+        "metrics": ["mean_speed"],
+    }
+    path = tmp_path / "k.json"
+    path.write_text(json.dumps(sweep), encoding="utf-8")
+    assert main([str(path), "--check"]) == 0
+    assert capsys.readouterr().err.strip() == f"{path}: valid, 8 points"
+    path.write_text(json.dumps({**sweep, "variants": ["PM_open_loop_bio"]}), encoding="utf-8")
+    assert main([str(path), "--check"]) == 2  # steady.json has it, karman.json does not
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: {path}: variants: karman.json has no variant 'PM_open_loop_bio' (it has PM, VMM)"]
+
+
+def test_a_key_given_twice_is_rejected(tmp_path, capsys):
+    path = tmp_path / "twice.json"
+    path.write_text(
+        f'{{"scenario": "{REPO / "steady.json"}", "axes": {{"controller.K1": [1.0], "controller.K1": [2.0]}}, '
+        '"metrics": ["mean_speed"]}',
+        encoding="utf-8",
+    )
+    assert main([str(path), "--check"]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {path}: key 'controller.K1' appears twice in one object"
+
+
+def test_whole_numbers_of_a_real_are_floats(write_sweep):
+    from cosim.sweep import expand
+
+    ints = load_sweep(write_sweep({**GOOD, "axes": {"controller.K2": [8, 16]}}))
+    bases, _ = check(ints)
+    floats = load_sweep(write_sweep(GOOD, "f.json"))
+    check(floats)
+    assert [p.id for p in expand(ints, bases)] == [p.id for p in expand(floats, bases)]
+    assert [p.values["controller.K2"] for p in expand(ints, bases)] == [8.0, 16.0]
+
+
+def test_a_base_that_extends_another_is_merged(write_sweep):
+    # karman.json extends steady.json: a point holds the whole merged scenario, so its id covers steady.json too
+    from cosim.scenario import scenario_document
+    from cosim.sweep import expand
+
+    spec = load_sweep(write_sweep({**GOOD, "scenario": str(REPO / "karman.json"), "variants": ["VMM"]}))
+    bases, variants = check(spec)
+    assert variants[REPO / "karman.json"] == ["PM", "VMM"]
+    (point, _) = expand(spec, bases)
+    merged = scenario_document(REPO / "karman.json")
+    assert "extends" not in point.data and point.data["connections"] == merged["connections"]
+    assert point.data["time"]["step"] == 0.001 and point.data["components"]["controller"]["start"]["K2"] == 8.0
