@@ -699,12 +699,23 @@ def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
     return specs
 
 
+def _base_step(path: Path) -> float:
+    """The communication step [s] of a scenario, following its ``extends`` chain."""
+    data = json.loads(path.read_text())
+    step = data.get("time", {}).get("step")
+    return step if step is not None else _base_step((path.parent / data["extends"]).resolve())
+
+
 def _half_step_scenarios(folder: Path) -> None:
     """steady_half.json and karman_half.json: the shipped scenarios at half their communication step."""
     for flow in FLOWS:
         data = json.loads((REPO / f"{flow}.json").read_text())
-        data["time"]["step"] = data["time"]["step"] / 2
-        data["description"] = f"{flow}.json at half its communication step ({data['time']['step'] * 1e3:g} ms)."
+        for key in ("extends", "$schema"):  # paths relative to the scenario's folder
+            if isinstance(data.get(key), str):
+                data[key] = _relpath((REPO / data[key]).resolve(), folder)
+        step = data.get("time", {}).get("step") or _base_step(REPO / f"{flow}.json")
+        data.setdefault("time", {})["step"] = step / 2
+        data["description"] = f"{flow}.json at half its communication step ({step / 2 * 1e3:g} ms)."
         (folder / f"{flow}_half.json").write_text(json.dumps(data, indent=1) + "\n")
 
 

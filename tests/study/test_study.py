@@ -98,9 +98,16 @@ def test_P_plus_from_the_window_equals_the_metric():
     assert n > 100
 
 
-def _rows(path: Path) -> dict[tuple[str, str], dict[str, str]]:
+def _rows(path: Path) -> dict[tuple[str, ...], dict[str, str]]:
+    """results.csv by the point's axis values and the variant (a point's id hashes the whole scenario, which
+    changes with edits that do not change results, e.g. a "$schema" key)."""
     with open(path, newline="", encoding="utf-8") as f:
-        return {(r["point"], r["variant"]): r for r in csv.DictReader(f)}
+        rows = list(csv.DictReader(f))
+    out = {}
+    for r in rows:
+        axes = list(r)[1 : list(r).index("variant")]
+        out[tuple(r[k] for k in axes) + (r["variant"],)] = r
+    return out
 
 
 @pytest.mark.slow
@@ -114,6 +121,8 @@ def test_reduced_run_reproduces_the_committed_points(tmp_path):
         for key, row in new.items():
             assert key in old, f"{name}: point {key} of the reduced run is not in the committed results"
             for col, value in row.items():
+                if col == "point":
+                    continue
                 ref = old[key][col]
                 try:
                     a, b = float(value), float(ref)
