@@ -54,8 +54,12 @@ def test_readme_command_runs(command, tmp_path, fmu_dir):
     archive = next((a for i, a in enumerate(args) if a.endswith(".ssp") and args[i - 1] != "-m"), None)
     if archive and "cosim.ssp export" not in command:  # the archive the README's export command writes
         run(next(c for c in _console_lines() if "cosim.ssp export" in c and f" {archive}" in c))
+    if "cosim.animate" in command:  # the recorded run it draws, up to the command's --stop
+        run(f"python -m cosim.master karman.json --variant VMM --stop {args[args.index('--stop') + 1]}")
     done = run(command)
-    if "--stop" in command and archive:
+    if "cosim.animate" in command:
+        assert (tmp_path / "results" / "karman" / "VMM.gif").is_file()
+    elif "--stop" in command and archive:
         assert (tmp_path / "results" / Path(archive).stem / "PM.csv").is_file()
         assert "mean speed [m/s]" in done.stdout
     elif "--stop" in command:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import copy
-import json
 import math
 from pathlib import Path
 
@@ -12,6 +10,7 @@ import pytest
 
 from cosim.master import run_scenario
 from cosim.metrics import SETTLE_PERIODS, SETTLE_TOLERANCE, compute_metrics, read_csv
+from cosim.scenario import scenario_document
 from fmus.plant.model import FishPlantParameters
 
 from .test_metrics import base_table, ripple, run
@@ -62,7 +61,7 @@ def test_a_short_excursion_inside_the_band_does_not_count_as_settled():
 
 @pytest.mark.slow
 def test_power_budget_closes_on_a_real_run_in_the_street(tmp_path):
-    data = copy.deepcopy(json.loads((REPO / "karman.json").read_text()))
+    data = scenario_document(REPO / "karman.json")  # with the base scenario it extends merged in
     data["time"]["stop"] = 4.0
     data["events"] = []
     for comp, spec in data["components"].items():
