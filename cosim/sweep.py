@@ -1012,15 +1012,16 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
             if method == "spawn" and "fork" in multiprocessing.get_all_start_methods():
                 stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": "fork"}))
-            cluster = stack.enter_context(
-                LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address="127.0.0.1:0",  # None would still bind the HTTP port 8787, and warn if taken
-                    silence_logs=logging.ERROR,
+            with _workers_ignore_ctrl_c():
+                cluster = stack.enter_context(
+                    LocalCluster(
+                        n_workers=workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address="127.0.0.1:0",  # None would still bind the HTTP port 8787, and warn if taken
+                        silence_logs=logging.ERROR,
+                    )
                 )
-            )
         try:
             client = stack.enter_context(Client(scheduler or cluster, set_as_default=False, timeout=30))
         except OSError as exc:
@@ -1036,6 +1037,21 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
                 error = one_line(f"the point's worker failed: {type(exc).__name__}: {exc}")
                 rec = {"id": p.id, "status": "failed", "segments": None, "variants": {}, "error": error}
             yield p, rec
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """SIGINT ignored while the local workers start: they inherit that, so Ctrl-C at a terminal (which reaches
+    the whole process group) stops this process, which closes the cluster, instead of raising inside every
+    worker too (a traceback from each)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 # -- the CLI ----------------------------------------------------------------------------------------------

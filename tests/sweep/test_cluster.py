@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -120,3 +121,33 @@ def test_local_cluster_gives_the_serial_numbers(write_sweep, tmp_path):
     serial = run_sweep(path, out=tmp_path / "serial", serial=True, plots=False)
     assert (local.total, local.ran, local.failed) == (2, 2, 0)
     assert local.rows == serial.rows and local.rows[0]["mean_speed"] != local.rows[1]["mean_speed"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_local_cluster_quietly(write_sweep, tmp_path):
+    # Ctrl-C at a terminal reaches the whole process group: the workers too
+    path = write_sweep({**SWEEP, "time": {"stop": 6.0}, "axes": {"controller.K2": [8.0, 12.0, 16.0, 24.0]}})
+    out = tmp_path / "o"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim.sweep", str(path), "--out", str(out), "--workers", "2", "--no-plots"],
+        cwd=tmp_path,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as at a terminal, even from a background job
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "points").glob("*.json")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().endswith("run the same command to resume"), err
+    assert 1 <= len(list((out / "points").glob("*.json"))) < 4
