@@ -824,8 +824,9 @@ def run_sweep(
     sweep : str, Path or dict
         The sweep file, or its content (relative paths then resolve against the current directory).
     out : str or Path, optional
-        Output folder; default the sweep's ``output``, else ``results/<sweep file name>`` (relative to the
-        current directory).
+        Output folder; default the sweep's ``output``, else ``results/<sweep file name>`` (``results/sweep``
+        for a dict), relative to the current directory. The points already recorded there are not run again
+        (``SweepResult.ran`` counts those that were): to time a sweep, give each run a fresh folder.
     workers : int
         Worker processes of the local ``dask.distributed`` cluster (one thread each).
     scheduler : str, optional
