@@ -90,7 +90,8 @@ class RecordedField:
         self.source = source
         self.nx, self.ny, self.nt = shape[2], shape[1], shape[0]
         # Python lists and a memoryview: scalar indexing ~10x faster than numpy element access, no copy of u, v.
-        self._xs, self._ys, self._ts = self.x.tolist(), self.y.tolist(), self.t.tolist()
+        #: The grid axes x, y [m] and the frame times t [s] as Python lists, for the kind's scalar lookups.
+        self.x_list, self.y_list, self.t_list = self.x.tolist(), self.y.tolist(), self.t.tolist()
         self._uv = memoryview(np.ascontiguousarray(np.stack([self.u, self.v], axis=-1)).reshape(-1))
 
     @classmethod
@@ -132,7 +133,7 @@ class RecordedField:
 
     def sample(self, xg: float, yg: float, k0: int, k1: int, wt: float) -> tuple[float, float] | None:
         """Trilinear (u, v) at grid point (xg, yg) between frames k0 and k1 with time weight wt; None outside."""
-        xs, ys = self._xs, self._ys
+        xs, ys = self.x_list, self.y_list
         if not (xs[0] <= xg <= xs[-1] and ys[0] <= yg <= ys[-1]):
             return None
         i = min(bisect.bisect_right(xs, xg) - 1, self.nx - 2)
@@ -235,7 +236,7 @@ class RecordedGridField:
     def _frames(self, t: float) -> tuple[int, int, float]:
         """Frames k0, k1 and weight of frame k1 at simulation time t [s]."""
         rec = self.grid
-        ts = rec._ts
+        ts = rec.t_list
         if rec.nt == 1:
             return 0, 0, 0.0
         tau = t + self.params.t_offset
