@@ -465,7 +465,7 @@ class _Run:
                 if pub and s.read_others is not None
             ]
             for s, due, pub, H in ph:
-                feed_t = (np.take, self.Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
+                feed_t = (self.Y.take, self.Y, s.src, s.U, s.slave.set_real, s.vr_in, s.val_in) if s.inputs else None
                 read_t = (s.slave.get_real, s.vr_out, s.val_out) if (pub and s.reads) else None
                 # the watchdog's marks of this slave's calls, made once: the hot loop only stores them
                 tags = tuple((s.name, call, s.slave) for call in ("setReal", "doStep", "getReal"))
@@ -495,7 +495,7 @@ class _Run:
         jacobi = system.algorithm == "jacobi"
         event_steps = {n: sets for n, sets in system.events.items() if n > 0}
         tick = max(1, N // 100)
-        take = np.take
+        take = Y.take  # the bound method: np.take adds a Python-level wrapper per call
         isfinite = math.isfinite
         who = None
         self.t_loop0 = _time.perf_counter()
@@ -523,7 +523,7 @@ class _Run:
                     for ft, do_step, H, rt, who, tags in steps:  # noqa: B007 - `who`: kept for a failure's message
                         if do_step is not None:
                             if ft is not None:
-                                take(ft[1], ft[2], out=ft[3])
+                                ft[0](ft[2], out=ft[3])  # Y.take: the bound method, without np.take's wrapper
                                 cur[0] = tags[0]
                                 ft[4](ft[5], ft[6])
                             cur[0] = tags[1]
@@ -543,9 +543,9 @@ class _Run:
                 if not isfinite(Y.dot(Y)):  # NaN or inf anywhere (a huge finite value only costs a recheck)
                     _check_finite(Y, slots, order, t1)  # in stepping order: the first one had finite inputs
                 if jacobi:
-                    take(Y, src, out=U)
+                    take(src, out=U)
                 k = self.k
-                take(Y, rec, out=rows[k])
+                take(rec, out=rows[k])
                 self.k = k + 1
                 self.n_done = n1
                 if k + 1 == batch:
