@@ -47,6 +47,13 @@ STAGE1 = (
 )
 #: The sweeps whose runs the best-tuned controllers are chosen from.
 TUNING = ("study_tune_pm", "study_tune_vmm")
+#: Still water at the step the tuned (stiff) gains need: the best-tuned PM and VMM are chosen on the tuning grid at
+#: steady.json's 5 ms, then the still-water comparison runs them on this scenario (2.5 ms) and checks them at half
+#: its step. At K1 = 60, H1 = 12 the modulated joint-1 stiffness (about 12000 N.m/rad) moves the torque peaks by 3 %
+#: between 5 and 2.5 ms; from 2.5 ms on, halving the step moves every reported number by less than 0.5 %.
+STIFF_SCENARIO = SWEEPS_DIR / "steady_stiff.json"
+#: The stage-2 sweeps of the best-tuned controllers in still water, on :data:`STIFF_SCENARIO`.
+TUNED_STEADY = ("tuned_steady_pm", "tuned_steady_vmm")
 #: The parameter studies of Figs. 16-18: axis key -> (sweep stem, the paper's figure, the paper's finding).
 PARAMETER_STUDIES = {
     "K1": ("study_K1", "16a", "maximum at K1 = 5, minimum at 25"),
@@ -175,6 +182,11 @@ def _head_drag_constant() -> float:
     return 0.5 * d["rho"] * d["C0"] * d["A0"]
 
 
+def flow_of(scenario: str) -> str:
+    """The flow of a scenario file: steady.json, steady_half.json, steady_stiff.json, ... -> ``"steady"``."""
+    return Path(scenario).stem.removesuffix("_half").removesuffix("_stiff")
+
+
 def derive(row: dict[str, Any]) -> dict[str, Any]:
     """Add the rule's measures to one result row (in place), from the window's works and mean speed.
 
@@ -185,7 +197,7 @@ def derive(row: dict[str, Any]) -> dict[str, Any]:
     """
     scenario = row.get("scenario")
     if isinstance(scenario, str):
-        row["flow"] = Path(scenario).stem.removesuffix("_half")
+        row["flow"] = flow_of(scenario)
     for key in ("controller.v_ref", "v_ref"):
         if isinstance(row.get(key), float):
             row["v_star"] = row[key]
@@ -251,6 +263,7 @@ def _pick(row: dict | None) -> dict | None:
         return None
     keys = [m for m, _, _ in MEASURES] + list(CONVERGED)
     keys += [
+        "step",
         "held",
         "window_s",
         "periods_used",
@@ -368,44 +381,60 @@ def _shipped(rows: list[dict], variant: str, flow: str, v: float) -> dict | None
 
 
 def load_all(out: Path) -> dict[str, list[dict]]:
-    """Every sweep's rows found under ``out`` (stage 1 and 2), by sweep name; missing sweeps are absent."""
+    """Every sweep's rows found under ``out`` (stage 1 and 2), by sweep name; missing sweeps are absent. Each row
+    also gets the communication step of its scenario, ``step`` [s]."""
     found = {}
     for d in sorted(p for p in out.iterdir() if p.is_dir()) if out.is_dir() else []:
         csv_path = d / "results.csv"
         if csv_path.is_file():
             rows = read_results(csv_path)
-            scenario = _scenario_of(d)
+            fixed, steps = _scenarios_of(d)
             for r in rows:  # sweeps with a fixed base scenario have no scenario column
-                if "flow" not in r and scenario:
-                    r["flow"] = scenario
+                if "flow" not in r and fixed:
+                    r["flow"] = flow_of(fixed)
+                name = r["scenario"] if isinstance(r.get("scenario"), str) else fixed
+                r["step"] = steps.get(name)
             found[d.name] = rows
     return found
 
 
-def _scenario_of(folder: Path) -> str | None:
+def _scenarios_of(folder: Path) -> tuple[str | None, dict[str, float]]:
+    """The fixed base scenario's file name of the sweep in ``folder`` (None if ``scenario`` is an axis), and the
+    communication step [s] of each scenario it names, by file name."""
     spec = folder / SPEC_NAME
-    if spec.is_file():
-        data = json.loads(spec.read_text())
-        if isinstance(data.get("scenario"), str):
-            return Path(data["scenario"]).stem.removesuffix("_half")
-    return None
+    if not spec.is_file():
+        return None, {}
+    data = json.loads(spec.read_text())
+    axes = data.get("axes") or {}
+    groups = [data, axes] + (axes["zip"] if isinstance(axes.get("zip"), list) else [axes.get("zip") or {}])
+    refs = []
+    for g in groups:
+        value = g.get("scenario")
+        refs += [value] if isinstance(value, str) else value if isinstance(value, list) else []
+    steps = {}
+    for ref in refs:
+        path = (folder / ref).resolve()
+        if path.is_file():
+            steps[Path(ref).name] = _base_step(path)
+    fixed = data.get("scenario")
+    return (Path(fixed).name if isinstance(fixed, str) else None), steps
 
 
 def analyse(out: Path) -> dict:
     """All tables docs/results.md quotes, from the results under ``out``."""
     sweeps = load_all(out)
-    every = [r for rows in sweeps.values() for r in rows if _ok(r)]
     tables: dict[str, Any] = {"sweeps": {k: len(v) for k, v in sweeps.items()}}
     stage1 = [r for name, rows in sweeps.items() if name in STAGE1 for r in rows if _ok(r)]
     street = [r for r in sweeps.get("study_street", []) if _ok(r)]
+    tuned_steady = [r for name in TUNED_STEADY for r in sweeps.get(name, []) if _ok(r)]
 
-    # convergence: the half-step runs against the same points at the shipped step
+    # convergence: the half-step runs against the same points at twice their step
     conv = []
     for name in ("convergence_pm", "convergence_vmm"):
         for r in sweeps.get(name, []):
             if not _ok(r):
                 continue
-            full = _matching_full(stage1, r)
+            full = _matching_full(stage1 + tuned_steady, r)
             if full is None:
                 continue
             change = {
@@ -419,6 +448,8 @@ def analyse(out: Path) -> dict:
                     "flow": r["flow"],
                     "v_star": r["v_star"],
                     "gains": _gains(r),
+                    "step": full.get("step"),
+                    "half_step": r.get("step"),
                     "change": change,
                     "largest": max(abs(x) for x in change.values()) if change else None,
                 }
@@ -435,7 +466,8 @@ def analyse(out: Path) -> dict:
     for flow in FLOWS:
         for v in SPEEDS:
             key = f"{flow} {v:g}"
-            pm, vmm = _shipped(every, "PM", flow, v), _shipped(every, "VMM", flow, v)
+            # at the shipped step: the stage-1 runs, not their half-step reruns
+            pm, vmm = _shipped(stage1, "PM", flow, v), _shipped(stage1, "VMM", flow, v)
             cell = {"PM": _pick(pm), "VMM": _pick(vmm), "paper": PAPER_EFFICIENCY[(flow, v)]}
             if pm and vmm:
                 if flow == "steady":
@@ -480,6 +512,8 @@ def analyse(out: Path) -> dict:
         for v in SPEEDS:
             key = f"{flow} {v:g}"
             pm, vmm = _best(grids, "PM", flow, v), _best(grids, "VMM", flow, v)
+            if flow == "steady":  # chosen on the grid, compared at the step the stiff gains need
+                pm, vmm = _rerun(tuned_steady, pm), _rerun(tuned_steady, vmm)
             cell: dict[str, Any] = {"PM": _pick(pm), "VMM": _pick(vmm)}
             if pm and vmm:
                 if flow == "steady":
@@ -488,7 +522,7 @@ def analyse(out: Path) -> dict:
                         pm["P_plus_star"] - vmm["P_plus_star"],
                         thr,
                         vmm["efficiency_positive"] - pm["efficiency_positive"],
-                        True,
+                        pm["held"] and vmm["held"],
                         None,
                     )
                 else:
@@ -628,11 +662,25 @@ def _read_json(path: Path) -> Any:
 
 
 def _matching_full(rows: list[dict], half: dict) -> dict | None:
-    """The stage-1 run of the same variant, flow, set speed, gains and street position and phase."""
+    """The run of the same variant, flow, set speed, gains and street position and phase at twice the step of
+    the half-step run ``half`` (any step where the steps are not known)."""
     for r in _get(rows, variant=half["variant"], flow=half["flow"], v_star=half["v_star"]):
-        if _gains(r) == _gains(half) and _at_shipped_street(r):
+        steps = (r.get("step"), half.get("step"))
+        doubled = None in steps or math.isclose(steps[0], 2 * steps[1], rel_tol=1e-9)
+        if _gains(r) == _gains(half) and _at_shipped_street(r) and doubled:
             return r
     return None
+
+
+def _rerun(rows: list[dict], chosen: dict | None) -> dict | None:
+    """The run in ``rows`` of the same variant, flow, set speed and gains as ``chosen`` (a tuning-grid run), else
+    ``chosen`` itself (before the reruns exist)."""
+    if chosen is None:
+        return None
+    for r in _get(rows, variant=chosen["variant"], flow=chosen["flow"], v_star=chosen["v_star"]):
+        if _gains(r) == _gains(chosen):
+            return r
+    return chosen
 
 
 # -- stage 2: the sweeps that depend on stage 1 ---------------------------------------------------------
@@ -675,21 +723,42 @@ def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
                 "metrics": _metrics(),
             }
     for variant in ("PM", "VMM"):
+        best = [(v, _best(tuning_rows, variant, "steady", v)) for v in speeds]
+        best = [(v, r) for v, r in best if r is not None]
+        if best:
+            keys = ("K1", "K2") if variant == "PM" else ("K1", "K2", "H1", "H2")
+            group = {"controller.v_ref": [v for v, _ in best]}
+            group.update({f"controller.{k}": [_gains(r)[k] for _, r in best] for k in keys})
+            specs[f"tuned_steady_{variant.lower()}"] = {
+                "description": f"The best-tuned {variant} of each set speed in still water (least P+ at the set "
+                "speed on the tuning grid) at the step stiff gains need (sweeps/steady_stiff.json).",
+                "scenario": _relpath(STIFF_SCENARIO, REPO),
+                "axes": {"zip": group},
+                "variants": [variant],
+                "time": {"stop": 20.0},
+                "events": [],
+                "metrics": _metrics(),
+            }
+    for variant in ("PM", "VMM"):
         points = []
         for flow in flows:
             for v in speeds:
-                for r in (_shipped(every, variant, flow, v), _best(tuning_rows, variant, flow, v)):
+                for r, half in (
+                    (_shipped(every, variant, flow, v), f"{flow}_half.json"),
+                    # the tuned still-water points run on STIFF_SCENARIO: checked at half its step
+                    (_best(tuning_rows, variant, flow, v), f"{flow}_stiff_half.json" if flow == "steady" else None),
+                ):
                     if r is not None and (flow, v, _gains(r)) not in [(p[0], p[1], p[2]) for p in points]:
-                        points.append((flow, v, _gains(r)))
+                        points.append((flow, v, _gains(r), half or f"{flow}_half.json"))
         if points:
             group = {
-                "scenario": [f"{flow}_half.json" for flow, _, _ in points],
-                "controller.v_ref": [v for _, v, _ in points],
+                "scenario": [half for _, _, _, half in points],
+                "controller.v_ref": [v for _, v, _, _ in points],
             }
-            group.update({f"controller.{k}": [g[k] for _, _, g in points] for k in TABLE2})
+            group.update({f"controller.{k}": [g[k] for _, _, g, _ in points] for k in TABLE2})
             specs[f"convergence_{variant.lower()}"] = {
                 "description": f"{variant}'s key comparison points (Table 2's gains and the best-tuned) at half the "
-                "communication step, against the same points at the shipped step.",
+                "communication step they are compared at, against the same points at that step.",
                 "axes": {"zip": group},
                 "variants": [variant],
                 "time": {"stop": 20.0},
@@ -707,16 +776,17 @@ def _base_step(path: Path) -> float:
 
 
 def _half_step_scenarios(folder: Path) -> None:
-    """steady_half.json and karman_half.json: the shipped scenarios at half their communication step."""
-    for flow in FLOWS:
-        data = json.loads((REPO / f"{flow}.json").read_text())
+    """steady_half.json and karman_half.json: the shipped scenarios at half their communication step; and
+    steady_stiff_half.json, :data:`STIFF_SCENARIO` at half its step."""
+    for source in [REPO / f"{flow}.json" for flow in FLOWS] + [STIFF_SCENARIO]:
+        data = json.loads(source.read_text())
         for key in ("extends", "$schema"):  # paths relative to the scenario's folder
             if isinstance(data.get(key), str):
-                data[key] = _relpath((REPO / data[key]).resolve(), folder)
-        step = data.get("time", {}).get("step") or _base_step(REPO / f"{flow}.json")
+                data[key] = _relpath((source.parent / data[key]).resolve(), folder)
+        step = data.get("time", {}).get("step") or _base_step(source)
         data.setdefault("time", {})["step"] = step / 2
-        data["description"] = f"{flow}.json at half its communication step ({step / 2 * 1e3:g} ms)."
-        (folder / f"{flow}_half.json").write_text(json.dumps(data, indent=1) + "\n")
+        data["description"] = f"{source.name} at half its communication step ({step / 2 * 1e3:g} ms)."
+        (folder / f"{source.stem}_half.json").write_text(json.dumps(data, indent=1) + "\n")
 
 
 # -- running --------------------------------------------------------------------------------------------
@@ -923,6 +993,7 @@ def render_markdown(tables: dict) -> str:
                     ["paper's efficiency [%]", fmt(_pct(paper["PM"]), "{:.1f}"), fmt(_pct(paper["VMM"]), "{:.1f}")]
                 )
             rows.append(["gains", _gains_text(cell["PM"]["gains"], "PM"), _gains_text(cell["VMM"]["gains"])])
+            rows.append(["communication step [ms]", _ms(cell["PM"].get("step")), _ms(cell["VMM"].get("step"))])
             for m, label, spec in MEASURES:
                 rows.append([label, fmt(cell["PM"].get(m), spec), fmt(cell["VMM"].get(m), spec)])
             table(f"{kind} {key}", ["", "PM", "VMM"], rows)
@@ -1089,7 +1160,12 @@ def render_markdown(tables: dict) -> str:
     for c in tables["convergence"]:
         ch = c["change"]
         rows.append(
-            [c["variant"], f"{c['flow']} {c['v_star']:g}", _gains_text(c["gains"], c["variant"])]
+            [
+                c["variant"],
+                f"{c['flow']} {c['v_star']:g}",
+                _gains_text(c["gains"], c["variant"]),
+                f"{_ms(c.get('step'))} / {_ms(c.get('half_step'))}",
+            ]
             + [fmt(_pct(ch.get(k)), "{:+.2f}") for k in CONVERGED]
             + [fmt(_pct(c["largest"]), "{:.2f}")]
         )
@@ -1108,7 +1184,9 @@ def render_markdown(tables: dict) -> str:
         }
         table(
             "convergence",
-            ["", "flow, v* [m/s]", "gains"] + [f"{labels[k]} [%]" for k in CONVERGED] + ["largest [%]"],
+            ["", "flow, v* [m/s]", "gains", "step / half [ms]"]
+            + [f"{labels[k]} [%]" for k in CONVERGED]
+            + ["largest [%]"],
             rows,
         )
     # the VMM runs' mean stiffness against PM's of the same K (from the kept half-step runs)
@@ -1183,6 +1261,11 @@ def render_markdown(tables: dict) -> str:
 
 def _pct(x: Any) -> Any:
     return 100.0 * x if isinstance(x, float) else None
+
+
+def _ms(step: Any) -> str:
+    """A communication step [s] in ms, as the tables give it."""
+    return f"{1e3 * step:g}" if isinstance(step, float) else "-"
 
 
 def update_doc(doc: Path, generated: str) -> list[str]:
