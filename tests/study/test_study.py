@@ -132,3 +132,27 @@ def test_reduced_run_reproduces_the_committed_points(tmp_path):
                 assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), f"{name} {key} {col}: {a} vs committed {b}"
             compared += 1
     assert compared >= 10
+
+
+def test_every_compared_run_is_checked_at_half_its_step_and_converged():
+    """The rule's convergence bar: each run the verdict compares in still water and at the shipped street point
+    has a rerun at half its step, and every reported number changes by less than 1 % between them."""
+    tables = study.analyse(RESULTS)
+    checked = {
+        (c["variant"], c["flow"], c["v_star"], json.dumps(c["gains"], sort_keys=True), c["step"]): c
+        for c in tables["convergence"]
+    }
+    n = 0
+    for kind in ("shipped", "tuned"):
+        for key, cell in tables[kind].items():
+            if not cell.get("judge"):
+                continue
+            flow, v = key.split()
+            for variant in ("PM", "VMM"):
+                run = cell[variant]
+                c = checked.get((variant, flow, float(v), json.dumps(run["gains"], sort_keys=True), run["step"]))
+                assert c is not None, f"{kind} {key} {variant}: no half-step rerun at {run['step']} s"
+                assert math.isclose(c["half_step"], run["step"] / 2), (kind, key, variant, c["half_step"])
+                assert c["largest"] < study.CONVERGENCE_BAR, f"{kind} {key} {variant}: {c['change']}"
+                n += 1
+    assert n == 14
