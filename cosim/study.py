@@ -2,9 +2,10 @@
 
 Runs the study's sweep files (``sweeps/study_*.json``: the parameter studies of Figs. 16-18, the Karman street's
 positions and phases, PM and VMM tuned over their gains) through :func:`cosim.sweep.run_sweep`, then the runs
-that depend on their results (the best-tuned PM and VMM at the street's other phases and positions, the key
-comparison points at half the communication step, both written as sweep files into the output folder), and the
-two shipped scenarios with their figures. From the sweeps' ``results.csv`` it derives the measures of the
+that depend on their results (the best-tuned PM and VMM at the street's other phases and positions, and in still
+water at the step their stiff gains need, sweeps/steady_stiff.json; the key comparison points at half the step
+they are compared at; all written as sweep files into the output folder), and the two shipped scenarios with
+their figures. From the sweeps' ``results.csv`` it derives the measures of the
 comparison rule in docs/results.md (P+, P+ at the set speed, eta_tow), applies the rule, and writes
 ``<out>/tables.json`` (every number docs/results.md quotes), ``<out>/tables.md`` (the same as markdown tables)
 and the figures. ``--analyse`` redoes only the analysis from the results on disk.
