@@ -898,7 +898,7 @@ def run_sweep(
                 {
                     "id": p.id,
                     "values": {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()},
-                    "scenario": str(p.scenario),
+                    "scenario": _shown(p.scenario, out_dir),
                 }
                 for p in points
             ],
@@ -912,7 +912,7 @@ def run_sweep(
             if earlier is not None and rec["status"] != "invalid" and earlier["status"] != "invalid":
                 rec = _merge(earlier, rec)
             rec["values"] = {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()}
-            rec["scenario"] = str(p.scenario)
+            rec["scenario"] = _shown(p.scenario, out_dir)
             _write_json(out_dir / "points" / f"{p.id}.json", rec)
             records[p.id] = rec
             ran += 1
@@ -941,6 +941,12 @@ def run_sweep(
         figures,
         time.perf_counter() - t_start,
     )
+
+
+def _shown(scenario: Path, out_dir: Path) -> str:
+    """The scenario's path as the output folder's files record it: relative to that folder, so the results name
+    no machine's folders and stay true when the tree is moved or cloned."""
+    return os.path.relpath(Path(scenario).resolve(), Path(out_dir).resolve())
 
 
 def _unique(points: list[Point]) -> list[Point]:
