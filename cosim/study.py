@@ -360,6 +360,18 @@ def judge(d_power: float, threshold: float, d_eta: float, held: bool, near: list
     }
 
 
+def _judge_steady(pm: dict, vmm: dict, threshold_rel: float) -> dict:
+    """The rule applied to one still-water pair: the threshold of (a) is ``threshold_rel`` of PM's P+* (the
+    half-step change), and there is no street position to check (c)."""
+    return judge(
+        pm["P_plus_star"] - vmm["P_plus_star"],
+        threshold_rel * pm["P_plus_star"],
+        vmm["efficiency_positive"] - pm["efficiency_positive"],
+        pm["held"] and vmm["held"],
+        None,
+    )
+
+
 def _best(rows: list[dict], variant: str, flow: str, v: float) -> dict | None:
     """The run of least P+* among those that hold the speed (street: at the shipped position and phase)."""
     cand = [r for r in _get(rows, variant=variant, flow=flow, v_star=v) if _ok(r) and r["held"]]
@@ -472,14 +484,7 @@ def analyse(out: Path) -> dict:
             cell = {"PM": _pick(pm), "VMM": _pick(vmm), "paper": PAPER_EFFICIENCY[(flow, v)]}
             if pm and vmm:
                 if flow == "steady":
-                    thr = steady_threshold_rel * pm["P_plus_star"]
-                    cell["judge"] = judge(
-                        pm["P_plus_star"] - vmm["P_plus_star"],
-                        thr,
-                        vmm["efficiency_positive"] - pm["efficiency_positive"],
-                        pm["held"] and vmm["held"],
-                        None,
-                    )
+                    cell["judge"] = _judge_steady(pm, vmm, steady_threshold_rel)
                 else:
                     cells = {y: street_cell(street, v, y) for y in NEAR_Y}
                     c0 = cells.get(SHIPPED_Y)
@@ -518,14 +523,7 @@ def analyse(out: Path) -> dict:
             cell: dict[str, Any] = {"PM": _pick(pm), "VMM": _pick(vmm)}
             if pm and vmm:
                 if flow == "steady":
-                    thr = steady_threshold_rel * pm["P_plus_star"]
-                    cell["judge"] = judge(
-                        pm["P_plus_star"] - vmm["P_plus_star"],
-                        thr,
-                        vmm["efficiency_positive"] - pm["efficiency_positive"],
-                        pm["held"] and vmm["held"],
-                        None,
-                    )
+                    cell["judge"] = _judge_steady(pm, vmm, steady_threshold_rel)
                 else:
                     ev = [
                         r
