@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import platform
 import subprocess
 import time
@@ -143,8 +144,9 @@ def jsonable(obj: Any) -> Any:
 
 def write_json(path: Path, obj: Any, indent: int = 2) -> None:
     """Write ``jsonable(obj)`` (``indent`` spaces per level) to ``path`` through a temporary file beside it, so a
-    reader sees the old file or the new one, never a part; an ``OSError`` leaves no partial file behind."""
-    tmp = path.with_suffix(".json.partial")
+    reader sees the old file or the new one, never a part; an ``OSError`` leaves no partial file behind. The
+    temporary name is hidden and per process, so writers in several processes do not share one."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
         tmp.write_text(json.dumps(jsonable(obj), indent=indent) + "\n", encoding="utf-8")
         tmp.replace(path)  # a reader never sees half a summary

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, TextIO
 
+from .report import write_json
 from .scenario import Problem, ScenarioError, key_path, one_line, report_input_error
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
@@ -688,23 +689,6 @@ class SweepResult:
         return self.failed == 0
 
 
-def _write_json(path: Path, obj: Any) -> None:
-    # temp file + rename: a reader (or a resumed sweep) never sees half a point
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=1) + "\n", encoding="utf-8")
-    tmp.replace(path)
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def _cell(value: Any) -> Any:
     if value is None:
         return ""
@@ -887,7 +871,7 @@ def run_sweep(
             records[p.id] = rec
         todo.append((p, wanted))
     total = len(_unique(points))
-    _write_json(
+    write_json(
         out_dir / "sweep.json",
         {
             "sweep": spec.source,
@@ -903,6 +887,7 @@ def run_sweep(
                 for p in points
             ],
         },
+        indent=1,
     )
     bar = SweepProgress(total, total - len(todo), stream) if progress else None
     ran = 0
@@ -913,7 +898,7 @@ def run_sweep(
                 rec = _merge(earlier, rec)
             rec["values"] = {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()}
             rec["scenario"] = _shown(p.scenario, out_dir)
-            _write_json(out_dir / "points" / f"{p.id}.json", rec)
+            write_json(out_dir / "points" / f"{p.id}.json", rec, indent=1)
             records[p.id] = rec
             ran += 1
             if bar is not None:
