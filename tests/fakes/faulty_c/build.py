@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import shutil
-import subprocess
 import zipfile
 from pathlib import Path
+
+from ..c_fmu import compile_fmu_binary
 
 HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "Faulty"
@@ -67,35 +67,9 @@ def model_description() -> str:
 
 def build(out_dir: Path) -> Path:
     """Compile and pack ``<out_dir>/Faulty.fmu``; gcc and fmpy's ``c-code`` headers are needed."""
-    import fmpy
-
-    if fmpy.platform != "linux64":
-        raise RuntimeError(f"the C test FMU is built for linux64 only, not {fmpy.platform}")
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise RuntimeError("gcc is needed to build the C test FMU (tests/fakes/faulty_c)")
     out_dir = Path(out_dir)
     binary = out_dir / "faulty_c" / f"{MODEL_IDENTIFIER}.so"
-    binary.parent.mkdir(parents=True, exist_ok=True)
-    headers = Path(fmpy.__file__).parent / "c-code"
-    cmd = [
-        gcc,
-        "-shared",
-        "-fPIC",
-        "-O2",
-        "-std=c99",
-        "-D_POSIX_C_SOURCE=200809L",
-        "-Wall",
-        "-Wextra",
-        "-Werror",
-        f"-I{headers}",
-        str(HERE / "faulty.c"),
-        "-o",
-        str(binary),
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"gcc failed: {proc.stderr}")
+    compile_fmu_binary(HERE / "faulty.c", binary, "tests/fakes/faulty_c")
     fmu = out_dir / f"{MODEL_IDENTIFIER}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", model_description())

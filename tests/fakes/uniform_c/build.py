@@ -10,12 +10,12 @@ references, types and start values. gcc compiles ``uniform.c`` against fmpy's FM
 from __future__ import annotations
 
 import copy
-import shutil
-import subprocess
 import uuid
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from ..c_fmu import compile_fmu_binary
 
 HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "UniformFlow"
@@ -156,13 +156,6 @@ def model_description(source_xml: bytes) -> tuple[bytes, str]:
 
 def build(flowfield_fmu: Path, out_dir: Path) -> Path:
     """Compile and pack ``<out_dir>/UniformFlow.fmu``; gcc and fmpy's ``c-code`` headers are needed."""
-    import fmpy
-
-    if fmpy.platform != "linux64":
-        raise RuntimeError(f"the C test FMU is built for linux64 only, not {fmpy.platform}")
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise RuntimeError("gcc is needed to build the C test FMU (tests/fakes/uniform_c)")
     with zipfile.ZipFile(flowfield_fmu) as z:
         xml, header = model_description(z.read("modelDescription.xml"))
     out_dir = Path(out_dir)
@@ -170,26 +163,7 @@ def build(flowfield_fmu: Path, out_dir: Path) -> Path:
     binary = work / "binaries" / "linux64" / f"{MODEL_IDENTIFIER}.so"
     binary.parent.mkdir(parents=True, exist_ok=True)
     (work / "variables.h").write_text(header)
-    headers = Path(fmpy.__file__).parent / "c-code"
-    cmd = [
-        gcc,
-        "-shared",
-        "-fPIC",
-        "-O2",
-        "-std=c99",
-        "-D_POSIX_C_SOURCE=200809L",
-        "-Wall",
-        "-Wextra",
-        "-Werror",
-        f"-I{headers}",
-        f"-I{work}",
-        str(HERE / "uniform.c"),
-        "-o",
-        str(binary),
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"gcc failed: {proc.stderr}")
+    compile_fmu_binary(HERE / "uniform.c", binary, "tests/fakes/uniform_c", (work,))
     fmu = out_dir / f"{MODEL_IDENTIFIER}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", xml)
