@@ -360,6 +360,14 @@ def judge(d_power: float, threshold: float, d_eta: float, held: bool, near: list
     }
 
 
+def _judge_street(c0: dict, near: list[tuple[float, float]]) -> dict:
+    """The rule applied at the shipped street position ``c0`` (a :func:`street_cell`): the threshold of (a) is
+    the larger phase spread, and ``near`` gives (difference, spread) at the positions within 1 cm for (c)."""
+    return judge(
+        c0["dP_plus_star"], c0["spread"], c0["d_efficiency_positive"], c0["PM"]["held"] and c0["VMM"]["held"], near
+    )
+
+
 def _judge_steady(pm: dict, vmm: dict, threshold_rel: float) -> dict:
     """The rule applied to one still-water pair: the threshold of (a) is ``threshold_rel`` of PM's P+* (the
     half-step change), and there is no street position to check (c)."""
@@ -494,13 +502,7 @@ def analyse(out: Path) -> dict:
                             for y in NEAR_Y
                         ]
                         cell["street"] = c0
-                        cell["judge"] = judge(
-                            c0["dP_plus_star"],
-                            c0["spread"],
-                            c0["d_efficiency_positive"],
-                            c0["PM"]["held"] and c0["VMM"]["held"],
-                            near,
-                        )
+                        cell["judge"] = _judge_street(c0, near)
             shipped[key] = cell
     tables["shipped"] = shipped
 
@@ -536,13 +538,7 @@ def analyse(out: Path) -> dict:
                     if c0 is not None and all(cells.values()):
                         near = [(cells[y]["dP_plus_star"], cells[y]["spread"]) for y in NEAR_Y]
                         cell["street"] = cells
-                        cell["judge"] = judge(
-                            c0["dP_plus_star"],
-                            c0["spread"],
-                            c0["d_efficiency_positive"],
-                            c0["PM"]["held"] and c0["VMM"]["held"],
-                            near,
-                        )
+                        cell["judge"] = _judge_street(c0, near)
             tuned[key] = cell
     tables["tuned"] = tuned
 
