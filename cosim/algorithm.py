@@ -285,6 +285,69 @@ def simulate(
     return RunResult(status, n_done, t0 + n_done * h, wall, max(run.t_loop1 - run.t_loop0, 0.0), error, note)
 
 
+def bare_loop(system: System) -> tuple[float, dict[str, float]]:
+    """``system``'s slaves stepped in a plain loop, without the master around them.
+
+    The floor any master over these slaves pays: the same set-up, initialization and FMI calls as
+    :func:`simulate` (the same order, algorithm, arrays, events), but no recording, no finite checks, no
+    watchdog and no marks of the call in progress. :mod:`cosim.bench` compares our master's time with it: what
+    the master adds outside its components' calls. Every component must have ``step_multiple`` 1.
+
+    Returns
+    -------
+    per_step : float
+        Wall time per macro step of the loop [s].
+    outputs : dict
+        ``"component.variable"`` -> value read after the last step, for every Real output the master reads.
+    """
+    if any(c.step_multiple != 1 for c in system.components):
+        raise ValueError("the bare loop steps every component every macro step (step_multiple 1)")
+    run = _Run(system, [], 1, StopRequest())
+    run.wd = Watchdog(system.step_timeout, lambda n: system.start_time, run.stop, lambda status, message: None)
+    run.cur = run.wd.cur  # the thread is not started: nothing watches the calls
+    with contextlib.ExitStack() as stack:
+        run.load(stack, None)
+        run.lay_out()
+        run.initialize()
+        seq = [run.slots[n] for n in run.order]
+        plan = [
+            (s.src, s.U, s.slave.set_real if s.inputs else None, s.vr_in, s.val_in, s.slave.do_step)
+            + (s.slave.get_real if s.reads else None, s.vr_out, s.val_out)
+            for s in seq
+        ]
+        Y, U, src_all, take = run.Y, run.U, run.src, run.Y.take
+        h, t0, N = system.step, system.start_time, system.n_steps
+        jacobi = system.algorithm == "jacobi"
+        events = {n: sets for n, sets in system.events.items() if n > 0}
+        phase = [(s, True, True, h) for s in seq]
+        t_start = _time.perf_counter()
+        for n in range(N):
+            t = t0 + n * h
+            if jacobi:
+                take(src_all, out=U)
+                for _src, _u, set_real, vr_in, val_in, do_step, *_ in plan:
+                    if set_real is not None:
+                        set_real(vr_in, val_in)
+                    do_step(t, h)
+                for _src, _u, _set, _vi, _val, _step, get_real, vr_out, val_out in plan:
+                    if get_real is not None:
+                        get_real(vr_out, val_out)
+            else:
+                for src, u, set_real, vr_in, val_in, do_step, get_real, vr_out, val_out in plan:
+                    if set_real is not None:
+                        take(src, out=u)
+                        set_real(vr_in, val_in)
+                    do_step(t, h)
+                    if get_real is not None:
+                        get_real(vr_out, val_out)
+            if n + 1 in events:
+                _apply_events(events[n + 1], run.slots, phase, t0 + (n + 1) * h)
+        elapsed = _time.perf_counter() - t_start
+        outputs = {f"{s.name}.{v}": float(Y[s.y0 + i]) for s in seq for i, v in enumerate(s.reads)}
+        run.terminate_all(honour_stop=False)
+    return (elapsed / N if N else float("nan")), outputs
+
+
 class _Run:
     """The state of one :func:`simulate` run, shared by its phases (set-up, initialization, stepping, ending),
     the failure handling and the watchdog thread (which writes the rows done when it ends a stuck run)."""
@@ -357,6 +420,8 @@ class _Run:
             names_of = slots[c].reads if system.types.get((c, v), "Real") == "Real" else slots[c].others
             if v not in names_of:
                 names_of.append(v)
+        for s in slots.values():  # read in value-reference order: an FMU that keeps its outputs in that order
+            s.reads.sort(key=s.slave.vr)  # (ours do) can answer the request without a selection
         y_pos: dict[tuple[str, str], int] = {}
         u_pos: dict[tuple[str, str], int] = {}
         ny, nu = 1, 0

@@ -6,6 +6,7 @@ shipped 5 ms step (``docs/performance.md`` has the figures and what limits each)
 =====================  ===========================================================================================
 monolithic             the same pure plant, flow-field and controller models stepped in one plain Python loop
                        (:func:`monolithic`: Gauss-Seidel in the scenario's order, no FMI, no master, no recording)
+bare FMU loop          the same FMUs making the master's calls in a plain loop (:func:`cosim.algorithm.bare_loop`)
 master over the FMUs   :func:`cosim.master.run_scenario` on ``steady.json``, 30 s, recording as shipped, no plots
 master over the SSP    the same, on the variant exported by :func:`cosim.ssp.export`
 libcosim, ECOS         :func:`cosim.engines.run_libcosim` and :func:`cosim.engines.run_ecos` on that ``.ssp``
@@ -35,13 +36,17 @@ memory 600s/30s 1.04``, where
 
 - ``fmus/monolithic`` = master-over-FMUs time per step / monolithic time per step;
 - ``ours/libcosim``, ``ours/ecos`` = master-over-SSP time per step / that engine's time per step;
-- ``overhead`` = 100 (T - C) / T, the share of our master's time over the FMUs (T per step) spent outside the
-  components' own computation, C per step: the time of the pure models' ``outputs`` and ``step`` calls
-  (``initialize`` runs before the loop), measured in the same run as the monolithic loop's time less the time of
-  the same loop with every model replaced by a stand-in that computes nothing and returns its outputs
-  (:func:`monolithic` ``replay=True``), so no timer sits in the loop. The FMUs make exactly the same model calls
-  with the same values (the trajectories agree). A third monolithic run times every call, only to split C
-  between the components in the table;
+- ``overhead`` = 100 (T - B) / T, the share of our master's time over the FMUs (T per step) spent outside its
+  components' own computation, which for a master is what happens inside each component's FMI calls: B is the
+  time per step of the same FMUs making the same calls in a plain loop (:func:`cosim.algorithm.bare_loop`: the
+  same set-up, order, arrays and events; no recording, checks, watchdog or marks), so T - B is what the master
+  adds around the calls. The table also prints the stricter share 100 (T - C) / T outside the pure models'
+  computation, C per step: the time of the models' ``outputs`` and ``step`` calls (``initialize`` runs before
+  the loop), the monolithic loop's time less that of the same loop with every model replaced by a stand-in that
+  computes nothing and returns its outputs (:func:`monolithic` ``replay=True``); T - C also holds the cost of
+  FMI itself (pythonfmu's C side and our wrapper inside each FMU), which ``fmus/monolithic`` measures. The FMUs
+  make exactly the same model calls with the same values (the trajectories agree). A third monolithic run times
+  every call, only to split C between the components in the table;
 - ``sweep`` = wall time of the 8-point sweep run serially / its wall time on a 2-worker cluster (both whole
   ``run_sweep`` calls: the cluster's start-up is inside the time, as a user waits for it);
 - ``memory`` = peak RSS of the 600 s run / that of the 30 s run.
@@ -275,6 +280,15 @@ def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT
     return result.step_time / result.steps
 
 
+def bare_per_step(path: str | Path = SCENARIO, stop: float | None = None, variant: str | None = VARIANT) -> float:
+    """Wall time per macro step [s] of the scenario's FMUs called in a plain loop (:func:`cosim.algorithm.bare_loop`:
+    the master's calls without the master)."""
+    from .algorithm import bare_loop
+
+    _, system = _system(Path(path), variant, stop)
+    return bare_loop(system)[0]
+
+
 def export_ssp(folder: Path, variant: str = VARIANT) -> Path:
     """``steady.json``'s ``variant`` as an SSP archive in ``folder`` (:func:`cosim.ssp.export`)."""
     from .ssp import export
@@ -374,6 +388,7 @@ class Figures:
     loop: float  # the monolithic loop with the models replayed (its own cost)
     components: dict[str, float]  # [s] per macro step: the models' computation, split by the timed run's shares
     master_fmus: float
+    bare: float  # the same FMU calls in a plain loop (the components' calls without the master)
     master_ssp: float | None = None
     engines: dict[str, float | str] = field(default_factory=dict)  # engine -> time per step, or why not
     sweep: tuple[float, float] | str | None = None  # (serial, parallel) or why not
@@ -398,7 +413,8 @@ class Figures:
             "fmus/monolithic": self.master_fmus / self.monolithic,
             "ours/libcosim": ratio("libcosim"),
             "ours/ecos": ratio("ecos"),
-            "overhead": 100.0 * (self.master_fmus - self.component_time) / self.master_fmus,
+            "overhead": 100.0 * (self.master_fmus - self.bare) / self.master_fmus,
+            "outside the models": 100.0 * (self.master_fmus - self.component_time) / self.master_fmus,
             "sweep": sweep[0] / sweep[1] if sweep else f"n/a ({self.sweep or 'not run'})",
             "memory": memory[1][0] / memory[0][0] if memory else f"n/a ({self.memory or 'not run'})",
         }
@@ -474,6 +490,7 @@ def measure(
                 if timed is None or run.step_time < timed.step_time:
                     timed = run
                 keep("master_fmus", lambda: master_per_step(SCENARIO, stop))
+                keep("bare", lambda: bare_per_step(SCENARIO, stop))
                 keep("master_ssp", lambda: master_per_step(ssp, stop, variant=None))
                 for engine in ("libcosim", "ecos"):
                     keep(engine, lambda e=engine: engine_per_step(e, ssp, stop))
@@ -484,6 +501,7 @@ def measure(
         loop=best["loop"],
         components={},
         master_fmus=best["master_fmus"],
+        bare=best["bare"],
         master_ssp=best["master_ssp"],
         engines={e: best[e] for e in ("libcosim", "ecos")},
         clock="CPU time of this process" if cpu else "wall time",
@@ -517,6 +535,7 @@ def table(fig: Figures) -> str:
     row("  the same loop, the models replayed", fig.loop)
     for name, t in fig.components.items():
         row(f"  the models' computation: {name}", t)
+    row("the FMUs' calls in a plain loop (no master)", fig.bare)
     row("master over the FMUs (steady.json)", fig.master_fmus)
     if fig.master_ssp is not None:
         row("master over the exported SSP", fig.master_ssp)
@@ -528,6 +547,11 @@ def table(fig: Figures) -> str:
         (p0, w0), (p1, w1), s0, s1 = fig.memory
         lines.append(f"  peak memory, plots included: {s0:g} s run {p0:.1f} MB ({w0:.1f} s wall)")
         lines.append(f"  {'':<29} {s1:g} s run {p1:.1f} MB ({w1:.1f} s wall)")
+    r = fig.ratios()
+    lines.append(
+        f"  our master's time outside its components' FMI calls: {r['overhead']:.0f} %;"
+        f" outside the pure models' computation (FMI calls included): {r['outside the models']:.0f} %"
+    )
     return "\n".join(lines)
 
 

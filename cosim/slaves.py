@@ -216,6 +216,7 @@ def fatal_record(path: str | Path) -> str | None:
 # componentEnvironment the slave passed to fmi2Instantiate (the FMU hands it back with every message).
 _LOG_ROUTES: "weakref.WeakValueDictionary[int, FmuSlave]" = weakref.WeakValueDictionary()
 _LOG_KEYS = itertools.count(1)
+_double = ctypes.c_double
 _LOG_ROUTER: Any = None  # the ctypes callback, made once and kept for the life of the process
 
 
@@ -336,6 +337,7 @@ class FmuSlave(_StartUp):
         # '%' (a path, a percentage) would read arguments that are not there, so those are not formatted
         self.formats_log = not (self.md.generationTool or "").startswith("PythonFMU")
         self._log_key = next(_LOG_KEYS)
+        self._sizes: dict[int, ctypes.c_size_t] = {}
 
     # -- names and types ------------------------------------------------------------------------------
     def vr(self, name: str) -> int:
@@ -401,15 +403,27 @@ class FmuSlave(_StartUp):
         self._comp = self._fmu.component
         # The hot-loop calls go to the library directly: fmpy's wrappers add a few microseconds of logging
         # and checks per call (9 calls per macro step for three FMUs); the status is checked here instead.
+        # They are fresh function objects without argtypes, given ctypes arguments made once (the instance, the
+        # sizes) or made directly (the times, as c_double): converting each argument through argtypes cost
+        # about 0.5 µs per call.
+        # A pythonfmu FMU runs its Python code under the GIL at every call: called through ctypes.PyDLL, the
+        # GIL stays with this thread instead of being released by ctypes and taken back at once by the FMU
+        # (0.3-0.7 µs per call). Its Python code still lets the watchdog's thread run (the interpreter hands
+        # the GIL over between bytecodes); any other FMU, whose C code may block, is called with the GIL released.
         dll = self._fmu.dll
-        vr_p, real_p = ctypes.POINTER(fmi2.fmi2ValueReference), ctypes.POINTER(fmi2.fmi2Real)
-        self._f_set_real = dll.fmi2SetReal
-        self._f_get_real = dll.fmi2GetReal
-        self._f_do_step = dll.fmi2DoStep
-        for f in (self._f_set_real, self._f_get_real):
-            f.argtypes, f.restype = [fmi2.fmi2Component, vr_p, ctypes.c_size_t, real_p], fmi2.fmi2Status
-        self._f_do_step.argtypes = [fmi2.fmi2Component, fmi2.fmi2Real, fmi2.fmi2Real, fmi2.fmi2Boolean]
-        self._f_do_step.restype = fmi2.fmi2Status
+        if not self.formats_log:
+            dll = ctypes.PyDLL(self._fmu.dll._name, handle=self._fmu.dll._handle)
+        self._f_set_real = dll["fmi2SetReal"]  # [] makes a new function object; fmpy's stay as it set them
+        self._f_get_real = dll["fmi2GetReal"]
+        self._f_do_step = dll["fmi2DoStep"]
+        self._c_comp = ctypes.c_void_p(self._comp)
+        self._c_true = fmi2.fmi2Boolean(1)  # noSetFMUStatePriorToCurrentPoint
+
+    def _size(self, n: int) -> ctypes.c_size_t:
+        size = self._sizes.get(n)
+        if size is None:
+            size = self._sizes[n] = ctypes.c_size_t(n)
+        return size
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._time = start_time
@@ -494,12 +508,12 @@ class FmuSlave(_StartUp):
         return vrs, (self._fmi2.fmi2Real * len(names))()
 
     def set_real(self, vrs: Any, values: Any) -> None:
-        status = self._f_set_real(self._comp, vrs, len(vrs), values)
+        status = self._f_set_real(self._c_comp, vrs, self._size(len(vrs)), values)
         if status > 1:
             self._check_values(status, "setReal", vrs)
 
     def get_real(self, vrs: Any, values: Any) -> Any:
-        status = self._f_get_real(self._comp, vrs, len(vrs), values)
+        status = self._f_get_real(self._c_comp, vrs, self._size(len(vrs)), values)
         if status > 1:
             self._check_values(status, "getReal", vrs)
         return values
@@ -555,7 +569,7 @@ class FmuSlave(_StartUp):
 
     def do_step(self, t: float, h: float) -> None:
         self._time = t
-        status = self._f_do_step(self._comp, t, h, 1)
+        status = self._f_do_step(self._c_comp, _double(t), _double(h), self._c_true)
         if status > 1:
             if status == 2 and self._error_time != t and self._terminated_itself():
                 raise SlaveTerminated(self.name, t, self.messages[-3:])

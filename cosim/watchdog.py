@@ -1,8 +1,8 @@
 """Bounded FMU calls: a thread that watches the call in progress and ends a run that is stuck in one.
 
 The main thread marks every FMU call it makes (:attr:`Watchdog.cur`: the call's tag and the macro step); the
-watchdog thread samples the mark every :data:`TICK` seconds, so a call that has not returned is seen without
-timing each call. It acts in two cases:
+watchdog thread samples the mark every twentieth of the timeout (from :data:`TICK` to :data:`SLOW_TICK` seconds),
+so a call that has not returned is seen without timing each call. It acts in two cases:
 
 - the call has run longer than the timeout (``algorithm.step_timeout``, ``--step-timeout``);
 - a signal (SIGINT, SIGTERM, SIGHUP) arrived while the call has been stuck for :data:`GRACE` seconds. The
@@ -41,8 +41,12 @@ MAX_STEP_TIMEOUT = 86400.0
 #: the call to return is not worth a lost summary), and how long a call in this process may still take to
 #: return after its timeout before the process is ended.
 GRACE = 2.0
-#: [s] The watchdog's sampling period: a bound is detected at most this late.
+#: [s] The watchdog's shortest sampling period: a bound is detected at most a period late.
 TICK = 0.05
+#: [s] Its longest period, for the default timeout and for no timeout (signals wake it at once in any case).
+#: Every wake-up of a second thread costs the stepping thread time on this 2-core machine (about 3 % of a macro
+#: step at 20 wake-ups per second, docs/performance.md); a twentieth of the timeout keeps the bound's precision.
+SLOW_TICK = 0.5
 
 
 class CallTimeout(SlaveError):
@@ -121,6 +125,7 @@ class Watchdog:
         self._signal: int | None = None
         self._timed_out: Any = None  # the sample whose call has timed out
         self._timeout_exc: CallTimeout | None = None
+        self.tick = SLOW_TICK if timeout is None else min(SLOW_TICK, max(TICK, timeout / 20))
 
     def __enter__(self) -> "Watchdog":
         if _SIGNAL_PIPE is not None and _SIGNALS:
@@ -146,13 +151,13 @@ class Watchdog:
         fd = _SIGNAL_PIPE[0] if _SIGNAL_PIPE is not None and _SIGNALS else None
         while not self._done.is_set():
             if fd is not None:
-                ready, _, _ = select.select([fd], [], [], TICK)
+                ready, _, _ = select.select([fd], [], [], self.tick)
                 if ready:
                     for b in _drain(fd):
                         if b in _SIGNALS and self._signal is None:
                             self._signal = b
             else:
-                self._done.wait(TICK)
+                self._done.wait(self.tick)
             tag, n = self.cur
             now = time.monotonic()
             sample = (id(tag), n)

@@ -179,6 +179,8 @@ class ModelAdapter:
         # the usual request, outputs only, is one C-level item selection from the cached list
         if vrs and all(self.vr_out <= vr < self.vr_end for vr in vrs):
             pos = [vr - self.vr_out for vr in vrs]
+            if pos == list(range(self._n_out)):  # every output in order (our master asks so): the cached list
+                return self.outputs
             if len(pos) == 1:
                 (p,) = pos
                 return lambda: [self.outputs()[p]]

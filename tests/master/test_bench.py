@@ -37,6 +37,27 @@ def test_the_monolithic_loop_ends_where_the_master_over_the_fmus_does(tmp_path):
     assert table["plant.x"][-1] > 1e-3 and table["plant.speed"][-1] > 0.01
 
 
+@pytest.mark.fmu
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_bare_fmu_loop_ends_where_the_master_does(tmp_path, algorithm):
+    """The bare loop makes the master's calls: after 1 s (200 steps) every output it read is the master's."""
+    from cosim.algorithm import bare_loop
+    from cosim.bench import _system
+
+    _, system = _system(SCENARIO, "PM", 1.0)
+    system.algorithm = algorithm
+    per_step, outputs = bare_loop(system)
+    outcome = run_scenario(
+        SCENARIO, out=tmp_path, variants=["PM"], stop=1.0, plots=False, tables=True, algorithm=algorithm
+    )
+    table = outcome.tables["PM"]
+    n_outputs = sum(len(our_model_class(c).OUTPUTS) for c in ("plant", "controller", "flowfield"))
+    assert per_step > 0 and len(outputs) == n_outputs + 1  # every output, and the recorded input controller.v_ref
+    for name, value in outputs.items():
+        assert value == table[name][-1], name  # the same doubles: the same calls with the same values
+    assert outputs["plant.x"] > 1e-3
+
+
 def test_the_timed_monolithic_loop_computes_the_same_numbers():
     plain, timed = monolithic(stop=0.1), monolithic(stop=0.1, timed=True)
     for comp in plain.outputs:
