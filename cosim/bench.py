@@ -19,10 +19,12 @@ Time per macro step is the wall time of the stepping loop divided by the steps: 
 <cosim.algorithm.RunResult.step_time>` for our master (routing, recording and the watchdog's marks included;
 loading, initialization, metrics and figures not), the time spent in the engines' stepping calls for
 libcosim (whose time-series observer records inside them) and ECOS (the values are read after each call, outside
-the time), and the loop itself for the monolithic run. ``--repeat N`` takes the best of N of every time (in N
-rounds of one of each). ``--cpu`` takes these times as the process's CPU time (``time.process_time``: every
-thread of the process, the engines' own threads included) instead of wall time: on a loaded shared machine it
-leaves out the time other processes held the cores; an engine whose threads wait by spinning is charged for it.
+the time), and the loop itself for the monolithic run. ``--repeat N`` measures in N rounds of one of each: the
+table shows the best of the N times, and each ratio is the median of the N ratios within a round (its two terms
+measured seconds apart; the machine's speed drifts by tens of percent between minutes). ``--cpu`` takes these
+times as the process's CPU time (``time.process_time``: every thread of the process, the engines' own threads
+included) instead of wall time: on a loaded shared machine it leaves out the time other processes held the
+cores; an engine whose threads wait by spinning is charged for it.
 The sweep and memory figures are wall time and peak RSS either way.
 
 The last line printed is always, with numbers for R, P, S and M (``n/a (reason)`` for one that could not be
@@ -263,10 +265,6 @@ class _Replay:
 
 
 # -- the master, the other engines ------------------------------------------------------------------------
-def _best(repeat: int, measure: Callable[[], float]) -> float:
-    return min(measure() for _ in range(max(1, repeat)))
-
-
 def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT) -> float:
     """Our master's stepping time per macro step [s]: :func:`cosim.master.run_scenario`, no plots, in a
     temporary folder (recording as the scenario says)."""
@@ -323,7 +321,8 @@ def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float
 
     Both are whole :func:`cosim.sweep.run_sweep` calls, each into a fresh folder (nothing is skipped as done):
     ``serial=True`` in this process, then ``workers=workers`` on the local cluster that ``run_sweep`` starts
-    (its start-up is part of what a user waits for, so it is inside the time).
+    (its start-up is part of what a user waits for, so it is inside the time). With ``repeat`` > 1, in rounds
+    of one of each, and the round with the median speed-up is returned.
     """
     from .sweep import run_sweep
 
@@ -342,9 +341,10 @@ def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float
             raise RuntimeError(f"sweep: {failed if isinstance(failed, int) else len(failed)} of 8 points failed")
         return elapsed
 
-    serial = _best(repeat, lambda: timed(serial=True))
-    parallel = _best(repeat, lambda: timed(workers=workers))
-    return serial, parallel
+    # in rounds of one of each; the round whose speed-up is the median (the lower middle one for an even count)
+    pairs = [(timed(serial=True), timed(workers=workers)) for _ in range(max(1, repeat))]
+    pairs.sort(key=lambda p: p[0] / p[1])
+    return pairs[(len(pairs) - 1) // 2]
 
 
 # -- memory ---------------------------------------------------------------------------------------------------
@@ -394,6 +394,7 @@ class Figures:
     sweep: tuple[float, float] | str | None = None  # (serial, parallel) or why not
     memory: tuple[tuple[float, float], tuple[float, float], float, float] | str | None = None
     clock: str = "wall time"  # what the per-step times are
+    rounds: list[dict[str, Any]] = field(default_factory=list)  # each round's times per step (or an engine's failure)
 
     @property
     def component_time(self) -> float:
@@ -401,23 +402,48 @@ class Figures:
         return self.monolithic - self.loop
 
     def ratios(self) -> dict[str, float | str]:
-        def ratio(engine: str) -> float | str:
-            t = self.engines.get(engine)
-            if isinstance(t, str) or t is None or self.master_ssp is None:
-                return f"n/a ({t or 'not run'})"
-            return self.master_ssp / t
-
+        """The last line's figures. Each time ratio is the median over the rounds of the ratio within a round
+        (whose measurements follow each other within seconds), so a change of the machine's speed between
+        rounds falls on both of its terms; without rounds, the ratio of the best times."""
         sweep = self.sweep if isinstance(self.sweep, tuple) else None
         memory = self.memory if isinstance(self.memory, tuple) else None
+        timed = [_time_ratios(r) for r in self.rounds] or [_time_ratios(self._best())]
+        out: dict[str, float | str] = {}
+        for key in ("fmus/monolithic", "ours/libcosim", "ours/ecos", "overhead", "outside the models"):
+            values = [r[key] for r in timed if not isinstance(r[key], str)]
+            out[key] = float(np.median(values)) if values else timed[-1][key]
+        out["sweep"] = sweep[0] / sweep[1] if sweep else f"n/a ({self.sweep or 'not run'})"
+        out["memory"] = memory[1][0] / memory[0][0] if memory else f"n/a ({self.memory or 'not run'})"
+        return out
+
+    def _best(self) -> dict[str, float | str]:
         return {
-            "fmus/monolithic": self.master_fmus / self.monolithic,
-            "ours/libcosim": ratio("libcosim"),
-            "ours/ecos": ratio("ecos"),
-            "overhead": 100.0 * (self.master_fmus - self.bare) / self.master_fmus,
-            "outside the models": 100.0 * (self.master_fmus - self.component_time) / self.master_fmus,
-            "sweep": sweep[0] / sweep[1] if sweep else f"n/a ({self.sweep or 'not run'})",
-            "memory": memory[1][0] / memory[0][0] if memory else f"n/a ({self.memory or 'not run'})",
+            "monolithic": self.monolithic,
+            "loop": self.loop,
+            "master_fmus": self.master_fmus,
+            "bare": self.bare,
+            "master_ssp": self.master_ssp,
+            **self.engines,
         }
+
+
+def _time_ratios(r: dict[str, Any]) -> dict[str, float | str]:
+    """The time ratios of one round's measurements (times per step [s]; an engine's is a reason if it failed)."""
+
+    def ratio(engine: str) -> float | str:
+        t = r.get(engine)
+        if isinstance(t, str) or t is None or r.get("master_ssp") is None:
+            return f"n/a ({t or 'not run'})"
+        return r["master_ssp"] / t
+
+    T = r["master_fmus"]
+    return {
+        "fmus/monolithic": T / r["monolithic"],
+        "ours/libcosim": ratio("libcosim"),
+        "ours/ecos": ratio("ecos"),
+        "overhead": 100.0 * (T - r["bare"]) / T,
+        "outside the models": 100.0 * (T - (r["monolithic"] - r["loop"])) / T,
+    }
 
 
 def last_line(ratios: dict[str, float | str]) -> str:
@@ -455,8 +481,9 @@ def measure(
 ) -> Figures:
     """Run every measurement of the bench (see the module docstring) and return the figures.
 
-    The per-step times are taken in rounds, one of each per round, ``repeat`` rounds, and the best of each is
-    kept: a change of the machine's load then falls on all of them alike.
+    The per-step times are taken in rounds, one of each per round, ``repeat`` rounds: the table shows the best
+    of each, the ratios are the median over the rounds of each round's ratio (:meth:`Figures.ratios`), so a
+    change of the machine's speed between rounds falls on both terms of a ratio alike.
     """
     from fmus.build import ensure_built
 
@@ -467,15 +494,19 @@ def measure(
     best: dict[str, float | str] = {}
     timed: Monolithic | None = None
 
+    rounds: list[dict[str, Any]] = []
+
     def keep(key: str, measure_once: Callable[[], float]) -> None:
         try:
             value = measure_once()
         except Exception as exc:  # noqa: BLE001 - an engine that does not run here is a figure not measured
             if key in ("libcosim", "ecos"):
+                rounds[-1][key] = f"{key} failed: {exc}"
                 if not isinstance(best.get(key), float):  # a round that ran keeps its figure
                     best[key] = f"{key} failed: {exc}"
                 return
             raise
+        rounds[-1][key] = value
         old = best.get(key)
         best[key] = value if old is None or isinstance(old, str) or value < old else old
 
@@ -483,14 +514,15 @@ def measure(
         ssp = export_ssp(Path(tmp))
         for r in range(max(1, repeat)):
             log(f"round {r + 1} of {max(1, repeat)}: monolithic loop, master (FMUs, SSP), libcosim, ECOS")
-            with _clock(cpu):
+            rounds.append({})
+            with _clock(cpu):  # each ratio's two terms measured one after the other
                 keep("monolithic", lambda: monolithic(stop=stop).per_step)
+                keep("master_fmus", lambda: master_per_step(SCENARIO, stop))
+                keep("bare", lambda: bare_per_step(SCENARIO, stop))
                 keep("loop", lambda: monolithic(stop=stop, replay=True).per_step)
                 run = monolithic(stop=stop, timed=True)
                 if timed is None or run.step_time < timed.step_time:
                     timed = run
-                keep("master_fmus", lambda: master_per_step(SCENARIO, stop))
-                keep("bare", lambda: bare_per_step(SCENARIO, stop))
                 keep("master_ssp", lambda: master_per_step(ssp, stop, variant=None))
                 for engine in ("libcosim", "ecos"):
                     keep(engine, lambda e=engine: engine_per_step(e, ssp, stop))
@@ -505,6 +537,7 @@ def measure(
         master_ssp=best["master_ssp"],
         engines={e: best[e] for e in ("libcosim", "ecos")},
         clock="CPU time of this process" if cpu else "wall time",
+        rounds=rounds,
     )
     spent = sum(timed.component_time.values())
     fig.components = {n: fig.component_time * x / spent for n, x in timed.component_time.items()}
@@ -558,7 +591,9 @@ def table(fig: Figures) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs, to check the command (ratios mean little)")
-    parser.add_argument("--repeat", type=int, default=1, metavar="N", help="take the best of N of every time")
+    parser.add_argument(
+        "--repeat", type=int, default=1, metavar="N", help="measure in N rounds: best times, median ratios"
+    )
     parser.add_argument(
         "--cpu",
         action="store_true",
