@@ -19,12 +19,12 @@ Time per macro step is the wall time of the stepping loop divided by the steps: 
 <cosim.algorithm.RunResult.step_time>` for our master (routing, recording and the watchdog's marks included;
 loading, initialization, metrics and figures not), the time spent in the engines' stepping calls for
 libcosim (whose time-series observer records inside them) and ECOS (the values are read after each call, outside
-the time), and the loop itself for the monolithic run. ``--repeat N`` measures in N rounds of one of each: the
-table shows the best of the N times, and each ratio is the median of the N ratios within a round (its two terms
-measured seconds apart; the machine's speed drifts by tens of percent between minutes). ``--cpu`` takes these
-times as the process's CPU time (``time.process_time``: every thread of the process, the engines' own threads
-included) instead of wall time: on a loaded shared machine it leaves out the time other processes held the
-cores; an engine whose threads wait by spinning is charged for it.
+the time), and the loop itself for the monolithic run. ``--repeat N`` measures in N rounds of one of each and
+takes the best of the N times of each (another process only ever adds time); the table also shows the range of
+each ratio computed within one round, to show the machine's noise. ``--cpu`` takes these times as the process's
+CPU time (``time.process_time``: every thread of the process, the engines' own threads included) instead of
+wall time: on a loaded shared machine it leaves out the time other processes held the cores; an engine whose
+threads wait by spinning is charged for it.
 The sweep and memory figures are wall time and peak RSS either way.
 
 The last line printed is always, with numbers for R, P, S and M (``n/a (reason)`` for one that could not be
@@ -322,7 +322,7 @@ def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float
     Both are whole :func:`cosim.sweep.run_sweep` calls, each into a fresh folder (nothing is skipped as done):
     ``serial=True`` in this process, then ``workers=workers`` on the local cluster that ``run_sweep`` starts
     (its start-up is part of what a user waits for, so it is inside the time). With ``repeat`` > 1, in rounds
-    of one of each, and the round with the median speed-up is returned.
+    of one of each; the best of each is returned.
     """
     from .sweep import run_sweep
 
@@ -341,10 +341,8 @@ def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float
             raise RuntimeError(f"sweep: {failed if isinstance(failed, int) else len(failed)} of 8 points failed")
         return elapsed
 
-    # in rounds of one of each; the round whose speed-up is the median (the lower middle one for an even count)
-    pairs = [(timed(serial=True), timed(workers=workers)) for _ in range(max(1, repeat))]
-    pairs.sort(key=lambda p: p[0] / p[1])
-    return pairs[(len(pairs) - 1) // 2]
+    pairs = [(timed(serial=True), timed(workers=workers)) for _ in range(max(1, repeat))]  # rounds of one of each
+    return min(p[0] for p in pairs), min(p[1] for p in pairs)
 
 
 # -- memory ---------------------------------------------------------------------------------------------------
@@ -402,18 +400,25 @@ class Figures:
         return self.monolithic - self.loop
 
     def ratios(self) -> dict[str, float | str]:
-        """The last line's figures. Each time ratio is the median over the rounds of the ratio within a round
-        (whose measurements follow each other within seconds), so a change of the machine's speed between
-        rounds falls on both of its terms; without rounds, the ratio of the best times."""
+        """The last line's figures, the time ratios from the best time of each measurement over the rounds.
+
+        Another process slowing this one down only ever adds time, so the best of several is the estimate of
+        each time least disturbed by it (:meth:`spread` shows how far the rounds' own ratios scatter)."""
         sweep = self.sweep if isinstance(self.sweep, tuple) else None
         memory = self.memory if isinstance(self.memory, tuple) else None
-        timed = [_time_ratios(r) for r in self.rounds] or [_time_ratios(self._best())]
-        out: dict[str, float | str] = {}
-        for key in ("fmus/monolithic", "ours/libcosim", "ours/ecos", "overhead", "outside the models"):
-            values = [r[key] for r in timed if not isinstance(r[key], str)]
-            out[key] = float(np.median(values)) if values else timed[-1][key]
+        out = _time_ratios(self._best())
         out["sweep"] = sweep[0] / sweep[1] if sweep else f"n/a ({self.sweep or 'not run'})"
         out["memory"] = memory[1][0] / memory[0][0] if memory else f"n/a ({self.memory or 'not run'})"
+        return out
+
+    def spread(self) -> dict[str, tuple[float, float]]:
+        """The lowest and highest of each time ratio computed within one round (its terms seconds apart)."""
+        per_round = [_time_ratios(r) for r in self.rounds if "master_fmus" in r and "bare" in r]
+        out = {}
+        for key in ("fmus/monolithic", "ours/libcosim", "ours/ecos", "overhead", "outside the models"):
+            values = [r[key] for r in per_round if not isinstance(r[key], str)]
+            if values:
+                out[key] = (min(values), max(values))
         return out
 
     def _best(self) -> dict[str, float | str]:
@@ -481,9 +486,8 @@ def measure(
 ) -> Figures:
     """Run every measurement of the bench (see the module docstring) and return the figures.
 
-    The per-step times are taken in rounds, one of each per round, ``repeat`` rounds: the table shows the best
-    of each, the ratios are the median over the rounds of each round's ratio (:meth:`Figures.ratios`), so a
-    change of the machine's speed between rounds falls on both terms of a ratio alike.
+    The per-step times are taken in rounds, one of each per round, ``repeat`` rounds; the best of each is kept
+    (:meth:`Figures.ratios`), and the table also shows how far each ratio scatters between the rounds.
     """
     from fmus.build import ensure_built
 
@@ -580,6 +584,17 @@ def table(fig: Figures) -> str:
         (p0, w0), (p1, w1), s0, s1 = fig.memory
         lines.append(f"  peak memory, plots included: {s0:g} s run {p0:.1f} MB ({w0:.1f} s wall)")
         lines.append(f"  {'':<29} {s1:g} s run {p1:.1f} MB ({w1:.1f} s wall)")
+    spread = fig.spread()
+    if len(fig.rounds) > 1 and spread:
+        lines.append(
+            f"  the ratios within each of the {len(fig.rounds)} rounds: "
+            + ", ".join(
+                f"{k} {lo:.2f}-{hi:.2f}"
+                if k in ("fmus/monolithic", "ours/libcosim", "ours/ecos")
+                else f"{k} {lo:.0f}-{hi:.0f} %"
+                for k, (lo, hi) in spread.items()
+            )
+        )
     r = fig.ratios()
     lines.append(
         f"  our master's time outside its components' FMI calls: {r['overhead']:.0f} %;"
@@ -591,9 +606,7 @@ def table(fig: Figures) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs, to check the command (ratios mean little)")
-    parser.add_argument(
-        "--repeat", type=int, default=1, metavar="N", help="measure in N rounds: best times, median ratios"
-    )
+    parser.add_argument("--repeat", type=int, default=1, metavar="N", help="take the best of N rounds of every time")
     parser.add_argument(
         "--cpu",
         action="store_true",

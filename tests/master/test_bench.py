@@ -97,3 +97,23 @@ def test_quick_bench_ends_with_the_line_of_finite_ratios(capsys):
 def test_repeat_must_be_positive(capsys):
     assert main(["--repeat", "0"]) == 2
     assert capsys.readouterr().err.strip() == "error: --repeat: expected a whole number >= 1, got 0"
+
+
+def test_the_ratios_come_from_the_best_times_and_the_spread_from_each_round():
+    from cosim.bench import Figures
+
+    rounds = [
+        {"monolithic": 1.0, "master_fmus": 1.5, "bare": 1.2, "loop": 0.1, "master_ssp": 1.5, "libcosim": 3.0},
+        {"monolithic": 2.0, "master_fmus": 2.4, "bare": 2.2, "loop": 0.2, "master_ssp": 2.0, "libcosim": 2.5},
+    ]
+    rounds[0]["ecos"] = rounds[1]["ecos"] = "ecos failed: no engine"
+    best = {k: min(r[k] for r in rounds) for k in ("monolithic", "master_fmus", "bare", "loop", "master_ssp")}
+    fig = Figures(step=0.005, steps=10, components={}, rounds=rounds, engines={"libcosim": 2.5, "ecos": "x"}, **best)
+    r = fig.ratios()
+    assert r["fmus/monolithic"] == 1.5 / 1.0 and r["ours/libcosim"] == 1.5 / 2.5
+    assert r["overhead"] == pytest.approx(100 * (1.5 - 1.2) / 1.5)
+    assert r["outside the models"] == pytest.approx(100 * (1.5 - (1.0 - 0.1)) / 1.5)
+    assert r["ours/ecos"].startswith("n/a")
+    spread = fig.spread()
+    assert spread["fmus/monolithic"] == (1.2, 1.5) and "ours/ecos" not in spread
+    assert spread["overhead"][0] == pytest.approx(100 * 0.2 / 2.4) and spread["overhead"][1] == pytest.approx(20.0)
