@@ -977,6 +977,21 @@ def _tasks(todo: list[tuple[Point, list[str]]], out_dir: Path, keep_runs: bool) 
     ]
 
 
+#: dask's periodic diagnostics in a local worker: config key -> (dask's default, ours). A point is one thread of
+#: pure Python for seconds; every wake-up of another thread in its process (the event loop's 20 ms tick, the
+#: statistical profiler's 10 ms samples, the system and memory monitors) takes the GIL from it. With all four
+#: as dask sets them, a step of the monolithic loop took 18 % longer in a worker than in this process (best of
+#: twelve: 117 against 99 µs); with these values, 101 against 99 µs (docs/performance.md). Each alone did not
+#: help. They only feed the dashboard and the warnings about a blocked event loop; a worker over its memory
+#: limit is still stopped, within 10 s.
+_QUIET_WORKERS = {
+    "distributed.admin.tick.interval": ("20ms", "1s"),
+    "distributed.worker.profile.enabled": (True, False),
+    "distributed.admin.system-monitor.interval": ("500ms", "10s"),
+    "distributed.worker.memory.monitor-interval": ("100ms", "10s"),
+}
+
+
 def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
     """Yield ``(point, record)`` as each point finishes, in completion order."""
     tasks = _tasks(todo, out_dir, keep_runs)
@@ -990,20 +1005,12 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             yield p, run_point(task)
         return
     import logging
-    import multiprocessing
 
-    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     with contextlib.ExitStack() as stack:
         if scheduler is None:
-            # fork, where there is one: a worker starts in a fraction of a second with this process's modules (numpy,
-            # fmpy, the master) already imported, where spawn takes seconds per worker to import them again, and a
-            # script calling run_sweep needs no __main__ guard. Set for the cluster's life: a restarted worker too.
-            # Only over dask's default (spawn): a method chosen in dask's config (forkserver, say) is kept.
-            method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
-            if method == "spawn" and "fork" in multiprocessing.get_all_start_methods():
-                stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": "fork"}))
+            stack.enter_context(_local_worker_config())
             with _workers_ignore_ctrl_c():
                 cluster = stack.enter_context(
                     LocalCluster(
@@ -1029,6 +1036,28 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
                 error = one_line(f"the point's worker failed: {type(exc).__name__}: {exc}")
                 rec = {"id": p.id, "status": "failed", "segments": None, "variants": {}, "error": error}
             yield p, rec
+
+
+@contextlib.contextmanager
+def _local_worker_config():
+    """dask's configuration for the local cluster's life (a restarted worker gets it too)."""
+    import multiprocessing
+
+    import dask
+    import distributed  # noqa: F401 - its defaults join dask's configuration on import
+
+    settings = {}
+    # fork, where there is one: a worker starts in a fraction of a second with this process's modules (numpy,
+    # fmpy, the master) already imported, where spawn takes seconds per worker to import them again, and a
+    # script calling run_sweep needs no __main__ guard. Set for the cluster's life: a restarted worker too.
+    # Only over dask's default (spawn): a method chosen in dask's config (forkserver, say) is kept.
+    method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
+    if method == "spawn" and "fork" in multiprocessing.get_all_start_methods():
+        settings["distributed.worker.multiprocessing-method"] = "fork"
+    # dask's diagnostics, where left at their defaults, run less often in our workers (see _QUIET_WORKERS)
+    settings.update({key: ours for key, (default, ours) in _QUIET_WORKERS.items() if dask.config.get(key) == default})
+    with dask.config.set(settings):
+        yield
 
 
 @contextlib.contextmanager
