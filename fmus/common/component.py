@@ -258,6 +258,16 @@ class Component(abc.ABC):
         self.data_dir = Path(data_dir) if data_dir is not None else self.default_data_dir()
         self._setup()
 
+    def __getattr__(self, name: str) -> Any:
+        # reached only when normal lookup fails (no cost otherwise): above all a model stepped or asked for its
+        # outputs before initialize(), which sets its private state
+        if name.startswith("_") and not name.startswith("__"):
+            raise AttributeError(
+                f"{type(self).__name__}.{name} is not set: initialize(t0, u) sets the model's state and must come "
+                "before outputs() and step()"
+            )
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     def _setup(self) -> None:  # noqa: B027 - optional: a model without derived constants builds nothing
         """Build what follows from the parameters alone, once: derived constants, tables, data files.
 

@@ -292,3 +292,17 @@ def test_declared_dependencies_match_the_outputs_numerically(component):
     assert not unseen.any(), f"{component}: declared dependencies never seen: " + ", ".join(
         f"{cls.OUTPUTS[i].name} on {cls.INPUTS[j].name}" for i, j in zip(*np.nonzero(unseen), strict=True)
     )
+
+
+@pytest.mark.parametrize("component", ["plant", "controller"])
+def test_a_model_used_before_initialize_says_so(component):
+    """outputs() or step() before initialize() is the caller's mistake: the message names the missing call."""
+    from cosim.scenario import our_model_class
+
+    cls = our_model_class(component)
+    model, u = cls(cls.Parameters()), cls.default_inputs()
+    for call in (lambda: model.step(0.0, 0.005, u), lambda: model.outputs(u)):
+        with pytest.raises(AttributeError, match=rf"{cls.__name__}\._\w+ is not set: initialize\(t0, u\)"):
+            call()
+    with pytest.raises(AttributeError, match="has no attribute 'not_there'"):
+        model.not_there  # noqa: B018 - a public name keeps Python's message
