@@ -413,9 +413,9 @@ class Figures:
 
     def spread(self) -> dict[str, tuple[float, float]]:
         """The lowest and highest of each time ratio computed within one round (its terms seconds apart)."""
-        per_round = [_time_ratios(r) for r in self.rounds if "master_fmus" in r and "bare" in r]
+        per_round = [_time_ratios(r) for r in self.rounds]
         out = {}
-        for key in ("fmus/monolithic", "ours/libcosim", "ours/ecos", "overhead", "outside the models"):
+        for key in per_round[0] if per_round else ():
             values = [r[key] for r in per_round if not isinstance(r[key], str)]
             if values:
                 out[key] = (min(values), max(values))
@@ -430,6 +430,18 @@ class Figures:
             "master_ssp": self.master_ssp,
             **self.engines,
         }
+
+
+def _best_of(rounds: list[dict[str, Any]]) -> dict[str, float | str]:
+    """Per measurement, its best (least) time over the rounds; for an engine that failed in every round, the
+    last reason."""
+    best: dict[str, float | str] = {}
+    for r in rounds:
+        for key, value in r.items():
+            old = best.get(key)
+            if old is None or isinstance(old, str) or (not isinstance(value, str) and value < old):
+                best[key] = value  # a time replaces a failure; a failure replaces only an earlier one
+    return best
 
 
 def _time_ratios(r: dict[str, Any]) -> dict[str, float | str]:
@@ -495,24 +507,17 @@ def measure(
     sweep_stop = 0.25 if quick else 30.0
     short, long_ = (1.0, 2.0) if quick else (30.0, 600.0)
     ensure_built()
-    best: dict[str, float | str] = {}
     timed: Monolithic | None = None
 
     rounds: list[dict[str, Any]] = []
 
     def keep(key: str, measure_once: Callable[[], float]) -> None:
         try:
-            value = measure_once()
+            rounds[-1][key] = measure_once()
         except Exception as exc:  # noqa: BLE001 - an engine that does not run here is a figure not measured
-            if key in ("libcosim", "ecos"):
-                rounds[-1][key] = f"{key} failed: {exc}"
-                if not isinstance(best.get(key), float):  # a round that ran keeps its figure
-                    best[key] = f"{key} failed: {exc}"
-                return
-            raise
-        rounds[-1][key] = value
-        old = best.get(key)
-        best[key] = value if old is None or isinstance(old, str) or value < old else old
+            if key not in ("libcosim", "ecos"):
+                raise
+            rounds[-1][key] = f"{key} failed: {exc}"
 
     with tempfile.TemporaryDirectory(prefix="cosim-bench-ssp-") as tmp:
         ssp = export_ssp(Path(tmp))
@@ -530,6 +535,7 @@ def measure(
                 keep("master_ssp", lambda: master_per_step(ssp, stop, variant=None))
                 for engine in ("libcosim", "ecos"):
                     keep(engine, lambda e=engine: engine_per_step(e, ssp, stop))
+    best = _best_of(rounds)
     fig = Figures(
         step=timed.step,
         steps=timed.steps,

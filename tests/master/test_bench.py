@@ -117,3 +117,15 @@ def test_the_ratios_come_from_the_best_times_and_the_spread_from_each_round():
     spread = fig.spread()
     assert spread["fmus/monolithic"] == (1.2, 1.5) and "ours/ecos" not in spread
     assert spread["overhead"][0] == pytest.approx(100 * 0.2 / 2.4) and spread["overhead"][1] == pytest.approx(20.0)
+
+
+def test_the_best_of_the_rounds_keeps_a_time_over_a_failure():
+    from cosim.bench import _best_of
+
+    rounds = [
+        {"bare": 2.0, "ecos": "ecos failed: a", "libcosim": 3.0},
+        {"bare": 1.0, "ecos": 4.0, "libcosim": "libcosim failed: b"},
+        {"bare": 1.5, "ecos": "ecos failed: c", "libcosim": "libcosim failed: d"},
+    ]
+    assert _best_of(rounds) == {"bare": 1.0, "ecos": 4.0, "libcosim": 3.0}
+    assert _best_of([{"ecos": "ecos failed: a"}, {"ecos": "ecos failed: b"}]) == {"ecos": "ecos failed: b"}
