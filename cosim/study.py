@@ -388,6 +388,19 @@ def _best(rows: list[dict], variant: str, flow: str, v: float) -> dict | None:
     return min(cand, key=lambda r: r["P_plus_star"]) if cand else None
 
 
+def _tuned_group(rows: list[dict], variant: str, flow: str, speeds: list[float]) -> dict[str, list[float]] | None:
+    """A sweep's ``zip`` axis of the best-tuned gains (:func:`_best`) of ``variant`` in ``flow`` at each set speed
+    that has them, with the set speed itself; None if none has."""
+    best = [(v, _best(rows, variant, flow, v)) for v in speeds]
+    best = [(v, r) for v, r in best if r is not None]
+    if not best:
+        return None
+    keys = ("K1", "K2") if variant == "PM" else ("K1", "K2", "H1", "H2")
+    group = {"controller.v_ref": [v for v, _ in best]}
+    group.update({f"controller.{k}": [_gains(r)[k] for _, r in best] for k in keys})
+    return group
+
+
 def _at_shipped_street(row: dict) -> bool:
     y, x = row.get("flowfield.y_centre"), row.get("flowfield.x_vortex")
     return (y is None or abs(y - SHIPPED_Y) < 1e-9) and (x is None or abs(x - SHIPPED_PHASE) < 1e-9)
@@ -701,12 +714,8 @@ def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
         phases, near, speeds, flows = [0.0], [SHIPPED_Y], [0.4], ["steady"]
     specs: dict[str, dict] = {}
     for variant in ("PM", "VMM"):
-        best = [(v, _best(tuning_rows, variant, "karman", v)) for v in speeds]
-        best = [(v, r) for v, r in best if r is not None]
-        if best:
-            keys = ("K1", "K2") if variant == "PM" else ("K1", "K2", "H1", "H2")
-            group = {"controller.v_ref": [v for v, _ in best]}
-            group.update({f"controller.{k}": [_gains(r)[k] for _, r in best] for k in keys})
+        group = _tuned_group(tuning_rows, variant, "karman", speeds)
+        if group:
             specs[f"street_tuned_{variant.lower()}"] = {
                 "description": f"The best-tuned {variant} of each set speed (least P+ at the set speed at "
                 "karman.json's street position and phase) at the street positions within 1 cm of it and 4 phases.",
@@ -718,12 +727,8 @@ def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
                 "metrics": _metrics(),
             }
     for variant in ("PM", "VMM"):
-        best = [(v, _best(tuning_rows, variant, "steady", v)) for v in speeds]
-        best = [(v, r) for v, r in best if r is not None]
-        if best:
-            keys = ("K1", "K2") if variant == "PM" else ("K1", "K2", "H1", "H2")
-            group = {"controller.v_ref": [v for v, _ in best]}
-            group.update({f"controller.{k}": [_gains(r)[k] for _, r in best] for k in keys})
+        group = _tuned_group(tuning_rows, variant, "steady", speeds)
+        if group:
             specs[f"tuned_steady_{variant.lower()}"] = {
                 "description": f"The best-tuned {variant} of each set speed in still water (least P+ at the set "
                 "speed on the tuning grid) at the step stiff gains need (sweeps/steady_stiff.json).",
