@@ -953,6 +953,9 @@ def _parser() -> argparse.ArgumentParser:
             "(SSP 1.0 has none; by default they go into our annotation only)"
         ),
     )
+    from .container import add_parser as _add_container_parser
+
+    _add_container_parser(sub)
     return p
 
 
@@ -962,6 +965,10 @@ def main(argv: list[str] | None = None) -> int:
 
     args = _parser().parse_args(argv)
     err = sys.stderr
+    if args.command == "container":
+        from .container import main_args
+
+        return main_args(args, err)
     try:
         out = export(
             args.scenario,
