@@ -1031,6 +1031,12 @@ def _our_unit_key(unit: str) -> tuple | None:
         return None
 
 
+def _fmi2_type(fmi3_type: str) -> str:
+    from .slaves3 import FMI2_TYPE
+
+    return FMI2_TYPE.get(fmi3_type, fmi3_type)  # a type the master cannot drive keeps its name (and is refused)
+
+
 def interface_from_model_description(md: Any, source: str, fmu_path: Path | None = None) -> Interface:
     """Interface of an FMU from ``fmpy.read_model_description``; unit keys from its ``UnitDefinitions``."""
     units = {}
@@ -1053,7 +1059,8 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
             v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None) else None
         )
         key = units.get(unit) or (_our_unit_key(unit) if unit else None) or ((("?", unit),), 1.0, 0.0) if unit else None
-        variables[v.name] = Variable(v.name, v.causality, v.variability, v.type, unit, key, v.start)
+        kind = v.type if not md.fmiVersion.startswith("3.") else _fmi2_type(v.type)  # the master's type names
+        variables[v.name] = Variable(v.name, v.causality, v.variability, kind, unit, key, v.start)
     return Interface(source, variables, fmu_path=fmu_path)
 
 
@@ -1166,9 +1173,9 @@ def load_interfaces(
         if md.coSimulation is None:
             problems.append(Problem(key_path(c.where, "fmu"), f"{path} is not a co-simulation FMU"))
             continue
-        if not md.fmiVersion.startswith("2."):
+        if not md.fmiVersion.startswith(("2.", "3.")):
             problems.append(
-                Problem(key_path(c.where, "fmu"), f"{path} is FMI {md.fmiVersion}; only FMI 2.0 is supported")
+                Problem(key_path(c.where, "fmu"), f"{path} is FMI {md.fmiVersion}; FMI 2.0 and 3.0 are supported")
             )
             continue
         interfaces[name] = interface_from_model_description(md, str(path), fmu_path=path)

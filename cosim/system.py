@@ -51,9 +51,9 @@ def _factory(name: str, iface: Interface, worker: bool = False):
         from .worker import WorkerSlave
 
         return lambda log: WorkerSlave(iface.fmu_path, name, log=log)
-    from .slaves import FmuSlave
+    from .slaves3 import open_fmu  # FMI 2.0 or 3.0, by the model description
 
-    return lambda log: FmuSlave(iface.fmu_path, name, log=log)
+    return lambda log: open_fmu(iface.fmu_path, name, log=log)
 
 
 def build_system(

@@ -211,7 +211,7 @@ class WorkerSlave:
 # -- the worker side ------------------------------------------------------------------------------------
 def serve(conn: Connection) -> None:
     """Answer the master's calls on ``conn`` until ``free`` or the master's end."""
-    from .slaves import FmuSlave
+    from .slaves3 import open_fmu  # FMI 2.0 or 3.0
 
     def sink(_instance: str, status: str, message: str) -> None:
         conn.send(("log", status, message))
@@ -256,7 +256,7 @@ def serve(conn: Connection) -> None:
                 read(out)
                 value = out.tobytes()
             elif op == "open":
-                slave = FmuSlave(msg[1], msg[2], log=sink)
+                slave = open_fmu(msg[1], msg[2], log=sink)
                 value = {n: v.valueReference for n, v in slave.variables.items()}
             elif op == "buffer":
                 buffers.append(slave.real_buffer(msg[1]))

@@ -342,9 +342,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, default=None, help=f"output folder (default: {default_out_dir()})")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    parser.add_argument(
+        "--fmi", choices=("2", "3"), default="2", help="FMI version: 3 builds with pythonfmu3 (fmus/build3.py)"
+    )
     args = parser.parse_args(argv)
+    build = ensure_built
+    if args.fmi == "3":
+        from .build3 import ensure_built3 as build
     try:
-        for name, path in ensure_built(args.components or None, args.out, args.force).items():
+        for name, path in build(args.components or None, args.out, args.force).items():
             print(f"{name}: {path}")
     except BuildError as exc:
         print(f"error: {exc}", file=sys.stderr)
