@@ -76,6 +76,7 @@ class EngineSystem:
     events: list[Event]  # after the start, from our annotation (SSP 1.0 has no events)
     record: list[tuple[str, str]]  # the recorded columns, as our master records them
     parameter_sets: list[str] = field(default_factory=list)  # names of the bound parameter sets
+    fmi_versions: dict[str, str] = field(default_factory=dict)  # component -> its FMU's fmiVersion
 
     def variable(self, comp: str, var: str, engine: str = "ssp") -> Variable:
         try:
@@ -95,6 +96,7 @@ def read_system(ssp_path: str | Path, engine: str = "ssp") -> EngineSystem:
     """
     from .recorder import recorded_columns
     from .scenario import ScenarioError
+    from .slaves3 import fmi_version
     from .ssp import validate_ssp
 
     path = Path(ssp_path)
@@ -125,6 +127,7 @@ def read_system(ssp_path: str | Path, engine: str = "ssp") -> EngineSystem:
         events,
         recorded_columns(scn, interfaces),
         _parameter_set_names(path),
+        {name: fmi_version(interfaces[name].fmu_path) for name in scn.components},
     )
 
 
@@ -267,6 +270,16 @@ def run_libcosim(
     t_wall = _time.perf_counter()
     system = read_system(ssp_path, engine)
     step, n_steps, by_step, cols = _plan(engine, system, stop, step, events, record)
+    fmi3 = [c for c, version in system.fmi_versions.items() if not version.startswith("2.")]
+    if fmi3:
+        # libcosim 0.0.6 loads FMI 1.0 and 2.0 only; its own message names a temporary folder, not the component
+        raise EngineError(
+            engine,
+            f"FMI {'/'.join(sorted({system.fmi_versions[c] or '?' for c in fmi3}))} in {system.path}; "
+            "libcosim (libcosimpy 0.0.6) loads FMI 1.0 and 2.0 FMUs only",
+            ", ".join(fmi3),
+            bad_input=True,
+        )
     h_ns, t0_ns = round(step * 1e9), round(system.start_time * 1e9)
     if abs(h_ns - step * 1e9) > 1e-6 * max(1.0, step * 1e9) or h_ns < 1:
         raise EngineError(

@@ -129,7 +129,8 @@ class Fmu3Slave:
         if status > 1:
             if status == 4:
                 _FATAL.setdefault(self._digest, f"{what} of component {self.name!r} at t = {self._time:.6g} s")
-            raise SlaveError(self.name, self._time, f"{what} returned {_STATUS.get(status, status)}", self.messages[-3:])
+            what = f"{what} returned {_STATUS.get(status, status)}"
+            raise SlaveError(self.name, self._time, what, self.messages[-3:])
 
     def _call(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
         try:

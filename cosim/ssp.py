@@ -296,14 +296,15 @@ def _component_element(name: str, source: str, md: Any, iface: Interface, ssv_ar
         if v.causality not in _CONNECTOR_KINDS:
             continue
         conn = etree.SubElement(connectors, ssd("Connector"), name=v.name, kind=v.causality)
-        if v.type == "Real":
+        kind = iface.variables[v.name].type  # FMI 2.0's name, also for an FMI 3.0 FMU (Float64 is Real)
+        if kind == "Real":
             t = etree.SubElement(conn, ssc("Real"))
             if iface.variables[v.name].unit:
                 t.set("unit", iface.variables[v.name].unit)
-        elif v.type == "Enumeration":
+        elif kind == "Enumeration":
             etree.SubElement(conn, ssc("Enumeration"), name=v.declaredType.name)
         else:
-            etree.SubElement(conn, ssc(v.type))
+            etree.SubElement(conn, ssc(kind))
     if not len(connectors):
         comp.remove(connectors)
     etree.SubElement(

@@ -340,7 +340,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "components", nargs="*", metavar="COMPONENT", help=f"any of {', '.join(COMPONENTS)} (default: all)"
     )
-    parser.add_argument("--out", type=Path, default=None, help=f"output folder (default: {default_out_dir()})")
+    parser.add_argument(
+        "--out", type=Path, default=None, help=f"output folder (default: {default_out_dir()}, for FMI 3.0 its fmi3/)"
+    )
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     parser.add_argument(
         "--fmi", choices=("2", "3"), default="2", help="FMI version: 3 builds with pythonfmu3 (fmus/build3.py)"

@@ -33,6 +33,7 @@ from . import COMPONENTS
 from .build import (
     _IGNORE,
     BUILD_INFO,
+    COMMON_DIR,
     PACKAGE_DIR,
     BuildError,
     _forget_modules,
@@ -48,6 +49,14 @@ PYTHONFMU3_VERSION = "0.3.4"
 #: FMI 2.0 modules of fmus/common an FMI 3.0 FMU does not ship (they import pythonfmu)
 _FMI2_ONLY = ("slave.py",)
 _VARIABLE_TAGS = ("Float64", "Int32", "Int64", "Boolean", "String", "Enumeration")
+
+
+def _ignore3(folder: str, names: list[str]) -> set[str]:
+    """The FMI 2.0 build's exclusions (tests, host tools, caches), and fmus/common's FMI 2.0 wrapper."""
+    skip = set(_IGNORE(folder, names))
+    if Path(folder).resolve() == COMMON_DIR:
+        skip |= {n for n in names if n in _FMI2_ONLY}
+    return skip
 
 
 def default_out_dir3() -> Path:
@@ -133,6 +142,8 @@ def _postprocess(xml: bytes, model_cls: type) -> bytes:
         vrs = sorted(input_vrs[k] for k in dep)
         unknown.set("dependencies", " ".join(map(str, vrs)))
         unknown.set("dependenciesKind", " ".join(["dependent"] * len(vrs)))
+    # pythonfmu3 0.3.4 writes this flag from a stale loop variable (false); the models take any step, as in FMI 2.0
+    root.find("CoSimulation").set("canHandleVariableCommunicationStepSize", "true")
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
@@ -159,11 +170,7 @@ def build_component3(component_dir: Path, class_name: str, out_dir: Path, packag
         pkg.mkdir(parents=True)
         (pkg / "__init__.py").write_text(f'"""{class_name} FMI 3.0 FMU sources (staged by fmus/build3.py)."""\n')
         for folder, name in _staged_dirs(component_dir):
-            shutil.copytree(folder, pkg / name, ignore=shutil.ignore_patterns(*_FMI2_ONLY) if name == "common" else None)
-            # the FMI 2.0 build's exclusions too (tests, host tools, caches)
-            for extra in _IGNORE(str(pkg / name), os.listdir(pkg / name)):
-                path = pkg / name / extra
-                shutil.rmtree(path) if path.is_dir() else path.unlink()
+            shutil.copytree(folder, pkg / name, ignore=_ignore3)
         info = stage / BUILD_INFO
         info.write_text(json.dumps({"source_digest": digest, "component": component, "package": package, "fmi": 3}))
         script = stage / f"{entry}.py"

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import pythonfmu3
-from pythonfmu3 import DefaultExperiment, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability, Float64
+from pythonfmu3 import DefaultExperiment, Float64, Fmi3Causality, Fmi3Slave, Fmi3Status, Fmi3Variability
 from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.unit import Unit
 from pythonfmu3.variable_types import EnumerationType
@@ -156,7 +156,7 @@ class ComponentSlave3(Fmi3Slave):
         self.log(f"{self.instance_name}: {message}", Fmi3Status.error)
 
     def _data_dir(self) -> Path | None:
-        """This instance's copy of the model's data folder (as in :meth:`fmus.common.slave.ComponentSlave._data_dir`)."""
+        """This instance's copy of the model's data folder, found as the FMI 2.0 wrapper finds it."""
         cls = type(self).model
         if not self.resources or "data_dir" not in inspect.signature(cls).parameters:
             return None
