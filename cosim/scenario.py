@@ -1371,7 +1371,11 @@ def our_build_of(fmu: Path | None) -> str | None:
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         return None
     component = info.get("component") if isinstance(info, dict) else None
-    if component not in OUR_COMPONENTS or info.get("source_digest") != source_digest(PACKAGE_DIR / component):
+    if component not in OUR_COMPONENTS:
+        return None
+    if info.get("fmi") == 3:  # an FMI 3.0 build (fmus/build3.py) of the same model
+        from fmus.build3 import source_digest3 as source_digest
+    if info.get("source_digest") != source_digest(PACKAGE_DIR / component):
         return None
     return component
 

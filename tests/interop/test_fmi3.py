@@ -128,6 +128,15 @@ def test_master_runs_fmi3_system_as_the_fmi2_one(scenario, variant, algorithm, s
     _assert_same(got, want, f"{scenario} {variant} {algorithm}")
 
 
+def test_fmi3_components_in_worker_processes(fmus3, tmp_path):
+    """``--workers``: each FMI 3.0 FMU in a worker process (cosim.worker opens it by its version) as in-process."""
+    s3 = _scenario("steady.json", fmus3, tmp_path, "fmi3.json")
+    kw = dict(out=tmp_path / "w", variants=["VMM"], stop=0.2, quiet=True, plots=False, tables=True)
+    workers = run_scenario(s3, workers=True, **kw)
+    assert workers.ok, workers.summary
+    _assert_same(next(iter(workers.tables.values())), _table(s3, "VMM", 0.2, "gauss-seidel", tmp_path / "i"), "workers")
+
+
 def test_open_fmu_picks_the_fmi_version(fmus3, fmus2):
     a = open_fmu(fmus3["plant"], "p3")
     b = open_fmu(fmus2["plant"], "p2")
