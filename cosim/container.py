@@ -124,6 +124,12 @@ def build(
     scn, interfaces = validate_ssp(archive)
     if mode is None:
         mode = next(m for m, kind in MODES.items() if kind == scn.algorithm)
+    multi = [c.name for c in scn.components.values() if c.step_multiple != 1]
+    if multi:  # the container steps every embedded FMU at its one internal step
+        raise ScenarioError(
+            str(archive),
+            [Problem(f"components.{c}.step_multiple", "the container steps every FMU at one step") for c in multi],
+        )
     h = scn.step if step is None else float(step)
     if not h > 0:
         raise ScenarioError(str(archive), [Problem("--step", f"expected a positive step size [s], got {step!r}")])

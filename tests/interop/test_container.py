@@ -168,3 +168,25 @@ def test_cli_builds_and_reports_bad_input(archives, tmp_path):
         timeout=60,
     )
     assert r.returncode == 2 and r.stderr.strip() == f"error: SSP file not found: {tmp_path / 'missing.ssp'}"
+
+
+def test_start_text_for_every_type():
+    """The container's text of a start value, whatever the variable's type (an Enumeration by item or number)."""
+    from types import SimpleNamespace
+
+    from cosim.scenario import Interface, Variable
+
+    kinds = {"r": "Real", "i": "Integer", "b": "Boolean", "s": "String", "e": "Enumeration"}
+    iface = Interface("x.fmu", {n: Variable(n, "parameter", "fixed", t) for n, t in kinds.items()})
+    md_e = SimpleNamespace(
+        declaredType=SimpleNamespace(items=[SimpleNamespace(name=n, value=v) for n, v in (("PM", 1), ("VMM", 2))])
+    )
+    assert container.start_text(iface, "r", 0.1 + 0.2) == "0.30000000000000004"  # round trip
+    assert container.start_text(iface, "r", 3) == "3.0"
+    assert container.start_text(iface, "i", 7) == "7"
+    assert [container.start_text(iface, "b", v) for v in (True, False)] == ["true", "false"]
+    assert container.start_text(iface, "s", "karman") == "karman"
+    assert container.start_text(iface, "e", "VMM", md_e) == "2"
+    assert container.start_text(iface, "e", 1, md_e) == "1"
+    with pytest.raises(container.ContainerError, match="'PMX' is not an item"):
+        container.start_text(iface, "e", "PMX", md_e)
