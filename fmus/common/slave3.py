@@ -5,7 +5,7 @@ values, the model's life cycle and the failure semantics; this class registers t
 inputs and outputs as FMI 3.0 scalar variables (value references as the adapter numbers them, then the
 independent variable ``time``) and turns a failure into a logged error and the status ``fmi3Error``.
 
-What it avoids in pythonfmu3 0.3.4 (docs/fmi.md, tested in tests/interop/test_fmi3.py):
+What it avoids in pythonfmu3 0.3.4 (docs/interop.md, tested in tests/interop/test_fmi3.py):
 
 - no exception ever reaches pythonfmu3: it reports one as fatal, and a second fatal call in the same process
   crashed the host here; every failure is logged and returned as a status instead;
