@@ -149,10 +149,8 @@ class ComponentSlave3(Fmi3Slave):
         )
         self.register_units(list(units.values()))
 
-    def log(self, msg: str, status: Fmi3Status = Fmi3Status.ok, category: str | None = None, debug: bool = False):
-        super().log(msg, status, category, debug)
-
     def _log_failure(self, message: str) -> None:
+        # FMI 3.0's logMessage takes the text as it is (no printf format, unlike FMI 2.0's logger)
         self.log(f"{self.instance_name}: {message}", Fmi3Status.error)
 
     def _data_dir(self) -> Path | None:
