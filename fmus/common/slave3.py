@@ -10,7 +10,8 @@ What it avoids in pythonfmu3 0.3.4 (docs/interop.md, tested in tests/interop/tes
 - no exception ever reaches pythonfmu3: it reports one as fatal, and a second fatal call in the same process
   crashed the host here; every failure is logged and returned as a status instead;
 - no array variable: pythonfmu3's array setter calls ``numpy.reshape(..., newshape=...)``, which numpy 2.4 no
-  longer accepts, so every variable is a scalar;
+  longer accepts, so every variable is a scalar; and the integer, Boolean and String values go through this
+  class's own scalar getters and setters (pythonfmu3's ``set_int64`` asks an Enumeration for an array size);
 - its own FMU state (a dict of the registered variables' values, restored through those setters and
   serialized as JSON) is replaced by the adapter's state (the model's integrator and filter memory too),
   pickled.
@@ -98,7 +99,7 @@ class ComponentSlave3(Fmi3Slave):
                 setter=lambda v, n=f.name: a.set_parameter(n, v),
             )
             if kind == "Enumeration":
-                declared = EnumerationType(f"{cls.__name__}.{f.name}")
+                declared = EnumerationType(f"{cls.__name__}.{f.name}", values=())  # its default None fails
                 for name, value in enumeration_items(f):
                     declared.add_value(name, value)
                 var = pythonfmu3.Enumeration(f.name, **common)
@@ -172,37 +173,54 @@ class ComponentSlave3(Fmi3Slave):
             return
         self._adapter.set_real(vrs, values)
 
-    # -- the other types: pythonfmu3's, never raising --------------------------------------------------
-    def _safe(self, what: str, fn: Any, *args: Any) -> Any:
+    # -- the other types: scalars by value reference, never raising ------------------------------------
+    # (not pythonfmu3's get_/set_ methods: its set_int64 asks an Enumeration for an array size it has not)
+    def _get(self, what: str, vrs: list[int], kinds: tuple[str, ...], convert: Any, default: Any) -> list[Any]:
         try:
-            return fn(*args)
+            out = []
+            for vr in vrs:
+                var = self.vars[vr]
+                if type(var).__name__ not in kinds:
+                    raise TypeError(f"value reference {vr} ({var.name}) is not {' or '.join(kinds)}")
+                out.append(convert(var.getter()))
+            return out
         except Exception as exc:  # noqa: BLE001 - an exception into pythonfmu3 is fatal (see the module doc)
-            self._adapter.fail(f"{what} failed: {exc}")
-            return None
+            self._adapter.fail(f"{what}({list(vrs)}) failed: {exc}")
+            return [default] * len(vrs)
+
+    def _set(self, what: str, vrs: list[int], values: list[Any], kinds: tuple[str, ...], convert: Any) -> None:
+        try:
+            for vr, value in zip(vrs, values, strict=True):
+                var = self.vars[vr]
+                if type(var).__name__ not in kinds or var.setter is None:
+                    raise TypeError(f"value reference {vr} ({var.name}) is not a settable {' or '.join(kinds)}")
+                var.setter(convert(value))
+        except Exception as exc:  # noqa: BLE001 - an exception into pythonfmu3 is fatal (see the module doc)
+            self._adapter.fail(f"{what}({list(vrs)}) failed: {exc}")
 
     def get_int32(self, vrs: list[int]) -> list[int]:
-        return self._safe("getInt32", super().get_int32, vrs) or [0] * len(vrs)
+        return self._get("getInt32", vrs, ("Int32",), int, 0)
 
     def get_int64(self, vrs: list[int]) -> list[int]:
-        return self._safe("getInt64", super().get_int64, vrs) or [0] * len(vrs)
+        return self._get("getInt64", vrs, ("Int64", "Enumeration"), int, 0)
 
     def get_boolean(self, vrs: list[int]) -> list[bool]:
-        return self._safe("getBoolean", super().get_boolean, vrs) or [False] * len(vrs)
+        return self._get("getBoolean", vrs, ("Boolean",), bool, False)
 
     def get_string(self, vrs: list[int]) -> list[str]:
-        return self._safe("getString", super().get_string, vrs) or [""] * len(vrs)
+        return self._get("getString", vrs, ("String",), str, "")
 
     def set_int32(self, vrs: list[int], values: list[int]) -> None:
-        self._safe("setInt32", super().set_int32, vrs, values)
+        self._set("setInt32", vrs, values, ("Int32",), int)
 
     def set_int64(self, vrs: list[int], values: list[int]) -> None:
-        self._safe("setInt64", super().set_int64, vrs, values)
+        self._set("setInt64", vrs, values, ("Int64", "Enumeration"), int)
 
     def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
-        self._safe("setBoolean", super().set_boolean, vrs, values)
+        self._set("setBoolean", vrs, values, ("Boolean",), bool)
 
     def set_string(self, vrs: list[int], values: list[str]) -> None:
-        self._safe("setString", super().set_string, vrs, values)
+        self._set("setString", vrs, values, ("String",), str)
 
     # -- FMI calls ------------------------------------------------------------------------------------
     def setup_experiment(self, start_time: float) -> None:

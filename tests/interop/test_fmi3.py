@@ -287,3 +287,47 @@ def test_build_rejects_an_unknown_component(tmp_path):
 
     with pytest.raises(BuildError, match="unknown component 'fin'"):
         ensure_built3(["fin"], tmp_path)
+
+
+def test_every_parameter_type_through_fmi3(tmp_path):
+    """Real, Integer, Boolean, String and an Enumeration parameter, set by a host and used by the model."""
+    from fmpy import read_model_description
+
+    from fmus.build3 import build_component3
+    from tests.fakes.switch.model import SwitchModel
+
+    fmu = build_component3(
+        REPO / "tests" / "fakes" / "switch", "Switch", tmp_path, package="robofish3_fake_switch", model_cls=SwitchModel
+    )
+    with zipfile.ZipFile(fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    enum_type = root.find("TypeDefinitions").find("EnumerationType")
+    assert [i.get("name") for i in enum_type.findall("Item")] == ["single", "double", "triple"]
+    mode = next(v for v in root.find("ModelVariables") if v.get("name") == "mode")
+    assert mode.tag == "Enumeration" and mode.get("declaredType") == enum_type.get("name")
+    assert {v.get("name"): v.tag for v in root.find("ModelVariables")} == {
+        "gain": "Float64",
+        "count": "Int32",
+        "on": "Boolean",
+        "label": "String",
+        "mode": "Enumeration",
+        "u": "Float64",
+        "y": "Float64",
+        "n_label": "Float64",
+        "time": "Float64",
+    }
+    md = read_model_description(str(fmu))
+    assert {v.name: v.type for v in md.modelVariables}["mode"] == "Enumeration"
+    s = Fmu3Slave(fmu, "switch").start_up(
+        0.0, 1.0, {"gain": 2.0, "count": 5, "on": True, "label": "hello", "mode": 3, "u": 0.25}
+    )
+    try:
+        vrs, vals = s.real_buffer(["y", "n_label"])
+        assert list(s.get_real(vrs, vals)) == [2.0 * 0.25 * 3 + 5, 5.0]
+        read = s.other_reader(["count", "on", "mode"])
+        out = np.zeros(3)
+        read(out)
+        assert out.tolist() == [5.0, 1.0, 3.0]
+        s.do_step(0.0, 0.1)
+    finally:
+        s.free()
