@@ -296,14 +296,15 @@ def _component_element(name: str, source: str, md: Any, iface: Interface, ssv_ar
         if v.causality not in _CONNECTOR_KINDS:
             continue
         conn = etree.SubElement(connectors, ssd("Connector"), name=v.name, kind=v.causality)
-        if v.type == "Real":
+        kind = iface.variables[v.name].type  # FMI 2.0's name, also for an FMI 3.0 FMU (Float64 is Real)
+        if kind == "Real":
             t = etree.SubElement(conn, ssc("Real"))
             if iface.variables[v.name].unit:
                 t.set("unit", iface.variables[v.name].unit)
-        elif v.type == "Enumeration":
+        elif kind == "Enumeration":
             etree.SubElement(conn, ssc("Enumeration"), name=v.declaredType.name)
         else:
-            etree.SubElement(conn, ssc(v.type))
+            etree.SubElement(conn, ssc(kind))
     if not len(connectors):
         comp.remove(connectors)
     etree.SubElement(
@@ -953,6 +954,9 @@ def _parser() -> argparse.ArgumentParser:
             "(SSP 1.0 has none; by default they go into our annotation only)"
         ),
     )
+    from .container import add_parser as _add_container_parser
+
+    _add_container_parser(sub)
     return p
 
 
@@ -962,6 +966,10 @@ def main(argv: list[str] | None = None) -> int:
 
     args = _parser().parse_args(argv)
     err = sys.stderr
+    if args.command == "container":
+        from .container import main_args
+
+        return main_args(args, err)
     try:
         out = export(
             args.scenario,
