@@ -20,7 +20,6 @@ Every problem is collected with its location (file and JSON path) and all are ra
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import functools
 import importlib
 import json
@@ -31,10 +30,29 @@ import reprlib
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, Callable
 
 from fmus import COMPONENTS, model_reference
 
+from .rules import (  # noqa: F401 - the document's limits, the error type and its helpers, re-exported
+    _NAME,
+    MAX_DEPTH,
+    MAX_FILE_BYTES,
+    MAX_VALUES,
+    Problem,
+    ScenarioError,
+    _Object,
+    did_you_mean,
+    key_path,
+    one_line,
+    report_input_error,
+    start_value_problem,
+    unknown_variable,
+    value_ok,
+)
+from .rules import document_problems as _document_problems
+from .rules import kind as _kind
+from .rules import read_json as _read_json
 from .watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
 
 #: Our components, addressed in a scenario by these names (fmus.COMPONENTS).
@@ -44,19 +62,11 @@ ALL_OUTPUTS = "all outputs"
 #: FMI types a recording can hold (a String output is left out of "all outputs").
 RECORDABLE_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
 # Limits that no sane run comes near; each stops a typo from hanging or overflowing (docs/reliability.md).
 #: Macro steps of a run: at the fastest measured 6-25 us per step, 10^9 steps take hours.
 MAX_STEPS = 10**9
 #: Initialization sweeps: a fixed-point iteration that has not settled in 1000 sweeps will not.
 MAX_INIT_SWEEPS = 1000
-#: Nesting levels of a scenario document (the format itself needs 4).
-MAX_DEPTH = 32
-#: Size of a scenario file [bytes]: the shipped ones are about 2 kB.
-MAX_FILE_BYTES = 16 * 2**20
-#: Values (objects, lists, scalars) in a scenario: the shipped ones have about 100.
-MAX_VALUES = 10**6
 #: Length of a variant name, which names its files (<name>.csv, <name>.log).
 MAX_VARIANT_NAME = 100
 #: Time stamps t0 + n h stay distinct in float64 if h exceeds this many float64 spacings at the run's
@@ -66,72 +76,6 @@ TIME_RESOLUTION_SPACINGS = 4
 
 def _pow10(n: int) -> str:
     return f"10^{round(math.log10(n))}"
-
-
-_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
-
-
-# -- problems -----------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong with a scenario: where (JSON path) and what; ``source`` names the file when it is not the
-    scenario's own (a base scenario it extends)."""
-
-    where: str
-    what: str
-    source: str = ""
-
-
-class ScenarioError(ValueError):
-    """A scenario is invalid; ``problems`` lists every problem found, ``str()`` gives one line each."""
-
-    def __init__(self, source: str, problems: list[Problem]):
-        self.source, self.problems = source, list(problems)
-        super().__init__("\n".join(self.lines()))
-
-    def lines(self) -> list[str]:
-        # a control character from the file (a newline in a path, a terminal escape) never breaks the line
-        return [
-            one_line(
-                f"{p.source or self.source}: {p.where}: {p.what}" if p.where else f"{p.source or self.source}: {p.what}"
-            )
-            for p in self.problems
-        ]
-
-
-def one_line(text: str) -> str:
-    """``text`` with every control character shown as an escape (``\\n``, ``\\x1b``), so it prints as one line."""
-    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
-
-
-def report_input_error(exc: Exception, stream: TextIO) -> int:
-    """For a command line: print a missing file, a bad scenario or an FMU that did not build as ``error:``
-    lines (one per problem) on ``stream``; return the exit status (2 bad input, 1 a build failure)."""
-    lines = exc.lines() if isinstance(exc, ScenarioError) else [one_line(str(exc))]
-    for line in lines:
-        print(f"error: {line}", file=stream)
-    return 2 if isinstance(exc, (FileNotFoundError, ScenarioError)) else 1
-
-
-def key_path(path: str, key: str | int) -> str:
-    """The JSON path of ``key`` (an object key or a list index) below ``path``, as the messages name places."""
-    if isinstance(key, int):
-        return f"{path}[{key}]"
-    if _NAME.match(key):
-        return f"{path}.{key}" if path else key
-    return f"{path}[{json.dumps(key)}]"
-
-
-def _kind(value: Any) -> str:
-    return {
-        dict: "an object",
-        list: "a list",
-        str: "a string",
-        bool: "true/false",
-        type(None): "null",
-        int: "a number",
-        float: "a number",
-    }.get(dict if isinstance(value, dict) else type(value), type(value).__name__)
 
 
 # -- the parsed scenario ------------------------------------------------------------------------------
@@ -274,173 +218,6 @@ def time_grid_problems(t0: float, stop: float, h: float, where_stop: str, where_
     return problems
 
 
-# -- the document: size, nesting, duplicate keys, integers beyond float64 ------------------------------
-class _Object(dict):
-    """A JSON object that remembers the keys it was given more than once (the last value is kept)."""
-
-    duplicates: tuple[str, ...] = ()
-
-
-def _object(pairs: list[tuple[str, Any]]) -> _Object:
-    obj = _Object(pairs)
-    if len(obj) < len(pairs):
-        seen: set[str] = set()
-        obj.duplicates = tuple(dict.fromkeys(k for k, _ in pairs if k in seen or seen.add(k)))
-    return obj
-
-
-class _LongInteger:
-    """An integer literal too long to be a float64 (kept as its digit count, never converted)."""
-
-    def __init__(self, digits: int):
-        self.digits = digits
-
-
-def _integer(text: str) -> int | _LongInteger:
-    digits = len(text.lstrip("-"))
-    return int(text) if digits <= 309 else _LongInteger(digits)  # Python refuses to convert 4301 digits
-
-
-# a string (possessive, and to the end of the text if unterminated: a failed match retried from every later
-# quote would be quadratic, e.g. for '"\\' repeated) or a bracket
-_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*+(?:"|\\?\Z)|[\[\]{}]', re.DOTALL)
-
-
-def _read_json(path: Path) -> Any:
-    """The parsed content of a scenario file; raises a one-problem ScenarioError for what cannot be parsed."""
-    src = str(path)
-    try:
-        st = os.stat(path)
-        regular, size = stat.S_ISREG(st.st_mode), st.st_size
-        # a FIFO or /dev/zero would block or never end; a huge file is no scenario
-        text = path.read_text(encoding="utf-8") if regular and size <= MAX_FILE_BYTES else ""
-    except FileNotFoundError:
-        raise FileNotFoundError(f"scenario file not found: {src}") from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path; UnicodeDecodeError
-        raise ScenarioError(src, [Problem("", f"cannot read: {exc}")]) from None
-    if not regular:
-        raise ScenarioError(src, [Problem("", "cannot read: not a regular file")])
-    if size > MAX_FILE_BYTES:
-        raise ScenarioError(
-            src, [Problem("", f"cannot read: {size} bytes; a scenario file is at most {MAX_FILE_BYTES // 2**20} MiB")]
-        )
-    depth = 0
-    for m in _TOKEN.finditer(text):  # json's C decoder recurses per level: refuse deep documents first
-        c = m.group()
-        if c in "[{":
-            depth += 1
-            if depth > MAX_DEPTH:
-                line = text.count("\n", 0, m.start()) + 1
-                col = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
-                raise ScenarioError(
-                    src,
-                    [
-                        Problem(
-                            f"line {line} column {col}",
-                            f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}",
-                        )
-                    ],
-                )
-        elif c in "]}":
-            depth -= 1
-    try:
-        return json.loads(text, object_pairs_hook=_object, parse_int=_integer)
-    except json.JSONDecodeError as exc:
-        raise ScenarioError(
-            src, [Problem(f"line {exc.lineno} column {exc.colno}", f"invalid JSON: {exc.msg}")]
-        ) from None
-    except (RecursionError, ValueError) as exc:  # not expected after the depth scan; still one line
-        raise ScenarioError(src, [Problem("", f"invalid JSON: {exc}")]) from None
-
-
-def _document_problems(data: Any) -> tuple[list[Problem], bool]:
-    """Problems of the document as a whole, found without recursion, and whether the passes must not run.
-
-    Keys given twice are reported with the other problems (the last value is used meanwhile); nesting
-    deeper than :data:`MAX_DEPTH`, more than :data:`MAX_VALUES` values, integers beyond float64, keys that
-    are not strings and values that are not JSON (the last two only from ``data`` given in-process) stop
-    validation before the passes.
-    """
-    problems: list[Problem] = []
-    fatal = False
-    # (value, trail, depth); a trail is (parent trail, key), turned into a JSON path only for a problem
-    stack: list[tuple[Any, Any, int]] = [(data, None, 1)]
-    count = 0
-    while stack:
-        node, trail, depth = stack.pop()
-        count += 1
-        if count > MAX_VALUES:  # a shared sub-list given in-process is walked once per reference
-            return problems + [Problem("", f"more than {_pow10(MAX_VALUES)} values; expected at most that many")], True
-        if isinstance(node, (dict, list)) and depth > MAX_DEPTH:
-            where = _trail_path(trail) or "(top level)"
-            return problems + [
-                Problem(where, f"nested more than {MAX_DEPTH} levels deep; expected at most {MAX_DEPTH}")
-            ], True
-        if isinstance(node, dict):
-            for k in getattr(node, "duplicates", ()):
-                problems.append(
-                    Problem(
-                        key_path(_trail_path(trail), k),
-                        f"key {k!r} given more than once; each key at most "
-                        "once (JSON readers disagree on which value counts)",
-                    )
-                )
-            children = []
-            for k, v in node.items():
-                if not isinstance(k, str):
-                    problems.append(
-                        Problem(
-                            _trail_path(trail) or "(top level)", f"expected string keys, got {_kind(k)} key {k!r}"[:200]
-                        )
-                    )
-                    fatal = True
-                    continue
-                children.append((v, (trail, k), depth + 1))
-            stack.extend(reversed(children))
-        elif isinstance(node, list):
-            stack.extend([(v, (trail, i), depth + 1) for i, v in enumerate(node)][::-1])
-        elif isinstance(node, (str, float, bool, type(None))):
-            continue
-        elif isinstance(node, _LongInteger) or (type(node) is int and not _fits_float(node)):
-            digits = node.digits if isinstance(node, _LongInteger) else math.floor(math.log10(abs(node))) + 1
-            problems.append(
-                Problem(
-                    _trail_path(trail) or "(top level)",
-                    f"an integer of {digits} digits is beyond float64; expected a number of magnitude below 1.8e308",
-                )
-            )
-            fatal = True
-        elif not isinstance(node, int):
-            problems.append(
-                Problem(
-                    _trail_path(trail) or "(top level)",
-                    "expected a JSON value (object, list, string, "
-                    f"number, true/false, null), got {type(node).__name__}",
-                )
-            )
-            fatal = True
-    return problems, fatal
-
-
-def _trail_path(trail: Any) -> str:
-    keys = []
-    while trail is not None:
-        trail, k = trail
-        keys.append(k)
-    where = ""
-    for k in reversed(keys):
-        where = key_path(where, k)
-    return where
-
-
-def _fits_float(n: int) -> bool:
-    try:
-        float(n)
-    except OverflowError:
-        return False
-    return True
-
-
 # -- pass 1: structure --------------------------------------------------------------------------------
 #: The scenario format as a JSON Schema (draft 2020-12): the structure pass below checks it, editors can too.
 SCHEMA_PATH = Path(__file__).with_name("data") / "scenario.schema.json"
@@ -559,8 +336,7 @@ def _schema_problems(data: dict) -> tuple[dict[str, list[Problem]], _Failures]:
             patterns = list(error.schema.get("patternProperties", {}))
             for k in inst:
                 if k not in allowed and not any(re.search(p, k) for p in patterns):
-                    close = _close(k, allowed)
-                    hint = f"; did you mean {close[0]!r}?" if close else ""
+                    hint = did_you_mean(k, allowed)
                     default = f"unknown key {{key}}; allowed: {', '.join(allowed)}{hint}"
                     found.append((path + (k,), "additionalProperties", _message(error, default, key=repr(k), **fields)))
         elif error.validator == "required":
@@ -1176,15 +952,6 @@ def load_interfaces(
 
 
 # -- pass 2: meaning ----------------------------------------------------------------------------------
-_PY_TYPE = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,), "Boolean": (bool,), "String": (str,)}
-
-
-def _value_ok(var: Variable, value: Any) -> bool:
-    if isinstance(value, bool) and var.type != "Boolean":
-        return False
-    return isinstance(value, _PY_TYPE.get(var.type, ()))
-
-
 def _lookup(
     interfaces: dict[str, Interface], comp: str, var: str, where: str, problems: list[Problem]
 ) -> Variable | None:
@@ -1192,19 +959,8 @@ def _lookup(
         return None  # unknown or unreadable component: reported where it is defined
     v = interfaces[comp].variables.get(var)
     if v is None:
-        near = [n for n in interfaces[comp].variables if n.lower() == var.lower()] or _close(
-            var, interfaces[comp].variables
-        )
-        hint = f" (did you mean {near[0]!r}?)" if near else ""
-        problems.append(Problem(where, f"component {comp!r} has no variable {var!r}{hint}"))
+        problems.append(Problem(where, unknown_variable(comp, var, interfaces[comp].variables)))
     return v
-
-
-def _close(name: str, names: Any) -> list[str]:
-    """The name most like ``name`` (a typo: a slip, a swap, a letter too many or few), if one is close."""
-    if len(name) > 200:  # no typo of a variable name; difflib's cost grows with the product of the lengths
-        return []
-    return difflib.get_close_matches(name, [n for n in names if abs(len(n) - len(name)) <= 3], n=1, cutoff=0.75)
 
 
 def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Problem]:
@@ -1264,23 +1020,9 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
         v = _lookup(interfaces, comp, var, where, problems)
         if v is None:
             return
-        if v.causality not in ("parameter", "input") or v.variability == "constant":
-            problems.append(
-                Problem(
-                    where,
-                    f"{comp}.{var} cannot be given a start value (causality {v.causality}, variability "
-                    f"{v.variability}); only parameters and inputs can",
-                )
-            )
-        elif (comp, var) in connected:
-            problems.append(
-                Problem(
-                    where,
-                    f"{comp}.{var} is a connected input: its connection sets it, a start value would be overwritten",
-                )
-            )
-        elif not _value_ok(v, value):
-            problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
+        problem = start_value_problem(comp, v, var, value, (comp, var) in connected)
+        if problem:
+            problems.append(Problem(where, problem))
 
     for name, c in scn.components.items():
         for var, value in c.start.items():
@@ -1312,7 +1054,7 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
                         "next step",
                     )
                 )
-            elif not _value_ok(v, value):
+            elif not value_ok(v.type, value):
                 problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
     if isinstance(scn.record, list):
         for j, ref in enumerate(scn.record):

@@ -87,7 +87,7 @@ def test_a_problem_in_a_base_names_the_base_and_one_in_the_scenario_names_the_sc
     base = write(tmp_path / "base.json", base_doc)
     top = write(tmp_path / "top.json", {"extends": "base.json", "metrics": {"setpoint": "c.u"}})
     assert lines_of(top) == [
-        f"{base}: time.stpo: unknown key 'stpo'; allowed: start, step, stop; did you mean 'stop'?",
+        f"{base}: time.stpo: unknown key 'stpo'; allowed: start, step, stop; did you mean 'stop' or 'step'?",
         f"{top}: metrics.setpoint: unknown key 'setpoint'; allowed: set_point; did you mean 'set_point'?",
     ]
 

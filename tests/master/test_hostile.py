@@ -205,7 +205,7 @@ CASES = [
         ["--check"],
         [
             e(f"variants.A[\"g.k\"]: key 'g.k' given more than once; {DUP}"),
-            e("variants.A[\"g.kk\"]: component 'g' has no variable 'kk'"),
+            e("variants.A[\"g.kk\"]: component 'g' has no variable 'kk'; did you mean 'k'?"),
         ],
     ),
     Case("empty file", "", ["--check"], [e("line 1 column 1: invalid JSON: Expecting value")]),

@@ -81,7 +81,7 @@ def test_an_unknown_key_gets_the_closest_allowed_key_as_a_suggestion(tmp_path):
     doc["metrics"]["colour"] = "red"  # nothing close: no suggestion
     assert problems(doc, tmp_path) == [
         "conections: unknown key 'conections'; allowed: $schema, algorithm, components, connections, description, "
-        "events, extends, metrics, recording, time, variants; did you mean 'connections'?",
+        "events, extends, metrics, recording, time, variants; did you mean 'connections' or 'components'?",
         "algorithm.kidn: unknown key 'kidn'; allowed: init_sweeps, kind, order, step_timeout; did you mean 'kind'?",
         "metrics.colour: unknown key 'colour'; allowed: set_point",
     ]
@@ -96,7 +96,7 @@ def test_an_unknown_variable_gets_the_closest_name_as_a_suggestion(tmp_path):
     with pytest.raises(ScenarioError) as info:
         validate(path, build=False)
     assert info.value.lines() == [
-        f"{path}: components.c.start.scael: component 'c' has no variable 'scael' (did you mean 'scale'?)",
+        f"{path}: components.c.start.scael: component 'c' has no variable 'scael'; did you mean 'scale'?",
         f"{path}: components.g.start.colour: component 'g' has no variable 'colour'",
     ]
 
@@ -112,8 +112,8 @@ def test_mdoe_for_mode_gets_a_suggestion(build_fmu, fmu_dir, tmp_path):
     with pytest.raises(ScenarioError) as info:
         validate(path, fmu_dir=fmu_dir, build=False, out=tmp_path / "out")
     assert info.value.lines() == [
-        f"{path}: variants.VMM[\"controller.mdoe\"]: component 'controller' has no variable 'mdoe' "
-        "(did you mean 'mode'?)"
+        f"{path}: variants.VMM[\"controller.mdoe\"]: component 'controller' has no variable 'mdoe'; "
+        "did you mean 'mode'?"
     ]
 
 

@@ -244,7 +244,7 @@ CASES = [
     (
         "unknown variable, with a hint",
         mutate(**{"connections/0": ["c.Ramp", "g.u"]}),
-        "connections[0].from: component 'c' has no variable 'Ramp' (did you mean 'ramp'?)",
+        "connections[0].from: component 'c' has no variable 'Ramp'; did you mean 'ramp'?",
     ),
     (
         "connection from an input",
