@@ -19,7 +19,6 @@ import argparse
 import contextlib
 import copy
 import csv
-import difflib
 import hashlib
 import io
 import itertools
@@ -34,10 +33,23 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, TextIO
+from typing import Any, TextIO
 
 from .report import write_json
-from .scenario import Problem, ScenarioError, key_path, one_line, report_input_error
+from .rules import (
+    Problem,
+    ScenarioError,
+    did_you_mean,
+    document_problems,
+    key_path,
+    kind,
+    one_line,
+    read_json,
+    report_input_error,
+    start_value_problem,
+    takes_start_value,
+    unknown_variable,
+)
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
 SCENARIO_AXIS, EVENTS_AXIS = "scenario", "events"
@@ -47,6 +59,9 @@ SWEEP_KEYS = ("description", "scenario", "axes", "variants", "time", "events", "
 RUN_METRICS = ("steps", "end_time", "wall_time_s", "us_per_step")
 #: Statuses of a variant's run that count as finished without failure (as the master's ``Outcome.ok``).
 OK_STATUSES = ("ok", "terminated")
+#: Points of a sweep, unless the caller raises it (``--max-points``): 10^5 points of a second each keep the two
+#: cores of this machine busy for 14 hours, and the points are held in memory (7 KB each for steady.json).
+MAX_POINTS = 10**5
 #: Keys of a scenario that do not change its results, left out of a point's id.
 _UNHASHED = ("description",)
 
@@ -98,13 +113,6 @@ def metric_names() -> list[str]:
     return [k for k in seg if k not in not_metrics] + list(RUN_METRICS)
 
 
-def _suggest(name: str, known: Iterable[str]) -> str:
-    close = [repr(c) for c in difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)]
-    if not close:
-        return ""
-    return f"; did you mean {close[0] if len(close) == 1 else ', '.join(close[:-1]) + ' or ' + close[-1]}?"
-
-
 def _is_number(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
@@ -118,19 +126,19 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         bad = [j for j, v in enumerate(spec) if not _value_shape_ok(key, v)]
         if bad:
             j = bad[0]
-            problems.append(Problem(key_path(where, j), f"expected {_value_kind(key)}, got {json.dumps(spec[j])}"))
+            problems.append(Problem(key_path(where, j), f"expected {_valuekind(key)}, got {json.dumps(spec[j])}"))
             return None
         return list(spec)
     if isinstance(spec, dict):
         if key in (SCENARIO_AXIS, EVENTS_AXIS):
-            problems.append(Problem(where, f"expected a list of {_value_kind(key)}s"))
+            problems.append(Problem(where, f"expected a list of {_valuekind(key)}s"))
             return None
         unknown = [k for k in spec if k not in ("start", "stop", "num")]
         for k in unknown:
             problems.append(
                 Problem(
                     key_path(where, k),
-                    f"unknown key{_suggest(k, ('start', 'stop', 'num'))} "
+                    f"unknown key{did_you_mean(k, ('start', 'stop', 'num'))} "
                     '(a grid is {"start": a, "stop": b, "num": n})',
                 )
             )
@@ -156,19 +164,11 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
             return [float(a)]
         # a + k (b - a) / (n - 1), with the end exact: the values (and the points' ids) do not depend on numpy
         return [float(a) + k * (float(b) - float(a)) / (n - 1) if k < n - 1 else float(b) for k in range(n)]
-    problems.append(
-        Problem(where, f'expected a list of values or a grid {{"start", "stop", "num"}}, got {_kind(spec)}')
-    )
+    problems.append(Problem(where, f'expected a list of values or a grid {{"start", "stop", "num"}}, got {kind(spec)}'))
     return None
 
 
-def _kind(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true/false"
-    return {dict: "an object", list: "a list", str: "a string", type(None): "null"}.get(type(v), "a number")
-
-
-def _value_kind(key: str) -> str:
+def _valuekind(key: str) -> str:
     return {SCENARIO_AXIS: "a scenario file path", EVENTS_AXIS: "an events list"}.get(
         key, "a number, string or true/false"
     )
@@ -191,36 +191,6 @@ def _axis_key_problem(key: str) -> str | None:
     return None
 
 
-def _read_json(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(path), [Problem("", f"cannot read: {getattr(exc, 'strerror', None) or exc}")]) from None
-    try:
-        return json.loads(text, object_pairs_hook=_unique_keys)
-    except json.JSONDecodeError as exc:
-        raise ScenarioError(
-            str(path), [Problem("", f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}")]
-        ) from None
-    except _DuplicateKey as exc:  # json would keep the last silently: a second axis of the same key, say
-        raise ScenarioError(str(path), [Problem("", f"key {exc.args[0]!r} appears twice in one object")]) from None
-
-
-class _DuplicateKey(ValueError):
-    pass
-
-
-def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
-    out: dict[str, Any] = {}
-    for k, v in pairs:
-        if k in out:
-            raise _DuplicateKey(k)
-        out[k] = v
-    return out
-
-
 def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     """Read and structurally validate a sweep (pass 1).
 
@@ -241,25 +211,31 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
         data, name, folder = source, "<sweep>", Path(folder or Path.cwd()).resolve()
     else:
         path = Path(source)
-        data, name, folder = _read_json(path), str(path), path.resolve().parent
-    problems: list[Problem] = []
+        data, name, folder = read_json(path, "sweep file"), str(path), path.resolve().parent
+    # the scenario's document rules (keys given twice, integers beyond float64, nesting, values that are not
+    # JSON): reported with the other problems, or alone for what the reading below cannot survive
+    problems, fatal = document_problems(data)
+    if fatal:
+        raise ScenarioError(name, problems)
     if not isinstance(data, dict):
-        raise ScenarioError(name, [Problem("", f"expected a JSON object, got {_kind(data)}")])
+        raise ScenarioError(name, [Problem("", f"expected a JSON object, got {kind(data)}")])
     for k in data:
         if k not in SWEEP_KEYS:
             problems.append(
-                Problem(key_path("", k), f"unknown key{_suggest(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})")
+                Problem(
+                    key_path("", k), f"unknown key{did_you_mean(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})"
+                )
             )
     description = data.get("description", "")
     if not isinstance(description, str):
-        problems.append(Problem("description", f"expected a string, got {_kind(description)}"))
+        problems.append(Problem("description", f"expected a string, got {kind(description)}"))
         description = ""
 
     axes: list[Axis] = []
     keys: list[str] = []
     raw_axes = data.get("axes", {})
     if not isinstance(raw_axes, dict):
-        problems.append(Problem("axes", f"expected an object of axes, got {_kind(raw_axes)}"))
+        problems.append(Problem("axes", f"expected an object of axes, got {kind(raw_axes)}"))
         raw_axes = {}
 
     def add(key: str, where: str) -> bool:
@@ -285,7 +261,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                             gwhere,
                             "expected an object of axes that vary together, "
                             'e.g. {"controller.v_ref": [0.3, 0.4], "flowfield.y_centre": [0.1, 0.2]}, '
-                            f"got {_kind(group)}",
+                            f"got {kind(group)}",
                         )
                     )
                     continue
@@ -325,7 +301,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
             problems.append(
                 Problem(
                     "scenario",
-                    f"expected the base scenario's path (relative to the sweep file), got {_kind(data['scenario'])}",
+                    f"expected the base scenario's path (relative to the sweep file), got {kind(data['scenario'])}",
                 )
             )
         else:
@@ -350,14 +326,14 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     t = data.get("time")
     if t is not None:
         if not isinstance(t, dict):
-            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {_kind(t)}'))
+            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {kind(t)}'))
         else:
             for k in t:
                 if k != "stop":
                     problems.append(
                         Problem(
                             key_path("time", k),
-                            f"unknown key{_suggest(k, ('stop',))}; a sweep overrides only time.stop",
+                            f"unknown key{did_you_mean(k, ('stop',))}; a sweep overrides only time.stop",
                         )
                     )
             if "stop" in t:
@@ -370,7 +346,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
 
     events = data.get("events")
     if events is not None and not isinstance(events, list):
-        problems.append(Problem("events", f"expected a list of events (or [] for none), got {_kind(events)}"))
+        problems.append(Problem("events", f"expected a list of events (or [] for none), got {kind(events)}"))
         events = None
     if events is not None and EVENTS_AXIS in keys:
         problems.append(Problem("events", "given both here and as an axis; keep one"))
@@ -390,7 +366,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
         if m not in known:
             problems.append(
                 Problem(
-                    key_path("metrics", j), f"unknown metric {m!r}{_suggest(m, known)} (docs/metrics.md lists them)"
+                    key_path("metrics", j), f"unknown metric {m!r}{did_you_mean(m, known)} (docs/metrics.md lists them)"
                 )
             )
     if len(set(metrics)) < len(metrics):
@@ -398,7 +374,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
 
     output = data.get("output")
     if output is not None and (not isinstance(output, str) or not output):
-        problems.append(Problem("output", f"expected a folder path, got {_kind(output)}"))
+        problems.append(Problem("output", f"expected a folder path, got {kind(output)}"))
         output = None
     if problems:
         raise ScenarioError(name, problems)
@@ -505,7 +481,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     where_of = {k: a.where if len(a.keys) == 1 else key_path(a.where, k) for a in sweep.axes for k in a.keys}
     values_of = {k: [v[a.keys.index(k)] for v in a.values] for a in sweep.axes for k in a.keys}
     for base in sweep.bases():
-        if not base.is_file():
+        if not os.path.lexists(base):  # a folder, a FIFO: the scenario reader's "not a regular file"
             where = where_of.get(SCENARIO_AXIS, "scenario")
             raise ScenarioError(sweep.source, [Problem(where, f"no such scenario file {str(base)!r}")])
         if base.suffix.lower() == ".ssp":
@@ -521,7 +497,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
         # with its base scenarios ("extends") merged in: a point's content, and so its id, includes theirs
         data = scenario_document(base)
         if not isinstance(data, dict):
-            raise ScenarioError(str(base), [Problem("", f"expected a JSON object, got {_kind(data)}")])
+            raise ScenarioError(str(base), [Problem("", f"expected a JSON object, got {kind(data)}")])
         bases[base] = data
         probe = apply_point(data, {}, sweep.stop, sweep.events)
         with tempfile.TemporaryDirectory(prefix="sweep-check-") as tmp:
@@ -538,32 +514,22 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 problems.append(
                     Problem(
                         where,
-                        f"no component {comp!r} in {label}{_suggest(comp, interfaces)} "
+                        f"no component {comp!r} in {label}{did_you_mean(comp, interfaces)} "
                         f"(it has {', '.join(interfaces)})",
                     )
                 )
                 continue
             v = interfaces[comp].variables.get(var)
             if v is None:
-                problems.append(
-                    Problem(where, f"{comp} has no variable {var!r}{_suggest(var, interfaces[comp].variables)}")
-                )
+                problems.append(Problem(where, unknown_variable(comp, var, interfaces[comp].variables)))
                 continue
-            if v.causality not in ("parameter", "input") or v.variability == "constant":
-                problems.append(
-                    Problem(
-                        where,
-                        f"{key} cannot be given a start value (causality {v.causality}, "
-                        f"variability {v.variability}); an axis varies parameters and inputs",
-                    )
-                )
-                continue
-            if (comp, var) in connected:
-                problems.append(Problem(where, f"{key} is a connected input in {label}: its connection sets it"))
-                continue
+            # the scenario's rule for a start value, value by value; the base named when there are several
+            in_base = f" (in {label})" if len(sweep.bases()) > 1 else ""
+            settable = takes_start_value(v.causality, v.variability) and (comp, var) not in connected
             for j, value in enumerate(values_of[key]):
-                if not _type_ok(v.type, value):
-                    problems.append(Problem(key_path(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
+                problem = start_value_problem(comp, v, var, value, (comp, var) in connected)
+                if problem:  # a wrong type at its value, the others at the axis
+                    problems.append(Problem(key_path(where, j) if settable else where, problem + in_base))
                     break
             if v.type == "Real":
                 reals.add(key)
@@ -572,7 +538,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 problems.append(
                     Problem(
                         "variants",
-                        f"{label} has no variant {name!r}{_suggest(name, variants[base])} "
+                        f"{label} has no variant {name!r}{did_you_mean(name, variants[base])} "
                         f"(it has {', '.join(variants[base])})",
                     )
                 )
@@ -599,16 +565,6 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
             tuple(float(x) if k in reals else x for k, x in zip(axis.keys, v, strict=True)) for v in axis.values
         ]
     return bases, variants
-
-
-def _type_ok(fmi_type: str, value: Any) -> bool:
-    if fmi_type == "Real":
-        return _is_number(value)
-    if fmi_type in ("Integer", "Enumeration"):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if fmi_type == "Boolean":
-        return isinstance(value, bool)
-    return isinstance(value, str)
 
 
 # -- one point: runs on a worker (or in this process) ---------------------------------------------------

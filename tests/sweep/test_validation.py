@@ -29,7 +29,7 @@ def problems(write_sweep, content: dict) -> list[str]:
         ({"metrics": []}, "s.json: metrics: expected a non-empty list of metric names"),
         (
             {"axes": {"controller.K": [1.0]}},
-            "s.json: axes[\"controller.K\"]: controller has no variable 'K'; did you mean",
+            "s.json: axes[\"controller.K\"]: component 'controller' has no variable 'K'; did you mean",
         ),
         (
             {"axes": {"control.K1": [1.0]}},
@@ -44,10 +44,10 @@ def problems(write_sweep, content: dict) -> list[str]:
         ),
         (
             {"axes": {"controller.K1": ["stiff"]}},
-            's.json: axes["controller.K1"][0]: controller.K1 is Real, got "stiff"',
+            "s.json: axes[\"controller.K1\"][0]: controller.K1 is Real, got a string 'stiff'",
         ),
         ({"axes": {"plant.speed": [0.1]}}, "plant.speed cannot be given a start value (causality output"),
-        ({"axes": {"controller.speed": [0.1]}}, "controller.speed is a connected input in steady.json"),
+        ({"axes": {"controller.speed": [0.1]}}, "controller.speed is a connected input: its connection sets it"),
         (
             {"axes": {"zip": {"controller.v_ref": [0.3, 0.4], "flowfield.y_centre": [0.1]}}},
             "s.json: axes.zip: the axes of a zip group need the same number of values, "
@@ -89,8 +89,8 @@ def test_cli_bad_json_and_missing_file(tmp_path, capsys):
     assert main([str(tmp_path / "absent.json")]) == 2
     err = capsys.readouterr().err.splitlines()
     assert (
-        err[0].startswith(f"error: {bad}: not valid JSON")
-        and err[1] == f"error: {tmp_path / 'absent.json'}: no such file"
+        err[0] == f"error: {bad}: line 1 column 10: invalid JSON: Expecting value"
+        and err[1] == f"error: sweep file not found: {tmp_path / 'absent.json'}"
     )
 
 
@@ -160,7 +160,10 @@ def test_a_key_given_twice_is_rejected(tmp_path, capsys):
         encoding="utf-8",
     )
     assert main([str(path), "--check"]) == 2
-    assert capsys.readouterr().err.strip() == f"error: {path}: key 'controller.K1' appears twice in one object"
+    assert capsys.readouterr().err.strip() == (
+        f"error: {path}: axes[\"controller.K1\"]: key 'controller.K1' given more than once; "
+        "each key at most once (JSON readers disagree on which value counts)"
+    )
 
 
 def test_whole_numbers_of_a_real_are_floats(write_sweep):
