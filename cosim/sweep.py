@@ -117,8 +117,15 @@ def _is_number(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> list[Any] | None:
-    """The values of one axis: a non-empty list, or ``{"start", "stop", "num"}`` (evenly spaced, both ends)."""
+class _Unbuilt(int):
+    """The number of values of a grid axis too long to build (more than the sweep's points allow)."""
+
+
+def _axis_values(
+    spec: Any, where: str, key: str, problems: list[Problem], limit: int = MAX_POINTS
+) -> list[Any] | _Unbuilt | None:
+    """The values of one axis: a non-empty list, or ``{"start", "stop", "num"}`` (evenly spaced, both ends);
+    only the number of values of a grid of more than ``limit``."""
     if isinstance(spec, list):
         if not spec:
             problems.append(Problem(where, "expected at least one value, got an empty list"))
@@ -126,12 +133,12 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         bad = [j for j, v in enumerate(spec) if not _value_shape_ok(key, v)]
         if bad:
             j = bad[0]
-            problems.append(Problem(key_path(where, j), f"expected {_valuekind(key)}, got {json.dumps(spec[j])}"))
+            problems.append(Problem(key_path(where, j), f"expected {_value_kind(key)}, got {json.dumps(spec[j])}"))
             return None
         return list(spec)
     if isinstance(spec, dict):
         if key in (SCENARIO_AXIS, EVENTS_AXIS):
-            problems.append(Problem(where, f"expected a list of {_valuekind(key)}s"))
+            problems.append(Problem(where, f"expected a list of {_value_kind(key)}s"))
             return None
         unknown = [k for k in spec if k not in ("start", "stop", "num")]
         for k in unknown:
@@ -160,6 +167,8 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
             ok = False
         if not ok:
             return None
+        if n > limit:  # the sweep is refused with its size: never build the values
+            return _Unbuilt(n)
         if n == 1:
             return [float(a)]
         # a + k (b - a) / (n - 1), with the end exact: the values (and the points' ids) do not depend on numpy
@@ -168,7 +177,7 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
     return None
 
 
-def _valuekind(key: str) -> str:
+def _value_kind(key: str) -> str:
     return {SCENARIO_AXIS: "a scenario file path", EVENTS_AXIS: "an events list"}.get(
         key, "a number, string or true/false"
     )
@@ -191,7 +200,34 @@ def _axis_key_problem(key: str) -> str | None:
     return None
 
 
-def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
+def points_problem(sizes: list[int], max_points: int = MAX_POINTS) -> Problem | None:
+    """The problem of a sweep whose axes of ``sizes`` values multiply to more than ``max_points``, or None."""
+    total = math.prod(sizes)
+    if total <= max_points:
+        return None
+    product = " x ".join(str(n) for n in sizes)
+    return Problem(
+        "axes",
+        f"{total} points ({product}); expected at most {max_points} (a sweep's size: --max-points raises it)",
+    )
+
+
+def count_points(sweep: Sweep) -> int:
+    """The number of distinct points of a checked sweep (:func:`check`), computed from its axes without
+    enumerating their product: each axis counts its distinct values (an events list without the events at
+    or after the sweep's stop time, which never happen)."""
+
+    def canonical(key: str, value: Any) -> str:
+        if key == EVENTS_AXIS and sweep.stop is not None and isinstance(value, list):
+            value = [e for e in value if not _after(e, sweep.stop)]
+        return json.dumps(value, sort_keys=True)
+
+    return math.prod(
+        len({tuple(canonical(k, x) for k, x in zip(a.keys, v, strict=True)) for v in a.values}) for a in sweep.axes
+    )
+
+
+def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points: int = MAX_POINTS) -> Sweep:
     """Read and structurally validate a sweep (pass 1).
 
     Parameters
@@ -199,6 +235,9 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     source : str, Path or dict
         The sweep file, or its content already parsed (then relative paths are resolved against ``folder``,
         default the current directory).
+    max_points : int
+        The most points the sweep may have (the product of its axes' lengths, computed without enumerating
+        them); a larger sweep is refused with its size.
 
     Raises
     ------
@@ -233,6 +272,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
 
     axes: list[Axis] = []
     keys: list[str] = []
+    sizes: list[int] = []  # each axis's number of values, in order, built or not
     raw_axes = data.get("axes", {})
     if not isinstance(raw_axes, dict):
         problems.append(Problem("axes", f"expected an object of axes, got {kind(raw_axes)}"))
@@ -270,8 +310,10 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                     kw = key_path(gwhere, k)
                     if not add(k, kw):
                         continue
-                    vals = _axis_values(s, kw, k, problems)
-                    if vals is not None:
+                    vals = _axis_values(s, kw, k, problems, max_points)
+                    if isinstance(vals, _Unbuilt):
+                        lengths[k] = int(vals)
+                    elif vals is not None:
                         columns.append((k, vals))
                         lengths[k] = len(vals)
                 if len(set(lengths.values())) > 1:
@@ -286,12 +328,21 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                     axes.append(
                         Axis(tuple(k for k, _ in columns), list(zip(*(v for _, v in columns), strict=True)), gwhere)
                     )
+                    sizes.append(len(axes[-1].values))
+                elif lengths:
+                    sizes.append(max(lengths.values()))
             continue
         if not add(key, where):
             continue
-        vals = _axis_values(spec, where, key, problems)
-        if vals is not None:
+        vals = _axis_values(spec, where, key, problems, max_points)
+        if isinstance(vals, _Unbuilt):
+            sizes.append(int(vals))
+        elif vals is not None:
             axes.append(Axis((key,), [(v,) for v in vals], where))
+            sizes.append(len(vals))
+    size_problem = points_problem(sizes, max_points)
+    if size_problem:
+        problems.append(size_problem)
 
     scenario = None
     if "scenario" in data:
@@ -756,6 +807,7 @@ def run_sweep(
     fmu_dir: Path | None = None,
     keep_runs: bool = False,
     retry_failed: bool = False,
+    max_points: int = MAX_POINTS,
 ) -> SweepResult:
     """Run every point of a sweep that has no result yet, then write ``results.csv`` and the figures.
 
@@ -785,6 +837,8 @@ def run_sweep(
         5 MB per variant); by default they are removed once the point's metrics are in its record.
     retry_failed : bool
         Run again the points whose earlier run failed (by default a finished point, failed or not, is skipped).
+    max_points : int
+        Refuse a sweep of more points (:data:`MAX_POINTS` by default; docs/reliability.md).
 
     Returns
     -------
@@ -797,7 +851,7 @@ def run_sweep(
     """
     t_start = time.perf_counter()
     stream = stream or sys.stderr
-    spec = load_sweep(sweep)
+    spec = load_sweep(sweep, max_points=max_points)
     if isinstance(sweep, (str, Path)):
         default_out = Path("results") / Path(sweep).stem
     else:
@@ -1054,6 +1108,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true", help="validate the sweep and its base scenarios only")
     p.add_argument("--fmu-dir", type=Path, help="where our FMUs are built (default: the shared build folder)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no closing line")
+    p.add_argument(
+        "--max-points",
+        type=int,
+        default=MAX_POINTS,
+        help=f"refuse a sweep of more points than this (default {MAX_POINTS}: docs/reliability.md)",
+    )
     return p
 
 
@@ -1084,6 +1144,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {args.workers}", file=err)
         return 2
+    if args.max_points < 1:
+        print(f"error: --max-points: expected a whole number >= 1, got {args.max_points}", file=err)
+        return 2
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGTERM, signal.SIGINT):
@@ -1096,9 +1159,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.check:
-            spec = load_sweep(args.sweep)
-            bases, _ = check(spec, args.fmu_dir)
-            n = len(_unique(expand(spec, bases)))
+            spec = load_sweep(args.sweep, max_points=args.max_points)
+            check(spec, args.fmu_dir)
+            n = count_points(spec)  # from the axes: --check answers at once whatever the size
             if not args.quiet:
                 print(f"{args.sweep}: valid, {n} points", file=err)
             return 0
@@ -1114,6 +1177,7 @@ def main(argv: list[str] | None = None) -> int:
             fmu_dir=args.fmu_dir,
             keep_runs=args.keep_runs,
             retry_failed=args.retry_failed,
+            max_points=args.max_points,
         )
     except (FileNotFoundError, ScenarioError, BuildError) as exc:
         return report_input_error(exc, err)
