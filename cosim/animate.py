@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .rules import read_json
 from .scenario import ScenarioError, one_line, scenario_document
 
 #: Columns the animation reads.
@@ -90,7 +90,7 @@ def load_run(csv_path: str | Path, scenario_path: str | Path | None = None) -> R
     summary_path = csv_path.parent / "summary.json"
     if scenario_path is None and summary_path.is_file():
         try:
-            summary = json.loads(summary_path.read_text())
+            summary = read_json(summary_path, "summary")
             entry = (summary.get("variants") or {}).get(csv_path.stem) or {}
             variant = entry.get("overrides") or {}
             named = Path(summary.get("scenario", ""))

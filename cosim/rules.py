@@ -136,10 +136,20 @@ def read_json(path: str | Path, what: str = "scenario file") -> Any:
     path = Path(path)
     src = str(path)
     try:
-        st = os.stat(path)
-        regular, size = stat.S_ISREG(st.st_mode), st.st_size
-        # a FIFO or /dev/zero would block or never end; a huge file is no scenario
-        text = path.read_text(encoding="utf-8") if regular and size <= MAX_FILE_BYTES else ""
+        # opened without blocking (a FIFO would wait for a writer), then checked on the open file itself, and
+        # read to one byte past the limit at most: a file that grows or is swapped meanwhile is still bounded
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+        try:
+            st = os.fstat(fd)
+            regular = stat.S_ISREG(st.st_mode)
+            raw = b""
+            if regular:
+                with open(fd, "rb", closefd=False) as f:
+                    raw = f.read(MAX_FILE_BYTES + 1)
+        finally:
+            os.close(fd)
+        size = max(st.st_size, len(raw))
+        text = raw.decode("utf-8") if regular and size <= MAX_FILE_BYTES else ""
     except FileNotFoundError:
         raise FileNotFoundError(f"{what} not found: {src}") from None
     except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path; UnicodeDecodeError
@@ -150,6 +160,11 @@ def read_json(path: str | Path, what: str = "scenario file") -> Any:
         raise ScenarioError(
             src, [Problem("", f"cannot read: {size} bytes; a {what} is at most {MAX_FILE_BYTES // 2**20} MiB")]
         )
+    return parse_json(text, src)
+
+
+def parse_json(text: str, src: str) -> Any:
+    """``text`` parsed as :func:`read_json` parses a file's content (``src`` names it in messages)."""
     depth = 0
     for m in _TOKEN.finditer(text):  # json's C decoder recurses per level: refuse deep documents first
         c = m.group()

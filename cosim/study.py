@@ -27,6 +27,8 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from .rules import parse_json, read_json
+
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS_DIR = REPO / "sweeps"
 DEFAULT_OUT = REPO / "results" / "study"
@@ -152,7 +154,7 @@ def _cell(key: str, text: str) -> Any:
     if key in TEXT_COLUMNS:
         return text
     if key in JSON_COLUMNS:
-        return json.loads(text) if text else None
+        return parse_json(text, key) if text else None
     return _number(text)
 
 
@@ -438,7 +440,7 @@ def _scenarios_of(folder: Path) -> tuple[str | None, dict[str, float]]:
     spec = folder / SPEC_NAME
     if not spec.is_file():
         return None, {}
-    data = json.loads(spec.read_text())
+    data = read_json(spec, "sweep file")
     axes = data.get("axes") or {}
     groups = [data, axes] + (axes["zip"] if isinstance(axes.get("zip"), list) else [axes.get("zip") or {}])
     refs = []
@@ -666,7 +668,7 @@ def analyse(out: Path) -> dict:
 
 
 def _read_json(path: Path) -> Any:
-    return json.loads(path.read_text()) if path.is_file() else None
+    return read_json(path, "table") if path.is_file() else None
 
 
 def _matching_full(rows: list[dict], half: dict) -> dict | None:
@@ -697,7 +699,7 @@ def _relpath(target: Path, start: Path) -> str:
 
 
 def _metrics() -> list[str]:
-    return json.loads((SWEEPS_DIR / "study_street.json").read_text())["metrics"]
+    return read_json(SWEEPS_DIR / "study_street.json", "sweep file")["metrics"]
 
 
 def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
@@ -770,7 +772,7 @@ def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
 
 def _base_step(path: Path) -> float:
     """The communication step [s] of a scenario, following its ``extends`` chain."""
-    data = json.loads(path.read_text())
+    data = read_json(path)
     step = data.get("time", {}).get("step")
     return step if step is not None else _base_step((path.parent / data["extends"]).resolve())
 
@@ -779,7 +781,7 @@ def _half_step_scenarios(folder: Path) -> None:
     """steady_half.json and karman_half.json: the shipped scenarios at half their communication step; and
     steady_stiff_half.json, :data:`STIFF_SCENARIO` at half its step."""
     for source in [REPO / f"{flow}.json" for flow in FLOWS] + [STIFF_SCENARIO]:
-        data = json.loads(source.read_text())
+        data = read_json(source)
         for key in ("extends", "$schema"):  # paths relative to the scenario's folder
             if isinstance(data.get(key), str):
                 data[key] = _relpath((source.parent / data[key]).resolve(), folder)
@@ -867,7 +869,7 @@ def extract_runs(out: Path) -> None:
         runs, table_path = out / name / "runs", out / name / "results.csv"
         rows = {r["point"]: r for r in read_results(table_path)} if table_path.is_file() else {}
         for summary_path in sorted(runs.glob("*/summary.json")) if runs.is_dir() else []:
-            summary = json.loads(summary_path.read_text())
+            summary = read_json(summary_path, "summary")
             row = rows.get(summary_path.parent.name)
             for variant, entry in summary["variants"].items():
                 seg = ((entry.get("metrics") or {}).get("segments") or [None])[0]
@@ -916,7 +918,7 @@ def run_scenarios(out: Path, reduced: bool) -> None:
 def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = False) -> dict:
     """Run the whole study into ``out`` (resuming what is there), analyse it and write the tables and figures."""
     out.mkdir(parents=True, exist_ok=True)
-    paths = [prepare(n, json.loads((SWEEPS_DIR / f"{n}.json").read_text()), SWEEPS_DIR, out, reduced) for n in STAGE1]
+    paths = [prepare(n, read_json(SWEEPS_DIR / f"{n}.json", "sweep file"), SWEEPS_DIR, out, reduced) for n in STAGE1]
     first = [p for p in paths if p.parent.name in TUNING + ("study_street",)]
     run_sweeps(first, workers, serial)
     specs = stage2_sweeps(out, reduced)

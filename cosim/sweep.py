@@ -217,7 +217,9 @@ def count_points(sweep: Sweep) -> int:
     enumerating their product: each axis counts its distinct values (an events list without the events at
     or after the sweep's stop time, which never happen)."""
 
-    def canonical(key: str, value: Any) -> str:
+    def canonical(key: str, value: Any) -> Any:
+        if not isinstance(value, (list, dict)):
+            return (type(value).__name__, value)  # True and 1 are equal in Python, not as start values
         if key == EVENTS_AXIS and sweep.stop is not None and isinstance(value, list):
             value = [e for e in value if not _after(e, sweep.stop)]
         return json.dumps(value, sort_keys=True)
@@ -951,8 +953,8 @@ def _unique(points: list[Point]) -> list[Point]:
 
 def _read_record(path: Path) -> dict | None:
     try:
-        rec = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        rec = read_json(path, "point file")  # the guarded reader: a point file is input too
+    except (OSError, ScenarioError):
         return None  # absent, or not ours: the point runs (again)
     ok = (
         isinstance(rec, dict)
