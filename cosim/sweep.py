@@ -21,10 +21,12 @@ import copy
 import csv
 import hashlib
 import io
+import ipaddress
 import itertools
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import sys
@@ -62,6 +64,10 @@ OK_STATUSES = ("ok", "terminated")
 #: Points of a sweep, unless the caller raises it (``--max-points``): 10^5 points of a second each keep the two
 #: cores of this machine busy for 14 hours, and the points are held in memory (7 KB each for steady.json).
 MAX_POINTS = 10**5
+#: Seconds to reach a scheduler (``--scheduler``) before the sweep gives up (exit status 1).
+CONNECT_TIMEOUT = 30.0
+#: URL schemes of a dask scheduler's address (dask's comm backends reachable from another host).
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 #: Keys of a scenario that do not change its results, left out of a point's id.
 _UNHASHED = ("description",)
 
@@ -861,6 +867,8 @@ def run_sweep(
     out_dir = Path(out) if out is not None else (spec.output or default_out)
     if workers is None or isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ScenarioError(spec.source, [Problem("--workers", f"expected a whole number >= 1, got {workers!r}")])
+    if scheduler is not None and scheduler_problem(scheduler):
+        raise ScenarioError(spec.source, [Problem("scheduler", scheduler_problem(scheduler))])
     bases, variants = check(spec, fmu_dir)
     points = expand(spec, bases)
     try:  # after the checks: an invalid sweep leaves no folder behind
@@ -1034,7 +1042,7 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
                     )
                 )
         try:
-            client = stack.enter_context(Client(scheduler or cluster, set_as_default=False, timeout=30))
+            client = stack.enter_context(Client(scheduler or cluster, set_as_default=False, timeout=CONNECT_TIMEOUT))
         except OSError as exc:
             raise OSError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         futures = {
@@ -1085,6 +1093,42 @@ def _workers_ignore_ctrl_c():
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+# -- the scheduler's address ------------------------------------------------------------------------------
+_HOST_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
+
+
+def scheduler_problem(address: Any) -> str | None:
+    """What is wrong with ``address`` as a dask scheduler's address (``[scheme://]host:port``), or None.
+
+    Checked before any connection is tried: dask takes a malformed address apart in its own ways (a traceback,
+    or a connection attempt to a host named after a fragment of it until its timeout).
+    """
+    expected = "expected [tcp://]host:port, e.g. tcp://10.0.0.5:8786"
+    if not isinstance(address, str) or not address or len(address) > 300:
+        return f"{one_line(repr(address))[:60]} is not a scheduler address; {expected}"
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    bad = f"{one_line(repr(address))} is not a scheduler address"
+    if scheme not in SCHEDULER_SCHEMES:
+        return f"{bad}: unknown scheme {one_line(scheme)!r} (dask's are {', '.join(SCHEDULER_SCHEMES)}); {expected}"
+    host, colon, port = rest.rpartition(":")
+    if not colon:
+        return f"{bad}: no port; {expected}"
+    if not (port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
+        return f"{bad}: the port {one_line(port)!r} is not a whole number from 1 to 65535; {expected}"
+    if host.startswith("[") and host.endswith("]"):  # an IPv6 address
+        try:
+            ipaddress.IPv6Address(host[1:-1])
+        except ValueError:
+            return f"{bad}: {one_line(host)!r} is not an IPv6 address; {expected}"
+        return None
+    labels = host.rstrip(".").split(".")
+    if not host or len(host) > 253 or not all(_HOST_LABEL.match(label) for label in labels):
+        return f"{bad}: {one_line(host)!r} is not a host name or IP address; {expected}"
+    return None
 
 
 # -- the CLI ----------------------------------------------------------------------------------------------
@@ -1145,6 +1189,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {args.workers}", file=err)
+        return 2
+    if args.scheduler is not None and scheduler_problem(args.scheduler):
+        print(f"error: --scheduler: {scheduler_problem(args.scheduler)}", file=err)
         return 2
     if args.max_points < 1:
         print(f"error: --max-points: expected a whole number >= 1, got {args.max_points}", file=err)
