@@ -880,6 +880,8 @@ def load_interfaces(
     """
     from fmpy import read_model_description
 
+    from .archive import archive_problem
+
     interfaces: dict[str, Interface] = {}
     problems: list[Problem] = []
     for name, c in scn.components.items():
@@ -934,6 +936,13 @@ def load_interfaces(
                     )
                 )
                 continue
+        refused = archive_problem(path)  # its limits, before its model description is read
+        if refused:
+            member, what = refused
+            problems.append(
+                Problem(key_path(c.where, "fmu"), f"{path}: {member}: {what}" if member else f"{path}: {what}")
+            )
+            continue
         try:
             md = read_model_description(str(path), validate=False)
         except Exception as exc:  # noqa: BLE001 - a broken archive or XML is the scenario's problem

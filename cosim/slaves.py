@@ -184,13 +184,14 @@ def fmu_digest(path: Path) -> str:
 
 
 def _extract_once(path: Path) -> str:
-    from fmpy import extract
+    from .archive import extract, fmu_member
 
     digest = fmu_digest(path)
     if digest not in _EXTRACTED:
-        _EXTRACTED[digest] = extract(
-            str(path), tempfile.mkdtemp(prefix=f"{path.stem[:40]}-{digest[:12]}-", dir=process_folder())
-        )
+        # within the archive limits, and only what runs the FMU (docs/reliability.md)
+        folder = tempfile.mkdtemp(prefix=f"{path.stem[:40]}-{digest[:12]}-", dir=process_folder())
+        extract(path, folder, fmu_member)
+        _EXTRACTED[digest] = folder
     return _EXTRACTED[digest]
 
 

@@ -471,22 +471,29 @@ def _extract(path: Path) -> Path:
         raise FileNotFoundError(f"SSP file not found: {src}")
     if not zipfile.is_zipfile(path):
         raise ScenarioError(src, [Problem("", f"not a zip archive; an .ssp is a zip with {SSD_FILE} at its root")])
+    from .archive import ArchiveError, archive_problem, extract
     from .slaves import process_folder  # removed at exit, or by a later run if this one is killed
 
+    problem = archive_problem(path)  # the limits, before anything is written
+    if problem:
+        raise ScenarioError(src, [Problem(*problem)])
     folder = Path(tempfile.mkdtemp(prefix="ssp_", dir=process_folder()))
     _EXTRACTED.append(str(folder))
     try:
-        with zipfile.ZipFile(path) as z:
-            for name in z.namelist():
-                parts = PurePosixPath(name).parts
-                if name.startswith("/") or ".." in parts or (parts and ":" in parts[0]):
-                    raise ScenarioError(src, [Problem(name, "archive member outside the archive's folder")])
-            z.extractall(folder)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise ScenarioError(src, [Problem("", f"cannot extract: {exc}")]) from None
+        extract(path, folder, _ssp_member)
+    except (ArchiveError, OSError) as exc:
+        raise ScenarioError(src, [Problem("", getattr(exc, "what", None) or f"cannot extract: {exc}")]) from None
     if not (folder / SSD_FILE).is_file():
         raise ScenarioError(src, [Problem("", f"no {SSD_FILE} at the archive's root (SSP 1.0 requires one)")])
     return folder
+
+
+#: The members of an SSP archive that the conversion reads: the SSD, parameter and mapping files, FMUs.
+_SSP_PARTS = (".ssd", ".ssv", ".ssm", ".ssb", ".fmu")
+
+
+def _ssp_member(name: str) -> bool:
+    return name == SSD_FILE or PurePosixPath(name).suffix.lower() in _SSP_PARTS
 
 
 def _member(folder: Path, uri: str) -> tuple[Path | None, str]:
