@@ -8,6 +8,7 @@ Every variant's rows stream to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`) a
 
 from __future__ import annotations
 
+import functools
 import platform
 import sys
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ import numpy as np
 
 from . import report
 from .algorithm import RunResult, simulate
+from .folder_lock import FolderBusy, hold, releasing
 from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
 from .report import SCHEMA_VERSION, Progress, provenance, write_summary
 from .scenario import Problem, Scenario, ScenarioError
@@ -40,7 +42,7 @@ class Outcome:
         return all(r.status in ("ok", "terminated") for r in self.results.values())
 
 
-def run_scenario(
+def _run_scenario(
     path: str | Path,
     out: str | Path | None = None,
     variants: list[str] | None = None,
@@ -124,6 +126,7 @@ def run_scenario(
                 )
             ],
         ) from None
+    _claim(out_dir, "--out" if out is not None else "recording.output", scn.source)
     summary: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "scenario": str(scn.path),
@@ -284,6 +287,20 @@ def run_scenario(
             summary["plots"] = [p.name for p in outcome.plots]
         write_summary(out_dir, summary)
     return outcome
+
+
+def _claim(out_dir: Path, where: str, source: str) -> None:
+    """Hold the output folder for this run (docs/reliability.md): one writer per folder."""
+    try:
+        hold(out_dir)
+    except FolderBusy as exc:
+        raise ScenarioError(source, [Problem(where, str(exc))]) from None
+
+
+@functools.wraps(_run_scenario)
+def run_scenario(*args: Any, **kwargs: Any) -> Outcome:
+    with releasing():  # the output folder's lock, whatever happens
+        return _run_scenario(*args, **kwargs)
 
 
 def _recording_failed(

@@ -19,6 +19,7 @@ import argparse
 import contextlib
 import copy
 import csv
+import functools
 import hashlib
 import io
 import ipaddress
@@ -37,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from .folder_lock import FolderBusy, hold, releasing
 from .report import write_json
 from .rules import (
     Problem,
@@ -803,7 +805,7 @@ class SweepProgress:
 
 
 # -- the API ----------------------------------------------------------------------------------------------
-def run_sweep(
+def _run_sweep(
     sweep: str | Path | dict,
     out: str | Path | None = None,
     workers: int = 2,
@@ -871,11 +873,15 @@ def run_sweep(
         raise ScenarioError(spec.source, [Problem("scheduler", scheduler_problem(scheduler))])
     bases, variants = check(spec, fmu_dir)
     points = expand(spec, bases)
+    where = "--out" if out is not None else "output"
     try:  # after the checks: an invalid sweep leaves no folder behind
         (out_dir / "points").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        where = "--out" if out is not None else "output"
         raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
+    try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
+        hold(out_dir)
+    except FolderBusy as exc:
+        raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
 
     records: dict[str, dict] = {}
     todo: list[tuple[Point, list[str]]] = []
@@ -946,6 +952,12 @@ def run_sweep(
         figures,
         time.perf_counter() - t_start,
     )
+
+
+@functools.wraps(_run_sweep)
+def run_sweep(*args: Any, **kwargs: Any) -> SweepResult:
+    with releasing():  # the output folder's lock, whatever happens
+        return _run_sweep(*args, **kwargs)
 
 
 def _shown(scenario: Path, out_dir: Path) -> str:
