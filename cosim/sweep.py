@@ -16,6 +16,8 @@ or the command line) is invalid; 130 interrupted, 143 terminated (the finished p
 from __future__ import annotations
 
 import argparse
+import asyncio
+import concurrent.futures
 import contextlib
 import copy
 import csv
@@ -39,6 +41,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from .folder_lock import FolderBusy, hold, releasing
+from .recorder import os_reason
 from .report import write_json
 from .rules import (
     Problem,
@@ -72,6 +75,11 @@ CONNECT_TIMEOUT = 30.0
 SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 #: Keys of a scenario that do not change its results, left out of a point's id.
 _UNHASHED = ("description",)
+
+
+class SweepStopped(OSError):
+    """The sweep stopped before its end for a reason outside it (a full disk, a lost scheduler): the finished
+    points are on disk and a rerun resumes; ``str()`` is the one line to show (exit status 1)."""
 
 
 # -- the sweep file ------------------------------------------------------------------------------------
@@ -750,14 +758,20 @@ def table_rows(
 
 
 def write_table(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> None:
-    """The tidy table as CSV (floats at full precision), written atomically."""
+    """The tidy table as CSV (floats at full precision), written atomically: a failed write leaves the previous
+    table, and no partial file beside it."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(columns)
-        for row in rows:
-            w.writerow([_cell(row.get(c)) for c in columns])
-    tmp.replace(path)
+    try:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(columns)
+            for row in rows:
+                w.writerow([_cell(row.get(c)) for c in columns])
+        tmp.replace(path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise
 
 
 # -- progress ---------------------------------------------------------------------------------------------
@@ -875,13 +889,14 @@ def _run_sweep(
     points = expand(spec, bases)
     where = "--out" if out is not None else "output"
     try:  # after the checks: an invalid sweep leaves no folder behind
-        (out_dir / "points").mkdir(parents=True, exist_ok=True)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
+            hold(out_dir)
+        except FolderBusy as exc:
+            raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
+        (out_dir / "points").mkdir(exist_ok=True)
     except OSError as exc:
         raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
-    try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
-        hold(out_dir)
-    except FolderBusy as exc:
-        raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
 
     records: dict[str, dict] = {}
     todo: list[tuple[Point, list[str]]] = []
@@ -924,7 +939,14 @@ def _run_sweep(
                 rec = _merge(earlier, rec)
             rec["values"] = {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()}
             rec["scenario"] = _shown(p.scenario, out_dir)
-            write_json(out_dir / "points" / f"{p.id}.json", rec, indent=1)
+            point_file = out_dir / "points" / f"{p.id}.json"
+            try:
+                write_json(point_file, rec, indent=1)
+            except OSError as exc:  # a full disk: this point is lost, the finished ones are kept whole
+                raise SweepStopped(
+                    f"cannot write {point_file}: {os_reason(exc)}; the {len(records)} finished points are kept in "
+                    f"{out_dir / 'points'}: run the same command to resume"
+                ) from None
             records[p.id] = rec
             ran += 1
             if bar is not None:
@@ -932,8 +954,14 @@ def _run_sweep(
     finally:  # also when interrupted: the table of the points finished so far
         if bar is not None:
             bar.close()
+        stopped = sys.exc_info()[1]  # what stopped the sweep, if anything did: it is what the user sees
         columns, rows = table_rows(spec, points, records, variants)
-        write_table(out_dir / "results.csv", columns, rows)
+        try:
+            write_table(out_dir / "results.csv", columns, rows)
+        except OSError as exc:
+            if stopped is None or isinstance(stopped, SweepStopped):
+                why = f"results.csv not written: {os_reason(exc)}"
+                raise SweepStopped(f"{stopped}; {why}" if stopped else f"{out_dir}: {why}") from None
     figures: list[Path] = []
     if plots and rows:
         from .sweep_plots import plot_sweep
@@ -1064,10 +1092,24 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             p, task = futures.pop(fut)
             try:
                 rec = fut.result()
-            except Exception as exc:  # the worker died (a crash inside an FMU), the scheduler went away
+            except (Exception, asyncio.CancelledError, concurrent.futures.CancelledError) as exc:
+                if _cluster_lost(client, exc):  # not the point's fault: it is not recorded, a rerun runs it
+                    raise SweepStopped(
+                        f"the scheduler {scheduler or 'of the local cluster'} was lost during the sweep "
+                        f"({type(exc).__name__}); the finished points are kept in {out_dir / 'points'}: run the "
+                        "same command (on a new cluster) to resume"
+                    ) from None
+                # the worker died (a crash inside an FMU, killed more often than dask retries a task)
                 error = one_line(f"the point's worker failed: {type(exc).__name__}: {exc}")
                 rec = {"id": p.id, "status": "failed", "segments": None, "variants": {}, "error": error}
             yield p, rec
+
+
+def _cluster_lost(client: Any, exc: BaseException) -> bool:
+    """Whether a point's future failed because the cluster went away rather than because of the point: it was
+    cancelled (dask cancels every future of a client that lost its scheduler), or the client is no longer
+    connected."""
+    return isinstance(exc, (asyncio.CancelledError, concurrent.futures.CancelledError)) or client.status != "running"
 
 
 @contextlib.contextmanager
@@ -1108,7 +1150,7 @@ def _workers_ignore_ctrl_c():
 
 
 # -- the scheduler's address ------------------------------------------------------------------------------
-_HOST_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
+_HOST_LABEL = re.compile(r"\A(?!-)[A-Za-z0-9-]{1,63}(?<!-)\Z")
 
 
 def scheduler_problem(address: Any) -> str | None:
@@ -1125,21 +1167,21 @@ def scheduler_problem(address: Any) -> str | None:
         scheme, rest = "tcp", address
     bad = f"{one_line(repr(address))} is not a scheduler address"
     if scheme not in SCHEDULER_SCHEMES:
-        return f"{bad}: unknown scheme {one_line(scheme)!r} (dask's are {', '.join(SCHEDULER_SCHEMES)}); {expected}"
+        return f"{bad}: unknown scheme {one_line(repr(scheme))} (dask's are {', '.join(SCHEDULER_SCHEMES)}); {expected}"
     host, colon, port = rest.rpartition(":")
     if not colon:
         return f"{bad}: no port; {expected}"
     if not (port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
-        return f"{bad}: the port {one_line(port)!r} is not a whole number from 1 to 65535; {expected}"
+        return f"{bad}: the port {one_line(repr(port))} is not a whole number from 1 to 65535; {expected}"
     if host.startswith("[") and host.endswith("]"):  # an IPv6 address
         try:
             ipaddress.IPv6Address(host[1:-1])
         except ValueError:
-            return f"{bad}: {one_line(host)!r} is not an IPv6 address; {expected}"
+            return f"{bad}: {one_line(repr(host))} is not an IPv6 address; {expected}"
         return None
     labels = host.rstrip(".").split(".")
     if not host or len(host) > 253 or not all(_HOST_LABEL.match(label) for label in labels):
-        return f"{bad}: {one_line(host)!r} is not a host name or IP address; {expected}"
+        return f"{bad}: {one_line(repr(host))} is not a host name or IP address; {expected}"
     return None
 
 
