@@ -1069,6 +1069,7 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
     from dask.distributed import Client, LocalCluster, as_completed
 
     with contextlib.ExitStack() as stack:
+        stack.enter_context(_quiet_dask_logs())
         if scheduler is None:
             stack.enter_context(_local_worker_config())
             with _workers_ignore_ctrl_c():
@@ -1110,6 +1111,27 @@ def _cluster_lost(client: Any, exc: BaseException) -> bool:
     cancelled (dask cancels every future of a client that lost its scheduler), or the client is no longer
     connected."""
     return isinstance(exc, (asyncio.CancelledError, concurrent.futures.CancelledError)) or client.status != "running"
+
+
+@contextlib.contextmanager
+def _quiet_dask_logs():
+    """dask's own log records off in this process for the sweep's life: a lost scheduler makes its client log
+    every reconnection attempt with a traceback, where the sweep says it in one line (and exit status 1)."""
+    import logging
+
+    import distributed  # noqa: F401 - its loggers exist once it is imported
+
+    loggers = [logging.getLogger("distributed")] + [
+        logging.getLogger(name) for name in list(logging.root.manager.loggerDict) if name.startswith("distributed.")
+    ]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
 
 
 @contextlib.contextmanager
