@@ -132,7 +132,7 @@ def test_the_scheduler_killed_mid_sweep_is_exit_1_the_finished_points_kept_and_a
     assert proc.returncode == 1, err
     assert "Traceback" not in err
     line = err.strip().splitlines()[-1]
-    assert line.startswith(f"error: the scheduler {cluster.address} was lost during the sweep"), err
+    assert line.startswith(f"error: the scheduler {cluster.address} was lost during the sweep ("), err
     assert line.endswith("run the same command (on a new cluster) to resume"), err
     kept = sorted(p.name for p in (out / "points").glob("*.json"))
     assert 1 <= len(kept) < 3

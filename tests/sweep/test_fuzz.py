@@ -54,6 +54,8 @@ def mutations(draw) -> dict:
             parent[trail[-1]]
         except (KeyError, IndexError, TypeError):
             continue
+        if not isinstance(parent, (dict, list)):  # a string, after an earlier mutation
+            continue
         action = draw(st.sampled_from(["replace", "delete", "add", "grid"]))
         if action == "replace":
             parent[trail[-1]] = draw(st.one_of(documents, words))
