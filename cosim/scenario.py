@@ -45,6 +45,7 @@ from .rules import (  # noqa: F401 - the document's limits, the error type and i
     did_you_mean,
     key_path,
     one_line,
+    parse_json,
     report_input_error,
     start_value_problem,
     unknown_variable,
@@ -1111,7 +1112,10 @@ def our_build_of(fmu: Path | None) -> str | None:
 
     try:
         with zipfile.ZipFile(fmu) as z:
-            info = json.loads(z.read(f"resources/{BUILD_INFO}"))
+            member = z.getinfo(f"resources/{BUILD_INFO}")
+            if member.file_size > 2**16:  # ours has 150 bytes: a larger one is not ours, and is not read
+                return None
+            info = parse_json(z.read(member).decode("utf-8"), str(fmu))
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
         return None
     component = info.get("component") if isinstance(info, dict) else None
