@@ -23,6 +23,8 @@ SWEEP = {
     "events": [],
     "metrics": ["mean_speed", "steps"],
 }
+pytestmark = pytest.mark.slow  # real scheduler and worker processes, points of 2 s: about 25 s each
+
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
 
 
