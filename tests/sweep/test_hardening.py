@@ -370,3 +370,35 @@ def test_a_full_disk_keeps_the_finished_points_one_line_exit_1_and_a_rerun_resum
     finally:
         if mounted:
             subprocess.run(["umount", "-l", str(out)], check=True)
+
+
+@pytest.mark.slow
+def test_two_sweeps_into_one_folder_at_once_the_second_is_refused_and_the_first_completes(
+    write_sweep, tmp_path, capsys
+):
+    path = write_sweep({**SMALL, "time": {"stop": 2.0}, "axes": {"controller.K2": [8.0, 12.0]}})
+    out = tmp_path / "o"
+    first = subprocess.Popen(
+        [sys.executable, "-m", "cosim.sweep", str(path), "--serial", "--out", str(out), "--quiet", "--no-plots"],
+        cwd=REPO,
+        env=ENV,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "points").is_dir() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert main([str(path), "--serial", "--out", str(out), "--quiet", "--no-plots"]) == 2
+        (line,) = capsys.readouterr().err.splitlines()
+        assert line == (
+            f"error: {path}: --out: {out} is in use by another run (process {first.pid} writes there); wait for it "
+            "to end or choose another output folder"
+        )
+        _, err = first.communicate(timeout=300)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert first.returncode == 0, err
+    assert len(list((out / "points").glob("*.json"))) == 2 and not (out / LOCK_NAME).exists()
