@@ -49,7 +49,6 @@ from .rules import (
     did_you_mean,
     document_problems,
     key_path,
-    kind,
     one_line,
     read_json,
     report_input_error,
@@ -57,6 +56,7 @@ from .rules import (
     takes_start_value,
     unknown_variable,
 )
+from .rules import kind as _kind
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
 SCENARIO_AXIS, EVENTS_AXIS = "scenario", "events"
@@ -189,7 +189,9 @@ def _axis_values(
             return [float(a)]
         # a + k (b - a) / (n - 1), with the end exact: the values (and the points' ids) do not depend on numpy
         return [float(a) + k * (float(b) - float(a)) / (n - 1) if k < n - 1 else float(b) for k in range(n)]
-    problems.append(Problem(where, f'expected a list of values or a grid {{"start", "stop", "num"}}, got {kind(spec)}'))
+    problems.append(
+        Problem(where, f'expected a list of values or a grid {{"start", "stop", "num"}}, got {_kind(spec)}')
+    )
     return None
 
 
@@ -275,7 +277,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
     if fatal:
         raise ScenarioError(name, problems)
     if not isinstance(data, dict):
-        raise ScenarioError(name, [Problem("", f"expected a JSON object, got {kind(data)}")])
+        raise ScenarioError(name, [Problem("", f"expected a JSON object, got {_kind(data)}")])
     for k in data:
         if k not in SWEEP_KEYS:
             problems.append(
@@ -285,7 +287,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
             )
     description = data.get("description", "")
     if not isinstance(description, str):
-        problems.append(Problem("description", f"expected a string, got {kind(description)}"))
+        problems.append(Problem("description", f"expected a string, got {_kind(description)}"))
         description = ""
 
     axes: list[Axis] = []
@@ -293,7 +295,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
     sizes: list[int] = []  # each axis's number of values, in order, built or not
     raw_axes = data.get("axes", {})
     if not isinstance(raw_axes, dict):
-        problems.append(Problem("axes", f"expected an object of axes, got {kind(raw_axes)}"))
+        problems.append(Problem("axes", f"expected an object of axes, got {_kind(raw_axes)}"))
         raw_axes = {}
 
     def add(key: str, where: str) -> bool:
@@ -319,7 +321,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
                             gwhere,
                             "expected an object of axes that vary together, "
                             'e.g. {"controller.v_ref": [0.3, 0.4], "flowfield.y_centre": [0.1, 0.2]}, '
-                            f"got {kind(group)}",
+                            f"got {_kind(group)}",
                         )
                     )
                     continue
@@ -370,7 +372,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
             problems.append(
                 Problem(
                     "scenario",
-                    f"expected the base scenario's path (relative to the sweep file), got {kind(data['scenario'])}",
+                    f"expected the base scenario's path (relative to the sweep file), got {_kind(data['scenario'])}",
                 )
             )
         else:
@@ -395,7 +397,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
     t = data.get("time")
     if t is not None:
         if not isinstance(t, dict):
-            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {kind(t)}'))
+            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {_kind(t)}'))
         else:
             for k in t:
                 if k != "stop":
@@ -415,7 +417,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
 
     events = data.get("events")
     if events is not None and not isinstance(events, list):
-        problems.append(Problem("events", f"expected a list of events (or [] for none), got {kind(events)}"))
+        problems.append(Problem("events", f"expected a list of events (or [] for none), got {_kind(events)}"))
         events = None
     if events is not None and EVENTS_AXIS in keys:
         problems.append(Problem("events", "given both here and as an axis; keep one"))
@@ -443,7 +445,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
 
     output = data.get("output")
     if output is not None and (not isinstance(output, str) or not output):
-        problems.append(Problem("output", f"expected a folder path, got {kind(output)}"))
+        problems.append(Problem("output", f"expected a folder path, got {_kind(output)}"))
         output = None
     if problems:
         raise ScenarioError(name, problems)
@@ -566,7 +568,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
         # with its base scenarios ("extends") merged in: a point's content, and so its id, includes theirs
         data = scenario_document(base)
         if not isinstance(data, dict):
-            raise ScenarioError(str(base), [Problem("", f"expected a JSON object, got {kind(data)}")])
+            raise ScenarioError(str(base), [Problem("", f"expected a JSON object, got {_kind(data)}")])
         bases[base] = data
         probe = apply_point(data, {}, sweep.stop, sweep.events)
         with tempfile.TemporaryDirectory(prefix="sweep-check-") as tmp:

@@ -34,7 +34,7 @@ def test_the_sweep_and_the_scenario_share_one_reader_and_one_set_of_rules():
     assert sweep_module.read_json is rules.read_json is scenario._read_json
     assert sweep_module.ScenarioError is scenario.ScenarioError is rules.ScenarioError
     assert sweep_module.start_value_problem is scenario.start_value_problem
-    assert sweep_module.did_you_mean is scenario.did_you_mean and sweep_module.kind is scenario._kind
+    assert sweep_module.did_you_mean is scenario.did_you_mean and sweep_module._kind is scenario._kind is rules.kind
     assert not hasattr(sweep_module, "_suggest") and not hasattr(sweep_module, "_type_ok")
 
 
