@@ -24,12 +24,10 @@ import csv
 import functools
 import hashlib
 import io
-import ipaddress
 import itertools
 import json
 import math
 import os
-import re
 import shutil
 import signal
 import sys
@@ -40,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
+from . import sweep_guards
 from .folder_lock import FolderBusy, hold, releasing
 from .recorder import os_reason
 from .report import write_json
@@ -57,6 +56,15 @@ from .rules import (
     unknown_variable,
 )
 from .rules import kind as _kind
+from .sweep_guards import (  # noqa: F401 - re-exported: the limits and errors of a sweep's API
+    CONNECT_TIMEOUT,
+    MAX_POINTS,
+    SweepStopped,
+    cluster_lost,
+    points_problem,
+    quiet_dask_logs,
+    scheduler_problem,
+)
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
 SCENARIO_AXIS, EVENTS_AXIS = "scenario", "events"
@@ -66,20 +74,8 @@ SWEEP_KEYS = ("description", "scenario", "axes", "variants", "time", "events", "
 RUN_METRICS = ("steps", "end_time", "wall_time_s", "us_per_step")
 #: Statuses of a variant's run that count as finished without failure (as the master's ``Outcome.ok``).
 OK_STATUSES = ("ok", "terminated")
-#: Points of a sweep, unless the caller raises it (``--max-points``): 10^5 points of a second each keep the two
-#: cores of this machine busy for 14 hours, and the points are held in memory (7 KB each for steady.json).
-MAX_POINTS = 10**5
-#: Seconds to reach a scheduler (``--scheduler``) before the sweep gives up (exit status 1).
-CONNECT_TIMEOUT = 30.0
-#: URL schemes of a dask scheduler's address (dask's comm backends reachable from another host).
-SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 #: Keys of a scenario that do not change its results, left out of a point's id.
 _UNHASHED = ("description",)
-
-
-class SweepStopped(OSError):
-    """The sweep stopped before its end for a reason outside it (a full disk, a lost scheduler): the finished
-    points are on disk and a rerun resumes; ``str()`` is the one line to show (exit status 1)."""
 
 
 # -- the sweep file ------------------------------------------------------------------------------------
@@ -216,18 +212,6 @@ def _axis_key_problem(key: str) -> str | None:
     if not dot or not comp or not var:
         return f'expected <component>.<variable> (e.g. "controller.K1"), "{SCENARIO_AXIS}", "{EVENTS_AXIS}" or "zip"'
     return None
-
-
-def points_problem(sizes: list[int], max_points: int = MAX_POINTS) -> Problem | None:
-    """The problem of a sweep whose axes of ``sizes`` values multiply to more than ``max_points``, or None."""
-    total = math.prod(sizes)
-    if total <= max_points:
-        return None
-    product = " x ".join(str(n) for n in sizes)
-    return Problem(
-        "axes",
-        f"{total} points ({product}); expected at most {max_points} (a sweep's size: --max-points raises it)",
-    )
 
 
 def count_points(sweep: Sweep) -> int:
@@ -1071,7 +1055,7 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
     from dask.distributed import Client, LocalCluster, as_completed
 
     with contextlib.ExitStack() as stack:
-        stack.enter_context(_quiet_dask_logs())
+        stack.enter_context(quiet_dask_logs())
         if scheduler is None:
             stack.enter_context(_local_worker_config())
             with _workers_ignore_ctrl_c():
@@ -1085,7 +1069,9 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
                     )
                 )
         try:
-            client = stack.enter_context(Client(scheduler or cluster, set_as_default=False, timeout=CONNECT_TIMEOUT))
+            client = stack.enter_context(
+                Client(scheduler or cluster, set_as_default=False, timeout=sweep_guards.CONNECT_TIMEOUT)
+            )
         except OSError as exc:
             raise OSError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         futures = {
@@ -1096,7 +1082,7 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             try:
                 rec = fut.result()
             except (Exception, asyncio.CancelledError, concurrent.futures.CancelledError) as exc:
-                if _cluster_lost(client, exc):  # not the point's fault: it is not recorded, a rerun runs it
+                if cluster_lost(client, exc):  # not the point's fault: it is not recorded, a rerun runs it
                     raise SweepStopped(
                         f"the scheduler {scheduler or 'of the local cluster'} was lost during the sweep "
                         f"({type(exc).__name__}); the finished points are kept in {out_dir / 'points'}: run the "
@@ -1106,34 +1092,6 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
                 error = one_line(f"the point's worker failed: {type(exc).__name__}: {exc}")
                 rec = {"id": p.id, "status": "failed", "segments": None, "variants": {}, "error": error}
             yield p, rec
-
-
-def _cluster_lost(client: Any, exc: BaseException) -> bool:
-    """Whether a point's future failed because the cluster went away rather than because of the point: it was
-    cancelled (dask cancels every future of a client that lost its scheduler), or the client is no longer
-    connected."""
-    return isinstance(exc, (asyncio.CancelledError, concurrent.futures.CancelledError)) or client.status != "running"
-
-
-@contextlib.contextmanager
-def _quiet_dask_logs():
-    """dask's own log records off in this process for the sweep's life: a lost scheduler makes its client log
-    every reconnection attempt with a traceback, where the sweep says it in one line (and exit status 1)."""
-    import logging
-
-    import distributed  # noqa: F401 - its loggers exist once it is imported
-
-    loggers = [logging.getLogger("distributed")] + [
-        logging.getLogger(name) for name in list(logging.root.manager.loggerDict) if name.startswith("distributed.")
-    ]
-    levels = [lg.level for lg in loggers]
-    for lg in loggers:
-        lg.setLevel(logging.CRITICAL + 1)
-    try:
-        yield
-    finally:
-        for lg, level in zip(loggers, levels, strict=True):
-            lg.setLevel(level)
 
 
 @contextlib.contextmanager
@@ -1171,42 +1129,6 @@ def _workers_ignore_ctrl_c():
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-
-
-# -- the scheduler's address ------------------------------------------------------------------------------
-_HOST_LABEL = re.compile(r"\A(?!-)[A-Za-z0-9-]{1,63}(?<!-)\Z")
-
-
-def scheduler_problem(address: Any) -> str | None:
-    """What is wrong with ``address`` as a dask scheduler's address (``[scheme://]host:port``), or None.
-
-    Checked before any connection is tried: dask takes a malformed address apart in its own ways (a traceback,
-    or a connection attempt to a host named after a fragment of it until its timeout).
-    """
-    expected = "expected [tcp://]host:port, e.g. tcp://10.0.0.5:8786"
-    if not isinstance(address, str) or not address or len(address) > 300:
-        return f"{one_line(repr(address))[:60]} is not a scheduler address; {expected}"
-    scheme, sep, rest = address.partition("://")
-    if not sep:
-        scheme, rest = "tcp", address
-    bad = f"{one_line(repr(address))} is not a scheduler address"
-    if scheme not in SCHEDULER_SCHEMES:
-        return f"{bad}: unknown scheme {one_line(repr(scheme))} (dask's are {', '.join(SCHEDULER_SCHEMES)}); {expected}"
-    host, colon, port = rest.rpartition(":")
-    if not colon:
-        return f"{bad}: no port; {expected}"
-    if not (port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
-        return f"{bad}: the port {one_line(repr(port))} is not a whole number from 1 to 65535; {expected}"
-    if host.startswith("[") and host.endswith("]"):  # an IPv6 address
-        try:
-            ipaddress.IPv6Address(host[1:-1])
-        except ValueError:
-            return f"{bad}: {one_line(repr(host))} is not an IPv6 address; {expected}"
-        return None
-    labels = host.rstrip(".").split(".")
-    if not host or len(host) > 253 or not all(_HOST_LABEL.match(label) for label in labels):
-        return f"{bad}: {one_line(repr(host))} is not a host name or IP address; {expected}"
-    return None
 
 
 # -- the CLI ----------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 import cosim.sweep as sweep_module
-from cosim import rules, scenario
+from cosim import rules, scenario, sweep_guards
 from cosim.folder_lock import LOCK_NAME
 from cosim.master import main as master_main
 from cosim.sweep import main, run_sweep
@@ -227,7 +227,7 @@ def test_a_bad_scheduler_address_is_one_line_and_exit_2_before_any_connection(
     "address", ["tcp://10.0.0.5:8786", "10.0.0.5:8786", "tls://sched.example.org:8786", "tcp://[::1]:1"]
 )
 def test_good_scheduler_addresses_pass(address):
-    assert sweep_module.scheduler_problem(address) is None
+    assert sweep_guards.scheduler_problem(address) is None
 
 
 def test_an_unreachable_scheduler_is_exit_1_within_the_connect_timeout(write_sweep, tmp_path, monkeypatch, capsys):
@@ -236,7 +236,7 @@ def test_an_unreachable_scheduler_is_exit_1_within_the_connect_timeout(write_swe
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    monkeypatch.setattr(sweep_module, "CONNECT_TIMEOUT", 2.0)
+    monkeypatch.setattr(sweep_guards, "CONNECT_TIMEOUT", 2.0)
     path = write_sweep({**SMALL, "axes": {"controller.K2": [8.0]}})
     t0 = time.monotonic()
     rc = main([str(path), "--scheduler", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "o"), "--quiet"])
