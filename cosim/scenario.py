@@ -879,6 +879,8 @@ def load_interfaces(
     Returns the interfaces that could be read and the problems with those that could not.
     Our FMUs that fail to build raise :class:`fmus.build.BuildError` (not a scenario problem).
     """
+    import zipfile
+
     from fmpy import read_model_description
 
     from .archive import archive_problem
@@ -937,7 +939,8 @@ def load_interfaces(
                     )
                 )
                 continue
-        refused = archive_problem(path)  # its limits, before its model description is read
+        # its limits, before its model description is read (what is no zip at all, fmpy says so below)
+        refused = archive_problem(path) if zipfile.is_zipfile(path) else None
         if refused:
             member, what = refused
             problems.append(
