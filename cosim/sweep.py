@@ -28,6 +28,7 @@ import itertools
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import sys
@@ -598,21 +599,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                     )
                 )
         if EVENTS_AXIS in sweep.keys:  # each events list is checked as the base's events
-            for j, events in enumerate(values_of[EVENTS_AXIS]):
-                with tempfile.TemporaryDirectory(prefix="sweep-check-") as tmp:
-                    try:
-                        validate(
-                            base,
-                            fmu_dir=fmu_dir,
-                            data=apply_point(data, {EVENTS_AXIS: events}, sweep.stop),
-                            out=Path(tmp),
-                        )
-                    except ScenarioError as exc:
-                        problems += [
-                            Problem(key_path(where_of[EVENTS_AXIS], j), f"{p.where}: {p.what}")
-                            for p in exc.problems
-                            if p.where.startswith("events")
-                        ]
+            problems += _events_problems(base, data, values_of[EVENTS_AXIS], where_of[EVENTS_AXIS], sweep, fmu_dir)
     if problems:
         raise ScenarioError(sweep.source, problems)
     for axis in sweep.axes:  # 8 and 8.0 are one value of a Real: one point id, one way in the table
@@ -620,6 +607,37 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
             tuple(float(x) if k in reals else x for k, x in zip(axis.keys, v, strict=True)) for v in axis.values
         ]
     return bases, variants
+
+
+_EVENT_AT = re.compile(r"events\[(\d+)\](.*)", re.DOTALL)
+
+
+def _events_problems(
+    base: Path, data: dict, lists: list, where: str, sweep: Sweep, fmu_dir: Path | None
+) -> list[Problem]:
+    """The problems of the values of an events axis, each at its list and event: all lists are validated as the
+    base's events in one validation (one per list took 0.1 s each: 10^5 lists, hours), each problem mapped back
+    to the list and the event it came from. Events at or after the sweep's stop time are left out, as in a run."""
+    from .scenario import validate
+
+    merged, owner = [], []
+    for j, events in enumerate(lists):
+        for i, event in enumerate(events):
+            if sweep.stop is None or not _after(event, sweep.stop):
+                merged.append(event)
+                owner.append((j, i))
+    with tempfile.TemporaryDirectory(prefix="sweep-check-") as tmp:
+        try:
+            validate(base, fmu_dir=fmu_dir, data=apply_point(data, {EVENTS_AXIS: merged}, sweep.stop), out=Path(tmp))
+        except ScenarioError as exc:
+            found = []
+            for p in exc.problems:
+                m = _EVENT_AT.match(p.where)
+                if m:
+                    j, i = owner[int(m.group(1))]
+                    found.append(Problem(key_path(where, j), f"events[{i}]{m.group(2)}: {p.what}"))
+            return found
+    return []
 
 
 # -- one point: runs on a worker (or in this process) ---------------------------------------------------

@@ -402,3 +402,28 @@ def test_two_sweeps_into_one_folder_at_once_the_second_is_refused_and_the_first_
             first.wait()
     assert first.returncode == 0, err
     assert len(list((out / "points").glob("*.json"))) == 2 and not (out / LOCK_NAME).exists()
+
+
+def test_an_events_axis_is_checked_in_one_validation_each_problem_at_its_list_and_event(write_sweep, monkeypatch):
+    calls = []
+    real = scenario.validate
+    monkeypatch.setattr(scenario, "validate", lambda *a, **k: calls.append(1) or real(*a, **k))
+    fine = [[{"time": 0.5, "set": {"controller.v_ref": 0.3 + 0.001 * j}}] for j in range(50)]
+    spec = sweep_module.load_sweep(write_sweep({**GOOD, "axes": {"events": fine}}))
+    sweep_module.check(spec)
+    assert len(calls) == 2  # the base, then every list at once (was one validation per list: 0.1 s each)
+    bad = [
+        [],
+        [{"time": 0.5, "set": {"controller.v_ref": "fast"}}],
+        [{"time": 0.25, "set": {"controller.v_ref": 0.3}}, {"time": 0.3, "set": {"controller.vref": 0.3}}],
+        [{"time": 5.0, "set": {"x.y": 1}}, {"time": 0.1234567, "set": {"controller.v_ref": 0.3}}],  # 5 s: after stop
+    ]
+    path = write_sweep({**GOOD, "axes": {"events": bad}})
+    with pytest.raises(rules.ScenarioError) as info:
+        sweep_module.check(sweep_module.load_sweep(path))
+    assert sorted(info.value.lines()) == [
+        f"{path}: axes.events[1]: events[0].set[\"controller.v_ref\"]: controller.v_ref is Real, got a string 'fast'",
+        f"{path}: axes.events[2]: events[1].set[\"controller.vref\"]: component 'controller' has no variable 'vref'; "
+        "did you mean 'v_ref'?",
+        f"{path}: axes.events[3]: events[1].time: 0.1234567 s is not on the step grid start + n * 0.005 s",
+    ]
