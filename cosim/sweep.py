@@ -16,16 +16,19 @@ or the command line) is invalid; 130 interrupted, 143 terminated (the finished p
 from __future__ import annotations
 
 import argparse
+import asyncio
+import concurrent.futures
 import contextlib
 import copy
 import csv
-import difflib
+import functools
 import hashlib
 import io
 import itertools
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import sys
@@ -34,10 +37,35 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, TextIO
+from typing import Any, TextIO
 
+from . import sweep_guards
+from .folder_lock import FolderBusy, hold, releasing
+from .recorder import os_reason
 from .report import write_json
-from .scenario import Problem, ScenarioError, key_path, one_line, report_input_error
+from .rules import (
+    Problem,
+    ScenarioError,
+    did_you_mean,
+    document_problems,
+    key_path,
+    one_line,
+    read_json,
+    report_input_error,
+    start_value_problem,
+    takes_start_value,
+    unknown_variable,
+)
+from .rules import kind as _kind
+from .sweep_guards import (  # noqa: F401 - re-exported: the limits and errors of a sweep's API
+    CONNECT_TIMEOUT,
+    MAX_POINTS,
+    SweepStopped,
+    cluster_lost,
+    points_problem,
+    quiet_dask_logs,
+    scheduler_problem,
+)
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
 SCENARIO_AXIS, EVENTS_AXIS = "scenario", "events"
@@ -98,19 +126,19 @@ def metric_names() -> list[str]:
     return [k for k in seg if k not in not_metrics] + list(RUN_METRICS)
 
 
-def _suggest(name: str, known: Iterable[str]) -> str:
-    close = [repr(c) for c in difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)]
-    if not close:
-        return ""
-    return f"; did you mean {close[0] if len(close) == 1 else ', '.join(close[:-1]) + ' or ' + close[-1]}?"
-
-
 def _is_number(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> list[Any] | None:
-    """The values of one axis: a non-empty list, or ``{"start", "stop", "num"}`` (evenly spaced, both ends)."""
+class _Unbuilt(int):
+    """The number of values of a grid axis too long to build (more than the sweep's points allow)."""
+
+
+def _axis_values(
+    spec: Any, where: str, key: str, problems: list[Problem], limit: int = MAX_POINTS
+) -> list[Any] | _Unbuilt | None:
+    """The values of one axis: a non-empty list, or ``{"start", "stop", "num"}`` (evenly spaced, both ends);
+    only the number of values of a grid of more than ``limit``."""
     if isinstance(spec, list):
         if not spec:
             problems.append(Problem(where, "expected at least one value, got an empty list"))
@@ -130,7 +158,7 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
             problems.append(
                 Problem(
                     key_path(where, k),
-                    f"unknown key{_suggest(k, ('start', 'stop', 'num'))} "
+                    f"unknown key{did_you_mean(k, ('start', 'stop', 'num'))} "
                     '(a grid is {"start": a, "stop": b, "num": n})',
                 )
             )
@@ -152,6 +180,8 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
             ok = False
         if not ok:
             return None
+        if n > limit:  # the sweep is refused with its size: never build the values
+            return _Unbuilt(n)
         if n == 1:
             return [float(a)]
         # a + k (b - a) / (n - 1), with the end exact: the values (and the points' ids) do not depend on numpy
@@ -160,12 +190,6 @@ def _axis_values(spec: Any, where: str, key: str, problems: list[Problem]) -> li
         Problem(where, f'expected a list of values or a grid {{"start", "stop", "num"}}, got {_kind(spec)}')
     )
     return None
-
-
-def _kind(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true/false"
-    return {dict: "an object", list: "a list", str: "a string", type(None): "null"}.get(type(v), "a number")
 
 
 def _value_kind(key: str) -> str:
@@ -191,37 +215,24 @@ def _axis_key_problem(key: str) -> str | None:
     return None
 
 
-def _read_json(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(path), [Problem("", f"cannot read: {getattr(exc, 'strerror', None) or exc}")]) from None
-    try:
-        return json.loads(text, object_pairs_hook=_unique_keys)
-    except json.JSONDecodeError as exc:
-        raise ScenarioError(
-            str(path), [Problem("", f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}")]
-        ) from None
-    except _DuplicateKey as exc:  # json would keep the last silently: a second axis of the same key, say
-        raise ScenarioError(str(path), [Problem("", f"key {exc.args[0]!r} appears twice in one object")]) from None
+def count_points(sweep: Sweep) -> int:
+    """The number of distinct points of a checked sweep (:func:`check`), computed from its axes without
+    enumerating their product: each axis counts its distinct values (an events list without the events at
+    or after the sweep's stop time, which never happen)."""
+
+    def canonical(key: str, value: Any) -> Any:
+        if not isinstance(value, (list, dict)):
+            return (type(value).__name__, value)  # True and 1 are equal in Python, not as start values
+        if key == EVENTS_AXIS and sweep.stop is not None and isinstance(value, list):
+            value = [e for e in value if not _after(e, sweep.stop)]
+        return json.dumps(value, sort_keys=True)
+
+    return math.prod(
+        len({tuple(canonical(k, x) for k, x in zip(a.keys, v, strict=True)) for v in a.values}) for a in sweep.axes
+    )
 
 
-class _DuplicateKey(ValueError):
-    pass
-
-
-def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
-    out: dict[str, Any] = {}
-    for k, v in pairs:
-        if k in out:
-            raise _DuplicateKey(k)
-        out[k] = v
-    return out
-
-
-def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
+def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points: int = MAX_POINTS) -> Sweep:
     """Read and structurally validate a sweep (pass 1).
 
     Parameters
@@ -229,6 +240,9 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
     source : str, Path or dict
         The sweep file, or its content already parsed (then relative paths are resolved against ``folder``,
         default the current directory).
+    max_points : int
+        The most points the sweep may have (the product of its axes' lengths, computed without enumerating
+        them); a larger sweep is refused with its size.
 
     Raises
     ------
@@ -241,14 +255,20 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
         data, name, folder = source, "<sweep>", Path(folder or Path.cwd()).resolve()
     else:
         path = Path(source)
-        data, name, folder = _read_json(path), str(path), path.resolve().parent
-    problems: list[Problem] = []
+        data, name, folder = read_json(path, "sweep file"), str(path), path.resolve().parent
+    # the scenario's document rules (keys given twice, integers beyond float64, nesting, values that are not
+    # JSON): reported with the other problems, or alone for what the reading below cannot survive
+    problems, fatal = document_problems(data)
+    if fatal:
+        raise ScenarioError(name, problems)
     if not isinstance(data, dict):
         raise ScenarioError(name, [Problem("", f"expected a JSON object, got {_kind(data)}")])
     for k in data:
         if k not in SWEEP_KEYS:
             problems.append(
-                Problem(key_path("", k), f"unknown key{_suggest(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})")
+                Problem(
+                    key_path("", k), f"unknown key{did_you_mean(k, SWEEP_KEYS)} (a sweep has {', '.join(SWEEP_KEYS)})"
+                )
             )
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -257,6 +277,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
 
     axes: list[Axis] = []
     keys: list[str] = []
+    sizes: list[int] = []  # each axis's number of values, in order, built or not
     raw_axes = data.get("axes", {})
     if not isinstance(raw_axes, dict):
         problems.append(Problem("axes", f"expected an object of axes, got {_kind(raw_axes)}"))
@@ -294,8 +315,10 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                     kw = key_path(gwhere, k)
                     if not add(k, kw):
                         continue
-                    vals = _axis_values(s, kw, k, problems)
-                    if vals is not None:
+                    vals = _axis_values(s, kw, k, problems, max_points)
+                    if isinstance(vals, _Unbuilt):
+                        lengths[k] = int(vals)
+                    elif vals is not None:
                         columns.append((k, vals))
                         lengths[k] = len(vals)
                 if len(set(lengths.values())) > 1:
@@ -310,12 +333,21 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                     axes.append(
                         Axis(tuple(k for k, _ in columns), list(zip(*(v for _, v in columns), strict=True)), gwhere)
                     )
+                    sizes.append(len(axes[-1].values))
+                elif lengths:
+                    sizes.append(max(lengths.values()))
             continue
         if not add(key, where):
             continue
-        vals = _axis_values(spec, where, key, problems)
-        if vals is not None:
+        vals = _axis_values(spec, where, key, problems, max_points)
+        if isinstance(vals, _Unbuilt):
+            sizes.append(int(vals))
+        elif vals is not None:
             axes.append(Axis((key,), [(v,) for v in vals], where))
+            sizes.append(len(vals))
+    size_problem = points_problem(sizes, max_points)
+    if size_problem:
+        problems.append(size_problem)
 
     scenario = None
     if "scenario" in data:
@@ -357,7 +389,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
                     problems.append(
                         Problem(
                             key_path("time", k),
-                            f"unknown key{_suggest(k, ('stop',))}; a sweep overrides only time.stop",
+                            f"unknown key{did_you_mean(k, ('stop',))}; a sweep overrides only time.stop",
                         )
                     )
             if "stop" in t:
@@ -390,7 +422,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None) -> Sweep:
         if m not in known:
             problems.append(
                 Problem(
-                    key_path("metrics", j), f"unknown metric {m!r}{_suggest(m, known)} (docs/metrics.md lists them)"
+                    key_path("metrics", j), f"unknown metric {m!r}{did_you_mean(m, known)} (docs/metrics.md lists them)"
                 )
             )
     if len(set(metrics)) < len(metrics):
@@ -505,7 +537,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     where_of = {k: a.where if len(a.keys) == 1 else key_path(a.where, k) for a in sweep.axes for k in a.keys}
     values_of = {k: [v[a.keys.index(k)] for v in a.values] for a in sweep.axes for k in a.keys}
     for base in sweep.bases():
-        if not base.is_file():
+        if not os.path.lexists(base):  # a folder, a FIFO: the scenario reader's "not a regular file"
             where = where_of.get(SCENARIO_AXIS, "scenario")
             raise ScenarioError(sweep.source, [Problem(where, f"no such scenario file {str(base)!r}")])
         if base.suffix.lower() == ".ssp":
@@ -538,32 +570,22 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 problems.append(
                     Problem(
                         where,
-                        f"no component {comp!r} in {label}{_suggest(comp, interfaces)} "
+                        f"no component {comp!r} in {label}{did_you_mean(comp, interfaces)} "
                         f"(it has {', '.join(interfaces)})",
                     )
                 )
                 continue
             v = interfaces[comp].variables.get(var)
             if v is None:
-                problems.append(
-                    Problem(where, f"{comp} has no variable {var!r}{_suggest(var, interfaces[comp].variables)}")
-                )
+                problems.append(Problem(where, unknown_variable(comp, var, interfaces[comp].variables)))
                 continue
-            if v.causality not in ("parameter", "input") or v.variability == "constant":
-                problems.append(
-                    Problem(
-                        where,
-                        f"{key} cannot be given a start value (causality {v.causality}, "
-                        f"variability {v.variability}); an axis varies parameters and inputs",
-                    )
-                )
-                continue
-            if (comp, var) in connected:
-                problems.append(Problem(where, f"{key} is a connected input in {label}: its connection sets it"))
-                continue
+            # the scenario's rule for a start value, value by value; the base named when there are several
+            in_base = f" (in {label})" if len(sweep.bases()) > 1 else ""
+            settable = takes_start_value(v.causality, v.variability) and (comp, var) not in connected
             for j, value in enumerate(values_of[key]):
-                if not _type_ok(v.type, value):
-                    problems.append(Problem(key_path(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
+                problem = start_value_problem(comp, v, var, value, (comp, var) in connected)
+                if problem:  # a wrong type at its value, the others at the axis
+                    problems.append(Problem(key_path(where, j) if settable else where, problem + in_base))
                     break
             if v.type == "Real":
                 reals.add(key)
@@ -572,26 +594,12 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 problems.append(
                     Problem(
                         "variants",
-                        f"{label} has no variant {name!r}{_suggest(name, variants[base])} "
+                        f"{label} has no variant {name!r}{did_you_mean(name, variants[base])} "
                         f"(it has {', '.join(variants[base])})",
                     )
                 )
         if EVENTS_AXIS in sweep.keys:  # each events list is checked as the base's events
-            for j, events in enumerate(values_of[EVENTS_AXIS]):
-                with tempfile.TemporaryDirectory(prefix="sweep-check-") as tmp:
-                    try:
-                        validate(
-                            base,
-                            fmu_dir=fmu_dir,
-                            data=apply_point(data, {EVENTS_AXIS: events}, sweep.stop),
-                            out=Path(tmp),
-                        )
-                    except ScenarioError as exc:
-                        problems += [
-                            Problem(key_path(where_of[EVENTS_AXIS], j), f"{p.where}: {p.what}")
-                            for p in exc.problems
-                            if p.where.startswith("events")
-                        ]
+            problems += _events_problems(base, data, values_of[EVENTS_AXIS], where_of[EVENTS_AXIS], sweep, fmu_dir)
     if problems:
         raise ScenarioError(sweep.source, problems)
     for axis in sweep.axes:  # 8 and 8.0 are one value of a Real: one point id, one way in the table
@@ -601,14 +609,35 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     return bases, variants
 
 
-def _type_ok(fmi_type: str, value: Any) -> bool:
-    if fmi_type == "Real":
-        return _is_number(value)
-    if fmi_type in ("Integer", "Enumeration"):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if fmi_type == "Boolean":
-        return isinstance(value, bool)
-    return isinstance(value, str)
+_EVENT_AT = re.compile(r"events\[(\d+)\](.*)", re.DOTALL)
+
+
+def _events_problems(
+    base: Path, data: dict, lists: list, where: str, sweep: Sweep, fmu_dir: Path | None
+) -> list[Problem]:
+    """The problems of the values of an events axis, each at its list and event: all lists are validated as the
+    base's events in one validation (one per list took 0.1 s each: 10^5 lists, hours), each problem mapped back
+    to the list and the event it came from. Events at or after the sweep's stop time are left out, as in a run."""
+    from .scenario import validate
+
+    merged, owner = [], []
+    for j, events in enumerate(lists):
+        for i, event in enumerate(events):
+            if sweep.stop is None or not _after(event, sweep.stop):
+                merged.append(event)
+                owner.append((j, i))
+    with tempfile.TemporaryDirectory(prefix="sweep-check-") as tmp:
+        try:
+            validate(base, fmu_dir=fmu_dir, data=apply_point(data, {EVENTS_AXIS: merged}, sweep.stop), out=Path(tmp))
+        except ScenarioError as exc:
+            found = []
+            for p in exc.problems:
+                m = _EVENT_AT.match(p.where)
+                if m:
+                    j, i = owner[int(m.group(1))]
+                    found.append(Problem(key_path(where, j), f"events[{i}]{m.group(2)}: {p.what}"))
+            return found
+    return []
 
 
 # -- one point: runs on a worker (or in this process) ---------------------------------------------------
@@ -733,14 +762,20 @@ def table_rows(
 
 
 def write_table(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> None:
-    """The tidy table as CSV (floats at full precision), written atomically."""
+    """The tidy table as CSV (floats at full precision), written atomically: a failed write leaves the previous
+    table, and no partial file beside it."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(columns)
-        for row in rows:
-            w.writerow([_cell(row.get(c)) for c in columns])
-    tmp.replace(path)
+    try:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(columns)
+            for row in rows:
+                w.writerow([_cell(row.get(c)) for c in columns])
+        tmp.replace(path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise
 
 
 # -- progress ---------------------------------------------------------------------------------------------
@@ -788,7 +823,7 @@ class SweepProgress:
 
 
 # -- the API ----------------------------------------------------------------------------------------------
-def run_sweep(
+def _run_sweep(
     sweep: str | Path | dict,
     out: str | Path | None = None,
     workers: int = 2,
@@ -800,6 +835,7 @@ def run_sweep(
     fmu_dir: Path | None = None,
     keep_runs: bool = False,
     retry_failed: bool = False,
+    max_points: int = MAX_POINTS,
 ) -> SweepResult:
     """Run every point of a sweep that has no result yet, then write ``results.csv`` and the figures.
 
@@ -829,6 +865,8 @@ def run_sweep(
         5 MB per variant); by default they are removed once the point's metrics are in its record.
     retry_failed : bool
         Run again the points whose earlier run failed (by default a finished point, failed or not, is skipped).
+    max_points : int
+        Refuse a sweep of more points (:data:`MAX_POINTS` by default; docs/reliability.md).
 
     Returns
     -------
@@ -841,7 +879,7 @@ def run_sweep(
     """
     t_start = time.perf_counter()
     stream = stream or sys.stderr
-    spec = load_sweep(sweep)
+    spec = load_sweep(sweep, max_points=max_points)
     if isinstance(sweep, (str, Path)):
         default_out = Path("results") / Path(sweep).stem
     else:
@@ -849,12 +887,19 @@ def run_sweep(
     out_dir = Path(out) if out is not None else (spec.output or default_out)
     if workers is None or isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ScenarioError(spec.source, [Problem("--workers", f"expected a whole number >= 1, got {workers!r}")])
+    if scheduler is not None and scheduler_problem(scheduler):
+        raise ScenarioError(spec.source, [Problem("scheduler", scheduler_problem(scheduler))])
     bases, variants = check(spec, fmu_dir)
     points = expand(spec, bases)
+    where = "--out" if out is not None else "output"
     try:  # after the checks: an invalid sweep leaves no folder behind
-        (out_dir / "points").mkdir(parents=True, exist_ok=True)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
+            hold(out_dir)
+        except FolderBusy as exc:
+            raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
+        (out_dir / "points").mkdir(exist_ok=True)
     except OSError as exc:
-        where = "--out" if out is not None else "output"
         raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
 
     records: dict[str, dict] = {}
@@ -898,7 +943,14 @@ def run_sweep(
                 rec = _merge(earlier, rec)
             rec["values"] = {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()}
             rec["scenario"] = _shown(p.scenario, out_dir)
-            write_json(out_dir / "points" / f"{p.id}.json", rec, indent=1)
+            point_file = out_dir / "points" / f"{p.id}.json"
+            try:
+                write_json(point_file, rec, indent=1)
+            except OSError as exc:  # a full disk: this point is lost, the finished ones are kept whole
+                raise SweepStopped(
+                    f"cannot write {point_file}: {os_reason(exc)}; the {len(records)} finished points are kept in "
+                    f"{out_dir / 'points'}: run the same command to resume"
+                ) from None
             records[p.id] = rec
             ran += 1
             if bar is not None:
@@ -906,8 +958,14 @@ def run_sweep(
     finally:  # also when interrupted: the table of the points finished so far
         if bar is not None:
             bar.close()
+        stopped = sys.exc_info()[1]  # what stopped the sweep, if anything did: it is what the user sees
         columns, rows = table_rows(spec, points, records, variants)
-        write_table(out_dir / "results.csv", columns, rows)
+        try:
+            write_table(out_dir / "results.csv", columns, rows)
+        except OSError as exc:
+            if stopped is None or isinstance(stopped, SweepStopped):
+                why = f"results.csv not written: {os_reason(exc)}"
+                raise SweepStopped(f"{stopped}; {why}" if stopped else f"{out_dir}: {why}") from None
     figures: list[Path] = []
     if plots and rows:
         from .sweep_plots import plot_sweep
@@ -928,6 +986,12 @@ def run_sweep(
     )
 
 
+@functools.wraps(_run_sweep)
+def run_sweep(*args: Any, **kwargs: Any) -> SweepResult:
+    with releasing():  # the output folder's lock, whatever happens
+        return _run_sweep(*args, **kwargs)
+
+
 def _shown(scenario: Path, out_dir: Path) -> str:
     """The scenario's path as the output folder's files record it: relative to that folder, so the results name
     no machine's folders and stay true when the tree is moved or cloned."""
@@ -941,8 +1005,8 @@ def _unique(points: list[Point]) -> list[Point]:
 
 def _read_record(path: Path) -> dict | None:
     try:
-        rec = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        rec = read_json(path, "point file")  # the guarded reader: a point file is input too
+    except (OSError, ScenarioError):
         return None  # absent, or not ours: the point runs (again)
     ok = (
         isinstance(rec, dict)
@@ -1009,6 +1073,7 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
     from dask.distributed import Client, LocalCluster, as_completed
 
     with contextlib.ExitStack() as stack:
+        stack.enter_context(quiet_dask_logs())
         if scheduler is None:
             stack.enter_context(_local_worker_config())
             with _workers_ignore_ctrl_c():
@@ -1022,7 +1087,9 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
                     )
                 )
         try:
-            client = stack.enter_context(Client(scheduler or cluster, set_as_default=False, timeout=30))
+            client = stack.enter_context(
+                Client(scheduler or cluster, set_as_default=False, timeout=sweep_guards.CONNECT_TIMEOUT)
+            )
         except OSError as exc:
             raise OSError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         futures = {
@@ -1032,7 +1099,14 @@ def _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
             p, task = futures.pop(fut)
             try:
                 rec = fut.result()
-            except Exception as exc:  # the worker died (a crash inside an FMU), the scheduler went away
+            except (Exception, asyncio.CancelledError, concurrent.futures.CancelledError) as exc:
+                if cluster_lost(client, exc):  # not the point's fault: it is not recorded, a rerun runs it
+                    raise SweepStopped(
+                        f"the scheduler {scheduler or 'of the local cluster'} was lost during the sweep "
+                        f"({type(exc).__name__}); the finished points are kept in {out_dir / 'points'}: run the "
+                        "same command (on a new cluster) to resume"
+                    ) from None
+                # the worker died (a crash inside an FMU, killed more often than dask retries a task)
                 error = one_line(f"the point's worker failed: {type(exc).__name__}: {exc}")
                 rec = {"id": p.id, "status": "failed", "segments": None, "variants": {}, "error": error}
             yield p, rec
@@ -1098,6 +1172,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true", help="validate the sweep and its base scenarios only")
     p.add_argument("--fmu-dir", type=Path, help="where our FMUs are built (default: the shared build folder)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no closing line")
+    p.add_argument(
+        "--max-points",
+        type=int,
+        default=MAX_POINTS,
+        help=f"refuse a sweep of more points than this (default {MAX_POINTS}: docs/reliability.md)",
+    )
     return p
 
 
@@ -1128,6 +1208,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {args.workers}", file=err)
         return 2
+    if args.scheduler is not None and scheduler_problem(args.scheduler):
+        print(f"error: --scheduler: {scheduler_problem(args.scheduler)}", file=err)
+        return 2
+    if args.max_points < 1:
+        print(f"error: --max-points: expected a whole number >= 1, got {args.max_points}", file=err)
+        return 2
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGTERM, signal.SIGINT):
@@ -1140,9 +1226,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.check:
-            spec = load_sweep(args.sweep)
-            bases, _ = check(spec, args.fmu_dir)
-            n = len(_unique(expand(spec, bases)))
+            spec = load_sweep(args.sweep, max_points=args.max_points)
+            check(spec, args.fmu_dir)
+            n = count_points(spec)  # from the axes: --check answers at once whatever the size
             if not args.quiet:
                 print(f"{args.sweep}: valid, {n} points", file=err)
             return 0
@@ -1158,6 +1244,7 @@ def main(argv: list[str] | None = None) -> int:
             fmu_dir=args.fmu_dir,
             keep_runs=args.keep_runs,
             retry_failed=args.retry_failed,
+            max_points=args.max_points,
         )
     except (FileNotFoundError, ScenarioError, BuildError) as exc:
         return report_input_error(exc, err)
