@@ -1010,6 +1010,11 @@ class Variable:
     unit: str | None = None
     unit_key: tuple | None = None  # (base-unit exponents, factor, offset): equal keys need no conversion
     start: Any = None
+    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's items (name, value); scenarios give the name
+
+    def item_value(self, value: Any) -> Any:
+        """An Enumeration's value as FMI sets it: the item's integer for its name; anything else unchanged."""
+        return dict(self.items).get(value, value) if isinstance(value, str) else value
 
 
 @dataclass
@@ -1053,17 +1058,20 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
             v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None) else None
         )
         key = units.get(unit) or (_our_unit_key(unit) if unit else None) or ((("?", unit),), 1.0, 0.0) if unit else None
-        variables[v.name] = Variable(v.name, v.causality, v.variability, v.type, unit, key, v.start)
+        items = ()
+        if v.type == "Enumeration" and v.declaredType is not None:
+            items = tuple((item.name, int(item.value)) for item in v.declaredType.items)
+        variables[v.name] = Variable(v.name, v.causality, v.variability, v.type, unit, key, v.start, items)
     return Interface(source, variables, fmu_path=fmu_path)
 
 
 def interface_from_model(model_cls: type, source: str) -> Interface:
     """Interface of a pure :class:`~fmus.common.component.Component` class, numbered as the FMU wrapper does."""
-    from fmus.common.component import fmi_type
+    from fmus.common.component import choices_of, field_fmi_type
 
     variables = {}
     for f in dataclasses.fields(model_cls.Parameters):
-        t = fmi_type(f.default)
+        t = field_fmi_type(f)
         unit = f.metadata.get("unit") or None if t == "Real" else None
         variables[f.name] = Variable(
             f.name,
@@ -1073,6 +1081,7 @@ def interface_from_model(model_cls: type, source: str) -> Interface:
             unit,
             _our_unit_key(unit) if unit else None,
             f.default,
+            tuple((name, k) for k, name in enumerate(choices_of(f), start=1)),  # as the build declares them
         )
     for causality, ports in (("input", model_cls.INPUTS), ("output", model_cls.OUTPUTS)):
         for p in ports:
@@ -1182,7 +1191,16 @@ _PY_TYPE = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,), "Boo
 def _value_ok(var: Variable, value: Any) -> bool:
     if isinstance(value, bool) and var.type != "Boolean":
         return False
+    if var.type == "Enumeration" and var.items:  # an item's name (as scenarios give it) or its value
+        return value in (dict(var.items) if isinstance(value, str) else dict(var.items).values())
     return isinstance(value, _PY_TYPE.get(var.type, ()))
+
+
+def _value_problem(comp: str, var: Variable, value: Any) -> str:
+    """Why ``value`` does not fit ``var`` (for :func:`_value_ok`'s false)."""
+    if var.type == "Enumeration" and var.items and not isinstance(value, bool) and isinstance(value, (str, int)):
+        return f"{comp}.{var.name}: expected one of {', '.join(n for n, _ in var.items)}, got {value!r}"
+    return f"{comp}.{var.name} is {var.type}, got {_kind(value)} {value!r}"
 
 
 def _lookup(
@@ -1280,7 +1298,7 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
                 )
             )
         elif not _value_ok(v, value):
-            problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
+            problems.append(Problem(where, _value_problem(comp, v, value)))
 
     for name, c in scn.components.items():
         for var, value in c.start.items():
@@ -1313,7 +1331,7 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
                     )
                 )
             elif not _value_ok(v, value):
-                problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
+                problems.append(Problem(where, _value_problem(comp, v, value)))
     if isinstance(scn.record, list):
         for j, ref in enumerate(scn.record):
             if ref == ALL_OUTPUTS:
@@ -1371,6 +1389,11 @@ def our_build_of(fmu: Path | None) -> str | None:
 
 def _parameter_value(f: dataclasses.Field, value: Any) -> tuple[bool, Any]:
     """``(fits, value)``: a scenario value as the FMU would receive it for parameter field ``f``."""
+    from fmus.common.component import choice_name, choices_of
+
+    if choices_of(f):  # a switch: one of its names, or its Enumeration value (the model sees the name)
+        value = choice_name(f, value)
+        return value in choices_of(f), value
     kind = type(f.default)
     if kind in (float, int):
         if isinstance(value, bool) or not isinstance(value, (int, float) if kind is float else int):

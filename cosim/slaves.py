@@ -439,10 +439,16 @@ class FmuSlave(_StartUp):
         )
 
     def set_start(self, values: dict[str, Any]) -> None:
-        """Set start values (parameters or inputs) by name, each with its FMI type."""
+        """Set start values (parameters or inputs) by name, each with its FMI type.
+
+        An Enumeration takes its item's name (as scenarios give it; the model description's type says its
+        integer value) or the integer itself.
+        """
         for name, value in values.items():
             v = self.variables[name]
             vr = (self._fmi2.fmi2ValueReference * 1)(v.valueReference)
+            if v.type == "Enumeration" and isinstance(value, str):
+                value = enumeration_value(v, value)
             if v.type == "Real":
                 self._call(
                     f"setReal({name})",
@@ -613,6 +619,21 @@ class FmuSlave(_StartUp):
                     fmu.freeLibrary()
                 except Exception:  # noqa: BLE001 - already unloaded
                     pass
+
+
+def enumeration_value(variable: Any, name: str) -> int:
+    """The integer of item ``name`` of an Enumeration ``variable`` (fmpy's model description), by its type.
+
+    Raises
+    ------
+    ValueError
+        ``"mode: expected one of PM, VMM, got 'X'"`` for a name that is no item.
+    """
+    items = variable.declaredType.items if variable.declaredType is not None else []
+    for item in items:
+        if item.name == name:
+            return int(item.value)
+    raise ValueError(f"{variable.name}: expected one of {', '.join(i.name for i in items)}, got {name!r}")
 
 
 class ModelSlave(_StartUp):

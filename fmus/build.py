@@ -9,9 +9,10 @@ For a component folder it
    a module by accident (pythonfmu runs every FMU in the host's interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
 3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, the declared
-   ``min`` / ``max`` of the parameters and ``ModelStructure/InitialUnknowns`` (pythonfmu writes none of
-   them), and the ``dependencies`` of each output on the inputs it feeds through from, declared by the
-   ports' ``depends_on``;
+   ``min`` / ``max`` of the parameters, every switch (a parameter declared with ``choices``, an Integer to
+   pythonfmu) as an ``Enumeration`` of its items in ``TypeDefinitions``, and ``ModelStructure/InitialUnknowns``
+   (pythonfmu writes none of them), and the ``dependencies`` of each output on the inputs it feeds through
+   from, declared by the ports' ``depends_on`` (``Outputs``) and ``initial_depends_on`` (``InitialUnknowns``);
 4. checks the result with ``fmpy.validation.validate_fmu`` and fails on any problem.
 
 An FMU is rebuilt only when it is missing or its recorded source digest (all staged files, this script, the
@@ -36,7 +37,7 @@ from xml.etree import ElementTree as ET
 import pythonfmu
 
 from . import COMPONENTS
-from .common.component import bounds_of
+from .common.component import bounds_of, choices_of
 from .common.units import base_exponents
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -178,11 +179,40 @@ def _write_bounds(variables: ET.Element, model_cls: type) -> None:
             element.set(attribute, repr(float(value)) if real is not None else str(int(value)))
 
 
+def _write_enumerations(root: ET.Element, variables: ET.Element, model_cls: type) -> None:
+    """Every switch (a parameter declared with ``choices``) as an FMI ``Enumeration``.
+
+    pythonfmu 0.7.0 has no Enumeration variable: the wrapper registers a switch as an Integer (FMI 2.0 gets and
+    sets an Enumeration through fmi2GetInteger / fmi2SetInteger), and this declares its type, one
+    ``SimpleType`` named as the parameter, with the items valued 1, 2, ... in the order of ``choices``.
+    """
+    fields = {f.name: f for f in dataclasses.fields(model_cls.Parameters) if choices_of(f)}
+    if not fields:
+        return
+    types = ET.Element("TypeDefinitions")
+    for sv in variables.findall("ScalarVariable"):
+        field = fields.get(sv.get("name")) if sv.get("causality") == "parameter" else None
+        if field is None:
+            continue
+        integer = sv.find("Integer")
+        if integer is None:
+            raise BuildError(f"{model_cls.__name__}: switch {field.name!r} is not registered as an Integer")
+        simple = ET.SubElement(types, "SimpleType", name=field.name)
+        enumeration = ET.SubElement(simple, "Enumeration")
+        for value, name in enumerate(choices_of(field), start=1):
+            ET.SubElement(enumeration, "Item", name=name, value=str(value))
+        element = ET.Element("Enumeration", declaredType=field.name, **dict(integer.attrib))
+        sv.insert(list(sv).index(integer), element)
+        sv.remove(integer)
+    children = list(root)
+    position = children.index(root.find("UnitDefinitions")) + 1  # FMI 2.0 order: units, then types
+    root.insert(position, types)
+
+
 def _write_output_dependencies(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
     """``dependencies`` / ``dependenciesKind`` on each ``Outputs/Unknown`` from the ports' ``depends_on``.
 
     An output without ``depends_on`` keeps neither attribute (FMI 2.0: it depends on every input).
-    ``InitialUnknowns`` get none: during initialization an output may depend on the parameters as well.
     """
     try:
         deps = dict(zip((p.name for p in model_cls.OUTPUTS), model_cls.output_dependencies(), strict=False))
@@ -206,6 +236,34 @@ def _write_output_dependencies(structure: ET.Element, variables: ET.Element, mod
         indices = sorted(input_index[k] for k in deps[name])
         unknown.set("dependencies", " ".join(map(str, indices)))
         unknown.set("dependenciesKind", " ".join(["dependent"] * len(indices)))
+
+
+def _write_initial_unknowns(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
+    """``ModelStructure/InitialUnknowns``: every output whose ``initial`` is not exact, with its dependencies.
+
+    What an output depends on at the end of initialization: the inputs of the port's ``initial_depends_on``
+    (else ``depends_on``; the model's ``initialize(t0, u)`` may set state from the inputs), and the parameters,
+    all of them (the model is built from them, and no tool connects a parameter: listing them costs nothing).
+    An output without a declaration keeps no attribute (FMI 2.0: it depends on every known).
+    """
+    deps = dict(zip((p.name for p in model_cls.OUTPUTS), model_cls.output_dependencies(initial=True), strict=False))
+    svs = variables.findall("ScalarVariable")
+    index_of = {sv.get("name"): i for i, sv in enumerate(svs, start=1)}
+    input_index = [index_of[p.name] for p in model_cls.INPUTS]
+    parameters = [i for i, sv in enumerate(svs, start=1) if sv.get("causality") == "parameter"]
+    unknowns = ET.Element("InitialUnknowns")
+    for index, sv in enumerate(svs, start=1):
+        if sv.get("causality") != "output" or sv.get("initial") not in (None, "calculated", "approx"):
+            continue
+        unknown = ET.SubElement(unknowns, "Unknown", index=str(index))
+        if deps.get(sv.get("name")) is None:
+            continue
+        indices = sorted([input_index[k] for k in deps[sv.get("name")]] + parameters)
+        unknown.set("dependencies", " ".join(map(str, indices)))
+        unknown.set("dependenciesKind", " ".join(["dependent"] * len(indices)))
+    if len(unknowns):
+        outputs = structure.find("Outputs")
+        structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, unknowns)
 
 
 def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
@@ -232,17 +290,12 @@ def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
     position = children.index(root.find("CoSimulation")) + 1
     root.insert(position, unit_defs)
 
-    # FMI 2.0: outputs whose initial is not exact, and calculated parameters, belong to InitialUnknowns.
+    _write_enumerations(root, variables, model_cls)
     _write_bounds(variables, model_cls)
     structure = root.find("ModelStructure")
     _write_output_dependencies(structure, variables, model_cls)
-    unknowns = ET.Element("InitialUnknowns")
-    for index, sv in enumerate(variables.findall("ScalarVariable"), start=1):
-        if sv.get("causality") == "output" and sv.get("initial") in (None, "calculated", "approx"):
-            ET.SubElement(unknowns, "Unknown", index=str(index))
-    if len(unknowns):
-        outputs = structure.find("Outputs")
-        structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, unknowns)
+    # FMI 2.0: outputs whose initial is not exact belong to InitialUnknowns (we have no calculated parameters)
+    _write_initial_unknowns(structure, variables, model_cls)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

@@ -26,7 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .component import Component
+from .component import Component, choice_name, choice_value, choices_of
 
 
 class ModelFailure(Exception):
@@ -74,6 +74,9 @@ class ModelAdapter:
         #: parameter name -> value in effect (the model is built from these)
         self.params: dict[str, Any] = {f.name: f.default for f in fields}
         self._real_params = {i for i, f in enumerate(fields) if isinstance(f.default, float)}
+        #: the switches (parameters declared with choices) by name: FMI sets them by Enumeration value
+        self.switches = {f.name: f for f in fields if choices_of(f)}
+        self._configuration = [f.name for f in fields if f.name in self.switches or isinstance(f.default, bool)]
         #: every variable's name, indexed by value reference: parameters, then inputs, then outputs
         self.names: list[str] = (
             [f.name for f in fields] + [p.name for p in model_cls.INPUTS] + [p.name for p in model_cls.OUTPUTS]
@@ -87,6 +90,7 @@ class ModelAdapter:
         self.u = model_cls.default_inputs()
         self.model: Component | None = None  # built lazily: parameters may change until initialization ends
         self._y: list[float] | None = None  # the outputs for the current state and inputs, once computed
+        self._init_u = self.u.copy()
         self.t0 = 0.0
         self.time = 0.0  # [s] the model time (for messages)
         self.initialized = False
@@ -120,15 +124,32 @@ class ModelAdapter:
 
     # -- values ---------------------------------------------------------------------------------------
     def set_parameter(self, name: str, value: Any) -> None:
-        """Set parameter ``name``; after initialization it is a failure (every parameter is fixed)."""
+        """Set parameter ``name``; after initialization it is a failure (every parameter is fixed).
+
+        A switch takes its item's name or its FMI Enumeration value (1, 2, ...); the model sees the name.
+        """
         if self.initialized:
             # the model's derived constants were computed from the values in effect when initialization
             # ended, so a later change could not take effect
             self.fail(f"parameter {name} is fixed: it cannot change after initialization")
             return
+        if name in self.switches:
+            value = choice_name(self.switches[name], value)
         self.params[name] = value
         self.model = None  # rebuilt with the new value when next needed
         self._y = None
+
+    def switch_value(self, name: str) -> int:
+        """The FMI Enumeration value of switch ``name`` in effect (0 for a value that is no item)."""
+        try:
+            return choice_value(self.switches[name], self.params[name])
+        except ValueError:
+            return 0  # reported when the model is built from it
+
+    def configuration(self) -> str:
+        """The switches (Enumerations and Booleans) in effect, for the log line at initialization:
+        ``configuration: mode = PM, table = robot, ...``."""
+        return "configuration: " + (", ".join(f"{n} = {self.params[n]}" for n in self._configuration) or "no switches")
 
     def set_input(self, index: int, value: float) -> None:
         """Set input number ``index`` (ordered as ``INPUTS``)."""
@@ -154,6 +175,11 @@ class ModelAdapter:
             model = self.ensure_model()
             if model is not None:
                 try:
+                    if not self.initialized and not np.array_equal(self._init_u, self.u):
+                        # initialization mode: the state at t0 follows the inputs set so far, as it will when
+                        # initialization ends (what the model description's InitialUnknowns declare)
+                        model.initialize(self.t0, self.u.copy())
+                        self._init_u = self.u.copy()
                     y = self._y = np.asarray(model.outputs(self.u), dtype=float).tolist()
                     return y
                 except Exception as exc:  # noqa: BLE001 - see the failure semantics above
@@ -246,6 +272,7 @@ class ModelAdapter:
                 self.fail(f"invalid parameters: {exc}")
                 return None
             self.model = model
+            self._init_u = self.u.copy()  # the inputs the state at t0 was made from
             self.initialized = False
         return self.model
 

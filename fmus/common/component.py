@@ -45,6 +45,9 @@ FMI_TYPES: dict[type, str] = {float: "Real", int: "Integer", bool: "Boolean", st
 def fmi_type(value: Any) -> str:
     """The FMI type name (Real, Integer, Boolean, String) of a parameter value or default.
 
+    A switch among names (:func:`parameter`'s ``choices``) is a String here; :func:`field_fmi_type` gives its
+    FMI type, Enumeration.
+
     Raises
     ------
     TypeError
@@ -54,6 +57,39 @@ def fmi_type(value: Any) -> str:
         return FMI_TYPES[type(value)]
     except KeyError:
         raise TypeError(f"no FMI type for a {type(value).__name__} value {value!r}") from None
+
+
+def field_fmi_type(field: dataclasses.Field) -> str:
+    """The FMI type of a parameter field: ``"Enumeration"`` for a switch (``choices``), else by its default."""
+    return "Enumeration" if choices_of(field) else fmi_type(field.default)
+
+
+def choices_of(field: dataclasses.Field) -> tuple[str, ...]:
+    """The names a switch declared with :func:`parameter`'s ``choices`` may take (empty for any other field).
+
+    In an FMU the switch is an FMI Enumeration (an Integer underneath): ``choices[k]`` is the item of value
+    ``k + 1``, in the order declared.
+    """
+    return field.metadata.get("choices", ())
+
+
+def choice_value(field: dataclasses.Field, name: str) -> int:
+    """The FMI Enumeration value (1, 2, ...) of switch ``field``'s item ``name``; ValueError for another name."""
+    choices = choices_of(field)
+    if name not in choices:
+        raise ValueError(f"{field.name}: expected one of {', '.join(choices)}, got {name!r}")
+    return choices.index(name) + 1
+
+
+def choice_name(field: dataclasses.Field, value: Any) -> Any:
+    """The item name of switch ``field`` for an FMI Enumeration ``value`` (an int); any other value unchanged.
+
+    A value that is no item stays as it is, for the parameter check to report in one place.
+    """
+    choices = choices_of(field)
+    if choices and isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= len(choices):
+        return choices[value - 1]
+    return value
 
 
 def _number(x: float) -> str:
@@ -106,6 +142,7 @@ def parameter(
     *,
     min_exclusive: bool = False,
     max_exclusive: bool = False,
+    choices: tuple[str, ...] = (),
 ) -> Any:
     """A field of a frozen parameter dataclass, with the metadata the FMU, the checks and the docs are made from.
 
@@ -126,6 +163,11 @@ def parameter(
         :func:`check_declared_ranges`, written as the FMI ``min`` / ``max`` attributes and shown in the docs.
     min_exclusive, max_exclusive : bool
         The bound itself is outside (``> min`` rather than ``>= min``); see :class:`Bounds`.
+    choices : tuple of str, optional
+        A switch: the names the value may take (``default`` among them), checked by
+        :func:`check_declared_ranges`. The model works with the names; its FMU declares an FMI Enumeration of
+        these items, valued 1, 2, ... in this order (:func:`choice_value`), so that a tool that sets only
+        numeric start values still selects the variant.
     """
     kind = fmi_type(default)  # fail at import for a type FMI has not
     if kind == "Real" and unit:
@@ -135,10 +177,16 @@ def parameter(
         raise TypeError(f"bounds on a {kind} parameter (default {default!r}); only Real and Integer have them")
     if (min_exclusive and min is None) or (max_exclusive and max is None):
         raise TypeError("an exclusive bound needs its value (min_exclusive with min, max_exclusive with max)")
+    if choices:
+        if kind != "String" or isinstance(choices, str) or not all(isinstance(c, str) and c for c in choices):
+            raise TypeError(f"choices: expected a tuple of names and a String default, got {choices!r}, {default!r}")
+        if len(set(choices)) != len(choices) or default not in choices:
+            raise ValueError(f"choices {choices!r}: expected distinct names including the default {default!r}")
     problem = bounds.problem(default)
     if problem:
         raise ValueError(f"default {default!r}: {problem}")
-    return dataclasses.field(default=default, metadata={"unit": unit, "description": description, "bounds": bounds})
+    metadata = {"unit": unit, "description": description, "bounds": bounds, "choices": tuple(choices)}
+    return dataclasses.field(default=default, metadata=metadata)
 
 
 def bounds_of(field: dataclasses.Field) -> Bounds:
@@ -147,7 +195,8 @@ def bounds_of(field: dataclasses.Field) -> Bounds:
 
 
 def check_declared_ranges(params: Any) -> None:
-    """Check what :func:`parameter` declares: every float field finite, every value within its bounds.
+    """Check what :func:`parameter` declares: every float field finite, every value within its bounds, every
+    switch one of its names.
 
     Called first by each parameter dataclass's ``__post_init__``.
 
@@ -158,6 +207,12 @@ def check_declared_ranges(params: Any) -> None:
     """
     for f in dataclasses.fields(params):
         value = getattr(params, f.name)
+        choices = choices_of(f)
+        if choices and value not in choices:
+            if isinstance(value, int) and not isinstance(value, bool):  # an FMI Enumeration value that is no item
+                items = ", ".join(f"{k} ({c})" for k, c in enumerate(choices, start=1))
+                raise ValueError(f"{f.name}: expected one of {items}, got {value}")
+            raise ValueError(f"{f.name}: expected one of {', '.join(choices)}, got {value!r}")
         if isinstance(value, float) and not math.isfinite(value):
             raise ValueError(f"{f.name}: expected a finite number, got {value}")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -189,6 +244,10 @@ class Port:
         ``()`` means none (the output is a function of the state alone). List an input whenever the output
         can depend on it for some parameter values: an omitted true dependency hides an algebraic loop from
         the importing tool, a superfluous one only costs it an iteration.
+    initial_depends_on : tuple of str, optional
+        Outputs only: the inputs this output depends on at the end of initialization (FMI
+        ``ModelStructure/InitialUnknowns``), where the model's ``initialize(t0, u)`` may also set its state
+        from the inputs. ``None`` (the default): the same as ``depends_on``. It must include ``depends_on``.
     """
 
     name: str
@@ -196,17 +255,27 @@ class Port:
     description: str
     start: float = 0.0
     depends_on: tuple[str, ...] | None = None
+    initial_depends_on: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         base_exponents(self.unit)
-        if self.depends_on is not None:
-            deps = self.depends_on
+        for attribute in ("depends_on", "initial_depends_on"):
+            deps = getattr(self, attribute)
+            if deps is None:
+                continue
             if isinstance(deps, str) or not all(isinstance(n, str) for n in deps):
-                raise TypeError(f"port {self.name}: depends_on: expected a tuple of input names, got {deps!r}")
+                raise TypeError(f"port {self.name}: {attribute}: expected a tuple of input names, got {deps!r}")
             deps = tuple(deps)
             if len(set(deps)) != len(deps):
-                raise ValueError(f"port {self.name}: depends_on: repeated input names in {deps!r}")
-            object.__setattr__(self, "depends_on", deps)
+                raise ValueError(f"port {self.name}: {attribute}: repeated input names in {deps!r}")
+            object.__setattr__(self, attribute, deps)
+        if self.initial_depends_on is not None and not (
+            self.depends_on is not None and set(self.depends_on) <= set(self.initial_depends_on)
+        ):
+            raise ValueError(
+                f"port {self.name}: initial_depends_on: expected every input of depends_on too, got "
+                f"{self.initial_depends_on!r} (depends_on {self.depends_on!r})"
+            )
 
 
 #: Most substeps a model's integrator takes in one communication step. A model whose substep follows from a
@@ -248,7 +317,8 @@ class Component(abc.ABC):
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if hasattr(cls, "INPUTS") and hasattr(cls, "OUTPUTS"):
-            cls.output_dependencies()  # a misspelt depends_on fails when the class is defined
+            cls.output_dependencies(initial=True)  # a misspelt depends_on fails when the class is defined
+            cls.output_dependencies()
 
     def __init__(self, params: Any = None, data_dir: str | Path | None = None) -> None:
         self.params = params if params is not None else self.Parameters()
@@ -281,10 +351,11 @@ class Component(abc.ABC):
         return Path(sys.modules[cls.__module__].__file__).resolve().parent / "data"
 
     @classmethod
-    def output_dependencies(cls) -> tuple[tuple[int, ...] | None, ...]:
+    def output_dependencies(cls, initial: bool = False) -> tuple[tuple[int, ...] | None, ...]:
         """Per output (ordered as ``OUTPUTS``), the positions in ``INPUTS`` it depends on directly.
 
-        ``None`` for an output without ``depends_on`` (it may depend on every input).
+        ``None`` for an output without ``depends_on`` (it may depend on every input). With ``initial``, the
+        dependencies at the end of initialization (``initial_depends_on``, else ``depends_on``).
 
         Raises
         ------
@@ -293,20 +364,21 @@ class Component(abc.ABC):
         """
         names = [p.name for p in cls.INPUTS]
         for p in cls.INPUTS:
-            if p.depends_on is not None:
+            if p.depends_on is not None or p.initial_depends_on is not None:
                 raise ValueError(f"{cls.__name__}: input {p.name}: depends_on is for outputs only")
         result = []
         for p in cls.OUTPUTS:
-            if p.depends_on is None:
+            deps = p.initial_depends_on if initial and p.initial_depends_on is not None else p.depends_on
+            if deps is None:
                 result.append(None)
                 continue
-            unknown = [n for n in p.depends_on if n not in names]
+            unknown = [n for n in deps if n not in names]
             if unknown:
                 raise ValueError(
                     f"{cls.__name__}: output {p.name}: depends_on names no input: {', '.join(unknown)} "
                     f"(inputs: {', '.join(names) or 'none'})"
                 )
-            result.append(tuple(sorted(names.index(n) for n in p.depends_on)))
+            result.append(tuple(sorted(names.index(n) for n in deps)))
         return tuple(result)
 
     @classmethod

@@ -52,13 +52,18 @@ class ComponentSlave(Fmi2Slave):
         a = self._adapter = ModelAdapter(cls, self._log_failure, self._data_dir)
         # registered in the adapter's value-reference order: parameters, then inputs, then outputs
         for f in dataclasses.fields(cls.Parameters):
+            if f.name in a.switches:
+                # an FMI Enumeration, an Integer to pythonfmu: the build declares its items (fmus/build.py)
+                kind, getter = pythonfmu.Integer, (lambda n=f.name: a.switch_value(n))
+            else:
+                kind, getter = getattr(pythonfmu, fmi_type(f.default)), (lambda n=f.name: a.params[n])
             self.register_variable(
-                getattr(pythonfmu, fmi_type(f.default))(  # pythonfmu.Real, .Integer, ...
+                kind(
                     f.name,
                     causality=Fmi2Causality.parameter,
                     variability=Fmi2Variability.fixed,  # the model is built from them once
                     description=f.metadata["description"],
-                    getter=lambda n=f.name: a.params[n],
+                    getter=getter,
                     setter=lambda v, n=f.name: a.set_parameter(n, v),
                 )
             )
@@ -132,7 +137,9 @@ class ComponentSlave(Fmi2Slave):
         try:
             self._adapter.exit_initialization()
         except ModelFailure:
-            pass  # already logged; every step will be refused
+            return  # already logged; every step will be refused
+        # which variant runs, once: a host that dropped a start value shows here what it runs instead
+        self.log(f"{self.instance_name}: {self._adapter.configuration()}")
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:

@@ -44,9 +44,9 @@ PLACEMENTS = ("reference", "torque", "none")
 SPINDLES = ("fuzzy", "hasan")
 NORMALISATIONS = ("followed", "given")
 GAIT_UPDATES = ("beat", "step")
-#: The shipped table files by name of the ``table`` parameter (besides 'bio', computed, and a file path).
+#: The shipped table files by name of the ``table`` parameter (besides 'bio', computed, and 'file': table_file).
 _TABLE_FILES = {"robot": ROBOT_TABLE, "best_shape": BEST_SHAPE_TABLE}
-TABLES = ("bio", *_TABLE_FILES)
+TABLES = (*_TABLE_FILES, "bio", "file")
 
 #: Muscle strength (torque scale) of each joint [N.m]; see docs/controller.md, "Torque scale". Joint 1 carries
 #: the tail's hydrodynamic reaction at a 0.36 m lever, so it needs the larger scale to follow its reference.
@@ -61,7 +61,9 @@ _PLANT = FishPlantParameters()
 class FishControllerParameters:
     """Parameters of the controller (Table 2 gains as printed, per unit of the torque scale), SI units."""
 
-    mode: str = parameter("VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0).")
+    mode: str = parameter(
+        "VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0).", choices=MODES
+    )
     K1: float = parameter(
         5.0, "1/rad", "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.", min=0.0
     )
@@ -106,7 +108,10 @@ class FishControllerParameters:
         min_exclusive=True,
     )
     filter_placement: str = parameter(
-        "reference", "", "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'."
+        "reference",
+        "",
+        "Where d(s) acts: 'reference' (the text: after the given angle), 'torque' (Eq. 26) or 'none'.",
+        choices=PLACEMENTS,
     )
     predict_fraction: float = parameter(
         0.5,
@@ -122,6 +127,7 @@ class FishControllerParameters:
         "When the gait (f, a) follows the table: 'beat' (once per tail beat, from the step boundary after the "
         "reference phase crosses a multiple of 2 pi, as a central pattern generator) or 'step' (every communication "
         "step).",
+        choices=GAIT_UPDATES,
     )
     A1: float = parameter(0.3144, "rad", "Joint 1 reference amplitude at amplitude scale 1 (Section 4).", min=0.0)
     A2: float = parameter(1.0123, "rad", "Joint 2 reference amplitude at amplitude scale 1 (Section 4).", min=0.0)
@@ -153,7 +159,14 @@ class FishControllerParameters:
         "",
         "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'best_shape' "
         "(data/best_shape_table.csv, measured on the plant for the gait map's most efficient shape; needs A1, A2, "
-        "phi set to that shape), 'bio' (Bainbridge frequency, Strouhal amplitude) or a table file path.",
+        "phi set to that shape), 'bio' (Bainbridge frequency, Strouhal amplitude) or 'file' (the file table_file).",
+        choices=TABLES,
+    )
+    table_file: str = parameter(
+        "",
+        "",
+        "Table 'file': the gait table file (as data/robot_table.csv); a relative path is looked up in the working "
+        "directory.",
     )
     strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.", min=0.0)
     body_length: float = parameter(
@@ -180,7 +193,10 @@ class FishControllerParameters:
         1.0, "1", "Amplitude scale of the open-loop gait (used when open_loop_frequency > 0).", min=0.0
     )
     spindle: str = parameter(
-        "fuzzy", "", "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17)."
+        "fuzzy",
+        "",
+        "Spindle feedback e(theta, omega): 'fuzzy' (own rule base) or 'hasan' (Eq. 15-17).",
+        choices=SPINDLES,
     )
     spindle_tau: float = parameter(
         0.01,
@@ -208,6 +224,7 @@ class FishControllerParameters:
         "",
         "Amplitude that normalises the fuzzy spindle's inputs: 'followed' (the d(s)-filtered reference's, "
         "|d(j 2 pi f)| a A_i, which the joint tracks) or 'given' (the Eq. 2 amplitude a A_i before d(s)).",
+        choices=NORMALISATIONS,
     )
     hasan_b: float = parameter(
         1.0,
@@ -238,22 +255,9 @@ class FishControllerParameters:
     reflex_delay: float = parameter(0.03, "s", "Hasan spindle: spinal reflex delay of Eq. 17.", min=0.0)
 
     def __post_init__(self) -> None:
-        check_declared_ranges(self)
-        if self.mode not in MODES:
-            raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
-        if self.filter_placement not in PLACEMENTS:
-            raise ValueError(
-                f"filter_placement: expected one of {', '.join(PLACEMENTS)}, got {self.filter_placement!r}"
-            )
-        if self.spindle not in SPINDLES:
-            raise ValueError(f"spindle: expected one of {', '.join(SPINDLES)}, got {self.spindle!r}")
-        if self.spindle_normalisation not in NORMALISATIONS:
-            raise ValueError(
-                f"spindle_normalisation: expected one of {', '.join(NORMALISATIONS)}, "
-                f"got {self.spindle_normalisation!r}"
-            )
-        if self.gait_update not in GAIT_UPDATES:
-            raise ValueError(f"gait_update: expected one of {', '.join(GAIT_UPDATES)}, got {self.gait_update!r}")
+        check_declared_ranges(self)  # also: every switch (mode, table, spindle...) is one of its names
+        if self.table == "file" and not self.table_file:
+            raise ValueError("table_file: expected the path of a gait table file for table 'file', got ''")
         if self.v_cmd_max <= self.v_cmd_min:
             raise ValueError(f"v_cmd_max: expected more than v_cmd_min = {self.v_cmd_min}, got {self.v_cmd_max}")
         if not self.hasan_g < self.hasan_x0:
@@ -275,12 +279,11 @@ def make_table(p: FishControllerParameters, data_dir: Path | None = None) -> Loo
     if p.table in _TABLE_FILES:
         name = _TABLE_FILES[p.table].name
         table = read_table_file(_TABLE_FILES[p.table] if data_dir is None else Path(data_dir) / name)
-    elif Path(p.table).is_file():
-        table = read_table_file(p.table)
+    elif Path(p.table_file).is_file():
+        table = read_table_file(p.table_file)
     else:
         raise ValueError(
-            "table: expected 'bio', 'robot', 'best_shape' or the path of an existing table file, "
-            f"got {p.table!r} (no such file)"
+            f"table_file: expected the path of an existing table file, got {p.table_file!r} (no such file)"
         )
     if table.shape is not None and not all(
         math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12) for x, y in zip(table.shape, (p.A1, p.A2, p.phi), strict=True)
@@ -316,6 +319,10 @@ class FishControllerModel(Component):
     _J1 = ("v_ref", "speed", "theta10", "omega10")
     _J2 = ("v_ref", "speed", "theta21", "omega21")
     _GAIT = ("v_ref", "speed")
+    # at initialization the reference filter starts at the measured pose (initialize), so the rest angles
+    # depend on the joint angle too
+    _REST10 = (*_GAIT, "theta10")
+    _REST21 = (*_GAIT, "theta21")
     OUTPUTS = (
         Port(
             "M1",
@@ -363,10 +370,11 @@ class FishControllerModel(Component):
             "rad",
             "Joint 1 muscle rest angle: theta10* after d(s) (filter_placement 'reference'), else theta10*.",
             depends_on=_GAIT,
+            initial_depends_on=_REST10,
         ),
-        Port("theta10_rest_rate", "rad/s", "d(theta10_rest)/dt.", depends_on=_GAIT),
-        Port("theta10_rest_acc", "rad/s2", "d2(theta10_rest)/dt2.", depends_on=_GAIT),
-        Port("theta10_rest_jerk", "rad/s3", "d3(theta10_rest)/dt3.", depends_on=_GAIT),
+        Port("theta10_rest_rate", "rad/s", "d(theta10_rest)/dt.", depends_on=_GAIT, initial_depends_on=_REST10),
+        Port("theta10_rest_acc", "rad/s2", "d2(theta10_rest)/dt2.", depends_on=_GAIT, initial_depends_on=_REST10),
+        Port("theta10_rest_jerk", "rad/s3", "d3(theta10_rest)/dt3.", depends_on=_GAIT, initial_depends_on=_REST10),
         Port(
             "k2",
             "N.m/rad",
@@ -384,10 +392,11 @@ class FishControllerModel(Component):
             "rad",
             "Joint 2 muscle rest angle: theta21* after d(s) (filter_placement 'reference'), else theta21*.",
             depends_on=_GAIT,
+            initial_depends_on=_REST21,
         ),
-        Port("theta21_rest_rate", "rad/s", "d(theta21_rest)/dt.", depends_on=_GAIT),
-        Port("theta21_rest_acc", "rad/s2", "d2(theta21_rest)/dt2.", depends_on=_GAIT),
-        Port("theta21_rest_jerk", "rad/s3", "d3(theta21_rest)/dt3.", depends_on=_GAIT),
+        Port("theta21_rest_rate", "rad/s", "d(theta21_rest)/dt.", depends_on=_GAIT, initial_depends_on=_REST21),
+        Port("theta21_rest_acc", "rad/s2", "d2(theta21_rest)/dt2.", depends_on=_GAIT, initial_depends_on=_REST21),
+        Port("theta21_rest_jerk", "rad/s3", "d3(theta21_rest)/dt3.", depends_on=_GAIT, initial_depends_on=_REST21),
     )
 
     def __init__(self, params: FishControllerParameters | None = None, data_dir: Path | None = None) -> None:

@@ -42,7 +42,10 @@ class FlowFieldParameters:
     """Constants of the flow field; which ones matter depends on ``kind`` (see docs/flowfield.md)."""
 
     kind: str = parameter(
-        "uniform", "", "Field kind: 'uniform' (still water if the current is zero), 'karman' or 'recorded'."
+        "uniform",
+        "",
+        "Field kind: 'uniform' (still water if the current is zero), 'karman' or 'recorded'.",
+        choices=KINDS,
     )
     current_u: float = parameter(
         0.0, "m/s", "Uniform current, x component (kinds uniform and karman: the street rides on it)."
@@ -135,8 +138,6 @@ class FlowFieldParameters:
 
     def __post_init__(self) -> None:
         check_declared_ranges(self)
-        if self.kind not in KINDS:
-            raise ValueError(f"kind: expected one of {', '.join(KINDS)}, got {self.kind!r}")
         _KINDS[self.kind][0](self)
 
 

@@ -90,6 +90,7 @@ class FishPlantParameters:
         "",
         "Joint drive: 'muscle' (M_i = k_i (theta_i* - theta_i) from the muscle command inputs, at every integrator "
         "stage) or 'torque' (the inputs M1, M2 held over the step).",
+        choices=ACTUATIONS,
     )
     max_substep: float = parameter(
         5e-4,
@@ -111,8 +112,6 @@ class FishPlantParameters:
 
     def __post_init__(self) -> None:
         check_declared_ranges(self)
-        if self.actuation not in ACTUATIONS:
-            raise ValueError(f"actuation: expected one of {', '.join(ACTUATIONS)}, got {self.actuation!r}")
         for name, link, length in (
             ("Lc1", "L1", self.L1),
             ("Ld1", "L1", self.L1),

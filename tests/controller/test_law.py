@@ -103,7 +103,7 @@ def test_filter_one_step_is_exact_for_a_held_input():
 def test_reference_is_continuous_through_a_frequency_step(tmp_path):
     table = write_table_file(tmp_path / "t.csv", [0.0, 1.0], [1.0, 3.0], [1.0, 1.0], ["constant amplitude"])
     p = FishControllerParameters(
-        table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0, gait_update="step"
+        table="file", table_file=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0, gait_update="step"
     )  # a sudden step in f
     n = 2000
     u = np.zeros((n, 6))
@@ -122,7 +122,7 @@ def test_reference_is_continuous_through_a_frequency_step(tmp_path):
 def test_gait_changes_once_per_tail_beat_on_the_step_boundary_after_the_beat(tmp_path):
     """gait_update = 'beat': a new (f, a) takes effect from the end of the step in which a tail beat ended."""
     table = write_table_file(tmp_path / "t.csv", [0.0, 1.0], [1.0, 3.0], [0.5, 1.5], ["steep"])
-    p = FishControllerParameters(table=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0)
+    p = FishControllerParameters(table="file", table_file=str(table), Kp=0.0, Ki=0.0, v_cmd_max=1.0, v_cmd_rate=0.0)
     h = 7e-3  # not a divisor of any beat: every beat ends inside a step
     n = 1000
     u = np.zeros((n, 6))
@@ -262,11 +262,10 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
         ("mode", "XYZ", "mode: expected one of PM, VMM, got 'XYZ'"),
         ("tau_ed", -0.1, "tau_ed: expected > 0 s, got -0.1"),
         ("Kp", -0.5, "Kp: expected >= 0, got -0.5"),
-        (
-            "table",
-            "no/such/table.csv",
-            "table: expected 'bio', 'robot', 'best_shape' or the path of an existing table file",
-        ),
+        ("table", "no/such/table.csv", "table: expected one of robot, best_shape, bio, file, got 'no/such/table.csv'"),
+        ("table", 9, "table: expected one of 1 (robot), 2 (best_shape), 3 (bio), 4 (file), got 9"),
+        ("table", "file", "table_file: expected the path of a gait table file for table 'file', got ''"),
+        ("table_file", "no/such/table.csv", "table_file: expected the path of an existing table file"),
         ("filter_placement", "after", "filter_placement: expected one of"),
         ("spindle", "golgi", "spindle: expected one of fuzzy, hasan"),
         ("v_cmd_max", -1.0, "v_cmd_max: expected more than v_cmd_min"),
@@ -276,8 +275,9 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
 )
 def test_invalid_parameters_give_a_clear_error(field, value, message):
     # the values are checked by the parameters, the table file when the model reads it
+    values = {field: value, **({"table": "file"} if field == "table_file" else {})}
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        FishControllerModel(FishControllerParameters(**{field: value}))
+        FishControllerModel(FishControllerParameters(**values))
 
 
 def test_commanded_speed_slews_at_the_rate_limit_without_winding_up():

@@ -1,9 +1,12 @@
-"""Output dependencies (FMI ModelStructure/Outputs): what the FMUs declare, and a numerical check that it is true.
+"""Output dependencies (FMI ModelStructure/Outputs and InitialUnknowns): what the FMUs declare, and numerical
+checks that it is true.
 
-The numerical check is independent of the declarations' reasoning: at random initialized states of each pure
-model, one input at a time is perturbed and the outputs are compared bit for bit. An output declared
-independent of an input must never change; an output declared dependent must change at least once (across
-the parameter variants and states), so that no declaration is more conservative than the code.
+The numerical checks are independent of the declarations' reasoning: at random initialized states of each pure
+model, one input at a time is perturbed and the outputs are compared bit for bit, after some steps (Outputs)
+and right after initialization from the perturbed inputs (InitialUnknowns). An output declared independent of
+an input must never change; an output declared dependent must change at least once (across the parameter
+variants and states), so that no declaration is more conservative than the code. The built FMUs are perturbed
+the same way through fmpy, at the end of initialization and after a step.
 """
 
 from __future__ import annotations
@@ -91,6 +94,16 @@ EXPECTED = {
     },
 }
 
+#: At the end of initialization: the controller's reference filter starts at the measured pose, so the rest
+#: angles depend on the joint angles as well; every other output as after a step.
+EXPECTED_INITIAL = {
+    component: {
+        name: tuple(deps) + ((f"theta{name[5:7]}",) if name.startswith("theta") and "_rest" in name else ())
+        for name, deps in outputs.items()
+    }
+    for component, outputs in EXPECTED.items()
+}
+
 MODELS = {c: our_model_class(c) for c in COMPONENTS}
 
 
@@ -113,14 +126,30 @@ def test_model_description_declares_the_direct_dependencies(component, build_fmu
     outputs = root.findall("ModelStructure/Outputs/Unknown")
     assert len(outputs) == len(EXPECTED[component])
     assert all(u.get("dependencies") is not None for u in outputs)
+    # InitialUnknowns: every output, on its inputs at initialization and on every parameter
+    svs = root.findall("ModelVariables/ScalarVariable")
+    parameters = {sv.get("name") for sv in svs if sv.get("causality") == "parameter"}
     initial = root.findall("ModelStructure/InitialUnknowns/Unknown")
-    assert initial and all(u.get("dependencies") is None and u.get("dependenciesKind") is None for u in initial)
+    assert sorted(svs[int(u.get("index")) - 1].get("name") for u in initial) == sorted(EXPECTED[component])
+    for u in initial:
+        name = svs[int(u.get("index")) - 1].get("name")
+        deps = [svs[int(i) - 1] for i in u.get("dependencies").split()]
+        assert u.get("dependenciesKind").split() == ["dependent"] * len(deps), name
+        inputs = sorted(sv.get("name") for sv in deps if sv.get("causality") == "input")
+        assert inputs == sorted(EXPECTED_INITIAL[component][name]), name
+        assert {sv.get("name") for sv in deps if sv.get("causality") != "input"} == parameters, name
 
 
 def test_the_models_declare_what_the_fmus_must_carry():
     for component, cls in MODELS.items():
         declared = {p.name: tuple(sorted(p.depends_on)) for p in cls.OUTPUTS}
         assert declared == {k: tuple(sorted(v)) for k, v in EXPECTED[component].items()}, component
+        names = [p.name for p in cls.INPUTS]
+        initial = {
+            p.name: tuple(sorted(names[k] for k in deps))
+            for p, deps in zip(cls.OUTPUTS, cls.output_dependencies(initial=True), strict=True)
+        }
+        assert initial == {k: tuple(sorted(v)) for k, v in EXPECTED_INITIAL[component].items()}, component
 
 
 @pytest.mark.fmu
@@ -163,6 +192,10 @@ def test_a_misspelt_dependency_fails_at_class_definition():
         Port("y", "m", "Output.", depends_on="u")
     with pytest.raises(ValueError, match="port y: depends_on: repeated input names"):
         Port("y", "m", "Output.", depends_on=("u", "u"))
+    with pytest.raises(ValueError, match="port y: initial_depends_on: expected every input of depends_on too"):
+        Port("y", "m", "Output.", depends_on=("u",), initial_depends_on=())
+    with pytest.raises(ValueError, match=r"Fake: output y: depends_on names no input: w \(inputs: u\)"):
+        _component((Port("y", "m", "Output.", depends_on=("u",), initial_depends_on=("u", "w")),))
     fake = _component(
         (
             Port("y", "m", "Output.", depends_on=("u",)),
@@ -292,6 +325,143 @@ def test_declared_dependencies_match_the_outputs_numerically(component):
     assert not unseen.any(), f"{component}: declared dependencies never seen: " + ", ".join(
         f"{cls.OUTPUTS[i].name} on {cls.INPUTS[j].name}" for i, j in zip(*np.nonzero(unseen), strict=True)
     )
+
+
+def _declared(cls, initial=False):
+    n_in = len(cls.INPUTS)
+    declared = np.zeros((len(cls.OUTPUTS), n_in), dtype=bool)
+    for i, deps in enumerate(cls.output_dependencies(initial=initial)):
+        declared[i, list(range(n_in) if deps is None else deps)] = True
+    return declared
+
+
+def _perturbed(rng, u, j):
+    du = u.copy()
+    du[j] += rng.choice([-1.0, 1.0]) * rng.uniform(0.01, 0.05) * max(1.0, abs(u[j]))
+    return du
+
+
+@pytest.mark.parametrize("component", list(CASES))
+def test_declared_initial_dependencies_match_the_outputs_numerically(component):
+    """InitialUnknowns: the outputs right after ``initialize(t0, u)`` from perturbed inputs ``u``."""
+    cls = MODELS[component]
+    variants, random_params, random_inputs, _h, _n = CASES[component]
+    declared = _declared(cls, initial=True)
+    changed = np.zeros_like(declared)
+    rng = np.random.default_rng(20211)
+    for variant in variants:
+        for _ in range(TRIALS // 2):
+            params = cls.Parameters(**variant, **random_params(rng))
+            u = random_inputs(rng)
+            model = cls(params)
+            model.initialize(0.0, u.copy())
+            y = model.outputs(u.copy())
+            for j in range(len(cls.INPUTS)):
+                du = _perturbed(rng, u, j)
+                model.initialize(0.0, du.copy())  # again: initialize() sets the whole state at t0
+                diff = model.outputs(du.copy()) != y
+                wrong = diff & ~declared[:, j]
+                assert not wrong.any(), (
+                    f"{component} {variant}: outputs {[cls.OUTPUTS[i].name for i in np.flatnonzero(wrong)]} changed at "
+                    f"initialization when input {cls.INPUTS[j].name} changed, but they declare no dependence on it"
+                )
+                changed[:, j] |= diff
+    # the extra dependencies at initialization must be real; the others are those after a step, which may be
+    # conservative here (at t0 the phase is 0: theta10_ref = 0 whatever the gait)
+    unseen = declared & ~_declared(cls) & ~changed
+    assert not unseen.any(), f"{component}: declared initial dependencies never seen: " + ", ".join(
+        f"{cls.OUTPUTS[i].name} on {cls.INPUTS[j].name}" for i, j in zip(*np.nonzero(unseen), strict=True)
+    )
+
+
+#: Per built FMU: start values under which, together, every input moves some output (see CASES).
+FMU_CASES = {
+    "plant": [{}, {"actuation": "torque"}],
+    "controller": [_LIVE_CONTROLLER],
+    "flowfield": [{"kind": "karman"}],
+}
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("component", list(FMU_CASES))
+def test_the_built_fmus_move_only_the_declared_outputs(component, build_fmu):
+    """Each input of each built FMU perturbed through fmpy: at the end of initialization (InitialUnknowns), and
+    after a step (Outputs), only the outputs its model description declares dependent on it change."""
+    path = build_fmu(component)
+    md = read_model_description(str(path))
+    by_vr = {v.valueReference: v.name for v in md.modelVariables}
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    outputs = [u.variable.name for u in md.outputs]
+    declared = {
+        "step": {u.variable.name: {v.name for v in u.dependencies} for u in md.outputs},
+        "init": {},
+    }
+    root = ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
+    svs = root.findall("ModelVariables/ScalarVariable")
+    for u in root.findall("ModelStructure/InitialUnknowns/Unknown"):
+        name = svs[int(u.get("index")) - 1].get("name")
+        declared["init"][name] = {svs[int(i) - 1].get("name") for i in u.get("dependencies").split()}
+    assert by_vr and set(declared["init"]) == set(outputs)
+    _, random_params, random_inputs, h, _n = CASES[component]
+    rng = np.random.default_rng(7)
+    moved = {"init": set(), "step": set()}
+    for variant in FMU_CASES[component]:
+        start = {**variant, **random_params(rng)}
+        _perturb_fmu(path, component, inputs, outputs, start, random_inputs(rng), h, rng, moved)
+    for phase in ("init", "step"):
+        wrong = sorted((out, inp) for out, inp in moved[phase] if inp not in declared[phase][out])
+        assert not wrong, f"{component} ({phase}): undeclared dependencies moved: {wrong}"
+    # the check can fail: every input with declared dependents moves some output here, at initialization or
+    # after the step (one declaration covers both times: the plant's torque1 follows its command inputs before
+    # the first step only, and FMI has no dependency that changes in time)
+    with_dependents = {inp for phase in declared.values() for deps in phase.values() for inp in deps if inp in inputs}
+    assert with_dependents == {inp for phase in moved.values() for _, inp in phase}, component
+    assert moved["step"], component
+
+
+def _perturb_fmu(path, component, inputs, outputs, start, u0, h, rng, moved):
+    """Add to ``moved[phase]`` every (output, input) pair that changed with the input, at initialization and
+    after one step of ``h`` [s] from inputs ``u0``."""
+    from cosim.slaves import FmuSlave
+
+    def initialized(u):
+        s = FmuSlave(path, component)
+        s.instantiate()
+        s.setup(0.0, 1.0)
+        s.set_start(start)
+        s.enter_initialization()
+        vr_in, val_in = s.real_buffer(inputs)
+        val_in[:] = u
+        s.set_real(vr_in, val_in)
+        s.exit_initialization()
+        return s, vr_in, val_in
+
+    def read(s):
+        vr_out, val_out = s.real_buffer(outputs)
+        return np.array(s.get_real(vr_out, val_out))
+
+    base, vr_in, val_in = initialized(u0)
+    try:
+        y0 = read(base)
+        for j, name in enumerate(inputs):
+            s, _, _ = initialized(_perturbed(rng, u0, j))
+            try:
+                for k in np.flatnonzero(read(s) != y0):
+                    moved["init"].add((outputs[k], name))
+            finally:
+                s.free()
+        base.do_step(0.0, h)
+        y1 = read(base)
+        for j, name in enumerate(inputs):
+            val_in[:] = _perturbed(rng, u0, j)
+            base.set_real(vr_in, val_in)
+            for k in np.flatnonzero(read(base) != y1):
+                moved["step"].add((outputs[k], name))
+            val_in[:] = u0
+            base.set_real(vr_in, val_in)
+        assert np.array_equal(read(base), y1)  # setting the inputs back restores the outputs
+    finally:
+        base.free()
 
 
 @pytest.mark.parametrize("component", ["plant", "controller"])

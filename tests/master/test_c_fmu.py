@@ -175,8 +175,8 @@ def test_a_percent_sign_in_our_fmus_messages_survives_a_host_that_formats_them(b
     script = textwrap.dedent(f"""
         from fmpy import simulate_fmu
         try:
-            simulate_fmu({str(fmu)!r}, stop_time=0.01, output_interval=0.001, start_values={{"table": {table!r}}},
-                         debug_logging=True, logger=lambda env, name, status, cat, msg: print(msg.decode()))
+            simulate_fmu({str(fmu)!r}, stop_time=0.01, output_interval=0.001,
+                         start_values={{"table": 4, "table_file": {table!r}}}, debug_logging=True, logger=lambda env, name, status, cat, msg: print(msg.decode()))
         except Exception as exc:
             print("raised", type(exc).__name__)
     """)
@@ -187,7 +187,7 @@ def test_a_percent_sign_in_our_fmus_messages_survives_a_host_that_formats_them(b
     s = FmuSlave(fmu, "controller")
     try:
         with pytest.raises(SlaveError, match=r"no%sfile%n\.csv"):
-            s.start_up(0.0, 1.0, {"table": table})
+            s.start_up(0.0, 1.0, {"table": "file", "table_file": table})
         assert "%%" not in " ".join(s.messages)
     finally:
         s.free()

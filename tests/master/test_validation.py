@@ -599,13 +599,13 @@ def test_relative_table_file_is_found_in_the_working_directory(our_fmu_dir, tmp_
     table = tmp_path / "gait.csv"
     table.write_text("v_cmd, frequency, amplitude\n0.0, 0.5, 0.5\n1.0, 2.0, 1.0\n")
     data = copy.deepcopy(OURS)
-    data["components"]["controller"]["start"]["table"] = "gait.csv"
+    data["components"]["controller"]["start"].update(table="file", table_file="gait.csv")
     path = tmp_path / "case.json"
     path.write_text(json.dumps(data))
     monkeypatch.chdir(tmp_path)
     validate(path, fmu_dir=our_fmu_dir, build=False)
     monkeypatch.chdir(tmp_path.parent)
-    with pytest.raises(ScenarioError, match="controller.table: expected .* got 'gait.csv' \\(no such file\\)"):
+    with pytest.raises(ScenarioError, match="controller.table_file: expected .* got 'gait.csv' \\(no such file\\)"):
         validate(path, fmu_dir=our_fmu_dir, build=False)
 
 
