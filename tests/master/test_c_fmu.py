@@ -176,7 +176,8 @@ def test_a_percent_sign_in_our_fmus_messages_survives_a_host_that_formats_them(b
         from fmpy import simulate_fmu
         try:
             simulate_fmu({str(fmu)!r}, stop_time=0.01, output_interval=0.001,
-                         start_values={{"table": 4, "table_file": {table!r}}}, debug_logging=True, logger=lambda env, name, status, cat, msg: print(msg.decode()))
+                         start_values={{"table": 4, "table_file": {table!r}}}, debug_logging=True,
+                         logger=lambda env, name, status, cat, msg: print(msg.decode()))
         except Exception as exc:
             print("raised", type(exc).__name__)
     """)
