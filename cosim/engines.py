@@ -299,6 +299,7 @@ def run_libcosim(
         "Integer": override.slave_integer_values,
         "Boolean": override.slave_boolean_values,
         "String": lambda i, r, x: override.slave_string_values(i, r, [s.encode() for s in x]),
+        "Enumeration": override.slave_integer_values,  # FMI 2.0 sets an Enumeration as its Integer
     }
 
     step_time = 0.0
@@ -313,8 +314,8 @@ def run_libcosim(
                 get_last_error_message(), log(), system, (reached - t0_ns) / 1e9 + system.start_time
             )
         for comp, var, value in by_step.get(k, []) if k < n_steps else ():
-            typ = system.components[comp][var].type
-            if not setters[typ](index[comp], [vr[comp][var]], [value]):
+            variable = system.components[comp][var]
+            if not setters[variable.type](index[comp], [vr[comp][var]], [variable.item_value(value)]):
                 raise EngineError(engine, f"cannot set {comp}.{var} = {value!r}: {get_last_error_message()}", comp)
 
     get_samples = wrap_function(
@@ -506,7 +507,13 @@ def run_ecos(
                     t,
                 )
 
-        setters = {"Real": sim.set_real, "Integer": sim.set_integer, "Boolean": sim.set_bool, "String": sim.set_string}
+        setters = {
+            "Real": sim.set_real,
+            "Integer": sim.set_integer,
+            "Enumeration": sim.set_integer,  # FMI 2.0 sets an Enumeration as its Integer
+            "Boolean": sim.set_bool,
+            "String": sim.set_string,
+        }
         rows = np.empty((n_steps + 1, len(cols) + 1))
         rows[:, 0] = system.start_time + np.arange(n_steps + 1) * step
         read(rows[0], system.start_time)
@@ -519,7 +526,8 @@ def run_ecos(
             step_time += perf() - t
             for comp, var, value in by_step.get(k, ()):
                 try:
-                    setters[system.components[comp][var].type](f"{comp}::{var}", value)
+                    variable = system.components[comp][var]
+                    setters[variable.type](f"{comp}::{var}", variable.item_value(value))
                 except Exception as exc:  # noqa: BLE001
                     raise EngineError(engine, f"cannot set {comp}.{var} = {value!r}: {exc}", comp, rows[k, 0]) from None
             read(rows[k], rows[k, 0])

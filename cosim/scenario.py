@@ -29,6 +29,7 @@ import os
 import re
 import reprlib
 import stat
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, TextIO
@@ -1010,10 +1011,10 @@ class Variable:
     unit: str | None = None
     unit_key: tuple | None = None  # (base-unit exponents, factor, offset): equal keys need no conversion
     start: Any = None
-    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's items (name, value); scenarios give the name
+    items: tuple[tuple[str, int], ...] = ()  # a switch's items (name, value): scenarios give the name
 
     def item_value(self, value: Any) -> Any:
-        """An Enumeration's value as FMI sets it: the item's integer for its name; anything else unchanged."""
+        """A switch's value as FMI sets it: the item's integer for its name; anything else unchanged."""
         return dict(self.items).get(value, value) if isinstance(value, str) else value
 
 
@@ -1052,14 +1053,23 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
             if b is not None
             else ((), 1.0, 0.0)
         )
+    from fmus.build import switch_items
+
+    items_of = {}
+    if fmu_path is not None:
+        try:
+            with zipfile.ZipFile(fmu_path) as z:
+                items_of = switch_items(z.read("modelDescription.xml"))
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+            pass  # fmpy read it: an FMU that cannot be read here has no switches we know of
     variables = {}
     for v in md.modelVariables:
         unit = v.unit or (
             v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None) else None
         )
         key = units.get(unit) or (_our_unit_key(unit) if unit else None) or ((("?", unit),), 1.0, 0.0) if unit else None
-        items = ()
-        if v.type == "Enumeration" and v.declaredType is not None:
+        items = items_of.get(v.name, ())
+        if not items and v.type == "Enumeration" and v.declaredType is not None:
             items = tuple((item.name, int(item.value)) for item in v.declaredType.items)
         variables[v.name] = Variable(v.name, v.causality, v.variability, v.type, unit, key, v.start, items)
     return Interface(source, variables, fmu_path=fmu_path)
@@ -1191,14 +1201,14 @@ _PY_TYPE = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,), "Boo
 def _value_ok(var: Variable, value: Any) -> bool:
     if isinstance(value, bool) and var.type != "Boolean":
         return False
-    if var.type == "Enumeration" and var.items:  # an item's name (as scenarios give it) or its value
+    if var.items and var.type in ("Integer", "Enumeration"):  # a switch: an item's name (as scenarios give it)
         return value in (dict(var.items) if isinstance(value, str) else dict(var.items).values())
     return isinstance(value, _PY_TYPE.get(var.type, ()))
 
 
 def _value_problem(comp: str, var: Variable, value: Any) -> str:
     """Why ``value`` does not fit ``var`` (for :func:`_value_ok`'s false)."""
-    if var.type == "Enumeration" and var.items and not isinstance(value, bool) and isinstance(value, (str, int)):
+    if var.items and not isinstance(value, bool) and isinstance(value, (str, int)):
         return f"{comp}.{var.name}: expected one of {', '.join(n for n, _ in var.items)}, got {value!r}"
     return f"{comp}.{var.name} is {var.type}, got {_kind(value)} {value!r}"
 
@@ -1372,7 +1382,6 @@ def our_build_of(fmu: Path | None) -> str | None:
     """
     if fmu is None:
         return None
-    import zipfile
 
     from fmus.build import BUILD_INFO, PACKAGE_DIR, source_digest
 

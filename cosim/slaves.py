@@ -23,6 +23,7 @@ import shutil
 import tempfile
 import time as _time
 import weakref
+import zipfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -303,6 +304,10 @@ class FmuSlave(_StartUp):
         if self.md.coSimulation is None:
             raise ValueError(f"{self.path}: not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
+        from fmus.build import switch_items
+
+        with zipfile.ZipFile(self.path) as z:
+            self.switches = switch_items(z.read("modelDescription.xml"))  # variable -> ((item, value), ...)
         self._real_names = {v.valueReference: v.name for v in self.md.modelVariables if v.type == "Real"}
         self._sink = log
         self.messages: list[str] = []  # error/warning messages of the FMU, newest last
@@ -441,14 +446,17 @@ class FmuSlave(_StartUp):
     def set_start(self, values: dict[str, Any]) -> None:
         """Set start values (parameters or inputs) by name, each with its FMI type.
 
-        An Enumeration takes its item's name (as scenarios give it; the model description's type says its
-        integer value) or the integer itself.
+        A switch (an Integer or Enumeration with named items, :func:`fmus.build.switch_items`) takes its item's
+        name, as scenarios give it, or the integer itself.
         """
         for name, value in values.items():
             v = self.variables[name]
             vr = (self._fmi2.fmi2ValueReference * 1)(v.valueReference)
-            if v.type == "Enumeration" and isinstance(value, str):
-                value = enumeration_value(v, value)
+            if isinstance(value, str) and name in self.switches:
+                try:
+                    value = item_value(name, self.switches[name], value)
+                except ValueError as exc:
+                    raise SlaveError(self.name, self._time, f"setInteger({name}) not called: {exc}") from None
             if v.type == "Real":
                 self._call(
                     f"setReal({name})",
@@ -621,19 +629,18 @@ class FmuSlave(_StartUp):
                     pass
 
 
-def enumeration_value(variable: Any, name: str) -> int:
-    """The integer of item ``name`` of an Enumeration ``variable`` (fmpy's model description), by its type.
+def item_value(variable: str, items: tuple[tuple[str, int], ...], name: str) -> int:
+    """The integer of item ``name`` of switch ``variable`` with ``items`` ((name, value), ...).
 
     Raises
     ------
     ValueError
         ``"mode: expected one of PM, VMM, got 'X'"`` for a name that is no item.
     """
-    items = variable.declaredType.items if variable.declaredType is not None else []
-    for item in items:
-        if item.name == name:
-            return int(item.value)
-    raise ValueError(f"{variable.name}: expected one of {', '.join(i.name for i in items)}, got {name!r}")
+    for item, value in items:
+        if item == name:
+            return value
+    raise ValueError(f"{variable}: expected one of {', '.join(i for i, _ in items)}, got {name!r}")
 
 
 class ModelSlave(_StartUp):

@@ -300,7 +300,7 @@ def _component_element(name: str, source: str, md: Any, iface: Interface, ssv_ar
             t = etree.SubElement(conn, ssc("Real"))
             if iface.variables[v.name].unit:
                 t.set("unit", iface.variables[v.name].unit)
-        elif v.type == "Enumeration":
+        elif v.type == "Enumeration":  # (none of ours: libcosim 0.0.6's SSP parser aborts on ssc:Enumeration)
             etree.SubElement(conn, ssc("Enumeration"), name=v.declaredType.name)
         else:
             etree.SubElement(conn, ssc(v.type))
@@ -327,9 +327,16 @@ def _parameter_set(set_name: str, values: dict[str, Any], iface: Interface) -> b
     pset = etree.Element(ssv("ParameterSet"), nsmap={"ssv": SSV_NS}, version="1.0", name=set_name)
     params = etree.SubElement(pset, ssv("Parameters"))
     for var, value in values.items():
-        vtype = iface.variables[var].type
+        variable = iface.variables[var]
         p = etree.SubElement(params, ssv("Parameter"), name=var)
-        etree.SubElement(p, ssv(_value_element(vtype)), value=_format_value(vtype, value))
+        if variable.items:
+            # a switch as its integer, which every tool applies (OMSimulator drops String and Enumeration
+            # values), the item's name beside it for the reader
+            name = next((n for n, k in variable.items if k == variable.item_value(value)), None)
+            if name is not None:
+                p.set("description", name)
+            value = variable.item_value(value)
+        etree.SubElement(p, ssv(_value_element(variable.type)), value=_format_value(variable.type, value))
     return etree.tostring(pset, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
@@ -515,9 +522,9 @@ def _typed(kind: str, text: str) -> Any:
         if text.strip() in ("false", "0"):
             return False
         raise ValueError(f"expected true or false, got {text!r}")
-    if kind == "String":
+    if kind in ("String", "Enumeration"):  # an ssv:Enumeration's value is the item's name
         return text
-    raise ValueError(f"{kind} values are not supported (Real, Integer, Boolean, String)")
+    raise ValueError(f"{kind} values are not supported (Real, Integer, Boolean, String, Enumeration)")
 
 
 def read_ssp(path: str | Path) -> SspSystem:
@@ -724,6 +731,8 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
         where[key_path(key_path(key_path("components", comp), "start"), rest)] = loc
         if unit:
             sys_.units.append((comp, rest, unit, loc))
+    for spec in components.values():
+        _name_switches(sys_.folder / spec["fmu"], spec.get("start", {}))
     data["components"] = components
 
     # connections
@@ -819,6 +828,27 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
     data["time"] = time
     if master is not None:
         _convert_master(master, sys_, problems)
+
+
+def _name_switches(fmu: Path, start: dict[str, Any]) -> None:
+    """Replace, in ``start``, each Integer value of one of the FMU's switches by its item's name.
+
+    Our export writes a switch as its integer (see :func:`_parameter_set`); the scenario the archive becomes
+    names it, as scenarios do (``"mode": "PM"``). A value that is no item stays, for the check to report.
+    """
+    if not start:
+        return
+    from fmus.build import switch_items
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            switches = switch_items(z.read("modelDescription.xml"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return  # an unreadable FMU is reported when the interfaces are loaded
+    for var, items in switches.items():
+        value = start.get(var)
+        if type(value) is int:
+            start[var] = next((name for name, k in items if k == value), value)
 
 
 def _osp_step(experiment: Any) -> float | None:

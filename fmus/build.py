@@ -9,10 +9,10 @@ For a component folder it
    a module by accident (pythonfmu runs every FMU in the host's interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
 3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, the declared
-   ``min`` / ``max`` of the parameters, every switch (a parameter declared with ``choices``, an Integer to
-   pythonfmu) as an ``Enumeration`` of its items in ``TypeDefinitions``, and ``ModelStructure/InitialUnknowns``
-   (pythonfmu writes none of them), and the ``dependencies`` of each output on the inputs it feeds through
-   from, declared by the ports' ``depends_on`` (``Outputs``) and ``initial_depends_on`` (``InitialUnknowns``);
+   ``min`` / ``max`` of the parameters, the items of every switch (a parameter declared with ``choices``, an
+   Integer 1..n; :func:`_write_switches`) and ``ModelStructure/InitialUnknowns`` (pythonfmu writes none of
+   them), and the ``dependencies`` of each output on the inputs it feeds through from, declared by the ports'
+   ``depends_on`` (``Outputs``) and ``initial_depends_on`` (``InitialUnknowns``);
 4. checks the result with ``fmpy.validation.validate_fmu`` and fails on any problem.
 
 An FMU is rebuilt only when it is missing or its recorded source digest (all staged files, this script, the
@@ -179,17 +179,24 @@ def _write_bounds(variables: ET.Element, model_cls: type) -> None:
             element.set(attribute, repr(float(value)) if real is not None else str(int(value)))
 
 
-def _write_enumerations(root: ET.Element, variables: ET.Element, model_cls: type) -> None:
-    """Every switch (a parameter declared with ``choices``) as an FMI ``Enumeration``.
+#: The tool name of our ``VendorAnnotations``, which list each switch's items (see :func:`_write_switches`).
+SWITCHES_TOOL = "robofish-cosim"
 
-    pythonfmu 0.7.0 has no Enumeration variable: the wrapper registers a switch as an Integer (FMI 2.0 gets and
-    sets an Enumeration through fmi2GetInteger / fmi2SetInteger), and this declares its type, one
-    ``SimpleType`` named as the parameter, with the items valued 1, 2, ... in the order of ``choices``.
+
+def _write_switches(root: ET.Element, variables: ET.Element, model_cls: type) -> None:
+    """Every switch (a parameter declared with ``choices``) as an FMI Integer valued 1, 2, ... by its items.
+
+    Not an FMI ``Enumeration``: libcosim 0.0.6 and ECOS 0.7.2 ignore Enumeration variables altogether (libcosim
+    logs "FMI 2.0 Enumeration variable type not supported, variable ... will be ignored", ECOS "No variable
+    named 'mode' of type int"), so neither could select the variant. An Integer every host sets. Its ``min`` /
+    ``max`` bound it to the items, its description ends with them (``[1 = PM, 2 = VMM]``), and the items are
+    declared in ``VendorAnnotations`` (tool :data:`SWITCHES_TOOL`), from which our master and SSP export
+    translate the names scenarios use (:func:`switch_items`).
     """
     fields = {f.name: f for f in dataclasses.fields(model_cls.Parameters) if choices_of(f)}
     if not fields:
         return
-    types = ET.Element("TypeDefinitions")
+    switches = ET.Element("Switches")
     for sv in variables.findall("ScalarVariable"):
         field = fields.get(sv.get("name")) if sv.get("causality") == "parameter" else None
         if field is None:
@@ -197,16 +204,41 @@ def _write_enumerations(root: ET.Element, variables: ET.Element, model_cls: type
         integer = sv.find("Integer")
         if integer is None:
             raise BuildError(f"{model_cls.__name__}: switch {field.name!r} is not registered as an Integer")
-        simple = ET.SubElement(types, "SimpleType", name=field.name)
-        enumeration = ET.SubElement(simple, "Enumeration")
-        for value, name in enumerate(choices_of(field), start=1):
-            ET.SubElement(enumeration, "Item", name=name, value=str(value))
-        element = ET.Element("Enumeration", declaredType=field.name, **dict(integer.attrib))
-        sv.insert(list(sv).index(integer), element)
-        sv.remove(integer)
-    children = list(root)
-    position = children.index(root.find("UnitDefinitions")) + 1  # FMI 2.0 order: units, then types
-    root.insert(position, types)
+        names = choices_of(field)
+        integer.set("min", "1")
+        integer.set("max", str(len(names)))
+        items = ", ".join(f"{k} = {n}" for k, n in enumerate(names, start=1))
+        sv.set("description", f"{sv.get('description', '')} [{items}]".strip())
+        switch = ET.SubElement(switches, "Switch", name=field.name)
+        for value, name in enumerate(names, start=1):
+            ET.SubElement(switch, "Item", name=name, value=str(value))
+    annotations = ET.Element("VendorAnnotations")
+    ET.SubElement(annotations, "Tool", name=SWITCHES_TOOL).append(switches)
+    root.insert(list(root).index(variables), annotations)  # FMI 2.0 order: ..., VendorAnnotations, ModelVariables
+
+
+def switch_items(xml: bytes) -> dict[str, tuple[tuple[str, int], ...]]:
+    """``{variable: ((item name, value), ...)}`` of a model description's switches.
+
+    Ours (:func:`_write_switches`), and every FMI ``Enumeration`` variable by its declared type, so that a
+    scenario can name the items of any FMU's switch.
+    """
+    root = ET.fromstring(xml)
+    out: dict[str, tuple[tuple[str, int], ...]] = {}
+    types = {
+        t.get("name"): tuple((i.get("name"), int(i.get("value"))) for i in t.findall("Enumeration/Item"))
+        for t in root.findall("TypeDefinitions/SimpleType")
+        if t.find("Enumeration") is not None
+    }
+    for sv in root.findall("ModelVariables/ScalarVariable"):
+        enumeration = sv.find("Enumeration")
+        if enumeration is not None and enumeration.get("declaredType") in types:
+            out[sv.get("name")] = types[enumeration.get("declaredType")]
+    for tool in root.findall("VendorAnnotations/Tool"):
+        if tool.get("name") == SWITCHES_TOOL:
+            for switch in tool.findall("Switches/Switch"):
+                out[switch.get("name")] = tuple((i.get("name"), int(i.get("value"))) for i in switch.findall("Item"))
+    return out
 
 
 def _write_output_dependencies(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
@@ -290,7 +322,7 @@ def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
     position = children.index(root.find("CoSimulation")) + 1
     root.insert(position, unit_defs)
 
-    _write_enumerations(root, variables, model_cls)
+    _write_switches(root, variables, model_cls)
     _write_bounds(variables, model_cls)
     structure = root.find("ModelStructure")
     _write_output_dependencies(structure, variables, model_cls)

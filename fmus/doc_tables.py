@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from . import COMPONENTS, model_reference
-from .common.component import bounds_of, fmi_type
+from .common.component import bounds_of, choices_of, field_fmi_type
 
 REPO = Path(__file__).resolve().parents[1]
 INTERFACE_HEADER = "| name | causality | unit | description |"
@@ -54,12 +54,15 @@ def interface_table(model: type) -> str:
 
 
 def parameter_table(model: type) -> str:
-    """Markdown table of the model's parameters with their defaults, units and declared ranges."""
+    """Markdown table of the model's parameters with their defaults, units and declared ranges (a switch's
+    range: its items with the integers an FMU takes, ``PM = 1, VMM = 2``)."""
     rows = [PARAMETER_HEADER, "|---|---|---|---|---|"]
     for f in dataclasses.fields(model.Parameters):
         unit = f.metadata.get("unit") or "-"
+        choices = choices_of(f)
+        span = ", ".join(f"{c} = {k}" for k, c in enumerate(choices, start=1)) if choices else bounds_of(f).text()
         rows.append(
-            f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(bounds_of(f).text())} | "
+            f"| `{f.name}` | {_default(f.default)} | {unit} | {_cell(span)} | "
             f"{_cell(f.metadata.get('description', ''))} |"
         )
     return "\n".join(rows) + "\n"
@@ -127,7 +130,7 @@ def replacement_table(component: str) -> str:
     for name in settings:
         if name in fields:
             f = fields[name]
-            rows.append(row(name, "parameter", fmi_type(f.default), f.metadata.get("unit") or "", _default(f.default)))
+            rows.append(row(name, "parameter", field_fmi_type(f), f.metadata.get("unit") or "", _default(f.default)))
         elif name not in {p.name for p in model.INPUTS}:
             raise ValueError(f"{component}: the scenarios set {name!r}, which is no input or parameter of the model")
     return "\n".join(rows) + "\n"

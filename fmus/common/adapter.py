@@ -74,7 +74,7 @@ class ModelAdapter:
         #: parameter name -> value in effect (the model is built from these)
         self.params: dict[str, Any] = {f.name: f.default for f in fields}
         self._real_params = {i for i, f in enumerate(fields) if isinstance(f.default, float)}
-        #: the switches (parameters declared with choices) by name: FMI sets them by Enumeration value
+        #: the switches (parameters declared with choices) by name: FMI sets them by their items' integers
         self.switches = {f.name: f for f in fields if choices_of(f)}
         self._configuration = [f.name for f in fields if f.name in self.switches or isinstance(f.default, bool)]
         #: every variable's name, indexed by value reference: parameters, then inputs, then outputs
@@ -126,7 +126,7 @@ class ModelAdapter:
     def set_parameter(self, name: str, value: Any) -> None:
         """Set parameter ``name``; after initialization it is a failure (every parameter is fixed).
 
-        A switch takes its item's name or its FMI Enumeration value (1, 2, ...); the model sees the name.
+        A switch takes its item's name or its FMI Integer value (1, 2, ...); the model sees the name.
         """
         if self.initialized:
             # the model's derived constants were computed from the values in effect when initialization
@@ -140,14 +140,14 @@ class ModelAdapter:
         self._y = None
 
     def switch_value(self, name: str) -> int:
-        """The FMI Enumeration value of switch ``name`` in effect (0 for a value that is no item)."""
+        """The FMI Integer value of switch ``name`` in effect (0 for a value that is no item)."""
         try:
             return choice_value(self.switches[name], self.params[name])
         except ValueError:
             return 0  # reported when the model is built from it
 
     def configuration(self) -> str:
-        """The switches (Enumerations and Booleans) in effect, for the log line at initialization:
+        """The switches (those with choices, and the Booleans) in effect, for the log line at initialization:
         ``configuration: mode = PM, table = robot, ...``."""
         return "configuration: " + (", ".join(f"{n} = {self.params[n]}" for n in self._configuration) or "no switches")
 

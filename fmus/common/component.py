@@ -46,7 +46,7 @@ def fmi_type(value: Any) -> str:
     """The FMI type name (Real, Integer, Boolean, String) of a parameter value or default.
 
     A switch among names (:func:`parameter`'s ``choices``) is a String here; :func:`field_fmi_type` gives its
-    FMI type, Enumeration.
+    FMI type, Integer.
 
     Raises
     ------
@@ -60,21 +60,22 @@ def fmi_type(value: Any) -> str:
 
 
 def field_fmi_type(field: dataclasses.Field) -> str:
-    """The FMI type of a parameter field: ``"Enumeration"`` for a switch (``choices``), else by its default."""
-    return "Enumeration" if choices_of(field) else fmi_type(field.default)
+    """The FMI type of a parameter field: ``"Integer"`` for a switch (``choices``, see :func:`choices_of`), else
+    by its default."""
+    return "Integer" if choices_of(field) else fmi_type(field.default)
 
 
 def choices_of(field: dataclasses.Field) -> tuple[str, ...]:
     """The names a switch declared with :func:`parameter`'s ``choices`` may take (empty for any other field).
 
-    In an FMU the switch is an FMI Enumeration (an Integer underneath): ``choices[k]`` is the item of value
-    ``k + 1``, in the order declared.
+    In an FMU the switch is an FMI Integer: ``choices[k]`` is the item of value ``k + 1``, in the order
+    declared (the build lists the items in the model description, ``fmus.build._write_switches``).
     """
     return field.metadata.get("choices", ())
 
 
 def choice_value(field: dataclasses.Field, name: str) -> int:
-    """The FMI Enumeration value (1, 2, ...) of switch ``field``'s item ``name``; ValueError for another name."""
+    """The FMI value (1, 2, ...) of switch ``field``'s item ``name``; ValueError for another name."""
     choices = choices_of(field)
     if name not in choices:
         raise ValueError(f"{field.name}: expected one of {', '.join(choices)}, got {name!r}")
@@ -82,7 +83,7 @@ def choice_value(field: dataclasses.Field, name: str) -> int:
 
 
 def choice_name(field: dataclasses.Field, value: Any) -> Any:
-    """The item name of switch ``field`` for an FMI Enumeration ``value`` (an int); any other value unchanged.
+    """The item name of switch ``field`` for its FMI value ``value`` (an int); any other value unchanged.
 
     A value that is no item stays as it is, for the parameter check to report in one place.
     """
@@ -165,9 +166,9 @@ def parameter(
         The bound itself is outside (``> min`` rather than ``>= min``); see :class:`Bounds`.
     choices : tuple of str, optional
         A switch: the names the value may take (``default`` among them), checked by
-        :func:`check_declared_ranges`. The model works with the names; its FMU declares an FMI Enumeration of
-        these items, valued 1, 2, ... in this order (:func:`choice_value`), so that a tool that sets only
-        numeric start values still selects the variant.
+        :func:`check_declared_ranges`. The model works with the names; in its FMU the switch is an FMI Integer
+        valued 1, 2, ... in this order (:func:`choice_value`), so that a tool that sets only numeric start
+        values still selects the variant.
     """
     kind = fmi_type(default)  # fail at import for a type FMI has not
     if kind == "Real" and unit:
@@ -209,7 +210,7 @@ def check_declared_ranges(params: Any) -> None:
         value = getattr(params, f.name)
         choices = choices_of(f)
         if choices and value not in choices:
-            if isinstance(value, int) and not isinstance(value, bool):  # an FMI Enumeration value that is no item
+            if isinstance(value, int) and not isinstance(value, bool):  # an FMI value that is no item
                 items = ", ".join(f"{k} ({c})" for k, c in enumerate(choices, start=1))
                 raise ValueError(f"{f.name}: expected one of {items}, got {value}")
             raise ValueError(f"{f.name}: expected one of {', '.join(choices)}, got {value!r}")

@@ -53,7 +53,7 @@ class ComponentSlave(Fmi2Slave):
         # registered in the adapter's value-reference order: parameters, then inputs, then outputs
         for f in dataclasses.fields(cls.Parameters):
             if f.name in a.switches:
-                # an FMI Enumeration, an Integer to pythonfmu: the build declares its items (fmus/build.py)
+                # an FMI Integer valued by the items; the build lists them in the model description (fmus/build.py)
                 kind, getter = pythonfmu.Integer, (lambda n=f.name: a.switch_value(n))
             else:
                 kind, getter = getattr(pythonfmu, fmi_type(f.default)), (lambda n=f.name: a.params[n])

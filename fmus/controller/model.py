@@ -61,9 +61,7 @@ _PLANT = FishPlantParameters()
 class FishControllerParameters:
     """Parameters of the controller (Table 2 gains as printed, per unit of the torque scale), SI units."""
 
-    mode: str = parameter(
-        "VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0).", choices=MODES
-    )
+    mode: str = parameter("VMM", "", "Joint law: 'VMM' (Eq. 26) or 'PM' (the same law with H = Kv = 0).", choices=MODES)
     K1: float = parameter(
         5.0, "1/rad", "Joint 1 stiffness (Table 2), per unit of M_max1: K1 M_max1 is in N.m/rad.", min=0.0
     )

@@ -69,7 +69,15 @@ def test_fmu_state_round_trip_is_bit_identical(build_fmu):
 def test_fmu_rejects_invalid_parameters(build_fmu):
     s = FmuSlave(build_fmu("controller"), "controller")
     try:
-        with pytest.raises(SlaveError, match="invalid parameters: mode: expected one of PM, VMM, got 'XYZ'"):
+        with pytest.raises(
+            SlaveError, match=r"setInteger\(mode\) not called: mode: expected one of PM, VMM, got 'XYZ'"
+        ):
             s.start_up(0.0, None, {"mode": "XYZ"})
+    finally:
+        s.free()
+    s = FmuSlave(build_fmu("controller"), "controller")  # a host that sets the integer itself
+    try:
+        with pytest.raises(SlaveError, match=r"invalid parameters: mode: expected one of 1 \(PM\), 2 \(VMM\), got 7"):
+            s.start_up(0.0, None, {"mode": 7})
     finally:
         s.free()

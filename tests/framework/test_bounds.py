@@ -12,7 +12,7 @@ from xml.etree import ElementTree as ET
 import pytest
 from fmpy import read_model_description
 
-from fmus.common.component import Bounds, bounds_of, check_declared_ranges, fmi_type, parameter
+from fmus.common.component import Bounds, bounds_of, check_declared_ranges, choices_of, fmi_type, parameter
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.doc_tables import parameter_table
 from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
@@ -132,6 +132,9 @@ def test_the_model_description_carries_the_declared_bounds(build_fmu, component)
     with zipfile.ZipFile(path) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     declared = {f.name: b for f, b in _declared(PARAMETER_CLASSES[component])}
+    # a switch is bounded by its items, 1 .. n (fmus.build._write_switches)
+    switches = {f.name: Bounds(1, len(choices_of(f))) for f in dataclasses.fields(PARAMETER_CLASSES[component])}
+    declared |= {n: b for n, b in switches.items() if b.max}
     seen = set()
     for sv in root.iter("ScalarVariable"):
         element = sv.find("Real") if sv.find("Real") is not None else sv[0]

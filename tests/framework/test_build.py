@@ -113,7 +113,8 @@ def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu,
     # the step that stays within 1 % of the converged numbers in both flows (docs/master.md): the smallest
     assert float(ex.stepSize) == min(grid["step"] for grid in grids)
     tags = [child.tag for child in _model_description(path)]
-    assert tags.index("DefaultExperiment") == tags.index("ModelVariables") - 1  # FMI 2.0 element order
+    # FMI 2.0 element order: DefaultExperiment, then VendorAnnotations (the switches' items), ModelVariables
+    assert tags[tags.index("DefaultExperiment") + 1 : tags.index("ModelVariables")] in ([], ["VendorAnnotations"])
 
 
 @pytest.mark.fmu

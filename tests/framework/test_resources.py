@@ -13,11 +13,13 @@ import json
 import subprocess
 import sys
 import textwrap
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fmus.build import switch_items
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
 
@@ -53,6 +55,8 @@ _HOST = textwrap.dedent("""
             for name, value in start.items():
                 if isinstance(value, str):
                     fmu.setString([vr[name]], [value])
+                elif isinstance(value, int):  # a switch, by its item's integer
+                    fmu.setInteger([vr[name]], [value])
                 else:
                     fmu.setReal([vr[name]], [value])
             fmu.setReal([vr[k] for k in inputs], list(inputs.values()))  # held from the start on
@@ -71,6 +75,12 @@ _HOST = textwrap.dedent("""
     jobs = json.loads(sys.argv[1])
     print(json.dumps([[cycle(**job) for job in jobs] for _ in range(int(sys.argv[2]))]))
 """)
+
+
+def _item(fmu, switch: str, name: str) -> int:
+    """The integer of item ``name`` of ``switch``, as the FMU's model description lists it."""
+    with zipfile.ZipFile(fmu) as z:
+        return dict(switch_items(z.read("modelDescription.xml"))[switch])[name]
 
 
 def _pure(model_cls, params, inputs: dict, outputs: list[str]) -> list[list[float]]:
@@ -96,7 +106,7 @@ def test_instances_extracted_to_fresh_folders_that_the_host_deletes_find_their_d
         # the default gait table, 'robot': data/robot_table.csv inside the FMU
         {
             "path": str(build_fmu("controller")),
-            "start": {"table": "robot"},
+            "start": {"table": _item(build_fmu("controller"), "table", "robot")},
             "inputs": controller_in,
             "outputs": controller_out,
             "steps": STEPS,
@@ -105,7 +115,11 @@ def test_instances_extracted_to_fresh_folders_that_the_host_deletes_find_their_d
         # a relative data_file is looked up in the FMU's data folder
         {
             "path": str(build_fmu("flowfield")),
-            "start": {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},
+            "start": {
+                "kind": _item(build_fmu("flowfield"), "kind", "recorded"),
+                "data_file": "karman_window.npz",
+                "frame_u": 0.45,
+            },
             "inputs": flow_in,
             "outputs": flow_out,
             "steps": STEPS,
@@ -131,9 +145,15 @@ def test_instances_extracted_to_fresh_folders_that_the_host_deletes_find_their_d
             flow_out,
         ),
     ]
+    # one message each: the configuration, at the end of initialization
+    configurations = [
+        "fresh: configuration: mode = VMM, filter_placement = reference, gait_update = beat, table = robot, "
+        "spindle = fuzzy, spindle_normalisation = followed",
+        "fresh: configuration: kind = recorded, drift = True, periodic = True",
+    ]
     for k, results in enumerate(cycles):
-        for job, result, want in zip(jobs, results, expected, strict=False):
-            assert result["messages"] == [], f"cycle {k}, {Path(job['path']).name}: {result['messages']}"
+        for job, result, want, conf in zip(jobs, results, expected, configurations, strict=True):
+            assert result["messages"] == [conf], f"cycle {k}, {Path(job['path']).name}: {result['messages']}"
             np.testing.assert_array_equal(result["rows"], want, err_msg=f"cycle {k}, {Path(job['path']).name}")
 
 

@@ -160,7 +160,7 @@ def test_log_messages_of_two_instances_reach_their_own_slave(uniform_c_fmu):
             ("a", "a", "ok", "a: kind: uniform, current (0.5, 0) m/s"),
             ("b", "b", "ok", "b: kind: uniform, current (-0.5, 0) m/s"),
         ]
-        with pytest.raises(SlaveError, match="kind: expected 'uniform', got 'karman'"):
+        with pytest.raises(SlaveError, match=r"kind: expected 1 \(uniform\), got 2"):
             FmuSlave(uniform_c_fmu, "k").start_up(0.0, 1.0, {"kind": "karman"})
     finally:
         a.free()

@@ -20,7 +20,7 @@ from cosim.master import main as master_main
 from cosim.master import run_scenario
 from cosim.recorder import read_csv
 from cosim.scenario import our_build_of, scenario_document
-from fmus.build import build_component, fmu_path
+from fmus.build import build_component, fmu_path, switch_items
 
 REPO = Path(__file__).resolve().parents[2]
 SCHEMAS = Path(fmpy.__file__).parent / "ssp" / "schema"
@@ -64,7 +64,11 @@ def ssd_of(archive: Path) -> etree._Element:
 
 
 def ssv_values(archive: Path) -> dict[str, dict[str, object]]:
-    """``{component: {parameter: value}}`` from the SSV files the SSD binds, read with plain lxml."""
+    """``{component: {parameter: value}}`` from the SSV files the SSD binds, read with plain lxml.
+
+    A switch is written as its Integer with the item's name as the parameter's description: it is read as
+    that name, after checking it is the FMU's item of that value.
+    """
     files = members(archive)
     out = {}
     for comp in ssd_of(archive).iterfind(".//ssd:Component", NS):
@@ -79,6 +83,12 @@ def ssv_values(archive: Path) -> dict[str, dict[str, object]]:
                     "String": str,
                     "Boolean": lambda s: s == "true",
                 }[kind](text)
+                if p.get("description") is not None:  # a switch
+                    assert kind == "Integer", p.get("name")
+                    with zipfile.ZipFile(io.BytesIO(files[comp.get("source")])) as fmu:
+                        items = dict(switch_items(fmu.read("modelDescription.xml"))[p.get("name")])
+                    assert items[p.get("description")] == int(text), p.get("name")
+                    values[p.get("name")] = p.get("description")
         out[comp.get("name")] = values
     return out
 
@@ -453,10 +463,22 @@ BAD = [
         "{p}: resources/controller.ssv line 4: component 'controller' has no variable 'v_reff'",
     ),
     (
-        "a parameter value our model rejects",
+        "a switch value that is no item",
         lambda files: {
             **files,
-            "resources/controller.ssv": files["resources/controller.ssv"].replace(b'"PM"', b'"PMX"'),
+            "resources/controller.ssv": files["resources/controller.ssv"].replace(
+                b'<ssv:Integer value="1"/>', b'<ssv:Integer value="7"/>'
+            ),
+        },
+        "{p}: resources/controller.ssv line 7: controller.mode: expected one of PM, VMM, got 7",
+    ),
+    (
+        "a switch by a name that is no item (as ssv:Enumeration or ssv:String)",
+        lambda files: {
+            **files,
+            "resources/controller.ssv": files["resources/controller.ssv"].replace(
+                b'<ssv:Integer value="1"/>', b'<ssv:Enumeration value="PMX"/>'
+            ),
         },
         "{p}: resources/controller.ssv line 7: controller.mode: expected one of PM, VMM, got 'PMX'",
     ),

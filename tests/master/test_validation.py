@@ -501,10 +501,18 @@ PARAMETER_CASES = [
     ),
     (
         "missing gait table file",
+        mutate(**{"components/controller/start/table": "file", "components/controller/start/table_file": "no.csv"}),
+        [
+            "components.controller.start.table_file: controller.table_file: expected the path of an existing table "
+            "file, got 'no.csv' (no such file)"
+        ],
+    ),
+    (
+        "a gait table by an unknown name",
         mutate(**{"components/controller/start/table": "no_such_table.csv"}),
         [
-            "components.controller.start.table: controller.table: expected 'bio', 'robot', 'best_shape' or the path "
-            "of an existing table file, got 'no_such_table.csv' (no such file)"
+            "components.controller.start.table: controller.table: expected one of robot, best_shape, bio, file, got "
+            "'no_such_table.csv'"
         ],
     ),
     (
@@ -578,18 +586,19 @@ def test_parameter_problems_are_reported_together_by_check_exit_2(our_fmu_dir, t
     data["components"]["plant"]["start"]["m0"] = -0.8
     data["components"]["flowfield"]["start"]["kind"] = "bogus"
     data["variants"]["VMM"]["controller.mode"] = "PMX"
-    data["variants"]["PM"]["controller.table"] = "no_such_table.csv"
+    data["variants"]["PM"].update({"controller.table": "file", "controller.table_file": "no_such_table.csv"})
     path = tmp_path / "case.json"
     path.write_text(json.dumps(data))
     assert main([str(path), "--check", "--fmu-dir", str(our_fmu_dir)]) == 2
     err = capsys.readouterr().err.splitlines()
+    # a switch's name is checked against the interface's Enumeration items, before the models are built
     assert err == [
-        f"error: {path}: components.plant.start.m0: plant.m0: expected > 0 kg, got -0.8",
-        f"error: {path}: variants.PM[\"controller.table\"]: controller.table: expected 'bio', 'robot', 'best_shape' "
-        "or the path of an existing table file, got 'no_such_table.csv' (no such file)",
-        f"error: {path}: variants.VMM[\"controller.mode\"]: controller.mode: expected one of PM, VMM, got 'PMX'",
         f"error: {path}: components.flowfield.start.kind: flowfield.kind: expected one of uniform, karman, recorded, "
         "got 'bogus'",
+        f"error: {path}: variants.VMM[\"controller.mode\"]: controller.mode: expected one of PM, VMM, got 'PMX'",
+        f"error: {path}: components.plant.start.m0: plant.m0: expected > 0 kg, got -0.8",
+        f'error: {path}: variants.PM["controller.table_file"]: controller.table_file: expected the path of an '
+        "existing table file, got 'no_such_table.csv' (no such file)",
     ], err
     assert not any("Traceback" in ln for ln in err)
 

@@ -3,8 +3,9 @@
 The model description is made from FlowField.fmu's own, so the two cannot drift: the variables the uniform
 kind uses (``kind``, ``current_u``, ``current_v``, the six positions, the six velocities) are copied with their
 names, types, units, causalities, value references and start values, and four are added (``terminate_at``,
-``fail_at``, ``steps``, ``still_water``; see ``uniform.c``). ``variables.h`` gives the C code the same value
-references, types and start values. gcc compiles ``uniform.c`` against fmpy's FMI 2.0 headers.
+``fail_at``, ``steps``, ``still_water``; see ``uniform.c``), with the items of the switch ``kind``.
+``variables.h`` gives the C code the same value references, types, Real start values and the value of the kind
+``uniform``. gcc compiles ``uniform.c`` against fmpy's FMI 2.0 headers.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import uuid
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from fmus.build import SWITCHES_TOOL, switch_items
 
 from ..c_fmu import compile_fmu_binary
 
@@ -48,6 +51,8 @@ EXTRA = (
 )
 
 _TYPE_CODE = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}
+#: the switch kind, an Integer: its own code, so the C code tells it from the Integer output steps
+_SWITCH_CODE = "E"
 
 
 def _type_of(sv: ET.Element) -> str:
@@ -79,9 +84,13 @@ def model_description(source_xml: bytes) -> tuple[bytes, str]:
         root, "CoSimulation", {"modelIdentifier": MODEL_IDENTIFIER, "canHandleVariableCommunicationStepSize": "true"}
     )
     root.append(copy.deepcopy(src.find("UnitDefinitions")))
+    uniform = dict(switch_items(source_xml)["kind"])["uniform"]  # the switch kind's item, as FlowField.fmu has it
     categories = ET.SubElement(root, "LogCategories")
     ET.SubElement(categories, "Category", name="logAll", description="All messages.")
     root.append(copy.deepcopy(src.find("DefaultExperiment")))
+    annotations = ET.SubElement(root, "VendorAnnotations")  # the kind's items, as FlowField.fmu lists them
+    tool = ET.SubElement(annotations, "Tool", name=SWITCHES_TOOL)
+    ET.SubElement(tool, "Switches").append(copy.deepcopy(src.find(".//Switches/Switch[@name='kind']")))
     variables = ET.SubElement(root, "ModelVariables")
     old_index = {sv.get("name"): i for i, sv in enumerate(svs, start=1)}
     new_index: dict[int, int] = {}
@@ -140,11 +149,12 @@ def model_description(source_xml: bytes) -> tuple[bytes, str]:
         "#define UNIFORM_VARIABLES_H",
         f'#define MODEL_GUID "{guid}"',
         f"#define VR_COUNT {count}",
+        f"#define KIND_UNIFORM {uniform}",
     ]
     for sv in kept:
         n, type_ = int(sv.get("valueReference")), _type_of(sv)
         lines.append(f"#define VR_{sv.get('name')} {n}")
-        types[n] = f"'{_TYPE_CODE[type_]}'"
+        types[n] = f"'{_SWITCH_CODE if sv.get('name') == 'kind' else _TYPE_CODE[type_]}'"
         start = sv.find(type_).get("start")
         if type_ == "Real" and start is not None:
             starts[n] = repr(float(start))

@@ -18,14 +18,12 @@
 #include "fmi2Functions.h"
 #include "variables.h"
 
-#define KIND_LENGTH 64
-
 typedef struct {
     const fmi2CallbackFunctions *functions;
     char *instanceName;
     fmi2Boolean loggingOn;
     double real[VR_COUNT];  /* Real variables, indexed by value reference */
-    char kind[KIND_LENGTH];
+    fmi2Integer kind;  /* the switch kind (an Integer, type code 'E' here); only KIND_UNIFORM runs */
     double time;
     int steps;
     int terminated;
@@ -75,7 +73,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->instanceName = strdup(instanceName ? instanceName : "");
     inst->loggingOn = loggingOn;
     memcpy(inst->real, REAL_START, sizeof inst->real);
-    strcpy(inst->kind, "uniform");
+    inst->kind = KIND_UNIFORM;
     return inst;
 }
 
@@ -97,12 +95,12 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = c;
-    if (strcmp(inst->kind, "uniform") != 0) {
-        LOG(inst, fmi2Error, "%s: kind: expected 'uniform', got '%s'", inst->instanceName, inst->kind);
+    if (inst->kind != KIND_UNIFORM) {
+        LOG(inst, fmi2Error, "%s: kind: expected %d (uniform), got %d", inst->instanceName, KIND_UNIFORM, inst->kind);
         inst->failed = 1;
         return fmi2Error;
     }
-    LOG(inst, fmi2OK, "%s: kind: %s, current (%g, %g) m/s", inst->instanceName, inst->kind,
+    LOG(inst, fmi2OK, "%s: kind: %s, current (%g, %g) m/s", inst->instanceName, "uniform",
         inst->real[VR_current_u], inst->real[VR_current_v]);
     return fmi2OK;
 }
@@ -140,6 +138,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     Instance *inst = c;
     for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] < VR_COUNT && VR_TYPE[vr[i]] == 'E') {  /* the switch kind */
+            value[i] = inst->kind;
+            continue;
+        }
         if (check_vr(inst, vr[i], 'I') != fmi2OK) return fmi2Error;
         value[i] = inst->steps;  /* the only Integer */
     }
@@ -156,19 +158,19 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    Instance *inst = c;
-    for (size_t i = 0; i < nvr; i++) {
-        if (check_vr(inst, vr[i], 'S') != fmi2OK) return fmi2Error;
-        value[i] = inst->kind;  /* the only String */
-    }
-    return fmi2OK;
+    (void)vr; (void)value;
+    if (nvr == 0) return fmi2OK;
+    LOG((Instance *)c, fmi2Error, "%s: it has no String", ((Instance *)c)->instanceName);
+    return fmi2Error;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    (void)vr; (void)value;
-    if (nvr == 0) return fmi2OK;
-    LOG((Instance *)c, fmi2Error, "%s: no Integer can be set", ((Instance *)c)->instanceName);
-    return fmi2Error;
+    Instance *inst = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (check_vr(inst, vr[i], 'E') != fmi2OK) return fmi2Error;  /* kind, the only settable Integer */
+        inst->kind = value[i];
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
@@ -179,16 +181,10 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    Instance *inst = c;
-    for (size_t i = 0; i < nvr; i++) {
-        if (check_vr(inst, vr[i], 'S') != fmi2OK) return fmi2Error;
-        if (!value[i] || strlen(value[i]) >= KIND_LENGTH) {
-            LOG(inst, fmi2Error, "%s: kind: expected 'uniform'", inst->instanceName);
-            return fmi2Error;
-        }
-        strcpy(inst->kind, value[i]);
-    }
-    return fmi2OK;
+    (void)vr; (void)value;
+    if (nvr == 0) return fmi2OK;
+    LOG((Instance *)c, fmi2Error, "%s: it has no String", ((Instance *)c)->instanceName);
+    return fmi2Error;
 }
 
 /* -- not supported --------------------------------------------------------------------------------- */
