@@ -43,7 +43,7 @@ def test_replacement_table_lists_what_the_scenarios_set():
     # independent of the generator's parsing: the values as written in the scenario files
     rows = {r.split("|")[1].strip(" `"): r for r in replacement_table("controller").splitlines()[2:]}
     assert "steady.json: 0.4, 0.5 at 15 s" in rows["v_ref"] and "`plant.speed`" in rows["speed"]
-    assert "| parameter | String |" in rows["mode"] and "`PM` (PM)" in rows["mode"]
+    assert "| parameter | Integer |" in rows["mode"] and "`PM` (PM)" in rows["mode"]
     flow = {r.split("|")[1].strip(" `"): r for r in replacement_table("flowfield").splitlines()[2:]}
     assert "karman.json: -0.15" in flow["y_centre"] and "| m |" in flow["y_centre"]
     assert all(r.split("|")[2].strip() in ("input", "output", "parameter") for r in rows.values())
