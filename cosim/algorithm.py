@@ -198,8 +198,9 @@ def simulate(
         ``"timeout"`` with ``error`` naming component, call and time if a call exceeded ``system.step_timeout``
         and returned (a worker process's call is ended by killing the worker), and
         ``"terminated"`` with ``note`` naming it if a slave ended the simulation itself (see
-        :class:`~cosim.slaves.SlaveTerminated`): the run then ends normally at the start of that step, the
-        last row recorded, every slave terminated and freed.
+        :class:`~cosim.slaves.SlaveTerminated`): the run then ends normally at that slave's last successful
+        time, with a row there if it is inside the refused step (:meth:`_Run.record_last_successful`), every
+        slave terminated and freed.
         ``KeyboardInterrupt`` is re-raised after the rows done so far reached the observers; one requested
         through :data:`STOP` is raised at the next macro-step boundary.
     """
@@ -238,10 +239,12 @@ def simulate(
             run.t_loop1 = _time.perf_counter()
             raise  # the caller reports it (the file and the reason); the components are freed on the way out
         except SlaveTerminated as exc:
-            # a normal end at the last recorded row (t0 + n_done h, where the refused step began)
+            # a normal end, at the component's last successful time (a row of its own if after the refused
+            # step's start, t0 + n_done h)
             run.t_loop1 = _time.perf_counter()
             status, note = "terminated", str(exc)
             try:
+                run.record_last_successful(exc)
                 run.terminate_all(honour_stop=False)
             except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
                 status, error = (
@@ -282,7 +285,8 @@ def simulate(
             run.phase_time = t0 + run.n_done * h
     wall = _time.perf_counter() - t_wall0
     n_done = run.n_done
-    return RunResult(status, n_done, t0 + n_done * h, wall, max(run.t_loop1 - run.t_loop0, 0.0), error, note)
+    end = run.end_time if run.end_time is not None else t0 + n_done * h
+    return RunResult(status, n_done, end, wall, max(run.t_loop1 - run.t_loop0, 0.0), error, note)
 
 
 def bare_loop(system: System) -> tuple[float, dict[str, float]]:
@@ -373,6 +377,7 @@ class _Run:
         self.marks = 0  # counts down: each call outside the loop is told apart from the one before
         self.wd: Watchdog | None = None
         self.cur: list = [None, -1]
+        self.end_time: float | None = None  # [s] the last row's time when it is off the grid (a component's end)
 
     def flush(self) -> None:
         """Hand the rows of the current block to the observers (the block is emptied first: an interrupted
@@ -626,6 +631,31 @@ class _Run:
         self.t_loop1 = _time.perf_counter()
 
     # -- the end ----------------------------------------------------------------------------------------------
+    def record_last_successful(self, exc: SlaveTerminated) -> None:
+        """The row at the last successful time of a component that ended the simulation inside a step.
+
+        ``exc.time`` is that time; if it is after the refused step's start (the last recorded row), the
+        component's outputs are read there and recorded in one more row at that time. The other components
+        show their values of the last recorded row, held (as the connections see them between communication
+        points: their own steps from there, if taken, are not shown). Nothing is added when it ended where the
+        step began.
+        """
+        system = self.system
+        t = system.start_time + self.n_done * system.step
+        if not exc.time > t:
+            return
+        s = self.slots[exc.instance]
+        self.read(s)  # its outputs at the last successful time
+        previous = self.rows[self.k - 1] if self.k else self.rows[self.batch - 1]  # flushed, still in the buffer
+        row = previous.copy()
+        own = (self.rec >= s.y0) & (self.rec < s.y1)
+        row[own] = self.Y[self.rec[own]]
+        row[0] = exc.time
+        self.rows[self.k] = row
+        self.k += 1
+        self.end_time = exc.time
+        self.phase_time = exc.time
+
     def terminate_all(self, honour_stop: bool = True) -> None:
         """fmi2Terminate every slave at the last recorded row (after the loop, or after a slave ended the run);
         then raise a stop requested meanwhile, unless ``honour_stop`` is false (a run that ended itself)."""

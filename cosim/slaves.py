@@ -256,9 +256,10 @@ class SlaveError(RuntimeError):
 
 
 class SlaveTerminated(SlaveError):
-    """A component ended the simulation itself: its ``doStep`` from ``time`` returned fmi2Discard with
-    ``fmi2GetBooleanStatus(fmi2Terminated)`` true. Not a failure: the run ends at ``time``, its last
-    successful communication point. A caller that does not know this class sees a :class:`SlaveError`."""
+    """A component ended the simulation itself: a ``doStep`` returned fmi2Discard with
+    ``fmi2GetBooleanStatus(fmi2Terminated)`` true. Not a failure: the run ends at ``time``, the component's last
+    successful time (``fmi2LastSuccessfulTime``, from the refused step's start to its end), where its outputs
+    are valid. A caller that does not know this class sees a :class:`SlaveError`."""
 
     def __init__(self, instance: str, time: float, messages: list[str] | None = None):
         RuntimeError.__init__(self, f"component {instance!r} ended the simulation at t = {time:.6g} s")
@@ -586,7 +587,7 @@ class FmuSlave(_StartUp):
         status = self._f_do_step(self._c_comp, _double(t), _double(h), self._c_true)
         if status > 1:
             if status == 2 and self._error_time != t and self._terminated_itself():
-                raise SlaveTerminated(self.name, t, self.messages[-3:])
+                raise SlaveTerminated(self.name, self._last_successful_time(t, h), self.messages[-3:])
             self._check(status, f"doStep(t = {t:.6g} s, h = {h:.6g} s)")
 
     def _terminated_itself(self) -> bool:
@@ -599,6 +600,19 @@ class FmuSlave(_StartUp):
             return self._fmu.getBooleanStatus(self._fmi2.fmi2Terminated)
         except Exception:  # noqa: BLE001 - fmpy raises for a non-OK status: an FMU that cannot tell has failed
             return False
+
+    def _last_successful_time(self, t: float, h: float) -> float:
+        """Where an FMU that ended the simulation in the step from ``t`` by ``h`` [s] got to
+        (``fmi2GetRealStatus(fmi2LastSuccessfulTime)``); ``t`` if it cannot tell or names a time outside the step.
+
+        A step may end the simulation inside it, at an event (the Reference FMUs' Stair ends at its t = 9 s
+        event): its outputs are valid there, and the run's last row is recorded at that time.
+        """
+        try:
+            t_last = float(self._fmu.getRealStatus(self._fmi2.fmi2LastSuccessfulTime))
+        except Exception:  # noqa: BLE001 - fmpy raises for a non-OK status: the step's start, as before
+            return t
+        return t_last if t <= t_last <= t + h * (1 + 1e-9) else t
 
     def get_state(self) -> Any:
         """An FMU state snapshot (``fmi2GetFMUstate``); free it with :meth:`free_state`."""
