@@ -562,7 +562,12 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
                 problems.append(Problem(where, f"{key} is a connected input in {label}: its connection sets it"))
                 continue
             for j, value in enumerate(values_of[key]):
-                if not _type_ok(v.type, value):
+                if v.items and not _type_ok("Boolean", value) and isinstance(value, (str, int)):
+                    if not (value in dict(v.items) if isinstance(value, str) else value in dict(v.items).values()):
+                        names = ", ".join(n for n, _ in v.items)  # a switch: one of its items, by name
+                        problems.append(Problem(key_path(where, j), f"{key}: expected one of {names}, got {value!r}"))
+                        break
+                elif not _type_ok(v.type, value):
                     problems.append(Problem(key_path(where, j), f"{key} is {v.type}, got {json.dumps(value)}"))
                     break
             if v.type == "Real":

@@ -46,6 +46,10 @@ def problems(write_sweep, content: dict) -> list[str]:
             {"axes": {"controller.K1": ["stiff"]}},
             's.json: axes["controller.K1"][0]: controller.K1 is Real, got "stiff"',
         ),
+        (
+            {"axes": {"controller.spindle": ["fuzzy", "golgi"]}},
+            "s.json: axes[\"controller.spindle\"][1]: controller.spindle: expected one of fuzzy, hasan, got 'golgi'",
+        ),
         ({"axes": {"plant.speed": [0.1]}}, "plant.speed cannot be given a start value (causality output"),
         ({"axes": {"controller.speed": [0.1]}}, "controller.speed is a connected input in steady.json"),
         (
@@ -101,11 +105,12 @@ def test_check_counts_points(write_sweep, capsys):
             "axes": {
                 "controller.K2": {"start": 8, "stop": 16, "num": 3},
                 "zip": {"controller.v_ref": [0.3, 0.4], "flowfield.current_u": [0.0, 0.1]},
+                "controller.spindle": ["fuzzy", "hasan"],  # a switch, by its items' names
             },
         }
     )
     assert main([str(path), "--check"]) == 0
-    assert capsys.readouterr().err.strip() == f"{path}: valid, 6 points"
+    assert capsys.readouterr().err.strip() == f"{path}: valid, 12 points"
 
 
 def test_grid_values_and_ids_are_stable(write_sweep):
