@@ -11,6 +11,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from cosim.slaves import FmuSlave, SlaveError
+from fmus.common.component import choice_value, choices_of
 from fmus.plant.fmu import FishPlant
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
@@ -149,7 +150,9 @@ def test_fmu_validates_with_units_and_the_issue_interface(build_fmu):
     for f in dataclasses.fields(FishPlantParameters):
         v = variables[f.name]
         assert (v.causality, v.unit or "") == ("parameter", f.metadata["unit"]), f.name
-        if isinstance(f.default, str):
+        if choices_of(f):  # a switch: an Integer, its default's item value
+            assert (v.type, int(v.start)) == ("Integer", choice_value(f, f.default)), f.name
+        elif isinstance(f.default, str):
             assert v.start == f.default, f.name
         else:
             assert float(v.start) == pytest.approx(f.default, rel=1e-15), f.name  # the XML keeps 16 digits
