@@ -4,8 +4,10 @@ Integer valued by its items, so that a host that applies only numeric start valu
 from __future__ import annotations
 
 import dataclasses
+import re
 import zipfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
@@ -107,3 +109,16 @@ def test_the_adapter_takes_a_switch_by_name_or_by_its_integer():
     assert b.switch_value("mode") == 0 and b.ensure_model() is None
     assert failures == ["invalid parameters: mode: expected one of 1 (PM), 2 (VMM), got 7"]
     assert a.configuration().startswith("configuration: mode = VMM, filter_placement = reference, gait_update = beat")
+
+
+def test_docs_fmi_lists_every_switch_with_its_items():
+    """docs/fmi.md's table of switches names every switch of every model, with its items and default."""
+    text = (Path(__file__).resolve().parents[2] / "docs" / "fmi.md").read_text()
+    rows = set(re.findall(r"^  \| (\w+) \| `(\w+)` \| ([^|]+) \| (\w+) \|$", text, re.M))
+    want = set()
+    for component, fmu in COMPONENTS.items():
+        for f in dataclasses.fields(our_model_class(component).Parameters):
+            if choices_of(f):
+                items = ", ".join(f"{k} = {n}" for k, n in enumerate(choices_of(f), start=1))
+                want.add((fmu, f.name, items, f.default))
+    assert {(a, b, c.strip(), d) for a, b, c, d in rows} == want
