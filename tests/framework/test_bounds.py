@@ -160,7 +160,8 @@ def test_the_docs_range_column_shows_each_declaration(component):
         for r in parameter_table(model).splitlines()[2:]
     }
     for f in dataclasses.fields(model.Parameters):
-        assert rows[f.name][3] == bounds_of(f).text(), f.name
+        items = ", ".join(f"{c} = {k}" for k, c in enumerate(choices_of(f), start=1))  # a switch: its items
+        assert rows[f.name][3] == (items or bounds_of(f).text()), f.name
     expected = {"plant": ("m0", "> 0"), "controller": ("hasan_c", "> 1"), "flowfield": ("street_speed_ratio", "(0, 1)")}
     name, text = expected[component]
     assert rows[name][3] == text

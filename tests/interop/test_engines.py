@@ -291,11 +291,10 @@ def test_fake_chain_events_and_initial_values_agree(engine, fake_chain, fmu_dir,
         assert "gain.y" in skip, skip
         np.testing.assert_array_equal(got["gain.y"], 2 * got["clock.u_held"])  # re-read with the routed input
     if engine == "libcosim":
-        # libcosim samples its t0 row before the initial values of connections reach the inputs (gain.y shows
-        # k * gain.u's start 0) although its first step uses them (row 0.1: 6); our master shows 6 at t0
-        assert got["gain.y"][0] == 0.0 and got["gain.y"][1] == 6.0
-        skip = {"gain.y"}
-        np.testing.assert_array_equal(got["gain.y"][1:], want["gain.y"][1:])
+        # libcosim samples its t0 row after the initial values of connections reached the inputs, as our
+        # master does: 6 = k * the clock's initial 3 m (outputs read in initialization mode follow the inputs
+        # set then; before they did, libcosim showed k * gain.u's start 0 there)
+        assert got["gain.y"][0] == want["gain.y"][0] == 6.0
     # the clock's own time comes from libcosim's integer-nanosecond clock: equal to ~1e-16 relative
     assert_agree(got, want, f"{engine}, fake chain", skip)
 
