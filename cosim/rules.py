@@ -331,6 +331,20 @@ def value_ok(fmi_type: str, value: Any) -> bool:
     return isinstance(value, _PY_TYPE.get(fmi_type, ()))
 
 
+def value_problem(comp: str, var: Any, name: str, value: Any) -> str | None:
+    """What is wrong with ``value`` (from JSON) as a value of ``comp.name`` (``var`` has ``type`` and ``items``,
+    the item names and integers of a switch), or None. A switch takes one of its items, by name (as scenarios
+    give it) or by its integer."""
+    items = getattr(var, "items", ())
+    if items and not isinstance(value, bool) and isinstance(value, (str, int)):
+        if value in (dict(items) if isinstance(value, str) else dict(items).values()):
+            return None
+        return f"{comp}.{name}: expected one of {', '.join(n for n, _ in items)}, got {value!r}"
+    if not value_ok(var.type, value):
+        return f"{comp}.{name} is {var.type}, got {kind(value)} {value!r}"
+    return None
+
+
 def takes_start_value(causality: str, variability: str) -> bool:
     """Whether a variable may be given a start value: a parameter or an input that is not a constant."""
     return causality in ("parameter", "input") and variability != "constant"
@@ -338,7 +352,7 @@ def takes_start_value(causality: str, variability: str) -> bool:
 
 def start_value_problem(comp: str, var: Any, name: str, value: Any, connected: bool) -> str | None:
     """What is wrong with ``value`` as the start value of ``comp.name`` (``var`` has ``causality``,
-    ``variability`` and ``type``), or None. The scenario's ``start`` and variants, its events at the start
+    ``variability``, ``type`` and ``items``), or None. The scenario's ``start`` and variants, its events at the start
     time and a sweep's axes are all checked by this."""
     if not takes_start_value(var.causality, var.variability):
         return (
@@ -347,9 +361,7 @@ def start_value_problem(comp: str, var: Any, name: str, value: Any, connected: b
         )
     if connected:
         return f"{comp}.{name} is a connected input: its connection sets it, a start value would be overwritten"
-    if not value_ok(var.type, value):
-        return f"{comp}.{name} is {var.type}, got {kind(value)} {value!r}"
-    return None
+    return value_problem(comp, var, name, value)
 
 
 def unknown_variable(comp: str, name: str, variables: Iterable[str]) -> str:

@@ -28,6 +28,7 @@ import os
 import re
 import reprlib
 import stat
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -49,7 +50,7 @@ from .rules import (  # noqa: F401 - the document's limits, the error type and i
     report_input_error,
     start_value_problem,
     unknown_variable,
-    value_ok,
+    value_problem,
 )
 from .rules import document_problems as _document_problems
 from .rules import kind as _kind
@@ -787,6 +788,11 @@ class Variable:
     unit: str | None = None
     unit_key: tuple | None = None  # (base-unit exponents, factor, offset): equal keys need no conversion
     start: Any = None
+    items: tuple[tuple[str, int], ...] = ()  # a switch's items (name, value): scenarios give the name
+
+    def item_value(self, value: Any) -> Any:
+        """A switch's value as FMI sets it: the item's integer for its name; anything else unchanged."""
+        return dict(self.items).get(value, value) if isinstance(value, str) else value
 
 
 @dataclass
@@ -830,6 +836,15 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
             if b is not None
             else ((), 1.0, 0.0)
         )
+    from fmus.build import switch_items
+
+    items_of = {}
+    if fmu_path is not None:
+        try:
+            with zipfile.ZipFile(fmu_path) as z:
+                items_of = switch_items(z.read("modelDescription.xml"))
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+            pass  # fmpy read it: an FMU that cannot be read here has no switches we know of
     variables = {}
     for v in md.modelVariables:
         unit = v.unit or (
@@ -837,17 +852,20 @@ def interface_from_model_description(md: Any, source: str, fmu_path: Path | None
         )
         key = units.get(unit) or (_our_unit_key(unit) if unit else None) or ((("?", unit),), 1.0, 0.0) if unit else None
         kind = v.type if not md.fmiVersion.startswith("3.") else _fmi2_type(v.type)  # the master's type names
-        variables[v.name] = Variable(v.name, v.causality, v.variability, kind, unit, key, v.start)
+        items = items_of.get(v.name, ())
+        if not items and v.type == "Enumeration" and v.declaredType is not None:
+            items = tuple((item.name, int(item.value)) for item in v.declaredType.items)
+        variables[v.name] = Variable(v.name, v.causality, v.variability, kind, unit, key, v.start, items)
     return Interface(source, variables, fmu_path=fmu_path)
 
 
 def interface_from_model(model_cls: type, source: str) -> Interface:
     """Interface of a pure :class:`~fmus.common.component.Component` class, numbered as the FMU wrapper does."""
-    from fmus.common.component import fmi_type
+    from fmus.common.component import choices_of, field_fmi_type
 
     variables = {}
     for f in dataclasses.fields(model_cls.Parameters):
-        t = fmi_type(f.default)
+        t = field_fmi_type(f)
         unit = f.metadata.get("unit") or None if t == "Real" else None
         variables[f.name] = Variable(
             f.name,
@@ -857,6 +875,7 @@ def interface_from_model(model_cls: type, source: str) -> Interface:
             unit,
             _our_unit_key(unit) if unit else None,
             f.default,
+            tuple((name, k) for k, name in enumerate(choices_of(f), start=1)),  # as the build declares them
         )
     for causality, ports in (("input", model_cls.INPUTS), ("output", model_cls.OUTPUTS)):
         for p in ports:
@@ -1074,8 +1093,8 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
                         "next step",
                     )
                 )
-            elif not value_ok(v.type, value):
-                problems.append(Problem(where, f"{comp}.{var} is {v.type}, got {_kind(value)} {value!r}"))
+            elif problem := value_problem(comp, v, var, value):
+                problems.append(Problem(where, problem))
     if isinstance(scn.record, list):
         for j, ref in enumerate(scn.record):
             if ref == ALL_OUTPUTS:
@@ -1116,7 +1135,6 @@ def our_build_of(fmu: Path | None) -> str | None:
     """
     if fmu is None:
         return None
-    import zipfile
 
     from fmus.build import BUILD_INFO, PACKAGE_DIR, source_digest
 
@@ -1140,6 +1158,11 @@ def our_build_of(fmu: Path | None) -> str | None:
 
 def _parameter_value(f: dataclasses.Field, value: Any) -> tuple[bool, Any]:
     """``(fits, value)``: a scenario value as the FMU would receive it for parameter field ``f``."""
+    from fmus.common.component import choice_name, choices_of
+
+    if choices_of(f):  # a switch: one of its names, or its Enumeration value (the model sees the name)
+        value = choice_name(f, value)
+        return value in choices_of(f), value
     kind = type(f.default)
     if kind in (float, int):
         if isinstance(value, bool) or not isinstance(value, (int, float) if kind is float else int):

@@ -23,6 +23,7 @@ import shutil
 import tempfile
 import time as _time
 import weakref
+import zipfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -256,9 +257,10 @@ class SlaveError(RuntimeError):
 
 
 class SlaveTerminated(SlaveError):
-    """A component ended the simulation itself: its ``doStep`` from ``time`` returned fmi2Discard with
-    ``fmi2GetBooleanStatus(fmi2Terminated)`` true. Not a failure: the run ends at ``time``, its last
-    successful communication point. A caller that does not know this class sees a :class:`SlaveError`."""
+    """A component ended the simulation itself: a ``doStep`` returned fmi2Discard with
+    ``fmi2GetBooleanStatus(fmi2Terminated)`` true. Not a failure: the run ends at ``time``, the component's last
+    successful time (``fmi2LastSuccessfulTime``, from the refused step's start to its end), where its outputs
+    are valid. A caller that does not know this class sees a :class:`SlaveError`."""
 
     def __init__(self, instance: str, time: float, messages: list[str] | None = None):
         RuntimeError.__init__(self, f"component {instance!r} ended the simulation at t = {time:.6g} s")
@@ -304,6 +306,10 @@ class FmuSlave(_StartUp):
         if self.md.coSimulation is None:
             raise ValueError(f"{self.path}: not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
+        from fmus.build import switch_items
+
+        with zipfile.ZipFile(self.path) as z:
+            self.switches = switch_items(z.read("modelDescription.xml"))  # variable -> ((item, value), ...)
         self._real_names = {v.valueReference: v.name for v in self.md.modelVariables if v.type == "Real"}
         self._sink = log
         self.messages: list[str] = []  # error/warning messages of the FMU, newest last
@@ -440,10 +446,19 @@ class FmuSlave(_StartUp):
         )
 
     def set_start(self, values: dict[str, Any]) -> None:
-        """Set start values (parameters or inputs) by name, each with its FMI type."""
+        """Set start values (parameters or inputs) by name, each with its FMI type.
+
+        A switch (an Integer or Enumeration with named items, :func:`fmus.build.switch_items`) takes its item's
+        name, as scenarios give it, or the integer itself.
+        """
         for name, value in values.items():
             v = self.variables[name]
             vr = (self._fmi2.fmi2ValueReference * 1)(v.valueReference)
+            if isinstance(value, str) and name in self.switches:
+                try:
+                    value = item_value(name, self.switches[name], value)
+                except ValueError as exc:
+                    raise SlaveError(self.name, self._time, f"setInteger({name}) not called: {exc}") from None
             if v.type == "Real":
                 self._call(
                     f"setReal({name})",
@@ -573,7 +588,7 @@ class FmuSlave(_StartUp):
         status = self._f_do_step(self._c_comp, _double(t), _double(h), self._c_true)
         if status > 1:
             if status == 2 and self._error_time != t and self._terminated_itself():
-                raise SlaveTerminated(self.name, t, self.messages[-3:])
+                raise SlaveTerminated(self.name, self._last_successful_time(t, h), self.messages[-3:])
             self._check(status, f"doStep(t = {t:.6g} s, h = {h:.6g} s)")
 
     def _terminated_itself(self) -> bool:
@@ -586,6 +601,19 @@ class FmuSlave(_StartUp):
             return self._fmu.getBooleanStatus(self._fmi2.fmi2Terminated)
         except Exception:  # noqa: BLE001 - fmpy raises for a non-OK status: an FMU that cannot tell has failed
             return False
+
+    def _last_successful_time(self, t: float, h: float) -> float:
+        """Where an FMU that ended the simulation in the step from ``t`` by ``h`` [s] got to
+        (``fmi2GetRealStatus(fmi2LastSuccessfulTime)``); ``t`` if it cannot tell or names a time outside the step.
+
+        A step may end the simulation inside it, at an event (the Reference FMUs' Stair ends at its t = 9 s
+        event): its outputs are valid there, and the run's last row is recorded at that time.
+        """
+        try:
+            t_last = float(self._fmu.getRealStatus(self._fmi2.fmi2LastSuccessfulTime))
+        except Exception:  # noqa: BLE001 - fmpy raises for a non-OK status: the step's start, as before
+            return t
+        return t_last if t <= t_last <= t + h * (1 + 1e-9) else t
 
     def get_state(self) -> Any:
         """An FMU state snapshot (``fmi2GetFMUstate``); free it with :meth:`free_state`."""
@@ -614,6 +642,20 @@ class FmuSlave(_StartUp):
                     fmu.freeLibrary()
                 except Exception:  # noqa: BLE001 - already unloaded
                     pass
+
+
+def item_value(variable: str, items: tuple[tuple[str, int], ...], name: str) -> int:
+    """The integer of item ``name`` of switch ``variable`` with ``items`` ((name, value), ...).
+
+    Raises
+    ------
+    ValueError
+        ``"mode: expected one of PM, VMM, got 'X'"`` for a name that is no item.
+    """
+    for item, value in items:
+        if item == name:
+            return value
+    raise ValueError(f"{variable}: expected one of {', '.join(i for i, _ in items)}, got {name!r}")
 
 
 class ModelSlave(_StartUp):

@@ -9,9 +9,10 @@ For a component folder it
    a module by accident (pythonfmu runs every FMU in the host's interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
 3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, the declared
-   ``min`` / ``max`` of the parameters and ``ModelStructure/InitialUnknowns`` (pythonfmu writes none of
-   them), and the ``dependencies`` of each output on the inputs it feeds through from, declared by the
-   ports' ``depends_on``;
+   ``min`` / ``max`` of the parameters, the items of every switch (a parameter declared with ``choices``, an
+   Integer 1..n; :func:`_write_switches`) and ``ModelStructure/InitialUnknowns`` (pythonfmu writes none of
+   them), and the ``dependencies`` of each output on the inputs it feeds through from, declared by the ports'
+   ``depends_on`` (``Outputs``) and ``initial_depends_on`` (``InitialUnknowns``);
 4. checks the result with ``fmpy.validation.validate_fmu`` and fails on any problem.
 
 An FMU is rebuilt only when it is missing or its recorded source digest (all staged files, this script, the
@@ -36,7 +37,7 @@ from xml.etree import ElementTree as ET
 import pythonfmu
 
 from . import COMPONENTS
-from .common.component import bounds_of
+from .common.component import bounds_of, choices_of
 from .common.units import base_exponents
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -178,11 +179,72 @@ def _write_bounds(variables: ET.Element, model_cls: type) -> None:
             element.set(attribute, repr(float(value)) if real is not None else str(int(value)))
 
 
+#: The tool name of our ``VendorAnnotations``, which list each switch's items (see :func:`_write_switches`).
+SWITCHES_TOOL = "robofish-cosim"
+
+
+def _write_switches(root: ET.Element, variables: ET.Element, model_cls: type) -> None:
+    """Every switch (a parameter declared with ``choices``) as an FMI Integer valued 1, 2, ... by its items.
+
+    Not an FMI ``Enumeration``: libcosim 0.0.6 and ECOS 0.7.2 ignore Enumeration variables altogether (libcosim
+    logs "FMI 2.0 Enumeration variable type not supported, variable ... will be ignored", ECOS "No variable
+    named 'mode' of type int"), so neither could select the variant. An Integer every host sets. Its ``min`` /
+    ``max`` bound it to the items, its description ends with them (``[1 = PM, 2 = VMM]``), and the items are
+    declared in ``VendorAnnotations`` (tool :data:`SWITCHES_TOOL`), from which our master and SSP export
+    translate the names scenarios use (:func:`switch_items`).
+    """
+    fields = {f.name: f for f in dataclasses.fields(model_cls.Parameters) if choices_of(f)}
+    if not fields:
+        return
+    switches = ET.Element("Switches")
+    for sv in variables.findall("ScalarVariable"):
+        field = fields.get(sv.get("name")) if sv.get("causality") == "parameter" else None
+        if field is None:
+            continue
+        integer = sv.find("Integer")
+        if integer is None:
+            raise BuildError(f"{model_cls.__name__}: switch {field.name!r} is not registered as an Integer")
+        names = choices_of(field)
+        integer.set("min", "1")
+        integer.set("max", str(len(names)))
+        items = ", ".join(f"{k} = {n}" for k, n in enumerate(names, start=1))
+        sv.set("description", f"{sv.get('description', '')} [{items}]".strip())
+        switch = ET.SubElement(switches, "Switch", name=field.name)
+        for value, name in enumerate(names, start=1):
+            ET.SubElement(switch, "Item", name=name, value=str(value))
+    annotations = ET.Element("VendorAnnotations")
+    ET.SubElement(annotations, "Tool", name=SWITCHES_TOOL).append(switches)
+    root.insert(list(root).index(variables), annotations)  # FMI 2.0 order: ..., VendorAnnotations, ModelVariables
+
+
+def switch_items(xml: bytes) -> dict[str, tuple[tuple[str, int], ...]]:
+    """``{variable: ((item name, value), ...)}`` of a model description's switches.
+
+    Ours (:func:`_write_switches`), and every FMI ``Enumeration`` variable by its declared type, so that a
+    scenario can name the items of any FMU's switch.
+    """
+    root = ET.fromstring(xml)
+    out: dict[str, tuple[tuple[str, int], ...]] = {}
+    types = {
+        t.get("name"): tuple((i.get("name"), int(i.get("value"))) for i in t.findall("Enumeration/Item"))
+        for t in root.findall("TypeDefinitions/SimpleType")
+        if t.find("Enumeration") is not None
+    }
+    for sv in root.findall("ModelVariables/ScalarVariable"):
+        enumeration = sv.find("Enumeration")
+        if enumeration is not None and enumeration.get("declaredType") in types:
+            out[sv.get("name")] = types[enumeration.get("declaredType")]
+    for tool in root.findall("VendorAnnotations/Tool"):
+        if tool.get("name") == SWITCHES_TOOL:
+            for switch in tool.findall("Switches/Switch"):
+                out[switch.get("name")] = tuple((i.get("name"), int(i.get("value"))) for i in switch.findall("Item"))
+    return out
+
+
 def _write_output_dependencies(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
     """``dependencies`` / ``dependenciesKind`` on each ``Outputs/Unknown`` from the ports' ``depends_on``.
 
     An output without ``depends_on`` keeps neither attribute (FMI 2.0: it depends on every input).
-    ``InitialUnknowns`` get none: during initialization an output may depend on the parameters as well.
     """
     try:
         deps = dict(zip((p.name for p in model_cls.OUTPUTS), model_cls.output_dependencies(), strict=False))
@@ -206,6 +268,34 @@ def _write_output_dependencies(structure: ET.Element, variables: ET.Element, mod
         indices = sorted(input_index[k] for k in deps[name])
         unknown.set("dependencies", " ".join(map(str, indices)))
         unknown.set("dependenciesKind", " ".join(["dependent"] * len(indices)))
+
+
+def _write_initial_unknowns(structure: ET.Element, variables: ET.Element, model_cls: type) -> None:
+    """``ModelStructure/InitialUnknowns``: every output whose ``initial`` is not exact, with its dependencies.
+
+    What an output depends on at the end of initialization: the inputs of the port's ``initial_depends_on``
+    (else ``depends_on``; the model's ``initialize(t0, u)`` may set state from the inputs), and the parameters,
+    all of them (the model is built from them, and no tool connects a parameter: listing them costs nothing).
+    An output without a declaration keeps no attribute (FMI 2.0: it depends on every known).
+    """
+    deps = dict(zip((p.name for p in model_cls.OUTPUTS), model_cls.output_dependencies(initial=True), strict=False))
+    svs = variables.findall("ScalarVariable")
+    index_of = {sv.get("name"): i for i, sv in enumerate(svs, start=1)}
+    input_index = [index_of[p.name] for p in model_cls.INPUTS]
+    parameters = [i for i, sv in enumerate(svs, start=1) if sv.get("causality") == "parameter"]
+    unknowns = ET.Element("InitialUnknowns")
+    for index, sv in enumerate(svs, start=1):
+        if sv.get("causality") != "output" or sv.get("initial") not in (None, "calculated", "approx"):
+            continue
+        unknown = ET.SubElement(unknowns, "Unknown", index=str(index))
+        if deps.get(sv.get("name")) is None:
+            continue
+        indices = sorted([input_index[k] for k in deps[sv.get("name")]] + parameters)
+        unknown.set("dependencies", " ".join(map(str, indices)))
+        unknown.set("dependenciesKind", " ".join(["dependent"] * len(indices)))
+    if len(unknowns):
+        outputs = structure.find("Outputs")
+        structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, unknowns)
 
 
 def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
@@ -232,17 +322,12 @@ def _postprocess_model_description(xml: bytes, model_cls: type) -> bytes:
     position = children.index(root.find("CoSimulation")) + 1
     root.insert(position, unit_defs)
 
-    # FMI 2.0: outputs whose initial is not exact, and calculated parameters, belong to InitialUnknowns.
+    _write_switches(root, variables, model_cls)
     _write_bounds(variables, model_cls)
     structure = root.find("ModelStructure")
     _write_output_dependencies(structure, variables, model_cls)
-    unknowns = ET.Element("InitialUnknowns")
-    for index, sv in enumerate(variables.findall("ScalarVariable"), start=1):
-        if sv.get("causality") == "output" and sv.get("initial") in (None, "calculated", "approx"):
-            ET.SubElement(unknowns, "Unknown", index=str(index))
-    if len(unknowns):
-        outputs = structure.find("Outputs")
-        structure.insert(list(structure).index(outputs) + 1 if outputs is not None else 0, unknowns)
+    # FMI 2.0: outputs whose initial is not exact belong to InitialUnknowns (we have no calculated parameters)
+    _write_initial_unknowns(structure, variables, model_cls)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

@@ -125,7 +125,7 @@ def test_a_folder_as_the_base_scenario_is_not_a_regular_file(write_sweep, tmp_pa
     [
         ({"speed": 0.1}, "controller.speed"),  # a connected input
         ({"K2": "stiff"}, "controller.K2"),  # a Real given a string
-        ({"mode": 1}, "controller.mode"),  # a String given a number
+        ({"mode": 3}, "controller.mode"),  # a switch given a number that is none of its items
         ({"K22": 1.0}, "controller.K22"),  # no such variable: the same did-you-mean
     ],
 )
