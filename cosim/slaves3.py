@@ -22,7 +22,18 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from .slaves import _FATAL, _STATUS, FmuSlave, LogSink, SlaveError, SlaveTerminated, _double, _extract_once, fmu_digest
+from .slaves import (
+    _FATAL,
+    _STATUS,
+    FmuSlave,
+    LogSink,
+    SlaveError,
+    SlaveTerminated,
+    _double,
+    _extract_once,
+    fmu_digest,
+    item_value,
+)
 
 #: The FMI 2.0 type name the master uses for each FMI 3.0 scalar type it can drive.
 FMI2_TYPE = {
@@ -83,6 +94,11 @@ class Fmu3Slave:
         if self.md.coSimulation is None:
             raise ValueError(f"{self.path}: not a co-simulation FMU")
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self.switches = {  # an Enumeration's items: a scenario names them, as for an FMI 2.0 switch
+            v.name: tuple((item.name, int(item.value)) for item in v.declaredType.items)
+            for v in self.md.modelVariables
+            if v.type == "Enumeration" and v.declaredType is not None
+        }
         self._float_names = {v.valueReference: v.name for v in self.md.modelVariables if v.type == "Float64"}
         self._sink = log
         self.messages: list[str] = []
@@ -176,11 +192,17 @@ class Fmu3Slave:
         self._stop = stop_time
 
     def set_start(self, values: dict[str, Any]) -> None:
-        """Set start values (parameters or inputs) by name, each with its FMI 3.0 type."""
+        """Set start values (parameters or inputs) by name, each with its FMI 3.0 type; an Enumeration takes its
+        item's name, as scenarios give it, or the integer itself."""
         fmu = self._fmu
         for name, value in values.items():
             v = self.variables[name]
             kind = v.type
+            if isinstance(value, str) and name in self.switches:
+                try:
+                    value = item_value(name, self.switches[name], value)
+                except ValueError as exc:
+                    raise SlaveError(self.name, self._time, f"setInt64({name}) not called: {exc}") from None
             if kind in ("Float64", "Float32"):
                 self._call(f"set{kind}({name})", getattr(fmu, f"set{kind}"), [v.valueReference], [float(value)])
             elif kind == "Enumeration" or kind.startswith(("Int", "UInt")):
