@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, TextIO
 
-from .report import write_json
+from .report import git_commit, write_json
 from .scenario import Problem, ScenarioError, key_path, one_line, report_input_error
 
 #: Axis keys that are not ``<component>.<variable>`` start values.
@@ -426,16 +426,21 @@ class Point:
     values: dict[str, Any]  # axis key -> value, in axis order
     scenario: Path
     data: dict  # the scenario content with the point's values applied
+    code: dict = field(default_factory=dict)  # what computes it (cosim.codekey.code_key)
 
 
-def point_id(data: dict) -> str:
-    """A stable id of a point: a hash of the scenario content it runs (the base with the point's values).
+def point_id(data: dict, code: str | None = None) -> str:
+    """A stable id of a point: a hash of the scenario content it runs (the base with the point's values) and
+    of the key of the code that computes it (:func:`cosim.codekey.code_key`).
 
-    JSON with sorted keys and Python's shortest float repr: the same content gives the same id on every
-    machine and run. Keys that do not change results (:data:`_UNHASHED`) are left out.
+    JSON with sorted keys and Python's shortest float repr: the same content run by the same code gives the
+    same id on every machine and run; a changed model, table or metric gives another id, so the point runs
+    again. Keys that do not change results (:data:`_UNHASHED`) are left out.
     """
     kept = {k: v for k, v in data.items() if k not in _UNHASHED}
     text = json.dumps(kept, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    if code is not None:
+        text += "\n" + code
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
@@ -472,14 +477,18 @@ def _after(event: Any, stop: float) -> bool:
 
 def expand(sweep: Sweep, bases: dict[Path, dict]) -> list[Point]:
     """Every point of the axes' product, the first axis varying slowest."""
+    from .codekey import code_key
+
     points = []
+    memo: dict = {}  # the components' digests, computed once per sweep
     for combo in itertools.product(*(a.values for a in sweep.axes)):
         values: dict[str, Any] = {}
         for axis, vals in zip(sweep.axes, combo, strict=True):
             values.update(zip(axis.keys, vals, strict=True))
         scenario = Path(values[SCENARIO_AXIS]) if SCENARIO_AXIS in values else sweep.scenario
         data = apply_point(bases[scenario], values, sweep.stop, sweep.events)
-        points.append(Point(point_id(data), values, scenario, data))
+        code = code_key(data, Path(scenario).parent, memo)
+        points.append(Point(point_id(data, code["key"]), values, scenario, data, code))
     return points
 
 
@@ -874,7 +883,7 @@ def run_sweep(
     write_json(
         out_dir / "sweep.json",
         {
-            "sweep": spec.source,
+            "sweep": _shown(Path(spec.source), out_dir) if isinstance(sweep, (str, Path)) else None,
             "description": spec.description,
             "metrics": spec.metrics,
             "axes": spec.keys,
@@ -883,6 +892,7 @@ def run_sweep(
                     "id": p.id,
                     "values": {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()},
                     "scenario": _shown(p.scenario, out_dir),
+                    "code": p.code.get("key"),
                 }
                 for p in points
             ],
@@ -890,6 +900,7 @@ def run_sweep(
         indent=1,
     )
     bar = SweepProgress(total, total - len(todo), stream) if progress else None
+    git = git_commit() if todo else None
     ran = 0
     try:
         for p, rec in _execute(todo, out_dir, keep_runs, workers, scheduler, serial, fmu_dir):
@@ -898,6 +909,7 @@ def run_sweep(
                 rec = _merge(earlier, rec)
             rec["values"] = {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()}
             rec["scenario"] = _shown(p.scenario, out_dir)
+            rec["code"] = _code_record(p.code, git)
             write_json(out_dir / "points" / f"{p.id}.json", rec, indent=1)
             records[p.id] = rec
             ran += 1
@@ -932,6 +944,12 @@ def _shown(scenario: Path, out_dir: Path) -> str:
     """The scenario's path as the output folder's files record it: relative to that folder, so the results name
     no machine's folders and stay true when the tree is moved or cloned."""
     return os.path.relpath(Path(scenario).resolve(), Path(out_dir).resolve())
+
+
+def _code_record(code: dict, git: dict | None) -> dict:
+    """What a point's record says of the code that computed it: the key (part of the id), the package version,
+    the git commit of the checkout (None outside one) and the digests the key is made of."""
+    return {"key": code.get("key"), "version": code.get("version"), "git": git, "parts": code.get("parts")}
 
 
 def _unique(points: list[Point]) -> list[Point]:
