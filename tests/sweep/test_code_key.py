@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fmus import model_reference
+
 from .conftest import REPO
 
 
@@ -43,12 +45,10 @@ def _sweep(cwd: Path) -> tuple[int, int, list[str]]:
 def test_a_changed_gait_table_reruns_the_point_and_an_unchanged_code_resumes(tmp_path):
     _copy_tracked(tmp_path, ("fmus", "cosim", "pyproject.toml", "steady.json"))
     scenario = json.loads((tmp_path / "steady.json").read_text())
-    for name in ("plant", "controller", "flowfield"):  # the pure models in this process: no FMU build
+    for name in scenario["components"]:  # the pure models in this process: no FMU build
         spec = scenario["components"][name]
         spec.pop("fmu")
-        spec["model"] = f"fmus.{name}.model:" + {"plant": "FishPlant", "controller": "FishController"}.get(
-            name, "FlowField"
-        ) + "Model"
+        spec["model"] = model_reference(name)
     (tmp_path / "steady.json").write_text(json.dumps(scenario))
     sweep = {"scenario": "steady.json", "variants": ["PM"], "time": {"stop": 0.2}, "events": [], "metrics": ["steps"]}
     (tmp_path / "s.json").write_text(json.dumps(sweep))
