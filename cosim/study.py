@@ -1,4 +1,4 @@
-"""The paper's Section 4 reproduced: ``python -m cosim.study [--reduced] [--out DIR] [--workers N]``.
+"""The paper's Section 4 reproduced: ``python -m cosim.study [--reduced] [--out DIR | --update-committed]``.
 
 Runs the study's sweep files (``sweeps/study_*.json``: the parameter studies of Figs. 16-18, the Karman street's
 positions and phases, PM and VMM tuned over their gains) through :func:`cosim.sweep.run_sweep`, then the runs
@@ -12,6 +12,12 @@ and the figures. ``--analyse`` redoes only the analysis from the results on disk
 
 ``--reduced`` runs one value of every axis (a few points, a minute or so): the test of this command checks that
 those points give the numbers the full results hold. Finished points are not run again (the sweeps resume).
+
+The committed results (``results/study/``) are written only with ``--update-committed``; otherwise the study
+goes to ``results/study_run/`` (``results/study_reduced/`` with ``--reduced``) or ``--out``, starting from the
+committed points that this checkout's code computes (a point's id covers the code key, :mod:`cosim.codekey`):
+with unchanged code nothing runs again, after a change of a model or table every point does. Points computed by
+other code are reported as stale, never used.
 """
 
 from __future__ import annotations
@@ -29,7 +35,15 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS_DIR = REPO / "sweeps"
-DEFAULT_OUT = REPO / "results" / "study"
+#: The committed results: written only with ``--update-committed``.
+COMMITTED = REPO / "results" / "study"
+#: Where a run goes by default (relative to the current folder; ignored by git), full and reduced.
+DEFAULT_OUT = {False: Path("results") / "study_run", True: Path("results") / "study_reduced"}
+#: Written into the output folder: what was run there (full or reduced), so that runs of the two never mix.
+RUN_INFO = "study.json"
+#: Before the first point of a run is measured: CPU time per macro step of one variant [s] (about what the study's
+#: points took here, 2.5-5 ms steps in still water and 1 ms in the street).
+PRIOR_STEP_COST = 250e-6
 #: The sweep file each sweep's output folder holds (the sweep writes its own ``sweep.json`` there).
 SPEC_NAME = "spec.json"
 
@@ -843,12 +857,139 @@ def prepare(name: str, spec: dict, source_dir: Path, out: Path, reduced: bool) -
     return path
 
 
-def run_sweeps(paths: list[Path], workers: int, serial: bool, keep_runs: bool = False) -> None:
+def plan(path: Path) -> dict[str, Any]:
+    """What the sweep of ``path`` (a spec.json in its output folder) holds and still has to run: its points, those
+    finished by an earlier run of this code, the macro steps still to run (over its variants) and the point files
+    of other code or values (stale: not used)."""
+    from .sweep import _read_record, _unique, check, expand, load_sweep
+
+    spec = load_sweep(path)
+    bases, variants = check(spec)
+    points = _unique(expand(spec, bases))
+    folder = path.parent / "points"
+    done, steps = 0, 0
+    for p in points:
+        if _read_record(folder / f"{p.id}.json") is not None:
+            done += 1
+            continue
+        t = p.data.get("time") or {}
+        n = round((t.get("stop", 0.0) - t.get("start", 0.0)) / t["step"]) if t.get("step") else 0
+        steps += n * len(spec.variants or variants[p.scenario])
+    ids = {p.id for p in points}
+    stale = sorted(f.stem for f in folder.glob("*.json") if f.stem not in ids) if folder.is_dir() else []
+    return {"points": len(points), "done": done, "steps": steps, "stale": stale, "ids": ids}
+
+
+def _seed(path: Path) -> int:
+    """Copy into the sweep's folder the committed point files that this code computes (same id); returns how many."""
+    committed = COMMITTED / path.parent.name / "points"
+    if path.parent.resolve() == committed.parent.resolve() or not committed.is_dir():
+        return 0
+    ids = plan(path)["ids"]
+    (path.parent / "points").mkdir(parents=True, exist_ok=True)
+    n = 0
+    for f in committed.glob("*.json"):
+        target = path.parent / "points" / f.name
+        if f.stem in ids and not target.exists():
+            shutil.copy2(f, target)
+            n += 1
+    return n
+
+
+class StudyClock:
+    """The study's progress: points done over the points known so far, and the time left, estimated from the macro
+    steps still to run at the CPU time per step measured so far (:data:`PRIOR_STEP_COST` until then) over the
+    workers."""
+
+    def __init__(self, workers: int, stream=None):
+        import time
+
+        self.workers, self.stream = max(1, workers), stream or sys.stderr
+        self.t0, self.time = time.perf_counter(), time.perf_counter
+        self.steps_run, self.busy = 0, 0.0
+
+    def eta(self, steps: int) -> float:
+        per_step = self.busy / self.steps_run if self.steps_run else PRIOR_STEP_COST / self.workers
+        return steps * per_step
+
+    def say(self, text: str) -> None:
+        print(f"study: {text}", file=self.stream, flush=True)
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
+
+
+def run_sweeps(
+    paths: list[Path],
+    workers: int,
+    serial: bool,
+    keep_runs: bool = False,
+    clock: StudyClock | None = None,
+    reuse: bool = False,
+) -> None:
     from .sweep import run_sweep
 
+    clock = clock or StudyClock(workers)
+    plans = {}
     for path in paths:
-        print(f"study: {path.parent.name}", file=sys.stderr)
-        run_sweep(path, out=path.parent, workers=workers, serial=serial, progress=False, keep_runs=keep_runs)
+        seeded = _seed(path) if reuse else 0
+        plans[path] = plan(path)
+        if seeded:
+            clock.say(f"{path.parent.name}: {seeded} points from the committed results (the same code computed them)")
+    left = sum(p["steps"] for p in plans.values())
+    for k, path in enumerate(paths):
+        pl = plans[path]
+        todo = pl["points"] - pl["done"]
+        clock.say(
+            f"[{k + 1}/{len(paths)}] {path.parent.name}: {pl['points']} points, {todo} to run"
+            + (f", {pl['done']} from an earlier run" if pl["done"] else "")
+            + (f"; about {_minutes(clock.eta(left))} left for these {len(paths)} sweeps" if left else "")
+        )
+        if pl["stale"]:
+            clock.say(
+                f"{path.parent.name}: {len(pl['stale'])} point files of other code or values are not used (stale)"
+            )
+        t0 = clock.time()
+        run_sweep(path, out=path.parent, workers=workers, serial=serial, progress=todo > 0, keep_runs=keep_runs)
+        if pl["steps"]:
+            clock.steps_run += pl["steps"]
+            clock.busy += clock.time() - t0
+        left -= pl["steps"]
+
+
+def stale_sweeps(out: Path) -> dict[str, tuple[int, int]]:
+    """Sweeps under ``out`` whose table holds points this code does not compute: name -> (stale rows' points,
+    points of the table)."""
+    found = {}
+    for spec in sorted(out.glob(f"*/{SPEC_NAME}")):
+        table = spec.parent / "results.csv"
+        if not table.is_file():
+            continue
+        try:
+            ids = plan(spec)["ids"]
+        except Exception:  # noqa: BLE001 - a sweep that no longer validates is stale too
+            ids = set()
+        held = {r["point"] for r in read_results(table)}
+        if held - ids:
+            found[spec.parent.name] = (len(held - ids), len(held))
+    return found
+
+
+def warn_stale(out: Path, stream=None) -> int:
+    """Say which sweeps' results under ``out`` were computed by other code; returns their number."""
+    stream = stream or sys.stderr
+    stale = stale_sweeps(out)
+    scen = [f for f in FLOWS if (out / "scenarios" / f / "summary.json").is_file() and not _scenario_current(out, f)]
+    if stale or scen:
+        n = sum(a for a, _ in stale.values())
+        print(
+            f"study: warning: {out} holds results of other code than this checkout's (stale): {n} points of "
+            f"{len(stale)} sweeps" + (f" and the {', '.join(scen)} scenario runs" if scen else "") + "; the tables "
+            "below are theirs. Rerun the study to update them (python -m cosim.study, about 30 min of CPU)",
+            file=stream,
+        )
+    return len(stale) + len(scen)
 
 
 def extract_runs(out: Path) -> None:
@@ -900,6 +1041,19 @@ def extract_runs(out: Path) -> None:
         path.write_text(json.dumps(sorted(merged.values(), key=_stiffness_key), indent=1) + "\n")
 
 
+def _seed_stiffness(out: Path, paths: list[Path]) -> None:
+    """The committed mean_stiffness.json, into a fresh folder whose half-step points are all the committed ones
+    (their runs, which it is extracted from, are not kept)."""
+    source, target = COMMITTED / "mean_stiffness.json", out / "mean_stiffness.json"
+    if target.exists() or not source.is_file() or out.resolve() == COMMITTED.resolve():
+        return
+    for path in paths:
+        committed = COMMITTED / path.parent.name / "points"
+        if any(not (committed / f"{i}.json").is_file() for i in plan(path)["ids"]):
+            return
+    shutil.copy2(source, target)
+
+
 def _stiffness_key(m: dict) -> str:
     return json.dumps([m["variant"], m["flow"], m["v_star"], m["gains"]], sort_keys=True)
 
@@ -909,16 +1063,57 @@ def run_scenarios(out: Path, reduced: bool) -> None:
     from .master import run_scenario
 
     for flow in FLOWS if not reduced else ():
-        if not (out / "scenarios" / flow / "summary.json").is_file():  # done by an earlier run
-            run_scenario(REPO / f"{flow}.json", out=out / "scenarios" / flow, plots=True, quiet=True)
+        if not _scenario_current(out, flow):  # else done by an earlier run of this code
+            folder = out / "scenarios" / flow
+            run_scenario(REPO / f"{flow}.json", out=folder, plots=True, quiet=True)
+            (folder / "code.json").write_text(json.dumps(_scenario_code(flow), indent=1) + "\n")
 
 
-def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = False) -> dict:
-    """Run the whole study into ``out`` (resuming what is there), analyse it and write the tables and figures."""
+def _scenario_code(flow: str) -> dict:
+    from .codekey import code_key
+    from .scenario import scenario_document
+
+    path = REPO / f"{flow}.json"
+    return code_key(scenario_document(path), path.parent)
+
+
+def _scenario_current(out: Path, flow: str) -> bool:
+    """Whether ``<out>/scenarios/<flow>`` holds a run of this code (its ``code.json`` has this code's key)."""
+    folder = out / "scenarios" / flow
+    try:
+        key = json.loads((folder / "code.json").read_text())["key"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    return (folder / "summary.json").is_file() and key == _scenario_code(flow)["key"]
+
+
+def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = False, reuse: bool = True) -> dict:
+    """Run the whole study into ``out`` (resuming what is there), analyse it and write the tables and figures.
+
+    With ``reuse``, a point that the committed results hold for this code (the same id) is copied from there
+    instead of being run.
+
+    Raises
+    ------
+    ValueError
+        ``out`` holds a run of the other kind (reduced or full): the two never share a folder.
+    """
     out.mkdir(parents=True, exist_ok=True)
+    info = out / RUN_INFO
+    if info.is_file():
+        earlier = json.loads(info.read_text()).get("reduced")
+        if earlier != reduced:
+            kind = {True: "a reduced", False: "a full"}
+            raise ValueError(
+                f"{out} holds {kind[earlier]} run of the study; give {kind[reduced][2:]} run another --out"
+            )
+    else:
+        info.write_text(json.dumps({"reduced": reduced}) + "\n")
+    clock = StudyClock(1 if serial else workers)
     paths = [prepare(n, json.loads((SWEEPS_DIR / f"{n}.json").read_text()), SWEEPS_DIR, out, reduced) for n in STAGE1]
     first = [p for p in paths if p.parent.name in TUNING + ("study_street",)]
-    run_sweeps(first, workers, serial)
+    clock.say("stage 1 of 3: the tuning grids and the street's positions and phases")
+    run_sweeps(first, workers, serial, clock=clock, reuse=reuse)
     specs = stage2_sweeps(out, reduced)
     second = []
     for name, spec in specs.items():
@@ -929,11 +1124,19 @@ def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = F
         else:
             src = REPO
         second.append(prepare(name, spec, src, out, reduced=False))
-    run_sweeps([p for p in second if not p.parent.name.startswith("convergence")], workers, serial)
-    run_sweeps([p for p in second if p.parent.name.startswith("convergence")], workers, serial, keep_runs=True)
+    clock.say("stage 2 of 3: the best-tuned controllers at the other street points and the half-step checks")
+    run_sweeps(
+        [p for p in second if not p.parent.name.startswith("convergence")], workers, serial, clock=clock, reuse=reuse
+    )
+    halves = [p for p in second if p.parent.name.startswith("convergence")]
+    run_sweeps(halves, workers, serial, keep_runs=True, clock=clock, reuse=reuse)
     extract_runs(out)
-    run_sweeps([p for p in paths if p not in first], workers, serial)
+    if reuse:
+        _seed_stiffness(out, halves)
+    clock.say("stage 3 of 3: the parameter studies (Figs. 16-18) and the two shipped scenarios")
+    run_sweeps([p for p in paths if p not in first], workers, serial, clock=clock, reuse=reuse)
     run_scenarios(out, reduced)
+    clock.say(f"ran in {_minutes(clock.time() - clock.t0)}")
     return write_outputs(out)
 
 
@@ -1310,12 +1513,32 @@ def _blocks(markdown: str) -> dict[str, list[str]]:
 
 # -- command line ---------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
-    """Command line entry point; returns the exit status (0 done, 2 bad input)."""
+    """Command line entry point; returns the exit status (0 done, 2 bad input, 130 interrupted, 143 terminated)."""
+    import signal
+
+    from .sweep import _on_signal, _Terminated
+
     ap = argparse.ArgumentParser(prog="python -m cosim.study", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default results/study)")
-    ap.add_argument("--reduced", action="store_true", help="one value of every axis: a few points")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default results/study_run, with --reduced results/study_reduced)",
+    )
+    ap.add_argument(
+        "--update-committed",
+        action="store_true",
+        help="write into the committed results/study/ (its points, results.csv files, figures, tables.json, "
+        "tables.md), overwriting them",
+    )
+    ap.add_argument("--reduced", action="store_true", help="one value of every axis: a few points, about a minute")
     ap.add_argument("--workers", type=int, default=2, help="worker processes of the sweeps (default 2)")
     ap.add_argument("--serial", action="store_true", help="run the points one after the other in this process")
+    ap.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="run every point, also those the committed results hold for this code (by default copied from there)",
+    )
     ap.add_argument("--analyse", action="store_true", help="only analyse the results already in --out")
     ap.add_argument(
         "--write-doc",
@@ -1327,13 +1550,52 @@ def main(argv: list[str] | None = None) -> int:
     if a.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {a.workers}", file=sys.stderr)
         return 2
-    if a.analyse:
-        if not a.out.is_dir():
-            print(f"error: --out {a.out}: no such folder (run without --analyse first)", file=sys.stderr)
-            return 2
-        write_outputs(a.out)
-    else:
-        run_all(a.out, reduced=a.reduced, workers=a.workers, serial=a.serial)
+    if a.update_committed and (a.out is not None or a.reduced):
+        print(
+            "error: --update-committed writes the full study into results/study: no --out, no --reduced",
+            file=sys.stderr,
+        )
+        return 2
+    if a.update_committed:
+        a.out = COMMITTED
+        print(f"study: --update-committed: writing into {COMMITTED} (committed files are overwritten)", file=sys.stderr)
+    elif a.out is None:
+        a.out = COMMITTED if a.analyse else DEFAULT_OUT[a.reduced]
+    previous = {}
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        old = signal.getsignal(signum)
+        if signum == signal.SIGINT and old in (signal.SIG_IGN, None):
+            continue  # a background job: Ctrl-C is not for it
+        previous[signum] = old
+        signal.signal(signum, _on_signal)
+    try:
+        if a.analyse:
+            if not a.out.is_dir():
+                print(f"error: --out {a.out}: no such folder (run without --analyse first)", file=sys.stderr)
+                return 2
+            warn_stale(a.out)
+            if a.out.resolve() == COMMITTED.resolve() and not a.update_committed:
+                print(
+                    "error: --analyse of the committed results rewrites them: add --update-committed", file=sys.stderr
+                )
+                return 2
+            write_outputs(a.out)
+        else:
+            try:
+                run_all(a.out, reduced=a.reduced, workers=a.workers, serial=a.serial, reuse=not a.no_reuse)
+            except ValueError as exc:
+                print(f"error: --out: {exc}", file=sys.stderr)
+                return 2
+            warn_stale(a.out)
+    except _Terminated:
+        print(f"study: terminated; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print(f"study: interrupted; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
+        return 130
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
     if a.write_doc:
         try:
             names = update_doc(a.write_doc, (a.out / "tables.md").read_text(encoding="utf-8"))

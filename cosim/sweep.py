@@ -770,12 +770,16 @@ class SweepProgress:
 
     def _draw(self) -> None:
         frac = self.done / self.total if self.total else 1.0
+        elapsed, ran = time.perf_counter() - self.t0, self.done - self.skipped
+        # the points still to run at the mean time of those run so far (they differ little within a sweep)
+        left = elapsed / ran * (self.total - self.done) if ran and self.done < self.total else None
         filled = int(round(frac * self.width))
         text = (
             f"sweep [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} points"
             + (f", {self.skipped} from an earlier run" if self.skipped else "")
             + (f", {self.failed} failed" if self.failed else "")
-            + f", {time.perf_counter() - self.t0:.0f} s"
+            + f", {elapsed:.0f} s"
+            + (f", about {left:.0f} s left" if left is not None else "")
         )
         try:
             if self.tty:

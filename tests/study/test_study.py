@@ -112,7 +112,7 @@ def _rows(path: Path) -> dict[tuple[str, ...], dict[str, str]]:
 
 @pytest.mark.slow
 def test_reduced_run_reproduces_the_committed_points(tmp_path):
-    assert study.main(["--reduced", "--serial", "--out", str(tmp_path)]) == 0
+    assert study.main(["--reduced", "--serial", "--no-reuse", "--out", str(tmp_path)]) == 0
     assert "<!-- table: verdict -->" in (tmp_path / "tables.md").read_text()
     compared = 0
     for name in study.STAGE1:
