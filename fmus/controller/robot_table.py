@@ -1,7 +1,9 @@
 """Measure the robot's own gait table (speed -> tail-beat frequency, amplitude scale) on the plant model.
 
-``python -m fmus.controller.robot_table [--out fmus/controller/data/robot_table.csv] [--frequencies ...]
-[--amplitudes ...]``
+``python -m fmus.controller.robot_table [--out FILE | --update-committed] [--frequencies ...] [--amplitudes ...]``
+
+By default the table goes to ``results/robot_table/robot_table.csv`` (not tracked by git); ``--update-committed``
+replaces the shipped ``fmus/controller/data/robot_table.csv`` that the controller FMU reads.
 
 A tool beside the table it writes, not part of the controller FMU (:mod:`fmus.build` leaves it out): it runs
 the models through the master (:mod:`cosim`). For every (frequency f, amplitude scale a) of a sweep, the pure
@@ -32,6 +34,8 @@ from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
 from fmus.plant.model import FishPlantModel
 
+#: Where the table goes without ``--out`` or ``--update-committed`` (relative to the current folder, not tracked).
+DEFAULT_OUT = Path("results") / "robot_table" / "robot_table.csv"
 DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
 #: Amplitude scales swept; at most 1.5 so that the commanded tail angle a A2 stays below 90 degrees.
 DEFAULT_AMPLITUDES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
@@ -239,7 +243,12 @@ def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
 def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
     parser = argparse.ArgumentParser(prog="python -m fmus.controller.robot_table", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=ROBOT_TABLE, help=f"table file to write (default {ROBOT_TABLE})")
+    parser.add_argument("--out", type=Path, default=None, help=f"table file to write (default {DEFAULT_OUT})")
+    parser.add_argument(
+        "--update-committed",
+        action="store_true",
+        help="replace the shipped gait table fmus/controller/data/robot_table.csv (the controller FMU's) instead",
+    )
     parser.add_argument(
         "--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]"
     )
@@ -259,6 +268,15 @@ def main(argv: list[str] | None = None) -> int:
         help="Eq. 2 shape [rad] instead of the controller's defaults (written to the file as its gait shape)",
     )
     args = parser.parse_args(argv)
+    if args.update_committed and (args.out is not None or args.shape):
+        print("error: --update-committed re-measures the shipped table: no --out or --shape", file=sys.stderr)
+        return 2
+    if args.update_committed:
+        args.out = ROBOT_TABLE
+        print(f"--update-committed: {args.out} (tracked, the controller's table) is overwritten", file=sys.stderr)
+    elif args.out is None:
+        args.out = DEFAULT_OUT
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     fr, am = sorted(args.frequencies), sorted(args.amplitudes)
     shape = dict(zip(("A1", "A2", "phi"), args.shape, strict=True)) if args.shape else {}
