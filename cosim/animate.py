@@ -1,7 +1,10 @@
 """Animation of a recorded run: the fish swimming through the flow field, as a GIF.
 
-``python -m cosim.animate results/karman/VMM.csv [-o out.gif] [--fps 15] [--speedup 1] [--start T] [--stop T]
-[--scenario karman.json] [--background] [--window 1.4]``
+``python -m cosim.animate results/karman/VMM.csv [-o out.gif | --update-committed] [--fps 15] [--speedup 1]
+[--start T] [--stop T] [--scenario karman.json] [--background] [--window 1.4]``
+
+The GIF goes beside the CSV as ``<name>_animation.gif`` (or ``-o``); ``--update-committed`` replaces the
+committed ``results/karman/VMM.gif`` instead.
 
 The fish is drawn from the recorded points of the plant (``plant.p0x`` ... ``plant.p2y``, world frame): the
 head ahead of joint 1 (P0) along the swimming axis (the head rides on its rail), the body link from joint 1
@@ -27,6 +30,12 @@ from typing import Any
 import numpy as np
 
 from .scenario import ScenarioError, one_line, scenario_document
+
+#: The GIF the repository ships (README), written only with ``--update-committed``.
+COMMITTED_GIF = Path(__file__).resolve().parents[1] / "results" / "karman" / "VMM.gif"
+#: Top of the colour scale of the |u| shading [m/s] (faster water takes the top colour): the street's vortex cores
+#: reach about this with karman.json's circulation.
+BACKGROUND_MAX_SPEED = 0.5
 
 #: Columns the animation reads.
 POINT_COLUMNS = ("plant.p0x", "plant.p0y", "plant.p1x", "plant.p1y", "plant.p2x", "plant.p2y")
@@ -226,6 +235,15 @@ def animate(
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     ax.set_aspect("equal")
+    shading = background and flow_params.kind != "recorded"
+    if shading:  # one colour scale for every frame, so that a colour means one speed throughout
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import Normalize
+
+        norm = Normalize(0.0, BACKGROUND_MAX_SPEED)
+        fig.colorbar(
+            ScalarMappable(norm, "Blues"), ax=ax, label="water speed |u| [m/s]", extend="max", shrink=0.8, pad=0.02
+        )
     writer = PillowWriter(fps=fps)
     with writer.saving(fig, str(out), dpi):
         for tf in frames:
@@ -235,11 +253,11 @@ def animate(
             x_min, x_max = xc - 0.5 * window, xc + 0.5 * window
             y_min, y_max = -0.5 * height, 0.5 * height
             ax.clear()
-            if background and flow_params.kind != "recorded":
+            if shading:
                 nx, ny = BACKGROUND_GRID
                 gx, gy = np.linspace(x_min, x_max, nx), np.linspace(y_min, y_max, ny)
                 speed = np.array([[math.hypot(*flow.velocity(x, y, tf)) for x in gx] for y in gy])
-                ax.pcolormesh(gx, gy, speed, cmap="Blues", vmin=0.0, vmax=max(0.5, float(speed.max())), shading="auto")
+                ax.pcolormesh(gx, gy, speed, cmap="Blues", norm=norm, shading="auto")
             if karman:
                 radius = max(flow_params.rc, 0.02)
                 for xv, yv, sign in vortex_positions(flow, tf, x_min - 0.1, x_max + 0.1):
@@ -277,7 +295,14 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m cosim.animate", description="Animate a recorded run as a GIF.")
     p.add_argument("csv", type=Path, help="result CSV of one variant, e.g. results/karman/VMM.csv")
-    p.add_argument("-o", "--out", type=Path, default=None, help="GIF file (default: the CSV's name with .gif)")
+    p.add_argument(
+        "-o", "--out", type=Path, default=None, help="GIF file (default: beside the CSV, <name>_animation.gif)"
+    )
+    p.add_argument(
+        "--update-committed",
+        action="store_true",
+        help=f"write the committed GIF {COMMITTED_GIF.relative_to(COMMITTED_GIF.parents[2])} instead (overwrites it)",
+    )
     p.add_argument("--fps", type=float, default=15.0, help="frames per second of the GIF (default 15)")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per GIF second (default 1)")
     p.add_argument("--start", type=float, default=None, help="first simulated time [s] (default: the record's)")
@@ -295,7 +320,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
         run = load_run(args.csv, args.scenario)
-        out = args.out if args.out is not None else args.csv.with_suffix(".gif")
+        if args.update_committed and args.out is not None:
+            raise AnimationError("--update-committed writes the committed GIF: no -o")
+        if args.update_committed:
+            out = COMMITTED_GIF
+            print(f"--update-committed: {out} (tracked) is overwritten", file=sys.stderr)
+        else:
+            out = args.out if args.out is not None else args.csv.with_name(f"{args.csv.stem}_animation.gif")
         path = animate(run, out, args.fps, args.speedup, args.start, args.stop, args.background, args.window)
     except (_UsageError, AnimationError) as exc:
         print(f"error: {one_line(str(exc))} (see python -m cosim.animate --help)", file=sys.stderr)

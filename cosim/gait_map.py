@@ -57,6 +57,9 @@ OTHER_A1 = 0.15
 #: Runge-Kutta steps per period: eta_tow changes by < 1e-6 (relative) from 128 to 256 (docs/gait_map.md).
 DEFAULT_STEPS = 128
 #: Recorded runs whose realised gaits are measured: ``<runs>/<folder>/*.csv`` (scenario outputs).
+#: The committed map (written only with ``--update-committed``) and where a run goes otherwise (not tracked).
+COMMITTED_OUT = Path(__file__).resolve().parents[1] / "results" / "gait_map"
+DEFAULT_OUT = Path("results") / "gait_map_run"
 RUN_FOLDERS = ("steady", "karman", "steady_best_shape")
 #: Their markers on the map.
 _MARKERS = {"steady": "^", "karman": "s", "steady_best_shape": "D"}
@@ -433,13 +436,16 @@ def plot_map(
             mec="k",
             label=f"best: {b.ratio:.2f}, {math.degrees(b.phi):.0f}° ({100 * b.eta_tow:.1f} %)",
         )
+        drawn = []
         for r in realised:
             kind = r["run"].split("/")[0]
             if min(maps, key=lambda x: abs(x - r["a1"])) != a1:
                 continue  # a realised gait is drawn on the panel of the nearest A1 only
             ax.plot([r["phi_deg"]], [r["ratio"]], _MARKERS.get(kind, "o"), ms=7, mfc="none", mec="orange", mew=1.5)
-        for kind, marker in _MARKERS.items():
-            ax.plot([], [], marker, mfc="none", mec="orange", label=f"realised (nearest A1), {kind}.json")
+            drawn += [kind] if kind not in drawn else []
+        for kind in drawn:  # the legend names only the markers this panel draws
+            label = f"realised (nearest A1), {kind}.json"
+            ax.plot([], [], _MARKERS.get(kind, "o"), mfc="none", mec="orange", label=label)
         ax.set_xlabel("phi: phase of theta21 relative to theta10 [deg]")
         ax.set_ylabel("A2 / A1")
         ax.set_title(f"eta_tow [%], prescribed kinematics, A1 = {a1:g} rad")
@@ -472,8 +478,12 @@ def _argument_problem(args: argparse.Namespace) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     """Command line: map, refine, measure the realised gaits, write the CSVs and the PNG."""
     ap = argparse.ArgumentParser(prog="python -m cosim.gait_map", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=None, help=f"output folder (default {DEFAULT_OUT})")
     ap.add_argument(
-        "--out", type=Path, default=Path("results/gait_map"), help="output folder (default results/gait_map)"
+        "--update-committed",
+        action="store_true",
+        help="write into the committed results/gait_map/ (gait_map.csv, best.csv, realised.csv, gait_map.png), "
+        "overwriting it",
     )
     ap.add_argument(
         "--runs",
@@ -487,6 +497,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="Runge-Kutta steps per period")
     ap.add_argument("--frequency", type=float, default=DEFAULT_FREQUENCY, help="tail-beat frequency [Hz]")
     args = ap.parse_args(argv)
+    if args.update_committed and args.out is not None:
+        print("error: --update-committed writes the committed results/gait_map: no --out", file=sys.stderr)
+        return 2
+    if args.update_committed:
+        args.out = COMMITTED_OUT
+        print(f"--update-committed: the files in {args.out} (tracked) are overwritten", file=sys.stderr)
+    elif args.out is None:
+        args.out = DEFAULT_OUT
     problem = _argument_problem(args)
     if problem:
         print(f"error: {problem}", file=sys.stderr)

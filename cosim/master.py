@@ -51,7 +51,8 @@ def _parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         default=None,
-        help="output folder (default: recording.output, else results/<scenario name>; relative to the current folder)",
+        help="output folder (default: recording.output, else results/<scenario name>, with --variant or --stop "
+        "results/<scenario name>_<variants>_to<T>s; relative to the current folder)",
     )
     p.add_argument(
         "--variant", action="append", default=None, metavar="NAME", help="run only this variant (repeatable)"

@@ -64,7 +64,8 @@ def run_scenario(
         Scenario JSON file, or an SSP archive (``.ssp``; see :func:`load`).
     out : str or Path, optional
         Output folder; default ``recording.output`` of the scenario, else ``results/<scenario name>``,
-        relative to the current directory.
+        relative to the current directory; the latter followed by what was run for some variants or a
+        shortened run (:func:`part_output`: ``results/steady_VMM_to5s``).
     variants : list of str, optional
         Run only these variants (default: all; a scenario without variants has one, ``"default"``).
     stop : float, optional
@@ -113,6 +114,8 @@ def run_scenario(
     chosen = variants or list(all_variants)
 
     out_dir = Path(out) if out is not None else scn.output
+    if out is None and scn.output == Path("results") / Path(scn.path).stem:  # the default folder, not one named
+        out_dir = part_output(scn.output, variants, list(all_variants), stop)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:  # checked by validate(); the file system may have changed since
@@ -216,10 +219,12 @@ def run_scenario(
                 log_file.close()
             except OSError as exc:  # a last buffered message that cannot be written
                 log_failure.append(exc)
+        if not log_failure and _is_empty(log_path):  # no FMU said anything: no empty file beside the CSV
+            log_path.unlink(missing_ok=True)
         entry: dict[str, Any] = {
             "overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
             "csv": csv_path.name,
-            "log": log_path.name,
+            "log": log_path.name if log_path.exists() else None,
         }
         summary["variants"][vname] = entry
         entry.update(
@@ -284,6 +289,36 @@ def run_scenario(
             summary["plots"] = [p.name for p in outcome.plots]
         write_summary(out_dir, summary)
     return outcome
+
+
+def part_output(folder: Path, variants: list[str] | None, every: list[str], stop: float | None) -> Path:
+    """The default output folder of a run of some variants or of a shortened run: the scenario's, its name
+    followed by what was run (``results/steady_VMM_to5s``), so that it never shares a folder with the full run.
+
+    Parameters
+    ----------
+    folder : Path
+        The scenario's output folder (``recording.output``, else ``results/<scenario name>``).
+    variants : list of str or None
+        The variants asked for (None: all).
+    every : list of str
+        All the scenario's variants.
+    stop : float or None
+        The stop time asked for [s] (None: the scenario's).
+    """
+    parts = []
+    if variants and sorted(set(variants)) != sorted(every):
+        parts.append("+".join(variants))
+    if stop is not None:
+        parts.append(f"to{stop:g}s")
+    return folder.with_name("_".join([folder.name, *parts])) if parts else folder
+
+
+def _is_empty(path: Path) -> bool:
+    try:
+        return path.stat().st_size == 0
+    except OSError:
+        return False
 
 
 def _recording_failed(

@@ -48,7 +48,11 @@ def test_cli_runs_every_variant_and_writes_the_output_folder(tmp_path, capsys, m
     monkeypatch.chdir(tmp_path)  # the default output folder is relative to the current directory
     assert main([str(path), "--no-plots"]) == 0
     out = tmp_path / "results" / "demo"
-    assert sorted(p.name for p in out.iterdir()) == ["high.csv", "high.log", "low.csv", "low.log", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "high.csv",
+        "low.csv",
+        "summary.json",
+    ]  # no FMU message: no log file
     captured = capsys.readouterr()
     assert "\r" not in captured.err, "no progress bar when stderr is not a terminal"
     table = captured.out

@@ -241,7 +241,9 @@ def test_the_worker_path_gives_the_in_process_doubles(tmp_path, build_fmu, fmu_d
     )
     assert a.results["PM"].status == b.results["PM"].status == "ok"
     assert (tmp_path / "a" / "PM.csv").read_bytes() == (tmp_path / "b" / "PM.csv").read_bytes()
-    assert (tmp_path / "a" / "PM.log").read_text() == (tmp_path / "b" / "PM.log").read_text()
+    # the same FMU messages, or none at all (then no log file in either)
+    texts = [p.read_text() if p.exists() else None for p in (tmp_path / "a" / "PM.log", tmp_path / "b" / "PM.log")]
+    assert texts[0] == texts[1]
 
 
 # -- faults the process may not survive: the CLI in a subprocess --------------------------------------------
