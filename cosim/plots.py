@@ -25,8 +25,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -37,8 +37,8 @@ from .streamed import Columns
 
 #: At most this many points per drawn line of a whole run.
 MAX_POINTS = 6000
-#: Vertices per piece in which Agg draws a line (bounds its memory; see :func:`_save`).
-AGG_CHUNK = 200
+#: Vertices per piece of a drawn line (see :func:`_line`).
+LINE_PIECE = 1000
 #: Periods shown in each segment's zoom window.
 ZOOM_PERIODS = 3
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray")
@@ -48,6 +48,25 @@ _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab
 _STYLES = ("-", (0, (5, 2.5)), "-.", ":")
 #: The difference panels compare these two variants when both are drawn.
 _DIFFERENCE = ("VMM", "PM")
+
+
+def _line(ax, t, y, **style) -> None:
+    """``ax.plot(t, y, **style)``, in pieces of at most :data:`LINE_PIECE` vertices that share their end vertices.
+
+    Agg rasterises a line in one piece, with memory growing with its drawn length: the decimated whole-run line
+    of a long run zigzags over the full height, and drawn whole took about 100 MB more at 600 s than at 30 s.
+    Each piece is rasterised on its own, so the peak stays that of a short run. Not matplotlib's
+    ``agg.path.chunksize``: its chunks leave out the segments between them, gaps in the drawn line.
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    if t.size <= LINE_PIECE:
+        ax.plot(t, y, **style)
+        return
+    label = style.pop("label", None)
+    style.setdefault("solid_capstyle", "round")  # the joins of the pieces as smooth as within one
+    for k, i0 in enumerate(range(0, t.size - 1, LINE_PIECE - 1)):
+        piece = slice(i0, i0 + LINE_PIECE)
+        ax.plot(t[piece], y[piece], label=label if k == 0 else "_nolegend_", **style)
 
 
 def _colour(k: int) -> str:
@@ -68,6 +87,23 @@ def _difference(series: dict[str, "PlotSeries"], get) -> tuple[np.ndarray, np.nd
     t = lb[0]
     inside = (t >= la[0][0]) & (t <= la[0][-1])
     return t[inside], np.interp(t[inside], la[0], la[1]) - lb[1][inside]
+
+
+def _beat_difference(series: dict[str, "PlotSeries"], role: str):
+    """VMM - PM of the per-beat amplitude and mean of ``role``, at PM's beat mid-times (VMM's interpolated):
+    ``(t, d_amplitude, d_mean)``, or None unless both have them. Not the instantaneous difference: two runs whose
+    beat frequencies differ slightly drift apart in phase, and their difference then grows to the full swing
+    without the controllers differing."""
+    a, b = (series.get(n) for n in _DIFFERENCE)
+    if a is None or b is None or role not in a.beats or role not in b.beats:
+        return None
+    ta, tb = a.beats["time"], b.beats["time"]
+    if ta.size < 2 or tb.size < 2:
+        return None
+    inside = (tb >= ta[0]) & (tb <= ta[-1])
+    t = tb[inside]
+    (amp_a, mean_a), (amp_b, mean_b) = a.beats[role], b.beats[role]
+    return t, np.interp(t, ta, amp_a) - amp_b[inside], np.interp(t, ta, mean_a) - mean_b[inside]
 
 
 def _segment_lines(ax, segments: list[dict]) -> None:
@@ -139,6 +175,9 @@ class PlotSeries:
     stiffness_varies: bool | None = None
     #: per segment: the metrics' steady values (mean_speed, mean_frequency, theta10_ref_amplitude, power_budget)
     steady: list[dict] = field(default_factory=list)
+    #: per whole tail-beat period (the metrics' periods), from every sample: ``time`` (mid-period) [s], and per
+    #: role of the whole-run lines but the speed ``(amplitude, mean)``: half the peak-to-peak and the mean
+    beats: dict[str, Any] = field(default_factory=dict)
 
 
 def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float]], metrics: dict | None) -> PlotSeries:
@@ -161,11 +200,20 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
     zoom: dict[str, list[list]] = {r: [[] for _ in windows] for r in roles if r in _ZOOM_ROLES}
     vref: list = []
     prev = None
+    series = (metrics or {}).get("efficiency_series") or {}
+    starts = np.asarray(series.get("start") or [], dtype=float)
+    stops = np.asarray(series.get("stop") or [], dtype=float)
+    per_beat = {r: _BeatStats(starts.size) for r in lines if r != "speed"} if starts.size else {}
     for b in blocks:
         t, i = b["time"], b["index"]
         keep = i % stride == 0
         for r in lines:
             lines[r].append((t[keep], b[r][keep]))
+        if per_beat:
+            k = np.searchsorted(starts, t, side="right") - 1
+            inside = (k >= 0) & (t <= stops[np.clip(k, 0, None)])
+            for r, acc in per_beat.items():
+                acc.add(k[inside], b[r][inside])
         for r, rng in k_range.items():
             rng[0], rng[1] = min(rng[0], float(np.min(b[r]))), max(rng[1], float(np.max(b[r])))
         if "vbar" in b:
@@ -204,6 +252,8 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
         out.v_ref = (t, y[idx])
     if k_range:
         out.stiffness_varies = any(hi > lo for lo, hi in k_range.values())
+    if per_beat:
+        out.beats = {"time": 0.5 * (starts + stops), **{r: acc.result() for r, acc in per_beat.items()}}
     if metrics is not None:
         keys = ("mean_speed", "mean_frequency", "theta10_ref_amplitude", "power_budget", "start", "stop", "v_ref")
         out.steady = [{k: seg.get(k) for k in keys} for seg in metrics.get("segments") or []]
@@ -217,6 +267,26 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
             if seg.get("phase_lag_joint1_deg") is not None:
                 out.lags[j] = seg["phase_lag_joint1_deg"]
     return out
+
+
+class _BeatStats:
+    """Running maximum, minimum and sum of a signal per tail-beat period, chunk by chunk."""
+
+    def __init__(self, n: int):
+        self.hi, self.lo = np.full(n, -np.inf), np.full(n, np.inf)
+        self.sum, self.count = np.zeros(n), np.zeros(n)
+
+    def add(self, k: np.ndarray, y: np.ndarray) -> None:
+        np.maximum.at(self.hi, k, y)
+        np.minimum.at(self.lo, k, y)
+        np.add.at(self.sum, k, y)
+        np.add.at(self.count, k, 1.0)
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            seen = self.count > 0
+            amplitude = np.where(seen, 0.5 * (self.hi - self.lo), np.nan)
+            return amplitude, np.where(seen, self.sum / np.maximum(self.count, 1.0), np.nan)
 
 
 def _indexed(src: Columns, cols: dict[str, str], roles: list[str]):
@@ -254,11 +324,11 @@ def _speed_figure(series: dict[str, PlotSeries], segments, cols) -> Figure | Non
     for k, (name, s) in enumerate(series.items()):
         if "speed" not in s.lines:
             continue
-        ax.plot(*s.lines["speed"], color=_colour(k), lw=0.6, alpha=0.35, label=f"{name}: v (raw)")
+        _line(ax, *s.lines["speed"], color=_colour(k), lw=0.6, alpha=0.35, label=f"{name}: v (raw)")
         if s.vbar is not None:
-            ax.plot(*s.vbar, **_style(k, 1.6), label=f"{name}: v averaged over one tail beat")
+            _line(ax, *s.vbar, **_style(k, 1.6), label=f"{name}: v averaged over one tail beat")
     if dax is not None:
-        dax.plot(*diff, color="k", lw=1.0)
+        _line(dax, *diff, color="k", lw=1.0)
         dax.axhline(0.0, color="0.6", lw=0.8)
         _segment_lines(dax, segments)
         dax.set(xlabel="time t [s]", ylabel="VMM - PM [m/s]", title="Difference of the beat-averaged speeds")
@@ -285,7 +355,7 @@ def _oscillation_figure(
     if not present:
         return None
     nz = max(len(windows), 1)
-    diffs = {r[0]: _difference(series, lambda s, role=r[0]: s.lines.get(role)) for r in present}
+    diffs = {r[0]: _beat_difference(series, r[0]) for r in present}
     rows = 3 if any(d is not None for d in diffs.values()) else 2
     fig = Figure(figsize=(max(10, 3.4 * nz), 1.8 * rows * len(present) + 0.6), layout="constrained")
     ratios = [1.0, 1.1, 0.6][:rows] * len(present)
@@ -303,21 +373,34 @@ def _oscillation_figure(
             if role not in s.lines:
                 continue
             label = f"{name}: {symbol}"
-            full.plot(*s.lines[role], **_style(k, 0.6), label=label)
+            _line(full, *s.lines[role], **_style(k, 0.6), label=label)
             refs = s.zoom.get(ref_role) if ref_role else None
             for j, ax in enumerate(zooms):
-                ax.plot(*s.zoom[role][j], **_style(k, 1.3), label=label)
+                _line(ax, *s.zoom[role][j], **_style(k, 1.3), label=label)
                 if refs is not None:
-                    ax.plot(
-                        *refs[j], color=_colour(k), lw=0.9, ls=":", alpha=0.8, label=f"{name}: {symbol}* (reference)"
+                    _line(
+                        ax,
+                        *refs[j],
+                        color=_colour(k),
+                        lw=0.9,
+                        ls=":",
+                        alpha=0.8,
+                        label=f"{name}: {symbol}* (reference)",
                     )
         if rows == 3:
             dax = fig.add_subplot(grid[rows * row + 2, :], sharex=full)
             if diffs[role] is not None:
-                dax.plot(*diffs[role], color="k", lw=0.6)
+                t, d_amp, d_mean = diffs[role]
+                _line(dax, t, d_amp, color="k", lw=1.0, marker=".", ms=2, label="amplitude (half peak-to-peak)")
+                _line(dax, t, d_mean, color="tab:purple", lw=1.0, ls="--", label="mean")
+                dax.legend(fontsize=7, loc="best", ncol=2)
             dax.axhline(0.0, color="0.6", lw=0.8)
             _segment_lines(dax, segments)
-            dax.set(xlabel="time t [s]", ylabel=f"VMM - PM [{unit}]", title=f"{symbol}: VMM - PM")
+            dax.set(
+                xlabel="time t [s]",
+                ylabel=f"VMM - PM [{unit}]",
+                title=f"{symbol}: VMM - PM per tail beat (each run's own beats, so a drift of phase does not enter)",
+            )
             dax.title.set_fontsize(9)
             dax.grid(alpha=0.3)
         _segment_lines(full, segments)
@@ -327,8 +410,9 @@ def _oscillation_figure(
             seg = segments[j] if j < len(segments) else {}
             vr = seg.get("v_ref")
             head = f"segment {j + 1}" + (f" (v* = {vr:g} m/s)" if vr is not None else "") + ", last periods"
-            if ref_role == "theta10_ref" and j in lags:
-                head += "\nlag behind reference: " + ", ".join(lags[j])
+            if ref_role == "theta10_ref" and j in lags:  # two variants a line: the title stays within its axes
+                pairs = [", ".join(lags[j][i : i + 2]) for i in range(0, len(lags[j]), 2)]
+                head += "\nlag behind reference: " + ",\n".join(pairs)
             ax.set(xlabel="time t [s]", ylabel=f"{symbol} [{unit}]", title=head)
             ax.title.set_fontsize(9)
             ax.grid(alpha=0.3)
@@ -434,6 +518,19 @@ def _gait_table_figure(series: dict[str, PlotSeries]) -> Figure:
     return fig
 
 
+def _wrap_name(name: str, width: int = 9) -> str:
+    """A variant's name broken after underscores into lines of about ``width`` characters (tick labels side by side)."""
+    lines = [""]
+    for part in name.split("_"):
+        piece = part if not lines[-1] else "_" + part
+        if lines[-1] and len(lines[-1]) + len(piece) > width:
+            lines[-1] += "_"
+            lines.append(part)
+        else:
+            lines[-1] += piece
+    return "\n".join(lines)
+
+
 def _power_budget_figure(series: dict[str, PlotSeries]) -> Figure | None:
     """Stacked shares of the net joint work per variant and segment, and the small terms with the useful work."""
     bars = [(name, j, x) for name, s in series.items() for j, x in enumerate(s.steady) if x.get("power_budget")]
@@ -442,24 +539,25 @@ def _power_budget_figure(series: dict[str, PlotSeries]) -> Figure | None:
     fig = Figure(figsize=(max(10, 1.3 * len(bars) + 4), 5.6), layout="constrained")
     ax, small = fig.subplots(1, 2, width_ratios=[1, 1.4])
     labels = [
-        f"{name}\nseg. {j + 1}" + (f"\n{x['v_ref']:g} m/s" if x.get("v_ref") is not None else "") for name, j, x in bars
+        f"{_wrap_name(name)}\nseg. {j + 1}" + (f"\n{x['v_ref']:g} m/s" if x.get("v_ref") is not None else "")
+        for name, j, x in bars
     ]
     pos = np.arange(len(bars))
     up, down = np.zeros(len(bars)), np.zeros(len(bars))
     for key, label, colour in _BUDGET_TERMS:
-        share = np.array([x["power_budget"][key] or 0.0 for _, _, x in bars])
+        share = 100.0 * np.array([x["power_budget"][key] or 0.0 for _, _, x in bars])
         bottom = np.where(share >= 0, up, down)
         ax.bar(pos, share, 0.6, bottom=bottom, color=colour, label=label)
         up, down = up + np.maximum(share, 0), down + np.minimum(share, 0)
-    ax.axhline(1.0, color="k", lw=0.8, ls=":")
+    ax.axhline(100.0, color="k", lw=0.8, ls=":")
     ax.axhline(0.0, color="k", lw=0.8)
-    ax.set(xticks=pos, ylabel="share of the net joint work [1]", title="Power budget (sums to 1)")
+    ax.set(xticks=pos, ylabel="share of the net joint work [%]", title="Power budget (sums to 100 %)")
     ax.set_xticklabels(labels, fontsize=8)
     ax.grid(alpha=0.3, axis="y")
     terms = [t for t in _BUDGET_TERMS[1:]] + [("useful_work", "useful work (thrust x speed, Eq. 11)", "tab:red")]
     width = 0.8 / len(terms)
     for i, (key, label, colour) in enumerate(terms):
-        share = [x["power_budget"].get(key) or 0.0 for _, _, x in bars]
+        share = [100.0 * (x["power_budget"].get(key) or 0.0) for _, _, x in bars]
         hatch = "//" if key == "useful_work" else None
         small.bar(
             pos + (i - (len(terms) - 1) / 2) * width,
@@ -474,7 +572,7 @@ def _power_budget_figure(series: dict[str, PlotSeries]) -> Figure | None:
     small.axhline(0.0, color="k", lw=0.8)
     small.set(
         xticks=pos,
-        ylabel="share of the net joint work [1]",
+        ylabel="share of the net joint work [%]",
         title="The smaller terms, and the useful work (not a further sink)",
     )
     small.set_xticklabels(labels, fontsize=8)
@@ -570,15 +668,11 @@ def _save(figures: dict[str, Figure], out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    # Agg rasterises a line in one piece, with memory growing with its drawn length: the whole-run line of a
-    # long run (thousands of tail beats, decimated) zigzags over the full height for hundreds of megabytes.
-    # In pieces of AGG_CHUNK vertices the peak stays that of a short run (the setting is restored after).
-    with matplotlib.rc_context({"agg.path.chunksize": AGG_CHUNK}):
-        for name, fig in figures.items():
-            FigureCanvasAgg(fig)
-            path = out_dir / f"{name}.png"
-            fig.savefig(path, dpi=110)
-            paths.append(path)
+    for name, fig in figures.items():
+        FigureCanvasAgg(fig)
+        path = out_dir / f"{name}.png"
+        fig.savefig(path, dpi=110)
+        paths.append(path)
     return paths
 
 

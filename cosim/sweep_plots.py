@@ -29,6 +29,61 @@ _COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#
 _STYLES = ("-", "--", ":", "-.")
 
 
+#: Metrics that are fractions (unit 1 in results.csv and the records), drawn in per cent.
+PERCENT = (
+    "speed_error",
+    "overshoot",
+    "efficiency_printed",
+    "efficiency_positive",
+    "efficiency_mean_product_printed",
+    "efficiency_mean_product_positive",
+    "eta_tow",
+)
+#: Units of the other metrics (docs/metrics.md); those not here by their name's ending (:func:`metric_label`).
+UNITS = {
+    "mean_speed": "m/s",
+    "peak_speed": "m/s",
+    "step_from": "m/s",
+    "step_to": "m/s",
+    "mean_frequency": "Hz",
+    "mean_thrust": "N",
+    "mean_thrust_x_mean_speed": "W",
+    "theta10_offset": "rad",
+    "us_per_step": "µs",
+    "end_time": "s",
+    "settled_at": "s",
+    "steps": "1",
+    "periods_used": "1",
+}
+_SUFFIX_UNITS = (
+    ("_deg", "deg"),
+    ("_time", "s"),
+    ("_time_s", "s"),
+    ("_power", "W"),
+    ("_work", "J"),
+    ("_product", "J"),
+    ("_rms", "N.m"),
+)
+
+
+def metric_label(metric: str) -> tuple[str, float]:
+    """The axis label of a metric with its unit, and the factor from its value in results.csv to the drawn one
+    (100 for a fraction drawn in per cent)."""
+    if metric in PERCENT:
+        return f"{metric} [%] (a fraction in results.csv)", 100.0
+    unit = UNITS.get(metric)
+    if unit is None and metric.startswith("M") and metric.endswith("_amplitude"):
+        unit = "N.m"
+    elif unit is None and metric.startswith("theta") and metric.endswith("_amplitude"):
+        unit = "rad"
+    elif unit is None and metric.startswith("amplitude_ratio"):
+        unit = "1"
+    for suffix, u in _SUFFIX_UNITS if unit is None else ():
+        if metric.endswith(suffix):
+            unit = u
+    return (f"{metric} [{unit}]" if unit else metric), 1.0
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
@@ -118,7 +173,17 @@ def _axis_cells(axis) -> list[tuple]:
     return [tuple(_hashable(x) for x in v) for v in _axis_shown(axis)]
 
 
+def _sweep_name(sweep) -> str:
+    path = Path(sweep.source)
+    return path.parent.name if path.name == "spec.json" else path.stem  # the study's sweeps: by their folder
+
+
+def _axis_name(axis) -> str:
+    return " = ".join(axis.keys) if len(axis.keys) == 1 else f"{axis.keys[0]} (zip: {', '.join(axis.keys[1:])})"
+
+
 def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) -> Path:
+    label_y, scale = metric_label(metric)
     cells = _axis_cells(axis)
     xs, ticks = _positions([v[0] for v in _axis_shown(axis)])
     index = {c: j for j, c in enumerate(cells)}
@@ -133,7 +198,7 @@ def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) ->
             y = lines.setdefault(rest, np.full(len(cells), np.nan))
             j = index.get(_axis_value(r, axis))
             if j is not None:
-                y[j] = _number(r.get(metric))
+                y[j] = scale * _number(r.get(metric))
         if not lines:
             continue
         order = np.argsort(xs, kind="stable")
@@ -164,8 +229,10 @@ def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) ->
             ax.fill_between(xs[order], lo[order], hi[order], color=colour, alpha=0.15, lw=0)
     if ticks is not None:
         ax.set_xticks(xs, ticks)
-    ax.set_xlabel(" = ".join(axis.keys) if len(axis.keys) == 1 else f"{axis.keys[0]} (zip: {', '.join(axis.keys[1:])})")
-    ax.set_ylabel(metric)
+    ax.set_xlabel(_axis_name(axis))
+    ax.set_ylabel(label_y)
+    ax.set_title(f"{metric} against {axis.keys[0]}" + (f" ({_sweep_name(sweep)})" if sweep.source else ""))
+    ax.title.set_fontsize(10)
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
@@ -176,6 +243,7 @@ def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) ->
 
 
 def _heat_map(rows, metric: str, ax_a, ax_b, out_dir: Path) -> Path:
+    label_z, scale = metric_label(metric)
     ca, cb = _axis_cells(ax_a), _axis_cells(ax_b)
     ia, ib = {c: j for j, c in enumerate(ca)}, {c: j for j, c in enumerate(cb)}
     groups = _groups(rows)
@@ -189,7 +257,7 @@ def _heat_map(rows, metric: str, ax_a, ax_b, out_dir: Path) -> Path:
         for r in _select(rows, variant, segment):
             j, k = ia.get(_axis_value(r, ax_a)), ib.get(_axis_value(r, ax_b))
             if j is not None and k is not None:
-                z[k, j] = _number(r.get(metric))
+                z[k, j] = scale * _number(r.get(metric))
         grids.append((label, z))
     finite = np.concatenate([z[np.isfinite(z)] for _, z in grids]) if grids else np.empty(0)
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
@@ -201,7 +269,8 @@ def _heat_map(rows, metric: str, ax_a, ax_b, out_dir: Path) -> Path:
         ax.set_xlabel(ax_a.keys[0])
         ax.set_ylabel(ax_b.keys[0])
         ax.set_title(label, fontsize=9)
-        fig.colorbar(image, ax=ax, label=metric)
+        fig.colorbar(image, ax=ax, label=label_z)
+    fig.suptitle(f"{metric} over {ax_a.keys[0]} and {ax_b.keys[0]} (blank: no result)", fontsize=10)
     fig.tight_layout()
     path = out_dir / f"{_safe(metric)}_map.png"
     fig.savefig(path, dpi=110)
