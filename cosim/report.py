@@ -83,6 +83,14 @@ _TABLE_ROWS = (
 )
 
 
+#: The step-response rows that mean nothing when the speed never settled after the step (a Karman street swings
+#: the beat-averaged speed by +-30-45 %: an "overshoot" of 250 % is the swing), marked ``-*`` with the reason.
+_STEP_ROWS = ("rise_time", "overshoot")
+_NOT_A_STEP = (
+    "    -*: not a step response: the beat-averaged speed never stays within 5 % of the step (docs/metrics.md)"
+)
+
+
 def _fmt(fmt: str, v: Any) -> str:
     if v is None:
         return "-"
@@ -99,20 +107,33 @@ def comparison_table(summary: dict[str, Any]) -> str:
         rows.append(
             [f"segment {i + 1}: {seg['start']:g}-{seg['stop']:g} s, v_ref = {seg['v_ref']:g} m/s"] + [""] * len(names)
         )
+        marked = False
         for key, label, fmt in _TABLE_ROWS:
             vals = []
             for n in names:
                 m = summary["variants"][n].get("metrics") or {}
                 ms = m.get("segments") or []
-                vals.append(_fmt(fmt, ms[i].get(key)) if i < len(ms) else "-")
+                x = ms[i] if i < len(ms) else {}
+                if key in _STEP_ROWS and x.get(key) is not None and x.get("settling_time") is None:
+                    vals.append("-*")  # in summary.json still, with what it measures there
+                    marked = True
+                else:
+                    vals.append(_fmt(fmt, x.get(key)) if x else "-")
             rows.append(["  " + label] + vals)
+            if key == "settling_time" and marked:
+                rows.append([_NOT_A_STEP])  # a note, not a row of the columns
     rows.append(["status"] + [summary["variants"][n]["status"] for n in names])
     rows.append(["steps"] + [str(summary["variants"][n]["steps"]) for n in names])
     rows.append(["wall time [s]"] + [f"{summary['variants'][n]['wall_time_s']:.2f}" for n in names])
     rows.append(["us per macro step"] + [f"{summary['variants'][n]['us_per_step']:.1f}" for n in names])
     header = [""] + names
-    widths = [max(len(r[j]) for r in rows + [header]) for j in range(len(header))]
-    line = lambda r: "  ".join(c.ljust(widths[0]) if j == 0 else c.rjust(widths[j]) for j, c in enumerate(r))  # noqa: E731
+    widths = [max(len(r[j]) for r in rows + [header] if len(r) > 1) for j in range(len(header))]
+
+    def line(r: list[str]) -> str:
+        if len(r) == 1:  # a note: as it is
+            return r[0]
+        return "  ".join(c.ljust(widths[0]) if j == 0 else c.rjust(widths[j]) for j, c in enumerate(r))
+
     return "\n".join([line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
 
 
