@@ -35,6 +35,11 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS_DIR = REPO / "sweeps"
+#: The command's description in its --help.
+STUDY_HELP = (
+    "The paper's Section 4 reproduced: 442 sweep points and the two shipped scenarios, about 30 minutes of CPU "
+    "on two workers (--reduced: a few points, about a minute). Finished points are not run again."
+)
 #: The committed results: written only with ``--update-committed``.
 COMMITTED = REPO / "results" / "study"
 #: Where a run goes by default (relative to the current folder; ignored by git), full and reduced.
@@ -1518,7 +1523,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from .sweep import _on_signal, _Terminated
 
-    ap = argparse.ArgumentParser(prog="python -m cosim.study", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m cosim.study", description=STUDY_HELP)
     ap.add_argument(
         "--out",
         type=Path,

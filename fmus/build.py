@@ -336,7 +336,8 @@ def ensure_built(
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: build the named components (default all) when missing or stale."""
-    parser = argparse.ArgumentParser(prog="python -m fmus.build", description=__doc__.split("\n\n")[0])
+    description = __doc__.split("\n\n")[0].replace("``", "")  # the help text without the docstring's markup
+    parser = argparse.ArgumentParser(prog="python -m fmus.build", description=description)
     parser.add_argument(
         "components", nargs="*", metavar="COMPONENT", help=f"any of {', '.join(COMPONENTS)} (default: all)"
     )

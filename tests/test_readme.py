@@ -29,41 +29,83 @@ def test_the_two_commands_are_there_and_ci_runs_the_test_command():
     assert test_command in (REPO / ".ci" / "run").read_text().splitlines()
 
 
-def _runnable(command: str) -> bool:
-    return command.startswith("python -m") and (
-        "--check" in command or "--stop" in command or "fmus.build" in command or "cosim.ssp export" in command
+#: The quick form each long README command runs in, in the test (the same command, on less work).
+QUICK = (
+    ("--stop 5", "--stop 1"),
+    ("--start 12 --stop 18", "--start 0.2 --stop 0.6 --fps 5"),
+    (
+        "python -m fmus.controller.robot_table",
+        "python -m fmus.controller.robot_table --frequencies 1 2 --amplitudes 0.5 1 --duration 3 --transient 1 "
+        "--speeds 6",
+    ),
+    ("python -m cosim.gait_map", "python -m cosim.gait_map --a1 0.3144 --ratios 2 3.22 --phis -120 -90 --steps 16"),
+    ("python -m cosim.study", "python -m cosim.study --reduced"),
+)
+
+
+def _quick(command: str) -> str | None:
+    """The form the test runs a README command in, or None for those it does not run (pip, the test suite)."""
+    command = command.split("&&")[-1].strip()
+    if not command.startswith("python -m") or command.startswith("python -m pytest"):
+        return None
+    for long, short in QUICK:
+        found = command.startswith(long) if long.startswith("python") else f" {long}" in command
+        if found and short not in command:
+            command = command.replace(long, short, 1)
+    if command.startswith("python -m cosim.master") and "--stop" not in command and "--check" not in command:
+        scenario = Path(shlex.split(command)[3]).stem  # a whole run: its first second, where the whole run goes
+        command += f" --stop 1 --out results/{scenario}"
+    return command
+
+
+def _copy_tracked_files(dest: Path) -> None:
+    """A fresh copy of the repository as a clone has it: the tracked files (as they are now), in a new git
+    repository with one commit, so that what a command writes shows in ``git status``."""
+    names = (
+        subprocess.run(["git", "-C", str(REPO), "ls-files", "-z"], capture_output=True, check=True)
+        .stdout.decode()
+        .split("\0")
     )
+    for name in filter(None, names):
+        if (REPO / name).is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / name, dest / name)
+    git = ["git", "-C", str(dest), "-c", "user.name=t", "-c", "user.email=t@t"]
+    for args in (["init", "-q"], ["add", "-A"], ["commit", "-q", "-m", "copy"]):
+        subprocess.run(git + args, check=True, capture_output=True)
 
 
 @pytest.mark.fmu
 @pytest.mark.slow
-@pytest.mark.parametrize("command", [c for c in _console_lines() if _runnable(c)])
-def test_readme_command_runs(command, tmp_path, fmu_dir):
-    # run where a user would, with the scenarios beside it; FMUs go to the test session's folder
-    for scenario in ("steady.json", "karman.json"):
-        shutil.copy(REPO / scenario, tmp_path / scenario)
-    env = {**os.environ, "ROBOFISH_FMU_DIR": str(fmu_dir / "readme")}
-
-    def run(command: str) -> subprocess.CompletedProcess:
+def test_every_readme_command_runs_in_a_fresh_copy_and_leaves_git_status_clean(tmp_path, fmu_dir):
+    commands = list(dict.fromkeys(q for q in map(_quick, _console_lines()) if q))
+    assert len(commands) >= 12, commands
+    clone = tmp_path / "clone"
+    _copy_tracked_files(clone)
+    # the FMUs are those of the test session (the copy's sources are the same: no rebuild)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["ROBOFISH_FMU_DIR"] = str(fmu_dir)
+    for command in commands:
         argv = [sys.executable if a == "python" else a for a in shlex.split(command)]
-        done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        done = subprocess.run(argv, cwd=clone, env=env, capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, f"{command}\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
-        return done
+        assert "Traceback" not in done.stderr, f"{command}\n{done.stderr[-2000:]}"
+        status = subprocess.run(["git", "-C", str(clone), "status", "--porcelain"], capture_output=True, text=True)
+        assert status.stdout == "", f"{command} changed the tracked tree:\n{status.stdout}"
+    results = clone / "results"
+    # a shortened or one-variant run in a folder of its own, named by what was run
+    assert (results / "steady_VMM_to1s" / "VMM.csv").is_file() and (results / "steady" / "PM.csv").is_file()
+    assert (results / "karman" / "VMM_animation.gif").is_file()
+    assert (results / "study_reduced" / "tables.md").is_file()
+    assert not list(results.rglob("*.log")), "no empty log files beside the CSVs"
 
-    args = shlex.split(command)
-    archive = next((a for i, a in enumerate(args) if a.endswith(".ssp") and args[i - 1] != "-m"), None)
-    if archive and "cosim.ssp export" not in command:  # the archive the README's export command writes
-        run(next(c for c in _console_lines() if "cosim.ssp export" in c and f" {archive}" in c))
-    if "cosim.animate" in command:  # the recorded run it draws, up to the command's --stop
-        run(f"python -m cosim.master karman.json --variant VMM --stop {args[args.index('--stop') + 1]}")
-    done = run(command)
-    if "cosim.animate" in command:
-        assert (tmp_path / "results" / "karman" / "VMM.gif").is_file()
-    elif "--stop" in command and archive:
-        assert (tmp_path / "results" / Path(archive).stem / "PM.csv").is_file()
-        assert "mean speed [m/s]" in done.stdout
-    elif "--stop" in command:
-        assert (tmp_path / "results" / "steady" / "VMM.csv").is_file()
-        assert "mean speed [m/s]" in done.stdout
-    if "cosim.ssp export" in command:
-        assert (tmp_path / archive).is_file()
+
+@pytest.mark.parametrize(
+    "module",
+    sorted({shlex.split(q)[2] for q in map(_quick, _console_lines()) if q}),
+)
+def test_help_texts_have_no_markup(module):
+    done = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 0, done.stderr
+    for mark in ("``", ":func:", ":mod:", ":class:", ":data:", ":meth:"):
+        assert mark not in done.stdout, f"python -m {module} --help shows {mark!r}"

@@ -71,7 +71,7 @@ def write(path: Path, table: Table) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args(argv)
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("``", "")).parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         for scenario in SCENARIOS:
             folder = GOLDEN / Path(scenario).stem
