@@ -991,7 +991,9 @@ def warn_stale(out: Path, stream=None) -> int:
         print(
             f"study: warning: {out} holds results of other code than this checkout's (stale): {n} points of "
             f"{len(stale)} sweeps" + (f" and the {', '.join(scen)} scenario runs" if scen else "") + "; the tables "
-            "below are theirs. Rerun the study to update them (python -m cosim.study, about 30 min of CPU)",
+            "below are theirs. Rerun the study to update them (python -m cosim.study"
+            + (" --update-committed" if out.resolve() == COMMITTED.resolve() else f" --out {out}")
+            + ", about 30 min of CPU)",
             file=stream,
         )
     return len(stale) + len(scen)

@@ -87,6 +87,13 @@ def street(tables: dict, out: Path) -> Path | None:
                 label=variant,
             )
         ax.axvline(-0.15, color="0.6", lw=0.8, ls=":")
+        # ticks at the positions run (PM and VMM drawn 1 mm either side), and at least the shipped +-2 cm in view,
+        # so that a single position (a reduced run) does not spread over an axis of 0.1 mm ticks
+        ticks = sorted(set(y)) or [-0.15]
+        ax.set_xticks(ticks, [f"{t:.2f}" for t in ticks], rotation=45 if len(ticks) > 5 else 0)
+        ax.set_xlim(min(ticks + [-0.17]) - 0.01, max(ticks + [-0.13]) + 0.01)
+        if not rows:
+            ax.text(0.5, 0.5, f"no runs at {v} m/s", transform=ax.transAxes, ha="center", va="center")
         ax.set_xlabel("street centreline y_centre [m] (karman.json: -0.15)")
         ax.set_ylabel("P+ at the set speed [W]")
         ax.set_title(f"v* = {v} m/s, Table 2's gains; bars: spread over 4 street phases", fontsize=9)

@@ -68,9 +68,9 @@ _SUFFIX_UNITS = (
 
 def metric_label(metric: str) -> tuple[str, float]:
     """The axis label of a metric with its unit, and the factor from its value in results.csv to the drawn one
-    (100 for a fraction drawn in per cent)."""
+    (100 for a fraction drawn in per cent, which the figure's title says)."""
     if metric in PERCENT:
-        return f"{metric} [%] (a fraction in results.csv)", 100.0
+        return f"{metric} [%]", 100.0
     unit = UNITS.get(metric)
     if unit is None and metric.startswith("M") and metric.endswith("_amplitude"):
         unit = "N.m"
@@ -178,8 +178,36 @@ def _sweep_name(sweep) -> str:
     return path.parent.name if path.name == "spec.json" else path.stem  # the study's sweeps: by their folder
 
 
+def axis_unit(key: str) -> str | None:
+    """The unit of an axis key ``<component>.<variable>`` of our components (their parameter and input tables),
+    None if unknown (another component, a text value, ``scenario``)."""
+    import dataclasses
+
+    from fmus import COMPONENTS
+
+    comp, _, var = key.partition(".")
+    if comp not in COMPONENTS:
+        return None
+    try:
+        from .scenario import our_model_class
+
+        model = our_model_class(comp)
+    except Exception:  # noqa: BLE001 - a label only
+        return None
+    for f in dataclasses.fields(model.Parameters):
+        if f.name == var:
+            return f.metadata.get("unit") or None
+    return next((port.unit or None for port in model.INPUTS if port.name == var), None)
+
+
+def _key_label(key: str) -> str:
+    unit = axis_unit(key)
+    return f"{key} [{unit}]" if unit else key
+
+
 def _axis_name(axis) -> str:
-    return " = ".join(axis.keys) if len(axis.keys) == 1 else f"{axis.keys[0]} (zip: {', '.join(axis.keys[1:])})"
+    first = _key_label(axis.keys[0])
+    return first if len(axis.keys) == 1 else f"{first} (zip: {', '.join(axis.keys[1:])})"
 
 
 def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) -> Path:
@@ -231,7 +259,11 @@ def _line_figure(sweep, rows, metric: str, axis, others: list, out_dir: Path) ->
         ax.set_xticks(xs, ticks)
     ax.set_xlabel(_axis_name(axis))
     ax.set_ylabel(label_y)
-    ax.set_title(f"{metric} against {axis.keys[0]}" + (f" ({_sweep_name(sweep)})" if sweep.source else ""))
+    ax.set_title(
+        f"{metric} against {axis.keys[0]}"
+        + (f" ({_sweep_name(sweep)})" if sweep.source else "")
+        + ("\nin per cent (a fraction in results.csv)" if scale == 100.0 else "")
+    )
     ax.title.set_fontsize(10)
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
@@ -249,7 +281,7 @@ def _heat_map(rows, metric: str, ax_a, ax_b, out_dir: Path) -> Path:
     groups = _groups(rows)
     ncol = min(len(groups), 3)
     nrow = math.ceil(len(groups) / ncol)
-    fig = Figure(figsize=(4.2 * ncol, 3.6 * nrow))
+    fig = Figure(figsize=(4.4 * ncol, 3.6 * nrow + 0.6), layout="constrained")
     FigureCanvasAgg(fig)
     grids = []
     for variant, segment, label in groups:
@@ -266,12 +298,15 @@ def _heat_map(rows, metric: str, ax_a, ax_b, out_dir: Path) -> Path:
         image = ax.imshow(np.ma.masked_invalid(z), origin="lower", aspect="auto", vmin=vmin, vmax=vmax, cmap="viridis")
         ax.set_xticks(np.arange(len(ca)), [_label(v[0]) for v in _axis_shown(ax_a)], fontsize=7, rotation=45)
         ax.set_yticks(np.arange(len(cb)), [_label(v[0]) for v in _axis_shown(ax_b)], fontsize=7)
-        ax.set_xlabel(ax_a.keys[0])
-        ax.set_ylabel(ax_b.keys[0])
+        ax.set_xlabel(_key_label(ax_a.keys[0]))
+        ax.set_ylabel(_key_label(ax_b.keys[0]))
         ax.set_title(label, fontsize=9)
         fig.colorbar(image, ax=ax, label=label_z)
-    fig.suptitle(f"{metric} over {ax_a.keys[0]} and {ax_b.keys[0]} (blank: no result)", fontsize=10)
-    fig.tight_layout()
+    fig.suptitle(
+        f"{metric} over {ax_a.keys[0]}\nand {ax_b.keys[0]} (blank: no result)"
+        + ("\nin per cent (a fraction in results.csv)" if scale == 100.0 else ""),
+        fontsize=9,
+    )
     path = out_dir / f"{_safe(metric)}_map.png"
     fig.savefig(path, dpi=110)
     return path

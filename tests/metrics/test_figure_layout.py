@@ -129,3 +129,27 @@ def test_the_run_figures_keep_their_text_inside_and_apart(steady_figures, name):
 def test_efficiencies_and_shares_are_drawn_in_per_cent(steady_figures):
     labels = [ax.get_ylabel() for n in ("efficiency", "power_budget") for ax in steady_figures[n].axes]
     assert labels and all("[%]" in label for label in labels if label), labels
+
+
+def test_sweep_figures_have_titles_units_and_room_for_their_text(tmp_path, monkeypatch):
+    from cosim.study import read_results
+    from cosim.sweep import load_sweep
+    from cosim.sweep_plots import plot_sweep
+
+    made = []
+    save = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: (made.append(self), save(self, *a, **k))[1])
+    for name in ("study_K1", "street_tuned_pm"):  # lines over three axes; heat maps over two
+        folder = REPO / "results" / "study" / name
+        spec = load_sweep(folder / "spec.json")
+        spec.metrics = ["efficiency_positive", "positive_joint_power", "mean_speed", "phase_lag_joint1_deg"]
+        plot_sweep(spec, read_results(folder / "results.csv"), tmp_path)
+    assert len(made) >= 10
+    for fig in made:
+        titles = [fig._suptitle.get_text() if fig._suptitle else ""] + [ax.get_title() for ax in fig.axes]
+        assert any(titles), "a sweep figure without a title"
+        labels = [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel()]
+        assert labels and all("[" in label for label in labels), labels  # every quantity with its unit
+        if any("efficiency_positive" in label for label in labels):
+            assert all("[%]" in label for label in labels if "efficiency" in label)
+        assert layout_problems(fig) == []
