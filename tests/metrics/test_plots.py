@@ -99,10 +99,28 @@ def test_coinciding_variants_stay_visible_and_their_difference_is_drawn():
         (line,) = diff[0].get_lines()[:1]
         d = line.get_xydata()[:, 1]
         d = d[np.isfinite(d)]  # the beat-averaged speed is undefined in the record's last half period
-        assert d.size > 100 and np.all(d == 0.0), "identical runs"
+        # the speed: beat-averaged, at every drawn sample; the torque: per tail beat (24 whole beats in 12 s)
+        assert d.size > (100 if name == "speed" else 20) and np.all(d == 0.0), "identical runs"
     # a single variant: no difference panel
     single = build_figures({"PM": variant(1.0, 0.6)}, SEGMENTS)
     assert not any("VMM - PM" in ax.get_ylabel() for ax in single["speed"].axes)
+
+
+def test_the_difference_panel_compares_beats_not_a_drifting_phase():
+    # the same torque amplitude and mean, at 2.2 against 2.25 Hz: the phases drift apart by a tenth of a beat per
+    # second, so the instantaneous difference reaches the full swing; per beat there is no difference
+    pm, vmm = variant(1.0, 0.6), variant(1.0, 0.6)
+    t = vmm["time"]
+    ph = 2 * np.pi * 2.25 * t
+    vmm.update({"controller.phase": ph, "controller.frequency": np.full(t.size, 2.25)})
+    vmm["plant.torque2"] = 0.7 * np.sin(ph - 1.0)
+    pm["plant.torque2"] = 0.7 * np.sin(pm["controller.phase"] - 1.0)
+    assert np.max(np.abs(vmm["plant.torque2"] - pm["plant.torque2"])) > 1.0  # what the old panel drew
+    fig = build_figures({"PM": pm, "VMM": vmm}, SEGMENTS)["M2"]
+    (dax,) = [ax for ax in fig.axes if "VMM - PM" in ax.get_ylabel()]
+    for line in dax.get_lines()[:2]:  # amplitude, mean
+        d = line.get_xydata()[:, 1]
+        assert np.nanmax(np.abs(d)) < 0.01, line.get_label()  # the sampling of the peaks within a beat, 2 ms
 
 
 def test_spindle_figure_leaves_out_variants_whose_stiffness_never_changes():
@@ -137,7 +155,7 @@ def test_gait_table_figure_draws_the_robot_table_file():
     np.testing.assert_allclose(pts.get_xydata()[:, 1], [2.2, 2.4], rtol=1e-9)
 
 
-def test_power_budget_figure_stacks_the_metrics_shares_to_one():
+def test_power_budget_figure_stacks_the_metrics_shares_to_100_per_cent():
     # constant powers that close the balance W + flow = losses (+ no change of kinetic energy): the joints put in
     # 14 W, the flow 0.5 W; the tail plate dissipates 11 W, the body plate 1.5 W, the head 2 W
     table = variant(1.0, 0.6)
@@ -164,8 +182,9 @@ def test_power_budget_figure_stacks_the_metrics_shares_to_one():
     assert len(by_x) == 2  # one bar per segment
     for heights in by_x.values():
         # tail, body, head, kinetic energy, flow (negative: the water gives energy)
-        np.testing.assert_allclose(heights, [11 / 14, 1.5 / 14, 2 / 14, 0.0, -0.5 / 14], atol=1e-12)
-        assert sum(heights) == pytest.approx(1.0, abs=1e-12)
+        shares = [100 * x for x in (11 / 14, 1.5 / 14, 2 / 14, 0.0, -0.5 / 14)]  # drawn in per cent
+        np.testing.assert_allclose(heights, shares, atol=1e-10)
+        assert sum(heights) == pytest.approx(100.0, abs=1e-10)
     # the useful work is drawn apart (hatched), at its share of the net joint work
     useful = [b.get_height() for b in small.patches if b.get_hatch()]
-    np.testing.assert_allclose(useful, [0.7 / 14] * 2, atol=1e-12)
+    np.testing.assert_allclose(useful, [100 * 0.7 / 14] * 2, atol=1e-10)
