@@ -112,6 +112,11 @@ def _rows(path: Path) -> dict[tuple[str, ...], dict[str, str]]:
 
 @pytest.mark.slow
 def test_reduced_run_reproduces_the_committed_points(tmp_path):
+    stale = study.stale_sweeps(RESULTS)
+    assert not stale, (
+        f"results/study holds points of other code than this checkout's ({sum(a for a, _ in stale.values())} in "
+        f"{len(stale)} sweeps): rerun python -m cosim.study --update-committed (about 30 min of CPU)"
+    )
     assert study.main(["--reduced", "--serial", "--no-reuse", "--out", str(tmp_path)]) == 0
     assert "<!-- table: verdict -->" in (tmp_path / "tables.md").read_text()
     compared = 0
