@@ -103,7 +103,8 @@ def load_run(csv_path: str | Path, scenario_path: str | Path | None = None) -> R
             entry = (summary.get("variants") or {}).get(csv_path.stem) or {}
             variant = entry.get("overrides") or {}
             named = Path(summary.get("scenario", ""))
-            for candidate in (named, csv_path.parent / named.name, Path.cwd() / named.name):
+            # as recorded (relative to the output folder), as given, beside the CSV, here
+            for candidate in (csv_path.parent / named, named, csv_path.parent / named.name, Path.cwd() / named.name):
                 if str(named) and candidate.is_file():
                     scenario_path = candidate
                     break

@@ -236,6 +236,30 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def portable(path: str | Path, out_dir: Path) -> str:
+    """A path as a run's output folder records it: relative to that folder (``../../steady.json``,
+    ``../../build/fmus/FishPlant.fmu``), or the file's name alone when the two share no folder but the root (an
+    FMU folder elsewhere, e.g. ``$ROBOFISH_FMU_DIR``): nothing written names the machine's folders."""
+    target, folder = Path(path).resolve(), Path(out_dir).resolve()
+    common = Path(os.path.commonpath([target, folder]))
+    if common == Path(common.anchor):
+        return target.name
+    return os.path.relpath(target, folder).replace(os.sep, "/")
+
+
+def shareable(summary: dict[str, Any], out_dir: Path) -> dict[str, Any]:
+    """``summary`` with its scenario and FMU paths made :func:`portable` (in place; returned)."""
+    if isinstance(summary.get("scenario"), str):
+        summary["scenario"] = portable(summary["scenario"], out_dir)
+    prov = summary.get("provenance") or {}
+    if isinstance((prov.get("scenario") or {}).get("path"), str):
+        prov["scenario"]["path"] = portable(prov["scenario"]["path"], out_dir)
+    for entry in (prov.get("components") or {}).values():
+        if isinstance(entry, dict) and isinstance(entry.get("fmu"), str):
+            entry["fmu"] = portable(entry["fmu"], out_dir)
+    return summary
+
+
 def provenance(scenario_path: Path, interfaces: dict[str, Any], data: dict | None = None) -> dict[str, Any]:
     """What a run was made from, for ``summary.json``.
 

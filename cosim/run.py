@@ -138,6 +138,7 @@ def run_scenario(
         "host": {"python": platform.python_version(), "machine": platform.machine()},
         "provenance": provenance(scn.path, interfaces, data),
     }
+    report.shareable(summary, out_dir)  # paths relative to the output folder: no machine's folders in it
     outcome = Outcome(scn, out_dir, summary)
     all_segments: list[dict] = []
     rows: dict[str, int] = {}  # rows written per variant

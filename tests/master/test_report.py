@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cosim import report
 from cosim.report import SCHEMA_VERSION, git_commit, jsonable, write_json
 from cosim.run import run_scenario
 
@@ -43,7 +44,7 @@ def test_provenance_names_the_scenario_file_the_package_and_the_libraries(tmp_pa
     p = s["provenance"]
     path = tmp_path / "s.json"
     assert p["scenario"] == {
-        "path": str(path),
+        "path": "../s.json",  # relative to the output folder: no absolute path of the machine
         "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "content": "file",
     }
@@ -84,7 +85,7 @@ def test_provenance_gives_each_fmu_the_sha256_of_its_file(tmp_path, gain_fmu):
     data = dict(SCENARIO, components={"c": {"model": CLOCK}, "g": {"fmu": str(gain_fmu)}})
     s = _summary(tmp_path, data)
     assert s["provenance"]["components"]["g"] == {
-        "fmu": str(gain_fmu),
+        "fmu": report.portable(gain_fmu, tmp_path / "o"),  # relative, or the name alone: no machine's folders
         "sha256": hashlib.sha256(Path(gain_fmu).read_bytes()).hexdigest(),
     }
 
