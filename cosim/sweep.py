@@ -947,7 +947,9 @@ def run_sweep(
 def _shown(scenario: Path, out_dir: Path) -> str:
     """The scenario's path as the output folder's files record it: relative to that folder, so the results name
     no machine's folders and stay true when the tree is moved or cloned."""
-    return os.path.relpath(Path(scenario).resolve(), Path(out_dir).resolve())
+    from .report import portable
+
+    return portable(scenario, out_dir)
 
 
 def _code_record(code: dict, git: dict | None) -> dict:
