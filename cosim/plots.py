@@ -38,7 +38,7 @@ from .streamed import Columns
 #: At most this many points per drawn line of a whole run.
 MAX_POINTS = 6000
 #: Vertices per piece of a drawn line (see :func:`_line`).
-LINE_PIECE = 1000
+LINE_PIECE = 200
 #: Periods shown in each segment's zoom window.
 ZOOM_PERIODS = 3
 _COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray")
