@@ -35,16 +35,22 @@ rule on the remaining 2x2), integrated by classical fourth-order Runge-Kutta in 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..common.component import MAX_SUBSTEPS, Component, Port, check_declared_ranges, parameter
+from . import reactive
 
 ACTUATIONS = ("muscle", "torque")
+HYDRODYNAMICS = ("drag", "reactive")
+HEAD_MOTIONS = ("rail", "free")
 
 _L1, _L2, _M1, _M2 = 0.24, 0.16, 0.4, 0.5  # Table 1 / Section 2.1 values, for the uniform-rod inertias
+# The head as an ellipsoid of Table 1's cross-section A0 = pi (0.127/2)(0.3/2), 0.2 m long, ending at joint 1
+_HEAD_A, _HEAD_B, _M0 = 0.1, 0.0635, 0.8  # semi-axes along the head and across it [m], m0 [kg]
 
 
 @dataclass(frozen=True)
@@ -109,10 +115,100 @@ class FishPlantParameters:
         min_exclusive=True,
     )
 
+    # -- reactive hydrodynamics and the free head (docs/plant.md, "Reactive plant") --------------------------
+    hydrodynamics: str = parameter(
+        "drag",
+        "",
+        "Water forces: 'drag' (the paper's quasi-steady drag on the plates and the head) or 'reactive' (plus the "
+        "added mass of head, body and tail and Lighthill's trailing-edge force).",
+    )
+    head_motion: str = parameter(
+        "rail",
+        "",
+        "Head: 'rail' (only x free, as in the paper) or 'free' (x, y and yaw psi in the horizontal plane).",
+    )
+    Lc0: float = parameter(
+        _HEAD_A,
+        "m",
+        "Joint 1 to the head's centre of mass, ahead along the head axis (ellipsoid ending at joint 1).",
+        min=0.0,
+    )
+    J0: float = parameter(
+        _M0 * (_HEAD_A**2 + _HEAD_B**2) / 5,
+        "kg.m2",
+        "Head yaw inertia about its centre of mass (uniform ellipsoid m0 (a^2 + b^2)/5, a = 0.1 m, b = 0.0635 m).",
+        min=0.0,
+    )
+    added_mass_head_axial: float = parameter(
+        1.77, "kg", "Head added mass along its axis (Lamb's ellipsoid 0.2 x 0.127 x 0.3 m; 'reactive').", min=0.0
+    )
+    added_mass_head_lateral: float = parameter(
+        4.17, "kg", "Head added mass across its axis (the same ellipsoid; 'reactive').", min=0.0
+    )
+    added_inertia_head: float = parameter(
+        0.00187, "kg.m2", "Head added yaw inertia (the same ellipsoid; 'reactive').", min=0.0
+    )
+    added_mass_body: float = parameter(
+        5.33,
+        "kg",
+        "Body plate added mass normal to it, centred at P1 (elliptic disc of the plate's area and aspect; 'reactive').",
+        min=0.0,
+    )
+    added_inertia_body: float = parameter(
+        0.0135, "kg.m2", "Body plate added yaw inertia about P1 (the same disc; 'reactive').", min=0.0
+    )
+    added_mass_tail: float = parameter(
+        4.94,
+        "kg",
+        "Tail plate added mass normal to it, centred at P2 (elliptic disc of the plate's area and aspect; 'reactive').",
+        min=0.0,
+    )
+    added_inertia_tail: float = parameter(
+        0.00464, "kg.m2", "Tail plate added yaw inertia about P2 (the same disc; 'reactive').", min=0.0
+    )
+    beta_te: float = parameter(
+        0.4,
+        "1",
+        "Trailing-edge added mass over strip theory's rho pi (h_te/2)^2 (the tail's 3-D over strip added mass, "
+        "4.94 / 12.3 kg; 'reactive').",
+        min=0.0,
+    )
+    h_te: float = parameter(
+        0.05 / _L2, "m", "Trailing-edge height (the tail plate's A2 / L2 with the defaults; 'reactive').", min=0.0
+    )
+    C_head_lateral: float = parameter(
+        0.9, "1", "Head lateral drag coefficient (the paper's C0 of the same head; 'free' head only).", min=0.0
+    )
+    A_head_lateral: float = parameter(
+        math.pi * _HEAD_A * 0.15,
+        "m2",
+        "Head lateral projected area (the ellipsoid's side, pi 0.1 x 0.15 m; 'free' head only).",
+        min=0.0,
+    )
+    y_0: float = parameter(0.0, "m", "Initial y of joint 1 (world frame; 'free' head only).")
+    psi_0: float = parameter(
+        0.0, "rad", "Initial heading of the head; also the swimming direction speed and thrust project on ('free')."
+    )
+    vy_0: float = parameter(
+        0.0, "m/s", "Initial velocity of joint 1 across the swimming direction, to the left ('free' head only)."
+    )
+    yaw_rate_0: float = parameter(0.0, "rad/s", "Initial d(psi)/dt ('free' head only).")
+
     def __post_init__(self) -> None:
         check_declared_ranges(self)
         if self.actuation not in ACTUATIONS:
             raise ValueError(f"actuation: expected one of {', '.join(ACTUATIONS)}, got {self.actuation!r}")
+        if self.hydrodynamics not in HYDRODYNAMICS:
+            raise ValueError(f"hydrodynamics: expected one of {', '.join(HYDRODYNAMICS)}, got {self.hydrodynamics!r}")
+        if self.head_motion not in HEAD_MOTIONS:
+            raise ValueError(f"head_motion: expected one of {', '.join(HEAD_MOTIONS)}, got {self.head_motion!r}")
+        if self.head_motion == "rail":
+            for name in ("y_0", "psi_0", "vy_0", "yaw_rate_0"):
+                if getattr(self, name) != 0.0:
+                    raise ValueError(
+                        f"{name}: expected 0 with head_motion 'rail' (the head moves along x only), "
+                        f"got {getattr(self, name)}"
+                    )
         for name, link, length in (
             ("Lc1", "L1", self.L1),
             ("Ld1", "L1", self.L1),
@@ -154,6 +250,16 @@ def _muscle_ports(j: int, angle: str) -> tuple[Port, ...]:
 
 
 _MUSCLE_INPUTS = (*_muscle_ports(1, "theta10"), *_muscle_ports(2, "theta21"))
+_ACCELERATION_INPUTS = tuple(
+    Port(
+        f"a{axis}{i}",
+        "m/s2",
+        f"Water acceleration {axis} at the {where} (world frame; 'reactive' only: the added mass's Morison term).",
+    )
+    for i, where in enumerate(("head point P0", "body pressure point P1", "tail pressure point P2"))
+    for axis in ("x", "y")
+)
+_N_COMMAND_END = 20  # the acceleration inputs follow the base and muscle inputs
 _N_BASE_INPUTS = 8  # M1, M2 and the six flow velocities come first
 _TORQUE1_INPUTS = ("M1", "k1", "theta10_rest")  # what the torques depend on at the start of a step
 _TORQUE2_INPUTS = ("M2", "k2", "theta21_rest")
@@ -181,6 +287,7 @@ class FishPlantModel(Component):
         Port("u2", "m/s", "Water velocity x at the tail pressure point P2 (world frame)."),
         Port("v2", "m/s", "Water velocity y at the tail pressure point P2 (world frame)."),
         *_MUSCLE_INPUTS,
+        *_ACCELERATION_INPUTS,
     )
     OUTPUTS = (
         Port("x", "m", "Head position (joint 1) along the swimming axis (world frame).", depends_on=()),
@@ -271,7 +378,37 @@ class FishPlantModel(Component):
             "flow_work",
             "J",
             "Work of the moving water on the fish, int F.u_flow dt (zero in still water): hydro_power integrates to "
-            "it less the three losses.",
+            "it less the losses (and, 'reactive', the change of water_kinetic_energy).",
+            depends_on=(),
+        ),
+        Port("y", "m", "Joint 1 (head point P0), y (world frame; 0 on the rail).", depends_on=()),
+        Port(
+            "psi",
+            "rad",
+            "Heading of the head's forward axis from world +x (0 on the rail; not wrapped).",
+            depends_on=(),
+        ),
+        Port("vx", "m/s", "Velocity of joint 1, x (world frame).", depends_on=()),
+        Port("vy", "m/s", "Velocity of joint 1, y (world frame; 0 on the rail).", depends_on=()),
+        Port("yaw_rate", "rad/s", "d(psi)/dt (0 on the rail).", depends_on=()),
+        Port(
+            "water_kinetic_energy",
+            "J",
+            "Kinetic energy of the added masses, 1/2 sum mt (w.t)^2 + mn (w.n)^2 + Ia Omega^2 (w relative to the water "
+            "held over the last step; 0 with 'drag').",
+            depends_on=(),
+        ),
+        Port(
+            "wake_loss",
+            "J",
+            "Energy shed into the wake at the trailing edge, int 1/2 m_te w^2 u dt (0 with 'drag').",
+            depends_on=(),
+        ),
+        Port(
+            "head_lateral_loss",
+            "J",
+            "Energy dissipated by the head's lateral drag, int 1/2 rho C_head_lateral A_head_lateral |w.n0|^3 dt "
+            "(0 on the rail).",
             depends_on=(),
         ),
     )
@@ -293,6 +430,28 @@ class FishPlantModel(Component):
         self._k2 = 0.5 * p.rho * p.C2 * p.A2
         self._muscle = p.actuation == "muscle"
         self._rhs = _make_rhs(self)
+        #: Any other combination than drag + rail runs the general path (fmus.plant.reactive); drag + rail keeps the
+        #: paper's unrolled integrator above, bit for bit.
+        self._general = p.hydrodynamics != "drag" or p.head_motion != "rail"
+        if self._general:
+            self._free = p.head_motion == "free"
+            self._rc = reactive.ReactiveConstants(p)
+            if p.hydrodynamics == "drag":  # the general path with the water's reactive terms off
+                self._rc = reactive.ReactiveConstants(
+                    dataclasses.replace(
+                        p,
+                        added_mass_head_axial=0.0,
+                        added_mass_head_lateral=0.0,
+                        added_inertia_head=0.0,
+                        added_mass_body=0.0,
+                        added_inertia_body=0.0,
+                        added_mass_tail=0.0,
+                        added_inertia_tail=0.0,
+                        beta_te=0.0,
+                    )
+                )
+            self._direction = (math.cos(p.psi_0), math.sin(p.psi_0))
+            self._grhs = reactive.make_rhs(self._rc, self._free, self._direction)
 
     # -- state ----------------------------------------------------------------------------------------
     def initialize(self, t0: float, u: np.ndarray) -> None:
@@ -304,14 +463,51 @@ class FishPlantModel(Component):
         self._torque = (0.0, 0.0)  # at the end of the last step
         self._stepped = False
         self.t = float(t0)
+        if self._general:
+            dx, dy = self._direction
+            # world frame: (x, y, psi, theta10, theta21) and their rates; speed_0 along, vy_0 across the direction
+            self._s = (
+                p.x_0,
+                p.y_0,
+                p.psi_0,
+                p.theta10_0,
+                p.theta21_0,
+                p.speed_0 * dx - p.vy_0 * dy,
+                p.speed_0 * dy + p.vy_0 * dx,
+                p.yaw_rate_0,
+                p.omega10_0,
+                p.omega21_0,
+            )
+            self._w = (0.0,) * 11  # as above, then the wake and the head's lateral drag losses [J]
+            uu = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
+            self._flow = tuple(uu[2:_N_BASE_INPUTS])  # the water's velocity the water's energy is relative to
+
+    def generalized_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, qdot)`` in the world convention ``q = (x, y, psi, theta10, theta21)`` of :mod:`.reactive`
+        [m, m, rad, rad, rad] and their rates, whatever the mode (on the rail y = psi = 0)."""
+        if self._general:
+            return np.array(self._s[:5]), np.array(self._s[5:])
+        th1, th2, x, om1, om2, xd = self._s
+        return np.array([-x, 0.0, 0.0, th1, th2]), np.array([-xd, 0.0, 0.0, om1, om2])
 
     def get_state(self) -> tuple:
-        """``(t, theta10, theta21, X0, omega10, omega21, X0dot, energy integrals, end-of-step torques, their
-        whether a step was taken)`` (paper frame)."""
+        """``(t, state, energy integrals, end-of-step torques, whether a step was taken)``; the state is
+        ``(theta10, theta21, X0, omega10, omega21, X0dot)`` (paper frame) on the drag + rail path, else
+        ``(x, y, psi, theta10, theta21)`` and their rates (world frame) and then the water's velocity the water's
+        energy is relative to."""
+        if self._general:
+            return (self.t, self._s, self._w, self._torque, self._stepped, self._flow)
         return (self.t, *self._s, self._w, self._torque, self._stepped)
 
     def set_state(self, state: tuple) -> None:
         self.t = float(state[0])
+        if self._general:
+            self._s = tuple(float(v) for v in state[1])
+            self._w = tuple(float(v) for v in state[2])
+            self._torque = (float(state[3][0]), float(state[3][1]))
+            self._stepped = bool(state[4])
+            self._flow = tuple(float(v) for v in state[5])
+            return
         self._s = tuple(float(v) for v in state[1:7])
         self._w = tuple(float(v) for v in state[7])
         self._torque = (float(state[8][0]), float(state[8][1]))
@@ -404,6 +600,9 @@ class FishPlantModel(Component):
         problem = self.step_problem(h)
         if problem:
             raise ValueError(problem)
+        if self._general:
+            self._step_general(t, h, u)
+            return
         n = max(1, math.ceil(h / self.params.max_substep - 1e-9))
         dt = h / n
         half = 0.5 * dt
@@ -524,6 +723,8 @@ class FishPlantModel(Component):
         The joint torques (and powers) are those at the end of the last step, from the command held over it;
         before the first step, those of the command ``u`` at its start.
         """
+        if self._general:
+            return self._outputs_general(u)
         uu = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
         _, _, u0, _, u1, v1, u2, v2 = uu[:_N_BASE_INPUTS]
         M1, M2 = self._torque if self._stepped else self.joint_torques(uu)
@@ -587,6 +788,165 @@ class FishPlantModel(Component):
                 db,
                 dtl,
                 wf,
+                0.0,  # y, psi: the rail
+                0.0,
+                -xd,  # vx
+                0.0,
+                0.0,
+                0.0,  # no added mass, no trailing-edge force, no lateral head drag
+                0.0,
+                0.0,
+            ]
+        )
+
+    # -- the general path: reactive hydrodynamics and/or the free head (fmus.plant.reactive) -----------------
+    def _step_general(self, t: float, h: float, u) -> None:
+        """RK4 of the world-frame state ``(q, qdot)`` and the eleven energy integrals; the same substeps and
+        the same muscle holds as the drag + rail path."""
+        p = self.params
+        n = max(1, math.ceil(h / p.max_substep - 1e-9))
+        dt = h / n
+        half = 0.5 * dt
+        uu = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
+        M1, M2 = uu[0], uu[1]
+        flow = tuple(uu[2:_N_BASE_INPUTS])
+        acc_flow = tuple(uu[_N_COMMAND_END : _N_COMMAND_END + 6])
+        muscle = self._muscle
+        if muscle:
+            cmd1 = uu[_N_BASE_INPUTS : _N_BASE_INPUTS + 6]
+            cmd2 = uu[_N_BASE_INPUTS + 6 : _N_BASE_INPUTS + 12]
+        rhs = self._grhs
+        g = list(self._s)
+        w = list(self._w)
+        if flow != self._flow:
+            # the water's velocity changed between steps: so did the water's energy relative to the fish, by the
+            # flow's work (the energy balance closes over the steps)
+            w[5] += self._water_energy(g, flow) - self._water_energy(g, self._flow)
+            self._flow = flow
+
+        def stage(s, tau):
+            if muscle:
+                m1 = _muscle(cmd1, tau, s[3])
+                m2 = _muscle(cmd2, tau, s[4])
+            else:
+                m1, m2 = M1, M2
+            acc, pw = rhs(s, m1, m2, flow, acc_flow)
+            d = [s[5], s[6], s[7], s[8], s[9], *acc]
+            p1, p2 = m1 * s[8], m2 * s[9]
+            rates = (
+                p1,
+                p2,
+                p1 if p1 > 0.0 else 0.0,
+                p2 if p2 > 0.0 else 0.0,
+                pw[1],
+                pw[0],
+                pw[2],
+                pw[3],
+                pw[4],
+                pw[5],
+                pw[6],
+            )
+            return d, rates, m1, m2
+
+        for i in range(n):
+            t0 = i * dt
+            k1, r1, _, _ = stage(g, t0)
+            k2, r2, _, _ = stage([a + half * b for a, b in zip(g, k1, strict=True)], t0 + half)
+            k3, r3, _, _ = stage([a + half * b for a, b in zip(g, k2, strict=True)], t0 + half)
+            k4, r4, _, _ = stage([a + dt * b for a, b in zip(g, k3, strict=True)], t0 + dt)
+            sixth = dt / 6.0
+            g = [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(g, k1, k2, k3, k4, strict=True)]
+            w = [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(w, r1, r2, r3, r4, strict=True)]
+        speed = math.hypot(g[5], g[6])
+        if not (
+            speed <= p.max_speed
+            and abs(g[7]) <= p.max_omega
+            and abs(g[8]) <= p.max_omega
+            and abs(g[9]) <= p.max_omega
+            and all(math.isfinite(v) for v in g)
+            and math.isfinite(w[0] + w[1])
+        ):
+            cmd = (
+                f"muscle command k1 = {cmd1[0]:.6g}, k2 = {cmd2[0]:.6g} N.m/rad"
+                if muscle
+                else f"inputs M1 = {M1:.6g}, M2 = {M2:.6g} N.m"
+            )
+            raise FloatingPointError(
+                f"runaway or non-finite plant state at t = {t + h:.6g} s: |velocity| = {speed:.6g} m/s "
+                f"(max_speed {p.max_speed:g}), yaw rate = {g[7]:.6g}, omega10 = {g[8]:.6g}, omega21 = {g[9]:.6g} "
+                f"rad/s (max_omega {p.max_omega:g}), psi = {g[2]:.6g}, theta10 = {g[3]:.6g}, "
+                f"theta21 = {g[4]:.6g} rad, x = {g[0]:.6g}, y = {g[1]:.6g} m; {cmd}"
+            )
+        self._s = tuple(g)
+        self._w = tuple(w)
+        if muscle:
+            self._torque = (_muscle(cmd1, h, g[3]), _muscle(cmd2, h, g[4]))
+        else:
+            self._torque = (M1, M2)
+        self._stepped = True
+        self.t = t + h
+
+    def _water_energy(self, g, flow) -> float:
+        cs = reactive._trig(g[2], g[3], g[4])
+        z = (g[5], g[6], *reactive.rates(g[7], g[8], g[9]))
+        return reactive.kinetic_energies(self._rc, cs, z, flow)[1]
+
+    def _outputs_general(self, u) -> np.ndarray:
+        uu = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
+        M1, M2 = self._torque if self._stepped else self.joint_torques(uu)
+        flow = tuple(uu[2:_N_BASE_INPUTS])
+        acc_flow = tuple(uu[_N_COMMAND_END : _N_COMMAND_END + 6])
+        g = self._s
+        p = self.params
+        _, pw = self._grhs(g, M1, M2, flow, acc_flow)
+        x, y, psi, th1, th2, xd, yd, psid, om1, om2 = g
+        cs = reactive._trig(psi, th1, th2)
+        (c1, s1), (c2, s2) = cs[1], cs[2]
+        z = (xd, yd, *reactive.rates(psid, om1, om2))
+        ke, kw = reactive.kinetic_energies(self._rc, cs, z, self._flow)
+        w1, w2, w1p, w2p, wu, wf, dh, db, dtl, wake, dlat = self._w
+        dx, dy = self._direction
+        p1x, p1y = x - p.Ld1 * c1, y - p.Ld1 * s1
+        j2x, j2y = x - p.L1 * c1, y - p.L1 * s1
+        return np.array(
+            [
+                x * dx + y * dy,  # x: along the swimming direction (world x with psi_0 = 0)
+                xd * dx + yd * dy,  # speed: joint 1's velocity along the swimming direction
+                th1,
+                th2,
+                om1,
+                om2,
+                x,
+                y,
+                p1x,
+                p1y,
+                j2x - p.Ld2 * c2,
+                j2y - p.Ld2 * s2,
+                pw[7],  # thrust: plates and trailing edge along the swimming direction
+                pw[8],  # head_force: head drag along it
+                M1,
+                M2,
+                M1 * om1,
+                M2 * om2,
+                ke,
+                pw[9],
+                w1,
+                w2,
+                w1p,
+                w2p,
+                wu,
+                dh,
+                db,
+                dtl,
+                wf,
+                y,
+                psi,
+                xd,
+                yd,
+                psid,
+                kw,
+                wake,
+                dlat,
             ]
         )
 

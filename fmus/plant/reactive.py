@@ -1,0 +1,423 @@
+"""Reactive hydrodynamics of the fish: rigid plus added mass, Lighthill's trailing-edge force, a free head.
+
+Pure functions (``math`` and numpy, no FMI) used by :class:`~.model.FishPlantModel` whenever
+``hydrodynamics = "reactive"`` or ``head_motion = "free"``; the derivation is in docs/plant.md.
+
+Convention (world frame, counter-clockwise angles positive). Generalized coordinates
+``q = (x, y, psi, theta10, theta21)``: ``(x, y)`` is joint 1 (the head point P0), ``psi`` the heading of the
+head's forward axis from world +x; the body's forward axis has the absolute angle ``phi1 = psi + theta10``,
+the tail's ``phi2 = psi + theta10 + theta21`` (``phi0 = psi``). With ``e_k = (cos phi_k, sin phi_k)`` (forward
+axis) and ``n_k = (-sin phi_k, cos phi_k)`` (left normal) the points are::
+
+    head centre of mass  C0 = P0 + Lc0 e0          (ahead of joint 1)
+    body point at s      P0 - s e1                  (Lc1: centre of mass, Ld1: pressure point P1)
+    joint 2              P0 - L1 e1
+    tail point at s      P0 - L1 e1 - s e2          (Lc2, Ld2: P2, L2: the trailing edge)
+
+so every point's velocity is ``V0 + sum_j c_j phid_j n_j`` with constant coefficients ``c_j``. The
+computation runs in the rates ``z = (xd, yd, phid0, phid1, phid2) = B qdot`` (B constant) and is transformed
+back: ``M_q = B^T M_z B``, ``h_q = B^T h_z``. The rail (head_motion "rail") keeps ``y = psi = 0``: its
+coordinates are ``(x, theta10, theta21)``, the sub-block (0, 3, 4).
+
+Kinetic energy: the rigid parts (masses m0, m1, m2 at C0 and the centres of mass, yaw inertias J0, Jc1, Jc2)
+and the water's, ``T_w = 1/2 sum_k [mt_k (w_k.e_k)^2 + mn_k (w_k.n_k)^2 + Ia_k phid_k^2]`` over the head
+(centre C0, axial and lateral added mass), the body plate (centre P1) and the tail plate (centre P2; the
+plates' axial added mass is zero), ``w_k`` the centre's velocity relative to the water there. The equations
+of motion ``M(q) qddot + h(q, qdot) = Q`` follow from Lagrange's equations with the water's velocity ``U_k``
+held (exact in still water and a uniform current); in an accelerating flow the added-mass force uses the
+acceleration relative to the water, ``vdot_k - A_k`` (``A_k`` the water's acceleration at the centre: the
+Morison-type approximation for thin bodies; the head's Froude-Krylov force, its displaced mass times
+``A_k``, is left out with the plates'). For one centre with tensor ``K = mt e e^T + mn n n^T``::
+
+    h += G^T [K (a_b - A) + phid_k (mt - mn) (n (e.w) + e (n.w))],   h_phi_k -= (mt - mn) (e.w) (n.w)
+
+with ``G`` the centre's velocity Jacobian in z and ``a_b = -sum_j c_j phid_j^2 e_j`` its velocity-product
+acceleration; the last term is the Munk moment.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+
+class ReactiveConstants:
+    """Constants of the reactive dynamics derived once from the plant's parameters.
+
+    ``elements``: per mass element ``(k, c0, c1, c2, mt, mn, mta, mna, point)``: the part whose axis it
+    follows, the point's coefficients, the total (rigid plus added) axial and normal mass that enters the
+    mass matrix, the added part alone (for the relative-velocity and Munk terms), and the flow sample (0, 1,
+    2 for P0, P1, P2; -1: rigid only). ``inertia``: the yaw inertia of each part, rigid plus added.
+    """
+
+    def __init__(self, p: Any) -> None:
+        mha, mhl, mb, mt = p.added_mass_head_axial, p.added_mass_head_lateral, p.added_mass_body, p.added_mass_tail
+        rows = [
+            (0, p.Lc0, 0.0, 0.0, p.m0 + mha, p.m0 + mhl, mha, mhl, 0),
+            (1, 0.0, -p.Lc1, 0.0, p.m1, p.m1, 0.0, 0.0, -1),
+            (1, 0.0, -p.Ld1, 0.0, 0.0, mb, 0.0, mb, 1),
+            (2, 0.0, -p.L1, -p.Lc2, p.m2, p.m2, 0.0, 0.0, -1),
+            (2, 0.0, -p.L1, -p.Ld2, 0.0, mt, 0.0, mt, 2),
+        ]
+        # an element without mass contributes exact zeros: leave it out (also the head's added mass when 0)
+        self.elements = tuple(r for r in rows if r[4] != 0.0 or r[5] != 0.0)
+        self.added = tuple((r[0], r[1], r[2], r[3], r[6], r[7], r[8]) for r in rows if r[6] != 0.0 or r[7] != 0.0)
+        self.inertia = (p.J0 + p.added_inertia_head, p.Jc1 + p.added_inertia_body, p.Jc2 + p.added_inertia_tail)
+        self.added_inertia = (p.added_inertia_head, p.added_inertia_body, p.added_inertia_tail)
+        self.rigid = tuple(
+            (k, c0, c1, c2, m)
+            for k, c0, c1, c2, m in (
+                (0, p.Lc0, 0.0, 0.0, p.m0),
+                (1, 0.0, -p.Lc1, 0.0, p.m1),
+                (2, 0.0, -p.L1, -p.Lc2, p.m2),
+            )
+        )
+        self.rigid_inertia = (p.J0, p.Jc1, p.Jc2)
+        self.m_te = p.beta_te * p.rho * math.pi * (0.5 * p.h_te) ** 2
+        self.L1, self.L2, self.Ld1, self.Ld2, self.Lc0 = p.L1, p.L2, p.Ld1, p.Ld2, p.Lc0
+        self.k0 = 0.5 * p.rho * p.C0 * p.A0
+        self.k_lat = 0.5 * p.rho * p.C_head_lateral * p.A_head_lateral
+        self.k1 = 0.5 * p.rho * p.C1 * p.A1
+        self.k2 = 0.5 * p.rho * p.C2 * p.A2
+
+
+_ZERO6 = (0.0,) * 6
+
+
+def _trig(psi: float, th1: float, th2: float) -> tuple[tuple[float, float], ...]:
+    p1 = psi + th1
+    p2 = p1 + th2
+    return ((math.cos(psi), math.sin(psi)), (math.cos(p1), math.sin(p1)), (math.cos(p2), math.sin(p2)))
+
+
+def _to_q(v: list[float]) -> list[float]:
+    """B^T v for a vector in the z rates: (v0, v1, v2 + v3 + v4, v3 + v4, v4)."""
+    return [v[0], v[1], v[2] + v[3] + v[4], v[3] + v[4], v[4]]
+
+
+def system_z(
+    c: ReactiveConstants,
+    cs: tuple,
+    z: Sequence[float],
+    flow: Sequence[float] = _ZERO6,
+    flow_acc: Sequence[float] = _ZERO6,
+) -> tuple[list[list[float]], list[float], list]:
+    """Mass matrix ``M_z`` (5 x 5 lists) and velocity terms ``h_z`` in the rates z, and per added-mass centre
+    ``(k, mta, mna, e, n, w, v, a_b, cols, U, A)`` for the post-solve forces.
+
+    ``cs``: ``(cos, sin)`` of the three absolute angles; ``flow``, ``flow_acc``: the water's velocity and
+    acceleration (x, y) at P0, P1, P2 [m/s, m/s2].
+    """
+    M = [[0.0] * 5 for _ in range(5)]
+    h = [0.0] * 5
+    xd, yd = z[0], z[1]
+    rates = z[2:5]
+    added = []
+    for k, c0, c1, c2, mt, mn, mta, mna, point in c.elements:
+        ck, sk = cs[k]
+        vx, vy, abx, aby = xd, yd, 0.0, 0.0
+        cols = [(0, 1.0, 0.0), (1, 0.0, 1.0)]
+        for j, cj in ((0, c0), (1, c1), (2, c2)):
+            if cj != 0.0:
+                cj_, sj = cs[j]
+                r = rates[j]
+                vx -= cj * r * sj
+                vy += cj * r * cj_
+                abx -= cj * r * r * cj_
+                aby -= cj * r * r * sj
+                cols.append((2 + j, -cj * sj, cj * cj_))
+        kxx = mt * ck * ck + mn * sk * sk
+        kxy = (mt - mn) * ck * sk
+        kyy = mt * sk * sk + mn * ck * ck
+        for ia, gax, gay in cols:
+            kgx = kxx * gax + kxy * gay
+            kgy = kxy * gax + kyy * gay
+            row = M[ia]
+            for ib, gbx, gby in cols:
+                row[ib] += gbx * kgx + gby * kgy
+        fx = kxx * abx + kxy * aby
+        fy = kxy * abx + kyy * aby
+        if point >= 0:
+            ux, uy = flow[2 * point], flow[2 * point + 1]
+            ax, ay = flow_acc[2 * point], flow_acc[2 * point + 1]
+            wx, wy = vx - ux, vy - uy
+            wt = wx * ck + wy * sk
+            wn = -wx * sk + wy * ck
+            axx = mta * ck * ck + mna * sk * sk
+            axy = (mta - mna) * ck * sk
+            ayy = mta * sk * sk + mna * ck * ck
+            dm = mta - mna
+            om = rates[k]
+            # -K_a A, and Kdot_a w = phid_k (mt - mn) (n (e.w) + e (n.w))
+            fx += -(axx * ax + axy * ay) + om * dm * (-sk * wt + ck * wn)
+            fy += -(axy * ax + ayy * ay) + om * dm * (ck * wt + sk * wn)
+            h[2 + k] -= dm * wt * wn
+            added.append((k, axx, axy, ayy, dm, ck, sk, wx, wy, wt, wn, vx, vy, abx, aby, cols, ux, uy, ax, ay))
+        for ia, gax, gay in cols:
+            h[ia] += gax * fx + gay * fy
+    for k in range(3):
+        M[2 + k][2 + k] += c.inertia[k]
+    return M, h, added
+
+
+def to_q_matrix(Mz: list[list[float]]) -> list[list[float]]:
+    """B^T M_z B (5 x 5 lists)."""
+    rows = [_to_q(r) for r in Mz]  # M_z B: columns combined
+    cols = list(zip(*rows, strict=True))
+    out_t = [_to_q(list(col)) for col in cols]  # B^T (M_z B): rows combined, transposed
+    return [list(r) for r in zip(*out_t, strict=True)]
+
+
+def rates(psid: float, th1d: float, th2d: float) -> tuple[float, float, float]:
+    """Absolute angular rates (phid0, phid1, phid2) [rad/s] from (psid, theta10d, theta21d)."""
+    p1 = psid + th1d
+    return psid, p1, p1 + th2d
+
+
+def _constants(params: Any) -> ReactiveConstants:
+    return params if isinstance(params, ReactiveConstants) else ReactiveConstants(params)
+
+
+def mass_matrix(params: Any, q: Sequence[float]) -> np.ndarray:
+    """Mass matrix M(q) [kg, kg.m, kg.m2], rigid plus added, in ``q = (x, y, psi, theta10, theta21)``.
+
+    ``params``: the plant's parameters (:class:`~.model.FishPlantParameters`) or a :class:`ReactiveConstants`.
+    The rail's matrix is the (x, theta10, theta21) sub-block, ``M[np.ix_([0, 3, 4], [0, 3, 4])]``.
+    """
+    c = _constants(params)
+    Mz, _, _ = system_z(c, _trig(q[2], q[3], q[4]), (0.0,) * 5)
+    return np.array(to_q_matrix(Mz))
+
+
+def velocity_terms(
+    params: Any,
+    q: Sequence[float],
+    qdot: Sequence[float],
+    flow: Sequence[float] = _ZERO6,
+    flow_acc: Sequence[float] = _ZERO6,
+) -> np.ndarray:
+    """Velocity terms h(q, qdot) [N, N, N.m, N.m, N.m] of ``M qddot + h = Q``: Coriolis, centrifugal and Munk.
+
+    Still water by default (no drag, no trailing-edge force); ``flow`` and ``flow_acc`` (x, y at P0, P1,
+    P2) give the relative-velocity form and the Morison-type acceleration term.
+    """
+    c = _constants(params)
+    z = (qdot[0], qdot[1], *rates(qdot[2], qdot[3], qdot[4]))
+    _, hz, _ = system_z(c, _trig(q[2], q[3], q[4]), z, flow, flow_acc)
+    return np.array(_to_q(hz))
+
+
+def trailing_edge_force(
+    params: Any, q: Sequence[float], qdot: Sequence[float], flow_velocity_at_edge: Sequence[float]
+) -> tuple[float, float, float]:
+    """Lighthill's large-amplitude force at the tail's trailing edge (world frame) and the wake's power.
+
+    With the edge's velocity relative to the water written ``u t + w n`` (``t = e2`` the tail's forward axis,
+    ``n = n2`` its left normal), ``F = -m_te w u n + 1/2 m_te w^2 t``, ``m_te = beta_te rho pi (h_te/2)^2``
+    [kg/m]; the power shed into the wake is ``1/2 m_te w^2 u`` (so ``F.(u t + w n)`` is its negative).
+
+    Returns
+    -------
+    Fx, Fy : float
+        Force [N].
+    wake_power : float
+        [W].
+    """
+    c = _constants(params)
+    cs = _trig(q[2], q[3], q[4])
+    _, ph1, ph2 = rates(qdot[2], qdot[3], qdot[4])
+    return _edge(c, cs, qdot[0], qdot[1], ph1, ph2, flow_velocity_at_edge[0], flow_velocity_at_edge[1])[:3]
+
+
+def _edge(c, cs, xd, yd, ph1, ph2, ux, uy):
+    (c1, s1), (c2, s2) = cs[1], cs[2]
+    L1, L2 = c.L1, c.L2
+    wx = xd + L1 * ph1 * s1 + L2 * ph2 * s2 - ux
+    wy = yd - L1 * ph1 * c1 - L2 * ph2 * c2 - uy
+    u = wx * c2 + wy * s2
+    w = -wx * s2 + wy * c2
+    m = c.m_te
+    ft = 0.5 * m * w * w
+    fn = -m * w * u
+    return ft * c2 - fn * s2, ft * s2 + fn * c2, ft * u, ux, uy
+
+
+def kinetic_energies(c: ReactiveConstants, cs: tuple, z: Sequence[float], flow: Sequence[float]) -> tuple[float, float]:
+    """Kinetic energy of the fish's rigid parts and of the water (relative to the water's velocity ``flow`` at P0,
+    P1, P2) [J]."""
+    xd, yd = z[0], z[1]
+    r = z[2:5]
+    body = 0.0
+    for _k, c0, c1, c2, m in c.rigid:
+        vx, vy = _point_velocity(cs, xd, yd, r, c0, c1, c2)
+        body += 0.5 * m * (vx * vx + vy * vy)
+    water = 0.0
+    for k, c0, c1, c2, mta, mna, point in c.added:
+        vx, vy = _point_velocity(cs, xd, yd, r, c0, c1, c2)
+        wx, wy = vx - flow[2 * point], vy - flow[2 * point + 1]
+        ck, sk = cs[k]
+        wt = wx * ck + wy * sk
+        wn = -wx * sk + wy * ck
+        water += 0.5 * (mta * wt * wt + mna * wn * wn)
+    for k in range(3):
+        body += 0.5 * c.rigid_inertia[k] * r[k] * r[k]
+        water += 0.5 * c.added_inertia[k] * r[k] * r[k]
+    return body, water
+
+
+def _point_velocity(cs, xd, yd, r, c0, c1, c2):
+    vx, vy = xd, yd
+    for j, cj in ((0, c0), (1, c1), (2, c2)):
+        if cj != 0.0:
+            vx -= cj * r[j] * cs[j][1]
+            vy += cj * r[j] * cs[j][0]
+    return vx, vy
+
+
+def solve(M: list[list[float]], b: list[float], idx: Sequence[int]) -> list[float]:
+    """Solve the sub-system ``M[idx, idx] x = b[idx]`` (symmetric positive definite) by Gaussian elimination
+    without pivoting; the result is zero outside ``idx`` (5 values)."""
+    n = len(idx)
+    A = [[M[i][j] for j in idx] + [b[i]] for i in idx]
+    for i in range(n):
+        ri = A[i]
+        piv = ri[i]
+        for r in range(i + 1, n):
+            rr = A[r]
+            f = rr[i] / piv
+            if f != 0.0:
+                for j in range(i + 1, n + 1):
+                    rr[j] -= f * ri[j]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        ri = A[i]
+        s = ri[n]
+        for j in range(i + 1, n):
+            s -= ri[j] * x[j]
+        x[i] = s / ri[i]
+    out = [0.0] * 5
+    for i, v in zip(idx, x, strict=True):
+        out[i] = v
+    return out
+
+
+RAIL = (0, 3, 4)
+FREE = (0, 1, 2, 3, 4)
+
+
+def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
+    """The general right-hand side as a closure.
+
+    ``rhs(g, M1, M2, flow, flow_acc) -> (qddot (5), powers)`` for the state ``g = (x, y, psi, theta10,
+    theta21, xd, yd, psid, theta10d, theta21d)``; ``powers = (flow_power, useful_power, head_loss, body_loss,
+    tail_loss, wake_loss, head_lateral_loss, thrust, head_force, hydro_power)`` [W, W, W, W, W, W, W, N, N, W].
+    ``direction``: the swimming direction (unit vector) that thrust, head force and useful power project on.
+    """
+    idx = FREE if free else RAIL
+    dx, dy = direction
+    k0, kl, k1, k2 = c.k0, c.k_lat, c.k1, c.k2
+    L1, Ld1, Ld2, Lc0 = c.L1, c.Ld1, c.Ld2, c.Lc0
+    edge = c.m_te != 0.0
+    added_inertia = c.added_inertia
+
+    def rhs(g, M1, M2, flow, flow_acc):
+        psi, th1, th2, xd, yd = g[2], g[3], g[4], g[5], g[6]
+        psid, th1d, th2d = g[7], g[8], g[9]
+        cs = _trig(psi, th1, th2)
+        ph0, ph1, ph2 = rates(psid, th1d, th2d)
+        z = (xd, yd, ph0, ph1, ph2)
+        Mz, hz, added = system_z(c, cs, z, flow, flow_acc)
+        (c0, s0), (c1, s1), (c2, s2) = cs
+        u0, v0, u1, v1, u2, v2 = flow
+        # forces: Q_z = sum G^T F at each point; (Fx, Fy) of each in the world frame
+        q = [0.0] * 5
+        # head axial drag at P0, along e0
+        w0t = (xd - u0) * c0 + (yd - v0) * s0
+        f0 = -k0 * abs(w0t) * w0t
+        F0x, F0y = f0 * c0, f0 * s0
+        q[0] += F0x
+        q[1] += F0y
+        flow_power = F0x * u0 + F0y * v0
+        head_loss = -f0 * w0t
+        lat_loss = 0.0
+        if free:  # lateral drag at the head's centre C0 (on the rail the rail takes it and it does no work)
+            wln = -(xd - Lc0 * ph0 * s0 - u0) * s0 + (yd + Lc0 * ph0 * c0 - v0) * c0
+            fl = -kl * abs(wln) * wln
+            Flx, Fly = -fl * s0, fl * c0
+            q[0] += Flx
+            q[1] += Fly
+            q[2] += Lc0 * fl  # c0 n0 . F
+            flow_power += Flx * u0 + Fly * v0
+            lat_loss = -fl * wln
+            F0x += Flx
+            F0y += Fly
+        # body plate at P1 (normal n1), tail plate at P2 (normal n2)
+        vn1 = -xd * s1 + yd * c1 - Ld1 * ph1
+        wn1 = vn1 + u1 * s1 - v1 * c1
+        fn1 = -k1 * abs(wn1) * wn1
+        vn2 = -xd * s2 + yd * c2 - L1 * ph1 * (c1 * c2 + s1 * s2) - Ld2 * ph2
+        wn2 = vn2 + u2 * s2 - v2 * c2
+        fn2 = -k2 * abs(wn2) * wn2
+        F1x, F1y = -fn1 * s1, fn1 * c1
+        F2x, F2y = -fn2 * s2, fn2 * c2
+        n12 = c1 * c2 + s1 * s2
+        q[0] += F1x + F2x
+        q[1] += F1y + F2y
+        q[3] += -Ld1 * fn1 - L1 * n12 * fn2
+        q[4] += -Ld2 * fn2
+        flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
+        body_loss = -fn1 * wn1
+        tail_loss = -fn2 * wn2
+        Tx, Ty = F1x + F2x, F1y + F2y
+        wake = 0.0
+        if edge:
+            Fex, Fey, wake, _, _ = _edge(c, cs, xd, yd, ph1, ph2, u2, v2)
+            q[0] += Fex
+            q[1] += Fey
+            q[3] += -L1 * (-s1 * Fex + c1 * Fey)
+            q[4] += -c.L2 * (-s2 * Fex + c2 * Fey)
+            flow_power += Fex * u2 + Fey * v2
+            Tx += Fex
+            Ty += Fey
+        Mq = to_q_matrix(Mz)
+        hq = _to_q(hz)
+        Qq = _to_q(q)
+        Qq[3] += M1
+        Qq[4] += M2
+        acc = solve(Mq, [Qq[i] - hq[i] for i in range(5)], idx)
+        # the added-mass forces F_a = -(K_a (vdot - A) + Kdot_a w) on the fish: their power on the water's
+        # velocity and w.K_a A are the moving water's work (docs/plant.md)
+        zd = (acc[0], acc[1], *rates(acc[2], acc[3], acc[4]))
+        hydro = flow_power - head_loss - lat_loss - body_loss - tail_loss - wake
+        for k, axx, axy, ayy, dm, ck, sk, wx, wy, wt, wn, vx, vy, abx, aby, cols, ux, uy, ax, ay in added:
+            vdx, vdy = abx, aby
+            for ia, gax, gay in cols:
+                vdx += gax * zd[ia]
+                vdy += gay * zd[ia]
+            rx, ry = vdx - ax, vdy - ay
+            om = z[2 + k]
+            fax = -(axx * rx + axy * ry) - om * dm * (-sk * wt + ck * wn)
+            fay = -(axy * rx + ayy * ry) - om * dm * (ck * wt + sk * wn)
+            p_flow = ux * fax + uy * fay + wx * (axx * ax + axy * ay) + wy * (axy * ax + ayy * ay)
+            flow_power += p_flow
+            hydro += vx * fax + vy * fay + om * dm * wt * wn
+        for k in range(3):
+            hydro -= added_inertia[k] * z[2 + k] * zd[2 + k]
+        speed = xd * dx + yd * dy
+        thrust = Tx * dx + Ty * dy
+        return acc, (
+            flow_power,
+            thrust * speed,
+            head_loss,
+            body_loss,
+            tail_loss,
+            wake,
+            lat_loss,
+            thrust,
+            F0x * dx + F0y * dy,
+            hydro,
+        )
+
+    return rhs
