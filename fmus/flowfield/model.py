@@ -132,6 +132,19 @@ class FlowFieldParameters:
     )
     frame_u: float = parameter(0.0, "m/s", "Recorded: x velocity of the grid window in the world frame.")
     frame_v: float = parameter(0.0, "m/s", "Recorded: y velocity of the grid window in the world frame.")
+    # -- the water's acceleration (for the reactive plant's added mass) --------------------------------------
+    accelerations: bool = parameter(
+        False,
+        "",
+        "Compute the water's acceleration outputs ax0..ay2 (material derivative Du/Dt by central differences); "
+        "off they are 0 (the drag plant does not use them).",
+    )
+    acceleration_dx: float = parameter(
+        1e-4, "m", "Spatial step of the central differences of the acceleration.", min=0.0, min_exclusive=True
+    )
+    acceleration_dt: float = parameter(
+        1e-4, "s", "Time step of the central differences of the acceleration.", min=0.0, min_exclusive=True
+    )
 
     def __post_init__(self) -> None:
         check_declared_ranges(self)
@@ -163,6 +176,16 @@ class FlowFieldModel(Component):
         Port("v1", "m/s", "Water velocity at the body pressure point, y component.", depends_on=("p1x", "p1y")),
         Port("u2", "m/s", "Water velocity at the tail pressure point, x component.", depends_on=("p2x", "p2y")),
         Port("v2", "m/s", "Water velocity at the tail pressure point, y component.", depends_on=("p2x", "p2y")),
+        *(
+            Port(
+                f"a{axis}{i}",
+                "m/s2",
+                f"Water acceleration Du/Dt at the {where} point, {axis} component (0 unless accelerations).",
+                depends_on=(f"p{i}x", f"p{i}y"),
+            )
+            for i, where in enumerate(("head", "body pressure", "tail pressure"))
+            for axis in ("x", "y")
+        ),
     )
 
     def __init__(self, params: FlowFieldParameters | None = None, data_dir: Path | None = None) -> None:
@@ -172,6 +195,7 @@ class FlowFieldModel(Component):
         #: The field of the parameters' kind (:mod:`.uniform`, :mod:`.street` or :mod:`.grid`).
         self.field = _KINDS[self.params.kind][1](self.params, self.data_dir)
         self._velocities = self.field.velocities
+        self._accelerations = self.params.accelerations and self.params.kind != "uniform"
 
     @property
     def street(self) -> Street | None:
@@ -190,8 +214,37 @@ class FlowFieldModel(Component):
         self._velocities(self.t, u)
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        """Water velocity (u0, v0, u1, v1, u2, v2) [m/s] at time ``self.t`` at the positions ``u`` [m]."""
-        return np.array(self._velocities(self.t, u.tolist() if isinstance(u, np.ndarray) else u))
+        """Water velocity (u0, v0, u1, v1, u2, v2) [m/s] and acceleration (ax0, ay0, ..., ay2) [m/s2] at time
+        ``self.t`` at the positions ``u`` [m]."""
+        q = u.tolist() if isinstance(u, np.ndarray) else list(u)
+        vel = self._velocities(self.t, q)
+        if not self._accelerations:  # a uniform current does not accelerate
+            return np.array([*vel, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        return np.array([*vel, *self.accelerations(self.t, q, vel)])
+
+    def accelerations(self, t: float, q: list, vel: list | None = None) -> list[float]:
+        """The water's acceleration Du/Dt = du/dt + (u . grad) u [m/s2] at the three points ``q`` at time ``t``,
+        by central differences in time (``acceleration_dt``) and space (``acceleration_dx``) of the field:
+        error O(d^2) of the field's third derivatives (docs/flowfield.md)."""
+        p = self.params
+        f = self._velocities
+        vel = f(t, q) if vel is None else vel
+        d, dt = p.acceleration_dx, p.acceleration_dt
+        ft = [(a - b) / (2.0 * dt) for a, b in zip(f(t + dt, q), f(t - dt, q), strict=True)]
+        qx_p, qx_m, qy_p, qy_m = list(q), list(q), list(q), list(q)
+        for i in (0, 2, 4):
+            qx_p[i] += d
+            qx_m[i] -= d
+            qy_p[i + 1] += d
+            qy_m[i + 1] -= d
+        fx = [(a - b) / (2.0 * d) for a, b in zip(f(t, qx_p), f(t, qx_m), strict=True)]
+        fy = [(a - b) / (2.0 * d) for a, b in zip(f(t, qy_p), f(t, qy_m), strict=True)]
+        out = []
+        for i in (0, 2, 4):
+            uu, vv = vel[i], vel[i + 1]
+            out.append(ft[i] + uu * fx[i] + vv * fy[i])
+            out.append(ft[i + 1] + uu * fx[i + 1] + vv * fy[i + 1])
+        return out
 
     def step(self, t: float, h: float, u: np.ndarray) -> None:
         """Advance the time to ``t + h`` [s] (the field has no other state)."""

@@ -14,7 +14,7 @@ from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
 pytestmark = pytest.mark.fmu
 
 INPUTS = ["p0x", "p0y", "p1x", "p1y", "p2x", "p2y"]
-OUTPUTS = ["u0", "v0", "u1", "v1", "u2", "v2"]
+OUTPUTS = ["u0", "v0", "u1", "v1", "u2", "v2", "ax0", "ay0", "ax1", "ay1", "ax2", "ay2"]
 
 
 @pytest.fixture(scope="module")
@@ -51,6 +51,7 @@ def test_fmu_validates_with_units(fmu):
     [
         {"kind": "uniform", "current_u": 0.07, "current_v": -0.02},
         {"kind": "karman"},
+        {"kind": "karman", "accelerations": True},
         {"kind": "karman", "cylinder_D": 0.1, "cylinder_U": 0.8, "stream_sign": 1, "current_u": -0.1, "y_centre": 0.03},
         {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},  # resolves inside the FMU's data/
     ],

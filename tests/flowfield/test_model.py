@@ -24,10 +24,10 @@ def test_uniform_returns_exactly_the_current():
     for _ in range(20):
         m.step(m.t, 1e-3, None)
         y = m.outputs(rng.normal(scale=10.0, size=6))
-        np.testing.assert_array_equal(y, [0.1234, -0.0567] * 3)
+        np.testing.assert_array_equal(y, [0.1234, -0.0567] * 3 + [0.0] * 6)  # a current does not accelerate
     still = FlowFieldModel()
     still.initialize(0.0, FlowFieldModel.default_inputs())
-    np.testing.assert_array_equal(still.outputs(rng.normal(size=6)), np.zeros(6))
+    np.testing.assert_array_equal(still.outputs(rng.normal(size=6)), np.zeros(12))
 
 
 def test_outputs_are_the_field_at_the_model_time_and_inputs():
@@ -39,7 +39,7 @@ def test_outputs_are_the_field_at_the_model_time_and_inputs():
         m.step(2.0 + n * 0.01, 0.01, u)
     assert m.t == pytest.approx(2.05, abs=1e-15)
     expected = [c for i in (0, 2, 4) for c in m.velocity(u[i], u[i + 1], 2.05)]
-    np.testing.assert_array_equal(m.outputs(u), expected)
+    np.testing.assert_array_equal(m.outputs(u)[:6], expected)
     state = m.get_state()
     y = m.outputs(u)
     m.step(m.t, 0.5, u)
@@ -64,7 +64,7 @@ def test_runs_behind_the_model_slave():
         s.do_step(t, 0.01)
         s.get_real(vrs_out, buf_out)
         ref.t = t + 0.01
-        np.testing.assert_array_equal(buf_out, ref.outputs(np.array(buf_in)))
+        np.testing.assert_array_equal(buf_out, ref.outputs(np.array(buf_in))[:6])
 
 
 @pytest.mark.parametrize(
@@ -129,3 +129,34 @@ def test_parameter_and_port_units_parse_and_docs_list_every_parameter():
     for port in (*FlowFieldModel.INPUTS, *FlowFieldModel.OUTPUTS):
         assert f"`{port.name}`" in doc and f"`{port.name}`" in readme, port.name
     assert len(dataclasses.fields(FlowFieldParameters)) == len(parameter_table(FlowFieldParameters))
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"kind": "karman", "y_centre": -0.15},
+        {"kind": "karman", "cylinder_D": 0.1, "cylinder_U": 0.8, "stream_sign": 1, "current_u": -0.1, "drift": False},
+        {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},
+    ],
+)
+def test_acceleration_is_that_of_a_water_particle(params):
+    """ax, ay: the rate of change of the velocity along a water particle's path, u(x + u dt, t + dt), here by a
+    central difference along that path (another derivative than the model's separate time and space ones); off
+    (the default) they are 0."""
+    m = FlowFieldModel(FlowFieldParameters(**params, accelerations=True))
+    q = [0.11, 0.02, -0.04, -0.07, -0.31, 0.05]
+    m.initialize(0.37, q)
+    y = m.outputs(np.array(q))
+    dt = 1e-5
+    for i in range(3):
+        x, yy = q[2 * i], q[2 * i + 1]
+        u, v = m.velocity(x, yy, 0.37)
+        ahead = m.velocity(x + u * dt, yy + v * dt, 0.37 + dt)
+        behind = m.velocity(x - u * dt, yy - v * dt, 0.37 - dt)
+        path = [(a - b) / (2 * dt) for a, b in zip(ahead, behind, strict=True)]
+        scale = max(1.0, abs(path[0]) + abs(path[1]))
+        np.testing.assert_allclose(y[6 + 2 * i : 8 + 2 * i], path, rtol=0, atol=1e-5 * scale)
+    assert abs(y[6]) + abs(y[7]) > 1e-3  # the street does accelerate the water here
+    off = FlowFieldModel(FlowFieldParameters(**params))
+    off.initialize(0.37, q)
+    np.testing.assert_array_equal(off.outputs(np.array(q))[6:], np.zeros(6))

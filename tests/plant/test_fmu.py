@@ -33,6 +33,7 @@ ISSUE_INPUTS = {
             (f"{a}_rest_jerk", "rad/s3"),
         )
     },
+    **{n: "m/s2" for n in ("ax0", "ay0", "ax1", "ay1", "ax2", "ay2")},
 }
 ISSUE_OUTPUTS = {
     "x": "m",
@@ -63,7 +64,7 @@ ISSUE_OUTPUTS = {
         )
     },
 }
-N_MUSCLE = len(INPUTS) - 8  # the muscle command inputs follow M1, M2 and the flow
+N_MUSCLE = len(INPUTS) - 8  # the muscle command (and the water's acceleration) inputs follow M1, M2 and the flow
 
 
 def _inputs(k: int) -> list[float]:
