@@ -452,6 +452,7 @@ class FishPlantModel(Component):
                 )
             self._direction = (math.cos(p.psi_0), math.sin(p.psi_0))
             self._grhs = reactive.make_rhs(self._rc, self._free, self._direction)
+            self._fast_rhs = reactive.make_fast_rhs(p, self._free, p.hydrodynamics == "reactive")
 
     # -- state ----------------------------------------------------------------------------------------
     def initialize(self, t0: float, u: np.ndarray) -> None:
@@ -815,7 +816,8 @@ class FishPlantModel(Component):
         if muscle:
             cmd1 = uu[_N_BASE_INPUTS : _N_BASE_INPUTS + 6]
             cmd2 = uu[_N_BASE_INPUTS + 6 : _N_BASE_INPUTS + 12]
-        rhs = self._grhs
+        rhs = self._fast_rhs
+        dx, dy = self._direction
         g = list(self._s)
         w = list(self._w)
         if flow != self._flow:
@@ -830,7 +832,7 @@ class FishPlantModel(Component):
                 m2 = _muscle(cmd2, tau, s[4])
             else:
                 m1, m2 = M1, M2
-            acc, pw = rhs(s, m1, m2, flow, acc_flow)
+            acc, flow_power, tx, ty, head_loss, body_loss, tail_loss, wake, lat_loss = rhs(s, m1, m2, flow, acc_flow)
             d = [s[5], s[6], s[7], s[8], s[9], *acc]
             p1, p2 = m1 * s[8], m2 * s[9]
             rates = (
@@ -838,13 +840,13 @@ class FishPlantModel(Component):
                 p2,
                 p1 if p1 > 0.0 else 0.0,
                 p2 if p2 > 0.0 else 0.0,
-                pw[1],
-                pw[0],
-                pw[2],
-                pw[3],
-                pw[4],
-                pw[5],
-                pw[6],
+                (tx * dx + ty * dy) * (s[5] * dx + s[6] * dy),  # thrust times speed along the swimming direction
+                flow_power,
+                head_loss,
+                body_loss,
+                tail_loss,
+                wake,
+                lat_loss,
             )
             return d, rates, m1, m2
 

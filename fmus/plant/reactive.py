@@ -421,3 +421,245 @@ def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
         )
 
     return rhs
+
+
+def make_fast_rhs(p: Any, free: bool, reactive: bool):
+    """The hot path: the right-hand side of :func:`make_rhs` written out for the three parts (the same
+    equations; the tests hold the two to rounding), with only what the integrator needs.
+
+    ``rhs(g, M1, M2, flow, flow_acc) -> (qddot (5 list), flow_power, useful_power / speed-less: thrust_x,
+    thrust_y, head_loss, body_loss, tail_loss, wake_loss, head_lateral_loss)``; see :func:`make_rhs`. With
+    ``reactive`` false the added masses and the trailing-edge force are left out (the drag plant's water).
+
+    In the free case the 5 x 5 system is solved in the rates z by a Schur complement on the head's velocity
+    (2 x 2) and Cramer's rule on the three angular rates; on the rail the 3 x 3 system in (x, theta10,
+    theta21) by Cramer's rule.
+    """
+    m0, m1, m2 = p.m0, p.m1, p.m2
+    if reactive:
+        mha, mhl, mb, mt = p.added_mass_head_axial, p.added_mass_head_lateral, p.added_mass_body, p.added_mass_tail
+        iah, iab, iat = p.added_inertia_head, p.added_inertia_body, p.added_inertia_tail
+        m_te = p.beta_te * p.rho * math.pi * (0.5 * p.h_te) ** 2
+    else:
+        mha = mhl = mb = mt = iah = iab = iat = m_te = 0.0
+    L1, L2, Lc0, Lc1, Lc2, Ld1, Ld2 = p.L1, p.L2, p.Lc0, p.Lc1, p.Lc2, p.Ld1, p.Ld2
+    m_r = m0 + m1 + m2
+    a0c = (m0 + mhl) * Lc0  # M_v0 = a0c n0
+    a1c = m1 * Lc1 + m2 * L1 + mb * Ld1  # M_v1 = -a1c n1 - mt L1 cos(theta21) n2
+    a2c = m2 * Lc2 + mt * Ld2  # M_v2 = -a2c n2
+    d00 = (m0 + mhl) * Lc0 * Lc0 + p.J0 + iah
+    d11c = m1 * Lc1 * Lc1 + m2 * L1 * L1 + mb * Ld1 * Ld1 + p.Jc1 + iab  # + mt L1^2 cos^2(theta21)
+    mtL1s = mt * L1 * L1
+    d22 = m2 * Lc2 * Lc2 + mt * Ld2 * Ld2 + p.Jc2 + iat
+    d12c = a2c * L1  # times cos(theta21)
+    r0c = m0 * Lc0  # rigid velocity products
+    r1c = m1 * Lc1 + m2 * L1
+    r2c = m2 * Lc2
+    r12 = m2 * L1 * Lc2
+    mtL1 = mt * L1
+    dmh = mha - mhl
+    k0 = 0.5 * p.rho * p.C0 * p.A0
+    kl = 0.5 * p.rho * p.C_head_lateral * p.A_head_lateral
+    k1 = 0.5 * p.rho * p.C1 * p.A1
+    k2 = 0.5 * p.rho * p.C2 * p.A2
+    edge = m_te != 0.0
+    half_m_te = 0.5 * m_te
+    sin, cos = math.sin, math.cos
+
+    def rhs(g, M1, M2, flow, flow_acc):
+        psi, th1, th2, xd, yd, psid, th1d, th2d = g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9]
+        u0, v0, u1, v1, u2, v2 = flow
+        ax0, ay0, ax1, ay1, ax2, ay2 = flow_acc
+        ph1a = psi + th1
+        ph2a = ph1a + th2
+        c0, s0 = cos(psi), sin(psi)
+        c1, s1 = cos(ph1a), sin(ph1a)
+        c2, s2 = cos(ph2a), sin(ph2a)
+        c21, s21 = cos(th2), sin(th2)
+        ph0 = psid
+        ph1 = psid + th1d
+        ph2 = ph1 + th2d
+        # -- mass matrix in z = (xd, yd, ph0, ph1, ph2)
+        axx = m_r + mha * c0 * c0 + mhl * s0 * s0 + mb * s1 * s1 + mt * s2 * s2
+        axy = dmh * c0 * s0 - mb * s1 * c1 - mt * s2 * c2
+        ayy = m_r + mha * s0 * s0 + mhl * c0 * c0 + mb * c1 * c1 + mt * c2 * c2
+        # columns of the velocity-angle block: C0 = a0c n0, C1 = -a1c n1 - mt L1 c21 n2, C2 = -a2c n2
+        C0x, C0y = -a0c * s0, a0c * c0
+        t = mtL1 * c21
+        C1x, C1y = a1c * s1 + t * s2, -a1c * c1 - t * c2
+        C2x, C2y = a2c * s2, -a2c * c2
+        d11 = d11c + mtL1s * c21 * c21
+        d12 = d12c * c21
+        # -- velocity terms h_z (rigid, then the added masses relative to the water)
+        p0s, p1s, p2s = ph0 * ph0, ph1 * ph1, ph2 * ph2
+        hx = -r0c * p0s * c0 + r1c * p1s * c1 + r2c * p2s * c2
+        hy = -r0c * p0s * s0 + r1c * p1s * s1 + r2c * p2s * s2
+        h0 = 0.0
+        h1 = -r12 * p2s * s21
+        h2 = r12 * p1s * s21
+        # drag and edge forces: Q_z
+        w0x = xd - u0
+        w0y = yd - v0
+        w0t = w0x * c0 + w0y * s0
+        f0 = -k0 * abs(w0t) * w0t
+        qx, qy = f0 * c0, f0 * s0
+        flow_power = qx * u0 + qy * v0
+        head_loss = -f0 * w0t
+        q0 = q1 = 0.0
+        Tx = Ty = 0.0
+        lat_loss = 0.0
+        # the velocity at the head's centre C0, relative to the water at P0
+        whx = w0x - Lc0 * ph0 * s0
+        why = w0y + Lc0 * ph0 * c0
+        wht = whx * c0 + why * s0
+        whn = -whx * s0 + why * c0
+        if free:
+            fl = -kl * abs(whn) * whn
+            qx -= fl * s0
+            qy += fl * c0
+            q0 += Lc0 * fl
+            flow_power += fl * (-u0 * s0 + v0 * c0)
+            lat_loss = -fl * whn
+        # body plate at P1, tail plate at P2
+        w1x = xd + Ld1 * ph1 * s1 - u1
+        w1y = yd - Ld1 * ph1 * c1 - v1
+        wt1 = w1x * c1 + w1y * s1
+        wn1 = -w1x * s1 + w1y * c1
+        fn1 = -k1 * abs(wn1) * wn1
+        w2x = xd + L1 * ph1 * s1 + Ld2 * ph2 * s2 - u2
+        w2y = yd - L1 * ph1 * c1 - Ld2 * ph2 * c2 - v2
+        wt2 = w2x * c2 + w2y * s2
+        wn2 = -w2x * s2 + w2y * c2
+        fn2 = -k2 * abs(wn2) * wn2
+        F1x, F1y = -fn1 * s1, fn1 * c1
+        F2x, F2y = -fn2 * s2, fn2 * c2
+        qx += F1x + F2x
+        qy += F1y + F2y
+        q1 += -Ld1 * fn1 - L1 * c21 * fn2
+        q2 = -Ld2 * fn2
+        flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
+        Tx, Ty = F1x + F2x, F1y + F2y
+        body_loss = -fn1 * wn1
+        tail_loss = -fn2 * wn2
+        wake = 0.0
+        if reactive:
+            # head at C0 (e0, n0 components of f), body plate at P1, tail plate at P2
+            at0 = ax0 * c0 + ay0 * s0
+            an0 = -ax0 * s0 + ay0 * c0
+            fe = -mha * (Lc0 * p0s + at0) + ph0 * dmh * whn
+            fn = -mhl * an0 + ph0 * dmh * wht
+            hx += fe * c0 - fn * s0
+            hy += fe * s0 + fn * c0
+            h0 += Lc0 * fn - dmh * wht * whn
+            an1 = -ax1 * s1 + ay1 * c1
+            fbn = -mb * (an1 + ph1 * wt1)
+            fbe = -mb * ph1 * wn1
+            hx += fbe * c1 - fbn * s1
+            hy += fbe * s1 + fbn * c1
+            h1 += -Ld1 * fbn + mb * wt1 * wn1
+            an2 = -ax2 * s2 + ay2 * c2
+            ftn = -mt * (L1 * p1s * s21 + an2 + ph2 * wt2)
+            fte = -mt * ph2 * wn2
+            hx += fte * c2 - ftn * s2
+            hy += fte * s2 + ftn * c2
+            h1 += -L1 * (ftn * c21 + fte * s21)
+            h2 += -Ld2 * ftn + mt * wt2 * wn2
+            if edge:
+                ex = w2x + (L2 - Ld2) * ph2 * s2  # the trailing edge, L2 behind joint 2
+                ey = w2y - (L2 - Ld2) * ph2 * c2
+                eu = ex * c2 + ey * s2
+                ew = -ex * s2 + ey * c2
+                ft = half_m_te * ew * ew
+                fn_e = -m_te * ew * eu
+                Fex, Fey = ft * c2 - fn_e * s2, ft * s2 + fn_e * c2
+                qx += Fex
+                qy += Fey
+                q1 += -L1 * (-s1 * Fex + c1 * Fey)
+                q2 += -L2 * fn_e
+                flow_power += Fex * u2 + Fey * v2
+                wake = ft * eu
+                Tx += Fex
+                Ty += Fey
+        # r = Q_z - h_z, the joint torques as (-M1, M1 - M2, M2) on the absolute rates
+        rx = qx - hx
+        ry = qy - hy
+        rp0 = q0 - h0 - M1
+        rp1 = q1 - h1 + M1 - M2
+        rp2 = q2 - h2 + M2
+        if free:
+            det = axx * ayy - axy * axy
+            ia, ib, ic = ayy / det, -axy / det, axx / det  # A^-1 = [[ia, ib], [ib, ic]]
+            y0x, y0y = ia * C0x + ib * C0y, ib * C0x + ic * C0y
+            y1x, y1y = ia * C1x + ib * C1y, ib * C1x + ic * C1y
+            y2x, y2y = ia * C2x + ib * C2y, ib * C2x + ic * C2y
+            s00 = d00 - (C0x * y0x + C0y * y0y)
+            s01 = -(C0x * y1x + C0y * y1y)
+            s02 = -(C0x * y2x + C0y * y2y)
+            s11 = d11 - (C1x * y1x + C1y * y1y)
+            s12 = d12 - (C1x * y2x + C1y * y2y)
+            s22 = d22 - (C2x * y2x + C2y * y2y)
+            b0 = rp0 - (y0x * rx + y0y * ry)
+            b1 = rp1 - (y1x * rx + y1y * ry)
+            b2 = rp2 - (y2x * rx + y2y * ry)
+            k00 = s11 * s22 - s12 * s12
+            k01 = s02 * s12 - s01 * s22
+            k02 = s01 * s12 - s02 * s11
+            k11 = s00 * s22 - s02 * s02
+            k12 = s01 * s02 - s00 * s12
+            k22 = s00 * s11 - s01 * s01
+            dets = s00 * k00 + s01 * k01 + s02 * k02
+            p0dd = (k00 * b0 + k01 * b1 + k02 * b2) / dets
+            p1dd = (k01 * b0 + k11 * b1 + k12 * b2) / dets
+            p2dd = (k02 * b0 + k12 * b1 + k22 * b2) / dets
+            vxd = ia * rx + ib * ry - (y0x * p0dd + y1x * p1dd + y2x * p2dd)
+            vyd = ib * rx + ic * ry - (y0y * p0dd + y1y * p1dd + y2y * p2dd)
+        else:
+            # q = (x, theta10, theta21): M_r = B_r^T M_z B_r, r_r = (rx, rp1 + rp2, rp2)
+            e00 = axx
+            e01 = C1x + C2x
+            e02 = C2x
+            e11 = d11 + 2.0 * d12 + d22
+            e12 = d12 + d22
+            e22 = d22
+            b0, b1, b2 = rx, rp1 + rp2, rp2
+            k00 = e11 * e22 - e12 * e12
+            k01 = e02 * e12 - e01 * e22
+            k02 = e01 * e12 - e02 * e11
+            k11 = e00 * e22 - e02 * e02
+            k12 = e01 * e02 - e00 * e12
+            k22 = e00 * e11 - e01 * e01
+            dete = e00 * k00 + e01 * k01 + e02 * k02
+            vxd = (k00 * b0 + k01 * b1 + k02 * b2) / dete
+            a1 = (k01 * b0 + k11 * b1 + k12 * b2) / dete
+            a2 = (k02 * b0 + k12 * b1 + k22 * b2) / dete
+            vyd = p0dd = 0.0
+            p1dd = a1
+            p2dd = a1 + a2
+        if reactive:
+            # the moving water's work on the added masses: U.F_a + w.K_a A (docs/plant.md)
+            vt0 = vxd * c0 + vyd * s0
+            vn0 = -vxd * s0 + vyd * c0
+            Ft = -(mha * (vt0 - Lc0 * p0s - at0) + ph0 * dmh * whn)
+            Fn = -(mhl * (vn0 + Lc0 * p0dd - an0) + ph0 * dmh * wht)
+            flow_power += (u0 * c0 + v0 * s0) * Ft + (-u0 * s0 + v0 * c0) * Fn + mha * wht * at0 + mhl * whn * an0
+            rn = -vxd * s1 + vyd * c1 - Ld1 * p1dd - an1
+            Fn = -mb * rn + mb * ph1 * wt1
+            Ft = mb * ph1 * wn1
+            flow_power += (u1 * c1 + v1 * s1) * Ft + (-u1 * s1 + v1 * c1) * Fn + mb * wn1 * an1
+            rn = -vxd * s2 + vyd * c2 - L1 * p1dd * c21 - L1 * p1s * s21 - Ld2 * p2dd - an2
+            Fn = -mt * rn + mt * ph2 * wt2
+            Ft = mt * ph2 * wn2
+            flow_power += (u2 * c2 + v2 * s2) * Ft + (-u2 * s2 + v2 * c2) * Fn + mt * wn2 * an2
+        return (
+            (vxd, vyd, p0dd, p1dd - p0dd, p2dd - p1dd),
+            flow_power,
+            Tx,
+            Ty,
+            head_loss,
+            body_loss,
+            tail_loss,
+            wake,
+            lat_loss,
+        )
+
+    return rhs
