@@ -530,8 +530,9 @@ class FishPlantModel(Component):
         u = [float(v) for v in u]
         if not self._muscle:
             return u[0], u[1]
-        th1 = self._s[0] if theta10 is None else theta10
-        th2 = self._s[1] if theta21 is None else theta21
+        i = 3 if self._general else 0  # where theta10 is in the state
+        th1 = self._s[i] if theta10 is None else theta10
+        th2 = self._s[i + 1] if theta21 is None else theta21
         c = u[_N_BASE_INPUTS:]
         return _muscle(c[0:6], tau, th1), _muscle(c[6:12], tau, th2)
 
