@@ -64,6 +64,9 @@ DEFAULT_COLUMNS: dict[str, str] = {
     "tail_plate_loss": "plant.tail_plate_loss",
     "flow_work": "plant.flow_work",
     "kinetic_energy": "plant.kinetic_energy",
+    "wake_loss": "plant.wake_loss",
+    "head_lateral_loss": "plant.head_lateral_loss",
+    "water_kinetic_energy": "plant.water_kinetic_energy",
     "phase": "controller.phase",
     "frequency": "controller.frequency",
     "e1": "controller.e1",
@@ -361,6 +364,21 @@ def budget_per_period(tb: np.ndarray, t: np.ndarray, table: dict, cols: dict[str
     return {k: np.diff(np.interp(tb, t, y)) for k, y in zip(BUDGET_KEYS, levels, strict=True)}
 
 
+#: The reactive plant's further sinks (docs/plant.md): in the budget only where they are recorded and not all zero
+#: (the drag plant's are zero, and its budget stays as it was).
+REACTIVE_BUDGET_ROLES = ("wake_loss", "head_lateral_loss", "water_kinetic_energy")
+REACTIVE_BUDGET_KEYS = ("wake_loss", "head_lateral_loss", "water_kinetic_energy_change")
+
+
+def reactive_budget_per_period(tb: np.ndarray, t: np.ndarray, table: dict, cols: dict[str, str]) -> dict | None:
+    """Per-period differences of the reactive plant's wake and lateral-drag losses and water kinetic energy [J];
+    None if one is not recorded or all three are zero throughout."""
+    levels = [_get(table, cols, r) for r in REACTIVE_BUDGET_ROLES]
+    if any(y is None for y in levels) or not any(np.any(y != 0.0) for y in levels):
+        return None
+    return {k: np.diff(np.interp(tb, t, y)) for k, y in zip(REACTIVE_BUDGET_KEYS, levels, strict=True)}
+
+
 def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) -> dict[str, Any]:
     """Work and efficiency of every whole tail-beat period in the record.
 
@@ -403,6 +421,9 @@ def efficiency_per_period(table: dict, columns: dict[str, str] | None = None) ->
     budget = budget_per_period(tb, t, table, cols)
     for k in BUDGET_KEYS:
         res[k] = budget[k] if budget is not None else np.full(n, np.nan)
+    extra = reactive_budget_per_period(tb, t, table, cols) if budget is not None else None
+    if extra is not None:
+        res.update(extra)
     res["budget_reason"] = (
         ""
         if budget is not None
@@ -790,6 +811,9 @@ def _budget(seg: dict, periods: dict, sel: np.ndarray, reasons: dict[str, str]) 
         "kinetic_energy_change": e["kinetic_energy_change"] / net,
         "flow_work": -e["flow_work"] / net,
     }
+    if REACTIVE_BUDGET_KEYS[0] in periods:  # the reactive plant's sinks, beside the drag's
+        for k in REACTIVE_BUDGET_KEYS:
+            shares[k] = float(np.sum(periods[k][sel])) / net
     shares["residual"] = 1.0 - sum(shares.values())
     shares["useful_work"] = float(np.sum(periods["useful_work"][sel])) / net  # not a sink of its own
     seg["power_budget"] = shares

@@ -411,6 +411,11 @@ def metrics_from_columns(
         )
     )
 
+    reactive = budget and all(r in present for r in _m.REACTIVE_BUDGET_ROLES)
+    if reactive:
+        for key in _m.REACTIVE_BUDGET_KEYS:
+            periods[key] = np.full(n, np.nan)
+
     names = [r for r in _WINDOW_ROLES if r in present]
     stop_effs = {idx: min(float(spec["stop"]), t_end) for idx, spec in enumerate(segments)}
     first_speed: dict[float, float] = {}
@@ -420,10 +425,12 @@ def metrics_from_columns(
         for r in ["speed", "thrust"]
         + list(_INTEGRALS if integrals else ())
         + list(_m.BUDGET_ROLES if budget else ())
+        + list(_m.REACTIVE_BUDGET_ROLES if reactive else ())
         + [r for pr in (power_roles or []) for r in pr]
         if r in present
     ]
     need = list(dict.fromkeys(need))
+    levels_seen = dict.fromkeys(_m.REACTIVE_BUDGET_ROLES, False)
     buf: dict[str, np.ndarray] | None = None
     k = 0
     prev: dict[str, np.ndarray] | None = None
@@ -463,6 +470,11 @@ def metrics_from_columns(
                 for key, r in zip(_m.BUDGET_KEYS, _m.BUDGET_ROLES, strict=True):
                     a0, a1 = np.interp([ta, tz], bt, buf[r])
                     periods[key][k] = a1 - a0
+            if reactive:
+                for key, r in zip(_m.REACTIVE_BUDGET_KEYS, _m.REACTIVE_BUDGET_ROLES, strict=True):
+                    a0, a1 = np.interp([ta, tz], bt, buf[r])
+                    levels_seen[r] = levels_seen[r] or bool(np.any(buf[r] != 0.0))
+                    periods[key][k] = a1 - a0
             k += 1
         if c is None:
             break
@@ -473,6 +485,9 @@ def metrics_from_columns(
             buf = {r: a[cut:] for r, a in buf.items()}
     if starts0 is not None and "speed" in present and starts0 not in first_speed and prev is not None:
         first_speed[starts0] = float(prev["speed"][-1])
+    if reactive and not any(levels_seen.values()):  # the drag plant's: zero throughout, its budget as before
+        for key in _m.REACTIVE_BUDGET_KEYS:
+            del periods[key]
 
     # the steady windows start where the speed has settled (from the per-period mean speeds): one more pass
     accs: dict[int, _WindowAcc] = {}

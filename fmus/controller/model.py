@@ -37,7 +37,7 @@ import numpy as np
 from ..common.component import MAX_SUBSTEPS, Component, Port, check_declared_ranges, parameter
 from ..plant.model import FishPlantParameters
 from .spindle import FuzzySpindle, HasanSpindle
-from .table import BEST_SHAPE_TABLE, ROBOT_TABLE, LookupTable, bio_table, read_table_file
+from .table import BEST_SHAPE_TABLE, ROBOT_REACTIVE_TABLE, ROBOT_TABLE, LookupTable, bio_table, read_table_file
 
 MODES = ("PM", "VMM")
 PLACEMENTS = ("reference", "torque", "none")
@@ -45,7 +45,7 @@ SPINDLES = ("fuzzy", "hasan")
 NORMALISATIONS = ("followed", "given")
 GAIT_UPDATES = ("beat", "step")
 #: The shipped table files by name of the ``table`` parameter (besides 'bio', computed, and a file path).
-_TABLE_FILES = {"robot": ROBOT_TABLE, "best_shape": BEST_SHAPE_TABLE}
+_TABLE_FILES = {"robot": ROBOT_TABLE, "best_shape": BEST_SHAPE_TABLE, "robot_reactive": ROBOT_REACTIVE_TABLE}
 TABLES = ("bio", *_TABLE_FILES)
 
 #: Muscle strength (torque scale) of each joint [N.m]; see docs/controller.md, "Torque scale". Joint 1 carries
@@ -153,7 +153,8 @@ class FishControllerParameters:
         "",
         "Gait table: 'robot' (data/robot_table.csv, measured on the plant), 'best_shape' "
         "(data/best_shape_table.csv, measured on the plant for the gait map's most efficient shape; needs A1, A2, "
-        "phi set to that shape), 'bio' (Bainbridge frequency, Strouhal amplitude) or a table file path.",
+        "phi set to that shape), 'robot_reactive' (data/robot_reactive_table.csv, measured on the reactive plant with "
+        "the head free), 'bio' (Bainbridge frequency, Strouhal amplitude) or a table file path.",
     )
     strouhal: float = parameter(0.3, "1", "Strouhal number f A_pp / U of the bio table.", min=0.0)
     body_length: float = parameter(
@@ -279,7 +280,7 @@ def make_table(p: FishControllerParameters, data_dir: Path | None = None) -> Loo
         table = read_table_file(p.table)
     else:
         raise ValueError(
-            "table: expected 'bio', 'robot', 'best_shape' or the path of an existing table file, "
+            "table: expected 'bio', 'robot', 'best_shape', 'robot_reactive' or the path of an existing table file, "
             f"got {p.table!r} (no such file)"
         )
     if table.shape is not None and not all(

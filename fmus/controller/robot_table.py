@@ -236,6 +236,20 @@ def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
     return float(np.interp(f, fr, col))
 
 
+def _plant_settings(items: list[str]) -> dict:
+    """``["hydrodynamics=reactive", "Lc0=0.1"]`` -> plant parameters, typed as the plant's defaults and checked."""
+    defaults = {f.name: f.default for f in dataclasses.fields(FishPlantModel.Parameters)}
+    out: dict = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in defaults:
+            raise ValueError(f"expected NAME=VALUE with a plant parameter's name, got {item!r}")
+        kind = type(defaults[name])
+        out[name] = text if kind is str else kind(text)
+    FishPlantModel.Parameters(**out)  # a bad value fails here, with its name
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
     parser = argparse.ArgumentParser(prog="python -m fmus.controller.robot_table", description=__doc__.split("\n\n")[0])
@@ -250,6 +264,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--transient", type=float, default=3.0, help="initial part left out of the means [s]")
     parser.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     parser.add_argument("--speeds", type=int, default=25, help="rows of the table")
+    parser.add_argument(
+        "--plant",
+        nargs="+",
+        default=[],
+        metavar="NAME=VALUE",
+        help="plant parameters of the configuration the table is measured on (e.g. hydrodynamics=reactive "
+        "head_motion=free), written to the file's header",
+    )
     parser.add_argument(
         "--shape",
         type=float,
@@ -267,7 +289,14 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: --shape: {exc}", file=sys.stderr)
         return 2
-    v, pw = sweep(fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape)
+    try:
+        plant = _plant_settings(args.plant)
+    except ValueError as exc:
+        print(f"error: --plant: {exc}", file=sys.stderr)
+        return 2
+    v, pw = sweep(
+        fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape, plant=plant or None
+    )
     table = build_table(fr, am, v, pw, args.speeds)
     header = [
         "Gait table of the robotic fish measured on its plant model by `python -m fmus.controller.robot_table`.",
@@ -276,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
         f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = "
         f"{cp.M_max2:g} N.m,"
         f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, gait update per {cp.gait_update},"
-        f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults.",
+        f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults"
+        + ("." if not plant else " but " + ", ".join(f"{k} = {v!r}" for k, v in plant.items()) + "."),
         f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after "
         f"{args.transient:g} s.",
         "Rule: for each speed the sweep's gait of least mean positive joint power; frequency and amplitude made",

@@ -31,6 +31,8 @@ import numpy as np
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 ROBOT_TABLE = DATA_DIR / "robot_table.csv"
+#: The same, measured on the reactive plant with the head free (hydrodynamics "reactive", head_motion "free").
+ROBOT_REACTIVE_TABLE = DATA_DIR / "robot_reactive_table.csv"
 BEST_SHAPE_TABLE = DATA_DIR / "best_shape_table.csv"
 _SHAPE_LINE = re.compile(
     r"^#\s*gait shape:\s*A1\s*=\s*(\S+)\s*rad,\s*A2\s*=\s*(\S+)\s*rad,\s*phi\s*=\s*(\S+)\s*rad\s*$"

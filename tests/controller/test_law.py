@@ -265,7 +265,7 @@ def test_state_round_trip_restores_a_run_bit_for_bit(spindle):
         (
             "table",
             "no/such/table.csv",
-            "table: expected 'bio', 'robot', 'best_shape' or the path of an existing table file",
+            "table: expected 'bio', 'robot', 'best_shape', 'robot_reactive' or the path of an existing table file",
         ),
         ("filter_placement", "after", "filter_placement: expected one of"),
         ("spindle", "golgi", "spindle: expected one of fuzzy, hasan"),

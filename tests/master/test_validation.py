@@ -503,8 +503,8 @@ PARAMETER_CASES = [
         "missing gait table file",
         mutate(**{"components/controller/start/table": "no_such_table.csv"}),
         [
-            "components.controller.start.table: controller.table: expected 'bio', 'robot', 'best_shape' or the path "
-            "of an existing table file, got 'no_such_table.csv' (no such file)"
+            "components.controller.start.table: controller.table: expected 'bio', 'robot', 'best_shape', "
+            "'robot_reactive' or the path of an existing table file, got 'no_such_table.csv' (no such file)"
         ],
     ),
     (
