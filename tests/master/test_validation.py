@@ -585,8 +585,8 @@ def test_parameter_problems_are_reported_together_by_check_exit_2(our_fmu_dir, t
     err = capsys.readouterr().err.splitlines()
     assert err == [
         f"error: {path}: components.plant.start.m0: plant.m0: expected > 0 kg, got -0.8",
-        f"error: {path}: variants.PM[\"controller.table\"]: controller.table: expected 'bio', 'robot', 'best_shape' "
-        "or the path of an existing table file, got 'no_such_table.csv' (no such file)",
+        f"error: {path}: variants.PM[\"controller.table\"]: controller.table: expected 'bio', 'robot', 'best_shape', "
+        "'robot_reactive' or the path of an existing table file, got 'no_such_table.csv' (no such file)",
         f"error: {path}: variants.VMM[\"controller.mode\"]: controller.mode: expected one of PM, VMM, got 'PMX'",
         f"error: {path}: components.flowfield.start.kind: flowfield.kind: expected one of uniform, karman, recorded, "
         "got 'bogus'",
