@@ -6,6 +6,8 @@ shipped 5 ms step (``docs/performance.md`` has the figures and what limits each)
 =====================  ===========================================================================================
 monolithic             the same pure plant, flow-field and controller models stepped in one plain Python loop
                        (:func:`monolithic`: Gauss-Seidel in the scenario's order, no FMI, no master, no recording)
+reactive plant         the monolithic loop on ``steady_reactive.json`` PM (reactive plant, head free); its plant's time
+                       per macro step against the drag plant's, both from timed runs (target at most 2 x)
 bare FMU loop          the same FMUs making the master's calls in a plain loop (:func:`cosim.algorithm.bare_loop`)
 master over the FMUs   :func:`cosim.master.run_scenario` on ``steady.json``, 30 s, recording as shipped, no plots
 master over the SSP    the same, on the variant exported by :func:`cosim.ssp.export`
@@ -78,6 +80,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = REPO / "steady.json"
 VARIANT = "PM"
+#: The same on the reactive plant with the head free (its cost against the drag plant's, per macro step).
+REACTIVE_SCENARIO = REPO / "steady_reactive.json"
 
 
 # -- the monolithic loop ----------------------------------------------------------------------------------
@@ -392,6 +396,8 @@ class Figures:
     sweep: tuple[float, float] | str | None = None  # (serial, parallel) or why not
     memory: tuple[tuple[float, float], tuple[float, float], float, float] | str | None = None
     clock: str = "wall time"  # what the per-step times are
+    #: steady_reactive.json PM: (monolithic time per step, its plant's share, the drag plant's share) [s]
+    reactive: tuple[float, float, float] | None = None
     rounds: list[dict[str, Any]] = field(default_factory=list)  # each round's times per step (or an engine's failure)
 
     @property
@@ -508,6 +514,7 @@ def measure(
     short, long_ = (1.0, 2.0) if quick else (30.0, 600.0)
     ensure_built()
     timed: Monolithic | None = None
+    timed_reactive: Monolithic | None = None
 
     rounds: list[dict[str, Any]] = []
 
@@ -532,6 +539,10 @@ def measure(
                 run = monolithic(stop=stop, timed=True)
                 if timed is None or run.step_time < timed.step_time:
                     timed = run
+                keep("reactive", lambda: monolithic(REACTIVE_SCENARIO, stop=stop).per_step)
+                run_r = monolithic(REACTIVE_SCENARIO, stop=stop, timed=True)
+                if timed_reactive is None or run_r.step_time < timed_reactive.step_time:
+                    timed_reactive = run_r
                 keep("master_ssp", lambda: master_per_step(ssp, stop, variant=None))
                 for engine in ("libcosim", "ecos"):
                     keep(engine, lambda e=engine: engine_per_step(e, ssp, stop))
@@ -551,6 +562,11 @@ def measure(
     )
     spent = sum(timed.component_time.values())
     fig.components = {n: fig.component_time * x / spent for n, x in timed.component_time.items()}
+    fig.reactive = (
+        best["reactive"],
+        timed_reactive.component_time["plant"] / timed_reactive.steps,
+        timed.component_time["plant"] / timed.steps,
+    )
     log("sweep")
     try:
         fig.sweep = sweep_speedup(sweep_stop, repeat)
@@ -584,6 +600,13 @@ def table(fig: Figures) -> str:
         row("master over the exported SSP", fig.master_ssp)
     for engine, t in fig.engines.items():
         row(f"{engine} over the exported SSP", t)
+    if fig.reactive is not None:
+        sys_r, plant_r, plant_d = fig.reactive
+        row("monolithic loop, steady_reactive.json", sys_r)
+        lines.append(
+            f"  the reactive free plant per macro step: {plant_r * 1e6:.1f} us, {plant_r / plant_d:.2f} x the drag "
+            f"plant's {plant_d * 1e6:.1f} us (timed runs); the whole loop {sys_r / fig.monolithic:.2f} x"
+        )
     if isinstance(fig.sweep, tuple):
         lines.append(f"  sweep of 8 points: serial {fig.sweep[0]:.2f} s, 2 dask workers {fig.sweep[1]:.2f} s")
     if isinstance(fig.memory, tuple):

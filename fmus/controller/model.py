@@ -237,6 +237,29 @@ class FishControllerParameters:
         0.05, "1/rad", "Hasan spindle: muscle strain per radian of joint angle (moment arm / rest length).", min=0.0
     )
     reflex_delay: float = parameter(0.03, "s", "Hasan spindle: spinal reflex delay of Eq. 17.", min=0.0)
+    # -- course keeping for a free head (not in the paper: its head rides on a rail) -------------------------
+    K_heading: float = parameter(
+        0.0,
+        "1",
+        "Course keeping: joint-1 rest-angle bias per radian of heading error psi + theta10 - psi_ref (the body "
+        "link's heading), it and y averaged over the last whole tail beat (0: off, the paper's law).",
+        min=0.0,
+    )
+    K_lateral: float = parameter(
+        0.0,
+        "rad/m",
+        "Course keeping: heading set point psi_ref = -K_lateral (y - y_ref), toward the line y_ref.",
+        min=0.0,
+    )
+    y_ref: float = parameter(0.0, "m", "Course keeping: the line y = y_ref the head is steered to.")
+    heading_ref_max: float = parameter(0.3, "rad", "Course keeping: bound on the heading set point |psi_ref|.", min=0.0)
+    heading_tail_share: float = parameter(
+        1.0,
+        "1",
+        "Course keeping: the joint-2 rest-angle bias as a multiple of joint 1's (the tail as a rudder).",
+        min=0.0,
+    )
+    heading_bias_max: float = parameter(0.3, "rad", "Course keeping: bound on the joint-1 rest-angle bias.", min=0.0)
 
     def __post_init__(self) -> None:
         check_declared_ranges(self)
@@ -313,6 +336,8 @@ class FishControllerModel(Component):
         Port("theta21", "rad", "Measured tail angle relative to the body."),
         Port("omega10", "rad/s", "Measured d(theta10)/dt."),
         Port("omega21", "rad/s", "Measured d(theta21)/dt."),
+        Port("psi", "rad", "Measured heading of the head (free head; course keeping only)."),
+        Port("y", "m", "Measured lateral position of the head (free head; course keeping only)."),
     )
     _J1 = ("v_ref", "speed", "theta10", "omega10")
     _J2 = ("v_ref", "speed", "theta21", "omega21")
@@ -411,11 +436,12 @@ class FishControllerModel(Component):
         self._ref_filter = p.filter_placement == "reference"
         self._per_beat = p.gait_update == "beat" and self._table is not None
         self._follow_gain = p.spindle_normalisation == "followed" and self._ref_filter
+        self._course = p.K_heading > 0  # off: the paper's law exactly
 
     def initialize(self, t0: float, u: np.ndarray) -> None:
         """State at ``t0`` [s]: phase 0, integrator 0, filters at rest at the measured angles and speed."""
         p = self.params
-        _, speed, th1, th2, _, _ = (float(v) for v in u)
+        _, speed, th1, th2, _, _ = (float(v) for v in u[:6])
         self.t = float(t0)
         self._phase = 0.0
         self._integral = 0.0
@@ -426,6 +452,10 @@ class FishControllerModel(Component):
         self._rf1, self._rf2 = th1, th2  # reference filter starts at the current pose
         self._y1 = self._y2 = 0.0  # torque filter starts at zero torque
         self._ef1 = self._ef2 = 0.0  # spindle low-pass starts silent
+        # course keeping: heading and lateral position averaged over the last whole beat, and their running sums
+        psi, y = (float(u[6]), float(u[7])) if len(u) > 7 else (0.0, 0.0)  # (a caller without them: a rail)
+        self._psif, self._yf = psi + th1, y
+        self._course_sums = (0.0, 0.0, 0.0)
         self._tp = 0.0  # prediction time of the torque outputs [s]; set by step()
         # d/dt of the speed filter and spindle low-pass per unit difference: tangents until the first step
         self._rate_factors = (
@@ -453,6 +483,9 @@ class FishControllerModel(Component):
             self._y2,
             self._ef1,
             self._ef2,
+            self._psif,
+            self._yf,
+            self._course_sums,
             self._tp,
             self._rate_factors,
             copy.deepcopy(self._sp1),
@@ -474,6 +507,9 @@ class FishControllerModel(Component):
             self._y2,
             self._ef1,
             self._ef2,
+            self._psif,
+            self._yf,
+            self._course_sums,
             self._tp,
             self._rate_factors,
             sp1,
@@ -493,7 +529,7 @@ class FishControllerModel(Component):
 
     def _evaluate(self, u: tuple) -> tuple:
         p = self.params
-        v_ref, speed, th1, th2, om1, om2 = u
+        v_ref, speed, th1, th2, om1, om2 = u[:6]
         v_meas = self._vf if p.speed_filter_tau > 0 else speed
         ev = v_ref - v_meas
         if self._table is None:
@@ -560,6 +596,14 @@ class FishControllerModel(Component):
         else:
             g1, g2, g1d, g2d, g1dd, g2dd = r1, r2, dr1, dr2, ddr1, ddr2
             g1ddd, g2ddd = -w * w * dr1, -w * w * dr2
+        if self._course:
+            # course keeping (a free head): bias joint 1's rest angle against the heading error, held over the step
+            lim = p.heading_ref_max
+            psi_ref = min(lim, max(-lim, -p.K_lateral * (self._yf - p.y_ref)))
+            lim = p.heading_bias_max
+            bias = min(lim, max(-lim, p.K_heading * (self._psif - psi_ref)))
+            g1 += bias
+            g2 += p.heading_tail_share * bias
         # the torque law (Eq. 24 / 26 with the torque scale), t_p ahead: it is held over the next step
         tp = self._tp
         if tp > 0:
@@ -684,6 +728,17 @@ class FishControllerModel(Component):
         if p.spindle_tau > 0:
             self._ef1 = ae * self._ef1 + (1.0 - ae) * e1_raw
             self._ef2 = ae * self._ef2 + (1.0 - ae) * e2_raw
+        if self._course:
+            # the beat's mean heading of the body link, psi + theta10, and lateral position: the recoil yaw within
+            # a beat averages out (fed back, it would add a beat-frequency component to joint 1's rest angle), and a
+            # change of the bias swings the light head, not the body and tail with their added mass (fed back, that
+            # recoil closes a loop of gain above 1); the bias changes once per beat
+            sp, sy, st = self._course_sums
+            sp, sy, st = sp + (uu[6] + uu[2]) * h, sy + uu[7] * h, st + h
+            if math.floor(self._phase / _TWO_PI) > beat:
+                self._psif, self._yf = sp / st, sy / st
+                sp = sy = st = 0.0
+            self._course_sums = (sp, sy, st)
         if self._hasan is not None:
             self._hasan.advance(self._sp1, t, h, uu[2], uu[4])
             self._hasan.advance(self._sp2, t, h, uu[3], uu[5])

@@ -13,7 +13,7 @@ def synthetic_inputs(n: int, h: float, v_ref: float = 0.4) -> np.ndarray:
     """Plant-like measured signals: joints near a 2 Hz gait with a lag, a fluctuating speed."""
     t = np.arange(n) * h
     w = 2 * math.pi * 2.0
-    u = np.empty((n, 6))
+    u = np.zeros((n, len(FishControllerModel.INPUTS)))  # psi, y of a head on the rail: 0
     u[:, 0] = np.where(t < 0.5 * n * h, v_ref, v_ref + 0.1)
     u[:, 1] = 0.3 + 0.05 * np.sin(2 * w * t)
     u[:, 2] = 0.25 * np.sin(w * t - 0.4)
