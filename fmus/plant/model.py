@@ -28,6 +28,12 @@ Energy bookkeeping: the joint work (net and positive), the useful work of Eq. 11
 of the moving water are integrated with the state by the same Runge-Kutta stages (quadrature states), so they
 are exact to the integrator's order at any communication step, and are outputs as cumulative values.
 
+Reactive water and a free head (``hydrodynamics = "reactive"``, ``head_motion = "free"``, beyond the paper):
+any combination other than the defaults runs a general path on the world-frame state ``(x, y, psi, theta10,
+theta21)`` and its rates (:mod:`.reactive`: added mass in the mass matrix, Lighthill's trailing-edge force, the
+head's lateral drag), with the same substeps, muscle holds and energy integrals; the paper's path below is
+untouched.
+
 The right-hand side is scalar ``math`` code (the 3x3 system is solved by eliminating X0ddot and Cramer's
 rule on the remaining 2x2), integrated by classical fourth-order Runge-Kutta in substeps of at most
 ``max_substep``.
