@@ -456,6 +456,7 @@ class FishControllerModel(Component):
         psi, y = (float(u[6]), float(u[7])) if len(u) > 7 else (0.0, 0.0)  # (a caller without them: a rail)
         self._psif, self._yf = psi + th1, y
         self._course_sums = (0.0, 0.0, 0.0)
+        self._ramp = (0.0, 0.0, 0.0, 1.0)  # bias from, to [rad], time into the ramp, its length [s]
         self._tp = 0.0  # prediction time of the torque outputs [s]; set by step()
         # d/dt of the speed filter and spindle low-pass per unit difference: tangents until the first step
         self._rate_factors = (
@@ -486,6 +487,7 @@ class FishControllerModel(Component):
             self._psif,
             self._yf,
             self._course_sums,
+            self._ramp,
             self._tp,
             self._rate_factors,
             copy.deepcopy(self._sp1),
@@ -510,6 +512,7 @@ class FishControllerModel(Component):
             self._psif,
             self._yf,
             self._course_sums,
+            self._ramp,
             self._tp,
             self._rate_factors,
             sp1,
@@ -598,12 +601,17 @@ class FishControllerModel(Component):
             g1ddd, g2ddd = -w * w * dr1, -w * w * dr2
         if self._course:
             # course keeping (a free head): bias joint 1's rest angle against the heading error, held over the step
-            lim = p.heading_ref_max
-            psi_ref = min(lim, max(-lim, -p.K_lateral * (self._yf - p.y_ref)))
-            lim = p.heading_bias_max
-            bias = min(lim, max(-lim, p.K_heading * (self._psif - psi_ref)))
+            # the bias ramps over a beat from its value to the target of the last beat's mean (a step of the
+            # rest angle at these stiffnesses is a stroke of its own)
+            b0, b1, tr, tT = self._ramp
+            frac = tr / tT if tr < tT else 1.0
+            bias = b0 + (b1 - b0) * frac
+            rate = (b1 - b0) / tT if tr < tT else 0.0
+            share = p.heading_tail_share
             g1 += bias
-            g2 += p.heading_tail_share * bias
+            g2 += share * bias
+            g1d += rate
+            g2d += share * rate
         # the torque law (Eq. 24 / 26 with the torque scale), t_p ahead: it is held over the next step
         tp = self._tp
         if tp > 0:
@@ -732,12 +740,21 @@ class FishControllerModel(Component):
             # the beat's mean heading of the body link, psi + theta10, and lateral position: the recoil yaw within
             # a beat averages out (fed back, it would add a beat-frequency component to joint 1's rest angle), and a
             # change of the bias swings the light head, not the body and tail with their added mass (fed back, that
-            # recoil closes a loop of gain above 1); the bias changes once per beat
+            # recoil closes a loop of gain above 1); the bias's target changes once per beat, the bias ramps to it
+            # over the next beat
             sp, sy, st = self._course_sums
             sp, sy, st = sp + (uu[6] + uu[2]) * h, sy + uu[7] * h, st + h
+            b0, b1, tr, tT = self._ramp
+            tr += h
             if math.floor(self._phase / _TWO_PI) > beat:
                 self._psif, self._yf = sp / st, sy / st
+                lim = p.heading_ref_max
+                psi_ref = min(lim, max(-lim, -p.K_lateral * (self._yf - p.y_ref)))
+                lim = p.heading_bias_max
+                target = min(lim, max(-lim, p.K_heading * (self._psif - psi_ref)))
+                b0, b1, tr, tT = b0 + (b1 - b0) * min(tr / tT, 1.0), target, 0.0, st
                 sp = sy = st = 0.0
+            self._ramp = (b0, b1, tr, tT)
             self._course_sums = (sp, sy, st)
         if self._hasan is not None:
             self._hasan.advance(self._sp1, t, h, uu[2], uu[4])
