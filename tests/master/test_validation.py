@@ -511,8 +511,8 @@ PARAMETER_CASES = [
         "a gait table by an unknown name",
         mutate(**{"components/controller/start/table": "no_such_table.csv"}),
         [
-            "components.controller.start.table: controller.table: expected one of robot, best_shape, bio, file, got "
-            "'no_such_table.csv'"
+            "components.controller.start.table: controller.table: expected one of robot, best_shape, bio, file, "
+            "robot_reactive, got 'no_such_table.csv'"
         ],
     ),
     (
