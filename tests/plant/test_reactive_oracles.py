@@ -133,7 +133,7 @@ def _spatial_inertia(mass, inertia, com, axial, normal, added_inertia, centre):
 def dart_fish():
     """The fish in DART: a planar joint (x, y, psi) to the head (frame at joint 1, x forward), revolute joints
     about z at joint 1 and joint 2 (L1 behind joint 1 in the body frame). DART's coordinates are then q itself."""
-    dart = pytest.importorskip("dartpy")  # a test extra (pyproject); CI installs it
+    import dartpy as dart  # a test extra (pyproject): CI installs it, so it is not skipped
     f = FISH
     sk = dart.dynamics.Skeleton("fish")
     planar, head = sk.createPlanarJointAndBodyNodePair()
