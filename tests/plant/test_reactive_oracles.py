@@ -472,16 +472,18 @@ def test_the_trailing_edge_takes_what_the_wake_carries_away():
 
 
 def test_generalized_state_matches_the_outputs():
-    """The outputs x, y, psi, vx, vy, yaw_rate are q and qdot of the generalized state (the FMU test reads q
-    from them)."""
+    """The outputs p0x, p0y, psi, vx, vy, yaw_rate are q and qdot of the generalized state (the FMU test reads q
+    from them); x is the head's position along the swimming direction psi_0 (from x_0 = y_0 = 0 here)."""
     model = FishPlantModel(_params(**MOVING))
     model.initialize(0.0, model.default_inputs())
     u = model.default_inputs()
     model.step(0.0, 0.01, u)
     q, qd = model.generalized_state()
     y = model.outputs(u)
-    np.testing.assert_array_equal([y[OUT[n]] for n in ("x", "y", "psi", "theta10", "theta21")], q)
+    np.testing.assert_array_equal([y[OUT[n]] for n in ("p0x", "p0y", "psi", "theta10", "theta21")], q)
     np.testing.assert_array_equal([y[OUT[n]] for n in ("vx", "vy", "yaw_rate", "omega10", "omega21")], qd)
+    psi0 = MOVING["psi_0"]
+    assert y[OUT["x"]] == pytest.approx(q[0] * math.cos(psi0) + q[1] * math.sin(psi0), rel=1e-14)
 
 
 # -- through the built FMU -------------------------------------------------------------------------------------
@@ -491,7 +493,7 @@ def test_fmu_in_ideal_water_conserves_energy_and_impulse(build_fmu):
     (its outputs) and the reference's impulse from its outputs conserved to 1e-9 over 10 s."""
     from cosim.slaves import FmuSlave
 
-    names = ["x", "y", "psi", "theta10", "theta21", "vx", "vy", "yaw_rate", "omega10", "omega21"]
+    names = ["p0x", "p0y", "psi", "theta10", "theta21", "vx", "vy", "yaw_rate", "omega10", "omega21"]
     names += ["kinetic_energy", "water_kinetic_energy"]
     start = {"hydrodynamics": "reactive", "head_motion": "free", "actuation": "torque", **GEOMETRY, **IDEAL, **MOVING}
     s = FmuSlave(build_fmu("plant"), "ideal").start_up(0.0, 10.0, start)
