@@ -134,6 +134,7 @@ def dart_fish():
     """The fish in DART: a planar joint (x, y, psi) to the head (frame at joint 1, x forward), revolute joints
     about z at joint 1 and joint 2 (L1 behind joint 1 in the body frame). DART's coordinates are then q itself."""
     import dartpy as dart  # a test extra (pyproject): CI installs it, so it is not skipped
+
     f = FISH
     sk = dart.dynamics.Skeleton("fish")
     planar, head = sk.createPlanarJointAndBodyNodePair()
@@ -343,8 +344,10 @@ def test_a_gait_moves_the_fish_by_the_geometry_of_its_shape_cycle(gaits):
     inverse group element: (-R(-psi) d, -psi)).
 
     The tolerance, 1e-4 of the displacement, follows from the tracking: the joints stay within 1e-4 rad of
-    the loop (asserted). Catches a model whose water carries the wrong impulse (the net motion changes: without
-    the head's lateral added mass it is some ten per cent off) or a drift that grows with the frequency.
+    the loop (asserted). The net motion is the water's doing: without the head's lateral added mass the same
+    loop moves the reference fish 0.45 mm instead of 19 mm. A model whose dynamics differ from the reference's
+    fails here first through the tracking (the torques are the reference's inverse dynamics): a flipped Munk
+    moment, a dropped K-dot term or the head's axial and lateral added mass swapped all do.
     """
     forward, backward = _cycle_displacement(1), _cycle_displacement(-1)
     scale = np.linalg.norm(forward[:2])
@@ -515,3 +518,32 @@ def test_fmu_in_ideal_water_conserves_energy_and_impulse(build_fmu):
     ang_scale = abs(imp[0, 2]) + np.max(np.linalg.norm(rows[:, :2], axis=1)) * np.linalg.norm(imp[0, :2])
     assert np.max(np.abs(imp[:, 2] - imp[0, 2])) < 1e-9 * ang_scale
     np.testing.assert_allclose(rows[:, 10:12], [ref.energies(FISH, r[:5], r[5:10]) for r in rows], rtol=1e-12)
+
+
+# -- 5. the reactive plant without water is the drag plant -----------------------------------------------------
+def test_reactive_plant_without_added_mass_or_wake_is_the_drag_plant_on_the_rail():
+    """hydrodynamics 'reactive' with every added mass and inertia zero and beta_te = 0, on the rail, against the
+    paper's drag plant: every output of the drag plant equal to 1e-12 of its range over 1 s of torques in a
+    non-uniform current. Catches a reactive path whose rigid part, drag or bookkeeping departs from the
+    paper's model (the two paths share no code: the drag plant keeps its own unrolled RK4)."""
+    rigid = {k: v for k, v in GEOMETRY.items() if not k.startswith("added_")}
+    no_water = {k: 0.0 for k in GEOMETRY if k.startswith("added_")}
+    drag = FishPlantParameters(actuation="torque", theta21_0=0.3, speed_0=0.2, **rigid)
+    reactive_ = _params(head_motion="rail", beta_te=0.0, theta21_0=0.3, speed_0=0.2, **rigid, **no_water)
+    runs = []
+    for params in (drag, reactive_):
+        model = FishPlantModel(params)
+        model.initialize(0.0, model.default_inputs())
+        u = model.default_inputs()
+        rows = []
+        for k in range(500):
+            t = k * 2e-3
+            w = 2 * math.pi * 2.0 * t
+            u[:8] = (1.5 * math.sin(w), 0.6 * math.sin(w - 1.2), 0.1, 0.02, 0.05 * math.sin(t), -0.04, 0.12, 0.03)
+            model.step(t, 2e-3, u)
+            rows.append(model.outputs(u))
+        runs.append(np.array(rows))
+    for name, j in OUT.items():
+        a, b = runs[0][:, j], runs[1][:, j]
+        assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(a)), 1e-300), name
+    assert np.ptp(runs[0][:, OUT["x"]]) > 0.01
