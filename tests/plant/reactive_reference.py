@@ -32,28 +32,28 @@ import sympy as sp
 
 @dataclass(frozen=True)
 class Fish:
-    """The parameters the reference needs [SI]; :meth:`of` reads them off any plant parameter object."""
+    """The parameters the reference needs [kg, m, kg.m^2]; :meth:`of` reads them off a plant parameter object."""
 
-    m0: float = 0.8
-    m1: float = 0.4
-    m2: float = 0.5
-    Lc0: float = 0.1
-    J0: float = 0.008
-    L1: float = 0.24
-    Lc1: float = 0.12
-    Ld1: float = 0.12
-    Jc1: float = 0.4 * 0.24**2 / 12
-    L2: float = 0.16
-    Lc2: float = 0.12
-    Ld2: float = 0.12
-    Jc2: float = 0.5 * 0.16**2 / 12
-    added_mass_head_axial: float = 1.8
-    added_mass_head_lateral: float = 4.2
-    added_inertia_head: float = 0.02
-    added_mass_body: float = 5.3
-    added_inertia_body: float = 0.02
-    added_mass_tail: float = 4.9
-    added_inertia_tail: float = 0.01
+    m0: float
+    m1: float
+    m2: float
+    Lc0: float
+    J0: float
+    L1: float
+    Lc1: float
+    Ld1: float
+    Jc1: float
+    L2: float
+    Lc2: float
+    Ld2: float
+    Jc2: float
+    added_mass_head_axial: float
+    added_mass_head_lateral: float
+    added_inertia_head: float
+    added_mass_body: float
+    added_inertia_body: float
+    added_mass_tail: float
+    added_inertia_tail: float
 
     @classmethod
     def of(cls, params) -> Fish:
