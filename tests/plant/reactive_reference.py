@@ -77,10 +77,12 @@ def _unit(a):
 
 @functools.cache
 def _derivation():
-    """Symbolic T_structure, T_water, M and h of the 5-DOF fish, lambdified in (q, qdot, parameters)."""
+    """Symbolic T_structure, T_water, M and h of the 5-DOF fish in a uniform current (ux, uy), lambdified in
+    (q, qdot, parameters, current)."""
     q = sp.symbols("x y psi theta10 theta21")
     qd = sp.symbols("xd yd psid omega10 omega21")
     P = dict(zip(_NAMES, sp.symbols(_NAMES), strict=True))
+    current = sp.symbols("ux uy")
     x, y, psi, th1, th2 = q
     p0 = sp.Matrix([x, y])
     a0, a1, a2 = psi, psi + th1, psi + th1 + th2
@@ -104,7 +106,7 @@ def _derivation():
     T_s = sum(mass[k] * vel(rc[k]).dot(vel(rc[k])) + inertia[k] * om[k] ** 2 for k in range(3)) / 2
     T_w = 0
     for k in range(3):
-        w = vel(ra[k])
+        w = vel(ra[k]) - sp.Matrix(current)  # relative to the water
         t, n = axes[k]
         T_w += (axial[k] * w.dot(t) ** 2 + normal[k] * w.dot(n) ** 2 + ia[k] * om[k] ** 2) / 2
     T = T_s + T_w
@@ -112,7 +114,7 @@ def _derivation():
     dT = [sp.diff(T, v) for v in qd]
     M = sp.Matrix(5, 5, lambda i, j: sp.diff(dT[i], qd[j]))
     h = sp.Matrix([sum(sp.diff(dT[i], q[j]) * qd[j] for j in range(5)) - sp.diff(T, q[i]) for i in range(5)])
-    args = (q, qd, tuple(P.values()))
+    args = (q, qd, tuple(P.values()), current)
     edge = j2 - P["L2"] * t2
     return (
         sp.lambdify(args, M, "numpy", cse=True),
@@ -125,18 +127,19 @@ def _derivation():
 
 def mass_matrix(fish: Fish, q) -> np.ndarray:
     """M(q) (5x5) [kg, kg.m, kg.m^2] of structure plus water."""
-    return np.array(_derivation()[0](tuple(q), (0.0,) * 5, fish.values()), float)
+    return np.array(_derivation()[0](tuple(q), (0.0,) * 5, fish.values(), (0.0, 0.0)), float)
 
 
-def velocity_terms(fish: Fish, q, qd) -> np.ndarray:
-    """h(q, qdot) (5,) of M qddot + h = Q in still water [N, N, N.m, N.m, N.m]."""
-    return np.array(_derivation()[1](tuple(q), tuple(qd), fish.values()), float).ravel()
+def velocity_terms(fish: Fish, q, qd, current=(0.0, 0.0)) -> np.ndarray:
+    """h(q, qdot) (5,) of M qddot + h = Q [N, N, N.m, N.m, N.m] in still water or a uniform, steady current
+    (ux, uy) [m/s], where the Lagrangian of the velocities relative to the water is exact."""
+    return np.array(_derivation()[1](tuple(q), tuple(qd), fish.values(), tuple(current)), float).ravel()
 
 
-def energies(fish: Fish, q, qd) -> tuple[float, float]:
-    """(structure, water) kinetic energy [J]."""
-    d = _derivation()
-    return d[2](tuple(q), tuple(qd), fish.values()), d[3](tuple(q), tuple(qd), fish.values())
+def energies(fish: Fish, q, qd, current=(0.0, 0.0)) -> tuple[float, float]:
+    """(structure, water) kinetic energy [J], the water's relative to a uniform current (ux, uy) [m/s]."""
+    d, args = _derivation(), (tuple(q), tuple(qd), fish.values(), tuple(current))
+    return d[2](*args), d[3](*args)
 
 
 def impulse(fish: Fish, q, qd) -> np.ndarray:
@@ -150,7 +153,7 @@ def impulse(fish: Fish, q, qd) -> np.ndarray:
 
 def trailing_edge(fish: Fish, q, qd) -> tuple[np.ndarray, np.ndarray, float]:
     """World position and velocity of the tail's trailing edge and the tail's absolute angle [m, m/s, rad]."""
-    ex, ey, vx, vy, a2 = _derivation()[4](tuple(q), tuple(qd), fish.values())
+    ex, ey, vx, vy, a2 = _derivation()[4](tuple(q), tuple(qd), fish.values(), (0.0, 0.0))
     return np.array([ex, ey]), np.array([vx, vy]), a2
 
 

@@ -92,6 +92,20 @@ def test_mass_matrix_and_velocity_terms_match_the_sympy_lagrangian():
     assert worst_m < 1e-12 and worst_h < 1e-12, f"M {worst_m:.2e}, h {worst_h:.2e}"
 
 
+def test_velocity_terms_in_a_uniform_current_match_the_relative_velocity_lagrangian():
+    """h with a uniform current at P0, P1, P2 against the reference's Lagrangian of the velocities relative to
+    the water, to 1e-12. Catches a Munk moment or K-dot term computed from the velocity over ground instead of
+    the relative one (the current would then turn the fish)."""
+    worst = 0.0
+    for q, qd in _random_states(N_STATES):
+        current = RNG.uniform(-0.6, 0.6, 2)
+        h = reactive.velocity_terms(P, q, qd, (*current, *current, *current))
+        h_ref = ref.velocity_terms(FISH, q, qd, current)
+        assert _rel(h_ref, ref.velocity_terms(FISH, q, qd)) > 1e-3  # the current matters
+        worst = max(worst, _rel(h, h_ref))
+    assert worst < 1e-12, f"h in a current {worst:.2e}"
+
+
 def test_the_reference_has_the_plate_geometry_it_claims():
     """The reference's own sanity: a plate moving along its axis carries no water, normal to it mn; the head's
     added mass acts about its centre of mass. Guards the oracle against an error shared by both of its uses."""
