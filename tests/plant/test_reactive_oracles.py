@@ -77,16 +77,20 @@ def _rel(a, b) -> float:
 
 
 # -- 1. the Lagrangian -----------------------------------------------------------------------------------------
-def test_mass_matrix_and_velocity_terms_match_the_sympy_lagrangian():
-    """M and h at random states against the reference's Lagrangian to 1e-12 relative.
+@pytest.mark.parametrize("defaults", [False, True], ids=["distinct-points", "plant-defaults"])
+def test_mass_matrix_and_velocity_terms_match_the_sympy_lagrangian(defaults):
+    """M and h at random states against the reference's Lagrangian to 1e-12 relative, with the parameters above
+    and with the plant's own reactive defaults.
 
     Catches any wrong sign, lever or missing term of the added mass (a Munk moment left out of h, an added mass at
     the centre of mass instead of the pressure point, the head's added mass about joint 1, a lost 1/2).
     """
+    params = FishPlantParameters(hydrodynamics="reactive", head_motion="free") if defaults else P
+    fish = ref.Fish.of(params)
     worst_m = worst_h = 0.0
     for q, qd in _random_states(N_STATES):
-        M, h = reactive.mass_matrix(P, q), reactive.velocity_terms(P, q, qd)
-        M_ref, h_ref = ref.mass_matrix(FISH, q), ref.velocity_terms(FISH, q, qd)
+        M, h = reactive.mass_matrix(params, q), reactive.velocity_terms(params, q, qd)
+        M_ref, h_ref = ref.mass_matrix(fish, q), ref.velocity_terms(fish, q, qd)
         worst_m, worst_h = max(worst_m, _rel(M, M_ref)), max(worst_h, _rel(h, h_ref))
         np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-14 * np.max(np.abs(M)))
     assert worst_m < 1e-12 and worst_h < 1e-12, f"M {worst_m:.2e}, h {worst_h:.2e}"
