@@ -49,7 +49,7 @@ GEOMETRY = dict(
     added_inertia_tail=0.013,
 )
 IDEAL = dict(C0=0.0, C1=0.0, C2=0.0, C_head_lateral=0.0, beta_te=0.0)  # no drag, no trailing-edge force
-RNG = np.random.default_rng(17)
+SEED = 17  # each test draws its own states from it, so that it sees the same ones run alone or in the file
 N_STATES = 20
 OUT = {p.name: k for k, p in enumerate(FishPlantModel.OUTPUTS)}
 
@@ -64,10 +64,12 @@ P = _params()
 FISH = ref.Fish.of(P)
 
 
-def _random_states(n: int):
+def _random_states(n: int, rng=None):
+    """n random (q, qdot): anywhere, any heading and joint angle, joint rates up to 15 rad/s."""
+    rng = np.random.default_rng(SEED) if rng is None else rng
     for _ in range(n):
-        q = np.concatenate([RNG.uniform(-2, 2, 2), RNG.uniform(-math.pi, math.pi, 3)])
-        qd = np.concatenate([RNG.uniform(-1, 1, 2), RNG.uniform(-4, 4, 1), RNG.uniform(-15, 15, 2)])
+        q = np.concatenate([rng.uniform(-2, 2, 2), rng.uniform(-math.pi, math.pi, 3)])
+        qd = np.concatenate([rng.uniform(-1, 1, 2), rng.uniform(-4, 4, 1), rng.uniform(-15, 15, 2)])
         yield q, qd
 
 
@@ -101,8 +103,9 @@ def test_velocity_terms_in_a_uniform_current_match_the_relative_velocity_lagrang
     the water, to 1e-12. Catches a Munk moment or K-dot term computed from the velocity over ground instead of
     the relative one (the current would then turn the fish)."""
     worst = 0.0
-    for q, qd in _random_states(N_STATES):
-        current = RNG.uniform(-0.6, 0.6, 2)
+    rng = np.random.default_rng(SEED + 1)
+    for q, qd in _random_states(N_STATES, rng):
+        current = rng.uniform(-0.6, 0.6, 2)
         h = reactive.velocity_terms(P, q, qd, (*current, *current, *current))
         h_ref = ref.velocity_terms(FISH, q, qd, current)
         assert _rel(h_ref, ref.velocity_terms(FISH, q, qd)) > 1e-3  # the current matters
@@ -404,8 +407,9 @@ def test_trailing_edge_force_is_lighthills_at_the_edge():
     """
     params = _params(**LIGHTHILL)
     m = _m_te(params)
-    for q, qd in _random_states(N_STATES):
-        flow = RNG.uniform(-0.5, 0.5, 2)
+    rng = np.random.default_rng(SEED + 2)
+    for q, qd in _random_states(N_STATES, rng):
+        flow = rng.uniform(-0.5, 0.5, 2)
         _, v_edge, angle = ref.trailing_edge(FISH, q, qd)
         f_ref, wake_ref = ref.lighthill_force(m, v_edge - flow, angle)
         f, wake = _edge_force(params, q, qd, flow)
