@@ -55,8 +55,8 @@ def start_text(iface: Interface, name: str, value: Any, md_variable: Any | None 
     """A start value as the container's description holds it: FMI's text for the variable's type.
 
     Real values are written with the shortest round-trip ``repr`` (the container parses them back to the
-    same double); Integer as decimal; Boolean as ``true``/``false``; an Enumeration named by its item
-    (``"PM"``) as the item's integer value, from the FMU's declared type; String as is.
+    same double); Integer as decimal; Boolean as ``true``/``false``; a switch or an Enumeration named by its
+    item (``"PM"``) as the item's integer value (the switch's items, else the FMU's declared type); String as is.
     """
     var = iface.variables[name]
     if var.type == "Real":
@@ -65,10 +65,13 @@ def start_text(iface: Interface, name: str, value: Any, md_variable: Any | None 
         return "true" if bool(value) else "false"
     if var.type in ("Integer", "Enumeration"):
         if isinstance(value, str) and not isinstance(value, bool):
-            items = getattr(getattr(md_variable, "declaredType", None), "items", None) or []
-            for item in items:
-                if item.name == value:
-                    return str(int(item.value))
+            # a switch's items (ours: an Integer with named items; any FMU's Enumeration), else the declared type's
+            items = dict(getattr(var, "items", ()) or ())
+            if not items:
+                declared = getattr(getattr(md_variable, "declaredType", None), "items", None) or []
+                items = {item.name: int(item.value) for item in declared}
+            if value in items:
+                return str(int(items[value]))
             raise ContainerError(f"{iface.source}: {name}: {value!r} is not an item of its enumeration")
         return str(int(value))
     return str(value)

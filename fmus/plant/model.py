@@ -312,7 +312,10 @@ class FishPlantModel(Component):
             depends_on=("u1", "v1", "u2", "v2"),
         ),
         Port(
-            "head_force", "N", "Forward component of the head force F0 (negative when it brakes).", depends_on=("u0",)
+            "head_force",
+            "N",
+            "Forward component of the head force F0 (negative when it brakes).",
+            depends_on=("u0", "v0"),  # v0: the free head's lateral drag, once it yaws
         ),
         # the torques are those at the end of the last step (a state); before the first step, those of the command
         # at its start: M1 (torque mode) or k1 and theta10_rest (muscle mode), and likewise for joint 2
@@ -337,7 +340,13 @@ class FishPlantModel(Component):
             "hydro_power",
             "W",
             "Power of the water forces on the fish, F0.V0 + F1.V1 + F2.V2 (ground frame).",
-            depends_on=("u0", "u1", "v1", "u2", "v2"),
+            # v0, the accelerations and the joint drive: the free head's lateral drag, the reactive plant's Morison
+            # terms and its added-mass force, which takes the body's acceleration under the joint torques
+            depends_on=(
+                ("u0", "v0", "u1", "v1", "u2", "v2", "ax0", "ay0", "ax1", "ay1", "ax2", "ay2")
+                + _TORQUE1_INPUTS
+                + _TORQUE2_INPUTS
+            ),
         ),
         Port(
             "work1",
@@ -398,8 +407,9 @@ class FishPlantModel(Component):
             "water_kinetic_energy",
             "J",
             "Kinetic energy of the added masses, 1/2 sum mt (w.t)^2 + mn (w.n)^2 + Ia Omega^2 (w relative to the water "
-            "held over the last step; 0 with 'drag').",
+            "held over the last step; before the first step, the water's velocity at the inputs; 0 with 'drag').",
             depends_on=(),
+            initial_depends_on=("u0", "v0", "u1", "v1", "u2", "v2"),
         ),
         Port(
             "wake_loss",

@@ -47,11 +47,14 @@ EXPECTED = {
             )
         },
         "thrust": ("u1", "v1", "u2", "v2"),
-        "head_force": ("u0",),
+        "head_force": ("u0", "v0"),
         # at the end of the last step a state; before the first step, of the initial command
         **{name: ("M1", "k1", "theta10_rest") for name in ("torque1", "power1")},
         **{name: ("M2", "k2", "theta21_rest") for name in ("torque2", "power2")},
-        "hydro_power": ("u0", "u1", "v1", "u2", "v2"),
+        "hydro_power": (
+            *("u0", "v0", "u1", "v1", "u2", "v2", "ax0", "ay0", "ax1", "ay1", "ax2", "ay2"),
+            *("M1", "k1", "theta10_rest", "M2", "k2", "theta21_rest"),  # the reactive plant's added-mass force
+        ),
         **{
             name: _STATE
             for name in (
@@ -64,8 +67,12 @@ EXPECTED = {
                 "body_plate_loss",
                 "tail_plate_loss",
                 "flow_work",
+                "wake_loss",
+                "head_lateral_loss",
             )
         },
+        **{name: _STATE for name in ("y", "psi", "vx", "vy", "yaw_rate")},
+        "water_kinetic_energy": _STATE,  # relative to the water held over the last step
     },
     "controller": {
         "M1": ("v_ref", "speed", "theta10", "omega10"),
@@ -91,6 +98,7 @@ EXPECTED = {
         "v1": ("p1x", "p1y"),
         "u2": ("p2x", "p2y"),
         "v2": ("p2x", "p2y"),
+        **{f"a{c}{k}": (f"p{k}x", f"p{k}y") for k in range(3) for c in "xy"},
     },
 }
 
@@ -103,6 +111,8 @@ EXPECTED_INITIAL = {
     }
     for component, outputs in EXPECTED.items()
 }
+#: ... and before the first step the water's kinetic energy takes the water's velocity at the inputs
+EXPECTED_INITIAL["plant"]["water_kinetic_energy"] = ("u0", "v0", "u1", "v1", "u2", "v2")
 
 MODELS = {c: our_model_class(c) for c in COMPONENTS}
 
@@ -218,7 +228,10 @@ def _plant_inputs(rng):
             rng.normal(0.0, 300.0),
         ]
 
-    return np.concatenate([rng.normal(0.0, 3.0, 2), rng.uniform(-0.5, 0.5, 6), command(), command()])
+    # torques, flow velocities, the two muscle commands, the water's accelerations at the points
+    return np.concatenate(
+        [rng.normal(0.0, 3.0, 2), rng.uniform(-0.5, 0.5, 6), command(), command(), rng.normal(0.0, 1.0, 6)]
+    )
 
 
 def _plant_params(rng):
@@ -241,6 +254,8 @@ def _controller_inputs(rng):
             rng.uniform(-1.0, 1.0),
             rng.uniform(-4.0, 4.0),
             rng.uniform(-10.0, 10.0),
+            rng.uniform(-0.5, 0.5),  # psi
+            rng.uniform(-0.2, 0.2),  # y
         ]
     )
 
@@ -254,7 +269,18 @@ def _flowfield_inputs(rng):
 #: cover all), random start parameters, random inputs, communication step [s] and steps before the check.
 _LIVE_CONTROLLER = {"speed_filter_tau": 0.0, "v_cmd_rate": 0.0, "spindle_tau": 0.0}
 CASES = {
-    "plant": ([{}, {"actuation": "torque"}], _plant_params, _plant_inputs, 1e-3, 1),  # 0 or 1 steps: see torque1
+    "plant": (
+        [
+            {},
+            {"actuation": "torque"},
+            {"hydrodynamics": "reactive", "head_motion": "free"},
+            {"hydrodynamics": "reactive", "head_motion": "free", "actuation": "torque"},
+        ],
+        _plant_params,
+        _plant_inputs,
+        1e-3,
+        1,  # 0 or 1 steps: see torque1
+    ),
     "controller": (
         [
             {},
@@ -268,6 +294,7 @@ CASES = {
             {"gait_update": "step", "v_cmd_rate": 0.0},
             {**_LIVE_CONTROLLER, "gait_update": "step"},
             {**_LIVE_CONTROLLER, "gait_update": "step", "filter_placement": "none"},
+            {**_LIVE_CONTROLLER, "K_heading": 1.0, "K_lateral": 1.0},  # course keeping reads psi and y
         ],
         lambda rng: {},
         _controller_inputs,
@@ -280,6 +307,8 @@ CASES = {
             {"kind": "karman"},
             {"kind": "karman", "rc": 0.0},
             {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45},
+            {"kind": "karman", "accelerations": True},  # the water's acceleration at the points
+            {"kind": "recorded", "data_file": "karman_window.npz", "frame_u": 0.45, "accelerations": True},
         ],
         lambda rng: {},
         _flowfield_inputs,
@@ -376,9 +405,9 @@ def test_declared_initial_dependencies_match_the_outputs_numerically(component):
 
 #: Per built FMU: start values under which, together, every input moves some output (see CASES).
 FMU_CASES = {
-    "plant": [{}, {"actuation": "torque"}],
-    "controller": [_LIVE_CONTROLLER],
-    "flowfield": [{"kind": "karman"}],
+    "plant": [{}, {"actuation": "torque"}, {"hydrodynamics": "reactive", "head_motion": "free"}],
+    "controller": [_LIVE_CONTROLLER, {**_LIVE_CONTROLLER, "K_heading": 1.0, "K_lateral": 1.0}],
+    "flowfield": [{"kind": "karman"}, {"kind": "karman", "accelerations": True}],
 }
 
 

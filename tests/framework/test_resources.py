@@ -149,7 +149,7 @@ def test_instances_extracted_to_fresh_folders_that_the_host_deletes_find_their_d
     configurations = [
         "fresh: configuration: mode = VMM, filter_placement = reference, gait_update = beat, table = robot, "
         "spindle = fuzzy, spindle_normalisation = followed",
-        "fresh: configuration: kind = recorded, drift = True, periodic = True",
+        "fresh: configuration: kind = recorded, drift = True, periodic = True, accelerations = False",
     ]
     for k, results in enumerate(cycles):
         for job, result, want, conf in zip(jobs, results, expected, configurations, strict=True):

@@ -8,6 +8,7 @@ The tests also pin the upstream faults the build works around, so a fixed toolbo
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import subprocess
@@ -21,6 +22,8 @@ import pytest
 from cosim import container, ssp
 from cosim.master import run_scenario
 from cosim.scenario import scenario_document
+from fmus.common.component import choices_of
+from fmus.controller.model import FishControllerParameters
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -134,8 +137,10 @@ def test_start_values_are_baked_into_the_container(archives, tmp_path):
     """The PM archive's ``controller.mode`` and ``v_ref`` reach the embedded controller (its default is VMM, 0)."""
     fmu = container.build(archives["steady_PM"], tmp_path / "pm.fmu", stream=io.StringIO())
     txt = container.container_txt(fmu)
-    strings = txt.split("# Start values of controller_fmu.fmu - string:", 1)[1].split("# Outputs", 1)[0]
-    assert strings.split("\n")[-2] == "PM", strings
+    # mode is a switch, an Integer whose item PM is 1 (the model's choices, numbered from 1)
+    pm = 1 + choices_of(next(f for f in dataclasses.fields(FishControllerParameters) if f.name == "mode")).index("PM")
+    ints = txt.split("# Start values of controller_fmu.fmu - integer32:", 1)[1].split("#", 1)[0].split("\n")[2:-1]
+    assert [line.split()[-1] for line in ints] == [str(pm)], ints
     reals = txt.split("# Start values of controller_fmu.fmu - real64:", 1)[1].split("#", 1)[0].split("\n")[2:-1]
     assert any(line.split()[-1] == "0.4" for line in reals), reals
 
