@@ -198,7 +198,9 @@ def test_shipped_scenarios_have_the_same_shape(name):
     assert scn.output == Path("results") / name
     kinds = {"steady": "uniform", "karman": "karman"}
     assert scn.components["flowfield"].start["kind"] == kinds[name]
-    assert len(scn.connections) == 5 + 12 + 6 + 6  # measured, muscle command (6 per joint), positions, flow
+    # measured, the free head's heading and lateral position (course keeping), muscle command (6 per joint),
+    # positions, flow, the water's accelerations (the reactive plant's added mass)
+    assert len(scn.connections) == 5 + 2 + 12 + 6 + 6 + 6
 
 
 def test_segments_follow_the_set_point_events(tmp_path):

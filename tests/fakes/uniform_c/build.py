@@ -1,7 +1,7 @@
 """Build ``UniformFlow.fmu``, a C FMU with the uniform flow field's interface, from our ``FlowField.fmu``.
 
 The model description is made from FlowField.fmu's own, so the two cannot drift: the variables the uniform
-kind uses (``kind``, ``current_u``, ``current_v``, the six positions, the six velocities) are copied with their
+kind uses (``kind``, ``current_u``, ``current_v``, the six positions, the six velocities, the six accelerations) are copied with their
 names, types, units, causalities, value references and start values, and four are added (``terminate_at``,
 ``fail_at``, ``steps``, ``still_water``; see ``uniform.c``), with the items of the switch ``kind``.
 ``variables.h`` gives the C code the same value references, types, Real start values and the value of the kind
@@ -24,7 +24,10 @@ HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "UniformFlow"
 
 #: The FlowField variables the uniform kind needs.
-KEPT = ("kind", "current_u", "current_v", "p0x", "p0y", "p1x", "p1y", "p2x", "p2y", "u0", "v0", "u1", "v1", "u2", "v2")
+KEPT = (
+    *("kind", "current_u", "current_v", "p0x", "p0y", "p1x", "p1y", "p2x", "p2y", "u0", "v0", "u1", "v1", "u2", "v2"),
+    *("ax0", "ay0", "ax1", "ay1", "ax2", "ay2"),  # the water's acceleration: zero in a uniform current
+)
 
 #: Added: (name, type, causality, variability, unit, start, description).
 EXTRA = (

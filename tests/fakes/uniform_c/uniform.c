@@ -113,6 +113,7 @@ static double real_value(const Instance *inst, fmi2ValueReference vr) {
     switch (vr) {
     case VR_u0: case VR_u1: case VR_u2: return inst->real[VR_current_u];
     case VR_v0: case VR_v1: case VR_v2: return inst->real[VR_current_v];
+    case VR_ax0: case VR_ay0: case VR_ax1: case VR_ay1: case VR_ax2: case VR_ay2: return 0.0; /* steady, uniform */
     default: return inst->real[vr];
     }
 }
