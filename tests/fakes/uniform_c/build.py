@@ -1,8 +1,8 @@
 """Build ``UniformFlow.fmu``, a C FMU with the uniform flow field's interface, from our ``FlowField.fmu``.
 
 The model description is made from FlowField.fmu's own, so the two cannot drift: the variables the uniform
-kind uses (``kind``, ``current_u``, ``current_v``, the six positions, the six velocities, the six accelerations) are copied with their
-names, types, units, causalities, value references and start values, and four are added (``terminate_at``,
+kind uses (``kind``, ``current_u``, ``current_v``, the six positions, velocities and accelerations) are copied
+with their names, types, units, causalities, value references and start values, and four are added (``terminate_at``,
 ``fail_at``, ``steps``, ``still_water``; see ``uniform.c``), with the items of the switch ``kind``.
 ``variables.h`` gives the C code the same value references, types, Real start values and the value of the kind
 ``uniform``. gcc compiles ``uniform.c`` against fmpy's FMI 2.0 headers.
