@@ -1,6 +1,6 @@
 """The interface and parameter tables of the components' docs, made from the models themselves.
 
-``python -m fmus.doc_tables [--write]``: print the tables of every component, or (``--write``) replace the
+``python -m cosim.doc_tables [--write]``: print the tables of every component, or (``--write``) replace the
 tables in ``docs/<component>.md`` and ``fmus/<component>/README.md`` (interface) in place, and the
 replacement-interface tables of ``docs/interop.md`` (FMI types and causalities, plus the values the shipped
 scenarios set). The tests check that the docs carry exactly these tables, so a parameter or port changed in
@@ -16,8 +16,10 @@ import re
 import sys
 from pathlib import Path
 
-from . import COMPONENTS, model_reference
-from .common.component import bounds_of, fmi_type
+from fmus import COMPONENTS, model_reference
+from fmus.common.component import bounds_of, fmi_type
+
+from .scenario import scenario_document
 
 REPO = Path(__file__).resolve().parents[1]
 INTERFACE_HEADER = "| name | causality | unit | description |"
@@ -68,11 +70,9 @@ def parameter_table(model: type) -> str:
 def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
     """``variable -> ["steady.json: 0.4; 0.5 at 15 s", ...]``: what each shipped scenario sets on ``component``
     (its start values, each variant's overrides, and events), read from the scenario files."""
-    from cosim.scenario import scenario_document  # the merged document: karman.json extends steady.json
-
     out: dict[str, list[str]] = {}
     for name in scenarios:
-        data = scenario_document(REPO / name)
+        data = scenario_document(REPO / name)  # the merged document: karman.json extends steady.json
         values: dict[str, list[str]] = {}
         comp = data.get("components", {}).get(component, {})
         for var, v in comp.get("start", {}).items():
@@ -94,8 +94,6 @@ def scenario_settings(component: str, scenarios: tuple[str, ...] = SCENARIOS) ->
 
 def scenario_connections(component: str, scenarios: tuple[str, ...] = SCENARIOS) -> dict[str, list[str]]:
     """``variable -> ["plant.theta10", ...]``: the other ends of ``component``'s connections in the scenarios."""
-    from cosim.scenario import scenario_document
-
     out: dict[str, list[str]] = {}
     for name in scenarios:
         for src, dst in scenario_document(REPO / name).get("connections", []):
@@ -142,7 +140,7 @@ def _replace_marked_table(text: str, marker: str, table: str, where: Path) -> st
 
 
 def replacement_marker(component: str) -> str:
-    return f"<!-- replacement interface: {component} (python -m fmus.doc_tables --write) -->"
+    return f"<!-- replacement interface: {component} (python -m cosim.doc_tables --write) -->"
 
 
 def _replace_table(text: str, header: str, table: str, where: Path) -> str:
@@ -153,7 +151,7 @@ def _replace_table(text: str, header: str, table: str, where: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmus.doc_tables", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m cosim.doc_tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("--write", action="store_true", help="update the tables in the docs in place")
     args = parser.parse_args(argv)
     for component in COMPONENTS:

@@ -1,20 +1,20 @@
 """Measure the robot's own gait table (speed -> tail-beat frequency, amplitude scale) on the plant model.
 
-``python -m fmus.controller.robot_table [--out fmus/controller/data/robot_table.csv] [--frequencies ...]
+``python -m cosim.robot_table [--out fmus/controller/data/robot_table.csv] [--frequencies ...]
 [--amplitudes ...]``
 
-A tool beside the table it writes, not part of the controller FMU (:mod:`fmus.build` leaves it out): it runs
-the models through the master (:mod:`cosim`). For every (frequency f, amplitude scale a) of a sweep, the pure
-plant and controller models run open loop in one process, coupled by the master's algorithm
-(:func:`coupled_system`) at a communication step of 1 ms: the controller's joint law (PM, i.e. Eq. 26
-with H = Kv = 0, its torque scale and d(s) placement) tracks the Eq. 2 references at the fixed f and a,
-with no speed loop, in still water. The mean forward speed and the mean positive joint power are taken over
-the whole tail-beat periods after a transient. The table then gives, for each speed, the cheapest gait of
-the sweep (the least positive joint power among the amplitude lines that reach that speed), with the
-frequency and amplitude then made non-decreasing along the speeds, and each row's speed read back from the
-measured surface (bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at
-the slowest gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the
-settings and the measured surface.
+A host tool on the master's side (the FMUs import nothing from :mod:`cosim`): it writes the controller's table
+file ``fmus/controller/data/robot_table.csv`` by running the pure models through the master's algorithm. For every
+(frequency f, amplitude scale a) of a sweep, the pure plant and controller models run open loop in one process,
+coupled by the master's algorithm (:func:`coupled_system`) at a communication step of 1 ms: the controller's joint
+law (PM, i.e. Eq. 26 with H = Kv = 0, its torque scale and d(s) placement) tracks the Eq. 2 references at the
+fixed f and a, with no speed loop, in still water. The mean forward speed and the mean positive joint power are
+taken over the whole tail-beat periods after a transient. The table then gives, for each speed, the cheapest gait
+of the sweep (the least positive joint power among the amplitude lines that reach that speed), with the frequency
+and amplitude then made non-decreasing along the speeds, and each row's speed read back from the measured surface
+(bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at the slowest
+gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the settings and
+the measured surface.
 """
 
 from __future__ import annotations
@@ -31,6 +31,10 @@ import numpy as np
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
 from fmus.plant.model import FishPlantModel
+
+from .algorithm import ComponentSetup, System, simulate
+from .recorder import TableRecorder
+from .slaves import ModelSlave
 
 DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
 #: Amplitude scales swept; at most 1.5 so that the commanded tail angle a A2 stays below 90 degrees.
@@ -83,8 +87,6 @@ def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = N
         Recording :data:`RECORDED` (``plant.speed`` [m/s], ``plant.power1``, ``plant.power2`` [W],
         ``controller.phase`` [rad]) at ``0, h, ..., duration``.
     """
-    from cosim.algorithm import ComponentSetup, System
-    from cosim.slaves import ModelSlave
 
     def setup(name: str, cls: type, start: dict | None) -> ComponentSetup:
         return ComponentSetup(name, lambda log: ModelSlave(cls, name, log=log), dict(start or {}))
@@ -112,9 +114,6 @@ def coupled_run(duration: float, h: float = 1e-3, controller: dict | None = None
     RuntimeError
         The run did not end normally (a model's error, with its time).
     """
-    from cosim.algorithm import simulate
-    from cosim.recorder import TableRecorder
-
     rec = TableRecorder()
     result = simulate(coupled_system(duration, h, controller, plant), [rec])
     if result.status != "ok":
@@ -238,7 +237,7 @@ def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
-    parser = argparse.ArgumentParser(prog="python -m fmus.controller.robot_table", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROBOT_TABLE, help=f"table file to write (default {ROBOT_TABLE})")
     parser.add_argument(
         "--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]"
@@ -270,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     v, pw = sweep(fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape)
     table = build_table(fr, am, v, pw, args.speeds)
     header = [
-        "Gait table of the robotic fish measured on its plant model by `python -m fmus.controller.robot_table`.",
+        "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
         "references;",
         f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = "

@@ -4,7 +4,7 @@
 
 For a component folder it
 
-1. stages the folder, ``fmus/common`` and the component folders its model imports (:data:`IMPORTS`) as a
+1. stages the folder and the framework ``fmus/common`` (a component imports no other component) as a
    package of the component's own name (``robofish_plant``...), so two FMUs loaded in one process never share
    a module by accident (pythonfmu runs every FMU in the host's interpreter);
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
@@ -43,15 +43,8 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 COMMON_DIR = PACKAGE_DIR / "common"
 
 
-#: Other component folders a component's model imports, staged beside it: the plant's parameter defaults are
-#: the controller's link lengths and the flow field's start positions.
-IMPORTS = {"controller": ("plant",), "flowfield": ("plant",)}
-
 BUILD_INFO = "robofish_build.json"
-#: Host-side tools kept beside a component's data (they run the models through :mod:`cosim`, which an FMU does
-#: not have): neither shipped in the FMU nor part of its source digest.
-HOST_TOOLS = ("robot_table.py",)
-_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", *HOST_TOOLS)
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests")
 
 
 class BuildError(RuntimeError):
@@ -69,9 +62,9 @@ def default_out_dir() -> Path:
 
 
 def _staged_dirs(component_dir: Path) -> list[tuple[Path, str]]:
-    """``(folder, name in the staged package)`` of everything a component's FMU is made from."""
-    others = IMPORTS.get(component_dir.name, ())
-    return [(COMMON_DIR, "common"), (component_dir, component_dir.name), *((PACKAGE_DIR / o, o) for o in others)]
+    """``(folder, name in the staged package)`` of everything a component's FMU is made from: its own folder and
+    the framework."""
+    return [(COMMON_DIR, "common"), (component_dir, component_dir.name)]
 
 
 def _source_files(component_dir: Path) -> list[tuple[str, Path]]:
@@ -82,7 +75,6 @@ def _source_files(component_dir: Path) -> list[tuple[str, Path]]:
                 f.is_file()
                 and "__pycache__" not in f.parts
                 and f.suffix != ".pyc"
-                and f.name not in HOST_TOOLS
                 and "tests" not in f.relative_to(root).parts
             ):
                 files.append((f"{arc}/{f.relative_to(root).as_posix()}", f))

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from cosim.doc_tables import interface_table, model_class, parameter_table, replacement_marker, replacement_table
 from fmus import COMPONENTS
-from fmus.doc_tables import interface_table, model_class, parameter_table, replacement_marker, replacement_table
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -17,7 +17,7 @@ def test_docs_carry_the_models_tables(component):
     model = model_class(component)
     doc = (REPO / "docs" / f"{component}.md").read_text()
     readme = (REPO / "fmus" / component / "README.md").read_text()
-    hint = "regenerate with: python -m fmus.doc_tables --write"
+    hint = "regenerate with: python -m cosim.doc_tables --write"
     assert interface_table(model) in doc, f"docs/{component}.md: interface table out of date; {hint}"
     assert parameter_table(model) in doc, f"docs/{component}.md: parameter table out of date; {hint}"
     assert interface_table(model) in readme, f"fmus/{component}/README.md: interface table out of date; {hint}"
@@ -35,7 +35,7 @@ def test_interop_doc_carries_the_replacement_interface(component):
     doc = (REPO / "docs" / "interop.md").read_text()
     table = replacement_table(component)
     assert f"{replacement_marker(component)}\n\n{table}" in doc, (
-        "docs/interop.md: replacement interface table out of date; regenerate with: python -m fmus.doc_tables --write"
+        "docs/interop.md: replacement interface table out of date; regenerate with: python -m cosim.doc_tables --write"
     )
 
 

@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common import geometry
 from ..common.component import MAX_SUBSTEPS, Component, Port, check_declared_ranges, parameter
-from ..plant.model import FishPlantParameters
 from .spindle import FuzzySpindle, HasanSpindle
 from .table import BEST_SHAPE_TABLE, ROBOT_TABLE, LookupTable, bio_table, read_table_file
 
@@ -52,9 +52,6 @@ TABLES = ("bio", *_TABLE_FILES)
 #: the tail's hydrodynamic reaction at a 0.36 m lever, so it needs the larger scale to follow its reference.
 DEFAULT_M_MAX1 = 200.0
 DEFAULT_M_MAX2 = 60.0
-
-#: The plant's defaults, for the link lengths the bio table's amplitude needs (one source for both components).
-_PLANT = FishPlantParameters()
 
 
 @dataclass(frozen=True)
@@ -160,14 +157,14 @@ class FishControllerParameters:
         0.6, "m", "Fish length L of Bainbridge's relation (bio table).", min=0.0, min_exclusive=True
     )
     L1: float = parameter(
-        _PLANT.L1,
+        geometry.L1,
         "m",
         "Body link length, for the tail-tip excursion of the bio table's amplitude.",
         min=0.0,
         min_exclusive=True,
     )
     L2: float = parameter(
-        _PLANT.L2,
+        geometry.L2,
         "m",
         "Tail link length, for the tail-tip excursion of the bio table's amplitude.",
         min=0.0,

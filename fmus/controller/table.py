@@ -11,7 +11,7 @@ Two sources:
   A_pp at the tail tip (lateral excursion of L1 sin(theta10) + L2 sin(theta10 + theta21) relative to the
   head axis over a period), found by inverting the monotone map a -> A_pp(a) on a fine grid.
 - a table file (CSV, ``#`` comment lines, columns ``v_cmd [m/s], frequency [Hz], amplitude [1]``), such as
-  ``data/robot_table.csv`` measured on the plant by ``python -m fmus.controller.robot_table``, or
+  ``data/robot_table.csv`` measured on the plant by ``python -m cosim.robot_table``, or
   ``data/best_shape_table.csv`` measured the same way for the most efficient Eq. 2 shape of the gait map
   (docs/gait_map.md). A table measured for a shape other than the controller's defaults says so in a comment
   line ``# gait shape: A1 = <rad>, A2 = <rad>, phi = <rad>`` (:attr:`LookupTable.shape`); the controller then

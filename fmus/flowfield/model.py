@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from ..common import geometry
 from ..common.component import Component, Port, check_declared_ranges, parameter
-from ..plant.model import FishPlantParameters
 from . import grid, street, uniform
 from .grid import RecordedField
 from .street import H_OVER_A_STABLE, Street
@@ -32,9 +32,8 @@ _KINDS = {
 }
 KINDS = tuple(_KINDS)
 
-#: The plant's defaults: the pressure points of the fish at rest are where the field is queried before the
+#: The pressure points of the fish at rest (the plant's defaults) are where the field is queried before the
 #: first connection (world frame, on the swimming axis behind the head).
-_PLANT = FishPlantParameters()
 
 
 @dataclass(frozen=True)
@@ -151,9 +150,9 @@ class FlowFieldModel(Component):
     INPUTS = (
         Port("p0x", "m", "Head point, x (world frame)."),
         Port("p0y", "m", "Head point, y (world frame)."),
-        Port("p1x", "m", "Body pressure point, x (world frame).", _PLANT.x_0 - _PLANT.Ld1),
+        Port("p1x", "m", "Body pressure point, x (world frame).", geometry.X_0 - geometry.LD1),
         Port("p1y", "m", "Body pressure point, y (world frame)."),
-        Port("p2x", "m", "Tail pressure point, x (world frame).", _PLANT.x_0 - _PLANT.L1 - _PLANT.Ld2),
+        Port("p2x", "m", "Tail pressure point, x (world frame).", geometry.X_0 - geometry.L1 - geometry.LD2),
         Port("p2y", "m", "Tail pressure point, y (world frame)."),
     )
     OUTPUTS = (

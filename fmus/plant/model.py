@@ -40,11 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..common import geometry
 from ..common.component import MAX_SUBSTEPS, Component, Port, check_declared_ranges, parameter
 
 ACTUATIONS = ("muscle", "torque")
 
-_L1, _L2, _M1, _M2 = 0.24, 0.16, 0.4, 0.5  # Table 1 / Section 2.1 values, for the uniform-rod inertias
+_L1, _L2, _M1, _M2 = geometry.L1, geometry.L2, geometry.M1, geometry.M2  # Table 1 / Section 2.1
 
 
 @dataclass(frozen=True)
@@ -57,9 +58,9 @@ class FishPlantParameters:
     L1: float = parameter(_L1, "m", "Body link length, joint 1 to joint 2 (Section 2.1).", min=0.0, min_exclusive=True)
     L2: float = parameter(_L2, "m", "Tail link length (Section 2.1).", min=0.0, min_exclusive=True)
     Lc1: float = parameter(0.12, "m", "Joint 1 to body centre of mass (Table 1).", min=0.0)
-    Ld1: float = parameter(0.12, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).", min=0.0)
+    Ld1: float = parameter(geometry.LD1, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).", min=0.0)
     Lc2: float = parameter(0.12, "m", "Joint 2 to tail centre of mass (Table 1; exceeds L2/2).", min=0.0)
-    Ld2: float = parameter(0.12, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).", min=0.0)
+    Ld2: float = parameter(geometry.LD2, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).", min=0.0)
     Jc1: float = parameter(
         _M1 * _L1**2 / 12,
         "kg.m2",
@@ -83,7 +84,7 @@ class FishPlantParameters:
     theta21_0: float = parameter(0.0, "rad", "Initial tail angle relative to the body.")
     omega10_0: float = parameter(0.0, "rad/s", "Initial d(theta10)/dt.")
     omega21_0: float = parameter(0.0, "rad/s", "Initial d(theta21)/dt.")
-    x_0: float = parameter(0.0, "m", "Initial head position (world frame).")
+    x_0: float = parameter(geometry.X_0, "m", "Initial head position (world frame).")
     speed_0: float = parameter(0.0, "m/s", "Initial forward speed dx/dt (world frame).")
     actuation: str = parameter(
         "muscle",

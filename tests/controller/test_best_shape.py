@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cosim.robot_table import main as robot_table_main
 from fmus.controller.model import FishControllerParameters, make_table
-from fmus.controller.robot_table import main as robot_table_main
 from fmus.controller.table import BEST_SHAPE_TABLE, ROBOT_TABLE, read_table_file, write_table_file
 
 REPO = Path(__file__).resolve().parents[2]

@@ -8,8 +8,8 @@ import zipfile
 import numpy as np
 import pytest
 
+from cosim.robot_table import COMMAND, MEASURED, build_table, coupled_run, main, open_loop_run
 from fmus.controller.model import FishControllerModel, FishControllerParameters
-from fmus.controller.robot_table import COMMAND, MEASURED, build_table, coupled_run, main, open_loop_run
 from fmus.controller.table import read_table_file
 from fmus.plant.model import FishPlantModel
 

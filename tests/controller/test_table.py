@@ -52,7 +52,7 @@ def test_robot_table_reproduces_its_file_rows():
     assert f_mid == pytest.approx(0.5 * (data[0, 1] + data[1, 1]))
     assert t(v0 - 1.0) == (data[0, 1], data[0, 2]) and t(data[-1, 0] + 1.0) == (data[-1, 1], data[-1, 2])
     header = ROBOT_TABLE.read_text()
-    assert "python -m fmus.controller.robot_table" in header and "Measured mean speed" in header
+    assert "python -m cosim.robot_table" in header and "Measured mean speed" in header
 
 
 def test_table_rejects_bad_rows(tmp_path):

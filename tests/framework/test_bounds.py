@@ -12,9 +12,9 @@ from xml.etree import ElementTree as ET
 import pytest
 from fmpy import read_model_description
 
+from cosim.doc_tables import parameter_table
 from fmus.common.component import Bounds, bounds_of, check_declared_ranges, fmi_type, parameter
 from fmus.controller.model import FishControllerModel, FishControllerParameters
-from fmus.doc_tables import parameter_table
 from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 

@@ -116,14 +116,12 @@ def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu,
     assert tags.index("DefaultExperiment") == tags.index("ModelVariables") - 1  # FMI 2.0 element order
 
 
-@pytest.mark.fmu
-@pytest.mark.parametrize("component", ["controller", "flowfield"])
-def test_a_component_that_imports_the_plant_ships_and_tracks_it(build_fmu, component):
-    """Their defaults come from the plant's parameters: the plant's model is in the FMU and in its source digest."""
+@pytest.mark.parametrize("component", ["plant", "controller", "flowfield"])
+def test_a_component_is_made_from_its_own_folder_and_the_framework(component):
+    """The source digest (and so the staleness check) covers what the FMU ships: the component and fmus/common,
+    with the shared geometry the other components' defaults read; no other component's files."""
     from fmus.build import PACKAGE_DIR, _source_files
 
-    sources = {arc for arc, _ in _source_files(PACKAGE_DIR / component)}
-    assert "plant/model.py" in sources and f"{component}/model.py" in sources
-    assert not any(arc.startswith(("controller/", "flowfield/")) for arc, _ in _source_files(PACKAGE_DIR / "plant"))
-    with zipfile.ZipFile(build_fmu(component)) as z:
-        assert f"resources/robofish_{component}/plant/model.py" in z.namelist()
+    folders = {arc.split("/")[0] for arc, _ in _source_files(PACKAGE_DIR / component)}
+    assert folders == {"common", component}
+    assert "common/geometry.py" in {arc for arc, _ in _source_files(PACKAGE_DIR / component)}
