@@ -107,8 +107,8 @@ class System:
 
     components: list[ComponentSetup]
     connections: list[tuple[str, str, str, str]]  # (src comp, src var, dst comp, dst var)
-    start_time: float
-    step: float
+    start_time: float  # [s]
+    step_size: float  # [s] the macro step h
     n_steps: int
     algorithm: str = "jacobi"
     order: list[str] | None = None  # stepping order (Gauss-Seidel) and initialization order
@@ -121,7 +121,7 @@ class System:
 
     @property
     def stop_time(self) -> float:
-        return self.start_time + self.n_steps * self.step
+        return self.start_time + self.n_steps * self.step_size
 
 
 @dataclass
@@ -206,7 +206,7 @@ def simulate(
     deferring = threading.current_thread() is threading.main_thread()  # signal handlers run there only
     stop = STOP if deferring else StopRequest()  # the watchdog leaves a timeout here
     run = _Run(system, observers, batch, stop)
-    t0, h = system.start_time, system.step
+    t0, h = system.start_time, system.step_size
 
     def abandon(status: str, message: str) -> None:  # from the watchdog thread, the main one stuck in a call
         run.flush()
@@ -316,7 +316,7 @@ def bare_loop(system: System) -> tuple[float, dict[str, float]]:
             for s in seq
         ]
         Y, U, src_all, take = run.Y, run.U, run.src, run.Y.take
-        h, t0, N = system.step, system.start_time, system.n_steps
+        h, t0, N = system.step_size, system.start_time, system.n_steps
         jacobi = system.algorithm == "jacobi"
         events = {n: sets for n, sets in system.events.items() if n > 0}
         phase = [(s, True, True, h) for s in seq]
@@ -476,7 +476,7 @@ class _Run:
     def initialize(self) -> None:
         """Instantiate, set up, set start values, initialize in sweeps; record the row at the start time."""
         system, slots, names, order = self.system, self.slots, self.names, self.order
-        t0, N, h = system.start_time, system.n_steps, system.step
+        t0, N, h = system.start_time, system.n_steps, system.step_size
         t_stop = t0 + N * h
         for name in names:
             self.mark(name, "instantiate", slots[name].slave)
@@ -514,7 +514,7 @@ class _Run:
     def plan(self) -> tuple[list[list[tuple]], list[tuple]]:
         """Per phase of the multi-rate period: the slaves' plan ``(slave, due, publishes, H)`` and the hot
         loop's tuples of bound methods (steps, reads, other reads), made once before the loop."""
-        slots, h = self.slots, self.system.step
+        slots, h = self.slots, self.system.step_size
         period = math.lcm(*(s.m for s in slots.values()))
         seq = [slots[n] for n in self.order]
         # per phase r of the multi-rate period: (slave, due to step, publishes at the end of this step)
@@ -544,7 +544,7 @@ class _Run:
     def step_loop(self, progress: Callable[[int, int], None] | None) -> None:
         """The macro steps 0 .. N-1 (the hot loop: locals and precomputed tuples only)."""
         system = self.system
-        h, t0, N = system.step, system.start_time, system.n_steps
+        h, t0, N = system.step_size, system.start_time, system.n_steps
         phases, hot = self.plan()
         period = len(phases)
         slots, order, stop, cur, rows, batch, flush = (
@@ -629,7 +629,7 @@ class _Run:
     def terminate_all(self, honour_stop: bool = True) -> None:
         """fmi2Terminate every slave at the last recorded row (after the loop, or after a slave ended the run);
         then raise a stop requested meanwhile, unless ``honour_stop`` is false (a run that ended itself)."""
-        self.phase_time = self.system.start_time + self.n_done * self.system.step
+        self.phase_time = self.system.start_time + self.n_done * self.system.step_size
         for name in self.names:
             self.mark(name, "terminate", self.slots[name].slave)
             self.slots[name].slave.terminate()
@@ -647,7 +647,7 @@ class _Run:
                 if self.stage == "stepping" and exc.instance in order
                 else [n for n in order if n != exc.instance]
             )
-        t = self.system.start_time + (self.n_done + (self.stage == "stepping")) * self.system.step
+        t = self.system.start_time + (self.n_done + (self.stage == "stepping")) * self.system.step_size
         return _first_non_finite(exc, self.Y, self.slots, culprits, t)
 
 

@@ -86,7 +86,7 @@ class Monolithic:
     """A monolithic run: its cost and where it ended."""
 
     steps: int
-    step: float  # [s] macro step
+    step_size: float  # [s] macro step
     step_time: float  # [s] wall time of the stepping loop
     outputs: dict[str, np.ndarray]  # component -> outputs (ordered as its OUTPUTS) at the end
     component_time: dict[str, float] = field(default_factory=dict)  # [s] in outputs/step calls (timed runs only)
@@ -149,7 +149,7 @@ def monolithic(
     from .scenario import import_model, our_model_class
 
     scn, system = _system(Path(path), variant, stop)
-    h, t0, n_steps = system.step, system.start_time, system.n_steps
+    h, t0, n_steps = system.step_size, system.start_time, system.n_steps
     names = [c.name for c in system.components]
     order = system.order or names
     models, inputs, y, y0 = {}, {}, {}, {}
@@ -380,7 +380,7 @@ def peak_rss(stop: float, tables: bool = False) -> tuple[float, float]:
 class Figures:
     """Everything one bench run measured (times per macro step [s], sweep wall times [s], peaks [MB])."""
 
-    step: float
+    step_size: float  # [s] macro step
     steps: int
     monolithic: float
     loop: float  # the monolithic loop with the models replayed (its own cost)
@@ -537,7 +537,7 @@ def measure(
                     keep(engine, lambda e=engine: engine_per_step(e, ssp, stop))
     best = _best_of(rounds)
     fig = Figures(
-        step=timed.step,
+        step_size=timed.step_size,
         steps=timed.steps,
         monolithic=best["monolithic"],
         loop=best["loop"],
@@ -564,7 +564,7 @@ def measure(
 
 def table(fig: Figures) -> str:
     """The figures as a text table: per-step times, real-time factors, peak memory."""
-    h = fig.step
+    h = fig.step_size
     lines = [f"steady.json {VARIANT}, {fig.steps} macro steps of {h * 1e3:g} ms; times per step are {fig.clock}", ""]
     lines.append(f"  {'':<40} {'us/step':>9} {'x real time':>12}")
 

@@ -70,7 +70,7 @@ class EngineSystem:
     path: Path
     start_time: float  # [s]
     stop_time: float  # [s] the SSD's DefaultExperiment
-    step: float  # [s] our annotation's stepSize
+    step_size: float  # [s] our annotation's stepSize
     components: dict[str, dict[str, Variable]]  # component -> variable name -> Variable, model-description order
     connections: list[tuple[str, str, str, str]]  # (src component, src var, dst component, dst var)
     events: list[Event]  # after the start, from our annotation (SSP 1.0 has no events)
@@ -114,12 +114,12 @@ def read_system(ssp_path: str | Path, engine: str = "ssp") -> EngineSystem:
         )
     components = {name: dict(interfaces[name].variables) for name in scn.components}
     connections = [(c.src_comp, c.src_var, c.dst_comp, c.dst_var) for c in scn.connections]
-    events = [(ev.time, comp, var, value) for ev in scn.events if ev.step > 0 for comp, var, value in ev.sets]
+    events = [(ev.time, comp, var, value) for ev in scn.events if ev.step_index > 0 for comp, var, value in ev.sets]
     return EngineSystem(
         path,
         scn.start_time,
         scn.stop_time,
-        scn.step,
+        scn.step_size,
         components,
         connections,
         events,
@@ -172,7 +172,7 @@ def _plan(
 ) -> tuple[float, int, dict[int, list[tuple[str, str, Any]]], list[tuple[str, str]]]:
     """Step, number of steps, events by step, recorded columns (each defaulting to the SSP's); every problem
     raised as one EngineError."""
-    step = system.step if step is None else step
+    step = system.step_size if step is None else step
     stop = system.stop_time if stop is None else stop
     events = system.events if events is None else list(events)
     if not (math.isfinite(step) and step > 0):

@@ -96,7 +96,7 @@ def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = N
         [setup("plant", FishPlantModel, plant), setup("controller", FishControllerModel, controller)],
         connections,
         start_time=0.0,
-        step=h,
+        step_size=h,
         n_steps=int(round(duration / h)),
         algorithm="jacobi",
         order=["plant", "controller"],

@@ -128,7 +128,7 @@ def run_scenario(
         "schema_version": SCHEMA_VERSION,
         "scenario": str(scn.path),
         "description": scn.description,
-        "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step, "steps": scn.n_steps},
+        "time": {"start": scn.start_time, "stop": scn.stop_time, "step": scn.step_size, "steps": scn.n_steps},
         "algorithm": scn.algorithm,
         "segments": None,
         "variants": {},

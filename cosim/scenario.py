@@ -169,10 +169,10 @@ class Connection:
 
 @dataclass(frozen=True)
 class Event:
-    """At macro step ``step`` (time ``time``) set each ``(component, variable, value)`` of ``sets``."""
+    """At macro step ``step_index`` (time ``time``) set each ``(component, variable, value)`` of ``sets``."""
 
-    time: float
-    step: int
+    time: float  # [s]
+    step_index: int  # n of t0 + n h; -1 in a scenario that is invalid anyway (its time not on the grid)
     sets: tuple[tuple[str, str, Any], ...]
     where: str = ""
 
@@ -188,7 +188,7 @@ class Scenario:
     connections: list[Connection]
     start_time: float
     stop_time: float
-    step: float
+    step_size: float  # the macro step h [s] (the scenario's time.step)
     n_steps: int
     algorithm: str = "jacobi"
     order: list[str] | None = None
@@ -207,7 +207,7 @@ class Scenario:
 
     def time_of(self, n: int) -> float:
         """Time of macro step ``n`` [s]: ``t0 + n h``, never accumulated."""
-        return self.start_time + n * self.step
+        return self.start_time + n * self.step_size
 
 
 class _Names(frozenset):
@@ -690,7 +690,7 @@ def _parse(path: str | Path, data: dict | None) -> tuple[Scenario, list[Problem]
         connections=connections,
         start_time=t0,
         stop_time=stop,
-        step=h,
+        step_size=h,
         n_steps=n_steps,
         algorithm=kind,
         order=order,
@@ -842,7 +842,7 @@ def _events(p: _Pass1, t0: float | None, stop: float | None, h: float | None, n_
             p.problems.append(Problem(key_path(w, "time"), f"{te!r} s is outside the run [{t0!r}, {stop!r}] s"))
         elif sets:
             events.append(Event(t0 + n * h, n, tuple(sets), w))
-    events.sort(key=lambda e: e.step)  # stable: events at one step keep their file order
+    events.sort(key=lambda e: e.step_index)  # stable: events at one step keep their file order
     return events
 
 
@@ -1294,7 +1294,7 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
             v = _lookup(interfaces, comp, var, where, problems)
             if v is None:
                 continue
-            if ev.step == 0:
+            if ev.step_index == 0:
                 settable_start(comp, var, value, where)  # an event at the start time is a start value
             elif not (v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")):
                 problems.append(
@@ -1409,7 +1409,7 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
             )
     t0_sets_of: dict[str, list[tuple[str, Any, str]]] = {}
     for ev in scn.events:
-        if ev.step == 0:
+        if ev.step_index == 0:
             for comp, var, value in ev.sets:
                 t0_sets_of.setdefault(comp, []).append(
                     (var, value, key_path(key_path(ev.where, "set"), f"{comp}.{var}"))
@@ -1439,7 +1439,7 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
         groups = list(mentioning.items()) + ([(_OTHER_VARIANTS, [])] if others else [])
         start = [(var, value, key_path(key_path(c.where, "start"), var)) for var, value in c.start.items()]
         t0 = t0_sets_of.get(name, [])
-        h = scn.step * c.step_multiple if scn.step else None  # the component's communication step [s]
+        h = scn.step_size * c.step_multiple if scn.step_size else None  # the component's communication step [s]
         for vname, own in groups:  # all variants without an override build the same model: one stands for them
             values: dict[str, Any] = {}
             source: dict[str, str] = {}

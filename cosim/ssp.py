@@ -198,7 +198,7 @@ def export(
             problems.append(
                 Problem(key_path(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs")
             )
-    later = [ev for ev in scn.events if ev.step > 0]
+    later = [ev for ev in scn.events if ev.step_index > 0]
     if later and reject_events:
         problems.append(
             Problem(
@@ -279,7 +279,7 @@ def _start_values(scn: Scenario, overrides: dict[tuple[str, str], Any]) -> dict[
     for (comp, var), value in overrides.items():
         starts[comp][var] = value
     for ev in scn.events:
-        if ev.step == 0:  # an event at the start time is a start value
+        if ev.step_index == 0:  # an event at the start time is a start value
             for comp, var, value in ev.sets:
                 starts[comp][var] = value
     return starts
@@ -384,7 +384,7 @@ def _master_element(scn: Scenario, interfaces: dict[str, Interface], variant: st
     from lxml import etree
 
     m = functools.partial(_q, MASTER_NS)
-    el = etree.Element(m("Master"), nsmap={"rfm": MASTER_NS}, version="1", stepSize=repr(scn.step))
+    el = etree.Element(m("Master"), nsmap={"rfm": MASTER_NS}, version="1", stepSize=repr(scn.step_size))
     if variant:
         el.set("variant", variant)
     for name, c in scn.components.items():

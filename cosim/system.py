@@ -75,8 +75,8 @@ def build_system(
     sweeps = scn.init_sweeps or (1 if not lagging else len(scn.components) + 1)
     events: dict[int, list] = {}
     for ev in scn.events:
-        if ev.step <= scn.n_steps:
-            events.setdefault(ev.step, []).extend(ev.sets)
+        if ev.step_index <= scn.n_steps:
+            events.setdefault(ev.step_index, []).extend(ev.sets)
     record = recorded_columns(scn, interfaces)
     units = {(c, v): interfaces[c].variables[v].unit or "" for c, v in record}
     types = {
@@ -88,7 +88,7 @@ def build_system(
         comps,
         conns,
         scn.start_time,
-        scn.step,
+        scn.step_size,
         scn.n_steps,
         scn.algorithm,
         order,
@@ -116,8 +116,8 @@ def segments_of(scn: Scenario, interfaces: dict[str, Interface], variant: dict |
     changes: list[tuple[float, Any]] = []
     for ev in scn.events:
         for c, v, x in ev.sets:
-            if (c, v) == (comp, var) and ev.step <= scn.n_steps:
-                if ev.step == 0:
+            if (c, v) == (comp, var) and ev.step_index <= scn.n_steps:
+                if ev.step_index == 0:
                     value = x
                 else:
                     changes.append((ev.time, x))
@@ -147,24 +147,24 @@ def apply_options(
     if stop is not None:
         stop = float(stop)
         grid = (
-            time_grid_problems(scn.start_time, stop, scn.step, "--stop", "--stop")
+            time_grid_problems(scn.start_time, stop, scn.step_size, "--stop", "--stop")
             if math.isfinite(stop) and stop > scn.start_time
             else []
         )
-        n = step_index(stop, scn.start_time, scn.step) if math.isfinite(stop) and not grid else None
+        n = step_index(stop, scn.start_time, scn.step_size) if math.isfinite(stop) and not grid else None
         if not math.isfinite(stop):
             problems.append(Problem("--stop", f"expected a finite time [s], got {stop!r}"))
         elif grid:
             problems += grid
         elif n is None or n < 1:
             problems.append(
-                Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step!r} s after the start")
+                Problem("--stop", f"{stop!r} s is not on the step grid start + n * {scn.step_size!r} s after the start")
             )
         else:
             bad = [c.name for c in scn.components.values() if n % c.step_multiple]
             if bad:
                 problems.append(Problem("--stop", f"{n} steps are not a whole number of the steps of {', '.join(bad)}"))
-            scn.n_steps, scn.stop_time = n, scn.start_time + n * scn.step
+            scn.n_steps, scn.stop_time = n, scn.start_time + n * scn.step_size
     if algorithm is not None:
         if algorithm not in ("jacobi", "gauss-seidel"):
             problems.append(Problem("--algorithm", f"expected jacobi or gauss-seidel, got {algorithm!r}"))

@@ -54,7 +54,7 @@ def run(scenario: str, variant: str, work: Path, data: dict | None = None, fmu_d
     if not outcome.ok:
         raise RuntimeError(f"{scenario} {variant}: the run ended {outcome.results[variant].status}")
     table = read_csv(work / f"{variant}.csv")
-    h = outcome.scenario.step
+    h = outcome.scenario.step_size
     every = round(EVERY / h)
     if not math.isclose(every * h, EVERY):
         raise ValueError(f"{scenario}: its step {h} s does not divide {EVERY} s")

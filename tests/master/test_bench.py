@@ -108,7 +108,9 @@ def test_the_ratios_come_from_the_best_times_and_the_spread_from_each_round():
     ]
     rounds[0]["ecos"] = rounds[1]["ecos"] = "ecos failed: no engine"
     best = {k: min(r[k] for r in rounds) for k in ("monolithic", "master_fmus", "bare", "loop", "master_ssp")}
-    fig = Figures(step=0.005, steps=10, components={}, rounds=rounds, engines={"libcosim": 2.5, "ecos": "x"}, **best)
+    fig = Figures(
+        step_size=0.005, steps=10, components={}, rounds=rounds, engines={"libcosim": 2.5, "ecos": "x"}, **best
+    )
     r = fig.ratios()
     assert r["fmus/monolithic"] == 1.5 / 1.0 and r["ours/libcosim"] == 1.5 / 2.5
     assert r["overhead"] == pytest.approx(100 * (1.5 - 1.2) / 1.5)

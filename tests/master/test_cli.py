@@ -188,7 +188,12 @@ def test_shipped_scenarios_have_the_same_shape(name):
     scn = load_scenario(REPO / f"{name}.json")
     assert list(scn.components) == ["plant", "controller", "flowfield"]
     steps = {"steady": 0.005, "karman": 0.001}  # the largest within 1 % of a 0.1 ms reference (docs/master.md)
-    assert (scn.start_time, scn.stop_time, scn.step, scn.n_steps) == (0.0, 30.0, steps[name], round(30.0 / steps[name]))
+    assert (scn.start_time, scn.stop_time, scn.step_size, scn.n_steps) == (
+        0.0,
+        30.0,
+        steps[name],
+        round(30.0 / steps[name]),
+    )
     assert {"PM", "VMM"} <= set(scn.variants)
     assert [(e.time, e.sets) for e in scn.events] == [(15.0, (("controller", "v_ref", 0.5),))]
     assert scn.output == Path("results") / name

@@ -54,7 +54,7 @@ def test_objects_merge_by_key_lists_and_values_replace_null_deletes(tmp_path):
     assert scn.components["g"].start == {"k": 5.0} and scn.components["g2"].start == {"k": 4.0}
     assert scn.components["c"].model == BASE["components"]["c"]["model"]
     assert [str(c) for c in scn.connections] == ["c.ramp -> g.u"]
-    assert (scn.start_time, scn.stop_time, scn.step, scn.n_steps) == (0.0, 0.02, 0.001, 20)
+    assert (scn.start_time, scn.stop_time, scn.step_size, scn.n_steps) == (0.0, 0.02, 0.001, 20)
     assert list(scn.variants) == ["B", "C"] and scn.events == []
     assert scn.set_point == "c.u" and scn.record == ["all outputs", "c.u"]
 

@@ -395,7 +395,7 @@ def test_without_our_annotation_the_step_comes_from_an_osp_annotation_or_the_arc
     )
     osp = rewrite(archive, tmp_path / "osp.ssp", **{"SystemStructure.ssd": etree.tostring(root)})
     scn, _ = ssp.validate_ssp(osp)
-    assert (scn.step, scn.n_steps, scn.algorithm, scn.events, scn.variants) == (0.002, 15000, "jacobi", [], {})
+    assert (scn.step_size, scn.n_steps, scn.algorithm, scn.events, scn.variants) == (0.002, 15000, "jacobi", [], {})
     assert scn.components["controller"].start == {"v_ref": 0.4, "mode": "PM"}
 
 

@@ -362,7 +362,7 @@ def test_the_base_scenario_is_valid(tmp_path):
     path.write_text(json.dumps(BASE))
     scn, interfaces = validate(path, build=False)
     assert list(scn.components) == ["c", "g", "g2"] and scn.n_steps == 10
-    assert [e.step for e in scn.events] == [5]
+    assert [e.step_index for e in scn.events] == [5]
     assert set(interfaces) == {"c", "g", "g2"}
 
 
