@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from .cli import Parser, command
 from .scenario import ScenarioError, one_line, scenario_document
 
 #: Columns the animation reads.
@@ -265,17 +266,8 @@ def animate(
     return out
 
 
-class _UsageError(Exception):
-    """A malformed command line (argparse's message)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line and exit status 2, not usage text and SystemExit
-        raise _UsageError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m cosim.animate", description="Animate a recorded run as a GIF.")
+    p = Parser(prog="python -m cosim.animate", description="Animate a recorded run as a GIF.")
     p.add_argument("csv", type=Path, help="result CSV of one variant, e.g. results/karman/VMM.csv")
     p.add_argument("-o", "--out", type=Path, default=None, help="GIF file (default: the CSV's name with .gif)")
     p.add_argument("--fps", type=float, default=15.0, help="frames per second of the GIF (default 15)")
@@ -288,16 +280,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point: 0 written, 2 bad input (one line on stderr)."""
     from .scenario import one_line
 
+    args = _parser().parse_args(argv)
     try:
-        args = _parser().parse_args(argv)
         run = load_run(args.csv, args.scenario)
         out = args.out if args.out is not None else args.csv.with_suffix(".gif")
         path = animate(run, out, args.fps, args.speedup, args.start, args.stop, args.background, args.window)
-    except (_UsageError, AnimationError) as exc:
+    except AnimationError as exc:
         print(f"error: {one_line(str(exc))} (see python -m cosim.animate --help)", file=sys.stderr)
         return 2
     except OSError as exc:

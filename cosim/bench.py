@@ -59,7 +59,6 @@ the command itself; its ratios mean little.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
 import inspect
@@ -74,6 +73,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+
+from .cli import Parser, command
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = REPO / "steady.json"
@@ -609,8 +610,9 @@ def table(fig: Figures) -> str:
     return "\n".join(lines)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.bench", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m cosim.bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs, to check the command (ratios mean little)")
     parser.add_argument("--repeat", type=int, default=1, metavar="N", help="take the best of N rounds of every time")
     parser.add_argument(

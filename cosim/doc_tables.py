@@ -9,7 +9,6 @@ code without its docs fails.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import importlib
 import re
@@ -19,6 +18,7 @@ from pathlib import Path
 from fmus import COMPONENTS, model_reference
 from fmus.common.component import bounds_of, fmi_type
 
+from .cli import Parser, command
 from .scenario import scenario_document
 
 REPO = Path(__file__).resolve().parents[1]
@@ -150,8 +150,9 @@ def _replace_table(text: str, header: str, table: str, where: Path) -> str:
     return pattern.sub(lambda _: table, text, count=1)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.doc_tables", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m cosim.doc_tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("--write", action="store_true", help="update the tables in the docs in place")
     args = parser.parse_args(argv)
     for component in COMPONENTS:

@@ -20,7 +20,6 @@ direct feedthrough; both start from the parameter values bound in the SSD.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import ctypes
 import math
@@ -38,6 +37,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .cli import Parser, command
 from .recorder import CsvRecorder, RecordingError
 from .scenario import Variable, step_index
 
@@ -578,8 +578,9 @@ def run(
     return result
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="python -m cosim.engines", description="Run an exported .ssp in libcosim or ECOS (docs/interop.md)."
     )
     parser.add_argument("engine", choices=ENGINES)

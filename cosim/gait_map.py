@@ -43,6 +43,8 @@ import numpy as np
 
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
+from .cli import Parser, command
+
 TWO_PI = 2.0 * math.pi
 #: Eq. 2's amplitudes (Section 4) and the phase with which the tail lags (docs/deviations.md).
 TABLE_A1 = 0.3144
@@ -469,9 +471,10 @@ def _argument_problem(args: argparse.Namespace) -> str | None:
     return None
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line: map, refine, measure the realised gaits, write the CSVs and the PNG."""
-    ap = argparse.ArgumentParser(prog="python -m cosim.gait_map", description=__doc__.split("\n\n")[0])
+    ap = Parser(prog="python -m cosim.gait_map", description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--out", type=Path, default=Path("results/gait_map"), help="output folder (default results/gait_map)"
     )

@@ -4,46 +4,34 @@ A thin CLI over :func:`cosim.run.run_scenario` (re-exported here with :class:`~c
 the options, runs the scenario (or only validates it, ``--check``), prints the comparison table
 (:func:`cosim.report.comparison_table`) and turns every way a run can end into one line and an exit status.
 
-Exit status: 0 all variants ran (to the stop time, or, status ``terminated``, to where a component ended the
-simulation itself); 1 a run failed (a component error, a call beyond the step timeout, a build error, results that
-cannot be written); 2 the
-scenario is invalid or missing, or the command line is (every problem on its own line, no traceback); 130
-interrupted (Ctrl-C, SIGINT); 143
-terminated (SIGTERM); 129 hung up (SIGHUP, a closed terminal; ignored under ``nohup``). An interrupted,
-terminated or hung-up run keeps the rows it computed and its summary.
+Exit status (:class:`cosim.cli.Exit`, the same for every tool): 0 all variants ran (to the stop time, or,
+status ``terminated``, to where a component ended the simulation itself); 1 a run failed (a component error, a
+call beyond the step timeout, a build error, results that cannot be written); 2 the scenario is invalid or
+missing, or the command line is (every problem on its own line, no traceback); 130 interrupted (Ctrl-C,
+SIGINT); 143 terminated (SIGTERM); 129 hung up (SIGHUP, a closed terminal; ignored under ``nohup``). An
+interrupted, terminated or hung-up run keeps the rows it computed and its summary. ``robofish run`` is the same
+command (:mod:`cosim.cli`).
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
-from .algorithm import STOP
+from .cli import STUCK_EXITS, Exit, HungUp, Parser, Terminated, command, exit_status, stop_on_signals
 from .recorder import RecordingError
 from .report import comparison_table
 from .run import Outcome, run_scenario
 from .scenario import ScenarioError, one_line, report_input_error
 from .system import apply_options, load
-from .watchdog import listen_to_signals
 
 __all__ = ["HungUp", "Outcome", "STUCK_EXITS", "Terminated", "main", "run_scenario"]
 
 
-class _UsageError(Exception):
-    """A malformed command line (argparse's message)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line and exit status 2 from main(), not usage text and SystemExit
-        raise _UsageError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
+    p = Parser(prog="python -m cosim.master", description="Run a co-simulation scenario (docs/master.md).")
     p.add_argument(
         "scenario", type=Path, help="scenario JSON file (e.g. steady.json) or SSP archive (.ssp, docs/ssp.md)"
     )
@@ -73,32 +61,6 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-class Terminated(KeyboardInterrupt):
-    """Raised in the main thread by :func:`main`'s SIGTERM handler: the run stops as on Ctrl-C."""
-
-    signal_name, verb, exit_status = "SIGTERM", "terminated", 143
-
-
-class HungUp(Terminated):
-    """Raised by :func:`main`'s SIGHUP handler (the terminal was closed): handled as SIGTERM, exit status 129."""
-
-    signal_name, verb, exit_status = "SIGHUP", "hung up", 129
-
-
-#: For the watchdog (cosim.watchdog.listen_to_signals): per signal that main() handles, the exception that a run
-#: stuck in a call ends with (from a message naming the call), the signal's name and the exit status.
-STUCK_EXITS = {
-    signal.SIGINT: (KeyboardInterrupt, "SIGINT", 130),
-    signal.SIGTERM: (Terminated, "SIGTERM", 143),
-    signal.SIGHUP: (HungUp, "SIGHUP", 129),
-}
-
-
-def _on_signal(signum: int, frame: Any) -> None:
-    # raised between macro steps during a run (cosim.algorithm.StopRequest), at once otherwise
-    STOP.request({signal.SIGTERM: Terminated, signal.SIGHUP: HungUp}.get(signum, KeyboardInterrupt)())
-
-
 def _say(stream: TextIO, line: str) -> None:
     """Print ``line``; a terminal that is gone (after SIGHUP: EIO) changes nothing about the exit status."""
     try:
@@ -119,6 +81,7 @@ def _stopped(exc: KeyboardInterrupt) -> str:
     return line
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status.
 
@@ -134,30 +97,13 @@ def main(argv: list[str] | None = None) -> int:
     process is killed; in this process, the rows and the summary are written and the process ends with the
     signal's status (timeout: 1). The previous handlers are restored on return.
     """
-    try:
-        args = _parser().parse_args(argv)
-    except _UsageError as exc:
-        print(f"error: {one_line(str(exc))} (see python -m cosim.master --help)", file=sys.stderr)
-        return 2
-    previous: dict[int, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
-            old = signal.getsignal(signum)
-            if signum != signal.SIGTERM and old in (signal.SIG_IGN, None):
-                continue  # e.g. a background job (Ctrl-C is not for it), nohup (a hang-up is not)
-            previous[signum] = old
-            signal.signal(signum, _on_signal)
-    undo = listen_to_signals({s: STUCK_EXITS[s] for s in previous if s in STUCK_EXITS}) if previous else None
-    try:
-        return _main(args)
-    except Terminated as exc:  # arrived outside _main's own handling (e.g. while it printed)
-        _say(sys.stderr, _stopped(exc))
-        return exc.exit_status
-    finally:
-        if undo is not None:
-            undo()
-        for signum, old in previous.items():
-            signal.signal(signum, old)
+    args = _parser().parse_args(argv)
+    with stop_on_signals(hang_up=True, watchdog=True):
+        try:
+            return _main(args)
+        except Terminated as exc:  # arrived outside _main's own handling (e.g. while it printed)
+            _say(sys.stderr, _stopped(exc))
+            return exc.exit_status
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -179,7 +125,7 @@ def _main(args: argparse.Namespace) -> int:
                 raise ScenarioError(scn.source, problems)
             if not args.quiet:
                 print(f"{args.scenario}: valid", file=err)
-            return 0
+            return Exit.OK
         outcome = run_scenario(
             args.scenario,
             out=args.out,
@@ -198,23 +144,20 @@ def _main(args: argparse.Namespace) -> int:
         return report_input_error(exc, err)
     except RecordingError as exc:  # writing results failed after the checks (a full disk, a folder removed meanwhile)
         _say(err, f"error: {one_line(str(exc))}")
-        return 1
+        return Exit.FAILED
     except OSError as exc:
         _say(err, f"error: {one_line(str(exc))}")
-        return 1
-    except Terminated as exc:
+        return Exit.FAILED
+    except KeyboardInterrupt as exc:  # Ctrl-C, or a signal stop_on_signals handles
         _say(err, _stopped(exc))
-        return exc.exit_status
-    except KeyboardInterrupt as exc:
-        _say(err, _stopped(exc))
-        return 130
+        return exit_status(exc)
     if not args.quiet:
         print(comparison_table(outcome.summary))
         print(
             f"\nresults in {outcome.out_dir}/: "
             + ", ".join([f"{v}.csv" for v in outcome.results] + ["summary.json"] + [p.name for p in outcome.plots])
         )
-    return 0 if outcome.ok else 1
+    return Exit.OK if outcome.ok else Exit.FAILED
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ the measured surface.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import sys
@@ -33,6 +32,7 @@ from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
 from fmus.plant.model import FishPlantModel
 
 from .algorithm import ComponentSetup, System, simulate
+from .cli import Parser, command
 from .recorder import TableRecorder
 from .slaves import ModelSlave
 
@@ -235,9 +235,10 @@ def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
     return float(np.interp(f, fr, col))
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
-    parser = argparse.ArgumentParser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROBOT_TABLE, help=f"table file to write (default {ROBOT_TABLE})")
     parser.add_argument(
         "--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]"

@@ -33,6 +33,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any, TextIO
 from urllib.parse import unquote, urlparse
 
+from .cli import Parser, command
 from .scenario import ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, key_path, report_input_error, validate
 from .watchdog import DEFAULT_STEP_TIMEOUT
 
@@ -927,9 +928,7 @@ def validate_ssp(
 
 # -- the CLI --------------------------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m cosim.ssp", description="SSP 1.0 export of a scenario variant (docs/ssp.md)."
-    )
+    p = Parser(prog="python -m cosim.ssp", description="SSP 1.0 export of a scenario variant (docs/ssp.md).")
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("export", help="write one variant of a scenario as an .ssp archive")
     e.add_argument("scenario", type=Path, help="scenario JSON file, e.g. steady.json")
@@ -956,6 +955,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line; returns the exit status: 0 written, 1 an FMU did not build, 2 bad input (one line per problem)."""
     from fmus.build import BuildError

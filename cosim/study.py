@@ -16,7 +16,6 @@ those points give the numbers the full results hold. Finished points are not run
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -26,6 +25,8 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
+
+from .cli import Parser, command
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS_DIR = REPO / "sweeps"
@@ -1309,9 +1310,10 @@ def _blocks(markdown: str) -> dict[str, list[str]]:
 
 
 # -- command line ---------------------------------------------------------------------------------------
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status (0 done, 2 bad input)."""
-    ap = argparse.ArgumentParser(prog="python -m cosim.study", description=__doc__.splitlines()[0])
+    ap = Parser(prog="python -m cosim.study", description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default results/study)")
     ap.add_argument("--reduced", action="store_true", help="one value of every axis: a few points")
     ap.add_argument("--workers", type=int, default=2, help="worker processes of the sweeps (default 2)")

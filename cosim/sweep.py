@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, TextIO
 
+from .cli import Parser, Terminated, command, exit_status, stop_on_signals
 from .report import write_json
 from .scenario import Problem, ScenarioError, key_path, one_line, report_input_error
 
@@ -1076,17 +1077,8 @@ def _workers_ignore_ctrl_c():
 
 
 # -- the CLI ----------------------------------------------------------------------------------------------
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line and exit status 2 from main(), not usage text
-        raise _UsageError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m cosim.sweep", description="Run a parameter sweep over a scenario (docs/sweep.md).")
+    p = Parser(prog="python -m cosim.sweep", description="Run a parameter sweep over a scenario (docs/sweep.md).")
     p.add_argument("sweep", help="sweep file (JSON)")
     p.add_argument("--out", type=Path, help="output folder (default: the sweep's output, else results/<sweep name>)")
     p.add_argument("--workers", type=int, default=2, help="worker processes of the local dask cluster (default 2)")
@@ -1101,78 +1093,56 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-class _Terminated(KeyboardInterrupt):
-    pass
-
-
-def _on_signal(signum: int, frame: Any) -> None:
-    # Through the master's stop request: during a run in this process (--serial) it is raised at the next macro
-    # step, from the master's code, not inside an FMU's doStep (where pythonfmu would report a fatal error and the
-    # point would be recorded as failed); at once otherwise.
-    from .algorithm import STOP
-
-    STOP.request(_Terminated() if signum == signal.SIGTERM else KeyboardInterrupt())
-
-
+@command
 def main(argv: list[str] | None = None) -> int:
-    """Command line entry point; returns the exit status (0 ok, 1 a point failed, 2 bad input, 130/143 stopped)."""
+    """Command line entry point; returns the exit status (0 ok, 1 a point failed, 2 bad input, 130/143 stopped).
+
+    SIGTERM and SIGINT stop it through the master's stop request (:func:`cosim.cli.stop_on_signals`): during a
+    run in this process (``--serial``) at the next macro step, from the master's code, not inside an FMU's
+    doStep (where pythonfmu would report a fatal error and the point would be recorded as failed); at once
+    otherwise.
+    """
     err = sys.stderr
-    try:
-        args = _parser().parse_args(argv)
-    except _UsageError as exc:
-        print(f"error: {one_line(str(exc))} (see python -m cosim.sweep --help)", file=err)
-        return 2
+    args = _parser().parse_args(argv)
     if args.serial and args.scheduler:
         print("error: --serial and --scheduler exclude each other", file=err)
         return 2
     if args.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {args.workers}", file=err)
         return 2
-    previous: dict[int, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGTERM, signal.SIGINT):
-            old = signal.getsignal(signum)
-            if signum == signal.SIGINT and old in (signal.SIG_IGN, None):
-                continue  # a background job: Ctrl-C is not for it
-            previous[signum] = old
-            signal.signal(signum, _on_signal)
     from fmus.build import BuildError
 
-    try:
-        if args.check:
-            spec = load_sweep(args.sweep)
-            bases, _ = check(spec, args.fmu_dir)
-            n = len(_unique(expand(spec, bases)))
-            if not args.quiet:
-                print(f"{args.sweep}: valid, {n} points", file=err)
-            return 0
-        result = run_sweep(
-            args.sweep,
-            out=args.out,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            serial=args.serial,
-            progress=not args.quiet,
-            stream=err,
-            plots=not args.no_plots,
-            fmu_dir=args.fmu_dir,
-            keep_runs=args.keep_runs,
-            retry_failed=args.retry_failed,
-        )
-    except (FileNotFoundError, ScenarioError, BuildError) as exc:
-        return report_input_error(exc, err)
-    except _Terminated:
-        print("terminated: the finished points are in the output folder; run the same command to resume", file=err)
-        return 143
-    except KeyboardInterrupt:
-        print("interrupted: the finished points are in the output folder; run the same command to resume", file=err)
-        return 130
-    except OSError as exc:  # the output folder became unwritable, the scheduler cannot be reached
-        print(f"error: {one_line(str(exc))}", file=err)
-        return 1
-    finally:
-        for signum, old in previous.items():
-            signal.signal(signum, old)
+    with stop_on_signals(hang_up=False, watchdog=False):
+        try:
+            if args.check:
+                spec = load_sweep(args.sweep)
+                bases, _ = check(spec, args.fmu_dir)
+                n = len(_unique(expand(spec, bases)))
+                if not args.quiet:
+                    print(f"{args.sweep}: valid, {n} points", file=err)
+                return 0
+            result = run_sweep(
+                args.sweep,
+                out=args.out,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                serial=args.serial,
+                progress=not args.quiet,
+                stream=err,
+                plots=not args.no_plots,
+                fmu_dir=args.fmu_dir,
+                keep_runs=args.keep_runs,
+                retry_failed=args.retry_failed,
+            )
+        except (FileNotFoundError, ScenarioError, BuildError) as exc:
+            return report_input_error(exc, err)
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM
+            what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+            print(f"{what}: the finished points are in the output folder; run the same command to resume", file=err)
+            return exit_status(exc)
+        except OSError as exc:  # the output folder became unwritable, the scheduler cannot be reached
+            print(f"error: {one_line(str(exc))}", file=err)
+            return 1
     if result.failed:
         print(
             f"error: {result.failed} of {result.total} points failed (status and error in {result.results_csv})",

@@ -326,9 +326,13 @@ def ensure_built(
     return paths
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command line: build the named components (default all) when missing or stale."""
-    parser = argparse.ArgumentParser(prog="python -m fmus.build", description=__doc__.split("\n\n")[0])
+def main(argv: list[str] | None = None, parser_class: type[argparse.ArgumentParser] = argparse.ArgumentParser) -> int:
+    """Command line: build the named components (default all) when missing or stale.
+
+    ``parser_class``: the master's ``robofish build`` passes its own parser (:class:`cosim.cli.Parser`); the
+    FMUs' side imports nothing from the master.
+    """
+    parser = parser_class(prog="python -m fmus.build", description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "components", nargs="*", metavar="COMPONENT", help=f"any of {', '.join(COMPONENTS)} (default: all)"
     )

@@ -1,6 +1,7 @@
 """The local cluster's dask configuration: fork, and dask's periodic diagnostics slowed where left at defaults."""
 
 import dask
+import distributed  # noqa: F401 - its defaults join dask's configuration on import (the test may run first)
 
 from cosim.sweep import _QUIET_WORKERS, _local_worker_config
 
