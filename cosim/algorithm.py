@@ -231,8 +231,10 @@ def simulate(
                 stop.pending, stop.deferring = None, True
             run.load(stack, log)
             run.lay_out()
-            run.initialize()
-            run.step_loop(progress)
+            algorithm = run.algorithm = ALGORITHMS[system.algorithm]()
+            algorithm.setup(run)
+            algorithm.initialize()
+            run.step_loop(algorithm, progress)
             run.terminate_all()
         except RecordingError:
             run.t_loop1 = _time.perf_counter()
@@ -289,9 +291,10 @@ def bare_loop(system: System) -> tuple[float, dict[str, float]]:
     """``system``'s slaves stepped in a plain loop, without the master around them.
 
     The floor any master over these slaves pays: the same set-up, initialization and FMI calls as
-    :func:`simulate` (the same order, algorithm, arrays, events), but no recording, no finite checks, no
-    watchdog and no marks of the call in progress. :mod:`cosim.bench` compares our master's time with it: what
-    the master adds outside its components' calls. Every component must have ``step_multiple`` 1.
+    :func:`simulate` (the same order, arrays and events hook; the same :class:`Algorithm`, bound without the
+    watchdog's marks), but no recording, no finite checks, no watchdog and no marks of the call in progress.
+    :mod:`cosim.bench` compares our master's time with it: what the master adds outside its components' calls.
+    Every component must have ``step_multiple`` 1.
 
     Returns
     -------
@@ -308,42 +311,20 @@ def bare_loop(system: System) -> tuple[float, dict[str, float]]:
     with contextlib.ExitStack() as stack:
         run.load(stack, None)
         run.lay_out()
-        run.initialize()
-        seq = [run.slots[n] for n in run.order]
-        plan = [
-            (s.src, s.U, s.slave.set_real if s.inputs else None, s.vr_in, s.val_in, s.slave.do_step)
-            + (s.slave.get_real if s.reads else None, s.vr_out, s.val_out)
-            for s in seq
-        ]
-        Y, U, src_all, take = run.Y, run.U, run.src, run.Y.take
+        algorithm = run.algorithm = ALGORITHMS[system.algorithm]()
+        algorithm.setup(run, marked=False)
+        algorithm.initialize()
+        do_step, phase = algorithm.do_step, algorithm.phases[0]
         h, t0, N = system.step_size, system.start_time, system.n_steps
-        jacobi = system.algorithm == "jacobi"
         events = {n: sets for n, sets in system.events.items() if n > 0}
-        phase = [(s, True, True, h) for s in seq]
         t_start = _time.perf_counter()
         for n in range(N):
-            t = t0 + n * h
-            if jacobi:
-                take(src_all, out=U)
-                for _src, _u, set_real, vr_in, val_in, do_step, *_ in plan:
-                    if set_real is not None:
-                        set_real(vr_in, val_in)
-                    do_step(t, h)
-                for _src, _u, _set, _vi, _val, _step, get_real, vr_out, val_out in plan:
-                    if get_real is not None:
-                        get_real(vr_out, val_out)
-            else:
-                for src, u, set_real, vr_in, val_in, do_step, get_real, vr_out, val_out in plan:
-                    if set_real is not None:
-                        take(src, out=u)
-                        set_real(vr_in, val_in)
-                    do_step(t, h)
-                    if get_real is not None:
-                        get_real(vr_out, val_out)
+            do_step(n, t0 + n * h)
             if n + 1 in events:
-                _apply_events(events[n + 1], run.slots, phase, t0 + (n + 1) * h)
+                apply_events(events[n + 1], run.slots, phase, t0 + (n + 1) * h)
         elapsed = _time.perf_counter() - t_start
-        outputs = {f"{s.name}.{v}": float(Y[s.y0 + i]) for s in seq for i, v in enumerate(s.reads)}
+        seq = [run.slots[name] for name in run.order]
+        outputs = {f"{s.name}.{v}": float(run.Y[s.y0 + i]) for s in seq for i, v in enumerate(s.reads)}
         run.terminate_all(honour_stop=False)
     return (elapsed / N if N else float("nan")), outputs
 
@@ -373,6 +354,7 @@ class _Run:
         self.marks = 0  # counts down: each call outside the loop is told apart from the one before
         self.wd: Watchdog | None = None
         self.cur: list = [None, -1]
+        self.algorithm: Algorithm | None = None
 
     def flush(self) -> None:
         """Hand the rows of the current block to the observers (the block is emptied first: an interrupted
@@ -513,7 +495,8 @@ class _Run:
     # -- stepping ---------------------------------------------------------------------------------------------
     def plan(self) -> tuple[list[list[tuple]], list[tuple]]:
         """Per phase of the multi-rate period: the slaves' plan ``(slave, due, publishes, H)`` and the hot
-        loop's tuples of bound methods (steps, reads, other reads), made once before the loop."""
+        loop's tuples of bound methods (steps, reads, other reads), made once before the loop (by the
+        algorithm's :meth:`~Algorithm.setup`)."""
         slots, h = self.slots, self.system.step_size
         period = math.lcm(*(s.m for s in slots.values()))
         seq = [slots[n] for n in self.order]
@@ -541,11 +524,15 @@ class _Run:
             hot.append((steps, reads, others))
         return phases, hot
 
-    def step_loop(self, progress: Callable[[int, int], None] | None) -> None:
-        """The macro steps 0 .. N-1 (the hot loop: locals and precomputed tuples only)."""
+    def step_loop(self, algorithm: Algorithm, progress: Callable[[int, int], None] | None) -> None:
+        """The macro steps 0 .. N-1 (the hot loop: locals and precomputed tuples only).
+
+        Per step: the algorithm's ``do_step``; the events of the next step's start (the hook, outside the
+        algorithm); the finite check; the recorded row; progress and a requested stop.
+        """
         system = self.system
         h, t0, N = system.step_size, system.start_time, system.n_steps
-        phases, hot = self.plan()
+        do_step, phases, others_of = algorithm.do_step, algorithm.phases, algorithm.others
         period = len(phases)
         slots, order, stop, cur, rows, batch, flush = (
             self.slots,
@@ -556,8 +543,7 @@ class _Run:
             self.batch,
             self.flush,
         )
-        Y, U, src, rec = self.Y, self.U, self.src, self.rec
-        jacobi = system.algorithm == "jacobi"
+        Y, rec = self.Y, self.rec
         event_steps = {n: sets for n, sets in system.events.items() if n > 0}
         tick = max(1, N // 100)
         take = Y.take  # the bound method: np.take adds a Python-level wrapper per call
@@ -565,37 +551,12 @@ class _Run:
         who = None
         self.t_loop0 = _time.perf_counter()
         self.phase_who = None
-        if jacobi:
-            np.take(Y, src, out=U)
         self.stage = "stepping"
         try:
             for n in range(N):
-                t = t0 + n * h
                 cur[1] = n
-                steps, reads, others = hot[n % period]
-                if jacobi:
-                    for ft, do_step, H, _, who, tags in steps:  # noqa: B007 - `who`: kept for a failure's message
-                        if do_step is not None:
-                            if ft is not None:
-                                cur[0] = tags[0]
-                                ft[4](ft[5], ft[6])
-                            cur[0] = tags[1]
-                            do_step(t, H)
-                    for get, vrs, vals, who, tag in reads:  # noqa: B007 - `who`: kept for a failure's message
-                        cur[0] = tag
-                        get(vrs, vals)
-                else:
-                    for ft, do_step, H, rt, who, tags in steps:  # noqa: B007 - `who`: kept for a failure's message
-                        if do_step is not None:
-                            if ft is not None:
-                                ft[0](ft[2], out=ft[3])  # Y.take: the bound method, without np.take's wrapper
-                                cur[0] = tags[0]
-                                ft[4](ft[5], ft[6])
-                            cur[0] = tags[1]
-                            do_step(t, H)
-                        if rt is not None:
-                            cur[0] = tags[2]
-                            rt[0](rt[1], rt[2])
+                do_step(n, t0 + n * h)
+                others = others_of[n % period]
                 if others:
                     for read_others, view, who, tag in others:  # noqa: B007 - `who`: kept for a failure's message
                         cur[0] = tag
@@ -603,12 +564,10 @@ class _Run:
                 n1 = n + 1
                 t1 = t0 + n1 * h
                 Y[0] = t1
-                if n1 in event_steps:
-                    _apply_events(event_steps[n1], slots, phases[n % period], t1, cur)
+                if n1 in event_steps:  # the events hook: at the start of step n1, after step n's outputs
+                    apply_events(event_steps[n1], slots, phases[n % period], t1, cur)
                 if not isfinite(Y.dot(Y)):  # NaN or inf anywhere (a huge finite value only costs a recheck)
                     _check_finite(Y, slots, order, t1)  # in stepping order: the first one had finite inputs
-                if jacobi:
-                    take(src, out=U)
                 k = self.k
                 take(rec, out=rows[k])
                 self.k = k + 1
@@ -621,7 +580,8 @@ class _Run:
                 if stop.pending is not None:
                     raise stop.pending
         except BaseException:
-            self.who = who  # the slave whose call raised, for the message (nothing is tracked per step for it)
+            if self.who is None:  # not named by the algorithm's step: a read of the others, an event
+                self.who = who
             raise
         self.t_loop1 = _time.perf_counter()
 
@@ -639,16 +599,160 @@ class _Run:
     def blame(self, exc: SlaveError) -> SlaveError:
         """The error to report for a slave's failure (see :func:`_first_non_finite`)."""
         order = self.order
-        if self.stage == "stepping" and self.system.algorithm == "jacobi":
-            culprits: list[str] = []  # every input was routed from outputs checked finite
-        else:  # Gauss-Seidel routes at once; initialization routes from every output read so far
-            culprits = (
-                order[: order.index(exc.instance)]
-                if self.stage == "stepping" and exc.instance in order
-                else [n for n in order if n != exc.instance]
-            )
+        if self.stage == "stepping":
+            culprits = self.algorithm.suspects(order, exc.instance)
+        else:  # initialization routes from every output read so far
+            culprits = [n for n in order if n != exc.instance]
         t = self.system.start_time + (self.n_done + (self.stage == "stepping")) * self.system.step_size
         return _first_non_finite(exc, self.Y, self.slots, culprits, t)
+
+
+class Algorithm(Protocol):
+    """A fixed-step co-simulation algorithm: how the slaves exchange values and step over one macro step.
+
+    The protocol of libcosim's ``algorithm.hpp``, for the master's flat arrays. The loop that drives it
+    (:meth:`_Run.step_loop`, :func:`bare_loop`) calls, in this order:
+
+    1. ``setup(run, marked)`` once, after the slaves are made and laid out: bind to the run's arrays and
+       its plan (:meth:`_Run.plan`); ``marked``: tell the watchdog about every call (false only in the
+       bare loop, which no watchdog watches);
+    2. ``initialize()``: the slaves' initialization (start values, ``init_sweeps`` sweeps in the order, the
+       row at the start time);
+    3. ``do_step(n, t)`` for n = 0 .. N-1, t = t0 + n h: set the due slaves' inputs, ``doStep``, get the
+       Real outputs of the slaves whose step ends at t + h.
+
+    Events, the finite check, recording, progress and stop requests are the driving loop's, between two
+    ``do_step`` calls (:func:`apply_events` is the events hook). ``suspects(order, failing)`` names the slaves
+    whose outputs of this step may already have reached the ``failing`` one (for the message of a failure).
+    """
+
+    name: str
+    phases: list[list[tuple]]  # per phase of the multi-rate period: (slot, due, publishes, H) per slave
+    others: list[list[tuple]]  # per phase: the recorded Integer/Boolean reads, done by the driving loop
+
+    def setup(self, run: _Run, marked: bool = True) -> None: ...
+    def initialize(self) -> None: ...
+    def do_step(self, n: int, t: float) -> None: ...
+    def suspects(self, order: list[str], failing: str) -> list[str]: ...
+
+
+class _FixedStep:
+    """What both algorithms share: the plan and the initialization; ``do_step`` is bound in :meth:`setup` to
+    a closure over locals (the hot path: no attribute lookups per call)."""
+
+    name = ""
+
+    def setup(self, run: _Run, marked: bool = True) -> None:
+        self.run = run
+        self.phases, hot = run.plan()
+        self.others = [others for _steps, _reads, others in hot]
+        self.do_step = self._bind(run, hot, marked)
+
+    def initialize(self) -> None:
+        self.run.initialize()
+
+    def do_step(self, n: int, t: float) -> None:
+        raise RuntimeError(f"{type(self).__name__}.do_step before setup()")
+
+    def _bind(self, run: _Run, hot: list[tuple], marked: bool) -> Callable[[int, float], None]:
+        raise NotImplementedError
+
+
+class Jacobi(_FixedStep):
+    """Every due slave steps from the outputs at the step's start: route all, set, step all, then read all."""
+
+    name = "jacobi"
+
+    def suspects(self, order: list[str], failing: str) -> list[str]:
+        return []  # every input was routed from outputs checked finite at the step's start
+
+    def _bind(self, run: _Run, hot: list[tuple], marked: bool) -> Callable[[int, float], None]:
+        take, src, U, cur, period = run.Y.take, run.src, run.U, run.cur, len(hot)
+        if not marked:
+
+            def bare_step(n: int, t: float) -> None:
+                steps, reads, _others = hot[n % period]
+                take(src, out=U)
+                for ft, do_step, H, _rt, _who, _tags in steps:
+                    if do_step is not None:
+                        if ft is not None:
+                            ft[4](ft[5], ft[6])
+                        do_step(t, H)
+                for get, vrs, vals, _who, _tag in reads:
+                    get(vrs, vals)
+
+            return bare_step
+
+        def step(n: int, t: float) -> None:
+            steps, reads, _others = hot[n % period]
+            take(src, out=U)  # the inputs of every slave from the outputs at t
+            who = None
+            try:
+                for ft, do_step, H, _, who, tags in steps:  # noqa: B007 - `who`: kept for a failure's message
+                    if do_step is not None:
+                        if ft is not None:
+                            cur[0] = tags[0]
+                            ft[4](ft[5], ft[6])
+                        cur[0] = tags[1]
+                        do_step(t, H)
+                for get, vrs, vals, who, tag in reads:  # noqa: B007 - `who`: kept for a failure's message
+                    cur[0] = tag
+                    get(vrs, vals)
+            except BaseException:
+                run.who = who  # the slave whose call raised (nothing is tracked per step for it)
+                raise
+
+        return step
+
+
+class GaussSeidel(_FixedStep):
+    """In order, every due slave routes its inputs from the freshest outputs, steps, and is read at once."""
+
+    name = "gauss-seidel"
+
+    def suspects(self, order: list[str], failing: str) -> list[str]:
+        # the slaves before the failing one in the order: their outputs of this step reached it already
+        return order[: order.index(failing)] if failing in order else [n for n in order if n != failing]
+
+    def _bind(self, run: _Run, hot: list[tuple], marked: bool) -> Callable[[int, float], None]:
+        cur, period = run.cur, len(hot)
+        if not marked:
+
+            def bare_step(n: int, t: float) -> None:
+                for ft, do_step, H, rt, _who, _tags in hot[n % period][0]:
+                    if do_step is not None:
+                        if ft is not None:
+                            ft[0](ft[2], out=ft[3])
+                            ft[4](ft[5], ft[6])
+                        do_step(t, H)
+                    if rt is not None:
+                        rt[0](rt[1], rt[2])
+
+            return bare_step
+
+        def step(n: int, t: float) -> None:
+            who = None
+            try:
+                for ft, do_step, H, rt, who, tags in hot[n % period][0]:  # noqa: B007 - `who`: for a failure
+                    if do_step is not None:
+                        if ft is not None:
+                            ft[0](ft[2], out=ft[3])  # Y.take: the bound method, without np.take's wrapper
+                            cur[0] = tags[0]
+                            ft[4](ft[5], ft[6])
+                        cur[0] = tags[1]
+                        do_step(t, H)
+                    if rt is not None:
+                        cur[0] = tags[2]
+                        rt[0](rt[1], rt[2])
+            except BaseException:
+                run.who = who  # the slave whose call raised (nothing is tracked per step for it)
+                raise
+
+        return step
+
+
+#: The algorithms by the scenario's ``algorithm.kind``.
+ALGORITHMS: dict[str, type[_FixedStep]] = {a.name: a for a in (Jacobi, GaussSeidel)}
 
 
 def _marked_free(mark: Callable[[str, str, Any], None], name: str, slave: Any) -> None:
@@ -656,9 +760,16 @@ def _marked_free(mark: Callable[[str, str, Any], None], name: str, slave: Any) -
     slave.free()
 
 
-def _apply_events(
+def apply_events(
     sets: list[tuple[str, str, Any]], slots: dict[str, _Slot], phase: list[tuple], t: float, cur: list | None = None
 ) -> None:
+    """The events hook: set each ``(component, variable, value)`` of ``sets`` at a step boundary (time ``t``),
+    then read again the outputs of the touched slaves that published at this boundary (per ``phase``).
+
+    Called by the loop that drives an :class:`Algorithm`, between its steps, never by the algorithm (as
+    libcosim's scenario manager applies its events); the recorded row at ``t`` shows the new outputs. ``cur``:
+    the watchdog's mark of the call in progress (None: not watched).
+    """
     touched = []
     for comp, var, value in sets:
         if cur is not None:
