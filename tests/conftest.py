@@ -1,30 +1,79 @@
-"""Shared fixtures: FMUs built once per test session into a temporary folder."""
+"""Shared fixtures: our FMUs built once per test run, shared by the xdist workers; each worker's own FMU folder.
+
+The suite runs on two worker processes (``-n 2`` in pyproject's addopts; ``-n 0`` runs it in one). A
+session-scoped fixture runs once per worker, so our three FMUs are built under a file lock into one folder
+of the run that both workers see (named by the sources' digest), and copied into each worker's own
+``fmu_dir``: the tests that build their fakes there or hand it to the master never share a file.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
+import os
+import shutil
 from pathlib import Path
 
 import pytest
 
-from fmus.build import COMPONENTS, PACKAGE_DIR, build_component
+from fmus.build import COMPONENTS, PACKAGE_DIR, build_component, fmu_path, is_stale, source_digest
 
 REPO = Path(__file__).resolve().parents[1]
 
 
+def _run_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder of this test run that every xdist worker sees (the workers' base folders are inside the
+    run's); without xdist, the session's own base folder."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive lock on ``path`` (created) across processes, released on the way out."""
+    with open(path, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def shared_fmus(root: Path) -> Path:
+    """Our FMUs built once into ``root/fmus-<digest>`` by whichever process comes first; the others wait for
+    the lock and find them built (the same staleness check as the master's)."""
+    digest = hashlib.sha256("".join(source_digest(PACKAGE_DIR / c) for c in COMPONENTS).encode()).hexdigest()
+    folder = root / f"fmus-{digest[:16]}"
+    with _locked(root / f"fmus-{digest[:16]}.lock"):
+        for component, name in COMPONENTS.items():
+            if is_stale(PACKAGE_DIR / component, fmu_path(component, folder)):
+                build_component(PACKAGE_DIR / component, name, folder)
+    return folder
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("fmus")
+    """This worker's FMU folder: our three FMUs (copied from the run's shared build), and room for fakes."""
+    own = tmp_path_factory.mktemp("fmus")
+    shared = shared_fmus(_run_folder(tmp_path_factory))
+    for component in COMPONENTS:
+        shutil.copy2(fmu_path(component, shared), fmu_path(component, own))
+    return own
 
 
 @pytest.fixture(scope="session")
 def build_fmu(fmu_dir: Path):
-    """``build_fmu("plant")`` -> path of a freshly built, validated FMU of our component (cached)."""
-    built: dict[str, Path] = {}
+    """``build_fmu("plant")`` -> path of our component's validated FMU, built for this test run."""
+
+    checked: set[str] = set()
 
     def _build(component: str) -> Path:
-        if component not in built:
-            built[component] = build_component(PACKAGE_DIR / component, COMPONENTS[component], fmu_dir)
-        return built[component]
+        path = fmu_path(component, fmu_dir)
+        if component not in checked and is_stale(PACKAGE_DIR / component, path):
+            build_component(PACKAGE_DIR / component, COMPONENTS[component], fmu_dir)
+        checked.add(component)
+        return path
 
     return _build
 

@@ -125,3 +125,28 @@ def test_a_component_is_made_from_its_own_folder_and_the_framework(component):
     folders = {arc.split("/")[0] for arc, _ in _source_files(PACKAGE_DIR / component)}
     assert folders == {"common", component}
     assert "common/geometry.py" in {arc for arc, _ in _source_files(PACKAGE_DIR / component)}
+
+
+@pytest.mark.fmu
+def test_the_suite_builds_our_fmus_once_per_run(tmp_path, monkeypatch, fmu_dir):
+    """The first process builds into the run's folder under the lock; the next finds them built."""
+    import fmus.build
+    from fmus import COMPONENTS
+    from fmus.build import PACKAGE_DIR
+    from tests import conftest
+
+    monkeypatch.setattr(conftest, "build_component", fmus.build.build_component)
+    first = conftest.shared_fmus(tmp_path)
+    stamps = {p.name: p.stat().st_mtime_ns for p in first.glob("*.fmu")}
+    assert sorted(stamps) == ["FishController.fmu", "FishPlant.fmu", "FlowField.fmu"]
+
+    def no_second_build(*args, **kwargs):
+        raise AssertionError("built again")
+
+    monkeypatch.setattr(conftest, "build_component", no_second_build)
+    assert conftest.shared_fmus(tmp_path) == first
+    assert {p.name: p.stat().st_mtime_ns for p in first.glob("*.fmu")} == stamps
+    # and this worker's folder holds FMUs of the sources as they are now
+    for component in ("plant", "controller", "flowfield"):
+        fmu = fmu_dir / f"{COMPONENTS[component]}.fmu"
+        assert recorded_digest(fmu) == recorded_digest(first / fmu.name) == source_digest(PACKAGE_DIR / component)
