@@ -67,3 +67,19 @@ def test_readme_command_runs(command, tmp_path, fmu_dir):
         assert "mean speed [m/s]" in done.stdout
     if "cosim.ssp export" in command:
         assert (tmp_path / archive).is_file()
+
+
+def _what_is_where() -> str:
+    return README.split("## What is where", 1)[1].split("\n## ", 1)[0]
+
+
+def test_what_is_where_names_every_module_of_the_master_and_every_folder():
+    table = _what_is_where()
+    modules = sorted(p.name for p in (REPO / "cosim").glob("*.py") if p.name not in ("__init__.py", "__main__.py"))
+    assert [m for m in modules if f"`{m}`" not in table] == []
+    folders = sorted(
+        p.name for p in REPO.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name not in ("build",)
+    )
+    assert [f for f in folders if f"`{f}/" not in table and f"`{f}`" not in table] == []
+    components = [p.name for p in (REPO / "fmus").iterdir() if (p / "fmu.py").is_file()]
+    assert all(f"`fmus/{c}`" in table for c in components), components
