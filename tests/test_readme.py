@@ -42,7 +42,9 @@ def test_readme_command_runs(command, tmp_path, fmu_dir):
     # run where a user would, with the scenarios beside it; FMUs go to the test session's folder
     for scenario in ("steady.json", "karman.json"):
         shutil.copy(REPO / scenario, tmp_path / scenario)
-    env = {**os.environ, "ROBOFISH_FMU_DIR": str(fmu_dir / "readme")}
+    # this checkout's code, also where the installed package is another checkout's (PYTHONPATH first)
+    path = os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env = {**os.environ, "ROBOFISH_FMU_DIR": str(fmu_dir / "readme"), "PYTHONPATH": path}
 
     def run(command: str) -> subprocess.CompletedProcess:
         argv = [sys.executable if a == "python" else a for a in shlex.split(command)]
