@@ -133,7 +133,7 @@ def build(
             str(archive),
             [Problem(f"components.{c}.step_multiple", "the container steps every FMU at one step") for c in multi],
         )
-    h = scn.step if step is None else float(step)
+    h = scn.step_size if step is None else float(step)
     if not h > 0:
         raise ScenarioError(str(archive), [Problem("--step", f"expected a positive step size [s], got {step!r}")])
     out = Path(out) if out is not None else archive.with_suffix(".fmu")

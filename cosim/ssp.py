@@ -33,6 +33,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any, TextIO
 from urllib.parse import unquote, urlparse
 
+from .cli import Parser, command
 from .scenario import ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, key_path, report_input_error, validate
 from .watchdog import DEFAULT_STEP_TIMEOUT
 
@@ -198,7 +199,7 @@ def export(
             problems.append(
                 Problem(key_path(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs")
             )
-    later = [ev for ev in scn.events if ev.step > 0]
+    later = [ev for ev in scn.events if ev.step_index > 0]
     if later and reject_events:
         problems.append(
             Problem(
@@ -279,7 +280,7 @@ def _start_values(scn: Scenario, overrides: dict[tuple[str, str], Any]) -> dict[
     for (comp, var), value in overrides.items():
         starts[comp][var] = value
     for ev in scn.events:
-        if ev.step == 0:  # an event at the start time is a start value
+        if ev.step_index == 0:  # an event at the start time is a start value
             for comp, var, value in ev.sets:
                 starts[comp][var] = value
     return starts
@@ -392,7 +393,7 @@ def _master_element(scn: Scenario, interfaces: dict[str, Interface], variant: st
     from lxml import etree
 
     m = functools.partial(_q, MASTER_NS)
-    el = etree.Element(m("Master"), nsmap={"rfm": MASTER_NS}, version="1", stepSize=repr(scn.step))
+    el = etree.Element(m("Master"), nsmap={"rfm": MASTER_NS}, version="1", stepSize=repr(scn.step_size))
     if variant:
         el.set("variant", variant)
     for name, c in scn.components.items():
@@ -965,9 +966,7 @@ def validate_ssp(
 
 # -- the CLI --------------------------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m cosim.ssp", description="SSP 1.0 export of a scenario variant (docs/ssp.md)."
-    )
+    p = Parser(prog="python -m cosim.ssp", description="SSP 1.0 export of a scenario variant (docs/ssp.md).")
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("export", help="write one variant of a scenario as an .ssp archive")
     e.add_argument("scenario", type=Path, help="scenario JSON file, e.g. steady.json")
@@ -997,6 +996,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line; returns the exit status: 0 written, 1 an FMU did not build, 2 bad input (one line per problem)."""
     from fmus.build import BuildError

@@ -22,7 +22,6 @@ other code are reported as stale, never used.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -33,6 +32,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from .cli import Parser, Terminated, command, exit_status, stop_on_signals
 from .rules import parse_json, read_json
 
 REPO = Path(__file__).resolve().parents[1]
@@ -1521,13 +1521,10 @@ def _blocks(markdown: str) -> dict[str, list[str]]:
 
 
 # -- command line ---------------------------------------------------------------------------------------
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status (0 done, 2 bad input, 130 interrupted, 143 terminated)."""
-    import signal
-
-    from .sweep import _on_signal, _Terminated
-
-    ap = argparse.ArgumentParser(prog="python -m cosim.study", description=STUDY_HELP)
+    ap = Parser(prog="python -m cosim.study", description=STUDY_HELP)
     ap.add_argument(
         "--out",
         type=Path,
@@ -1570,41 +1567,31 @@ def main(argv: list[str] | None = None) -> int:
         print(f"study: --update-committed: writing into {COMMITTED} (committed files are overwritten)", file=sys.stderr)
     elif a.out is None:
         a.out = COMMITTED if a.analyse else DEFAULT_OUT[a.reduced]
-    previous = {}
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        old = signal.getsignal(signum)
-        if signum == signal.SIGINT and old in (signal.SIG_IGN, None):
-            continue  # a background job: Ctrl-C is not for it
-        previous[signum] = old
-        signal.signal(signum, _on_signal)
-    try:
-        if a.analyse:
-            if not a.out.is_dir():
-                print(f"error: --out {a.out}: no such folder (run without --analyse first)", file=sys.stderr)
-                return 2
-            warn_stale(a.out)
-            if a.out.resolve() == COMMITTED.resolve() and not a.update_committed:
-                print(
-                    "error: --analyse of the committed results rewrites them: add --update-committed", file=sys.stderr
-                )
-                return 2
-            write_outputs(a.out)
-        else:
-            try:
-                run_all(a.out, reduced=a.reduced, workers=a.workers, serial=a.serial, reuse=not a.no_reuse)
-            except ValueError as exc:
-                print(f"error: --out: {exc}", file=sys.stderr)
-                return 2
-            warn_stale(a.out)
-    except _Terminated:
-        print(f"study: terminated; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print(f"study: interrupted; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
-        return 130
-    finally:
-        for signum, old in previous.items():
-            signal.signal(signum, old)
+    with stop_on_signals(hang_up=False, watchdog=False):
+        try:
+            if a.analyse:
+                if not a.out.is_dir():
+                    print(f"error: --out {a.out}: no such folder (run without --analyse first)", file=sys.stderr)
+                    return 2
+                warn_stale(a.out)
+                if a.out.resolve() == COMMITTED.resolve() and not a.update_committed:
+                    print(
+                        "error: --analyse of the committed results rewrites them: add --update-committed",
+                        file=sys.stderr,
+                    )
+                    return 2
+                write_outputs(a.out)
+            else:
+                try:
+                    run_all(a.out, reduced=a.reduced, workers=a.workers, serial=a.serial, reuse=not a.no_reuse)
+                except ValueError as exc:
+                    print(f"error: --out: {exc}", file=sys.stderr)
+                    return 2
+                warn_stale(a.out)
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM (cosim.cli.stop_on_signals)
+            what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+            print(f"study: {what}; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
+            return exit_status(exc)
     if a.write_doc:
         try:
             names = update_doc(a.write_doc, (a.out / "tables.md").read_text(encoding="utf-8"))

@@ -34,9 +34,8 @@ QUICK = (
     ("--stop 5", "--stop 1"),
     ("--start 12 --stop 18", "--start 0.2 --stop 0.6 --fps 5"),
     (
-        "python -m fmus.controller.robot_table",
-        "python -m fmus.controller.robot_table --frequencies 1 2 --amplitudes 0.5 1 --duration 3 --transient 1 "
-        "--speeds 6",
+        "python -m cosim.robot_table",
+        "python -m cosim.robot_table --frequencies 1 2 --amplitudes 0.5 1 --duration 3 --transient 1 --speeds 6",
     ),
     ("python -m cosim.gait_map", "python -m cosim.gait_map --a1 0.3144 --ratios 2 3.22 --phis -120 -90 --steps 16"),
     ("python -m cosim.study", "python -m cosim.study --reduced"),
@@ -109,3 +108,19 @@ def test_help_texts_have_no_markup(module):
     assert done.returncode == 0, done.stderr
     for mark in ("``", ":func:", ":mod:", ":class:", ":data:", ":meth:"):
         assert mark not in done.stdout, f"python -m {module} --help shows {mark!r}"
+
+
+def _what_is_where() -> str:
+    return README.split("## What is where", 1)[1].split("\n## ", 1)[0]
+
+
+def test_what_is_where_names_every_module_of_the_master_and_every_folder():
+    table = _what_is_where()
+    modules = sorted(p.name for p in (REPO / "cosim").glob("*.py") if p.name not in ("__init__.py", "__main__.py"))
+    assert [m for m in modules if f"`{m}`" not in table] == []
+    folders = sorted(
+        p.name for p in REPO.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name not in ("build",)
+    )
+    assert [f for f in folders if f"`{f}/" not in table and f"`{f}`" not in table] == []
+    components = [p.name for p in (REPO / "fmus").iterdir() if (p / "fmu.py").is_file()]
+    assert all(f"`fmus/{c}`" in table for c in components), components

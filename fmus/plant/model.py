@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..common import geometry
 from ..common.component import MAX_SUBSTEPS, Component, Port, check_declared_ranges, parameter
 from . import reactive
 
@@ -54,7 +55,7 @@ ACTUATIONS = ("muscle", "torque")
 HYDRODYNAMICS = ("drag", "reactive")
 HEAD_MOTIONS = ("rail", "free")
 
-_L1, _L2, _M1, _M2 = 0.24, 0.16, 0.4, 0.5  # Table 1 / Section 2.1 values, for the uniform-rod inertias
+_L1, _L2, _M1, _M2 = geometry.L1, geometry.L2, geometry.M1, geometry.M2  # Table 1 / Section 2.1
 # The head as an ellipsoid of Table 1's cross-section A0 = pi (0.127/2)(0.3/2), 0.2 m long, ending at joint 1
 _HEAD_A, _HEAD_B, _M0 = 0.1, 0.0635, 0.8  # semi-axes along the head and across it [m], m0 [kg]
 
@@ -69,9 +70,9 @@ class FishPlantParameters:
     L1: float = parameter(_L1, "m", "Body link length, joint 1 to joint 2 (Section 2.1).", min=0.0, min_exclusive=True)
     L2: float = parameter(_L2, "m", "Tail link length (Section 2.1).", min=0.0, min_exclusive=True)
     Lc1: float = parameter(0.12, "m", "Joint 1 to body centre of mass (Table 1).", min=0.0)
-    Ld1: float = parameter(0.12, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).", min=0.0)
+    Ld1: float = parameter(geometry.LD1, "m", "Joint 1 to body pressure point P1, where F1 acts (Table 1).", min=0.0)
     Lc2: float = parameter(0.12, "m", "Joint 2 to tail centre of mass (Table 1; exceeds L2/2).", min=0.0)
-    Ld2: float = parameter(0.12, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).", min=0.0)
+    Ld2: float = parameter(geometry.LD2, "m", "Joint 2 to tail pressure point P2, where F2 acts (Table 1).", min=0.0)
     Jc1: float = parameter(
         _M1 * _L1**2 / 12,
         "kg.m2",
@@ -95,7 +96,7 @@ class FishPlantParameters:
     theta21_0: float = parameter(0.0, "rad", "Initial tail angle relative to the body.")
     omega10_0: float = parameter(0.0, "rad/s", "Initial d(theta10)/dt.")
     omega21_0: float = parameter(0.0, "rad/s", "Initial d(theta21)/dt.")
-    x_0: float = parameter(0.0, "m", "Initial head position (world frame).")
+    x_0: float = parameter(geometry.X_0, "m", "Initial head position (world frame).")
     speed_0: float = parameter(0.0, "m/s", "Initial forward speed dx/dt (world frame).")
     actuation: str = parameter(
         "muscle",

@@ -117,14 +117,37 @@ def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu,
     assert tags[tags.index("DefaultExperiment") + 1 : tags.index("ModelVariables")] in ([], ["VendorAnnotations"])
 
 
-@pytest.mark.fmu
-@pytest.mark.parametrize("component", ["controller", "flowfield"])
-def test_a_component_that_imports_the_plant_ships_and_tracks_it(build_fmu, component):
-    """Their defaults come from the plant's parameters: the plant's model is in the FMU and in its source digest."""
+@pytest.mark.parametrize("component", ["plant", "controller", "flowfield"])
+def test_a_component_is_made_from_its_own_folder_and_the_framework(component):
+    """The source digest (and so the staleness check) covers what the FMU ships: the component and fmus/common,
+    with the shared geometry the other components' defaults read; no other component's files."""
     from fmus.build import PACKAGE_DIR, _source_files
 
-    sources = {arc for arc, _ in _source_files(PACKAGE_DIR / component)}
-    assert "plant/model.py" in sources and f"{component}/model.py" in sources
-    assert not any(arc.startswith(("controller/", "flowfield/")) for arc, _ in _source_files(PACKAGE_DIR / "plant"))
-    with zipfile.ZipFile(build_fmu(component)) as z:
-        assert f"resources/robofish_{component}/plant/model.py" in z.namelist()
+    folders = {arc.split("/")[0] for arc, _ in _source_files(PACKAGE_DIR / component)}
+    assert folders == {"common", component}
+    assert "common/geometry.py" in {arc for arc, _ in _source_files(PACKAGE_DIR / component)}
+
+
+@pytest.mark.fmu
+def test_the_suite_builds_our_fmus_once_per_run(tmp_path, monkeypatch, fmu_dir):
+    """The first process builds into the run's folder under the lock; the next finds them built."""
+    import fmus.build
+    from fmus import COMPONENTS
+    from fmus.build import PACKAGE_DIR
+    from tests import conftest
+
+    monkeypatch.setattr(conftest, "build_component", fmus.build.build_component)
+    first = conftest.shared_fmus(tmp_path)
+    stamps = {p.name: p.stat().st_mtime_ns for p in first.glob("*.fmu")}
+    assert sorted(stamps) == ["FishController.fmu", "FishPlant.fmu", "FlowField.fmu"]
+
+    def no_second_build(*args, **kwargs):
+        raise AssertionError("built again")
+
+    monkeypatch.setattr(conftest, "build_component", no_second_build)
+    assert conftest.shared_fmus(tmp_path) == first
+    assert {p.name: p.stat().st_mtime_ns for p in first.glob("*.fmu")} == stamps
+    # and this worker's folder holds FMUs of the sources as they are now
+    for component in ("plant", "controller", "flowfield"):
+        fmu = fmu_dir / f"{COMPONENTS[component]}.fmu"
+        assert recorded_digest(fmu) == recorded_digest(first / fmu.name) == source_digest(PACKAGE_DIR / component)

@@ -1,27 +1,27 @@
 """Measure the robot's own gait table (speed -> tail-beat frequency, amplitude scale) on the plant model.
 
-``python -m fmus.controller.robot_table [--out FILE | --update-committed] [--frequencies ...] [--amplitudes ...]``
+``python -m cosim.robot_table [--out FILE | --update-committed] [--plant NAME=VALUE ...] [--frequencies ...]
+[--amplitudes ...]``
 
 By default the table goes to ``results/robot_table/robot_table.csv`` (not tracked by git); ``--update-committed``
 replaces the shipped ``fmus/controller/data/robot_table.csv`` that the controller FMU reads.
 
-A tool beside the table it writes, not part of the controller FMU (:mod:`fmus.build` leaves it out): it runs
-the models through the master (:mod:`cosim`). For every (frequency f, amplitude scale a) of a sweep, the pure
-plant and controller models run open loop in one process, coupled by the master's algorithm
-(:func:`coupled_system`) at a communication step of 1 ms: the controller's joint law (PM, i.e. Eq. 26
-with H = Kv = 0, its torque scale and d(s) placement) tracks the Eq. 2 references at the fixed f and a,
-with no speed loop, in still water. The mean forward speed and the mean positive joint power are taken over
-the whole tail-beat periods after a transient. The table then gives, for each speed, the cheapest gait of
-the sweep (the least positive joint power among the amplitude lines that reach that speed), with the
-frequency and amplitude then made non-decreasing along the speeds, and each row's speed read back from the
-measured surface (bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at
-the slowest gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the
-settings and the measured surface.
+A host tool on the master's side (the FMUs import nothing from :mod:`cosim`): it writes the controller's table
+file ``fmus/controller/data/robot_table.csv`` by running the pure models through the master's algorithm. For every
+(frequency f, amplitude scale a) of a sweep, the pure plant and controller models run open loop in one process,
+coupled by the master's algorithm (:func:`coupled_system`) at a communication step of 1 ms: the controller's joint
+law (PM, i.e. Eq. 26 with H = Kv = 0, its torque scale and d(s) placement) tracks the Eq. 2 references at the
+fixed f and a, with no speed loop, in still water. The mean forward speed and the mean positive joint power are
+taken over the whole tail-beat periods after a transient. The table then gives, for each speed, the cheapest gait
+of the sweep (the least positive joint power among the amplitude lines that reach that speed), with the frequency
+and amplitude then made non-decreasing along the speeds, and each row's speed read back from the measured surface
+(bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at the slowest
+gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the settings and
+the measured surface.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import sys
@@ -33,6 +33,11 @@ import numpy as np
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
 from fmus.plant.model import FishPlantModel
+
+from .algorithm import ComponentSetup, System, simulate
+from .cli import Parser, command
+from .recorder import TableRecorder
+from .slaves import ModelSlave
 
 #: Where the table goes without ``--out`` or ``--update-committed`` (relative to the current folder, not tracked).
 DEFAULT_OUT = Path("results") / "robot_table" / "robot_table.csv"
@@ -87,8 +92,6 @@ def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = N
         Recording :data:`RECORDED` (``plant.speed`` [m/s], ``plant.power1``, ``plant.power2`` [W],
         ``controller.phase`` [rad]) at ``0, h, ..., duration``.
     """
-    from cosim.algorithm import ComponentSetup, System
-    from cosim.slaves import ModelSlave
 
     def setup(name: str, cls: type, start: dict | None) -> ComponentSetup:
         return ComponentSetup(name, lambda log: ModelSlave(cls, name, log=log), dict(start or {}))
@@ -98,7 +101,7 @@ def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = N
         [setup("plant", FishPlantModel, plant), setup("controller", FishControllerModel, controller)],
         connections,
         start_time=0.0,
-        step=h,
+        step_size=h,
         n_steps=int(round(duration / h)),
         algorithm="jacobi",
         order=["plant", "controller"],
@@ -116,9 +119,6 @@ def coupled_run(duration: float, h: float = 1e-3, controller: dict | None = None
     RuntimeError
         The run did not end normally (a model's error, with its time).
     """
-    from cosim.algorithm import simulate
-    from cosim.recorder import TableRecorder
-
     rec = TableRecorder()
     result = simulate(coupled_system(duration, h, controller, plant), [rec])
     if result.status != "ok":
@@ -254,9 +254,10 @@ def _plant_settings(items: list[str]) -> dict:
     return out
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
-    parser = argparse.ArgumentParser(prog="python -m fmus.controller.robot_table", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=None, help=f"table file to write (default {DEFAULT_OUT})")
     parser.add_argument(
         "--update-committed",
@@ -317,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     table = build_table(fr, am, v, pw, args.speeds)
     header = [
-        "Gait table of the robotic fish measured on its plant model by `python -m fmus.controller.robot_table`.",
+        "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
         "references;",
         f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = "
