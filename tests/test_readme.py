@@ -96,7 +96,8 @@ def test_every_readme_command_runs_in_a_fresh_copy_and_leaves_git_status_clean(t
     assert (results / "steady_VMM_to1s" / "VMM.csv").is_file() and (results / "steady" / "PM.csv").is_file()
     assert (results / "karman" / "VMM_animation.gif").is_file()
     assert (results / "study_reduced" / "tables.md").is_file()
-    assert not list(results.rglob("*.log")), "no empty log files beside the CSVs"
+    # a log holds what the FMUs said (each logs its configuration once): never an empty file beside the CSVs
+    assert [p for p in results.rglob("*.log") if p.stat().st_size == 0] == [], "no empty log files beside the CSVs"
 
 
 @pytest.mark.parametrize(
@@ -119,7 +120,9 @@ def test_what_is_where_names_every_module_of_the_master_and_every_folder():
     modules = sorted(p.name for p in (REPO / "cosim").glob("*.py") if p.name not in ("__init__.py", "__main__.py"))
     assert [m for m in modules if f"`{m}`" not in table] == []
     folders = sorted(
-        p.name for p in REPO.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name not in ("build",)
+        p.name
+        for p in REPO.iterdir()
+        if p.is_dir() and not p.name.startswith(".") and p.name != "build" and not p.name.endswith(".egg-info")
     )
     assert [f for f in folders if f"`{f}/" not in table and f"`{f}`" not in table] == []
     components = [p.name for p in (REPO / "fmus").iterdir() if (p / "fmu.py").is_file()]

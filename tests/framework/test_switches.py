@@ -26,12 +26,16 @@ SWITCHES = {
         "mode": ("PM", "VMM"),
         "filter_placement": ("reference", "torque", "none"),
         "gait_update": ("beat", "step"),
-        "table": ("robot", "best_shape", "bio", "file"),
+        "table": ("robot", "best_shape", "bio", "file", "robot_reactive"),
         "spindle": ("fuzzy", "hasan"),
         "spindle_normalisation": ("followed", "given"),
     },
     "flowfield": {"kind": ("uniform", "karman", "recorded")},
-    "plant": {"actuation": ("muscle", "torque")},
+    "plant": {
+        "actuation": ("muscle", "torque"),
+        "hydrodynamics": ("drag", "reactive"),
+        "head_motion": ("rail", "free"),
+    },
 }
 
 

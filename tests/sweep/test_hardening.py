@@ -424,6 +424,6 @@ def test_an_events_axis_is_checked_in_one_validation_each_problem_at_its_list_an
     assert sorted(info.value.lines()) == [
         f"{path}: axes.events[1]: events[0].set[\"controller.v_ref\"]: controller.v_ref is Real, got a string 'fast'",
         f"{path}: axes.events[2]: events[1].set[\"controller.vref\"]: component 'controller' has no variable 'vref'; "
-        "did you mean 'v_ref'?",
+        "did you mean 'v_ref' or 'y_ref'?",
         f"{path}: axes.events[3]: events[1].time: 0.1234567 s is not on the step grid start + n * 0.005 s",
     ]
