@@ -154,9 +154,11 @@ def exported(tmp_path_factory, fmu_dir, build_fmu):
 # -- the fish system ------------------------------------------------------------------------------------
 #: scenario, variant, changes to the scenario, stop [s]: the shipped scenarios at full length (the set point
 #: changes at 15 s), and a 0.1 ms case with the change inside a short span.
+#: The whole 30 s runs are closed-loop simulations of several seconds (marked slow, as the suite's others are);
+#: the 0.1 ms case with its event stays in the quick suite.
 CASES = [
-    ("steady.json", "PM", {}, 30.0),
-    ("karman.json", "VMM", {}, 30.0),
+    pytest.param("steady.json", "PM", {}, 30.0, marks=pytest.mark.slow),
+    pytest.param("karman.json", "VMM", {}, 30.0, marks=pytest.mark.slow),
     ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
 ]
 
