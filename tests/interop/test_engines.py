@@ -160,12 +160,16 @@ CASES = [
     pytest.param("steady.json", "PM", {}, 30.0, marks=pytest.mark.slow),
     pytest.param("karman.json", "VMM", {}, 30.0, marks=pytest.mark.slow),
     ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
+    # the reactive plant with the head free in the street (the water's accelerations, course keeping): 1 s
+    ("karman_reactive.json", "VMM", {}, 1.0),
 ]
 
 
 @pytest.mark.parametrize("engine", engines.ENGINES)
 @pytest.mark.parametrize(
-    "scenario, variant, changes, stop", CASES, ids=["steady-PM-30s", "karman-VMM-30s", "steady-PM-0.1ms-event"]
+    "scenario, variant, changes, stop",
+    CASES,
+    ids=["steady-PM-30s", "karman-VMM-30s", "steady-PM-0.1ms-event", "karman_reactive-VMM-1s"],
 )
 def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, changes, stop, exported, fmu_dir, tmp_path):
     scn, archive = exported(scenario, variant, changes)
