@@ -4,7 +4,8 @@
 [--amplitudes ...]``
 
 By default the table goes to ``results/robot_table/robot_table.csv`` (not tracked by git); ``--update-committed``
-replaces the shipped ``fmus/controller/data/robot_table.csv`` that the controller FMU reads.
+replaces the shipped table of the plant configuration measured, that the controller FMU reads:
+``fmus/controller/data/robot_table.csv``, or ``robot_reactive_table.csv`` for the reactive plant with the head free.
 
 A host tool on the master's side (the FMUs import nothing from :mod:`cosim`): it writes the controller's table
 file ``fmus/controller/data/robot_table.csv`` by running the pure models through the master's algorithm. For every
@@ -31,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from fmus.controller.model import FishControllerModel, FishControllerParameters
-from fmus.controller.table import ROBOT_TABLE, LookupTable, write_table_file
+from fmus.controller.table import ROBOT_REACTIVE_TABLE, ROBOT_TABLE, LookupTable, write_table_file
 from fmus.plant.model import FishPlantModel
 
 from .algorithm import ComponentSetup, System, simulate
@@ -39,6 +40,12 @@ from .cli import Parser, command
 from .recorder import TableRecorder
 from .slaves import ModelSlave
 
+#: The shipped tables and the plant configuration each is measured on (``--plant``), which ``--update-committed``
+#: replaces.
+SHIPPED_TABLES = (
+    (ROBOT_TABLE, ()),
+    (ROBOT_REACTIVE_TABLE, (("head_motion", "free"), ("hydrodynamics", "reactive"))),
+)
 #: Where the table goes without ``--out`` or ``--update-committed`` (relative to the current folder, not tracked).
 DEFAULT_OUT = Path("results") / "robot_table" / "robot_table.csv"
 DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
@@ -262,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--update-committed",
         action="store_true",
-        help="replace the shipped gait table fmus/controller/data/robot_table.csv (the controller FMU's) instead",
+        help="replace the shipped gait table of the plant measured instead: fmus/controller/data/robot_table.csv, or "
+        "robot_reactive_table.csv with --plant hydrodynamics=reactive head_motion=free",
     )
     parser.add_argument(
         "--frequencies", type=float, nargs="+", default=list(DEFAULT_FREQUENCIES), help="tail-beat frequencies [Hz]"
@@ -294,8 +302,22 @@ def main(argv: list[str] | None = None) -> int:
     if args.update_committed and (args.out is not None or args.shape):
         print("error: --update-committed re-measures the shipped table: no --out or --shape", file=sys.stderr)
         return 2
+    try:
+        plant = _plant_settings(args.plant)
+    except ValueError as exc:
+        print(f"error: --plant: {exc}", file=sys.stderr)
+        return 2
     if args.update_committed:
-        args.out = ROBOT_TABLE
+        # the shipped table of the plant configuration measured: each is read by the scenarios of its plant
+        shipped = {name: path for path, name in SHIPPED_TABLES}.get(tuple(sorted(plant.items())))
+        if shipped is None:
+            print(
+                "error: --update-committed: no shipped table is measured on --plant "
+                f"{' '.join(args.plant)}; give --out",
+                file=sys.stderr,
+            )
+            return 2
+        args.out = shipped
         print(f"--update-committed: {args.out} (tracked, the controller's table) is overwritten", file=sys.stderr)
     elif args.out is None:
         args.out = DEFAULT_OUT
@@ -307,11 +329,6 @@ def main(argv: list[str] | None = None) -> int:
         cp = FishControllerParameters(**shape)
     except ValueError as exc:
         print(f"error: --shape: {exc}", file=sys.stderr)
-        return 2
-    try:
-        plant = _plant_settings(args.plant)
-    except ValueError as exc:
-        print(f"error: --plant: {exc}", file=sys.stderr)
         return 2
     v, pw = sweep(
         fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape, plant=plant or None

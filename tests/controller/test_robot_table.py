@@ -125,3 +125,22 @@ def test_closed_loop_reaches_the_set_speed_on_the_plant(mode):
     k0, k1 = np.ceil(phase[last][0] / (2 * np.pi)), np.floor(phase[-1] / (2 * np.pi))
     m = (phase >= 2 * np.pi * k0) & (phase < 2 * np.pi * k1)
     assert speed[m].mean() == pytest.approx(0.4, abs=0.01), f"{mode}: mean speed {speed[m].mean():.4f} m/s"
+
+
+def test_update_committed_replaces_the_shipped_table_of_the_plant_measured(capsys):
+    """--update-committed on a plant configuration without a shipped table is refused before any run (it
+    replaced the drag plant's table whatever --plant said); each shipped table names the plant it is measured on."""
+    from cosim.robot_table import SHIPPED_TABLES
+    from fmus.controller.table import ROBOT_REACTIVE_TABLE, ROBOT_TABLE
+
+    assert dict((path, dict(plant)) for path, plant in SHIPPED_TABLES) == {
+        ROBOT_TABLE: {},
+        ROBOT_REACTIVE_TABLE: {"hydrodynamics": "reactive", "head_motion": "free"},
+    }
+    for path, plant in SHIPPED_TABLES:  # its header records the configuration it was measured on
+        header = "".join(line for line in path.read_text().splitlines(keepends=True) if line.startswith("#"))
+        assert all(f"{name} = {value!r}" in header for name, value in plant), path
+    before = ROBOT_TABLE.read_bytes()
+    assert main(["--update-committed", "--plant", "hydrodynamics=reactive"]) == 2
+    assert "no shipped table is measured on --plant hydrodynamics=reactive" in capsys.readouterr().err
+    assert ROBOT_TABLE.read_bytes() == before
