@@ -12,7 +12,10 @@ Phrases compose: :func:`fill` puts phrases into a template (the report's text, k
 Claims (``Claim.kind``): ``quote`` (a number as printed), ``argmax`` / ``argmin`` (where a series peaks, among
 its valid points), ``trend`` (the runs of rising and falling values along the axis, with where they break),
 ``sign`` (of one number), ``exceeds`` (one number above another, or not), ``within`` (a series' range inside a
-bound), ``count`` (how many of a series' points satisfy a condition).
+bound), ``count`` (how many of a series' points satisfy a condition), ``equals`` (one value, e.g. a criterion's
+yes or no), ``tally`` (how many places hold a value, e.g. a verdict), ``span`` (a series' smallest and largest
+values as printed), ``agrees`` (a number against the paper's by :func:`agrees`), ``extreme`` (a series'
+largest or smallest value as printed), ``total`` (a series' sum as printed).
 """
 
 from __future__ import annotations
@@ -46,8 +49,9 @@ class Series:
     """Numbers along an axis, each by its place in the tables.
 
     ``axis`` names the axis in the text (e.g. ``"K1"``); ``x`` and ``y`` are the places of the axis values and
-    of the measure; ``valid`` the places of a boolean per point (e.g. the speed held): only points where it is
-    true count (all count when empty); ``scale`` multiplies ``y`` for the text (100 for per cent).
+    of the measure (``x`` empty: the points' order); ``valid`` the places of a boolean per point (e.g. the speed
+    held): only points where it is true count (all count when empty); ``scale`` multiplies ``y`` for the text (100
+    for per cent); ``absolute``: the points are the magnitudes.
     """
 
     axis: str
@@ -55,15 +59,17 @@ class Series:
     y: tuple[Ref, ...]
     valid: tuple[Ref, ...] = ()
     scale: float = 1.0
+    absolute: bool = False
 
     def points(self, tables: dict) -> list[tuple[float, float]]:
         """(x, scale * y) of the valid points with numbers, in axis order."""
-        flags = [get(tables, r) is True for r in self.valid] if self.valid else [True] * len(self.x)
+        flags = [get(tables, r) is True for r in self.valid] if self.valid else [True] * len(self.y)
+        xs = [_num(get(tables, r)) for r in self.x] if self.x else [float(i) for i in range(len(self.y))]
         out = []
-        for rx, ry, ok in zip(self.x, self.y, flags, strict=True):
-            x, y = _num(get(tables, rx)), _num(get(tables, ry))
+        for x, ry, ok in zip(xs, self.y, flags, strict=True):
+            y = _num(get(tables, ry))
             if ok and x is not None and y is not None:
-                out.append((x, self.scale * y))
+                out.append((x, self.scale * (abs(y) if self.absolute else y)))
         return sorted(out)
 
 
@@ -148,8 +154,13 @@ def runs(points: list[tuple[float, float]]) -> tuple[tuple[str, float, float], .
 
 
 def _check_trend(c: Claim, tables: dict) -> str | None:
-    have = runs(c.series.points(tables))
-    return None if have == c.expect else f"trend {_runs_text(c.expect)}, the tables' is {_runs_text(have)}"
+    want, decimals = c.expect
+    have = runs(_rounded(c.series.points(tables), decimals))
+    return None if have == want else f"trend {_runs_text(want)}, the tables' is {_runs_text(have)}"
+
+
+def _rounded(points: list[tuple[float, float]], decimals: int | None) -> list[tuple[float, float]]:
+    return points if decimals is None else [(x, round(y, decimals)) for x, y in points]
 
 
 def _runs_text(rs) -> str:
@@ -181,6 +192,49 @@ def _check_count(c: Claim, tables: dict) -> str | None:
     return None if have == want else f"{want} points {test}, the tables have {have}"
 
 
+def _check_span(c: Claim, tables: dict) -> str | None:
+    ys = [y for _, y in c.series.points(tables)]
+    spec = c.expect[2]
+    have = (spec.format(min(ys)), spec.format(max(ys))) if ys else ("-", "-")
+    return None if have == c.expect[:2] else f"{c.expect[0]}-{c.expect[1]}, the tables give {have[0]}-{have[1]}"
+
+
+def _check_agrees(c: Claim, tables: dict) -> str | None:
+    paper, scale, factor, said = c.expect
+    value = _num(get(tables, c.refs[0]))
+    have = value is not None and agrees(scale * value, paper, factor)
+    return None if have == said else f"agrees with {paper:g} is {have}, the text says {said}"
+
+
+def agrees(value: float, paper: float, factor: float) -> bool:
+    """The agreement rule of a side-by-side table: the same sign and within ``factor`` of the paper's value."""
+    return value * paper > 0 and 1 / factor <= value / paper <= factor
+
+
+def _check_extreme(c: Claim, tables: dict) -> str | None:
+    said, which, spec = c.expect
+    ys = [y for _, y in c.series.points(tables)]
+    have = spec.format((max if which == "max" else min)(ys)) if ys else "-"
+    return None if have == said else f"{which} {said}, the tables give {have}"
+
+
+def _check_total(c: Claim, tables: dict) -> str | None:
+    said, spec = c.expect
+    have = spec.format(sum(y for _, y in c.series.points(tables)))
+    return None if have == said else f"total {said}, the tables give {have}"
+
+
+def _check_equals(c: Claim, tables: dict) -> str | None:
+    have = get(tables, c.refs[0])
+    return None if have == c.expect else f"{c.expect!r}, the tables give {have!r}"
+
+
+def _check_tally(c: Claim, tables: dict) -> str | None:
+    value, want = c.expect
+    have = sum(1 for r in c.refs if get(tables, r) == value)
+    return None if have == want else f"{want} of {len(c.refs)} are {value!r}, the tables have {have}"
+
+
 #: Conditions a ``count`` claim may name.
 CONDITIONS: dict[str, Callable[[float], bool]] = {"positive": lambda y: y > 0, "negative": lambda y: y < 0}
 
@@ -193,6 +247,12 @@ CHECKS: dict[str, Callable[[Claim, dict], str | None]] = {
     "exceeds": _check_exceeds,
     "within": _check_within,
     "count": _check_count,
+    "equals": _check_equals,
+    "span": _check_span,
+    "agrees": _check_agrees,
+    "extreme": _check_extreme,
+    "total": _check_total,
+    "tally": _check_tally,
 }
 
 
@@ -214,22 +274,23 @@ def number(tables: dict, ref: Ref, spec: str = "{:g}", scale: float = 1.0) -> Ph
     return Phrase(text, (Claim("quote", (text, spec, scale), (ref,)),))
 
 
-def extremum(tables: dict, s: Series, which: str = "max", spec: str = "{:.3f}") -> Phrase:
+def extremum(tables: dict, s: Series, which: str = "max", spec: str = "{:.3f}", unit: str = "") -> Phrase:
     """``"at <axis> = x (y)"``: where the valid points of ``s`` are largest (``which="max"``) or smallest."""
     pts = s.points(tables)
     x, y = (max if which == "max" else min)(pts, key=lambda p: p[1])
     i = next(i for i, r in enumerate(s.x) if _num(get(tables, r)) == x)
     quoted = number(tables, s.y[i], spec, s.scale)
-    return Phrase(f"{s.axis} = {x:g} ({quoted.text})", (Claim("arg" + which, x, series=s),) + quoted.claims)
+    return Phrase(f"{s.axis} = {x:g} ({quoted.text}{unit})", (Claim("arg" + which, x, series=s),) + quoted.claims)
 
 
-def trend(tables: dict, s: Series, spec: str = "{:.3f}", unit: str = "") -> Phrase:
+def trend(tables: dict, s: Series, spec: str = "{:.3f}", unit: str = "", decimals: int | None = None) -> Phrase:
     """How ``s`` changes along its axis: ``"rises with K1 from a at 2.5 to b at 40"``, or, where it is not
-    monotonic, each run with where it breaks (``"rises from ... to ..., then falls to ..."``)."""
+    monotonic, each run with where it breaks (``"rises from ... to ..., then falls to ..."``). With
+    ``decimals``, values equal to that many decimals count as equal (a step below the printed digits is flat)."""
     pts = s.points(tables)
-    rs = runs(pts)
+    rs = runs(_rounded(pts, decimals))
     ys = dict(pts)
-    claim = Claim("trend", rs, series=s)
+    claim = Claim("trend", (rs, decimals), series=s)
 
     def at(x: float) -> str:
         return f"{spec.format(ys[x])}{unit} at {s.axis} = {x:g}"
@@ -270,6 +331,47 @@ def count(tables: dict, s: Series, condition: str) -> Phrase:
     """How many valid points of ``s`` satisfy ``condition`` (a key of :data:`CONDITIONS`)."""
     n = sum(1 for _, y in s.points(tables) if CONDITIONS[condition](y))
     return Phrase(str(n), (Claim("count", (condition, n), series=s),))
+
+
+def span(tables: dict, s: Series, spec: str = "{:.2f}", sep: str = "-") -> Phrase:
+    """``"lo-hi"`` (``sep`` between): the smallest and the largest of the valid points of ``s`` as printed."""
+    ys = [y for _, y in s.points(tables)]
+    lo, hi = (spec.format(min(ys)), spec.format(max(ys))) if ys else ("-", "-")
+    return Phrase(f"{lo}{sep}{hi}", (Claim("span", (lo, hi, spec), series=s),))
+
+
+def agreement(
+    tables: dict, ref: Ref, paper: float, scale: float = 1.0, factor: float = 1.5, words=("no", "yes")
+) -> Phrase:
+    """``words[1]`` if the number at ``ref`` (times ``scale``) agrees with the paper's value by :func:`agrees`."""
+    value = _num(get(tables, ref))
+    said = value is not None and agrees(scale * value, paper, factor)
+    return Phrase(words[said], (Claim("agrees", (paper, scale, factor, said), (ref,)),))
+
+
+def extreme(tables: dict, s: Series, which: str = "max", spec: str = "{:.2f}") -> Phrase:
+    """The largest (``which="max"``) or smallest valid value of ``s`` as printed."""
+    ys = [y for _, y in s.points(tables)]
+    said = spec.format((max if which == "max" else min)(ys)) if ys else "-"
+    return Phrase(said, (Claim("extreme", (said, which, spec), series=s),))
+
+
+def total(tables: dict, s: Series, spec: str = "{:g}") -> Phrase:
+    """The sum of the valid values of ``s`` as printed (e.g. a count over several table cells)."""
+    said = spec.format(sum(y for _, y in s.points(tables)))
+    return Phrase(said, (Claim("total", (said, spec), series=s),))
+
+
+def flag(tables: dict, ref: Ref, words: tuple[str, str] = ("no", "yes")) -> Phrase:
+    """``words[1]`` if the value at ``ref`` is true, else ``words[0]`` (e.g. a criterion of a rule)."""
+    value = get(tables, ref)
+    return Phrase(words[bool(value)], (Claim("equals", value, (ref,)),))
+
+
+def tally(tables: dict, refs: tuple[Ref, ...], value: Any) -> Phrase:
+    """How many of the places ``refs`` hold ``value`` (e.g. how many verdicts are "VMM better")."""
+    n = sum(1 for r in refs if get(tables, r) == value)
+    return Phrase(str(n), (Claim("tally", (value, n), tuple(refs)),))
 
 
 def text(value: str) -> Phrase:
