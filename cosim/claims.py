@@ -391,6 +391,7 @@ def fill(template: str, **parts: Phrase | str) -> Phrase:
 
 
 def sentences(*phrases: Phrase, sep: str = " ") -> Phrase:
-    """Phrases joined into one text; each claim records the phrase (the sentence) it is made in."""
-    claims = tuple(replace(c, sentence=p.text) for p in phrases for c in p.claims)
+    """Phrases joined into one text; each claim records the phrase (the sentence) it is made in, unless it already
+    names one (phrases that are themselves joined sentences)."""
+    claims = tuple(c if c.sentence else replace(c, sentence=p.text) for p in phrases for c in p.claims)
     return Phrase(sep.join(p.text for p in phrases), claims)

@@ -28,6 +28,7 @@ import math
 import os
 import shutil
 import sys
+import textwrap
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -645,6 +646,7 @@ def analyse(out: Path) -> dict:
                         "efficiency_positive": [r["efficiency_positive"] for r in sel],
                         "efficiency_printed": [r["efficiency_printed"] for r in sel],
                         "P_plus_star": [r["P_plus_star"] for r in sel],
+                        "overshoot_pct": [r.get("overshoot_pct") for r in sel],
                         "held": [r["held"] for r in sel],
                         "peak_at": peak[f"controller.{name}"] if peak else None,
                         "peak_efficiency_positive": peak["efficiency_positive"] if peak else None,
@@ -683,7 +685,24 @@ def analyse(out: Path) -> dict:
                     )
     tables["budget"] = budget
     tables["mean_stiffness"] = _read_json(out / "mean_stiffness.json")
+    tables["energy_residual"] = energy_residuals(sweeps)
     return tables
+
+
+def energy_residuals(sweeps: dict[str, list[dict]]) -> dict:
+    """The power budget's residual (the integrator's energy error, docs/metrics.md) over every segment of the
+    study, per flow and by whether the run's stiffness bracket (Eq. 24) can clamp (VMM with H >= K): the
+    number of segments, the largest |residual|, and how many exceed 1e-5."""
+    out: dict[str, dict] = {}
+    for r in (r for rows in sweeps.values() for r in rows if _ok(r) and isinstance(r.get("power_budget"), dict)):
+        g = _gains(r)
+        clamps = r["variant"] == "VMM" and any(g[f"H{i}"] >= g[f"K{i}"] for i in (1, 2))
+        cell = out.setdefault(f"{r['flow']} {'clamping' if clamps else 'unclamped'}", {"segments": 0, "largest": 0.0})
+        res = abs(r["power_budget"]["residual"])
+        cell["segments"] += 1
+        cell["largest"] = max(cell["largest"], res)
+        cell["above_1e-5"] = cell.get("above_1e-5", 0) + (res > 1e-5)
+    return dict(sorted(out.items()))
 
 
 def _read_json(path: Path) -> Any:
@@ -1152,11 +1171,18 @@ def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = F
 def write_outputs(out: Path) -> dict:
     tables = analyse(out)
     (out / "tables.json").write_text(json.dumps(_clean(tables), indent=1, allow_nan=False) + "\n")
-    (out / "tables.md").write_text(render_markdown(tables))
+    (out / "tables.md").write_text(render_markdown(tables, other_models()))
     from .study_plots import plot_all
 
     plot_all(tables, out)
     return tables
+
+
+def other_models() -> dict[str, dict]:
+    """The committed tables of the models other than the paper's (cosim.study_prose.MODELS) that exist."""
+    from .study_prose import load_models
+
+    return {k: v for k, v in load_models().items() if k != "paper"}
 
 
 def _clean(obj: Any) -> Any:
@@ -1185,18 +1211,113 @@ def _gains_text(g: dict | None, variant: str = "VMM") -> str:
     return ", ".join(f"{k} {g[k]:g}" for k in (TABLE2 if variant == "VMM" else ("K1", "K2")))
 
 
-def render_markdown(tables: dict) -> str:
-    """The tables docs/results.md quotes, each under a ``<!-- table: NAME -->`` marker."""
-    lines: list[str] = []
+#: A generated table: its marker's name, its header and its rows of cells.
+Table = tuple[str, list[str], list[list[str]]]
 
-    def table(name: str, head: list[str], rows: list[list[str]]) -> None:
-        lines.extend([f"<!-- table: {name} -->", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)])
-        lines.extend("| " + " | ".join(r) + " |" for r in rows)
-        lines.append("")
+#: The tables' headers (the report's text, as data).
+HEADS = {
+    "paper vs model": ["quantity", "flow, v* [m/s]", "paper", "model PM", "model VMM", "model VMM - PM"],
+    "study peaks": [
+        "gain",
+        "flow, v* [m/s]",
+        "paper",
+        "model: eta+ peak at",
+        "peak eta+ [%]",
+        "range of eta+ over the values [points]",
+        "values where the speed is not held",
+    ],
+    "street": [
+        "y_centre [m]",
+        "PM P+* [W]",
+        "± phases",
+        "VMM P+* [W]",
+        "± phases",
+        "PM - VMM [W]",
+        "PM eta+ [%]",
+        "VMM eta+ [%]",
+        "PM speed error [%]",
+        "VMM speed error [%]",
+    ],
+    "verdict": [
+        "comparison",
+        "flow, v* [m/s]",
+        "P+*(PM) - P+*(VMM) [W]",
+        "threshold [W]",
+        "eta+(VMM) - eta+(PM) [points]",
+        "(a)",
+        "(b)",
+        "(c)",
+        "verdict",
+    ],
+    "equal stiffness": [
+        "flow, v* [m/s]",
+        "pairs (speed held in both)",
+        "mean P+* saving of VMM [%]",
+        "largest P+* saving of VMM [%]",
+        "at",
+        "smallest [%]",
+        "at",
+        "largest eta+ gain [points]",
+    ],
+    "mean stiffness": [
+        "",
+        "flow, v* [m/s]",
+        "gains",
+        "mean k1 [N.m/rad]",
+        "over M_max1 K1",
+        "mean k2 [N.m/rad]",
+        "over M_max2 K2",
+    ],
+    "budget": [
+        "case",
+        "",
+        "gains",
+        "positive / net joint work",
+        "tail plate [%]",
+        "body plate [%]",
+        "head drag [%]",
+        "kinetic energy change [%]",
+        "flow work [%]",
+        "useful work, Eq. 11 [%]",
+    ],
+}
+#: The half-step table's column names of the measures of :data:`CONVERGED`.
+CONVERGED_LABELS = {
+    "mean_speed": "mean speed",
+    "P_plus": "P+",
+    "P_plus_star": "P+ at v*",
+    "efficiency_printed": "eta printed",
+    "efficiency_positive": "eta+",
+    "efficiency_mean_product_positive": "mean thrust x mean speed / P+",
+    "eta_tow": "eta_tow",
+    "phase_lag_joint1_deg": "joint-1 lag",
+    "M1_amplitude": "M1 amplitude",
+    "M2_amplitude": "M2 amplitude",
+}
+#: The power budget's shares, in the table's column order.
+BUDGET_SHARES = (
+    "tail_plate_loss",
+    "body_plate_loss",
+    "head_drag_loss",
+    "kinetic_energy_change",
+    "flow_work",
+    "useful_work",
+)
+VERDICT_LABELS = (("shipped", "Table 2's gains"), ("tuned", "each tuned"))
 
+
+def _markdown_table(name: str, head: list[str], rows: list[list[str]]) -> list[str]:
+    lines = [f"<!-- table: {name} -->", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return lines + ["| " + " | ".join(r) + " |" for r in rows] + [""]
+
+
+def _run_tables(tables: dict) -> list[Table]:
+    """PM beside VMM, every measure, for the shipped and the tuned comparisons."""
+    out = []
     for kind in ("shipped", "tuned"):
         for key, cell in tables[kind].items():
-            if not cell.get("PM") or not cell.get("VMM"):
+            pm, vmm = cell.get("PM"), cell.get("VMM")
+            if not pm or not vmm:
                 continue
             rows = []
             if kind == "shipped":
@@ -1204,35 +1325,38 @@ def render_markdown(tables: dict) -> str:
                 rows.append(
                     ["paper's efficiency [%]", fmt(_pct(paper["PM"]), "{:.1f}"), fmt(_pct(paper["VMM"]), "{:.1f}")]
                 )
-            rows.append(["gains", _gains_text(cell["PM"]["gains"], "PM"), _gains_text(cell["VMM"]["gains"])])
-            rows.append(["communication step [ms]", _ms(cell["PM"].get("step")), _ms(cell["VMM"].get("step"))])
-            for m, label, spec in MEASURES:
-                rows.append([label, fmt(cell["PM"].get(m), spec), fmt(cell["VMM"].get(m), spec)])
-            table(f"{kind} {key}", ["", "PM", "VMM"], rows)
-    # the paper against the model, per experiment (shipped gains; the street at the shipped position, mean
-    # over phases where the street table has them)
+            rows.append(["gains", _gains_text(pm["gains"], "PM"), _gains_text(vmm["gains"])])
+            rows.append(["communication step [ms]", _ms(pm.get("step")), _ms(vmm.get("step"))])
+            rows += [[label, fmt(pm.get(m), spec), fmt(vmm.get(m), spec)] for m, label, spec in MEASURES]
+            out.append((f"{kind} {key}", ["", "PM", "VMM"], rows))
+    return out
+
+
+def _paper_table(tables: dict) -> list[Table]:
+    """The paper's statements against the model (shipped gains; the street at the shipped position and phase)."""
     rows = []
     for key, paper in PAPER_SIDE_BY_SIDE:
+        m, label, spec = next(x for x in MEASURES if x[0] == key)
         for flow in FLOWS:
             for v in SPEEDS:
                 cell = tables["shipped"].get(f"{flow} {v:g}") or {}
-                pm, vmm = cell.get("PM"), cell.get("VMM")
-                text = paper.get((flow, v))
-                if text is None or not pm or not vmm:
+                pm, vmm, said = cell.get("PM"), cell.get("VMM"), paper.get((flow, v))
+                if said is None or not pm or not vmm:
                     continue
-                m, label, spec = next(x for x in MEASURES if x[0] == key)
                 a, b = pm.get(m), vmm.get(m)
                 diff = b - a if isinstance(a, float) and isinstance(b, float) else None
-                rows.append([label, f"{flow} {v:g}", text, fmt(a, spec), fmt(b, spec), fmt(diff, "{:+.3f}")])
-    table("paper vs model", ["quantity", "flow, v* [m/s]", "paper", "model PM", "model VMM", "model VMM - PM"], rows)
-    # the parameter studies' peaks against the paper's
+                rows.append([label, f"{flow} {v:g}", said, fmt(a, spec), fmt(b, spec), fmt(diff, "{:+.3f}")])
+    return [("paper vs model", HEADS["paper vs model"], rows)]
+
+
+def _peaks_table(tables: dict) -> list[Table]:
+    """Each parameter study's peak (VMM) against the paper's finding."""
     rows = []
     for name, cell in tables["parameter_studies"].items():
         for ckey, c in cell["curves"].items():
             if not ckey.endswith("VMM"):
                 continue
             eff = [e for e, h in zip(c["efficiency_positive"], c["held"], strict=True) if h]
-            span = 100 * (max(eff) - min(eff)) if eff else None
             rows.append(
                 [
                     f"{name} (Fig. {cell['figure']})",
@@ -1240,59 +1364,38 @@ def render_markdown(tables: dict) -> str:
                     cell["paper"],
                     fmt(c["peak_at"], "{:g}"),
                     fmt(_pct(c["peak_efficiency_positive"]), "{:.3f}"),
-                    fmt(span, "{:.3f}"),
+                    fmt(100 * (max(eff) - min(eff)) if eff else None, "{:.3f}"),
                     str(sum(1 for h in c["held"] if not h)),
                 ]
             )
-    table(
-        "study peaks",
-        [
-            "gain",
-            "flow, v* [m/s]",
-            "paper",
-            "model: eta+ peak at",
-            "peak eta+ [%]",
-            "range of eta+ over the values [points]",
-            "values where the speed is not held",
-        ],
-        rows,
-    )
-    # the street over phases, per position
-    for v, cells in tables["street"].items():
-        rows = [
-            [
-                f"{c['y_centre']:+.2f}",
-                fmt(c["PM"]["P_plus_star"], "{:.2f}"),
-                fmt(c["PM"]["P_plus_star_spread"], "{:.2f}"),
-                fmt(c["VMM"]["P_plus_star"], "{:.2f}"),
-                fmt(c["VMM"]["P_plus_star_spread"], "{:.2f}"),
-                fmt(c["dP_plus_star"], "{:+.2f}"),
-                fmt(_pct(c["PM"]["efficiency_positive"]), "{:.3f}"),
-                fmt(_pct(c["VMM"]["efficiency_positive"]), "{:.3f}"),
-                fmt(_pct(c["PM"]["speed_error"]), "{:+.2f}"),
-                fmt(_pct(c["VMM"]["speed_error"]), "{:+.2f}"),
-            ]
-            for c in cells
-        ]
-        table(
-            f"street {v}",
-            [
-                "y_centre [m]",
-                "PM P+* [W]",
-                "± phases",
-                "VMM P+* [W]",
-                "± phases",
-                "PM - VMM [W]",
-                "PM eta+ [%]",
-                "VMM eta+ [%]",
-                "PM speed error [%]",
-                "VMM speed error [%]",
-            ],
-            rows,
-        )
-    # the verdict
+    return [("study peaks", HEADS["study peaks"], rows)]
+
+
+def _street_row(c: dict) -> list[str]:
+    pm, vmm = c["PM"], c["VMM"]
+    return [
+        f"{c['y_centre']:+.2f}",
+        fmt(pm["P_plus_star"], "{:.2f}"),
+        fmt(pm["P_plus_star_spread"], "{:.2f}"),
+        fmt(vmm["P_plus_star"], "{:.2f}"),
+        fmt(vmm["P_plus_star_spread"], "{:.2f}"),
+        fmt(c["dP_plus_star"], "{:+.2f}"),
+        fmt(_pct(pm["efficiency_positive"]), "{:.3f}"),
+        fmt(_pct(vmm["efficiency_positive"]), "{:.3f}"),
+        fmt(_pct(pm["speed_error"]), "{:+.2f}"),
+        fmt(_pct(vmm["speed_error"]), "{:+.2f}"),
+    ]
+
+
+def _street_tables(tables: dict) -> list[Table]:
+    """The street over phases, per position and set speed."""
+    return [(f"street {v}", HEADS["street"], [_street_row(c) for c in cells]) for v, cells in tables["street"].items()]
+
+
+def _verdict_table(tables: dict) -> list[Table]:
+    """The rule's criteria and verdict per comparison."""
     rows = []
-    for kind, label in (("shipped", "Table 2's gains"), ("tuned", "each tuned")):
+    for kind, label in VERDICT_LABELS:
         for key, cell in tables[kind].items():
             j = cell.get("judge")
             if not j:
@@ -1310,21 +1413,11 @@ def render_markdown(tables: dict) -> str:
                     j["verdict"],
                 ]
             )
-    table(
-        "verdict",
-        [
-            "comparison",
-            "flow, v* [m/s]",
-            "P+*(PM) - P+*(VMM) [W]",
-            "threshold [W]",
-            "eta+(VMM) - eta+(PM) [points]",
-            "(a)",
-            "(b)",
-            "(c)",
-            "verdict",
-        ],
-        rows,
-    )
+    return [("verdict", HEADS["verdict"], rows)]
+
+
+def _equal_stiffness_table(tables: dict) -> list[Table]:
+    """VMM against PM of the same mean stiffness, per flow and set speed."""
     rows = [
         [
             key,
@@ -1338,21 +1431,12 @@ def render_markdown(tables: dict) -> str:
         ]
         for key, s in tables["equal_stiffness_summary"].items()
     ]
-    table(
-        "equal stiffness",
-        [
-            "flow, v* [m/s]",
-            "pairs (speed held in both)",
-            "mean P+* saving of VMM [%]",
-            "largest P+* saving of VMM [%]",
-            "at",
-            "smallest [%]",
-            "at",
-            "largest eta+ gain [points]",
-        ],
-        rows,
-    )
-    # the parameter studies
+    return [("equal stiffness", HEADS["equal stiffness"], rows)]
+
+
+def _study_tables(tables: dict) -> list[Table]:
+    """eta+ per value of each parameter study, ``*`` where the speed is not held."""
+    out = []
     for name, cell in tables["parameter_studies"].items():
         curves = cell["curves"]
         if not curves:
@@ -1361,47 +1445,29 @@ def render_markdown(tables: dict) -> str:
         head = [f"{name} (Fig. {cell['figure']})"] + [f"{v:g}" for v in values] + ["peak at"]
         rows = []
         for ckey, c in curves.items():
-            cells = [
-                fmt(_pct(e), "{:.3f}") + ("" if h else "*")
-                for e, h in zip(c["efficiency_positive"], c["held"], strict=True)
-            ]
+            marks = zip(c["efficiency_positive"], c["held"], strict=True)
+            cells = [fmt(_pct(e), "{:.3f}") + ("" if h else "*") for e, h in marks]
             rows.append([f"{ckey} eta+ [%]"] + cells + [fmt(c["peak_at"], "{:g}")])
-        table(f"study {name}", head, rows)
-    # convergence
-    rows = []
-    for c in tables["convergence"]:
-        ch = c["change"]
-        rows.append(
-            [
-                c["variant"],
-                f"{c['flow']} {c['v_star']:g}",
-                _gains_text(c["gains"], c["variant"]),
-                f"{_ms(c.get('step'))} / {_ms(c.get('half_step'))}",
-            ]
-            + [fmt(_pct(ch.get(k)), "{:+.2f}") for k in CONVERGED]
-            + [fmt(_pct(c["largest"]), "{:.2f}")]
-        )
-    if rows:
-        labels = {
-            "mean_speed": "mean speed",
-            "P_plus": "P+",
-            "P_plus_star": "P+ at v*",
-            "efficiency_printed": "eta printed",
-            "efficiency_positive": "eta+",
-            "efficiency_mean_product_positive": "mean thrust x mean speed / P+",
-            "eta_tow": "eta_tow",
-            "phase_lag_joint1_deg": "joint-1 lag",
-            "M1_amplitude": "M1 amplitude",
-            "M2_amplitude": "M2 amplitude",
-        }
-        table(
-            "convergence",
-            ["", "flow, v* [m/s]", "gains", "step / half [ms]"]
-            + [f"{labels[k]} [%]" for k in CONVERGED]
-            + ["largest [%]"],
-            rows,
-        )
-    # the VMM runs' mean stiffness against PM's of the same K (from the kept half-step runs)
+        out.append((f"study {name}", head, rows))
+    return out
+
+
+def _convergence_table(tables: dict) -> list[Table]:
+    """The relative change of each number at half the communication step."""
+    rows = [
+        [c["variant"], f"{c['flow']} {c['v_star']:g}", _gains_text(c["gains"], c["variant"])]
+        + [f"{_ms(c.get('step'))} / {_ms(c.get('half_step'))}"]
+        + [fmt(_pct(c["change"].get(k)), "{:+.2f}") for k in CONVERGED]
+        + [fmt(_pct(c["largest"]), "{:.2f}")]
+        for c in tables["convergence"]
+    ]
+    head = ["", "flow, v* [m/s]", "gains", "step / half [ms]"]
+    head += [f"{CONVERGED_LABELS[k]} [%]" for k in CONVERGED] + ["largest [%]"]
+    return [("convergence", head, rows)] if rows else []
+
+
+def _stiffness_table(tables: dict) -> list[Table]:
+    """The VMM runs' mean stiffness against PM's of the same K (from the kept half-step runs)."""
     rows = [
         [
             m["variant"],
@@ -1415,60 +1481,61 @@ def render_markdown(tables: dict) -> str:
         for m in tables.get("mean_stiffness") or []
         if m["variant"] == "VMM"
     ]
-    if rows:
-        table(
-            "mean stiffness",
-            [
-                "",
-                "flow, v* [m/s]",
-                "gains",
-                "mean k1 [N.m/rad]",
-                "over M_max1 K1",
-                "mean k2 [N.m/rad]",
-                "over M_max2 K2",
-            ],
-            rows,
-        )
-    # power budget
-    rows = []
-    for b in tables.get("budget") or []:
-        rows.append(
-            [
-                f"{b['kind']} {b['case']}",
-                b["variant"],
-                _gains_text(b["gains"], b["variant"]),
-                fmt(b["positive_over_net"], "{:.3f}"),
-            ]
-            + [
-                fmt(_pct(b.get(k)), "{:.2f}")
-                for k in (
-                    "tail_plate_loss",
-                    "body_plate_loss",
-                    "head_drag_loss",
-                    "kinetic_energy_change",
-                    "flow_work",
-                    "useful_work",
-                )
-            ]
-        )
-    if rows:
-        table(
-            "budget",
-            [
-                "case",
-                "",
-                "gains",
-                "positive / net joint work",
-                "tail plate [%]",
-                "body plate [%]",
-                "head drag [%]",
-                "kinetic energy change [%]",
-                "flow work [%]",
-                "useful work, Eq. 11 [%]",
-            ],
-            rows,
-        )
+    return [("mean stiffness", HEADS["mean stiffness"], rows)] if rows else []
+
+
+def _budget_table(tables: dict) -> list[Table]:
+    """Shares of the net joint work per compared run."""
+    rows = [
+        [f"{b['kind']} {b['case']}", b["variant"], _gains_text(b["gains"], b["variant"])]
+        + [fmt(b["positive_over_net"], "{:.3f}")]
+        + [fmt(_pct(b.get(k)), "{:.2f}") for k in BUDGET_SHARES]
+        for b in tables.get("budget") or []
+    ]
+    return [("budget", HEADS["budget"], rows)] if rows else []
+
+
+#: The generated tables in the order tables.md holds them.
+TABLE_MAKERS = (
+    _run_tables,
+    _paper_table,
+    _peaks_table,
+    _street_tables,
+    _verdict_table,
+    _equal_stiffness_table,
+    _study_tables,
+    _convergence_table,
+    _stiffness_table,
+    _budget_table,
+)
+
+
+def render_markdown(tables: dict, others: dict[str, dict] | None = None) -> str:
+    """The tables docs/results.md quotes, each under a ``<!-- table: NAME -->`` marker, and its sentences about
+    the data, each block under a ``<!-- text: NAME -->`` marker (:mod:`cosim.study_prose`). ``others``: the
+    tables of further models by name (e.g. the reactive plant's), for the side-by-side table and verdicts."""
+    from .study_prose import prose
+
+    tables = _clean(tables)  # the places of the claims are those of tables.json (string keys)
+    lines: list[str] = []
+    for make in TABLE_MAKERS:
+        for name, head, rows in make(tables):
+            lines += _markdown_table(name, head, rows)
+    for name, phrase in prose(tables, others or {}).items():
+        lines += [f"<!-- text: {name} -->", "", _wrap(phrase.text), "", TEXT_END, ""]
     return "\n".join(lines)
+
+
+def _wrap(text: str, width: int = 115) -> str:
+    """Generated prose wrapped as the docs are (a bullet's lines indented under it); table rows stay whole."""
+    out = []
+    for line in text.splitlines():
+        if line.startswith("|") or len(line) <= width:
+            out.append(line)
+            continue
+        indent = "  " if line.startswith("- ") else ""
+        out.append(textwrap.fill(line, width, subsequent_indent=indent, break_on_hyphens=False, break_long_words=False))
+    return "\n".join(out)
 
 
 def _pct(x: Any) -> Any:
@@ -1480,10 +1547,41 @@ def _ms(step: Any) -> str:
     return f"{1e3 * step:g}" if isinstance(step, float) else "-"
 
 
+#: Closes a generated text block (a ``<!-- text: NAME -->`` marker opens it).
+TEXT_END = "<!-- end text -->"
+TABLE_MARK, TEXT_MARK = "<!-- table: ", "<!-- text: "
+
+
+def _marker(line: str) -> tuple[str, str] | None:
+    """("table" | "text", name) of a marker line, else None."""
+    for kind, mark in (("table", TABLE_MARK), ("text", TEXT_MARK)):
+        if line.startswith(mark):
+            return kind, line.removeprefix(mark).removesuffix(" -->")
+    return None
+
+
+def _skip_table(lines: list[str], i: int) -> int:
+    """The index after the table (and the blank lines around it) that starts at ``i``."""
+    for is_part in (lambda x: not x.strip(), lambda x: x.startswith("|"), lambda x: not x.strip()):
+        while i < len(lines) and is_part(lines[i]):
+            i += 1
+    return i
+
+
+def _skip_text(lines: list[str], i: int, doc: Path, name: str) -> int:
+    """The index after the text block's end marker (and the blank lines after it) that starts at ``i``."""
+    while i < len(lines) and lines[i] != TEXT_END:
+        i += 1
+    if i == len(lines):
+        raise ValueError(f"{doc}: text {name!r} has no {TEXT_END!r}")
+    return _skip_table(lines, i + 1) if i + 1 < len(lines) and not lines[i + 1].strip() else i + 1
+
+
 def update_doc(doc: Path, generated: str) -> list[str]:
-    """Replace every table that follows a ``<!-- table: NAME -->`` marker in ``doc`` by the generated one of the
-    same name; returns the names replaced. A marker with no generated table is an error (the doc would quote
-    numbers the results do not give)."""
+    """Replace every table that follows a ``<!-- table: NAME -->`` marker, and every text between a
+    ``<!-- text: NAME -->`` marker and ``<!-- end text -->``, in ``doc`` by the generated one of the same name;
+    returns the names replaced. A marker with nothing generated is an error (the doc would quote numbers the
+    results do not give)."""
     made = _blocks(generated)
     lines = doc.read_text(encoding="utf-8").splitlines()
     out, names, i = [], [], 0
@@ -1491,32 +1589,44 @@ def update_doc(doc: Path, generated: str) -> list[str]:
         line = lines[i]
         out.append(line)
         i += 1
-        if not line.startswith("<!-- table: "):
+        mark = _marker(line)
+        if mark is None:
             continue
-        name = line.removeprefix("<!-- table: ").removesuffix(" -->")
-        if name not in made:
-            raise ValueError(f"{doc}: table {name!r} is not among the generated tables")
-        for is_part in (lambda x: not x.strip(), lambda x: x.startswith("|"), lambda x: not x.strip()):
-            while i < len(lines) and is_part(lines[i]):  # the old table and the blank lines around it
-                i += 1
-        out.extend(["", *made[name], ""])
+        kind, name = mark
+        if name not in made[kind]:
+            raise ValueError(f"{doc}: {kind} {name!r} is not among the generated {kind}s")
+        if kind == "table":
+            i = _skip_table(lines, i)
+            out.extend(["", *made[kind][name], ""])
+        else:
+            i = _skip_text(lines, i, doc, name)
+            out.extend(["", *made[kind][name], "", TEXT_END, ""])
         names.append(name)
     doc.write_text("\n".join(out).rstrip("\n") + "\n", encoding="utf-8")
     return names
 
 
-def _blocks(markdown: str) -> dict[str, list[str]]:
-    """The table lines after each marker of a generated markdown text."""
-    blocks: dict[str, list[str]] = {}
-    name = None
+def _blocks(markdown: str) -> dict[str, dict[str, list[str]]]:
+    """The lines after each marker of a generated markdown text, by kind ("table", "text") and name: a table's
+    rows; a text's lines up to its end marker, without the blank lines around them."""
+    blocks: dict[str, dict[str, list[str]]] = {"table": {}, "text": {}}
+    kind = name = None
     for line in markdown.splitlines():
-        if line.startswith("<!-- table: "):
-            name = line.removeprefix("<!-- table: ").removesuffix(" -->")
-            blocks[name] = []
-        elif name is not None and line.startswith("|"):
-            blocks[name].append(line)
-        elif name is not None and blocks[name]:
-            name = None
+        mark = _marker(line)
+        if mark is not None:
+            kind, name = mark
+            blocks[kind][name] = []
+        elif kind == "table" and line.startswith("|"):
+            blocks[kind][name].append(line)
+        elif kind == "table" and blocks[kind][name]:
+            kind = None
+        elif kind == "text" and line == TEXT_END:
+            kind = None
+        elif kind == "text" and (line.strip() or blocks[kind][name]):
+            blocks[kind][name].append(line)
+    for text in blocks["text"].values():
+        while text and not text[-1].strip():
+            text.pop()
     return blocks
 
 
@@ -1550,7 +1660,9 @@ def main(argv: list[str] | None = None) -> int:
         "--write-doc",
         type=Path,
         metavar="MD",
-        help="also replace the marked tables of this markdown file (docs/results.md) by the generated ones",
+        action="append",
+        help="also replace the marked tables and texts of this markdown file (docs/results.md, docs/metrics.md) by "
+        "the generated ones; may be given more than once",
     )
     a = ap.parse_args(argv)
     if a.workers < 1:
@@ -1592,13 +1704,13 @@ def main(argv: list[str] | None = None) -> int:
             what = "terminated" if isinstance(exc, Terminated) else "interrupted"
             print(f"study: {what}; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
             return exit_status(exc)
-    if a.write_doc:
+    for doc in a.write_doc or []:
         try:
-            names = update_doc(a.write_doc, (a.out / "tables.md").read_text(encoding="utf-8"))
+            names = update_doc(doc, (a.out / "tables.md").read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             print(f"error: --write-doc: {exc}", file=sys.stderr)
             return 2
-        print(f"study: {len(names)} tables written into {a.write_doc}", file=sys.stderr)
+        print(f"study: {len(names)} tables and texts written into {doc}", file=sys.stderr)
     print(f"study: tables in {a.out / 'tables.md'}", file=sys.stderr)
     return 0
 

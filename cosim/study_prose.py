@@ -41,10 +41,38 @@ PAPER_NUMBERS = (
     ("efficiency, VMM [%]", "karman 0.4", 47.0, ("shipped", "karman 0.4", "VMM", "efficiency_printed_pct"), 1, "level"),
     ("efficiency, PM [%]", "karman 0.5", 33.0, ("shipped", "karman 0.5", "PM", "efficiency_printed_pct"), 1, "level"),
     ("efficiency, VMM [%]", "karman 0.5", 40.0, ("shipped", "karman 0.5", "VMM", "efficiency_printed_pct"), 1, "level"),
-    ("VMM - PM [points]", "steady 0.4", 1.0, ("shipped", "steady 0.4", "judge", "d_efficiency_positive"), 100, "gap"),
-    ("VMM - PM [points]", "steady 0.5", 3.4, ("shipped", "steady 0.5", "judge", "d_efficiency_positive"), 100, "gap"),
-    ("VMM - PM [points]", "karman 0.4", 11.0, ("shipped", "karman 0.4", "judge", "d_efficiency_positive"), 100, "gap"),
-    ("VMM - PM [points]", "karman 0.5", 7.0, ("shipped", "karman 0.5", "judge", "d_efficiency_positive"), 100, "gap"),
+    (
+        "VMM - PM, eta+ [points]",
+        "steady 0.4",
+        1.0,
+        ("shipped", "steady 0.4", "judge", "d_efficiency_positive"),
+        100,
+        "gap",
+    ),
+    (
+        "VMM - PM, eta+ [points]",
+        "steady 0.5",
+        3.4,
+        ("shipped", "steady 0.5", "judge", "d_efficiency_positive"),
+        100,
+        "gap",
+    ),
+    (
+        "VMM - PM, eta+ [points]",
+        "karman 0.4",
+        11.0,
+        ("shipped", "karman 0.4", "judge", "d_efficiency_positive"),
+        100,
+        "gap",
+    ),
+    (
+        "VMM - PM, eta+ [points]",
+        "karman 0.5",
+        7.0,
+        ("shipped", "karman 0.5", "judge", "d_efficiency_positive"),
+        100,
+        "gap",
+    ),
     ("joint-1 lag [deg]", "steady 0.4", 30.0, ("shipped", "steady 0.4", "PM", "phase_lag_joint1_deg"), 1, "lag"),
     ("joint-1 lag [deg]", "karman 0.4", 38.0, ("shipped", "karman 0.4", "PM", "phase_lag_joint1_deg"), 1, "lag"),
 )
@@ -223,9 +251,9 @@ def equal_stiffness(models: dict, m: str = "paper") -> Phrase:
 
 def verdict_text(models: dict, m: str = "paper") -> Phrase:
     """The verdict's sentences below its table: the headline, one bullet per comparison, equal stiffness."""
-    parts = [headline(models, m)]
-    parts += [comparison(models, m, kind, key) for kind, key in _judged(models, m)]
-    return sentences(*parts, equal_stiffness(models, m), sep="\n")
+    bullets = [comparison(models, m, kind, key) for kind, key in _judged(models, m)]
+    bullets = sentences(*bullets, equal_stiffness(models, m), sep="\n")
+    return sentences(headline(models, m), bullets, sep="\n\n")
 
 
 def street_text(models: dict, m: str = "paper") -> Phrase:
@@ -406,27 +434,17 @@ def side_by_side(models: dict) -> Phrase:
     head = TEXT["side head"].format(
         models="".join(TEXT["side model"].format(model=MODELS[m][0]) for m in names), rule="---|---|---|" * len(names)
     )
-    lines, claims = [head], []
+    rows = []
     for what, case, paper, ref, scale, reason in PAPER_NUMBERS:
-        cells = [what, case, f"{paper:g}"]
+        spec = "{:+.3f}" if reason == "gap" else "{:.3f}" if reason == "level" else "{:.1f}"
+        parts = [Phrase(what), Phrase(case), Phrase(f"{paper:g}")]
         for m in names:
-            spec = "{:+.3f}" if reason == "gap" else "{:.3f}" if reason == "level" else "{:.1f}"
-            parts = (
-                number(models, (m,) + ref, spec, scale),
-                C.agreement(models, (m,) + ref, paper, scale, AGREE_FACTOR),
-                _reason(models, m, reason, ref),
-            )
-            cells += [p.text for p in parts]
-            claims += [replace_sentence(c, f"{what}, {case}, {MODELS[m][0]}") for p in parts for c in p.claims]
-        lines.append("| " + " | ".join(cells) + " |")
-    return Phrase("\n".join(lines), tuple(claims))
-
-
-def replace_sentence(claim: C.Claim, where: str) -> C.Claim:
-    """The claim, made in the table row ``where`` (a row is its sentence)."""
-    from dataclasses import replace
-
-    return replace(claim, sentence=where)
+            parts.append(number(models, (m,) + ref, spec, scale))
+            parts.append(C.agreement(models, (m,) + ref, paper, scale, AGREE_FACTOR))
+            parts.append(_reason(models, m, reason, ref))
+        row = Phrase("| " + " | ".join(p.text for p in parts) + " |", tuple(c for p in parts for c in p.claims))
+        rows.append(sentences(row))  # a row is the sentence its claims are made in
+    return sentences(Phrase(head), *rows, sep="\n")
 
 
 def verdicts(models: dict) -> Phrase:
