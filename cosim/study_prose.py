@@ -127,6 +127,14 @@ TEXT = {
     "level": "tail plate {tail} % of the joint work",
     "gap": "(a) {a}, (b) {b}: {verdict}",
     "lag": "tail beat {f} Hz through d(s)",
+    "servo": "The measured VMM-PM differences are of that size: over the {n} still-water runs with a PM twin of "
+    "the same K1, K2 and a bracket that cannot clamp, VMM's P+\\* saving is {rest} % where K2 > 4 and {soft} % "
+    "at the softest tail (K2 = 4, where the tracking error is largest). The spindle's e is odd and averages to "
+    "zero over a beat, so the mean stiffness is PM's (the mean-stiffness table: mean k over M_max K from "
+    "{ratio}): VMM is PM plus a zero-mean modulation of a stiff spring.",
+    "motion": "On the tuning grid, PM's P+\\* at 0.5 m/s in still water (K2 = 16) {trend}.",
+    "property": "Nowhere does VMM gain 0.5 efficiency points at equal mean stiffness: {most} points at most over "
+    "the flows and set speeds, {steady} in still water.",
     "verdict per model": "- {model}: VMM better in {vmm}, PM better in {pm}, no difference in {same}, speed not "
     "held in {held} of {n} comparisons.",
 }
@@ -412,6 +420,60 @@ def residual_text(models: dict, m: str = "paper") -> Phrase:
     )
 
 
+def servo_text(models: dict, m: str = "paper") -> Phrase:
+    """The equal-stiffness pairs in still water, softest tail apart, and the VMM runs' mean stiffness."""
+    pairs = models[m]["equal_stiffness"]
+    steady = [i for i, p in enumerate(pairs) if p["flow"] == "steady"]
+
+    def saving(keep) -> C.Series:
+        idx = [i for i in steady if keep(pairs[i]["gains"]["K2"])]
+        return C.Series("pair", (), tuple((m, "equal_stiffness", i, "dP_plus_star_rel") for i in idx), scale=100)
+
+    stiff = models[m].get("mean_stiffness") or []
+    refs = tuple(
+        (m, "mean_stiffness", i, k)
+        for i, r in enumerate(stiff)
+        if r["variant"] == "VMM"
+        for k in ("k1_over_pm", "k2_over_pm")
+    )
+    return sentences(
+        fill(
+            TEXT["servo"],
+            n=str(len(steady)),
+            rest=C.span(models, saving(lambda k2: k2 != 4), "{:+.1f}", " to "),
+            soft=C.span(models, saving(lambda k2: k2 == 4), "{:+.1f}", " to "),
+            ratio=C.span(models, C.Series("run", (), refs), "{:.4f}", " to "),
+        )
+    )
+
+
+def motion_text(models: dict, m: str = "paper") -> Phrase:
+    """PM's P+* over K1 on the tuning grid (still water, 0.5 m/s, K2 = 16)."""
+    grid = models[m]["tuning_grid"]
+    idx = [
+        i
+        for i, r in enumerate(grid)
+        if r["variant"] == "PM" and r["flow"] == "steady" and abs(r["v_star"] - 0.5) < 1e-9 and r["gains"]["K2"] == 16
+    ]
+    s = C.Series(
+        "K1",
+        tuple((m, "tuning_grid", i, "gains", "K1") for i in idx),
+        tuple((m, "tuning_grid", i, "P_plus_star") for i in idx),
+    )
+    return sentences(fill(TEXT["motion"], trend=C.trend(models, s, "{:.1f}", " W", decimals=1)))
+
+
+def property_text(models: dict, m: str = "paper") -> Phrase:
+    """The largest eta+ gain of VMM at equal mean stiffness, everywhere and in still water."""
+    summary = models[m]["equal_stiffness_summary"]
+
+    def most(keep) -> Phrase:
+        refs = tuple((m, "equal_stiffness_summary", k, "max_d_eta") for k in summary if keep(k))
+        return C.extreme(models, C.Series("case", (), refs, scale=100), "max", "{:.2f}")
+
+    return sentences(fill(TEXT["property"], most=most(lambda k: True), steady=most(lambda k: k.startswith("steady"))))
+
+
 def _reason(models: dict, m: str, key: str, ref: tuple) -> Phrase:
     """The measured reason of a side-by-side row (:data:`PAPER_NUMBERS`), from model ``m``'s tables."""
     case = ref[1]
@@ -471,6 +533,9 @@ def prose(tables: dict, others: dict[str, dict] | None = None) -> dict[str, Phra
         "studies": studies_text(models),
         "convergence": convergence_text(models),
         "budget": budget_text(models),
+        "servo": servo_text(models),
+        "motion": motion_text(models),
+        "property": property_text(models),
         "energy residual": residual_text(models),
     }
 
