@@ -15,7 +15,8 @@ its valid points), ``trend`` (the runs of rising and falling values along the ax
 bound), ``count`` (how many of a series' points satisfy a condition), ``equals`` (one value, e.g. a criterion's
 yes or no), ``tally`` (how many places hold a value, e.g. a verdict), ``span`` (a series' smallest and largest
 values as printed), ``agrees`` (a number against the paper's by :func:`agrees`), ``extreme`` (a series'
-largest or smallest value as printed), ``total`` (a series' sum as printed).
+largest or smallest value as printed), ``total`` (a series' sum as printed), ``finding`` (whether a series
+peaks at a value or has a trend).
 """
 
 from __future__ import annotations
@@ -224,6 +225,25 @@ def _check_total(c: Claim, tables: dict) -> str | None:
     return None if have == said else f"total {said}, the tables give {have}"
 
 
+def finding(tables: dict, s: Series, what: str, at: Any, decimals: int | None = None) -> bool:
+    """Whether ``s`` shows a finding: ``what`` = ``"argmax"`` / ``"argmin"`` with ``at`` the axis value of its
+    extremum, or ``"trend"`` with ``at`` = ``"rises"`` / ``"falls"`` over every point."""
+    pts = s.points(tables)
+    if not pts:
+        return False
+    if what == "trend":
+        rs = runs(_rounded(pts, decimals))
+        return len(rs) == 1 and rs[0][0] == at
+    best = (max if what == "argmax" else min)(y for _, y in pts)
+    return any(x == at for x, y in pts if y == best)
+
+
+def _check_finding(c: Claim, tables: dict) -> str | None:
+    what, at, decimals, said = c.expect
+    have = finding(tables, c.series, what, at, decimals)
+    return None if have == said else f"{what} {at} is {have}, the text says {said}"
+
+
 def _check_equals(c: Claim, tables: dict) -> str | None:
     have = get(tables, c.refs[0])
     return None if have == c.expect else f"{c.expect!r}, the tables give {have!r}"
@@ -252,6 +272,7 @@ CHECKS: dict[str, Callable[[Claim, dict], str | None]] = {
     "agrees": _check_agrees,
     "extreme": _check_extreme,
     "total": _check_total,
+    "finding": _check_finding,
     "tally": _check_tally,
 }
 
@@ -297,10 +318,11 @@ def trend(tables: dict, s: Series, spec: str = "{:.3f}", unit: str = "", decimal
 
     if not rs:
         return Phrase(f"has a single valid point ({at(pts[0][0])})" if pts else "has no valid point", (claim,))
+    verb = {"rises": "rises", "falls": "falls", "flat": "is flat"}
     if len(rs) == 1:
-        return Phrase(f"{rs[0][0]} with {s.axis} from {at(rs[0][1])} to {at(rs[0][2])}", (claim,))
-    parts = [f"{rs[0][0]} from {at(rs[0][1])} to {at(rs[0][2])}"]
-    parts += [f"{w} to {at(b)}" for w, _, b in rs[1:]]
+        return Phrase(f"{verb[rs[0][0]]} with {s.axis} from {at(rs[0][1])} to {at(rs[0][2])}", (claim,))
+    parts = [f"{verb[rs[0][0]]} from {at(rs[0][1])} to {at(rs[0][2])}"]
+    parts += [f"{verb[w]} to {at(b)}" for w, _, b in rs[1:]]
     return Phrase(f"is not monotonic in {s.axis}: it " + ", then ".join(parts), (claim,))
 
 
@@ -360,6 +382,14 @@ def total(tables: dict, s: Series, spec: str = "{:g}") -> Phrase:
     """The sum of the valid values of ``s`` as printed (e.g. a count over several table cells)."""
     said = spec.format(sum(y for _, y in s.points(tables)))
     return Phrase(said, (Claim("total", (said, spec), series=s),))
+
+
+def shows(tables: dict, series: list[Series], what: str, at: Any, decimals: int | None = None) -> Phrase:
+    """``"n of m"``: how many of the series (those with valid points) show a :func:`finding`."""
+    live = [s for s in series if s.points(tables)]
+    said = [finding(tables, s, what, at, decimals) for s in live]
+    claims = tuple(Claim("finding", (what, at, decimals, ok), series=s) for s, ok in zip(live, said, strict=True))
+    return Phrase(f"{sum(said)} of {len(live)}", claims)
 
 
 def flag(tables: dict, ref: Ref, words: tuple[str, str] = ("no", "yes")) -> Phrase:

@@ -106,9 +106,9 @@ TEXT = {
     "speed not held) {curves}. {agreement}",
     "curve": "{case}: {trend}, largest where the speed is held at {peak}",
     "flat": "flat {within} points",
-    "agree_argmax": "The paper's maximum at {axis} = {at:g} is the model's in {n} of {m} curves.",
-    "agree_argmin": "Its minimum at {axis} = {at:g} is the model's in {n} of {m}.",
-    "agree_trend": "The paper's trend ({way}) is the model's over every value in {n} of {m} curves.",
+    "agree_argmax": "The paper's maximum at {axis} = {at} is the model's in {n} curves.",
+    "agree_argmin": "Its minimum at {axis} = {at} is the model's in {n}.",
+    "agree_trend": "The paper's trend ({way}) is the model's over every value in {n} curves.",
     "overshoot": "From rest the overshoot is {pm} % for PM over every K2 in still water, {vmm} % for VMM where "
     "H2 = 9 is below K2, and {clamp} % where it is not (the bracket of Eq. 24 clamps); the paper's large "
     "overshoot at large K2 is not seen.",
@@ -294,25 +294,22 @@ def _curve_phrase(models: dict, m: str, name: str, ckey: str) -> tuple[Phrase, C
         shape = fill(TEXT["flat"], within=flat)
     else:
         shape = C.trend(models, every, unit=" %", decimals=3)
-    return fill(TEXT["curve"], case=ckey, trend=shape, peak=peak), every, held
+    # a sentence of its own, so that a failing claim names the curve
+    return sentences(fill(TEXT["curve"], case=ckey, trend=shape, peak=peak)), every, held
 
 
 def _agreement(models: dict, name: str, curves: list[tuple[C.Series, C.Series]]) -> Phrase:
-    """How many curves show the paper's finding (each count is made of the curves' own claims)."""
+    """How many curves show the paper's finding: its maximum or minimum among the runs that hold the speed, its
+    trend over every value (to the printed digits)."""
     out = []
     for what, at in PAPER_FINDINGS[name].items():
         if what == "trend":
-            ps = [C.trend(models, every, decimals=3) for every, _ in curves]
-            n = sum(1 for p in ps if p.text.startswith(at))
-            out.append(
-                Phrase(TEXT["agree_trend"].format(way=at, n=n, m=len(ps)), tuple(x for p in ps for x in p.claims))
-            )
-            continue
-        ps = [C.extremum(models, held, what[3:]) for _, held in curves if held.points(models)]
-        n = sum(1 for p in ps if p.text.startswith(f"{name} = {at:g} "))
-        text = TEXT[f"agree_{what}"].format(axis=name, at=at, n=n, m=len(ps))
-        out.append(Phrase(text, tuple(x for p in ps for x in p.claims)))
-    return Phrase(" ".join(p.text for p in out), tuple(x for p in out for x in p.claims))
+            n = C.shows(models, [every for every, _ in curves], "trend", at, 3)
+            out.append(fill(TEXT["agree_trend"], way=at, n=n))
+        else:
+            n = C.shows(models, [held for _, held in curves], what, at)
+            out.append(fill(TEXT[f"agree_{what}"], axis=name, at=f"{at:g}", n=n))
+    return sentences(*out)
 
 
 def study_text(models: dict, name: str, m: str = "paper") -> Phrase:

@@ -56,3 +56,12 @@ def test_fill_and_sentences_name_the_sentence_of_a_failing_claim():
     t = copy.deepcopy(TABLES)
     t["curve"]["y"][2] = 0.031
     assert C.check(p.claims, t) == ["'The peak is at K = 3 (3.000).': quote: quotes 3.000, the tables give 3.100"]
+
+
+def test_shows_counts_the_curves_with_a_finding_and_fails_when_one_changes():
+    p = C.shows(TABLES, [CURVE, ALL], "argmax", 3.0)
+    assert p.text == "2 of 2" and C.check(p.claims, TABLES) == []
+    assert C.shows(TABLES, [CURVE, ALL], "trend", "rises").text == "1 of 2"
+    t = copy.deepcopy(TABLES)
+    t["curve"]["y"][3] = 0.05  # the peak moves to 4 on the curve of every point only
+    assert [m.split(": ")[1] for m in C.check(p.claims, t)] == ["finding"]

@@ -60,7 +60,7 @@ def test_swapping_two_values_of_a_parameter_study_breaks_the_sentence_about_its_
     print("\n".join(failures))
     assert failures
     assert any("steady 0.4 VMM" in f and "argmax: at H2 = 18, the tables' is at 15" in f for f in failures)
-    assert all("H2 (Fig. 17b)" in f for f in failures), "only the sentences about the H2 study rest on these values"
+    assert all("at H2 = " in f for f in failures), "only the sentences about the H2 study rest on these values"
 
 
 def test_a_phase_spread_above_the_difference_breaks_the_street_sentences(models, made):
@@ -91,3 +91,23 @@ def test_the_energy_residual_is_what_the_segments_hold(models):
     assert sum(c["segments"] for c in cells.values()) == len(res)
     assert max(c["largest"] for k, c in cells.items() if k.endswith("clamping")) == max(clamps)
     assert max(c["largest"] for k, c in cells.items() if k.endswith("unclamped")) < 1e-5 < max(clamps)
+
+
+def test_a_second_model_plugs_into_the_side_by_side_table_and_the_verdicts(models):
+    """The reactive plant's tables (results/study_reactive/tables.json, the same shape) add columns and a verdict;
+    their claims are checked against their own tables. Stand-in: the paper model's tables, one number changed."""
+    reactive = copy.deepcopy(models["paper"])
+    reactive["shipped"]["steady 0.5"]["VMM"]["efficiency_printed_pct"] = 30.0  # within 1.5 of the paper's 32
+    reactive["shipped"]["steady 0.4"]["judge"]["verdict"] = "VMM better"
+    blocks = study_prose.prose(models["paper"], {"reactive": reactive})
+    table = blocks["side by side"].text.splitlines()
+    assert table[0].count("|") == 10 and "the reactive plant" in table[0]
+    row = next(r for r in table if r.startswith("| efficiency, VMM [%] | steady 0.5 |"))
+    assert " | 4.062 | no | " in row and " | 30.000 | yes | " in row
+    assert "- The reactive plant: VMM better in 1," in blocks["verdicts per model"].text
+    both = {"paper": models["paper"], "reactive": reactive}
+    made = [c for p in blocks.values() for c in p.claims]
+    assert claims.check(made, both) == []
+    reactive["shipped"]["steady 0.5"]["VMM"]["efficiency_printed_pct"] = 3.0
+    failures = claims.check(made, both)
+    assert len(failures) == 2 and all("| efficiency, VMM [%] | steady 0.5 |" in f for f in failures), failures
