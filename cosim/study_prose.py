@@ -518,23 +518,34 @@ def verdicts(models: dict) -> Phrase:
     )
 
 
+#: The generated blocks by marker name, each a function of the models' tables.
+BLOCKS = {
+    "verdict": verdict_text,
+    "verdicts per model": verdicts,
+    "side by side": side_by_side,
+    "street": street_text,
+    "studies": studies_text,
+    "convergence": convergence_text,
+    "budget": budget_text,
+    "servo": servo_text,
+    "motion": motion_text,
+    "property": property_text,
+    "energy residual": residual_text,
+}
+
+
 def prose(tables: dict, others: dict[str, dict] | None = None) -> dict[str, Phrase]:
     """Every generated text block of the report by its marker's name, from the paper model's ``tables`` and
-    ``others`` (further models' tables by key of :data:`MODELS`)."""
+    ``others`` (further models' tables by key of :data:`MODELS`). A block whose numbers the tables lack (a reduced
+    run holds one value of every axis) is left out: writing it into a page then fails, naming the block."""
     models = {"paper": tables, **(others or {})}
-    return {
-        "verdict": verdict_text(models),
-        "verdicts per model": verdicts(models),
-        "side by side": side_by_side(models),
-        "street": street_text(models),
-        "studies": studies_text(models),
-        "convergence": convergence_text(models),
-        "budget": budget_text(models),
-        "servo": servo_text(models),
-        "motion": motion_text(models),
-        "property": property_text(models),
-        "energy residual": residual_text(models),
-    }
+    out = {}
+    for name, make in BLOCKS.items():
+        try:
+            out[name] = make(models)
+        except (KeyError, IndexError, TypeError, ValueError):
+            continue
+    return out
 
 
 def all_claims(tables: dict, others: dict[str, dict] | None = None) -> list[C.Claim]:
