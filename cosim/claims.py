@@ -52,7 +52,8 @@ class Series:
     ``axis`` names the axis in the text (e.g. ``"K1"``); ``x`` and ``y`` are the places of the axis values and
     of the measure (``x`` empty: the points' order); ``valid`` the places of a boolean per point (e.g. the speed
     held): only points where it is true count (all count when empty); ``scale`` multiplies ``y`` for the text (100
-    for per cent); ``absolute``: the points are the magnitudes.
+    for per cent); ``absolute``: the points are the magnitudes; ``over``: the places of a divisor per point (the
+    points are then the ratios y / over).
     """
 
     axis: str
@@ -61,14 +62,17 @@ class Series:
     valid: tuple[Ref, ...] = ()
     scale: float = 1.0
     absolute: bool = False
+    over: tuple[Ref, ...] = ()
 
     def points(self, tables: dict) -> list[tuple[float, float]]:
         """(x, scale * y) of the valid points with numbers, in axis order."""
         flags = [get(tables, r) is True for r in self.valid] if self.valid else [True] * len(self.y)
         xs = [_num(get(tables, r)) for r in self.x] if self.x else [float(i) for i in range(len(self.y))]
         out = []
-        for x, ry, ok in zip(xs, self.y, flags, strict=True):
+        divisors = [_num(get(tables, r)) for r in self.over] if self.over else [1.0] * len(self.y)
+        for x, ry, ok, d in zip(xs, self.y, flags, divisors, strict=True):
             y = _num(get(tables, ry))
+            y = y / d if y is not None and d else None
             if ok and x is not None and y is not None:
                 out.append((x, self.scale * (abs(y) if self.absolute else y)))
         return sorted(out)

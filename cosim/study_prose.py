@@ -118,6 +118,8 @@ TEXT = {
     "plate (Table 1's A2 = {A2} m², Table 2's C2 = {C2}, swept sideways at up to 1 rad of tail angle; {tail} % "
     "in the table), {body} % by the body plate, and {head} % by the head's drag, the only part that buys forward "
     "speed.",
+    "eq11": "Eq. 11's ∫ thrust × speed then also exceeds mean thrust × mean speed by a factor of {ratio} (the "
+    "rows 'efficiency, positive power' and 'mean thrust x mean speed / P+' of the compared runs' tables).",
     "residual": "`residual` = 1 − that sum, the integrator's energy error. Over the study's {n} segments "
     "(results/study/tables.json, `energy_residual`) it is at most {steady} in still water and {karman} in the "
     "street where the stiffness bracket of Eq. 24 cannot clamp, and up to {clamp} in the runs whose bracket can "
@@ -397,6 +399,21 @@ def budget_text(models: dict, m: str = "paper") -> Phrase:
     )
 
 
+def eq11_text(models: dict, m: str = "paper") -> Phrase:
+    """Eq. 11's useful work against mean thrust x mean speed, both over the positive joint work, over every
+    compared run (shipped and tuned)."""
+    runs = [
+        (k, key, v) for k in ("shipped", "tuned") for key, c in models[m][k].items() for v in ("PM", "VMM") if c.get(v)
+    ]
+    s = C.Series(
+        "run",
+        (),
+        tuple((m, k, key, v, "efficiency_positive_pct") for k, key, v in runs),
+        over=tuple((m, k, key, v, "efficiency_mean_product_pct") for k, key, v in runs),
+    )
+    return sentences(fill(TEXT["eq11"], ratio=C.span(models, s, "{:.2f}", " to ")))
+
+
 def residual_text(models: dict, m: str = "paper") -> Phrase:
     """docs/metrics.md's energy-residual statement: what the study's segments measure."""
     e = (m, "energy_residual")
@@ -530,6 +547,7 @@ BLOCKS = {
     "servo": servo_text,
     "motion": motion_text,
     "property": property_text,
+    "eq11": eq11_text,
     "energy residual": residual_text,
 }
 

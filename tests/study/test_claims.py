@@ -65,3 +65,12 @@ def test_shows_counts_the_curves_with_a_finding_and_fails_when_one_changes():
     t = copy.deepcopy(TABLES)
     t["curve"]["y"][3] = 0.05  # the peak moves to 4 on the curve of every point only
     assert [m.split(": ")[1] for m in C.check(p.claims, t)] == ["finding"]
+
+
+def test_a_series_over_a_divisor_is_the_ratio():
+    t = {"a": [2.0, 3.0], "b": [1.0, 2.0]}
+    s = C.Series("run", (), (("a", 0), ("a", 1)), over=(("b", 0), ("b", 1)))
+    p = C.span(t, s, "{:.2f}", " to ")
+    assert p.text == "1.50 to 2.00" and C.check(p.claims, t) == []
+    t["b"][1] = 1.0
+    assert C.check(p.claims, t)
