@@ -118,6 +118,9 @@ TEXT = {
     "plate (Table 1's A2 = {A2} m², Table 2's C2 = {C2}, swept sideways at up to 1 rad of tail angle; {tail} % "
     "in the table), {body} % by the body plate, and {head} % by the head's drag, the only part that buys forward "
     "speed.",
+    "tuned step": "The verdict does not move: at 2.5 ms the tuned pair in still water differs by at most {rel} % of "
+    "P+\\* ({deta} efficiency points), and the still-water threshold of (a), the largest half-step change of P+\\* "
+    "over the key runs, is {thr} %.",
     "eq11": "Eq. 11's ∫ thrust × speed then also exceeds mean thrust × mean speed by a factor of {ratio} (the "
     "rows 'efficiency, positive power' and 'mean thrust x mean speed / P+' of the compared runs' tables).",
     "residual": "`residual` = 1 − that sum, the integrator's energy error. Over the study's {n} segments "
@@ -399,6 +402,29 @@ def budget_text(models: dict, m: str = "paper") -> Phrase:
     )
 
 
+def tuned_step_text(models: dict, m: str = "paper") -> Phrase:
+    """The tuned still-water pair at the step it is compared at: its difference and the threshold of (a)."""
+    keys = [k for k, c in models[m]["tuned"].items() if k.startswith("steady") and c.get("judge")]
+    j = tuple((m, "tuned", k, "judge") for k in keys)
+    rel = C.Series(
+        "case",
+        (),
+        tuple(r + ("dP_plus_star",) for r in j),
+        scale=100,
+        absolute=True,
+        over=tuple((m, "tuned", k, "PM", "P_plus_star") for k in keys),
+    )
+    deta = C.Series("case", (), tuple(r + ("d_efficiency_positive",) for r in j), scale=100, absolute=True)
+    return sentences(
+        fill(
+            TEXT["tuned step"],
+            rel=C.extreme(models, rel, "max", "{:.2f}"),
+            deta=C.extreme(models, deta, "max", "{:.3f}"),
+            thr=number(models, (m, "steady_threshold_rel"), "{:.2f}", 100),
+        )
+    )
+
+
 def eq11_text(models: dict, m: str = "paper") -> Phrase:
     """Eq. 11's useful work against mean thrust x mean speed, both over the positive joint work, over every
     compared run (shipped and tuned)."""
@@ -548,6 +574,7 @@ BLOCKS = {
     "motion": motion_text,
     "property": property_text,
     "eq11": eq11_text,
+    "tuned step": tuned_step_text,
     "energy residual": residual_text,
 }
 
