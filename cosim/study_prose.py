@@ -105,6 +105,7 @@ TEXT = {
     "study": "- **{name} (Fig. {fig})**: the paper: {paper}. The model's η+ (over every value; `*` in the table: "
     "speed not held) {curves}. {agreement}",
     "curve": "{case}: {trend}, largest where the speed is held at {peak}",
+    "curve, none held": "{case}: {trend}; the speed is held at no value",
     "flat": "flat {within} points",
     "agree_argmax": "The paper's maximum at {axis} = {at} is the model's in {n} curves.",
     "agree_argmin": "Its minimum at {axis} = {at} is the model's in {n}.",
@@ -293,14 +294,19 @@ def _curve_phrase(models: dict, m: str, name: str, ckey: str) -> tuple[Phrase, C
     ref = (m, "parameter_studies", name, "curves", ckey)
     every = C.curve(ref, name, len(c["values"]), held_only=False)
     held = C.curve(ref, name, len(c["values"]))
-    peak = C.extremum(models, held, "max", unit=" %") if any(c["held"]) else Phrase("no value")
+    peak = C.extremum(models, held, "max", unit=" %") if any(c["held"]) else None
     flat = C.within(models, every, 2)
     if float(flat.text.split()[-1]) <= FLAT_POINTS:  # a curve flat to the printed digits has no trend to name
         shape = fill(TEXT["flat"], within=flat)
     else:
         shape = C.trend(models, every, unit=" %", decimals=3)
     # a sentence of its own, so that a failing claim names the curve
-    return sentences(fill(TEXT["curve"], case=ckey, trend=shape, peak=peak)), every, held
+    made = (
+        fill(TEXT["curve"], case=ckey, trend=shape, peak=peak)
+        if peak
+        else fill(TEXT["curve, none held"], case=ckey, trend=shape)
+    )
+    return sentences(made), every, held
 
 
 def _agreement(models: dict, name: str, curves: list[tuple[C.Series, C.Series]]) -> Phrase:
