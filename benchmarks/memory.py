@@ -2,7 +2,7 @@
 
 ``python benchmarks/memory.py [--short 30] [--long 600] [--tables]``
 
-Each run is its own child process (:func:`cosim.bench.peak_rss`: ``python -m cosim.master steady.json
+Each run is its own child process (:func:`cosim.tools.bench.peak_rss`: ``python -m cosim.master steady.json
 --variant PM --stop T`` into a temporary folder), so one run's memory cannot hide in another's; the peak is that
 child's maximum resident set size as ``os.wait4`` reports it. ``--tables`` runs the children through
 ``run_scenario(..., tables=True)`` instead, which keeps every value in memory, for comparison. Prints both
@@ -19,7 +19,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cosim.bench import peak_rss  # noqa: E402
+from cosim.tools.bench import peak_rss  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

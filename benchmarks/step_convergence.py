@@ -22,8 +22,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cosim.master import run_scenario  # noqa: E402
-from cosim.scenario import scenario_document  # noqa: E402
+from cosim.inputs.scenario import scenario_document  # noqa: E402
+from cosim.simulation.master import run_scenario  # noqa: E402
 
 #: (summary key, label, kind): every number is compared relatively to the reference.
 METRICS = (

@@ -33,16 +33,16 @@ _RUN = """
 import sys, tempfile
 sys.path.insert(0, sys.argv[1])
 mode, stop = sys.argv[2], float(sys.argv[3])
-from cosim.bench import SCENARIO, _system, monolithic
+from cosim.tools.bench import SCENARIO, _system, monolithic
 _, system = _system(SCENARIO, "PM", stop)
 if mode == "mono":
     monolithic(stop=stop)
 elif mode == "bare":
-    from cosim.algorithm import bare_loop
+    from cosim.stepping.algorithm import bare_loop
     bare_loop(system)
 else:
-    from cosim.algorithm import simulate
-    from cosim.recorder import CsvRecorder
+    from cosim.stepping.algorithm import simulate
+    from cosim.stepping.recorder import CsvRecorder
     with tempfile.TemporaryDirectory() as d:
         rec = CsvRecorder(d + "/run.csv")
         simulate(system, [rec])

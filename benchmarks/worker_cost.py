@@ -25,7 +25,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cosim.master import run_scenario  # noqa: E402
+from cosim.simulation.master import run_scenario  # noqa: E402
 
 
 def measure(

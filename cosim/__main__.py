@@ -2,6 +2,6 @@
 
 import sys
 
-from .master import main
+from .simulation.master import main
 
 sys.exit(main())

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.doc_tables import interface_table, model_class, parameter_table, replacement_marker, replacement_table
+from cosim.tools.doc_tables import interface_table, model_class, parameter_table, replacement_marker, replacement_table
 from fmus import COMPONENTS
 
 REPO = Path(__file__).resolve().parents[1]

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .recorder import Table, read_csv  # noqa: F401 - part of this module's API
+from ..stepping.recorder import Table, read_csv  # noqa: F401 - part of this module's API
 from .report import jsonable
 
 TWO_PI = 2.0 * math.pi

@@ -20,7 +20,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from .recorder import RecordingError, os_reason
+from ..stepping.recorder import RecordingError, os_reason
 
 #: Version of the layout of ``summary.json``; raised when a key is renamed, removed or changes its meaning.
 SCHEMA_VERSION = 1
@@ -28,7 +28,7 @@ SCHEMA_VERSION = 1
 #: The distribution this package is installed as (pyproject.toml).
 DISTRIBUTION = "robofish-cosim"
 
-_REPO = Path(__file__).resolve().parent.parent
+_REPO = Path(__file__).resolve().parents[2]
 
 
 class Progress:
@@ -280,7 +280,7 @@ def provenance(scenario_path: Path, interfaces: dict[str, Any], data: dict | Non
         ``scenario`` (path, sha256, content), and ``components``: per component ``{"fmu", "sha256"}`` for an
         FMU (:func:`cosim.slaves.fmu_digest`) or ``{"model"}`` for a pure model run in process.
     """
-    from .slaves import fmu_digest
+    from ..components.slaves import fmu_digest
 
     if data is not None:
         content = "data"

@@ -32,8 +32,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from ..stepping.recorder import scan_csv
 from . import metrics as _m
-from .recorder import scan_csv
 
 #: Rows per chunk (about 0.2 MB per chunk for the 25 columns the metrics use).
 CHUNK_ROWS = 1024

@@ -66,12 +66,12 @@ class WorkerSlave:
         self._ahead: dict[int, bytes] = {}  # outputs the worker read right after the last step, by buffer key
         parent, child = socket.socketpair()
         env = dict(os.environ)
-        root = str(Path(__file__).resolve().parents[1])  # this package's folder, wherever it is imported from
+        root = str(Path(__file__).resolve().parents[2])  # this package's folder, wherever it is imported from
         env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
         try:
             # its own session: a Ctrl-C at the terminal goes to the master, which decides what the worker does
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "cosim.worker", str(child.fileno())],
+                [sys.executable, "-m", "cosim.components.worker", str(child.fileno())],
                 pass_fds=(child.fileno(),),
                 env=env,
                 stdin=subprocess.DEVNULL,

@@ -95,7 +95,7 @@ def command(main: Callable[..., int]) -> Callable[..., int]:
         try:
             return main(*args, **kwargs)
         except UsageError as exc:
-            from .scenario import one_line
+            from ..inputs.scenario import one_line
 
             print(f"error: {one_line(str(exc))}", file=sys.stderr)
             return Exit.BAD_INPUT
@@ -132,7 +132,7 @@ def exit_status(exc: KeyboardInterrupt) -> Exit:
 
 def _on_signal(signum: int, frame: Any) -> None:
     # raised between macro steps during a run (cosim.algorithm.StopRequest), at once otherwise
-    from .algorithm import STOP
+    from ..stepping.algorithm import STOP
 
     STOP.request(STUCK_EXITS[signum][0]())
 
@@ -157,7 +157,7 @@ def stop_on_signals(hang_up: bool = True, watchdog: bool = True) -> Iterator[Non
             signal.signal(signum, _on_signal)
     undo = None
     if watchdog and previous:
-        from .watchdog import listen_to_signals
+        from ..components.watchdog import listen_to_signals
 
         undo = listen_to_signals({s: STUCK_EXITS[s] for s in previous})
     try:
@@ -200,6 +200,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # python -m cosim.cli: the tools read the state of the module cosim.cli, not this copy
-    from cosim.cli import main as _main
+    from cosim.console.cli import main as _main
 
     sys.exit(_main())

@@ -35,6 +35,7 @@ from typing import Any, Callable
 
 from fmus import COMPONENTS, model_reference
 
+from ..components.watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
 from .rules import (  # noqa: F401 - the document's limits, the error type and its helpers, re-exported
     _NAME,
     MAX_DEPTH,
@@ -55,7 +56,6 @@ from .rules import (  # noqa: F401 - the document's limits, the error type and i
 from .rules import document_problems as _document_problems
 from .rules import kind as _kind
 from .rules import read_json as _read_json
-from .watchdog import DEFAULT_STEP_TIMEOUT, MAX_STEP_TIMEOUT
 
 #: Our components, addressed in a scenario by these names (fmus.COMPONENTS).
 OUR_COMPONENTS = tuple(COMPONENTS)
@@ -222,7 +222,7 @@ def time_grid_problems(t0: float, stop: float, h: float, where_stop: str, where_
 
 # -- pass 1: structure --------------------------------------------------------------------------------
 #: The scenario format as a JSON Schema (draft 2020-12): the structure pass below checks it, editors can too.
-SCHEMA_PATH = Path(__file__).with_name("data") / "scenario.schema.json"
+SCHEMA_PATH = Path(__file__).resolve().parents[1] / "data" / "scenario.schema.json"
 #: The top-level sections, in the order their problems are listed.
 SECTIONS = (
     "description",
@@ -815,7 +815,7 @@ def _our_unit_key(unit: str) -> tuple | None:
 
 
 def _fmi2_type(fmi3_type: str) -> str:
-    from .slaves3 import FMI2_TYPE
+    from ..components.slaves3 import FMI2_TYPE
 
     return FMI2_TYPE.get(fmi3_type, fmi3_type)  # a type the master cannot drive keeps its name (and is refused)
 
@@ -909,7 +909,7 @@ def load_interfaces(
 
     from fmpy import read_model_description
 
-    from .archive import archive_problem
+    from ..components.archive import archive_problem
 
     interfaces: dict[str, Interface] = {}
     problems: list[Problem] = []

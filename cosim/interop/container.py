@@ -33,7 +33,7 @@ import zipfile
 from pathlib import Path
 from typing import Any, TextIO
 
-from .scenario import Interface, Problem, Scenario, ScenarioError
+from ..inputs.scenario import Interface, Problem, Scenario, ScenarioError
 
 #: The container's scheduling modes, by the name of our master's algorithm each one equals.
 MODES = {"parallel": "jacobi", "sequential": "gauss-seidel"}
@@ -118,7 +118,7 @@ def build(
     ContainerError
         The toolbox refused the system.
     """
-    from .algorithm import derive_order
+    from ..stepping.algorithm import derive_order
     from .ssp import validate_ssp
 
     if mode is not None and mode not in MODES:
@@ -260,7 +260,7 @@ def main_args(args: Any, err: TextIO) -> int:
     """Run the ``container`` sub-command; exit status 0 written, 1 the toolbox failed, 2 bad input."""
     from fmus.build import BuildError
 
-    from .scenario import report_input_error
+    from ..inputs.scenario import report_input_error
 
     try:
         out = build(args.archive, args.out, mode=args.mode, step=args.step, stream=err)

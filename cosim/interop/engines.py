@@ -37,9 +37,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .cli import Parser, command
-from .recorder import CsvRecorder, RecordingError
-from .scenario import Variable, step_index
+from ..console.cli import Parser, command
+from ..inputs.scenario import Variable, step_index
+from ..stepping.recorder import CsvRecorder, RecordingError
 
 ENGINES = ("libcosim", "ecos")
 
@@ -94,9 +94,9 @@ def read_system(ssp_path: str | Path, engine: str = "ssp") -> EngineSystem:
         The file is missing or is not a valid SSP system (the first problem, one line; ``python -m
         cosim.master X.ssp --check`` lists them all), or it uses what the engines lack (step multiples).
     """
-    from .recorder import recorded_columns
-    from .scenario import ScenarioError
-    from .slaves3 import fmi_version
+    from ..components.slaves3 import fmi_version
+    from ..inputs.scenario import ScenarioError
+    from ..stepping.recorder import recorded_columns
     from .ssp import validate_ssp
 
     path = Path(ssp_path)

@@ -33,9 +33,18 @@ from pathlib import Path, PurePosixPath
 from typing import Any, TextIO
 from urllib.parse import unquote, urlparse
 
-from .cli import Parser, command
-from .scenario import ALL_OUTPUTS, Interface, Problem, Scenario, ScenarioError, key_path, report_input_error, validate
-from .watchdog import DEFAULT_STEP_TIMEOUT
+from ..components.watchdog import DEFAULT_STEP_TIMEOUT
+from ..console.cli import Parser, command
+from ..inputs.scenario import (
+    ALL_OUTPUTS,
+    Interface,
+    Problem,
+    Scenario,
+    ScenarioError,
+    key_path,
+    report_input_error,
+    validate,
+)
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -48,7 +57,7 @@ OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 SSD_FILE = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
-MASTER_XSD = Path(__file__).resolve().parent / "data" / "ssp_master.xsd"
+MASTER_XSD = Path(__file__).resolve().parents[1] / "data" / "ssp_master.xsd"
 
 _PREFIXES = {SSD_NS: "ssd:", SSC_NS: "ssc:", SSV_NS: "ssv:", MASTER_NS: "rfm:"}
 _CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
@@ -480,8 +489,8 @@ def _extract(path: Path) -> Path:
         raise FileNotFoundError(f"SSP file not found: {src}")
     if not zipfile.is_zipfile(path):
         raise ScenarioError(src, [Problem("", f"not a zip archive; an .ssp is a zip with {SSD_FILE} at its root")])
-    from .archive import ArchiveError, archive_problem, extract
-    from .slaves import process_folder  # removed at exit, or by a later run if this one is killed
+    from ..components.archive import ArchiveError, archive_problem, extract
+    from ..components.slaves import process_folder  # removed at exit, or by a later run if this one is killed
 
     problem = archive_problem(path)  # the limits, before anything is written
     if problem:

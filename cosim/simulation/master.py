@@ -20,11 +20,11 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from .cli import STUCK_EXITS, Exit, HungUp, Parser, Terminated, command, exit_status, stop_on_signals
-from .recorder import RecordingError
-from .report import comparison_table
+from ..analysis.report import comparison_table
+from ..console.cli import STUCK_EXITS, Exit, HungUp, Parser, Terminated, command, exit_status, stop_on_signals
+from ..inputs.scenario import ScenarioError, one_line, report_input_error
+from ..stepping.recorder import RecordingError
 from .run import Outcome, run_scenario
-from .scenario import ScenarioError, one_line, report_input_error
 from .system import apply_options, load
 
 __all__ = ["HungUp", "Outcome", "STUCK_EXITS", "Terminated", "main", "run_scenario"]

@@ -17,12 +17,12 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from . import report
-from .algorithm import RunResult, simulate
-from .folder_lock import FolderBusy, hold, releasing
-from .recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
-from .report import SCHEMA_VERSION, Progress, provenance, write_summary
-from .scenario import Problem, Scenario, ScenarioError
+from ..analysis import report
+from ..analysis.report import SCHEMA_VERSION, Progress, provenance, write_summary
+from ..inputs.scenario import Problem, Scenario, ScenarioError
+from ..stepping.algorithm import RunResult, simulate
+from ..stepping.folder_lock import FolderBusy, hold, releasing
+from ..stepping.recorder import CsvRecorder, RecordingError, TableRecorder, os_reason
 from .system import DEFAULT_VARIANT, apply_options, build_system, load, plant_parameters, segments_of
 
 
@@ -249,7 +249,7 @@ def _run_scenario(
         entry["metrics"] = None
         if segments and result.steps > 0:
             try:
-                from .streamed import metrics_from_csv
+                from ..analysis.streamed import metrics_from_csv
             except ImportError as exc:  # the metrics are optional for a run
                 entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
             else:  # from the CSV in chunks, not from a copy of every value in memory
@@ -268,7 +268,7 @@ def _run_scenario(
             break
     if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
         try:
-            from .plots import plot_csvs
+            from ..analysis.plots import plot_csvs
         except ImportError as exc:
             summary["plots_error"] = f"cosim.plots unavailable: {exc}"
         else:

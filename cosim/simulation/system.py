@@ -11,9 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from .algorithm import ComponentSetup, System, derive_order
-from .recorder import recorded_columns
-from .scenario import (
+from ..inputs.scenario import (
     Interface,
     Problem,
     Scenario,
@@ -22,6 +20,8 @@ from .scenario import (
     time_grid_problems,
     validate,
 )
+from ..stepping.algorithm import ComponentSetup, System, derive_order
+from ..stepping.recorder import recorded_columns
 
 #: The name of the one variant of a scenario without ``variants``.
 DEFAULT_VARIANT = "default"
@@ -36,7 +36,7 @@ def load(
     by the same two passes (docs/ssp.md).
     """
     if data is None and Path(path).suffix.lower() == ".ssp":
-        from .ssp import validate_ssp
+        from ..interop.ssp import validate_ssp
 
         return validate_ssp(path, fmu_dir=fmu_dir, out=out)
     return validate(path, fmu_dir=fmu_dir, data=data, out=out)
@@ -44,14 +44,14 @@ def load(
 
 def _factory(name: str, iface: Interface, worker: bool = False):
     if iface.model_cls is not None:
-        from .slaves import ModelSlave
+        from ..components.slaves import ModelSlave
 
         return lambda log: ModelSlave(iface.model_cls, name, log=log)
     if worker:
-        from .worker import WorkerSlave
+        from ..components.worker import WorkerSlave
 
         return lambda log: WorkerSlave(iface.fmu_path, name, log=log)
-    from .slaves3 import open_fmu  # FMI 2.0 or 3.0, by the model description
+    from ..components.slaves3 import open_fmu  # FMI 2.0 or 3.0, by the model description
 
     return lambda log: open_fmu(iface.fmu_path, name, log=log)
 
@@ -198,7 +198,7 @@ def plant_parameters(
 ) -> dict | None:
     """The plant's parameters ``names`` in force for a variant (its start values after the scenario's and the
     variant's settings), from the component whose ``speed`` the metrics read; None if one is missing."""
-    from .metrics import DEFAULT_COLUMNS
+    from ..analysis.metrics import DEFAULT_COLUMNS
 
     comp = DEFAULT_COLUMNS["speed"].partition(".")[0]
     if comp not in scn.components or comp not in interfaces:

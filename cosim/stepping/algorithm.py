@@ -45,12 +45,12 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
+from ..components.slaves import SlaveError, SlaveTerminated
+from ..components.watchdog import DEFAULT_STEP_TIMEOUT, CallTimeout, Watchdog
 from .recorder import RecordingError, os_reason
-from .slaves import SlaveError, SlaveTerminated
-from .watchdog import DEFAULT_STEP_TIMEOUT, CallTimeout, Watchdog
 
 if TYPE_CHECKING:
-    from .scenario import Connection
+    from ..inputs.scenario import Connection
 
 
 class StopRequest:

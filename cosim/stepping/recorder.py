@@ -36,10 +36,10 @@ from typing import TYPE_CHECKING, Iterator
 import numpy as np
 import orjson
 
-from .scenario import ALL_OUTPUTS, RECORDABLE_TYPES
+from ..inputs.scenario import ALL_OUTPUTS, RECORDABLE_TYPES
 
 if TYPE_CHECKING:
-    from .scenario import Interface, Scenario
+    from ..inputs.scenario import Interface, Scenario
 
 
 def header_cell(name: str, unit: str) -> str:

@@ -28,17 +28,17 @@ from typing import Any
 
 from fmus import COMPONENTS
 
-COSIM_DIR = Path(__file__).resolve().parent
-#: The modules of :mod:`cosim` whose code changes the numbers of a run.
+COSIM_DIR = Path(__file__).resolve().parents[1]
+#: The modules of :mod:`cosim` whose code changes the numbers of a run (paths relative to ``cosim/``).
 COMPUTING = (
-    "algorithm.py",
-    "metrics.py",
-    "recorder.py",
-    "run.py",
-    "scenario.py",
-    "slaves.py",
-    "streamed.py",
-    "system.py",
+    "stepping/algorithm.py",
+    "analysis/metrics.py",
+    "stepping/recorder.py",
+    "simulation/run.py",
+    "inputs/scenario.py",
+    "components/slaves.py",
+    "analysis/streamed.py",
+    "simulation/system.py",
 )
 
 
@@ -135,7 +135,7 @@ def code_key(data: dict, folder: Path, memo: dict | None = None) -> dict[str, An
         key is made of (per component, the named files, ``cosim``), ``key`` the first 16 hex digits of the
         SHA-256 of ``version`` and ``parts`` as canonical JSON.
     """
-    from .report import package_version
+    from ..analysis.report import package_version
 
     components = data.get("components") or {}
     parts = {

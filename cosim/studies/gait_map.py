@@ -43,7 +43,7 @@ import numpy as np
 
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
-from .cli import Parser, command
+from ..console.cli import Parser, command
 
 TWO_PI = 2.0 * math.pi
 #: Eq. 2's amplitudes (Section 4) and the phase with which the tail lags (docs/deviations.md).
@@ -60,7 +60,7 @@ OTHER_A1 = 0.15
 DEFAULT_STEPS = 128
 #: Recorded runs whose realised gaits are measured: ``<runs>/<folder>/*.csv`` (scenario outputs).
 #: The committed map (written only with ``--update-committed``) and where a run goes otherwise (not tracked).
-COMMITTED_OUT = Path(__file__).resolve().parents[1] / "results" / "gait_map"
+COMMITTED_OUT = Path(__file__).resolve().parents[2] / "results" / "gait_map"
 DEFAULT_OUT = Path("results") / "gait_map_run"
 RUN_FOLDERS = ("steady", "karman", "steady_best_shape")
 #: Their markers on the map.
@@ -312,7 +312,7 @@ _REALISED_COLUMNS = (
 
 def _read_columns(path: Path, names) -> dict[str, np.ndarray]:
     """The named columns of a recorded CSV (read by :func:`cosim.recorder.scan_csv`, the master's own reader)."""
-    from .recorder import scan_csv
+    from ..stepping.recorder import scan_csv
 
     blocks = list(scan_csv(path, list(names)))
     got = blocks[0][0]
@@ -329,7 +329,7 @@ def realised_gait(phase: np.ndarray, theta10: np.ndarray, theta21: np.ndarray) -
     ``phase`` must span whole tail beats; phi is the phase of theta21's fundamental relative to theta10's,
     wrapped to (-pi, pi].
     """
-    from .metrics import fundamental
+    from ..analysis.metrics import fundamental
 
     c1, c2 = fundamental(phase, theta10), fundamental(phase, theta21)
     cycles = (phase[-1] - phase[0]) / TWO_PI

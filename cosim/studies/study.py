@@ -32,10 +32,10 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from .cli import Parser, Terminated, command, exit_status, stop_on_signals
-from .rules import parse_json, read_json
+from ..console.cli import Parser, Terminated, command, exit_status, stop_on_signals
+from ..inputs.rules import parse_json, read_json
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SWEEPS_DIR = REPO / "sweeps"
 #: The command's description in its --help.
 STUDY_HELP = (
@@ -1008,7 +1008,7 @@ def extract_runs(out: Path) -> None:
 
     from fmus.controller.model import FishControllerParameters
 
-    from .metrics import read_csv
+    from ..analysis.metrics import read_csv
 
     defaults = {f.name: f.default for f in fields(FishControllerParameters)}
     m_max = (defaults["M_max1"], defaults["M_max2"])
@@ -1069,7 +1069,7 @@ def _stiffness_key(m: dict) -> str:
 
 def run_scenarios(out: Path, reduced: bool) -> None:
     """The two shipped scenarios (set-point step at 15 s) with their figures, into ``<out>/scenarios/``."""
-    from .master import run_scenario
+    from ..simulation.master import run_scenario
 
     for flow in FLOWS if not reduced else ():
         if not _scenario_current(out, flow):  # else done by an earlier run of this code
@@ -1079,8 +1079,8 @@ def run_scenarios(out: Path, reduced: bool) -> None:
 
 
 def _scenario_code(flow: str) -> dict:
+    from ..inputs.scenario import scenario_document
     from .codekey import code_key
-    from .scenario import scenario_document
 
     path = REPO / f"{flow}.json"
     return code_key(scenario_document(path), path.parent)

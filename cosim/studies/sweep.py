@@ -39,12 +39,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from . import sweep_guards
-from .cli import Parser, Terminated, command, exit_status, stop_on_signals
-from .folder_lock import FolderBusy, hold, releasing
-from .recorder import os_reason
-from .report import git_commit, write_json
-from .rules import (
+from ..analysis.report import git_commit, write_json
+from ..console.cli import Parser, Terminated, command, exit_status, stop_on_signals
+from ..inputs.rules import (
     Problem,
     ScenarioError,
     did_you_mean,
@@ -57,7 +54,10 @@ from .rules import (
     takes_start_value,
     unknown_variable,
 )
-from .rules import kind as _kind
+from ..inputs.rules import kind as _kind
+from ..stepping.folder_lock import FolderBusy, hold, releasing
+from ..stepping.recorder import os_reason
+from . import sweep_guards
 from .sweep_guards import (  # noqa: F401 - re-exported: the limits and errors of a sweep's API
     CONNECT_TIMEOUT,
     MAX_POINTS,
@@ -120,7 +120,7 @@ def metric_names() -> list[str]:
     from what it returns, so a new metric is collectable without a change here) and :data:`RUN_METRICS`."""
     import numpy as np
 
-    from .metrics import compute_metrics
+    from ..analysis.metrics import compute_metrics
 
     seg = compute_metrics({"time": np.array([0.0, 1.0])}, [{"start": 0.0, "stop": 1.0, "v_ref": 0.0}])["segments"][0]
     not_metrics = ("start", "stop", "v_ref", "window", "reasons")  # the segment itself, and what is not a number
@@ -538,7 +538,7 @@ def check(sweep: Sweep, fmu_dir: Path | None = None) -> tuple[dict[Path, dict], 
     FileNotFoundError, ScenarioError
         A missing or invalid base scenario (its problems, at their place in it), or problems of the sweep.
     """
-    from .scenario import scenario_document, validate
+    from ..inputs.scenario import scenario_document, validate
 
     problems: list[Problem] = []
     bases: dict[Path, dict] = {}
@@ -628,7 +628,7 @@ def _events_problems(
     """The problems of the values of an events axis, each at its list and event: all lists are validated as the
     base's events in one validation (one per list took 0.1 s each: 10^5 lists, hours), each problem mapped back
     to the list and the event it came from. Events at or after the sweep's stop time are left out, as in a run."""
-    from .scenario import validate
+    from ..inputs.scenario import validate
 
     merged, owner = [], []
     for j, events in enumerate(lists):
@@ -659,7 +659,7 @@ def run_point(task: dict) -> dict:
     the run's CSV and log files, or None: a temporary folder, removed)}``. Small on purpose: it travels to a
     worker with every point.
     """
-    from .master import run_scenario
+    from ..simulation.master import run_scenario
 
     record: dict[str, Any] = {"id": task["id"], "status": "ok", "error": None, "segments": None, "variants": {}}
     keep = task.get("keep")
@@ -1012,7 +1012,7 @@ def run_sweep(*args: Any, **kwargs: Any) -> SweepResult:
 def _shown(scenario: Path, out_dir: Path) -> str:
     """The scenario's path as the output folder's files record it: relative to that folder, so the results name
     no machine's folders and stay true when the tree is moved or cloned."""
-    from .report import portable
+    from ..analysis.report import portable
 
     return portable(scenario, out_dir)
 

@@ -11,7 +11,7 @@ import math
 import re
 from typing import Any, Iterator
 
-from .rules import Problem, one_line
+from ..inputs.rules import Problem, one_line
 
 #: Points of a sweep, unless the caller raises it (``--max-points``): 10^5 points of a second each keep the two
 #: cores of this machine busy for 14 hours, and the points are held in memory (7 KB each for steady.json).

@@ -189,7 +189,7 @@ def axis_unit(key: str) -> str | None:
     if comp not in COMPONENTS:
         return None
     try:
-        from .scenario import our_model_class
+        from ..inputs.scenario import our_model_class
 
         model = our_model_class(comp)
     except Exception:  # noqa: BLE001 - a label only

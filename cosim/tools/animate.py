@@ -28,12 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from .cli import Parser, command
-from .rules import read_json
-from .scenario import ScenarioError, one_line, scenario_document
+from ..console.cli import Parser, command
+from ..inputs.rules import read_json
+from ..inputs.scenario import ScenarioError, one_line, scenario_document
 
 #: The GIF the repository ships (README), written only with ``--update-committed``.
-COMMITTED_GIF = Path(__file__).resolve().parents[1] / "results" / "karman" / "VMM.gif"
+COMMITTED_GIF = Path(__file__).resolve().parents[2] / "results" / "karman" / "VMM.gif"
 #: Top of the colour scale of the |u| shading [m/s] (faster water takes the top colour): the street's vortex cores
 #: reach about this with karman.json's circulation.
 BACKGROUND_MAX_SPEED = 0.5
@@ -76,7 +76,7 @@ def load_run(csv_path: str | Path, scenario_path: str | Path | None = None) -> R
     The settings come from ``scenario_path``, else from the scenario that ``summary.json`` beside the CSV
     names (with the overrides of the CSV's variant); without either, the models' defaults.
     """
-    from .streamed import Columns
+    from ..analysis.streamed import Columns
 
     csv_path = Path(csv_path)
     if not csv_path.is_file():
@@ -309,7 +309,7 @@ def _parser() -> argparse.ArgumentParser:
 @command
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point: 0 written, 2 bad input (one line on stderr)."""
-    from .scenario import one_line
+    from ..inputs.scenario import one_line
 
     args = _parser().parse_args(argv)
     try:

@@ -76,9 +76,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .cli import Parser, command
+from ..console.cli import Parser, command
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "steady.json"
 VARIANT = "PM"
 #: The same on the reactive plant with the head free (its cost against the drag plant's, per macro step).
@@ -103,7 +103,7 @@ class Monolithic:
 
 
 def _system(path: Path, variant: str | None, stop: float | None) -> tuple[Any, Any]:
-    from .system import apply_options, build_system, load
+    from ..simulation.system import apply_options, build_system, load
 
     scn, interfaces = load(path)
     problems = apply_options(scn, variants=[variant] if variant else None, stop=stop)
@@ -151,7 +151,7 @@ def monolithic(
     -------
     Monolithic
     """
-    from .scenario import import_model, our_model_class
+    from ..inputs.scenario import import_model, our_model_class
 
     scn, system = _system(Path(path), variant, stop)
     h, t0, n_steps = system.step_size, system.start_time, system.n_steps
@@ -273,7 +273,7 @@ class _Replay:
 def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT) -> float:
     """Our master's stepping time per macro step [s]: :func:`cosim.master.run_scenario`, no plots, in a
     temporary folder (recording as the scenario says)."""
-    from .run import run_scenario
+    from ..simulation.run import run_scenario
 
     with tempfile.TemporaryDirectory(prefix="cosim-bench-") as out:
         outcome = run_scenario(path, out=out, variants=[variant] if variant else None, stop=stop, plots=False)
@@ -286,7 +286,7 @@ def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT
 def bare_per_step(path: str | Path = SCENARIO, stop: float | None = None, variant: str | None = VARIANT) -> float:
     """Wall time per macro step [s] of the scenario's FMUs called in a plain loop (:func:`cosim.algorithm.bare_loop`:
     the master's calls without the master)."""
-    from .algorithm import bare_loop
+    from ..stepping.algorithm import bare_loop
 
     _, system = _system(Path(path), variant, stop)
     return bare_loop(system)[0]
@@ -294,14 +294,14 @@ def bare_per_step(path: str | Path = SCENARIO, stop: float | None = None, varian
 
 def export_ssp(folder: Path, variant: str = VARIANT) -> Path:
     """``steady.json``'s ``variant`` as an SSP archive in ``folder`` (:func:`cosim.ssp.export`)."""
-    from .ssp import export
+    from ..interop.ssp import export
 
     return export(SCENARIO, variant=variant, out_path=folder / f"steady_{variant}.ssp", stream=io.StringIO())
 
 
 def engine_per_step(engine: str, ssp: Path, stop: float) -> float:
     """Time per macro step [s] inside ``engine``'s stepping calls on ``ssp`` (:mod:`cosim.engines`)."""
-    from .engines import run
+    from ..interop.engines import run
 
     with contextlib.redirect_stdout(io.StringIO()):
         result = run(engine, ssp, stop=stop)
@@ -329,7 +329,7 @@ def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float
     (its start-up is part of what a user waits for, so it is inside the time). With ``repeat`` > 1, in rounds
     of one of each; the best of each is returned.
     """
-    from .sweep import run_sweep
+    from ..studies.sweep import run_sweep
 
     optional = inspect.signature(run_sweep).parameters
     extra = {"plots": False} if "plots" in optional else {}

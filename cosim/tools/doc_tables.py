@@ -18,10 +18,10 @@ from pathlib import Path
 from fmus import COMPONENTS, model_reference
 from fmus.common.component import bounds_of, choices_of, field_fmi_type
 
-from .cli import Parser, command
-from .scenario import scenario_document
+from ..console.cli import Parser, command
+from ..inputs.scenario import scenario_document
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 INTERFACE_HEADER = "| name | causality | unit | description |"
 PARAMETER_HEADER = "| name | default | unit | range | description |"
 REPLACEMENT_HEADER = "| name | causality | FMI type | unit | start | connected to | the scenarios set |"

@@ -35,10 +35,10 @@ from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.controller.table import ROBOT_REACTIVE_TABLE, ROBOT_TABLE, LookupTable, write_table_file
 from fmus.plant.model import FishPlantModel
 
-from .algorithm import ComponentSetup, System, simulate
-from .cli import Parser, command
-from .recorder import TableRecorder
-from .slaves import ModelSlave
+from ..components.slaves import ModelSlave
+from ..console.cli import Parser, command
+from ..stepping.algorithm import ComponentSetup, System, simulate
+from ..stepping.recorder import TableRecorder
 
 #: The shipped tables and the plant configuration each is measured on (``--plant``), which ``--update-committed``
 #: replaces.

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.robot_table import main as robot_table_main
+from cosim.tools.robot_table import main as robot_table_main
 from fmus.controller.model import FishControllerParameters, make_table
 from fmus.controller.table import BEST_SHAPE_TABLE, ROBOT_TABLE, read_table_file, write_table_file
 
@@ -79,7 +79,7 @@ def test_robot_table_command_rejects_a_bad_shape(tmp_path, capsys):
 @pytest.mark.fmu
 def test_best_shape_scenario_validates(build_fmu, fmu_dir, capsys):
     """steady_best_shape.json passes both validation passes with our FMUs (the shape check included)."""
-    from cosim.master import main as master_main
+    from cosim.simulation.master import main as master_main
 
     for component in ("plant", "controller", "flowfield"):
         build_fmu(component)

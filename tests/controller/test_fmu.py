@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.slaves import FmuSlave, SlaveError
+from cosim.components.slaves import FmuSlave, SlaveError
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 
 from .helpers import run_model, synthetic_inputs

@@ -8,7 +8,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim.robot_table import COMMAND, MEASURED, build_table, coupled_run, main, open_loop_run
+from cosim.tools.robot_table import COMMAND, MEASURED, build_table, coupled_run, main, open_loop_run
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.controller.table import read_table_file
 from fmus.plant.model import FishPlantModel
@@ -130,7 +130,7 @@ def test_closed_loop_reaches_the_set_speed_on_the_plant(mode):
 def test_update_committed_replaces_the_shipped_table_of_the_plant_measured(capsys):
     """--update-committed on a plant configuration without a shipped table is refused before any run (it
     replaced the drag plant's table whatever --plant said); each shipped table names the plant it is measured on."""
-    from cosim.robot_table import SHIPPED_TABLES
+    from cosim.tools.robot_table import SHIPPED_TABLES
     from fmus.controller.table import ROBOT_REACTIVE_TABLE, ROBOT_TABLE
 
     assert dict((path, dict(plant)) for path, plant in SHIPPED_TABLES) == {

@@ -8,7 +8,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim.slaves import FmuSlave, SlaveError
+from cosim.components.slaves import FmuSlave, SlaveError
 from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
 
 pytestmark = pytest.mark.fmu

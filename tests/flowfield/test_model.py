@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.slaves import ModelSlave
+from cosim.components.slaves import ModelSlave
 from fmus.common.component import parameter_table
 from fmus.common.units import base_exponents
 from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters

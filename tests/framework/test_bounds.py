@@ -12,7 +12,7 @@ from xml.etree import ElementTree as ET
 import pytest
 from fmpy import read_model_description
 
-from cosim.doc_tables import parameter_table
+from cosim.tools.doc_tables import parameter_table
 from fmus.common.component import Bounds, bounds_of, check_declared_ranges, choices_of, fmi_type, parameter
 from fmus.controller.model import FishControllerModel, FishControllerParameters
 from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters

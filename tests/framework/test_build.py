@@ -102,7 +102,7 @@ def test_real_start_values_round_trip_exactly(build_fmu):
 def test_default_experiment_is_the_time_grid_of_the_shipped_scenarios(build_fmu, component):
     from fmpy import read_model_description
 
-    from cosim.scenario import scenario_document
+    from cosim.inputs.scenario import scenario_document
 
     path = build_fmu(component)
     assert validate_fmu(str(path)) == []

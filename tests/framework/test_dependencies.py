@@ -20,7 +20,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from cosim.scenario import our_model_class
+from cosim.inputs.scenario import our_model_class
 from fmus import COMPONENTS
 from fmus.common.component import Component, Port, parameter
 
@@ -451,7 +451,7 @@ def test_the_built_fmus_move_only_the_declared_outputs(component, build_fmu):
 def _perturb_fmu(path, component, inputs, outputs, start, u0, h, rng, moved):
     """Add to ``moved[phase]`` every (output, input) pair that changed with the input, at initialization and
     after one step of ``h`` [s] from inputs ``u0``."""
-    from cosim.slaves import FmuSlave
+    from cosim.components.slaves import FmuSlave
 
     def initialized(u):
         s = FmuSlave(path, component)
@@ -496,7 +496,7 @@ def _perturb_fmu(path, component, inputs, outputs, start, u0, h, rng, moved):
 @pytest.mark.parametrize("component", ["plant", "controller"])
 def test_a_model_used_before_initialize_says_so(component):
     """outputs() or step() before initialize() is the caller's mistake: the message names the missing call."""
-    from cosim.scenario import our_model_class
+    from cosim.inputs.scenario import our_model_class
 
     cls = our_model_class(component)
     model, u = cls(cls.Parameters()), cls.default_inputs()

@@ -7,7 +7,7 @@ import math
 import pytest
 from fmpy import read_model_description
 
-from cosim.slaves import FmuSlave, ModelSlave, SlaveError
+from cosim.components.slaves import FmuSlave, ModelSlave, SlaveError
 from tests.fakes.gain.model import GainModel
 
 pytestmark = pytest.mark.fmu

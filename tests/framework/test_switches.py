@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from cosim.scenario import our_model_class
+from cosim.inputs.scenario import our_model_class
 from fmus import COMPONENTS
 from fmus.build import switch_items
 from fmus.common.adapter import ModelAdapter

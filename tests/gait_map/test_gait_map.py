@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim import gait_map
-from cosim.gait_map import EQ2_PHI, TABLE_A1, TABLE_A2, PrescribedGait, prescribed_gait, realised_gait
+from cosim.studies import gait_map
+from cosim.studies.gait_map import EQ2_PHI, TABLE_A1, TABLE_A2, PrescribedGait, prescribed_gait, realised_gait
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
 BEST_SHAPE = (TABLE_A1, 2.0 * TABLE_A1, math.radians(-130.0))

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.master import run_scenario
-from cosim.recorder import Table, header_cell, read_csv
-from cosim.scenario import our_model_class, scenario_document
+from cosim.inputs.scenario import our_model_class, scenario_document
+from cosim.simulation.master import run_scenario
+from cosim.stepping.recorder import Table, header_cell, read_csv
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).resolve().parent

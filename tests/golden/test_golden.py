@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.recorder import Table, read_csv
+from cosim.stepping.recorder import Table, read_csv
 from tests.golden.make_golden import GOLDEN, SCENARIOS, run, signals, variants_of
 
 #: The tube: |y - y_gold| <= ATOL + RTOL * max|y_gold| at every kept row, per signal. RTOL admits the rounding

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import container, ssp
-from cosim.master import run_scenario
-from cosim.scenario import scenario_document
+from cosim.inputs.scenario import scenario_document
+from cosim.interop import container, ssp
+from cosim.simulation.master import run_scenario
 from fmus.common.component import choices_of
 from fmus.controller.model import FishControllerParameters
 
@@ -179,7 +179,7 @@ def test_start_text_for_every_type():
     """The container's text of a start value, whatever the variable's type (an Enumeration by item or number)."""
     from types import SimpleNamespace
 
-    from cosim.scenario import Interface, Variable
+    from cosim.inputs.scenario import Interface, Variable
 
     kinds = {"r": "Real", "i": "Integer", "b": "Boolean", "s": "String", "e": "Enumeration"}
     iface = Interface("x.fmu", {n: Variable(n, "parameter", "fixed", t) for n, t in kinds.items()})

@@ -26,11 +26,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import engines, ssp
-from cosim.master import run_scenario
-from cosim.metrics import compute_metrics
-from cosim.recorder import read_csv
-from cosim.scenario import scenario_document
+from cosim.analysis.metrics import compute_metrics
+from cosim.inputs.scenario import scenario_document
+from cosim.interop import engines, ssp
+from cosim.simulation.master import run_scenario
+from cosim.stepping.recorder import read_csv
 from fmus.build import build_component
 
 REPO = Path(__file__).resolve().parents[2]
@@ -376,7 +376,7 @@ def test_ecos_failure_names_the_component(failing_chain, tmp_path):
 TEN_RUNS = textwrap.dedent("""
     import sys
     import numpy as np
-    from cosim import engines
+    from cosim.interop import engines
     engine, archive = sys.argv[1], sys.argv[2]
     first = None
     for i in range(10):
@@ -410,7 +410,7 @@ def test_ten_master_runs_in_one_process(exported, fmu_dir, tmp_path):
     code = textwrap.dedent("""
         import sys
         import numpy as np
-        from cosim.master import run_scenario
+        from cosim.simulation.master import run_scenario
         first = None
         for i in range(10):
             o = run_scenario(sys.argv[1], out=sys.argv[2], stop=1.0, algorithm="jacobi", quiet=True, plots=False,

@@ -21,11 +21,11 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim import ssp
-from cosim.master import run_scenario
-from cosim.recorder import read_csv
-from cosim.scenario import scenario_document
-from cosim.slaves3 import Fmu3Slave, fmi_version, open_fmu
+from cosim.components.slaves3 import Fmu3Slave, fmi_version, open_fmu
+from cosim.inputs.scenario import scenario_document
+from cosim.interop import ssp
+from cosim.simulation.master import run_scenario
+from cosim.stepping.recorder import read_csv
 from fmus.build import PACKAGE_DIR
 from fmus.build3 import ensure_built3, source_digest3
 

@@ -16,8 +16,8 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from cosim import ssp
-from cosim.master import run_scenario
+from cosim.interop import ssp
+from cosim.simulation.master import run_scenario
 from tests.interop import numeric_host
 
 REPO = Path(__file__).resolve().parents[2]

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.algorithm import ComponentSetup, System, simulate
-from cosim.master import main, run_scenario
-from cosim.recorder import TableRecorder, read_csv
-from cosim.slaves import ModelSlave, SlaveError
+from cosim.components.slaves import ModelSlave, SlaveError
+from cosim.simulation.master import main, run_scenario
+from cosim.stepping.algorithm import ComponentSetup, System, simulate
+from cosim.stepping.recorder import TableRecorder, read_csv
 from fmus.build import build_component
 from tests.fakes.gain.model import GainModel
 

@@ -9,11 +9,20 @@ import textwrap
 import numpy as np
 import pytest
 
-from cosim import algorithm
-from cosim.algorithm import ALGORITHMS, Algorithm, ComponentSetup, GaussSeidel, Jacobi, System, bare_loop, simulate
-from cosim.recorder import TableRecorder
-from cosim.scenario import ALGORITHMS as SCENARIO_KINDS
-from cosim.slaves import ModelSlave
+from cosim.components.slaves import ModelSlave
+from cosim.inputs.scenario import ALGORITHMS as SCENARIO_KINDS
+from cosim.stepping import algorithm
+from cosim.stepping.algorithm import (
+    ALGORITHMS,
+    Algorithm,
+    ComponentSetup,
+    GaussSeidel,
+    Jacobi,
+    System,
+    bare_loop,
+    simulate,
+)
+from cosim.stepping.recorder import TableRecorder
 from tests.fakes.gain.model import GainModel
 
 H = 0.001

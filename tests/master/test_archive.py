@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim import archive, slaves, ssp
-from cosim.master import main as master_main
+from cosim.components import archive, slaves
+from cosim.interop import ssp
+from cosim.simulation.master import main as master_main
 
 REPO = Path(__file__).resolve().parents[2]
 SSD = b'<?xml version="1.0"?><ssd:SystemStructureDescription xmlns:ssd="x" name="s" version="1.0"/>'

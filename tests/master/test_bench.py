@@ -8,9 +8,9 @@ import re
 
 import pytest
 
-from cosim.bench import SCENARIO, main, monolithic
-from cosim.run import run_scenario
-from cosim.scenario import our_model_class
+from cosim.inputs.scenario import our_model_class
+from cosim.simulation.run import run_scenario
+from cosim.tools.bench import SCENARIO, main, monolithic
 
 _FIG = r"(?:n/a \(.*?\)|-?\d+(?:\.\d+)?)"  # a number, or n/a with the reason
 LAST_LINE = re.compile(
@@ -41,8 +41,8 @@ def test_the_monolithic_loop_ends_where_the_master_over_the_fmus_does(tmp_path):
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_the_bare_fmu_loop_ends_where_the_master_does(tmp_path, algorithm):
     """The bare loop makes the master's calls: after 1 s (200 steps) every output it read is the master's."""
-    from cosim.algorithm import bare_loop
-    from cosim.bench import _system
+    from cosim.stepping.algorithm import bare_loop
+    from cosim.tools.bench import _system
 
     _, system = _system(SCENARIO, "PM", 1.0)
     system.algorithm = algorithm
@@ -100,7 +100,7 @@ def test_repeat_must_be_positive(capsys):
 
 
 def test_the_ratios_come_from_the_best_times_and_the_spread_from_each_round():
-    from cosim.bench import Figures
+    from cosim.tools.bench import Figures
 
     rounds = [
         {"monolithic": 1.0, "master_fmus": 1.5, "bare": 1.2, "loop": 0.1, "master_ssp": 1.5, "libcosim": 3.0},
@@ -122,7 +122,7 @@ def test_the_ratios_come_from_the_best_times_and_the_spread_from_each_round():
 
 
 def test_the_best_of_the_rounds_keeps_a_time_over_a_failure():
-    from cosim.bench import _best_of
+    from cosim.tools.bench import _best_of
 
     rounds = [
         {"bare": 2.0, "ecos": "ecos failed: a", "libcosim": 3.0},

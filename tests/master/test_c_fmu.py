@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import main, run_scenario
-from cosim.recorder import read_csv
-from cosim.slaves import FmuSlave, SlaveError
+from cosim.components.slaves import FmuSlave, SlaveError
+from cosim.simulation.master import main, run_scenario
+from cosim.stepping.recorder import read_csv
 
 pytestmark = pytest.mark.fmu
 

@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import main
-from cosim.recorder import read_csv
-from cosim.report import Progress
-from cosim.scenario import load_scenario
-from cosim.system import segments_of
+from cosim.analysis.report import Progress
+from cosim.inputs.scenario import load_scenario
+from cosim.simulation.master import main
+from cosim.simulation.system import segments_of
+from cosim.stepping.recorder import read_csv
 
 REPO = Path(__file__).resolve().parents[2]
 CLOCK = "tests.fakes.clock.model:ClockModel"
@@ -96,7 +96,7 @@ def test_progress_bar_draws_on_a_stream():
 
 
 def test_interrupted_run_keeps_its_rows(tmp_path, monkeypatch):
-    import cosim.algorithm as algorithm
+    import cosim.stepping.algorithm as algorithm
 
     calls = {"n": 0}
 

@@ -12,15 +12,16 @@ from pathlib import Path
 
 import pytest
 
-from cosim import cli
-from cosim.cli import COMMANDS, Exit
+from cosim.console import cli
+from cosim.console.cli import COMMANDS, Exit
+from cosim.old_paths import OLD_PATHS
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def test_the_console_script_is_the_dispatcher():
     scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
-    assert scripts == {"robofish": "cosim.cli:main"}
+    assert scripts == {"robofish": "cosim.console.cli:main"}
     for name, (module, _what) in COMMANDS.items():
         assert callable(importlib.import_module(module).main), name
 
@@ -35,7 +36,7 @@ def test_every_command_refuses_a_bad_option_in_one_line_naming_itself(name, caps
 
 
 def test_the_python_m_form_names_itself_and_robofish_master_is_run(capsys):
-    from cosim import master
+    from cosim.simulation import master
 
     assert master.main(["--stop", "x", "steady.json"]) == Exit.BAD_INPUT
     assert "(see python -m cosim.master --help)" in capsys.readouterr().err
@@ -64,7 +65,8 @@ def test_robofish_runs_as_a_module_with_the_tools_prog():
 
 
 def _tool_modules() -> list[Path]:
-    return [REPO / (m.replace(".", "/") + ".py") for m, _ in COMMANDS.values()]
+    # a command's documented module path may be an old flat one (cosim.old_paths): the file is at the new path
+    return [REPO / (OLD_PATHS.get(m, m).replace(".", "/") + ".py") for m, _ in COMMANDS.values()]
 
 
 def _main_returns(path: Path) -> set[int]:
@@ -85,7 +87,7 @@ def test_every_tool_exits_with_a_status_of_the_one_table():
 def test_one_parser_and_one_signal_handler_in_the_master():
     """No other ArgumentParser (subclass or instance) and no other handler than ignoring a signal."""
     offending = []
-    for path in sorted((REPO / "cosim").glob("*.py")):
+    for path in sorted((REPO / "cosim").rglob("*.py")):
         if path.name == "cli.py":
             continue
         for node in ast.walk(ast.parse(path.read_text())):

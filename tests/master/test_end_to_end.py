@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import run_scenario
-from cosim.metrics import compute_metrics
-from cosim.recorder import read_csv
+from cosim.analysis.metrics import compute_metrics
+from cosim.simulation.master import run_scenario
+from cosim.stepping.recorder import read_csv
 from fmus.plant.model import FishPlantParameters
 
 from ..metrics.test_streamed import floats_close

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import main
-from cosim.recorder import read_csv
+from cosim.simulation.master import main
+from cosim.stepping.recorder import read_csv
 
 pytestmark = pytest.mark.fmu
 

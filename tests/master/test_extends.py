@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.scenario import ScenarioError, load_scenario, validate
+from cosim.inputs.scenario import ScenarioError, load_scenario, validate
 from tests.master.test_validation import BASE
 
 REPO = Path(__file__).resolve().parents[2]
@@ -139,7 +139,7 @@ def test_bad_extends_is_one_line_naming_the_file(files, expected, tmp_path):
 
 
 def test_the_cli_checks_a_scenario_that_extends_another(tmp_path, capsys):
-    from cosim.master import main
+    from cosim.simulation.master import main
 
     write(tmp_path / "base.json", json.loads(json.dumps(BASE)) | {"recording": {"output": str(tmp_path / "o")}})
     top = write(tmp_path / "top.json", {"extends": "base.json", "components": {"g": {"start": {"k": "x"}}}})

@@ -21,16 +21,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import recorder
-from cosim.master import main
-from cosim.recorder import CsvRecorder, RecordingError, read_csv
+from cosim.simulation.master import main
+from cosim.stepping import recorder
+from cosim.stepping.recorder import CsvRecorder, RecordingError, read_csv
 from tests.fakes.plain_nan.build import build, build_ghost
 
 REPO = Path(__file__).resolve().parents[2]
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"
 H = 0.001
-BATCH = 500  # rows per block written (cosim.algorithm.simulate's default)
+BATCH = 500  # rows per block written (cosim.stepping.algorithm.simulate's default)
 
 #: A clock feeding a gain for 1000 s: long enough never to end by itself within a test.
 LONG = {
@@ -133,7 +133,7 @@ def test_a_full_disk_leaves_whole_rows_and_one_line_exit_1(tmp_path, monkeypatch
 
 
 def test_a_summary_that_cannot_be_written_is_said_so(tmp_path, monkeypatch, capsys):
-    from cosim import report
+    from cosim.analysis import report
 
     def full(path, obj):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
@@ -157,7 +157,7 @@ SHORT = dict(LONG, time={"stop": 0.2, "step": H}, metrics={"set_point": "c.u"})
 def test_a_log_that_cannot_be_created_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
     import builtins
 
-    from cosim import run
+    from cosim.simulation import run
 
     def no_log(path, *args, **kw):
         if str(path).endswith(".log"):
@@ -173,7 +173,7 @@ def test_a_log_that_cannot_be_created_is_one_line_exit_1(tmp_path, monkeypatch, 
 
 
 def test_a_figure_that_cannot_be_written_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
-    from cosim import plots
+    from cosim.analysis import plots
 
     def full(csvs, out_dir, segments, metrics=None):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out_dir / "speed.png"))
@@ -209,9 +209,9 @@ def test_a_short_write_is_cut_back_to_the_last_whole_row(tmp_path, monkeypatch):
 
 
 def test_a_signal_on_a_full_disk_says_what_could_not_be_written(tmp_path, monkeypatch, capsys):
-    import cosim.algorithm as algorithm
-    from cosim import report
-    from cosim.master import HungUp
+    import cosim.stepping.algorithm as algorithm
+    from cosim.analysis import report
+    from cosim.simulation.master import HungUp
 
     calls = {"n": 0}
 
@@ -303,7 +303,7 @@ def test_a_non_finite_output_is_blamed_on_its_component_under_gauss_seidel(
         "algorithm": {"kind": "gauss-seidel", "order": ["src", "g"]},
         "recording": {"variables": ["g.y"]},
     }
-    from cosim.master import run_scenario
+    from cosim.simulation.master import run_scenario
 
     outcome = run_scenario(write(tmp_path, data), out=tmp_path / "o", plots=False)
     res = outcome.results["default"]
@@ -326,7 +326,7 @@ def test_a_missing_binary_names_the_component(tmp_path, plain_nan_fmu):
             if not info.filename.startswith("binaries/"):
                 zo.writestr(info, zi.read(info))
     data = {"components": {"src": {"fmu": str(fmu)}}, "connections": [], "time": {"stop": 0.01, "step": H}}
-    from cosim.master import run_scenario
+    from cosim.simulation.master import run_scenario
 
     res = run_scenario(write(tmp_path, data), out=tmp_path / "o", plots=False).results["default"]
     assert res.status == "failed"
@@ -466,7 +466,7 @@ def test_sighup_ignored_under_nohup(tmp_path):
 # -- extraction folders ------------------------------------------------------------------------------------
 _EXTRACT_AND = textwrap.dedent("""
     import os, signal, sys, time
-    from cosim.slaves import FmuSlave, process_folder
+    from cosim.components.slaves import FmuSlave, process_folder
     s = FmuSlave(sys.argv[1], "src")
     print(process_folder(), flush=True)
     if sys.argv[2] == "kill":
@@ -485,7 +485,7 @@ def _extract_in_subprocess(fmu: Path, root: Path, then: str, **kw):
 
 @pytest.mark.fmu
 def test_extraction_folders_are_removed_at_exit_and_after_a_kill_by_the_next_run(tmp_path, plain_nan_fmu):
-    from cosim.slaves import remove_stale_extractions
+    from cosim.components.slaves import remove_stale_extractions
 
     root = tmp_path / "extracted"
     p = _extract_in_subprocess(plain_nan_fmu, root, "exit")

@@ -19,8 +19,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from cosim.master import main
-from cosim.scenario import MAX_STEPS, ScenarioError, validate
+from cosim.inputs.scenario import MAX_STEPS, ScenarioError, validate
+from cosim.simulation.master import main
 from tests.master.test_hostile import time_limit
 
 REPO = Path(__file__).resolve().parents[2]

@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cosim import ssp
-from cosim.master import main
+from cosim.interop import ssp
+from cosim.simulation.master import main
 from tests.master.test_fuzz import FUZZ, LIMIT, SCALE
 from tests.master.test_hostile import time_limit
 

@@ -1,7 +1,7 @@
 """Hostile scenario files and command lines: each gets its exact one-line error and exit 2, never a traceback
 or a hang (docs/reliability.md).
 
-The table runs through the real CLI entry ``cosim.master.main`` in-process; a few cases run as real
+The table runs through the real CLI entry ``cosim.simulation.master.main`` in-process; a few cases run as real
 subprocesses for the exit status and the absence of a traceback. Every case compares the complete
 standard error, line for line, so a changed message fails.
 """
@@ -24,8 +24,8 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
-from cosim.master import main, run_scenario
-from cosim.scenario import MAX_STEPS, ScenarioError, validate
+from cosim.inputs.scenario import MAX_STEPS, ScenarioError, validate
+from cosim.simulation.master import main, run_scenario
 from fmus import model_reference
 
 REPO = Path(__file__).resolve().parents[2]
@@ -891,7 +891,7 @@ def test_the_plant_refuses_a_step_of_too_many_substeps_in_any_host():
 def test_a_write_failure_during_a_run_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
     import errno
 
-    from cosim.recorder import CsvRecorder
+    from cosim.stepping.recorder import CsvRecorder
 
     def full(self, rows):
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "o" / "A.csv"))

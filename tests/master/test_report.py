@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import report
-from cosim.report import SCHEMA_VERSION, git_commit, jsonable, write_json
-from cosim.run import run_scenario
+from cosim.analysis import report
+from cosim.analysis.report import SCHEMA_VERSION, git_commit, jsonable, write_json
+from cosim.simulation.run import run_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 GAIN = "tests.fakes.gain.model:GainModel"

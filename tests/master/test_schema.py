@@ -11,7 +11,8 @@ from pathlib import Path
 import jsonschema
 import pytest
 
-from cosim.scenario import (
+from cosim.components.watchdog import MAX_STEP_TIMEOUT
+from cosim.inputs.scenario import (
     _NAME,
     ALGORITHMS,
     MAX_INIT_SWEEPS,
@@ -23,7 +24,6 @@ from cosim.scenario import (
     load_scenario,
     validate,
 )
-from cosim.watchdog import MAX_STEP_TIMEOUT
 from tests.master.test_validation import BASE, CLOCK
 
 REPO = Path(__file__).resolve().parents[2]

@@ -15,11 +15,11 @@ import pytest
 from fmpy import read_model_description
 from lxml import etree
 
-from cosim import ssp
-from cosim.master import main as master_main
-from cosim.master import run_scenario
-from cosim.recorder import read_csv
-from cosim.scenario import our_build_of, scenario_document
+from cosim.inputs.scenario import our_build_of, scenario_document
+from cosim.interop import ssp
+from cosim.simulation.master import main as master_main
+from cosim.simulation.master import run_scenario
+from cosim.stepping.recorder import read_csv
 from fmus.build import build_component, fmu_path, switch_items
 
 REPO = Path(__file__).resolve().parents[2]

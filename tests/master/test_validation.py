@@ -7,9 +7,9 @@ import json
 
 import pytest
 
-from cosim.algorithm import derive_order
-from cosim.master import main, run_scenario
-from cosim.scenario import Connection, ScenarioError, load_scenario, validate
+from cosim.inputs.scenario import Connection, ScenarioError, load_scenario, validate
+from cosim.simulation.master import main, run_scenario
+from cosim.stepping.algorithm import derive_order
 
 CLOCK = "tests.fakes.clock.model:ClockModel"
 GAIN = "tests.fakes.gain.model:GainModel"

@@ -23,12 +23,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim import master
-from cosim.master import main, run_scenario
-from cosim.recorder import read_csv
-from cosim.scenario import ScenarioError
-from cosim.system import load
-from cosim.watchdog import GRACE
+from cosim.components.watchdog import GRACE
+from cosim.inputs.scenario import ScenarioError
+from cosim.simulation import master
+from cosim.simulation.master import main, run_scenario
+from cosim.simulation.system import load
+from cosim.stepping.recorder import read_csv
 
 REPO = Path(__file__).resolve().parents[2]
 CLOCK = "tests.fakes.clock.model:ClockModel"
@@ -368,7 +368,7 @@ def test_a_segfault_kills_the_master_in_process_but_only_the_worker_in_a_worker(
     assert_rows_kept(out / "second.csv", 2001)
 
 
-#: The exit status and summary the master gives a signal it handles (cosim.master.STUCK_EXITS).
+#: The exit status and summary the master gives a signal it handles (cosim.simulation.master.STUCK_EXITS).
 HANDLED = {s: code for s, (_exc, _name, code) in master.STUCK_EXITS.items()}
 
 
@@ -469,7 +469,7 @@ def test_a_worker_ends_integer_outputs_and_errors_as_in_process(tmp_path, fmu_di
     "value, problem", [(0.5, None), (-2.0, "expected a positive number of seconds, got a number -2.0")]
 )
 def test_the_step_timeout_goes_through_an_ssp_archive(tmp_path, fmu_dir, value, problem):
-    from cosim import ssp
+    from cosim.interop import ssp
 
     spec = json.loads((REPO / "steady.json").read_text())
     spec["algorithm"]["step_timeout"] = 0.5

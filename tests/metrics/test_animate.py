@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from cosim.animate import fish_outline, load_run, main, vortex_positions
-from cosim.recorder import CsvRecorder
+from cosim.stepping.recorder import CsvRecorder
+from cosim.tools.animate import fish_outline, load_run, main, vortex_positions
 from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
 from fmus.plant.model import FishPlantParameters
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import run_scenario
-from cosim.metrics import SETTLE_PERIODS, SETTLE_TOLERANCE, compute_metrics, read_csv
-from cosim.scenario import scenario_document
+from cosim.analysis.metrics import SETTLE_PERIODS, SETTLE_TOLERANCE, compute_metrics, read_csv
+from cosim.inputs.scenario import scenario_document
+from cosim.simulation.master import run_scenario
 from fmus.plant.model import FishPlantParameters
 
 from .test_metrics import base_table, ripple, run

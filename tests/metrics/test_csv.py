@@ -1,12 +1,12 @@
-"""The result-CSV reader (cosim.recorder.scan_csv, whole or in blocks): both header styles, delimiters, truncated
-last rows, and metrics after a round trip."""
+"""The result-CSV reader (cosim.stepping.recorder.scan_csv, whole or in blocks): both header styles, delimiters,
+truncated last rows, and metrics after a round trip."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from cosim.metrics import compute_metrics, read_csv
+from cosim.analysis.metrics import compute_metrics, read_csv
 
 
 def write(path, text):
@@ -115,8 +115,8 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 @pytest.mark.parametrize("chunk_rows", [1, 2, 1000])
 def test_the_streamed_columns_read_what_read_csv_reads(tmp_path, case, chunk_rows):
-    from cosim.recorder import scan_csv
-    from cosim.streamed import Columns
+    from cosim.analysis.streamed import Columns
+    from cosim.stepping.recorder import scan_csv
 
     p = write(tmp_path / "x.csv", CASES[case])
     whole = read_csv(p)
@@ -134,7 +134,7 @@ def test_the_streamed_columns_read_what_read_csv_reads(tmp_path, case, chunk_row
 
 
 def test_a_bad_row_in_a_later_block_is_named_by_its_line(tmp_path):
-    from cosim.recorder import scan_csv
+    from cosim.stepping.recorder import scan_csv
 
     p = write(tmp_path / "bad.csv", "time [s],v [m/s]\n0,1\n1,2\n2,3\n3,x\n4,5\n")
     with pytest.raises(ValueError, match=r"bad\.csv:5: not a number"):

@@ -17,8 +17,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.image import imread
 
-from cosim import plots
-from cosim.master import run_scenario
+from cosim.analysis import plots
+from cosim.simulation.master import run_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -132,9 +132,9 @@ def test_efficiencies_and_shares_are_drawn_in_per_cent(steady_figures):
 
 
 def test_sweep_figures_have_titles_units_and_room_for_their_text(tmp_path, monkeypatch):
-    from cosim.study import read_results
-    from cosim.sweep import load_sweep
-    from cosim.sweep_plots import plot_sweep
+    from cosim.studies.study import read_results
+    from cosim.studies.sweep import load_sweep
+    from cosim.studies.sweep_plots import plot_sweep
 
     made = []
     save = Figure.savefig

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import (
+from cosim.analysis.metrics import (
     compute_metrics,
     efficiency_per_period,
     period_averaged_speed,

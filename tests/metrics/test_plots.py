@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.plots import build_figures, plot_variants
+from cosim.analysis.plots import build_figures, plot_variants
 from fmus.controller.table import ROBOT_TABLE
 
 SEGMENTS = [{"start": 0.0, "stop": 6.0, "v_ref": 0.4}, {"start": 6.0, "stop": 12.0, "v_ref": 0.5}]

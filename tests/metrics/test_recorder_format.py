@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cosim.recorder import CsvRecorder, read_csv
+from cosim.stepping.recorder import CsvRecorder, read_csv
 
 
 def _doubles(n: int, seed: int) -> np.ndarray:

@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import cosim.master
-import cosim.metrics
-import cosim.recorder
-import cosim.run
-from cosim.metrics import compute_metrics, period_averaged_speed, read_csv, resolve_columns
-from cosim.plots import collect_all
-from cosim.recorder import CsvRecorder
-from cosim.streamed import Columns, metrics_from_columns, metrics_from_csv, vbar_chunks
+import cosim.analysis.metrics
+import cosim.simulation.master
+import cosim.simulation.run
+import cosim.stepping.recorder
+from cosim.analysis.metrics import compute_metrics, period_averaged_speed, read_csv, resolve_columns
+from cosim.analysis.plots import collect_all
+from cosim.analysis.streamed import Columns, metrics_from_columns, metrics_from_csv, vbar_chunks
+from cosim.stepping.recorder import CsvRecorder
 from fmus.plant.model import FishPlantParameters
 
 from .test_plots import SEGMENTS, variant
@@ -163,11 +163,11 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         raise AssertionError("a whole table was built")
 
     with monkeypatch.context() as m:
-        m.setattr(cosim.run, "TableRecorder", forbidden)
-        m.setattr(cosim.recorder, "read_csv", forbidden)
-        m.setattr(cosim.metrics, "read_csv", forbidden)
-        m.setattr(cosim.metrics, "compute_metrics", forbidden)
-        lean = cosim.master.run_scenario(
+        m.setattr(cosim.simulation.run, "TableRecorder", forbidden)
+        m.setattr(cosim.stepping.recorder, "read_csv", forbidden)
+        m.setattr(cosim.analysis.metrics, "read_csv", forbidden)
+        m.setattr(cosim.analysis.metrics, "compute_metrics", forbidden)
+        lean = cosim.simulation.master.run_scenario(
             tmp_path / "steady.json", out=tmp_path / "lean", variants=["PM"], stop=3.0, data=data, fmu_dir=fmu_dir
         )
     assert lean.ok and lean.tables == {}
@@ -180,7 +180,7 @@ def test_run_scenario_builds_no_table_unless_asked(tmp_path, monkeypatch, fmu_di
         "gait_table.png",
         "power_budget.png",
     }  # no spindle figure: in PM the spindle does not act
-    full = cosim.master.run_scenario(
+    full = cosim.simulation.master.run_scenario(
         tmp_path / "steady.json",
         out=tmp_path / "full",
         variants=["PM"],
@@ -213,7 +213,7 @@ def test_a_full_temporary_folder_is_one_line_naming_the_csv(tmp_path, monkeypatc
         def close(self):
             self.closed = True
 
-    monkeypatch.setattr("cosim.streamed.tempfile.TemporaryFile", lambda **kw: Full())
+    monkeypatch.setattr("cosim.analysis.streamed.tempfile.TemporaryFile", lambda **kw: Full())
     with pytest.raises(
         OSError,
         match=r"^\[Errno 28\] No space left on device: writing a temporary copy of "

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from cosim.report import comparison_table
+from cosim.analysis.report import comparison_table
 
 
 def _summary(settling_time):

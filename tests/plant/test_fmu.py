@@ -10,7 +10,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from cosim.slaves import FmuSlave, SlaveError
+from cosim.components.slaves import FmuSlave, SlaveError
 from fmus.common.component import choice_value, choices_of
 from fmus.plant.fmu import FishPlant
 from fmus.plant.model import FishPlantModel, FishPlantParameters

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.slaves import FmuSlave
+from cosim.components.slaves import FmuSlave
 from fmus.plant import reactive
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 

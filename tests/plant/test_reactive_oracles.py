@@ -516,7 +516,7 @@ def test_generalized_state_matches_the_outputs():
 def test_fmu_in_ideal_water_conserves_energy_and_impulse(build_fmu):
     """The built FMU run through fmpy, head free, no drag, no trailing-edge force, no torque: body + water energy
     (its outputs) and the reference's impulse from its outputs conserved to 1e-9 over 10 s."""
-    from cosim.slaves import FmuSlave
+    from cosim.components.slaves import FmuSlave
 
     names = ["p0x", "p0y", "psi", "theta10", "theta21", "vx", "vy", "yaw_rate", "omega10", "omega21"]
     names += ["kinetic_energy", "water_kinetic_energy"]

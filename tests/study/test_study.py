@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import study
+from cosim.studies import study
 
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "results" / "study"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.sweep import main
+from cosim.studies.sweep import main
 
 from .conftest import REPO
 
@@ -114,7 +114,7 @@ def test_scheduler_gives_the_serial_numbers(cluster, write_sweep, tmp_path):
 
 @pytest.mark.slow
 def test_local_cluster_gives_the_serial_numbers(write_sweep, tmp_path):
-    from cosim.sweep import run_sweep
+    from cosim.studies.sweep import run_sweep
 
     path = write_sweep({**SWEEP, "axes": {"controller.K2": [8.0, 24.0]}})
     local = run_sweep(path, out=tmp_path / "local", workers=2, plots=False)

@@ -58,7 +58,7 @@ def test_a_changed_gait_table_reruns_the_point_and_an_unchanged_code_resumes(tmp
     assert _sweep(tmp_path)[:2] == (0, 1)  # nothing changed: it resumes
 
     # a file that does not compute (a figure module) changes nothing either
-    with open(tmp_path / "cosim" / "plots.py", "a", encoding="utf-8") as f:
+    with open(tmp_path / "cosim" / "analysis" / "plots.py", "a", encoding="utf-8") as f:
         f.write("\n# a comment\n")
     assert _sweep(tmp_path)[:2] == (0, 1)
 
@@ -74,7 +74,7 @@ def test_a_changed_gait_table_reruns_the_point_and_an_unchanged_code_resumes(tmp
     assert len(second) == 2 and set(first) < set(second)  # a new id; the old point's file is left alone
 
     # the metrics' code
-    with open(tmp_path / "cosim" / "metrics.py", "a", encoding="utf-8") as f:
+    with open(tmp_path / "cosim" / "analysis" / "metrics.py", "a", encoding="utf-8") as f:
         f.write("\n# a comment\n")
     assert _sweep(tmp_path)[:2] == (1, 0)
 

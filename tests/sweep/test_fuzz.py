@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cosim.sweep import main
+from cosim.studies.sweep import main
 from tests.master.test_fuzz import FUZZ, LIMIT, SCALE, _paths, documents
 from tests.master.test_hostile import time_limit
 

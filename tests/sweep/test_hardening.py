@@ -16,11 +16,12 @@ from pathlib import Path
 
 import pytest
 
-import cosim.sweep as sweep_module
-from cosim import rules, scenario, sweep_guards
-from cosim.folder_lock import LOCK_NAME
-from cosim.master import main as master_main
-from cosim.sweep import main, run_sweep
+import cosim.studies.sweep as sweep_module
+from cosim.inputs import rules, scenario
+from cosim.simulation.master import main as master_main
+from cosim.stepping.folder_lock import LOCK_NAME
+from cosim.studies import sweep_guards
+from cosim.studies.sweep import main, run_sweep
 
 from .conftest import REPO
 
@@ -254,7 +255,8 @@ def _holder(folder: Path) -> subprocess.Popen:
         [
             sys.executable,
             "-c",
-            "import sys, time; from cosim.folder_lock import claim; claim(sys.argv[1]); print('held', flush=True); "
+            "import sys, time; from cosim.stepping.folder_lock import claim; claim(sys.argv[1]); "
+            "print('held', flush=True); "
             "time.sleep(600)",
             str(folder),
         ],
@@ -295,7 +297,7 @@ def test_a_second_writer_to_an_output_folder_is_refused_and_a_dead_ones_lock_is_
 
 
 def test_a_run_in_the_same_process_into_the_same_folder_is_refused_too(tmp_path):
-    from cosim.folder_lock import FolderBusy, claim
+    from cosim.stepping.folder_lock import FolderBusy, claim
 
     lock = claim(tmp_path)
     try:

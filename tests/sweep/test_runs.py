@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.master import run_scenario
-from cosim.sweep import main, run_sweep
+from cosim.simulation.master import run_scenario
+from cosim.studies.sweep import main, run_sweep
 
 from .conftest import REPO
 

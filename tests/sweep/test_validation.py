@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from cosim.scenario import ScenarioError
-from cosim.sweep import check, load_sweep, main
+from cosim.inputs.scenario import ScenarioError
+from cosim.studies.sweep import check, load_sweep, main
 
 from .conftest import REPO
 
@@ -114,7 +114,7 @@ def test_check_counts_points(write_sweep, capsys):
 
 
 def test_grid_values_and_ids_are_stable(write_sweep):
-    from cosim.sweep import expand
+    from cosim.studies.sweep import expand
 
     spec = load_sweep(write_sweep({**GOOD, "axes": {"controller.K2": {"start": 0.1, "stop": 0.3, "num": 3}}}))
     bases, _ = check(spec)
@@ -172,7 +172,7 @@ def test_a_key_given_twice_is_rejected(tmp_path, capsys):
 
 
 def test_whole_numbers_of_a_real_are_floats(write_sweep):
-    from cosim.sweep import expand
+    from cosim.studies.sweep import expand
 
     ints = load_sweep(write_sweep({**GOOD, "axes": {"controller.K2": [8, 16]}}))
     bases, _ = check(ints)
@@ -184,8 +184,8 @@ def test_whole_numbers_of_a_real_are_floats(write_sweep):
 
 def test_a_base_that_extends_another_is_merged(write_sweep):
     # karman.json extends steady.json: a point holds the whole merged scenario, so its id covers steady.json too
-    from cosim.scenario import scenario_document
-    from cosim.sweep import expand
+    from cosim.inputs.scenario import scenario_document
+    from cosim.studies.sweep import expand
 
     spec = load_sweep(write_sweep({**GOOD, "scenario": str(REPO / "karman.json"), "variants": ["VMM"]}))
     bases, variants = check(spec)

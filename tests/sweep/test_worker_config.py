@@ -3,7 +3,7 @@
 import dask
 import distributed  # noqa: F401 - its defaults join dask's configuration on import (the test may run first)
 
-from cosim.sweep import _QUIET_WORKERS, _local_worker_config
+from cosim.studies.sweep import _QUIET_WORKERS, _local_worker_config
 
 
 def test_the_diagnostics_run_less_often_inside_and_return_outside():

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import run_scenario
-from cosim.recorder import read_csv
-from cosim.scenario import scenario_document
+from cosim.inputs.scenario import scenario_document
+from cosim.simulation.master import run_scenario
+from cosim.stepping.recorder import read_csv
 from fmus import model_reference
 
 REPO = Path(__file__).resolve().parents[2]
