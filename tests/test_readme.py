@@ -117,7 +117,13 @@ def _what_is_where() -> str:
 
 def test_what_is_where_names_every_module_of_the_master_and_every_folder():
     table = _what_is_where()
-    modules = sorted(p.name for p in (REPO / "cosim").glob("*.py") if p.name not in ("__init__.py", "__main__.py"))
+    rows = table.splitlines()
+    cosim = REPO / "cosim"
+    for package in sorted(p for p in cosim.iterdir() if (p / "__init__.py").is_file()):  # each in its own row
+        row = next((r for r in rows if r.startswith(f"| `cosim/{package.name}/`")), "")
+        modules = sorted(p.name for p in package.glob("*.py") if p.name != "__init__.py")
+        assert row and [m for m in modules if f"`{m}`" not in row] == [], package.name
+    modules = sorted(p.name for p in cosim.glob("*.py") if p.name not in ("__init__.py", "__main__.py"))
     assert [m for m in modules if f"`{m}`" not in table] == []
     folders = sorted(
         p.name
