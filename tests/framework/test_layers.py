@@ -19,8 +19,9 @@ LAYERS = ("components", "inputs", "stepping", "analysis", "console", "interop", 
 ROOT_MODULES = ("__init__.py", "__main__.py", "old_paths.py")
 
 
-def _imports(path: Path, root: Path) -> list[tuple[int, str]]:
-    """(line, absolute name) of every module or name that ``path`` imports from ``cosim``."""
+def _imports(path: Path, root: Path, modules: bool = False) -> list[tuple[int, str]]:
+    """(line, absolute name) of every name that ``path`` imports from ``cosim``; with ``modules``, of the module
+    each ``import`` or ``from ... import`` statement names instead."""
     parts = list(path.relative_to(root.parent).with_suffix("").parts)
     package = parts if path.name == "__init__.py" else parts[:-1]
     found = []
@@ -30,7 +31,7 @@ def _imports(path: Path, root: Path) -> list[tuple[int, str]]:
         elif isinstance(node, ast.ImportFrom):
             base = ".".join(package[: len(package) - node.level + 1]) if node.level else ""
             module = ".".join(filter(None, (base, node.module)))
-            found += [(node.lineno, f"{module}.{alias.name}") for alias in node.names]
+            found += [(node.lineno, module if modules else f"{module}.{alias.name}") for alias in node.names]
     return [(line, name) for line, name in found if name == "cosim" or name.startswith("cosim.")]
 
 
@@ -113,6 +114,19 @@ def test_inside_the_master_nothing_imports_an_old_path():
         if any(name == o or name.startswith(o + ".") for o in OLD_PATHS)
     ]
     assert old == []
+
+
+def test_every_import_inside_the_master_names_a_module_of_the_tree():
+    """A flat-layout import left in a moved module (``from .scenario import`` in cosim/tools/) fails here."""
+    missing = [
+        f"{path.relative_to(COSIM.parent)}:{line} {name}"
+        for path in sorted(COSIM.rglob("*.py"))
+        for line, name in _imports(path, COSIM, modules=True)
+        if name not in OLD_PATHS
+        and not (COSIM.parent / (name.replace(".", "/") + ".py")).is_file()
+        and not (COSIM.parent / name.replace(".", "/") / "__init__.py").is_file()
+    ]
+    assert missing == []
 
 
 def test_an_upward_import_and_the_circle_it_closes_are_found(tmp_path):
