@@ -1179,7 +1179,7 @@ def write_outputs(out: Path) -> dict:
 
 
 def other_models() -> dict[str, dict]:
-    """The committed tables of the models other than the paper's (cosim.study_prose.MODELS) that exist."""
+    """The committed tables of the models other than the paper's (cosim.studies.study_prose.MODELS) that exist."""
     from .study_prose import load_models
 
     return {k: v for k, v in load_models().items() if k != "paper"}
@@ -1512,7 +1512,7 @@ TABLE_MAKERS = (
 
 def render_markdown(tables: dict, others: dict[str, dict] | None = None) -> str:
     """The tables docs/results.md quotes, each under a ``<!-- table: NAME -->`` marker, and its sentences about
-    the data, each block under a ``<!-- text: NAME -->`` marker (:mod:`cosim.study_prose`). ``others``: the
+    the data, each block under a ``<!-- text: NAME -->`` marker (:mod:`cosim.studies.study_prose`). ``others``: the
     tables of further models by name (e.g. the reactive plant's), for the side-by-side table and verdicts."""
     from .study_prose import prose
 

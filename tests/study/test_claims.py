@@ -1,11 +1,11 @@
-"""cosim.claims: each generator's sentence states what hand-made tables hold, and its claim fails once they
+"""cosim.studies.claims: each generator's sentence states what hand-made tables hold, and its claim fails once they
 change so that the sentence no longer follows."""
 
 from __future__ import annotations
 
 import copy
 
-from cosim import claims as C
+from cosim.studies import claims as C
 
 #: A curve with a peak at x = 3 that rises, then falls; and one number pair.
 TABLES = {

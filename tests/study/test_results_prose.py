@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import claims, study, study_prose
+from cosim.studies import claims, study, study_prose
 
 REPO = Path(__file__).resolve().parents[2]
 DOCS = [REPO / "docs" / "results.md", REPO / "docs" / "metrics.md"]

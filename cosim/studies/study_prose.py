@@ -1,11 +1,11 @@
 """The sentences of docs/results.md (and docs/metrics.md's energy residual) that state something about the data.
 
-Each block is made by :mod:`cosim.claims` generators from the models' tables, so that every maximum, trend, sign
+Each block is made by :mod:`cosim.studies.claims` generators from the models' tables, so that every maximum, trend, sign
 and comparison it names carries its claim, which ``tests/study`` checks against the committed tables. The text
 around the numbers is data (:data:`TEXT`). The tables are given per model (:data:`MODELS`): ``"paper"`` (the
 paper's model, results/study/tables.json) and, where its tables exist, ``"reactive"`` (the reactive plant,
 results/study_reactive/tables.json, the same shape); every claim's place starts with the model's key, so
-:func:`cosim.claims.check` re-reads them from the same dict of models.
+:func:`cosim.studies.claims.check` re-reads them from the same dict of models.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ PAPER_NUMBERS = (
     ("joint-1 lag [deg]", "steady 0.4", 30.0, ("shipped", "steady 0.4", "PM", "phase_lag_joint1_deg"), 1, "lag"),
     ("joint-1 lag [deg]", "karman 0.4", 38.0, ("shipped", "karman 0.4", "PM", "phase_lag_joint1_deg"), 1, "lag"),
 )
-#: Within this factor of the paper's value (and of its sign) a model's number agrees (:func:`cosim.claims.agrees`).
+#: Within this factor of the paper's value (and of its sign) a model's number agrees (:func:`cosim.studies.claims.agrees`).
 AGREE_FACTOR = 1.5
 #: A curve whose values span at most this many efficiency points is called flat, not given a trend.
 FLAT_POINTS = 0.02
@@ -600,5 +600,5 @@ def prose(tables: dict, others: dict[str, dict] | None = None) -> dict[str, Phra
 
 
 def all_claims(tables: dict, others: dict[str, dict] | None = None) -> list[C.Claim]:
-    """The claims of every generated block, for :func:`cosim.claims.check` against ``{"paper": tables, ...}``."""
+    """The claims of every generated block, for :func:`cosim.studies.claims.check` against ``{"paper": tables, ...}``."""
     return [c for p in prose(tables, others).values() for c in p.claims]
