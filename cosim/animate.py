@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .cli import Parser, command
+from .cli import Parser, add_output_options, command, output_path
 from .rules import read_json
 from .scenario import ScenarioError, one_line, scenario_document
 
@@ -288,13 +288,11 @@ def animate(
 def _parser() -> argparse.ArgumentParser:
     p = Parser(prog="python -m cosim.animate", description="Animate a recorded run as a GIF.")
     p.add_argument("csv", type=Path, help="result CSV of one variant, e.g. results/karman/VMM.csv")
-    p.add_argument(
-        "-o", "--out", type=Path, default=None, help="GIF file (default: beside the CSV, <name>_animation.gif)"
-    )
-    p.add_argument(
-        "--update-committed",
-        action="store_true",
-        help=f"write the committed GIF {COMMITTED_GIF.relative_to(COMMITTED_GIF.parents[2])} instead (overwrites it)",
+    add_output_options(
+        p,
+        "GIF file (default: beside the CSV, <name>_animation.gif)",
+        f"write the committed GIF {COMMITTED_GIF.relative_to(COMMITTED_GIF.parents[2])} instead (overwrites it)",
+        short=True,
     )
     p.add_argument("--fps", type=float, default=15.0, help="frames per second of the GIF (default 15)")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per GIF second (default 1)")
@@ -314,13 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         run = load_run(args.csv, args.scenario)
-        if args.update_committed and args.out is not None:
-            raise AnimationError("--update-committed writes the committed GIF: no -o")
-        if args.update_committed:
-            out = COMMITTED_GIF
-            print(f"--update-committed: {out} (tracked) is overwritten", file=sys.stderr)
-        else:
-            out = args.out if args.out is not None else args.csv.with_name(f"{args.csv.stem}_animation.gif")
+        default = args.csv.with_name(f"{args.csv.stem}_animation.gif")
+        out = output_path(args, COMMITTED_GIF, default, what="the committed GIF")
         path = animate(run, out, args.fps, args.speedup, args.start, args.stop, args.background, args.window)
     except AnimationError as exc:
         print(f"error: {one_line(str(exc))} (see python -m cosim.animate --help)", file=sys.stderr)

@@ -8,6 +8,8 @@ and its importable ``main(argv=None) -> int``; this module is what they share:
 - :func:`stop_on_signals`: SIGTERM, SIGINT and SIGHUP raised as exceptions between macro steps, never inside an
   FMU (through :data:`cosim.algorithm.STOP`), so a stopped run keeps its rows;
 - :class:`Exit`: the exit statuses, the same for every tool;
+- :func:`add_output_options` and :func:`output_path`: ``--out`` or ``--update-committed`` (the tracked results a
+  tool ships), the same options and refusals in every tool that writes committed results;
 - :func:`main`: the ``robofish`` console script (``[project.scripts]`` in pyproject.toml), which runs the
   tool named by :data:`COMMANDS` with the rest of the command line.
 
@@ -24,6 +26,7 @@ import importlib
 import signal
 import sys
 import threading
+from pathlib import Path
 from typing import Any, Callable, Iterator
 
 
@@ -101,6 +104,54 @@ def command(main: Callable[..., int]) -> Callable[..., int]:
             return Exit.BAD_INPUT
 
     return wrapper
+
+
+# -- where a tool writes: --out or --update-committed ---------------------------------------------------------
+def add_output_options(
+    parser: argparse.ArgumentParser, out_help: str, committed_help: str, short: bool = False
+) -> None:
+    """Add ``--out`` (also ``-o`` if ``short``) and ``--update-committed`` (write the tracked results instead)."""
+    parser.add_argument(*(["-o"] if short else []), "--out", type=Path, default=None, help=out_help)
+    parser.add_argument("--update-committed", action="store_true", help=committed_help)
+
+
+def output_path(
+    args: argparse.Namespace,
+    committed: Path,
+    default: Path | None,
+    conflicts: dict[str, bool] | None = None,
+    what: str = "",
+) -> Path | None:
+    """Where a tool writes: ``committed`` with ``--update-committed`` (said on stderr: tracked files are
+    overwritten), else ``--out``, else ``default``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With ``out`` (Path or None) and ``update_committed`` (bool), from :func:`add_output_options`.
+    committed : Path
+        The tracked results the tool ships (file or folder).
+    default : Path or None
+        Without either option.
+    conflicts : dict of str to bool, optional
+        Other options that ``--update-committed`` refuses, by name, and whether they were given (``--out``
+        is always refused with it).
+    what : str
+        What ``--update-committed`` writes, for the refusal (``"the committed GIF"``).
+
+    Raises
+    ------
+    UsageError
+        ``--update-committed`` together with ``--out`` or a given option of ``conflicts``.
+    """
+    if args.update_committed:
+        given = [name for name, on in {"--out": args.out is not None, **(conflicts or {})}.items() if on]
+        if given:
+            refused = ", ".join(f"no {name}" for name in {"--out": True, **(conflicts or {})})
+            raise UsageError(f"--update-committed writes {what or committed}: {refused}")
+        print(f"--update-committed: {committed} (tracked) is overwritten", file=sys.stderr)
+        return committed
+    return args.out if args.out is not None else default
 
 
 # -- signals ---------------------------------------------------------------------------------------------

@@ -43,7 +43,7 @@ import numpy as np
 
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
-from .cli import Parser, command
+from .cli import Parser, add_output_options, command, output_path
 
 TWO_PI = 2.0 * math.pi
 #: Eq. 2's amplitudes (Section 4) and the phase with which the tail lags (docs/deviations.md).
@@ -481,11 +481,10 @@ def _argument_problem(args: argparse.Namespace) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     """Command line: map, refine, measure the realised gaits, write the CSVs and the PNG."""
     ap = Parser(prog="python -m cosim.gait_map", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=None, help=f"output folder (default {DEFAULT_OUT})")
-    ap.add_argument(
-        "--update-committed",
-        action="store_true",
-        help="write into the committed results/gait_map/ (gait_map.csv, best.csv, realised.csv, gait_map.png), "
+    add_output_options(
+        ap,
+        f"output folder (default {DEFAULT_OUT})",
+        "write into the committed results/gait_map/ (gait_map.csv, best.csv, realised.csv, gait_map.png), "
         "overwriting it",
     )
     ap.add_argument(
@@ -500,14 +499,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="Runge-Kutta steps per period")
     ap.add_argument("--frequency", type=float, default=DEFAULT_FREQUENCY, help="tail-beat frequency [Hz]")
     args = ap.parse_args(argv)
-    if args.update_committed and args.out is not None:
-        print("error: --update-committed writes the committed results/gait_map: no --out", file=sys.stderr)
-        return 2
-    if args.update_committed:
-        args.out = COMMITTED_OUT
-        print(f"--update-committed: the files in {args.out} (tracked) are overwritten", file=sys.stderr)
-    elif args.out is None:
-        args.out = DEFAULT_OUT
+    args.out = output_path(args, COMMITTED_OUT, DEFAULT_OUT, what="the committed results/gait_map")
     problem = _argument_problem(args)
     if problem:
         print(f"error: {problem}", file=sys.stderr)

@@ -36,7 +36,7 @@ from fmus.controller.table import ROBOT_REACTIVE_TABLE, ROBOT_TABLE, LookupTable
 from fmus.plant.model import FishPlantModel
 
 from .algorithm import ComponentSetup, System, simulate
-from .cli import Parser, command
+from .cli import Parser, add_output_options, command, output_path
 from .recorder import TableRecorder
 from .slaves import ModelSlave
 
@@ -265,11 +265,10 @@ def _plant_settings(items: list[str]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
     parser = Parser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=None, help=f"table file to write (default {DEFAULT_OUT})")
-    parser.add_argument(
-        "--update-committed",
-        action="store_true",
-        help="replace the shipped gait table of the plant measured instead: fmus/controller/data/robot_table.csv, or "
+    add_output_options(
+        parser,
+        f"table file to write (default {DEFAULT_OUT})",
+        "replace the shipped gait table of the plant measured instead: fmus/controller/data/robot_table.csv, or "
         "robot_reactive_table.csv with --plant hydrodynamics=reactive head_motion=free",
     )
     parser.add_argument(
@@ -299,28 +298,20 @@ def main(argv: list[str] | None = None) -> int:
         help="Eq. 2 shape [rad] instead of the controller's defaults (written to the file as its gait shape)",
     )
     args = parser.parse_args(argv)
-    if args.update_committed and (args.out is not None or args.shape):
-        print("error: --update-committed re-measures the shipped table: no --out or --shape", file=sys.stderr)
-        return 2
     try:
         plant = _plant_settings(args.plant)
     except ValueError as exc:
         print(f"error: --plant: {exc}", file=sys.stderr)
         return 2
-    if args.update_committed:
-        # the shipped table of the plant configuration measured: each is read by the scenarios of its plant
-        shipped = {name: path for path, name in SHIPPED_TABLES}.get(tuple(sorted(plant.items())))
-        if shipped is None:
-            print(
-                "error: --update-committed: no shipped table is measured on --plant "
-                f"{' '.join(args.plant)}; give --out",
-                file=sys.stderr,
-            )
-            return 2
-        args.out = shipped
-        print(f"--update-committed: {args.out} (tracked, the controller's table) is overwritten", file=sys.stderr)
-    elif args.out is None:
-        args.out = DEFAULT_OUT
+    # the shipped table of the plant configuration measured: each is read by the scenarios of its plant
+    shipped = {name: path for path, name in SHIPPED_TABLES}.get(tuple(sorted(plant.items())))
+    if args.update_committed and shipped is None:
+        print(
+            f"error: --update-committed: no shipped table is measured on --plant {' '.join(args.plant)}; give --out",
+            file=sys.stderr,
+        )
+        return 2
+    args.out = output_path(args, shipped, DEFAULT_OUT, {"--shape": bool(args.shape)}, "the shipped table")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     fr, am = sorted(args.frequencies), sorted(args.amplitudes)

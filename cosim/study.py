@@ -32,7 +32,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from .cli import Parser, Terminated, command, exit_status, stop_on_signals
+from .cli import Parser, Terminated, add_output_options, command, exit_status, output_path, stop_on_signals
 from .rules import parse_json, read_json
 
 REPO = Path(__file__).resolve().parents[1]
@@ -1525,16 +1525,10 @@ def _blocks(markdown: str) -> dict[str, list[str]]:
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status (0 done, 2 bad input, 130 interrupted, 143 terminated)."""
     ap = Parser(prog="python -m cosim.study", description=STUDY_HELP)
-    ap.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="output folder (default results/study_run, with --reduced results/study_reduced)",
-    )
-    ap.add_argument(
-        "--update-committed",
-        action="store_true",
-        help="write into the committed results/study/ (its points, results.csv files, figures, tables.json, "
+    add_output_options(
+        ap,
+        "output folder (default results/study_run, with --reduced results/study_reduced)",
+        "write into the committed results/study/ (its points, results.csv files, figures, tables.json, "
         "tables.md), overwriting them",
     )
     ap.add_argument("--reduced", action="store_true", help="one value of every axis: a few points, about a minute")
@@ -1556,17 +1550,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {a.workers}", file=sys.stderr)
         return 2
-    if a.update_committed and (a.out is not None or a.reduced):
-        print(
-            "error: --update-committed writes the full study into results/study: no --out, no --reduced",
-            file=sys.stderr,
-        )
-        return 2
-    if a.update_committed:
-        a.out = COMMITTED
-        print(f"study: --update-committed: writing into {COMMITTED} (committed files are overwritten)", file=sys.stderr)
-    elif a.out is None:
-        a.out = COMMITTED if a.analyse else DEFAULT_OUT[a.reduced]
+    default = COMMITTED if a.analyse else DEFAULT_OUT[a.reduced]
+    a.out = output_path(a, COMMITTED, default, {"--reduced": a.reduced}, "the full study into results/study")
     with stop_on_signals(hang_up=False, watchdog=False):
         try:
             if a.analyse:
