@@ -268,6 +268,56 @@ class SlaveTerminated(SlaveError):
         self.messages = list(messages or [])
 
 
+def load_fmu(slave_class: Any, path: Path, md: Any, instance_name: str, fatal: str) -> tuple[str, str, Any]:
+    """Instantiate the shared library of an FMU (fmpy's ``FMU2Slave`` or ``FMU3Slave``), unzipped once per process.
+
+    Parameters
+    ----------
+    slave_class : type
+        fmpy's slave class of the FMU's FMI version.
+    path : Path
+        The FMU.
+    md : fmpy ModelDescription
+        Its model description.
+    instance_name : str
+        The component's name.
+    fatal : str
+        The FMI version's fatal status (``"fmi2Fatal"``), for the refusal of an FMU that returned it before.
+
+    Returns
+    -------
+    tuple
+        ``(digest, unzip folder, fmpy slave)``.
+
+    Raises
+    ------
+    SlaveError
+        The FMU returned ``fatal`` earlier in this process (FMI allows no further call to it), or its binary
+        does not load.
+    """
+    digest = fmu_digest(path)
+    if digest in _FATAL:
+        raise SlaveError(
+            instance_name,
+            0.0,
+            f"{path} is not loaded again: it returned {fatal} earlier in this process ({_FATAL[digest]}), "
+            "after which FMI allows no further call to it; run it in a new process",
+        )
+    unzip = _extract_once(path)
+    try:
+        fmu = slave_class(
+            guid=md.guid,
+            unzipDirectory=unzip,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+    except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception for a missing binary
+        # the extraction folder means nothing to the user: name the file inside the FMU instead
+        why = str(exc).replace(str(unzip).rstrip("/") + "/", "")
+        raise SlaveError(instance_name, 0.0, f"cannot load {path}: {why}") from None
+    return digest, unzip, fmu
+
+
 class _StartUp:
     """The whole set-up sequence in one call, for driving a single component (tests, tools)."""
 
@@ -316,27 +366,7 @@ class FmuSlave(_StartUp):
         self.errors_logged = 0  # messages logged with status error or fatal
         self._fmu = None
         self._instantiated = False
-        self._digest = fmu_digest(self.path)
-        if self._digest in _FATAL:
-            raise SlaveError(
-                instance_name,
-                0.0,
-                f"{self.path} is not loaded again: it returned fmi2Fatal earlier in "
-                f"this process ({_FATAL[self._digest]}), after which FMI allows no "
-                "further call to it; run it in a new process",
-            )
-        self._dir = _extract_once(self.path)
-        try:
-            self._fmu = fmi2.FMU2Slave(
-                guid=self.md.guid,
-                unzipDirectory=self._dir,
-                modelIdentifier=self.md.coSimulation.modelIdentifier,
-                instanceName=instance_name,
-            )
-        except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception for a missing binary
-            # the extraction folder means nothing to the user: name the file inside the FMU instead
-            why = str(exc).replace(str(self._dir).rstrip("/") + "/", "")
-            raise SlaveError(instance_name, 0.0, f"cannot load {self.path}: {why}") from None
+        self._digest, self._dir, self._fmu = load_fmu(fmi2.FMU2Slave, self.path, self.md, instance_name, "fmi2Fatal")
         self._time = 0.0
         self._error_time: float | None = None  # the time of the call during which the FMU last logged an error
         self._comp = None

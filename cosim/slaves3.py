@@ -30,9 +30,8 @@ from .slaves import (
     SlaveError,
     SlaveTerminated,
     _double,
-    _extract_once,
-    fmu_digest,
     item_value,
+    load_fmu,
 )
 
 #: The FMI 2.0 type name the master uses for each FMI 3.0 scalar type it can drive.
@@ -107,25 +106,7 @@ class Fmu3Slave:
         self._instantiated = False
         self._time = 0.0
         self._stop: float | None = None
-        self._digest = fmu_digest(self.path)
-        if self._digest in _FATAL:
-            raise SlaveError(
-                instance_name,
-                0.0,
-                f"{self.path} is not loaded again: it returned fmi3Fatal earlier in this process "
-                f"({_FATAL[self._digest]}), after which FMI allows no further call to it; run it in a new process",
-            )
-        self._dir = _extract_once(self.path)
-        try:
-            self._fmu = fmi3.FMU3Slave(
-                guid=self.md.guid,
-                unzipDirectory=self._dir,
-                modelIdentifier=self.md.coSimulation.modelIdentifier,
-                instanceName=instance_name,
-            )
-        except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception for a missing binary
-            why = str(exc).replace(str(self._dir).rstrip("/") + "/", "")
-            raise SlaveError(instance_name, 0.0, f"cannot load {self.path}: {why}") from None
+        self._digest, self._dir, self._fmu = load_fmu(fmi3.FMU3Slave, self.path, self.md, instance_name, "fmi3Fatal")
 
     def vr(self, name: str) -> int:
         """Value reference of variable ``name``."""
