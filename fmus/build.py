@@ -32,6 +32,7 @@ import sys
 import tempfile
 import zipfile
 from pathlib import Path
+from typing import Callable
 from xml.etree import ElementTree as ET
 
 import pythonfmu
@@ -343,8 +344,6 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
     Path
         The validated FMU.
     """
-    from fmpy.validation import validate_fmu  # imported here: the pure models never need fmpy
-
     component_dir = Path(component_dir).resolve()
     component = component_dir.name
     package = package or f"robofish_{component}"
@@ -380,18 +379,30 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
         finally:
             sys.path.remove(str(stage))
         partial = out_dir / f".{class_name}.fmu.{os.getpid()}.partial"  # concurrent builds (workers) never share it
-        with zipfile.ZipFile(built) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
-            for item in src.infolist():
-                data = src.read(item.filename)
-                if item.filename == "modelDescription.xml":
-                    data = _postprocess_model_description(data, model_cls)
-                dst.writestr(item, data)
+        _copy_with_description(built, partial, lambda data: _postprocess_model_description(data, model_cls))
         _forget_modules((package, class_name))
+    return _publish(partial, target, f"{class_name}.fmu")
+
+
+def _copy_with_description(built: Path, partial: Path, postprocess: Callable[[bytes], bytes]) -> None:
+    """Copy the FMU ``built`` to ``partial``, its modelDescription.xml passed through ``postprocess``."""
+    with zipfile.ZipFile(built) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = postprocess(data)
+            dst.writestr(item, data)
+
+
+def _publish(partial: Path, target: Path, label: str) -> Path:
+    """Validate the FMU ``partial`` and move it to ``target`` (atomic: a reader never sees a half-written FMU)."""
+    from fmpy.validation import validate_fmu  # imported here: the pure models never need fmpy
+
     problems = validate_fmu(str(partial))
     if problems:
         partial.unlink()
-        raise BuildError(f"{class_name}.fmu does not validate: " + "; ".join(p.strip() for p in problems))
-    partial.replace(target)  # atomic: a reader never sees a half-written FMU
+        raise BuildError(f"{label} does not validate: " + "; ".join(p.strip() for p in problems))
+    partial.replace(target)
     return target
 
 
@@ -399,14 +410,26 @@ def ensure_built(
     components: list[str] | None = None, out_dir: Path | None = None, force: bool = False
 ) -> dict[str, Path]:
     """Build our components that are missing or stale; return their FMU paths by component name."""
-    out_dir = Path(out_dir or default_out_dir())
+    return build_when_stale(components, Path(out_dir or default_out_dir()), force, fmu_path, is_stale, build_component)
+
+
+def build_when_stale(
+    components: list[str] | None,
+    out_dir: Path,
+    force: bool,
+    path_of: Callable[[str, Path], Path],
+    stale: Callable[[Path, Path], bool],
+    build: Callable[[Path, str, Path], Path],
+) -> dict[str, Path]:
+    """Build the named components (default all) with ``build(folder, class name, out_dir)`` where
+    ``stale(folder, fmu)`` or ``force``; return the FMU paths ``path_of(component, out_dir)`` by component."""
     paths = {}
     for component in components or list(COMPONENTS):
         if component not in COMPONENTS:
             raise BuildError(f"unknown component {component!r}; expected one of {', '.join(COMPONENTS)}")
-        path = fmu_path(component, out_dir)
-        if force or is_stale(PACKAGE_DIR / component, path):
-            build_component(PACKAGE_DIR / component, COMPONENTS[component], out_dir)
+        path = path_of(component, out_dir)
+        if force or stale(PACKAGE_DIR / component, path):
+            build(PACKAGE_DIR / component, COMPONENTS[component], out_dir)
         paths[component] = path
     return paths
 

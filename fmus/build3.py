@@ -34,12 +34,14 @@ from .build import (
     _IGNORE,
     BUILD_INFO,
     COMMON_DIR,
-    PACKAGE_DIR,
     BuildError,
+    _copy_with_description,
     _forget_modules,
+    _publish,
     _source_files,
     _staged_dirs,
     _unit_and_start,
+    build_when_stale,
     default_out_dir,
 )
 from .common.component import bounds_of
@@ -157,7 +159,6 @@ def build_component3(
     wrapper ``fmus/<component>/fmu.py`` names.
     """
     import pythonfmu3
-    from fmpy.validation import validate_fmu
 
     component_dir = Path(component_dir).resolve()
     component = component_dir.name
@@ -196,19 +197,9 @@ def build_component3(
         finally:
             sys.path.remove(str(stage))
         partial = out_dir / f".{class_name}.fmu.{os.getpid()}.partial"
-        with zipfile.ZipFile(built) as src, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as dst:
-            for item in src.infolist():
-                data = src.read(item.filename)
-                if item.filename == "modelDescription.xml":
-                    data = _postprocess(data, model_cls)
-                dst.writestr(item, data)
+        _copy_with_description(built, partial, lambda data: _postprocess(data, model_cls))
         _forget_modules((package, entry))
-    problems = validate_fmu(str(partial))
-    if problems:
-        partial.unlink()
-        raise BuildError(f"{class_name}.fmu (FMI 3.0) does not validate: " + "; ".join(p.strip() for p in problems))
-    partial.replace(target)
-    return target
+    return _publish(partial, target, f"{class_name}.fmu (FMI 3.0)")
 
 
 def ensure_built3(
@@ -216,12 +207,9 @@ def ensure_built3(
 ) -> dict[str, Path]:
     """Build our FMI 3.0 FMUs that are missing or stale; return their paths by component name."""
     out_dir = Path(out_dir or default_out_dir3())
-    paths = {}
-    for component in components or list(COMPONENTS):
-        if component not in COMPONENTS:
-            raise BuildError(f"unknown component {component!r}; expected one of {', '.join(COMPONENTS)}")
-        path = fmu_path3(component, out_dir)
-        if force or not path.is_file() or _recorded_digest(path) != source_digest3(PACKAGE_DIR / component):
-            build_component3(PACKAGE_DIR / component, COMPONENTS[component], out_dir)
-        paths[component] = path
-    return paths
+    return build_when_stale(components, out_dir, force, fmu_path3, _stale3, build_component3)
+
+
+def _stale3(component_dir: Path, fmu: Path) -> bool:
+    """True if the FMI 3.0 ``fmu`` is missing or was built from other sources than ``component_dir`` holds now."""
+    return not fmu.is_file() or _recorded_digest(fmu) != source_digest3(component_dir)
