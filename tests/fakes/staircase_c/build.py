@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
-from ..c_fmu import compile_fmu_binary
+from ..c_fmu import compile_fmu_binary, pack_fmu, real_model_description
 
 HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "Staircase"
@@ -21,31 +20,14 @@ VARIABLES = (
 
 
 def model_description() -> str:
-    rows = []
-    for vr, (name, causality, variability, unit, start, description) in enumerate(VARIABLES):
-        initial = ' initial="exact"' if causality == "output" else ""
-        rows.append(
-            f'    <ScalarVariable name="{name}" valueReference="{vr}" causality="{causality}" '
-            f'variability="{variability}"{initial} description="{description}">'
-            f'<Real unit="{unit}" start="{start!r}"/></ScalarVariable>'
-        )
-    return "\n".join(
-        [
-            '<?xml version="1.0" encoding="UTF-8"?>',
-            f'<fmiModelDescription fmiVersion="2.0" modelName="{MODEL_IDENTIFIER}" guid="{GUID}" '
-            'description="A staircase that ends the simulation itself at a given level (test fake)." '
-            'generationTool="robofish-cosim tests/fakes/staircase_c" variableNamingConvention="structured">',
-            f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"/>',
-            '  <UnitDefinitions><Unit name="s"><BaseUnit s="1"/></Unit><Unit name="1"/></UnitDefinitions>',
-            '  <LogCategories><Category name="logAll"/></LogCategories>',
-            "  <ModelVariables>",
-            *rows,
-            "  </ModelVariables>",
-            '  <ModelStructure><Outputs><Unknown index="1" dependencies=""/><Unknown index="2" dependencies=""/>'
-            "</Outputs></ModelStructure>",
-            "</fmiModelDescription>",
-            "",
-        ]
+    return real_model_description(
+        MODEL_IDENTIFIER,
+        GUID,
+        "A staircase that ends the simulation itself at a given level (test fake).",
+        "tests/fakes/staircase_c",
+        '<Unit name="s"><BaseUnit s="1"/></Unit><Unit name="1"/>',
+        VARIABLES,
+        '<Unknown index="1" dependencies=""/><Unknown index="2" dependencies=""/>',
     )
 
 
@@ -55,8 +37,4 @@ def build(out_dir: Path) -> Path:
     binary = out_dir / "staircase_c" / f"{MODEL_IDENTIFIER}.so"
     compile_fmu_binary(HERE / "staircase.c", binary, "tests/fakes/staircase_c")
     fmu = out_dir / f"{MODEL_IDENTIFIER}.fmu"
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", model_description())
-        z.write(binary, f"binaries/linux64/{MODEL_IDENTIFIER}.so")
-        z.write(HERE / "staircase.c", "sources/staircase.c")
-    return fmu
+    return pack_fmu(fmu, MODEL_IDENTIFIER, model_description(), binary, {"staircase.c": HERE / "staircase.c"})

@@ -11,32 +11,26 @@
  */
 #include <math.h>
 #include <float.h>
-#include <stdlib.h>
-#include <string.h>
 
-#include "fmi2Functions.h"
+#include "fmi2_fake.h"
 
 #define MODEL_GUID "{0c6f7d52-3b7e-4b8e-9d0b-5a1cca5e0001}"
 enum { VR_level, VR_clock, VR_period, VR_end_level, VR_COUNT };
 static const double REAL_START[VR_COUNT] = {1.0, 0.0, 1.0, 10.0};
 
 typedef struct {
-    const fmi2CallbackFunctions *functions;
-    char *instanceName;
+    FakeHead head;
     double real[VR_COUNT];
     double t0;
     long events;    /* steps of the staircase so far */
     int terminated;
 } Instance;
 
-#define LOG(inst, status, ...) \
-    (inst)->functions->logger((inst)->functions->componentEnvironment, (inst)->instanceName, (status), "logAll", __VA_ARGS__)
+#define LOG(inst, status, ...) FAKE_LOG(&(inst)->head, (status), __VA_ARGS__)
 
 static double next_event(const Instance *inst) { return inst->t0 + (double)(inst->events + 1) * inst->real[VR_period]; }
 
 /* -- common functions ------------------------------------------------------------------------------ */
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
     (void)c; (void)on; (void)n; (void)cat;
     return fmi2OK;
@@ -45,21 +39,10 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn) {
     (void)resources; (void)visible; (void)loggingOn;
-    if (!functions || !functions->logger || type != fmi2CoSimulation || !guid || strcmp(guid, MODEL_GUID) != 0)
-        return NULL;
-    Instance *inst = calloc(1, sizeof(Instance));
+    Instance *inst = fake_instantiate(sizeof(Instance), name, type, guid, MODEL_GUID, functions, 0);
     if (!inst) return NULL;
-    inst->functions = functions;
-    inst->instanceName = strdup(name ? name : "");
     memcpy(inst->real, REAL_START, sizeof inst->real);
     return inst;
-}
-
-void fmi2FreeInstance(fmi2Component c) {
-    Instance *inst = c;
-    if (!inst) return;
-    free(inst->instanceName);
-    free(inst);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol, fmi2Real start,
@@ -71,17 +54,14 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = c;
     if (!(inst->real[VR_period] > 0)) {
-        LOG(inst, fmi2Error, "%s: period: expected > 0 s, got %g", inst->instanceName, inst->real[VR_period]);
+        LOG(inst, fmi2Error, "%s: period: expected > 0 s, got %g", inst->head.instanceName, inst->real[VR_period]);
         return fmi2Error;
     }
     return fmi2OK;
 }
-fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
-fmi2Status fmi2Reset(fmi2Component c) { (void)c; return fmi2Error; }
 
 /* -- values ---------------------------------------------------------------------------------------- */
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
@@ -97,7 +77,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = c;
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] != VR_period && vr[i] != VR_end_level) {
-            LOG(inst, fmi2Error, "%s: value reference %u cannot be set", inst->instanceName, vr[i]);
+            LOG(inst, fmi2Error, "%s: value reference %u cannot be set", inst->head.instanceName, vr[i]);
             return fmi2Error;
         }
         inst->real[vr[i]] = value[i];
@@ -105,48 +85,19 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return fmi2OK;
 }
 
-static fmi2Status none(fmi2Component c, size_t nvr, const char *type) {
-    if (nvr == 0) return fmi2OK;
-    LOG((Instance *)c, fmi2Error, "%s: it has no %s variable", ((Instance *)c)->instanceName, type);
-    return fmi2Error;
-}
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)vr; (void)v; return none(c, n, "Integer"); }
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)vr; (void)v; return none(c, n, "Boolean"); }
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)vr; (void)v; return none(c, n, "String"); }
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)vr; (void)v; return none(c, n, "Integer"); }
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)vr; (void)v; return none(c, n, "Boolean"); }
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)vr; (void)v; return none(c, n, "String"); }
-
-/* -- not supported --------------------------------------------------------------------------------- */
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)c; (void)s; (void)n; return fmi2Error; }
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)c; (void)b; (void)n; (void)s; return fmi2Error; }
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
-                                        size_t nz, const fmi2Real du[], fmi2Real dz[]) {
-    (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz;
-    return fmi2Error;
-}
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
-                                       const fmi2Real value[]) {
-    (void)c; (void)vr; (void)n; (void)order; (void)value;
-    return fmi2Error;
-}
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
-                                        fmi2Real value[]) {
-    (void)c; (void)vr; (void)n; (void)order; (void)value;
-    return fmi2Error;
-}
-fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
 
 /* -- stepping -------------------------------------------------------------------------------------- */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     Instance *inst = c;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst->terminated) {
-        LOG(inst, fmi2Error, "%s: step from t = %g s refused: the simulation has ended", inst->instanceName, t);
+        LOG(inst, fmi2Error, "%s: step from t = %g s refused: the simulation has ended", inst->head.instanceName, t);
         return fmi2Error;
     }
     const double end = t + h;
@@ -157,7 +108,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         inst->real[VR_level] += 1.0;
         if (inst->real[VR_level] >= inst->real[VR_end_level]) {
             inst->terminated = 1;
-            LOG(inst, fmi2OK, "%s: level %g reached at t = %g s: the simulation ends", inst->instanceName,
+            LOG(inst, fmi2OK, "%s: level %g reached at t = %g s: the simulation ends", inst->head.instanceName,
                 inst->real[VR_level], inst->real[VR_clock]);
             return fmi2Discard;
         }
@@ -166,25 +117,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     return fmi2OK;
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)c; (void)s; (void)value;
-    return fmi2Discard;
-}
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     if (s != fmi2LastSuccessfulTime) return fmi2Discard;
     *value = ((Instance *)c)->real[VR_clock];
     return fmi2OK;
 }
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)c; (void)s; (void)value;
-    return fmi2Discard;
-}
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     if (s != fmi2Terminated) return fmi2Discard;
     *value = ((Instance *)c)->terminated ? fmi2True : fmi2False;
     return fmi2OK;
-}
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)c; (void)s; (void)value;
-    return fmi2Discard;
 }

@@ -18,7 +18,7 @@ from xml.etree import ElementTree as ET
 
 from fmus.build import SWITCHES_TOOL, switch_items
 
-from ..c_fmu import compile_fmu_binary
+from ..c_fmu import compile_fmu_binary, pack_fmu
 
 HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "UniformFlow"
@@ -178,9 +178,4 @@ def build(flowfield_fmu: Path, out_dir: Path) -> Path:
     (work / "variables.h").write_text(header)
     compile_fmu_binary(HERE / "uniform.c", binary, "tests/fakes/uniform_c", (work,))
     fmu = out_dir / f"{MODEL_IDENTIFIER}.fmu"
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("modelDescription.xml", xml)
-        z.write(binary, f"binaries/linux64/{MODEL_IDENTIFIER}.so")
-        z.write(HERE / "uniform.c", "sources/uniform.c")
-        z.writestr("sources/variables.h", header)
-    return fmu
+    return pack_fmu(fmu, MODEL_IDENTIFIER, xml, binary, {"uniform.c": HERE / "uniform.c", "variables.h": header})

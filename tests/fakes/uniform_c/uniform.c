@@ -12,15 +12,12 @@
  */
 #include <stdarg.h>
 #include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 
-#include "fmi2Functions.h"
+#include "fmi2_fake.h"
 #include "variables.h"
 
 typedef struct {
-    const fmi2CallbackFunctions *functions;
-    char *instanceName;
+    FakeHead head;
     fmi2Boolean loggingOn;
     double real[VR_COUNT];  /* Real variables, indexed by value reference */
     fmi2Integer kind;  /* the switch kind (an Integer, type code 'E' here); only KIND_UNIFORM runs */
@@ -33,25 +30,18 @@ typedef struct {
 #define LOG(inst, status, ...)                                                                        \
     do {                                                                                              \
         if ((inst)->loggingOn || (status) > fmi2Warning)                                              \
-            (inst)->functions->logger((inst)->functions->componentEnvironment, (inst)->instanceName,  \
-                                      (status), "logAll", __VA_ARGS__);                               \
+            FAKE_LOG(&(inst)->head, (status), __VA_ARGS__);                                           \
     } while (0)
-
-/* a step "at" a time: within half a step of it, so the time grid's rounding does not matter */
-static int at_or_after(double t, double mark, double h) { return mark >= 0 && t >= mark - 0.5 * h; }
 
 static fmi2Status check_vr(Instance *inst, fmi2ValueReference vr, char type) {
     if (vr >= VR_COUNT || VR_TYPE[vr] != type) {
-        LOG(inst, fmi2Error, "%s: value reference %u is not a variable of type %c", inst->instanceName, vr, type);
+        LOG(inst, fmi2Error, "%s: value reference %u is not a variable of type %c", inst->head.instanceName, vr, type);
         return fmi2Error;
     }
     return fmi2OK;
 }
 
 /* -- common functions ------------------------------------------------------------------------------ */
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[]) {
     (void)n; (void)categories;
     ((Instance *)c)->loggingOn = loggingOn;
@@ -61,27 +51,12 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid, fmi2String resources,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn) {
     (void)resources; (void)visible;
-    if (!functions || !functions->logger) return NULL;
-    if (fmuType != fmi2CoSimulation || !guid || strcmp(guid, MODEL_GUID) != 0) {
-        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logAll",
-                          "%s: expected co-simulation and GUID %s", instanceName, MODEL_GUID);
-        return NULL;
-    }
-    Instance *inst = calloc(1, sizeof(Instance));
+    Instance *inst = fake_instantiate(sizeof(Instance), instanceName, fmuType, guid, MODEL_GUID, functions, 1);
     if (!inst) return NULL;
-    inst->functions = functions;
-    inst->instanceName = strdup(instanceName ? instanceName : "");
     inst->loggingOn = loggingOn;
     memcpy(inst->real, REAL_START, sizeof inst->real);
     inst->kind = KIND_UNIFORM;
     return inst;
-}
-
-void fmi2FreeInstance(fmi2Component c) {
-    Instance *inst = c;
-    if (!inst) return;
-    free(inst->instanceName);
-    free(inst);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
@@ -91,22 +66,17 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
-
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = c;
     if (inst->kind != KIND_UNIFORM) {
-        LOG(inst, fmi2Error, "%s: kind: expected %d (uniform), got %d", inst->instanceName, KIND_UNIFORM, inst->kind);
+        LOG(inst, fmi2Error, "%s: kind: expected %d (uniform), got %d", inst->head.instanceName, KIND_UNIFORM, inst->kind);
         inst->failed = 1;
         return fmi2Error;
     }
-    LOG(inst, fmi2OK, "%s: kind: %s, current (%g, %g) m/s", inst->instanceName, "uniform",
+    LOG(inst, fmi2OK, "%s: kind: %s, current (%g, %g) m/s", inst->head.instanceName, "uniform",
         inst->real[VR_current_u], inst->real[VR_current_v]);
     return fmi2OK;
 }
-
-fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
-fmi2Status fmi2Reset(fmi2Component c) { (void)c; return fmi2Error; }
 
 /* -- values ---------------------------------------------------------------------------------------- */
 static double real_value(const Instance *inst, fmi2ValueReference vr) {
@@ -160,9 +130,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
     (void)vr; (void)value;
-    if (nvr == 0) return fmi2OK;
-    LOG((Instance *)c, fmi2Error, "%s: it has no String", ((Instance *)c)->instanceName);
-    return fmi2Error;
+    return fake_none(c, nvr, "String");
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
@@ -177,57 +145,31 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
     (void)vr; (void)value;
     if (nvr == 0) return fmi2OK;
-    LOG((Instance *)c, fmi2Error, "%s: no Boolean can be set", ((Instance *)c)->instanceName);
+    LOG((Instance *)c, fmi2Error, "%s: no Boolean can be set", ((Instance *)c)->head.instanceName);
     return fmi2Error;
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
     (void)vr; (void)value;
-    if (nvr == 0) return fmi2OK;
-    LOG((Instance *)c, fmi2Error, "%s: it has no String", ((Instance *)c)->instanceName);
-    return fmi2Error;
+    return fake_none(c, nvr, "String");
 }
-
-/* -- not supported --------------------------------------------------------------------------------- */
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)c; (void)s; (void)n; return fmi2Error; }
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)c; (void)b; (void)n; (void)s; return fmi2Error; }
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
-                                        size_t nz, const fmi2Real du[], fmi2Real dz[]) {
-    (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz;
-    return fmi2Error;
-}
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
-                                       const fmi2Real value[]) {
-    (void)c; (void)vr; (void)nvr; (void)order; (void)value;
-    return fmi2Error;
-}
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],
-                                        fmi2Real value[]) {
-    (void)c; (void)vr; (void)nvr; (void)order; (void)value;
-    return fmi2Error;
-}
-fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
 
 /* -- stepping -------------------------------------------------------------------------------------- */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     Instance *inst = c;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst->failed || inst->terminated) {
-        LOG(inst, fmi2Error, "%s: step from t = %g s refused: the simulation has ended", inst->instanceName, t);
+        LOG(inst, fmi2Error, "%s: step from t = %g s refused: the simulation has ended", inst->head.instanceName, t);
         return fmi2Error;
     }
     if (at_or_after(t, inst->real[VR_fail_at], h)) {
-        LOG(inst, fmi2Error, "%s: deliberate error at t = %g s (fail_at = %g s)", inst->instanceName, t,
+        LOG(inst, fmi2Error, "%s: deliberate error at t = %g s (fail_at = %g s)", inst->head.instanceName, t,
             inst->real[VR_fail_at]);
         inst->failed = 1;
         return fmi2Error;
     }
     if (at_or_after(t, inst->real[VR_terminate_at], h)) {  /* the step from terminate_at on is not taken */
-        LOG(inst, fmi2OK, "%s: the simulation ends at t = %g s (terminate_at)", inst->instanceName, t);
+        LOG(inst, fmi2OK, "%s: the simulation ends at t = %g s (terminate_at)", inst->head.instanceName, t);
         inst->terminated = 1;
         return fmi2Discard;
     }
@@ -236,29 +178,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     return fmi2OK;
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)c; (void)s; (void)value;
-    return fmi2Discard;
-}
-
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     if (s != fmi2LastSuccessfulTime) return fmi2Discard;
     *value = ((Instance *)c)->time;
     return fmi2OK;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)c; (void)s; (void)value;
-    return fmi2Discard;
-}
-
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     if (s != fmi2Terminated) return fmi2Discard;
     *value = ((Instance *)c)->terminated ? fmi2True : fmi2False;
     return fmi2OK;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)c; (void)s; (void)value;
-    return fmi2Discard;
 }
