@@ -477,9 +477,38 @@ def _argument_problem(args: argparse.Namespace) -> str | None:
     return None
 
 
-@command
-def main(argv: list[str] | None = None) -> int:
-    """Command line: map, refine, measure the realised gaits, write the CSVs and the PNG."""
+def write_realised(path: Path, realised: list[dict]) -> None:
+    """Write the gaits the closed loops realise (:func:`realised_gaits`) as a CSV with its header comments."""
+    keys = ["run", "v_ref", "t_start", "t_stop", "a1", "ratio", "phi_deg", "speed", "power_pos", "eta_tow"]
+    lines = [
+        "# Written by `python -m cosim.gait_map`: the gaits the closed loops realise, per set-point segment,",
+        "# over the whole tail beats of the segment's latter half: theta10's fundamental amplitude a1 [rad], the",
+        "# ratio of theta21's to theta10's fundamental amplitudes and the phase of theta21 relative to theta10 [deg];",
+        "# mean speed [m/s], mean positive joint power [W] (plant work integrals) and eta_tow of that window.",
+        ",".join(keys),
+    ]
+    lines += [",".join(r[k] if isinstance(r[k], str) else f"{r[k]:.6g}" for k in keys) for r in realised]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _print_gaits(a1s: list[float], eq2: dict, best: dict, realised: list[dict], frequency: float) -> None:
+    """Per A1 the Eq. 2 shape against the best one, and every realised gait, on stdout."""
+    for a1 in a1s:
+        e, b = eq2[a1], best[a1]
+        print(
+            f"A1 = {a1:g} rad: Eq. 2 shape eta_tow {100 * e.eta_tow:.2f} % (vbar {e.speed:.3f} m/s, "
+            f"P+ {e.power_pos:.2f} W at {frequency:g} Hz); "
+            f"best A2/A1 = {b.ratio:.3f}, phi = {math.degrees(b.phi):.1f} deg: "
+            f"{100 * b.eta_tow:.2f} % (x{b.eta_tow / e.eta_tow:.2f})"
+        )
+    for r in realised:
+        print(
+            f"realised {r['run']} v_ref {r['v_ref']:g}: A1 {r['a1']:.3f} rad, A2/A1 {r['ratio']:.2f}, "
+            f"phi {r['phi_deg']:.0f} deg, eta_tow {100 * r['eta_tow']:.2f} %"
+        )
+
+
+def _parser() -> Parser:
     ap = Parser(prog="python -m cosim.gait_map", description=__doc__.split("\n\n")[0])
     add_output_options(
         ap,
@@ -498,7 +527,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phis", type=float, nargs="+", default=list(DEFAULT_PHIS_DEG), help="phases phi [deg]")
     ap.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="Runge-Kutta steps per period")
     ap.add_argument("--frequency", type=float, default=DEFAULT_FREQUENCY, help="tail-beat frequency [Hz]")
-    args = ap.parse_args(argv)
+    return ap
+
+
+@command
+def main(argv: list[str] | None = None) -> int:
+    """Command line: map, refine, measure the realised gaits, write the CSVs and the PNG."""
+    args = _parser().parse_args(argv)
     args.out = output_path(args, COMMITTED_OUT, DEFAULT_OUT, what="the committed results/gait_map")
     problem = _argument_problem(args)
     if problem:
@@ -544,30 +579,9 @@ def main(argv: list[str] | None = None) -> int:
             "(grid best refined by three shrinking 5 x 5 grids).",
         ],
     )
-    keys = ["run", "v_ref", "t_start", "t_stop", "a1", "ratio", "phi_deg", "speed", "power_pos", "eta_tow"]
-    lines = [
-        "# Written by `python -m cosim.gait_map`: the gaits the closed loops realise, per set-point segment,",
-        "# over the whole tail beats of the segment's latter half: theta10's fundamental amplitude a1 [rad], the",
-        "# ratio of theta21's to theta10's fundamental amplitudes and the phase of theta21 relative to theta10 [deg];",
-        "# mean speed [m/s], mean positive joint power [W] (plant work integrals) and eta_tow of that window.",
-        ",".join(keys),
-    ]
-    lines += [",".join(r[k] if isinstance(r[k], str) else f"{r[k]:.6g}" for k in keys) for r in realised]
-    (args.out / "realised.csv").write_text("\n".join(lines) + "\n")
+    write_realised(args.out / "realised.csv", realised)
     plot_map(args.out / "gait_map.png", maps, best, realised)
-    for a1 in args.a1:
-        e, b = eq2[a1], best[a1]
-        print(
-            f"A1 = {a1:g} rad: Eq. 2 shape eta_tow {100 * e.eta_tow:.2f} % (vbar {e.speed:.3f} m/s, "
-            f"P+ {e.power_pos:.2f} W at {args.frequency:g} Hz); "
-            f"best A2/A1 = {b.ratio:.3f}, phi = {math.degrees(b.phi):.1f} deg: "
-            f"{100 * b.eta_tow:.2f} % (x{b.eta_tow / e.eta_tow:.2f})"
-        )
-    for r in realised:
-        print(
-            f"realised {r['run']} v_ref {r['v_ref']:g}: A1 {r['a1']:.3f} rad, A2/A1 {r['ratio']:.2f}, "
-            f"phi {r['phi_deg']:.0f} deg, eta_tow {100 * r['eta_tow']:.2f} %"
-        )
+    _print_gaits(args.a1, eq2, best, realised, args.frequency)
     print(f"wrote {args.out}/gait_map.csv, best.csv, realised.csv, gait_map.png")
     return 0
 

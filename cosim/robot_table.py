@@ -261,9 +261,7 @@ def _plant_settings(items: list[str]) -> dict:
     return out
 
 
-@command
-def main(argv: list[str] | None = None) -> int:
-    """Command line: sweep, build the table, write the file."""
+def _parser() -> Parser:
     parser = Parser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
     add_output_options(
         parser,
@@ -297,7 +295,38 @@ def main(argv: list[str] | None = None) -> int:
         metavar=("A1", "A2", "PHI"),
         help="Eq. 2 shape [rad] instead of the controller's defaults (written to the file as its gait shape)",
     )
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _header(args, cp: FishControllerParameters, plant: dict, fr: list, am: list, v: np.ndarray, pw: np.ndarray) -> list:
+    """The table file's header lines: how it was measured, on which configuration, and the measured surfaces."""
+    return [
+        "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
+        "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
+        "references;",
+        f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = "
+        f"{cp.M_max2:g} N.m,"
+        f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, gait update per {cp.gait_update},"
+        f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults"
+        + ("." if not plant else " but " + ", ".join(f"{k} = {v!r}" for k, v in plant.items()) + "."),
+        f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after "
+        f"{args.transient:g} s.",
+        "Rule: for each speed the sweep's gait of least mean positive joint power; frequency and amplitude made",
+        "non-decreasing; each row's speed read back from the measured surface (bilinear between the sweep's nodes).",
+        f"Frequencies [Hz]: {' '.join(f'{f:g}' for f in fr)}",
+        f"Amplitude scales: {' '.join(f'{a:g}' for a in am)}",
+        "Measured mean speed [m/s] (rows: amplitude scale; columns: frequency):",
+        *[f"  a = {a:g}: " + " ".join(f"{x:.4f}" for x in v[i]) for i, a in enumerate(am)],
+        "Measured mean positive joint power [W]:",
+        *[f"  a = {a:g}: " + " ".join(f"{x:.3f}" for x in pw[i]) for i, a in enumerate(am)],
+        "Columns: commanded speed v_cmd [m/s], tail-beat frequency [Hz], amplitude scale [1].",
+    ]
+
+
+@command
+def main(argv: list[str] | None = None) -> int:
+    """Command line: sweep, build the table, write the file."""
+    args = _parser().parse_args(argv)
     try:
         plant = _plant_settings(args.plant)
     except ValueError as exc:
@@ -325,27 +354,7 @@ def main(argv: list[str] | None = None) -> int:
         fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape, plant=plant or None
     )
     table = build_table(fr, am, v, pw, args.speeds)
-    header = [
-        "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
-        "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
-        "references;",
-        f"controller defaults: K1 = {cp.K1:g}, K2 = {cp.K2:g} per unit of M_max1 = {cp.M_max1:g}, M_max2 = "
-        f"{cp.M_max2:g} N.m,"
-        f" tau_ed = {cp.tau_ed:g} s on the {cp.filter_placement!r} placement, gait update per {cp.gait_update},"
-        f" A1 = {cp.A1:g}, A2 = {cp.A2:g} rad, phi = {cp.phi:.6g} rad; plant defaults"
-        + ("." if not plant else " but " + ", ".join(f"{k} = {v!r}" for k, v in plant.items()) + "."),
-        f"Communication step {args.step:g} s, runs of {args.duration:g} s, means over whole tail beats after "
-        f"{args.transient:g} s.",
-        "Rule: for each speed the sweep's gait of least mean positive joint power; frequency and amplitude made",
-        "non-decreasing; each row's speed read back from the measured surface (bilinear between the sweep's nodes).",
-        f"Frequencies [Hz]: {' '.join(f'{f:g}' for f in fr)}",
-        f"Amplitude scales: {' '.join(f'{a:g}' for a in am)}",
-        "Measured mean speed [m/s] (rows: amplitude scale; columns: frequency):",
-        *[f"  a = {a:g}: " + " ".join(f"{x:.4f}" for x in v[i]) for i, a in enumerate(am)],
-        "Measured mean positive joint power [W]:",
-        *[f"  a = {a:g}: " + " ".join(f"{x:.3f}" for x in pw[i]) for i, a in enumerate(am)],
-        "Columns: commanded speed v_cmd [m/s], tail-beat frequency [Hz], amplitude scale [1].",
-    ]
+    header = _header(args, cp, plant, fr, am, v, pw)
     write_table_file(args.out, table.v, table.f, table.a, header, shape=tuple(args.shape) if args.shape else None)
     # the run time is printed, not written: the same sweep must give the same file (it is an FMU source)
     print(
