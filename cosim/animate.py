@@ -172,6 +172,31 @@ def vortex_positions(flow_model: Any, t: float, x_min: float, x_max: float) -> l
     return out
 
 
+def _draw_vortices(ax, flow, rc: float, t: float, x_min: float, x_max: float) -> None:
+    """The Karman street's vortex cores between x_min and x_max [m] at time t [s], each with its sense of rotation."""
+    from matplotlib.patches import Circle
+
+    radius = max(rc, 0.02)
+    for xv, yv, sign in vortex_positions(flow, t, x_min, x_max):
+        colour = "tab:blue" if sign > 0 else "tab:red"
+        ax.add_patch(Circle((xv, yv), radius, fill=False, ec=colour, lw=1.5))
+        # the sense of rotation: on top of a counter-clockwise vortex the water moves toward -x
+        ax.annotate(
+            "",
+            xy=(xv - 0.6 * radius * sign, yv + radius),
+            xytext=(xv + 0.6 * radius * sign, yv + radius),
+            arrowprops={"arrowstyle": "->", "color": colour, "lw": 1.0},
+        )
+
+
+def _draw_fish(ax, fish: np.ndarray) -> None:
+    """The fish's head, body link, tail link and joints from its outline points (:func:`fish_outline`)."""
+    ax.plot(fish[:2, 0], fish[:2, 1], color="0.2", lw=7, solid_capstyle="round")  # head
+    ax.plot(fish[1:3, 0], fish[1:3, 1], color="tab:orange", lw=5, solid_capstyle="round")  # body link
+    ax.plot(fish[2:, 0], fish[2:, 1], color="tab:green", lw=3.5, solid_capstyle="round")  # tail link
+    ax.plot(fish[1:3, 0], fish[1:3, 1], "ko", ms=3)  # joints
+
+
 def animate(
     run: Run,
     out: str | Path,
@@ -207,7 +232,6 @@ def animate(
     from matplotlib.animation import PillowWriter
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from matplotlib.patches import Circle
 
     from fmus.flowfield.model import FlowFieldModel, FlowFieldParameters
     from fmus.plant.model import FishPlantParameters
@@ -261,21 +285,8 @@ def animate(
                 speed = np.array([[math.hypot(*flow.velocity(x, y, tf)) for x in gx] for y in gy])
                 ax.pcolormesh(gx, gy, speed, cmap="Blues", norm=norm, shading="auto")
             if karman:
-                radius = max(flow_params.rc, 0.02)
-                for xv, yv, sign in vortex_positions(flow, tf, x_min - 0.1, x_max + 0.1):
-                    colour = "tab:blue" if sign > 0 else "tab:red"
-                    ax.add_patch(Circle((xv, yv), radius, fill=False, ec=colour, lw=1.5))
-                    # the sense of rotation: on top of a counter-clockwise vortex the water moves toward -x
-                    ax.annotate(
-                        "",
-                        xy=(xv - 0.6 * radius * sign, yv + radius),
-                        xytext=(xv + 0.6 * radius * sign, yv + radius),
-                        arrowprops={"arrowstyle": "->", "color": colour, "lw": 1.0},
-                    )
-            ax.plot(fish[:2, 0], fish[:2, 1], color="0.2", lw=7, solid_capstyle="round")  # head
-            ax.plot(fish[1:3, 0], fish[1:3, 1], color="tab:orange", lw=5, solid_capstyle="round")  # body link
-            ax.plot(fish[2:, 0], fish[2:, 1], color="tab:green", lw=3.5, solid_capstyle="round")  # tail link
-            ax.plot(fish[1:3, 0], fish[1:3, 1], "ko", ms=3)  # joints
+                _draw_vortices(ax, flow, flow_params.rc, tf, x_min - 0.1, x_max + 0.1)
+            _draw_fish(ax, fish)
             ax.set(xlim=(x_min, x_max), ylim=(y_min, y_max), xlabel="x [m] (world frame)", ylabel="y [m]")
             title = f"{run.label}: t = {tf:6.2f} s"
             if karman:
