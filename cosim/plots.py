@@ -198,8 +198,7 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
     lines: dict[str, list] = {r: [] for r in roles if r in _LINE_ROLES}
     vbar: list = []
     zoom: dict[str, list[list]] = {r: [[] for _ in windows] for r in roles if r in _ZOOM_ROLES}
-    vref: list = []
-    prev = None
+    vref = _SetPointChanges()
     series = (metrics or {}).get("efficiency_series") or {}
     starts = np.asarray(series.get("start") or [], dtype=float)
     stops = np.asarray(series.get("stop") or [], dtype=float)
@@ -226,47 +225,69 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
                 for r in zoom:
                     zoom[r][j].append((t[sel], b[r][sel]))
         if "v_ref" in b:
-            et = t if prev is None else np.concatenate((prev[0], t))
-            ey = b["v_ref"] if prev is None else np.concatenate((prev[1], b["v_ref"]))
-            change = np.nonzero(ey[1:] != ey[:-1])[0]
-            mark = np.zeros(et.size, dtype=bool)
-            mark[change] = mark[change + 1] = True
-            if prev is None:
-                mark[0] = True
-            else:
-                mark[0] = False  # the previous block's last sample: marked there if needed
-                if change.size and change[0] == 0:
-                    vref.append((prev[0], prev[1]))
-            vref.append((et[mark], ey[mark]))
-            prev = (t[-1:], b["v_ref"][-1:])
+            vref.feed(t, b["v_ref"])
     cat = lambda parts: (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))  # noqa: E731
     out.lines = {r: cat(p) for r, p in lines.items() if p}
     if vbar:
         out.vbar = cat(vbar)
     out.zoom = {r: [cat(p) if p else (np.empty(0), np.empty(0)) for p in per] for r, per in zoom.items()}
-    if vref:
-        t, y = cat(vref)
-        if prev is not None and (not t.size or t[-1] != prev[0][0]):
-            t, y = np.append(t, prev[0]), np.append(y, prev[1])
-        t, idx = np.unique(t, return_index=True)  # a sample marked twice (both ends of a change) once
-        out.v_ref = (t, y[idx])
+    if vref.parts:
+        out.v_ref = vref.result(cat)
     if k_range:
         out.stiffness_varies = any(hi > lo for lo, hi in k_range.values())
     if per_beat:
         out.beats = {"time": 0.5 * (starts + stops), **{r: acc.result() for r, acc in per_beat.items()}}
     if metrics is not None:
-        keys = ("mean_speed", "mean_frequency", "theta10_ref_amplitude", "power_budget", "start", "stop", "v_ref")
-        out.steady = [{k: seg.get(k) for k in keys} for seg in metrics.get("segments") or []]
-        series = metrics.get("efficiency_series") or {}
-        if not series.get("reason") and series.get("time"):
-            out.efficiency = {
-                k: np.array([np.nan if x is None else x for x in series[k]], dtype=float)
-                for k in ("time", "efficiency_positive", "efficiency_printed")
-            }
-        for j, seg in enumerate(metrics.get("segments") or []):
-            if seg.get("phase_lag_joint1_deg") is not None:
-                out.lags[j] = seg["phase_lag_joint1_deg"]
+        _from_metrics(out, metrics)
     return out
+
+
+def _from_metrics(out: PlotSeries, metrics: dict) -> None:
+    """What the plots take from a variant's metrics: the steady segments, the efficiency series, the lags."""
+    keys = ("mean_speed", "mean_frequency", "theta10_ref_amplitude", "power_budget", "start", "stop", "v_ref")
+    out.steady = [{k: seg.get(k) for k in keys} for seg in metrics.get("segments") or []]
+    series = metrics.get("efficiency_series") or {}
+    if not series.get("reason") and series.get("time"):
+        out.efficiency = {
+            k: np.array([np.nan if x is None else x for x in series[k]], dtype=float)
+            for k in ("time", "efficiency_positive", "efficiency_printed")
+        }
+    for j, seg in enumerate(metrics.get("segments") or []):
+        if seg.get("phase_lag_joint1_deg") is not None:
+            out.lags[j] = seg["phase_lag_joint1_deg"]
+
+
+class _SetPointChanges:
+    """The samples of v_ref on either side of each change (and its first and last), block by block: the set
+    speed drawn as steps without all its samples."""
+
+    def __init__(self) -> None:
+        self.parts: list = []
+        self.prev: tuple[np.ndarray, np.ndarray] | None = None
+
+    def feed(self, t: np.ndarray, v_ref: np.ndarray) -> None:
+        prev = self.prev
+        et = t if prev is None else np.concatenate((prev[0], t))
+        ey = v_ref if prev is None else np.concatenate((prev[1], v_ref))
+        change = np.nonzero(ey[1:] != ey[:-1])[0]
+        mark = np.zeros(et.size, dtype=bool)
+        mark[change] = mark[change + 1] = True
+        if prev is None:
+            mark[0] = True
+        else:
+            mark[0] = False  # the previous block's last sample: marked there if needed
+            if change.size and change[0] == 0:
+                self.parts.append((prev[0], prev[1]))
+        self.parts.append((et[mark], ey[mark]))
+        self.prev = (t[-1:], v_ref[-1:])
+
+    def result(self, cat) -> tuple[np.ndarray, np.ndarray]:
+        t, y = cat(self.parts)
+        prev = self.prev
+        if prev is not None and (not t.size or t[-1] != prev[0][0]):
+            t, y = np.append(t, prev[0]), np.append(y, prev[1])
+        t, idx = np.unique(t, return_index=True)  # a sample marked twice (both ends of a change) once
+        return t, y[idx]
 
 
 class _BeatStats:
