@@ -150,6 +150,53 @@ def events_warning(out: Path, later: list) -> str:
     )
 
 
+def _exportable(scn: Scenario, variant: str | None, reject_events: bool) -> tuple[str | None, dict, list]:
+    """The variant chosen, its overrides and the events after the start, or the scenario's problems raised."""
+    problems: list[Problem] = []
+    vname, overrides = _choose_variant(scn, variant, problems)
+    for c in scn.components.values():
+        if c.model is not None:
+            problems.append(
+                Problem(key_path(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs")
+            )
+    later = [ev for ev in scn.events if ev.step_index > 0]
+    if later and reject_events:
+        problems.append(
+            Problem(
+                later[0].where,
+                "SSP 1.0 has no events (--reject-events), and the scenario sets values at "
+                + "; ".join(_event_text(ev) for ev in later),
+            )
+        )
+    if problems:
+        raise ScenarioError(scn.source, problems)
+    return vname, overrides, later
+
+
+def _fmu_members(scn: Scenario, interfaces: dict) -> dict[Path, str]:
+    """One copy of each FMU file under resources/: its path in the archive, by the file."""
+    sources: dict[Path, str] = {}
+    for name in scn.components:
+        path = Path(interfaces[name].fmu_path).resolve()
+        if path not in sources:
+            arc = f"resources/{path.name}"
+            sources[path] = arc if arc not in sources.values() else f"resources/{path.stem}_{name}.fmu"
+    return sources
+
+
+def _check_own_output(root: Any, master: Any, ssv_files: dict[str, bytes]) -> None:
+    """The exported system description, its annotation and parameter sets against their schemas."""
+    from lxml import etree
+
+    problems = schema_problems(ssd_schema(), root, SSD_FILE) + schema_problems(master_schema(), master, SSD_FILE)
+    for arc, data in ssv_files.items():
+        problems += schema_problems(ssv_schema(), etree.fromstring(data), arc)
+    if problems:  # our own output: a bug, not the user's scenario
+        raise RuntimeError(
+            "the exported system does not validate: " + "; ".join(f"{p.where}: {p.what}" for p in problems)
+        )
+
+
 def export(
     scenario_path: str | Path,
     variant: str | None = None,
@@ -192,34 +239,11 @@ def export(
 
     stream = stream or sys.stderr
     scn, interfaces = validate(scenario_path, fmu_dir=fmu_dir)
-    problems: list[Problem] = []
-    vname, overrides = _choose_variant(scn, variant, problems)
-    for c in scn.components.values():
-        if c.model is not None:
-            problems.append(
-                Problem(key_path(c.where, "model"), "runs in-process and has no FMU; an SSP system is made of FMUs")
-            )
-    later = [ev for ev in scn.events if ev.step_index > 0]
-    if later and reject_events:
-        problems.append(
-            Problem(
-                later[0].where,
-                "SSP 1.0 has no events (--reject-events), and the scenario sets values at "
-                + "; ".join(_event_text(ev) for ev in later),
-            )
-        )
-    if problems:
-        raise ScenarioError(scn.source, problems)
+    vname, overrides, later = _exportable(scn, variant, reject_events)
     set_name = vname or "default"
     starts = _start_values(scn, overrides)
 
-    # one copy of each FMU file under resources/
-    sources: dict[Path, str] = {}
-    for name in scn.components:
-        path = Path(interfaces[name].fmu_path).resolve()
-        if path not in sources:
-            arc = f"resources/{path.name}"
-            sources[path] = arc if arc not in sources.values() else f"resources/{path.stem}_{name}.fmu"
+    sources = _fmu_members(scn, interfaces)
     mds = {path: read_model_description(str(path), validate=False) for path in sources}
 
     ssd = functools.partial(_q, SSD_NS)
@@ -258,14 +282,7 @@ def export(
     )
     annotation.append(_master_element(scn, interfaces, vname, later))
 
-    problems = schema_problems(ssd_schema(), root, SSD_FILE) + schema_problems(master_schema(), annotation[0], SSD_FILE)
-    for arc, data in ssv_files.items():
-        problems += schema_problems(ssv_schema(), etree.fromstring(data), arc)
-    if problems:  # our own output: a bug, not the user's scenario
-        raise RuntimeError(
-            "the exported system does not validate: " + "; ".join(f"{p.where}: {p.what}" for p in problems)
-        )
-
+    _check_own_output(root, annotation[0], ssv_files)
     out = Path(out_path) if out_path is not None else Path(f"{system_name}.ssp")
     members = {SSD_FILE: etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True), **ssv_files}
     _write_zip(out, members, {arc: path for path, arc in sources.items()})
