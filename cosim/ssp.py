@@ -681,16 +681,43 @@ def _bindings(owner: Any, sys_: SspSystem, problems: list[Problem]) -> list[tupl
 
 def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
     """Fill ``sys_.data`` (the scenario dict) and ``sys_.where`` from a schema-valid SSD root element."""
-    from lxml import etree
-
-    d, c = functools.partial(_q, SSD_NS), functools.partial(_q, SSC_NS)
-    data, where = sys_.data, sys_.where
+    d = functools.partial(_q, SSD_NS)
+    data = sys_.data
     system = root.find(d("System"))
     description = root.get("description") or system.get("description")
     if description:
         data["description"] = description
+    components, declared = _convert_components(system, sys_, problems)
+    data["components"] = components
+    data["connections"] = _convert_connections(system, declared, sys_, problems)
+    experiment = root.find(d("DefaultExperiment"))
+    time = _convert_stop(root, experiment, sys_, problems)
+    master = _our_master(root, problems)
+    if master is not None:
+        time["step"] = float(master.get("stepSize"))
+        sys_.where["time.step"] = _at(master)
+    else:
+        step = _osp_step(experiment)
+        if step is not None:
+            time["step"] = step
+        else:
+            problems.append(
+                Problem(
+                    _at(root),
+                    f"no communication step size: SSP 1.0 has none; give it as stepSize in an "
+                    f"ssc:Annotation of type {ANNOTATION_TYPE} (docs/ssp.md)",
+                )
+            )
+    data["time"] = time
+    if master is not None:
+        _convert_master(master, sys_, problems)
 
-    # components
+
+def _convert_components(system: Any, sys_: SspSystem, problems: list[Problem]) -> tuple[dict, dict]:
+    """The scenario's components from the system's ssd:Component elements and parameter bindings, and the
+    connectors each declares (name -> element), by component."""
+    d, c = functools.partial(_q, SSD_NS), functools.partial(_q, SSC_NS)
+    where = sys_.where
     components: dict[str, dict] = {}
     declared: dict[str, dict[str, Any]] = {}
     elements = system.find(d("Elements"))
@@ -707,26 +734,8 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
         name = el.get("name")
         w = key_path("components", name)
         where[w] = _at(el)
-        ctype = el.get("type", FMU_TYPE)
-        if ctype != FMU_TYPE:
-            problems.append(Problem(_at(el), f"component {name!r} has type {ctype!r}; expected {FMU_TYPE} (an FMU)"))
-            continue
-        if el.get("implementation", "any") == "ModelExchange":
-            problems.append(
-                Problem(_at(el), f"component {name!r} asks for implementation='ModelExchange'; the master co-simulates")
-            )
-            continue
-        file, arc = _member(sys_.folder, el.get("source"))
-        if file is None:
-            problems.append(
-                Problem(_at(el), f"component {name!r}: source {el.get('source')!r} is not a path inside the archive")
-            )
-            continue
-        if not arc.lower().endswith(".fmu"):
-            problems.append(Problem(_at(el), f"component {name!r}: source {arc!r} is not an .fmu"))
-            continue
-        if not file.is_file():
-            problems.append(Problem(_at(el), f"component {name!r}: {arc} not found in the archive"))
+        arc = _component_source(el, name, sys_, problems)
+        if arc is None:
             continue
         components[name] = {"fmu": arc}
         conns = el.find(d("Connectors"))
@@ -759,9 +768,40 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
             sys_.units.append((comp, rest, unit, loc))
     for spec in components.values():
         _name_switches(sys_.folder / spec["fmu"], spec.get("start", {}))
-    data["components"] = components
+    return components, declared
 
-    # connections
+
+def _component_source(el: Any, name: str, sys_: SspSystem, problems: list[Problem]) -> str | None:
+    """The FMU of an ssd:Component (its path in the archive), or None with the problem said: not an FMU, model
+    exchange, or a source that is no .fmu inside the archive."""
+    ctype = el.get("type", FMU_TYPE)
+    if ctype != FMU_TYPE:
+        problems.append(Problem(_at(el), f"component {name!r} has type {ctype!r}; expected {FMU_TYPE} (an FMU)"))
+        return None
+    if el.get("implementation", "any") == "ModelExchange":
+        problems.append(
+            Problem(_at(el), f"component {name!r} asks for implementation='ModelExchange'; the master co-simulates")
+        )
+        return None
+    file, arc = _member(sys_.folder, el.get("source"))
+    if file is None:
+        problems.append(
+            Problem(_at(el), f"component {name!r}: source {el.get('source')!r} is not a path inside the archive")
+        )
+        return None
+    if not arc.lower().endswith(".fmu"):
+        problems.append(Problem(_at(el), f"component {name!r}: source {arc!r} is not an .fmu"))
+        return None
+    if not file.is_file():
+        problems.append(Problem(_at(el), f"component {name!r}: {arc} not found in the archive"))
+        return None
+    return arc
+
+
+def _convert_connections(system: Any, declared: dict, sys_: SspSystem, problems: list[Problem]) -> list:
+    """The scenario's connections from the system's ssd:Connection elements (between components' connectors)."""
+    d = functools.partial(_q, SSD_NS)
+    where = sys_.where
     connections = []
     conns = system.find(d("Connections"))
     for cn in conns if conns is not None else []:
@@ -793,10 +833,11 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
             continue
         where[key_path("connections", len(connections))] = loc
         connections.append([f"{a}.{cn.get('startConnector')}", f"{b}.{cn.get('endConnector')}"])
-    data["connections"] = connections
+    return connections
 
-    # time, and the annotation
-    experiment = root.find(d("DefaultExperiment"))
+
+def _convert_stop(root: Any, experiment: Any, sys_: SspSystem, problems: list[Problem]) -> dict[str, Any]:
+    """The scenario's start and stop time [s] from ssd:DefaultExperiment."""
     time: dict[str, Any] = {}
     if experiment is None or experiment.get("stopTime") is None:
         problems.append(
@@ -806,10 +847,18 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
             )
         )
     else:
-        where["time"] = _at(experiment)
+        sys_.where["time"] = _at(experiment)
         time["stop"] = float(experiment.get("stopTime"))
         if experiment.get("startTime") is not None:
             time["start"] = float(experiment.get("startTime"))
+    return time
+
+
+def _our_master(root: Any, problems: list[Problem]) -> Any:
+    """The rfm:Master element of our annotation, if there is one and it matches its schema."""
+    from lxml import etree
+
+    d = functools.partial(_q, SSD_NS)
     master = None
     annotations = root.find(d("Annotations"))
     ours = [a for a in (annotations if annotations is not None else []) if a.get("type") == ANNOTATION_TYPE]
@@ -836,24 +885,7 @@ def _convert(root: Any, sys_: SspSystem, problems: list[Problem]) -> None:
                     )
                 )
                 master = None
-    if master is not None:
-        time["step"] = float(master.get("stepSize"))
-        where["time.step"] = _at(master)
-    else:
-        step = _osp_step(experiment)
-        if step is not None:
-            time["step"] = step
-        else:
-            problems.append(
-                Problem(
-                    _at(root),
-                    f"no communication step size: SSP 1.0 has none; give it as stepSize in an "
-                    f"ssc:Annotation of type {ANNOTATION_TYPE} (docs/ssp.md)",
-                )
-            )
-    data["time"] = time
-    if master is not None:
-        _convert_master(master, sys_, problems)
+    return master
 
 
 def _name_switches(fmu: Path, start: dict[str, Any]) -> None:
