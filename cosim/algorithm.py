@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import math
 import threading
 import time as _time
@@ -160,6 +161,46 @@ def _view(slave_values: Any, arr: np.ndarray, a: int, b: int) -> Any:
     return arr[a:b]
 
 
+def _abandon(run: "_Run", observers: list, on_abandon, status: str, message: str) -> None:
+    """From the watchdog thread, the main one stuck in a call: the rows to the observers, then ``on_abandon``
+    (default: close the observers and say why the process ends)."""
+    run.flush()
+    if on_abandon is not None:
+        on_abandon(status, message)
+        return
+    for ob in observers:
+        close = getattr(ob, "close", None)
+        if close is not None:
+            close()
+    import sys
+
+    sys.stderr.write(f"error: {status}: {message}; the process ends\n")
+
+
+def _end_terminated(run: "_Run", exc: SlaveTerminated) -> tuple[str, str | None, str]:
+    """(status, error, note) of a run a component ended itself: its last row, every slave terminated; a
+    failing fmi2Terminate makes it a failed run after all."""
+    t0, h = run.system.start_time, run.system.step_size
+    try:
+        run.record_last_successful(exc)
+        run.terminate_all(honour_stop=False)
+    except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
+        if isinstance(exc2, SlaveError):
+            return "failed", str(exc2), str(exc)
+        failure = SlaveError(run.phase_who or "?", t0 + run.n_done * h, f"terminate: {type(exc2).__name__}: {exc2}")
+        return "failed", str(failure), str(exc)
+    return "terminated", None, str(exc)
+
+
+def _unexpected_failure(run: "_Run", exc: Exception) -> str:
+    """The error of a run ended by an exception that is no :class:`SlaveError` (fmpy raises its own from
+    setReal/getReal): ``who`` names the slave being called (a zero-cost try: nothing is tracked per step)."""
+    t0, h = run.system.start_time, run.system.step_size
+    name = run.who or run.phase_who
+    messages = run.slots[name].slave.messages[-3:] if name in run.slots else None
+    return str(SlaveError(name or "?", t0 + run.n_done * h, f"{type(exc).__name__}: {exc}", messages))
+
+
 def simulate(
     system: System,
     observers: list[Observer] = (),
@@ -208,20 +249,7 @@ def simulate(
     stop = STOP if deferring else StopRequest()  # the watchdog leaves a timeout here
     run = _Run(system, observers, batch, stop)
     t0, h = system.start_time, system.step_size
-
-    def abandon(status: str, message: str) -> None:  # from the watchdog thread, the main one stuck in a call
-        run.flush()
-        if on_abandon is not None:
-            on_abandon(status, message)
-            return
-        for ob in observers:
-            close = getattr(ob, "close", None)
-            if close is not None:
-                close()
-        import sys
-
-        sys.stderr.write(f"error: {status}: {message}; the process ends\n")
-
+    abandon = functools.partial(_abandon, run, observers, on_abandon)
     wd = run.wd = Watchdog(system.step_timeout, lambda n: t0 + n * h if n >= 0 else run.phase_time, stop, abandon)
     run.cur = wd.cur
     t_wall0 = run.t_loop0 = run.t_loop1 = _time.perf_counter()
@@ -244,21 +272,7 @@ def simulate(
             # a normal end, at the component's last successful time (a row of its own if after the refused
             # step's start, t0 + n_done h)
             run.t_loop1 = _time.perf_counter()
-            status, note = "terminated", str(exc)
-            try:
-                run.record_last_successful(exc)
-                run.terminate_all(honour_stop=False)
-            except Exception as exc2:  # noqa: BLE001 - a failing fmi2Terminate is a failed run after all
-                status, error = (
-                    "failed",
-                    str(exc2)
-                    if isinstance(exc2, SlaveError)
-                    else str(
-                        SlaveError(
-                            run.phase_who or "?", t0 + run.n_done * h, f"terminate: {type(exc2).__name__}: {exc2}"
-                        )
-                    ),
-                )
+            status, error, note = _end_terminated(run, exc)
         except CallTimeout as exc:
             run.t_loop1 = _time.perf_counter()
             status, error = "timeout", str(exc)
@@ -266,14 +280,8 @@ def simulate(
             run.t_loop1 = _time.perf_counter()
             status, error = "failed", str(run.blame(exc))
         except Exception as exc:  # noqa: BLE001 - fmpy raises its own exceptions from setReal/getReal
-            # `who` names the slave being called (a zero-cost try: nothing is tracked per step for this)
             run.t_loop1 = _time.perf_counter()
-            name = run.who or run.phase_who
-            messages = run.slots[name].slave.messages[-3:] if name in run.slots else None
-            status, error = (
-                "failed",
-                str(SlaveError(name or "?", t0 + run.n_done * h, f"{type(exc).__name__}: {exc}", messages)),
-            )
+            status, error = "failed", _unexpected_failure(run, exc)
         except KeyboardInterrupt as exc:
             try:
                 run.flush()
