@@ -535,6 +535,37 @@ class FishControllerModel(Component):
         self._law_cache = (u, result)
         return result
 
+    def _feedback(self, a: float, f: float, th1: float, th2: float, om1: float, om2: float) -> tuple[float, float]:
+        """The spindle feedback e_i(theta_i, omega_i) of both joints, unfiltered (Eq. 26: the second argument is
+        the angular velocity); the gait's amplitude scale ``a`` and frequency ``f`` [Hz] normalise the fuzzy one."""
+        p = self.params
+        if self._fuzzy is not None:
+            sa = max(a, p.fuzzy_min_amplitude)
+            wn = _TWO_PI * max(f, p.fuzzy_min_frequency)
+            if self._follow_gain:
+                # the joint follows the d(s)-filtered reference, whose amplitude is |d(j w)| a A_i: normalised by
+                # it, angle and velocity span about +-1 over a beat (by a A_i only +-0.54 at 2.5 Hz)
+                wt = wn * p.tau_ed
+                sa /= math.sqrt(1.0 + wt * wt)
+            s1, s2 = sa * p.A1, sa * p.A2
+            e1 = self._fuzzy(th1 / s1, om1 / (wn * s1)) if s1 > 0 else 0.0
+            e2 = self._fuzzy(th2 / s2, om2 / (wn * s2)) if s2 > 0 else 0.0
+        else:
+            e1 = self._hasan.feedback(self._sp1, self.t, th1, om1)
+            e2 = self._hasan.feedback(self._sp2, self.t, th2, om2)
+        return e1, e2
+
+    def _course_bias(self) -> tuple[float, float]:
+        """Course keeping (a free head): the bias of joint 1's rest angle against the heading error [rad] and its
+        rate [rad/s], held over the step."""
+        # the bias ramps over a beat from its value to the target of the last beat's mean (a step of the
+        # rest angle at these stiffnesses is a stroke of its own)
+        b0, b1, tr, tT = self._ramp
+        frac = tr / tT if tr < tT else 1.0
+        bias = b0 + (b1 - b0) * frac
+        rate = (b1 - b0) / tT if tr < tT else 0.0
+        return bias, rate
+
     def _evaluate(self, u: tuple) -> tuple:
         p = self.params
         v_ref, speed, th1, th2, om1, om2 = u[:6]
@@ -555,21 +586,7 @@ class FishControllerModel(Component):
         sn2, cs2 = math.sin(ph + p.phi), math.cos(ph + p.phi)
         A1, A2 = a * p.A1, a * p.A2
         r1, r2 = A1 * sn1, A2 * sn2  # Eq. 2
-        # spindle feedback e_i(theta_i, omega_i) (Eq. 26: the second argument is the angular velocity)
-        if self._fuzzy is not None:
-            sa = max(a, p.fuzzy_min_amplitude)
-            wn = _TWO_PI * max(f, p.fuzzy_min_frequency)
-            if self._follow_gain:
-                # the joint follows the d(s)-filtered reference, whose amplitude is |d(j w)| a A_i: normalised by
-                # it, angle and velocity span about +-1 over a beat (by a A_i only +-0.54 at 2.5 Hz)
-                wt = wn * p.tau_ed
-                sa /= math.sqrt(1.0 + wt * wt)
-            s1, s2 = sa * p.A1, sa * p.A2
-            e1 = self._fuzzy(th1 / s1, om1 / (wn * s1)) if s1 > 0 else 0.0
-            e2 = self._fuzzy(th2 / s2, om2 / (wn * s2)) if s2 > 0 else 0.0
-        else:
-            e1 = self._hasan.feedback(self._sp1, self.t, th1, om1)
-            e2 = self._hasan.feedback(self._sp2, self.t, th2, om2)
+        e1, e2 = self._feedback(a, f, th1, th2, om1, om2)
         e1_raw, e2_raw = e1, e2
         # the rates of the filtered feedback and speed over the next step (secants of the exact filter updates;
         # before the first step, their tangents); zero without a filter (the inputs' own rates are unknown)
@@ -605,13 +622,7 @@ class FishControllerModel(Component):
             g1, g2, g1d, g2d, g1dd, g2dd = r1, r2, dr1, dr2, ddr1, ddr2
             g1ddd, g2ddd = -w * w * dr1, -w * w * dr2
         if self._course:
-            # course keeping (a free head): bias joint 1's rest angle against the heading error, held over the step
-            # the bias ramps over a beat from its value to the target of the last beat's mean (a step of the
-            # rest angle at these stiffnesses is a stroke of its own)
-            b0, b1, tr, tT = self._ramp
-            frac = tr / tT if tr < tT else 1.0
-            bias = b0 + (b1 - b0) * frac
-            rate = (b1 - b0) / tT if tr < tT else 0.0
+            bias, rate = self._course_bias()
             share = p.heading_tail_share
             g1 += bias
             g2 += share * bias
