@@ -237,6 +237,69 @@ def _inputs_to_step_start(
 
 
 # -- libcosim ----------------------------------------------------------------------------------------------
+def _libcosim_clock(system: EngineSystem, step: float) -> tuple[int, int]:
+    """The step and the start time in libcosim's integer nanoseconds, or the refusal: an FMU of a version
+    libcosim does not load, a step that is no whole number of nanoseconds."""
+    engine = "libcosim"
+    fmi3 = [c for c, version in system.fmi_versions.items() if not version.startswith("2.")]
+    if fmi3:
+        # libcosim 0.0.6 loads FMI 1.0 and 2.0 only; its own message names a temporary folder, not the component
+        raise EngineError(
+            engine,
+            f"FMI {'/'.join(sorted({system.fmi_versions[c] or '?' for c in fmi3}))} in {system.path}; "
+            "libcosim (libcosimpy 0.0.6) loads FMI 1.0 and 2.0 FMUs only",
+            ", ".join(fmi3),
+            bad_input=True,
+        )
+    h_ns, t0_ns = round(step * 1e9), round(system.start_time * 1e9)
+    if abs(h_ns - step * 1e9) > 1e-6 * max(1.0, step * 1e9) or h_ns < 1:
+        raise EngineError(
+            engine, f"step {step!r} s is not a whole number of nanoseconds (libcosim's clock)", bad_input=True
+        )
+    return h_ns, t0_ns
+
+
+def _libcosim_rows(series, index: dict, vr: dict, cols: list, system: EngineSystem, step: float, n_steps: int, clock):
+    """The recorded rows (time, then ``cols``) of every step from libcosim's time-series observer, step 0
+    included; ``clock``: (start, step) [ns]."""
+    from libcosimpy._internal import libcosimc, wrap_function
+
+    engine = "libcosim"
+    t0_ns, h_ns = clock
+    get_samples = wrap_function(
+        lib=libcosimc(),
+        funcname="cosim_observer_slave_get_real_samples",
+        argtypes=[
+            ctypes.c_void_p,
+            ctypes.c_int,
+            ctypes.c_uint32,
+            ctypes.c_int64,
+            ctypes.c_size_t,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+            ctypes.c_void_p,
+        ],
+        restype=ctypes.c_int64,
+    )
+    # libcosimpy's own sample reader drops the sample of step 0 (it trims by step number != 0); read directly
+    observer_ptr = ctypes.cast(series._CosimObserver__ptr, ctypes.c_void_p)
+    m = n_steps + 1
+    rows = np.empty((m, len(cols) + 1))
+    rows[:, 0] = system.start_time + np.arange(m) * step
+    steps_buf, times_buf = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    for j, (c, v) in enumerate(cols, start=1):
+        vals = np.empty(m)
+        got = get_samples(
+            observer_ptr, index[c], vr[c][v], 0, m, vals.ctypes.data, steps_buf.ctypes.data, times_buf.ctypes.data
+        )
+        if got != m or not np.array_equal(steps_buf, np.arange(m)):
+            raise EngineError(engine, f"the time-series observer returned {got} samples of {c}.{v}, expected {m}", c)
+        rows[:, j] = vals
+    if not np.array_equal(times_buf, t0_ns + np.arange(m) * h_ns):
+        raise EngineError(engine, "the observer's sample times are not t0 + k h")
+    return rows
+
+
 def run_libcosim(
     ssp_path: str | Path,
     stop: float | None = None,
@@ -270,23 +333,9 @@ def run_libcosim(
     t_wall = _time.perf_counter()
     system = read_system(ssp_path, engine)
     step, n_steps, by_step, cols = _plan(engine, system, stop, step, events, record)
-    fmi3 = [c for c, version in system.fmi_versions.items() if not version.startswith("2.")]
-    if fmi3:
-        # libcosim 0.0.6 loads FMI 1.0 and 2.0 only; its own message names a temporary folder, not the component
-        raise EngineError(
-            engine,
-            f"FMI {'/'.join(sorted({system.fmi_versions[c] or '?' for c in fmi3}))} in {system.path}; "
-            "libcosim (libcosimpy 0.0.6) loads FMI 1.0 and 2.0 FMUs only",
-            ", ".join(fmi3),
-            bad_input=True,
-        )
-    h_ns, t0_ns = round(step * 1e9), round(system.start_time * 1e9)
-    if abs(h_ns - step * 1e9) > 1e-6 * max(1.0, step * 1e9) or h_ns < 1:
-        raise EngineError(
-            engine, f"step {step!r} s is not a whole number of nanoseconds (libcosim's clock)", bad_input=True
-        )
+    h_ns, t0_ns = _libcosim_clock(system, step)
     try:
-        from libcosimpy._internal import get_last_error_message, libcosimc, wrap_function
+        from libcosimpy._internal import get_last_error_message
         from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -331,37 +380,7 @@ def run_libcosim(
             if not setters[variable.type](index[comp], [vr[comp][var]], [variable.item_value(value)]):
                 raise EngineError(engine, f"cannot set {comp}.{var} = {value!r}: {get_last_error_message()}", comp)
 
-    get_samples = wrap_function(
-        lib=libcosimc(),
-        funcname="cosim_observer_slave_get_real_samples",
-        argtypes=[
-            ctypes.c_void_p,
-            ctypes.c_int,
-            ctypes.c_uint32,
-            ctypes.c_int64,
-            ctypes.c_size_t,
-            ctypes.c_void_p,
-            ctypes.c_void_p,
-            ctypes.c_void_p,
-        ],
-        restype=ctypes.c_int64,
-    )
-    # libcosimpy's own sample reader drops the sample of step 0 (it trims by step number != 0); read directly
-    observer_ptr = ctypes.cast(series._CosimObserver__ptr, ctypes.c_void_p)
-    m = n_steps + 1
-    rows = np.empty((m, len(cols) + 1))
-    rows[:, 0] = system.start_time + np.arange(m) * step
-    steps_buf, times_buf = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
-    for j, (c, v) in enumerate(cols, start=1):
-        vals = np.empty(m)
-        got = get_samples(
-            observer_ptr, index[c], vr[c][v], 0, m, vals.ctypes.data, steps_buf.ctypes.data, times_buf.ctypes.data
-        )
-        if got != m or not np.array_equal(steps_buf, np.arange(m)):
-            raise EngineError(engine, f"the time-series observer returned {got} samples of {c}.{v}, expected {m}", c)
-        rows[:, j] = vals
-    if not np.array_equal(times_buf, t0_ns + np.arange(m) * h_ns):
-        raise EngineError(engine, "the observer's sample times are not t0 + k h")
+    rows = _libcosim_rows(series, index, vr, cols, system, step, n_steps, (t0_ns, h_ns))
     _inputs_to_step_start(rows, system, cols, by_step, n_steps)
     del ex
     return _result(engine, system, cols, rows, n_steps, step_time, _time.perf_counter() - t_wall)
@@ -425,6 +444,72 @@ def _preload_tbb() -> None:
     raise EngineError("ecos", f"libtbb.so.12 not found in {', '.join(map(str, candidates))}; pip install tbb")
 
 
+def _ecos_start(sim, system: EngineSystem) -> None:
+    """Initialize the ECOS simulation at the system's start time (ECOS 0.7.2 steps from 0 whatever it is)."""
+    from ecospy import EcosLib
+
+    engine = "ecos"
+    if not sim.init(
+        start_time=system.start_time, parameter_set=system.parameter_sets[0] if system.parameter_sets else None
+    ):
+        raise EngineError(engine, f"initialization failed: {EcosLib.get_last_error()}")
+    if sim.get_time() != system.start_time:  # ECOS 0.7.2 sets up the FMUs at start_time but steps from 0
+        raise EngineError(
+            engine,
+            f"the system starts at {system.start_time!r} s, but ECOS steps from "
+            f"{sim.get_time()!r} s whatever the start time; export it to start at 0",
+            bad_input=True,
+        )
+
+
+def _ecos_reader(sim, system: EngineSystem, cols: list) -> Callable[[np.ndarray, float], None]:
+    """``read(row, t)``: the values of ``cols`` after a step, as their connections carry them, into ``row[1:]``;
+    a non-finite one is an error naming its components (ECOS ignores fmi2Discard and shows no FMU log)."""
+    from ecospy import EcosLib
+    from ecospy.lib import dll
+
+    engine = "ecos"
+    carried = {}  # an output's value read right after the step, as its connection carries it
+    for sc, sv, dc, dv in system.connections:
+        carried.setdefault((sc, sv), (dc, dv))
+    get_real = dll.ecos_simulation_get_real
+    get_real.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)]
+    get_real.restype = ctypes.c_bool
+    ids = [f"{c}::{v}".encode() for c, v in (carried.get(cv, cv) for cv in cols)]
+    handle = ctypes.c_void_p(sim.sim)
+    box = ctypes.c_double()
+    ref = ctypes.byref(box)
+    outputs_of = {c: [j for j, (cc, _) in enumerate(cols) if cc == c] for c in system.components}
+
+    def read(row: np.ndarray, t: float) -> None:
+        for j, ident in enumerate(ids, start=1):
+            if not get_real(handle, ident, ref):
+                raise EngineError(
+                    engine,
+                    f"cannot read {ident.decode()}: {EcosLib.get_last_error()}",
+                    ident.decode().split("::")[0],
+                    t,
+                )
+            row[j] = box.value
+        if not math.isfinite(row.dot(row)):
+            bad = [(c, [cols[j][1] for j in js if not math.isfinite(row[j + 1])]) for c, js in outputs_of.items()]
+            bad = [(c, vs) for c, vs in bad if vs]
+
+            def names(c: str, vs: list[str]) -> str:
+                return f"{c}.{', '.join(vs)}" if len(vs) <= 4 else f"{c}.{', '.join(vs[:3])}, ... ({len(vs)} outputs)"
+
+            raise EngineError(
+                engine,
+                "non-finite "
+                + "; ".join(names(c, vs) for c, vs in bad)
+                + " (ECOS ignores fmi2Discard and does not show the FMUs' log)",
+                ", ".join(c for c, _ in bad),
+                t,
+            )
+
+    return read
+
+
 def run_ecos(
     ssp_path: str | Path,
     stop: float | None = None,
@@ -454,8 +539,7 @@ def run_ecos(
     step, n_steps, by_step, cols = _plan(engine, system, stop, step, events, record)
     _preload_tbb()
     try:
-        from ecospy import EcosLib, EcosSimulation
-        from ecospy.lib import dll
+        from ecospy import EcosSimulation
     except (ImportError, OSError) as exc:
         raise EngineError(engine, f"ecospy is not importable ({exc}); pip install '.[test]'") from None
     if len(system.parameter_sets) > 1:
@@ -469,57 +553,8 @@ def run_ecos(
     except Exception as exc:  # noqa: BLE001 - ecospy raises a bare Exception with ECOS's message
         raise EngineError(engine, f"cannot load {system.path}: {exc}") from None
     try:
-        if not sim.init(
-            start_time=system.start_time, parameter_set=system.parameter_sets[0] if system.parameter_sets else None
-        ):
-            raise EngineError(engine, f"initialization failed: {EcosLib.get_last_error()}")
-        if sim.get_time() != system.start_time:  # ECOS 0.7.2 sets up the FMUs at start_time but steps from 0
-            raise EngineError(
-                engine,
-                f"the system starts at {system.start_time!r} s, but ECOS steps from "
-                f"{sim.get_time()!r} s whatever the start time; export it to start at 0",
-                bad_input=True,
-            )
-        carried = {}  # an output's value read right after the step, as its connection carries it
-        for sc, sv, dc, dv in system.connections:
-            carried.setdefault((sc, sv), (dc, dv))
-        get_real = dll.ecos_simulation_get_real
-        get_real.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.POINTER(ctypes.c_double)]
-        get_real.restype = ctypes.c_bool
-        ids = [f"{c}::{v}".encode() for c, v in (carried.get(cv, cv) for cv in cols)]
-        handle = ctypes.c_void_p(sim.sim)
-        box = ctypes.c_double()
-        ref = ctypes.byref(box)
-        outputs_of = {c: [j for j, (cc, _) in enumerate(cols) if cc == c] for c in system.components}
-
-        def read(row: np.ndarray, t: float) -> None:
-            for j, ident in enumerate(ids, start=1):
-                if not get_real(handle, ident, ref):
-                    raise EngineError(
-                        engine,
-                        f"cannot read {ident.decode()}: {EcosLib.get_last_error()}",
-                        ident.decode().split("::")[0],
-                        t,
-                    )
-                row[j] = box.value
-            if not math.isfinite(row.dot(row)):
-                bad = [(c, [cols[j][1] for j in js if not math.isfinite(row[j + 1])]) for c, js in outputs_of.items()]
-                bad = [(c, vs) for c, vs in bad if vs]
-
-                def names(c: str, vs: list[str]) -> str:
-                    return (
-                        f"{c}.{', '.join(vs)}" if len(vs) <= 4 else f"{c}.{', '.join(vs[:3])}, ... ({len(vs)} outputs)"
-                    )
-
-                raise EngineError(
-                    engine,
-                    "non-finite "
-                    + "; ".join(names(c, vs) for c, vs in bad)
-                    + " (ECOS ignores fmi2Discard and does not show the FMUs' log)",
-                    ", ".join(c for c, _ in bad),
-                    t,
-                )
-
+        _ecos_start(sim, system)
+        read = _ecos_reader(sim, system, cols)
         setters = {
             "Real": sim.set_real,
             "Integer": sim.set_integer,
@@ -533,6 +568,7 @@ def run_ecos(
         step_time = 0.0
         perf = _time.perf_counter
         ecos_step = sim._step_simulation  # the bound C function: EcosSimulation.step adds only a Python call
+        handle = ctypes.c_void_p(sim.sim)
         for k in range(1, n_steps + 1):
             t = perf()
             ecos_step(handle, 1)
