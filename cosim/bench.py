@@ -113,6 +113,50 @@ def _system(path: Path, variant: str | None, stop: float | None) -> tuple[Any, A
     return scn, build_system(scn, interfaces, overrides)
 
 
+def _steps(plan, events, models, inputs, Y, y0, t0, h, n_steps, jacobi) -> None:
+    """:func:`monolithic`'s loop: every component stepped every macro step, its outputs into ``Y``, then the
+    events of the step."""
+    for k in range(n_steps):
+        t = t0 + k * h
+        if jacobi:
+            for _, u, dst, src, _, _ in plan:
+                u[dst] = Y[src]
+        for model, u, dst, src, out, _ in plan:
+            if not jacobi:
+                u[dst] = Y[src]
+            model.step(t, h, u)
+            Y[out] = model.outputs(u)
+        if k + 1 in events:
+            for c, i, x in events[k + 1]:
+                inputs[c][i] = x
+                yn = models[c].outputs(inputs[c])
+                Y[y0[c] : y0[c] + len(yn)] = yn
+
+
+def _timed_steps(plan, events, models, inputs, Y, y0, t0, h, n_steps, jacobi, spent) -> None:
+    """:func:`_steps` with each component's step and outputs timed into ``spent[name]`` [s]."""
+    perf = time.perf_counter
+    for k in range(n_steps):
+        t = t0 + k * h
+        if jacobi:
+            for _, u, dst, src, _, _ in plan:
+                u[dst] = Y[src]
+        for model, u, dst, src, out, n in plan:
+            if not jacobi:
+                u[dst] = Y[src]
+            c0 = perf()
+            model.step(t, h, u)
+            yn = model.outputs(u)
+            spent[n] += perf() - c0
+            Y[out] = yn
+        for c, i, x in events.get(k + 1, ()):
+            inputs[c][i] = x
+            c0 = perf()
+            yn = models[c].outputs(inputs[c])
+            spent[c] += perf() - c0
+            Y[y0[c] : y0[c] + len(yn)] = yn
+
+
 def monolithic(
     path: str | Path = SCENARIO,
     variant: str | None = VARIANT,
@@ -215,41 +259,9 @@ def monolithic(
     perf = time.perf_counter
     t_start = perf()
     if timed:
-        for k in range(n_steps):
-            t = t0 + k * h
-            if jacobi:
-                for _, u, dst, src, _, _ in plan:
-                    u[dst] = Y[src]
-            for model, u, dst, src, out, n in plan:
-                if not jacobi:
-                    u[dst] = Y[src]
-                c0 = perf()
-                model.step(t, h, u)
-                yn = model.outputs(u)
-                spent[n] += perf() - c0
-                Y[out] = yn
-            for c, i, x in events.get(k + 1, ()):
-                inputs[c][i] = x
-                c0 = perf()
-                yn = models[c].outputs(inputs[c])
-                spent[c] += perf() - c0
-                Y[y0[c] : y0[c] + len(yn)] = yn
+        _timed_steps(plan, events, models, inputs, Y, y0, t0, h, n_steps, jacobi, spent)
     else:
-        for k in range(n_steps):
-            t = t0 + k * h
-            if jacobi:
-                for _, u, dst, src, _, _ in plan:
-                    u[dst] = Y[src]
-            for model, u, dst, src, out, _ in plan:
-                if not jacobi:
-                    u[dst] = Y[src]
-                model.step(t, h, u)
-                Y[out] = model.outputs(u)
-            if k + 1 in events:
-                for c, i, x in events[k + 1]:
-                    inputs[c][i] = x
-                    yn = models[c].outputs(inputs[c])
-                    Y[y0[c] : y0[c] + len(yn)] = yn
+        _steps(plan, events, models, inputs, Y, y0, t0, h, n_steps, jacobi)
     elapsed = perf() - t_start
     outputs = {n: Y[y0[n] : y0[n] + len(models[n].OUTPUTS)].copy() for n in names}
     return Monolithic(n_steps, h, elapsed, outputs, spent if timed else {})
