@@ -1002,6 +1002,71 @@ def _lookup(
     return v
 
 
+def _connection_problems(cn: Any, src: Any, dst: Any) -> list[str]:
+    """What is wrong with a connection between two existing variables: not output to input, not Real, units."""
+    problems: list[str] = []
+    if src.causality != "output":
+        problems.append(
+            f"{cn.src_comp}.{cn.src_var} is not an output (causality {src.causality}); a connection goes from an output"
+        )
+    if dst.causality != "input":
+        problems.append(
+            f"{cn.dst_comp}.{cn.dst_var} is not an input (causality {dst.causality}); a connection goes to an input"
+        )
+    if src.type != "Real" or dst.type != "Real":
+        problems.append(
+            f"only Real variables can be connected: {cn.src_comp}.{cn.src_var} is {src.type}, "
+            f"{cn.dst_comp}.{cn.dst_var} is {dst.type}"
+        )
+    elif src.unit_key != dst.unit_key:
+        problems.append(
+            f"units differ: {cn.src_comp}.{cn.src_var} [{src.unit or 'none'}] -> {cn.dst_comp}.{cn.dst_var} "
+            f"[{dst.unit or 'none'}] (connections do not convert units)"
+        )
+    return problems
+
+
+def _event_problem(comp: str, var: str, v: Any, value: Any, connected: bool) -> str | None:
+    """What is wrong with an event's value for ``comp.var`` after the start time, or None."""
+    if not (v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")):
+        return (
+            f"{comp}.{var} cannot be set during the run (causality {v.causality}, variability "
+            f"{v.variability}); only inputs and tunable parameters can"
+        )
+    if connected:
+        return f"{comp}.{var} is a connected input: its connection would overwrite the event's value at the next step"
+    return value_problem(comp, v, var, value)
+
+
+def _recording_problems(scn: Scenario, interfaces: dict[str, Interface]) -> list[Problem]:
+    """The recorded variables and the metrics' set point against the interfaces."""
+    problems: list[Problem] = []
+    if isinstance(scn.record, list):
+        for j, ref in enumerate(scn.record):
+            if ref == ALL_OUTPUTS:
+                continue
+            comp, _, var = ref.partition(".")
+            v = _lookup(interfaces, comp, var, key_path("recording.variables", j), problems)
+            if v is not None and v.type not in RECORDABLE_TYPES:
+                problems.append(
+                    Problem(
+                        key_path("recording.variables", j),
+                        f"{ref} is {v.type}; only Real, Integer, Enumeration and Boolean variables are recorded",
+                    )
+                )
+    if scn.set_point:
+        comp, _, var = scn.set_point.partition(".")
+        v = _lookup(interfaces, comp, var, "metrics.set_point", problems)
+        if v is not None and (v.type != "Real" or v.causality not in ("input", "parameter")):
+            problems.append(
+                Problem(
+                    "metrics.set_point",
+                    f"{scn.set_point} must be a Real input or parameter (it is {v.type} {v.causality})",
+                )
+            )
+    return problems
+
+
 def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Problem]:
     """The meaning pass: every rule of ``docs/master.md`` checked against the components' interfaces."""
     problems: list[Problem] = []
@@ -1020,38 +1085,7 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
             connected[(cn.dst_comp, cn.dst_var)] = cn.where
         if src is None or dst is None:
             continue
-        if src.causality != "output":
-            problems.append(
-                Problem(
-                    cn.where,
-                    f"{cn.src_comp}.{cn.src_var} is not an output (causality {src.causality}); a connection goes from "
-                    "an output",
-                )
-            )
-        if dst.causality != "input":
-            problems.append(
-                Problem(
-                    cn.where,
-                    f"{cn.dst_comp}.{cn.dst_var} is not an input (causality {dst.causality}); a connection goes to an "
-                    "input",
-                )
-            )
-        if src.type != "Real" or dst.type != "Real":
-            problems.append(
-                Problem(
-                    cn.where,
-                    f"only Real variables can be connected: {cn.src_comp}.{cn.src_var} is {src.type}, "
-                    f"{cn.dst_comp}.{cn.dst_var} is {dst.type}",
-                )
-            )
-        elif src.unit_key != dst.unit_key:
-            problems.append(
-                Problem(
-                    cn.where,
-                    f"units differ: {cn.src_comp}.{cn.src_var} [{src.unit or 'none'}] -> {cn.dst_comp}.{cn.dst_var} "
-                    f"[{dst.unit or 'none'}] (connections do not convert units)",
-                )
-            )
+        problems += [Problem(cn.where, what) for what in _connection_problems(cn, src, dst)]
         if cn.src_comp == cn.dst_comp:
             problems.append(Problem(cn.where, f"connects component {cn.src_comp!r} to itself"))
 
@@ -1077,47 +1111,9 @@ def check_interfaces(scn: Scenario, interfaces: dict[str, Interface]) -> list[Pr
                 continue
             if ev.step_index == 0:
                 settable_start(comp, var, value, where)  # an event at the start time is a start value
-            elif not (v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")):
-                problems.append(
-                    Problem(
-                        where,
-                        f"{comp}.{var} cannot be set during the run (causality {v.causality}, variability "
-                        f"{v.variability}); only inputs and tunable parameters can",
-                    )
-                )
-            elif (comp, var) in connected:
-                problems.append(
-                    Problem(
-                        where,
-                        f"{comp}.{var} is a connected input: its connection would overwrite the event's value at the "
-                        "next step",
-                    )
-                )
-            elif problem := value_problem(comp, v, var, value):
+            elif problem := _event_problem(comp, var, v, value, (comp, var) in connected):
                 problems.append(Problem(where, problem))
-    if isinstance(scn.record, list):
-        for j, ref in enumerate(scn.record):
-            if ref == ALL_OUTPUTS:
-                continue
-            comp, _, var = ref.partition(".")
-            v = _lookup(interfaces, comp, var, key_path("recording.variables", j), problems)
-            if v is not None and v.type not in RECORDABLE_TYPES:
-                problems.append(
-                    Problem(
-                        key_path("recording.variables", j),
-                        f"{ref} is {v.type}; only Real, Integer, Enumeration and Boolean variables are recorded",
-                    )
-                )
-    if scn.set_point:
-        comp, _, var = scn.set_point.partition(".")
-        v = _lookup(interfaces, comp, var, "metrics.set_point", problems)
-        if v is not None and (v.type != "Real" or v.causality not in ("input", "parameter")):
-            problems.append(
-                Problem(
-                    "metrics.set_point",
-                    f"{scn.set_point} must be a Real input or parameter (it is {v.type} {v.causality})",
-                )
-            )
+    problems += _recording_problems(scn, interfaces)
     return problems
 
 
