@@ -837,6 +837,62 @@ class SweepProgress:
 
 
 # -- the API ----------------------------------------------------------------------------------------------
+def _claim(out_dir: Path, spec: Any, where: str) -> None:
+    """Create the output folder and hold it (one writer per folder, docs/reliability.md), after the checks: an
+    invalid sweep leaves no folder behind. ``where`` names the option or key that gave the folder."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
+            hold(out_dir)
+        except FolderBusy as exc:
+            raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
+        (out_dir / "points").mkdir(exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
+
+
+def _pending(points: list, spec: Any, variants: dict, out_dir: Path, retry_failed: bool) -> tuple[dict, list]:
+    """The records of the points already done in ``out_dir`` and the (point, variants to run) still to do:
+    a point is done unless it failed (with ``retry_failed``) or variants were added to the sweep since."""
+    records: dict[str, dict] = {}
+    todo: list[tuple[Point, list[str]]] = []
+    for p in _unique(points):
+        wanted = spec.variants or variants[p.scenario]
+        rec = _read_record(out_dir / "points" / f"{p.id}.json")
+        if rec is not None and (rec["status"] == "ok" or not retry_failed):
+            missing = [v for v in wanted if v not in rec["variants"]] if rec["status"] != "invalid" else []
+            if not missing:
+                records[p.id] = rec
+                continue
+            wanted = missing  # variants added to the sweep since: run only those, keep the others
+            records[p.id] = rec
+        todo.append((p, wanted))
+    return records, todo
+
+
+def _write_plan(out_dir: Path, spec: Any, sweep: Any, points: list) -> None:
+    """``sweep.json``: the sweep's axes and every point's values, scenario and code key."""
+    write_json(
+        out_dir / "sweep.json",
+        {
+            "sweep": _shown(Path(spec.source), out_dir) if isinstance(sweep, (str, Path)) else None,
+            "description": spec.description,
+            "metrics": spec.metrics,
+            "axes": spec.keys,
+            "points": [
+                {
+                    "id": p.id,
+                    "values": {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()},
+                    "scenario": _shown(p.scenario, out_dir),
+                    "code": p.code.get("key"),
+                }
+                for p in points
+            ],
+        },
+        indent=1,
+    )
+
+
 def _run_sweep(
     sweep: str | Path | dict,
     out: str | Path | None = None,
@@ -894,10 +950,7 @@ def _run_sweep(
     t_start = time.perf_counter()
     stream = stream or sys.stderr
     spec = load_sweep(sweep, max_points=max_points)
-    if isinstance(sweep, (str, Path)):
-        default_out = Path("results") / Path(sweep).stem
-    else:
-        default_out = Path("results") / "sweep"
+    default_out = Path("results") / (Path(sweep).stem if isinstance(sweep, (str, Path)) else "sweep")
     out_dir = Path(out) if out is not None else (spec.output or default_out)
     if workers is None or isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ScenarioError(spec.source, [Problem("--workers", f"expected a whole number >= 1, got {workers!r}")])
@@ -905,50 +958,10 @@ def _run_sweep(
         raise ScenarioError(spec.source, [Problem("scheduler", scheduler_problem(scheduler))])
     bases, variants = check(spec, fmu_dir)
     points = expand(spec, bases)
-    where = "--out" if out is not None else "output"
-    try:  # after the checks: an invalid sweep leaves no folder behind
-        out_dir.mkdir(parents=True, exist_ok=True)
-        try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
-            hold(out_dir)
-        except FolderBusy as exc:
-            raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
-        (out_dir / "points").mkdir(exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
-
-    records: dict[str, dict] = {}
-    todo: list[tuple[Point, list[str]]] = []
-    for p in _unique(points):
-        wanted = spec.variants or variants[p.scenario]
-        rec = _read_record(out_dir / "points" / f"{p.id}.json")
-        if rec is not None and (rec["status"] == "ok" or not retry_failed):
-            missing = [v for v in wanted if v not in rec["variants"]] if rec["status"] != "invalid" else []
-            if not missing:
-                records[p.id] = rec
-                continue
-            wanted = missing  # variants added to the sweep since: run only those, keep the others
-            records[p.id] = rec
-        todo.append((p, wanted))
+    _claim(out_dir, spec, "--out" if out is not None else "output")
+    records, todo = _pending(points, spec, variants, out_dir, retry_failed)
     total = len(_unique(points))
-    write_json(
-        out_dir / "sweep.json",
-        {
-            "sweep": _shown(Path(spec.source), out_dir) if isinstance(sweep, (str, Path)) else None,
-            "description": spec.description,
-            "metrics": spec.metrics,
-            "axes": spec.keys,
-            "points": [
-                {
-                    "id": p.id,
-                    "values": {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()},
-                    "scenario": _shown(p.scenario, out_dir),
-                    "code": p.code.get("key"),
-                }
-                for p in points
-            ],
-        },
-        indent=1,
-    )
+    _write_plan(out_dir, spec, sweep, points)
     bar = SweepProgress(total, total - len(todo), stream) if progress else None
     git = git_commit() if todo else None
     ran = 0
