@@ -233,6 +233,179 @@ def count_points(sweep: Sweep) -> int:
     )
 
 
+def _read_axes(data: dict, problems: list[Problem], max_points: int) -> tuple[list[Axis], list[str], list[int]]:
+    """The sweep's axes (each one key, or a zip group of keys that vary together), the keys in order and each
+    axis's number of values (built or not: a range too large to build is counted, not built)."""
+    axes: list[Axis] = []
+    keys: list[str] = []
+    sizes: list[int] = []  # each axis's number of values, in order, built or not
+    raw_axes = data.get("axes", {})
+    if not isinstance(raw_axes, dict):
+        problems.append(Problem("axes", f"expected an object of axes, got {_kind(raw_axes)}"))
+        raw_axes = {}
+
+    def add(key: str, where: str) -> bool:
+        problem = _axis_key_problem(key)
+        if problem:
+            problems.append(Problem(where, problem))
+            return False
+        if key in keys:
+            problems.append(Problem(where, f"{key} is already an axis; each key varies along one axis only"))
+            return False
+        keys.append(key)
+        return True
+
+    for key, spec in raw_axes.items():
+        where = key_path("axes", key)
+        if key == "zip":
+            groups = spec if isinstance(spec, list) else [spec]
+            for g, group in enumerate(groups):
+                gwhere = key_path(where, g) if isinstance(spec, list) else where
+                if not isinstance(group, dict) or not group:
+                    problems.append(
+                        Problem(
+                            gwhere,
+                            "expected an object of axes that vary together, "
+                            'e.g. {"controller.v_ref": [0.3, 0.4], "flowfield.y_centre": [0.1, 0.2]}, '
+                            f"got {_kind(group)}",
+                        )
+                    )
+                    continue
+                _zip_group(group, gwhere, add, problems, max_points, axes, sizes)
+            continue
+        if not add(key, where):
+            continue
+        vals = _axis_values(spec, where, key, problems, max_points)
+        if isinstance(vals, _Unbuilt):
+            sizes.append(int(vals))
+        elif vals is not None:
+            axes.append(Axis((key,), [(v,) for v in vals], where))
+            sizes.append(len(vals))
+    return axes, keys, sizes
+
+
+def _zip_group(
+    group: dict, gwhere: str, add, problems: list[Problem], max_points: int, axes: list, sizes: list
+) -> None:
+    """One zip group's axis (its keys' values side by side) onto ``axes`` and its size onto ``sizes``."""
+    columns, lengths = [], {}
+    for k, s in group.items():
+        kw = key_path(gwhere, k)
+        if not add(k, kw):
+            continue
+        vals = _axis_values(s, kw, k, problems, max_points)
+        if isinstance(vals, _Unbuilt):
+            lengths[k] = int(vals)
+        elif vals is not None:
+            columns.append((k, vals))
+            lengths[k] = len(vals)
+    if len(set(lengths.values())) > 1:
+        problems.append(
+            Problem(
+                gwhere,
+                "the axes of a zip group need the same number of values, got "
+                + ", ".join(f"{k}: {n}" for k, n in lengths.items()),
+            )
+        )
+    elif columns and len(columns) == len(group):
+        axes.append(Axis(tuple(k for k, _ in columns), list(zip(*(v for _, v in columns), strict=True)), gwhere))
+        sizes.append(len(axes[-1].values))
+    elif lengths:
+        sizes.append(max(lengths.values()))
+
+
+def _read_scenario(data: dict, keys: list[str], axes: list[Axis], folder: Path, problems: list[Problem]) -> Path | None:
+    """The base scenario's path (or None if it is an axis), relative to the sweep file as the axis's paths."""
+    scenario = None
+    if "scenario" in data:
+        if SCENARIO_AXIS in keys:
+            problems.append(Problem("scenario", "given both here and as an axis; keep one"))
+        elif not isinstance(data["scenario"], str) or not data["scenario"]:
+            problems.append(
+                Problem(
+                    "scenario",
+                    f"expected the base scenario's path (relative to the sweep file), got {_kind(data['scenario'])}",
+                )
+            )
+        else:
+            scenario = (folder / data["scenario"]).resolve()
+    elif SCENARIO_AXIS not in keys:
+        problems.append(Problem("", "missing key 'scenario': the base scenario's path, relative to the sweep file"))
+    for axis in axes:  # scenario paths in an axis are relative to the sweep file too
+        if SCENARIO_AXIS in axis.keys:
+            j = axis.keys.index(SCENARIO_AXIS)
+            axis.values = [v[:j] + (str((folder / v[j]).resolve()),) + v[j + 1 :] for v in axis.values]
+
+    return scenario
+
+
+def _read_variants(data: dict, problems: list[Problem]) -> list[str] | None:
+    """The variants each point runs (None: all of the scenario's)."""
+    variants = data.get("variants")
+    if variants is not None and (
+        not isinstance(variants, list) or not variants or not all(isinstance(v, str) for v in variants)
+    ):
+        problems.append(Problem("variants", f"expected a non-empty list of variant names, got {json.dumps(variants)}"))
+        variants = None
+    elif variants is not None and len(set(variants)) < len(variants):
+        problems.append(Problem("variants", "a variant is named more than once; each runs once per point"))
+
+    return variants
+
+
+def _read_stop(data: dict, problems: list[Problem]) -> float | None:
+    """The stop time [s] the sweep gives its runs (``time.stop``, the only time key it overrides), or None."""
+    stop = None
+    t = data.get("time")
+    if t is not None:
+        if not isinstance(t, dict):
+            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {_kind(t)}'))
+        else:
+            for k in t:
+                if k != "stop":
+                    problems.append(
+                        Problem(
+                            key_path("time", k),
+                            f"unknown key{did_you_mean(k, ('stop',))}; a sweep overrides only time.stop",
+                        )
+                    )
+            if "stop" in t:
+                if not _is_number(t["stop"]) or not math.isfinite(t["stop"]) or t["stop"] <= 0:
+                    problems.append(
+                        Problem("time.stop", f"expected a positive stop time [s], got {json.dumps(t['stop'])}")
+                    )
+                else:
+                    stop = float(t["stop"])
+
+    return stop
+
+
+def _read_metrics(data: dict, problems: list[Problem]) -> list[str]:
+    """The metrics of the results table, each a known one, once."""
+    metrics = data.get("metrics")
+    known = metric_names()
+    if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) for m in metrics):
+        problems.append(
+            Problem(
+                "metrics",
+                f'expected a non-empty list of metric names (e.g. ["mean_speed", '
+                f'"efficiency_positive"]), got {json.dumps(metrics)}',
+            )
+        )
+        metrics = []
+    for j, m in enumerate(metrics):
+        if m not in known:
+            problems.append(
+                Problem(
+                    key_path("metrics", j), f"unknown metric {m!r}{did_you_mean(m, known)} (docs/metrics.md lists them)"
+                )
+            )
+    if len(set(metrics)) < len(metrics):
+        problems.append(Problem("metrics", "a metric is named more than once"))
+
+    return metrics
+
+
 def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points: int = MAX_POINTS) -> Sweep:
     """Read and structurally validate a sweep (pass 1).
 
@@ -276,130 +449,15 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
         problems.append(Problem("description", f"expected a string, got {_kind(description)}"))
         description = ""
 
-    axes: list[Axis] = []
-    keys: list[str] = []
-    sizes: list[int] = []  # each axis's number of values, in order, built or not
-    raw_axes = data.get("axes", {})
-    if not isinstance(raw_axes, dict):
-        problems.append(Problem("axes", f"expected an object of axes, got {_kind(raw_axes)}"))
-        raw_axes = {}
-
-    def add(key: str, where: str) -> bool:
-        problem = _axis_key_problem(key)
-        if problem:
-            problems.append(Problem(where, problem))
-            return False
-        if key in keys:
-            problems.append(Problem(where, f"{key} is already an axis; each key varies along one axis only"))
-            return False
-        keys.append(key)
-        return True
-
-    for key, spec in raw_axes.items():
-        where = key_path("axes", key)
-        if key == "zip":
-            groups = spec if isinstance(spec, list) else [spec]
-            for g, group in enumerate(groups):
-                gwhere = key_path(where, g) if isinstance(spec, list) else where
-                if not isinstance(group, dict) or not group:
-                    problems.append(
-                        Problem(
-                            gwhere,
-                            "expected an object of axes that vary together, "
-                            'e.g. {"controller.v_ref": [0.3, 0.4], "flowfield.y_centre": [0.1, 0.2]}, '
-                            f"got {_kind(group)}",
-                        )
-                    )
-                    continue
-                columns, lengths = [], {}
-                for k, s in group.items():
-                    kw = key_path(gwhere, k)
-                    if not add(k, kw):
-                        continue
-                    vals = _axis_values(s, kw, k, problems, max_points)
-                    if isinstance(vals, _Unbuilt):
-                        lengths[k] = int(vals)
-                    elif vals is not None:
-                        columns.append((k, vals))
-                        lengths[k] = len(vals)
-                if len(set(lengths.values())) > 1:
-                    problems.append(
-                        Problem(
-                            gwhere,
-                            "the axes of a zip group need the same number of values, got "
-                            + ", ".join(f"{k}: {n}" for k, n in lengths.items()),
-                        )
-                    )
-                elif columns and len(columns) == len(group):
-                    axes.append(
-                        Axis(tuple(k for k, _ in columns), list(zip(*(v for _, v in columns), strict=True)), gwhere)
-                    )
-                    sizes.append(len(axes[-1].values))
-                elif lengths:
-                    sizes.append(max(lengths.values()))
-            continue
-        if not add(key, where):
-            continue
-        vals = _axis_values(spec, where, key, problems, max_points)
-        if isinstance(vals, _Unbuilt):
-            sizes.append(int(vals))
-        elif vals is not None:
-            axes.append(Axis((key,), [(v,) for v in vals], where))
-            sizes.append(len(vals))
+    axes, keys, sizes = _read_axes(data, problems, max_points)
     size_problem = points_problem(sizes, max_points)
     if size_problem:
         problems.append(size_problem)
 
-    scenario = None
-    if "scenario" in data:
-        if SCENARIO_AXIS in keys:
-            problems.append(Problem("scenario", "given both here and as an axis; keep one"))
-        elif not isinstance(data["scenario"], str) or not data["scenario"]:
-            problems.append(
-                Problem(
-                    "scenario",
-                    f"expected the base scenario's path (relative to the sweep file), got {_kind(data['scenario'])}",
-                )
-            )
-        else:
-            scenario = (folder / data["scenario"]).resolve()
-    elif SCENARIO_AXIS not in keys:
-        problems.append(Problem("", "missing key 'scenario': the base scenario's path, relative to the sweep file"))
-    for axis in axes:  # scenario paths in an axis are relative to the sweep file too
-        if SCENARIO_AXIS in axis.keys:
-            j = axis.keys.index(SCENARIO_AXIS)
-            axis.values = [v[:j] + (str((folder / v[j]).resolve()),) + v[j + 1 :] for v in axis.values]
+    scenario = _read_scenario(data, keys, axes, folder, problems)
 
-    variants = data.get("variants")
-    if variants is not None and (
-        not isinstance(variants, list) or not variants or not all(isinstance(v, str) for v in variants)
-    ):
-        problems.append(Problem("variants", f"expected a non-empty list of variant names, got {json.dumps(variants)}"))
-        variants = None
-    elif variants is not None and len(set(variants)) < len(variants):
-        problems.append(Problem("variants", "a variant is named more than once; each runs once per point"))
-
-    stop = None
-    t = data.get("time")
-    if t is not None:
-        if not isinstance(t, dict):
-            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {_kind(t)}'))
-        else:
-            for k in t:
-                if k != "stop":
-                    problems.append(
-                        Problem(
-                            key_path("time", k),
-                            f"unknown key{did_you_mean(k, ('stop',))}; a sweep overrides only time.stop",
-                        )
-                    )
-            if "stop" in t:
-                if not _is_number(t["stop"]) or not math.isfinite(t["stop"]) or t["stop"] <= 0:
-                    problems.append(
-                        Problem("time.stop", f"expected a positive stop time [s], got {json.dumps(t['stop'])}")
-                    )
-                else:
-                    stop = float(t["stop"])
+    variants = _read_variants(data, problems)
+    stop = _read_stop(data, problems)
 
     events = data.get("events")
     if events is not None and not isinstance(events, list):
@@ -408,26 +466,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
     if events is not None and EVENTS_AXIS in keys:
         problems.append(Problem("events", "given both here and as an axis; keep one"))
 
-    metrics = data.get("metrics")
-    known = metric_names()
-    if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) for m in metrics):
-        problems.append(
-            Problem(
-                "metrics",
-                f'expected a non-empty list of metric names (e.g. ["mean_speed", '
-                f'"efficiency_positive"]), got {json.dumps(metrics)}',
-            )
-        )
-        metrics = []
-    for j, m in enumerate(metrics):
-        if m not in known:
-            problems.append(
-                Problem(
-                    key_path("metrics", j), f"unknown metric {m!r}{did_you_mean(m, known)} (docs/metrics.md lists them)"
-                )
-            )
-    if len(set(metrics)) < len(metrics):
-        problems.append(Problem("metrics", "a metric is named more than once"))
+    metrics = _read_metrics(data, problems)
 
     output = data.get("output")
     if output is not None and (not isinstance(output, str) or not output):
