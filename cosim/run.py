@@ -113,23 +113,7 @@ def _run_scenario(
     if problems:
         raise ScenarioError(scn.source, problems)
     all_variants = scn.variants or {DEFAULT_VARIANT: {}}
-    chosen = variants or list(all_variants)
-
-    out_dir = Path(out) if out is not None else scn.output
-    if out is None and scn.output == Path("results") / Path(scn.path).stem:  # the default folder, not one named
-        out_dir = part_output(scn.output, variants, list(all_variants), stop)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:  # checked by validate(); the file system may have changed since
-        raise ScenarioError(
-            scn.source,
-            [
-                Problem(
-                    "--out" if out is not None else "recording.output", f"{out_dir} cannot be created: {exc.strerror}"
-                )
-            ],
-        ) from None
-    _claim(out_dir, "--out" if out is not None else "recording.output", scn.source)
+    out_dir = _output_folder(scn, out, variants, list(all_variants), stop)
     summary: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "scenario": str(scn.path),
@@ -145,154 +129,221 @@ def _run_scenario(
     outcome = Outcome(scn, out_dir, summary)
     all_segments: list[dict] = []
     rows: dict[str, int] = {}  # rows written per variant
-    for vname in chosen:
+    terminal = _Terminal(stream, quiet, progress)
+    for vname in variants or list(all_variants):
         overrides = all_variants[vname]
-        system = build_system(scn, interfaces, overrides)
         segments = segments_of(scn, interfaces, overrides)
         all_segments = all_segments or segments
-        csv_path = out_dir / f"{vname}.csv"
-        log_path = out_dir / f"{vname}.log"
-        table = TableRecorder() if tables else None
-        csv = CsvRecorder(csv_path)
-        bar = Progress(vname, stream) if progress and not quiet else None
-        try:
-            log_file = open(log_path, "w", encoding="utf-8")
-        except OSError as exc:
-            raise _recording_failed(RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv) from None
-        log_failure: list[OSError] = []
-        try:
-
-            def sink(instance: str, status: str, message: str, _f=log_file, _failure=log_failure, _v=vname) -> None:
-                # called from inside an FMU (a ctypes callback): never raise
-                if not _failure:
-                    try:
-                        _f.write(f"{instance} [{status}] {message}\n")
-                        _f.flush()
-                    except OSError as exc:
-                        _failure.append(exc)
-                if not quiet and status not in ("ok", "pending"):
-                    try:
-                        stream.write(f"{_v}: {instance} [{status}] {message}\n")
-                    except OSError:  # the terminal is gone
-                        pass
-
-            def abandon(status: str, message: str, _f=log_file, _csv=csv, _v=vname, _log=log_path) -> None:
-                # from the watchdog: a call in this process is stuck; the process ends after this
-                _csv.close()
-                _f.flush()
-                summary["variants"][_v] = {
-                    "status": status,
-                    "error": message,
-                    "steps": max(_csv.rows - 1, 0),
-                    "csv": _csv.path.name,
-                    "log": _log.name,
-                }
-                report.write_json(out_dir / "summary.json", summary)
-                stream.write(
-                    f"error: variant {_v}: {message}; the rows computed so far are in {_csv.path.name}, "
-                    "and the process ends\n"
-                )
-                stream.flush()
-
-            try:
-                result = simulate(
-                    system, [csv] + ([table] if table is not None else []), log=sink, progress=bar, on_abandon=abandon
-                )
-            except RecordingError as exc:
-                raise _recording_failed(exc, summary, out_dir, vname, csv) from None
-            except KeyboardInterrupt as exc:
-                summary["variants"][vname] = {
-                    "status": "interrupted",
-                    "steps": max(csv.rows - 1, 0),
-                    "csv": csv_path.name,
-                    "log": log_path.name,
-                }
-                if exc.args and " while component " in str(exc):  # the watchdog's: names the stuck call
-                    summary["variants"][vname]["error"] = str(exc)
-                try:
-                    report.write_json(out_dir / "summary.json", summary)
-                except OSError as exc2:  # said in main()'s message
-                    exc.summary_error = os_reason(exc2)
-                raise
-            finally:
-                csv.close()
-                if bar is not None:
-                    bar.done()
-        finally:
-            try:
-                log_file.close()
-            except OSError as exc:  # a last buffered message that cannot be written
-                log_failure.append(exc)
-        if not log_failure and _is_empty(log_path):  # no FMU said anything: no empty file beside the CSV
-            log_path.unlink(missing_ok=True)
-        entry: dict[str, Any] = {
-            "overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
-            "csv": csv_path.name,
-            "log": log_path.name if log_path.exists() else None,
-        }
-        summary["variants"][vname] = entry
-        entry.update(
-            {
-                "status": result.status,
-                "error": result.error,
-                "note": result.note,
-                "steps": result.steps,
-                "end_time": result.end_time,
-                "wall_time_s": result.wall_time,
-                "us_per_step": result.us_per_step,
-            }
-        )
-        outcome.results[vname] = result
-        rows[vname] = csv.rows
-        if table is not None:
-            outcome.tables[vname] = table.table()
-        entry["metrics"] = None
-        if segments and result.steps > 0:
-            try:
-                from .streamed import metrics_from_csv
-            except ImportError as exc:  # the metrics are optional for a run
-                entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
-            else:  # from the CSV in chunks, not from a copy of every value in memory
-                entry["metrics"] = metrics_from_csv(
-                    csv_path, segments, head_drag=plant_parameters(scn, interfaces, overrides)
-                )
-        summary["segments"] = all_segments
-        if log_failure:
-            raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)
-        write_summary(out_dir, summary)
-        if result.status == "terminated" and not quiet:
-            stream.write(f"variant {vname}: {result.note}\n")
-        elif result.status not in ("ok", "terminated"):
-            stream.write(f"error: variant {vname}: {result.error}\n")
+        result = _run_variant(outcome, interfaces, vname, overrides, segments, all_segments, rows, tables, terminal)
         if result.status == "timeout":  # a stuck component would most likely hang the next variant too
             break
     if plots and all_segments is not None and any(r.steps > 0 for r in outcome.results.values()):
-        try:
-            from .plots import plot_csvs
-        except ImportError as exc:
-            summary["plots_error"] = f"cosim.plots unavailable: {exc}"
-        else:
-            drawn = [v for v in outcome.results if rows.get(v, 0) > 1]
-            try:
-                outcome.plots = list(
-                    plot_csvs(
-                        {v: out_dir / f"{v}.csv" for v in drawn},
-                        out_dir,
-                        all_segments,
-                        metrics={v: summary["variants"][v].get("metrics") for v in drawn},
-                    )
-                )
-            except OSError as exc:  # a figure that cannot be written: the summary says so, the run fails
-                failure = RecordingError(exc.filename or out_dir, os_reason(exc))
-                summary["plots_error"] = str(failure)
-                try:
-                    report.write_json(out_dir / "summary.json", summary)
-                except OSError as exc2:
-                    failure.summary_error = os_reason(exc2)
-                raise failure from None
-            summary["plots"] = [p.name for p in outcome.plots]
+        _plot_variants(outcome, all_segments, rows)
         write_summary(out_dir, summary)
     return outcome
+
+
+@dataclass(frozen=True)
+class _Terminal:
+    """Where a run talks: the stream, whether it prints only errors, whether it draws a progress bar."""
+
+    stream: TextIO
+    quiet: bool
+    progress: bool
+
+
+def _output_folder(
+    scn: Scenario, out: str | Path | None, variants: list[str] | None, all_variants: list[str], stop: float | None
+) -> Path:
+    """The run's output folder, created and held (:func:`_claim`): ``out``, else the scenario's (the default
+    one followed by what was run, :func:`part_output`)."""
+    out_dir = Path(out) if out is not None else scn.output
+    if out is None and scn.output == Path("results") / Path(scn.path).stem:  # the default folder, not one named
+        out_dir = part_output(scn.output, variants, all_variants, stop)
+    where = "--out" if out is not None else "recording.output"
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # checked by validate(); the file system may have changed since
+        raise ScenarioError(scn.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
+    _claim(out_dir, where, scn.source)
+    return out_dir
+
+
+def _run_variant(
+    outcome: Outcome,
+    interfaces: dict,
+    vname: str,
+    overrides: dict,
+    segments: list[dict],
+    all_segments: list[dict],
+    rows: dict[str, int],
+    tables: bool,
+    terminal: _Terminal,
+) -> RunResult:
+    """Run one variant into ``<out>/<variant>.csv`` (its FMUs' messages into ``<variant>.log``), its entry
+    and metrics into the summary, written after it; a failure to record raises :class:`RecordingError`."""
+    scn, out_dir, summary, stream = outcome.scenario, outcome.out_dir, outcome.summary, terminal.stream
+    system = build_system(scn, interfaces, overrides)
+    csv_path, log_path = out_dir / f"{vname}.csv", out_dir / f"{vname}.log"
+    table = TableRecorder() if tables else None
+    csv = CsvRecorder(csv_path)
+    bar = Progress(vname, stream) if terminal.progress and not terminal.quiet else None
+    try:
+        log_file = open(log_path, "w", encoding="utf-8")
+    except OSError as exc:
+        raise _recording_failed(RecordingError(log_path, os_reason(exc)), summary, out_dir, vname, csv) from None
+    log_failure: list[OSError] = []
+    try:
+        sink = functools.partial(_log_line, log_file, log_failure, vname, terminal)
+        abandon = functools.partial(_abandon, outcome, log_file, csv, vname, log_path, stream)
+        try:
+            observers = [csv] + ([table] if table is not None else [])
+            result = simulate(system, observers, log=sink, progress=bar, on_abandon=abandon)
+        except RecordingError as exc:
+            raise _recording_failed(exc, summary, out_dir, vname, csv) from None
+        except KeyboardInterrupt as exc:
+            _note_interrupted(exc, outcome, vname, csv, log_path)
+            raise
+        finally:
+            csv.close()
+            if bar is not None:
+                bar.done()
+    finally:
+        try:
+            log_file.close()
+        except OSError as exc:  # a last buffered message that cannot be written
+            log_failure.append(exc)
+    if not log_failure and _is_empty(log_path):  # no FMU said anything: no empty file beside the CSV
+        log_path.unlink(missing_ok=True)
+    entry = summary["variants"][vname] = _variant_entry(overrides, csv_path, log_path, result)
+    outcome.results[vname] = result
+    rows[vname] = csv.rows
+    if table is not None:
+        outcome.tables[vname] = table.table()
+    if segments and result.steps > 0:
+        _add_metrics(entry, csv_path, segments, plant_parameters(scn, interfaces, overrides))
+    summary["segments"] = all_segments
+    if log_failure:
+        raise _recording_failed(RecordingError(log_path, os_reason(log_failure[0])), summary, out_dir, vname, csv)
+    write_summary(out_dir, summary)
+    if result.status == "terminated" and not terminal.quiet:
+        stream.write(f"variant {vname}: {result.note}\n")
+    elif result.status not in ("ok", "terminated"):
+        stream.write(f"error: variant {vname}: {result.error}\n")
+    return result
+
+
+def _log_line(
+    log_file, failure: list, vname: str, terminal: _Terminal, instance: str, status: str, message: str
+) -> None:
+    """An FMU's log message into the variant's log (and, not quiet, its warnings and errors on the terminal).
+
+    Called from inside an FMU (a ctypes callback): never raises; a failed write is kept in ``failure``.
+    """
+    if not failure:
+        try:
+            log_file.write(f"{instance} [{status}] {message}\n")
+            log_file.flush()
+        except OSError as exc:
+            failure.append(exc)
+    if not terminal.quiet and status not in ("ok", "pending"):
+        try:
+            terminal.stream.write(f"{vname}: {instance} [{status}] {message}\n")
+        except OSError:  # the terminal is gone
+            pass
+
+
+def _abandon(
+    outcome: Outcome, log_file, csv: CsvRecorder, vname: str, log_path: Path, stream: TextIO, status: str, message: str
+) -> None:
+    """From the watchdog, a call in this process stuck: the rows and the summary kept; the process ends after."""
+    csv.close()
+    log_file.flush()
+    outcome.summary["variants"][vname] = {
+        "status": status,
+        "error": message,
+        "steps": max(csv.rows - 1, 0),
+        "csv": csv.path.name,
+        "log": log_path.name,
+    }
+    report.write_json(outcome.out_dir / "summary.json", outcome.summary)
+    stream.write(
+        f"error: variant {vname}: {message}; the rows computed so far are in {csv.path.name}, and the process ends\n"
+    )
+    stream.flush()
+
+
+def _note_interrupted(exc: KeyboardInterrupt, outcome: Outcome, vname: str, csv: CsvRecorder, log_path: Path) -> None:
+    """The summary of a variant stopped by a signal (or the watchdog, whose message names the stuck call)."""
+    summary = outcome.summary
+    summary["variants"][vname] = {
+        "status": "interrupted",
+        "steps": max(csv.rows - 1, 0),
+        "csv": csv.path.name,
+        "log": log_path.name,
+    }
+    if exc.args and " while component " in str(exc):  # the watchdog's: names the stuck call
+        summary["variants"][vname]["error"] = str(exc)
+    try:
+        report.write_json(outcome.out_dir / "summary.json", summary)
+    except OSError as exc2:  # said in main()'s message
+        exc.summary_error = os_reason(exc2)
+
+
+def _variant_entry(overrides: dict, csv_path: Path, log_path: Path, result: RunResult) -> dict[str, Any]:
+    """A finished variant's entry of the summary (its metrics added after)."""
+    return {
+        "overrides": {f"{c}.{v}": x for (c, v), x in overrides.items()},
+        "csv": csv_path.name,
+        "log": log_path.name if log_path.exists() else None,
+        "status": result.status,
+        "error": result.error,
+        "note": result.note,
+        "steps": result.steps,
+        "end_time": result.end_time,
+        "wall_time_s": result.wall_time,
+        "us_per_step": result.us_per_step,
+        "metrics": None,
+    }
+
+
+def _add_metrics(entry: dict, csv_path: Path, segments: list[dict], head_drag: dict | None) -> None:
+    """The variant's metrics, from its CSV in chunks (not from a copy of every value in memory)."""
+    try:
+        from .streamed import metrics_from_csv
+    except ImportError as exc:  # the metrics are optional for a run
+        entry["metrics_error"] = f"cosim.metrics unavailable: {exc}"
+    else:
+        entry["metrics"] = metrics_from_csv(csv_path, segments, head_drag=head_drag)
+
+
+def _plot_variants(outcome: Outcome, all_segments: list[dict], rows: dict[str, int]) -> None:
+    """The figures of the variants with rows; a figure that cannot be written fails the run, said in the summary."""
+    out_dir, summary = outcome.out_dir, outcome.summary
+    try:
+        from .plots import plot_csvs
+    except ImportError as exc:
+        summary["plots_error"] = f"cosim.plots unavailable: {exc}"
+        return
+    drawn = [v for v in outcome.results if rows.get(v, 0) > 1]
+    try:
+        outcome.plots = list(
+            plot_csvs(
+                {v: out_dir / f"{v}.csv" for v in drawn},
+                out_dir,
+                all_segments,
+                metrics={v: summary["variants"][v].get("metrics") for v in drawn},
+            )
+        )
+    except OSError as exc:  # a figure that cannot be written: the summary says so, the run fails
+        failure = RecordingError(exc.filename or out_dir, os_reason(exc))
+        summary["plots_error"] = str(failure)
+        try:
+            report.write_json(out_dir / "summary.json", summary)
+        except OSError as exc2:
+            failure.summary_error = os_reason(exc2)
+        raise failure from None
+    summary["plots"] = [p.name for p in outcome.plots]
 
 
 def _claim(out_dir: Path, where: str, source: str) -> None:
