@@ -32,7 +32,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from . import metrics as _m
-from . import streamed as _s
 from .streamed import Columns
 
 #: At most this many points per drawn line of a whole run.
@@ -125,9 +124,9 @@ def _zoom_windows(sources: dict[str, Columns], segments: list[dict], cols: dict[
     for src in sources.values():
         if cols["time"] not in src.names or src.rows < 2:
             continue
-        kind = _s.phase_kind({r for r, n in cols.items() if n in src.names})
+        kind = _m.phase_kind({r for r, n in cols.items() if n in src.names})
         if bounds is None and kind is not None:
-            bounds, last = _s.boundaries(src, cols, kind)
+            bounds, last = _m.boundaries(src, cols, kind)
         elif bounds is None:
             table = src.whole(src.names)
             phase, _ = _m.reference_phase(table, cols)
@@ -187,10 +186,10 @@ def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float
     roles = [r for r in dict.fromkeys(_LINE_ROLES + _ZOOM_ROLES + ("v_ref", "k1", "k2")) if r in present]
     k_range = {r: [math.inf, -math.inf] for r in ("k1", "k2") if r in present}
     stride = max(1, math.ceil(src.rows / MAX_POINTS))
-    kind = _s.phase_kind(present)
+    kind = _m.phase_kind(present)
     whole_vbar = None
     if "speed" in present and kind is not None:
-        blocks = _s.vbar_chunks(src, cols, kind, [r for r in roles if r != "speed"])
+        blocks = _m.vbar_chunks(src, cols, kind, [r for r in roles if r != "speed"])
     else:
         if "speed" in present:  # a phase from theta10_ref crossings: the speed and its phase whole
             whole_vbar = _m.period_averaged_speed(src.whole(src.names), cols)
@@ -619,7 +618,7 @@ def collect_all(
         m = (metrics or {}).get(name)
         if m is None:
             try:
-                m = _s.metrics_from_columns(src, segments, columns)
+                m = _m.metrics_from_columns(src, segments, columns)
             except ValueError:
                 m = None
         series[name] = collect(src, cols, windows, m)
