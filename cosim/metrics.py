@@ -820,6 +820,137 @@ def _budget(seg: dict, periods: dict, sel: np.ndarray, reasons: dict[str, str]) 
     seg["power_budget"] = shares
 
 
+def _new_segment(start: float, stop: float, v_ref: float | None) -> tuple[dict[str, Any], dict[str, str]]:
+    """A segment's metrics, all None until computed, and its reasons (the same dict as its ``"reasons"``)."""
+    seg: dict[str, Any] = {"start": start, "stop": stop, "v_ref": v_ref}
+    seg.update({k: None for k in _SEGMENT_KEYS})
+    seg["periods_used"] = 0
+    seg["window"] = None
+    seg["window_rule"] = None
+    seg["power_budget"] = None
+    reasons: dict[str, str] = {}
+    seg["reasons"] = reasons
+    return seg, reasons
+
+
+def _window_metrics(seg: dict, st: dict, present: set[str], cols: dict[str, str], reasons: dict, duration: float):
+    """The steady window's mean speed, joint amplitudes, ratios, phase lags, offset and torques from its
+    :func:`window_stats` ``st``; ``duration`` [s]."""
+    if "speed" in present:
+        seg["mean_speed"] = st["speed_int"] / duration
+        if seg["v_ref"]:
+            seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg["v_ref"]
+        else:
+            reasons["speed_error"] = "no non-zero v_ref given for the segment"
+    else:
+        reasons["mean_speed"] = reasons["speed_error"] = f"column {cols['speed']!r} missing"
+    cycles = st["phase_span"] / TWO_PI
+    for joint, (act, ref) in ((1, ("theta10", "theta10_ref")), (2, ("theta21", "theta21_ref"))):
+        c = {r: st[f"c_{r}"] for r in (act, ref) if r in present}
+        for r in (act, ref):
+            if r in c:
+                seg[f"{r}_amplitude"] = abs(c[r]) / (math.pi * cycles)
+            else:
+                reasons[f"{r}_amplitude"] = f"column {cols[r]!r} missing"
+        ratio = f"amplitude_ratio_joint{joint}"
+        if len(c) == 2 and abs(c[ref]) > 0.0:
+            seg[ratio] = abs(c[act]) / abs(c[ref])  # fundamental amplitudes, joint over its reference
+        else:
+            reasons[ratio] = f"columns {cols[act]!r} and {cols[ref]!r} needed, with a non-zero reference"
+        key = f"phase_lag_joint{joint}_deg"
+        if len(c) < 2:
+            reasons[key] = f"columns {cols[act]!r} and {cols[ref]!r} needed"
+        elif abs(c[act]) == 0.0 or abs(c[ref]) == 0.0:
+            reasons[key] = "no fundamental component at the tail-beat frequency"
+        else:
+            seg[key] = _wrap_deg(math.degrees(np.angle(c[ref]) - np.angle(c[act])))
+    if "theta10" in present:
+        seg["theta10_offset"] = st["theta10_int"] / duration
+    else:
+        reasons["theta10_offset"] = f"column {cols['theta10']!r} missing"
+    for r in ("M1", "M2"):
+        if r in present:
+            seg[f"{r}_amplitude"] = 0.5 * (st[f"{r}_max"] - st[f"{r}_min"])
+            seg[f"{r}_rms"] = math.sqrt(st[f"{r}_sq_int"] / duration)
+        else:
+            reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = f"column {cols[r]!r} missing"
+
+
+def _work_metrics(seg: dict, periods: dict, sel: np.ndarray, reasons: dict, head_drag: dict | None, duration: float):
+    """The steady window's works, efficiencies, joint powers, thrust and eta_tow from its periods ``sel``."""
+    if periods["reason"]:
+        for k in (
+            "useful_work",
+            "net_joint_work",
+            "positive_joint_work",
+            "useful_work_mean_product",
+            "efficiency_printed",
+            "efficiency_positive",
+            "efficiency_mean_product_printed",
+            "efficiency_mean_product_positive",
+            "positive_joint_power",
+            "net_joint_power",
+            "mean_thrust",
+            "mean_thrust_x_mean_speed",
+            "eta_tow",
+        ):
+            reasons[k] = periods["reason"]
+    else:
+        sums = {
+            k: float(np.sum(periods[k][sel]))
+            for k in ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product")
+        }
+        seg.update(sums)
+        for key, num, den in (
+            ("efficiency_printed", "useful_work", "net_joint_work"),
+            ("efficiency_positive", "useful_work", "positive_joint_work"),
+            ("efficiency_mean_product_printed", "useful_work_mean_product", "net_joint_work"),
+            ("efficiency_mean_product_positive", "useful_work_mean_product", "positive_joint_work"),
+        ):
+            if sums[den] != 0.0:
+                seg[key] = sums[num] / sums[den]
+            else:
+                reasons[key] = f"{den.replace('_', ' ')} is zero over the window"
+        seg["positive_joint_power"] = sums["positive_joint_work"] / duration
+        seg["net_joint_power"] = sums["net_joint_work"] / duration
+        seg["mean_thrust"] = (
+            float(np.sum(periods["mean_thrust"][sel] * (periods["stop"][sel] - periods["start"][sel]))) / duration
+        )
+        if seg["mean_speed"] is not None:
+            seg["mean_thrust_x_mean_speed"] = seg["mean_thrust"] * seg["mean_speed"]
+            k_tow, why_tow = _tow_power_factor(head_drag)
+            if k_tow is None:
+                reasons["eta_tow"] = why_tow
+            elif seg["positive_joint_power"] > 0.0:
+                # the power to tow the head at the mean speed over the power the joints put in
+                seg["eta_tow"] = k_tow * abs(seg["mean_speed"]) ** 3 / seg["positive_joint_power"]
+            else:
+                reasons["eta_tow"] = "positive joint work is zero over the window"
+        else:
+            reasons["mean_thrust_x_mean_speed"] = reasons["eta_tow"] = "no mean speed"
+
+
+def _efficiency_series(periods: dict | None, phase_source: str) -> dict[str, Any]:
+    """The per-period efficiency series (empty, with the reason, without a phase)."""
+    series: dict[str, Any] = {"reason": "" if periods is not None else phase_source}
+    for k in (
+        "start",
+        "stop",
+        "time",
+        "frequency",
+        "mean_speed",
+        "efficiency_printed",
+        "efficiency_positive",
+        "useful_work",
+        "net_joint_work",
+        "positive_joint_work",
+    ):
+        series[k] = [] if periods is None else periods[k]
+    if periods is not None and periods["reason"]:
+        series["reason"] = periods["reason"]
+    return series
+
+
 def assemble(
     segments: list[dict],
     cols: dict[str, str],
@@ -848,14 +979,7 @@ def assemble(
     previous_mean: float | None = None
     for idx, spec in enumerate(segments):
         start, stop = float(spec["start"]), float(spec["stop"])
-        seg: dict[str, Any] = {"start": start, "stop": stop, "v_ref": spec.get("v_ref")}
-        seg.update({k: None for k in _SEGMENT_KEYS})
-        seg["periods_used"] = 0
-        seg["window"] = None
-        seg["window_rule"] = None
-        seg["power_budget"] = None
-        reasons: dict[str, str] = {}
-        seg["reasons"] = reasons
+        seg, reasons = _new_segment(start, stop, spec.get("v_ref"))
         out_segments.append(seg)
         if stop <= start:
             reasons["segment"] = f"empty segment: stop {stop} <= start {start}"
@@ -888,96 +1012,8 @@ def assemble(
             seg["periods_used"] = int(sel.size)
             seg["window"] = [ta, tz]
             seg["mean_frequency"] = sel.size / (tz - ta)
-            st = window(ta, tz)
-            if "speed" in present:
-                seg["mean_speed"] = st["speed_int"] / (tz - ta)
-                if seg["v_ref"]:
-                    seg["speed_error"] = (seg["mean_speed"] - seg["v_ref"]) / seg["v_ref"]
-                else:
-                    reasons["speed_error"] = "no non-zero v_ref given for the segment"
-            else:
-                reasons["mean_speed"] = reasons["speed_error"] = f"column {cols['speed']!r} missing"
-            cycles = st["phase_span"] / TWO_PI
-            for joint, (act, ref) in ((1, ("theta10", "theta10_ref")), (2, ("theta21", "theta21_ref"))):
-                c = {r: st[f"c_{r}"] for r in (act, ref) if r in present}
-                for r in (act, ref):
-                    if r in c:
-                        seg[f"{r}_amplitude"] = abs(c[r]) / (math.pi * cycles)
-                    else:
-                        reasons[f"{r}_amplitude"] = f"column {cols[r]!r} missing"
-                ratio = f"amplitude_ratio_joint{joint}"
-                if len(c) == 2 and abs(c[ref]) > 0.0:
-                    seg[ratio] = abs(c[act]) / abs(c[ref])  # fundamental amplitudes, joint over its reference
-                else:
-                    reasons[ratio] = f"columns {cols[act]!r} and {cols[ref]!r} needed, with a non-zero reference"
-                key = f"phase_lag_joint{joint}_deg"
-                if len(c) < 2:
-                    reasons[key] = f"columns {cols[act]!r} and {cols[ref]!r} needed"
-                elif abs(c[act]) == 0.0 or abs(c[ref]) == 0.0:
-                    reasons[key] = "no fundamental component at the tail-beat frequency"
-                else:
-                    seg[key] = _wrap_deg(math.degrees(np.angle(c[ref]) - np.angle(c[act])))
-            if "theta10" in present:
-                seg["theta10_offset"] = st["theta10_int"] / (tz - ta)
-            else:
-                reasons["theta10_offset"] = f"column {cols['theta10']!r} missing"
-            for r in ("M1", "M2"):
-                if r in present:
-                    seg[f"{r}_amplitude"] = 0.5 * (st[f"{r}_max"] - st[f"{r}_min"])
-                    seg[f"{r}_rms"] = math.sqrt(st[f"{r}_sq_int"] / (tz - ta))
-                else:
-                    reasons[f"{r}_amplitude"] = reasons[f"{r}_rms"] = f"column {cols[r]!r} missing"
-            if periods["reason"]:
-                for k in (
-                    "useful_work",
-                    "net_joint_work",
-                    "positive_joint_work",
-                    "useful_work_mean_product",
-                    "efficiency_printed",
-                    "efficiency_positive",
-                    "efficiency_mean_product_printed",
-                    "efficiency_mean_product_positive",
-                    "positive_joint_power",
-                    "net_joint_power",
-                    "mean_thrust",
-                    "mean_thrust_x_mean_speed",
-                    "eta_tow",
-                ):
-                    reasons[k] = periods["reason"]
-            else:
-                sums = {
-                    k: float(np.sum(periods[k][sel]))
-                    for k in ("useful_work", "net_joint_work", "positive_joint_work", "useful_work_mean_product")
-                }
-                seg.update(sums)
-                for key, num, den in (
-                    ("efficiency_printed", "useful_work", "net_joint_work"),
-                    ("efficiency_positive", "useful_work", "positive_joint_work"),
-                    ("efficiency_mean_product_printed", "useful_work_mean_product", "net_joint_work"),
-                    ("efficiency_mean_product_positive", "useful_work_mean_product", "positive_joint_work"),
-                ):
-                    if sums[den] != 0.0:
-                        seg[key] = sums[num] / sums[den]
-                    else:
-                        reasons[key] = f"{den.replace('_', ' ')} is zero over the window"
-                tw_ = tz - ta
-                seg["positive_joint_power"] = sums["positive_joint_work"] / tw_
-                seg["net_joint_power"] = sums["net_joint_work"] / tw_
-                seg["mean_thrust"] = (
-                    float(np.sum(periods["mean_thrust"][sel] * (periods["stop"][sel] - periods["start"][sel]))) / tw_
-                )
-                if seg["mean_speed"] is not None:
-                    seg["mean_thrust_x_mean_speed"] = seg["mean_thrust"] * seg["mean_speed"]
-                    k_tow, why_tow = _tow_power_factor(head_drag)
-                    if k_tow is None:
-                        reasons["eta_tow"] = why_tow
-                    elif seg["positive_joint_power"] > 0.0:
-                        # the power to tow the head at the mean speed over the power the joints put in
-                        seg["eta_tow"] = k_tow * abs(seg["mean_speed"]) ** 3 / seg["positive_joint_power"]
-                    else:
-                        reasons["eta_tow"] = "positive joint work is zero over the window"
-                else:
-                    reasons["mean_thrust_x_mean_speed"] = reasons["eta_tow"] = "no mean speed"
+            _window_metrics(seg, window(ta, tz), present, cols, reasons, tz - ta)
+            _work_metrics(seg, periods, sel, reasons, head_drag, tz - ta)
             _budget(seg, periods, sel, reasons)
         # ---- step response on the period-averaged speed
         if idx == 0:
@@ -991,22 +1027,7 @@ def assemble(
         previous_mean = final
     steps(requests)
 
-    series: dict[str, Any] = {"reason": "" if periods is not None else phase_source}
-    for k in (
-        "start",
-        "stop",
-        "time",
-        "frequency",
-        "mean_speed",
-        "efficiency_printed",
-        "efficiency_positive",
-        "useful_work",
-        "net_joint_work",
-        "positive_joint_work",
-    ):
-        series[k] = [] if periods is None else periods[k]
-    if periods is not None and periods["reason"]:
-        series["reason"] = periods["reason"]
+    series = _efficiency_series(periods, phase_source)
     return _clean(
         {
             "segments": out_segments,
