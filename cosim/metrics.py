@@ -28,6 +28,7 @@ segment's ``"reasons"`` says why; the output holds no NaN and is JSON-serialisab
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from typing import Any, Iterator
@@ -1272,18 +1273,78 @@ _WINDOW_ROLES = ("theta10", "theta10_ref", "theta21", "theta21_ref", "M1", "M2")
 _INTEGRALS = ("useful_work", "work1", "work2", "work1_positive", "work2_positive")
 
 
-def metrics_from_columns(
-    src: Any, segments: list[dict], columns: dict[str, str] | None = None, head_drag: dict | None = None
-) -> dict:
-    """:func:`cosim.metrics.compute_metrics` of the record held by ``src``, pass by pass over its chunks."""
-    cols = resolve_columns(columns)
-    present = {r for r, n in cols.items() if n in src.names}
-    if "time" not in present:
-        raise ValueError(f"{src.label}: no {cols['time']!r} column")
-    kind = phase_kind(present)
-    if kind is None or src.rows < 2:  # theta10_ref crossings need the whole column; or too short to matter
-        return compute_metrics(src.whole(list(src.names)), segments, columns, head_drag)
-    tb, t_end = boundaries(src, cols, kind)
+def _power_sources(present: set[str], cols: dict[str, str]) -> tuple[list[tuple[str, ...]] | None, str]:
+    """Where each joint's power comes from without the plant's work integrals: its power column, else its
+    torque times its angular velocity; None and why if neither is recorded."""
+    power_roles: list[tuple[str, ...]] = []
+    for j, (p, mm, w) in enumerate((("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1):
+        if p in present:
+            power_roles.append((p,))
+        elif mm in present and w in present:
+            power_roles.append((mm, w))
+        else:
+            return None, f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and {cols[w]!r} are recorded"
+    return power_roles, ""
+
+
+def _period_values(periods, k, buf, bt, integrals, power_roles, budget, reactive, levels_seen) -> None:
+    """Period ``k``'s works, mean speed and thrust and energy-budget terms from the buffered samples ``buf``
+    (times ``bt``) that cover it; notes in ``levels_seen`` which reactive integrals moved."""
+    ta, tz = periods["start"][k], periods["stop"][k]
+    v = buf.get("speed")
+    thrust = buf.get("thrust")
+    integ = None
+    powers = None
+    if integrals:
+        at = [np.interp([ta, tz], bt, buf[r]) for r in _INTEGRALS]
+        integ = (
+            at[0][1] - at[0][0],
+            (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
+            (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]),
+        )
+    elif power_roles is not None:
+        powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
+    period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
+    if budget:
+        for key, r in zip(BUDGET_KEYS, BUDGET_ROLES, strict=True):
+            a0, a1 = np.interp([ta, tz], bt, buf[r])
+            periods[key][k] = a1 - a0
+    if reactive:
+        for key, r in zip(REACTIVE_BUDGET_KEYS, REACTIVE_BUDGET_ROLES, strict=True):
+            a0, a1 = np.interp([ta, tz], bt, buf[r])
+            levels_seen[r] = levels_seen[r] or bool(np.any(buf[r] != 0.0))
+            periods[key][k] = a1 - a0
+
+
+def _window_pass(src: Any, cols, kind, segments, periods, stop_effs, names, present, t_end) -> dict[int, Any]:
+    """Pass 3: the steady windows' :func:`window_stats`, by segment; the windows start where the speed has
+    settled (from the per-period mean speeds of pass 2)."""
+    accs: dict[int, _WindowAcc] = {}
+    for idx, spec in enumerate(segments):
+        start, stop = float(spec["start"]), float(spec["stop"])
+        if stop > start and src.rows >= 2 and t_end > start:
+            sel, _ = steady_window(periods, start, stop, stop_effs[idx], spec.get("v_ref"))
+            if sel.size:
+                accs[idx] = _WindowAcc(
+                    float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names, "speed" in present
+                )
+    if accs:
+        prev = None
+        for c in _with_phase(src, cols, kind, [r for r in ["speed"] + names if r in present]):
+            e = c if prev is None else {r: np.concatenate((prev[r], c[r])) for r in c}
+            own = slice(0, None) if prev is None else slice(1, None)
+            for acc in accs.values():
+                acc.feed(e["time"], e, own)
+            if all(a.done for a in accs.values()):
+                break
+            prev = {r: a[-1:] for r, a in c.items()}
+
+    return accs
+
+
+def _period_frame(tb: np.ndarray, present: set[str], cols: dict[str, str]) -> tuple[dict, bool, Any, bool, bool]:
+    """The per-period table to fill between the boundaries ``tb`` [s] (NaN until computed, with the reasons
+    of what cannot be), and what the record gives: work integrals, the joints' powers, budget, reactive budget."""
     n = max(tb.size - 1, 0)
     keys = PERIOD_KEYS + BUDGET_KEYS
     periods: dict[str, Any] = {k: np.full(n, np.nan) for k in keys}
@@ -1291,21 +1352,7 @@ def metrics_from_columns(
     periods["time"] = 0.5 * (periods["start"] + periods["stop"])
     periods["frequency"] = 1.0 / (periods["stop"] - periods["start"]) if n else np.empty(0)
     integrals = all(r in present for r in _INTEGRALS)
-    if integrals:
-        power_roles, why = [], ""
-    else:
-        power_roles, why = [], ""
-        for j, (p, mm, w) in enumerate((("power1", "M1", "omega10"), ("power2", "M2", "omega21")), start=1):
-            if p in present:
-                power_roles.append((p,))
-            elif mm in present and w in present:
-                power_roles.append((mm, w))
-            else:
-                power_roles, why = (
-                    None,
-                    (f"joint {j} power: neither {cols[p]!r} nor both {cols[mm]!r} and {cols[w]!r} are recorded"),
-                )
-                break
+    power_roles, why = ([], "") if integrals else _power_sources(present, cols)
     reasons = []
     if "speed" not in present:
         reasons.append(f"column {cols['speed']!r} missing")
@@ -1322,16 +1369,15 @@ def metrics_from_columns(
             "the plant's energy integrals " + ", ".join(repr(cols[r]) for r in BUDGET_ROLES) + " are not all recorded"
         )
     )
-
     reactive = budget and all(r in present for r in REACTIVE_BUDGET_ROLES)
     if reactive:
         for key in REACTIVE_BUDGET_KEYS:
             periods[key] = np.full(n, np.nan)
+    return periods, integrals, power_roles, budget, reactive
 
-    names = [r for r in _WINDOW_ROLES if r in present]
-    stop_effs = {idx: min(float(spec["stop"]), t_end) for idx, spec in enumerate(segments)}
-    first_speed: dict[float, float] = {}
-    phase_stop: dict[float, float] = {}  # by the segment's effective stop
+
+def _pass2_roles(present: set[str], integrals: bool, budget: bool, reactive: bool, power_roles) -> list[str]:
+    """The roles pass 2 reads (besides time and phase), each once."""
     need = [
         r
         for r in ["speed", "thrust"]
@@ -1341,7 +1387,45 @@ def metrics_from_columns(
         + [r for pr in (power_roles or []) for r in pr]
         if r in present
     ]
-    need = list(dict.fromkeys(need))
+    return list(dict.fromkeys(need))
+
+
+def _chunked_steps(src: Any, cols, kind: str, has_speed: bool, phase_stop: dict, requests: list) -> None:
+    """Pass 4: the step responses of ``requests`` (see :func:`assemble`) on the period-averaged speed, in one
+    pass over the chunks; ``phase_stop``: the reference phase at each segment's effective stop."""
+    trackers = []
+    for seg, start, stop_eff, step_from, reasons_, final in requests:
+        delta = step_setup(seg, has_speed, step_from, reasons_, final)
+        if delta is not None:
+            trackers.append(_StepTracker(seg, start, reasons_, step_from, delta, phase_stop[stop_eff]))
+    if not trackers:
+        return
+    for b in vbar_chunks(src, cols, kind, []):
+        for tr in trackers:
+            tr.feed(b["time"], b["phi"], b["vbar"])
+    for tr in trackers:
+        tr.finish()
+
+
+def metrics_from_columns(
+    src: Any, segments: list[dict], columns: dict[str, str] | None = None, head_drag: dict | None = None
+) -> dict:
+    """:func:`cosim.metrics.compute_metrics` of the record held by ``src``, pass by pass over its chunks."""
+    cols = resolve_columns(columns)
+    present = {r for r, n in cols.items() if n in src.names}
+    if "time" not in present:
+        raise ValueError(f"{src.label}: no {cols['time']!r} column")
+    kind = phase_kind(present)
+    if kind is None or src.rows < 2:  # theta10_ref crossings need the whole column; or too short to matter
+        return compute_metrics(src.whole(list(src.names)), segments, columns, head_drag)
+    tb, t_end = boundaries(src, cols, kind)
+    periods, integrals, power_roles, budget, reactive = _period_frame(tb, present, cols)
+    n = periods["start"].size
+    names = [r for r in _WINDOW_ROLES if r in present]
+    stop_effs = {idx: min(float(spec["stop"]), t_end) for idx, spec in enumerate(segments)}
+    first_speed: dict[float, float] = {}
+    phase_stop: dict[float, float] = {}  # by the segment's effective stop
+    need = _pass2_roles(present, integrals, budget, reactive, power_roles)
     levels_seen = dict.fromkeys(REACTIVE_BUDGET_ROLES, False)
     buf: dict[str, np.ndarray] | None = None
     k = 0
@@ -1363,30 +1447,7 @@ def metrics_from_columns(
         # the periods that end inside the buffer (all of them at the end)
         bt = buf["time"] if buf is not None else np.empty(0)
         while k < n and (c is None or periods["stop"][k] < bt[-1]):
-            ta, tz = periods["start"][k], periods["stop"][k]
-            v = buf.get("speed")
-            thrust = buf.get("thrust")
-            integ = None
-            powers = None
-            if integrals:
-                at = [np.interp([ta, tz], bt, buf[r]) for r in _INTEGRALS]
-                integ = (
-                    at[0][1] - at[0][0],
-                    (at[1][1] + at[2][1]) - (at[1][0] + at[2][0]),
-                    (at[3][1] + at[4][1]) - (at[3][0] + at[4][0]),
-                )
-            elif power_roles is not None:
-                powers = [buf[pr[0]] if len(pr) == 1 else buf[pr[0]] * buf[pr[1]] for pr in power_roles]
-            period_row(periods, k, bt, v, thrust, powers, ta, tz, integ)
-            if budget:
-                for key, r in zip(BUDGET_KEYS, BUDGET_ROLES, strict=True):
-                    a0, a1 = np.interp([ta, tz], bt, buf[r])
-                    periods[key][k] = a1 - a0
-            if reactive:
-                for key, r in zip(REACTIVE_BUDGET_KEYS, REACTIVE_BUDGET_ROLES, strict=True):
-                    a0, a1 = np.interp([ta, tz], bt, buf[r])
-                    levels_seen[r] = levels_seen[r] or bool(np.any(buf[r] != 0.0))
-                    periods[key][k] = a1 - a0
+            _period_values(periods, k, buf, bt, integrals, power_roles, budget, reactive, levels_seen)
             k += 1
         if c is None:
             break
@@ -1402,42 +1463,10 @@ def metrics_from_columns(
             del periods[key]
 
     # the steady windows start where the speed has settled (from the per-period mean speeds): one more pass
-    accs: dict[int, _WindowAcc] = {}
-    for idx, spec in enumerate(segments):
-        start, stop = float(spec["start"]), float(spec["stop"])
-        if stop > start and src.rows >= 2 and t_end > start:
-            sel, _ = steady_window(periods, start, stop, stop_effs[idx], spec.get("v_ref"))
-            if sel.size:
-                accs[idx] = _WindowAcc(
-                    float(periods["start"][sel[0]]), float(periods["stop"][sel[-1]]), names, "speed" in present
-                )
-    if accs:
-        prev = None
-        for c in _with_phase(src, cols, kind, [r for r in ["speed"] + names if r in present]):
-            e = c if prev is None else {r: np.concatenate((prev[r], c[r])) for r in c}
-            own = slice(0, None) if prev is None else slice(1, None)
-            for acc in accs.values():
-                acc.feed(e["time"], e, own)
-            if all(a.done for a in accs.values()):
-                break
-            prev = {r: a[-1:] for r, a in c.items()}
+    accs = _window_pass(src, cols, kind, segments, periods, stop_effs, names, present, t_end)
 
     def window(ta: float, tz: float) -> dict:
         return next(a.st for a in accs.values() if a.ta == ta and a.tz == tz)
-
-    def steps(requests: list) -> None:
-        trackers = []
-        for seg, start, stop_eff, step_from, reasons_, final in requests:
-            delta = step_setup(seg, "speed" in present, step_from, reasons_, final)
-            if delta is not None:
-                trackers.append(_StepTracker(seg, start, reasons_, step_from, delta, phase_stop[stop_eff]))
-        if not trackers:
-            return
-        for b in vbar_chunks(src, cols, kind, []):
-            for tr in trackers:
-                tr.feed(b["time"], b["phi"], b["vbar"])
-        for tr in trackers:
-            tr.finish()
 
     return assemble(
         segments,
@@ -1450,7 +1479,7 @@ def metrics_from_columns(
         set(names) | ({"speed"} if "speed" in present else set()),
         window,
         lambda start: first_speed.get(start),
-        steps,
+        functools.partial(_chunked_steps, src, cols, kind, "speed" in present, phase_stop),
         head_drag,
     )
 
