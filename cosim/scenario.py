@@ -1170,6 +1170,23 @@ def _parameter_value(f: dataclasses.Field, value: Any) -> tuple[bool, Any]:
 _FIELD_PREFIX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*):")
 
 
+def _model_class_of(name: str, c: Any, interfaces: dict[str, Interface], problems: list[Problem]) -> type | None:
+    """The model class whose parameters :func:`check_parameters` builds for component ``name``, or None: a
+    third-party FMU checks its own parameters at initialization, and an import failure is reported (here for
+    our components, by load_interfaces for a ``"model"``)."""
+    if c.model is not None:
+        return interfaces[name].model_cls if name in interfaces else None
+    if c.fmu in OUR_COMPONENTS:
+        try:
+            return our_model_class(c.fmu)
+        except Exception as exc:  # noqa: BLE001 - our own package should import; say so if not
+            problems.append(Problem(key_path(c.where, "fmu"), f"cannot import the model of {c.fmu!r}: {exc}"))
+            return None
+    if name in interfaces and (ours := our_build_of(interfaces[name].fmu_path)):
+        return our_model_class(ours)  # an FMU file of ours, e.g. inside an SSP archive
+    return None
+
+
 def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = None) -> list[Problem]:
     """Build every component of ours or ``"model"`` component's parameters and model for every variant.
 
@@ -1205,20 +1222,9 @@ def check_parameters(scn: Scenario, interfaces: dict[str, Interface] | None = No
     position = {v: i for i, v in enumerate(variants)}
     built: dict[tuple, str | None] = {}  # (class, parameter values, step) -> failure message or None
     for name, c in scn.components.items():
-        if c.model is not None:
-            cls = interfaces[name].model_cls if name in interfaces else None
-        elif c.fmu in OUR_COMPONENTS:
-            try:
-                cls = our_model_class(c.fmu)
-            except Exception as exc:  # noqa: BLE001 - our own package should import; say so if not
-                problems.append(Problem(key_path(c.where, "fmu"), f"cannot import the model of {c.fmu!r}: {exc}"))
-                continue
-        elif name in interfaces and (ours := our_build_of(interfaces[name].fmu_path)):
-            cls = our_model_class(ours)  # an FMU file of ours, e.g. inside an SSP archive
-        else:
-            continue  # a third-party FMU checks its own parameters at initialization
+        cls = _model_class_of(name, c, interfaces, problems)
         if cls is None:
-            continue  # the import failure is reported by load_interfaces
+            continue
         fields = {f.name: f for f in dataclasses.fields(cls.Parameters)}
         found: dict[tuple[str, str], list[str | None]] = {}  # (where, what) -> variants it occurs in
         variant_entries: set[str] = set()

@@ -209,6 +209,29 @@ class WorkerSlave:
 
 
 # -- the worker side ------------------------------------------------------------------------------------
+def _read_ahead(slave: Any, buffers: list, keys: list[int]) -> dict[int, bytes]:
+    """The buffers ``keys`` the master reads after every step, read right after it (sent with the step's
+    answer, saving a round trip each); none if one fails: the master's own getReal then reports it."""
+    value = {}
+    try:
+        for key in keys:
+            vrs, vals = buffers[key]
+            value[key] = bytes(slave.get_real(vrs, vals))
+    except Exception:  # noqa: BLE001 - not read ahead: the master's own getReal reports it
+        return {}
+    return value
+
+
+def _error_reply(exc: BaseException, msg: tuple, slave: Any) -> tuple:
+    """The answer to a call that failed: a :class:`SlaveError` (or :class:`SlaveTerminated`) as a message."""
+    op = msg[0]
+    kind = "terminated" if isinstance(exc, SlaveTerminated) else "error"
+    if not isinstance(exc, SlaveError):
+        name = slave.name if slave is not None else (msg[2] if op == "open" else "?")
+        exc = SlaveError(name, getattr(slave, "_time", 0.0), f"{op}: {type(exc).__name__}: {exc}")
+    return ("error", kind, exc.instance, exc.time, exc.what, str(exc))
+
+
 def serve(conn: Connection) -> None:
     """Answer the master's calls on ``conn`` until ``free`` or the master's end."""
     from .slaves3 import open_fmu  # FMI 2.0 or 3.0
@@ -239,13 +262,7 @@ def serve(conn: Connection) -> None:
                 raise exc
             if op == "step":
                 slave.do_step(msg[1], msg[2])
-                value = {}
-                try:
-                    for key in read_after_step:
-                        vrs, vals = buffers[key]
-                        value[key] = bytes(slave.get_real(vrs, vals))
-                except Exception:  # noqa: BLE001 - not read ahead: the master's own getReal reports it
-                    value = {}
+                value = _read_ahead(slave, buffers, read_after_step)
             elif op == "get":
                 vrs, vals = buffers[msg[1]]
                 value = bytes(slave.get_real(vrs, vals))
@@ -278,12 +295,7 @@ def serve(conn: Connection) -> None:
             if op == "set":
                 deferred = exc
                 continue
-            kind = "terminated" if isinstance(exc, SlaveTerminated) else "error"
-            if not isinstance(exc, SlaveError):
-                name = slave.name if slave is not None else (msg[2] if op == "open" else "?")
-                exc = SlaveError(name, getattr(slave, "_time", 0.0), f"{op}: {type(exc).__name__}: {exc}")
-            reply = ("error", kind, exc.instance, exc.time, exc.what, str(exc))
-            conn.send(reply)
+            conn.send(_error_reply(exc, msg, slave))
             continue
         conn.send(("ok", value))
 
