@@ -1,6 +1,7 @@
 /* What the C test FMUs share (staircase_c, uniform_c, faulty_c): the instance's head, instantiation, and the
  * FMI 2.0 functions they all answer alike (the ones none supports return fmi2Error, the statuses none has
- * fmi2Discard). Each FMU's single source file includes it once, after fmi2Functions.h, and defines the rest.
+ * fmi2Discard). Each FMU's single source file includes it once and defines the rest; one whose variables are
+ * all Real defines FAKE_ONLY_REAL before, for the get and set of the other types.
  */
 #ifndef FMI2_FAKE_H
 #define FMI2_FAKE_H
@@ -46,6 +47,15 @@ static inline fmi2Status fake_none(fmi2Component c, size_t nvr, const char *type
     FAKE_LOG((FakeHead *)c, fmi2Error, "%s: it has no %s variable", ((FakeHead *)c)->instanceName, type);
     return fmi2Error;
 }
+
+#ifdef FAKE_ONLY_REAL /* a fake whose variables are all Real: no get or set of another type */
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
+#endif
 
 /* -- common functions ------------------------------------------------------------------------------ */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }

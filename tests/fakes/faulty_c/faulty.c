@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <unistd.h>
 
+#define FAKE_ONLY_REAL
 #include "fmi2_fake.h"
 
 #define MODEL_GUID "{5b0e8f0a-7d4c-4c1e-9a57-faulty000001}"
@@ -90,14 +91,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPri
     inst->real[VR_y] = t + h;
     return fmi2OK;
 }
-
-/* -- no other type of variable ---------------------------------------------------------------------- */
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
 
 /* -- statuses: none (it never ends the simulation itself) ------------------------------------------- */
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) { (void)s; (void)v; (void)c; return fmi2Discard; }

@@ -12,6 +12,7 @@
 #include <math.h>
 #include <float.h>
 
+#define FAKE_ONLY_REAL
 #include "fmi2_fake.h"
 
 #define MODEL_GUID "{0c6f7d52-3b7e-4b8e-9d0b-5a1cca5e0001}"
@@ -84,13 +85,6 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     }
     return fmi2OK;
 }
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)vr; (void)v; return fake_none(c, n, "Integer"); }
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)vr; (void)v; return fake_none(c, n, "Boolean"); }
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)vr; (void)v; return fake_none(c, n, "String"); }
 
 /* -- stepping -------------------------------------------------------------------------------------- */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
