@@ -76,7 +76,7 @@ PAPER_NUMBERS = (
     ("joint-1 lag [deg]", "steady 0.4", 30.0, ("shipped", "steady 0.4", "PM", "phase_lag_joint1_deg"), 1, "lag"),
     ("joint-1 lag [deg]", "karman 0.4", 38.0, ("shipped", "karman 0.4", "PM", "phase_lag_joint1_deg"), 1, "lag"),
 )
-#: Within this factor of the paper's value (and of its sign) a model's number agrees (:func:`cosim.studies.claims.agrees`).
+#: Within this factor of the paper's value (and of its sign) a model's number agrees (:func:`.claims.agrees`).
 AGREE_FACTOR = 1.5
 #: A curve whose values span at most this many efficiency points is called flat, not given a trend.
 FLAT_POINTS = 0.02
@@ -600,5 +600,5 @@ def prose(tables: dict, others: dict[str, dict] | None = None) -> dict[str, Phra
 
 
 def all_claims(tables: dict, others: dict[str, dict] | None = None) -> list[C.Claim]:
-    """The claims of every generated block, for :func:`cosim.studies.claims.check` against ``{"paper": tables, ...}``."""
+    """The claims of every generated block, for :func:`.claims.check` against ``{"paper": tables, ...}``."""
     return [c for p in prose(tables, others).values() for c in p.claims]

@@ -233,6 +233,179 @@ def count_points(sweep: Sweep) -> int:
     )
 
 
+def _read_axes(data: dict, problems: list[Problem], max_points: int) -> tuple[list[Axis], list[str], list[int]]:
+    """The sweep's axes (each one key, or a zip group of keys that vary together), the keys in order and each
+    axis's number of values (built or not: a range too large to build is counted, not built)."""
+    axes: list[Axis] = []
+    keys: list[str] = []
+    sizes: list[int] = []  # each axis's number of values, in order, built or not
+    raw_axes = data.get("axes", {})
+    if not isinstance(raw_axes, dict):
+        problems.append(Problem("axes", f"expected an object of axes, got {_kind(raw_axes)}"))
+        raw_axes = {}
+
+    def add(key: str, where: str) -> bool:
+        problem = _axis_key_problem(key)
+        if problem:
+            problems.append(Problem(where, problem))
+            return False
+        if key in keys:
+            problems.append(Problem(where, f"{key} is already an axis; each key varies along one axis only"))
+            return False
+        keys.append(key)
+        return True
+
+    for key, spec in raw_axes.items():
+        where = key_path("axes", key)
+        if key == "zip":
+            groups = spec if isinstance(spec, list) else [spec]
+            for g, group in enumerate(groups):
+                gwhere = key_path(where, g) if isinstance(spec, list) else where
+                if not isinstance(group, dict) or not group:
+                    problems.append(
+                        Problem(
+                            gwhere,
+                            "expected an object of axes that vary together, "
+                            'e.g. {"controller.v_ref": [0.3, 0.4], "flowfield.y_centre": [0.1, 0.2]}, '
+                            f"got {_kind(group)}",
+                        )
+                    )
+                    continue
+                _zip_group(group, gwhere, add, problems, max_points, axes, sizes)
+            continue
+        if not add(key, where):
+            continue
+        vals = _axis_values(spec, where, key, problems, max_points)
+        if isinstance(vals, _Unbuilt):
+            sizes.append(int(vals))
+        elif vals is not None:
+            axes.append(Axis((key,), [(v,) for v in vals], where))
+            sizes.append(len(vals))
+    return axes, keys, sizes
+
+
+def _zip_group(
+    group: dict, gwhere: str, add, problems: list[Problem], max_points: int, axes: list, sizes: list
+) -> None:
+    """One zip group's axis (its keys' values side by side) onto ``axes`` and its size onto ``sizes``."""
+    columns, lengths = [], {}
+    for k, s in group.items():
+        kw = key_path(gwhere, k)
+        if not add(k, kw):
+            continue
+        vals = _axis_values(s, kw, k, problems, max_points)
+        if isinstance(vals, _Unbuilt):
+            lengths[k] = int(vals)
+        elif vals is not None:
+            columns.append((k, vals))
+            lengths[k] = len(vals)
+    if len(set(lengths.values())) > 1:
+        problems.append(
+            Problem(
+                gwhere,
+                "the axes of a zip group need the same number of values, got "
+                + ", ".join(f"{k}: {n}" for k, n in lengths.items()),
+            )
+        )
+    elif columns and len(columns) == len(group):
+        axes.append(Axis(tuple(k for k, _ in columns), list(zip(*(v for _, v in columns), strict=True)), gwhere))
+        sizes.append(len(axes[-1].values))
+    elif lengths:
+        sizes.append(max(lengths.values()))
+
+
+def _read_scenario(data: dict, keys: list[str], axes: list[Axis], folder: Path, problems: list[Problem]) -> Path | None:
+    """The base scenario's path (or None if it is an axis), relative to the sweep file as the axis's paths."""
+    scenario = None
+    if "scenario" in data:
+        if SCENARIO_AXIS in keys:
+            problems.append(Problem("scenario", "given both here and as an axis; keep one"))
+        elif not isinstance(data["scenario"], str) or not data["scenario"]:
+            problems.append(
+                Problem(
+                    "scenario",
+                    f"expected the base scenario's path (relative to the sweep file), got {_kind(data['scenario'])}",
+                )
+            )
+        else:
+            scenario = (folder / data["scenario"]).resolve()
+    elif SCENARIO_AXIS not in keys:
+        problems.append(Problem("", "missing key 'scenario': the base scenario's path, relative to the sweep file"))
+    for axis in axes:  # scenario paths in an axis are relative to the sweep file too
+        if SCENARIO_AXIS in axis.keys:
+            j = axis.keys.index(SCENARIO_AXIS)
+            axis.values = [v[:j] + (str((folder / v[j]).resolve()),) + v[j + 1 :] for v in axis.values]
+
+    return scenario
+
+
+def _read_variants(data: dict, problems: list[Problem]) -> list[str] | None:
+    """The variants each point runs (None: all of the scenario's)."""
+    variants = data.get("variants")
+    if variants is not None and (
+        not isinstance(variants, list) or not variants or not all(isinstance(v, str) for v in variants)
+    ):
+        problems.append(Problem("variants", f"expected a non-empty list of variant names, got {json.dumps(variants)}"))
+        variants = None
+    elif variants is not None and len(set(variants)) < len(variants):
+        problems.append(Problem("variants", "a variant is named more than once; each runs once per point"))
+
+    return variants
+
+
+def _read_stop(data: dict, problems: list[Problem]) -> float | None:
+    """The stop time [s] the sweep gives its runs (``time.stop``, the only time key it overrides), or None."""
+    stop = None
+    t = data.get("time")
+    if t is not None:
+        if not isinstance(t, dict):
+            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {_kind(t)}'))
+        else:
+            for k in t:
+                if k != "stop":
+                    problems.append(
+                        Problem(
+                            key_path("time", k),
+                            f"unknown key{did_you_mean(k, ('stop',))}; a sweep overrides only time.stop",
+                        )
+                    )
+            if "stop" in t:
+                if not _is_number(t["stop"]) or not math.isfinite(t["stop"]) or t["stop"] <= 0:
+                    problems.append(
+                        Problem("time.stop", f"expected a positive stop time [s], got {json.dumps(t['stop'])}")
+                    )
+                else:
+                    stop = float(t["stop"])
+
+    return stop
+
+
+def _read_metrics(data: dict, problems: list[Problem]) -> list[str]:
+    """The metrics of the results table, each a known one, once."""
+    metrics = data.get("metrics")
+    known = metric_names()
+    if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) for m in metrics):
+        problems.append(
+            Problem(
+                "metrics",
+                f'expected a non-empty list of metric names (e.g. ["mean_speed", '
+                f'"efficiency_positive"]), got {json.dumps(metrics)}',
+            )
+        )
+        metrics = []
+    for j, m in enumerate(metrics):
+        if m not in known:
+            problems.append(
+                Problem(
+                    key_path("metrics", j), f"unknown metric {m!r}{did_you_mean(m, known)} (docs/metrics.md lists them)"
+                )
+            )
+    if len(set(metrics)) < len(metrics):
+        problems.append(Problem("metrics", "a metric is named more than once"))
+
+    return metrics
+
+
 def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points: int = MAX_POINTS) -> Sweep:
     """Read and structurally validate a sweep (pass 1).
 
@@ -276,130 +449,15 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
         problems.append(Problem("description", f"expected a string, got {_kind(description)}"))
         description = ""
 
-    axes: list[Axis] = []
-    keys: list[str] = []
-    sizes: list[int] = []  # each axis's number of values, in order, built or not
-    raw_axes = data.get("axes", {})
-    if not isinstance(raw_axes, dict):
-        problems.append(Problem("axes", f"expected an object of axes, got {_kind(raw_axes)}"))
-        raw_axes = {}
-
-    def add(key: str, where: str) -> bool:
-        problem = _axis_key_problem(key)
-        if problem:
-            problems.append(Problem(where, problem))
-            return False
-        if key in keys:
-            problems.append(Problem(where, f"{key} is already an axis; each key varies along one axis only"))
-            return False
-        keys.append(key)
-        return True
-
-    for key, spec in raw_axes.items():
-        where = key_path("axes", key)
-        if key == "zip":
-            groups = spec if isinstance(spec, list) else [spec]
-            for g, group in enumerate(groups):
-                gwhere = key_path(where, g) if isinstance(spec, list) else where
-                if not isinstance(group, dict) or not group:
-                    problems.append(
-                        Problem(
-                            gwhere,
-                            "expected an object of axes that vary together, "
-                            'e.g. {"controller.v_ref": [0.3, 0.4], "flowfield.y_centre": [0.1, 0.2]}, '
-                            f"got {_kind(group)}",
-                        )
-                    )
-                    continue
-                columns, lengths = [], {}
-                for k, s in group.items():
-                    kw = key_path(gwhere, k)
-                    if not add(k, kw):
-                        continue
-                    vals = _axis_values(s, kw, k, problems, max_points)
-                    if isinstance(vals, _Unbuilt):
-                        lengths[k] = int(vals)
-                    elif vals is not None:
-                        columns.append((k, vals))
-                        lengths[k] = len(vals)
-                if len(set(lengths.values())) > 1:
-                    problems.append(
-                        Problem(
-                            gwhere,
-                            "the axes of a zip group need the same number of values, got "
-                            + ", ".join(f"{k}: {n}" for k, n in lengths.items()),
-                        )
-                    )
-                elif columns and len(columns) == len(group):
-                    axes.append(
-                        Axis(tuple(k for k, _ in columns), list(zip(*(v for _, v in columns), strict=True)), gwhere)
-                    )
-                    sizes.append(len(axes[-1].values))
-                elif lengths:
-                    sizes.append(max(lengths.values()))
-            continue
-        if not add(key, where):
-            continue
-        vals = _axis_values(spec, where, key, problems, max_points)
-        if isinstance(vals, _Unbuilt):
-            sizes.append(int(vals))
-        elif vals is not None:
-            axes.append(Axis((key,), [(v,) for v in vals], where))
-            sizes.append(len(vals))
+    axes, keys, sizes = _read_axes(data, problems, max_points)
     size_problem = points_problem(sizes, max_points)
     if size_problem:
         problems.append(size_problem)
 
-    scenario = None
-    if "scenario" in data:
-        if SCENARIO_AXIS in keys:
-            problems.append(Problem("scenario", "given both here and as an axis; keep one"))
-        elif not isinstance(data["scenario"], str) or not data["scenario"]:
-            problems.append(
-                Problem(
-                    "scenario",
-                    f"expected the base scenario's path (relative to the sweep file), got {_kind(data['scenario'])}",
-                )
-            )
-        else:
-            scenario = (folder / data["scenario"]).resolve()
-    elif SCENARIO_AXIS not in keys:
-        problems.append(Problem("", "missing key 'scenario': the base scenario's path, relative to the sweep file"))
-    for axis in axes:  # scenario paths in an axis are relative to the sweep file too
-        if SCENARIO_AXIS in axis.keys:
-            j = axis.keys.index(SCENARIO_AXIS)
-            axis.values = [v[:j] + (str((folder / v[j]).resolve()),) + v[j + 1 :] for v in axis.values]
+    scenario = _read_scenario(data, keys, axes, folder, problems)
 
-    variants = data.get("variants")
-    if variants is not None and (
-        not isinstance(variants, list) or not variants or not all(isinstance(v, str) for v in variants)
-    ):
-        problems.append(Problem("variants", f"expected a non-empty list of variant names, got {json.dumps(variants)}"))
-        variants = None
-    elif variants is not None and len(set(variants)) < len(variants):
-        problems.append(Problem("variants", "a variant is named more than once; each runs once per point"))
-
-    stop = None
-    t = data.get("time")
-    if t is not None:
-        if not isinstance(t, dict):
-            problems.append(Problem("time", f'expected an object such as {{"stop": 10.0}}, got {_kind(t)}'))
-        else:
-            for k in t:
-                if k != "stop":
-                    problems.append(
-                        Problem(
-                            key_path("time", k),
-                            f"unknown key{did_you_mean(k, ('stop',))}; a sweep overrides only time.stop",
-                        )
-                    )
-            if "stop" in t:
-                if not _is_number(t["stop"]) or not math.isfinite(t["stop"]) or t["stop"] <= 0:
-                    problems.append(
-                        Problem("time.stop", f"expected a positive stop time [s], got {json.dumps(t['stop'])}")
-                    )
-                else:
-                    stop = float(t["stop"])
+    variants = _read_variants(data, problems)
+    stop = _read_stop(data, problems)
 
     events = data.get("events")
     if events is not None and not isinstance(events, list):
@@ -408,26 +466,7 @@ def load_sweep(source: str | Path | dict, folder: Path | None = None, max_points
     if events is not None and EVENTS_AXIS in keys:
         problems.append(Problem("events", "given both here and as an axis; keep one"))
 
-    metrics = data.get("metrics")
-    known = metric_names()
-    if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) for m in metrics):
-        problems.append(
-            Problem(
-                "metrics",
-                f'expected a non-empty list of metric names (e.g. ["mean_speed", '
-                f'"efficiency_positive"]), got {json.dumps(metrics)}',
-            )
-        )
-        metrics = []
-    for j, m in enumerate(metrics):
-        if m not in known:
-            problems.append(
-                Problem(
-                    key_path("metrics", j), f"unknown metric {m!r}{did_you_mean(m, known)} (docs/metrics.md lists them)"
-                )
-            )
-    if len(set(metrics)) < len(metrics):
-        problems.append(Problem("metrics", "a metric is named more than once"))
+    metrics = _read_metrics(data, problems)
 
     output = data.get("output")
     if output is not None and (not isinstance(output, str) or not output):
@@ -837,6 +876,62 @@ class SweepProgress:
 
 
 # -- the API ----------------------------------------------------------------------------------------------
+def _claim(out_dir: Path, spec: Any, where: str) -> None:
+    """Create the output folder and hold it (one writer per folder, docs/reliability.md), after the checks: an
+    invalid sweep leaves no folder behind. ``where`` names the option or key that gave the folder."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
+            hold(out_dir)
+        except FolderBusy as exc:
+            raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
+        (out_dir / "points").mkdir(exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
+
+
+def _pending(points: list, spec: Any, variants: dict, out_dir: Path, retry_failed: bool) -> tuple[dict, list]:
+    """The records of the points already done in ``out_dir`` and the (point, variants to run) still to do:
+    a point is done unless it failed (with ``retry_failed``) or variants were added to the sweep since."""
+    records: dict[str, dict] = {}
+    todo: list[tuple[Point, list[str]]] = []
+    for p in _unique(points):
+        wanted = spec.variants or variants[p.scenario]
+        rec = _read_record(out_dir / "points" / f"{p.id}.json")
+        if rec is not None and (rec["status"] == "ok" or not retry_failed):
+            missing = [v for v in wanted if v not in rec["variants"]] if rec["status"] != "invalid" else []
+            if not missing:
+                records[p.id] = rec
+                continue
+            wanted = missing  # variants added to the sweep since: run only those, keep the others
+            records[p.id] = rec
+        todo.append((p, wanted))
+    return records, todo
+
+
+def _write_plan(out_dir: Path, spec: Any, sweep: Any, points: list) -> None:
+    """``sweep.json``: the sweep's axes and every point's values, scenario and code key."""
+    write_json(
+        out_dir / "sweep.json",
+        {
+            "sweep": _shown(Path(spec.source), out_dir) if isinstance(sweep, (str, Path)) else None,
+            "description": spec.description,
+            "metrics": spec.metrics,
+            "axes": spec.keys,
+            "points": [
+                {
+                    "id": p.id,
+                    "values": {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()},
+                    "scenario": _shown(p.scenario, out_dir),
+                    "code": p.code.get("key"),
+                }
+                for p in points
+            ],
+        },
+        indent=1,
+    )
+
+
 def _run_sweep(
     sweep: str | Path | dict,
     out: str | Path | None = None,
@@ -894,10 +989,7 @@ def _run_sweep(
     t_start = time.perf_counter()
     stream = stream or sys.stderr
     spec = load_sweep(sweep, max_points=max_points)
-    if isinstance(sweep, (str, Path)):
-        default_out = Path("results") / Path(sweep).stem
-    else:
-        default_out = Path("results") / "sweep"
+    default_out = Path("results") / (Path(sweep).stem if isinstance(sweep, (str, Path)) else "sweep")
     out_dir = Path(out) if out is not None else (spec.output or default_out)
     if workers is None or isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ScenarioError(spec.source, [Problem("--workers", f"expected a whole number >= 1, got {workers!r}")])
@@ -905,50 +997,10 @@ def _run_sweep(
         raise ScenarioError(spec.source, [Problem("scheduler", scheduler_problem(scheduler))])
     bases, variants = check(spec, fmu_dir)
     points = expand(spec, bases)
-    where = "--out" if out is not None else "output"
-    try:  # after the checks: an invalid sweep leaves no folder behind
-        out_dir.mkdir(parents=True, exist_ok=True)
-        try:  # one writer per folder: a second sweep (or a master run) there is refused (docs/reliability.md)
-            hold(out_dir)
-        except FolderBusy as exc:
-            raise ScenarioError(spec.source, [Problem(where, str(exc))]) from None
-        (out_dir / "points").mkdir(exist_ok=True)
-    except OSError as exc:
-        raise ScenarioError(spec.source, [Problem(where, f"{out_dir} cannot be created: {exc.strerror}")]) from None
-
-    records: dict[str, dict] = {}
-    todo: list[tuple[Point, list[str]]] = []
-    for p in _unique(points):
-        wanted = spec.variants or variants[p.scenario]
-        rec = _read_record(out_dir / "points" / f"{p.id}.json")
-        if rec is not None and (rec["status"] == "ok" or not retry_failed):
-            missing = [v for v in wanted if v not in rec["variants"]] if rec["status"] != "invalid" else []
-            if not missing:
-                records[p.id] = rec
-                continue
-            wanted = missing  # variants added to the sweep since: run only those, keep the others
-            records[p.id] = rec
-        todo.append((p, wanted))
+    _claim(out_dir, spec, "--out" if out is not None else "output")
+    records, todo = _pending(points, spec, variants, out_dir, retry_failed)
     total = len(_unique(points))
-    write_json(
-        out_dir / "sweep.json",
-        {
-            "sweep": _shown(Path(spec.source), out_dir) if isinstance(sweep, (str, Path)) else None,
-            "description": spec.description,
-            "metrics": spec.metrics,
-            "axes": spec.keys,
-            "points": [
-                {
-                    "id": p.id,
-                    "values": {k: (Path(v).name if k == SCENARIO_AXIS else v) for k, v in p.values.items()},
-                    "scenario": _shown(p.scenario, out_dir),
-                    "code": p.code.get("key"),
-                }
-                for p in points
-            ],
-        },
-        indent=1,
-    )
+    _write_plan(out_dir, spec, sweep, points)
     bar = SweepProgress(total, total - len(todo), stream) if progress else None
     git = git_commit() if todo else None
     ran = 0

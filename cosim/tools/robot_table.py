@@ -36,7 +36,7 @@ from fmus.controller.table import ROBOT_REACTIVE_TABLE, ROBOT_TABLE, LookupTable
 from fmus.plant.model import FishPlantModel
 
 from ..components.slaves import ModelSlave
-from ..console.cli import Parser, command
+from ..console.cli import Parser, add_output_options, command, output_path
 from ..stepping.algorithm import ComponentSetup, System, simulate
 from ..stepping.recorder import TableRecorder
 
@@ -261,15 +261,12 @@ def _plant_settings(items: list[str]) -> dict:
     return out
 
 
-@command
-def main(argv: list[str] | None = None) -> int:
-    """Command line: sweep, build the table, write the file."""
+def _parser() -> Parser:
     parser = Parser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=None, help=f"table file to write (default {DEFAULT_OUT})")
-    parser.add_argument(
-        "--update-committed",
-        action="store_true",
-        help="replace the shipped gait table of the plant measured instead: fmus/controller/data/robot_table.csv, or "
+    add_output_options(
+        parser,
+        f"table file to write (default {DEFAULT_OUT})",
+        "replace the shipped gait table of the plant measured instead: fmus/controller/data/robot_table.csv, or "
         "robot_reactive_table.csv with --plant hydrodynamics=reactive head_motion=free",
     )
     parser.add_argument(
@@ -298,43 +295,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar=("A1", "A2", "PHI"),
         help="Eq. 2 shape [rad] instead of the controller's defaults (written to the file as its gait shape)",
     )
-    args = parser.parse_args(argv)
-    if args.update_committed and (args.out is not None or args.shape):
-        print("error: --update-committed re-measures the shipped table: no --out or --shape", file=sys.stderr)
-        return 2
-    try:
-        plant = _plant_settings(args.plant)
-    except ValueError as exc:
-        print(f"error: --plant: {exc}", file=sys.stderr)
-        return 2
-    if args.update_committed:
-        # the shipped table of the plant configuration measured: each is read by the scenarios of its plant
-        shipped = {name: path for path, name in SHIPPED_TABLES}.get(tuple(sorted(plant.items())))
-        if shipped is None:
-            print(
-                "error: --update-committed: no shipped table is measured on --plant "
-                f"{' '.join(args.plant)}; give --out",
-                file=sys.stderr,
-            )
-            return 2
-        args.out = shipped
-        print(f"--update-committed: {args.out} (tracked, the controller's table) is overwritten", file=sys.stderr)
-    elif args.out is None:
-        args.out = DEFAULT_OUT
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    fr, am = sorted(args.frequencies), sorted(args.amplitudes)
-    shape = dict(zip(("A1", "A2", "phi"), args.shape, strict=True)) if args.shape else {}
-    try:
-        cp = FishControllerParameters(**shape)
-    except ValueError as exc:
-        print(f"error: --shape: {exc}", file=sys.stderr)
-        return 2
-    v, pw = sweep(
-        fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape, plant=plant or None
-    )
-    table = build_table(fr, am, v, pw, args.speeds)
-    header = [
+    return parser
+
+
+def _header(args, cp: FishControllerParameters, plant: dict, fr: list, am: list, v: np.ndarray, pw: np.ndarray) -> list:
+    """The table file's header lines: how it was measured, on which configuration, and the measured surfaces."""
+    return [
         "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
         "references;",
@@ -355,6 +321,40 @@ def main(argv: list[str] | None = None) -> int:
         *[f"  a = {a:g}: " + " ".join(f"{x:.3f}" for x in pw[i]) for i, a in enumerate(am)],
         "Columns: commanded speed v_cmd [m/s], tail-beat frequency [Hz], amplitude scale [1].",
     ]
+
+
+@command
+def main(argv: list[str] | None = None) -> int:
+    """Command line: sweep, build the table, write the file."""
+    args = _parser().parse_args(argv)
+    try:
+        plant = _plant_settings(args.plant)
+    except ValueError as exc:
+        print(f"error: --plant: {exc}", file=sys.stderr)
+        return 2
+    # the shipped table of the plant configuration measured: each is read by the scenarios of its plant
+    shipped = {name: path for path, name in SHIPPED_TABLES}.get(tuple(sorted(plant.items())))
+    if args.update_committed and shipped is None:
+        print(
+            f"error: --update-committed: no shipped table is measured on --plant {' '.join(args.plant)}; give --out",
+            file=sys.stderr,
+        )
+        return 2
+    args.out = output_path(args, shipped, DEFAULT_OUT, {"--shape": bool(args.shape)}, "the shipped table")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    fr, am = sorted(args.frequencies), sorted(args.amplitudes)
+    shape = dict(zip(("A1", "A2", "phi"), args.shape, strict=True)) if args.shape else {}
+    try:
+        cp = FishControllerParameters(**shape)
+    except ValueError as exc:
+        print(f"error: --shape: {exc}", file=sys.stderr)
+        return 2
+    v, pw = sweep(
+        fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape, plant=plant or None
+    )
+    table = build_table(fr, am, v, pw, args.speeds)
+    header = _header(args, cp, plant, fr, am, v, pw)
     write_table_file(args.out, table.v, table.f, table.a, header, shape=tuple(args.shape) if args.shape else None)
     # the run time is printed, not written: the same sweep must give the same file (it is an FMU source)
     print(
