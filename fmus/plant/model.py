@@ -466,7 +466,9 @@ class FishPlantModel(Component):
                 )
             self._direction = (math.cos(p.psi_0), math.sin(p.psi_0))
             self._grhs = reactive.make_rhs(self._rc, self._free, self._direction)
-            self._fast_rhs = reactive.make_fast_rhs(p, self._free, p.hydrodynamics == "reactive")
+            self._advance = reactive.make_stepper(
+                p, self._free, p.hydrodynamics == "reactive", self._muscle, self._direction
+            )
 
     # -- state ----------------------------------------------------------------------------------------
     def initialize(self, t0: float, u: np.ndarray) -> None:
@@ -822,58 +824,21 @@ class FishPlantModel(Component):
         p = self.params
         n = max(1, math.ceil(h / p.max_substep - 1e-9))
         dt = h / n
-        half = 0.5 * dt
         uu = u.tolist() if isinstance(u, np.ndarray) else [float(v) for v in u]
         M1, M2 = uu[0], uu[1]
         flow = tuple(uu[2:_N_BASE_INPUTS])
         acc_flow = tuple(uu[_N_COMMAND_END : _N_COMMAND_END + 6])
         muscle = self._muscle
-        if muscle:
-            cmd1 = uu[_N_BASE_INPUTS : _N_BASE_INPUTS + 6]
-            cmd2 = uu[_N_BASE_INPUTS + 6 : _N_BASE_INPUTS + 12]
-        rhs = self._fast_rhs
-        dx, dy = self._direction
-        g = list(self._s)
-        w = list(self._w)
+        cmd1 = uu[_N_BASE_INPUTS : _N_BASE_INPUTS + 6] if muscle else None
+        cmd2 = uu[_N_BASE_INPUTS + 6 : _N_BASE_INPUTS + 12] if muscle else None
+        g = self._s
+        w = self._w
         if flow != self._flow:
             # the water's velocity changed between steps: so did the water's energy relative to the fish, by the
             # flow's work (the energy balance closes over the steps)
-            w[5] += self._water_energy(g, flow) - self._water_energy(g, self._flow)
+            w = (*w[:5], w[5] + (self._water_energy(g, flow) - self._water_energy(g, self._flow)), *w[6:])
             self._flow = flow
-
-        def stage(s, tau):
-            if muscle:
-                m1 = _muscle(cmd1, tau, s[3])
-                m2 = _muscle(cmd2, tau, s[4])
-            else:
-                m1, m2 = M1, M2
-            acc, flow_power, tx, ty, head_loss, body_loss, tail_loss, wake, lat_loss = rhs(s, m1, m2, flow, acc_flow)
-            d = [s[5], s[6], s[7], s[8], s[9], *acc]
-            p1, p2 = m1 * s[8], m2 * s[9]
-            rates = (
-                p1,
-                p2,
-                p1 if p1 > 0.0 else 0.0,
-                p2 if p2 > 0.0 else 0.0,
-                (tx * dx + ty * dy) * (s[5] * dx + s[6] * dy),  # thrust times speed along the swimming direction
-                flow_power,
-                head_loss,
-                body_loss,
-                tail_loss,
-                wake,
-                lat_loss,
-            )
-            return d, rates, m1, m2
-
-        for i in range(n):
-            t0 = i * dt
-            k1, r1, _, _ = stage(g, t0)
-            k2, r2, _, _ = stage([a + half * b for a, b in zip(g, k1, strict=True)], t0 + half)
-            k3, r3, _, _ = stage([a + half * b for a, b in zip(g, k2, strict=True)], t0 + half)
-            k4, r4, _, _ = stage([a + dt * b for a, b in zip(g, k3, strict=True)], t0 + dt)
-            sixth = dt / 6.0
-            g = [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(g, k1, k2, k3, k4, strict=True)]
-            w = [a + sixth * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(w, r1, r2, r3, r4, strict=True)]
+        g, w = self._advance(g, w, n, dt, M1, M2, cmd1, cmd2, flow, acc_flow)
         speed = math.hypot(g[5], g[6])
         if not (
             speed <= p.max_speed

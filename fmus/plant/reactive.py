@@ -663,3 +663,120 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
         )
 
     return rhs
+
+
+def make_stepper(p: Any, free: bool, reactive: bool, muscle: bool, direction: tuple[float, float]):
+    """The hot path of the general plant: ``n`` RK4 substeps of the state and its eleven energy integrals.
+
+    ``advance(g, w, n, dt, M1, M2, cmd1, cmd2, flow, flow_acc) -> (g, w)`` with ``g = (x, y, psi, theta10,
+    theta21, xd, yd, psid, theta10d, theta21d)`` [m, rad, m/s, rad/s], ``w`` the integrals ``(W1, W2, W1+, W2+,
+    useful, flow, head, body, tail, wake, head_lateral)`` [J], ``dt`` the substep [s], the torques ``M1, M2``
+    [N.m] held (torque actuation) or the muscle commands ``cmd1, cmd2`` ``(k, k_rate, rest, rest_rate,
+    rest_acc, rest_jerk)`` evaluated at each stage's time and angle, ``flow``, ``flow_acc`` the water's
+    velocity and acceleration at P0, P1, P2 held over the step. The stages call :func:`make_fast_rhs`'s
+    right-hand side; the integrals advance with the same weights on the stage powers, the useful power being
+    thrust times speed along ``direction``.
+
+    Hot path: the four stages are written out on scalars. Measured (steady_reactive.json PM, 10 substeps per
+    macro step): the former loop over lists (a stage function, list comprehensions for the stage states and
+    the weighted sums) cost 200 us per macro step beside the 360 us of the 40 right-hand sides; this one 35 us.
+    Dividing it into a stage function called four times per substep costs 0.45 us per call, 18 us per macro
+    step (0.14 x the drag plant's whole step).
+    """
+    rhs = make_fast_rhs(p, free, reactive)
+    dx, dy = direction
+
+    def advance(g, w, n, dt, M1, M2, cmd1, cmd2, flow, flow_acc):
+        x, y, psi, th1, th2, xd, yd, psid, om1, om2 = g
+        w1, w2, w1p, w2p, wu, wf, dh, db, dtl, dw, dl = w
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        if muscle:
+            ka, kra, ga0, ga1, ga2, ga3 = cmd1
+            kb, krb, gb0, gb1, gb2, gb3 = cmd2
+            ga2, gb2 = 0.5 * ga2, 0.5 * gb2
+        for i in range(n):
+            if muscle:
+                # the muscle's stiffness and rest angle at the stage times tau0, tau0 + dt/2 and tau0 + dt
+                ta, tb, tc = i * dt, i * dt + half, i * dt + dt
+                ka_a, ka_b, ka_c = ka + kra * ta, ka + kra * tb, ka + kra * tc
+                kb_a, kb_b, kb_c = kb + krb * ta, kb + krb * tb, kb + krb * tc
+                ka_a = ka_a if ka_a > 0.0 else 0.0
+                ka_b = ka_b if ka_b > 0.0 else 0.0
+                ka_c = ka_c if ka_c > 0.0 else 0.0
+                kb_a = kb_a if kb_a > 0.0 else 0.0
+                kb_b = kb_b if kb_b > 0.0 else 0.0
+                kb_c = kb_c if kb_c > 0.0 else 0.0
+                ra_a = ga0 + ta * (ga1 + ta * (ga2 + ta * ga3 / 6.0))
+                ra_b = ga0 + tb * (ga1 + tb * (ga2 + tb * ga3 / 6.0))
+                ra_c = ga0 + tc * (ga1 + tc * (ga2 + tc * ga3 / 6.0))
+                rb_a = gb0 + ta * (gb1 + ta * (gb2 + ta * gb3 / 6.0))
+                rb_b = gb0 + tb * (gb1 + tb * (gb2 + tb * gb3 / 6.0))
+                rb_c = gb0 + tc * (gb1 + tc * (gb2 + tc * gb3 / 6.0))
+                M1, M2 = ka_a * (ra_a - th1), kb_a * (rb_a - th2)
+            (a5, a6, a7, a8, a9), fa, txa, tya, ha, ba, la, ea, lla = rhs(
+                (x, y, psi, th1, th2, xd, yd, psid, om1, om2), M1, M2, flow, flow_acc
+            )
+            P1a, P2a = M1 * om1, M2 * om2
+            Ua = (txa * dx + tya * dy) * (xd * dx + yd * dy)
+            s0, s1, s2, s3, s4 = x + half * xd, y + half * yd, psi + half * psid, th1 + half * om1, th2 + half * om2
+            s5, s6, s7, s8, s9 = xd + half * a5, yd + half * a6, psid + half * a7, om1 + half * a8, om2 + half * a9
+            if muscle:
+                M1, M2 = ka_b * (ra_b - s3), kb_b * (rb_b - s4)
+            (b5, b6, b7, b8, b9), fb, txb, tyb, hb, bb, lb, eb, llb = rhs(
+                (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9), M1, M2, flow, flow_acc
+            )
+            P1b, P2b = M1 * s8, M2 * s9
+            Ub = (txb * dx + tyb * dy) * (s5 * dx + s6 * dy)
+            b0, b1, b2, b3, b4 = s5, s6, s7, s8, s9
+            s0, s1, s2, s3, s4 = x + half * b0, y + half * b1, psi + half * b2, th1 + half * b3, th2 + half * b4
+            s5, s6, s7, s8, s9 = xd + half * b5, yd + half * b6, psid + half * b7, om1 + half * b8, om2 + half * b9
+            if muscle:
+                M1, M2 = ka_b * (ra_b - s3), kb_b * (rb_b - s4)
+            (c5, c6, c7, c8, c9), fc, txc, tyc, hc, bc, lc, ec, llc = rhs(
+                (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9), M1, M2, flow, flow_acc
+            )
+            P1c, P2c = M1 * s8, M2 * s9
+            Uc = (txc * dx + tyc * dy) * (s5 * dx + s6 * dy)
+            c0, c1, c2, c3, c4 = s5, s6, s7, s8, s9
+            s0, s1, s2, s3, s4 = x + dt * c0, y + dt * c1, psi + dt * c2, th1 + dt * c3, th2 + dt * c4
+            s5, s6, s7, s8, s9 = xd + dt * c5, yd + dt * c6, psid + dt * c7, om1 + dt * c8, om2 + dt * c9
+            if muscle:
+                M1, M2 = ka_c * (ra_c - s3), kb_c * (rb_c - s4)
+            (d5, d6, d7, d8, d9), fd, txd, tyd, hd, bd, ld, ed, lld = rhs(
+                (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9), M1, M2, flow, flow_acc
+            )
+            P1d, P2d = M1 * s8, M2 * s9
+            Ud = (txd * dx + tyd * dy) * (s5 * dx + s6 * dy)
+            x += sixth * (xd + 2.0 * (b0 + c0) + s5)
+            y += sixth * (yd + 2.0 * (b1 + c1) + s6)
+            psi += sixth * (psid + 2.0 * (b2 + c2) + s7)
+            th1 += sixth * (om1 + 2.0 * (b3 + c3) + s8)
+            th2 += sixth * (om2 + 2.0 * (b4 + c4) + s9)
+            xd += sixth * (a5 + 2.0 * (b5 + c5) + d5)
+            yd += sixth * (a6 + 2.0 * (b6 + c6) + d6)
+            psid += sixth * (a7 + 2.0 * (b7 + c7) + d7)
+            om1 += sixth * (a8 + 2.0 * (b8 + c8) + d8)
+            om2 += sixth * (a9 + 2.0 * (b9 + c9) + d9)
+            w1 += sixth * (P1a + 2.0 * (P1b + P1c) + P1d)
+            w2 += sixth * (P2a + 2.0 * (P2b + P2c) + P2d)
+            w1p += sixth * (
+                (P1a if P1a > 0.0 else 0.0)
+                + 2.0 * ((P1b if P1b > 0.0 else 0.0) + (P1c if P1c > 0.0 else 0.0))
+                + (P1d if P1d > 0.0 else 0.0)
+            )
+            w2p += sixth * (
+                (P2a if P2a > 0.0 else 0.0)
+                + 2.0 * ((P2b if P2b > 0.0 else 0.0) + (P2c if P2c > 0.0 else 0.0))
+                + (P2d if P2d > 0.0 else 0.0)
+            )
+            wu += sixth * (Ua + 2.0 * (Ub + Uc) + Ud)
+            wf += sixth * (fa + 2.0 * (fb + fc) + fd)
+            dh += sixth * (ha + 2.0 * (hb + hc) + hd)
+            db += sixth * (ba + 2.0 * (bb + bc) + bd)
+            dtl += sixth * (la + 2.0 * (lb + lc) + ld)
+            dw += sixth * (ea + 2.0 * (eb + ec) + ed)
+            dl += sixth * (lla + 2.0 * (llb + llc) + lld)
+        return (x, y, psi, th1, th2, xd, yd, psid, om1, om2), (w1, w2, w1p, w2p, wu, wf, dh, db, dtl, dw, dl)
+
+    return advance
