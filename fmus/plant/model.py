@@ -465,7 +465,7 @@ class FishPlantModel(Component):
                     )
                 )
             self._direction = (math.cos(p.psi_0), math.sin(p.psi_0))
-            self._grhs = reactive.make_rhs(self._rc, self._free, self._direction)
+            self._out_rhs = reactive.make_fast_rhs(p, self._free, p.hydrodynamics == "reactive")
             self._advance = reactive.make_stepper(
                 p, self._free, p.hydrodynamics == "reactive", self._muscle, self._direction
             )
@@ -880,7 +880,7 @@ class FishPlantModel(Component):
         acc_flow = tuple(uu[_N_COMMAND_END : _N_COMMAND_END + 6])
         g = self._s
         p = self.params
-        _, pw = self._grhs(g, M1, M2, flow, acc_flow)
+        _, _, tx, ty, _, _, _, _, _, hfx, hfy, hydro = self._out_rhs(g, M1, M2, flow, acc_flow, True)
         x, y, psi, th1, th2, xd, yd, psid, om1, om2 = g
         cs = reactive._trig(psi, th1, th2)
         (c1, s1), (c2, s2) = cs[1], cs[2]
@@ -904,14 +904,14 @@ class FishPlantModel(Component):
                 p1y,
                 j2x - p.Ld2 * c2,
                 j2y - p.Ld2 * s2,
-                pw[7],  # thrust: plates and trailing edge along the swimming direction
-                pw[8],  # head_force: head drag along it
+                tx * dx + ty * dy,  # thrust: plates and trailing edge along the swimming direction
+                hfx * dx + hfy * dy,  # head_force: head drag along it
                 M1,
                 M2,
                 M1 * om1,
                 M2 * om2,
                 ke,
-                pw[9],
+                hydro,
                 w1,
                 w2,
                 w1p,

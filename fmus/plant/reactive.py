@@ -466,7 +466,7 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
     half_m_te = 0.5 * m_te
     sin, cos = math.sin, math.cos
 
-    def rhs(g, M1, M2, flow, flow_acc):
+    def rhs(g, M1, M2, flow, flow_acc, full=False):
         psi, th1, th2, xd, yd, psid, th1d, th2d = g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9]
         u0, v0, u1, v1, u2, v2 = flow
         ax0, ay0, ax1, ay1, ax2, ay2 = flow_acc
@@ -637,19 +637,52 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
             p2dd = a1 + a2
         if reactive:
             # the moving water's work on the added masses: U.F_a + w.K_a A (docs/plant.md)
+            fp = flow_power
             vt0 = vxd * c0 + vyd * s0
             vn0 = -vxd * s0 + vyd * c0
+            ut, un = u0 * c0 + v0 * s0, -u0 * s0 + v0 * c0
             Ft = -(mha * (vt0 - Lc0 * p0s - at0) + ph0 * dmh * whn)
             Fn = -(mhl * (vn0 + Lc0 * p0dd - an0) + ph0 * dmh * wht)
-            flow_power += (u0 * c0 + v0 * s0) * Ft + (-u0 * s0 + v0 * c0) * Fn + mha * wht * at0 + mhl * whn * an0
+            flow_power += ut * Ft + un * Fn + mha * wht * at0 + mhl * whn * an0
+            if full:  # F_a.V plus the Munk moment's and the added inertia's power
+                am = (wht + ut) * Ft + (whn + un) * Fn + ph0 * dmh * wht * whn - iah * ph0 * p0dd
             rn = -vxd * s1 + vyd * c1 - Ld1 * p1dd - an1
+            ut, un = u1 * c1 + v1 * s1, -u1 * s1 + v1 * c1
             Fn = -mb * rn + mb * ph1 * wt1
             Ft = mb * ph1 * wn1
-            flow_power += (u1 * c1 + v1 * s1) * Ft + (-u1 * s1 + v1 * c1) * Fn + mb * wn1 * an1
+            flow_power += ut * Ft + un * Fn + mb * wn1 * an1
+            if full:
+                am += (wt1 + ut) * Ft + (wn1 + un) * Fn - ph1 * mb * wt1 * wn1 - iab * ph1 * p1dd
             rn = -vxd * s2 + vyd * c2 - L1 * p1dd * c21 - L1 * p1s * s21 - Ld2 * p2dd - an2
+            ut, un = u2 * c2 + v2 * s2, -u2 * s2 + v2 * c2
             Fn = -mt * rn + mt * ph2 * wt2
             Ft = mt * ph2 * wn2
-            flow_power += (u2 * c2 + v2 * s2) * Ft + (-u2 * s2 + v2 * c2) * Fn + mt * wn2 * an2
+            flow_power += ut * Ft + un * Fn + mt * wn2 * an2
+            if full:
+                am += (wt2 + ut) * Ft + (wn2 + un) * Fn - ph2 * mt * wt2 * wn2 - iat * ph2 * p2dd
+        else:
+            fp = flow_power
+            am = 0.0
+        if full:
+            hfx, hfy = f0 * c0, f0 * s0  # the head's drag, axial and lateral
+            if free:
+                hfx -= fl * s0
+                hfy += fl * c0
+            hydro = fp - head_loss - lat_loss - body_loss - tail_loss - wake + am
+            return (
+                (vxd, vyd, p0dd, p1dd - p0dd, p2dd - p1dd),
+                flow_power,
+                Tx,
+                Ty,
+                head_loss,
+                body_loss,
+                tail_loss,
+                wake,
+                lat_loss,
+                hfx,
+                hfy,
+                hydro,
+            )
         return (
             (vxd, vyd, p0dd, p1dd - p0dd, p2dd - p1dd),
             flow_power,

@@ -114,6 +114,32 @@ def test_the_written_out_right_hand_side_is_the_generic_one(free, hydrodynamics)
         )
 
 
+@pytest.mark.parametrize("free", [True, False], ids=["free", "rail"])
+@pytest.mark.parametrize("hydrodynamics", ["reactive", "drag"])
+def test_the_outputs_extras_of_the_written_out_right_hand_side_are_the_generic_ones(free, hydrodynamics):
+    """make_fast_rhs(..., full=True), which the outputs use: the head's drag force and the water forces' power on
+    the fish F.V (added-mass forces, Munk moment and added inertia included) against make_rhs's thrust, head
+    force and hydro power; a wrong sign or a dropped added-mass term differs by far more than rounding."""
+    p = FishPlantParameters(hydrodynamics=hydrodynamics, head_motion="free" if free else "rail")
+    pc = p if hydrodynamics == "reactive" else dataclasses.replace(p, **NO_WATER_INERTIA)
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        d = rng.normal(size=2)
+        d /= np.hypot(*d)
+        slow = reactive.make_rhs(reactive.ReactiveConstants(pc), free, tuple(d))
+        fast = reactive.make_fast_rhs(p, free, hydrodynamics == "reactive")
+        g = list(rng.normal(size=10))
+        if not free:
+            g[1] = g[2] = g[6] = g[7] = 0.0
+        flow, acc = tuple(rng.normal(size=6) * 0.3), tuple(rng.normal(size=6))
+        m1, m2 = rng.normal(size=2)
+        a, pw = slow(g, m1, m2, flow, acc)
+        b = fast(g, m1, m2, flow, acc, True)
+        assert b[:9] == fast(g, m1, m2, flow, acc)
+        got = [b[2] * d[0] + b[3] * d[1], b[9] * d[0] + b[10] * d[1], b[11]]
+        np.testing.assert_allclose(got, [pw[7], pw[8], pw[9]], rtol=0, atol=1e-11 * (1 + max(map(abs, pw))))
+
+
 def test_mass_matrix_is_symmetric_positive_definite_and_the_rail_is_its_sub_block():
     p = FishPlantParameters(hydrodynamics="reactive", head_motion="free")
     rng = np.random.default_rng(3)
