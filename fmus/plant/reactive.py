@@ -467,9 +467,11 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
     sin, cos = math.sin, math.cos
 
     def rhs(g, M1, M2, flow, flow_acc, full=False):
-        psi, th1, th2, xd, yd, psid, th1d, th2d = g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9]
+        _, _, psi, th1, th2, xd, yd, psid, th1d, th2d = g
         u0, v0, u1, v1, u2, v2 = flow
-        ax0, ay0, ax1, ay1, ax2, ay2 = flow_acc
+        # in still water the flow's power and the Morison terms are zeros: skip them
+        moving = flow != _ZERO6
+        accelerating = flow_acc != _ZERO6
         ph1a = psi + th1
         ph2a = ph1a + th2
         c0, s0 = cos(psi), sin(psi)
@@ -503,7 +505,7 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
         w0t = w0x * c0 + w0y * s0
         f0 = -k0 * abs(w0t) * w0t
         qx, qy = f0 * c0, f0 * s0
-        flow_power = qx * u0 + qy * v0
+        flow_power = qx * u0 + qy * v0 if moving else 0.0
         head_loss = -f0 * w0t
         q0 = q1 = 0.0
         Tx = Ty = 0.0
@@ -518,7 +520,8 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
             qx -= fl * s0
             qy += fl * c0
             q0 += Lc0 * fl
-            flow_power += fl * (-u0 * s0 + v0 * c0)
+            if moving:
+                flow_power += fl * (-u0 * s0 + v0 * c0)
             lat_loss = -fl * whn
         # body plate at P1, tail plate at P2
         w1x = xd + Ld1 * ph1 * s1 - u1
@@ -537,27 +540,32 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
         qy += F1y + F2y
         q1 += -Ld1 * fn1 - L1 * c21 * fn2
         q2 = -Ld2 * fn2
-        flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
+        if moving:
+            flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
         Tx, Ty = F1x + F2x, F1y + F2y
         body_loss = -fn1 * wn1
         tail_loss = -fn2 * wn2
         wake = 0.0
         if reactive:
             # head at C0 (e0, n0 components of f), body plate at P1, tail plate at P2
-            at0 = ax0 * c0 + ay0 * s0
-            an0 = -ax0 * s0 + ay0 * c0
+            if accelerating:
+                ax0, ay0, ax1, ay1, ax2, ay2 = flow_acc
+                at0 = ax0 * c0 + ay0 * s0
+                an0 = -ax0 * s0 + ay0 * c0
+                an1 = -ax1 * s1 + ay1 * c1
+                an2 = -ax2 * s2 + ay2 * c2
+            else:
+                at0 = an0 = an1 = an2 = 0.0
             fe = -mha * (Lc0 * p0s + at0) + ph0 * dmh * whn
             fn = -mhl * an0 + ph0 * dmh * wht
             hx += fe * c0 - fn * s0
             hy += fe * s0 + fn * c0
             h0 += Lc0 * fn - dmh * wht * whn
-            an1 = -ax1 * s1 + ay1 * c1
             fbn = -mb * (an1 + ph1 * wt1)
             fbe = -mb * ph1 * wn1
             hx += fbe * c1 - fbn * s1
             hy += fbe * s1 + fbn * c1
             h1 += -Ld1 * fbn + mb * wt1 * wn1
-            an2 = -ax2 * s2 + ay2 * c2
             ftn = -mt * (L1 * p1s * s21 + an2 + ph2 * wt2)
             fte = -mt * ph2 * wn2
             hx += fte * c2 - ftn * s2
@@ -576,7 +584,8 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
                 qy += Fey
                 q1 += -L1 * (-s1 * Fex + c1 * Fey)
                 q2 += -L2 * fn_e
-                flow_power += Fex * u2 + Fey * v2
+                if moving:
+                    flow_power += Fex * u2 + Fey * v2
                 wake = ft * eu
                 Tx += Fex
                 Ty += Fey
@@ -635,7 +644,7 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
             vyd = p0dd = 0.0
             p1dd = a1
             p2dd = a1 + a2
-        if reactive:
+        if reactive and (moving or accelerating or full):
             # the moving water's work on the added masses: U.F_a + w.K_a A (docs/plant.md)
             fp = flow_power
             vt0 = vxd * c0 + vyd * s0

@@ -140,6 +140,32 @@ def test_the_outputs_extras_of_the_written_out_right_hand_side_are_the_generic_o
         np.testing.assert_allclose(got, [pw[7], pw[8], pw[9]], rtol=0, atol=1e-11 * (1 + max(map(abs, pw))))
 
 
+@pytest.mark.parametrize("free", [True, False], ids=["free", "rail"])
+@pytest.mark.parametrize("water", ["still", "accelerating"])
+def test_the_written_out_right_hand_side_skips_only_zeros_in_still_water(free, water):
+    """make_fast_rhs leaves out the flow's power and the Morison terms when the water's velocity (and its
+    acceleration) are zero: against make_rhs in still water, and in water at rest that accelerates (its
+    Morison terms kept, the flow's power w.K_a A with them)."""
+    p = FishPlantParameters(hydrodynamics="reactive", head_motion="free" if free else "rail")
+    slow = reactive.make_rhs(reactive.ReactiveConstants(p), free, (1.0, 0.0))
+    fast = reactive.make_fast_rhs(p, free, True)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        g = list(rng.normal(size=10))
+        if not free:
+            g[1] = g[2] = g[6] = g[7] = 0.0
+        acc = (0.0,) * 6 if water == "still" else tuple(rng.normal(size=6))
+        m1, m2 = rng.normal(size=2)
+        a, pw = slow(g, m1, m2, (0.0,) * 6, acc)
+        for full in (False, True):
+            b = fast(g, m1, m2, (0.0,) * 6, acc, full)
+            np.testing.assert_allclose(b[0], a, rtol=0, atol=1e-12 * (1 + max(abs(v) for v in a)))
+            scale = 1 + max(map(abs, pw))
+            np.testing.assert_allclose([b[1], *b[4:9]], [pw[0], *pw[2:7]], rtol=0, atol=1e-11 * scale)
+        assert (b[1] == 0.0) == (water == "still")
+        np.testing.assert_allclose(b[11], pw[9], rtol=0, atol=1e-11 * scale)
+
+
 def test_mass_matrix_is_symmetric_positive_definite_and_the_rail_is_its_sub_block():
     p = FishPlantParameters(hydrodynamics="reactive", head_motion="free")
     rng = np.random.default_rng(3)
