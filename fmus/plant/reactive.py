@@ -307,8 +307,82 @@ RAIL = (0, 3, 4)
 FREE = (0, 1, 2, 3, 4)
 
 
+def _generalized_forces(c: ReactiveConstants, free: bool, cs: tuple, z: Sequence[float], flow: Sequence[float]):
+    """The drag on the head and the plates and Lighthill's trailing-edge force as generalized forces in z.
+
+    Returns ``(q, head_force, plates_force, flow_power, losses)``: ``q`` (5) [N, N, N.m, N.m, N.m]; the head's
+    drag (axial, and lateral with the head free) and the plates' plus the edge's force, world (x, y) [N];
+    the forces' power on the water's velocity [W]; ``losses = (head, body, tail, wake, head_lateral)`` [W].
+    """
+    k0, kl, k1, k2 = c.k0, c.k_lat, c.k1, c.k2
+    L1, Ld1, Ld2, Lc0 = c.L1, c.Ld1, c.Ld2, c.Lc0
+    xd, yd, ph0, ph1, ph2 = z
+    (c0, s0), (c1, s1), (c2, s2) = cs
+    u0, v0, u1, v1, u2, v2 = flow
+    q = [0.0] * 5
+    # head axial drag at P0, along e0
+    w0t = (xd - u0) * c0 + (yd - v0) * s0
+    f0 = -k0 * abs(w0t) * w0t
+    F0x, F0y = f0 * c0, f0 * s0
+    head_loss = -f0 * w0t
+    lat_loss = 0.0
+    if free:  # lateral drag at the head's centre C0 (on the rail the rail takes it and it does no work)
+        wln = -(xd - Lc0 * ph0 * s0 - u0) * s0 + (yd + Lc0 * ph0 * c0 - v0) * c0
+        fl = -kl * abs(wln) * wln
+        F0x, F0y = F0x - fl * s0, F0y + fl * c0
+        q[2] += Lc0 * fl  # c0 n0 . F
+        lat_loss = -fl * wln
+    q[0] += F0x
+    q[1] += F0y
+    # body plate at P1 (normal n1), tail plate at P2 (normal n2)
+    wn1 = -xd * s1 + yd * c1 - Ld1 * ph1 + u1 * s1 - v1 * c1
+    fn1 = -k1 * abs(wn1) * wn1
+    n12 = c1 * c2 + s1 * s2
+    wn2 = -xd * s2 + yd * c2 - L1 * ph1 * n12 - Ld2 * ph2 + u2 * s2 - v2 * c2
+    fn2 = -k2 * abs(wn2) * wn2
+    F1x, F1y = -fn1 * s1, fn1 * c1
+    F2x, F2y = -fn2 * s2, fn2 * c2
+    q[3] += -Ld1 * fn1 - L1 * n12 * fn2
+    q[4] += -Ld2 * fn2
+    Tx, Ty = F1x + F2x, F1y + F2y
+    flow_power = F0x * u0 + F0y * v0 + F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
+    wake = 0.0
+    if c.m_te != 0.0:
+        Fex, Fey, wake, _, _ = _edge(c, cs, xd, yd, ph1, ph2, u2, v2)
+        q[3] += -L1 * (-s1 * Fex + c1 * Fey)
+        q[4] += -c.L2 * (-s2 * Fex + c2 * Fey)
+        flow_power += Fex * u2 + Fey * v2
+        Tx += Fex
+        Ty += Fey
+    q[0] += Tx
+    q[1] += Ty
+    return q, (F0x, F0y), (Tx, Ty), flow_power, (head_loss, -fn1 * wn1, -fn2 * wn2, wake, lat_loss)
+
+
+def _added_mass_powers(c: ReactiveConstants, added: list, z: Sequence[float], zd: Sequence[float]):
+    """The added-mass forces ``F_a = -(K_a (vdot - A) + Kdot_a w)`` on the fish after the solve: their power
+    on the water's velocity plus ``w.K_a A`` (the moving water's work), and their power on the fish with the
+    Munk moment's and the added inertia's (docs/plant.md) [W, W]."""
+    flow_power = hydro = 0.0
+    for k, axx, axy, ayy, dm, ck, sk, wx, wy, wt, wn, vx, vy, abx, aby, cols, ux, uy, ax, ay in added:
+        vdx, vdy = abx, aby
+        for ia, gax, gay in cols:
+            vdx += gax * zd[ia]
+            vdy += gay * zd[ia]
+        rx, ry = vdx - ax, vdy - ay
+        om = z[2 + k]
+        fax = -(axx * rx + axy * ry) - om * dm * (-sk * wt + ck * wn)
+        fay = -(axy * rx + ayy * ry) - om * dm * (ck * wt + sk * wn)
+        flow_power += ux * fax + uy * fay + wx * (axx * ax + axy * ay) + wy * (axy * ax + ayy * ay)
+        hydro += vx * fax + vy * fay + om * dm * wt * wn
+    for k in range(3):
+        hydro -= c.added_inertia[k] * z[2 + k] * zd[2 + k]
+    return flow_power, hydro
+
+
 def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
-    """The general right-hand side as a closure.
+    """The general right-hand side as a closure: the element-by-element assembly (:func:`system_z`), the
+    reference that :func:`make_fast_rhs` is tested against.
 
     ``rhs(g, M1, M2, flow, flow_acc) -> (qddot (5), powers)`` for the state ``g = (x, y, psi, theta10,
     theta21, xd, yd, psid, theta10d, theta21d)``; ``powers = (flow_power, useful_power, head_loss, body_loss,
@@ -317,98 +391,25 @@ def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
     """
     idx = FREE if free else RAIL
     dx, dy = direction
-    k0, kl, k1, k2 = c.k0, c.k_lat, c.k1, c.k2
-    L1, Ld1, Ld2, Lc0 = c.L1, c.Ld1, c.Ld2, c.Lc0
-    edge = c.m_te != 0.0
-    added_inertia = c.added_inertia
 
     def rhs(g, M1, M2, flow, flow_acc):
-        psi, th1, th2, xd, yd = g[2], g[3], g[4], g[5], g[6]
-        psid, th1d, th2d = g[7], g[8], g[9]
-        cs = _trig(psi, th1, th2)
-        ph0, ph1, ph2 = rates(psid, th1d, th2d)
-        z = (xd, yd, ph0, ph1, ph2)
+        cs = _trig(g[2], g[3], g[4])
+        z = (g[5], g[6], *rates(g[7], g[8], g[9]))
         Mz, hz, added = system_z(c, cs, z, flow, flow_acc)
-        (c0, s0), (c1, s1), (c2, s2) = cs
-        u0, v0, u1, v1, u2, v2 = flow
-        # forces: Q_z = sum G^T F at each point; (Fx, Fy) of each in the world frame
-        q = [0.0] * 5
-        # head axial drag at P0, along e0
-        w0t = (xd - u0) * c0 + (yd - v0) * s0
-        f0 = -k0 * abs(w0t) * w0t
-        F0x, F0y = f0 * c0, f0 * s0
-        q[0] += F0x
-        q[1] += F0y
-        flow_power = F0x * u0 + F0y * v0
-        head_loss = -f0 * w0t
-        lat_loss = 0.0
-        if free:  # lateral drag at the head's centre C0 (on the rail the rail takes it and it does no work)
-            wln = -(xd - Lc0 * ph0 * s0 - u0) * s0 + (yd + Lc0 * ph0 * c0 - v0) * c0
-            fl = -kl * abs(wln) * wln
-            Flx, Fly = -fl * s0, fl * c0
-            q[0] += Flx
-            q[1] += Fly
-            q[2] += Lc0 * fl  # c0 n0 . F
-            flow_power += Flx * u0 + Fly * v0
-            lat_loss = -fl * wln
-            F0x += Flx
-            F0y += Fly
-        # body plate at P1 (normal n1), tail plate at P2 (normal n2)
-        vn1 = -xd * s1 + yd * c1 - Ld1 * ph1
-        wn1 = vn1 + u1 * s1 - v1 * c1
-        fn1 = -k1 * abs(wn1) * wn1
-        vn2 = -xd * s2 + yd * c2 - L1 * ph1 * (c1 * c2 + s1 * s2) - Ld2 * ph2
-        wn2 = vn2 + u2 * s2 - v2 * c2
-        fn2 = -k2 * abs(wn2) * wn2
-        F1x, F1y = -fn1 * s1, fn1 * c1
-        F2x, F2y = -fn2 * s2, fn2 * c2
-        n12 = c1 * c2 + s1 * s2
-        q[0] += F1x + F2x
-        q[1] += F1y + F2y
-        q[3] += -Ld1 * fn1 - L1 * n12 * fn2
-        q[4] += -Ld2 * fn2
-        flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
-        body_loss = -fn1 * wn1
-        tail_loss = -fn2 * wn2
-        Tx, Ty = F1x + F2x, F1y + F2y
-        wake = 0.0
-        if edge:
-            Fex, Fey, wake, _, _ = _edge(c, cs, xd, yd, ph1, ph2, u2, v2)
-            q[0] += Fex
-            q[1] += Fey
-            q[3] += -L1 * (-s1 * Fex + c1 * Fey)
-            q[4] += -c.L2 * (-s2 * Fex + c2 * Fey)
-            flow_power += Fex * u2 + Fey * v2
-            Tx += Fex
-            Ty += Fey
-        Mq = to_q_matrix(Mz)
-        hq = _to_q(hz)
+        q, (F0x, F0y), (Tx, Ty), flow_power, losses = _generalized_forces(c, free, cs, z, flow)
         Qq = _to_q(q)
         Qq[3] += M1
         Qq[4] += M2
-        acc = solve(Mq, [Qq[i] - hq[i] for i in range(5)], idx)
-        # the added-mass forces F_a = -(K_a (vdot - A) + Kdot_a w) on the fish: their power on the water's
-        # velocity and w.K_a A are the moving water's work (docs/plant.md)
+        hq = _to_q(hz)
+        acc = solve(to_q_matrix(Mz), [Qq[i] - hq[i] for i in range(5)], idx)
         zd = (acc[0], acc[1], *rates(acc[2], acc[3], acc[4]))
-        hydro = flow_power - head_loss - lat_loss - body_loss - tail_loss - wake
-        for k, axx, axy, ayy, dm, ck, sk, wx, wy, wt, wn, vx, vy, abx, aby, cols, ux, uy, ax, ay in added:
-            vdx, vdy = abx, aby
-            for ia, gax, gay in cols:
-                vdx += gax * zd[ia]
-                vdy += gay * zd[ia]
-            rx, ry = vdx - ax, vdy - ay
-            om = z[2 + k]
-            fax = -(axx * rx + axy * ry) - om * dm * (-sk * wt + ck * wn)
-            fay = -(axy * rx + ayy * ry) - om * dm * (ck * wt + sk * wn)
-            p_flow = ux * fax + uy * fay + wx * (axx * ax + axy * ay) + wy * (axy * ax + ayy * ay)
-            flow_power += p_flow
-            hydro += vx * fax + vy * fay + om * dm * wt * wn
-        for k in range(3):
-            hydro -= added_inertia[k] * z[2 + k] * zd[2 + k]
-        speed = xd * dx + yd * dy
+        am_flow, am_hydro = _added_mass_powers(c, added, z, zd)
+        head_loss, body_loss, tail_loss, wake, lat_loss = losses
+        hydro = flow_power - head_loss - lat_loss - body_loss - tail_loss - wake + am_hydro
+        speed = z[0] * dx + z[1] * dy
         thrust = Tx * dx + Ty * dy
         return acc, (
-            flow_power,
+            flow_power + am_flow,
             thrust * speed,
             head_loss,
             body_loss,
@@ -424,16 +425,26 @@ def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
 
 
 def make_fast_rhs(p: Any, free: bool, reactive: bool):
-    """The hot path: the right-hand side of :func:`make_rhs` written out for the three parts (the same
-    equations; the tests hold the two to rounding), with only what the integrator needs.
+    """The right-hand side of :func:`make_rhs` written out for the three parts (the same equations; the
+    tests hold the two to rounding), with only what the integrator needs.
 
-    ``rhs(g, M1, M2, flow, flow_acc) -> (qddot (5 list), flow_power, useful_power / speed-less: thrust_x,
-    thrust_y, head_loss, body_loss, tail_loss, wake_loss, head_lateral_loss)``; see :func:`make_rhs`. With
-    ``reactive`` false the added masses and the trailing-edge force are left out (the drag plant's water).
+    ``rhs(g, M1, M2, flow, flow_acc, full=False) -> (qddot (5), flow_power, thrust_x, thrust_y, head_loss,
+    body_loss, tail_loss, wake_loss, head_lateral_loss)`` [m/s2, rad/s2, W, N, N, W, W, W, W, W]; see
+    :func:`make_rhs`. ``full`` (the outputs) appends the head's drag force (x, y) [N] and the water forces'
+    power on the fish F.V [W]. With ``reactive`` false the added masses and the trailing-edge force are left
+    out (the drag plant's water). Where the water's velocity (acceleration) at P0, P1, P2 is zero, the flow's
+    power (the Morison terms) are skipped: zeros.
 
     In the free case the 5 x 5 system is solved in the rates z by a Schur complement on the head's velocity
     (2 x 2) and Cramer's rule on the three angular rates; on the rail the 3 x 3 system in (x, theta10,
     theta21) by Cramer's rule.
+
+    Hot path: 40 calls per macro step of steady_reactive.json, 1241 bytecode instructions each (the drag
+    plant's whole right-hand side: 323), 83 % of the reactive plant's instructions per macro step. Its 225
+    lines share some 60 local values (trigonometry, relative velocities, forces) between the mass matrix, the
+    forces and the solve; three pieces of at most 80 lines add two calls passing and returning about 15
+    values each: measured 0.17 us per call pair on an idle core (4 % of the 4.9 us right-hand side, 7 us per
+    macro step) and about 90 more instructions (7 %).
     """
     m0, m1, m2 = p.m0, p.m1, p.m2
     if reactive:
@@ -719,11 +730,13 @@ def make_stepper(p: Any, free: bool, reactive: bool, muscle: bool, direction: tu
     right-hand side; the integrals advance with the same weights on the stage powers, the useful power being
     thrust times speed along ``direction``.
 
-    Hot path: the four stages are written out on scalars. Measured (steady_reactive.json PM, 10 substeps per
-    macro step): the former loop over lists (a stage function, list comprehensions for the stage states and
-    the weighted sums) cost 200 us per macro step beside the 360 us of the 40 right-hand sides; this one 35 us.
-    Dividing it into a stage function called four times per substep costs 0.45 us per call, 18 us per macro
-    step (0.14 x the drag plant's whole step).
+    Hot path: the four stages are written out on scalars. Measured with steady_reactive.json's muscle
+    command, 10 substeps (bytecode instructions, repeatable on a shared machine): the former loop over lists
+    (a stage function, list comprehensions for the stage states and the weighted sums) cost 17.0 k
+    instructions per macro step beside the 40 right-hand sides' 49.6 k (still water), this one 10.4 k.
+    Divided into a stage function called four times per substep (the weighted sums over its returned
+    tuples) it costs 5.7 k instructions more per macro step, +9.5 % of the plant's step (in wall time within
+    this machine's noise, 0-15 us of 270-330 us).
     """
     rhs = make_fast_rhs(p, free, reactive)
     dx, dy = direction
