@@ -12,7 +12,10 @@ monolithic loop does (more calls across libraries, more cache misses), so the ra
 
 Usage::
 
-    python benchmarks/step_instructions.py [--modes mono bare master] [--tree PATH]
+    python benchmarks/step_instructions.py [--modes mono bare master reactive] [--tree PATH]
+
+``reactive`` is the monolithic loop on ``steady_reactive.json`` PM (the reactive plant with the head free, the
+same 5 ms step), printed against ``mono``: the cost item of docs/performance.md in a count that does not drift.
 """
 
 from __future__ import annotations
@@ -37,6 +40,9 @@ from cosim.bench import SCENARIO, _system, monolithic
 _, system = _system(SCENARIO, "PM", stop)
 if mode == "mono":
     monolithic(stop=stop)
+elif mode == "reactive":
+    from cosim.bench import REACTIVE_SCENARIO
+    monolithic(REACTIVE_SCENARIO, stop=stop)
 elif mode == "bare":
     from cosim.algorithm import bare_loop
     bare_loop(system)
@@ -69,7 +75,9 @@ def per_step(tree: Path, mode: str) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--modes", nargs="+", default=["mono", "bare", "master"], choices=["mono", "bare", "master"])
+    parser.add_argument(
+        "--modes", nargs="+", default=["mono", "bare", "master"], choices=["mono", "bare", "master", "reactive"]
+    )
     parser.add_argument("--tree", type=Path, default=REPO, help="the source tree to measure (default: this one)")
     args = parser.parse_args(argv)
     if shutil.which("valgrind") is None:
