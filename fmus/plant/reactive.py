@@ -307,8 +307,82 @@ RAIL = (0, 3, 4)
 FREE = (0, 1, 2, 3, 4)
 
 
+def _generalized_forces(c: ReactiveConstants, free: bool, cs: tuple, z: Sequence[float], flow: Sequence[float]):
+    """The drag on the head and the plates and Lighthill's trailing-edge force as generalized forces in z.
+
+    Returns ``(q, head_force, plates_force, flow_power, losses)``: ``q`` (5) [N, N, N.m, N.m, N.m]; the head's
+    drag (axial, and lateral with the head free) and the plates' plus the edge's force, world (x, y) [N];
+    the forces' power on the water's velocity [W]; ``losses = (head, body, tail, wake, head_lateral)`` [W].
+    """
+    k0, kl, k1, k2 = c.k0, c.k_lat, c.k1, c.k2
+    L1, Ld1, Ld2, Lc0 = c.L1, c.Ld1, c.Ld2, c.Lc0
+    xd, yd, ph0, ph1, ph2 = z
+    (c0, s0), (c1, s1), (c2, s2) = cs
+    u0, v0, u1, v1, u2, v2 = flow
+    q = [0.0] * 5
+    # head axial drag at P0, along e0
+    w0t = (xd - u0) * c0 + (yd - v0) * s0
+    f0 = -k0 * abs(w0t) * w0t
+    F0x, F0y = f0 * c0, f0 * s0
+    head_loss = -f0 * w0t
+    lat_loss = 0.0
+    if free:  # lateral drag at the head's centre C0 (on the rail the rail takes it and it does no work)
+        wln = -(xd - Lc0 * ph0 * s0 - u0) * s0 + (yd + Lc0 * ph0 * c0 - v0) * c0
+        fl = -kl * abs(wln) * wln
+        F0x, F0y = F0x - fl * s0, F0y + fl * c0
+        q[2] += Lc0 * fl  # c0 n0 . F
+        lat_loss = -fl * wln
+    q[0] += F0x
+    q[1] += F0y
+    # body plate at P1 (normal n1), tail plate at P2 (normal n2)
+    wn1 = -xd * s1 + yd * c1 - Ld1 * ph1 + u1 * s1 - v1 * c1
+    fn1 = -k1 * abs(wn1) * wn1
+    n12 = c1 * c2 + s1 * s2
+    wn2 = -xd * s2 + yd * c2 - L1 * ph1 * n12 - Ld2 * ph2 + u2 * s2 - v2 * c2
+    fn2 = -k2 * abs(wn2) * wn2
+    F1x, F1y = -fn1 * s1, fn1 * c1
+    F2x, F2y = -fn2 * s2, fn2 * c2
+    q[3] += -Ld1 * fn1 - L1 * n12 * fn2
+    q[4] += -Ld2 * fn2
+    Tx, Ty = F1x + F2x, F1y + F2y
+    flow_power = F0x * u0 + F0y * v0 + F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
+    wake = 0.0
+    if c.m_te != 0.0:
+        Fex, Fey, wake, _, _ = _edge(c, cs, xd, yd, ph1, ph2, u2, v2)
+        q[3] += -L1 * (-s1 * Fex + c1 * Fey)
+        q[4] += -c.L2 * (-s2 * Fex + c2 * Fey)
+        flow_power += Fex * u2 + Fey * v2
+        Tx += Fex
+        Ty += Fey
+    q[0] += Tx
+    q[1] += Ty
+    return q, (F0x, F0y), (Tx, Ty), flow_power, (head_loss, -fn1 * wn1, -fn2 * wn2, wake, lat_loss)
+
+
+def _added_mass_powers(c: ReactiveConstants, added: list, z: Sequence[float], zd: Sequence[float]):
+    """The added-mass forces ``F_a = -(K_a (vdot - A) + Kdot_a w)`` on the fish after the solve: their power
+    on the water's velocity plus ``w.K_a A`` (the moving water's work), and their power on the fish with the
+    Munk moment's and the added inertia's (docs/plant.md) [W, W]."""
+    flow_power = hydro = 0.0
+    for k, axx, axy, ayy, dm, ck, sk, wx, wy, wt, wn, vx, vy, abx, aby, cols, ux, uy, ax, ay in added:
+        vdx, vdy = abx, aby
+        for ia, gax, gay in cols:
+            vdx += gax * zd[ia]
+            vdy += gay * zd[ia]
+        rx, ry = vdx - ax, vdy - ay
+        om = z[2 + k]
+        fax = -(axx * rx + axy * ry) - om * dm * (-sk * wt + ck * wn)
+        fay = -(axy * rx + ayy * ry) - om * dm * (ck * wt + sk * wn)
+        flow_power += ux * fax + uy * fay + wx * (axx * ax + axy * ay) + wy * (axy * ax + ayy * ay)
+        hydro += vx * fax + vy * fay + om * dm * wt * wn
+    for k in range(3):
+        hydro -= c.added_inertia[k] * z[2 + k] * zd[2 + k]
+    return flow_power, hydro
+
+
 def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
-    """The general right-hand side as a closure.
+    """The general right-hand side as a closure: the element-by-element assembly (:func:`system_z`), the
+    reference that :func:`make_fast_rhs` is tested against.
 
     ``rhs(g, M1, M2, flow, flow_acc) -> (qddot (5), powers)`` for the state ``g = (x, y, psi, theta10,
     theta21, xd, yd, psid, theta10d, theta21d)``; ``powers = (flow_power, useful_power, head_loss, body_loss,
@@ -317,98 +391,25 @@ def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
     """
     idx = FREE if free else RAIL
     dx, dy = direction
-    k0, kl, k1, k2 = c.k0, c.k_lat, c.k1, c.k2
-    L1, Ld1, Ld2, Lc0 = c.L1, c.Ld1, c.Ld2, c.Lc0
-    edge = c.m_te != 0.0
-    added_inertia = c.added_inertia
 
     def rhs(g, M1, M2, flow, flow_acc):
-        psi, th1, th2, xd, yd = g[2], g[3], g[4], g[5], g[6]
-        psid, th1d, th2d = g[7], g[8], g[9]
-        cs = _trig(psi, th1, th2)
-        ph0, ph1, ph2 = rates(psid, th1d, th2d)
-        z = (xd, yd, ph0, ph1, ph2)
+        cs = _trig(g[2], g[3], g[4])
+        z = (g[5], g[6], *rates(g[7], g[8], g[9]))
         Mz, hz, added = system_z(c, cs, z, flow, flow_acc)
-        (c0, s0), (c1, s1), (c2, s2) = cs
-        u0, v0, u1, v1, u2, v2 = flow
-        # forces: Q_z = sum G^T F at each point; (Fx, Fy) of each in the world frame
-        q = [0.0] * 5
-        # head axial drag at P0, along e0
-        w0t = (xd - u0) * c0 + (yd - v0) * s0
-        f0 = -k0 * abs(w0t) * w0t
-        F0x, F0y = f0 * c0, f0 * s0
-        q[0] += F0x
-        q[1] += F0y
-        flow_power = F0x * u0 + F0y * v0
-        head_loss = -f0 * w0t
-        lat_loss = 0.0
-        if free:  # lateral drag at the head's centre C0 (on the rail the rail takes it and it does no work)
-            wln = -(xd - Lc0 * ph0 * s0 - u0) * s0 + (yd + Lc0 * ph0 * c0 - v0) * c0
-            fl = -kl * abs(wln) * wln
-            Flx, Fly = -fl * s0, fl * c0
-            q[0] += Flx
-            q[1] += Fly
-            q[2] += Lc0 * fl  # c0 n0 . F
-            flow_power += Flx * u0 + Fly * v0
-            lat_loss = -fl * wln
-            F0x += Flx
-            F0y += Fly
-        # body plate at P1 (normal n1), tail plate at P2 (normal n2)
-        vn1 = -xd * s1 + yd * c1 - Ld1 * ph1
-        wn1 = vn1 + u1 * s1 - v1 * c1
-        fn1 = -k1 * abs(wn1) * wn1
-        vn2 = -xd * s2 + yd * c2 - L1 * ph1 * (c1 * c2 + s1 * s2) - Ld2 * ph2
-        wn2 = vn2 + u2 * s2 - v2 * c2
-        fn2 = -k2 * abs(wn2) * wn2
-        F1x, F1y = -fn1 * s1, fn1 * c1
-        F2x, F2y = -fn2 * s2, fn2 * c2
-        n12 = c1 * c2 + s1 * s2
-        q[0] += F1x + F2x
-        q[1] += F1y + F2y
-        q[3] += -Ld1 * fn1 - L1 * n12 * fn2
-        q[4] += -Ld2 * fn2
-        flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
-        body_loss = -fn1 * wn1
-        tail_loss = -fn2 * wn2
-        Tx, Ty = F1x + F2x, F1y + F2y
-        wake = 0.0
-        if edge:
-            Fex, Fey, wake, _, _ = _edge(c, cs, xd, yd, ph1, ph2, u2, v2)
-            q[0] += Fex
-            q[1] += Fey
-            q[3] += -L1 * (-s1 * Fex + c1 * Fey)
-            q[4] += -c.L2 * (-s2 * Fex + c2 * Fey)
-            flow_power += Fex * u2 + Fey * v2
-            Tx += Fex
-            Ty += Fey
-        Mq = to_q_matrix(Mz)
-        hq = _to_q(hz)
+        q, (F0x, F0y), (Tx, Ty), flow_power, losses = _generalized_forces(c, free, cs, z, flow)
         Qq = _to_q(q)
         Qq[3] += M1
         Qq[4] += M2
-        acc = solve(Mq, [Qq[i] - hq[i] for i in range(5)], idx)
-        # the added-mass forces F_a = -(K_a (vdot - A) + Kdot_a w) on the fish: their power on the water's
-        # velocity and w.K_a A are the moving water's work (docs/plant.md)
+        hq = _to_q(hz)
+        acc = solve(to_q_matrix(Mz), [Qq[i] - hq[i] for i in range(5)], idx)
         zd = (acc[0], acc[1], *rates(acc[2], acc[3], acc[4]))
-        hydro = flow_power - head_loss - lat_loss - body_loss - tail_loss - wake
-        for k, axx, axy, ayy, dm, ck, sk, wx, wy, wt, wn, vx, vy, abx, aby, cols, ux, uy, ax, ay in added:
-            vdx, vdy = abx, aby
-            for ia, gax, gay in cols:
-                vdx += gax * zd[ia]
-                vdy += gay * zd[ia]
-            rx, ry = vdx - ax, vdy - ay
-            om = z[2 + k]
-            fax = -(axx * rx + axy * ry) - om * dm * (-sk * wt + ck * wn)
-            fay = -(axy * rx + ayy * ry) - om * dm * (ck * wt + sk * wn)
-            p_flow = ux * fax + uy * fay + wx * (axx * ax + axy * ay) + wy * (axy * ax + ayy * ay)
-            flow_power += p_flow
-            hydro += vx * fax + vy * fay + om * dm * wt * wn
-        for k in range(3):
-            hydro -= added_inertia[k] * z[2 + k] * zd[2 + k]
-        speed = xd * dx + yd * dy
+        am_flow, am_hydro = _added_mass_powers(c, added, z, zd)
+        head_loss, body_loss, tail_loss, wake, lat_loss = losses
+        hydro = flow_power - head_loss - lat_loss - body_loss - tail_loss - wake + am_hydro
+        speed = z[0] * dx + z[1] * dy
         thrust = Tx * dx + Ty * dy
         return acc, (
-            flow_power,
+            flow_power + am_flow,
             thrust * speed,
             head_loss,
             body_loss,
@@ -424,16 +425,26 @@ def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
 
 
 def make_fast_rhs(p: Any, free: bool, reactive: bool):
-    """The hot path: the right-hand side of :func:`make_rhs` written out for the three parts (the same
-    equations; the tests hold the two to rounding), with only what the integrator needs.
+    """The right-hand side of :func:`make_rhs` written out for the three parts (the same equations; the
+    tests hold the two to rounding), with only what the integrator needs.
 
-    ``rhs(g, M1, M2, flow, flow_acc) -> (qddot (5 list), flow_power, useful_power / speed-less: thrust_x,
-    thrust_y, head_loss, body_loss, tail_loss, wake_loss, head_lateral_loss)``; see :func:`make_rhs`. With
-    ``reactive`` false the added masses and the trailing-edge force are left out (the drag plant's water).
+    ``rhs(g, M1, M2, flow, flow_acc, full=False) -> (qddot (5), flow_power, thrust_x, thrust_y, head_loss,
+    body_loss, tail_loss, wake_loss, head_lateral_loss)`` [m/s2, rad/s2, W, N, N, W, W, W, W, W]; see
+    :func:`make_rhs`. ``full`` (the outputs) appends the head's drag force (x, y) [N] and the water forces'
+    power on the fish F.V [W]. With ``reactive`` false the added masses and the trailing-edge force are left
+    out (the drag plant's water). Where the water's velocity (acceleration) at P0, P1, P2 is zero, the flow's
+    power (the Morison terms) are skipped: zeros.
 
     In the free case the 5 x 5 system is solved in the rates z by a Schur complement on the head's velocity
     (2 x 2) and Cramer's rule on the three angular rates; on the rail the 3 x 3 system in (x, theta10,
     theta21) by Cramer's rule.
+
+    Hot path: 40 calls per macro step of steady_reactive.json, 1241 bytecode instructions each (the drag
+    plant's whole right-hand side: 323), 83 % of the reactive plant's instructions per macro step. Its 225
+    lines share some 60 local values (trigonometry, relative velocities, forces) between the mass matrix, the
+    forces and the solve; three pieces of at most 80 lines add two calls passing and returning about 15
+    values each: measured 0.17 us per call pair on an idle core (4 % of the 4.9 us right-hand side, 7 us per
+    macro step) and about 90 more instructions (7 %).
     """
     m0, m1, m2 = p.m0, p.m1, p.m2
     if reactive:
@@ -466,10 +477,12 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
     half_m_te = 0.5 * m_te
     sin, cos = math.sin, math.cos
 
-    def rhs(g, M1, M2, flow, flow_acc):
-        psi, th1, th2, xd, yd, psid, th1d, th2d = g[2], g[3], g[4], g[5], g[6], g[7], g[8], g[9]
+    def rhs(g, M1, M2, flow, flow_acc, full=False):
+        _, _, psi, th1, th2, xd, yd, psid, th1d, th2d = g
         u0, v0, u1, v1, u2, v2 = flow
-        ax0, ay0, ax1, ay1, ax2, ay2 = flow_acc
+        # in still water the flow's power and the Morison terms are zeros: skip them
+        moving = flow != _ZERO6
+        accelerating = flow_acc != _ZERO6
         ph1a = psi + th1
         ph2a = ph1a + th2
         c0, s0 = cos(psi), sin(psi)
@@ -503,7 +516,7 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
         w0t = w0x * c0 + w0y * s0
         f0 = -k0 * abs(w0t) * w0t
         qx, qy = f0 * c0, f0 * s0
-        flow_power = qx * u0 + qy * v0
+        flow_power = qx * u0 + qy * v0 if moving else 0.0
         head_loss = -f0 * w0t
         q0 = q1 = 0.0
         Tx = Ty = 0.0
@@ -518,7 +531,8 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
             qx -= fl * s0
             qy += fl * c0
             q0 += Lc0 * fl
-            flow_power += fl * (-u0 * s0 + v0 * c0)
+            if moving:
+                flow_power += fl * (-u0 * s0 + v0 * c0)
             lat_loss = -fl * whn
         # body plate at P1, tail plate at P2
         w1x = xd + Ld1 * ph1 * s1 - u1
@@ -537,27 +551,32 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
         qy += F1y + F2y
         q1 += -Ld1 * fn1 - L1 * c21 * fn2
         q2 = -Ld2 * fn2
-        flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
+        if moving:
+            flow_power += F1x * u1 + F1y * v1 + F2x * u2 + F2y * v2
         Tx, Ty = F1x + F2x, F1y + F2y
         body_loss = -fn1 * wn1
         tail_loss = -fn2 * wn2
         wake = 0.0
         if reactive:
             # head at C0 (e0, n0 components of f), body plate at P1, tail plate at P2
-            at0 = ax0 * c0 + ay0 * s0
-            an0 = -ax0 * s0 + ay0 * c0
+            if accelerating:
+                ax0, ay0, ax1, ay1, ax2, ay2 = flow_acc
+                at0 = ax0 * c0 + ay0 * s0
+                an0 = -ax0 * s0 + ay0 * c0
+                an1 = -ax1 * s1 + ay1 * c1
+                an2 = -ax2 * s2 + ay2 * c2
+            else:
+                at0 = an0 = an1 = an2 = 0.0
             fe = -mha * (Lc0 * p0s + at0) + ph0 * dmh * whn
             fn = -mhl * an0 + ph0 * dmh * wht
             hx += fe * c0 - fn * s0
             hy += fe * s0 + fn * c0
             h0 += Lc0 * fn - dmh * wht * whn
-            an1 = -ax1 * s1 + ay1 * c1
             fbn = -mb * (an1 + ph1 * wt1)
             fbe = -mb * ph1 * wn1
             hx += fbe * c1 - fbn * s1
             hy += fbe * s1 + fbn * c1
             h1 += -Ld1 * fbn + mb * wt1 * wn1
-            an2 = -ax2 * s2 + ay2 * c2
             ftn = -mt * (L1 * p1s * s21 + an2 + ph2 * wt2)
             fte = -mt * ph2 * wn2
             hx += fte * c2 - ftn * s2
@@ -576,7 +595,8 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
                 qy += Fey
                 q1 += -L1 * (-s1 * Fex + c1 * Fey)
                 q2 += -L2 * fn_e
-                flow_power += Fex * u2 + Fey * v2
+                if moving:
+                    flow_power += Fex * u2 + Fey * v2
                 wake = ft * eu
                 Tx += Fex
                 Ty += Fey
@@ -635,21 +655,54 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
             vyd = p0dd = 0.0
             p1dd = a1
             p2dd = a1 + a2
-        if reactive:
+        if reactive and (moving or accelerating or full):
             # the moving water's work on the added masses: U.F_a + w.K_a A (docs/plant.md)
+            fp = flow_power
             vt0 = vxd * c0 + vyd * s0
             vn0 = -vxd * s0 + vyd * c0
+            ut, un = u0 * c0 + v0 * s0, -u0 * s0 + v0 * c0
             Ft = -(mha * (vt0 - Lc0 * p0s - at0) + ph0 * dmh * whn)
             Fn = -(mhl * (vn0 + Lc0 * p0dd - an0) + ph0 * dmh * wht)
-            flow_power += (u0 * c0 + v0 * s0) * Ft + (-u0 * s0 + v0 * c0) * Fn + mha * wht * at0 + mhl * whn * an0
+            flow_power += ut * Ft + un * Fn + mha * wht * at0 + mhl * whn * an0
+            if full:  # F_a.V plus the Munk moment's and the added inertia's power
+                am = (wht + ut) * Ft + (whn + un) * Fn + ph0 * dmh * wht * whn - iah * ph0 * p0dd
             rn = -vxd * s1 + vyd * c1 - Ld1 * p1dd - an1
+            ut, un = u1 * c1 + v1 * s1, -u1 * s1 + v1 * c1
             Fn = -mb * rn + mb * ph1 * wt1
             Ft = mb * ph1 * wn1
-            flow_power += (u1 * c1 + v1 * s1) * Ft + (-u1 * s1 + v1 * c1) * Fn + mb * wn1 * an1
+            flow_power += ut * Ft + un * Fn + mb * wn1 * an1
+            if full:
+                am += (wt1 + ut) * Ft + (wn1 + un) * Fn - ph1 * mb * wt1 * wn1 - iab * ph1 * p1dd
             rn = -vxd * s2 + vyd * c2 - L1 * p1dd * c21 - L1 * p1s * s21 - Ld2 * p2dd - an2
+            ut, un = u2 * c2 + v2 * s2, -u2 * s2 + v2 * c2
             Fn = -mt * rn + mt * ph2 * wt2
             Ft = mt * ph2 * wn2
-            flow_power += (u2 * c2 + v2 * s2) * Ft + (-u2 * s2 + v2 * c2) * Fn + mt * wn2 * an2
+            flow_power += ut * Ft + un * Fn + mt * wn2 * an2
+            if full:
+                am += (wt2 + ut) * Ft + (wn2 + un) * Fn - ph2 * mt * wt2 * wn2 - iat * ph2 * p2dd
+        else:
+            fp = flow_power
+            am = 0.0
+        if full:
+            hfx, hfy = f0 * c0, f0 * s0  # the head's drag, axial and lateral
+            if free:
+                hfx -= fl * s0
+                hfy += fl * c0
+            hydro = fp - head_loss - lat_loss - body_loss - tail_loss - wake + am
+            return (
+                (vxd, vyd, p0dd, p1dd - p0dd, p2dd - p1dd),
+                flow_power,
+                Tx,
+                Ty,
+                head_loss,
+                body_loss,
+                tail_loss,
+                wake,
+                lat_loss,
+                hfx,
+                hfy,
+                hydro,
+            )
         return (
             (vxd, vyd, p0dd, p1dd - p0dd, p2dd - p1dd),
             flow_power,
@@ -663,3 +716,122 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
         )
 
     return rhs
+
+
+def make_stepper(p: Any, free: bool, reactive: bool, muscle: bool, direction: tuple[float, float]):
+    """The hot path of the general plant: ``n`` RK4 substeps of the state and its eleven energy integrals.
+
+    ``advance(g, w, n, dt, M1, M2, cmd1, cmd2, flow, flow_acc) -> (g, w)`` with ``g = (x, y, psi, theta10,
+    theta21, xd, yd, psid, theta10d, theta21d)`` [m, rad, m/s, rad/s], ``w`` the integrals ``(W1, W2, W1+, W2+,
+    useful, flow, head, body, tail, wake, head_lateral)`` [J], ``dt`` the substep [s], the torques ``M1, M2``
+    [N.m] held (torque actuation) or the muscle commands ``cmd1, cmd2`` ``(k, k_rate, rest, rest_rate,
+    rest_acc, rest_jerk)`` evaluated at each stage's time and angle, ``flow``, ``flow_acc`` the water's
+    velocity and acceleration at P0, P1, P2 held over the step. The stages call :func:`make_fast_rhs`'s
+    right-hand side; the integrals advance with the same weights on the stage powers, the useful power being
+    thrust times speed along ``direction``.
+
+    Hot path: the four stages are written out on scalars. Measured with steady_reactive.json's muscle
+    command, 10 substeps (bytecode instructions, repeatable on a shared machine): the former loop over lists
+    (a stage function, list comprehensions for the stage states and the weighted sums) cost 17.0 k
+    instructions per macro step beside the 40 right-hand sides' 49.6 k (still water), this one 10.4 k.
+    Divided into a stage function called four times per substep (the weighted sums over its returned
+    tuples) it costs 5.7 k instructions more per macro step, +9.5 % of the plant's step (in wall time within
+    this machine's noise, 0-15 us of 270-330 us).
+    """
+    rhs = make_fast_rhs(p, free, reactive)
+    dx, dy = direction
+
+    def advance(g, w, n, dt, M1, M2, cmd1, cmd2, flow, flow_acc):
+        x, y, psi, th1, th2, xd, yd, psid, om1, om2 = g
+        w1, w2, w1p, w2p, wu, wf, dh, db, dtl, dw, dl = w
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        if muscle:
+            ka, kra, ga0, ga1, ga2, ga3 = cmd1
+            kb, krb, gb0, gb1, gb2, gb3 = cmd2
+            ga2, gb2 = 0.5 * ga2, 0.5 * gb2
+        for i in range(n):
+            if muscle:
+                # the muscle's stiffness and rest angle at the stage times tau0, tau0 + dt/2 and tau0 + dt
+                ta, tb, tc = i * dt, i * dt + half, i * dt + dt
+                ka_a, ka_b, ka_c = ka + kra * ta, ka + kra * tb, ka + kra * tc
+                kb_a, kb_b, kb_c = kb + krb * ta, kb + krb * tb, kb + krb * tc
+                ka_a = ka_a if ka_a > 0.0 else 0.0
+                ka_b = ka_b if ka_b > 0.0 else 0.0
+                ka_c = ka_c if ka_c > 0.0 else 0.0
+                kb_a = kb_a if kb_a > 0.0 else 0.0
+                kb_b = kb_b if kb_b > 0.0 else 0.0
+                kb_c = kb_c if kb_c > 0.0 else 0.0
+                ra_a = ga0 + ta * (ga1 + ta * (ga2 + ta * ga3 / 6.0))
+                ra_b = ga0 + tb * (ga1 + tb * (ga2 + tb * ga3 / 6.0))
+                ra_c = ga0 + tc * (ga1 + tc * (ga2 + tc * ga3 / 6.0))
+                rb_a = gb0 + ta * (gb1 + ta * (gb2 + ta * gb3 / 6.0))
+                rb_b = gb0 + tb * (gb1 + tb * (gb2 + tb * gb3 / 6.0))
+                rb_c = gb0 + tc * (gb1 + tc * (gb2 + tc * gb3 / 6.0))
+                M1, M2 = ka_a * (ra_a - th1), kb_a * (rb_a - th2)
+            (a5, a6, a7, a8, a9), fa, txa, tya, ha, ba, la, ea, lla = rhs(
+                (x, y, psi, th1, th2, xd, yd, psid, om1, om2), M1, M2, flow, flow_acc
+            )
+            P1a, P2a = M1 * om1, M2 * om2
+            Ua = (txa * dx + tya * dy) * (xd * dx + yd * dy)
+            s0, s1, s2, s3, s4 = x + half * xd, y + half * yd, psi + half * psid, th1 + half * om1, th2 + half * om2
+            s5, s6, s7, s8, s9 = xd + half * a5, yd + half * a6, psid + half * a7, om1 + half * a8, om2 + half * a9
+            if muscle:
+                M1, M2 = ka_b * (ra_b - s3), kb_b * (rb_b - s4)
+            (b5, b6, b7, b8, b9), fb, txb, tyb, hb, bb, lb, eb, llb = rhs(
+                (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9), M1, M2, flow, flow_acc
+            )
+            P1b, P2b = M1 * s8, M2 * s9
+            Ub = (txb * dx + tyb * dy) * (s5 * dx + s6 * dy)
+            b0, b1, b2, b3, b4 = s5, s6, s7, s8, s9
+            s0, s1, s2, s3, s4 = x + half * b0, y + half * b1, psi + half * b2, th1 + half * b3, th2 + half * b4
+            s5, s6, s7, s8, s9 = xd + half * b5, yd + half * b6, psid + half * b7, om1 + half * b8, om2 + half * b9
+            if muscle:
+                M1, M2 = ka_b * (ra_b - s3), kb_b * (rb_b - s4)
+            (c5, c6, c7, c8, c9), fc, txc, tyc, hc, bc, lc, ec, llc = rhs(
+                (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9), M1, M2, flow, flow_acc
+            )
+            P1c, P2c = M1 * s8, M2 * s9
+            Uc = (txc * dx + tyc * dy) * (s5 * dx + s6 * dy)
+            c0, c1, c2, c3, c4 = s5, s6, s7, s8, s9
+            s0, s1, s2, s3, s4 = x + dt * c0, y + dt * c1, psi + dt * c2, th1 + dt * c3, th2 + dt * c4
+            s5, s6, s7, s8, s9 = xd + dt * c5, yd + dt * c6, psid + dt * c7, om1 + dt * c8, om2 + dt * c9
+            if muscle:
+                M1, M2 = ka_c * (ra_c - s3), kb_c * (rb_c - s4)
+            (d5, d6, d7, d8, d9), fd, txd, tyd, hd, bd, ld, ed, lld = rhs(
+                (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9), M1, M2, flow, flow_acc
+            )
+            P1d, P2d = M1 * s8, M2 * s9
+            Ud = (txd * dx + tyd * dy) * (s5 * dx + s6 * dy)
+            x += sixth * (xd + 2.0 * (b0 + c0) + s5)
+            y += sixth * (yd + 2.0 * (b1 + c1) + s6)
+            psi += sixth * (psid + 2.0 * (b2 + c2) + s7)
+            th1 += sixth * (om1 + 2.0 * (b3 + c3) + s8)
+            th2 += sixth * (om2 + 2.0 * (b4 + c4) + s9)
+            xd += sixth * (a5 + 2.0 * (b5 + c5) + d5)
+            yd += sixth * (a6 + 2.0 * (b6 + c6) + d6)
+            psid += sixth * (a7 + 2.0 * (b7 + c7) + d7)
+            om1 += sixth * (a8 + 2.0 * (b8 + c8) + d8)
+            om2 += sixth * (a9 + 2.0 * (b9 + c9) + d9)
+            w1 += sixth * (P1a + 2.0 * (P1b + P1c) + P1d)
+            w2 += sixth * (P2a + 2.0 * (P2b + P2c) + P2d)
+            w1p += sixth * (
+                (P1a if P1a > 0.0 else 0.0)
+                + 2.0 * ((P1b if P1b > 0.0 else 0.0) + (P1c if P1c > 0.0 else 0.0))
+                + (P1d if P1d > 0.0 else 0.0)
+            )
+            w2p += sixth * (
+                (P2a if P2a > 0.0 else 0.0)
+                + 2.0 * ((P2b if P2b > 0.0 else 0.0) + (P2c if P2c > 0.0 else 0.0))
+                + (P2d if P2d > 0.0 else 0.0)
+            )
+            wu += sixth * (Ua + 2.0 * (Ub + Uc) + Ud)
+            wf += sixth * (fa + 2.0 * (fb + fc) + fd)
+            dh += sixth * (ha + 2.0 * (hb + hc) + hd)
+            db += sixth * (ba + 2.0 * (bb + bc) + bd)
+            dtl += sixth * (la + 2.0 * (lb + lc) + ld)
+            dw += sixth * (ea + 2.0 * (eb + ec) + ed)
+            dl += sixth * (lla + 2.0 * (llb + llc) + lld)
+        return (x, y, psi, th1, th2, xd, yd, psid, om1, om2), (w1, w2, w1p, w2p, wu, wf, dh, db, dtl, dw, dl)
+
+    return advance

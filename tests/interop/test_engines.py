@@ -162,6 +162,10 @@ CASES = [
     ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
     # the reactive plant with the head free in the street (the water's accelerations, course keeping): 1 s
     ("karman_reactive.json", "VMM", {}, 1.0),
+    # steady_reactive.json at full length, as the shipped ones. karman_reactive.json stays at 1 s: over 15 s the
+    # free fish's path through the street amplifies the engines' rounding (libcosim's traces 9 % off the master's
+    # Jacobi run by then, ECOS's 4e-8; docs/plant.md: the street is not step-converged either)
+    pytest.param("steady_reactive.json", "PM", {}, 30.0, marks=pytest.mark.slow),
 ]
 
 
@@ -169,7 +173,13 @@ CASES = [
 @pytest.mark.parametrize(
     "scenario, variant, changes, stop",
     CASES,
-    ids=["steady-PM-30s", "karman-VMM-30s", "steady-PM-0.1ms-event", "karman_reactive-VMM-1s"],
+    ids=[
+        "steady-PM-30s",
+        "karman-VMM-30s",
+        "steady-PM-0.1ms-event",
+        "karman_reactive-VMM-1s",
+        "steady_reactive-PM-30s",
+    ],
 )
 def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, changes, stop, exported, fmu_dir, tmp_path):
     scn, archive = exported(scenario, variant, changes)
@@ -221,7 +231,13 @@ def test_fish_system_agrees_with_master_jacobi(engine, scenario, variant, change
 #: two algorithms' largest deviations from the 0.1 ms reference at the shipped step (docs/step_convergence.md),
 #: since |J - GS| <= |J - ref| + |GS - ref|. karman.json runs VMM here: its re-measured deviations since the
 #: spindle normalisation (1.09 % GS, 0.68 % Jacobi, on the tail-torque amplitude).
-STEP_CONVERGENCE = {"steady.json": 0.0022 + 0.0032, "karman.json": 0.0109 + 0.0068}
+#: steady_reactive.json PM: its deviations at 5 ms (4.43 % GS, 6.54 % Jacobi, on the joint-torque amplitudes;
+#: docs/step_convergence.md).
+STEP_CONVERGENCE = {
+    "steady.json": 0.0022 + 0.0032,
+    "karman.json": 0.0109 + 0.0068,
+    "steady_reactive.json": 0.0443 + 0.0654,
+}
 METRICS = (
     "mean_speed",
     "efficiency_printed",
