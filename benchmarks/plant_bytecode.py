@@ -2,7 +2,7 @@
 
 ``python benchmarks/plant_bytecode.py``
 
-Runs steady.json PM and steady_reactive.json PM in the monolithic loop (:func:`cosim.bench.monolithic`) for 1 s,
+Runs steady.json PM and steady_reactive.json PM in the monolithic loop (:func:`cosim.tools.bench.monolithic`) for 1 s,
 then counts, with ``sys.settrace`` opcode events, the instructions of one further ``step`` (5 ms: ten substeps of
 four stages) and one ``outputs`` call of each plant from that state, and of one right-hand side of each (the drag
 plant's at a fixed state, the reactive one's in still water). CPython's instructions are not time, but on a shared
@@ -17,7 +17,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cosim import bench  # noqa: E402
+from cosim.tools import bench  # noqa: E402
 from fmus.plant import reactive  # noqa: E402
 from fmus.plant.model import FishPlantModel, FishPlantParameters  # noqa: E402
 

@@ -41,7 +41,7 @@ _, system = _system(SCENARIO, "PM", stop)
 if mode == "mono":
     monolithic(stop=stop)
 elif mode == "reactive":
-    from cosim.bench import REACTIVE_SCENARIO
+    from cosim.tools.bench import REACTIVE_SCENARIO
     monolithic(REACTIVE_SCENARIO, stop=stop)
 elif mode == "bare":
     from cosim.stepping.algorithm import bare_loop

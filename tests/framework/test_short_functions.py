@@ -15,15 +15,18 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 MAX_LINES = 80
 #: Functions that may be longer: each one's docstring says "hot path" and gives the measured cost of dividing it.
-HOT_PATHS = {"fmus/plant/model.py::FishPlantModel.step"}
+#: A closure made by a factory (``make_fast_rhs.rhs``) may carry the note in its factory's docstring.
+HOT_PATHS = {
+    "fmus/plant/model.py::FishPlantModel.step",
+    "fmus/plant/reactive.py::make_fast_rhs",
+    "fmus/plant/reactive.py::make_fast_rhs.rhs",
+    "fmus/plant/reactive.py::make_stepper",
+    "fmus/plant/reactive.py::make_stepper.advance",
+}
 #: Temporary: functions being shortened on other branches at the time of writing (cosim/study.py's report and
 #: analysis, the reactive plant's right-hand sides). Empty it once those are merged.
 BEING_SHORTENED_ELSEWHERE = {
     "cosim/studies/study.py::analyse",
-    "fmus/plant/reactive.py::make_fast_rhs",
-    "fmus/plant/reactive.py::make_fast_rhs.rhs",
-    "fmus/plant/reactive.py::make_rhs",
-    "fmus/plant/reactive.py::make_rhs.rhs",
 }
 
 
@@ -94,8 +97,10 @@ def test_every_allowed_function_exists_and_is_long(name):
 def test_a_hot_path_says_so_and_what_dividing_it_costs(name):
     path, qualname = name.split("::")
     node: ast.AST = ast.parse((REPO / path).read_text(encoding="utf-8"))
+    docs = []  # the function's own docstring, then its enclosing functions' (a factory's note covers its closure)
     for part in qualname.split("."):
         node = next(c for c in ast.iter_child_nodes(node) if getattr(c, "name", None) == part)
-    doc = ast.get_docstring(node) or ""
+        docs.insert(0, ast.get_docstring(node) or "")
+    doc = next((d for d in docs if "hot path" in d.lower()), "")
     assert "hot path" in doc.lower(), f"{name}: its docstring does not say 'hot path'"
     assert "%" in doc, f"{name}: its docstring does not give the measured cost of dividing it (in %)"
