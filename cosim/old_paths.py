@@ -1,4 +1,4 @@
-"""The module paths of the flat layout, kept for one release: removed in the next (docs/layout.md).
+"""The flat layout's module paths: imports kept for one release, `python -m` commands for good (docs/layout.md).
 
 ``import cosim.algorithm`` gives the module :mod:`cosim.stepping.algorithm` itself (the same object, so a
 monkeypatch through either name is seen through both), and ``python -m cosim.master`` runs
