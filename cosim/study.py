@@ -28,7 +28,7 @@ import math
 import os
 import shutil
 import sys
-from dataclasses import fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -162,6 +162,113 @@ CONVERGED = (
 )
 
 
+@dataclass(frozen=True)
+class StudyModel:
+    """One model's study: where its sweeps and committed results are, what it runs and how its rule reads.
+
+    The paper's model (:data:`PAPER`) is the default; the reactive, free-swimming fish (:data:`REACTIVE`,
+    docs/results_reactive_rule.md) runs the same machinery with its own sweeps and two rule changes the free
+    head needs: the held speed along the window's chord and the course conditions (``course``), and the street's
+    best gains chosen on the shipped position's phase mean (``select_on_phase_mean``).
+    """
+
+    name: str
+    #: The command's description in its --help.
+    help: str
+    sweeps_dir: Path
+    committed: Path
+    #: Where a run goes by default, full and reduced (relative to the current folder).
+    default_out: dict[bool, Path]
+    stage1: tuple[str, ...]
+    #: The sweeps whose runs the best-tuned controllers are chosen from.
+    tuning: tuple[str, ...]
+    #: The sweep of the street's positions and phases at Table 2's gains.
+    street: str
+    parameter_studies: dict[str, tuple[str, str, str]]
+    #: The shipped gains (every gain a sweep of this model varies, at its shipped value).
+    table2: dict[str, float]
+    #: Per flow, the scenario its comparison runs use (their half-step reruns are made from it).
+    scenarios: dict[str, Path]
+    #: Still water at the step the tuned gains need, with its stage-2 sweeps (None: the grid runs there already).
+    stiff_scenario: Path | None
+    tuned_steady: tuple[str, ...]
+    paper_efficiency: dict
+    #: The free head's course conditions and the chord's held speed (docs/results_reactive_rule.md).
+    course: bool = False
+    #: Street tuning at the shipped position over its phases, the best chosen on the phase mean.
+    select_on_phase_mean: bool = False
+    #: The shipped scenarios run with their figures (stage 3).
+    run_scenarios: bool = True
+    #: The gains that act in PM (the rest are VMM's).
+    pm_gains: tuple[str, ...] = ("K1", "K2")
+    notes: dict[str, str] = field(default_factory=dict)
+
+    def half_scenario(self, flow: str, tuned: bool) -> str:
+        """The file name of the half-step scenario a comparison run of ``flow`` is checked on."""
+        if tuned and flow == "steady" and self.stiff_scenario is not None:
+            return f"{self.stiff_scenario.stem}_half.json"
+        return f"{self.scenarios[flow].stem}_half.json"
+
+
+PAPER = StudyModel(
+    name="paper",
+    help=STUDY_HELP,
+    sweeps_dir=SWEEPS_DIR,
+    committed=COMMITTED,
+    default_out=DEFAULT_OUT,
+    stage1=STAGE1,
+    tuning=TUNING,
+    street="study_street",
+    parameter_studies=PARAMETER_STUDIES,
+    table2=TABLE2,
+    scenarios={flow: REPO / f"{flow}.json" for flow in FLOWS},
+    stiff_scenario=STIFF_SCENARIO,
+    tuned_steady=TUNED_STEADY,
+    paper_efficiency=PAPER_EFFICIENCY,
+)
+#: The reactive plant's sweeps (sweeps/reactive/): still water at 1 ms, the street as shipped.
+REACTIVE_SWEEPS = SWEEPS_DIR / "reactive"
+REACTIVE = StudyModel(
+    name="reactive",
+    help=(
+        "The VMM-vs-PM study on the reactive, free-swimming fish (docs/results_reactive_rule.md): 396 sweep points "
+        "on the reactive plant with the head free, about 50 minutes of CPU on two workers (--reduced: a few "
+        "points). Finished points are not run again."
+    ),
+    sweeps_dir=REACTIVE_SWEEPS,
+    committed=REPO / "results" / "study_reactive",
+    default_out={False: Path("results") / "study_reactive_run", True: Path("results") / "study_reactive_reduced"},
+    stage1=(
+        "study_tune_pm",
+        "study_tune_vmm",
+        "study_tune_pm_street",
+        "study_tune_vmm_street",
+        "study_street",
+        "study_K1",
+        "study_K2",
+        "study_H1",
+        "study_H2",
+        "study_Kv1",
+        "study_Kv2",
+    ),
+    tuning=("study_tune_pm", "study_tune_vmm", "study_tune_pm_street", "study_tune_vmm_street"),
+    street="study_street",
+    parameter_studies={
+        k: (stem, fig, f"{finding} (the paper's model)") for k, (stem, fig, finding) in PARAMETER_STUDIES.items()
+    },
+    table2={**TABLE2, "M_max1": 200.0, "M_max2": 60.0},
+    scenarios={"steady": REACTIVE_SWEEPS / "steady_reactive_stiff.json", "karman": REPO / "karman_reactive.json"},
+    stiff_scenario=None,
+    tuned_steady=(),
+    paper_efficiency=PAPER_EFFICIENCY,
+    course=True,
+    select_on_phase_mean=True,
+    run_scenarios=False,
+    pm_gains=("K1", "K2", "M_max1", "M_max2"),
+)
+MODELS = {m.name: m for m in (PAPER, REACTIVE)}
+
+
 # -- reading results ------------------------------------------------------------------------------------
 #: results.csv columns that hold text whatever they look like (a point id can read as a number, e.g. 1e45).
 TEXT_COLUMNS = ("point", "scenario", "variant", "status", "error", "window_rule")
@@ -205,8 +312,9 @@ def _head_drag_constant() -> float:
 
 
 def flow_of(scenario: str) -> str:
-    """The flow of a scenario file: steady.json, steady_half.json, steady_stiff.json, ... -> ``"steady"``."""
-    return Path(scenario).stem.removesuffix("_half").removesuffix("_stiff")
+    """The flow of a scenario file: steady.json, steady_half.json, steady_stiff.json, steady_reactive_stiff.json,
+    ... -> ``"steady"``."""
+    return Path(scenario).stem.removesuffix("_half").removesuffix("_stiff").removesuffix("_reactive")
 
 
 def derive(row: dict[str, Any]) -> dict[str, Any]:
@@ -272,14 +380,14 @@ def _get(rows: list[dict], **match: Any) -> list[dict]:
     return out
 
 
-def _gains(row: dict) -> dict[str, float]:
-    """The controller gains of a row (axis values, else Table 2)."""
+def _gains(row: dict, table2: dict[str, float] = TABLE2) -> dict[str, float]:
+    """The controller gains of a row (axis values, else the shipped ``table2``)."""
     return {
-        k: row.get(f"controller.{k}") if isinstance(row.get(f"controller.{k}"), float) else v for k, v in TABLE2.items()
+        k: row.get(f"controller.{k}") if isinstance(row.get(f"controller.{k}"), float) else v for k, v in table2.items()
     }
 
 
-def _pick(row: dict | None) -> dict | None:
+def _pick(row: dict | None, model: StudyModel = PAPER) -> dict | None:
     """The reported measures of one row (raw and table units)."""
     if row is None:
         return None
@@ -295,9 +403,23 @@ def _pick(row: dict | None) -> dict | None:
         "positive_joint_work",
         "net_joint_work",
     ]
+    if model.course:
+        keys += list(COURSE_KEYS)
     out = {k: row.get(k) for k in keys}
-    out["gains"] = _gains(row)
+    out["gains"] = _gains(row, model.table2)
     return out
+
+
+#: The course measures a reactive row carries (cosim.study_reactive.course_of_run, the rule's course condition).
+COURSE_KEYS = (
+    "mean_speed_x",
+    "direction_deg",
+    "heading_drift_deg",
+    "course_held",
+    "speed_held",
+    "mean_k1",
+    "mean_k2",
+)
 
 
 # -- the analysis ---------------------------------------------------------------------------------------
@@ -316,7 +438,8 @@ def street_cell(
     """PM against VMM at one set speed and street position, over the street phases found in ``rows``.
 
     Returns the phase means and spreads of P+* and eta+ per controller, the paired difference of P+*
-    (PM - VMM, mean over phases), whether the speed is held on the phase mean, and the phases used.
+    (PM - VMM, mean over phases), whether the speed is held on the phase mean (and, for the free head, the
+    course in every phase), and the phases used.
     """
     per = {}
     for variant in ("PM", "VMM"):
@@ -327,32 +450,54 @@ def street_cell(
         return None
     out: dict[str, Any] = {"v_star": v, "y_centre": y, "phases": phases}
     for variant in ("PM", "VMM"):
-        rs = [per[variant][p] for p in phases]
-        err = _mean([r["speed_error"] for r in rs])
-        out[variant] = {
-            "P_plus_star": _mean([r["P_plus_star"] for r in rs]),
-            "P_plus_star_spread": _spread([r["P_plus_star"] for r in rs]),
-            "efficiency_positive": _mean([r["efficiency_positive"] for r in rs]),
-            "efficiency_positive_spread": _spread([r["efficiency_positive"] for r in rs]),
-            "efficiency_printed": _mean([r["efficiency_printed"] for r in rs]),
-            "eta_tow": _mean([r["eta_tow"] for r in rs]),
-            "speed_error": err,
-            "held": abs(err) < SPEED_TOLERANCE,
-            "gains": _gains(rs[0]),
-        }
+        out[variant] = _phase_mean([per[variant][p] for p in phases])
     out["dP_plus_star"] = _mean([per["PM"][p]["P_plus_star"] - per["VMM"][p]["P_plus_star"] for p in phases])
     out["d_efficiency_positive"] = out["VMM"]["efficiency_positive"] - out["PM"]["efficiency_positive"]
     out["spread"] = max(out["PM"]["P_plus_star_spread"], out["VMM"]["P_plus_star_spread"])
     return out
 
 
-def judge(d_power: float, threshold: float, d_eta: float, held: bool, near: list[tuple[float, float]] | None) -> dict:
-    """The rule of docs/results.md for one comparison.
+def _phase_mean(rs: list[dict]) -> dict[str, Any]:
+    """One controller's runs at the street's phases: the means and spreads the rule uses."""
+    err = _mean([r["speed_error"] for r in rs])
+    out = {
+        "P_plus_star": _mean([r["P_plus_star"] for r in rs]),
+        "P_plus_star_spread": _spread([r["P_plus_star"] for r in rs]),
+        "efficiency_positive": _mean([r["efficiency_positive"] for r in rs]),
+        "efficiency_positive_spread": _spread([r["efficiency_positive"] for r in rs]),
+        "efficiency_printed": _mean([r["efficiency_printed"] for r in rs]),
+        "eta_tow": _mean([r["eta_tow"] for r in rs]),
+        "speed_error": err,
+        "held": abs(err) < SPEED_TOLERANCE,
+        "gains": _gains(rs[0], _table2_of(rs[0])),
+    }
+    if any("course_held" in r for r in rs):  # the free head: the course held in every phase
+        out["course_held"] = all(r.get("course_held") for r in rs)
+        out["speed_held"] = out["held"]
+        out["held"] = out["held"] and out["course_held"]
+    return out
+
+
+def _table2_of(row: dict) -> dict[str, float]:
+    """The shipped gains of the model a row belongs to (rows with course measures are the reactive model's)."""
+    return REACTIVE.table2 if "course_held" in row else TABLE2
+
+
+def judge(
+    d_power: float,
+    threshold: float,
+    d_eta: float,
+    held: bool,
+    near: list[tuple[float, float]] | None,
+    course_held: bool = True,
+) -> dict:
+    """The rule of docs/results.md (and docs/results_reactive_rule.md) for one comparison.
 
     ``d_power`` = P+*(PM) - P+*(VMM) [W]; ``threshold`` [W] the spread (street) or the half-step change (still
-    water); ``d_eta`` = eta+(VMM) - eta+(PM) [1]; ``near``: (d_power, spread) at each street position within
-    1 cm (None in still water), for criterion (c). Returns the criteria for VMM better (a, b, c) and for PM
-    better (a_pm, b_pm, c_pm), and the verdict.
+    water); ``d_eta`` = eta+(VMM) - eta+(PM) [1]; ``held``: both hold the speed; ``near``: (d_power, spread) at
+    each street position within 1 cm (None in still water), for criterion (c); ``course_held``: both hold the
+    course (the free head). Returns the criteria for VMM better (a, b, c) and for PM better (a_pm, b_pm, c_pm),
+    and the verdict.
     """
     a_vmm, a_pm = d_power > threshold, -d_power > threshold
     b_vmm, b_pm = d_eta >= MIN_EFFICIENCY_GAIN, -d_eta >= MIN_EFFICIENCY_GAIN
@@ -360,6 +505,8 @@ def judge(d_power: float, threshold: float, d_eta: float, held: bool, near: list
     c_pm = True if near is None else all(-d > s for d, s in near)
     if not held:
         verdict = "speed not held"
+    elif not course_held:
+        verdict = "course not held"
     elif a_vmm and b_vmm and c_vmm:
         verdict = "VMM better"
     elif a_pm and b_pm and c_pm:
@@ -384,41 +531,77 @@ def judge(d_power: float, threshold: float, d_eta: float, held: bool, near: list
 def _judge_street(c0: dict, near: list[tuple[float, float]]) -> dict:
     """The rule applied at the shipped street position ``c0`` (a :func:`street_cell`): the threshold of (a) is
     the larger phase spread, and ``near`` gives (difference, spread) at the positions within 1 cm for (c)."""
-    return judge(
-        c0["dP_plus_star"], c0["spread"], c0["d_efficiency_positive"], c0["PM"]["held"] and c0["VMM"]["held"], near
+    pm, vmm = c0["PM"], c0["VMM"]
+    if "course_held" not in pm:
+        return judge(c0["dP_plus_star"], c0["spread"], c0["d_efficiency_positive"], pm["held"] and vmm["held"], near)
+    out = judge(
+        c0["dP_plus_star"],
+        c0["spread"],
+        c0["d_efficiency_positive"],
+        pm["speed_held"] and vmm["speed_held"],
+        near,
+        pm["course_held"] and vmm["course_held"],
     )
+    return out | {"course_held": pm["course_held"] and vmm["course_held"]}
 
 
 def _judge_steady(pm: dict, vmm: dict, threshold_rel: float) -> dict:
     """The rule applied to one still-water pair: the threshold of (a) is ``threshold_rel`` of PM's P+* (the
     half-step change), and there is no street position to check (c)."""
-    return judge(
+    args = (
         pm["P_plus_star"] - vmm["P_plus_star"],
         threshold_rel * pm["P_plus_star"],
         vmm["efficiency_positive"] - pm["efficiency_positive"],
-        pm["held"] and vmm["held"],
-        None,
     )
+    if "course_held" not in pm:
+        return judge(*args, pm["held"] and vmm["held"], None)
+    course = bool(pm["course_held"] and vmm["course_held"])
+    return judge(*args, pm["speed_held"] and vmm["speed_held"], None, course) | {"course_held": course}
 
 
-def _best(rows: list[dict], variant: str, flow: str, v: float) -> dict | None:
-    """The run of least P+* among those that hold the speed (street: at the shipped position and phase)."""
-    cand = [r for r in _get(rows, variant=variant, flow=flow, v_star=v) if _ok(r) and r["held"]]
+def _best(rows: list[dict], variant: str, flow: str, v: float, model: StudyModel = PAPER) -> dict | None:
+    """The run of least P+* among those that hold the speed (street: at the shipped position and phase; for a
+    model that selects on the phase mean, the shipped position's phases, and the run at the shipped phase is
+    returned for the gains chosen)."""
+    cand = [r for r in _get(rows, variant=variant, flow=flow, v_star=v) if _ok(r)]
+    if flow == "karman" and model.select_on_phase_mean:
+        return _best_on_phase_mean(cand, model)
+    cand = [r for r in cand if r["held"]]
     if flow == "karman":
         cand = [r for r in cand if _at_shipped_street(r)]
     return min(cand, key=lambda r: r["P_plus_star"]) if cand else None
 
 
-def _tuned_group(rows: list[dict], variant: str, flow: str, speeds: list[float]) -> dict[str, list[float]] | None:
+def _best_on_phase_mean(rows: list[dict], model: StudyModel) -> dict | None:
+    """Among the gains run at the shipped position at every phase of the grid, those of least phase-mean P+* whose
+    phase mean holds the speed (and every phase the course); their run at the shipped phase."""
+    by_gains: dict[str, list[dict]] = {}
+    for r in rows:
+        y = r.get("flowfield.y_centre")
+        if y is None or abs(y - SHIPPED_Y) < 1e-9:
+            by_gains.setdefault(json.dumps(_gains(r, model.table2), sort_keys=True), []).append(r)
+    best, least = None, math.inf
+    for group in by_gains.values():
+        mean = _phase_mean(group)
+        at = [r for r in group if _at_shipped_street(r)]
+        if mean["held"] and at and mean["P_plus_star"] < least:
+            best, least = at[0], mean["P_plus_star"]
+    return best
+
+
+def _tuned_group(
+    rows: list[dict], variant: str, flow: str, speeds: list[float], model: StudyModel = PAPER
+) -> dict[str, list[float]] | None:
     """A sweep's ``zip`` axis of the best-tuned gains (:func:`_best`) of ``variant`` in ``flow`` at each set speed
     that has them, with the set speed itself; None if none has."""
-    best = [(v, _best(rows, variant, flow, v)) for v in speeds]
+    best = [(v, _best(rows, variant, flow, v, model)) for v in speeds]
     best = [(v, r) for v, r in best if r is not None]
     if not best:
         return None
-    keys = ("K1", "K2") if variant == "PM" else ("K1", "K2", "H1", "H2")
+    keys = model.pm_gains if variant == "PM" else tuple(model.table2)
+    keys = tuple(k for k in keys if not k.startswith("Kv")) if variant == "VMM" and model is PAPER else keys
     group = {"controller.v_ref": [v for v, _ in best]}
-    group.update({f"controller.{k}": [_gains(r)[k] for _, r in best] for k in keys})
+    group.update({f"controller.{k}": [_gains(r, model.table2)[k] for _, r in best] for k in keys})
     return group
 
 
@@ -427,30 +610,61 @@ def _at_shipped_street(row: dict) -> bool:
     return (y is None or abs(y - SHIPPED_Y) < 1e-9) and (x is None or abs(x - SHIPPED_PHASE) < 1e-9)
 
 
-def _shipped(rows: list[dict], variant: str, flow: str, v: float) -> dict | None:
+def _shipped(rows: list[dict], variant: str, flow: str, v: float, model: StudyModel = PAPER) -> dict | None:
     """The run at Table 2's gains (and, in the street, the shipped position and phase)."""
     for r in _get(rows, variant=variant, flow=flow, v_star=v):
-        if _ok(r) and _gains(r) == TABLE2 and _at_shipped_street(r):
+        if _ok(r) and _gains(r, model.table2) == model.table2 and _at_shipped_street(r):
             return r
     return None
 
 
-def load_all(out: Path) -> dict[str, list[dict]]:
+#: Written into each sweep's folder of a model with the course conditions: the course measures of its points'
+#: runs (cosim.study_reactive.course_of_run), by point id and variant, extracted before the runs are removed.
+COURSE_FILE = "course.json"
+
+
+def load_all(out: Path, model: StudyModel = PAPER) -> dict[str, list[dict]]:
     """Every sweep's rows found under ``out`` (stage 1 and 2), by sweep name; missing sweeps are absent. Each row
-    also gets the communication step of its scenario, ``step`` [s]."""
+    also gets the communication step of its scenario, ``step`` [s], and, for a model with the course conditions,
+    its course measures (:func:`apply_course`)."""
     found = {}
     for d in sorted(p for p in out.iterdir() if p.is_dir()) if out.is_dir() else []:
         csv_path = d / "results.csv"
         if csv_path.is_file():
             rows = read_results(csv_path)
             fixed, steps = _scenarios_of(d)
+            courses = (_read_json(d / COURSE_FILE) or {}) if model.course else None
             for r in rows:  # sweeps with a fixed base scenario have no scenario column
                 if "flow" not in r and fixed:
                     r["flow"] = flow_of(fixed)
                 name = r["scenario"] if isinstance(r.get("scenario"), str) else fixed
                 r["step"] = steps.get(name)
+                if courses is not None:
+                    apply_course(r, (courses.get(r["point"]) or {}).get(r.get("variant")))
             found[d.name] = rows
     return found
+
+
+def apply_course(row: dict[str, Any], course: dict[str, Any] | None) -> dict[str, Any]:
+    """The free head's rule on one row (in place): the held speed is the chord's, ``|dp| / Tw``
+    (docs/results_reactive_rule.md), so ``mean_speed``, ``speed_error``, P+* and eta_tow are redone from it (the
+    metric's speed along +x kept as ``mean_speed_x``); ``held`` needs the course as well. Without the course
+    measures the row does not count."""
+    row["mean_speed_x"] = row.get("mean_speed")
+    if not course or not _ok(row):
+        row["held"] = row["course_held"] = row["speed_held"] = False
+        return row
+    from .study_reactive import holds_course
+
+    row["mean_speed"] = course["chord_speed"]
+    row["speed_error"] = course["chord_speed"] / row["v_star"] - 1.0
+    row["eta_tow"] = None  # from the chord's speed
+    derive(row)
+    row.update({k: course[k] for k in ("direction_deg", "heading_drift_deg", "mean_k1", "mean_k2")})
+    row["speed_held"] = row["held"]
+    row["course_held"] = holds_course(course)
+    row["held"] = row["speed_held"] and row["course_held"]
+    return row
 
 
 def _scenarios_of(folder: Path) -> tuple[str | None, dict[str, float]]:
@@ -475,55 +689,101 @@ def _scenarios_of(folder: Path) -> tuple[str | None, dict[str, float]]:
     return (Path(fixed).name if isinstance(fixed, str) else None), steps
 
 
-def analyse(out: Path) -> dict:
-    """All tables docs/results.md quotes, from the results under ``out``."""
-    sweeps = load_all(out)
+def analyse(out: Path, model: StudyModel = PAPER) -> dict:
+    """All tables the model's report quotes (docs/results.md for the paper's model), from the results under
+    ``out``."""
+    sweeps = load_all(out, model)
     tables: dict[str, Any] = {"sweeps": {k: len(v) for k, v in sweeps.items()}}
-    stage1 = [r for name, rows in sweeps.items() if name in STAGE1 for r in rows if _ok(r)]
-    street = [r for r in sweeps.get("study_street", []) if _ok(r)]
-    tuned_steady = [r for name in TUNED_STEADY for r in sweeps.get(name, []) if _ok(r)]
-
-    # convergence: the half-step runs against the same points at twice their step
-    conv = []
-    for name in ("convergence_pm", "convergence_vmm"):
-        for r in sweeps.get(name, []):
-            if not _ok(r):
-                continue
-            full = _matching_full(stage1 + tuned_steady, r)
-            if full is None:
-                continue
-            change = {
-                k: (r[k] - full[k]) / abs(full[k])
-                for k in CONVERGED
-                if isinstance(r.get(k), float) and isinstance(full.get(k), float) and full[k] != 0
-            }
-            conv.append(
-                {
-                    "variant": r["variant"],
-                    "flow": r["flow"],
-                    "v_star": r["v_star"],
-                    "gains": _gains(r),
-                    "step": full.get("step"),
-                    "half_step": r.get("step"),
-                    "change": change,
-                    "largest": max(abs(x) for x in change.values()) if change else None,
-                }
-            )
+    stage1 = [r for name, rows in sweeps.items() if name in model.stage1 for r in rows if _ok(r)]
+    street = [r for r in sweeps.get(model.street, []) if _ok(r)]
+    tuned_steady = [r for name in model.tuned_steady for r in sweeps.get(name, []) if _ok(r)]
+    halves = [r for name in ("convergence_pm", "convergence_vmm") for r in sweeps.get(name, []) if _ok(r)]
+    conv = _convergence(halves, stage1 + tuned_steady, model)
     tables["convergence"] = conv
     steady_changes = [
         abs(c["change"]["P_plus_star"]) for c in conv if c["flow"] == "steady" and "P_plus_star" in c["change"]
     ]
     steady_threshold_rel = max(steady_changes) if steady_changes else CONVERGENCE_BAR
     tables["steady_threshold_rel"] = steady_threshold_rel
+    tables["shipped"] = _shipped_cells(stage1, street, steady_threshold_rel, model)
+    # the street: every position, both speeds (shipped gains)
+    positions = sorted({r["flowfield.y_centre"] for r in street})
+    tables["street"] = {f"{v:g}": [c for y in positions if (c := street_cell(street, v, y))] for v in SPEEDS}
+    grids = [r for name in model.tuning for r in sweeps.get(name, []) if _ok(r)]
+    # still water: a paper-model grid run is compared on its rerun at the stiff step; a reactive one on its
+    # half-step rerun (selection and evaluation on different runs)
+    evaluation = tuned_steady if model.stiff_scenario is not None else halves
+    ev_street = [r for name in ("street_tuned_pm", "street_tuned_vmm") for r in sweeps.get(name, []) if _ok(r)]
+    if model.select_on_phase_mean:  # the shipped position's phases are the grid's own runs
+        ev_street += [r for r in grids if r["flow"] == "karman"]
+    tables["tuned"] = _tuned_cells(grids, evaluation, ev_street, steady_threshold_rel, model)
+    tuning_rows = [
+        r for name, rows in sweeps.items() if name in model.stage1 and name != model.street for r in rows if _ok(r)
+    ]
+    tables["equal_stiffness"] = _equal_stiffness_pairs(tuning_rows, model)
+    tables["equal_stiffness_summary"] = _equal_stiffness_summary(tables["equal_stiffness"])
+    tables["parameter_studies"] = _parameter_studies(sweeps, model)
+    tables["tuning_grid"] = [
+        {
+            "variant": r["variant"],
+            "flow": r["flow"],
+            "v_star": r["v_star"],
+            "gains": _gains(r, model.table2),
+            "P_plus_star": r["P_plus_star"],
+            "efficiency_positive": r["efficiency_positive"],
+            "held": r["held"],
+        }
+        | ({k: r.get(k) for k in COURSE_KEYS} | {"x_vortex": r.get("flowfield.x_vortex")} if model.course else {})
+        for name in model.tuning
+        for r in sweeps.get(name, [])
+        if _ok(r)
+    ]
+    tables["budget"] = _budget(tables)
+    if model.course:
+        from .study_reactive import joint_modes_table
 
-    # 1. shipped gains, per flow and speed
+        tables["joint_modes"] = joint_modes_table(tables)
+    else:
+        tables["mean_stiffness"] = _read_json(out / "mean_stiffness.json")
+    return tables
+
+
+def _convergence(halves: list[dict], full_rows: list[dict], model: StudyModel) -> list[dict]:
+    """The half-step runs against the same points at twice their step: the relative change of each number."""
+    conv = []
+    for r in halves:
+        full = _matching_full(full_rows, r, model)
+        if full is None:
+            continue
+        change = {
+            k: (r[k] - full[k]) / abs(full[k])
+            for k in CONVERGED
+            if isinstance(r.get(k), float) and isinstance(full.get(k), float) and full[k] != 0
+        }
+        conv.append(
+            {
+                "variant": r["variant"],
+                "flow": r["flow"],
+                "v_star": r["v_star"],
+                "gains": _gains(r, model.table2),
+                "step": full.get("step"),
+                "half_step": r.get("step"),
+                "change": change,
+                "largest": max(abs(x) for x in change.values()) if change else None,
+            }
+        )
+    return conv
+
+
+def _shipped_cells(stage1: list[dict], street: list[dict], steady_threshold_rel: float, model: StudyModel) -> dict:
+    """1. Table 2's gains, per flow and speed: the runs and the rule's judgement."""
     shipped = {}
     for flow in FLOWS:
         for v in SPEEDS:
             key = f"{flow} {v:g}"
             # at the shipped step: the stage-1 runs, not their half-step reruns
-            pm, vmm = _shipped(stage1, "PM", flow, v), _shipped(stage1, "VMM", flow, v)
-            cell = {"PM": _pick(pm), "VMM": _pick(vmm), "paper": PAPER_EFFICIENCY[(flow, v)]}
+            pm, vmm = _shipped(stage1, "PM", flow, v, model), _shipped(stage1, "VMM", flow, v, model)
+            cell = {"PM": _pick(pm, model), "VMM": _pick(vmm, model), "paper": model.paper_efficiency[(flow, v)]}
             if pm and vmm:
                 if flow == "steady":
                     cell["judge"] = _judge_steady(pm, vmm, steady_threshold_rel)
@@ -538,34 +798,31 @@ def analyse(out: Path) -> dict:
                         cell["street"] = c0
                         cell["judge"] = _judge_street(c0, near)
             shipped[key] = cell
-    tables["shipped"] = shipped
+    return shipped
 
-    # the street: every position, both speeds (shipped gains)
-    positions = sorted({r["flowfield.y_centre"] for r in street})
-    tables["street"] = {f"{v:g}": [c for y in positions if (c := street_cell(street, v, y))] for v in SPEEDS}
 
-    # 2. each tuned over its own gains
-    tuning_rows = [
-        r for name, rows in sweeps.items() if name in STAGE1 and name != "study_street" for r in rows if _ok(r)
-    ]
-    grids = [r for name in TUNING for r in sweeps.get(name, []) if _ok(r)]
+def _tuned_cells(
+    grids: list[dict], evaluation: list[dict], ev_street: list[dict], steady_threshold_rel: float, model: StudyModel
+) -> dict:
+    """2. Each controller tuned over its own gains: chosen on the grid, judged on other runs."""
     tuned = {}
     for flow in FLOWS:
         for v in SPEEDS:
             key = f"{flow} {v:g}"
-            pm, vmm = _best(grids, "PM", flow, v), _best(grids, "VMM", flow, v)
-            if flow == "steady":  # chosen on the grid, compared at the step the stiff gains need
-                pm, vmm = _rerun(tuned_steady, pm), _rerun(tuned_steady, vmm)
-            cell: dict[str, Any] = {"PM": _pick(pm), "VMM": _pick(vmm)}
+            pm, vmm = _best(grids, "PM", flow, v, model), _best(grids, "VMM", flow, v, model)
+            if flow == "steady":  # chosen on the grid, compared on the evaluation runs
+                pm, vmm = _rerun(evaluation, pm, model), _rerun(evaluation, vmm, model)
+            cell: dict[str, Any] = {"PM": _pick(pm, model), "VMM": _pick(vmm, model)}
             if pm and vmm:
                 if flow == "steady":
                     cell["judge"] = _judge_steady(pm, vmm, steady_threshold_rel)
                 else:
+                    chosen = [json.dumps(_gains(x, model.table2), sort_keys=True) for x in (pm, vmm)]
                     ev = [
                         r
-                        for name in ("street_tuned_pm", "street_tuned_vmm")
-                        for r in sweeps.get(name, [])
-                        if _ok(r) and abs(r["v_star"] - v) < 1e-9
+                        for r in ev_street
+                        if abs(r["v_star"] - v) < 1e-9
+                        and json.dumps(_gains(r, model.table2), sort_keys=True) == chosen[r["variant"] == "VMM"]
                     ]
                     cells = {y: street_cell(ev, v, y) for y in NEAR_Y}
                     c0 = cells.get(SHIPPED_Y)
@@ -574,37 +831,46 @@ def analyse(out: Path) -> dict:
                         cell["street"] = cells
                         cell["judge"] = _judge_street(c0, near)
             tuned[key] = cell
-    tables["tuned"] = tuned
+    return tuned
 
-    # 3. equal mean stiffness: each VMM run against the PM run with the same K1, K2 (same flow, speed, street)
+
+def _equal_stiffness_pairs(tuning_rows: list[dict], model: StudyModel) -> list[dict]:
+    """3. Equal mean stiffness: each VMM run against the PM run of the same K (and torque scale), same flow, speed
+    and street point; every pair, held or not (P+* is at the set speed); VMM runs whose bracket can clamp left
+    out."""
     pairs = []
-    for r in tuning_rows:  # every pair, held or not (P+* is at the set speed); the summary counts the held ones
+    for r in tuning_rows:
         if r["variant"] != "VMM":
             continue
-        g = _gains(r)
+        g = _gains(r, model.table2)
         same = [
             p
             for p in _get(tuning_rows, variant="PM", flow=r["flow"], v_star=r["v_star"])
-            if _gains(p)["K1"] == g["K1"]
-            and _gains(p)["K2"] == g["K2"]
+            if all(_gains(p, model.table2)[k] == g[k] for k in model.pm_gains)
             and _at_shipped_street(p)
             and _at_shipped_street(r)
         ]
         if same and all(g[f"H{i}"] < g[f"K{i}"] for i in (1, 2)):  # |e| <= 1: the bracket never clamps
             p = same[0]
-            pairs.append(
-                {
-                    "flow": r["flow"],
-                    "v_star": r["v_star"],
-                    "gains": g,
-                    "dP_plus_star_rel": (p["P_plus_star"] - r["P_plus_star"]) / p["P_plus_star"],
-                    "d_efficiency_positive": r["efficiency_positive"] - p["efficiency_positive"],
-                    "held": r["held"] and p["held"],
-                    "speed_error_pm": p["speed_error"],
-                    "speed_error_vmm": r["speed_error"],
-                }
-            )
-    tables["equal_stiffness"] = pairs
+            pair = {
+                "flow": r["flow"],
+                "v_star": r["v_star"],
+                "gains": g,
+                "dP_plus_star_rel": (p["P_plus_star"] - r["P_plus_star"]) / p["P_plus_star"],
+                "d_efficiency_positive": r["efficiency_positive"] - p["efficiency_positive"],
+                "held": r["held"] and p["held"],
+                "speed_error_pm": p["speed_error"],
+                "speed_error_vmm": r["speed_error"],
+            }
+            if model.course:  # how equal the mean stiffness is: VMM's over PM's, from the runs
+                pair["k1_ratio"] = r["mean_k1"] / p["mean_k1"] if r.get("mean_k1") and p.get("mean_k1") else None
+                pair["k2_ratio"] = r["mean_k2"] / p["mean_k2"] if r.get("mean_k2") and p.get("mean_k2") else None
+            pairs.append(pair)
+    return pairs
+
+
+def _equal_stiffness_summary(pairs: list[dict]) -> dict:
+    """Per flow and set speed: the pairs' count, mean and extreme P+* savings of VMM, its largest eta+ gain."""
     summary = {}
     for flow in FLOWS:
         for v in SPEEDS:
@@ -623,11 +889,13 @@ def analyse(out: Path) -> dict:
                     "largest_loss_gains": lo["gains"],
                     "max_d_eta": max(p["d_efficiency_positive"] for p in sel),
                 }
-    tables["equal_stiffness_summary"] = summary
+    return summary
 
-    # the parameter studies: eta+ and P+* per value, the peak among runs that hold the speed
+
+def _parameter_studies(sweeps: dict[str, list[dict]], model: StudyModel) -> dict:
+    """Figs. 16-18: eta+ and P+* per value of the gain varied, the peak among runs that hold the speed."""
     studies = {}
-    for name, (stem, fig, finding) in PARAMETER_STUDIES.items():
+    for name, (stem, fig, finding) in model.parameter_studies.items():
         rows = [r for r in sweeps.get(stem, []) if _ok(r)]
         cell = {"figure": fig, "paper": finding, "curves": {}}
         for flow in FLOWS:
@@ -650,21 +918,12 @@ def analyse(out: Path) -> dict:
                         "peak_efficiency_positive": peak["efficiency_positive"] if peak else None,
                     }
         studies[name] = cell
-    tables["parameter_studies"] = studies
-    tables["tuning_grid"] = [
-        {
-            "variant": r["variant"],
-            "flow": r["flow"],
-            "v_star": r["v_star"],
-            "gains": _gains(r),
-            "P_plus_star": r["P_plus_star"],
-            "efficiency_positive": r["efficiency_positive"],
-            "held": r["held"],
-        }
-        for name in ("study_tune_pm", "study_tune_vmm")
-        for r in sweeps.get(name, [])
-        if _ok(r)
-    ]
+    return studies
+
+
+def _budget(tables: dict) -> list[dict]:
+    """The power budget of every compared run (shares of the net joint work; the reactive plant's wake and
+    lateral-drag losses and water kinetic energy beside the drag's, where recorded)."""
     budget = []
     for kind in ("shipped", "tuned"):
         for key, cell in tables[kind].items():
@@ -681,33 +940,31 @@ def analyse(out: Path) -> dict:
                             **r["power_budget"],
                         }
                     )
-    tables["budget"] = budget
-    tables["mean_stiffness"] = _read_json(out / "mean_stiffness.json")
-    return tables
+    return budget
 
 
 def _read_json(path: Path) -> Any:
     return read_json(path, "table") if path.is_file() else None
 
 
-def _matching_full(rows: list[dict], half: dict) -> dict | None:
+def _matching_full(rows: list[dict], half: dict, model: StudyModel = PAPER) -> dict | None:
     """The run of the same variant, flow, set speed, gains and street position and phase at twice the step of
     the half-step run ``half`` (any step where the steps are not known)."""
     for r in _get(rows, variant=half["variant"], flow=half["flow"], v_star=half["v_star"]):
         steps = (r.get("step"), half.get("step"))
         doubled = None in steps or math.isclose(steps[0], 2 * steps[1], rel_tol=1e-9)
-        if _gains(r) == _gains(half) and _at_shipped_street(r) and doubled:
+        if _gains(r, model.table2) == _gains(half, model.table2) and _at_shipped_street(r) and doubled:
             return r
     return None
 
 
-def _rerun(rows: list[dict], chosen: dict | None) -> dict | None:
+def _rerun(rows: list[dict], chosen: dict | None, model: StudyModel = PAPER) -> dict | None:
     """The run in ``rows`` of the same variant, flow, set speed and gains as ``chosen`` (a tuning-grid run), else
     ``chosen`` itself (before the reruns exist)."""
     if chosen is None:
         return None
     for r in _get(rows, variant=chosen["variant"], flow=chosen["flow"], v_star=chosen["v_star"]):
-        if _gains(r) == _gains(chosen):
+        if _gains(r, model.table2) == _gains(chosen, model.table2) and _at_shipped_street(r):
             return r
     return chosen
 
@@ -717,76 +974,83 @@ def _relpath(target: Path, start: Path) -> str:
     return os.path.relpath(target, start).replace(os.sep, "/")
 
 
-def _metrics() -> list[str]:
-    return read_json(SWEEPS_DIR / "study_street.json", "sweep file")["metrics"]
+def _metrics(model: StudyModel = PAPER) -> list[str]:
+    return read_json(model.sweeps_dir / f"{model.street}.json", "sweep file")["metrics"]
 
 
-def stage2_sweeps(out: Path, reduced: bool) -> dict[str, dict]:
+def stage2_sweeps(out: Path, reduced: bool, model: StudyModel = PAPER) -> dict[str, dict]:
     """The sweep files that depend on stage 1: the best-tuned PM and VMM at the street positions within 1 cm
     and all 4 phases, and the key comparison points at half the communication step."""
-    sweeps = load_all(out)
-    tuning_rows = [r for name in TUNING for r in sweeps.get(name, []) if _ok(r)]
-    every = [r for name, rows in sweeps.items() if name in STAGE1 for r in rows if _ok(r)]
-    phases = [0.0, 0.15, 0.3, 0.45]
-    near = list(NEAR_Y)
-    speeds = list(SPEEDS)
-    flows = list(FLOWS)
+    sweeps = load_all(out, model)
+    tuning_rows = [r for name in model.tuning for r in sweeps.get(name, []) if _ok(r)]
+    every = [r for name, rows in sweeps.items() if name in model.stage1 for r in rows if _ok(r)]
+    phases, near, speeds, flows = [0.0, 0.15, 0.3, 0.45], list(NEAR_Y), list(SPEEDS), list(FLOWS)
     if reduced:
         phases, near, speeds, flows = [0.0], [SHIPPED_Y], [0.4], ["steady"]
+    if model.select_on_phase_mean:  # the grid ran the shipped position's phases
+        near = [y for y in near if abs(y - SHIPPED_Y) > 1e-9]
     specs: dict[str, dict] = {}
     for variant in ("PM", "VMM"):
-        group = _tuned_group(tuning_rows, variant, "karman", speeds)
-        if group:
+        group = _tuned_group(tuning_rows, variant, "karman", speeds, model)
+        if group and near:
             specs[f"street_tuned_{variant.lower()}"] = {
                 "description": f"The best-tuned {variant} of each set speed (least P+ at the set speed at "
-                "karman.json's street position and phase) at the street positions within 1 cm of it and 4 phases.",
-                "scenario": "karman.json",
+                "the street's shipped position and phase, or over its phases) at the street positions within 1 cm "
+                "of it and 4 phases.",
+                "scenario": _relpath(model.scenarios["karman"], REPO),
                 "axes": {"zip": group, "flowfield.y_centre": near, "flowfield.x_vortex": phases},
                 "variants": [variant],
                 "time": {"stop": 20.0},
                 "events": [],
-                "metrics": _metrics(),
+                "metrics": _metrics(model),
             }
     for variant in ("PM", "VMM"):
-        group = _tuned_group(tuning_rows, variant, "steady", speeds)
-        if group:
+        group = _tuned_group(tuning_rows, variant, "steady", speeds, model)
+        if group and model.stiff_scenario is not None:
             specs[f"tuned_steady_{variant.lower()}"] = {
                 "description": f"The best-tuned {variant} of each set speed in still water (least P+ at the set "
                 "speed on the tuning grid) at the step stiff gains need (sweeps/steady_stiff.json).",
-                "scenario": _relpath(STIFF_SCENARIO, REPO),
+                "scenario": _relpath(model.stiff_scenario, REPO),
                 "axes": {"zip": group},
                 "variants": [variant],
                 "time": {"stop": 20.0},
                 "events": [],
-                "metrics": _metrics(),
+                "metrics": _metrics(model),
             }
     for variant in ("PM", "VMM"):
-        points = []
-        for flow in flows:
-            for v in speeds:
-                for r, half in (
-                    (_shipped(every, variant, flow, v), f"{flow}_half.json"),
-                    # the tuned still-water points run on STIFF_SCENARIO: checked at half its step
-                    (_best(tuning_rows, variant, flow, v), f"{flow}_stiff_half.json" if flow == "steady" else None),
-                ):
-                    if r is not None and (flow, v, _gains(r)) not in [(p[0], p[1], p[2]) for p in points]:
-                        points.append((flow, v, _gains(r), half or f"{flow}_half.json"))
-        if points:
-            group = {
-                "scenario": [half for _, _, _, half in points],
-                "controller.v_ref": [v for _, v, _, _ in points],
-            }
-            group.update({f"controller.{k}": [g[k] for _, _, g, _ in points] for k in TABLE2})
-            specs[f"convergence_{variant.lower()}"] = {
-                "description": f"{variant}'s key comparison points (Table 2's gains and the best-tuned) at half the "
-                "communication step they are compared at, against the same points at that step.",
-                "axes": {"zip": group},
-                "variants": [variant],
-                "time": {"stop": 20.0},
-                "events": [],
-                "metrics": _metrics(),
-            }
+        spec = _convergence_spec(every, tuning_rows, variant, flows, speeds, model)
+        if spec:
+            specs[f"convergence_{variant.lower()}"] = spec
     return specs
+
+
+def _convergence_spec(
+    every: list[dict], tuning_rows: list[dict], variant: str, flows: list[str], speeds: list[float], model: StudyModel
+) -> dict | None:
+    """The sweep of ``variant``'s key comparison points (Table 2's gains and the best-tuned) at half the step they
+    are compared at."""
+    points = []
+    for flow in flows:
+        for v in speeds:
+            for r, tuned in (
+                (_shipped(every, variant, flow, v, model), False),
+                (_best(tuning_rows, variant, flow, v, model), True),
+            ):
+                if r is not None and (flow, v, _gains(r, model.table2)) not in [(p[0], p[1], p[2]) for p in points]:
+                    points.append((flow, v, _gains(r, model.table2), model.half_scenario(flow, tuned)))
+    if not points:
+        return None
+    group = {"scenario": [half for _, _, _, half in points], "controller.v_ref": [v for _, v, _, _ in points]}
+    group.update({f"controller.{k}": [g[k] for _, _, g, _ in points] for k in model.table2})
+    return {
+        "description": f"{variant}'s key comparison points (Table 2's gains and the best-tuned) at half the "
+        "communication step they are compared at, against the same points at that step.",
+        "axes": {"zip": group},
+        "variants": [variant],
+        "time": {"stop": 20.0},
+        "events": [],
+        "metrics": _metrics(model),
+    }
 
 
 def _base_step(path: Path) -> float:
@@ -796,10 +1060,11 @@ def _base_step(path: Path) -> float:
     return step if step is not None else _base_step((path.parent / data["extends"]).resolve())
 
 
-def _half_step_scenarios(folder: Path) -> None:
-    """steady_half.json and karman_half.json: the shipped scenarios at half their communication step; and
-    steady_stiff_half.json, :data:`STIFF_SCENARIO` at half its step."""
-    for source in [REPO / f"{flow}.json" for flow in FLOWS] + [STIFF_SCENARIO]:
+def _half_step_scenarios(folder: Path, model: StudyModel = PAPER) -> None:
+    """The model's comparison scenarios at half their communication step, ``<stem>_half.json`` (the paper's:
+    steady_half.json, karman_half.json and steady_stiff_half.json, :data:`STIFF_SCENARIO` at half its step)."""
+    sources = list(model.scenarios.values()) + ([model.stiff_scenario] if model.stiff_scenario else [])
+    for source in sources:
         data = read_json(source)
         for key in ("extends", "$schema"):  # paths relative to the scenario's folder
             if isinstance(data.get(key), str):
@@ -887,9 +1152,10 @@ def plan(path: Path) -> dict[str, Any]:
     return {"points": len(points), "done": done, "steps": steps, "stale": stale, "ids": ids}
 
 
-def _seed(path: Path) -> int:
-    """Copy into the sweep's folder the committed point files that this code computes (same id); returns how many."""
-    committed = COMMITTED / path.parent.name / "points"
+def _seed(path: Path, committed_dir: Path = COMMITTED) -> int:
+    """Copy into the sweep's folder the committed point files that this code computes (same id), with their course
+    measures where the model has them; returns how many."""
+    committed = committed_dir / path.parent.name / "points"
     if path.parent.resolve() == committed.parent.resolve() or not committed.is_dir():
         return 0
     ids = plan(path)["ids"]
@@ -900,6 +1166,37 @@ def _seed(path: Path) -> int:
         if f.stem in ids and not target.exists():
             shutil.copy2(f, target)
             n += 1
+    courses = _read_json(committed.parent / COURSE_FILE)
+    if courses:
+        target = path.parent / COURSE_FILE
+        have = _read_json(target) or {}
+        have.update({k: v for k, v in courses.items() if k in ids and k not in have})
+        target.write_text(json.dumps(have, indent=1, sort_keys=True) + "\n")
+    return n
+
+
+def extract_course(folder: Path) -> int:
+    """The course measures of every kept run of the sweep in ``folder`` (cosim.study_reactive.course_of_run over
+    its metric window), added to ``<folder>/course.json``; then the runs (large CSVs) are removed. Returns how
+    many runs were read."""
+    from .study_reactive import course_of_run
+
+    runs = folder / "runs"
+    path = folder / COURSE_FILE
+    found = _read_json(path) or {}
+    n = 0
+    for summary_path in sorted(runs.glob("*/summary.json")) if runs.is_dir() else []:
+        summary = read_json(summary_path, "summary")
+        entry_of_point = found.setdefault(summary_path.parent.name, {})
+        for variant, entry in summary["variants"].items():
+            seg = ((entry.get("metrics") or {}).get("segments") or [None])[0]
+            csv_path = summary_path.parent / f"{variant}.csv"
+            if seg and seg.get("window") and csv_path.is_file():
+                entry_of_point[variant] = course_of_run(csv_path, seg["window"])
+                n += 1
+    path.write_text(json.dumps(_clean(found), indent=1, sort_keys=True) + "\n")
+    if runs.is_dir():
+        shutil.rmtree(runs)
     return n
 
 
@@ -923,6 +1220,14 @@ class StudyClock:
         print(f"study: {text}", file=self.stream, flush=True)
 
 
+def _shown(path: Path) -> str:
+    """A path relative to the repository where it is inside it (for messages)."""
+    try:
+        return _relpath(path, REPO)
+    except ValueError:
+        return str(path)
+
+
 def _minutes(seconds: float) -> str:
     return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
 
@@ -934,13 +1239,16 @@ def run_sweeps(
     keep_runs: bool = False,
     clock: StudyClock | None = None,
     reuse: bool = False,
+    model: StudyModel = PAPER,
 ) -> None:
+    """Run the sweeps of ``paths`` (spec.json files in their output folders) one after the other; with the course
+    conditions, every run is kept until its course measures are extracted (:func:`extract_course`)."""
     from .sweep import run_sweep
 
     clock = clock or StudyClock(workers)
     plans = {}
     for path in paths:
-        seeded = _seed(path) if reuse else 0
+        seeded = _seed(path, model.committed) if reuse else 0
         plans[path] = plan(path)
         if seeded:
             clock.say(f"{path.parent.name}: {seeded} points from the committed results (the same code computed them)")
@@ -958,7 +1266,10 @@ def run_sweeps(
                 f"{path.parent.name}: {len(pl['stale'])} point files of other code or values are not used (stale)"
             )
         t0 = clock.time()
-        run_sweep(path, out=path.parent, workers=workers, serial=serial, progress=todo > 0, keep_runs=keep_runs)
+        keep = keep_runs or model.course
+        run_sweep(path, out=path.parent, workers=workers, serial=serial, progress=todo > 0, keep_runs=keep)
+        if model.course:
+            extract_course(path.parent)
         if pl["steps"]:
             clock.steps_run += pl["steps"]
             clock.busy += clock.time() - t0
@@ -983,19 +1294,21 @@ def stale_sweeps(out: Path) -> dict[str, tuple[int, int]]:
     return found
 
 
-def warn_stale(out: Path, stream=None) -> int:
+def warn_stale(out: Path, stream=None, model: StudyModel = PAPER) -> int:
     """Say which sweeps' results under ``out`` were computed by other code; returns their number."""
     stream = stream or sys.stderr
     stale = stale_sweeps(out)
-    scen = [f for f in FLOWS if (out / "scenarios" / f / "summary.json").is_file() and not _scenario_current(out, f)]
+    flows = FLOWS if model.run_scenarios else ()
+    scen = [f for f in flows if (out / "scenarios" / f / "summary.json").is_file() and not _scenario_current(out, f)]
     if stale or scen:
         n = sum(a for a, _ in stale.values())
         print(
             f"study: warning: {out} holds results of other code than this checkout's (stale): {n} points of "
             f"{len(stale)} sweeps" + (f" and the {', '.join(scen)} scenario runs" if scen else "") + "; the tables "
             "below are theirs. Rerun the study to update them (python -m cosim.study"
-            + (" --update-committed" if out.resolve() == COMMITTED.resolve() else f" --out {out}")
-            + ", about 30 min of CPU)",
+            + ("" if model is PAPER else f" --model {model.name}")
+            + (" --update-committed" if out.resolve() == model.committed.resolve() else f" --out {out}")
+            + (", about 30 min of CPU)" if model is PAPER else ")"),
             file=stream,
         )
     return len(stale) + len(scen)
@@ -1096,8 +1409,16 @@ def _scenario_current(out: Path, flow: str) -> bool:
     return (folder / "summary.json").is_file() and key == _scenario_code(flow)["key"]
 
 
-def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = False, reuse: bool = True) -> dict:
-    """Run the whole study into ``out`` (resuming what is there), analyse it and write the tables and figures.
+def run_all(
+    out: Path,
+    reduced: bool = False,
+    workers: int = 2,
+    serial: bool = False,
+    reuse: bool = True,
+    model: StudyModel = PAPER,
+) -> dict:
+    """Run the whole study of ``model`` into ``out`` (resuming what is there), analyse it and write the tables and
+    figures.
 
     With ``reuse``, a point that the committed results hold for this code (the same id) is copied from there
     instead of being run.
@@ -1105,52 +1426,72 @@ def run_all(out: Path, reduced: bool = False, workers: int = 2, serial: bool = F
     Raises
     ------
     ValueError
-        ``out`` holds a run of the other kind (reduced or full): the two never share a folder.
+        ``out`` holds a run of the other kind (reduced or full) or of another model: they never share a folder.
     """
-    out.mkdir(parents=True, exist_ok=True)
-    info = out / RUN_INFO
-    if info.is_file():
-        earlier = read_json(info, "study record").get("reduced")
-        if earlier != reduced:
-            kind = {True: "a reduced", False: "a full"}
-            raise ValueError(
-                f"{out} holds {kind[earlier]} run of the study; give {kind[reduced][2:]} run another --out"
-            )
-    else:
-        info.write_text(json.dumps({"reduced": reduced}) + "\n")
+    _claim_folder(out, reduced, model)
     clock = StudyClock(1 if serial else workers)
-    paths = [prepare(n, read_json(SWEEPS_DIR / f"{n}.json", "sweep file"), SWEEPS_DIR, out, reduced) for n in STAGE1]
-    first = [p for p in paths if p.parent.name in TUNING + ("study_street",)]
+    sweeps_dir = model.sweeps_dir
+    paths = [
+        prepare(n, read_json(sweeps_dir / f"{n}.json", "sweep file"), sweeps_dir, out, reduced) for n in model.stage1
+    ]
+    first = [p for p in paths if p.parent.name in model.tuning + (model.street,)]
     clock.say("stage 1 of 3: the tuning grids and the street's positions and phases")
-    run_sweeps(first, workers, serial, clock=clock, reuse=reuse)
-    specs = stage2_sweeps(out, reduced)
+    run_sweeps(first, workers, serial, clock=clock, reuse=reuse, model=model)
+    specs = stage2_sweeps(out, reduced, model)
     second = []
     for name, spec in specs.items():
         if name.startswith("convergence"):
             (out / name).mkdir(parents=True, exist_ok=True)
-            _half_step_scenarios(out / name)
+            _half_step_scenarios(out / name, model)
             src = out / name
         else:
             src = REPO
         second.append(prepare(name, spec, src, out, reduced=False))
     clock.say("stage 2 of 3: the best-tuned controllers at the other street points and the half-step checks")
-    run_sweeps(
-        [p for p in second if not p.parent.name.startswith("convergence")], workers, serial, clock=clock, reuse=reuse
-    )
+    others = [p for p in second if not p.parent.name.startswith("convergence")]
+    run_sweeps(others, workers, serial, clock=clock, reuse=reuse, model=model)
     halves = [p for p in second if p.parent.name.startswith("convergence")]
-    run_sweeps(halves, workers, serial, keep_runs=True, clock=clock, reuse=reuse)
-    extract_runs(out)
-    if reuse:
-        _seed_stiffness(out, halves)
-    clock.say("stage 3 of 3: the parameter studies (Figs. 16-18) and the two shipped scenarios")
-    run_sweeps([p for p in paths if p not in first], workers, serial, clock=clock, reuse=reuse)
-    run_scenarios(out, reduced)
+    run_sweeps(halves, workers, serial, keep_runs=not model.course, clock=clock, reuse=reuse, model=model)
+    if not model.course:  # the reactive runs' mean stiffness is among their course measures
+        extract_runs(out)
+        if reuse:
+            _seed_stiffness(out, halves)
+    clock.say(
+        "stage 3 of 3: the parameter studies (Figs. 16-18)"
+        + (" and the two shipped scenarios" if model.run_scenarios else "")
+    )
+    run_sweeps([p for p in paths if p not in first], workers, serial, clock=clock, reuse=reuse, model=model)
+    if model.run_scenarios:
+        run_scenarios(out, reduced)
     clock.say(f"ran in {_minutes(clock.time() - clock.t0)}")
-    return write_outputs(out)
+    return write_outputs(out, model)
 
 
-def write_outputs(out: Path) -> dict:
-    tables = analyse(out)
+def _claim_folder(out: Path, reduced: bool, model: StudyModel) -> None:
+    """Create ``out`` and record in it the kind of run (and, for a model other than the paper's, the model);
+    refuse a folder that holds another kind or model."""
+    out.mkdir(parents=True, exist_ok=True)
+    info = out / RUN_INFO
+    record = {"reduced": reduced} | ({} if model is PAPER else {"model": model.name})
+    if info.is_file():
+        earlier = read_json(info, "study record")
+        if earlier.get("reduced") != reduced:
+            kind = {True: "a reduced", False: "a full"}
+            raise ValueError(
+                f"{out} holds {kind[earlier.get('reduced')]} run of the study; "
+                f"give {kind[reduced][2:]} run another --out"
+            )
+        if earlier.get("model", PAPER.name) != model.name:
+            raise ValueError(
+                f"{out} holds a run of the {earlier.get('model', PAPER.name)} model's study; "
+                "give this one another --out"
+            )
+    else:
+        info.write_text(json.dumps(record) + "\n")
+
+
+def write_outputs(out: Path, model: StudyModel = PAPER) -> dict:
+    tables = analyse(out, model)
     (out / "tables.json").write_text(json.dumps(_clean(tables), indent=1, allow_nan=False) + "\n")
     (out / "tables.md").write_text(render_markdown(tables))
     from .study_plots import plot_all
@@ -1524,7 +1865,14 @@ def _blocks(markdown: str) -> dict[str, list[str]]:
 @command
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status (0 done, 2 bad input, 130 interrupted, 143 terminated)."""
-    ap = Parser(prog="python -m cosim.study", description=STUDY_HELP)
+    ap = Parser(prog="python -m cosim.study", description=STUDY_HELP + " --model reactive: " + REACTIVE.help)
+    ap.add_argument(
+        "--model",
+        choices=sorted(MODELS),
+        default=PAPER.name,
+        help="whose study: the paper's model (default, results/study) or the reactive, free-swimming fish "
+        "(results/study_reactive, sweeps/reactive)",
+    )
     ap.add_argument(
         "--out",
         type=Path,
@@ -1553,41 +1901,44 @@ def main(argv: list[str] | None = None) -> int:
         help="also replace the marked tables of this markdown file (docs/results.md) by the generated ones",
     )
     a = ap.parse_args(argv)
+    model = MODELS[a.model]
     if a.workers < 1:
         print(f"error: --workers: expected a whole number >= 1, got {a.workers}", file=sys.stderr)
         return 2
     if a.update_committed and (a.out is not None or a.reduced):
         print(
-            "error: --update-committed writes the full study into results/study: no --out, no --reduced",
+            f"error: --update-committed writes the full study into {_shown(model.committed)}: no --out, no --reduced",
             file=sys.stderr,
         )
         return 2
     if a.update_committed:
-        a.out = COMMITTED
-        print(f"study: --update-committed: writing into {COMMITTED} (committed files are overwritten)", file=sys.stderr)
+        a.out = model.committed
+        print(f"study: --update-committed: writing into {a.out} (committed files are overwritten)", file=sys.stderr)
     elif a.out is None:
-        a.out = COMMITTED if a.analyse else DEFAULT_OUT[a.reduced]
+        a.out = model.committed if a.analyse else model.default_out[a.reduced]
     with stop_on_signals(hang_up=False, watchdog=False):
         try:
             if a.analyse:
                 if not a.out.is_dir():
                     print(f"error: --out {a.out}: no such folder (run without --analyse first)", file=sys.stderr)
                     return 2
-                warn_stale(a.out)
-                if a.out.resolve() == COMMITTED.resolve() and not a.update_committed:
+                warn_stale(a.out, model=model)
+                if a.out.resolve() == model.committed.resolve() and not a.update_committed:
                     print(
                         "error: --analyse of the committed results rewrites them: add --update-committed",
                         file=sys.stderr,
                     )
                     return 2
-                write_outputs(a.out)
+                write_outputs(a.out, model)
             else:
                 try:
-                    run_all(a.out, reduced=a.reduced, workers=a.workers, serial=a.serial, reuse=not a.no_reuse)
+                    run_all(
+                        a.out, reduced=a.reduced, workers=a.workers, serial=a.serial, reuse=not a.no_reuse, model=model
+                    )
                 except ValueError as exc:
                     print(f"error: --out: {exc}", file=sys.stderr)
                     return 2
-                warn_stale(a.out)
+                warn_stale(a.out, model=model)
         except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM (cosim.cli.stop_on_signals)
             what = "terminated" if isinstance(exc, Terminated) else "interrupted"
             print(f"study: {what}; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
