@@ -1493,7 +1493,12 @@ def _claim_folder(out: Path, reduced: bool, model: StudyModel) -> None:
 def write_outputs(out: Path, model: StudyModel = PAPER) -> dict:
     tables = analyse(out, model)
     (out / "tables.json").write_text(json.dumps(_clean(tables), indent=1, allow_nan=False) + "\n")
-    (out / "tables.md").write_text(render_markdown(tables))
+    markdown = render_markdown(tables)
+    if model.course:  # the free head's own tables: joint modes, course, the grid by torque scale
+        from .study_reactive import render_markdown as reactive_markdown
+
+        markdown += "\n" + reactive_markdown(tables)
+    (out / "tables.md").write_text(markdown)
     from .study_plots import plot_all
 
     plot_all(tables, out)

@@ -164,3 +164,86 @@ def joint_modes_table(tables: dict[str, Any]) -> list[dict[str, Any]]:
                     }
                 )
     return rows
+
+
+def render_markdown(tables: dict[str, Any]) -> str:
+    """The reactive study's own tables, each under a ``<!-- table: NAME -->`` marker (the shared ones come from
+    :func:`cosim.study.render_markdown`): the joint modes beside the tail beat, the course of each compared run,
+    and the tuning grid by torque scale."""
+    from .study import fmt
+
+    lines: list[str] = []
+
+    def table(name: str, head: list[str], rows: list[list[str]]) -> None:
+        lines.extend([f"<!-- table: {name} -->", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)])
+        lines.extend("| " + " | ".join(r) + " |" for r in rows)
+        lines.append("")
+
+    rows = [
+        [
+            f"{m['kind']} {m['case']}",
+            m["variant"],
+            fmt(m["gains"]["M_max1"] / 200.0, "{:g}"),
+            fmt(m["mean_k1"], "{:.1f}"),
+            fmt(m["mean_k2"], "{:.1f}"),
+            " / ".join(f"{f:.2f}" for f in m["modes"]),
+            fmt(m["beat_frequency"], "{:.3f}"),
+            fmt(m["lower_mode_over_beat"], "{:.2f}"),
+        ]
+        for m in tables.get("joint_modes") or []
+    ]
+    head = ["case", "", "torque scale s", "mean k1 [N.m/rad]", "mean k2 [N.m/rad]", "joint modes [Hz]"]
+    table("joint modes", head + ["tail beat [Hz]", "lower mode / beat"], rows)
+    rows = []
+    for kind in ("shipped", "tuned"):
+        for case, cell in tables[kind].items():
+            for variant in ("PM", "VMM"):
+                r = cell.get(variant)
+                if r:
+                    rows.append(_course_row(f"{kind} {case}", variant, r))
+    head = ["case", "", "speed along the chord [m/s]", "speed along +x [m/s]", "direction [deg]"]
+    table("course", head + ["heading drift [deg]", "speed held", "course held"], rows)
+    table("tuning grid", *_grid_rows(tables.get("tuning_grid") or []))
+    return "\n".join(lines)
+
+
+def _course_row(case: str, variant: str, r: dict[str, Any]) -> list[str]:
+    from .study import fmt
+
+    return [
+        case,
+        variant,
+        fmt(r.get("mean_speed"), "{:.4f}"),
+        fmt(r.get("mean_speed_x"), "{:.4f}"),
+        fmt(r.get("direction_deg"), "{:+.2f}"),
+        fmt(r.get("heading_drift_deg"), "{:+.2f}"),
+        fmt(r.get("speed_held"), ""),
+        fmt(r.get("course_held"), ""),
+    ]
+
+
+def _grid_rows(grid: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """The tuning grid at the street's shipped phase and in still water: P+* per run, * where it does not count."""
+    from .study import fmt
+
+    head = ["flow, v* [m/s]", "", "gains", "torque scale s", "P+* [W]", "eta+ [%]", "direction [deg]"]
+    head += ["heading drift [deg]", "counts"]
+    rows = []
+    for g in sorted(grid, key=lambda g: (g["flow"], g["v_star"], g["variant"], -g["gains"]["M_max1"])):
+        if g.get("x_vortex") not in (None, 0.0):
+            continue
+        gains = g["gains"]
+        rows.append(
+            [
+                f"{g['flow']} {g['v_star']:g}",
+                g["variant"],
+                f"K2 {gains['K2']:g}" if g["variant"] == "PM" else f"H1 {gains['H1']:g}, H2 {gains['H2']:g}",
+                fmt(gains["M_max1"] / 200.0, "{:g}"),
+                fmt(g["P_plus_star"], "{:.2f}"),
+                fmt(100 * g["efficiency_positive"], "{:.3f}"),
+                fmt(g.get("direction_deg"), "{:+.1f}"),
+                fmt(g.get("heading_drift_deg"), "{:+.1f}"),
+                fmt(g["held"], ""),
+            ]
+        )
+    return head, rows
