@@ -714,8 +714,8 @@ def analyse(out: Path, model: StudyModel = PAPER) -> dict:
     # half-step rerun (selection and evaluation on different runs)
     evaluation = tuned_steady if model.stiff_scenario is not None else halves
     ev_street = [r for name in ("street_tuned_pm", "street_tuned_vmm") for r in sweeps.get(name, []) if _ok(r)]
-    if model.select_on_phase_mean:  # the shipped position's phases are the grid's own runs
-        ev_street += [r for r in grids if r["flow"] == "karman"]
+    if model.select_on_phase_mean:  # the shipped position's phases are the grid's own runs (at the scenario's)
+        ev_street += [{"flowfield.y_centre": SHIPPED_Y} | r for r in grids if r["flow"] == "karman"]
     tables["tuned"] = _tuned_cells(grids, evaluation, ev_street, steady_threshold_rel, model)
     tuning_rows = [
         r for name, rows in sweeps.items() if name in model.stage1 and name != model.street for r in rows if _ok(r)

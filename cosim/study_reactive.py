@@ -204,6 +204,16 @@ def render_markdown(tables: dict[str, Any]) -> str:
     head = ["case", "", "speed along the chord [m/s]", "speed along +x [m/s]", "direction [deg]"]
     table("course", head + ["heading drift [deg]", "speed held", "course held"], rows)
     table("tuning grid", *_grid_rows(tables.get("tuning_grid") or []))
+    keys = ("wake_loss", "head_lateral_loss", "head_drag_loss", "body_plate_loss", "tail_plate_loss")
+    keys += ("water_kinetic_energy_change", "flow_work", "residual")
+    rows = [
+        [f"{b['kind']} {b['case']}", b["variant"], fmt(b["gains"].get("M_max1", 200.0) / 200.0, "{:g}")]
+        + [fmt(100 * b[k] if isinstance(b.get(k), float) else None, "{:.2f}") for k in keys]
+        for b in tables.get("budget") or []
+    ]
+    head = ["case", "", "torque scale s", "wake [%]", "head lateral drag [%]", "head axial drag [%]"]
+    head += ["body plate [%]", "tail plate [%]", "water kinetic energy change [%]", "flow work [%]", "residual [%]"]
+    table("budget with the wake", head, rows)
     return "\n".join(lines)
 
 
