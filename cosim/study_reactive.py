@@ -214,7 +214,31 @@ def render_markdown(tables: dict[str, Any]) -> str:
     head = ["case", "", "torque scale s", "wake [%]", "head lateral drag [%]", "head axial drag [%]"]
     head += ["body plate [%]", "tail plate [%]", "water kinetic energy change [%]", "flow work [%]", "residual [%]"]
     table("budget with the wake", head, rows)
+    rows = [
+        [
+            c["variant"],
+            f"{c['flow']} {c['v_star']:g}",
+            fmt(c["gains"].get("M_max1", 200.0) / 200.0, "{:g}"),
+            f"{1e3 * c['step']:g} / {1e3 * c['half_step']:g}" if c.get("step") and c.get("half_step") else "-",
+        ]
+        + [fmt(100 * c["change"][k] if k in c["change"] else None, "{:+.2f}") for k in VERDICT_NUMBERS]
+        + [fmt(100 * verdict_change(c) if verdict_change(c) is not None else None, "{:.2f}")]
+        for c in tables.get("convergence") or []
+    ]
+    head = ["", "flow, v* [m/s]", "torque scale s", "step / half [ms]", "speed along the chord [%]", "P+* [%]"]
+    table("convergence of the verdict's numbers", head + ["eta+ [%]", "largest [%]"], rows)
     return "\n".join(lines)
+
+
+#: The numbers the verdict rests on (the rule's criteria): the held speed, P+* and eta+.
+VERDICT_NUMBERS = ("mean_speed", "P_plus_star", "efficiency_positive")
+
+
+def verdict_change(conv: dict[str, Any]) -> float | None:
+    """The largest relative change, at half the step, of the numbers the verdict rests on (one entry of
+    ``tables["convergence"]``); None if none was measured."""
+    changes = [abs(conv["change"][k]) for k in VERDICT_NUMBERS if k in conv["change"]]
+    return max(changes) if changes else None
 
 
 def _course_row(case: str, variant: str, r: dict[str, Any]) -> list[str]:

@@ -183,3 +183,27 @@ def test_reduced_reactive_run_reproduces_the_committed_points(tmp_path):
             assert new_course[row["point"]] == old_course[old[key]["point"]], (name, key)
             compared += 1
     assert compared >= 10
+
+
+@pytest.mark.skipif(not (RESULTS / "tables.json").is_file(), reason="the reactive study is not committed")
+def test_every_compared_reactive_run_is_rerun_at_half_its_step():
+    """Each run the reactive verdict compares (shipped and tuned, still water and the street's shipped point) has
+    its rerun at half the step; docs/results_reactive.md gives the changes (the rule's bar is 1 %)."""
+    tables = study.analyse(RESULTS, study.REACTIVE)
+    checked = {
+        (c["variant"], c["flow"], c["v_star"], json.dumps(c["gains"], sort_keys=True)): c for c in tables["convergence"]
+    }
+    n = 0
+    for kind in ("shipped", "tuned"):
+        for key, cell in tables[kind].items():
+            flow, v = key.split()
+            for variant in ("PM", "VMM"):
+                run = cell.get(variant)
+                if not run:
+                    continue
+                c = checked.get((variant, flow, float(v), json.dumps(run["gains"], sort_keys=True)))
+                assert c is not None, f"{kind} {key} {variant}: no half-step rerun"
+                assert math.isclose(c["half_step"], c["step"] / 2), (kind, key, variant)
+                assert study_reactive.verdict_change(c) is not None
+                n += 1
+    assert n >= 8
