@@ -813,6 +813,8 @@ def _tuned_cells(
             if flow == "steady":  # chosen on the grid, compared on the evaluation runs
                 pm, vmm = _rerun(evaluation, pm, model), _rerun(evaluation, vmm, model)
             cell: dict[str, Any] = {"PM": _pick(pm, model), "VMM": _pick(vmm, model)}
+            if model.course:  # the controllers none of whose grid runs counts (speed and course held)
+                cell["none_counts"] = [name for name, r in (("PM", pm), ("VMM", vmm)) if r is None]
             if pm and vmm:
                 if flow == "steady":
                     cell["judge"] = _judge_steady(pm, vmm, steady_threshold_rel)
