@@ -231,9 +231,9 @@ REACTIVE_SWEEPS = SWEEPS_DIR / "reactive"
 REACTIVE = StudyModel(
     name="reactive",
     help=(
-        "The VMM-vs-PM study on the reactive, free-swimming fish (docs/results_reactive_rule.md): 396 sweep points "
-        "on the reactive plant with the head free, about 50 minutes of CPU on two workers (--reduced: a few "
-        "points). Finished points are not run again."
+        "The VMM-vs-PM study on the reactive, free-swimming fish (docs/results_reactive_rule.md): 276 sweep points "
+        "(332 runs) on the reactive plant with the head free, about 45 minutes of CPU on two workers (--reduced: a "
+        "few points). Finished points are not run again."
     ),
     sweeps_dir=REACTIVE_SWEEPS,
     committed=REPO / "results" / "study_reactive",
