@@ -23,11 +23,6 @@ HOT_PATHS = {
     "fmus/plant/reactive.py::make_stepper",
     "fmus/plant/reactive.py::make_stepper.advance",
 }
-#: Temporary: functions being shortened on other branches at the time of writing (cosim/study.py's report and
-#: analysis, the reactive plant's right-hand sides). Empty it once those are merged.
-BEING_SHORTENED_ELSEWHERE = {
-    "cosim/studies/study.py::analyse",
-}
 
 
 def code_lines(lines: list[str], node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
@@ -80,12 +75,12 @@ def test_the_count_leaves_out_docstrings_blank_lines_and_comments():
 
 def test_no_function_is_over_80_lines():
     lengths = _all_lengths()
-    allowed = HOT_PATHS | BEING_SHORTENED_ELSEWHERE
+    allowed = HOT_PATHS
     long = {name: n for name, n in lengths.items() if n > MAX_LINES and name not in allowed}
     assert not long, f"over {MAX_LINES} lines of code: " + ", ".join(f"{k} ({v})" for k, v in sorted(long.items()))
 
 
-@pytest.mark.parametrize("name", sorted(HOT_PATHS | BEING_SHORTENED_ELSEWHERE))
+@pytest.mark.parametrize("name", sorted(HOT_PATHS))
 def test_every_allowed_function_exists_and_is_long(name):
     """An entry of the allow-lists that is gone or short again is taken out, so the lists stay what they say."""
     lengths = _all_lengths()
