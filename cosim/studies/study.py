@@ -746,6 +746,7 @@ def analyse(out: Path, model: StudyModel = PAPER) -> dict:
         tables["joint_modes"] = joint_modes_table(tables)
     else:
         tables["mean_stiffness"] = _read_json(out / "mean_stiffness.json")
+    tables["energy_residual"] = energy_residuals(sweeps)
     return tables
 
 
