@@ -260,7 +260,11 @@ def _check_tally(c: Claim, tables: dict) -> str | None:
 
 
 #: Conditions a ``count`` claim may name.
-CONDITIONS: dict[str, Callable[[float], bool]] = {"positive": lambda y: y > 0, "negative": lambda y: y < 0}
+CONDITIONS: dict[str, Callable[[float], bool]] = {
+    "positive": lambda y: y > 0,
+    "negative": lambda y: y < 0,
+    "1 or more": lambda y: y >= 1.0,  # e.g. a half-step change in per cent at or above the rule's 1 % bar
+}
 
 CHECKS: dict[str, Callable[[Claim, dict], str | None]] = {
     "quote": _check_quote,

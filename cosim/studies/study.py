@@ -1514,7 +1514,11 @@ def _claim_folder(out: Path, reduced: bool, model: StudyModel) -> None:
 def write_outputs(out: Path, model: StudyModel = PAPER) -> dict:
     tables = analyse(out, model)
     (out / "tables.json").write_text(json.dumps(_clean(tables), indent=1, allow_nan=False) + "\n")
-    markdown = render_markdown(tables, other_models() if not model.course else None)
+    markdown = (
+        render_markdown(tables, other_models(), texts=True)
+        if not model.course
+        else render_markdown(tables, texts=False)
+    )
     if model.course:  # the free head's own tables: joint modes, course, the grid by torque scale
         from .study_reactive import render_markdown as reactive_markdown
 
@@ -1858,10 +1862,12 @@ TABLE_MAKERS = (
 )
 
 
-def render_markdown(tables: dict, others: dict[str, dict] | None = None) -> str:
+def render_markdown(tables: dict, others: dict[str, dict] | None = None, texts: bool = True) -> str:
     """The tables docs/results.md quotes, each under a ``<!-- table: NAME -->`` marker, and its sentences about
     the data, each block under a ``<!-- text: NAME -->`` marker (:mod:`cosim.studies.study_prose`). ``others``: the
-    tables of further models by name (e.g. the reactive plant's), for the side-by-side table and verdicts."""
+    tables of further models by name (e.g. the reactive plant's), for the side-by-side table and verdicts.
+    ``texts`` False: the tables alone (another model's own tables; its sentences are written from the paper
+    model's run, which reads every model's committed tables)."""
     from .study_prose import prose
 
     tables = _clean(tables)  # the places of the claims are those of tables.json (string keys)
@@ -1869,7 +1875,7 @@ def render_markdown(tables: dict, others: dict[str, dict] | None = None) -> str:
     for make in TABLE_MAKERS:
         for name, head, rows in make(tables):
             lines += _markdown_table(name, head, rows)
-    for name, phrase in prose(tables, others or {}).items():
+    for name, phrase in (prose(tables, others or {}) if texts else {}).items():
         lines += [f"<!-- text: {name} -->", "", _wrap(phrase.text), "", TEXT_END, ""]
     return "\n".join(lines)
 

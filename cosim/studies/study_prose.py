@@ -81,18 +81,19 @@ AGREE_FACTOR = 1.5
 #: A curve whose values span at most this many efficiency points is called flat, not given a trend.
 FLAT_POINTS = 0.02
 #: The verdicts of the rule, in the order the text counts them.
-VERDICTS = ("VMM better", "PM better", "no difference", "speed not held")
+VERDICTS = ("VMM better", "PM better", "no difference", "speed not held", "course not held")
 FLOW_NAMES = {"steady": "still water", "karman": "the street"}
 KIND_NAMES = {"shipped": "Table 2's gains", "tuned": "each tuned over its own gains"}
 
 #: The report's text around the numbers (``str.format`` templates; the fields are generated phrases).
 TEXT = {
     "headline": "**In {model}, VMM is better by the rule in {vmm} of {n} comparisons, PM in {pm}** ({same} no "
-    "difference, {held} with the speed not held). The threshold of (a) is the half-step change of P+\\* in still "
-    "water ({rel} % of P+\\*, the largest over the key still-water runs) and the larger phase spread in the street.",
+    "difference, {held} with the speed not held{course}). The threshold of (a) is the half-step change of P+\\* in "
+    "still water ({rel} % of P+\\*, the largest over the key still-water runs) and the larger phase spread in the "
+    "street.",
     "comparison": "- {what}, {flow} at {v} m/s: P+\\* {pm} W (PM) against {vmm} W (VMM), VMM needs {d} W {less}, "
     "{above} the threshold of (a) ({thr} W), so (a) {a} for VMM and {a_pm} for PM; η+ {eta_vmm} % against "
-    "{eta_pm} % (VMM {deta} points), so (b) {b} for both.{near} The speed is {held} (speed error PM {err_pm} %, "
+    "{eta_pm} % (VMM {deta} points), so (b) {b}.{near} The speed is {held} (speed error PM {err_pm} %, "
     "VMM {err_vmm} %): {verdict}.",
     "near": " Within 1 cm of the shipped position: {cells}, so (c) {c}.",
     "near_cell": "at {y} m PM - VMM {d} W, {above} the spread {s} W",
@@ -115,10 +116,16 @@ TEXT = {
     "overshoot at large K2 is not seen.",
     "convergence": "Every number changes by less than 1 % at half the step: at most {largest} %, {eff} % for the "
     "efficiencies, {power} % for P+ and {speed} % for the mean speed.",
+    "not converged": "Not every number meets the 1 % bar: at half the step {over} of {n} numbers of the key runs "
+    "change by 1 % or more, at most {largest} %, {eff} % for the efficiencies, {power} % for P+ and {speed} % for "
+    "the mean speed (the convergence table names the runs).",
     "budget": "The power budget says it: nearly all the joint work is dissipated by the normal drag of the tail "
     "plate (Table 1's A2 = {A2} m², Table 2's C2 = {C2}, swept sideways at up to 1 rad of tail angle; {tail} % "
     "in the table), {body} % by the body plate, and {head} % by the head's drag, the only part that buys forward "
     "speed.",
+    "wake budget": "Over the compared runs the net joint work goes to the wake ({wake_loss} %), the tail plate's "
+    "drag ({tail_plate_loss} %), the body plate's ({body_plate_loss} %), the head's drag along its axis "
+    "({head_drag_loss} %) and across it ({head_lateral_loss} %): the budget table gives each run.",
     "tuned step": "The verdict does not move: at 2.5 ms the tuned pair in still water differs by at most {rel} % of "
     "P+\\* ({deta} efficiency points), and the still-water threshold of (a), the largest half-step change of P+\\* "
     "over the key runs, is {thr} %.",
@@ -142,7 +149,7 @@ TEXT = {
     "property": "Nowhere does VMM gain 0.5 efficiency points at equal mean stiffness: {most} points at most over "
     "the flows and set speeds, {steady} in still water.",
     "verdict per model": "- {model}: VMM better in {vmm}, PM better in {pm}, no difference in {same}, speed not "
-    "held in {held} of {n} comparisons.",
+    "held in {held}, course not held in {course} of {n} comparisons.",
 }
 
 
@@ -160,18 +167,21 @@ def _verdict_counts(models: dict, m: str) -> dict[str, Phrase]:
     refs = tuple((m, k, key, "judge", "verdict") for k, key in _judged(models, m))
     return {
         "n": str(len(refs)),
-        **{w: C.tally(models, refs, v) for w, v in zip(("vmm", "pm", "same", "held"), VERDICTS, strict=True)},
+        **{w: C.tally(models, refs, v) for w, v in zip(("vmm", "pm", "same", "held", "course"), VERDICTS, strict=True)},
     }
 
 
 def headline(models: dict, m: str = "paper") -> Phrase:
     """The verdict's first sentence for one model."""
+    counts = _verdict_counts(models, m)
+    course = counts.pop("course")  # named only where a comparison can fail on it (the free head)
+    counts["course"] = Phrase(f", {course.text} with the course not held" if course.text != "0" else "", course.claims)
     return sentences(
         fill(
             TEXT["headline"],
             model=MODELS[m][0],
             rel=number(models, (m, "steady_threshold_rel"), "{:.2f}", 100),
-            **_verdict_counts(models, m),
+            **counts,
         )
     )
 
@@ -203,10 +213,11 @@ def comparison(models: dict, m: str, kind: str, key: str) -> Phrase:
     cell, j = (m, kind, key), (m, kind, key, "judge")
     flow, v = key.split()
     d = models[m][kind][key]["judge"]["dP_plus_star"]
-    if flow == "karman":  # the phase mean at the shipped position
+    if flow == "karman":  # every number the phase mean at the shipped position, as the judge's difference is
         at = cell + ("street",) + (("-0.15",) if kind == "tuned" else ())
         err_pm, err_vmm, scale = at + ("PM", "speed_error"), at + ("VMM", "speed_error"), 100
     else:
+        at = cell
         err_pm, err_vmm, scale = cell + ("PM", "speed_error_pct"), cell + ("VMM", "speed_error_pct"), 1
     return sentences(
         fill(
@@ -214,15 +225,15 @@ def comparison(models: dict, m: str, kind: str, key: str) -> Phrase:
             what=KIND_NAMES[kind].capitalize(),
             flow=FLOW_NAMES[flow],
             v=v,
-            pm=number(models, cell + ("PM", "P_plus_star"), "{:.2f}"),
-            vmm=number(models, cell + ("VMM", "P_plus_star"), "{:.2f}"),
+            pm=number(models, at + ("PM", "P_plus_star"), "{:.2f}"),
+            vmm=number(models, at + ("VMM", "P_plus_star"), "{:.2f}"),
             d=number(models, j + ("dP_plus_star",), "{:.2f}", -1 if d < 0 else 1),
             less=C.sign_word(models, j + ("dP_plus_star",), ("more", "as much", "less")),
             above=C.compare(models, j + ("dP_plus_star",), j + ("threshold",), ("within", "above")),
             thr=number(models, j + ("threshold",), "{:.2f}"),
             a=C.flag(models, j + ("a",), ("fails", "holds")),
-            eta_vmm=number(models, cell + ("VMM", "efficiency_positive"), "{:.3f}", 100),
-            eta_pm=number(models, cell + ("PM", "efficiency_positive"), "{:.3f}", 100),
+            eta_vmm=number(models, at + ("VMM", "efficiency_positive"), "{:.3f}", 100),
+            eta_pm=number(models, at + ("PM", "efficiency_positive"), "{:.3f}", 100),
             deta=number(models, j + ("d_efficiency_positive",), "{:+.3f}", 100),
             a_pm=C.flag(models, j + ("a_pm",), ("fails", "holds")),
             b=_both_fail(models, j),
@@ -238,7 +249,8 @@ def comparison(models: dict, m: str, kind: str, key: str) -> Phrase:
 def _both_fail(models: dict, j: tuple) -> Phrase:
     """Criterion (b) for both controllers: "fails" only if it fails for each."""
     b, b_pm = C.flag(models, j + ("b",), ("fails", "holds")), C.flag(models, j + ("b_pm",), ("fails", "holds"))
-    return Phrase("fails" if b.text == b_pm.text == "fails" else "holds for one", b.claims + b_pm.claims)
+    who = [w for w, f in (("VMM", b), ("PM", b_pm)) if f.text == "holds"]
+    return Phrase(f"holds for {' and '.join(who)}" if who else "fails for both", b.claims + b_pm.claims)
 
 
 def _verdict(models: dict, j: tuple) -> Phrase:
@@ -379,7 +391,11 @@ def convergence_text(models: dict, m: str = "paper") -> Phrase:
         "power": biggest(("P_plus",)),
         "speed": biggest(("mean_speed",)),
     }
-    return sentences(fill(TEXT["convergence"], **phrases))
+    every = tuple((m, "convergence", i, "change", k) for i, r in enumerate(rows) for k in r["change"])
+    over = C.count(models, C.Series("number", (), every, scale=100, absolute=True), "1 or more")
+    if over.text == "0":
+        return sentences(fill(TEXT["convergence"], **phrases))
+    return sentences(fill(TEXT["not converged"], over=over, n=str(len(every)), **phrases))
 
 
 def _plant_default(name: str) -> str:
@@ -406,6 +422,18 @@ def budget_text(models: dict, m: str = "paper") -> Phrase:
             head=share("head_drag_loss"),
         )
     )
+
+
+def wake_budget_text(models: dict, m: str = "reactive") -> Phrase:
+    """Where the joint work goes on a plant with a wake: the spans of every loss's share over the compared runs."""
+    rows = models[m]["budget"]
+
+    def share(key: str) -> Phrase:
+        s = C.Series("run", (), tuple((m, "budget", i, key) for i in range(len(rows))), scale=100)
+        return C.span(models, s, "{:.0f}")
+
+    keys = ("wake_loss", "tail_plate_loss", "body_plate_loss", "head_drag_loss", "head_lateral_loss")
+    return sentences(fill(TEXT["wake budget"], **{k: share(k) for k in keys}))
 
 
 def tuned_step_text(models: dict, m: str = "paper") -> Phrase:
@@ -582,6 +610,11 @@ BLOCKS = {
     "eq11": eq11_text,
     "tuned step": tuned_step_text,
     "energy residual": residual_text,
+    # docs/results_reactive.md: the same sentences from the reactive plant's tables
+    "reactive verdict": lambda models: verdict_text(models, "reactive"),
+    "reactive street": lambda models: street_text(models, "reactive"),
+    "reactive convergence": lambda models: convergence_text(models, "reactive"),
+    "reactive budget": wake_budget_text,
 }
 
 

@@ -13,7 +13,7 @@ import pytest
 from cosim.studies import claims, study, study_prose
 
 REPO = Path(__file__).resolve().parents[2]
-DOCS = [REPO / "docs" / "results.md", REPO / "docs" / "metrics.md"]
+DOCS = [REPO / "docs" / "results.md", REPO / "docs" / "metrics.md", REPO / "docs" / "results_reactive.md"]
 
 
 @pytest.fixture(scope="module")
