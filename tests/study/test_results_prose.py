@@ -35,7 +35,7 @@ def test_the_committed_page_is_regenerated_from_the_committed_tables(doc, models
     assert names, f"{doc.name}: no generated block"
     assert copy_.read_text(encoding="utf-8") == doc.read_text(encoding="utf-8"), (
         f"{doc.name} is not what the committed tables give: python -m cosim.study --analyse --update-committed "
-        "--write-doc docs/results.md --write-doc docs/metrics.md"
+        "--write-doc docs/results.md --write-doc docs/metrics.md --write-doc docs/results_reactive.md"
     )
 
 
