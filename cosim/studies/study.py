@@ -747,6 +747,9 @@ def analyse(out: Path, model: StudyModel = PAPER) -> dict:
     else:
         tables["mean_stiffness"] = _read_json(out / "mean_stiffness.json")
     tables["energy_residual"] = energy_residuals(sweeps)
+    ext = [r for name in EXTREMES for r in sweeps.get(name, []) if _ok(r)]
+    if ext:  # the parameter studies' extremes at half the step, apart from the verdict's own convergence
+        tables["convergence_extremes"] = _convergence(ext, stage1, model)
     return tables
 
 
@@ -1072,6 +1075,50 @@ def _convergence_spec(
         "events": [],
         "metrics": _metrics(model),
     }
+
+
+#: The sweeps of the parameter studies' extremes at half the step (stage 4), per variant.
+EXTREMES = ("extremes_half_pm", "extremes_half_vmm")
+
+
+def extremes_sweeps(out: Path, model: StudyModel = PAPER) -> dict[str, dict]:
+    """The parameter studies' extremes that the report's sentences describe, at half the communication step:
+    per curve (gain, flow, set speed, variant) the run of the largest eta+ where the speed is held, and the runs of
+    the largest and the smallest eta+ over every value (a collapse where a bracket clamps among them)."""
+    sweeps = load_all(out, model)
+    specs = {}
+    for variant, name in zip(("PM", "VMM"), EXTREMES, strict=True):
+        points: list[tuple] = []
+        for stem, _, _ in model.parameter_studies.values():
+            rows = [r for r in sweeps.get(stem, []) if _ok(r)]
+            for flow in FLOWS:
+                for v in SPEEDS:
+                    sel = _get(rows, variant=variant, flow=flow, v_star=v)
+                    held = [r for r in sel if r["held"]]
+                    picks = ([max(held, key=_eta)] if held else []) + (
+                        [max(sel, key=_eta), min(sel, key=_eta)] if sel else []
+                    )
+                    for r in picks:
+                        key = (flow, v, _gains(r, model.table2))
+                        if key not in [p[:3] for p in points]:
+                            points.append(key + (model.half_scenario(flow, False),))
+        if points:
+            group = {"scenario": [p[3] for p in points], "controller.v_ref": [p[1] for p in points]}
+            group.update({f"controller.{k}": [p[2][k] for p in points] for k in model.table2})
+            specs[name] = {
+                "description": f"{variant}'s extremes of the parameter studies (the peak where the speed is held, "
+                "the largest and the smallest eta+ of every curve) at half the communication step.",
+                "axes": {"zip": group},
+                "variants": [variant],
+                "time": {"stop": 20.0},
+                "events": [],
+                "metrics": _metrics(model),
+            }
+    return specs
+
+
+def _eta(r: dict) -> float:
+    return r["efficiency_positive"]
 
 
 def _base_step(path: Path) -> float:
@@ -1484,6 +1531,14 @@ def run_all(
     run_sweeps([p for p in paths if p not in first], workers, serial, clock=clock, reuse=reuse, model=model)
     if model.run_scenarios:
         run_scenarios(out, reduced)
+    if not reduced:
+        clock.say("and the parameter studies' extremes at half the step")
+        extremes = []
+        for name, spec in extremes_sweeps(out, model).items():
+            (out / name).mkdir(parents=True, exist_ok=True)
+            _half_step_scenarios(out / name, model)
+            extremes.append(prepare(name, spec, out / name, out, reduced=False))
+        run_sweeps(extremes, workers, serial, clock=clock, reuse=reuse, model=model)
     clock.say(f"ran in {_minutes(clock.time() - clock.t0)}")
     return write_outputs(out, model)
 
