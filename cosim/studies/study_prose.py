@@ -123,6 +123,10 @@ TEXT = {
     "plate (Table 1's A2 = {A2} m², Table 2's C2 = {C2}, swept sideways at up to 1 rad of tail angle; {tail} % "
     "in the table), {body} % by the body plate, and {head} % by the head's drag, the only part that buys forward "
     "speed.",
+    "extremes": "The parameter studies' extremes that the sentences above describe (per curve the peak where the "
+    "speed is held and the largest and the smallest η+ over every value: {n} runs) move at half the step by at "
+    "most {eta} % in η+, {power} % in P+\\* and {speed} % in the mean speed; {over} of their η+ and P+\\* change "
+    "by 1 % or more (tables.json, convergence_extremes).",
     "wake budget": "Over the compared runs the net joint work goes to the wake ({wake_loss} %), the tail plate's "
     "drag ({tail_plate_loss} %), the body plate's ({body_plate_loss} %), the head's drag along its axis "
     "({head_drag_loss} %) and across it ({head_lateral_loss} %): the budget table gives each run.",
@@ -398,6 +402,31 @@ def convergence_text(models: dict, m: str = "paper") -> Phrase:
     return sentences(fill(TEXT["not converged"], over=over, n=str(len(every)), **phrases))
 
 
+def extremes_text(models: dict, m: str = "paper") -> Phrase:
+    """The parameter studies' extremes at half the step: how much their eta+ and P+* move, and how many by 1 % or
+    more."""
+    rows = models[m]["convergence_extremes"]
+
+    def refs(keys: tuple[str, ...]) -> tuple:
+        return tuple(
+            (m, "convergence_extremes", i, "change", k) for i, r in enumerate(rows) for k in keys if k in r["change"]
+        )
+
+    def series(keys: tuple[str, ...]) -> C.Series:
+        return C.Series("run", (), refs(keys), scale=100, absolute=True)
+
+    return sentences(
+        fill(
+            TEXT["extremes"],
+            n=str(len(rows)),
+            eta=C.extreme(models, series(("efficiency_positive",)), "max", "{:.2f}"),
+            power=C.extreme(models, series(("P_plus_star",)), "max", "{:.2f}"),
+            speed=C.extreme(models, series(("mean_speed",)), "max", "{:.2f}"),
+            over=C.count(models, series(("efficiency_positive", "P_plus_star")), "1 or more"),
+        )
+    )
+
+
 def _plant_default(name: str) -> str:
     from fmus.plant.model import FishPlantParameters
 
@@ -610,7 +639,9 @@ BLOCKS = {
     "eq11": eq11_text,
     "tuned step": tuned_step_text,
     "energy residual": residual_text,
+    "extremes": extremes_text,
     # docs/results_reactive.md: the same sentences from the reactive plant's tables
+    "reactive extremes": lambda models: extremes_text(models, "reactive"),
     "reactive verdict": lambda models: verdict_text(models, "reactive"),
     "reactive street": lambda models: street_text(models, "reactive"),
     "reactive convergence": lambda models: convergence_text(models, "reactive"),
