@@ -15,7 +15,7 @@ from dataclasses import fields
 
 from . import claims as C
 from .claims import Phrase, fill, number, sentences
-from .study import NEAR_Y, PARAMETER_STUDIES, REPO, SPEEDS
+from .study import NEAR_Y, PARAMETER_STUDIES, REACTIVE, REPO, SPEEDS
 
 #: The models whose tables the report compares, by key: (name in the text, committed tables).
 MODELS = {
@@ -125,8 +125,10 @@ TEXT = {
     "speed.",
     "extremes": "The parameter studies' extremes that the sentences above describe (per curve the peak where the "
     "speed is held and the largest and the smallest η+ over every value: {n} runs) move at half the step by at "
-    "most {eta} % in η+, {power} % in P+\\* and {speed} % in the mean speed; {over} of their η+ and P+\\* change "
-    "by 1 % or more (tables.json, convergence_extremes).",
+    "most {eta} % in η+, {power} % in P+\\* and {speed} % in the mean speed; {over} of their {n2} values of η+ "
+    "and P+\\* change by 1 % or more, against the rule's bar of 1 % (tables.json, convergence_extremes).",
+    "extremes list": " Those runs, with the change of η+ and of P+\\* at half the step: {listed}.",
+    "extreme item": "{who} ({eta} %, {power} %)",
     "wake budget": "Over the compared runs the net joint work goes to the wake ({wake_loss} %), the tail plate's "
     "drag ({tail_plate_loss} %), the body plate's ({body_plate_loss} %), the head's drag along its axis "
     "({head_drag_loss} %) and across it ({head_lateral_loss} %): the budget table gives each run.",
@@ -402,6 +404,10 @@ def convergence_text(models: dict, m: str = "paper") -> Phrase:
     return sentences(fill(TEXT["not converged"], over=over, n=str(len(every)), **phrases))
 
 
+#: Table 2's gains and the shipped torque scales: an extreme's varied gain is the one that differs.
+_TABLE2 = REACTIVE.table2
+
+
 def extremes_text(models: dict, m: str = "paper") -> Phrase:
     """The parameter studies' extremes at half the step: how much their eta+ and P+* move, and how many by 1 % or
     more."""
@@ -415,10 +421,28 @@ def extremes_text(models: dict, m: str = "paper") -> Phrase:
     def series(keys: tuple[str, ...]) -> C.Series:
         return C.Series("run", (), refs(keys), scale=100, absolute=True)
 
+    items = []
+    for i, r in enumerate(rows):
+        ch = r["change"]
+        if max(abs(ch.get("efficiency_positive", 0.0)), abs(ch.get("P_plus_star", 0.0))) < 0.01:
+            continue
+        varied = ", ".join(f"{k} = {v:g}" for k, v in r["gains"].items() if v != _TABLE2.get(k, v)) or "Table 2"
+        ref = (m, "convergence_extremes", i, "change")
+        items.append(
+            fill(
+                TEXT["extreme item"],
+                who=f"{r['variant']} {FLOW_NAMES[r['flow']]} at {r['v_star']:g} m/s, {varied}",
+                eta=number(models, ref + ("efficiency_positive",), "{:+.1f}", 100),
+                power=number(models, ref + ("P_plus_star",), "{:+.1f}", 100),
+            )
+        )
+    listed = Phrase("; ".join(x.text for x in items), tuple(c for x in items for c in x.claims))
     return sentences(
         fill(
-            TEXT["extremes"],
+            TEXT["extremes"] + (TEXT["extremes list"] if items else ""),
+            listed=listed,
             n=str(len(rows)),
+            n2=str(len(refs(("efficiency_positive", "P_plus_star")))),
             eta=C.extreme(models, series(("efficiency_positive",)), "max", "{:.2f}"),
             power=C.extreme(models, series(("P_plus_star",)), "max", "{:.2f}"),
             speed=C.extreme(models, series(("mean_speed",)), "max", "{:.2f}"),
