@@ -75,7 +75,7 @@ def test_the_energy_residual_sentence_follows_the_segments(models, made):
     changed = copy.deepcopy(models)
     changed["paper"]["energy_residual"]["karman clamping"]["largest"] = 2e-4
     failures = claims.check(made, changed)
-    assert len(failures) == 1 and "up to 9.3e-05" in failures[0] and "the tables give 2.0e-04" in failures[0]
+    assert len(failures) == 1 and "extreme: max" in failures[0] and "the tables give 2.0e-04" in failures[0]
 
 
 def test_the_energy_residual_is_what_the_segments_hold(models):
