@@ -1042,24 +1042,30 @@ def stage2_sweeps(out: Path, reduced: bool, model: StudyModel = PAPER) -> dict[s
                 "metrics": _metrics(model),
             }
     for variant in ("PM", "VMM"):
-        spec = _convergence_spec(every, tuning_rows, variant, flows, speeds, model)
+        spec = _convergence_spec(every, tuning_rows, variant, flows, speeds, model, shipped_only=reduced)
         if spec:
             specs[f"convergence_{variant.lower()}"] = spec
     return specs
 
 
 def _convergence_spec(
-    every: list[dict], tuning_rows: list[dict], variant: str, flows: list[str], speeds: list[float], model: StudyModel
+    every: list[dict],
+    tuning_rows: list[dict],
+    variant: str,
+    flows: list[str],
+    speeds: list[float],
+    model: StudyModel,
+    shipped_only: bool = False,
 ) -> dict | None:
     """The sweep of ``variant``'s key comparison points (Table 2's gains and the best-tuned) at half the step they
-    are compared at."""
+    are compared at; ``shipped_only`` (a reduced run, whose one-value grid has no best to choose) Table 2's."""
     points = []
     for flow in flows:
         for v in speeds:
-            for r, tuned in (
-                (_shipped(every, variant, flow, v, model), False),
-                (_best(tuning_rows, variant, flow, v, model), True),
-            ):
+            candidates = [(_shipped(every, variant, flow, v, model), False)]
+            if not shipped_only:
+                candidates.append((_best(tuning_rows, variant, flow, v, model), True))
+            for r, tuned in candidates:
                 if r is not None and (flow, v, _gains(r, model.table2)) not in [(p[0], p[1], p[2]) for p in points]:
                     points.append((flow, v, _gains(r, model.table2), model.half_scenario(flow, tuned)))
     if not points:
