@@ -90,3 +90,16 @@ def uniform_c_fmu(build_fmu, fmu_dir: Path) -> Path:
     from tests.fakes.uniform_c.build import build
 
     return build(build_fmu("flowfield"), fmu_dir / "fakes")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The suite's subprocesses start as from a terminal: SIGINT and SIGHUP not ignored. A runner that starts
+    the suite as a background job or under nohup leaves them ignored, its children inherit that, and the master
+    keeps an ignored SIGINT or SIGHUP by design (cosim.console.cli.stop_on_signals), so the tests that send
+    them would see no effect."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
