@@ -254,9 +254,7 @@ REACTIVE = StudyModel(
     ),
     tuning=("study_tune_pm", "study_tune_vmm", "study_tune_pm_street", "study_tune_vmm_street"),
     street="study_street",
-    parameter_studies={
-        k: (stem, fig, f"{finding} (the paper's model)") for k, (stem, fig, finding) in PARAMETER_STUDIES.items()
-    },
+    parameter_studies=dict(PARAMETER_STUDIES),  # the paper's findings, which each curve is read against
     table2={**TABLE2, "M_max1": 200.0, "M_max2": 60.0},
     scenarios={"steady": REACTIVE_SWEEPS / "steady_reactive_stiff.json", "karman": REPO / "karman_reactive.json"},
     stiff_scenario=None,

@@ -348,7 +348,8 @@ def study_text(models: dict, name: str, m: str = "paper") -> Phrase:
     curves = Phrase("; ".join(p.text for p, _, _ in made), tuple(x for p, _, _ in made for x in p.claims))
     agreement = _agreement(models, name, [(e, h) for _, e, h in made])
     bullet = fill(TEXT["study"], name=name, fig=cell["figure"], paper=cell["paper"], curves=curves, agreement=agreement)
-    return sentences(bullet, overshoot(models, m)) if name == "K2" else sentences(bullet)
+    with_pm = all(f"steady {v:g} PM" in cell["curves"] for v in SPEEDS)  # the reactive plant's studies vary VMM alone
+    return sentences(bullet, overshoot(models, m)) if name == "K2" and with_pm else sentences(bullet)
 
 
 def overshoot(models: dict, m: str = "paper") -> Phrase:
@@ -669,6 +670,7 @@ BLOCKS = {
     "reactive verdict": lambda models: verdict_text(models, "reactive"),
     "reactive street": lambda models: street_text(models, "reactive"),
     "reactive convergence": lambda models: convergence_text(models, "reactive"),
+    "reactive studies": lambda models: studies_text(models, "reactive"),
     "reactive budget": wake_budget_text,
 }
 
