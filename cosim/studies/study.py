@@ -227,6 +227,8 @@ PAPER = StudyModel(
     tuned_steady=TUNED_STEADY,
     paper_efficiency=PAPER_EFFICIENCY,
 )
+#: The reactive plant's tuning grids in the street (the paper's model tunes in still water alone).
+REACTIVE_STREET_TUNING = ("study_tune_pm_street", "study_tune_vmm_street")
 #: The reactive plant's sweeps (sweeps/reactive/): still water at 1 ms, the street as shipped.
 REACTIVE_SWEEPS = SWEEPS_DIR / "reactive"
 REACTIVE = StudyModel(
@@ -239,20 +241,10 @@ REACTIVE = StudyModel(
     sweeps_dir=REACTIVE_SWEEPS,
     committed=REPO / "results" / "study_reactive",
     default_out={False: Path("results") / "study_reactive_run", True: Path("results") / "study_reactive_reduced"},
-    stage1=(
-        "study_tune_pm",
-        "study_tune_vmm",
-        "study_tune_pm_street",
-        "study_tune_vmm_street",
-        "study_street",
-        "study_K1",
-        "study_K2",
-        "study_H1",
-        "study_H2",
-        "study_Kv1",
-        "study_Kv2",
-    ),
-    tuning=("study_tune_pm", "study_tune_vmm", "study_tune_pm_street", "study_tune_vmm_street"),
+    # the paper's sweeps, and the street's own tuning grids after the still-water ones (the free fish is tuned
+    # in the street on the shipped position's phase mean)
+    stage1=TUNING + REACTIVE_STREET_TUNING + STAGE1[len(TUNING) :],
+    tuning=TUNING + REACTIVE_STREET_TUNING,
     street="study_street",
     parameter_studies=dict(PARAMETER_STUDIES),  # the paper's findings, which each curve is read against
     table2={**TABLE2, "M_max1": 200.0, "M_max2": 60.0},
