@@ -460,34 +460,30 @@ def _plant_default(name: str) -> str:
 
 def budget_text(models: dict, m: str = "paper") -> Phrase:
     """Where the joint work goes: the spans of the budget's shares over the compared runs."""
-    rows = models[m]["budget"]
-
-    def share(key: str) -> Phrase:
-        s = C.Series("run", (), tuple((m, "budget", i, key) for i in range(len(rows))), scale=100)
-        return C.span(models, s, "{:.0f}")
-
     return sentences(
         fill(
             TEXT["budget"],
             A2=_plant_default("A2"),
             C2=_plant_default("C2"),
-            tail=share("tail_plate_loss"),
-            body=share("body_plate_loss"),
-            head=share("head_drag_loss"),
+            tail=_share(models, m, "tail_plate_loss"),
+            body=_share(models, m, "body_plate_loss"),
+            head=_share(models, m, "head_drag_loss"),
         )
+    )
+
+
+def _share(models: dict, m: str, key: str) -> Phrase:
+    """The span over the compared runs of one share of the net joint work in the power budget [%]."""
+    rows = models[m]["budget"]
+    return C.span(
+        models, C.Series("run", (), tuple((m, "budget", i, key) for i in range(len(rows))), scale=100), "{:.0f}"
     )
 
 
 def wake_budget_text(models: dict, m: str = "reactive") -> Phrase:
     """Where the joint work goes on a plant with a wake: the spans of every loss's share over the compared runs."""
-    rows = models[m]["budget"]
-
-    def share(key: str) -> Phrase:
-        s = C.Series("run", (), tuple((m, "budget", i, key) for i in range(len(rows))), scale=100)
-        return C.span(models, s, "{:.0f}")
-
     keys = ("wake_loss", "tail_plate_loss", "body_plate_loss", "head_drag_loss", "head_lateral_loss")
-    return sentences(fill(TEXT["wake budget"], **{k: share(k) for k in keys}))
+    return sentences(fill(TEXT["wake budget"], **{k: _share(models, m, k) for k in keys}))
 
 
 def tuned_step_text(models: dict, m: str = "paper") -> Phrase:
