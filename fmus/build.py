@@ -6,7 +6,8 @@ For a component folder it
 
 1. stages the folder and the framework ``fmus/common`` (a component imports no other component) as a
    package of the component's own name (``robofish_plant``...), so two FMUs loaded in one process never share
-   a module by accident (pythonfmu runs every FMU in the host's interpreter);
+   a module by accident (pythonfmu runs every FMU in the host's interpreter), with the component's compiled
+   twins (``*_native.c``, :mod:`fmus.common.native`) compiled into it where a C compiler is found;
 2. writes the entry script pythonfmu needs and builds the FMU with ``pythonfmu.FmuBuilder``;
 3. post-processes ``modelDescription.xml``: SI ``UnitDefinitions`` and ``unit=`` on every Real, the declared
    ``min`` / ``max`` of the parameters, the items of every switch (a parameter declared with ``choices``, an
@@ -38,6 +39,7 @@ from xml.etree import ElementTree as ET
 import pythonfmu
 
 from . import COMPONENTS
+from .common import native
 from .common.component import bounds_of, choices_of
 from .common.units import base_exponents
 
@@ -359,6 +361,7 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
         (pkg / "__init__.py").write_text(f'"""{class_name} FMU sources (staged by fmus/build.py)."""\n')
         for folder, name in _staged_dirs(component_dir):
             shutil.copytree(folder, pkg / name, ignore=_IGNORE)
+        _compile_native(component_dir, pkg / component)
         info = stage / BUILD_INFO
         info.write_text(json.dumps({"source_digest": digest, "component": component, "package": package}))
         script = stage / f"{class_name}.py"
@@ -382,6 +385,17 @@ def build_component(component_dir: Path, class_name: str, out_dir: Path, package
         _copy_with_description(built, partial, lambda data: _postprocess_model_description(data, model_cls))
         _forget_modules((package, class_name))
     return _publish(partial, target, f"{class_name}.fmu")
+
+
+def _compile_native(component_dir: Path, staged: Path) -> None:
+    """Compile the component's compiled twins (``*_native.c``) into its staged folder, where the FMU loads them
+    (:mod:`fmus.common.native`). Without a C compiler the FMU is built without them and runs its Python path
+    (the same numbers, slower); the build says so on stderr."""
+    for source in sorted(component_dir.glob("*_native.c")):
+        try:
+            native.compile_library(source, staged)
+        except RuntimeError as exc:
+            print(f"fmus.build: {component_dir.name}: {exc}; the FMU runs its Python path", file=sys.stderr)
 
 
 def _copy_with_description(built: Path, partial: Path, postprocess: Callable[[bytes], bytes]) -> None:

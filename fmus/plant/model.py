@@ -466,9 +466,9 @@ class FishPlantModel(Component):
                 )
             self._direction = (math.cos(p.psi_0), math.sin(p.psi_0))
             self._out_rhs = reactive.make_fast_rhs(p, self._free, p.hydrodynamics == "reactive")
-            self._advance = reactive.make_stepper(
-                p, self._free, p.hydrodynamics == "reactive", self._muscle, self._direction
-            )
+            # the compiled twin where a library can be had (the same doubles), else the Python stepper
+            stepper = (p, self._free, p.hydrodynamics == "reactive", self._muscle, self._direction)
+            self._advance = reactive.make_native_stepper(*stepper) or reactive.make_stepper(*stepper)
 
     # -- state ----------------------------------------------------------------------------------------
     def initialize(self, t0: float, u: np.ndarray) -> None:

@@ -37,10 +37,14 @@ acceleration; the last term is the Munk moment.
 
 from __future__ import annotations
 
+import ctypes
 import math
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
+from ..common import native
 
 
 class ReactiveConstants:
@@ -424,28 +428,46 @@ def make_rhs(c: ReactiveConstants, free: bool, direction: tuple[float, float]):
     return rhs
 
 
-def make_fast_rhs(p: Any, free: bool, reactive: bool):
-    """The right-hand side of :func:`make_rhs` written out for the three parts (the same equations; the
-    tests hold the two to rounding), with only what the integrator needs.
+#: The constants of the written-out right-hand side, in the order of the compiled twin's (reactive_native.c).
+RHS_CONSTANTS = (
+    "m_r",
+    "mha",
+    "mhl",
+    "mb",
+    "mt",
+    "m_te",
+    "half_m_te",
+    "L1",
+    "L2",
+    "Ld1",
+    "Ld2",
+    "Lc0",
+    "a0c",
+    "a1c",
+    "a2c",
+    "d00",
+    "d11c",
+    "mtL1s",
+    "d22",
+    "d12c",
+    "r0c",
+    "r1c",
+    "r2c",
+    "r12",
+    "mtL1",
+    "dmh",
+    "k0",
+    "kl",
+    "k1",
+    "k2",
+)
 
-    ``rhs(g, M1, M2, flow, flow_acc, full=False) -> (qddot (5), flow_power, thrust_x, thrust_y, head_loss,
-    body_loss, tail_loss, wake_loss, head_lateral_loss)`` [m/s2, rad/s2, W, N, N, W, W, W, W, W]; see
-    :func:`make_rhs`. ``full`` (the outputs) appends the head's drag force (x, y) [N] and the water forces'
-    power on the fish F.V [W]. With ``reactive`` false the added masses and the trailing-edge force are left
-    out (the drag plant's water). Where the water's velocity (acceleration) at P0, P1, P2 is zero, the flow's
-    power (the Morison terms) are skipped: zeros.
 
-    In the free case the 5 x 5 system is solved in the rates z by a Schur complement on the head's velocity
-    (2 x 2) and Cramer's rule on the three angular rates; on the rail the 3 x 3 system in (x, theta10,
-    theta21) by Cramer's rule.
-
-    Hot path: 40 calls per macro step of steady_reactive.json, 1241 bytecode instructions each (the drag
-    plant's whole right-hand side: 323), 83 % of the reactive plant's instructions per macro step. Its 225
-    lines share some 60 local values (trigonometry, relative velocities, forces) between the mass matrix, the
-    forces and the solve; three pieces of at most 80 lines add two calls passing and returning about 15
-    values each: measured 0.17 us per call pair on an idle core (4 % of the 4.9 us right-hand side, 7 us per
-    macro step) and about 90 more instructions (7 %).
-    """
+def rhs_constants(p: Any, reactive: bool) -> dict[str, float]:
+    """The constants :func:`make_fast_rhs` and its compiled twin share, derived once from the parameters: the
+    masses, the mass matrix's coefficients, the drag coefficients [kg, kg.m, kg.m2, kg/m] (:data:`RHS_CONSTANTS`
+    and the added inertias ``iah, iab, iat``). With ``reactive`` false the added masses and the trailing-edge
+    mass are zeros."""
     m0, m1, m2 = p.m0, p.m1, p.m2
     if reactive:
         mha, mhl, mb, mt = p.added_mass_head_axial, p.added_mass_head_lateral, p.added_mass_body, p.added_mass_tail
@@ -473,8 +495,73 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
     kl = 0.5 * p.rho * p.C_head_lateral * p.A_head_lateral
     k1 = 0.5 * p.rho * p.C1 * p.A1
     k2 = 0.5 * p.rho * p.C2 * p.A2
-    edge = m_te != 0.0
     half_m_te = 0.5 * m_te
+    return dict(
+        m_r=m_r,
+        mha=mha,
+        mhl=mhl,
+        mb=mb,
+        mt=mt,
+        m_te=m_te,
+        half_m_te=half_m_te,
+        L1=L1,
+        L2=L2,
+        Ld1=Ld1,
+        Ld2=Ld2,
+        Lc0=Lc0,
+        a0c=a0c,
+        a1c=a1c,
+        a2c=a2c,
+        d00=d00,
+        d11c=d11c,
+        mtL1s=mtL1s,
+        d22=d22,
+        d12c=d12c,
+        r0c=r0c,
+        r1c=r1c,
+        r2c=r2c,
+        r12=r12,
+        mtL1=mtL1,
+        dmh=dmh,
+        k0=k0,
+        kl=kl,
+        k1=k1,
+        k2=k2,
+        iah=iah,
+        iab=iab,
+        iat=iat,
+    )
+
+
+def make_fast_rhs(p: Any, free: bool, reactive: bool):
+    """The right-hand side of :func:`make_rhs` written out for the three parts (the same equations; the
+    tests hold the two to rounding), with only what the integrator needs.
+
+    ``rhs(g, M1, M2, flow, flow_acc, full=False) -> (qddot (5), flow_power, thrust_x, thrust_y, head_loss,
+    body_loss, tail_loss, wake_loss, head_lateral_loss)`` [m/s2, rad/s2, W, N, N, W, W, W, W, W]; see
+    :func:`make_rhs`. ``full`` (the outputs) appends the head's drag force (x, y) [N] and the water forces'
+    power on the fish F.V [W]. With ``reactive`` false the added masses and the trailing-edge force are left
+    out (the drag plant's water). Where the water's velocity (acceleration) at P0, P1, P2 is zero, the flow's
+    power (the Morison terms) are skipped: zeros.
+
+    In the free case the 5 x 5 system is solved in the rates z by a Schur complement on the head's velocity
+    (2 x 2) and Cramer's rule on the three angular rates; on the rail the 3 x 3 system in (x, theta10,
+    theta21) by Cramer's rule.
+
+    Hot path: 40 calls per macro step of steady_reactive.json, 1241 bytecode instructions each (the drag
+    plant's whole right-hand side: 323), 83 % of the reactive plant's instructions per macro step. Its 225
+    lines share some 60 local values (trigonometry, relative velocities, forces) between the mass matrix, the
+    forces and the solve; three pieces of at most 80 lines add two calls passing and returning about 15
+    values each: measured 0.17 us per call pair on an idle core (4 % of the 4.9 us right-hand side, 7 us per
+    macro step) and about 90 more instructions (7 %).
+    """
+    k = rhs_constants(p, reactive)
+    m_r, mha, mhl, mb, mt, m_te, half_m_te = (k[n] for n in RHS_CONSTANTS[:7])
+    L1, L2, Ld1, Ld2, Lc0 = k["L1"], k["L2"], k["Ld1"], k["Ld2"], k["Lc0"]
+    a0c, a1c, a2c, d00, d11c, mtL1s, d22, d12c = (k[n] for n in RHS_CONSTANTS[12:20])
+    r0c, r1c, r2c, r12, mtL1, dmh, k0, kl, k1, k2 = (k[n] for n in RHS_CONSTANTS[20:])
+    iah, iab, iat = k["iah"], k["iab"], k["iat"]
+    edge = m_te != 0.0
     sin, cos = math.sin, math.cos
 
     def rhs(g, M1, M2, flow, flow_acc, full=False):
@@ -833,5 +920,69 @@ def make_stepper(p: Any, free: bool, reactive: bool, muscle: bool, direction: tu
             dw += sixth * (ea + 2.0 * (eb + ec) + ed)
             dl += sixth * (lla + 2.0 * (llb + llc) + lld)
         return (x, y, psi, th1, th2, xd, yd, psid, om1, om2), (w1, w2, w1p, w2p, wu, wf, dh, db, dtl, dw, dl)
+
+    return advance
+
+
+#: The compiled twin of :func:`make_stepper` (fmus/common/native.py): the C source beside this module.
+NATIVE_SOURCE = Path(__file__).with_name("reactive_native.c")
+#: The per-call buffer of the twin: g (10), w (11), M1, M2, cmd1 (6), cmd2 (6), flow (6), flow_acc (6), direction.
+_NATIVE_BUFFER = 49
+
+
+def native_library() -> tuple[Any, str]:
+    """The compiled twin of :func:`make_stepper` and how the general plant runs: ``(library, "compiled (<path>)")``
+    or ``(None, "Python (<why>)")``. A source checkout compiles it on first use; an FMU only loads the one its
+    build put beside this module (:mod:`fmus.common.native`)."""
+    library, how = native.load(NATIVE_SOURCE, compile_missing=__package__ == "fmus.plant")
+    if library is not None and library.robofish_layout() != len(RHS_CONSTANTS) * 1000 + _NATIVE_BUFFER:
+        return None, f"Python ({how[10:-1]} has another layout than this module)"
+    return library, how
+
+
+if __package__ != "fmus.plant":
+    # inside an FMU: load the twin while this extraction folder exists; pythonfmu keeps the package imported from the
+    # first instance's folder, which a host may delete before a later instance runs (docs/fmi.md)
+    native_library()
+
+
+def make_native_stepper(p: Any, free: bool, reactive: bool, muscle: bool, direction: tuple[float, float]):
+    """:func:`make_stepper`'s ``advance`` on its compiled twin (reactive_native.c: the same operations in the
+    same order, so the same doubles; tests/plant/test_native.py), or None where no library can be had: the
+    caller then runs :func:`make_stepper`.
+
+    One call per macro step: the state, the integrals and the step's inputs are copied into one buffer of
+    doubles, the ``n`` substeps run in C and the state and integrals are read back.
+    """
+    library, _ = native_library()
+    if library is None:
+        return None
+    k = rhs_constants(p, reactive)
+    constants = (ctypes.c_double * len(RHS_CONSTANTS))(*(k[name] for name in RHS_CONSTANTS))
+    flags = (1 if free else 0) | (2 if reactive else 0) | (4 if muscle else 0)
+    buf = (ctypes.c_double * _NATIVE_BUFFER)()
+    buf[47], buf[48] = direction
+    run = library.robofish_advance
+    run.argtypes = (
+        ctypes.POINTER(ctypes.c_double),
+        ctypes.c_int,
+        ctypes.POINTER(ctypes.c_double),
+        ctypes.c_int,
+        ctypes.c_double,
+    )
+    run.restype = None
+
+    def advance(g, w, n, dt, M1, M2, cmd1, cmd2, flow, flow_acc):
+        buf[0:10] = g
+        buf[10:21] = w
+        buf[21] = M1
+        buf[22] = M2
+        if muscle:
+            buf[23:29] = cmd1
+            buf[29:35] = cmd2
+        buf[35:41] = flow
+        buf[41:47] = flow_acc
+        run(constants, flags, buf, n, dt)
+        return tuple(buf[0:10]), tuple(buf[10:21])
 
     return advance
