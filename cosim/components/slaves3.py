@@ -30,6 +30,7 @@ from .slaves import (
     SlaveError,
     SlaveTerminated,
     _double,
+    _StartUp,
     item_value,
     load_fmu,
 )
@@ -70,7 +71,7 @@ def open_fmu(path: str | Path, instance_name: str, log: LogSink | None = None) -
     return FmuSlave(path, instance_name, log=log)
 
 
-class Fmu3Slave:
+class Fmu3Slave(_StartUp):
     """An FMI 3.0 co-simulation FMU driven through fmpy's ``FMU3Slave`` (the same calls as ``FmuSlave``).
 
     Parameters
@@ -203,17 +204,6 @@ class Fmu3Slave:
         self._call("exitInitializationMode", self._fmu.exitInitializationMode)
         if self.errors_logged:  # as for FMI 2.0: an FMU that logged an error during set-up has failed
             raise SlaveError(self.name, self._time, "initialization failed", self.messages[-3:])
-
-    def start_up(
-        self, start_time: float = 0.0, stop_time: float | None = None, start: dict[str, Any] | None = None
-    ) -> "Fmu3Slave":
-        """instantiate, setup, set start values, enter and exit initialization mode; returns ``self``."""
-        self.instantiate()
-        self.setup(start_time, stop_time)
-        self.set_start(start or {})
-        self.enter_initialization()
-        self.exit_initialization()
-        return self
 
     # -- hot loop -------------------------------------------------------------------------------------
     def real_buffer(self, names: list[str]) -> tuple[Any, Any]:
