@@ -451,7 +451,7 @@ def build_when_stale(
 def main(argv: list[str] | None = None, parser_class: type[argparse.ArgumentParser] = argparse.ArgumentParser) -> int:
     """Command line: build the named components (default all) when missing or stale.
 
-    ``parser_class``: the master's ``robofish build`` passes its own parser (:class:`cosim.cli.Parser`); the
+    ``parser_class``: the master's ``robofish build`` passes its own parser (:class:`cosim.console.cli.Parser`); the
     FMUs' side imports nothing from the master.
     """
     description = __doc__.split("\n\n")[0].replace("``", "")  # the help text without the docstring's markup

@@ -723,7 +723,7 @@ def compute_metrics(
     dict
         ``{"segments": [...], "efficiency_series": {...}, "phase_source": str}``; every value is a float,
         int, str, list or None (never NaN). Definitions: ``docs/metrics.md``. The same metrics of a run
-        too long to hold in memory come from its CSV with :func:`cosim.streamed.metrics_from_csv`.
+        too long to hold in memory come from its CSV with :func:`cosim.analysis.streamed.metrics_from_csv`.
     """
     cols = resolve_columns(columns)
     t = _get(table, cols, "time")
@@ -1040,7 +1040,7 @@ def assemble(
 
 
 def _clean(obj):
-    """JSON-ready (:func:`cosim.report.jsonable`: non-finite floats become None), after saying in each dict's
+    """JSON-ready (:func:`cosim.analysis.report.jsonable`: non-finite floats become None), after saying in each dict's
     ``reasons`` which of its values were not finite."""
     _note_non_finite(obj)
     return jsonable(obj)
@@ -1060,7 +1060,7 @@ def _note_non_finite(obj) -> None:
             _note_non_finite(v)
 
 
-# == the same metrics from a record read in chunks (:class:`cosim.streamed.Columns`) =========================
+# == the same metrics from a record read in chunks (:class:`cosim.analysis.streamed.Columns`) =========================
 # metrics_from_columns makes its passes over the chunks, keeping memory flat:
 # 1. time and phase: the reference phase (unwrapped and made non-decreasing with the state carried from one
 #    chunk to the next) and the tail-beat period boundaries;
@@ -1078,7 +1078,8 @@ def _note_non_finite(obj) -> None:
 # taken from theta10_ref crossings (neither a phase nor a frequency recorded) reads the needed columns whole.
 # -- pass 1: the reference phase and the period boundaries -----------------------------------------------
 class _Phase:
-    """The reference phase of :func:`cosim.metrics.reference_phase`, chunk by chunk (source phase or frequency)."""
+    """The reference phase of :func:`cosim.analysis.metrics.reference_phase`, chunk by chunk (source phase or
+    frequency)."""
 
     def __init__(self, kind: str):
         self.kind = kind
@@ -1134,7 +1135,7 @@ def _with_phase(src: Any, cols: dict[str, str], kind: str, roles: list[str]) -> 
 
 
 def boundaries(src: Any, cols: dict[str, str], kind: str) -> tuple[np.ndarray, float]:
-    """:func:`cosim.metrics.period_boundaries` of the whole record, and its last time [s]."""
+    """:func:`cosim.analysis.metrics.period_boundaries` of the whole record, and its last time [s]."""
     found: list[np.ndarray] = []
     next_k = None
     prev_t = prev_p = None
@@ -1185,7 +1186,7 @@ def vbar_chunks(src: Any, cols: dict[str, str], kind: str, roles: list[str]) -> 
             t, v = c["time"], c["speed"]
             if buf is None:
                 inc = 0.5 * (v[1:] + v[:-1]) * np.diff(t)
-                c["cum"] = np.cumsum(np.concatenate(([0.0], inc)))  # = cosim.metrics._cumtrapz
+                c["cum"] = np.cumsum(np.concatenate(([0.0], inc)))  # = cosim.analysis.metrics._cumtrapz
                 t0, v0 = float(t[0]), float(v[0])
                 buf = c
             else:
@@ -1226,7 +1227,7 @@ def vbar_chunks(src: Any, cols: dict[str, str], kind: str, roles: list[str]) -> 
 
 # -- pass 2: the per-period works and the steady windows ---------------------------------------------------
 class _WindowAcc:
-    """A steady window's :func:`cosim.metrics.window_stats`, accumulated over the chunks that cover it."""
+    """A steady window's :func:`cosim.analysis.metrics.window_stats`, accumulated over the chunks that cover it."""
 
     def __init__(self, ta: float, tz: float, names: list[str], speed: bool):
         self.ta, self.tz, self.names, self.speed = ta, tz, names, speed
@@ -1410,7 +1411,7 @@ def _chunked_steps(src: Any, cols, kind: str, has_speed: bool, phase_stop: dict,
 def metrics_from_columns(
     src: Any, segments: list[dict], columns: dict[str, str] | None = None, head_drag: dict | None = None
 ) -> dict:
-    """:func:`cosim.metrics.compute_metrics` of the record held by ``src``, pass by pass over its chunks."""
+    """:func:`cosim.analysis.metrics.compute_metrics` of the record held by ``src``, pass by pass over its chunks."""
     cols = resolve_columns(columns)
     present = {r for r, n in cols.items() if n in src.names}
     if "time" not in present:
@@ -1485,7 +1486,7 @@ def metrics_from_columns(
 
 
 class _StepTracker:
-    """:func:`cosim.metrics._step_metrics` on the period-averaged speed, sample block by sample block."""
+    """:func:`cosim.analysis.metrics._step_metrics` on the period-averaged speed, sample block by sample block."""
 
     def __init__(self, seg, start, reasons, step_from, delta, phase_stop):
         self.seg, self.start, self.reasons = seg, start, reasons

@@ -15,7 +15,7 @@ The spindle figure leaves out variants whose recorded stiffness never changes (P
 Matplotlib is used through its object API with the Agg canvas (no pyplot, no display; the one rc setting it
 needs is set only while it saves). Long series are decimated for drawing only; metrics always use every sample. The
 figures are drawn from a
-:class:`PlotSeries` per variant, collected chunk by chunk (:mod:`cosim.streamed`) from a result CSV
+:class:`PlotSeries` per variant, collected chunk by chunk (:mod:`cosim.analysis.streamed`) from a result CSV
 (:func:`plot_csvs`, what the master uses: memory does not grow with the run's length) or from in-memory
 tables (:func:`plot_variants`) by the same code.
 """
@@ -180,7 +180,8 @@ class PlotSeries:
 
 
 def collect(src: Columns, cols: dict[str, str], windows: list[tuple[float, float]], metrics: dict | None) -> PlotSeries:
-    """The :class:`PlotSeries` of one variant's record; ``metrics`` its :func:`cosim.metrics.compute_metrics`."""
+    """The :class:`PlotSeries` of one variant's record; ``metrics`` its
+    :func:`cosim.analysis.metrics.compute_metrics`."""
     out = PlotSeries(windows=list(windows))
     present = {r for r, n in cols.items() if n in src.names}
     roles = [r for r in dict.fromkeys(_LINE_ROLES + _ZOOM_ROLES + ("v_ref", "k1", "k2")) if r in present]
@@ -704,7 +705,7 @@ def plot_variants(
     Parameters
     ----------
     tables : dict of str to dict
-        Variant name -> result table (as for :func:`cosim.metrics.compute_metrics`).
+        Variant name -> result table (as for :func:`cosim.analysis.metrics.compute_metrics`).
     out_dir : Path
         Folder for the PNGs (created if missing).
     segments : list of dict

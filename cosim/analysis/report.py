@@ -138,7 +138,8 @@ def comparison_table(summary: dict[str, Any]) -> str:
 
 
 def write_summary(out_dir: Path, summary: dict[str, Any]) -> None:
-    """Write ``<out_dir>/summary.json``; a failure is a :class:`~cosim.recorder.RecordingError` naming the file."""
+    """Write ``<out_dir>/summary.json``; a failure is a :class:`~cosim.stepping.recorder.RecordingError` naming the
+    file."""
     try:
         write_json(out_dir / "summary.json", summary)
     except OSError as exc:
@@ -268,7 +269,7 @@ def provenance(scenario_path: Path, interfaces: dict[str, Any], data: dict | Non
     scenario_path : Path
         The scenario file (JSON or SSP).
     interfaces : dict
-        Component name -> :class:`~cosim.scenario.Interface` (its ``fmu_path`` or ``model_cls``).
+        Component name -> :class:`~cosim.inputs.scenario.Interface` (its ``fmu_path`` or ``model_cls``).
     data : dict, optional
         Scenario content given in memory instead of the file's: its sha256 is then that of its canonical JSON
         (sorted keys, no spaces), and ``scenario.content`` says so.
@@ -278,7 +279,7 @@ def provenance(scenario_path: Path, interfaces: dict[str, Any], data: dict | Non
     dict
         ``package`` (name, version, git commit or None), ``libraries`` (python, numpy, fmpy, pythonfmu),
         ``scenario`` (path, sha256, content), and ``components``: per component ``{"fmu", "sha256"}`` for an
-        FMU (:func:`cosim.slaves.fmu_digest`) or ``{"model"}`` for a pure model run in process.
+        FMU (:func:`cosim.components.slaves.fmu_digest`) or ``{"model"}`` for a pure model run in process.
     """
     from ..components.slaves import fmu_digest
 

@@ -1,9 +1,9 @@
 """A recorded run's columns read in chunks of rows, so memory does not grow with its length; its metrics from them.
 
-:func:`metrics_from_csv` gives what :func:`cosim.metrics.compute_metrics` gives for the whole table, from the
+:func:`metrics_from_csv` gives what :func:`cosim.analysis.metrics.compute_metrics` gives for the whole table, from the
 CSV the master streamed to disk: the needed columns are parsed once, chunk by chunk, into an anonymous
-temporary file of float64 rows (:class:`Columns`), which :func:`cosim.metrics.metrics_from_columns` reads in
-chunks of :data:`CHUNK_ROWS` rows. This module only reads; every metric is computed in :mod:`cosim.metrics`.
+temporary file of float64 rows (:class:`Columns`), which :func:`cosim.analysis.metrics.metrics_from_columns` reads in
+chunks of :data:`CHUNK_ROWS` rows. This module only reads; every metric is computed in :mod:`cosim.analysis.metrics`.
 """
 
 from __future__ import annotations
@@ -49,11 +49,11 @@ class Columns:
 
     @classmethod
     def from_csv(cls, path: str | Path, wanted: list[str] | None = None, chunk_rows: int = CHUNK_ROWS) -> "Columns":
-        """Parse the columns ``wanted`` (default: all) of a result CSV (the format of :mod:`cosim.recorder`).
+        """Parse the columns ``wanted`` (default: all) of a result CSV (the format of :mod:`cosim.stepping.recorder`).
 
         Blank lines and ``#`` comments are skipped; a truncated last row (an interrupted run) is dropped, as by
-        :func:`cosim.recorder.read_csv`; any other malformed row raises ``ValueError`` naming its line. The
-        file is read by :func:`cosim.recorder.scan_csv`, block by block.
+        :func:`cosim.stepping.recorder.read_csv`; any other malformed row raises ``ValueError`` naming its line. The
+        file is read by :func:`cosim.stepping.recorder.scan_csv`, block by block.
         """
         path = Path(path)
         blocks = scan_csv(path, wanted, chunk_rows)  # the one reader (cosim.recorder): its header first
@@ -121,18 +121,18 @@ def metrics_from_csv(
     chunk_rows: int = CHUNK_ROWS,
     head_drag: dict | None = None,
 ) -> dict:
-    """:func:`cosim.metrics.compute_metrics` of a result CSV, read in chunks (see the module's notes).
+    """:func:`cosim.analysis.metrics.compute_metrics` of a result CSV, read in chunks (see the module's notes).
 
     Parameters
     ----------
     path : str or Path
-        A result CSV (:mod:`cosim.recorder`'s format).
+        A result CSV (:mod:`cosim.stepping.recorder`'s format).
     segments, columns
-        As for :func:`cosim.metrics.compute_metrics`.
+        As for :func:`cosim.analysis.metrics.compute_metrics`.
     chunk_rows : int
         Rows per chunk.
     head_drag : dict, optional
-        The plant's ``rho``, ``C0``, ``A0``, as for :func:`cosim.metrics.compute_metrics`.
+        The plant's ``rho``, ``C0``, ``A0``, as for :func:`cosim.analysis.metrics.compute_metrics`.
     """
     cols = _m.resolve_columns(columns)
     src = Columns.from_csv(path, list(cols.values()), chunk_rows=chunk_rows)

@@ -1,4 +1,5 @@
-"""An FMI 3.0 co-simulation FMU behind :class:`cosim.slaves.FmuSlave`'s interface, and the choice between them.
+"""An FMI 3.0 co-simulation FMU behind :class:`cosim.components.slaves.FmuSlave`'s interface, and the choice between
+them.
 
 The master speaks FMI 2.0's names (``Real``, ``Integer``...) throughout; an FMI 3.0 FMU's scalar types map onto
 them (:data:`FMI2_TYPE`: ``Float64`` is ``Real``, the integer types are ``Integer``), so a scenario naming an
@@ -8,7 +9,7 @@ the ``fmiVersion`` of the model description.
 FMI 3.0 has no ``setupExperiment``: the start and stop time given to :meth:`Fmu3Slave.setup` are passed to
 ``fmi3EnterInitializationMode``. A step is ``fmi3DoStep`` without event mode or early return; an FMU that asks
 to end the simulation (``terminateSimulation``) ends the run at the step's start as an FMI 2.0 FMU's
-``fmi2Terminated`` does (:class:`~cosim.slaves.SlaveTerminated`). Arrays, clocks and the other FMI 3.0
+``fmi2Terminated`` does (:class:`~cosim.components.slaves.SlaveTerminated`). Arrays, clocks and the other FMI 3.0
 interfaces are not used.
 """
 
@@ -65,7 +66,7 @@ def fmi_version(path: str | Path) -> str:
 
 
 def open_fmu(path: str | Path, instance_name: str, log: LogSink | None = None) -> Any:
-    """The slave for an FMU file: :class:`Fmu3Slave` for FMI 3.0, else :class:`~cosim.slaves.FmuSlave`."""
+    """The slave for an FMU file: :class:`Fmu3Slave` for FMI 3.0, else :class:`~cosim.components.slaves.FmuSlave`."""
     if fmi_version(path).startswith("3."):
         return Fmu3Slave(path, instance_name, log=log)
     return FmuSlave(path, instance_name, log=log)

@@ -10,7 +10,7 @@ so a call that has not returned is seen without timing each call. It acts in two
   loop never lets them run; the watchdog learns of the signal through ``signal.set_wakeup_fd``, which the
   interpreter's C-level handler writes at once (:func:`listen_to_signals`).
 
-A component in a worker process (:mod:`cosim.worker`) is then killed, and its call raises the reason in the
+A component in a worker process (:mod:`cosim.components.worker`) is then killed, and its call raises the reason in the
 main thread: the run ends as any failed or interrupted one does. A call in this process cannot be
 interrupted safely: after a timeout the run stops when the call returns (the reason is raised at the next
 macro-step boundary); if it does not return within :data:`GRACE` seconds more, the watchdog writes the rows

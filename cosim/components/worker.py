@@ -1,9 +1,9 @@
-"""An FMU in a worker process, behind :class:`cosim.slaves.FmuSlave`'s interface.
+"""An FMU in a worker process, behind :class:`cosim.components.slaves.FmuSlave`'s interface.
 
-The worker (``python -m cosim.worker FD``) holds one :class:`~cosim.slaves.FmuSlave` and serves the master's
+The worker (``python -m cosim.worker FD``) holds one :class:`~cosim.components.slaves.FmuSlave` and serves the master's
 calls over a socket pair, one message per call (:mod:`multiprocessing.connection` framing, pickled tuples).
 A hang, a segfault or a fatal error of the FMU then stays in the worker: the master kills it on a timeout or
-a signal (:meth:`WorkerSlave.abort`, from :mod:`cosim.watchdog`), sees its death as the component's failure,
+a signal (:meth:`WorkerSlave.abort`, from :mod:`cosim.components.watchdog`), sees its death as the component's failure,
 and goes on with the next variant. The price is one round trip per call (docs/reliability.md).
 
 Protocol: ``(op, *args)`` from the master; the worker answers ``("ok", value)`` or ``("error", kind, instance,
@@ -45,7 +45,8 @@ def _signal_name(code: int | None) -> str:
 
 
 class WorkerSlave:
-    """An FMI 2.0 co-simulation FMU run by a worker process; the same calls as :class:`~cosim.slaves.FmuSlave`.
+    """An FMI 2.0 co-simulation FMU run by a worker process; the same calls as
+    :class:`~cosim.components.slaves.FmuSlave`.
 
     Parameters
     ----------

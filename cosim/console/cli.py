@@ -6,7 +6,7 @@ and its importable ``main(argv=None) -> int``; this module is what they share:
 - :class:`Parser`: argparse whose malformed command line is one ``error:`` line and exit status 2 (no usage
   text, no ``SystemExit`` out of ``main``); :func:`command` turns the :class:`UsageError` into that line;
 - :func:`stop_on_signals`: SIGTERM, SIGINT and SIGHUP raised as exceptions between macro steps, never inside an
-  FMU (through :data:`cosim.algorithm.STOP`), so a stopped run keeps its rows;
+  FMU (through :data:`cosim.stepping.algorithm.STOP`), so a stopped run keeps its rows;
 - :class:`Exit`: the exit statuses, the same for every tool;
 - :func:`add_output_options` and :func:`output_path`: ``--out`` or ``--update-committed`` (the tracked results a
   tool ships), the same options and refusals in every tool that writes committed results;
@@ -168,7 +168,7 @@ class HungUp(Terminated):
 
 
 #: Per signal handled: the exception a run ends with, the signal's name and the exit status (also what the
-#: watchdog needs to end a run stuck in a call, :func:`cosim.watchdog.listen_to_signals`).
+#: watchdog needs to end a run stuck in a call, :func:`cosim.components.watchdog.listen_to_signals`).
 STUCK_EXITS = {
     signal.SIGINT: (KeyboardInterrupt, "SIGINT", Exit.INTERRUPTED),
     signal.SIGTERM: (Terminated, "SIGTERM", Exit.TERMINATED),
@@ -182,7 +182,7 @@ def exit_status(exc: KeyboardInterrupt) -> Exit:
 
 
 def _on_signal(signum: int, frame: Any) -> None:
-    # raised between macro steps during a run (cosim.algorithm.StopRequest), at once otherwise
+    # raised between macro steps during a run (cosim.stepping.algorithm.StopRequest), at once otherwise
     from ..stepping.algorithm import STOP
 
     STOP.request(STUCK_EXITS[signum][0]())

@@ -1,5 +1,6 @@
 """The rules every input of the project is read by: one JSON reader, one error type, and the checks of a start
-value, shared by the scenario loader (:mod:`cosim.scenario`), the sweep (:mod:`cosim.sweep`) and every other
+value, shared by the scenario loader (:mod:`cosim.inputs.scenario`), the sweep (:mod:`cosim.studies.sweep`) and every
+other
 reader of JSON (point files, tables, summaries), so the same fault gets the same line wherever it is found.
 
 - :func:`read_json`: a regular file of at most :data:`MAX_FILE_BYTES`, nesting of at most :data:`MAX_DEPTH`

@@ -12,7 +12,7 @@ The toolbox's own SSP import (``Assembly("X.ssp")``) reads the components and co
 the archive says beyond them (docs/interop.md): every parameter set (``.ssv``), so the embedded FMUs would
 run their built-in defaults (VMM in still water for our PM or Karman archives); and the ``-sequential``
 flag, so the container always steps in parallel. :func:`build` takes the toolbox's reading of the
-structure and puts back, from our own reading of the same archive (:func:`cosim.ssp.validate_ssp`):
+structure and puts back, from our own reading of the same archive (:func:`cosim.interop.ssp.validate_ssp`):
 
 - every start value of every component, baked into the container's description as a start value of the
   embedded FMU (the container sets it before initialization, as our master does);

@@ -2,8 +2,9 @@
 
 ``python -m cosim.engines {libcosim,ecos} SYSTEM.ssp --stop T [--step H] [-o out.csv]`` runs the ``.ssp``
 archive written by ``python -m cosim.ssp export`` in that engine's fixed-step Jacobi algorithm, applies the
-scenario's events through the engine's own API, and writes a CSV in :mod:`cosim.recorder`'s format
-(``time`` then ``component.variable`` columns), so :func:`cosim.recorder.read_csv` and :mod:`cosim.metrics`
+scenario's events through the engine's own API, and writes a CSV in :mod:`cosim.stepping.recorder`'s format
+(``time`` then ``component.variable`` columns), so :func:`cosim.stepping.recorder.read_csv` and
+:mod:`cosim.analysis.metrics`
 apply to it. :func:`run` is the importable API; :func:`main` is a thin CLI over it.
 
 Rows follow the conventions of our master's Jacobi run (``docs/interop.md`` explains each):
@@ -65,7 +66,7 @@ class EngineError(RuntimeError):
 # -- what the runners need to know of the system ---------------------------------------------------------
 @dataclass
 class EngineSystem:
-    """An exported ``.ssp`` as the engine runners see it (read by :func:`cosim.ssp.validate_ssp`)."""
+    """An exported ``.ssp`` as the engine runners see it (read by :func:`cosim.interop.ssp.validate_ssp`)."""
 
     path: Path
     start_time: float  # [s]
@@ -86,7 +87,7 @@ class EngineSystem:
 
 
 def read_system(ssp_path: str | Path, engine: str = "ssp") -> EngineSystem:
-    """Read and validate an ``.ssp`` archive as our master does (:func:`cosim.ssp.validate_ssp`).
+    """Read and validate an ``.ssp`` archive as our master does (:func:`cosim.interop.ssp.validate_ssp`).
 
     Raises
     ------

@@ -14,7 +14,7 @@
 
 :func:`read_ssp` goes the other way: it checks the SSD and SSV files against the SSP XSDs fmpy ships and
 converts them into the scenario dict the JSON loader reads, with the FMU paths relative to the extraction
-folder; :func:`validate_ssp` runs that dict through :func:`cosim.scenario.validate`, so an SSP system gets the
+folder; :func:`validate_ssp` runs that dict through :func:`cosim.inputs.scenario.validate`, so an SSP system gets the
 JSON scenario's validation and run path. Format and limits: ``docs/ssp.md``.
 """
 
@@ -463,7 +463,8 @@ def _remove_extracted() -> None:
 
 @dataclass
 class SspSystem:
-    """An SSP archive read as a scenario: the dict for :func:`cosim.scenario.validate` and where each part came from."""
+    """An SSP archive read as a scenario: the dict for :func:`cosim.inputs.scenario.validate` and where each part
+    came from."""
 
     path: Path
     folder: Path
@@ -994,7 +995,7 @@ def _convert_master(master: Any, sys_: SspSystem, problems: list[Problem]) -> No
 def validate_ssp(
     path: str | Path, fmu_dir: Path | None = None, build: bool = True, out: Path | None = None
 ) -> tuple[Scenario, dict[str, Interface]]:
-    """:func:`read_ssp`, then both passes of :func:`cosim.scenario.validate` on the result.
+    """:func:`read_ssp`, then both passes of :func:`cosim.inputs.scenario.validate` on the result.
 
     Problems are reported against the archive, at the SSD or SSV line they come from. The returned
     scenario's ``path`` is the archive (its name is the archive's stem); the FMUs are in the extraction

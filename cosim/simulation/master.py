@@ -1,16 +1,17 @@
 """The co-simulation master's command line: ``python -m cosim.master SCENARIO.json [options]``.
 
-A thin CLI over :func:`cosim.run.run_scenario` (re-exported here with :class:`~cosim.run.Outcome`): it parses
+A thin CLI over :func:`cosim.simulation.run.run_scenario` (re-exported here with
+:class:`~cosim.simulation.run.Outcome`): it parses
 the options, runs the scenario (or only validates it, ``--check``), prints the comparison table
-(:func:`cosim.report.comparison_table`) and turns every way a run can end into one line and an exit status.
+(:func:`cosim.analysis.report.comparison_table`) and turns every way a run can end into one line and an exit status.
 
-Exit status (:class:`cosim.cli.Exit`, the same for every tool): 0 all variants ran (to the stop time, or,
+Exit status (:class:`cosim.console.cli.Exit`, the same for every tool): 0 all variants ran (to the stop time, or,
 status ``terminated``, to where a component ended the simulation itself); 1 a run failed (a component error, a
 call beyond the step timeout, a build error, results that cannot be written); 2 the scenario is invalid or
 missing, or the command line is (every problem on its own line, no traceback); 130 interrupted (Ctrl-C,
 SIGINT); 143 terminated (SIGTERM); 129 hung up (SIGHUP, a closed terminal; ignored under ``nohup``). An
 interrupted, terminated or hung-up run keeps the rows it computed and its summary. ``robofish run`` is the same
-command (:mod:`cosim.cli`).
+command (:mod:`cosim.console.cli`).
 """
 
 from __future__ import annotations
@@ -91,9 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     (SIGTERM, 128 + 15), 129 hung up (SIGHUP, 128 + 1). While it runs in the main thread, SIGTERM raises
     :class:`Terminated` (a ``KeyboardInterrupt``), SIGHUP (unless ignored, as under ``nohup``) :class:`HungUp`
     (a :class:`Terminated`), and SIGINT (unless ignored) a ``KeyboardInterrupt``; during a run they are raised
-    at the next macro-step boundary, never inside an FMU (see :class:`cosim.algorithm.StopRequest`), so a
+    at the next macro-step boundary, never inside an FMU (see :class:`cosim.stepping.algorithm.StopRequest`), so a
     terminated run keeps its rows and summary as an interrupted one does. A second signal before that
-    boundary is deferred too. A call that has been stuck for :data:`cosim.watchdog.GRACE` seconds when a signal
+    boundary is deferred too. A call that has been stuck for :data:`cosim.components.watchdog.GRACE` seconds when a
+    signal
     arrives, or that exceeds the step timeout, is ended by the watchdog (docs/reliability.md): a worker
     process is killed; in this process, the rows and the summary are written and the process ends with the
     signal's status (timeout: 1). The previous handlers are restored on return.

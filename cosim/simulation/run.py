@@ -1,9 +1,10 @@
 """The importable API: :func:`run_scenario` validates a scenario, runs its variants and writes their results.
 
-Every variant's rows stream to ``<out>/<variant>.csv`` (:mod:`cosim.recorder`) and its FMU messages to
-``<variant>.log``; ``summary.json`` (:mod:`cosim.report`) holds the metrics per set-point segment
-(:mod:`cosim.streamed`), how each run ended and the provenance; the figures come from :mod:`cosim.plots`.
-:mod:`cosim.master` is the command line over it (and re-exports :func:`run_scenario` and :class:`Outcome`).
+Every variant's rows stream to ``<out>/<variant>.csv`` (:mod:`cosim.stepping.recorder`) and its FMU messages to
+``<variant>.log``; ``summary.json`` (:mod:`cosim.analysis.report`) holds the metrics per set-point segment
+(:mod:`cosim.analysis.streamed`), how each run ended and the provenance; the figures come from
+:mod:`cosim.analysis.plots`.
+:mod:`cosim.simulation.master` is the command line over it (and re-exports :func:`run_scenario` and :class:`Outcome`).
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ def _run_scenario(
     tables : bool
         Also keep every recorded value in memory, in ``Outcome.tables`` (about 0.5 KB per macro step for
         steady.json). Off by default: the metrics and plots are computed from the CSV files in chunks
-        (:mod:`cosim.streamed`), so memory does not grow with the run's length.
+        (:mod:`cosim.analysis.streamed`), so memory does not grow with the run's length.
 
     Returns
     -------

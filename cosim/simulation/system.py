@@ -1,7 +1,7 @@
 """From a validated scenario to a runnable system: loading, command-line overrides, the system, its segments.
 
 :func:`load` reads and validates a scenario (JSON or SSP), :func:`apply_options` applies the command line's
-overrides to it, :func:`build_system` makes the :class:`~cosim.algorithm.System` of one variant and
+overrides to it, :func:`build_system` makes the :class:`~cosim.stepping.algorithm.System` of one variant and
 :func:`segments_of` its set-point segments (what the metrics are computed over).
 """
 
@@ -32,7 +32,7 @@ def load(
 ) -> tuple[Scenario, dict[str, Interface]]:
     """A validated scenario and its components' interfaces, from a JSON file or an SSP archive (``.ssp``).
 
-    An ``.ssp`` is converted by :func:`cosim.ssp.validate_ssp` into the same scenario structure and validated
+    An ``.ssp`` is converted by :func:`cosim.interop.ssp.validate_ssp` into the same scenario structure and validated
     by the same two passes (docs/ssp.md).
     """
     if data is None and Path(path).suffix.lower() == ".ssp":
@@ -59,7 +59,7 @@ def _factory(name: str, iface: Interface, worker: bool = False):
 def build_system(
     scn: Scenario, interfaces: dict[str, Interface], variant: dict[tuple[str, str], Any] | None = None
 ) -> System:
-    """The runnable :class:`~cosim.algorithm.System` of a validated scenario with one variant's overrides."""
+    """The runnable :class:`~cosim.stepping.algorithm.System` of a validated scenario with one variant's overrides."""
     variant = variant or {}
     comps = []
     for name, c in scn.components.items():
@@ -141,7 +141,7 @@ def apply_options(
     """Check the command-line overrides against a validated scenario and apply the valid ones to it.
 
     Returns the problems, each at its option (``--stop``, ``--algorithm``, ``--variant``). ``stop`` [s] must
-    be on the step grid after the start, within the limits of :func:`cosim.scenario.time_grid_problems`.
+    be on the step grid after the start, within the limits of :func:`cosim.inputs.scenario.time_grid_problems`.
     """
     problems: list[Problem] = []
     if stop is not None:

@@ -21,7 +21,7 @@ A slave with ``step_multiple`` m is due every m-th macro step and steps by m h; 
 values routed at its step start, and its outputs are published (read) when its step ends, so other
 slaves see them held constant over its step (zero-order hold, no look-ahead).
 
-Every FMU call is marked for the run's :class:`~cosim.watchdog.Watchdog` (a precomputed tag stored before
+Every FMU call is marked for the run's :class:`~cosim.components.watchdog.Watchdog` (a precomputed tag stored before
 the call), which ends a call beyond ``System.step_timeout`` or stuck when a signal arrives.
 
 :func:`simulate` runs these phases as methods of one run's state (``_Run``): set-up (``load``: make the
@@ -62,7 +62,8 @@ class StopRequest:
     (the run ends ``failed``, and a few such errors can crash the process). While :func:`simulate` runs in
     the main thread, :meth:`request` therefore only keeps the exception, and the run raises it at the next
     macro-step boundary (after the step's row is recorded), from the master's own code. Further requests
-    before then are deferred too: a call that is stuck is ended by the run's :class:`~cosim.watchdog.Watchdog`,
+    before then are deferred too: a call that is stuck is ended by the run's
+    :class:`~cosim.components.watchdog.Watchdog`,
     which sees the signal even when this handler cannot run. A request outside a run raises at once.
     """
 
@@ -79,12 +80,12 @@ class StopRequest:
         raise exc
 
 
-#: The stop request :func:`simulate` honours (see :func:`cosim.master.main`'s signal handlers).
+#: The stop request :func:`simulate` honours (see :func:`cosim.simulation.master.main`'s signal handlers).
 STOP = StopRequest()
 
 
 class Observer(Protocol):
-    """Receives blocks of recorded rows (``time`` first), see :mod:`cosim.recorder`."""
+    """Receives blocks of recorded rows (``time`` first), see :mod:`cosim.stepping.recorder`."""
 
     def start(self, columns: list[str], units: list[str], types: list[str]) -> None: ...
     # types: per column "Real", "Integer" or "Boolean" (the value is a float either way)
@@ -104,7 +105,7 @@ class ComponentSetup:
 
 @dataclass
 class System:
-    """Everything :func:`simulate` needs; built from a scenario by :func:`cosim.system.build_system`."""
+    """Everything :func:`simulate` needs; built from a scenario by :func:`cosim.simulation.system.build_system`."""
 
     components: list[ComponentSetup]
     connections: list[tuple[str, str, str, str]]  # (src comp, src var, dst comp, dst var)
@@ -227,8 +228,8 @@ def simulate(
         Rows per block handed to the observers.
     on_abandon : callable, optional
         ``on_abandon(status, message)``, called from the watchdog thread when a call in this process is stuck
-        beyond ``system.step_timeout`` plus :data:`cosim.watchdog.GRACE` (status ``"timeout"``), or for
-        :data:`~cosim.watchdog.GRACE` after a signal (``"interrupted"``): the recorded rows have reached the
+        beyond ``system.step_timeout`` plus :data:`cosim.components.watchdog.GRACE` (status ``"timeout"``), or for
+        :data:`~cosim.components.watchdog.GRACE` after a signal (``"interrupted"``): the recorded rows have reached the
         observers; it writes what else must survive (the summary), then the process ends (``os._exit``) with
         status 1, or the signal's. Default: close the observers and print the message.
 
@@ -239,7 +240,7 @@ def simulate(
         ``"timeout"`` with ``error`` naming component, call and time if a call exceeded ``system.step_timeout``
         and returned (a worker process's call is ended by killing the worker), and
         ``"terminated"`` with ``note`` naming it if a slave ended the simulation itself (see
-        :class:`~cosim.slaves.SlaveTerminated`): the run then ends normally at that slave's last successful
+        :class:`~cosim.components.slaves.SlaveTerminated`): the run then ends normally at that slave's last successful
         time, with a row there if it is inside the refused step (:meth:`_Run.record_last_successful`), every
         slave terminated and freed.
         ``KeyboardInterrupt`` is re-raised after the rows done so far reached the observers; one requested
@@ -305,7 +306,7 @@ def bare_loop(system: System) -> tuple[float, dict[str, float]]:
     The floor any master over these slaves pays: the same set-up, initialization and FMI calls as
     :func:`simulate` (the same order, arrays and events hook; the same :class:`Algorithm`, bound without the
     watchdog's marks), but no recording, no finite checks, no watchdog and no marks of the call in progress.
-    :mod:`cosim.bench` compares our master's time with it: what the master adds outside its components' calls.
+    :mod:`cosim.tools.bench` compares our master's time with it: what the master adds outside its components' calls.
     Every component must have ``step_multiple`` 1.
 
     Returns

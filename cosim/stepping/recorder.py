@@ -12,8 +12,8 @@ NaN and infinities as ``nan``, ``inf``, ``-inf``. A block of finite Reals is for
 (about 4 µs per row of 59 numbers, where Python's ``repr`` of each number takes about 30 µs, a quarter of the
 models' own time per step); a block holding an Integer or Boolean column, a NaN or an infinity is formatted with
 ``repr``, which writes the same doubles (its exponents look different: ``1e-05``). Rows arrive in blocks
-(see :func:`cosim.algorithm.simulate`) and every block is flushed to the operating system at once, so a
-run that fails or is interrupted (Ctrl-C, SIGTERM through :func:`cosim.master.main`) leaves every row it
+(see :func:`cosim.stepping.algorithm.simulate`) and every block is flushed to the operating system at once, so a
+run that fails or is interrupted (Ctrl-C, SIGTERM through :func:`cosim.simulation.master.main`) leaves every row it
 computed on disk. A process killed outright (SIGKILL) loses the block being filled (up to ``batch - 1`` rows);
 a power cut can also lose what the operating system had not written yet, unless ``fsync=True``.
 

@@ -1,7 +1,7 @@
 """The paper's Section 4 reproduced: ``python -m cosim.study [--reduced] [--out DIR | --update-committed]``.
 
 Runs the study's sweep files (``sweeps/study_*.json``: the parameter studies of Figs. 16-18, the Karman street's
-positions and phases, PM and VMM tuned over their gains) through :func:`cosim.sweep.run_sweep`, then the runs
+positions and phases, PM and VMM tuned over their gains) through :func:`cosim.studies.sweep.run_sweep`, then the runs
 that depend on their results (the best-tuned PM and VMM at the street's other phases and positions, and in still
 water at the step their stiff gains need, sweeps/steady_stiff.json; the key comparison points at half the step
 they are compared at; all written as sweep files into the output folder), and the two shipped scenarios with
@@ -15,7 +15,7 @@ those points give the numbers the full results hold. Finished points are not run
 
 The committed results (``results/study/``) are written only with ``--update-committed``; otherwise the study
 goes to ``results/study_run/`` (``results/study_reduced/`` with ``--reduced``) or ``--out``, starting from the
-committed points that this checkout's code computes (a point's id covers the code key, :mod:`cosim.codekey`):
+committed points that this checkout's code computes (a point's id covers the code key, :mod:`cosim.studies.codekey`):
 with unchanged code nothing runs again, after a change of a model or table every point does. Points computed by
 other code are reported as stale, never used.
 """
@@ -2104,7 +2104,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"error: --out: {exc}", file=sys.stderr)
                     return 2
                 warn_stale(a.out, model=model)
-        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM (cosim.cli.stop_on_signals)
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM (cosim.console.cli.stop_on_signals)
             what = "terminated" if isinstance(exc, Terminated) else "interrupted"
             print(f"study: {what}; the finished points are in {a.out}: the same command resumes", file=sys.stderr)
             return exit_status(exc)

@@ -6,7 +6,7 @@
   over the street's phases (no counterpart in the paper, which shows one street run).
 - ``tuning.png``: P+ at the set speed over the stiffness grids of PM and VMM (no counterpart in the paper).
 
-Matplotlib's object API with the Agg canvas, as :mod:`cosim.plots`.
+Matplotlib's object API with the Agg canvas, as :mod:`cosim.analysis.plots`.
 """
 
 from __future__ import annotations

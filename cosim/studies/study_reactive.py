@@ -138,7 +138,7 @@ def joint_modes_table(tables: dict[str, Any]) -> list[dict[str, Any]]:
     """The mechanism beside each compared run: its joint modes at its mean stiffness against its tail beat.
 
     For every run of the shipped and tuned comparisons (``tables["shipped"]``, ``tables["tuned"]`` of
-    :func:`cosim.study.analyse`): the mean muscle stiffness over the window [N.m/rad], the joint modes
+    :func:`cosim.studies.study.analyse`): the mean muscle stiffness over the window [N.m/rad], the joint modes
     linearised at rest with the added masses and the head free [Hz], the tail-beat frequency [Hz] and the
     lower mode over the beat.
     """
@@ -169,7 +169,7 @@ def joint_modes_table(tables: dict[str, Any]) -> list[dict[str, Any]]:
 
 def render_markdown(tables: dict[str, Any]) -> str:
     """The reactive study's own tables, each under a ``<!-- table: NAME -->`` marker (the shared ones come from
-    :func:`cosim.study.render_markdown`): the joint modes beside the tail beat, the course of each compared run,
+    :func:`cosim.studies.study.render_markdown`): the joint modes beside the tail beat, the course of each compared run,
     and the tuning grid by torque scale."""
     from .study import fmt
 

@@ -2,7 +2,7 @@
 
 A sweep file names a base scenario, axes over component start values (grids, lists, and ``zip`` groups of
 axes that vary together), the variants to run and the metrics to collect (docs/sweep.md). Every point of the
-axes' product is the base scenario with the point's values, run through :func:`cosim.master.run_scenario`
+axes' product is the base scenario with the point's values, run through :func:`cosim.simulation.master.run_scenario`
 from a cold start, serially or on a ``dask.distributed`` cluster. Each point's summary lands in
 ``<out>/points/<id>.json`` as soon as it finishes, so a rerun skips finished points and an interrupted sweep
 resumes; ``<out>/results.csv`` holds one row per point, variant and set-point segment, and the figures show
@@ -116,7 +116,7 @@ class Sweep:
 
 
 def metric_names() -> list[str]:
-    """Every name a sweep can collect: the per-segment metrics of :func:`cosim.metrics.compute_metrics` (read
+    """Every name a sweep can collect: the per-segment metrics of :func:`cosim.analysis.metrics.compute_metrics` (read
     from what it returns, so a new metric is collectable without a change here) and :data:`RUN_METRICS`."""
     import numpy as np
 
@@ -498,12 +498,12 @@ class Point:
     values: dict[str, Any]  # axis key -> value, in axis order
     scenario: Path
     data: dict  # the scenario content with the point's values applied
-    code: dict = field(default_factory=dict)  # what computes it (cosim.codekey.code_key)
+    code: dict = field(default_factory=dict)  # what computes it (cosim.studies.codekey.code_key)
 
 
 def point_id(data: dict, code: str | None = None) -> str:
     """A stable id of a point: a hash of the scenario content it runs (the base with the point's values) and
-    of the key of the code that computes it (:func:`cosim.codekey.code_key`).
+    of the key of the code that computes it (:func:`cosim.studies.codekey.code_key`).
 
     JSON with sorted keys and Python's shortest float repr: the same content run by the same code gives the
     same id on every machine and run; a changed model, table or metric gives another id, so the point runs
@@ -1253,7 +1253,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point; returns the exit status (0 ok, 1 a point failed, 2 bad input, 130/143 stopped).
 
-    SIGTERM and SIGINT stop it through the master's stop request (:func:`cosim.cli.stop_on_signals`): during a
+    SIGTERM and SIGINT stop it through the master's stop request (:func:`cosim.console.cli.stop_on_signals`): during a
     run in this process (``--serial``) at the next macro step, from the master's code, not inside an FMU's
     doStep (where pythonfmu would report a fatal error and the point would be recorded as failed); at once
     otherwise.

@@ -1,4 +1,4 @@
-"""Figures of a sweep (:mod:`cosim.sweep`): each metric against each axis, and heat maps over two axes.
+"""Figures of a sweep (:mod:`cosim.studies.sweep`): each metric against each axis, and heat maps over two axes.
 
 Line figures: one per metric and axis, ``<metric>_vs_<axis>.png``, the metric against the axis's values with
 one line per variant (and per set-point segment when the scenario has several). When other axes vary too, each

@@ -8,17 +8,20 @@ monolithic             the same pure plant, flow-field and controller models ste
                        (:func:`monolithic`: Gauss-Seidel in the scenario's order, no FMI, no master, no recording)
 reactive plant         the monolithic loop on ``steady_reactive.json`` PM (reactive plant, head free); its plant's time
                        per macro step against the drag plant's, both from timed runs (target at most 2 x)
-bare FMU loop          the same FMUs making the master's calls in a plain loop (:func:`cosim.algorithm.bare_loop`)
-master over the FMUs   :func:`cosim.master.run_scenario` on ``steady.json``, 30 s, recording as shipped, no plots
-master over the SSP    the same, on the variant exported by :func:`cosim.ssp.export`
-libcosim, ECOS         :func:`cosim.engines.run_libcosim` and :func:`cosim.engines.run_ecos` on that ``.ssp``
-sweep                  8 points of ``cosim.sweep.run_sweep``: serially in this process, then on 2 dask workers
+bare FMU loop          the same FMUs making the master's calls in a plain loop
+                       (:func:`cosim.stepping.algorithm.bare_loop`)
+master over the FMUs   :func:`cosim.simulation.master.run_scenario` on ``steady.json``, 30 s, recording as shipped,
+                       no plots
+master over the SSP    the same, on the variant exported by :func:`cosim.interop.ssp.export`
+libcosim, ECOS         :func:`cosim.interop.engines.run_libcosim` and :func:`cosim.interop.engines.run_ecos` on that
+                       ``.ssp``
+sweep                  8 points of ``cosim.studies.sweep.run_sweep``: serially in this process, then on 2 dask workers
 memory                 peak resident memory of ``python -m cosim.master steady.json --variant PM`` (plots
                        included) at 600 s and at 30 s, each in its own child process
 =====================  ===========================================================================================
 
 Time per macro step is the wall time of the stepping loop divided by the steps: :attr:`RunResult.step_time
-<cosim.algorithm.RunResult.step_time>` for our master (routing, recording and the watchdog's marks included;
+<cosim.stepping.algorithm.RunResult.step_time>` for our master (routing, recording and the watchdog's marks included;
 loading, initialization, metrics and figures not), the time spent in the engines' stepping calls for
 libcosim (whose time-series observer records inside them) and ECOS (the values are read after each call, outside
 the time), and the loop itself for the monolithic run. ``--repeat N`` measures in N rounds of one of each and
@@ -42,7 +45,7 @@ memory 600s/30s 1.04``, where
 - ``ours/libcosim``, ``ours/ecos`` = master-over-SSP time per step / that engine's time per step;
 - ``overhead`` = 100 (T - B) / T, the share of our master's time over the FMUs (T per step) spent outside its
   components' own computation, which for a master is what happens inside each component's FMI calls: B is the
-  time per step of the same FMUs making the same calls in a plain loop (:func:`cosim.algorithm.bare_loop`: the
+  time per step of the same FMUs making the same calls in a plain loop (:func:`cosim.stepping.algorithm.bare_loop`: the
   same set-up, order, arrays and events; no recording, checks, watchdog or marks), so T - B is what the master
   adds around the calls. The table also prints the stricter share 100 (T - C) / T outside the pure models'
   computation, C per step: the time of the models' ``outputs`` and ``step`` calls (``initialize`` runs before
@@ -167,7 +170,7 @@ def monolithic(
     """Step the scenario's pure models in one plain Python loop, as the master steps their FMUs.
 
     Every component must be one of ours (``{"fmu": "plant"}`` etc., run here as
-    :func:`cosim.scenario.our_model_class`) or a ``"model"``, with ``step_multiple`` 1. The calls are those
+    :func:`cosim.inputs.scenario.our_model_class`) or a ``"model"``, with ``step_multiple`` 1. The calls are those
     the FMU wrapper makes for the master's calls, in the same order, so the numbers are the master's:
     initialization builds each model from its start values and initializes it, reads every output, routes
     ``init_sweeps`` times in the stepping order, initializes again with the final inputs and reads every
@@ -283,7 +286,7 @@ class _Replay:
 
 # -- the master, the other engines ------------------------------------------------------------------------
 def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT) -> float:
-    """Our master's stepping time per macro step [s]: :func:`cosim.master.run_scenario`, no plots, in a
+    """Our master's stepping time per macro step [s]: :func:`cosim.simulation.master.run_scenario`, no plots, in a
     temporary folder (recording as the scenario says)."""
     from ..simulation.run import run_scenario
 
@@ -296,7 +299,8 @@ def master_per_step(path: str | Path, stop: float, variant: str | None = VARIANT
 
 
 def bare_per_step(path: str | Path = SCENARIO, stop: float | None = None, variant: str | None = VARIANT) -> float:
-    """Wall time per macro step [s] of the scenario's FMUs called in a plain loop (:func:`cosim.algorithm.bare_loop`:
+    """Wall time per macro step [s] of the scenario's FMUs called in a plain loop
+    (:func:`cosim.stepping.algorithm.bare_loop`:
     the master's calls without the master)."""
     from ..stepping.algorithm import bare_loop
 
@@ -305,14 +309,14 @@ def bare_per_step(path: str | Path = SCENARIO, stop: float | None = None, varian
 
 
 def export_ssp(folder: Path, variant: str = VARIANT) -> Path:
-    """``steady.json``'s ``variant`` as an SSP archive in ``folder`` (:func:`cosim.ssp.export`)."""
+    """``steady.json``'s ``variant`` as an SSP archive in ``folder`` (:func:`cosim.interop.ssp.export`)."""
     from ..interop.ssp import export
 
     return export(SCENARIO, variant=variant, out_path=folder / f"steady_{variant}.ssp", stream=io.StringIO())
 
 
 def engine_per_step(engine: str, ssp: Path, stop: float) -> float:
-    """Time per macro step [s] inside ``engine``'s stepping calls on ``ssp`` (:mod:`cosim.engines`)."""
+    """Time per macro step [s] inside ``engine``'s stepping calls on ``ssp`` (:mod:`cosim.interop.engines`)."""
     from ..interop.engines import run
 
     with contextlib.redirect_stdout(io.StringIO()):
@@ -336,7 +340,7 @@ def sweep_spec(stop: float, points: int = 8) -> dict:
 def sweep_speedup(stop: float, repeat: int = 1, workers: int = 2) -> tuple[float, float]:
     """Wall times [s] of the same 8-point sweep run serially and on a ``workers``-worker dask LocalCluster.
 
-    Both are whole :func:`cosim.sweep.run_sweep` calls, each into a fresh folder (nothing is skipped as done):
+    Both are whole :func:`cosim.studies.sweep.run_sweep` calls, each into a fresh folder (nothing is skipped as done):
     ``serial=True`` in this process, then ``workers=workers`` on the local cluster that ``run_sweep`` starts
     (its start-up is part of what a user waits for, so it is inside the time). With ``repeat`` > 1, in rounds
     of one of each; the best of each is returned.

@@ -3,9 +3,9 @@
 :class:`ModelAdapter` owns what both sides must agree on: the value-reference numbering (parameters in their
 dataclass's order, then ``INPUTS``, then ``OUTPUTS``), when the model is built from the parameters, the cache
 of its outputs, and what a failure does. ``fmus.common.slave.ComponentSlave`` (inside the FMU, pythonfmu)
-delegates every value and every FMI call to it, and so does ``cosim.slaves.ModelSlave`` (in-process); they
+delegates every value and every FMI call to it, and so does ``cosim.components.slaves.ModelSlave`` (in-process); they
 differ only in how a failure reaches the host: the FMU logs it with status error and returns fmi2Discard, the
-in-process slave raises ``cosim.slaves.SlaveError``.
+in-process slave raises ``cosim.components.slaves.SlaveError``.
 
 Failure semantics: a failure (invalid parameters, a parameter set after initialization, a model call that
 raises, a non-finite input or output of a step, a value reference of the wrong kind) is reported once through

@@ -414,7 +414,7 @@ class Component(abc.ABC):
 
         A model with a bound (e.g. :data:`MAX_SUBSTEPS`) says so here, as ``"<parameter>: ..."`` when a
         parameter sets it, and refuses such a step in :meth:`step` with ``ValueError`` of the same message; a
-        master calls this before the run (``cosim.scenario.check_parameters`` does).
+        master calls this before the run (``cosim.inputs.scenario.check_parameters`` does).
         """
         return None
 
