@@ -22,6 +22,7 @@ import textwrap
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -63,7 +64,23 @@ def engine_csv(
     return read_csv(out)
 
 
+#: Our master's runs of a scenario, by (its text, variant, stop, algorithm): the engines' cases compare both engines
+#: against the same run, computed once per worker (the cases of one scenario run on one worker: their xdist group).
+_MASTER_RUNS: dict[tuple, Any] = {}
+
+
+def _once(key: tuple, run):
+    if key not in _MASTER_RUNS:
+        _MASTER_RUNS[key] = run()
+    return _MASTER_RUNS[key]
+
+
 def master_jacobi(scenario: Path, variant: str | None, stop: float, out: Path, fmu_dir: Path) -> dict[str, np.ndarray]:
+    key = (Path(scenario).read_text(), variant, stop, "jacobi", str(fmu_dir))
+    return _once(key, lambda: _master_jacobi(scenario, variant, stop, out, fmu_dir))
+
+
+def _master_jacobi(scenario: Path, variant: str | None, stop: float, out: Path, fmu_dir: Path) -> dict[str, np.ndarray]:
     outcome = run_scenario(
         scenario,
         out=out,
@@ -156,16 +173,21 @@ def exported(tmp_path_factory, fmu_dir, build_fmu):
 #: changes at 15 s), and a 0.1 ms case with the change inside a short span.
 #: The whole 30 s runs are closed-loop simulations of several seconds (marked slow, as the suite's others are);
 #: the 0.1 ms case with its event stays in the quick suite.
+def _whole(name: str) -> list:
+    """A whole-length case: slow, and its two engines on one worker (its master runs are shared, :func:`_once`)."""
+    return [pytest.mark.slow, pytest.mark.xdist_group(f"engines-{name}")]
+
+
 CASES = [
-    pytest.param("steady.json", "PM", {}, 30.0, marks=pytest.mark.slow),
-    pytest.param("karman.json", "VMM", {}, 30.0, marks=pytest.mark.slow),
+    pytest.param("steady.json", "PM", {}, 30.0, marks=_whole("steady-30s")),
+    pytest.param("karman.json", "VMM", {}, 30.0, marks=_whole("karman-30s")),
     ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
     # the reactive plant with the head free in the street (the water's accelerations, course keeping): 1 s
     ("karman_reactive.json", "VMM", {}, 1.0),
     # steady_reactive.json at full length, as the shipped ones. karman_reactive.json stays at 1 s: over 15 s the
     # free fish's path through the street amplifies the engines' rounding (libcosim's traces 9 % off the master's
     # Jacobi run by then, ECOS's 4e-8; docs/plant.md: the street is not step-converged either)
-    pytest.param("steady_reactive.json", "PM", {}, 30.0, marks=pytest.mark.slow),
+    pytest.param("steady_reactive.json", "PM", {}, 30.0, marks=_whole("steady_reactive-30s")),
 ]
 
 
@@ -251,10 +273,14 @@ METRICS = (
 def assert_metrics_agree_with_gauss_seidel(
     got: dict, scenario: Path, variant: str, out: Path, fmu_dir: Path, what: str, tolerance: float
 ) -> None:
-    outcome = run_scenario(scenario, out=out, variants=[variant], quiet=True, plots=False, fmu_dir=fmu_dir)
-    assert outcome.ok, outcome.summary
-    reference = outcome.summary["variants"][variant]["metrics"]["segments"]
-    segments = [{k: seg[k] for k in ("start", "stop", "v_ref")} for seg in outcome.summary["segments"]]
+    def gauss_seidel():
+        outcome = run_scenario(scenario, out=out, variants=[variant], quiet=True, plots=False, fmu_dir=fmu_dir)
+        assert outcome.ok, outcome.summary
+        return outcome.summary
+
+    summary = _once((Path(scenario).read_text(), variant, None, "gauss-seidel", str(fmu_dir)), gauss_seidel)
+    reference = summary["variants"][variant]["metrics"]["segments"]
+    segments = [{k: seg[k] for k in ("start", "stop", "v_ref")} for seg in summary["segments"]]
     mine = compute_metrics(got, segments)["segments"]
     assert len(mine) == len(reference) == 2
     for i, (a, b) in enumerate(zip(mine, reference, strict=False)):
