@@ -1,6 +1,6 @@
 """What the gait shape allows: efficiency of prescribed Eq. 2 kinematics on the plant, over (A2/A1, phi).
 
-``python -m cosim.gait_map [--out results/gait_map] [--runs results]``
+``python -m cosim.gait_map [--out DIR | --update-committed] [--runs results] [--plant NAME=VALUE ...]``
 
 The joint angles are imposed exactly, theta10 = A1 sin(w t), theta21 = A2 sin(w t + phi), on the pure plant
 model (:class:`fmus.plant.model.FishPlantModel`: its mass matrix, bias forces and drag). The head's surge is
@@ -29,6 +29,16 @@ eta_tow does not depend on f (docs/gait_map.md).
 The command line maps eta_tow over a grid of (A2/A1, phi) at the table's A1 and at one other A1, refines the
 best shape, measures the gaits the closed loops realise in recorded runs (``<runs>/<folder>/*.csv`` for the folders of
 :data:`RUN_FOLDERS`), and writes ``gait_map.csv``, ``best.csv``, ``realised.csv`` and ``gait_map.png``.
+
+**The general plant** (``--plant hydrodynamics=reactive head_motion=free``, any configuration but drag + rail;
+:class:`FreeHeadGait`): the same kinematics on :mod:`fmus.plant.reactive`'s equations. The head's coordinates
+(x, y, psi; x alone on the rail) follow from the head rows of the plant's 5 x 5 mass matrix with the joint
+accelerations given, the torques from the joint rows; the periodic state is the fixed point of the period map
+of the head's body-frame velocities and yaw rate (Broyden's method); speed, thrust and the useful power
+project on the head's mean heading over the period, and the heading's change per period is reported as a
+turn rate. It maps eta_tow and eta+ = useful / P+ (the plant's ``efficiency_positive``), the speed per Hz and
+P+, at the table's A1 and at :data:`REACTIVE_A1`; the recorded runs are those of :data:`REACTIVE_RUN_FOLDERS`;
+the committed map is ``results/gait_map/reactive/``.
 """
 
 from __future__ import annotations
@@ -760,7 +770,8 @@ def plot_map(
             phis = sorted({round(math.degrees(g.phi), 9) for g in res})
             z = np.array([value(g) for g in res]).reshape(len(ratios), len(phis))
             mesh = ax.pcolormesh(phis, ratios, np.clip(z, 0, None), shading="nearest", cmap="viridis", vmin=0, vmax=top)
-            ax.contour(phis, ratios, z, levels=np.arange(spacing, top, spacing), colors="w", linewidths=0.4)
+            if min(z.shape) > 1:  # contours need a 2 x 2 grid at least
+                ax.contour(phis, ratios, z, levels=np.arange(spacing, top, spacing), colors="w", linewidths=0.4)
             ax.plot(
                 [math.degrees(EQ2_PHI)], [EQ2_RATIO], "r*", ms=14, mec="k", label="Eq. 2 shape (A2/A1 = 3.22, -90°)"
             )
@@ -805,6 +816,8 @@ def _argument_problem(args: argparse.Namespace) -> str | None:
         return f"--phis: expected finite phases [deg], got {bad[0]}"
     if not (math.isfinite(args.frequency) and args.frequency > 0):
         return f"--frequency: expected a positive number [Hz], got {args.frequency}"
+    if args.rounds < 0:
+        return f"--rounds: expected a count >= 0, got {args.rounds}"
     if args.steps < 8:
         return f"--steps: expected at least 8 steps per period, got {args.steps}"
     if args.out.exists() and not args.out.is_dir():
@@ -920,8 +933,8 @@ def _map_general(args: argparse.Namespace, plant: FishPlantParameters, realised:
     maps, best, best_pos = {}, {}, {}
     for a1 in args.a1:
         maps[a1] = efficiency_map(a1, ratios, phis, f, plant, steps)
-        best[a1] = refine_best(a1, maps[a1], f, plant, steps)
-        best_pos[a1] = refine_best(a1, maps[a1], f, plant, steps, key="eta_pos")
+        best[a1] = refine_best(a1, maps[a1], f, plant, steps, args.rounds)
+        best_pos[a1] = refine_best(a1, maps[a1], f, plant, steps, args.rounds, key="eta_pos")
     eq2 = {a1: prescribed_gait(a1, EQ2_RATIO * a1, EQ2_PHI, f, plant, steps) for a1 in args.a1}
     named = " ".join(f"{k}={v}" for k, v in sorted(settings.items()))
     common = [
@@ -945,7 +958,7 @@ def _map_general(args: argparse.Namespace, plant: FishPlantParameters, realised:
         [
             *common,
             "Per A1: the Eq. 2 shape (A2/A1 = 1.0123/0.3144, phi = -90 deg), the best shape by eta_tow and by",
-            "eta_pos (grid best refined by three shrinking 5 x 5 grids).",
+            f"eta_pos (grid best refined by {'three' if args.rounds == 3 else args.rounds} shrinking 5 x 5 grids).",
         ],
         labels,
     )
@@ -1035,6 +1048,9 @@ def _parser() -> Parser:
     ap.add_argument("--phis", type=float, nargs="+", default=list(DEFAULT_PHIS_DEG), help="phases phi [deg]")
     ap.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="Runge-Kutta steps per period")
     ap.add_argument("--frequency", type=float, default=DEFAULT_FREQUENCY, help="tail-beat frequency [Hz]")
+    ap.add_argument(
+        "--rounds", type=int, default=3, help="rounds of shrinking 5 x 5 grids refining the best shape (default 3)"
+    )
     return ap
 
 
@@ -1085,7 +1101,7 @@ def main(argv: list[str] | None = None) -> int:
     maps, best = {}, {}
     for a1 in args.a1:
         maps[a1] = efficiency_map(a1, ratios, phis, args.frequency, plant, args.steps)
-        best[a1] = refine_best(a1, maps[a1], args.frequency, plant, args.steps)
+        best[a1] = refine_best(a1, maps[a1], args.frequency, plant, args.steps, args.rounds)
     eq2 = {a1: prescribed_gait(a1, EQ2_RATIO * a1, EQ2_PHI, args.frequency, plant, args.steps) for a1 in args.a1}
     common = [
         "Prescribed Eq. 2 kinematics on the plant model (plant defaults), still water, periodic steady state;",
@@ -1107,7 +1123,7 @@ def main(argv: list[str] | None = None) -> int:
             "Written by `python -m cosim.gait_map`.",
             *common,
             "Per A1: the Eq. 2 shape (A2/A1 = 1.0123/0.3144, phi = -90 deg), then the best shape "
-            "(grid best refined by three shrinking 5 x 5 grids).",
+            f"(grid best refined by {'three' if args.rounds == 3 else args.rounds} shrinking 5 x 5 grids).",
         ],
     )
     write_realised(args.out / "realised.csv", realised)
