@@ -851,6 +851,10 @@ REACTIVE_FREE = {"hydrodynamics": "reactive", "head_motion": "free"}
 #: The second joint-1 amplitude of the reactive map [rad]: what steady_reactive.json's PM realises (0.175 rad at
 #: 0.4 m/s, 0.191 rad at 0.5 m/s; results/gait_map/reactive/realised.csv).
 REACTIVE_A1 = 0.175
+#: The drag plant's best shape at the table's A1 (results/gait_map/best.csv: A2 = 0.6681 rad, phi = -128.75 deg),
+#: the shape of the best_shape gait table: mapped on the general plant beside its own best.
+DRAG_BEST_RATIO = 0.6681 / TABLE_A1
+DRAG_BEST_PHI = -2.2471
 #: The recorded runs of the reactive plant whose realised gaits are measured.
 REACTIVE_RUN_FOLDERS = ("steady_reactive", "karman_reactive")
 
@@ -936,6 +940,7 @@ def _map_general(args: argparse.Namespace, plant: FishPlantParameters, realised:
         best[a1] = refine_best(a1, maps[a1], f, plant, steps, args.rounds)
         best_pos[a1] = refine_best(a1, maps[a1], f, plant, steps, args.rounds, key="eta_pos")
     eq2 = {a1: prescribed_gait(a1, EQ2_RATIO * a1, EQ2_PHI, f, plant, steps) for a1 in args.a1}
+    drag_best = {a1: prescribed_gait(a1, DRAG_BEST_RATIO * a1, DRAG_BEST_PHI, f, plant, steps) for a1 in args.a1}
     named = " ".join(f"{k}={v}" for k, v in sorted(settings.items()))
     common = [
         f"Written by `python -m cosim.gait_map --plant {named}`.",
@@ -950,15 +955,16 @@ def _map_general(args: argparse.Namespace, plant: FishPlantParameters, realised:
     write_free_csv(args.out / "gait_map.csv", [g for a1 in args.a1 for g in maps[a1]], [*common, "Grid."])
     rows, labels = [], []
     for a1 in args.a1:
-        rows += [eq2[a1], best[a1], best_pos[a1]]
-        labels += ["eq2", "best_eta_tow", "best_eta_pos"]
+        rows += [eq2[a1], best[a1], best_pos[a1], drag_best[a1]]
+        labels += ["eq2", "best_eta_tow", "best_eta_pos", "drag_best"]
     write_free_csv(
         args.out / "best.csv",
         rows,
         [
             *common,
             "Per A1: the Eq. 2 shape (A2/A1 = 1.0123/0.3144, phi = -90 deg), the best shape by eta_tow and by",
-            f"eta_pos (grid best refined by {'three' if args.rounds == 3 else args.rounds} shrinking 5 x 5 grids).",
+            f"eta_pos (grid best refined by {'three' if args.rounds == 3 else args.rounds} shrinking 5 x 5 grids),",
+            "the drag plant's best shape (A2/A1 = 0.6681/0.3144, phi = -2.2471 rad: the best_shape table's).",
         ],
         labels,
     )

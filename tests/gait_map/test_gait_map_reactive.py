@@ -168,7 +168,7 @@ def test_cli_writes_the_reactive_map(tmp_path, capsys):
     lines = [x for x in (out / "gait_map.csv").read_text().splitlines() if not x.startswith("#")]
     assert len(lines) == 2 and lines[0].startswith("a1_rad,") and "eta_pos" in lines[0]
     best = [x for x in (out / "best.csv").read_text().splitlines() if not x.startswith("#")]
-    assert [x.split(",")[0] for x in best] == ["shape", "eq2", "best_eta_tow", "best_eta_pos"]
+    assert [x.split(",")[0] for x in best] == ["shape", "eq2", "best_eta_tow", "best_eta_pos", "drag_best"]
     assert (out / "gait_map.png").stat().st_size > 10_000
     assert "best eta+" in capsys.readouterr().out
 
