@@ -144,12 +144,8 @@ class PrescribedGait(Eq2Kinematics):
 
     Parameters
     ----------
-    a1, a2 : float
-        Joint amplitudes [rad].
-    phi : float
-        Phase of theta21 relative to theta10 [rad].
-    frequency : float
-        Tail-beat frequency [Hz].
+    a1, a2, phi, frequency
+        As :class:`Eq2Kinematics` [rad, rad, rad, Hz].
     plant : FishPlantParameters, optional
         Plant parameters (default: the plant's defaults; the actuation mode does not matter here).
     """
@@ -341,7 +337,7 @@ class FreeHeadGait(Eq2Kinematics):
     Parameters
     ----------
     a1, a2, phi, frequency
-        As :class:`PrescribedGait`.
+        As :class:`Eq2Kinematics` [rad, rad, rad, Hz].
     plant : FishPlantParameters
         A plant on its general path (:func:`is_general`); the actuation mode does not matter.
     """
