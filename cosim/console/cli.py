@@ -107,6 +107,35 @@ def command(main: Callable[..., int]) -> Callable[..., int]:
 
 
 # -- where a tool writes: --out or --update-committed ---------------------------------------------------------
+def plant_settings(items: list[str]) -> dict:
+    """``--plant`` items, ``["hydrodynamics=reactive", "Lc0=0.1"]`` -> plant parameters typed as the plant's defaults
+    and checked (the tools that measure the plant in another configuration: gait tables, gait maps).
+
+    Raises
+    ------
+    ValueError
+        An item that is not ``NAME=VALUE`` with a plant parameter's name, a value of the wrong type, or a value the
+        plant refuses, named.
+    """
+    import dataclasses
+
+    from fmus.plant.model import FishPlantParameters
+
+    defaults = {f.name: f.default for f in dataclasses.fields(FishPlantParameters)}
+    out: dict = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in defaults:
+            raise ValueError(f"expected NAME=VALUE with a plant parameter's name, got {item!r}")
+        kind = type(defaults[name])
+        try:
+            out[name] = text if kind is str else kind(text)
+        except ValueError:
+            raise ValueError(f"{name}: expected a {kind.__name__}, got {text!r}") from None
+    FishPlantParameters(**out)  # a bad value fails here, with its name
+    return out
+
+
 def add_output_options(
     parser: argparse.ArgumentParser, out_help: str, committed_help: str, short: bool = False
 ) -> None:

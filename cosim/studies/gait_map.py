@@ -54,7 +54,7 @@ import numpy as np
 from fmus.plant import reactive
 from fmus.plant.model import FishPlantModel, FishPlantParameters
 
-from ..console.cli import Parser, add_output_options, command, output_path
+from ..console.cli import Parser, add_output_options, command, output_path, plant_settings
 
 TWO_PI = 2.0 * math.pi
 #: Eq. 2's amplitudes (Section 4) and the phase with which the tail lags (docs/deviations.md).
@@ -907,24 +907,6 @@ FREE_PANELS = (
 )
 
 
-def _plant_settings(items: list[str]) -> dict:
-    """``["hydrodynamics=reactive", ...]`` -> plant parameters typed as the plant's defaults (a bad one fails
-    with its name)."""
-    defaults = {f.name: f.default for f in dataclasses.fields(FishPlantParameters)}
-    out: dict = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        if not sep or name not in defaults:
-            raise ValueError(f"expected NAME=VALUE with a plant parameter's name, got {item!r}")
-        kind = type(defaults[name])
-        try:
-            out[name] = text if kind is str else kind(text)
-        except ValueError:
-            raise ValueError(f"{name}: expected a {kind.__name__}, got {text!r}") from None
-    FishPlantParameters(**out)
-    return out
-
-
 def _map_general(args: argparse.Namespace, plant: FishPlantParameters, realised: list[dict], settings: dict) -> int:
     """The map on the general plant: grid, the best shapes by eta_tow and by eta+, the realised gaits."""
     phis = np.radians(sorted(args.phis))
@@ -1061,7 +1043,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: map, refine, measure the realised gaits, write the CSVs and the PNG."""
     args = _parser().parse_args(argv)
     try:
-        settings = _plant_settings(args.plant)
+        settings = plant_settings(args.plant)
     except ValueError as exc:
         print(f"error: --plant: {exc}", file=sys.stderr)
         return 2

@@ -36,7 +36,7 @@ from fmus.controller.table import ROBOT_REACTIVE_TABLE, ROBOT_TABLE, LookupTable
 from fmus.plant.model import FishPlantModel
 
 from ..components.slaves import ModelSlave
-from ..console.cli import Parser, add_output_options, command, output_path
+from ..console.cli import Parser, add_output_options, command, output_path, plant_settings
 from ..stepping.algorithm import ComponentSetup, System, simulate
 from ..stepping.recorder import TableRecorder
 
@@ -247,20 +247,6 @@ def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
     return float(np.interp(f, fr, col))
 
 
-def _plant_settings(items: list[str]) -> dict:
-    """``["hydrodynamics=reactive", "Lc0=0.1"]`` -> plant parameters, typed as the plant's defaults and checked."""
-    defaults = {f.name: f.default for f in dataclasses.fields(FishPlantModel.Parameters)}
-    out: dict = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        if not sep or name not in defaults:
-            raise ValueError(f"expected NAME=VALUE with a plant parameter's name, got {item!r}")
-        kind = type(defaults[name])
-        out[name] = text if kind is str else kind(text)
-    FishPlantModel.Parameters(**out)  # a bad value fails here, with its name
-    return out
-
-
 def _parser() -> Parser:
     parser = Parser(prog="python -m cosim.robot_table", description=__doc__.split("\n\n")[0])
     add_output_options(
@@ -328,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: sweep, build the table, write the file."""
     args = _parser().parse_args(argv)
     try:
-        plant = _plant_settings(args.plant)
+        plant = plant_settings(args.plant)
     except ValueError as exc:
         print(f"error: --plant: {exc}", file=sys.stderr)
         return 2
