@@ -39,6 +39,11 @@ QUICK = (
     ),
     ("python -m cosim.gait_map", "python -m cosim.gait_map --a1 0.3144 --ratios 2 3.22 --phis -120 -90 --steps 16"),
     ("python -m cosim.study", "python -m cosim.study --reduced"),
+    # in this process: the local cluster's start and its numbers are tests/sweep/test_cluster.py's
+    (
+        "python -m cosim.sweep sweeps/example_steady_K2.json",
+        "python -m cosim.sweep sweeps/example_steady_K2.json --serial",
+    ),
 )
 
 

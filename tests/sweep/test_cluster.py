@@ -87,10 +87,10 @@ def cluster(tmp_path: Path):
             client.wait_for_workers(2, timeout=60)
             assert len(client.scheduler_info()["workers"]) == 2
         yield address
-    finally:  # the workers first: a worker whose scheduler is gone keeps trying to reach it
+    finally:  # the workers first, each ended before the scheduler is: a worker whose scheduler is gone keeps
+        # trying to reach it (and one stopped with it took the whole 10 s before it was killed)
         for p in procs[::-1]:
             p.terminate()
-        for p in procs[::-1]:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
