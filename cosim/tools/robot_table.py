@@ -18,7 +18,14 @@ of the sweep (the least positive joint power among the amplitude lines that reac
 and amplitude then made non-decreasing along the speeds, and each row's speed read back from the measured surface
 (bilinear between the sweep's nodes), so that every row is a point of the sweep. The table starts at the slowest
 gait of the smallest amplitude (below it the table clamps). The file's header records the sweep, the settings and
-the measured surface.
+the measured surfaces.
+
+The amplitude is bounded on the angle the muscle drives the joint to, not on the Eq. 2 command: a node (f, a)
+is run only if its rest-angle amplitude scale a |d(j 2 pi f)| (d(s) of Eq. 25 on the reference, |d| = 1 for the
+other placements) is at most :data:`REST_AMPLITUDE_LIMIT`, i.e. joint 2's rest angle stays within 1.5 A2 (87
+degrees at the default shape). With d(s) on the reference the command a A2 may then exceed 90 degrees at high
+frequency while the tail is never driven past it; every row of the table interpolates nodes that keep the bound,
+and the header records the joint-2 amplitude each node realised (docs/deviations.md).
 """
 
 from __future__ import annotations
@@ -48,9 +55,14 @@ SHIPPED_TABLES = (
 )
 #: Where the table goes without ``--out`` or ``--update-committed`` (relative to the current folder, not tracked).
 DEFAULT_OUT = Path("results") / "robot_table" / "robot_table.csv"
+#: The header's line that opens the realised joint-2 amplitudes (what the tests read back).
+TAIL_SURFACE = "Measured amplitude of joint 2's angle theta21, half its range"
 DEFAULT_FREQUENCIES = (0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5)
-#: Amplitude scales swept; at most 1.5 so that the commanded tail angle a A2 stays below 90 degrees.
+#: Amplitude scales swept by default (the shipped drag-plant table's sweep).
 DEFAULT_AMPLITUDES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+#: Largest rest-angle amplitude scale a |d(j 2 pi f)| of a node: joint 2's rest angle within 1.5 A2 (87 degrees
+#: at the default A2 = 1.0123 rad), the bound the command a A2 had before d(s) was counted.
+REST_AMPLITUDE_LIMIT = 1.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +75,7 @@ class GaitResult:
     power_pos: float  #: mean positive joint power sum(max(M_i omega_i, 0)) [W]
     power: float  #: mean net joint power [W]
     periods: int  #: whole periods averaged
+    tail_amplitude: float = math.nan  #: realised amplitude of joint 2's angle theta21, half its range [rad]
 
 
 #: What the plant measures for the controller (plant output -> controller input of the same name).
@@ -74,7 +87,19 @@ COMMAND = tuple(
     if port.name in {q.name for q in FishPlantModel.INPUTS} and port.name not in ("M1", "M2")
 )
 #: The columns a gait run records.
-RECORDED = (("plant", "speed"), ("plant", "power1"), ("plant", "power2"), ("controller", "phase"))
+RECORDED = (("plant", "speed"), ("plant", "power1"), ("plant", "power2"), ("plant", "theta21"), ("controller", "phase"))
+
+
+def rest_gain(frequency: float, cp: FishControllerParameters) -> float:
+    """|d(j 2 pi f)| [1]: the rest angle's amplitude over the Eq. 2 command's (1 unless d(s) is on the reference)."""
+    if cp.filter_placement != "reference":
+        return 1.0
+    return 1.0 / math.hypot(1.0, 2 * math.pi * frequency * cp.tau_ed)
+
+
+def within_rest_limit(frequency: float, amplitude: float, cp: FishControllerParameters) -> bool:
+    """Whether the gait (f [Hz], a [1]) keeps the rest-angle amplitude scale within :data:`REST_AMPLITUDE_LIMIT`."""
+    return amplitude * rest_gain(frequency, cp) <= REST_AMPLITUDE_LIMIT + 1e-12
 
 
 def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = None, plant: dict | None = None):
@@ -97,7 +122,7 @@ def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = N
     -------
     cosim.algorithm.System
         Recording :data:`RECORDED` (``plant.speed`` [m/s], ``plant.power1``, ``plant.power2`` [W],
-        ``controller.phase`` [rad]) at ``0, h, ..., duration``.
+        ``plant.theta21``, ``controller.phase`` [rad]) at ``0, h, ..., duration``.
     """
 
     def setup(name: str, cls: type, start: dict | None) -> ComponentSetup:
@@ -167,20 +192,30 @@ def open_loop_run(
     if k1 <= k0:
         raise ValueError(f"open-loop run at f = {frequency} Hz: no whole period after the transient; lengthen the run")
     m = (phase >= 2 * math.pi * k0) & (phase < 2 * math.pi * k1)
+    tail = cols["plant.theta21"][start:][m]
     return GaitResult(
-        frequency, amplitude, float(speed[m].mean()), float(ppos[m].mean()), float(pnet[m].mean()), k1 - k0
+        frequency,
+        amplitude,
+        float(speed[m].mean()),
+        float(ppos[m].mean()),
+        float(pnet[m].mean()),
+        k1 - k0,
+        float(0.5 * (tail.max() - tail.min())),
     )
 
 
-def sweep(frequencies, amplitudes, **run_kw) -> tuple[np.ndarray, np.ndarray]:
-    """Mean speed and mean positive power on the grid [amplitude index, frequency index]."""
-    v = np.empty((len(amplitudes), len(frequencies)))
-    pw = np.empty_like(v)
+def sweep(frequencies, amplitudes, **run_kw) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean speed, mean positive power and joint 2's realised amplitude [rad] on the grid [amplitude index,
+    frequency index]; NaN at the nodes beyond the rest-angle bound (:func:`within_rest_limit`), which are not run."""
+    cp = FishControllerParameters(**(run_kw.get("controller") or {}))
+    v = np.full((len(amplitudes), len(frequencies)), np.nan)
+    pw, tail = v.copy(), v.copy()
     for i, a in enumerate(amplitudes):
         for j, f in enumerate(frequencies):
-            r = open_loop_run(f, a, **run_kw)
-            v[i, j], pw[i, j] = r.speed, r.power_pos
-    return v, pw
+            if within_rest_limit(f, a, cp):
+                r = open_loop_run(f, a, **run_kw)
+                v[i, j], pw[i, j], tail[i, j] = r.speed, r.power_pos, r.tail_amplitude
+    return v, pw, tail
 
 
 def _rising(line: np.ndarray) -> int:
@@ -191,11 +226,26 @@ def _rising(line: np.ndarray) -> int:
     return n
 
 
+def _across(a: float, amplitudes: np.ndarray, column: np.ndarray) -> float:
+    """``column`` (one frequency's nodes over the amplitudes) interpolated linearly at ``a``; NaN where a node
+    it rests on was not run."""
+    i = int(np.clip(np.searchsorted(amplitudes, a, side="right") - 1, 0, len(amplitudes) - 2))
+    lo, hi = column[i], column[i + 1]
+    w = (a - amplitudes[i]) / (amplitudes[i + 1] - amplitudes[i])
+    if w <= 0.0:
+        return float(lo)
+    if w >= 1.0:
+        return float(hi)
+    return float(lo + w * (hi - lo))
+
+
 def build_table(frequencies, amplitudes, v, power, n_speeds: int = 25, n_amplitudes: int = 201) -> LookupTable:
     """Table speed -> (f, a) from a measured surface (see the module docstring for the rule).
 
     The surfaces are interpolated linearly between amplitude lines and, on each line, between frequencies;
-    only the part of a line over which the speed rises with frequency is used.
+    only the part of a line over which the speed rises with frequency is used. NaN marks a node not run (beyond
+    the rest-angle bound, at the low frequencies of the large amplitudes): a line starts at its first frequency
+    whose bracketing nodes were both run.
     """
     fr = np.asarray(frequencies, float)
     am = np.asarray(amplitudes, float)
@@ -203,14 +253,18 @@ def build_table(frequencies, amplitudes, v, power, n_speeds: int = 25, n_amplitu
     a_fine = np.linspace(am[0], am[-1], n_amplitudes)
 
     def line(a: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        vl = np.array([np.interp(a, am, v[:, j]) for j in range(len(fr))])
-        pl = np.array([np.interp(a, am, power[:, j]) for j in range(len(fr))])
-        n = _rising(vl)
-        return fr[:n], vl[:n], pl[:n]
+        vl = np.array([_across(a, am, v[:, j]) for j in range(len(fr))])
+        pl = np.array([_across(a, am, power[:, j]) for j in range(len(fr))])
+        run = ~np.isnan(vl)
+        if not run.any():
+            return fr[:0], vl[:0], pl[:0]
+        j0 = int(np.argmax(run))  # the bound cuts the low frequencies: the nodes run are the line's tail
+        n = _rising(vl[j0:])
+        return fr[j0 : j0 + n], vl[j0 : j0 + n], pl[j0 : j0 + n]
 
     lines = [line(a) for a in a_fine]
     lo = max(0.0, float(v[0, 0]))  # the slowest gait of the gentlest line: the table starts there
-    hi = max(vl[-1] for _, vl, _ in lines)
+    hi = max(vl[-1] for _, vl, _ in lines if len(vl))
     if hi <= lo:
         raise ValueError(f"measured speeds do not rise with frequency: {np.round(v, 4)}")
     speeds = np.linspace(lo, hi, n_speeds)
@@ -218,7 +272,7 @@ def build_table(frequencies, amplitudes, v, power, n_speeds: int = 25, n_amplitu
     for k, s in enumerate(speeds):
         best = None
         for a, (fl, vl, pl) in zip(a_fine, lines, strict=False):
-            if vl[0] <= s <= vl[-1]:
+            if len(vl) and vl[0] <= s <= vl[-1]:
                 p = np.interp(np.interp(s, vl, fl), fl, pl)
                 if best is None or p < best[0]:
                     best = (p, a)
@@ -243,7 +297,7 @@ def surface_speed(frequencies, amplitudes, v, f: float, a: float) -> float:
     """Mean speed [m/s] at (f, a) interpolated bilinearly on the measured grid."""
     fr = np.asarray(frequencies, float)
     am = np.asarray(amplitudes, float)
-    col = np.array([np.interp(a, am, v[:, j]) for j in range(len(fr))])
+    col = np.array([_across(a, am, v[:, j]) for j in range(len(fr))])
     return float(np.interp(f, fr, col))
 
 
@@ -298,8 +352,14 @@ def _parser() -> Parser:
     return parser
 
 
-def _header(args, cp: FishControllerParameters, plant: dict, fr: list, am: list, v: np.ndarray, pw: np.ndarray) -> list:
+def _header(
+    args, cp: FishControllerParameters, plant: dict, fr: list, am: list, v: np.ndarray, pw: np.ndarray, tail: np.ndarray
+) -> list:
     """The table file's header lines: how it was measured, on which configuration, and the measured surfaces."""
+
+    def row(x: np.ndarray, fmt: str) -> str:
+        return " ".join("-" if math.isnan(c) else format(c, fmt) for c in x)
+
     return [
         "Gait table of the robotic fish measured on its plant model by `python -m cosim.robot_table`.",
         "Open-loop runs (no speed loop), still water, PM joint law (Eq. 26 with H = Kv = 0) tracking the Eq. 2 "
@@ -315,10 +375,20 @@ def _header(args, cp: FishControllerParameters, plant: dict, fr: list, am: list,
         "non-decreasing; each row's speed read back from the measured surface (bilinear between the sweep's nodes).",
         f"Frequencies [Hz]: {' '.join(f'{f:g}' for f in fr)}",
         f"Amplitude scales: {' '.join(f'{a:g}' for a in am)}",
+        *(
+            [
+                f"Nodes not run ('-'): rest-angle amplitude scale a |d(j 2 pi f)| above {REST_AMPLITUDE_LIMIT:g} "
+                f"(joint 2's rest angle beyond {REST_AMPLITUDE_LIMIT:g} A2)."
+            ]
+            if np.isnan(v).any()
+            else []
+        ),
         "Measured mean speed [m/s] (rows: amplitude scale; columns: frequency):",
-        *[f"  a = {a:g}: " + " ".join(f"{x:.4f}" for x in v[i]) for i, a in enumerate(am)],
+        *[f"  a = {a:g}: " + row(v[i], ".4f") for i, a in enumerate(am)],
         "Measured mean positive joint power [W]:",
-        *[f"  a = {a:g}: " + " ".join(f"{x:.3f}" for x in pw[i]) for i, a in enumerate(am)],
+        *[f"  a = {a:g}: " + row(pw[i], ".3f") for i, a in enumerate(am)],
+        f"{TAIL_SURFACE} [deg]:",
+        *[f"  a = {a:g}: " + row(np.degrees(tail[i]), ".1f") for i, a in enumerate(am)],
         "Columns: commanded speed v_cmd [m/s], tail-beat frequency [Hz], amplitude scale [1].",
     ]
 
@@ -350,11 +420,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: --shape: {exc}", file=sys.stderr)
         return 2
-    v, pw = sweep(
+    v, pw, tail = sweep(
         fr, am, duration=args.duration, transient=args.transient, h=args.step, controller=shape, plant=plant or None
     )
     table = build_table(fr, am, v, pw, args.speeds)
-    header = _header(args, cp, plant, fr, am, v, pw)
+    header = _header(args, cp, plant, fr, am, v, pw, tail)
     write_table_file(args.out, table.v, table.f, table.a, header, shape=tuple(args.shape) if args.shape else None)
     # the run time is printed, not written: the same sweep must give the same file (it is an FMU source)
     print(
