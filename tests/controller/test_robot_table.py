@@ -144,3 +144,63 @@ def test_update_committed_replaces_the_shipped_table_of_the_plant_measured(capsy
     assert main(["--update-committed", "--plant", "hydrodynamics=reactive"]) == 2
     assert "no shipped table is measured on --plant hydrodynamics=reactive" in capsys.readouterr().err
     assert ROBOT_TABLE.read_bytes() == before
+
+
+def _rest_scale(f: float, a: float) -> float:
+    """a |d(j 2 pi f)| with d(s) = 1 / (0.1 s + 1) (Eq. 25, tau_ed = 0.1 s): written here from the equation."""
+    return a / math.sqrt(1.0 + (2 * math.pi * f * 0.1) ** 2)
+
+
+def _header_surface(text: str, title: str) -> np.ndarray:
+    """The rows ``  a = ...: x x - x`` under a header line starting with ``title`` ('-' -> NaN)."""
+    lines = [line.lstrip("# ") for line in text.splitlines() if line.startswith("#")]
+    k = next(i for i, line in enumerate(lines) if line.startswith(title))
+    rows = []
+    for line in lines[k + 1 :]:
+        if not line.startswith("a = "):
+            break
+        rows.append([math.nan if c == "-" else float(c) for c in line.split(":", 1)[1].split()])
+    return np.array(rows)
+
+
+def test_shipped_tables_drive_joint_2_within_the_rest_angle_bound():
+    """Every row of each shipped table keeps the rest-angle amplitude scale a |d(j 2 pi f)| within 1.5 (joint 2
+    driven within 1.5 A2 = 87 deg); where the header records the realised joint-2 amplitude, every row's
+    (bilinear on the measured nodes, all of them run) is below 90 deg."""
+    from cosim.tools.robot_table import SHIPPED_TABLES, TAIL_SURFACE
+    from fmus.controller.table import ROBOT_REACTIVE_TABLE
+
+    assert FishControllerParameters().tau_ed == 0.1 and FishControllerParameters().filter_placement == "reference"
+    for path, _ in SHIPPED_TABLES:
+        table = read_table_file(path)
+        scale = [_rest_scale(f, a) for f, a in zip(table.f, table.a, strict=True)]
+        assert max(scale) <= 1.5 + 1e-9, (path, max(scale))
+        text = path.read_text()
+        if TAIL_SURFACE not in text:
+            continue
+        fr = [float(x) for x in text.split("Frequencies [Hz]:")[1].splitlines()[0].split()]
+        am = [float(x) for x in text.split("Amplitude scales:")[1].splitlines()[0].split()]
+        tail = _header_surface(text, TAIL_SURFACE)
+        assert tail.shape == (len(am), len(fr)) and np.nanmax(tail) < 90.0
+        for f, a in zip(table.f, table.a, strict=True):
+            i = min(np.searchsorted(am, a, side="right") - 1, len(am) - 2)
+            j = min(np.searchsorted(fr, f, side="right") - 1, len(fr) - 2)
+            corners = tail[i : i + 2, j : j + 2]
+            assert not np.isnan(corners).any(), (path, f, a)  # the row rests on nodes that were run
+            assert corners.max() < 90.0, (path, f, a, corners)
+    assert TAIL_SURFACE in ROBOT_REACTIVE_TABLE.read_text()  # measured with the bound: its rows were checked
+    # the bound lets the reactive table past the old cap a <= 1.5 where d(s) lowers the rest angle
+    assert read_table_file(ROBOT_REACTIVE_TABLE).a.max() > 1.5
+
+
+def test_the_sweep_does_not_run_gaits_beyond_the_rest_angle_bound(tmp_path):
+    out = tmp_path / "table.csv"
+    args = ["--out", str(out), "--frequencies", "1.0", "2.0", "3.0", "--amplitudes", "1.0", "2.0"]
+    assert main([*args, "--duration", "3.0", "--transient", "1.0", "--speeds", "6"]) == 0
+    text = out.read_text()
+    assert _rest_scale(1.0, 2.0) > 1.5 > _rest_scale(2.0, 2.0)
+    speed = _header_surface(text, "Measured mean speed")
+    assert np.isnan(speed[1, 0]) and not np.isnan(np.delete(speed.ravel(), 3)).any()
+    table = read_table_file(out)
+    assert all(_rest_scale(f, a) <= 1.5 + 1e-9 for f, a in zip(table.f, table.a, strict=True))
+    assert table.a.max() > 1.5  # the gait past the old cap, at the frequency where its rest angle keeps the bound
