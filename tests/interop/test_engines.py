@@ -162,10 +162,11 @@ CASES = [
     ("steady.json", "PM", {"time": {"step": 1e-4}, "events": [{"time": 0.1, "set": {"controller.v_ref": 0.5}}]}, 0.2),
     # the reactive plant with the head free in the street (the water's accelerations, course keeping): 1 s
     ("karman_reactive.json", "VMM", {}, 1.0),
-    # steady_reactive.json at full length, as the shipped ones. karman_reactive.json stays at 1 s: over 15 s the
+    # steady_reactive.json at full length, as the shipped ones, at 5 ms (it ships 0.125 ms, 240 000 steps: the
+    # engines' agreement does not need them). karman_reactive.json stays at 1 s: over 15 s the
     # free fish's path through the street amplifies the engines' rounding (libcosim's traces 9 % off the master's
     # Jacobi run by then, ECOS's 4e-8; docs/plant.md: the street is not step-converged either)
-    pytest.param("steady_reactive.json", "PM", {}, 30.0, marks=pytest.mark.slow),
+    pytest.param("steady_reactive.json", "PM", {"time": {"step": 5e-3}}, 30.0, marks=pytest.mark.slow),
 ]
 
 
