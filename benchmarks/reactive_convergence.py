@@ -4,16 +4,16 @@
 ``python benchmarks/reactive_convergence.py --scenario karman_reactive.json --steps 1e-3 --reference 1e-4
 --phases 0 0.15 0.3 0.45 [--laterals -0.15] [--stop 30] [--jobs 2] [--out results/reactive_convergence]``
 
-The scenario's pure models run in this process through the master (``"model"`` components: the numbers of the
-built FMUs, bit for bit, tests/system), Gauss-Seidel as shipped, and each variant's segments are read with the
-metrics' own steady windows (docs/metrics.md). Without ``--phases`` every step is one run, compared with the
-next (the half-step change; ``--reference`` adds a reference step). With ``--phases`` (the street's
-``x_vortex`` [m], its phase at t = 0) and ``--laterals`` (its centreline ``y_centre`` [m]) each step is an
-ensemble of one run per street start; the table gives, per metric, the ensemble mean and its standard error
-at each step, the change of the mean against the reference step, and the largest change of a single path
-(the same start at the two steps). A free fish among the vortices follows a path that the step changes, so a
-single path is not expected to converge while the ensemble mean may. The tables go to ``<out>/<scenario
-stem>.md`` and the raw numbers to ``<out>/<scenario stem>.json``.
+The scenario's pure models run in this process (or its workers) through the master (``"model"`` components: the
+numbers of the built FMUs, bit for bit, tests/system), Gauss-Seidel as shipped, and each variant's segments are read
+with the metrics' own steady windows (docs/metrics.md). Every step is compared with the reference step
+(``--reference``, else the smallest step: give a step and its half for the half-step change). Without ``--phases`` a
+step is one run; with ``--phases`` (the street's ``x_vortex`` [m], its phase at t = 0) and ``--laterals`` (its
+centreline ``y_centre`` [m]) each step is an ensemble of one run per street start, and the table gives, per metric,
+the ensemble mean and its standard error at each step, the change of the mean against the reference step, and the
+largest change of a single path (the same start at the two steps). A free fish among the vortices follows a path
+that the step changes, so a single path is not expected to converge while the ensemble mean may. The tables go to
+``<out>/<scenario stem>.md`` and the raw numbers to ``<out>/<scenario stem>.json``.
 """
 
 from __future__ import annotations
