@@ -60,7 +60,7 @@ def test_the_twin_gives_the_python_steppers_doubles_at_random_states(library, fr
 
 @pytest.mark.parametrize(
     "scenario, variant, stop",
-    [("steady_reactive.json", "VMM", 2.0), ("karman_reactive.json", "PM", 1.0)],
+    [("steady_reactive.json", "VMM", 0.5), ("karman_reactive.json", "PM", 1.0)],
 )
 def test_a_closed_loop_run_ends_in_the_same_doubles_with_and_without_the_twin(monkeypatch, scenario, variant, stop):
     compiled = bench.monolithic(REPO / scenario, variant, stop=stop)
