@@ -1,8 +1,8 @@
 """Shared fixtures: our FMUs built once per test run, shared by the xdist workers; each worker's own FMU folder.
 
-The suite runs on two worker processes (``-n 2`` in pyproject's addopts; ``-n 0`` runs it in one). A
+The suite runs on three worker processes (``-n 3`` in pyproject's addopts; ``-n 0`` runs it in one). A
 session-scoped fixture runs once per worker, so our three FMUs are built under a file lock into one folder
-of the run that both workers see (named by the sources' digest), and copied into each worker's own
+of the run that every worker sees (named by the sources' digest), and copied into each worker's own
 ``fmu_dir``: the tests that build their fakes there or hand it to the master never share a file.
 """
 
