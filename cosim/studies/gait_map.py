@@ -640,7 +640,8 @@ _REALISED_COLUMNS = (
 
 
 def _read_columns(path: Path, names) -> dict[str, np.ndarray]:
-    """The named columns of a recorded CSV (read by :func:`cosim.recorder.scan_csv`, the master's own reader)."""
+    """The named columns of a recorded CSV (read by :func:`cosim.stepping.recorder.scan_csv`, the master's own
+    reader)."""
     from ..stepping.recorder import scan_csv
 
     blocks = list(scan_csv(path, list(names)))

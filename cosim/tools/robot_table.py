@@ -105,7 +105,7 @@ def within_rest_limit(frequency: float, amplitude: float, cp: FishControllerPara
 def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = None, plant: dict | None = None):
     """The plant and the controller as pure models, coupled in still water by the master's algorithm.
 
-    Fixed-step Jacobi (:func:`cosim.algorithm.simulate`): over each step, the controller steps from the plant's
+    Fixed-step Jacobi (:func:`cosim.stepping.algorithm.simulate`): over each step, the controller steps from the plant's
     measurements at its start and the plant under the muscle command at its start, the coupling of the
     scenarios' plant and controller without the flow field.
 
@@ -120,7 +120,7 @@ def coupled_system(duration: float, h: float = 1e-3, controller: dict | None = N
 
     Returns
     -------
-    cosim.algorithm.System
+    cosim.stepping.algorithm.System
         Recording :data:`RECORDED` (``plant.speed`` [m/s], ``plant.power1``, ``plant.power2`` [W],
         ``plant.theta21``, ``controller.phase`` [rad]) at ``0, h, ..., duration``.
     """
