@@ -105,8 +105,8 @@ def committed_runs(committed: Path, rows: bool = False) -> list[dict]:
                     full = study._shipped(stage1, variant, FLOW, v, REACTIVE)
                 else:
                     full = study._best(grids, variant, FLOW, v, REACTIVE)
-                if full is None:
-                    raise VerdictStepError(f"{where}: no committed run (none holds the speed and the course)")
+                if full is None:  # no tuned run holds the speed and the course: no comparison to judge
+                    continue
                 half = study._rerun(halves, full, REACTIVE)
                 if half is full or not math.isclose(half["step"], full["step"] / 2, rel_tol=1e-9):
                     raise VerdictStepError(f"{where}: no half-step rerun in convergence_{variant.lower()}")
@@ -134,7 +134,17 @@ def committed_runs(committed: Path, rows: bool = False) -> list[dict]:
                     }
                     | ({"rows": {r["step"]: r for r in (full, half)}} if rows else {})
                 )
-    return runs
+    both = {c for c in comparisons(runs) if all(_run_of(runs, *c, variant) for variant in VARIANTS)}
+    return [r for r in runs if (r["kind"], r["v_star"]) in both]
+
+
+def comparisons(runs: list[dict]) -> list[tuple[str, float]]:
+    """The (kind, set speed) of the comparisons among ``runs``, in the verdict's order."""
+    return [(k, v) for k in KINDS for v in SPEEDS if any((r["kind"], r["v_star"]) == (k, v) for r in runs)]
+
+
+def _run_of(runs: list[dict], kind: str, v: float, variant: str) -> dict | None:
+    return next((r for r in runs if (r["kind"], r["v_star"], r["variant"]) == (kind, v, variant)), None)
 
 
 def numbers(row: dict) -> dict:
@@ -248,22 +258,17 @@ def verdicts(runs: list[dict], rows_at: dict[float, list[dict]], limits: dict[fl
     """One entry per comparison and step: both controllers' numbers and the study's judgement
     (:func:`cosim.studies.study._judge_steady`) at that step's threshold."""
     out = []
-    for kind in KINDS:
-        for v in SPEEDS:
-            for h, rows in rows_at.items():
-                pair = {
-                    variant: _row_of(rows, next(r for r in runs if (r["kind"], r["v_star"], r["variant"]) == key), h)
-                    for variant in VARIANTS
-                    for key in [(kind, v, variant)]
-                }
-                entry = {"kind": kind, "v_star": v, "step": h}
-                entry |= {variant: numbers(r) if r else None for variant, r in pair.items()}
-                if all(pair.values()) and h in limits:
-                    judged = study._judge_steady(pair["PM"], pair["VMM"], limits[h]["threshold_rel"])
-                    entry["threshold_rel"] = limits[h]["threshold_rel"]
-                    entry["threshold_from"] = limits[h]["from"]
-                    entry["judge"] = judged
-                out.append(entry)
+    for kind, v in comparisons(runs):
+        for h, rows in rows_at.items():
+            pair = {variant: _row_of(rows, _run_of(runs, kind, v, variant), h) for variant in VARIANTS}
+            entry = {"kind": kind, "v_star": v, "step": h}
+            entry |= {variant: numbers(r) if r else None for variant, r in pair.items()}
+            if all(pair.values()) and h in limits:
+                judged = study._judge_steady(pair["PM"], pair["VMM"], limits[h]["threshold_rel"])
+                entry["threshold_rel"] = limits[h]["threshold_rel"]
+                entry["threshold_from"] = limits[h]["from"]
+                entry["judge"] = judged
+            out.append(entry)
     return out
 
 
@@ -299,29 +304,28 @@ def study_verdicts(runs: list[dict], rows_at: dict[float, list[dict]], limits: d
     """The verdict as the study made it (Table 2's gains on the 1 ms runs, the tuned on their 0.5 ms reruns, the
     threshold of 1 ms against 0.5 ms), recomputed from the reruns, beside tables.json's."""
     out = []
-    for kind in KINDS:
-        for v in SPEEDS:
-            pair = {}
-            for variant in VARIANTS:
-                run = next(r for r in runs if (r["kind"], r["v_star"], r["variant"]) == (kind, v, variant))
-                h = next((k for k in rows_at if _ms(k) == run["compared_at"]), None)
-                pair[variant] = _row_of(rows_at[h], run, h) if h is not None else None
-            h1 = next((k for k in limits if _ms(k) == _ms(STEPS[0])), None)
-            if not all(pair.values()) or h1 is None:
-                continue
-            judged = study._judge_steady(pair["PM"], pair["VMM"], limits[h1]["threshold_rel"])
-            committed = tables[kind][f"{FLOW} {v:g}"]["judge"]
-            out.append(
-                {
-                    "kind": kind,
-                    "v_star": v,
-                    "verdict": judged["verdict"],
-                    "committed_verdict": committed["verdict"],
-                    "criteria_equal": all(judged[k] == committed[k] for k in ("a", "b", "a_pm", "b_pm", "held")),
-                    "threshold_rel": limits[h1]["threshold_rel"],
-                    "committed_threshold_rel": tables["steady_threshold_rel"],
-                }
-            )
+    for kind, v in comparisons(runs):
+        pair = {}
+        for variant in VARIANTS:
+            run = _run_of(runs, kind, v, variant)
+            h = next((k for k in rows_at if _ms(k) == run["compared_at"]), None)
+            pair[variant] = _row_of(rows_at[h], run, h) if h is not None else None
+        h1 = next((k for k in limits if _ms(k) == _ms(STEPS[0])), None)
+        if not all(pair.values()) or h1 is None:
+            continue
+        judged = study._judge_steady(pair["PM"], pair["VMM"], limits[h1]["threshold_rel"])
+        committed = tables[kind][f"{FLOW} {v:g}"]["judge"]
+        out.append(
+            {
+                "kind": kind,
+                "v_star": v,
+                "verdict": judged["verdict"],
+                "committed_verdict": committed["verdict"],
+                "criteria_equal": all(judged[k] == committed[k] for k in ("a", "b", "a_pm", "b_pm", "held")),
+                "threshold_rel": limits[h1]["threshold_rel"],
+                "committed_threshold_rel": tables["steady_threshold_rel"],
+            }
+        )
     return out
 
 

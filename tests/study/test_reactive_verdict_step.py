@@ -47,7 +47,9 @@ def _points(spec_path: Path):
 
 def test_the_runs_are_the_verdicts_still_water_comparisons(runs):
     tables = json.loads((REACTIVE.committed / "tables.json").read_text())
-    assert len(runs) == 8
+    judged = {(k, v) for k in ("shipped", "tuned") for v in study.SPEEDS if "judge" in tables[k][f"steady {v:g}"]}
+    assert {(r["kind"], r["v_star"]) for r in runs} == judged
+    assert len(runs) == 2 * len(judged)
     for r in runs:
         cell = tables[r["kind"]][f"steady {r['v_star']:g}"][r["variant"]]
         assert r["gains"] == cell["gains"]
@@ -65,7 +67,7 @@ def test_the_verdict_on_the_committed_rows_is_the_studys(script):
     limits = script.thresholds(rows_at)
     assert limits[1e-3]["threshold_rel"] == tables["steady_threshold_rel"]
     found = script.study_verdicts(runs, rows_at, limits, tables)
-    assert len(found) == 4
+    assert len(found) == len(runs) // 2
     for s in found:
         assert s["verdict"] == s["committed_verdict"] and s["criteria_equal"], s
 
