@@ -6,7 +6,8 @@ shipped 5 ms step (``docs/performance.md`` has the figures and what limits each)
 =====================  ===========================================================================================
 monolithic             the same pure plant, flow-field and controller models stepped in one plain Python loop
                        (:func:`monolithic`: Gauss-Seidel in the scenario's order, no FMI, no master, no recording)
-reactive plant         the monolithic loop on ``steady_reactive.json`` PM (reactive plant, head free); its plant's time
+reactive plant         the monolithic loop on ``steady_reactive.json`` PM (reactive plant, head free) at steady.json's
+                       5 ms step (it ships 0.125 ms); its plant's time
                        per macro step against the drag plant's, both from timed runs (target at most 2 x)
 bare FMU loop          the same FMUs making the master's calls in a plain loop
                        (:func:`cosim.stepping.algorithm.bare_loop`)
@@ -68,6 +69,7 @@ import contextlib
 import dataclasses
 import inspect
 import io
+import json
 import os
 import subprocess
 import sys
@@ -86,6 +88,18 @@ SCENARIO = REPO / "steady.json"
 VARIANT = "PM"
 #: The same on the reactive plant with the head free (its cost against the drag plant's, per macro step).
 REACTIVE_SCENARIO = REPO / "steady_reactive.json"
+
+
+def _at_drag_step(folder: Path) -> Path:
+    """:data:`REACTIVE_SCENARIO` at :data:`SCENARIO`'s communication step (a scenario extending it, in ``folder``):
+    the two plants compared over the same macro step and the same substeps (steady_reactive.json itself ships
+    0.125 ms, one substep per step, against steady.json's 5 ms and ten)."""
+    from ..inputs.scenario import scenario_document
+
+    step = scenario_document(SCENARIO)["time"]["step"]
+    path = folder / "steady_reactive_at_drag_step.json"
+    path.write_text(json.dumps({"extends": str(REACTIVE_SCENARIO), "time": {"step": step}}))
+    return path
 
 
 # -- the monolithic loop ----------------------------------------------------------------------------------
@@ -545,6 +559,7 @@ def measure(
 
     with tempfile.TemporaryDirectory(prefix="cosim-bench-ssp-") as tmp:
         ssp = export_ssp(Path(tmp))
+        reactive = _at_drag_step(Path(tmp))
         for r in range(max(1, repeat)):
             log(f"round {r + 1} of {max(1, repeat)}: monolithic loop, master (FMUs, SSP), libcosim, ECOS")
             rounds.append({})
@@ -556,8 +571,8 @@ def measure(
                 run = monolithic(stop=stop, timed=True)
                 if timed is None or run.step_time < timed.step_time:
                     timed = run
-                keep("reactive", lambda: monolithic(REACTIVE_SCENARIO, stop=stop).per_step)
-                run_r = monolithic(REACTIVE_SCENARIO, stop=stop, timed=True)
+                keep("reactive", lambda: monolithic(reactive, stop=stop).per_step)
+                run_r = monolithic(reactive, stop=stop, timed=True)
                 if timed_reactive is None or run_r.step_time < timed_reactive.step_time:
                     timed_reactive = run_r
                 keep("master_ssp", lambda: master_per_step(ssp, stop, variant=None))
