@@ -845,8 +845,9 @@ def write_realised(path: Path, realised: list[dict], extra: tuple = ()) -> None:
 
 #: The reactive plant with the head free: the configuration whose map is committed in results/gait_map/reactive.
 REACTIVE_FREE = {"hydrodynamics": "reactive", "head_motion": "free"}
-#: The second joint-1 amplitude of the reactive map [rad]: what steady_reactive.json's PM realises (0.175 rad at
-#: 0.4 m/s, 0.191 rad at 0.5 m/s; results/gait_map/reactive/realised.csv).
+#: The second joint-1 amplitude of the reactive map [rad]: what steady_reactive.json's PM realised at 0.4 m/s on the
+#: gait table before its bound moved to the rest angle (0.180 rad on today's, 0.233 rad at 0.5 m/s;
+#: results/gait_map/reactive/realised.csv).
 REACTIVE_A1 = 0.175
 #: The drag plant's best shape at the table's A1 (results/gait_map/best.csv: A2 = 0.6681 rad, phi = -128.75 deg),
 #: the shape of the best_shape gait table: mapped on the general plant beside its own best.
