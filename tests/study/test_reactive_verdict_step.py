@@ -115,7 +115,6 @@ def _flag(text: str) -> bool:
     return text == "True"
 
 
-@pytest.mark.skipif(not CSV_PATH.is_file(), reason="no committed results/study_reactive_step")
 def test_the_committed_verdicts_follow_from_the_committed_numbers():
     rows = _read_csv()
     judged = [r for r in rows if r["verdict"]]
@@ -137,7 +136,6 @@ def test_the_committed_verdicts_follow_from_the_committed_numbers():
             assert str(got[k]) == r[k], (k, r)
 
 
-@pytest.mark.skipif(not CSV_PATH.is_file(), reason="no committed results/study_reactive_step")
 def test_the_committed_csv_belongs_to_the_committed_study():
     """At the study's own steps the CSV holds the committed tables' numbers and verdicts (to round-off)."""
     tables = json.loads((REACTIVE.committed / "tables.json").read_text())
