@@ -89,7 +89,9 @@ def test_quick_bench_ends_with_the_line_of_finite_ratios(capsys):
     numbers = {name: float(text) for name, text in figures.items()}  # n/a fails here: every figure measured
     assert all(math.isfinite(v) for v in numbers.values()), out[-1]
     assert all(v > 0 for name, v in numbers.items() if name != "overhead"), out[-1]
-    assert -100 < numbers["overhead"] < 100, out[-1]
+    # 100 (T - B) / T of two times of a quick run: below 100 with B > 0; its sign is the machine's noise at 0.2 s
+    # (a run beside other work gave -146 %), the bench's own repeated rounds are where it means something
+    assert numbers["overhead"] < 100, out[-1]
     assert re.search(r" %, sweep 2 workers .* x, memory", out[-1]) or "sweep" not in numbers
     assert "us/step" in "\n".join(out)
 
