@@ -103,3 +103,19 @@ def pytest_configure(config: pytest.Config) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN:
         signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
+#: The suite's longest tests (a minute or so each on a quiet machine: whole studies on reduced grids, the README's
+#: commands in a fresh copy), run first: the workers take the first tests one each, so these start at once and the
+#: others fill the time around them, instead of one of them starting last and holding the run's end.
+LONGEST_FIRST = (
+    "tests/study/test_study_reactive.py::test_reduced_reactive_run_reproduces_the_committed_points",
+    "tests/test_readme.py::test_every_readme_command_runs_in_a_fresh_copy_and_leaves_git_status_clean",
+    "tests/study/test_study.py::test_reduced_run_reproduces_the_committed_points",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Move :data:`LONGEST_FIRST` to the front, in its order; the rest keep theirs."""
+    rank = {nodeid: k for k, nodeid in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid, len(rank)))
