@@ -92,8 +92,8 @@ TEXT = {
     "still water ({rel} % of P+\\*, the largest over the key still-water runs) and the larger phase spread in the "
     "street.",
     "comparison": "- {what}, {flow} at {v} m/s: P+\\* {pm} W (PM) against {vmm} W (VMM), VMM needs {d} W {less}, "
-    "{above} the threshold of (a) ({thr} W), so (a) {a} for VMM and {a_pm} for PM; η+ {eta_vmm} % against "
-    "{eta_pm} % (VMM {deta} points), so (b) {b}.{near} The speed is {held} (speed error PM {err_pm} %, "
+    "{above} the threshold of (a) ({thr} W), so (a) {a} for VMM and {a_pm} for PM; η+ {eta_pm} % (PM) against "
+    "{eta_vmm} % (VMM) (VMM {deta} points), so (b) {b}.{near} The speed is {held} (speed error PM {err_pm} %, "
     "VMM {err_vmm} %): {verdict}.",
     "near": " Within 1 cm of the shipped position: {cells}, so (c) {c}.",
     "near_cell": "at {y} m PM - VMM {d} W, {above} the spread {s} W",
