@@ -59,7 +59,11 @@ def engine_csv(
     if step is not None:
         args += ["--step", repr(step)]
     r = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, f"{engine} failed (exit {r.returncode}): {r.stderr.strip()}"
+    # what it printed and whether its CSV was written say whether a failure came during the run or at its exit
+    written = f"{out} written" if Path(out).is_file() else f"no {out}"
+    assert r.returncode == 0, (
+        f"{engine} failed (exit {r.returncode}; {written}): {r.stderr.strip()[-1500:]} | stdout: {r.stdout[-500:]}"
+    )
     assert r.stdout.startswith(f"{engine}: "), r.stdout
     return read_csv(out)
 
