@@ -94,3 +94,22 @@ def test_the_plant_fmu_carries_the_twin(build_fmu):
     with zipfile.ZipFile(build_fmu("plant")) as z:
         names = z.namelist()
     assert any(n.endswith("/plant/" + native.library_name(source)) for n in names), names
+
+
+def test_the_plant_fmu_steps_on_the_twin_it_carries(build_fmu):
+    """In a host's process the FMU's own package (pythonfmu imports it there) loads the library from the FMU's
+    extracted resources, not from this checkout's build folder."""
+    import sys
+
+    from cosim.components.slaves import FmuSlave
+
+    start = {"hydrodynamics": "reactive", "head_motion": "free"}
+    s = FmuSlave(build_fmu("plant"), "reactive").start_up(0.0, 1.0, start)
+    try:
+        s.do_step(0.0, 1e-3)
+        inside = sys.modules["robofish_plant.plant.reactive"]
+        library, how = inside.native_library()
+        assert library is not None and how.startswith("compiled ("), how
+        assert "/robofish_plant/plant/_reactive_native_" in how and "build/native" not in how, how
+    finally:
+        s.free()
