@@ -3,7 +3,6 @@ exactly the numbers of the same sweep run serially in this process."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -16,6 +15,7 @@ import pytest
 from cosim.studies.sweep import main
 
 from .conftest import REPO
+from .test_cluster_faults import scheduler_address
 
 SWEEP = {
     "axes": {"controller.K2": [8.0, 12.0, 16.0, 24.0]},
@@ -77,10 +77,7 @@ def cluster(tmp_path: Path):
                     stderr=subprocess.DEVNULL,
                 )
             )
-        deadline = time.monotonic() + 60
-        while not file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(file.read_text())["address"]
+        address = scheduler_address(file)
         from dask.distributed import Client
 
         with Client(address, timeout=30) as client:

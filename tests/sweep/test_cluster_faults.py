@@ -28,6 +28,19 @@ pytestmark = pytest.mark.slow  # real scheduler and worker processes, points of 
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
 
 
+def scheduler_address(file: Path, timeout: float = 60.0) -> str:
+    """The address a dask scheduler writes into its scheduler file, once the file is whole: the file appears
+    before its contents do, and a read in between finds it empty (seen on a loaded machine)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return json.loads(file.read_text())["address"]
+        except (OSError, ValueError, KeyError):
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
 class Cluster:
     """A scheduler on a free loopback port and ``n`` one-thread workers without nannies, all separate processes."""
 
@@ -48,10 +61,7 @@ class Cluster:
             )
             for _ in range(n)
         ]
-        deadline = time.monotonic() + 60
-        while not file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        self.address = json.loads(file.read_text())["address"]
+        self.address = scheduler_address(file)
         from dask.distributed import Client
 
         with Client(self.address, timeout=30) as client:
