@@ -40,6 +40,7 @@ from __future__ import annotations
 import ctypes
 import math
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Sequence
 
 import numpy as np
@@ -555,12 +556,13 @@ def make_fast_rhs(p: Any, free: bool, reactive: bool):
     values each: measured 0.17 us per call pair on an idle core (4 % of the 4.9 us right-hand side, 7 us per
     macro step) and about 90 more instructions (7 %).
     """
-    k = rhs_constants(p, reactive)
-    m_r, mha, mhl, mb, mt, m_te, half_m_te = (k[n] for n in RHS_CONSTANTS[:7])
-    L1, L2, Ld1, Ld2, Lc0 = k["L1"], k["L2"], k["Ld1"], k["Ld2"], k["Lc0"]
-    a0c, a1c, a2c, d00, d11c, mtL1s, d22, d12c = (k[n] for n in RHS_CONSTANTS[12:20])
-    r0c, r1c, r2c, r12, mtL1, dmh, k0, kl, k1, k2 = (k[n] for n in RHS_CONSTANTS[20:])
-    iah, iab, iat = k["iah"], k["iab"], k["iat"]
+    # by name: the order of RHS_CONSTANTS is the compiled twin's, not this function's
+    k = SimpleNamespace(**rhs_constants(p, reactive))
+    m_r, mha, mhl, mb, mt, m_te, half_m_te = k.m_r, k.mha, k.mhl, k.mb, k.mt, k.m_te, k.half_m_te
+    L1, L2, Ld1, Ld2, Lc0 = k.L1, k.L2, k.Ld1, k.Ld2, k.Lc0
+    a0c, a1c, a2c, d00, d11c, mtL1s, d22, d12c = k.a0c, k.a1c, k.a2c, k.d00, k.d11c, k.mtL1s, k.d22, k.d12c
+    r0c, r1c, r2c, r12, mtL1, dmh = k.r0c, k.r1c, k.r2c, k.r12, k.mtL1, k.dmh
+    k0, kl, k1, k2, iah, iab, iat = k.k0, k.kl, k.k1, k.k2, k.iah, k.iab, k.iat
     edge = m_te != 0.0
     sin, cos = math.sin, math.cos
 
