@@ -257,6 +257,18 @@ static void rhs(const double *c, int free_head, int reactive, int edge, int movi
 
 static double pos(double v) { return v > 0.0 ? v : 0.0; }
 
+/* RK4's weighted sum of the four stages' values, a + 2 (b + c) + d, grouped as the Python writes it. */
+static double weighted(double a, double b, double c, double d) { return a + 2.0 * (b + c) + d; }
+
+/* A stage's state: the step's start g0 advanced by h along the previous stage's rates, its velocities v (5) for the
+ * coordinates and its accelerations a (5) for the velocities (the Python writes the four stages out). */
+static void stage_state(const double *g0, const double *v, const double *a, double h, double *s) {
+    for (int k = 0; k < 5; k++) {
+        s[k] = g0[k] + h * v[k];
+        s[5 + k] = g0[5 + k] + h * a[k];
+    }
+}
+
 /* n RK4 substeps of dt [s]: b[B_G..] and b[B_W..] advance in place; see make_stepper's docstring. */
 void robofish_advance(const double *c, int flags, double *b, int n, double dt) {
     const int free_head = flags & F_FREE, reactive = (flags & F_REACTIVE) != 0, muscle = (flags & F_MUSCLE) != 0;
@@ -299,13 +311,11 @@ void robofish_advance(const double *c, int flags, double *b, int n, double dt) {
             M2 = kb_a * (rb_a - th2);
         }
         const double g0[10] = {x, y, psi, th1, th2, xd, yd, psid, om1, om2};
+        double vb[5], vc[5]; /* the velocities of stages B and C */
         rhs(c, free_head, reactive, edge, moving, accelerating, g0, M1, M2, flow, acc, &A);
         const double P1a = M1 * om1, P2a = M2 * om2;
         const double Ua = (A.tx * dx + A.ty * dy) * (xd * dx + yd * dy);
-        s[0] = x + half * xd, s[1] = y + half * yd, s[2] = psi + half * psid, s[3] = th1 + half * om1;
-        s[4] = th2 + half * om2;
-        s[5] = xd + half * A.a[0], s[6] = yd + half * A.a[1], s[7] = psid + half * A.a[2];
-        s[8] = om1 + half * A.a[3], s[9] = om2 + half * A.a[4];
+        stage_state(g0, g0 + 5, A.a, half, s);
         if (muscle) {
             M1 = ka_b * (ra_b - s[3]);
             M2 = kb_b * (rb_b - s[4]);
@@ -313,11 +323,8 @@ void robofish_advance(const double *c, int flags, double *b, int n, double dt) {
         rhs(c, free_head, reactive, edge, moving, accelerating, s, M1, M2, flow, acc, &B);
         const double P1b = M1 * s[8], P2b = M2 * s[9];
         const double Ub = (B.tx * dx + B.ty * dy) * (s[5] * dx + s[6] * dy);
-        const double b0 = s[5], b1 = s[6], b2 = s[7], b3 = s[8], b4 = s[9];
-        s[0] = x + half * b0, s[1] = y + half * b1, s[2] = psi + half * b2, s[3] = th1 + half * b3;
-        s[4] = th2 + half * b4;
-        s[5] = xd + half * B.a[0], s[6] = yd + half * B.a[1], s[7] = psid + half * B.a[2];
-        s[8] = om1 + half * B.a[3], s[9] = om2 + half * B.a[4];
+        for (int k = 0; k < 5; k++) vb[k] = s[5 + k];
+        stage_state(g0, vb, B.a, half, s);
         if (muscle) {
             M1 = ka_b * (ra_b - s[3]);
             M2 = kb_b * (rb_b - s[4]);
@@ -325,10 +332,8 @@ void robofish_advance(const double *c, int flags, double *b, int n, double dt) {
         rhs(c, free_head, reactive, edge, moving, accelerating, s, M1, M2, flow, acc, &C);
         const double P1c = M1 * s[8], P2c = M2 * s[9];
         const double Uc = (C.tx * dx + C.ty * dy) * (s[5] * dx + s[6] * dy);
-        const double c0 = s[5], c1 = s[6], c2 = s[7], c3 = s[8], c4 = s[9];
-        s[0] = x + dt * c0, s[1] = y + dt * c1, s[2] = psi + dt * c2, s[3] = th1 + dt * c3, s[4] = th2 + dt * c4;
-        s[5] = xd + dt * C.a[0], s[6] = yd + dt * C.a[1], s[7] = psid + dt * C.a[2];
-        s[8] = om1 + dt * C.a[3], s[9] = om2 + dt * C.a[4];
+        for (int k = 0; k < 5; k++) vc[k] = s[5 + k];
+        stage_state(g0, vc, C.a, dt, s);
         if (muscle) {
             M1 = ka_c * (ra_c - s[3]);
             M2 = kb_c * (rb_c - s[4]);
@@ -336,27 +341,27 @@ void robofish_advance(const double *c, int flags, double *b, int n, double dt) {
         rhs(c, free_head, reactive, edge, moving, accelerating, s, M1, M2, flow, acc, &D);
         const double P1d = M1 * s[8], P2d = M2 * s[9];
         const double Ud = (D.tx * dx + D.ty * dy) * (s[5] * dx + s[6] * dy);
-        x += sixth * (xd + 2.0 * (b0 + c0) + s[5]);
-        y += sixth * (yd + 2.0 * (b1 + c1) + s[6]);
-        psi += sixth * (psid + 2.0 * (b2 + c2) + s[7]);
-        th1 += sixth * (om1 + 2.0 * (b3 + c3) + s[8]);
-        th2 += sixth * (om2 + 2.0 * (b4 + c4) + s[9]);
-        xd += sixth * (A.a[0] + 2.0 * (B.a[0] + C.a[0]) + D.a[0]);
-        yd += sixth * (A.a[1] + 2.0 * (B.a[1] + C.a[1]) + D.a[1]);
-        psid += sixth * (A.a[2] + 2.0 * (B.a[2] + C.a[2]) + D.a[2]);
-        om1 += sixth * (A.a[3] + 2.0 * (B.a[3] + C.a[3]) + D.a[3]);
-        om2 += sixth * (A.a[4] + 2.0 * (B.a[4] + C.a[4]) + D.a[4]);
-        w1 += sixth * (P1a + 2.0 * (P1b + P1c) + P1d);
-        w2 += sixth * (P2a + 2.0 * (P2b + P2c) + P2d);
-        w1p += sixth * (pos(P1a) + 2.0 * (pos(P1b) + pos(P1c)) + pos(P1d));
-        w2p += sixth * (pos(P2a) + 2.0 * (pos(P2b) + pos(P2c)) + pos(P2d));
-        wu += sixth * (Ua + 2.0 * (Ub + Uc) + Ud);
-        wf += sixth * (A.flow_power + 2.0 * (B.flow_power + C.flow_power) + D.flow_power);
-        dh += sixth * (A.head_loss + 2.0 * (B.head_loss + C.head_loss) + D.head_loss);
-        db += sixth * (A.body_loss + 2.0 * (B.body_loss + C.body_loss) + D.body_loss);
-        dtl += sixth * (A.tail_loss + 2.0 * (B.tail_loss + C.tail_loss) + D.tail_loss);
-        dw += sixth * (A.wake + 2.0 * (B.wake + C.wake) + D.wake);
-        dl += sixth * (A.lat_loss + 2.0 * (B.lat_loss + C.lat_loss) + D.lat_loss);
+        x += sixth * weighted(xd, vb[0], vc[0], s[5]);
+        y += sixth * weighted(yd, vb[1], vc[1], s[6]);
+        psi += sixth * weighted(psid, vb[2], vc[2], s[7]);
+        th1 += sixth * weighted(om1, vb[3], vc[3], s[8]);
+        th2 += sixth * weighted(om2, vb[4], vc[4], s[9]);
+        xd += sixth * weighted(A.a[0], B.a[0], C.a[0], D.a[0]);
+        yd += sixth * weighted(A.a[1], B.a[1], C.a[1], D.a[1]);
+        psid += sixth * weighted(A.a[2], B.a[2], C.a[2], D.a[2]);
+        om1 += sixth * weighted(A.a[3], B.a[3], C.a[3], D.a[3]);
+        om2 += sixth * weighted(A.a[4], B.a[4], C.a[4], D.a[4]);
+        w1 += sixth * weighted(P1a, P1b, P1c, P1d);
+        w2 += sixth * weighted(P2a, P2b, P2c, P2d);
+        w1p += sixth * weighted(pos(P1a), pos(P1b), pos(P1c), pos(P1d));
+        w2p += sixth * weighted(pos(P2a), pos(P2b), pos(P2c), pos(P2d));
+        wu += sixth * weighted(Ua, Ub, Uc, Ud);
+        wf += sixth * weighted(A.flow_power, B.flow_power, C.flow_power, D.flow_power);
+        dh += sixth * weighted(A.head_loss, B.head_loss, C.head_loss, D.head_loss);
+        db += sixth * weighted(A.body_loss, B.body_loss, C.body_loss, D.body_loss);
+        dtl += sixth * weighted(A.tail_loss, B.tail_loss, C.tail_loss, D.tail_loss);
+        dw += sixth * weighted(A.wake, B.wake, C.wake, D.wake);
+        dl += sixth * weighted(A.lat_loss, B.lat_loss, C.lat_loss, D.lat_loss);
     }
     b[0] = x, b[1] = y, b[2] = psi, b[3] = th1, b[4] = th2;
     b[5] = xd, b[6] = yd, b[7] = psid, b[8] = om1, b[9] = om2;
