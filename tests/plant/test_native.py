@@ -45,7 +45,7 @@ def _random_case(rng: random.Random, moving: bool, accelerating: bool):
 )
 def test_the_twin_gives_the_python_steppers_doubles_at_random_states(library, free, hydro, muscle):
     params = FishPlantParameters(hydrodynamics=hydro, head_motion="free" if free else "rail")
-    rng = random.Random(hash((free, hydro, muscle)) & 0xFFFF)
+    rng = random.Random(f"{free}-{hydro}-{muscle}")  # the same states in every run (str hashes are salted)
     direction = (0.8, 0.6)
     python = reactive.make_stepper(params, free, hydro == "reactive", muscle, direction)
     compiled = reactive.make_native_stepper(params, free, hydro == "reactive", muscle, direction)
