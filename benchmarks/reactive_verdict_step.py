@@ -155,12 +155,9 @@ def numbers(row: dict) -> dict:
 def scenario_at_step(source: Path, folder: Path, step: float) -> Path:
     """``source`` at the communication step ``step`` [s], written into ``folder`` as ``<stem>.json`` the way the
     study writes its half-step scenarios (:func:`cosim.studies.study._half_step_scenarios`: the file's own content,
-    its paths made relative to ``folder``, the step replaced; at half the source's step the very same content)."""
-    data = read_json(source)
-    for key in ("extends", "$schema"):  # paths relative to the scenario's folder
-        if isinstance(data.get(key), str):
-            data[key] = study._relpath((source.parent / data[key]).resolve(), folder)
-    base = data.get("time", {}).get("step") or study._base_step(source)
+    its paths made relative to ``folder`` by :func:`cosim.studies.study.relocated_scenario`, the step replaced; at
+    half the source's step the very same content)."""
+    data, base = study.relocated_scenario(source, folder)
     data.setdefault("time", {})["step"] = step
     if math.isclose(step, base / 2, rel_tol=1e-12):
         data["description"] = f"{source.name} at half its communication step ({step * 1e3:g} ms)."

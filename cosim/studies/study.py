@@ -1124,16 +1124,22 @@ def _base_step(path: Path) -> float:
     return step if step is not None else _base_step((path.parent / data["extends"]).resolve())
 
 
+def relocated_scenario(source: Path, folder: Path) -> tuple[dict, float]:
+    """The scenario file ``source``'s own content with its paths made relative to ``folder`` (where a variant of it
+    is written), and its communication step [s] (its own, else its base's)."""
+    data = read_json(source)
+    for key in ("extends", "$schema"):  # paths relative to the scenario's folder
+        if isinstance(data.get(key), str):
+            data[key] = _relpath((source.parent / data[key]).resolve(), folder)
+    return data, data.get("time", {}).get("step") or _base_step(source)
+
+
 def _half_step_scenarios(folder: Path, model: StudyModel = PAPER) -> None:
     """The model's comparison scenarios at half their communication step, ``<stem>_half.json`` (the paper's:
     steady_half.json, karman_half.json and steady_stiff_half.json, :data:`STIFF_SCENARIO` at half its step)."""
     sources = list(model.scenarios.values()) + ([model.stiff_scenario] if model.stiff_scenario else [])
     for source in sources:
-        data = read_json(source)
-        for key in ("extends", "$schema"):  # paths relative to the scenario's folder
-            if isinstance(data.get(key), str):
-                data[key] = _relpath((source.parent / data[key]).resolve(), folder)
-        step = data.get("time", {}).get("step") or _base_step(source)
+        data, step = relocated_scenario(source, folder)
         data.setdefault("time", {})["step"] = step / 2
         data["description"] = f"{source.name} at half its communication step ({step / 2 * 1e3:g} ms)."
         (folder / f"{source.stem}_half.json").write_text(json.dumps(data, indent=1) + "\n")
